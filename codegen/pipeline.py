@@ -1,0 +1,196 @@
+"""CasADi Function -> C source and header -> compiled shared library -> loaded callable.
+
+Three separate phases, each taking and returning paths (as acados does):
+
+1. :func:`generate` writes ``<name>.c`` and ``<name>.h`` for a list of Functions;
+2. :func:`build` compiles a C file into a shared library with gcc;
+3. :func:`load` opens a compiled Function through ``casadi.external``.
+
+Nothing here knows about robots; nothing here prints, changes directory, or uses a shell.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import casadi as ca
+
+__all__ = [
+    "STRICT_FLAGS",
+    "OPT_FLAGS",
+    "CodegenError",
+    "CompilerNotFoundError",
+    "CompileError",
+    "GeneratedSources",
+    "generate",
+    "mark_parameters_used",
+    "build",
+    "load",
+    "find_compiler",
+    "compile_cached",
+]
+
+#: Warnings are errors; the generated C must be clean ISO C99.  Never -ffast-math.
+STRICT_FLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror")
+#: Optimisation used for simulation libraries and benchmarks.
+OPT_FLAGS = ("-O3",)
+
+
+class CodegenError(RuntimeError):
+    """Code generation, compilation or loading failed."""
+
+
+class CompilerNotFoundError(CodegenError):
+    """No C compiler was found."""
+
+
+class CompileError(CodegenError):
+    """The compiler rejected the generated code."""
+
+
+@dataclass(frozen=True)
+class GeneratedSources:
+    """Paths of one generated C module."""
+
+    c_file: Path
+    h_file: Path
+    function_names: tuple[str, ...]
+
+
+def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *,
+             with_header: bool = True) -> GeneratedSources:
+    """Generate ``out_dir/name.c`` (and ``name.h``) for ``functions``.
+
+    The output is a pure function of the Functions and the CasADi version: the same inputs
+    give byte-identical files.  Files are written to a temporary name and renamed, so a
+    failure leaves nothing half-written.
+
+    Parameters
+    ----------
+    functions : sequence of casadi.Function
+        Their names become the C symbols.
+    out_dir : path
+        Created if missing.
+    name : str
+        Base name of the generated files (a C identifier).
+    """
+    if not name.isidentifier():
+        raise CodegenError(f"generate: name {name!r} must be a C identifier")
+    if not functions:
+        raise CodegenError("generate: no functions given")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out) as tmp:
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": with_header, "casadi_real": "double",
+                                             "casadi_int": "long long int", "verbose": False})
+        for f in functions:
+            gen.add(f)
+        gen.generate(str(Path(tmp)) + os.sep)
+        c_tmp = Path(tmp) / f"{name}.c"
+        c_tmp.write_text(mark_parameters_used(c_tmp.read_text()))
+        os.replace(Path(tmp) / f"{name}.c", out / f"{name}.c")
+        if with_header:
+            os.replace(Path(tmp) / f"{name}.h", out / f"{name}.h")
+    return GeneratedSources(c_file=out / f"{name}.c", h_file=out / f"{name}.h",
+                            function_names=tuple(f.name() for f in functions))
+
+
+_DEFINITION = re.compile(r"^(?:static |CASADI_SYMBOL_EXPORT )*[A-Za-z_][\w \*]*?\b\w+\((?P<params>[^()]*)\) \{$")
+
+
+def mark_parameters_used(text: str) -> str:
+    """Insert ``(void)param;`` at the top of every generated C function definition.
+
+    CasADi's generated functions share one signature (arg, res, iw, w, mem) whether or not
+    they use every argument, which ``-Wextra -Werror`` rejects as unused parameters
+    (casadi/casadi#1875).  The casts change no behaviour; the transformation is
+    deterministic, so regeneration stays byte-identical.
+    """
+    out = []
+    for line in text.splitlines(keepends=True):
+        out.append(line)
+        m = _DEFINITION.match(line.rstrip("\n"))
+        if m is None:
+            continue
+        names = []
+        for param in m.group("params").split(","):
+            param = param.strip()
+            if not param or param == "void":
+                continue
+            names.append(re.findall(r"\w+", param)[-1])
+        if names:
+            out.append("  " + " ".join(f"(void){name};" for name in names) + "\n")
+    return "".join(out)
+
+
+def find_compiler(compiler: str = "gcc") -> str:
+    """Absolute path of ``compiler`` on PATH, or :class:`CompilerNotFoundError`."""
+    path = shutil.which(compiler)
+    if path is None:
+        raise CompilerNotFoundError(
+            f"C compiler {compiler!r} not found on PATH; install gcc (e.g. 'apt-get install gcc')")
+    return path
+
+
+def build(c_file: Path | str, out_file: Path | str, *, flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS,
+          compiler: str = "gcc") -> Path:
+    """Compile ``c_file`` into the shared library ``out_file`` and return its path.
+
+    Raises :class:`CompilerNotFoundError` without a compiler and :class:`CompileError`
+    (with the compiler's messages) when compilation fails.  The library is written under a
+    temporary name and renamed on success.
+    """
+    cc = find_compiler(compiler)
+    c_file = Path(c_file)
+    out_file = Path(out_file)
+    out_file.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out_file.with_name(f".{out_file.name}.{os.getpid()}.tmp")
+    cmd = [cc, *flags, "-fPIC", "-shared", str(c_file), "-o", str(tmp), "-lm"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        tmp.unlink(missing_ok=True)
+        raise CompileError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+    os.replace(tmp, out_file)
+    return out_file
+
+
+def load(library: Path | str, function_name: str) -> ca.Function:
+    """Load ``function_name`` from a compiled library as a ``casadi.Function`` (``external``)."""
+    library = Path(library)
+    if not library.is_file():
+        raise CodegenError(f"load: library {library} does not exist")
+    try:
+        return ca.external(function_name, str(library.resolve()))
+    except RuntimeError as exc:
+        raise CodegenError(f"load: cannot load {function_name!r} from {library}: {exc}") from exc
+
+
+def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name: str, *,
+                   flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS) -> Path:
+    """Generate and build ``functions`` once per content: returns the library path.
+
+    The library is keyed by a SHA-256 of the generated C and the flags, so an unchanged
+    model is not recompiled.
+    """
+    cache = Path(cache_dir)
+    with tempfile.TemporaryDirectory() as tmp:
+        src = generate(functions, tmp, name, with_header=False)
+        text = src.c_file.read_bytes()
+        key = hashlib.sha256(text + "\0".join(flags).encode()).hexdigest()[:16]
+        lib = cache / f"{name}_{key}.so"
+        if lib.is_file():
+            return lib
+        cache.mkdir(parents=True, exist_ok=True)
+        c_copy = cache / f"{name}_{key}.c"
+        tmp_c = c_copy.with_name(f".{c_copy.name}.{os.getpid()}.tmp")
+        tmp_c.write_bytes(text)
+        os.replace(tmp_c, c_copy)
+    return build(c_copy, lib, flags=flags)

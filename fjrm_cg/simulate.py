@@ -1,0 +1,352 @@
+"""Closed-loop simulation: fixed-step RK4 on plant + controller state, run as compiled C.
+
+The RK4 step of the closed loop is a CasADi Function; ``mapaccum`` chains
+``chunk_steps`` of them into one Function, which is generated as C, compiled with
+gcc (strict flags, -O3) and loaded through ``casadi.external``.  Python only calls one
+chunk at a time and does vectorised bookkeeping on the chunk's output (constraint
+and finiteness checks, metrics, recording), never per-step arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from codegen import compile_cached, load
+from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance, build_plant,
+                      build_reference, build_rk4_step)
+
+__all__ = [
+    "SimulationError",
+    "ConstraintViolation",
+    "Divergence",
+    "Metrics",
+    "SimulationResult",
+    "Simulator",
+    "default_cache_dir",
+    "RECORD_PERIOD",
+    "steps_per_second",
+]
+
+#: Period of the recorded trajectory rows [s] (one row per millisecond).
+RECORD_PERIOD = 1e-3
+
+
+class SimulationError(RuntimeError):
+    """A run stopped before its horizon; ``time`` [s] and ``joint`` (1-based) say where."""
+
+    def __init__(self, message: str, *, time: float, joint: int | None, kind: str) -> None:
+        super().__init__(message)
+        self.time = time
+        self.joint = joint
+        self.kind = kind
+
+
+class ConstraintViolation(SimulationError):
+    """|e_i| reached ka_i: the BLF law (21) is undefined from there on."""
+
+
+class Divergence(SimulationError):
+    """The closed-loop state or the torque became non-finite."""
+
+
+def default_cache_dir() -> Path:
+    """Where compiled simulators are cached: ``$FJRM_CG_CACHE`` or ``~/.cache/fjrm-cg``."""
+    env = os.environ.get("FJRM_CG_CACHE")
+    if env:
+        return Path(env)
+    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fjrm-cg"
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Run metrics over every integration step (per-joint tuples, joint 1 first).
+
+    The tail is the second half of the run, t >= T/2.
+    """
+
+    max_abs_e: tuple[float, ...]        # [rad], whole run
+    tail_max_abs_e: tuple[float, ...]   # [rad]
+    tail_rms_e: tuple[float, ...]       # [rad]
+    tail_rms_de: tuple[float, ...]      # [rad/s]
+    max_abs_tau: tuple[float, ...]      # [N m]
+    constraint_held: bool               # |e_i| < ka_i at every step
+    steps: int
+    dt: float                           # [s]
+    T: float                            # [s]
+    wall_s: float                       # stepping wall time, compilation excluded [s]
+    compile_s: float                    # code generation + compilation (0 when cached) [s]
+
+    def as_dict(self) -> dict:
+        return {
+            "status": "ok",
+            "max_abs_e": list(self.max_abs_e),
+            "tail_max_abs_e": list(self.tail_max_abs_e),
+            "tail_rms_e": list(self.tail_rms_e),
+            "tail_rms_de": list(self.tail_rms_de),
+            "max_abs_tau": list(self.max_abs_tau),
+            "constraint_held": self.constraint_held,
+            "steps": self.steps,
+            "dt": self.dt,
+            "T": self.T,
+            "wall_s": self.wall_s,
+            "compile_s": self.compile_s,
+        }
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A finished run: trajectory rows every :data:`RECORD_PERIOD` and the metrics.
+
+    Attributes
+    ----------
+    t : (rows,) [s]
+    y : (rows, 4n) plant state [q, dq, qm, dqm]
+    qd, dqd : (rows, n) reference [rad], [rad/s]
+    tau : (rows, n) torque [N m]
+    xi : (rows, nx) controller state
+    """
+
+    scenario: ScenarioParams
+    controller: str
+    t: np.ndarray
+    y: np.ndarray
+    qd: np.ndarray
+    dqd: np.ndarray
+    tau: np.ndarray
+    xi: np.ndarray
+    metrics: Metrics
+
+    @property
+    def n(self) -> int:
+        return self.scenario.n
+
+    @property
+    def e(self) -> np.ndarray:
+        return self.y[:, :self.n] - self.qd
+
+    @property
+    def de(self) -> np.ndarray:
+        return self.y[:, self.n:2 * self.n] - self.dqd
+
+
+class _Accumulator:
+    """Running per-joint metrics over chunks of per-step samples."""
+
+    def __init__(self, n: int, t_tail: float) -> None:
+        self.t_tail = t_tail
+        self.max_e = np.zeros(n)
+        self.tail_max_e = np.zeros(n)
+        self.tail_sq_e = np.zeros(n)
+        self.tail_sq_de = np.zeros(n)
+        self.tail_count = 0
+        self.max_tau = np.zeros(n)
+
+    def add(self, t: np.ndarray, e: np.ndarray, de: np.ndarray, tau: np.ndarray) -> None:
+        """t (N,), e/de/tau (n, N)."""
+        ae = np.abs(e)
+        self.max_e = np.maximum(self.max_e, ae.max(axis=1))
+        self.max_tau = np.maximum(self.max_tau, np.abs(tau).max(axis=1))
+        tail = t >= self.t_tail
+        if tail.any():
+            self.tail_max_e = np.maximum(self.tail_max_e, ae[:, tail].max(axis=1))
+            self.tail_sq_e += (e[:, tail] ** 2).sum(axis=1)
+            self.tail_sq_de += (de[:, tail] ** 2).sum(axis=1)
+            self.tail_count += int(tail.sum())
+
+
+def _state_name(index: int, n: int, controller: Controller) -> tuple[str, int | None]:
+    if index < 4 * n:
+        return ("q", "dq", "qm", "dqm")[index // n], index % n + 1
+    k = index - 4 * n
+    start = 0
+    for name, size in controller.layout.blocks:
+        if k < start + size:
+            return f"xi.{name}[{k - start}]", None
+        start += size
+    return f"xi[{k}]", None
+
+
+class Simulator:
+    """A compiled closed-loop simulator for one scenario and controller.
+
+    Parameters
+    ----------
+    scenario : ScenarioParams
+        Plants, reference, disturbance, initial state, horizon T and step dt.
+    controller : Controller
+        Built for ``scenario.nominal`` (see :func:`fjrm_cg.controllers.build_controller`).
+    cache_dir : path, optional
+        Where the compiled library is kept (default :func:`default_cache_dir`).
+    chunk_steps : int
+        RK4 steps per compiled call (rounded to a multiple of the recording stride).
+    """
+
+    def __init__(self, scenario: ScenarioParams, controller: Controller, *,
+                 cache_dir: Path | str | None = None, chunk_steps: int = 1000) -> None:
+        if controller.n != scenario.n:
+            raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
+        if chunk_steps < 1:
+            raise ValueError(f"chunk_steps = {chunk_steps}: must be >= 1")
+        self.scenario = scenario
+        self.controller = controller
+        n = scenario.n
+        self.stride = max(1, int(round(RECORD_PERIOD / scenario.dt)))
+        self.chunk_steps = max(self.stride, chunk_steps // self.stride * self.stride)
+
+        plant = build_plant(scenario.actual)
+        self._reference = build_reference(scenario.reference)
+        f = build_closed_loop(plant, controller, build_disturbance(scenario.disturbance))
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", f.size1_in(1))
+        qd, dqd, _ = self._reference(t)
+        tau = controller.output(t, x[:4 * n], x[4 * n:])
+        self._monitor = ca.Function("fjrm_monitor", [t, x],
+                                    [ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, tau)], ["t", "x"], ["mon"])
+        step = build_rk4_step(f, scenario.dt, self._monitor)
+        acc = step.mapaccum("fjrm_sim_acc", self.chunk_steps)
+        x0 = ca.MX.sym("x0", step.size1_in(0))
+        ts = ca.MX.sym("t", 1, self.chunk_steps)
+        chunk = ca.Function("fjrm_sim_chunk", [x0, ts], acc(x0, ts), ["x0", "t"], ["x", "mon"])
+
+        started = time.perf_counter()
+        lib = compile_cached([chunk, step], cache_dir if cache_dir is not None else default_cache_dir(),
+                             f"fjrm_sim_{controller.name}")
+        self.compile_s = time.perf_counter() - started
+        self._chunk = load(lib, "fjrm_sim_chunk")
+        self._step = load(lib, "fjrm_rk4_step")
+        self.library = lib
+        self.nx = f.size1_in(1)
+
+    def initial_state(self) -> np.ndarray:
+        """x0 = [y0; xi0] with xi0 = controller.init(0, y0)."""
+        y0 = np.array(self.scenario.initial.vector)
+        xi0 = np.array(self.controller.init(0.0, y0)).ravel()
+        return np.concatenate([y0, xi0])
+
+    def _check(self, t: np.ndarray, mon: np.ndarray, x_after: np.ndarray | None,
+               stop_at_constraint: bool) -> bool:
+        """Raise on non-finite values (and on |e| >= ka if asked); return constraint held.
+
+        ``mon[:, k]`` is the monitor at time t[k]; ``x_after[:, k]`` the state at t[k] + dt.
+        """
+        n = self.scenario.n
+        dt = self.scenario.dt
+        bad = ~np.isfinite(mon)
+        if bad.any():
+            col = int(np.argmax(bad.any(axis=0)))
+            row = int(np.argmax(bad[:, col]))
+            what = ("e", "de", "tau")[row // n]
+            raise Divergence(f"run diverged: {what} of joint {row % n + 1} is non-finite at "
+                             f"t = {t[col]:.6g} s", time=float(t[col]), joint=row % n + 1,
+                             kind="non-finite")
+        bad = ~np.isfinite(x_after) if x_after is not None else np.zeros((1, 1), bool)
+        if bad.any():
+            col = int(np.argmax(bad.any(axis=0)))
+            row = int(np.argmax(bad[:, col]))
+            name, joint = _state_name(row, n, self.controller)
+            where = f" of joint {joint}" if joint is not None else ""
+            tt = float(t[col] + dt)
+            raise Divergence(f"run diverged: state {name}{where} is non-finite at t = {tt:.6g} s",
+                             time=tt, joint=joint, kind="non-finite")
+        ka = np.array(self.scenario.gains.ka)[:, None]
+        over = np.abs(mon[:n]) >= ka
+        if over.any():
+            if stop_at_constraint:
+                col = int(np.argmax(over.any(axis=0)))
+                joint = int(np.argmax(over[:, col])) + 1
+                e = float(mon[joint - 1, col])
+                raise ConstraintViolation(
+                    f"output constraint violated: |e_{joint}| = {abs(e):.6g} rad reached "
+                    f"ka_{joint} = {ka[joint - 1, 0]:g} rad at t = {t[col]:.6g} s",
+                    time=float(t[col]), joint=joint, kind="constraint")
+            return False
+        return True
+
+    def run(self, *, progress: Callable[[float, float], None] | None = None,
+            stop_at_constraint: bool = True) -> SimulationResult:
+        """Integrate from t = 0 to T.
+
+        Parameters
+        ----------
+        progress : callable(t, T), optional
+            Called after every compiled chunk with the simulated time reached.
+        stop_at_constraint : bool
+            Raise :class:`ConstraintViolation` when |e_i| reaches ka_i (default); otherwise
+            record ``constraint_held = False`` and go on.
+
+        Raises
+        ------
+        ConstraintViolation, Divergence
+        """
+        sc = self.scenario
+        n = sc.n
+        dt = sc.dt
+        steps = sc.steps
+        acc = _Accumulator(n, 0.5 * sc.T)
+        held = True
+        x = self.initial_state()
+        rows_x: list[np.ndarray] = []
+        rows_t: list[np.ndarray] = []
+        rows_tau: list[np.ndarray] = []
+        started = time.perf_counter()
+        k = 0
+        while k < steps:
+            m = self.chunk_steps if steps - k >= self.chunk_steps else 1
+            t = (k + np.arange(m)) * dt
+            if m > 1:
+                xs, mon = self._chunk(x, t[None, :])
+            else:
+                xs, mon = self._step(x, t[0])
+            xs = np.asarray(xs)
+            mon = np.asarray(mon)
+            held &= self._check(t, mon, xs, stop_at_constraint)
+            acc.add(t, mon[:n], mon[n:2 * n], mon[2 * n:])
+            # Record the states at the start of each step whose index is a multiple of stride.
+            before = np.concatenate([x[:, None], xs[:, :-1]], axis=1)
+            pick = (k + np.arange(m)) % self.stride == 0
+            if pick.any():
+                rows_x.append(before[:, pick])
+                rows_t.append(t[pick])
+                rows_tau.append(mon[2 * n:, pick])
+            x = xs[:, -1]
+            k += m
+            if progress is not None and (m > 1 or k == steps):
+                progress(k * dt, sc.T)
+        # Final sample at t = steps * dt.
+        t_end = steps * dt
+        mon_end = np.asarray(self._monitor(t_end, x)).reshape(-1, 1)
+        held &= self._check(np.array([t_end]), mon_end, None, stop_at_constraint)
+        acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
+        if steps % self.stride == 0:
+            rows_x.append(x[:, None])
+            rows_t.append(np.array([t_end]))
+            rows_tau.append(mon_end[2 * n:])
+        wall = time.perf_counter() - started
+
+        X = np.concatenate(rows_x, axis=1).T
+        T_rec = np.concatenate(rows_t)
+        ref = self._reference.map(T_rec.size)(T_rec[None, :])
+        count = max(acc.tail_count, 1)
+        metrics = Metrics(
+            max_abs_e=tuple(acc.max_e.tolist()), tail_max_abs_e=tuple(acc.tail_max_e.tolist()),
+            tail_rms_e=tuple(np.sqrt(acc.tail_sq_e / count).tolist()),
+            tail_rms_de=tuple(np.sqrt(acc.tail_sq_de / count).tolist()),
+            max_abs_tau=tuple(acc.max_tau.tolist()), constraint_held=bool(held), steps=steps,
+            dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s)
+        return SimulationResult(
+            scenario=sc, controller=self.controller.name, t=T_rec, y=X[:, :4 * n],
+            qd=np.asarray(ref[0]).T, dqd=np.asarray(ref[1]).T,
+            tau=np.concatenate(rows_tau, axis=1).T, xi=X[:, 4 * n:], metrics=metrics)
+
+
+def steps_per_second(result: SimulationResult) -> float:
+    """Integration steps per wall-clock second of a finished run."""
+    return result.metrics.steps / result.metrics.wall_s if result.metrics.wall_s > 0 else math.inf

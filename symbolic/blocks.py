@@ -1,0 +1,179 @@
+"""Control building blocks of Section 2-3, as pure expression builders.
+
+Each function takes CasADi expressions (SX) or numbers and returns expressions;
+the controllers compose them and wrap the result in named Functions.  Vectors
+are column vectors of length n; diagonal gains are given as length-n sequences
+or DM vectors and applied elementwise.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "diag_times",
+    "iss_surface",
+    "blf_psi",
+    "blf_value",
+    "rbf_centres",
+    "rbf_basis",
+    "rbfnn_C_matrix",
+    "rbfnn_G_vector",
+    "rbfnn_C_update",
+    "rbfnn_G_update",
+    "nn_auxiliary_r",
+    "nn_reference_velocity",
+    "do_estimate",
+    "do_state_derivative",
+    "do_torque",
+    "do_initial_state",
+    "first_order_filter_derivative",
+]
+
+Vec = ca.SX
+
+
+def diag_times(d: Sequence[float] | ca.SX | ca.DM, x: ca.SX) -> ca.SX:
+    """diag(d) x for a diagonal gain given by its diagonal d (n,)."""
+    if not isinstance(d, (ca.SX, ca.DM, ca.MX)):
+        d = ca.DM(list(d))
+    return d * x
+
+
+def iss_surface(de: Vec, e: Vec, int_e: Vec, k1: float, k2: float) -> Vec:
+    """Integral sliding surface, eq. (5) (and (6) for the motor side).
+
+    s = de + k1 e + k2 int_0^t e dv.  With k2 = 0 this is the linear surface (LSS).
+    """
+    return de + k1 * e + k2 * int_e
+
+
+def blf_psi(e: Vec, ka: Sequence[float] | ca.DM) -> Vec:
+    """BLF term Psi of eq. (21): Psi_i = e_i / (ka_i^2 - e_i^2), defined for |e_i| < ka_i."""
+    ka = ca.DM(list(ka)) if not isinstance(ka, (ca.DM, ca.SX)) else ka
+    return e / (ka ** 2 - e ** 2)
+
+
+def blf_value(e: Vec, ka: Sequence[float] | ca.DM) -> ca.SX:
+    """Symmetric barrier Lyapunov function V1 of eq. (16): 1/2 sum ln(ka_i^2/(ka_i^2 - e_i^2))."""
+    ka = ca.DM(list(ka)) if not isinstance(ka, (ca.DM, ca.SX)) else ka
+    return 0.5 * ca.sum1(ca.log(ka ** 2 / (ka ** 2 - e ** 2)))
+
+
+def rbf_centres(dim: int, nodes: int, span: tuple[float, float]) -> np.ndarray:
+    """Centres c_k = mu_k * ones(dim), mu_k evenly spaced over ``span`` (Section 4).
+
+    Returns
+    -------
+    ndarray (dim, nodes)
+    """
+    mu = np.linspace(span[0], span[1], nodes) if nodes > 1 else np.array([0.5 * (span[0] + span[1])])
+    return np.tile(mu, (dim, 1))
+
+
+def rbf_basis(z: Vec, centres: np.ndarray, b: float | ca.SX) -> Vec:
+    """Gaussian basis vector h(z) of eq. (7)-(9): h_k = exp(-|z - c_k|^2 / (2 b^2)).
+
+    Parameters
+    ----------
+    z : (dim,) input of the network ([q; dq] for C, q for G).
+    centres : (dim, l) centres.
+    b : width.
+
+    Returns
+    -------
+    (l,) expression.
+    """
+    C = ca.DM(centres)
+    l = centres.shape[1]
+    diff = ca.repmat(z, 1, l) - C
+    sq = ca.sum1(diff ** 2).T
+    return ca.exp(-sq / (2 * b ** 2))
+
+
+def _wc_block(W_C: Vec, n: int, l: int, i: int, j: int) -> Vec:
+    k = (i * n + j) * l
+    return W_C[k:k + l]
+
+
+def rbfnn_C_matrix(W_C: Vec, h_C: Vec, n: int) -> ca.SX:
+    """C_NN = W_C (x) h_C of eq. (12), (38): element (i, j) is W_Cij^T h_Cij.
+
+    W_C is the stacked weight vector (n*n*l,), block (i, j) at offset (i*n + j)*l.
+    All elements share the basis h_C (l,) since their centres coincide (Section 4).
+    """
+    l = h_C.shape[0]
+    C = ca.SX(n, n)
+    for i in range(n):
+        for j in range(n):
+            C[i, j] = ca.dot(_wc_block(W_C, n, l, i, j), h_C)
+    return C
+
+
+def rbfnn_G_vector(W_G: Vec, h_G: Vec, n: int) -> Vec:
+    """G_NN = W_G (x) h_G of eq. (13), (39): element i is W_Gi^T h_Gi; W_G is (n*l,)."""
+    l = h_G.shape[0]
+    return ca.vertcat(*[ca.dot(W_G[i * l:(i + 1) * l], h_G) for i in range(n)])
+
+
+def rbfnn_C_update(W_C: Vec, h_C: Vec, dqr: Vec, r: Vec, gamma: float, eta: float) -> Vec:
+    """Update law (41): dW_Cij = Gamma h_Cij dqr_j r_i - Gamma eta W_Cij, stacked like W_C."""
+    n = r.shape[0]
+    l = h_C.shape[0]
+    blocks = []
+    for i in range(n):
+        for j in range(n):
+            blocks.append(gamma * h_C * dqr[j] * r[i] - gamma * eta * _wc_block(W_C, n, l, i, j))
+    return ca.vertcat(*blocks)
+
+
+def rbfnn_G_update(W_G: Vec, h_G: Vec, r: Vec, gamma: float, eta: float) -> Vec:
+    """Update law (42): dW_Gi = Gamma h_Gi r_i - Gamma eta W_Gi, stacked like W_G."""
+    n = r.shape[0]
+    l = h_G.shape[0]
+    return ca.vertcat(*[gamma * h_G * r[i] - gamma * eta * W_G[i * l:(i + 1) * l] for i in range(n)])
+
+
+def nn_auxiliary_r(de: Vec, e: Vec, Lambda: Sequence[float]) -> Vec:
+    """r = -de - Lambda e, eq. (43)."""
+    return -de - diag_times(Lambda, e)
+
+
+def nn_reference_velocity(dqd: Vec, e: Vec, Lambda: Sequence[float]) -> Vec:
+    """dq_r = dq_d - Lambda e, eq. (44)."""
+    return dqd - diag_times(Lambda, e)
+
+
+def do_estimate(p: Vec, dq: Vec, Ko: Sequence[float]) -> Vec:
+    """Disturbance-observer estimate Delta_hat = p + Ko dq, eq. (46)."""
+    return p + diag_times(Ko, dq)
+
+
+def do_state_derivative(Delta_hat: Vec, nominal_accel: Vec, Ko: Sequence[float]) -> Vec:
+    """DO internal dynamics, eq. (47): dp = -Ko (nominal_accel + Delta_hat).
+
+    ``nominal_accel`` = M_no^-1 (K (qm - q) - C_NN dq - G_NN), the part of ddq in (45)
+    that the nominal model explains; then d(Delta_hat)/dt = Ko (Delta - Delta_hat).
+    """
+    return -diag_times(Ko, nominal_accel + Delta_hat)
+
+
+def do_torque(M_no: ca.SX, Delta_hat: Vec) -> Vec:
+    """Lumped-uncertainty torque estimate tauD_hat = M_no Delta_hat, eq. (48)."""
+    return ca.mtimes(M_no, Delta_hat)
+
+
+def do_initial_state(dq0: Vec, Ko: Sequence[float]) -> Vec:
+    """p(0) = -Ko dq(0), so that Delta_hat(0) = 0 (this project's reading; the paper gives none)."""
+    return -diag_times(Ko, dq0)
+
+
+def first_order_filter_derivative(state: Vec, u: Vec, zeta: float) -> Vec:
+    """First-order filter (33)/(35): zeta dx/dt + x = u, i.e. dx/dt = (u - x) / zeta.
+
+    The derivative dx/dt is the filter's estimate of du/dt.
+    """
+    return (u - state) / zeta

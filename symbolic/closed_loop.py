@@ -1,0 +1,51 @@
+"""Closed loop of plant (1)-(2) and a controller, and a fixed-step RK4 step of it."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from .controller import Controller
+from .plant import PlantModel
+
+__all__ = ["build_closed_loop", "build_rk4_step", "closed_loop_size"]
+
+
+def closed_loop_size(plant: PlantModel, controller: Controller) -> int:
+    """Size of the closed-loop state x = [y; xi]: 4n + nx."""
+    return 4 * plant.n + controller.nx
+
+
+def build_closed_loop(plant: PlantModel, controller: Controller, disturbance: ca.Function) -> ca.Function:
+    """``fjrm_closed_loop(t, x) -> dx`` with x = [y; xi], y the plant state (4n,).
+
+    dy = plant ode (1)-(2) with tau = controller.output(t, y, xi) and tau_d = disturbance(t);
+    dxi = controller.dynamics(t, y, xi).
+    """
+    if plant.n != controller.n:
+        raise ValueError(f"controller has {controller.n} joints, plant has {plant.n}")
+    n = plant.n
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", closed_loop_size(plant, controller))
+    y = x[:4 * n]
+    xi = x[4 * n:]
+    tau = controller.output(t, y, xi)
+    dx = ca.vertcat(plant.ode(y, tau, disturbance(t)), controller.dynamics(t, y, xi))
+    return ca.Function("fjrm_closed_loop", [t, x], [dx], ["t", "x"], ["dx"])
+
+
+def build_rk4_step(f: ca.Function, dt: float, monitor: ca.Function) -> ca.Function:
+    """One classical RK4 step of ``f(t, x)`` over ``dt`` [s], with a monitor output.
+
+    Returns
+    -------
+    Function ``fjrm_rk4_step(x, t) -> (x_next, mon)``; ``mon = monitor(t, x)`` at the
+    start of the step.  x comes first so that ``mapaccum`` can chain steps.
+    """
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", f.size1_in(1))
+    k1 = f(t, x)
+    k2 = f(t + dt / 2, x + dt / 2 * k1)
+    k3 = f(t + dt / 2, x + dt / 2 * k2)
+    k4 = f(t + dt, x + dt * k3)
+    x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("fjrm_rk4_step", [x, t], [x_next, monitor(t, x)], ["x", "t"], ["x_next", "mon"])

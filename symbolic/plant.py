@@ -1,0 +1,138 @@
+"""The n-link planar flexible-joint robot, eq. (1)-(2), built symbolically.
+
+M(q) comes from the point-mass kinematics (mass m_k at the tip of link k) plus the
+link inertia J_k on the k-th diagonal entry; C(q, dq) from the Christoffel symbols
+of M (CasADi Jacobians); G(q) from the gradient of the potential.  For n = 2 these
+reduce to the Section 4 formulas (checked in the tests).
+
+Measured plant state y = [q; dq; qm; dqm] in R^{4n}.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .params import PlantParams
+
+__all__ = ["PlantModel", "build_plant", "split_state"]
+
+
+def split_state(y: ca.SX, n: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Split y = [q; dq; qm; dqm] (4n,) into its four n-blocks."""
+    return y[0:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
+
+
+def _tip_positions(p: PlantParams, q: ca.SX) -> list[ca.SX]:
+    """Cartesian tip position [x_k; y_k] of each link, angles measured from the horizontal."""
+    out = []
+    x = ca.SX(0)
+    yv = ca.SX(0)
+    phi = ca.SX(0)
+    for k in range(p.n):
+        phi = phi + q[k]
+        x = x + p.lengths[k] * ca.cos(phi)
+        yv = yv + p.lengths[k] * ca.sin(phi)
+        out.append(ca.vertcat(x, yv))
+    return out
+
+
+def mass_matrix_expr(p: PlantParams, q: ca.SX) -> ca.SX:
+    """Inertia matrix M(q) (n, n) of eq. (1): sum_k m_k J_k^T J_k + diag(J) [kg m^2]."""
+    M = ca.SX(ca.diag(ca.DM(p.link_inertias)))
+    for k, pos in enumerate(_tip_positions(p, q)):
+        Jk = ca.jacobian(pos, q)
+        M = M + p.masses[k] * ca.mtimes(Jk.T, Jk)
+    return M
+
+
+def coriolis_matrix_expr(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
+    """C(q, dq) (n, n) from the Christoffel symbols of the first kind of M.
+
+    C_kj = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) dq_i, so that
+    dM/dt - 2C is skew-symmetric (used by the Lyapunov steps (19) and (58)).
+    """
+    n = q.shape[0]
+    dM = [ca.jacobian(M[:, :], q[i]) for i in range(n)]   # dM/dq_i as (n, n)
+    dM = [ca.reshape(d, n, n) for d in dM]
+    C = ca.SX(n, n)
+    for k in range(n):
+        for j in range(n):
+            c = ca.SX(0)
+            for i in range(n):
+                c = c + 0.5 * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * dq[i]
+            C[k, j] = c
+    return C
+
+
+def potential_expr(p: PlantParams, q: ca.SX) -> ca.SX:
+    """Gravitational potential U(q) = sum_k m_k g y_k [J]."""
+    return sum(p.masses[k] * p.gravity * pos[1] for k, pos in enumerate(_tip_positions(p, q)))
+
+
+@dataclass(frozen=True)
+class PlantModel:
+    """Named CasADi Functions of one plant parameter set.
+
+    Attributes
+    ----------
+    params : PlantParams
+    M : Function ``fjrm_plant_M(q) -> M`` (n,) -> (n, n), eq. (1).
+    C : Function ``fjrm_plant_C(q, dq) -> C`` -> (n, n), eq. (1).
+    G : Function ``fjrm_plant_G(q) -> G`` -> (n,), eq. (1).
+    F : Function ``fjrm_plant_F(dq) -> F`` -> (n,), friction 0.2 sign(dq) in Section 4.
+    ode : Function ``fjrm_plant_ode(y, tau, tau_d) -> dy``, eq. (1)-(2), y (4n,).
+    energy : Function ``fjrm_plant_energy(y) -> E``: link and motor kinetic, spring and
+        gravity energy [J]; conserved when tau = 0, F = 0, tau_d = 0.
+    """
+
+    params: PlantParams
+    M: ca.Function
+    C: ca.Function
+    G: ca.Function
+    F: ca.Function
+    ode: ca.Function
+    energy: ca.Function
+
+    @property
+    def n(self) -> int:
+        return self.params.n
+
+
+def build_plant(p: PlantParams) -> PlantModel:
+    """Build the plant Functions of eq. (1)-(2) for parameters ``p``."""
+    n = p.n
+    q = ca.SX.sym("q", n)
+    dq = ca.SX.sym("dq", n)
+    qm = ca.SX.sym("qm", n)
+    dqm = ca.SX.sym("dqm", n)
+    tau = ca.SX.sym("tau", n)
+    tau_d = ca.SX.sym("tau_d", n)
+    y = ca.vertcat(q, dq, qm, dqm)
+
+    M = mass_matrix_expr(p, q)
+    C = coriolis_matrix_expr(M, q, dq)
+    U = potential_expr(p, q)
+    G = ca.gradient(U, q)
+    F = p.friction * ca.sign(dq)
+    K = ca.diag(ca.DM(p.stiffness))
+    Jm = ca.diag(ca.DM(p.motor_inertias))
+
+    spring = ca.mtimes(K, qm - q)
+    ddq = ca.solve(M, spring + tau_d - ca.mtimes(C, dq) - G - F)      # (1)
+    ddqm = (tau - spring) / ca.DM(p.motor_inertias)                    # (2), Jm diagonal
+    dy = ca.vertcat(dq, ddq, dqm, ddqm)
+
+    energy = (0.5 * ca.dot(dq, ca.mtimes(M, dq)) + 0.5 * ca.dot(dqm, ca.mtimes(Jm, dqm))
+              + 0.5 * ca.dot(qm - q, spring) + U)
+
+    return PlantModel(
+        params=p,
+        M=ca.Function("fjrm_plant_M", [q], [M], ["q"], ["M"]),
+        C=ca.Function("fjrm_plant_C", [q, dq], [C], ["q", "dq"], ["C"]),
+        G=ca.Function("fjrm_plant_G", [q], [G], ["q"], ["G"]),
+        F=ca.Function("fjrm_plant_F", [dq], [F], ["dq"], ["F"]),
+        ode=ca.Function("fjrm_plant_ode", [y, tau, tau_d], [dy], ["y", "tau", "tau_d"], ["dy"]),
+        energy=ca.Function("fjrm_plant_energy", [y], [energy], ["y"], ["E"]),
+    )
