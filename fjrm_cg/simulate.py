@@ -233,42 +233,50 @@ class Simulator:
 
     def _check(self, t: np.ndarray, mon: np.ndarray, x_after: np.ndarray | None,
                stop_at_constraint: bool) -> bool:
-        """Raise on non-finite values (and on |e| >= ka if asked); return constraint held.
+        """Raise at the earliest failure in a chunk; return whether the constraint held.
 
-        ``mon[:, k]`` is the monitor at time t[k]; ``x_after[:, k]`` the state at t[k] + dt.
+        ``mon[:, k]`` is the monitor [e; de; tau] at time t[k]; ``x_after[:, k]`` the state
+        at t[k] + dt.  Failures: a non-finite monitor or state (:class:`Divergence`), and,
+        if ``stop_at_constraint``, |e_i| >= ka_i (:class:`ConstraintViolation`).
         """
         n = self.scenario.n
         dt = self.scenario.dt
+        events: list[tuple[float, SimulationError]] = []
         bad = ~np.isfinite(mon)
         if bad.any():
             col = int(np.argmax(bad.any(axis=0)))
             row = int(np.argmax(bad[:, col]))
             what = ("e", "de", "tau")[row // n]
-            raise Divergence(f"run diverged: {what} of joint {row % n + 1} is non-finite at "
-                             f"t = {t[col]:.6g} s", time=float(t[col]), joint=row % n + 1,
-                             kind="non-finite")
-        bad = ~np.isfinite(x_after) if x_after is not None else np.zeros((1, 1), bool)
-        if bad.any():
-            col = int(np.argmax(bad.any(axis=0)))
-            row = int(np.argmax(bad[:, col]))
-            name, joint = _state_name(row, n, self.controller)
-            where = f" of joint {joint}" if joint is not None else ""
-            tt = float(t[col] + dt)
-            raise Divergence(f"run diverged: state {name}{where} is non-finite at t = {tt:.6g} s",
-                             time=tt, joint=joint, kind="non-finite")
+            tt = float(t[col])
+            events.append((tt, Divergence(
+                f"run diverged: {what} of joint {row % n + 1} is non-finite at t = {tt:.6g} s",
+                time=tt, joint=row % n + 1, kind="non-finite")))
+        if x_after is not None:
+            bad = ~np.isfinite(x_after)
+            if bad.any():
+                col = int(np.argmax(bad.any(axis=0)))
+                row = int(np.argmax(bad[:, col]))
+                name, joint = _state_name(row, n, self.controller)
+                where = f" of joint {joint}" if joint is not None else ""
+                tt = float(t[col] + dt)
+                events.append((tt, Divergence(
+                    f"run diverged: state {name}{where} is non-finite at t = {tt:.6g} s",
+                    time=tt, joint=joint, kind="non-finite")))
         ka = np.array(self.scenario.gains.ka)[:, None]
         over = np.abs(mon[:n]) >= ka
-        if over.any():
-            if stop_at_constraint:
-                col = int(np.argmax(over.any(axis=0)))
-                joint = int(np.argmax(over[:, col])) + 1
-                e = float(mon[joint - 1, col])
-                raise ConstraintViolation(
-                    f"output constraint violated: |e_{joint}| = {abs(e):.6g} rad reached "
-                    f"ka_{joint} = {ka[joint - 1, 0]:g} rad at t = {t[col]:.6g} s",
-                    time=float(t[col]), joint=joint, kind="constraint")
-            return False
-        return True
+        held = not over.any()
+        if not held and stop_at_constraint:
+            col = int(np.argmax(over.any(axis=0)))
+            joint = int(np.argmax(over[:, col])) + 1
+            e = float(mon[joint - 1, col])
+            tt = float(t[col])
+            events.append((tt, ConstraintViolation(
+                f"output constraint violated: |e_{joint}| = {abs(e):.6g} rad reached "
+                f"ka_{joint} = {ka[joint - 1, 0]:g} rad at t = {tt:.6g} s",
+                time=tt, joint=joint, kind="constraint")))
+        if events:
+            raise min(events, key=lambda ev: ev[0])[1]
+        return held
 
     def run(self, *, progress: Callable[[float, float], None] | None = None,
             stop_at_constraint: bool = True) -> SimulationResult:

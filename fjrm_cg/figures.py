@@ -1,0 +1,117 @@
+"""The paper's Figs 3-10 (tracking, position and velocity errors, torques) from runs."""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .simulate import SimulationResult  # noqa: E402
+
+__all__ = ["FigureSpec", "PAPER_FIGURES", "figure_specs", "plot_paper_figures"]
+
+#: Pixels per inch of the written PNG files.
+DPI = 120
+
+
+@dataclass(frozen=True)
+class FigureSpec:
+    """One figure: a quantity of one joint."""
+
+    filename: str
+    quantity: str        # "position", "position_error", "velocity_error", "torque"
+    joint: int           # 1-based
+    title: str
+
+
+_QUANTITIES = (
+    ("position", "Position tracking of joint {j}"),
+    ("position_error", "Position tracking error of joint {j}"),
+    ("velocity_error", "Velocity tracking error of joint {j}"),
+    ("torque", "Control torque of joint {j}"),
+)
+
+#: Figures 3-10 of the paper: (number, quantity, joint).
+PAPER_FIGURES = tuple((3 + 2 * k + (j - 1), q, j) for k, (q, _) in enumerate(_QUANTITIES) for j in (1, 2))
+
+
+def figure_specs(n: int) -> list[FigureSpec]:
+    """Figs 3-10 for joints 1-2 named ``figNN.png``; joints 3.. named ``<quantity>_joint<j>.png``."""
+    titles = dict(_QUANTITIES)
+    specs = [FigureSpec(filename=f"fig{num:02d}.png", quantity=q, joint=j,
+                        title=f"Fig. {num}: " + titles[q].format(j=j))
+             for num, q, j in PAPER_FIGURES if j <= n]
+    for j in range(3, n + 1):
+        specs += [FigureSpec(filename=f"{q}_joint{j}.png", quantity=q, joint=j, title=t.format(j=j))
+                  for q, t in _QUANTITIES]
+    return specs
+
+
+_YLABEL = {
+    "position": "link angle q [rad]",
+    "position_error": "position error e = q - q_d [rad]",
+    "velocity_error": "velocity error de = dq - dq_d [rad/s]",
+    "torque": "motor torque tau [N m]",
+}
+
+
+def _series(r: SimulationResult, quantity: str, joint: int) -> np.ndarray:
+    i = joint - 1
+    if quantity == "position":
+        return r.y[:, i]
+    if quantity == "position_error":
+        return r.e[:, i]
+    if quantity == "velocity_error":
+        return r.de[:, i]
+    return r.tau[:, i]
+
+
+def _plot_one(spec: FigureSpec, results: Sequence[SimulationResult], path: Path) -> Path:
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    for r in results:
+        ax.plot(r.t, _series(r, spec.quantity, spec.joint), lw=0.9, label=r.controller.upper())
+    if spec.quantity == "position":
+        r0 = results[0]
+        ax.plot(r0.t, r0.qd[:, spec.joint - 1], "k--", lw=0.9, label="reference q_d")
+    ax.set_xlabel("time t [s]")
+    ax.set_ylabel(_YLABEL[spec.quantity])
+    ax.set_title(spec.title)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8)
+    if spec.quantity != "position":
+        # Enlarged view of the second half, where the steady-state behaviour shows.
+        T = results[0].t[-1]
+        inset = ax.inset_axes((0.42, 0.10, 0.40, 0.36))
+        for r in results:
+            tail = r.t >= 0.5 * T
+            inset.plot(r.t[tail], _series(r, spec.quantity, spec.joint)[tail], lw=0.6)
+        inset.set_title(f"t in [{0.5 * T:g}, {T:g}] s", fontsize=7)
+        inset.tick_params(labelsize=6)
+        inset.grid(True, alpha=0.3)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    fig.savefig(tmp, dpi=DPI)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def plot_paper_figures(results: Sequence[SimulationResult], out_dir: Path | str) -> list[Path]:
+    """Write Figs 3-10 (and the extra joints' figures) for one or more runs.
+
+    All runs must share the scenario's number of joints and horizon; each run is one line,
+    labelled by its controller name.
+    """
+    if not results:
+        raise ValueError("plot_paper_figures: no results")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n = results[0].n
+    return [_plot_one(spec, results, out / spec.filename) for spec in figure_specs(n)]

@@ -1,0 +1,67 @@
+"""Files a run writes: trajectory CSV and metrics JSON, each written atomically."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .simulate import SimulationError, SimulationResult
+
+__all__ = ["trajectory_header", "write_trajectory_csv", "write_metrics_json", "write_failure_json",
+           "write_json_atomic", "write_text_atomic"]
+
+
+def write_text_atomic(path: Path, text: str) -> Path:
+    """Write ``text`` to ``path`` through a temporary file and a rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
+
+
+def write_json_atomic(path: Path, data: dict) -> Path:
+    return write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False) + "\n")
+
+
+def trajectory_header(n: int) -> list[str]:
+    """``t,q1..qn,qd1..qdn,dq1..dqn,dqd1..dqdn,qm1..qmn,tau1..taun``."""
+    cols = ["t"]
+    for stem in ("q", "qd", "dq", "dqd", "qm", "tau"):
+        cols += [f"{stem}{i + 1}" for i in range(n)]
+    return cols
+
+
+def write_trajectory_csv(result: SimulationResult, path: Path) -> Path:
+    """One row per recorded sample (every millisecond) with :func:`trajectory_header` columns."""
+    n = result.n
+    data = np.column_stack([result.t, result.y[:, :n], result.qd, result.y[:, n:2 * n], result.dqd,
+                            result.y[:, 2 * n:3 * n], result.tau])
+    buf = io.StringIO()
+    np.savetxt(buf, data, delimiter=",", fmt="%.12g", header=",".join(trajectory_header(n)),
+               comments="")
+    return write_text_atomic(path, buf.getvalue())
+
+
+def _run_info(result_or_scenario_name: str, controller: str, links: int) -> dict:
+    return {"controller": controller, "scenario": result_or_scenario_name, "links": links}
+
+
+def write_metrics_json(result: SimulationResult, path: Path) -> Path:
+    """``metrics.json``: per-joint lists of the metrics plus run information."""
+    data = _run_info(result.scenario.name, result.controller, result.n)
+    data.update(result.metrics.as_dict())
+    return write_json_atomic(path, data)
+
+
+def write_failure_json(error: SimulationError, *, scenario_name: str, controller: str, links: int,
+                       path: Path) -> Path:
+    """A ``metrics.json`` that records a failed run and claims no metrics."""
+    data = _run_info(scenario_name, controller, links)
+    data.update({"status": "failed", "error": str(error), "kind": error.kind, "time": error.time,
+                 "joint": error.joint})
+    return write_json_atomic(path, data)

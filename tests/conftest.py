@@ -1,0 +1,41 @@
+"""Session fixtures: compiled simulators are built once per test session."""
+
+from __future__ import annotations
+
+import pytest
+
+from fjrm_cg import Simulator, build_controller
+from symbolic import ScenarioParams
+
+
+@pytest.fixture(scope="session")
+def cache_dir(tmp_path_factory):
+    """A fresh compile cache for the session, so tests never reuse stale libraries."""
+    return tmp_path_factory.mktemp("fjrm_cache")
+
+
+@pytest.fixture(scope="session")
+def section4():
+    return ScenarioParams.section4()
+
+
+def _run(scenario, cache_dir):
+    sim = Simulator(scenario, build_controller("dnismco", scenario), cache_dir=cache_dir)
+    return sim.run()
+
+
+@pytest.fixture(scope="session")
+def section4_run(section4, cache_dir):
+    """The Section 4 run: T = 10 s, dt = 1e-4 s."""
+    return _run(section4, cache_dir)
+
+
+@pytest.fixture(scope="session")
+def section4_run_half_dt(cache_dir):
+    """The Section 4 run with dt halved to 5e-5 s."""
+    return _run(ScenarioParams.section4(dt=5e-5), cache_dir)
+
+
+@pytest.fixture(scope="session")
+def three_link_run(cache_dir):
+    return _run(ScenarioParams.section4(links=3, T=4.0), cache_dir)

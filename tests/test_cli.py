@@ -1,0 +1,69 @@
+"""The ``fjrm-cg`` command line."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, main
+
+
+def _header(n):
+    cols = ["t"]
+    for stem in ("q", "qd", "dq", "dqd", "qm", "tau"):
+        cols += [f"{stem}{i}" for i in range(1, n + 1)]
+    return cols
+
+
+@pytest.mark.parametrize("links", [2, 3])
+def test_simulate_writes_all_outputs(tmp_path, cache_dir, links):
+    out = tmp_path / "run"
+    rc = main(["simulate", "--T", "0.5", "--links", str(links), "--out", str(out), "--cache", str(cache_dir)])
+    assert rc == EXIT_OK
+    with open(out / "trajectory.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0] == _header(links)
+    assert len(rows) == 1 + 501
+    assert float(rows[1][0]) == 0.0 and float(rows[-1][0]) == pytest.approx(0.5)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "ok" and metrics["constraint_held"] is True
+    for key in ("max_abs_e", "tail_max_abs_e", "tail_rms_e", "tail_rms_de", "max_abs_tau"):
+        assert len(metrics[key]) == links
+    assert metrics["steps"] == 5000 and metrics["dt"] == 1e-4 and metrics["wall_s"] > 0
+    figures = sorted(p.name for p in out.glob("*.png"))
+    expected = [f"fig{k:02d}.png" for k in range(3, 11)]
+    if links == 3:
+        expected += [f"{q}_joint3.png" for q in ("position", "position_error", "velocity_error", "torque")]
+    assert figures == sorted(expected)
+    assert all((out / f).stat().st_size > 10_000 for f in figures)
+
+
+def test_failed_run_writes_no_success(tmp_path, cache_dir, capsys):
+    out = tmp_path / "run"
+    rc = main(["simulate", "--T", "1", "--dt", "1e-3", "--out", str(out), "--cache", str(cache_dir)])
+    assert rc == EXIT_RUN_FAILED
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "failed"
+    assert metrics["kind"] == "constraint" and metrics["joint"] in (1, 2) and metrics["time"] > 0
+    assert "tail_max_abs_e" not in metrics and "constraint_held" not in metrics
+    assert not (out / "trajectory.csv").exists()
+    assert "run failed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["simulate", "--controller", "pid"], "controller 'pid' is unknown; allowed: dnismco"),
+    (["simulate", "--links", "5"], "links = 5: must be 2 or 3"),
+])
+def test_bad_arguments_are_named(argv, message, capsys):
+    assert main(argv) == EXIT_BAD_INPUT
+    assert message in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("flag", ["--T", "--dt"])
+def test_non_positive_times_rejected(flag, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", flag, "-1"])
+    assert info.value.code == 2
+    assert f"argument {flag}" in capsys.readouterr().err

@@ -1,0 +1,64 @@
+"""The compiled closed-loop simulation of Section 4."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fjrm_cg import ConstraintViolation, Divergence, Simulator, build_controller
+from symbolic import ScenarioParams
+
+#: The paper's Fig 12 reports steady errors of order 1e-4 rad; the issue asks at most this.
+TAIL_ERROR_BOUND = 1e-4
+#: Halving dt may change tail_max_abs_e by less than this fraction (the issue's bound).
+DT_CONVERGENCE = 0.05
+
+
+def test_section4_run_tracks_within_bounds(section4_run):
+    m = section4_run.metrics
+    assert m.constraint_held
+    assert m.steps == 100_000 and m.dt == 1e-4 and m.T == 10.0
+    assert max(m.tail_max_abs_e) <= TAIL_ERROR_BOUND, m.tail_max_abs_e
+    # The error starts at e(0) = 0.02 rad and the tail is far below it: tracking happened.
+    assert m.max_abs_e == pytest.approx((0.02, 0.02))
+    assert all(0 < rms <= mx for rms, mx in zip(m.tail_rms_e, m.tail_max_abs_e))
+
+
+def test_halving_dt_changes_tail_error_little(section4_run, section4_run_half_dt):
+    a = np.array(section4_run.metrics.tail_max_abs_e)
+    b = np.array(section4_run_half_dt.metrics.tail_max_abs_e)
+    assert np.all(np.abs(a - b) / b < DT_CONVERGENCE), (a, b)
+
+
+def test_recorded_rows_every_millisecond(section4_run):
+    r = section4_run
+    assert r.t.size == 10_001
+    np.testing.assert_allclose(np.diff(r.t), 1e-3, rtol=1e-9)
+    assert r.y.shape == (10_001, 8) and r.tau.shape == (10_001, 2)
+    # Recorded initial row is the scenario's initial state, and the reference is 0.3 sin 2t.
+    np.testing.assert_array_equal(r.y[0], ScenarioParams.section4().initial.vector)
+    np.testing.assert_allclose(r.qd[:, 0], 0.3 * np.sin(2 * r.t), atol=1e-15)
+
+
+def test_three_link_instance_simulates(three_link_run):
+    m = three_link_run.metrics
+    assert three_link_run.y.shape[1] == 12
+    assert m.constraint_held
+    assert len(m.tail_max_abs_e) == 3 and max(m.tail_max_abs_e) < 1e-3
+
+
+@pytest.mark.parametrize("stop_at_constraint, error, kind", [
+    (True, ConstraintViolation, "constraint"),
+    (False, Divergence, "non-finite"),
+])
+def test_unstable_run_stops_with_time_and_joint(cache_dir, stop_at_constraint, error, kind):
+    """dt = 1e-3 s is outside RK4's stability region for zeta = 1e-4 s: the run blows up."""
+    sc = ScenarioParams.section4(T=1.0, dt=1e-3)
+    sim = Simulator(sc, build_controller("dnismco", sc), cache_dir=cache_dir)
+    with pytest.raises(error) as info:
+        sim.run(stop_at_constraint=stop_at_constraint)
+    assert info.value.kind == kind
+    assert info.value.joint in (1, 2)
+    assert 0 < info.value.time < 1.0
+    assert f"t = {info.value.time:.6g} s" in str(info.value)
+    assert f"joint {info.value.joint}" in str(info.value) or f"e_{info.value.joint}" in str(info.value)

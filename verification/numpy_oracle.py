@@ -1,0 +1,247 @@
+"""An independent plain-numpy implementation of the plant and DNISMCO (the oracle).
+
+Nothing here uses CasADi: M(q) is written in closed form from the planar kinematics
+(M_ij = J_i d_ij + sum_k m_k sum_{a=i..k} sum_{b=j..k} l_a l_b cos(phi_a - phi_b),
+phi_a = q_1 + ... + q_a), its partial derivatives by hand, C from them by the
+Christoffel formula, G from the potential, and the controller directly from the
+paper's equations.  It is used to cross-check the symbolic model and as the peer
+of the compiled simulator in the benchmark.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from symbolic import (DisturbanceParams, DnismcoGains, PlantParams, ReferenceParams,
+                      ScenarioParams)
+
+__all__ = [
+    "section4_M", "section4_C", "section4_G",
+    "mass_matrix", "mass_matrix_partials", "coriolis_matrix", "gravity_vector", "plant_ode",
+    "reference", "disturbance", "DnismcoOracle", "NumpyClosedLoop",
+]
+
+
+def section4_M(p: PlantParams, q: np.ndarray) -> np.ndarray:
+    """The printed Section 4 inertia matrix (n = 2)."""
+    (l1, l2), (m1, m2), (J1, J2) = p.lengths, p.masses, p.link_inertias
+    c2 = np.cos(q[1])
+    M11 = (m1 + m2) * l1 ** 2 + m2 * l2 ** 2 + 2 * m2 * l1 * l2 * c2 + J1
+    M12 = m2 * l2 ** 2 + m2 * l1 * l2 * c2
+    return np.array([[M11, M12], [M12, m2 * l2 ** 2 + J2]])
+
+
+def section4_C(p: PlantParams, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """The printed Section 4 Coriolis matrix (n = 2)."""
+    h = p.masses[1] * p.lengths[0] * p.lengths[1] * np.sin(q[1])
+    return np.array([[-h * dq[1], -h * (dq[0] + dq[1])], [h * dq[0], 0.0]])
+
+
+def section4_G(p: PlantParams, q: np.ndarray) -> np.ndarray:
+    """The printed Section 4 gravity vector (n = 2)."""
+    (l1, l2), (m1, m2), g = p.lengths, p.masses, p.gravity
+    return np.array([(m1 + m2) * l1 * g * np.cos(q[0]) + m2 * l2 * g * np.cos(q[0] + q[1]),
+                     m2 * l2 * g * np.cos(q[0] + q[1])])
+
+
+def mass_matrix(p: PlantParams, q: np.ndarray) -> np.ndarray:
+    """M(q) of the n-link planar chain in closed form (n, n)."""
+    n = p.n
+    phi = np.cumsum(q)
+    l = np.asarray(p.lengths)
+    M = np.diag(np.asarray(p.link_inertias, dtype=float))
+    for k in range(n):
+        for i in range(k + 1):
+            for j in range(k + 1):
+                a = np.arange(i, k + 1)[:, None]
+                b = np.arange(j, k + 1)[None, :]
+                M[i, j] += p.masses[k] * np.sum(l[a] * l[b] * np.cos(phi[a] - phi[b]))
+    return M
+
+
+def mass_matrix_partials(p: PlantParams, q: np.ndarray) -> np.ndarray:
+    """dM/dq_c for c = 0..n-1, shape (n, n, n) indexed [c, i, j]."""
+    n = p.n
+    phi = np.cumsum(q)
+    l = np.asarray(p.lengths)
+    dM = np.zeros((n, n, n))
+    for c in range(n):
+        for k in range(n):
+            for i in range(k + 1):
+                for j in range(k + 1):
+                    a = np.arange(i, k + 1)[:, None]
+                    b = np.arange(j, k + 1)[None, :]
+                    dphi = (c <= a).astype(float) - (c <= b).astype(float)
+                    dM[c, i, j] -= p.masses[k] * np.sum(l[a] * l[b] * np.sin(phi[a] - phi[b]) * dphi)
+    return dM
+
+
+def coriolis_matrix(p: PlantParams, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """C_kj = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) dq_i."""
+    dM = mass_matrix_partials(p, q)
+    Gam = 0.5 * (dM.transpose(1, 2, 0) + dM.transpose(1, 0, 2) - dM)   # [k, j, i]
+    # dM.transpose(1,2,0)[k,j,i] = dM[i,k,j]; dM.transpose(1,0,2)[k,j,i] = dM[j,k,i];
+    # dM[k,j,i] read as dM_{ji}/dq_k = dM_{ij}/dq_k by symmetry.
+    return Gam @ dq
+
+
+def gravity_vector(p: PlantParams, q: np.ndarray) -> np.ndarray:
+    """G_c = dU/dq_c = sum_k m_k g sum_{a=c..k} l_a cos(phi_a)."""
+    n = p.n
+    phi = np.cumsum(q)
+    l = np.asarray(p.lengths)
+    G = np.zeros(n)
+    for c in range(n):
+        for k in range(c, n):
+            G[c] += p.masses[k] * p.gravity * np.sum(l[c:k + 1] * np.cos(phi[c:k + 1]))
+    return G
+
+
+def plant_ode(p: PlantParams, y: np.ndarray, tau: np.ndarray, tau_d: np.ndarray) -> np.ndarray:
+    """dy of (1)-(2) for y = [q, dq, qm, dqm]."""
+    n = p.n
+    q, dq, qm, dqm = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+    K = np.asarray(p.stiffness)
+    spring = K * (qm - q)
+    rhs = spring + tau_d - coriolis_matrix(p, q, dq) @ dq - gravity_vector(p, q) - p.friction * np.sign(dq)
+    ddq = np.linalg.solve(mass_matrix(p, q), rhs)
+    ddqm = (tau - spring) / np.asarray(p.motor_inertias)
+    return np.concatenate([dq, ddq, dqm, ddqm])
+
+
+def reference(p: ReferenceParams, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q_d, dq_d, ddq_d at t from the analytic derivatives of the sinusoids."""
+    qd = np.array(p.offsets, dtype=float)
+    dqd = np.zeros(p.n)
+    ddqd = np.zeros(p.n)
+    for i, terms in enumerate(p.terms):
+        for s in terms:
+            arg = s.frequency * t + s.phase
+            qd[i] += s.amplitude * np.sin(arg)
+            dqd[i] += s.amplitude * s.frequency * np.cos(arg)
+            ddqd[i] -= s.amplitude * s.frequency ** 2 * np.sin(arg)
+    return qd, dqd, ddqd
+
+
+def disturbance(p: DisturbanceParams, t: float) -> np.ndarray:
+    return np.array([sum(s.amplitude * np.sin(s.frequency * t + s.phase) for s in terms)
+                     for terms in p.terms], dtype=float)
+
+
+@dataclass(frozen=True)
+class DnismcoOracle:
+    """DNISMCO written directly from (5), (21), (38)-(49), (25), (33)-(36) in numpy."""
+
+    nominal: PlantParams
+    gains: DnismcoGains
+    ref: ReferenceParams
+
+    @property
+    def n(self) -> int:
+        return self.nominal.n
+
+    @property
+    def nx(self) -> int:
+        n, l = self.n, self.gains.nodes
+        return 5 * n + n * n * l + n * l
+
+    def _split(self, xi: np.ndarray) -> tuple[np.ndarray, ...]:
+        n, l = self.n, self.gains.nodes
+        sizes = [n, n, n * n * l, n * l, n, n, n]
+        return tuple(np.split(xi, np.cumsum(sizes)[:-1]))
+
+    def _basis(self, z: np.ndarray) -> np.ndarray:
+        g = self.gains
+        mu = np.linspace(g.centre_span[0], g.centre_span[1], g.nodes)
+        return np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * g.b ** 2))
+
+    def evaluate(self, t: float, y: np.ndarray, xi: np.ndarray) -> dict[str, np.ndarray]:
+        """All signals, the torque ``tau`` and the state derivative ``dxi``."""
+        n, g, l = self.n, self.gains, self.gains.nodes
+        q, dq, qm, dqm = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+        int_e, int_em, W_C, W_G, p, a, b = self._split(xi)
+        qd, dqd, ddqd = reference(self.ref, t)
+        K = np.asarray(self.nominal.stiffness)
+        Jm = np.asarray(self.nominal.motor_inertias)
+        K1, K2 = np.asarray(g.K1), np.asarray(g.K2)
+        Lam, Ko, ka = np.asarray(g.Lambda), np.asarray(g.Ko), np.asarray(g.ka)
+        M_no = mass_matrix(self.nominal, q)
+
+        e = q - qd
+        de = dq - dqd
+        s = de + g.k1 * e + g.k2 * int_e
+        Psi = e / (ka ** 2 - e ** 2)
+        hC = self._basis(np.concatenate([q, dq]))
+        hG = self._basis(q)
+        WC = W_C.reshape(n, n, l)
+        WG = W_G.reshape(n, l)
+        C_NN = WC @ hC
+        G_NN = WG @ hG
+        Delta_hat = p + Ko * dq
+        tauD_hat = M_no @ Delta_hat
+        qmd = (-K1 * s - Psi + M_no @ (ddqd - g.k1 * de - g.k2 * e)
+               + C_NN @ (dqd - g.k1 * e - g.k2 * int_e) + G_NN - tauD_hat) / K + qd
+        dqmd_hat = (qmd - a) / g.zeta1
+        ddqmd_hat = (dqmd_hat - b) / g.zeta2
+        em = qm - qmd
+        dem = dqm - dqmd_hat
+        sm = dem + g.k1 * em + g.k2 * int_em
+        tau = -K2 * sm - em + Jm * (ddqmd_hat - g.k1 * dem - g.k2 * em) + K * (qmd - qd)
+        r = -de - Lam * e
+        dqr = dqd - Lam * e
+        dWC = g.gamma_C * (hC[None, None, :] * (r[:, None] * dqr[None, :])[:, :, None]) - g.gamma_C * g.eta_C * WC
+        dWG = g.gamma_G * (r[:, None] * hG[None, :]) - g.gamma_G * g.eta_G * WG
+        dp = -Ko * (np.linalg.solve(M_no, K * (qm - q) - C_NN @ dq - G_NN) + Delta_hat)
+        dxi = np.concatenate([e, em, dWC.ravel(), dWG.ravel(), dp, dqmd_hat, ddqmd_hat])
+        return dict(e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat, ddqmd_hat=ddqmd_hat,
+                    em=em, dem=dem, sm=sm, Delta_hat=Delta_hat, tauD_hat=tauD_hat,
+                    C_NN=C_NN.ravel(), G_NN=G_NN, r=r, dqr=dqr, tau=tau, dxi=dxi)
+
+    def init(self, t0: float, y0: np.ndarray) -> np.ndarray:
+        """xi0: zero integrals and weights, p = -Ko dq0, a = qmd(0), b = 0."""
+        n = self.n
+        xi = np.zeros(self.nx)
+        sizes = np.cumsum([n, n, n * n * self.gains.nodes, n * self.gains.nodes])
+        xi[sizes[-1]:sizes[-1] + n] = -np.asarray(self.gains.Ko) * y0[n:2 * n]
+        xi[sizes[-1] + n:sizes[-1] + 2 * n] = self.evaluate(t0, y0, xi)["qmd"]
+        return xi
+
+
+@dataclass(frozen=True)
+class NumpyClosedLoop:
+    """The closed loop of a scenario in numpy, integrated by RK4 in a Python loop."""
+
+    scenario: ScenarioParams
+
+    @property
+    def controller(self) -> DnismcoOracle:
+        sc = self.scenario
+        return DnismcoOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
+
+    def rhs(self, ctrl: DnismcoOracle, t: float, x: np.ndarray) -> np.ndarray:
+        sc = self.scenario
+        n4 = 4 * sc.n
+        y, xi = x[:n4], x[n4:]
+        sig = ctrl.evaluate(t, y, xi)
+        return np.concatenate([plant_ode(sc.actual, y, sig["tau"], disturbance(sc.disturbance, t)),
+                               sig["dxi"]])
+
+    def initial_state(self) -> np.ndarray:
+        y0 = np.array(self.scenario.initial.vector)
+        return np.concatenate([y0, self.controller.init(0.0, y0)])
+
+    def run(self, steps: int) -> np.ndarray:
+        """Integrate ``steps`` RK4 steps of size dt from t = 0; returns the final state."""
+        ctrl = self.controller
+        dt = self.scenario.dt
+        x = self.initial_state()
+        for k in range(steps):
+            t = k * dt
+            k1 = self.rhs(ctrl, t, x)
+            k2 = self.rhs(ctrl, t + dt / 2, x + dt / 2 * k1)
+            k3 = self.rhs(ctrl, t + dt / 2, x + dt / 2 * k2)
+            k4 = self.rhs(ctrl, t + dt, x + dt * k3)
+            x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x
