@@ -187,6 +187,12 @@ class Simulator:
         Where the compiled library is kept (default :func:`default_cache_dir`).
     chunk_steps : int
         RK4 steps per compiled call (rounded to a multiple of the recording stride).
+
+    Notes
+    -----
+    One compiled call runs ``chunk_steps`` RK4 steps and returns the monitor
+    [e; de; tau; sum(x_next)] of every step (so every step is checked) but the full state
+    only at the recording stride (so little data crosses into Python).
     """
 
     def __init__(self, scenario: ScenarioParams, controller: Controller, *,
@@ -199,31 +205,40 @@ class Simulator:
         self.controller = controller
         n = scenario.n
         self.stride = max(1, int(round(RECORD_PERIOD / scenario.dt)))
-        self.chunk_steps = max(self.stride, chunk_steps // self.stride * self.stride)
+        blocks = max(1, chunk_steps // self.stride)
+        self.chunk_steps = blocks * self.stride
 
         plant = build_plant(scenario.actual)
         self._reference = build_reference(scenario.reference)
         f = build_closed_loop(plant, controller, build_disturbance(scenario.disturbance))
+        self.nx = f.size1_in(1)
         t = ca.SX.sym("t")
-        x = ca.SX.sym("x", f.size1_in(1))
+        x = ca.SX.sym("x", self.nx)
         qd, dqd, _ = self._reference(t)
         tau = controller.output(t, x[:4 * n], x[4 * n:])
         self._monitor = ca.Function("fjrm_monitor", [t, x],
                                     [ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, tau)], ["t", "x"], ["mon"])
-        step = build_rk4_step(f, scenario.dt, self._monitor)
-        acc = step.mapaccum("fjrm_sim_acc", self.chunk_steps)
-        x0 = ca.MX.sym("x0", step.size1_in(0))
-        ts = ca.MX.sym("t", 1, self.chunk_steps)
-        chunk = ca.Function("fjrm_sim_chunk", [x0, ts], acc(x0, ts), ["x0", "t"], ["x", "mon"])
+        rk4 = build_rk4_step(f, scenario.dt, self._monitor)
+        x_next, mon = rk4(x, t)
+        # A non-finite entry anywhere in x_next makes its sum non-finite.
+        step = ca.Function("fjrm_sim_step", [x, t], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
+                           ["x", "t"], ["x_next", "mon"])
+        xb = ca.MX.sym("x", self.nx)
+        tb = ca.MX.sym("t", 1, self.stride)
+        xs_b, mon_b = step.mapaccum("fjrm_sim_block_acc", self.stride)(xb, tb)
+        block = ca.Function("fjrm_sim_block", [xb, tb], [xs_b[:, -1], mon_b], ["x", "t"], ["x_end", "mon"])
+        x0 = ca.MX.sym("x0", self.nx)
+        tc = ca.MX.sym("t", 1, self.chunk_steps)
+        chunk = ca.Function("fjrm_sim_chunk", [x0, tc], block.mapaccum("fjrm_sim_acc", blocks)(x0, tc),
+                            ["x0", "t"], ["x_rec", "mon"])
 
         started = time.perf_counter()
         lib = compile_cached([chunk, step], cache_dir if cache_dir is not None else default_cache_dir(),
                              f"fjrm_sim_{controller.name}")
         self.compile_s = time.perf_counter() - started
         self._chunk = load(lib, "fjrm_sim_chunk")
-        self._step = load(lib, "fjrm_rk4_step")
+        self._step = load(lib, "fjrm_sim_step")
         self.library = lib
-        self.nx = f.size1_in(1)
 
     def initial_state(self) -> np.ndarray:
         """x0 = [y0; xi0] with xi0 = controller.init(0, y0)."""
@@ -231,18 +246,28 @@ class Simulator:
         xi0 = np.array(self.controller.init(0.0, y0)).ravel()
         return np.concatenate([y0, xi0])
 
-    def _check(self, t: np.ndarray, mon: np.ndarray, x_after: np.ndarray | None,
+    def _nonfinite_state(self, x_start: np.ndarray, k_start: int, count: int) -> tuple[str, int | None]:
+        """Replay ``count`` steps from ``x_start`` and name the first non-finite state entry."""
+        x = x_start
+        for k in range(k_start, k_start + count):
+            x = np.asarray(self._step(x, k * self.scenario.dt)[0]).ravel()
+            bad = ~np.isfinite(x)
+            if bad.any():
+                return _state_name(int(np.argmax(bad)), self.scenario.n, self.controller)
+        return "x", None
+
+    def _check(self, t: np.ndarray, mon: np.ndarray, x_start: np.ndarray, k_start: int,
                stop_at_constraint: bool) -> bool:
         """Raise at the earliest failure in a chunk; return whether the constraint held.
 
-        ``mon[:, k]`` is the monitor [e; de; tau] at time t[k]; ``x_after[:, k]`` the state
-        at t[k] + dt.  Failures: a non-finite monitor or state (:class:`Divergence`), and,
-        if ``stop_at_constraint``, |e_i| >= ka_i (:class:`ConstraintViolation`).
+        ``mon[:, j]`` is [e; de; tau] at t[j] and sum(x) at t[j] + dt.  Failures: a
+        non-finite entry (:class:`Divergence`), and, if ``stop_at_constraint``,
+        |e_i| >= ka_i (:class:`ConstraintViolation`).
         """
         n = self.scenario.n
         dt = self.scenario.dt
         events: list[tuple[float, SimulationError]] = []
-        bad = ~np.isfinite(mon)
+        bad = ~np.isfinite(mon[:3 * n])
         if bad.any():
             col = int(np.argmax(bad.any(axis=0)))
             row = int(np.argmax(bad[:, col]))
@@ -251,14 +276,13 @@ class Simulator:
             events.append((tt, Divergence(
                 f"run diverged: {what} of joint {row % n + 1} is non-finite at t = {tt:.6g} s",
                 time=tt, joint=row % n + 1, kind="non-finite")))
-        if x_after is not None:
-            bad = ~np.isfinite(x_after)
+        if mon.shape[0] > 3 * n:
+            bad = ~np.isfinite(mon[3 * n])
             if bad.any():
-                col = int(np.argmax(bad.any(axis=0)))
-                row = int(np.argmax(bad[:, col]))
-                name, joint = _state_name(row, n, self.controller)
-                where = f" of joint {joint}" if joint is not None else ""
+                col = int(np.argmax(bad))
                 tt = float(t[col] + dt)
+                name, joint = self._nonfinite_state(x_start, k_start, col + 1)
+                where = f" of joint {joint}" if joint is not None else ""
                 events.append((tt, Divergence(
                     f"run diverged: state {name}{where} is non-finite at t = {tt:.6g} s",
                     time=tt, joint=joint, kind="non-finite")))
@@ -307,31 +331,36 @@ class Simulator:
         started = time.perf_counter()
         k = 0
         while k < steps:
-            m = self.chunk_steps if steps - k >= self.chunk_steps else 1
-            t = (k + np.arange(m)) * dt
-            if m > 1:
-                xs, mon = self._chunk(x, t[None, :])
+            if steps - k >= self.chunk_steps:
+                m = self.chunk_steps
+                t = (k + np.arange(m)) * dt
+                x_rec, mon = self._chunk(x, t[None, :])
+                x_rec, mon = np.asarray(x_rec), np.asarray(mon)
+                held &= self._check(t, mon, x, k, stop_at_constraint)
+                # k is a multiple of the stride here: rows at k, k + stride, ...
+                rows_x.append(np.concatenate([x[:, None], x_rec[:, :-1]], axis=1))
+                rows_t.append(t[::self.stride])
+                rows_tau.append(mon[2 * n:3 * n, ::self.stride])
+                x_next = x_rec[:, -1]
             else:
-                xs, mon = self._step(x, t[0])
-            xs = np.asarray(xs)
-            mon = np.asarray(mon)
-            held &= self._check(t, mon, xs, stop_at_constraint)
-            acc.add(t, mon[:n], mon[n:2 * n], mon[2 * n:])
-            # Record the states at the start of each step whose index is a multiple of stride.
-            before = np.concatenate([x[:, None], xs[:, :-1]], axis=1)
-            pick = (k + np.arange(m)) % self.stride == 0
-            if pick.any():
-                rows_x.append(before[:, pick])
-                rows_t.append(t[pick])
-                rows_tau.append(mon[2 * n:, pick])
-            x = xs[:, -1]
+                m = 1
+                t = np.array([k * dt])
+                x_next, mon = self._step(x, t[0])
+                x_next, mon = np.asarray(x_next).ravel(), np.asarray(mon)
+                held &= self._check(t, mon, x, k, stop_at_constraint)
+                if k % self.stride == 0:
+                    rows_x.append(x[:, None])
+                    rows_t.append(t)
+                    rows_tau.append(mon[2 * n:3 * n])
+            acc.add(t, mon[:n], mon[n:2 * n], mon[2 * n:3 * n])
+            x = x_next
             k += m
             if progress is not None and (m > 1 or k == steps):
                 progress(k * dt, sc.T)
         # Final sample at t = steps * dt.
         t_end = steps * dt
         mon_end = np.asarray(self._monitor(t_end, x)).reshape(-1, 1)
-        held &= self._check(np.array([t_end]), mon_end, None, stop_at_constraint)
+        held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
         acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
         if steps % self.stride == 0:
             rows_x.append(x[:, None])

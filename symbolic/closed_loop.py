@@ -48,4 +48,5 @@ def build_rk4_step(f: ca.Function, dt: float, monitor: ca.Function) -> ca.Functi
     k3 = f(t + dt / 2, x + dt / 2 * k2)
     k4 = f(t + dt, x + dt * k3)
     x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("fjrm_rk4_step", [x, t], [x_next, monitor(t, x)], ["x", "t"], ["x_next", "mon"])
+    return ca.Function("fjrm_rk4_step", [x, t], [x_next, monitor(t, x)], ["x", "t"], ["x_next", "mon"],
+                       {"cse": True})
