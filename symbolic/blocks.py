@@ -14,6 +14,7 @@ import casadi as ca
 import numpy as np
 
 __all__ = [
+    "column",
     "diag_times",
     "iss_surface",
     "blf_psi",
@@ -22,6 +23,8 @@ __all__ = [
     "rbf_basis",
     "rbfnn_C_matrix",
     "rbfnn_G_vector",
+    "rbfnn_C_drive",
+    "rbfnn_G_drive",
     "rbfnn_C_update",
     "rbfnn_G_update",
     "nn_auxiliary_r",
@@ -31,16 +34,24 @@ __all__ = [
     "do_torque",
     "do_initial_state",
     "first_order_filter_derivative",
+    "phi1",
+    "exponential_euler",
+    "filter_cascade_zoh",
 ]
 
 Vec = ca.SX
 
 
+def column(d: Sequence[float] | ca.SX | ca.DM) -> ca.SX | ca.DM:
+    """A column vector from a sequence of numbers (DM) or expressions (SX); casadi passes through."""
+    if isinstance(d, (ca.SX, ca.DM, ca.MX)):
+        return d
+    return ca.vertcat(*d)
+
+
 def diag_times(d: Sequence[float] | ca.SX | ca.DM, x: ca.SX) -> ca.SX:
     """diag(d) x for a diagonal gain given by its diagonal d (n,)."""
-    if not isinstance(d, (ca.SX, ca.DM, ca.MX)):
-        d = ca.DM(list(d))
-    return d * x
+    return column(d) * x
 
 
 def iss_surface(de: Vec, e: Vec, int_e: Vec, k1: float, k2: float) -> Vec:
@@ -53,13 +64,13 @@ def iss_surface(de: Vec, e: Vec, int_e: Vec, k1: float, k2: float) -> Vec:
 
 def blf_psi(e: Vec, ka: Sequence[float] | ca.DM) -> Vec:
     """BLF term Psi of eq. (21): Psi_i = e_i / (ka_i^2 - e_i^2), defined for |e_i| < ka_i."""
-    ka = ca.DM(list(ka)) if not isinstance(ka, (ca.DM, ca.SX)) else ka
+    ka = column(ka)
     return e / (ka ** 2 - e ** 2)
 
 
 def blf_value(e: Vec, ka: Sequence[float] | ca.DM) -> ca.SX:
     """Symmetric barrier Lyapunov function V1 of eq. (16): 1/2 sum ln(ka_i^2/(ka_i^2 - e_i^2))."""
-    ka = ca.DM(list(ka)) if not isinstance(ka, (ca.DM, ca.SX)) else ka
+    ka = column(ka)
     return 0.5 * ca.sum1(ca.log(ka ** 2 / (ka ** 2 - e ** 2)))
 
 
@@ -119,22 +130,25 @@ def rbfnn_G_vector(W_G: Vec, h_G: Vec, n: int) -> Vec:
     return ca.vertcat(*[ca.dot(W_G[i * l:(i + 1) * l], h_G) for i in range(n)])
 
 
+def rbfnn_C_drive(h_C: Vec, dqr: Vec, r: Vec) -> Vec:
+    """The learning signal of (41): h_Cij dqr_j r_i, stacked like W_C."""
+    n = r.shape[0]
+    return ca.vertcat(*[h_C * dqr[j] * r[i] for i in range(n) for j in range(n)])
+
+
+def rbfnn_G_drive(h_G: Vec, r: Vec) -> Vec:
+    """The learning signal of (42): h_Gi r_i, stacked like W_G."""
+    return ca.vertcat(*[h_G * r[i] for i in range(r.shape[0])])
+
+
 def rbfnn_C_update(W_C: Vec, h_C: Vec, dqr: Vec, r: Vec, gamma: float, eta: float) -> Vec:
     """Update law (41): dW_Cij = Gamma h_Cij dqr_j r_i - Gamma eta W_Cij, stacked like W_C."""
-    n = r.shape[0]
-    l = h_C.shape[0]
-    blocks = []
-    for i in range(n):
-        for j in range(n):
-            blocks.append(gamma * h_C * dqr[j] * r[i] - gamma * eta * _wc_block(W_C, n, l, i, j))
-    return ca.vertcat(*blocks)
+    return gamma * rbfnn_C_drive(h_C, dqr, r) - gamma * eta * W_C
 
 
 def rbfnn_G_update(W_G: Vec, h_G: Vec, r: Vec, gamma: float, eta: float) -> Vec:
     """Update law (42): dW_Gi = Gamma h_Gi r_i - Gamma eta W_Gi, stacked like W_G."""
-    n = r.shape[0]
-    l = h_G.shape[0]
-    return ca.vertcat(*[gamma * h_G * r[i] - gamma * eta * W_G[i * l:(i + 1) * l] for i in range(n)])
+    return gamma * rbfnn_G_drive(h_G, r) - gamma * eta * W_G
 
 
 def nn_auxiliary_r(de: Vec, e: Vec, Lambda: Sequence[float]) -> Vec:
@@ -169,6 +183,46 @@ def do_torque(M_no: ca.SX, Delta_hat: Vec) -> Vec:
 def do_initial_state(dq0: Vec, Ko: Sequence[float]) -> Vec:
     """p(0) = -Ko dq(0), so that Delta_hat(0) = 0 (this project's reading; the paper gives none)."""
     return -diag_times(Ko, dq0)
+
+
+#: Below this |y|, phi(y) = expm1(y)/y is evaluated by its Taylor series 1 + y/2 + y^2/6
+#: (truncation error < |y|^3/24 < 1e-19 relative), avoiding 0/0.
+_PHI_SERIES_BELOW = 1e-6
+
+
+def phi1(y: ca.SX) -> ca.SX:
+    """phi(y) = (e^y - 1)/y with phi(0) = 1, accurate for all y <= 0 (used in exact updates)."""
+    small = ca.fabs(y) < _PHI_SERIES_BELOW
+    safe = ca.if_else(small, -1.0, y)
+    return ca.if_else(small, 1 + y / 2 + y ** 2 / 6, ca.expm1(safe) / safe)
+
+
+def exponential_euler(x: Vec, lam: Vec | float, c: Vec, Ts: float | ca.SX) -> Vec:
+    """Exact sample update of dx/dt = -lam x + c with c held over the sample Ts.
+
+    x(Ts) = e^{-lam Ts} x + Ts phi(-lam Ts) c; stable for every Ts > 0 when lam >= 0.
+    """
+    return ca.exp(-lam * Ts) * x + Ts * phi1(-lam * Ts) * c
+
+
+def filter_cascade_zoh(a: Vec, b: Vec, u: Vec, zeta1: float | ca.SX, zeta2: float | ca.SX,
+                       Ts: float | ca.SX) -> tuple[Vec, Vec]:
+    """Exact sample update of the filter cascade (33), (35) with its input u held over Ts.
+
+    zeta1 da/dt = u - a;  zeta2 db/dt = (u - a)/zeta1 - b.  With v0 = (u - a(0))/zeta1,
+    a(Ts) = e^{-Ts/zeta1} a + (1 - e^{-Ts/zeta1}) u and
+    b(Ts) = e^{-Ts/zeta2} b + v0/zeta2 (e^{-Ts/zeta1} - e^{-Ts/zeta2}) / (1/zeta2 - 1/zeta1),
+    the last fraction written as Ts max(E1, E2) phi(-|1/zeta2 - 1/zeta1| Ts), which is
+    finite and accurate for zeta1 = zeta2 (the paper's case) and for any Ts > 0.
+    """
+    l1 = 1 / zeta1
+    l2 = 1 / zeta2
+    E1 = ca.exp(-l1 * Ts)
+    E2 = ca.exp(-l2 * Ts)
+    v0 = (u - a) * l1
+    a_next = exponential_euler(a, l1, u * l1, Ts)
+    b_next = E2 * b + l2 * v0 * Ts * ca.fmax(E1, E2) * phi1(-ca.fabs(l2 - l1) * Ts)
+    return a_next, b_next
 
 
 def first_order_filter_derivative(state: Vec, u: Vec, zeta: float) -> Vec:

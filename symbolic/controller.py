@@ -9,6 +9,10 @@ A controller has an internal state xi and four named CasADi Functions:
   for plots and verification.
 
 y = [q; dq; qm; dqm] (4n,) is the measured plant state.
+
+A controller may also carry its :class:`ParametricController` form, in which every
+constant (gains, nominal model, sample time) is an entry of a runtime parameter vector p
+and which adds the discrete-time update used by the generated C step.
 """
 
 from __future__ import annotations
@@ -16,13 +20,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
-__all__ = ["Controller", "StateLayout", "build_zero_torque"]
+__all__ = ["Controller", "ParametricController", "VectorLayout", "build_zero_torque"]
 
 
 @dataclass(frozen=True)
-class StateLayout:
-    """Ordered named blocks of the internal state xi: ((name, size), ...)."""
+class VectorLayout:
+    """Ordered named blocks of a vector (internal state or parameters): ((name, size), ...)."""
 
     blocks: tuple[tuple[str, int], ...]
 
@@ -30,19 +35,64 @@ class StateLayout:
     def size(self) -> int:
         return sum(size for _, size in self.blocks)
 
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.blocks)
+
     def slice(self, name: str) -> slice:
-        """The index range of block ``name`` in xi."""
+        """The index range of block ``name``."""
         start = 0
         for block, size in self.blocks:
             if block == name:
                 return slice(start, start + size)
             start += size
-        known = ", ".join(b for b, _ in self.blocks)
-        raise KeyError(f"state block {name!r} not in layout ({known})")
+        raise KeyError(f"block {name!r} not in layout ({', '.join(self.names)})")
 
-    def split(self, xi: ca.SX) -> dict[str, ca.SX]:
-        """Split a state expression into its named blocks."""
-        return {name: xi[self.slice(name)] for name, _ in self.blocks}
+    def split(self, v: ca.SX) -> dict[str, ca.SX]:
+        """Split a vector expression into its named blocks."""
+        return {name: v[self.slice(name)] for name, _ in self.blocks}
+
+    def entry_names(self) -> tuple[str, ...]:
+        """One name per entry: ``K1[0]``, ``k1``, ..."""
+        out: list[str] = []
+        for name, size in self.blocks:
+            out += [name] if size == 1 else [f"{name}[{i}]" for i in range(size)]
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class ParametricController:
+    """A controller's laws with a runtime parameter vector p as last input.
+
+    Attributes
+    ----------
+    params : VectorLayout
+        Named blocks of p.
+    defaults : tuple of float
+        The default p (the paper's Section 4 values for DNISMCO).
+    positive : tuple of str
+        Parameter blocks that must be > 0.
+    init : ``(t0, y0, p) -> xi0``
+    output : ``(t, y, xi, p) -> tau``
+    dynamics : ``(t, y, xi, p) -> dxi``
+    update : ``(t, y, xi, p) -> xi_next``: the internal state one sample Ts (a block of p)
+        later, with y held over the sample.
+    guard : ``(t, y, xi, p) -> g``: g_i > 0 inside the region where the law is defined.
+    param_guard : ``(p) -> pg``: pg_i > 0 for a valid parameter vector.
+    """
+
+    params: VectorLayout
+    defaults: tuple[float, ...]
+    positive: tuple[str, ...]
+    init: ca.Function
+    output: ca.Function
+    dynamics: ca.Function
+    update: ca.Function
+    guard: ca.Function
+    param_guard: ca.Function
+
+    def defaults_array(self) -> np.ndarray:
+        return np.array(self.defaults, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -55,19 +105,22 @@ class Controller:
         Short name, e.g. ``"dnismco"``; Functions are named ``fjrm_<name>_<role>``.
     n : int
         Number of joints.
-    layout : StateLayout
+    layout : VectorLayout
         Blocks of the internal state xi.
     init, output, dynamics, signals : casadi.Function
         See the module docstring.
+    parametric : ParametricController or None
+        The runtime-parameter form, for code generation.
     """
 
     name: str
     n: int
-    layout: StateLayout
+    layout: VectorLayout
     init: ca.Function
     output: ca.Function
     dynamics: ca.Function
     signals: ca.Function
+    parametric: ParametricController | None = None
 
     @property
     def nx(self) -> int:
@@ -86,7 +139,7 @@ def build_zero_torque(n: int) -> Controller:
     xi = ca.SX.sym("xi", 0)
     zero = ca.SX.zeros(n)
     return Controller(
-        name="zero", n=n, layout=StateLayout(blocks=()),
+        name="zero", n=n, layout=VectorLayout(blocks=()),
         init=ca.Function("fjrm_zero_init", [t, y], [ca.SX.zeros(0)], ["t0", "y0"], ["xi0"]),
         output=ca.Function("fjrm_zero_output", [t, y, xi], [zero], ["t", "y", "xi"], ["tau"]),
         dynamics=ca.Function("fjrm_zero_dynamics", [t, y, xi], [ca.SX.zeros(0)], ["t", "y", "xi"],

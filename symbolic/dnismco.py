@@ -9,31 +9,66 @@ Internal state xi (blocks in this order):
 - ``p`` (n): DO state, (46)-(47);
 - ``a`` (n): FOF1 state, (33)-(34), whose derivative estimates dq_md;
 - ``b`` (n): FOF2 state, (35)-(36), whose derivative estimates ddq_md.
+
+The laws are written once, over a runtime parameter vector P (gains, nominal model,
+sample time; :func:`dnismco_param_layout`).  The simulation Functions are these laws
+with the parameter values substituted (CasADi folds the constants).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import casadi as ca
 
 from . import blocks as B
-from .controller import Controller, StateLayout
+from .controller import Controller, ParametricController, VectorLayout
 from .params import DnismcoGains, ParameterError, PlantParams, ReferenceParams
-from .plant import build_plant, split_state
+from .plant import mass_matrix_expr, split_state
 from .signals import build_reference
 
-__all__ = ["build_dnismco", "dnismco_layout", "DNISMCO_SIGNALS"]
+__all__ = ["build_dnismco", "dnismco_layout", "dnismco_param_layout", "dnismco_param_defaults",
+           "DNISMCO_SIGNALS", "DEFAULT_TS"]
 
 #: Names of the outputs of ``fjrm_dnismco_signals``, in order.
 DNISMCO_SIGNALS = ("qd", "dqd", "ddqd", "e", "de", "s", "Psi", "qmd", "dqmd_hat", "ddqmd_hat",
                    "em", "dem", "sm", "Delta_hat", "tauD_hat", "C_NN", "G_NN", "r", "dqr", "tau")
 
+#: Default controller sample time of the discrete-time update [s].
+DEFAULT_TS = 1e-4
 
-def dnismco_layout(n: int, nodes: int) -> StateLayout:
+_GAIN_BLOCKS = ("K1", "K2", "k1", "k2", "ka", "b", "gamma_C", "gamma_G", "eta_C", "eta_G",
+                "Lambda", "Ko", "zeta1", "zeta2")
+_PLANT_BLOCKS = ("lengths", "masses", "link_inertias", "stiffness", "motor_inertias", "gravity")
+_PER_JOINT = {"K1", "K2", "ka", "Lambda", "Ko", "lengths", "masses", "link_inertias", "stiffness",
+              "motor_inertias"}
+
+
+def dnismco_layout(n: int, nodes: int) -> VectorLayout:
     """State layout of DNISMCO for n joints and l = ``nodes`` RBF nodes."""
-    return StateLayout(blocks=(("int_e", n), ("int_em", n), ("W_C", n * n * nodes),
-                               ("W_G", n * nodes), ("p", n), ("a", n), ("b", n)))
+    return VectorLayout(blocks=(("int_e", n), ("int_em", n), ("W_C", n * n * nodes),
+                                ("W_G", n * nodes), ("p", n), ("a", n), ("b", n)))
+
+
+def dnismco_param_layout(n: int) -> VectorLayout:
+    """Runtime parameter vector: the DnismcoGains fields, the sample time Ts, and the nominal
+    plant (lengths, masses, link inertias, stiffness, motor inertias, gravity)."""
+    names = _GAIN_BLOCKS + ("Ts",) + _PLANT_BLOCKS
+    return VectorLayout(blocks=tuple((name, n if name in _PER_JOINT else 1) for name in names))
+
+
+def dnismco_param_defaults(nominal: PlantParams, gains: DnismcoGains, Ts: float = DEFAULT_TS) -> tuple[float, ...]:
+    """The parameter vector for ``nominal``, ``gains`` and sample time ``Ts`` [s]."""
+    out: list[float] = []
+    for name in _GAIN_BLOCKS:
+        v = getattr(gains, name)
+        out += list(v) if name in _PER_JOINT else [v]
+    out.append(float(Ts))
+    for name in _PLANT_BLOCKS:
+        v = getattr(nominal, name)
+        out += list(v) if name in _PER_JOINT else [v]
+    return tuple(float(v) for v in out)
 
 
 def _check_dims(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams) -> None:
@@ -44,24 +79,35 @@ def _check_dims(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceP
         raise ParameterError(f"ReferenceParams: has {reference.n} joints, expected {n} (the plant's)")
 
 
+def _unpack(P: ca.SX, n: int, gains: DnismcoGains) -> tuple[SimpleNamespace, SimpleNamespace, ca.SX]:
+    """Gains-like and plant-like namespaces of expressions, and Ts, from the vector P."""
+    blocks = dnismco_param_layout(n).split(P)
+    g = SimpleNamespace(**{k: blocks[k] for k in _GAIN_BLOCKS}, nodes=gains.nodes,
+                        centre_span=gains.centre_span)
+    plant = SimpleNamespace(**{k: blocks[k] for k in _PLANT_BLOCKS}, n=n)
+    return g, plant, blocks["Ts"]
+
+
 @dataclass(frozen=True)
 class _Laws:
-    """Every DNISMCO signal as an expression of (t, y, xi)."""
+    """Every DNISMCO signal, the state derivative and the one-sample update, as expressions."""
 
     sig: dict[str, ca.SX]
     dxi: ca.SX
+    xi_next: ca.SX
+    guard: ca.SX
 
 
-def _laws(nominal: PlantParams, g: DnismcoGains, reference: ReferenceParams,
+def _laws(g: SimpleNamespace, nominal: SimpleNamespace, Ts: ca.SX, reference: ReferenceParams,
           t: ca.SX, y: ca.SX, xi: ca.SX) -> _Laws:
     n = nominal.n
     layout = dnismco_layout(n, g.nodes)
     x = layout.split(xi)
     q, dq, qm, dqm = split_state(y, n)
     qd, dqd, ddqd = build_reference(reference)(t)
-    M_no = build_plant(nominal).M(q)
-    K = ca.DM(nominal.stiffness)
-    Jm = ca.DM(nominal.motor_inertias)
+    M_no = mass_matrix_expr(nominal, q)
+    K = nominal.stiffness
+    Jm = nominal.motor_inertias
 
     e = q - qd                                                      # (3)
     de = dq - dqd
@@ -92,19 +138,43 @@ def _laws(nominal: PlantParams, g: DnismcoGains, reference: ReferenceParams,
 
     r = B.nn_auxiliary_r(de, e, g.Lambda)                           # (43)
     dqr = B.nn_reference_velocity(dqd, e, g.Lambda)                 # (44)
-    dW_C = B.rbfnn_C_update(x["W_C"], h_C, dqr, r, g.gamma_C, g.eta_C)   # (41)
-    dW_G = B.rbfnn_G_update(x["W_G"], h_G, r, g.gamma_G, g.eta_G)        # (42)
+    drive_C = B.rbfnn_C_drive(h_C, dqr, r)
+    drive_G = B.rbfnn_G_drive(h_G, r)
+    dW_C = g.gamma_C * drive_C - g.gamma_C * g.eta_C * x["W_C"]     # (41)
+    dW_G = g.gamma_G * drive_G - g.gamma_G * g.eta_G * x["W_G"]     # (42)
     nominal_accel = ca.solve(M_no, K * (qm - q) - ca.mtimes(C_NN, dq) - G_NN)   # (45)
     dp = B.do_state_derivative(Delta_hat, nominal_accel, g.Ko)      # (47)
+
+    # One sample Ts with the measurement y held: integrals by the rectangle rule, the linear
+    # decays (sigma-modification, DO, filters) solved exactly (exponential Euler / ZOH).
+    Ko = B.column(g.Ko)
+    a_next, b_next = B.filter_cascade_zoh(x["a"], x["b"], qmd, g.zeta1, g.zeta2, Ts)
+    xi_next = ca.vertcat(
+        x["int_e"] + Ts * e,
+        x["int_em"] + Ts * em,
+        B.exponential_euler(x["W_C"], g.gamma_C * g.eta_C, g.gamma_C * drive_C, Ts),
+        B.exponential_euler(x["W_G"], g.gamma_G * g.eta_G, g.gamma_G * drive_G, Ts),
+        B.exponential_euler(x["p"], Ko, -Ko * (nominal_accel + Ko * dq), Ts),
+        a_next, b_next)
 
     sig = dict(qd=qd, dqd=dqd, ddqd=ddqd, e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat,
                ddqmd_hat=ddqmd_hat, em=em, dem=dem, sm=sm, Delta_hat=Delta_hat, tauD_hat=tauD_hat,
                C_NN=ca.reshape(C_NN.T, n * n, 1), G_NN=G_NN, r=r, dqr=dqr, tau=tau)
     dxi = ca.vertcat(e, em, dW_C, dW_G, dp, dqmd_hat, ddqmd_hat)
-    return _Laws(sig=sig, dxi=dxi)
+    ka = B.column(g.ka)
+    return _Laws(sig=sig, dxi=dxi, xi_next=xi_next, guard=ka ** 2 - e ** 2)
 
 
-def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams) -> Controller:
+def _bake(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
+    """``f`` with its last input (the parameter vector) replaced by the constant ``p0``."""
+    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
+    return ca.Function(name, ins, f(*ins, p0) if f.n_out() > 1 else [f(*ins, p0)],
+                       [f.name_in(i) for i in range(f.n_in() - 1)],
+                       [f.name_out(i) for i in range(f.n_out())], {"cse": True})
+
+
+def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams, *,
+                  Ts: float = DEFAULT_TS) -> Controller:
     """Build DNISMCO: virtual control (49), torque (25), updates (41)-(42), DO (46)-(48),
     filters (33)-(36), behind the :class:`~symbolic.controller.Controller` interface.
 
@@ -115,25 +185,40 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     gains : DnismcoGains
     reference : ReferenceParams
         The desired trajectory q_d(t), known to the controller.
+    Ts : float
+        Default sample time [s] of the discrete-time update (a runtime parameter).
 
     Returns
     -------
     Controller
         Functions ``fjrm_dnismco_init``, ``fjrm_dnismco_output``, ``fjrm_dnismco_dynamics``,
-        ``fjrm_dnismco_signals``.
+        ``fjrm_dnismco_signals`` (parameters substituted), and its ``parametric`` form with
+        ``fjrm_dnismco_{init,output,dynamics,update,guard,param_guard}_p``.
     """
     _check_dims(nominal, gains, reference)
+    if not Ts > 0:
+        raise ParameterError(f"build_dnismco: Ts = {Ts}: must be > 0")
     n = nominal.n
     layout = dnismco_layout(n, gains.nodes)
+    playout = dnismco_param_layout(n)
     t = ca.SX.sym("t")
     y = ca.SX.sym("y", 4 * n)
     xi = ca.SX.sym("xi", layout.size)
-    laws = _laws(nominal, gains, reference, t, y, xi)
+    P = ca.SX.sym("p", playout.size)
+    g, plant, Ts_sym = _unpack(P, n, gains)
+    laws = _laws(g, plant, Ts_sym, reference, t, y, xi)
 
-    output = ca.Function("fjrm_dnismco_output", [t, y, xi], [laws.sig["tau"]], ["t", "y", "xi"], ["tau"])
-    dynamics = ca.Function("fjrm_dnismco_dynamics", [t, y, xi], [laws.dxi], ["t", "y", "xi"], ["dxi"])
-    signals = ca.Function("fjrm_dnismco_signals", [t, y, xi], [laws.sig[k] for k in DNISMCO_SIGNALS],
-                          ["t", "y", "xi"], list(DNISMCO_SIGNALS))
+    args, names = [t, y, xi, P], ["t", "y", "xi", "p"]
+    opts = {"cse": True}
+    output_p = ca.Function("fjrm_dnismco_output_p", args, [laws.sig["tau"]], names, ["tau"], opts)
+    dynamics_p = ca.Function("fjrm_dnismco_dynamics_p", args, [laws.dxi], names, ["dxi"], opts)
+    update_p = ca.Function("fjrm_dnismco_update_p", args, [laws.xi_next], names, ["xi_next"], opts)
+    guard_p = ca.Function("fjrm_dnismco_guard_p", args, [laws.guard], names, ["guard"], opts)
+    signals_p = ca.Function("fjrm_dnismco_signals_p", args, [laws.sig[k] for k in DNISMCO_SIGNALS],
+                            names, list(DNISMCO_SIGNALS), opts)
+    positive = tuple(name for name in playout.names if name != "gravity")
+    param_guard_p = ca.Function("fjrm_dnismco_param_guard_p", [P],
+                                [ca.vertcat(*[P[playout.slice(k)] for k in positive])], ["p"], ["pg"])
 
     # Initial state: integrals and weights zero (Section 4), p(0) = -Ko dq(0), a(0) = qmd(0)
     # (34), b(0) = dqmd_hat(0) (36), which is then exactly 0.
@@ -141,12 +226,21 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     y0 = ca.SX.sym("y0", 4 * n)
     _, dq0, _, _ = split_state(y0, n)
     partial = ca.vertcat(ca.SX.zeros(2 * n + n * n * gains.nodes + n * gains.nodes),
-                         B.do_initial_state(dq0, gains.Ko), ca.SX.zeros(2 * n))
-    qmd0 = signals(t0, y0, partial)[DNISMCO_SIGNALS.index("qmd")]
+                         B.do_initial_state(dq0, g.Ko), ca.SX.zeros(2 * n))
+    qmd0 = signals_p(t0, y0, partial, P)[DNISMCO_SIGNALS.index("qmd")]
     with_a = ca.vertcat(partial[:layout.slice("a").start], qmd0, ca.SX.zeros(n))
-    dqmd0 = signals(t0, y0, with_a)[DNISMCO_SIGNALS.index("dqmd_hat")]
+    dqmd0 = signals_p(t0, y0, with_a, P)[DNISMCO_SIGNALS.index("dqmd_hat")]
     xi0 = ca.vertcat(with_a[:layout.slice("b").start], dqmd0)
-    init = ca.Function("fjrm_dnismco_init", [t0, y0], [xi0], ["t0", "y0"], ["xi0"])
+    init_p = ca.Function("fjrm_dnismco_init_p", [t0, y0, P], [xi0], ["t0", "y0", "p"], ["xi0"], opts)
 
-    return Controller(name="dnismco", n=n, layout=layout, init=init, output=output,
-                      dynamics=dynamics, signals=signals)
+    defaults = dnismco_param_defaults(nominal, gains, Ts)
+    parametric = ParametricController(
+        params=playout, defaults=defaults, positive=positive, init=init_p, output=output_p,
+        dynamics=dynamics_p, update=update_p, guard=guard_p, param_guard=param_guard_p)
+    p0 = ca.DM(defaults)
+    return Controller(name="dnismco", n=n, layout=layout,
+                      init=_bake(init_p, "fjrm_dnismco_init", p0),
+                      output=_bake(output_p, "fjrm_dnismco_output", p0),
+                      dynamics=_bake(dynamics_p, "fjrm_dnismco_dynamics", p0),
+                      signals=_bake(signals_p, "fjrm_dnismco_signals", p0),
+                      parametric=parametric)

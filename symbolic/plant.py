@@ -16,7 +16,8 @@ import casadi as ca
 
 from .params import PlantParams
 
-__all__ = ["PlantModel", "build_plant", "split_state"]
+__all__ = ["PlantModel", "build_plant", "split_state", "mass_matrix_expr", "coriolis_matrix_expr",
+           "potential_expr"]
 
 
 def split_state(y: ca.SX, n: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
@@ -39,8 +40,11 @@ def _tip_positions(p: PlantParams, q: ca.SX) -> list[ca.SX]:
 
 
 def mass_matrix_expr(p: PlantParams, q: ca.SX) -> ca.SX:
-    """Inertia matrix M(q) (n, n) of eq. (1): sum_k m_k J_k^T J_k + diag(J) [kg m^2]."""
-    M = ca.SX(ca.diag(ca.DM(p.link_inertias)))
+    """Inertia matrix M(q) (n, n) of eq. (1): sum_k m_k J_k^T J_k + diag(J) [kg m^2].
+
+    ``p`` may hold numbers (a PlantParams) or CasADi expressions (runtime parameters).
+    """
+    M = ca.SX(ca.diag(ca.vertcat(*[p.link_inertias[k] for k in range(p.n)])))
     for k, pos in enumerate(_tip_positions(p, q)):
         Jk = ca.jacobian(pos, q)
         M = M + p.masses[k] * ca.mtimes(Jk.T, Jk)
