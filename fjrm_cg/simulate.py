@@ -174,83 +174,62 @@ def _state_name(index: int, n: int, controller: Controller) -> tuple[str, int | 
     return f"xi[{k}]", None
 
 
-class Simulator:
-    """A compiled closed-loop simulator for one scenario and controller.
+class _LoopSimulator:
+    """Runs a step Function ``(x, t) -> (x_next, [e; de; tau])`` as compiled C, in chunks.
 
-    Parameters
-    ----------
-    scenario : ScenarioParams
-        Plants, reference, disturbance, initial state, horizon T and step dt.
-    controller : Controller
-        Built for ``scenario.nominal`` (see :func:`fjrm_cg.controllers.build_controller`).
-    cache_dir : path, optional
-        Where the compiled library is kept (default :func:`default_cache_dir`).
-    chunk_steps : int
-        RK4 steps per compiled call (rounded to a multiple of the recording stride).
-
-    Notes
-    -----
-    One compiled call runs ``chunk_steps`` RK4 steps and returns the monitor
+    One compiled call runs ``chunk_steps`` steps and returns the monitor
     [e; de; tau; sum(x_next)] of every step (so every step is checked) but the full state
-    only at the recording stride (so little data crosses into Python).
+    only once per millisecond (so little data crosses into Python).
     """
 
-    def __init__(self, scenario: ScenarioParams, controller: Controller, *,
-                 cache_dir: Path | str | None = None, chunk_steps: int = 1000) -> None:
+    def _setup(self, scenario: ScenarioParams, controller: Controller, step: ca.Function, *,
+               dt: float, x0: np.ndarray, library: str, cache_dir: Path | str | None,
+               chunk_steps: int) -> None:
         if controller.n != scenario.n:
             raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
         if chunk_steps < 1:
             raise ValueError(f"chunk_steps = {chunk_steps}: must be >= 1")
         self.scenario = scenario
         self.controller = controller
-        n = scenario.n
-        self.stride = max(1, int(round(RECORD_PERIOD / scenario.dt)))
+        self.dt = dt
+        self.steps = int(round(scenario.T / dt))
+        self._x0 = np.asarray(x0, dtype=float)
+        self._reference = build_reference(scenario.reference)
+        self.stride = max(1, int(round(RECORD_PERIOD / dt)))
         blocks = max(1, chunk_steps // self.stride)
         self.chunk_steps = blocks * self.stride
-
-        plant = build_plant(scenario.actual)
-        self._reference = build_reference(scenario.reference)
-        f = build_closed_loop(plant, controller, build_disturbance(scenario.disturbance))
-        self.nx = f.size1_in(1)
-        t = ca.SX.sym("t")
+        self.nx = step.size1_in(0)
         x = ca.SX.sym("x", self.nx)
-        qd, dqd, _ = self._reference(t)
-        tau = controller.output(t, x[:4 * n], x[4 * n:])
-        self._monitor = ca.Function("fjrm_monitor", [t, x],
-                                    [ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, tau)], ["t", "x"], ["mon"])
-        rk4 = build_rk4_step(f, scenario.dt, self._monitor)
-        x_next, mon = rk4(x, t)
+        t = ca.SX.sym("t")
+        x_next, mon = step(x, t)
         # A non-finite entry anywhere in x_next makes its sum non-finite.
-        step = ca.Function("fjrm_sim_step", [x, t], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
+        full = ca.Function("fjrm_sim_step", [x, t], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
                            ["x", "t"], ["x_next", "mon"])
         xb = ca.MX.sym("x", self.nx)
         tb = ca.MX.sym("t", 1, self.stride)
-        xs_b, mon_b = step.mapaccum("fjrm_sim_block_acc", self.stride)(xb, tb)
+        xs_b, mon_b = full.mapaccum("fjrm_sim_block_acc", self.stride)(xb, tb)
         block = ca.Function("fjrm_sim_block", [xb, tb], [xs_b[:, -1], mon_b], ["x", "t"], ["x_end", "mon"])
-        x0 = ca.MX.sym("x0", self.nx)
+        xc = ca.MX.sym("x0", self.nx)
         tc = ca.MX.sym("t", 1, self.chunk_steps)
-        chunk = ca.Function("fjrm_sim_chunk", [x0, tc], block.mapaccum("fjrm_sim_acc", blocks)(x0, tc),
+        chunk = ca.Function("fjrm_sim_chunk", [xc, tc], block.mapaccum("fjrm_sim_acc", blocks)(xc, tc),
                             ["x0", "t"], ["x_rec", "mon"])
-
         started = time.perf_counter()
-        lib = compile_cached([chunk, step], cache_dir if cache_dir is not None else default_cache_dir(),
-                             f"fjrm_sim_{controller.name}")
+        lib = compile_cached([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
+                             library)
         self.compile_s = time.perf_counter() - started
         self._chunk = load(lib, "fjrm_sim_chunk")
         self._step = load(lib, "fjrm_sim_step")
         self.library = lib
 
     def initial_state(self) -> np.ndarray:
-        """x0 = [y0; xi0] with xi0 = controller.init(0, y0)."""
-        y0 = np.array(self.scenario.initial.vector)
-        xi0 = np.array(self.controller.init(0.0, y0)).ravel()
-        return np.concatenate([y0, xi0])
+        """x0 = [y0; xi0]."""
+        return self._x0.copy()
 
     def _nonfinite_state(self, x_start: np.ndarray, k_start: int, count: int) -> tuple[str, int | None]:
         """Replay ``count`` steps from ``x_start`` and name the first non-finite state entry."""
         x = x_start
         for k in range(k_start, k_start + count):
-            x = np.asarray(self._step(x, k * self.scenario.dt)[0]).ravel()
+            x = np.asarray(self._step(x, k * self.dt)[0]).ravel()
             bad = ~np.isfinite(x)
             if bad.any():
                 return _state_name(int(np.argmax(bad)), self.scenario.n, self.controller)
@@ -265,7 +244,7 @@ class Simulator:
         |e_i| >= ka_i (:class:`ConstraintViolation`).
         """
         n = self.scenario.n
-        dt = self.scenario.dt
+        dt = self.dt
         events: list[tuple[float, SimulationError]] = []
         bad = ~np.isfinite(mon[:3 * n])
         if bad.any():
@@ -320,8 +299,8 @@ class Simulator:
         """
         sc = self.scenario
         n = sc.n
-        dt = sc.dt
-        steps = sc.steps
+        dt = self.dt
+        steps = self.steps
         acc = _Accumulator(n, 0.5 * sc.T)
         held = True
         x = self.initial_state()
@@ -359,7 +338,7 @@ class Simulator:
                 progress(k * dt, sc.T)
         # Final sample at t = steps * dt.
         t_end = steps * dt
-        mon_end = np.asarray(self._monitor(t_end, x)).reshape(-1, 1)
+        mon_end = np.asarray(self._step(x, t_end)[1]).reshape(-1, 1)[:3 * n]
         held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
         acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
         if steps % self.stride == 0:
@@ -382,6 +361,42 @@ class Simulator:
             scenario=sc, controller=self.controller.name, t=T_rec, y=X[:, :4 * n],
             qd=np.asarray(ref[0]).T, dqd=np.asarray(ref[1]).T,
             tau=np.concatenate(rows_tau, axis=1).T, xi=X[:, 4 * n:], metrics=metrics)
+
+
+class Simulator(_LoopSimulator):
+    """A compiled continuous-time closed-loop simulator (RK4 on plant + controller state).
+
+    Parameters
+    ----------
+    scenario : ScenarioParams
+        Plants, reference, disturbance, initial state, horizon T and step dt.
+    controller : Controller
+        Built for ``scenario.nominal`` (see :func:`fjrm_cg.controllers.build_controller`).
+    cache_dir : path, optional
+        Where the compiled library is kept (default :func:`default_cache_dir`).
+    chunk_steps : int
+        RK4 steps per compiled call (rounded to a multiple of the recording stride).
+    """
+
+    def __init__(self, scenario: ScenarioParams, controller: Controller, *,
+                 cache_dir: Path | str | None = None, chunk_steps: int = 1000) -> None:
+        if controller.n != scenario.n:
+            raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
+        n = scenario.n
+        plant = build_plant(scenario.actual)
+        f = build_closed_loop(plant, controller, build_disturbance(scenario.disturbance))
+        reference = build_reference(scenario.reference)
+        t = ca.SX.sym("t")
+        x = ca.SX.sym("x", f.size1_in(1))
+        qd, dqd, _ = reference(t)
+        tau = controller.output(t, x[:4 * n], x[4 * n:])
+        monitor = ca.Function("fjrm_monitor", [t, x], [ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, tau)],
+                              ["t", "x"], ["mon"])
+        y0 = np.array(scenario.initial.vector)
+        x0 = np.concatenate([y0, np.array(controller.init(0.0, y0)).ravel()])
+        self._setup(scenario, controller, build_rk4_step(f, scenario.dt, monitor), dt=scenario.dt,
+                    x0=x0, library=f"fjrm_sim_{controller.name}", cache_dir=cache_dir,
+                    chunk_steps=chunk_steps)
 
 
 def steps_per_second(result: SimulationResult) -> float:

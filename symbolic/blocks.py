@@ -35,8 +35,11 @@ __all__ = [
     "do_initial_state",
     "first_order_filter_derivative",
     "phi1",
+    "phi2",
     "exponential_euler",
+    "exponential_ab2",
     "filter_cascade_zoh",
+    "filter_cascade_foh",
 ]
 
 Vec = ca.SX
@@ -195,6 +198,46 @@ def phi1(y: ca.SX) -> ca.SX:
     small = ca.fabs(y) < _PHI_SERIES_BELOW
     safe = ca.if_else(small, -1.0, y)
     return ca.if_else(small, 1 + y / 2 + y ** 2 / 6, ca.expm1(safe) / safe)
+
+
+def phi2(y: ca.SX) -> ca.SX:
+    """phi2(y) = (e^y - 1 - y)/y^2 with phi2(0) = 1/2, accurate for all y <= 0."""
+    small = ca.fabs(y) < 1e-4   # series 1/2 + y/6 + y^2/24, truncation < |y|^3/120 < 1e-14
+    safe = ca.if_else(small, -1.0, y)
+    return ca.if_else(small, 0.5 + y / 6 + y ** 2 / 24, (ca.expm1(safe) - safe) / safe ** 2)
+
+
+def exponential_ab2(x: Vec, lam: Vec | float, c: Vec, c_prev: Vec, Ts: float | ca.SX) -> Vec:
+    """Exact sample update of dx/dt = -lam x + c(t) with c extrapolated linearly from its last
+    two samples, c(s) = c + s (c - c_prev)/Ts (the ETD2 scheme of Cox and Matthews):
+
+    x(Ts) = e^{-lam Ts} x + Ts phi(-lam Ts) c + Ts phi2(-lam Ts) (c - c_prev).
+    The coefficient of x is e^{-lam Ts}, so it is stable for every Ts > 0 when lam >= 0.
+    """
+    return ca.exp(-lam * Ts) * x + Ts * phi1(-lam * Ts) * c + Ts * phi2(-lam * Ts) * (c - c_prev)
+
+
+def filter_cascade_foh(a: Vec, b: Vec, u: Vec, u_prev: Vec, zeta1: float | ca.SX, zeta2: float | ca.SX,
+                       Ts: float | ca.SX) -> tuple[Vec, Vec]:
+    """Exact sample update of the filter cascade (33), (35) for an input extrapolated linearly
+    from its last two samples, u(s) = u + v s with v = (u - u_prev)/Ts.
+
+    With w = (u - a)/zeta1 (the estimate of du/dt): dw/ds = (v - w)/zeta1, so
+    w(s) = v + (w(0) - v) e^{-s/zeta1}, a = u(s) - zeta1 w(s), and
+    b(Ts) = e^{-Ts/zeta2} b + (1 - e^{-Ts/zeta2}) v + (w(0) - v) Ts max(E1, E2) phi(-|1/zeta2 - 1/zeta1| Ts) / zeta2.
+    The coefficients of a and b are e^{-Ts/zeta1} and e^{-Ts/zeta2}: stable for every Ts > 0.
+    A ramp input is reproduced exactly (no lag bias of the held-input update).
+    """
+    l1 = 1 / zeta1
+    l2 = 1 / zeta2
+    E1 = ca.exp(-l1 * Ts)
+    E2 = ca.exp(-l2 * Ts)
+    v = (u - u_prev) / Ts
+    w0 = (u - a) * l1
+    a_next = u + v * Ts - zeta1 * (v + (w0 - v) * E1)
+    b_next = (E2 * b + Ts * l2 * phi1(-l2 * Ts) * v
+              + (w0 - v) * l2 * Ts * ca.fmax(E1, E2) * phi1(-ca.fabs(l2 - l1) * Ts))
+    return a_next, b_next
 
 
 def exponential_euler(x: Vec, lam: Vec | float, c: Vec, Ts: float | ca.SX) -> Vec:

@@ -7,7 +7,7 @@ import casadi as ca
 from .controller import Controller
 from .plant import PlantModel
 
-__all__ = ["build_closed_loop", "build_rk4_step", "closed_loop_size"]
+__all__ = ["build_closed_loop", "build_rk4_step", "build_plant_rk4", "closed_loop_size"]
 
 
 def closed_loop_size(plant: PlantModel, controller: Controller) -> int:
@@ -49,4 +49,25 @@ def build_rk4_step(f: ca.Function, dt: float, monitor: ca.Function) -> ca.Functi
     k4 = f(t + dt, x + dt * k3)
     x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ca.Function("fjrm_rk4_step", [x, t], [x_next, monitor(t, x)], ["x", "t"], ["x_next", "mon"],
+                       {"cse": True})
+
+
+def build_plant_rk4(plant: PlantModel, disturbance: ca.Function) -> ca.Function:
+    """``fjrm_plant_rk4(x, u, t, h) -> x_next``: one RK4 step h [s] of the plant (1)-(2) with
+    the torque u held and tau_d = disturbance(t); for sampled-data loops."""
+    n = plant.n
+    x = ca.SX.sym("x", 4 * n)
+    u = ca.SX.sym("u", n)
+    t = ca.SX.sym("t")
+    h = ca.SX.sym("h")
+
+    def f(tt: ca.SX, xx: ca.SX) -> ca.SX:
+        return plant.ode(xx, u, disturbance(tt))
+
+    k1 = f(t, x)
+    k2 = f(t + h / 2, x + h / 2 * k1)
+    k3 = f(t + h / 2, x + h / 2 * k2)
+    k4 = f(t + h, x + h * k3)
+    x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("fjrm_plant_rk4", [x, u, t, h], [x_next], ["x", "u", "t", "h"], ["x_next"],
                        {"cse": True})

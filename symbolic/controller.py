@@ -75,10 +75,17 @@ class ParametricController:
     init : ``(t0, y0, p) -> xi0``
     output : ``(t, y, xi, p) -> tau``
     dynamics : ``(t, y, xi, p) -> dxi``
-    update : ``(t, y, xi, p) -> xi_next``: the internal state one sample Ts (a block of p)
-        later, with y held over the sample.
+    signals : ``(t, y, xi, p) -> (...)``: named internal signals.
     guard : ``(t, y, xi, p) -> g``: g_i > 0 inside the region where the law is defined.
     param_guard : ``(p) -> pg``: pg_i > 0 for a valid parameter vector.
+    history : VectorLayout
+        What the sampled-data controller keeps of the previous sample; its state is
+        xs = [xi; history].
+    init_sampled : ``(t0, y0, p) -> xs0``.
+    update : ``(t, y, xs, p) -> xs_next``: the sampled-data state one sample Ts (a block
+        of p) later; the output at a sample is ``output(t, y, xs[:nx], p)``.
+    hold : str
+        The input model of the update (documented by the controller's builder).
     """
 
     params: VectorLayout
@@ -87,9 +94,13 @@ class ParametricController:
     init: ca.Function
     output: ca.Function
     dynamics: ca.Function
-    update: ca.Function
+    signals: ca.Function
     guard: ca.Function
     param_guard: ca.Function
+    history: VectorLayout
+    init_sampled: ca.Function
+    update: ca.Function
+    hold: str
 
     def defaults_array(self) -> np.ndarray:
         return np.array(self.defaults, dtype=float)

@@ -28,8 +28,8 @@ from .params import DnismcoGains, ParameterError, PlantParams, ReferenceParams
 from .plant import mass_matrix_expr, split_state
 from .signals import build_reference
 
-__all__ = ["build_dnismco", "dnismco_layout", "dnismco_param_layout", "dnismco_param_defaults",
-           "DNISMCO_SIGNALS", "DEFAULT_TS"]
+__all__ = ["build_dnismco", "dnismco_layout", "dnismco_history_layout", "dnismco_param_layout", "dnismco_param_defaults",
+           "DNISMCO_SIGNALS", "DNISMCO_PARAM_DOCS", "DEFAULT_TS"]
 
 #: Names of the outputs of ``fjrm_dnismco_signals``, in order.
 DNISMCO_SIGNALS = ("qd", "dqd", "ddqd", "e", "de", "s", "Psi", "qmd", "dqmd_hat", "ddqmd_hat",
@@ -45,10 +45,41 @@ _PER_JOINT = {"K1", "K2", "ka", "Lambda", "Ko", "lengths", "masses", "link_inert
               "motor_inertias"}
 
 
+#: One-line description and unit of each parameter block.
+DNISMCO_PARAM_DOCS = {
+    "K1": "link-subsystem gain diag(K1) in (49) [N m/(rad/s)]",
+    "K2": "motor-subsystem gain diag(K2) in (25) [N m/(rad/s)]",
+    "k1": "ISS proportional gain k1 in (5), (6) [1/s]",
+    "k2": "ISS integral gain k2 in (5), (6) [1/s^2]",
+    "ka": "BLF bound ka_i on |e_i| in (16), (21) [rad]",
+    "b": "RBF width b in (8), (9)",
+    "gamma_C": "update gain Gamma_C in (41)",
+    "gamma_G": "update gain Gamma_G in (42)",
+    "eta_C": "sigma-modification eta_C in (41)",
+    "eta_G": "sigma-modification eta_G in (42)",
+    "Lambda": "diag(Lambda) in (43), (44) [1/s]",
+    "Ko": "DO gain diag(Ko) in (46), (47) [1/s]",
+    "zeta1": "FOF1 time constant zeta1 in (33) [s]",
+    "zeta2": "FOF2 time constant zeta2 in (35) [s]",
+    "Ts": "controller sample time Ts [s]",
+    "lengths": "nominal link lengths l_k [m]",
+    "masses": "nominal tip masses m_k [kg]",
+    "link_inertias": "nominal link inertias J_k [kg m^2]",
+    "stiffness": "joint stiffness diag(K) [N m/rad]",
+    "motor_inertias": "motor inertias diag(Jm) [kg m^2]",
+    "gravity": "gravitational acceleration g [m/s^2]",
+}
+
+
 def dnismco_layout(n: int, nodes: int) -> VectorLayout:
     """State layout of DNISMCO for n joints and l = ``nodes`` RBF nodes."""
     return VectorLayout(blocks=(("int_e", n), ("int_em", n), ("W_C", n * n * nodes),
                                 ("W_G", n * nodes), ("p", n), ("a", n), ("b", n)))
+
+
+def dnismco_history_layout(n: int) -> VectorLayout:
+    """What the sampled-data controller remembers of the previous sample (after xi)."""
+    return VectorLayout(blocks=(("qmd_prev", n), ("do_input_prev", n)))
 
 
 def dnismco_param_layout(n: int) -> VectorLayout:
@@ -90,12 +121,14 @@ def _unpack(P: ca.SX, n: int, gains: DnismcoGains) -> tuple[SimpleNamespace, Sim
 
 @dataclass(frozen=True)
 class _Laws:
-    """Every DNISMCO signal, the state derivative and the one-sample update, as expressions."""
+    """Every DNISMCO signal, the state derivative and the inputs of its linear blocks."""
 
     sig: dict[str, ca.SX]
     dxi: ca.SX
-    xi_next: ca.SX
     guard: ca.SX
+    drive_C: ca.SX     # Gamma_C h_C dqr_j r_i, the input of (41)
+    drive_G: ca.SX     # Gamma_G h_G r_i, the input of (42)
+    do_input: ca.SX    # -Ko (nominal accel + Ko dq), the input of (47)
 
 
 def _laws(g: SimpleNamespace, nominal: SimpleNamespace, Ts: ca.SX, reference: ReferenceParams,
@@ -145,24 +178,48 @@ def _laws(g: SimpleNamespace, nominal: SimpleNamespace, Ts: ca.SX, reference: Re
     nominal_accel = ca.solve(M_no, K * (qm - q) - ca.mtimes(C_NN, dq) - G_NN)   # (45)
     dp = B.do_state_derivative(Delta_hat, nominal_accel, g.Ko)      # (47)
 
-    # One sample Ts with the measurement y held: integrals by the rectangle rule, the linear
-    # decays (sigma-modification, DO, filters) solved exactly (exponential Euler / ZOH).
     Ko = B.column(g.Ko)
-    a_next, b_next = B.filter_cascade_zoh(x["a"], x["b"], qmd, g.zeta1, g.zeta2, Ts)
-    xi_next = ca.vertcat(
-        x["int_e"] + Ts * e,
-        x["int_em"] + Ts * em,
-        B.exponential_euler(x["W_C"], g.gamma_C * g.eta_C, g.gamma_C * drive_C, Ts),
-        B.exponential_euler(x["W_G"], g.gamma_G * g.eta_G, g.gamma_G * drive_G, Ts),
-        B.exponential_euler(x["p"], Ko, -Ko * (nominal_accel + Ko * dq), Ts),
-        a_next, b_next)
+    do_input = -Ko * (nominal_accel + Ko * dq)                      # dp = -Ko p + do_input
 
     sig = dict(qd=qd, dqd=dqd, ddqd=ddqd, e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat,
                ddqmd_hat=ddqmd_hat, em=em, dem=dem, sm=sm, Delta_hat=Delta_hat, tauD_hat=tauD_hat,
                C_NN=ca.reshape(C_NN.T, n * n, 1), G_NN=G_NN, r=r, dqr=dqr, tau=tau)
     dxi = ca.vertcat(e, em, dW_C, dW_G, dp, dqmd_hat, ddqmd_hat)
     ka = B.column(g.ka)
-    return _Laws(sig=sig, dxi=dxi, xi_next=xi_next, guard=ka ** 2 - e ** 2)
+    return _Laws(sig=sig, dxi=dxi, guard=ka ** 2 - e ** 2, drive_C=g.gamma_C * drive_C,
+                 drive_G=g.gamma_G * drive_G, do_input=do_input)
+
+
+def _sample_update(g: SimpleNamespace, Ts: ca.SX, xi: ca.SX, hist: ca.SX, laws: _Laws, hold: str,
+                   n: int) -> ca.SX:
+    """[xi; history] one controller sample Ts later, the measurement known only at samples.
+
+    Integrals: rectangle rule.  RBFNN weights: exponential Euler (their sigma-modification
+    decay exact).  ``hold="foh"`` (default): the DO (46)-(47) by ETD2 and the filter cascade
+    (33)-(36) exactly, both for inputs extrapolated linearly from the last two samples (the
+    history block keeps qmd and the DO input of the previous sample).  ``hold="zoh"``: the
+    same blocks exactly for inputs held over the sample (exponential Euler); shown by the
+    deployment study to lose stability at Ts = 1e-4 s.
+    """
+    x = dnismco_layout(n, g.nodes).split(xi)
+    h = dnismco_history_layout(n).split(hist)
+    sig = laws.sig
+    Ko = B.column(g.Ko)
+    if hold == "foh":
+        p_next = B.exponential_ab2(x["p"], Ko, laws.do_input, h["do_input_prev"], Ts)
+        a_next, b_next = B.filter_cascade_foh(x["a"], x["b"], sig["qmd"], h["qmd_prev"], g.zeta1, g.zeta2, Ts)
+    elif hold == "zoh":
+        p_next = B.exponential_euler(x["p"], Ko, laws.do_input, Ts)
+        a_next, b_next = B.filter_cascade_zoh(x["a"], x["b"], sig["qmd"], g.zeta1, g.zeta2, Ts)
+    else:
+        raise ParameterError(f"build_dnismco: hold = {hold!r}: must be 'foh' or 'zoh'")
+    return ca.vertcat(
+        x["int_e"] + Ts * sig["e"],
+        x["int_em"] + Ts * sig["em"],
+        B.exponential_euler(x["W_C"], g.gamma_C * g.eta_C, laws.drive_C, Ts),
+        B.exponential_euler(x["W_G"], g.gamma_G * g.eta_G, laws.drive_G, Ts),
+        p_next, a_next, b_next,
+        sig["qmd"], laws.do_input)
 
 
 def _bake(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
@@ -174,7 +231,7 @@ def _bake(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
 
 
 def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams, *,
-                  Ts: float = DEFAULT_TS) -> Controller:
+                  Ts: float = DEFAULT_TS, hold: str = "foh") -> Controller:
     """Build DNISMCO: virtual control (49), torque (25), updates (41)-(42), DO (46)-(48),
     filters (33)-(36), behind the :class:`~symbolic.controller.Controller` interface.
 
@@ -187,15 +244,20 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
         The desired trajectory q_d(t), known to the controller.
     Ts : float
         Default sample time [s] of the discrete-time update (a runtime parameter).
+    hold : {"foh", "zoh"}
+        Input model of the sampled-data update of the DO and the filters (see
+        :func:`_sample_update`).
 
     Returns
     -------
     Controller
         Functions ``fjrm_dnismco_init``, ``fjrm_dnismco_output``, ``fjrm_dnismco_dynamics``,
         ``fjrm_dnismco_signals`` (parameters substituted), and its ``parametric`` form with
-        ``fjrm_dnismco_{init,output,dynamics,update,guard,param_guard}_p``.
+        ``fjrm_dnismco_{init,output,dynamics,signals,guard,param_guard,init_sampled,update}_p``.
     """
     _check_dims(nominal, gains, reference)
+    if hold not in ("foh", "zoh"):
+        raise ParameterError(f"build_dnismco: hold = {hold!r}: must be 'foh' or 'zoh'")
     if not Ts > 0:
         raise ParameterError(f"build_dnismco: Ts = {Ts}: must be > 0")
     n = nominal.n
@@ -207,12 +269,17 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     P = ca.SX.sym("p", playout.size)
     g, plant, Ts_sym = _unpack(P, n, gains)
     laws = _laws(g, plant, Ts_sym, reference, t, y, xi)
+    history = dnismco_history_layout(n)
+    xs = ca.SX.sym("xs", layout.size + history.size)     # sampled-data state [xi; history]
+    laws_s = _laws(g, plant, Ts_sym, reference, t, y, xs[:layout.size])
+    xs_next = _sample_update(g, Ts_sym, xs[:layout.size], xs[layout.size:], laws_s, hold, n)
 
     args, names = [t, y, xi, P], ["t", "y", "xi", "p"]
     opts = {"cse": True}
     output_p = ca.Function("fjrm_dnismco_output_p", args, [laws.sig["tau"]], names, ["tau"], opts)
     dynamics_p = ca.Function("fjrm_dnismco_dynamics_p", args, [laws.dxi], names, ["dxi"], opts)
-    update_p = ca.Function("fjrm_dnismco_update_p", args, [laws.xi_next], names, ["xi_next"], opts)
+    update_p = ca.Function("fjrm_dnismco_update_p", [t, y, xs, P], [xs_next], ["t", "y", "xs", "p"],
+                           ["xs_next"], opts)
     guard_p = ca.Function("fjrm_dnismco_guard_p", args, [laws.guard], names, ["guard"], opts)
     signals_p = ca.Function("fjrm_dnismco_signals_p", args, [laws.sig[k] for k in DNISMCO_SIGNALS],
                             names, list(DNISMCO_SIGNALS), opts)
@@ -232,11 +299,17 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     dqmd0 = signals_p(t0, y0, with_a, P)[DNISMCO_SIGNALS.index("dqmd_hat")]
     xi0 = ca.vertcat(with_a[:layout.slice("b").start], dqmd0)
     init_p = ca.Function("fjrm_dnismco_init_p", [t0, y0, P], [xi0], ["t0", "y0", "p"], ["xi0"], opts)
+    # The history starts as if the previous sample equalled the first: no extrapolation at t0.
+    do_input0 = _laws(g, plant, Ts_sym, reference, t0, y0, xi0).do_input
+    init_sampled_p = ca.Function("fjrm_dnismco_init_sampled_p", [t0, y0, P],
+                                 [ca.vertcat(xi0, xi0[layout.slice("a")], do_input0)],
+                                 ["t0", "y0", "p"], ["xs0"], opts)
 
     defaults = dnismco_param_defaults(nominal, gains, Ts)
     parametric = ParametricController(
         params=playout, defaults=defaults, positive=positive, init=init_p, output=output_p,
-        dynamics=dynamics_p, update=update_p, guard=guard_p, param_guard=param_guard_p)
+        dynamics=dynamics_p, signals=signals_p, guard=guard_p, param_guard=param_guard_p,
+        history=history, init_sampled=init_sampled_p, update=update_p, hold=hold)
     p0 = ca.DM(defaults)
     return Controller(name="dnismco", n=n, layout=layout,
                       init=_bake(init_p, "fjrm_dnismco_init", p0),

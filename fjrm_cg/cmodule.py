@@ -1,0 +1,125 @@
+"""The generated C controller module of a scenario's controller: spec, generation, check,
+build and load (the robot-specific side of :mod:`codegen.module`)."""
+
+from __future__ import annotations
+
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+
+from codegen import CodegenError
+from codegen.ctypes_api import CtypesModule, load_ctypes
+from codegen.module import (Block, DemoSpec, ModuleSpec, build_module, compare_dirs, generate_module,
+                            module_files)
+from symbolic import (DNISMCO_PARAM_DOCS, Controller, ScenarioParams, build_disturbance, build_plant,
+                      build_plant_rk4)
+
+__all__ = ["GENERATED_ROOT", "module_prefix", "controller_module_spec", "generate_controller_module",
+           "check_controller_module", "BuiltModule", "build_controller_module", "step_function",
+           "sampled_state_size"]
+
+#: Where the committed generated modules live, relative to the repository root.
+GENERATED_ROOT = Path("codegen") / "generated"
+
+#: Plant RK4 sub-step bound of the demo and the sampled-data loops [s].
+PLANT_MAX_SUBSTEP = 1e-4
+
+
+def module_prefix(controller: Controller) -> str:
+    return f"fjrm_{controller.name}"
+
+
+def sampled_state_size(controller: Controller) -> int:
+    """Size of the sampled-data controller state xs = [xi; history]."""
+    return controller.nx + _parametric(controller).history.size
+
+
+def _parametric(controller: Controller):
+    if controller.parametric is None:
+        raise CodegenError(f"controller {controller.name!r} has no parametric form to generate C for")
+    return controller.parametric
+
+
+def step_function(controller: Controller) -> ca.Function:
+    """``(t, y, xs, p) -> (tau, xs_next, guard)``: the controller's one-sample step.
+
+    tau and the guard are the continuous laws at the sample (on xs[:nx]); xs_next is the
+    parametric form's sampled-data update.
+    """
+    par = _parametric(controller)
+    n = controller.n
+    t = ca.SX.sym("t")
+    y = ca.SX.sym("y", 4 * n)
+    xs = ca.SX.sym("xs", sampled_state_size(controller))
+    p = ca.SX.sym("p", par.params.size)
+    xi = xs[:controller.nx]
+    return ca.Function(f"fjrm_{controller.name}_step_p", [t, y, xs, p],
+                       [par.output(t, y, xi, p), par.update(t, y, xs, p), par.guard(t, y, xi, p)],
+                       ["t", "y", "xs", "p"], ["tau", "xs_next", "guard"], {"cse": True})
+
+
+def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
+                           baked: bool = False) -> ModuleSpec:
+    """The :class:`~codegen.module.ModuleSpec` of ``controller`` with ``scenario``'s plant in the demo."""
+    par = _parametric(controller)
+    n = controller.n
+    plant_step = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance))
+    demo = DemoSpec(plant_step=plant_step, x0=scenario.initial.vector, horizon=scenario.T,
+                    max_substep=PLANT_MAX_SUBSTEP, print_period=1e-3,
+                    columns=tuple(f"{s}{i + 1}" for s in ("q", "dq", "qm", "dqm") for i in range(n)))
+    return ModuleSpec(
+        prefix=module_prefix(controller),
+        title=f"{controller.name.upper()} controller, {n} joints, generated from CasADi",
+        measurements=(Block("q", n, "link angles [rad]"), Block("dq", n, "link velocities [rad/s]"),
+                      Block("qm", n, "motor angles [rad]"), Block("dqm", n, "motor velocities [rad/s]")),
+        state=Block("xi", sampled_state_size(controller),
+                    "blocks " + ", ".join(f"{k}[{s}]" for k, s in controller.layout.blocks + par.history.blocks)),
+        output=Block("tau", n, "motor torques [N m]"),
+        guard=Block("guard", n, "ka_i^2 - e_i^2, e = q - q_d(t)"),
+        guard_doc="a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined",
+        params=tuple(Block(name, size, DNISMCO_PARAM_DOCS.get(name, name)) for name, size in par.params.blocks),
+        param_defaults=par.defaults, positive_params=par.positive, sample_time_param="Ts",
+        init=par.init_sampled, step=step_function(controller), param_check=par.param_guard,
+        baked=baked, demo=demo)
+
+
+def generate_controller_module(controller: Controller, scenario: ScenarioParams, out_dir: Path | str, *,
+                               baked: bool = False) -> Path:
+    """Generate the C module into ``out_dir`` and return it."""
+    return generate_module(controller_module_spec(controller, scenario, baked=baked), out_dir)
+
+
+def check_controller_module(controller: Controller, scenario: ScenarioParams, committed: Path | str, *,
+                            baked: bool = False) -> list[str]:
+    """Regenerate into a temporary folder; return the names of files that differ from ``committed``."""
+    spec = controller_module_spec(controller, scenario, baked=baked)
+    with tempfile.TemporaryDirectory() as tmp:
+        generate_module(spec, tmp)
+        return compare_dirs(committed, tmp, module_files(spec))
+
+
+@dataclass(frozen=True)
+class BuiltModule:
+    """A generated module compiled into a shared library, with both loaders."""
+
+    source_dir: Path
+    library: Path
+    prefix: str
+
+    def ctypes(self) -> CtypesModule:
+        return load_ctypes(self.library, self.source_dir / "manifest.json")
+
+    def external(self, kernel: str = "step") -> ca.Function:
+        """The CasADi kernel ``<prefix>_k_<kernel>`` through ``casadi.external``."""
+        return ca.external(f"{self.prefix}_k_{kernel}", str(self.library.resolve()))
+
+
+def build_controller_module(source_dir: Path | str, build_dir: Path | str, *, prefix: str,
+                            flags: tuple[str, ...] | None = None) -> BuiltModule:
+    """Compile a generated module (API + kernels) into ``build_dir/lib<prefix>.so``."""
+    src = Path(source_dir)
+    kwargs = {} if flags is None else {"flags": flags}
+    lib = build_module(src, Path(build_dir) / f"lib{prefix}.so", prefix=prefix, **kwargs)
+    return BuiltModule(source_dir=src, library=lib, prefix=prefix)
