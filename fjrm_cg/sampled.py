@@ -1,14 +1,9 @@
 """Sampled-data closed loops: a discrete-time controller at sample time Ts, the plant
 integrated between samples with the torque held (zero-order hold).
 
-Three drivers of the same loop:
-
-- :class:`SampledDataSimulator`: controller step and plant sub-steps compiled together
-  into C (fast; the deployment study);
-- :func:`run_with_module`: the generated C module, called through ctypes once per sample,
-  drives the loop (the deployed code, as a user would call it);
-- :func:`run_with_casadi`: the CasADi step Function evaluated by CasADi's virtual machine
-  (the symbolic reference).
+:class:`SampledDataSimulator` compiles controller step and plant sub-steps together into
+C (fast; the deployment study).  :mod:`fjrm_cg.crosscheck` drives the same loop with the
+generated C module through ctypes and with the CasADi step Function.
 """
 
 from __future__ import annotations
@@ -16,20 +11,18 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 import casadi as ca
 import numpy as np
 
-from codegen.ctypes_api import CtypesModule
 from symbolic import (Controller, ParameterError, ScenarioParams, build_disturbance, build_plant,
                       build_plant_rk4, build_reference)
 
 from .cmodule import PLANT_MAX_SUBSTEP, sampled_state_size, step_function
-from .simulate import ConstraintViolation, Divergence, _LoopSimulator
+from .simulate import _LoopSimulator
 
-__all__ = ["SampledDataSimulator", "SampledTrace", "plant_substeps", "controller_params",
-           "run_with_module", "run_with_casadi"]
+__all__ = ["SampledDataSimulator", "SampledTrace", "plant_substeps", "plant_sample_function",
+           "controller_params"]
 
 
 def plant_substeps(Ts: float) -> int:
@@ -49,19 +42,21 @@ def controller_params(controller: Controller, Ts: float) -> np.ndarray:
     return p
 
 
-def _plant_sample(scenario: ScenarioParams, Ts: float) -> ca.Function:
-    """``(y, tau, t) -> y_next``: the plant over one sample, ``plant_substeps(Ts)`` RK4 steps."""
+def plant_sample_function(scenario: ScenarioParams, substeps: int) -> ca.Function:
+    """``(y, tau, t, Ts) -> y_next``: the plant over one sample Ts [s] in ``substeps`` RK4 steps
+    with the torque held (zero-order hold)."""
     n = scenario.n
     rk4 = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance))
-    m = plant_substeps(Ts)
-    h = Ts / m
     y = ca.SX.sym("y", 4 * n)
     u = ca.SX.sym("u", n)
     t = ca.SX.sym("t")
+    Ts = ca.SX.sym("Ts")
+    h = Ts / substeps
     yk = y
-    for j in range(m):
+    for j in range(substeps):
         yk = rk4(yk, u, t + j * h, h)
-    return ca.Function("fjrm_plant_sample", [y, u, t], [yk], ["y", "tau", "t"], ["y_next"])
+    return ca.Function("fjrm_plant_sample", [y, u, t, Ts], [yk], ["y", "tau", "t", "Ts"], ["y_next"],
+                       {"cse": True})
 
 
 class SampledDataSimulator(_LoopSimulator):
@@ -86,22 +81,23 @@ class SampledDataSimulator(_LoopSimulator):
         n = scenario.n
         nx = 4 * n + sampled_state_size(controller)
         step = step_function(controller)
-        plant = _plant_sample(scenario, Ts)
+        plant = plant_sample_function(scenario, plant_substeps(Ts))
         x = ca.SX.sym("x", nx)
         t = ca.SX.sym("t")
-        y, xi = x[:4 * n], x[4 * n:]
-        tau, xi_next, _ = step(t, y, xi, ca.DM(p))
-        e_de = _errors(scenario, t, y)
-        sample = ca.Function("fjrm_sample_step", [x, t], [ca.vertcat(plant(y, tau, t), xi_next),
-                                                          ca.vertcat(e_de, tau)], ["x", "t"], ["x_next", "mon"],
-                             {"cse": True})
+        P = ca.SX.sym("p", p.size)
+        y, xs = x[:4 * n], x[4 * n:]
+        tau, xs_next, _ = step(t, y, xs, P)
+        Ts_p = P[controller.parametric.params.slice("Ts")]
+        sample = ca.Function("fjrm_sample_step", [x, t, P], [ca.vertcat(plant(y, tau, t, Ts_p), xs_next),
+                                                             ca.vertcat(_errors(scenario, t, y), tau)],
+                             ["x", "t", "p"], ["x_next", "mon"], {"cse": True})
         y0 = np.array(scenario.initial.vector)
         x0 = np.concatenate([y0, np.array(controller.parametric.init_sampled(0.0, y0, p)).ravel()])
         self.params = p
         self.Ts = Ts
         self._setup(scenario, controller, sample, dt=Ts, x0=x0,
                     library=f"fjrm_sampled_{controller.name}_{controller.parametric.hold}_m{plant_substeps(Ts)}",
-                    cache_dir=cache_dir, chunk_steps=chunk_steps)
+                    cache_dir=cache_dir, chunk_steps=chunk_steps, params=p)
 
 
 def _errors(scenario: ScenarioParams, t: ca.SX, y: ca.SX) -> ca.SX:
@@ -118,59 +114,3 @@ class SampledTrace:
     t: np.ndarray
     y: np.ndarray
     tau: np.ndarray
-
-
-def _run_loop(scenario: ScenarioParams, Ts: float, samples: int, x0_y: np.ndarray, xi0: np.ndarray,
-              step: Callable[[float, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]) -> SampledTrace:
-    plant = _plant_sample(scenario, Ts)
-    y = x0_y.copy()
-    xi = xi0
-    n = scenario.n
-    ts = np.arange(samples) * Ts
-    ys = np.empty((samples, 4 * n))
-    taus = np.empty((samples, n))
-    for k in range(samples):
-        tau, xi = step(ts[k], y, xi)
-        ys[k] = y
-        taus[k] = tau
-        y = np.asarray(plant(y, tau, ts[k])).ravel()
-        if not np.all(np.isfinite(y)):
-            raise Divergence(f"run diverged: plant state non-finite at t = {ts[k] + Ts:.6g} s",
-                             time=float(ts[k] + Ts), joint=None, kind="non-finite")
-    return SampledTrace(t=ts, y=ys, tau=taus)
-
-
-def run_with_module(module: CtypesModule, scenario: ScenarioParams, controller: Controller, Ts: float,
-                    samples: int) -> SampledTrace:
-    """Drive the loop with the generated C module through ctypes (one call per sample)."""
-    p = controller_params(controller, Ts)
-    y0 = np.array(scenario.initial.vector)
-    xi0 = module.init(0.0, y0, None if module.baked else p)
-    pp = None if module.baked else p
-    u = np.zeros(module.nu)
-
-    def step(t: float, y: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        status = module.step_raw(t, y, xi, pp, u)
-        if status == module.status_codes[f"{module.prefix.upper()}_ERR_GUARD"]:
-            raise ConstraintViolation(f"C step reported |e_i| >= ka_i at t = {t:.6g} s", time=t,
-                                      joint=None, kind="constraint")
-        if status:
-            raise Divergence(f"C step failed at t = {t:.6g} s: {module.status_string(status)}", time=t,
-                             joint=None, kind="non-finite")
-        return u.copy(), xi
-
-    return _run_loop(scenario, Ts, samples, y0, xi0.copy(), step)
-
-
-def run_with_casadi(scenario: ScenarioParams, controller: Controller, Ts: float, samples: int) -> SampledTrace:
-    """Drive the loop with the CasADi step Function evaluated in CasADi's virtual machine."""
-    p = controller_params(controller, Ts)
-    y0 = np.array(scenario.initial.vector)
-    xi0 = np.array(controller.parametric.init_sampled(0.0, y0, p)).ravel()
-    f = step_function(controller)
-
-    def step(t: float, y: np.ndarray, xi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        tau, xi_next, _ = f(t, y, xi, p)
-        return np.asarray(tau).ravel(), np.asarray(xi_next).ravel()
-
-    return _run_loop(scenario, Ts, samples, y0, xi0, step)

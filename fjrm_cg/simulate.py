@@ -184,7 +184,9 @@ class _LoopSimulator:
 
     def _setup(self, scenario: ScenarioParams, controller: Controller, step: ca.Function, *,
                dt: float, x0: np.ndarray, library: str, cache_dir: Path | str | None,
-               chunk_steps: int) -> None:
+               chunk_steps: int, params: np.ndarray | None = None) -> None:
+        """``step`` is ``(x, t) -> (x_next, mon)`` or, with ``params``, ``(x, t, p) -> ...``;
+        p is then a runtime input of the compiled code (one library serves every p)."""
         if controller.n != scenario.n:
             raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
         if chunk_steps < 1:
@@ -199,20 +201,28 @@ class _LoopSimulator:
         blocks = max(1, chunk_steps // self.stride)
         self.chunk_steps = blocks * self.stride
         self.nx = step.size1_in(0)
+        # Without parameters a 1-entry dummy keeps every signature the same (CasADi's code for
+        # an empty input does not compile with -Werror).
+        self._p = np.zeros(1) if params is None else np.asarray(params, dtype=float)
         x = ca.SX.sym("x", self.nx)
         t = ca.SX.sym("t")
-        x_next, mon = step(x, t)
+        p = ca.SX.sym("p", self._p.size)
+        x_next, mon = step(x, t) if params is None else step(x, t, p)
         # A non-finite entry anywhere in x_next makes its sum non-finite.
-        full = ca.Function("fjrm_sim_step", [x, t], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
-                           ["x", "t"], ["x_next", "mon"])
+        full = ca.Function("fjrm_sim_step", [x, t, p], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
+                           ["x", "t", "p"], ["x_next", "mon"])
         xb = ca.MX.sym("x", self.nx)
         tb = ca.MX.sym("t", 1, self.stride)
-        xs_b, mon_b = full.mapaccum("fjrm_sim_block_acc", self.stride)(xb, tb)
-        block = ca.Function("fjrm_sim_block", [xb, tb], [xs_b[:, -1], mon_b], ["x", "t"], ["x_end", "mon"])
+        pb = ca.MX.sym("p", self._p.size)
+        xs_b, mon_b = full.mapaccum("fjrm_sim_block_acc", self.stride)(xb, tb, pb)
+        block = ca.Function("fjrm_sim_block", [xb, tb, pb], [xs_b[:, -1], mon_b], ["x", "t", "p"],
+                            ["x_end", "mon"])
         xc = ca.MX.sym("x0", self.nx)
         tc = ca.MX.sym("t", 1, self.chunk_steps)
-        chunk = ca.Function("fjrm_sim_chunk", [xc, tc], block.mapaccum("fjrm_sim_acc", blocks)(xc, tc),
-                            ["x0", "t"], ["x_rec", "mon"])
+        pc = ca.MX.sym("p", self._p.size)
+        chunk = ca.Function("fjrm_sim_chunk", [xc, tc, pc],
+                            block.mapaccum("fjrm_sim_acc", blocks)(xc, tc, pc), ["x0", "t", "p"],
+                            ["x_rec", "mon"])
         started = time.perf_counter()
         lib = compile_cached([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
                              library)
@@ -229,7 +239,7 @@ class _LoopSimulator:
         """Replay ``count`` steps from ``x_start`` and name the first non-finite state entry."""
         x = x_start
         for k in range(k_start, k_start + count):
-            x = np.asarray(self._step(x, k * self.dt)[0]).ravel()
+            x = np.asarray(self._step(x, k * self.dt, self._p)[0]).ravel()
             bad = ~np.isfinite(x)
             if bad.any():
                 return _state_name(int(np.argmax(bad)), self.scenario.n, self.controller)
@@ -313,7 +323,7 @@ class _LoopSimulator:
             if steps - k >= self.chunk_steps:
                 m = self.chunk_steps
                 t = (k + np.arange(m)) * dt
-                x_rec, mon = self._chunk(x, t[None, :])
+                x_rec, mon = self._chunk(x, t[None, :], self._p)
                 x_rec, mon = np.asarray(x_rec), np.asarray(mon)
                 held &= self._check(t, mon, x, k, stop_at_constraint)
                 # k is a multiple of the stride here: rows at k, k + stride, ...
@@ -324,7 +334,7 @@ class _LoopSimulator:
             else:
                 m = 1
                 t = np.array([k * dt])
-                x_next, mon = self._step(x, t[0])
+                x_next, mon = self._step(x, t[0], self._p)
                 x_next, mon = np.asarray(x_next).ravel(), np.asarray(mon)
                 held &= self._check(t, mon, x, k, stop_at_constraint)
                 if k % self.stride == 0:
@@ -338,7 +348,7 @@ class _LoopSimulator:
                 progress(k * dt, sc.T)
         # Final sample at t = steps * dt.
         t_end = steps * dt
-        mon_end = np.asarray(self._step(x, t_end)[1]).reshape(-1, 1)[:3 * n]
+        mon_end = np.asarray(self._step(x, t_end, self._p)[1]).reshape(-1, 1)[:3 * n]
         held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
         acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
         if steps % self.stride == 0:

@@ -1,0 +1,261 @@
+"""Cross-checks of the generated C controller against the CasADi Functions.
+
+Each check returns a :class:`verification.compare.Comparison` record.  The seeds and
+sample counts are fixed and stated in the records' ``method``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from codegen import compile_cached, load
+from codegen.ctypes_api import CtypesModule
+from codegen.module import build_with_make
+from symbolic import Controller, ScenarioParams
+from verification.compare import Comparison, compare_arrays
+
+from .cmodule import (BuiltModule, build_controller_module, generate_controller_module, module_prefix,
+                      sampled_state_size, step_function)
+from .sampled import (SampledDataSimulator, SampledTrace, controller_params, plant_sample_function,
+                      plant_substeps)
+from .simulate import Simulator, default_cache_dir
+
+__all__ = ["POINTWISE_RTOL", "LOOP_RTOL", "SAMPLED_VS_CONTINUOUS", "POINTWISE_SEED", "random_points",
+           "pointwise_checks", "closed_loop_checks", "sampled_vs_continuous_check", "run_crosscheck",
+           "ModuleBuild", "prepare_module"]
+
+#: Compiled C and CasADi's virtual machine evaluate the same expression graph in IEEE
+#: double; differences come from operation order and libm only (a few ulp): 1e-12 relative
+#: is the issue's bound and leaves ~1e3 ulp of headroom.
+POINTWISE_RTOL = 1e-12
+#: Over 100,000 samples of a strongly damped loop, rounding differences stay small: the
+#: issue's bound, 1e-9 relative to each signal's range.
+LOOP_RTOL = 1e-9
+#: The sampled-data run at Ts = 1e-4 s must reproduce the continuous tail error within 10%.
+SAMPLED_VS_CONTINUOUS = 0.10
+#: Seed of the random operating points.
+POINTWISE_SEED = 20221114
+
+
+@dataclass(frozen=True)
+class ModuleBuild:
+    """A freshly generated and compiled module with its loaders."""
+
+    built: BuiltModule
+    module: CtypesModule
+    make_dir: Path
+
+
+def prepare_module(controller: Controller, scenario: ScenarioParams, work: Path) -> ModuleBuild:
+    """Generate the module into ``work/src``, build the shared library and the Makefile targets."""
+    src = generate_controller_module(controller, scenario, work / "src")
+    px = module_prefix(controller)
+    built = build_controller_module(src, work / "lib", prefix=px)
+    make_dir = build_with_make(src, work / "make")
+    return ModuleBuild(built=built, module=built.ctypes(), make_dir=make_dir)
+
+
+def random_points(controller: Controller, scenario: ScenarioParams, count: int, seed: int = POINTWISE_SEED
+                  ) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]:
+    """``count`` seeded (t, y, xs, p) inside the operating region.
+
+    p: every positive parameter at U(0.7, 1.3) x its default, Ts log-uniform in [1e-5, 1e-3] s;
+    y: |e_i| < 0.9 ka_i, velocity errors and motor offsets of order 1; xs: U(-1, 1).
+    """
+    par = controller.parametric
+    rng = np.random.default_rng(seed)
+    n = controller.n
+    nxs = sampled_state_size(controller)
+    p0 = par.defaults_array()
+    ref = scenario.reference
+    out = []
+    for _ in range(count):
+        p = p0.copy()
+        for name in par.positive:
+            sl = par.params.slice(name)
+            p[sl] = p0[sl] * rng.uniform(0.7, 1.3, sl.stop - sl.start)
+        p[par.params.slice("Ts")] = 10 ** rng.uniform(-5, -3)
+        t = rng.uniform(0, scenario.T)
+        qd = np.array([ref.offsets[i] + sum(s.amplitude * np.sin(s.frequency * t + s.phase) for s in ref.terms[i])
+                       for i in range(n)])
+        ka = p[par.params.slice("ka")]
+        q = qd + rng.uniform(-0.9, 0.9, n) * ka
+        dq = rng.uniform(-1, 1, n)
+        qm = q + rng.uniform(-0.2, 0.2, n)
+        dqm = dq + rng.uniform(-1, 1, n)
+        out.append((t, np.concatenate([q, dq, qm, dqm]), rng.uniform(-1, 1, nxs), p))
+    return out
+
+
+def pointwise_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,
+                     count: int = 10_000, seed: int = POINTWISE_SEED) -> list[Comparison]:
+    """The C step (ctypes API, and casadi.external kernel) against the CasADi Function."""
+    f = step_function(controller)
+    ext = build.built.external("step")
+    m = build.module
+    pts = random_points(controller, scenario, count, seed)
+    ref_tau, ref_x, c_tau, c_x, e_tau, e_x = [], [], [], [], [], []
+    for t, y, xs, p in pts:
+        tau, xs_next, _ = f(t, y, xs, p)
+        ref_tau.append(np.asarray(tau).ravel())
+        ref_x.append(np.asarray(xs_next).ravel())
+        u, xn = m.step(t, y, xs, p)
+        c_tau.append(u)
+        c_x.append(xn)
+        tau_e, xs_e, _ = ext(t, y, xs, p)
+        e_tau.append(np.asarray(tau_e).ravel())
+        e_x.append(np.asarray(xs_e).ravel())
+    method = f"{count} seeded random (t, y, xs, p), seed {seed}, inside the operating region"
+    ref_tau, ref_x = np.array(ref_tau), np.array(ref_x)
+    return [
+        _rowwise("pointwise torque: C API (ctypes) vs CasADi", method, np.array(c_tau), ref_tau),
+        _rowwise("pointwise next state: C API (ctypes) vs CasADi", method, np.array(c_x), ref_x),
+        _rowwise("pointwise torque: casadi.external kernel vs CasADi", method, np.array(e_tau), ref_tau),
+        _rowwise("pointwise next state: casadi.external kernel vs CasADi", method, np.array(e_x), ref_x),
+    ]
+
+
+def _rowwise(name: str, method: str, actual: np.ndarray, reference: np.ndarray) -> Comparison:
+    """Relative error per point (normwise over the point's vector); worst over the points."""
+    worst = None
+    for a, r in zip(actual, reference):
+        c = compare_arrays(name, method, a, r, rtol=POINTWISE_RTOL)
+        if worst is None or c.max_rel > worst.max_rel:
+            worst = c
+    ulp = max(compare_arrays(name, method, a, r, rtol=POINTWISE_RTOL).max_ulp
+              for a, r in zip(actual, reference))
+    abs_ = float(np.abs(actual - reference).max())
+    assert worst is not None
+    passed = bool(np.all(np.isfinite(actual)) and worst.max_rel <= POINTWISE_RTOL)
+    return Comparison(name=name, method=method + "; relative per point, normwise", max_abs=abs_,
+                      max_rel=worst.max_rel, max_ulp=ulp, tolerance=POINTWISE_RTOL, passed=passed)
+
+
+class _CompiledPlant:
+    """The plant over one sample, compiled (shared by both loop drivers)."""
+
+    def __init__(self, scenario: ScenarioParams, Ts: float, cache_dir: Path) -> None:
+        f = plant_sample_function(scenario, plant_substeps(Ts))
+        lib = compile_cached([f], cache_dir, f"fjrm_plant_sample_m{plant_substeps(Ts)}")
+        self.f = load(lib, "fjrm_plant_sample")
+        self.Ts = Ts
+
+    def __call__(self, y: np.ndarray, tau: np.ndarray, t: float) -> np.ndarray:
+        return np.asarray(self.f(y, tau, t, self.Ts)).ravel()
+
+
+def _drive(scenario: ScenarioParams, Ts: float, samples: int, y0: np.ndarray, xs0: np.ndarray,
+           step, plant: _CompiledPlant) -> SampledTrace:
+    y, xs = y0.copy(), xs0.copy()
+    n = scenario.n
+    ts = np.arange(samples) * Ts
+    ys = np.empty((samples, 4 * n))
+    taus = np.empty((samples, n))
+    for k in range(samples):
+        tau, xs = step(ts[k], y, xs)
+        ys[k] = y
+        taus[k] = tau
+        y = plant(y, tau, ts[k])
+    return SampledTrace(t=ts, y=ys, tau=taus)
+
+
+def closed_loop_traces(controller: Controller, scenario: ScenarioParams, module: CtypesModule, Ts: float,
+                       cache_dir: Path) -> tuple[SampledTrace, SampledTrace]:
+    """The sampled-data loop over the scenario horizon driven by the C API and by CasADi."""
+    p = controller_params(controller, Ts)
+    y0 = np.array(scenario.initial.vector)
+    samples = int(round(scenario.T / Ts))
+    plant = _CompiledPlant(scenario, Ts, cache_dir)
+    f = step_function(controller)
+    u = np.zeros(module.nu)
+
+    def c_step(t: float, y: np.ndarray, xs: np.ndarray):
+        status = module.step_raw(t, y, xs, p, u)
+        if status:
+            raise RuntimeError(f"C step failed at t = {t}: {module.status_string(status)}")
+        return u.copy(), xs
+
+    def casadi_step(t: float, y: np.ndarray, xs: np.ndarray):
+        tau, xs_next, _ = f(t, y, xs, p)
+        return np.asarray(tau).ravel(), np.asarray(xs_next).ravel()
+
+    xs0_c = module.init(0.0, y0, p)
+    xs0 = np.asarray(controller.parametric.init_sampled(0.0, y0, p)).ravel()
+    return (_drive(scenario, Ts, samples, y0, xs0_c, c_step, plant),
+            _drive(scenario, Ts, samples, y0, xs0, casadi_step, plant))
+
+
+def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
+    rows = list(csv.reader(io.StringIO(text)))
+    return rows[0], np.array(rows[1:], dtype=float)
+
+
+def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,
+                       Ts: float = 1e-4, cache_dir: Path | None = None) -> list[Comparison]:
+    """C-driven vs CasADi-driven sampled-data loop, and the standalone C demo's CSV."""
+    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
+    n = scenario.n
+    c_tr, ref_tr = closed_loop_traces(controller, scenario, build.module, Ts, cache)
+    method = (f"sampled-data loop, Ts = {Ts:g} s, T = {scenario.T:g} s, plant RK4 between samples; "
+              "relative to each signal's largest magnitude")
+    out = []
+    for label, sl in (("q", slice(0, n)), ("qm", slice(2 * n, 3 * n))):
+        out.append(compare_arrays(f"closed loop {label}: C API vs CasADi step", method,
+                                  c_tr.y[:, sl], ref_tr.y[:, sl], rtol=LOOP_RTOL))
+    out.append(compare_arrays("closed loop tau: C API vs CasADi step", method, c_tr.tau, ref_tr.tau,
+                              rtol=LOOP_RTOL))
+    # The standalone demo (built by the generated Makefile) prints every millisecond.
+    px = module_prefix(controller)
+    proc = subprocess.run([str(build.make_dir / f"{px}_demo"), repr(scenario.T)], capture_output=True,
+                          text=True, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{px}_demo failed ({proc.returncode}): {proc.stderr}")
+    header, data = read_demo_csv(proc.stdout)
+    every = int(round(1e-3 / Ts))
+    ref_rows = ref_tr.y[::every]
+    ref_tau = ref_tr.tau[::every]
+    k = min(len(data), len(ref_rows))
+    demo_method = method + f"; demo CSV rows every {every} samples ({k} rows)"
+    out.append(compare_arrays("demo CSV q: C demo vs CasADi step", demo_method, data[:k, 1:1 + n],
+                              ref_rows[:k, :n], rtol=LOOP_RTOL))
+    out.append(compare_arrays("demo CSV qm: C demo vs CasADi step", demo_method, data[:k, 1 + 2 * n:1 + 3 * n],
+                              ref_rows[:k, 2 * n:3 * n], rtol=LOOP_RTOL))
+    out.append(compare_arrays("demo CSV tau: C demo vs CasADi step", demo_method, data[:k, 1 + 4 * n:],
+                              ref_tau[:k], rtol=LOOP_RTOL))
+    if k != int(round(scenario.T / Ts)) // every:
+        raise RuntimeError(f"demo printed {len(data)} rows, expected {int(round(scenario.T / Ts)) // every}")
+    return out
+
+
+def sampled_vs_continuous_check(controller: Controller, scenario: ScenarioParams, *, Ts: float = 1e-4,
+                                cache_dir: Path | None = None) -> Comparison:
+    """tail_max_abs_e of the sampled-data run at Ts against the continuous-time simulation."""
+    cont = Simulator(scenario, controller, cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    samp = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    a, r = np.array(samp), np.array(cont)
+    rel = float(np.max(np.abs(a - r) / r))
+    return Comparison(
+        name=f"sampled-data (Ts = {Ts:g} s) vs continuous tail_max_abs_e",
+        method=(f"T = {scenario.T:g} s, continuous RK4 dt = {scenario.dt:g} s; per joint |sampled - continuous|"
+                f" / continuous; sampled {', '.join(f'{v:.4e}' for v in a)} rad, continuous "
+                f"{', '.join(f'{v:.4e}' for v in r)} rad"),
+        max_abs=float(np.max(np.abs(a - r))), max_rel=rel, max_ulp=float("nan"),
+        tolerance=SAMPLED_VS_CONTINUOUS, passed=rel <= SAMPLED_VS_CONTINUOUS)
+
+
+def run_crosscheck(controller: Controller, scenario: ScenarioParams, *, work: Path | None = None,
+                   count: int = 10_000, cache_dir: Path | None = None) -> list[Comparison]:
+    """Every check, in order: pointwise, closed loop and demo, sampled vs continuous."""
+    with tempfile.TemporaryDirectory() as tmp:
+        build = prepare_module(controller, scenario, Path(work) if work is not None else Path(tmp))
+        records = pointwise_checks(controller, scenario, build, count=count)
+        records += closed_loop_checks(controller, scenario, build, cache_dir=cache_dir)
+        records.append(sampled_vs_continuous_check(controller, scenario, cache_dir=cache_dir))
+    return records
