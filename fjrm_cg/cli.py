@@ -11,9 +11,12 @@ from typing import Sequence
 from codegen import CodegenError
 from symbolic import ParameterError, ScenarioParams
 
+from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
 from .controllers import CONTROLLER_NAMES, UnknownControllerError, build_controller
+from .crosscheck import run_crosscheck
+from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, write_deploy_study
 from .figures import plot_paper_figures
-from .outputs import write_failure_json, write_metrics_json, write_trajectory_csv
+from .outputs import write_failure_json, write_json_atomic, write_metrics_json, write_trajectory_csv
 from .simulate import SimulationError, Simulator
 
 __all__ = ["main", "build_parser"]
@@ -70,6 +73,30 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--cache", type=Path, default=None,
                      help="directory for compiled simulators (default $FJRM_CG_CACHE or ~/.cache/fjrm-cg)")
     sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+    gen = sub.add_parser("codegen", help="generate the C controller module (or check the committed one)")
+    gen.add_argument("--controller", default="dnismco", help="controller name (default dnismco)")
+    gen.add_argument("--out", type=Path, default=None,
+                     help="output folder (default codegen/generated/<controller>[_baked])")
+    gen.add_argument("--baked", action="store_true",
+                     help="compile the parameters in as constants (the C API then takes no p)")
+    gen.add_argument("--check", action="store_true",
+                     help="do not write: exit 1 if the folder differs from a fresh generation")
+
+    xc = sub.add_parser("crosscheck", help="cross-check the generated C against the CasADi Functions")
+    xc.add_argument("--controller", default="dnismco", help="controller name (default dnismco)")
+    xc.add_argument("--out", type=Path, default=Path("out/crosscheck"), help="output folder")
+    xc.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
+    xc.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+
+    dep = sub.add_parser("deploy-study", help="sampled-data runs over controller sample times Ts")
+    dep.add_argument("--out", type=Path, default=Path("out/deploy-study"), help="output folder")
+    dep.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
+    dep.add_argument("--Ts", type=_positive_float, nargs="+", default=None,
+                     help="sample times [s] (default 1e-5 ... 2e-3)")
+    dep.add_argument("--hold", nargs="+", default=["foh", "zoh"], choices=["foh", "zoh"],
+                     help="update input models to compare (default both)")
+    dep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     return parser
 
 
@@ -102,12 +129,68 @@ def _simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _codegen(args: argparse.Namespace) -> int:
+    scenario = ScenarioParams.section4()
+    controller = build_controller(args.controller, scenario)
+    out = args.out if args.out is not None else GENERATED_ROOT / (controller.name + ("_baked" if args.baked else ""))
+    if args.check:
+        if not (out / "manifest.json").is_file():
+            print(f"fjrm-cg: codegen --check: {out} holds no generated module", file=sys.stderr)
+            return EXIT_FAILED
+        differ = check_controller_module(controller, scenario, out, baked=args.baked)
+        if differ:
+            print(f"fjrm-cg: codegen --check: {out} differs from a fresh generation in: "
+                  f"{', '.join(differ)} (run 'fjrm-cg codegen{' --baked' if args.baked else ''}')",
+                  file=sys.stderr)
+            return EXIT_FAILED
+        print(f"codegen --check: {out} matches a fresh generation byte for byte")
+        return EXIT_OK
+    generate_controller_module(controller, scenario, out, baked=args.baked)
+    print(f"codegen {controller.name}: wrote {out} ({'baked' if args.baked else 'runtime'} parameters)")
+    return EXIT_OK
+
+
+def _crosscheck(args: argparse.Namespace) -> int:
+    if args.count < 1:
+        raise ParameterError(f"--count = {args.count}: must be >= 1")
+    scenario = ScenarioParams.section4()
+    controller = build_controller(args.controller, scenario)
+    records = run_crosscheck(controller, scenario, work=args.out / "build", count=args.count,
+                             cache_dir=args.cache)
+    write_json_atomic(args.out / "crosscheck.json", {"controller": controller.name,
+                                                     "checks": [r.as_dict() for r in records]})
+    for r in records:
+        print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: max abs {r.max_abs:.3e}, max rel {r.max_rel:.3e}"
+              f" (tol {r.tolerance:g}), max ulp {r.max_ulp:g}")
+    print(f"wrote {args.out / 'crosscheck.json'}")
+    return EXIT_OK if all(r.passed for r in records) else EXIT_FAILED
+
+
+def _deploy_study(args: argparse.Namespace) -> int:
+    scenario = ScenarioParams.section4(T=args.T)
+    grid = tuple(args.Ts) if args.Ts else DEFAULT_TS_GRID
+    rows = run_deploy_study(scenario, Ts_grid=grid, holds=tuple(args.hold), cache_dir=args.cache)
+    paths = write_deploy_study(rows, args.out, scenario=scenario)
+    for h in args.hold:
+        best = largest_ts_within(rows, h)
+        print(f"deploy-study {h}: largest Ts with tail max |e| <= 1e-4 rad (and at every smaller Ts): "
+              f"{'none' if best is None else f'{best:g} s'}")
+    print(f"wrote {', '.join(str(p) for p in paths)}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``fjrm-cg``; returns the exit status."""
     args = build_parser().parse_args(argv)
     try:
         if args.command == "simulate":
             return _simulate(args)
+        if args.command == "codegen":
+            return _codegen(args)
+        if args.command == "crosscheck":
+            return _crosscheck(args)
+        if args.command == "deploy-study":
+            return _deploy_study(args)
     except (ParameterError, UnknownControllerError) as exc:
         print(f"fjrm-cg: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
