@@ -87,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
     xc.add_argument("--controller", default="dnismco", help="controller name (default dnismco)")
     xc.add_argument("--out", type=Path, default=Path("out/crosscheck"), help="output folder")
     xc.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
+    xc.add_argument("--T", type=_positive_float, default=10.0, help="closed-loop horizon [s] (default 10)")
     xc.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     dep = sub.add_parser("deploy-study", help="sampled-data runs over controller sample times Ts")
@@ -153,7 +154,7 @@ def _codegen(args: argparse.Namespace) -> int:
 def _crosscheck(args: argparse.Namespace) -> int:
     if args.count < 1:
         raise ParameterError(f"--count = {args.count}: must be >= 1")
-    scenario = ScenarioParams.section4()
+    scenario = ScenarioParams.section4(T=args.T)
     controller = build_controller(args.controller, scenario)
     records = run_crosscheck(controller, scenario, work=args.out / "build", count=args.count,
                              cache_dir=args.cache)

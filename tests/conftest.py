@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from fjrm_cg import Simulator, build_controller
@@ -39,3 +41,24 @@ def section4_run_half_dt(cache_dir):
 @pytest.fixture(scope="session")
 def three_link_run(cache_dir):
     return _run(ScenarioParams.section4(links=3, T=4.0), cache_dir)
+
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def dnismco():
+    sc = ScenarioParams.section4()
+    return build_controller("dnismco", sc)
+
+
+@pytest.fixture(scope="session")
+def committed_module_dir():
+    return REPO / "codegen" / "generated" / "dnismco"
+
+
+@pytest.fixture(scope="session")
+def module_build(dnismco, section4, tmp_path_factory):
+    """The module freshly generated, compiled (shared library) and built with its Makefile."""
+    from fjrm_cg.crosscheck import prepare_module
+    return prepare_module(dnismco, section4, tmp_path_factory.mktemp("module"))

@@ -1,0 +1,192 @@
+"""The generated C controller module: determinism, hygiene, compilation, API behaviour."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+
+import numpy as np
+import pytest
+
+from codegen import STRICT_FLAGS
+from codegen.harness import fuzz_harness_source
+from codegen.module import build_module, module_files
+from fjrm_cg.cmodule import (check_controller_module, controller_module_spec, generate_controller_module,
+                             sampled_state_size)
+from fjrm_cg.sampled import controller_params
+
+CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.h", "fjrm_dnismco_kernels.h")
+
+
+@pytest.mark.parametrize("baked", [False, True], ids=["runtime", "baked"])
+def test_committed_module_matches_fresh_generation(dnismco, section4, committed_module_dir, baked):
+    folder = committed_module_dir.parent / ("dnismco_baked" if baked else "dnismco")
+    assert check_controller_module(dnismco, section4, folder, baked=baked) == []
+
+
+def test_regeneration_is_byte_identical(dnismco, section4, tmp_path):
+    a = generate_controller_module(dnismco, section4, tmp_path / "a")
+    b = generate_controller_module(dnismco, section4, tmp_path / "b")
+    for name in module_files(controller_module_spec(dnismco, section4)):
+        assert (a / name).read_bytes() == (b / name).read_bytes(), name
+
+
+def test_check_detects_a_changed_file(dnismco, section4, tmp_path):
+    folder = generate_controller_module(dnismco, section4, tmp_path / "m")
+    text = (folder / "fjrm_dnismco.c").read_text()
+    (folder / "fjrm_dnismco.c").write_text(text.replace("return 1;", "return 2;", 1))
+    assert check_controller_module(dnismco, section4, folder) == ["fjrm_dnismco.c"]
+
+
+_FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|printf|fprintf|puts|putchar|fopen|exit|abort)\s*\(")
+# File-scope "static" data that is not const (functions and const tables are fine).
+_STATIC_DATA = re.compile(r"^static\s+(?!const\b)(?!inline\b)[^(]*?(=|;)\s*$", re.MULTILINE)
+
+
+@pytest.mark.parametrize("name", CONTROLLER_SOURCES)
+def test_controller_sources_do_not_allocate_print_or_keep_state(committed_module_dir, name):
+    text = (committed_module_dir / name).read_text()
+    code = re.sub(r"/\*.*?\*/", "", text, flags=re.DOTALL)
+    code = re.sub(r"//[^\n]*", "", code)
+    assert not _FORBIDDEN.search(code), _FORBIDDEN.search(code)
+    assert not _STATIC_DATA.search(code), _STATIC_DATA.search(code)
+    assert "stdio.h" not in code and "stdlib.h" not in code
+
+
+def test_hygiene_patterns_can_fail():
+    assert _FORBIDDEN.search("  x = malloc(3);")
+    assert _STATIC_DATA.search("static double last_value = 0.0;\n")
+    assert not _STATIC_DATA.search("static const double table[2] = {1, 2};\n")
+
+
+@pytest.mark.parametrize("opt", ["-O2", "-O3"])
+def test_module_compiles_with_strict_flags(committed_module_dir, tmp_path, opt):
+    lib = build_module(committed_module_dir, tmp_path / "lib.so", prefix="fjrm_dnismco",
+                       flags=STRICT_FLAGS + (opt,))
+    assert lib.stat().st_size > 0
+
+
+def test_header_documents_status_codes_and_sizes(committed_module_dir):
+    header = (committed_module_dir / "fjrm_dnismco.h").read_text()
+    for code in ("OK 0", "ERR_NULL 1", "ERR_NONFINITE_INPUT 2", "ERR_BAD_PARAM 3", "ERR_GUARD 4",
+                 "ERR_NONFINITE_OUTPUT 5", "ERR_KERNEL 6"):
+        assert f"#define FJRM_DNISMCO_{code}  /* " in header
+    assert "#define FJRM_DNISMCO_NX 80 " in header and "#define FJRM_DNISMCO_NP 31 " in header
+    assert "#define FJRM_DNISMCO_P_DEFAULTS { 500.0, 500.0, 500.0, 500.0, 35.0, 20.0," in header
+
+
+def _point(dnismco, section4):
+    y0 = np.array(section4.initial.vector)
+    p = controller_params(dnismco, 1e-4)
+    return y0, p
+
+
+def test_ctypes_defaults_match_python(module_build, dnismco):
+    np.testing.assert_array_equal(module_build.module.default_params(), dnismco.parametric.defaults_array())
+
+
+@pytest.mark.parametrize("where", ["t", "q", "dqm", "xi", "p"])
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_nonfinite_input_is_rejected_and_leaves_state(module_build, dnismco, section4, where, value):
+    m = module_build.module
+    y, p = _point(dnismco, section4)
+    xi = m.init(0.0, y, p)
+    t = 0.0
+    if where == "t":
+        t = value
+    elif where == "q":
+        y[0] = value
+    elif where == "dqm":
+        y[7] = value
+    elif where == "xi":
+        xi[5] = value
+    else:
+        p = p.copy()
+        p[3] = value
+    before = xi.copy()
+    u = np.full(m.nu, 7.0)
+    status = m.step_raw(t, y, xi, p, u)
+    assert status == m.status_codes["FJRM_DNISMCO_ERR_NONFINITE_INPUT"]
+    np.testing.assert_array_equal(xi, before)
+    np.testing.assert_array_equal(u, 7.0)
+
+
+def test_constraint_violation_has_its_own_code(module_build, dnismco, section4):
+    m = module_build.module
+    y, p = _point(dnismco, section4)
+    xi = m.init(0.0, y, p)
+    before = xi.copy()
+    y[1] = 0.1          # e_2 = 0.1 = ka_2 at t = 0 (q_d(0) = 0)
+    u = np.zeros(m.nu)
+    assert m.step_raw(0.0, y, xi, p, u) == m.status_codes["FJRM_DNISMCO_ERR_GUARD"]
+    np.testing.assert_array_equal(xi, before)
+    y[1] = 0.0999       # just inside: accepted
+    assert m.step_raw(0.0, y, xi, p, u) == 0
+    assert "ka" in m.status_string(m.status_codes["FJRM_DNISMCO_ERR_GUARD"])
+
+
+@pytest.mark.parametrize("block", ["zeta1", "Ts", "ka", "masses"])
+@pytest.mark.parametrize("value", [0.0, -1.0])
+def test_non_positive_parameter_is_rejected(module_build, dnismco, section4, block, value):
+    m = module_build.module
+    y, p = _point(dnismco, section4)
+    xi = m.init(0.0, y, p)
+    bad = p.copy()
+    bad[dnismco.parametric.params.slice(block).start] = value
+    u = np.zeros(m.nu)
+    assert m.step_raw(0.0, y, xi.copy(), bad, u) == m.status_codes["FJRM_DNISMCO_ERR_BAD_PARAM"]
+    assert m.init_raw(0.0, y, bad, xi.copy()) == m.status_codes["FJRM_DNISMCO_ERR_BAD_PARAM"]
+
+
+def test_two_controllers_in_one_process_are_independent(module_build, dnismco, section4):
+    """Interleaved stepping of two states gives exactly what each gives alone."""
+    m = module_build.module
+    y, p = _point(dnismco, section4)
+    y2 = y.copy()
+    y2[0] = 0.03
+    alone = []
+    for yy in (y, y2):
+        xi = m.init(0.0, yy, p)
+        for k in range(50):
+            u, xi = m.step(k * 1e-4, yy, xi, p)
+        alone.append((u, xi))
+    xa, xb = m.init(0.0, y, p), m.init(0.0, y2, p)
+    for k in range(50):
+        ua, xa = m.step(k * 1e-4, y, xa, p)
+        ub, xb = m.step(k * 1e-4, y2, xb, p)
+    np.testing.assert_array_equal(ua, alone[0][0])
+    np.testing.assert_array_equal(xb, alone[1][1])
+    assert not np.array_equal(xa, xb)
+
+
+def test_casadi_external_loads_the_kernels(module_build, dnismco, section4):
+    y, p = _point(dnismco, section4)
+    xs = np.asarray(dnismco.parametric.init_sampled(0.0, y, p)).ravel()
+    assert xs.size == sampled_state_size(dnismco)
+    ext = module_build.built.external("step")
+    tau, xs_next, guard = ext(0.0, y, xs, p)
+    u, xn = module_build.module.step(0.0, y, xs, p)
+    np.testing.assert_array_equal(np.asarray(tau).ravel(), u)
+    np.testing.assert_array_equal(np.asarray(xs_next).ravel(), xn)
+
+
+def test_sanitizers_find_nothing_in_100000_random_inputs(committed_module_dir, dnismco, section4, tmp_path):
+    """AddressSanitizer + UndefinedBehaviorSanitizer over 100,000 seeded inputs (NaN, Inf, huge)."""
+    spec = controller_module_spec(dnismco, section4)
+    src = tmp_path / "fuzz.c"
+    src.write_text(fuzz_harness_source(spec, iterations=100_000, seed=7, t_range=(0.0, 0.05),
+                                       ranges=[(-0.06, 0.06), (-1.0, 1.0), (-1.0, 1.0), (-5.0, 5.0)]))
+    exe = tmp_path / "fuzz"
+    d = committed_module_dir
+    cmd = ["gcc", *STRICT_FLAGS, "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+           "-fno-omit-frame-pointer", "-I", str(d), str(src), str(d / "fjrm_dnismco.c"),
+           str(d / "fjrm_dnismco_kernels.c"), "-o", str(exe), "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    proc = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "runtime error" not in proc.stderr and "AddressSanitizer" not in proc.stderr
+    counts = dict(kv.split("=") for kv in proc.stdout.split() if "=" in kv)
+    assert counts["failures"] == "0"
+    # Every path was exercised: success, non-finite input, bad parameter, guard, non-finite output.
+    for status in ("status0", "status2", "status3", "status4", "status5"):
+        assert int(counts[status]) > 100, counts

@@ -1,0 +1,96 @@
+"""The generated C against the CasADi Functions: pointwise, closed loop, demo, sampled vs continuous."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fjrm_cg.cli import EXIT_FAILED, EXIT_OK, main
+from fjrm_cg.crosscheck import (LOOP_RTOL, POINTWISE_RTOL, closed_loop_checks, pointwise_checks,
+                                random_points, sampled_vs_continuous_check)
+from fjrm_cg.sampled import controller_params
+from verification.compare import compare_arrays, ulp_distance
+
+
+@pytest.fixture(scope="session")
+def pointwise(dnismco, section4, module_build):
+    return pointwise_checks(dnismco, section4, module_build, count=10_000)
+
+
+@pytest.fixture(scope="session")
+def closed_loop(dnismco, section4, module_build, cache_dir):
+    return closed_loop_checks(dnismco, section4, module_build, cache_dir=cache_dir)
+
+
+def test_pointwise_10000_points_agree(pointwise):
+    assert len(pointwise) == 4
+    for r in pointwise:
+        assert r.passed and r.max_rel <= POINTWISE_RTOL, r
+        assert "10000 seeded random" in r.method
+
+
+def test_closed_loop_and_demo_agree(closed_loop):
+    names = [r.name for r in closed_loop]
+    assert names == ["closed loop q: C API vs CasADi step", "closed loop qm: C API vs CasADi step",
+                     "closed loop tau: C API vs CasADi step", "demo CSV q: C demo vs CasADi step",
+                     "demo CSV qm: C demo vs CasADi step", "demo CSV tau: C demo vs CasADi step"]
+    for r in closed_loop:
+        assert r.passed and r.max_rel <= LOOP_RTOL, r
+
+
+def test_sampled_at_1e4_within_10_percent_of_continuous(dnismco, section4, cache_dir):
+    r = sampled_vs_continuous_check(dnismco, section4, cache_dir=cache_dir)
+    assert r.passed, r
+
+
+def test_pointwise_comparison_detects_a_perturbed_parameter(dnismco, section4, module_build):
+    """The C step with Ts perturbed by 1e-9 relative differs beyond the tolerance."""
+    (t, y, xs, p), = random_points(dnismco, section4, 1, seed=5)
+    f_ref = np.asarray(module_build.built.external("step")(t, y, xs, p)[1]).ravel()
+    bad = p.copy()
+    bad[dnismco.parametric.params.slice("Ts")] *= 1 + 1e-9
+    _, xn = module_build.module.step(t, y, xs, bad)
+    assert not compare_arrays("x", "m", xn, f_ref, rtol=POINTWISE_RTOL).passed
+
+
+def test_ulp_distance():
+    a = np.array([1.0, -1.0, 0.0, 1e-300])
+    b = np.nextafter(a, np.inf)
+    np.testing.assert_array_equal(ulp_distance(a, b), [1, 1, 1, 1])
+    assert ulp_distance(np.array([-0.0]), np.array([0.0]))[0] == 0
+    assert ulp_distance(np.array([1.0]), np.array([1.0 + 2 ** -50]))[0] == 4
+
+
+def test_random_points_are_inside_the_operating_region(dnismco, section4):
+    pts = random_points(dnismco, section4, 200, seed=1)
+    par = dnismco.parametric
+    for t, y, xs, p in pts:
+        ka = p[par.params.slice("ka")]
+        qd = 0.3 * np.sin(2 * t)
+        assert np.all(np.abs(y[:2] - qd) < ka)
+        assert 1e-5 <= p[par.params.slice("Ts")][0] <= 1e-3
+        assert np.all(p[par.params.slice("zeta1")] > 0)
+
+
+def test_crosscheck_cli_writes_records(tmp_path, cache_dir, capsys):
+    out = tmp_path / "xc"
+    rc = main(["crosscheck", "--out", str(out), "--count", "200", "--T", "1", "--cache", str(cache_dir)])
+    data = json.loads((out / "crosscheck.json").read_text())
+    assert rc == EXIT_OK
+    assert len(data["checks"]) == 11
+    for rec in data["checks"]:
+        assert set(rec) >= {"name", "max_abs", "max_rel", "max_ulp", "passed"}
+        assert rec["passed"] is True
+    assert "PASS  pointwise torque" in capsys.readouterr().out
+
+
+def test_codegen_check_cli(tmp_path, capsys):
+    assert main(["codegen", "--check"]) == EXIT_OK
+    out = tmp_path / "gen"
+    assert main(["codegen", "--out", str(out)]) == EXIT_OK
+    (out / "Makefile").write_text("changed\n")
+    assert main(["codegen", "--check", "--out", str(out)]) == EXIT_FAILED
+    assert "differs from a fresh generation in: Makefile" in capsys.readouterr().err
+    assert main(["codegen", "--check", "--out", str(tmp_path / "missing")]) == EXIT_FAILED
