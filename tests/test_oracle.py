@@ -89,3 +89,25 @@ def test_oracle_comparison_can_fail():
     rng = np.random.default_rng(0)
     t, y, xi = _random_point(rng, sc, ctrl.nx)
     assert _rel(ctrl.output(t, y, xi), wrong.evaluate(t, y, xi)["tau"]) > ORACLE_RTOL
+
+
+@pytest.mark.parametrize("links", [2, 3])
+def test_sampled_update_matches_oracle(links):
+    """The CasADi sampled-data step (torque and next state) equals the numpy one."""
+    from fjrm_cg.cmodule import sampled_state_size, step_function
+    from fjrm_cg.sampled import controller_params
+    sc = ScenarioParams.section4(links=links)
+    ctrl = build_dnismco(sc.nominal, sc.gains, sc.reference)
+    oracle = DnismcoOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
+    f = step_function(ctrl)
+    rng = np.random.default_rng(40 + links)
+    worst_tau = worst_x = 0.0
+    for _ in range(SAMPLES):
+        t, y, _ = _random_point(rng, sc, ctrl.nx)
+        xs = rng.uniform(-1, 1, sampled_state_size(ctrl))
+        Ts = 10 ** rng.uniform(-5, -3)
+        tau, xs_next, _ = f(t, y, xs, controller_params(ctrl, Ts))
+        tau_o, xs_o = oracle.sampled_step(t, y, xs, Ts)
+        worst_tau = max(worst_tau, _rel(tau, tau_o))
+        worst_x = max(worst_x, _rel(xs_next, xs_o))
+    assert worst_tau < ORACLE_RTOL and worst_x < ORACLE_RTOL, (worst_tau, worst_x)

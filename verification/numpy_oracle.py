@@ -130,6 +130,19 @@ def disturbance(p: DisturbanceParams, t: float) -> np.ndarray:
                      for terms in p.terms], dtype=float)
 
 
+def _phi1(y: np.ndarray | float) -> np.ndarray:
+    """(e^y - 1)/y, 1 at y = 0."""
+    y = np.asarray(y, dtype=float)
+    return np.where(np.abs(y) < 1e-8, 1 + y / 2, np.expm1(y) / np.where(y == 0, 1, y))
+
+
+def _phi2(y: np.ndarray | float) -> np.ndarray:
+    """(e^y - 1 - y)/y^2, 1/2 at y = 0."""
+    y = np.asarray(y, dtype=float)
+    safe = np.where(np.abs(y) < 1e-4, 1.0, y)
+    return np.where(np.abs(y) < 1e-4, 0.5 + y / 6 + y ** 2 / 24, (np.expm1(safe) - safe) / safe ** 2)
+
+
 @dataclass(frozen=True)
 class DnismcoOracle:
     """DNISMCO written directly from (5), (21), (38)-(49), (25), (33)-(36) in numpy."""
@@ -195,9 +208,36 @@ class DnismcoOracle:
         dWG = g.gamma_G * (r[:, None] * hG[None, :]) - g.gamma_G * g.eta_G * WG
         dp = -Ko * (np.linalg.solve(M_no, K * (qm - q) - C_NN @ dq - G_NN) + Delta_hat)
         dxi = np.concatenate([e, em, dWC.ravel(), dWG.ravel(), dp, dqmd_hat, ddqmd_hat])
+        do_input = -Ko * (np.linalg.solve(M_no, K * (qm - q) - C_NN @ dq - G_NN) + Ko * dq)
         return dict(e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat, ddqmd_hat=ddqmd_hat,
                     em=em, dem=dem, sm=sm, Delta_hat=Delta_hat, tauD_hat=tauD_hat,
-                    C_NN=C_NN.ravel(), G_NN=G_NN, r=r, dqr=dqr, tau=tau, dxi=dxi)
+                    C_NN=C_NN.ravel(), G_NN=G_NN, r=r, dqr=dqr, tau=tau, dxi=dxi,
+                    drive_C=(dWC + g.gamma_C * g.eta_C * WC).ravel(),
+                    drive_G=(dWG + g.gamma_G * g.eta_G * WG).ravel(), do_input=do_input)
+
+    def sampled_step(self, t: float, y: np.ndarray, xs: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+        """(tau, xs_next) of the sampled-data controller, xs = [xi; qmd_prev; do_input_prev]:
+        rectangle-rule integrals, exponential Euler weights, ETD2 observer, FOH filters."""
+        n, g = self.n, self.gains
+        xi, qmd_prev, c_prev = xs[:self.nx], xs[self.nx:self.nx + n], xs[self.nx + n:]
+        int_e, int_em, W_C, W_G, p, a, b = self._split(xi)
+        sig = self.evaluate(t, y, xi)
+        Ko = np.asarray(g.Ko)
+        lam_C, lam_G = g.gamma_C * g.eta_C, g.gamma_G * g.eta_G
+        W_C1 = np.exp(-lam_C * Ts) * W_C + Ts * _phi1(-lam_C * Ts) * sig["drive_C"]
+        W_G1 = np.exp(-lam_G * Ts) * W_G + Ts * _phi1(-lam_G * Ts) * sig["drive_G"]
+        c = sig["do_input"]
+        p1 = np.exp(-Ko * Ts) * p + Ts * _phi1(-Ko * Ts) * c + Ts * _phi2(-Ko * Ts) * (c - c_prev)
+        l1, l2 = 1 / g.zeta1, 1 / g.zeta2
+        E1, E2 = np.exp(-l1 * Ts), np.exp(-l2 * Ts)
+        u = sig["qmd"]
+        v = (u - qmd_prev) / Ts
+        w0 = (u - a) * l1
+        a1 = u + v * Ts - g.zeta1 * (v + (w0 - v) * E1)
+        b1 = E2 * b + (1 - E2) * v + (w0 - v) * l2 * (E1 - E2) / (l2 - l1) if l1 != l2 else \
+            E2 * b + (1 - E2) * v + (w0 - v) * l2 * Ts * E2
+        xs1 = np.concatenate([int_e + Ts * sig["e"], int_em + Ts * sig["em"], W_C1, W_G1, p1, a1, b1, u, c])
+        return sig["tau"], xs1
 
     def init(self, t0: float, y0: np.ndarray) -> np.ndarray:
         """xi0: zero integrals and weights, p = -Ko dq0, a = qmd(0), b = 0."""
