@@ -29,7 +29,7 @@ from .plant import mass_matrix_expr, split_state
 from .signals import build_reference
 
 __all__ = ["build_dnismco", "dnismco_layout", "dnismco_history_layout", "dnismco_param_layout", "dnismco_param_defaults",
-           "DNISMCO_SIGNALS", "DNISMCO_PARAM_DOCS", "DEFAULT_TS"]
+           "DNISMCO_SIGNALS", "DNISMCO_PARAM_DOCS", "DEFAULT_TS", "LawMutation"]
 
 #: Names of the outputs of ``fjrm_dnismco_signals``, in order.
 DNISMCO_SIGNALS = ("qd", "dqd", "ddqd", "e", "de", "s", "Psi", "qmd", "dqmd_hat", "ddqmd_hat",
@@ -119,6 +119,23 @@ def _unpack(P: ca.SX, n: int, gains: DnismcoGains) -> tuple[SimpleNamespace, Sim
     return g, plant, blocks["Ts"]
 
 
+@dataclass(frozen=True, kw_only=True)
+class LawMutation:
+    """Deliberately wrong variants of the law, so that verification can show its checks fail.
+
+    The default is the correct law.  Used only by the identity checks' tests and reports.
+    """
+
+    psi_scale: float = 1.0            # 0 drops the BLF term Psi from (49)
+    K1_sign: float = 1.0              # -1 flips the sign of -K1 s in (49)
+    integral_gain_scale: float = 1.0  # scales k2 in the M_no and C_NN terms of (49)
+    drop_do_gnn: bool = False         # leaves G_NN out of the DO (47)
+
+    @property
+    def is_identity(self) -> bool:
+        return self == LawMutation()
+
+
 @dataclass(frozen=True)
 class _Laws:
     """Every DNISMCO signal, the state derivative and the inputs of its linear blocks."""
@@ -132,7 +149,7 @@ class _Laws:
 
 
 def _laws(g: SimpleNamespace, nominal: SimpleNamespace, Ts: ca.SX, reference: ReferenceParams,
-          t: ca.SX, y: ca.SX, xi: ca.SX) -> _Laws:
+          t: ca.SX, y: ca.SX, xi: ca.SX, mutation: LawMutation | None = None) -> _Laws:
     n = nominal.n
     layout = dnismco_layout(n, g.nodes)
     x = layout.split(xi)
@@ -145,7 +162,8 @@ def _laws(g: SimpleNamespace, nominal: SimpleNamespace, Ts: ca.SX, reference: Re
     e = q - qd                                                      # (3)
     de = dq - dqd
     s = B.iss_surface(de, e, x["int_e"], g.k1, g.k2)                # (5)
-    Psi = B.blf_psi(e, g.ka)                                        # (21)
+    mu = mutation if mutation is not None else LawMutation()
+    Psi = mu.psi_scale * B.blf_psi(e, g.ka)                         # (21)
 
     h_C = B.rbf_basis(ca.vertcat(q, dq), B.rbf_centres(2 * n, g.nodes, g.centre_span), g.b)
     h_G = B.rbf_basis(q, B.rbf_centres(n, g.nodes, g.centre_span), g.b)
@@ -155,9 +173,10 @@ def _laws(g: SimpleNamespace, nominal: SimpleNamespace, Ts: ca.SX, reference: Re
     Delta_hat = B.do_estimate(x["p"], dq, g.Ko)                     # (46)
     tauD_hat = B.do_torque(M_no, Delta_hat)                         # (48)
 
-    qmd = (B.diag_times(g.K1, -s) - Psi                             # (49)
-           + ca.mtimes(M_no, ddqd - g.k1 * de - g.k2 * e)
-           + ca.mtimes(C_NN, dqd - g.k1 * e - g.k2 * x["int_e"])
+    k2_law = mu.integral_gain_scale * g.k2
+    qmd = (mu.K1_sign * B.diag_times(g.K1, -s) - Psi                # (49)
+           + ca.mtimes(M_no, ddqd - g.k1 * de - k2_law * e)
+           + ca.mtimes(C_NN, dqd - g.k1 * e - k2_law * x["int_e"])
            + G_NN - tauD_hat) / K + qd
 
     dqmd_hat = B.first_order_filter_derivative(x["a"], qmd, g.zeta1)        # (33)
@@ -176,6 +195,8 @@ def _laws(g: SimpleNamespace, nominal: SimpleNamespace, Ts: ca.SX, reference: Re
     dW_C = g.gamma_C * drive_C - g.gamma_C * g.eta_C * x["W_C"]     # (41)
     dW_G = g.gamma_G * drive_G - g.gamma_G * g.eta_G * x["W_G"]     # (42)
     nominal_accel = ca.solve(M_no, K * (qm - q) - ca.mtimes(C_NN, dq) - G_NN)   # (45)
+    if mu.drop_do_gnn:      # a deliberately wrong observer: the G_NN term left out of (47)
+        nominal_accel = nominal_accel + ca.solve(M_no, G_NN)
     dp = B.do_state_derivative(Delta_hat, nominal_accel, g.Ko)      # (47)
 
     Ko = B.column(g.Ko)
@@ -231,7 +252,7 @@ def _bake(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
 
 
 def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams, *,
-                  Ts: float = DEFAULT_TS, hold: str = "foh") -> Controller:
+                  Ts: float = DEFAULT_TS, hold: str = "foh", mutation: LawMutation | None = None) -> Controller:
     """Build DNISMCO: virtual control (49), torque (25), updates (41)-(42), DO (46)-(48),
     filters (33)-(36), behind the :class:`~symbolic.controller.Controller` interface.
 
@@ -247,6 +268,8 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     hold : {"foh", "zoh"}
         Input model of the sampled-data update of the DO and the filters (see
         :func:`_sample_update`).
+    mutation : LawMutation, optional
+        A deliberately wrong law (for testing the verification); default the paper's.
 
     Returns
     -------
@@ -268,10 +291,10 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     xi = ca.SX.sym("xi", layout.size)
     P = ca.SX.sym("p", playout.size)
     g, plant, Ts_sym = _unpack(P, n, gains)
-    laws = _laws(g, plant, Ts_sym, reference, t, y, xi)
+    laws = _laws(g, plant, Ts_sym, reference, t, y, xi, mutation)
     history = dnismco_history_layout(n)
     xs = ca.SX.sym("xs", layout.size + history.size)     # sampled-data state [xi; history]
-    laws_s = _laws(g, plant, Ts_sym, reference, t, y, xs[:layout.size])
+    laws_s = _laws(g, plant, Ts_sym, reference, t, y, xs[:layout.size], mutation)
     xs_next = _sample_update(g, Ts_sym, xs[:layout.size], xs[layout.size:], laws_s, hold, n)
 
     args, names = [t, y, xi, P], ["t", "y", "xi", "p"]
@@ -300,7 +323,7 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     xi0 = ca.vertcat(with_a[:layout.slice("b").start], dqmd0)
     init_p = ca.Function("fjrm_dnismco_init_p", [t0, y0, P], [xi0], ["t0", "y0", "p"], ["xi0"], opts)
     # The history starts as if the previous sample equalled the first: no extrapolation at t0.
-    do_input0 = _laws(g, plant, Ts_sym, reference, t0, y0, xi0).do_input
+    do_input0 = _laws(g, plant, Ts_sym, reference, t0, y0, xi0, mutation).do_input
     init_sampled_p = ca.Function("fjrm_dnismco_init_sampled_p", [t0, y0, P],
                                  [ca.vertcat(xi0, xi0[layout.slice("a")], do_input0)],
                                  ["t0", "y0", "p"], ["xs0"], opts)
@@ -311,7 +334,8 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
         dynamics=dynamics_p, signals=signals_p, guard=guard_p, param_guard=param_guard_p,
         history=history, init_sampled=init_sampled_p, update=update_p, hold=hold)
     p0 = ca.DM(defaults)
-    return Controller(name="dnismco", n=n, layout=layout,
+    return Controller(name="dnismco" if mutation is None or mutation.is_identity else "dnismco_mutant",
+                      n=n, layout=layout,
                       init=_bake(init_p, "fjrm_dnismco_init", p0),
                       output=_bake(output_p, "fjrm_dnismco_output", p0),
                       dynamics=_bake(dynamics_p, "fjrm_dnismco_dynamics", p0),
