@@ -10,12 +10,14 @@ from typing import Sequence
 
 from codegen import CodegenError
 from symbolic import ParameterError, ScenarioParams
+from verification.conditions import paper_gain_sets
 
 from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
 from .controllers import CONTROLLER_NAMES, UnknownControllerError, build_controller
 from .crosscheck import run_crosscheck
 from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, write_deploy_study
 from .figures import plot_paper_figures
+from .verify import load_gains_toml, run_verify, write_report
 from .outputs import write_failure_json, write_json_atomic, write_metrics_json, write_trajectory_csv
 from .simulate import SimulationError, Simulator
 
@@ -98,7 +100,37 @@ def build_parser() -> argparse.ArgumentParser:
     dep.add_argument("--hold", nargs="+", default=["foh", "zoh"], choices=["foh", "zoh"],
                      help="update input models to compare (default both)")
     dep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+
+    ver = sub.add_parser("verify", help="Lyapunov identities, gain conditions, feasibility, linear analysis")
+    ver.add_argument("--params", type=Path, default=None,
+                     help="TOML file of gains (DnismcoGains field names); default: the paper's five sets")
+    ver.add_argument("--out", type=Path, default=Path("out/verify"), help="output folder")
+    ver.add_argument("--strict", action="store_true", help="exit 1 also when a gain condition is violated")
+    ver.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     return parser
+
+
+def _verify(args: argparse.Namespace) -> int:
+    if args.params is not None:
+        gain_sets = {f"user ({args.params.name})": load_gains_toml(args.params)}
+    else:
+        gain_sets = paper_gain_sets()
+    report = run_verify(gain_sets, cache_dir=args.cache)
+    paths = write_report(report, gain_sets, args.out)
+    for r in report.identities:
+        print(f"{'PASS' if r.passed else 'FAIL'}  {r.name} {r.equation}: residual {r.residual:.2e} "
+              f"(tol {r.tolerance:g})")
+    for name, rows in report.conditions.items():
+        bad = [r.key for r in rows if r.passed is False]
+        print(f"conditions, {name}: {sum(r.passed is True for r in rows)} hold, "
+              f"{len(bad)} violated ({', '.join(bad) or 'none'}), {sum(r.passed is None for r in rows)} not evaluable")
+    print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
+    print(f"wrote {', '.join(str(p) for p in paths[:2])} and {len(paths) - 2} plots")
+    if not report.identities_passed:
+        return EXIT_FAILED
+    if args.strict and not report.conditions_passed:
+        return EXIT_FAILED
+    return EXIT_OK
 
 
 def _simulate(args: argparse.Namespace) -> int:
@@ -192,6 +224,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _crosscheck(args)
         if args.command == "deploy-study":
             return _deploy_study(args)
+        if args.command == "verify":
+            return _verify(args)
     except (ParameterError, UnknownControllerError) as exc:
         print(f"fjrm-cg: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -1,0 +1,358 @@
+"""``fjrm-cg verify``: identities, gain conditions, feasibility, linear analysis -> report."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import control  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant  # noqa: E402
+from verification.checks import CheckResult  # noqa: E402
+from verification.conditions import (CONDITIONS, ConditionResult, InertiaExtremes, evaluate_conditions,  # noqa: E402
+                                     inertia_extremes, paper_gain_sets)
+from verification.feasibility import FeasibilityResult, find_conflicts, gains_from_solution, nearest_feasible  # noqa: E402
+from verification.identities import skew_symmetry_check  # noqa: E402
+from verification.linear import (DISTURBANCE_FREQUENCY, FilterAnalysis, IssAnalysis, LinearisedPoint,  # noqa: E402
+                                 filter_analysis, filter_transfer_functions, iss_analysis, linearised_closed_loop)
+from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law  # noqa: E402
+
+from .outputs import write_json_atomic, write_text_atomic  # noqa: E402
+from .simulate import SimulationError, Simulator  # noqa: E402
+
+__all__ = ["load_gains_toml", "MUTATIONS", "VerifyReport", "run_verify", "write_report"]
+
+#: The deliberately wrong laws the report (and the tests) run every identity on.
+MUTATIONS = {
+    "K1 sign flipped in (49)": LawMutation(K1_sign=-1.0),
+    "Psi dropped from (49)": LawMutation(psi_scale=0.0),
+    "integral gain 1.5 k2 in (49)": LawMutation(integral_gain_scale=1.5),
+    "G_NN dropped from the DO (47)": LawMutation(drop_do_gnn=True),
+}
+
+#: Times along the Section 4 trajectory at which the closed loop is linearised [s].
+LINEARISATION_TIMES = (0.0, 0.5, 1.0, 2.5, 5.0, 7.5, 10.0)
+
+
+def load_gains_toml(path: Path | str, *, n: int = 2) -> DnismcoGains:
+    """A DnismcoGains from a TOML file whose top-level keys are the dataclass's field names.
+
+    Per-joint fields take a list of n numbers (or one number, used for every joint). Unknown
+    and missing fields are errors that name them; ranges are checked by the dataclass.
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ParameterError(f"--params: file {path} does not exist") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"--params: {path} is not valid TOML: {exc}") from None
+    names = [f.name for f in dataclasses.fields(DnismcoGains)]
+    optional = {f.name for f in dataclasses.fields(DnismcoGains)
+                if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING}
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ParameterError(f"--params: unknown field(s) {', '.join(unknown)} in {path}; "
+                             f"allowed: {', '.join(names)}")
+    missing = [k for k in names if k not in data and k not in optional]
+    if missing:
+        raise ParameterError(f"--params: missing field(s) {', '.join(missing)} in {path}")
+    per_joint = {"K1", "K2", "ka", "Lambda", "Ko"}
+    kwargs = {}
+    for k, v in data.items():
+        if k in per_joint and isinstance(v, (int, float)) and not isinstance(v, bool):
+            v = [v] * n
+        if k == "centre_span":
+            v = tuple(v)
+        kwargs[k] = v
+    try:
+        return DnismcoGains(**kwargs)
+    except TypeError as exc:
+        raise ParameterError(f"--params: {exc}") from None
+
+
+@dataclass
+class VerifyReport:
+    """Everything ``fjrm-cg verify`` computed (records, not text)."""
+
+    identities: list[CheckResult]
+    mutation_table: dict[str, list[CheckResult]]
+    inertia_actual: InertiaExtremes
+    inertia_nominal: InertiaExtremes
+    conditions: dict[str, list[ConditionResult]]
+    feasibility: FeasibilityResult
+    conflicts: dict[str, FeasibilityResult]
+    relaxed: dict | None
+    iss: list[IssAnalysis]
+    filters: list[FilterAnalysis]
+    linear: list[LinearisedPoint]
+    figures: list[str] = field(default_factory=list)
+
+    @property
+    def identities_passed(self) -> bool:
+        return all(r.passed for r in self.identities)
+
+    @property
+    def conditions_passed(self) -> bool:
+        return all(r.passed is not False for rows in self.conditions.values() for r in rows)
+
+
+def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[CheckResult]:
+    c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference, mutation=mutation)
+    return [check_dV1(scenario, c), check_ideal_law(scenario, mutation=mutation),
+            check_do_error(scenario, c), check_full_law(scenario, c)]
+
+
+def _track(scenario: ScenarioParams, gains: DnismcoGains, cache_dir: Path | None) -> dict:
+    sc = dataclasses.replace(scenario, gains=gains)
+    try:
+        m = Simulator(sc, build_dnismco(sc.nominal, gains, sc.reference), cache_dir=cache_dir).run().metrics
+    except SimulationError as exc:
+        return {"status": exc.kind, "error": str(exc)}
+    return {"status": "ok", "tail_max_abs_e": list(m.tail_max_abs_e), "tail_rms_e": list(m.tail_rms_e),
+            "max_abs_tau": list(m.max_abs_tau)}
+
+
+def run_verify(gain_sets: dict[str, DnismcoGains], *, cache_dir: Path | None = None,
+               with_relaxed: bool = True) -> VerifyReport:
+    """Run every check on the Section 4 plant; identities with the first gain set."""
+    first = next(iter(gain_sets.values()))
+    scenario = dataclasses.replace(ScenarioParams.section4(), gains=first)
+    identities = [skew_symmetry_check(build_plant(scenario.actual))] + _identities(scenario, None)
+    mutation_table = {name: _identities(scenario, m) for name, m in MUTATIONS.items()}
+    conditions = {name: evaluate_conditions(g, scenario.actual, name) for name, g in gain_sets.items()}
+    feas = nearest_feasible(scenario.actual, first)
+    conflicts = {} if feas.feasible else find_conflicts(scenario.actual, first)
+    relaxed = None
+    if with_relaxed:
+        fixes = {k: r for k, r in conflicts.items() if r.feasible}
+        candidate = feas if feas.feasible else (min(fixes.values(), key=lambda r: r.log_distance) if fixes else None)
+        if candidate is not None and candidate.gains is not None:
+            g = gains_from_solution(first, candidate.gains)
+            relaxed = {"dropped": [] if feas.feasible else [k for k, r in fixes.items() if r is candidate],
+                       "gains": candidate.gains, "log_distance": candidate.log_distance,
+                       "tracking": _track(scenario, g, cache_dir),
+                       "paper_tracking": _track(scenario, first, cache_dir)}
+    k_sets = sorted({(g.k1, g.k2) for g in gain_sets.values()}, reverse=True)
+    iss = [iss_analysis(k1, k2) for k1, k2 in k_sets]
+    filters = filter_analysis(first.zeta1, first.zeta2, min(first.Ko))
+    sim = Simulator(scenario, build_dnismco(scenario.nominal, first, scenario.reference), cache_dir=cache_dir)
+    try:
+        res = sim.run()
+        X = np.hstack([res.y, res.xi])
+        idx = [int(np.argmin(np.abs(res.t - tk))) for tk in LINEARISATION_TIMES]
+        linear = [p for p, _ in linearised_closed_loop(scenario, sim.controller, res.t[idx], X[idx])]
+    except SimulationError:
+        linear = []
+    return VerifyReport(identities=identities, mutation_table=mutation_table,
+                        inertia_actual=inertia_extremes(scenario.actual),
+                        inertia_nominal=inertia_extremes(scenario.nominal), conditions=conditions,
+                        feasibility=feas, conflicts=conflicts, relaxed=relaxed, iss=iss, filters=filters,
+                        linear=linear)
+
+
+def _save(fig, path: Path) -> Path:
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
+    paths = []
+    tfs = filter_transfer_functions(gains.zeta1, gains.zeta2, min(gains.Ko))
+    omega = np.logspace(0, 6, 600)
+    fig, (ax_m, ax_p) = plt.subplots(2, 1, figsize=(7.5, 6), sharex=True)
+    for name, tf in tfs.items():
+        mag, phase, w = control.frequency_response(tf, omega)
+        ax_m.semilogx(w, 20 * np.log10(np.abs(mag)), label=name)
+        ax_p.semilogx(w, np.degrees(phase), label=name)
+    for ax in (ax_m, ax_p):
+        ax.axvline(DISTURBANCE_FREQUENCY, color="k", ls="--", lw=0.8)
+        ax.grid(True, which="both", alpha=0.3)
+    ax_m.set_ylabel("magnitude [dB]")
+    ax_p.set_ylabel("phase [deg]")
+    ax_p.set_xlabel("frequency [rad/s] (dashed: the 200 rad/s disturbance)")
+    ax_m.set_title("Estimate / true signal: filters (33)-(36) and the DO (46)-(47)")
+    ax_m.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(_save(fig, out / "bode_filters_do.png"))
+
+    if report.linear:
+        fig, ax = plt.subplots(figsize=(7.5, 4.5))
+        for p in report.linear:
+            poles = np.array(p.poles)
+            ax.scatter(-poles.real, poles.imag, s=10, label=f"t = {p.t:g} s")
+        ax.set_xscale("log")
+        ax.set_xlabel("-Re(pole) [1/s] (log scale; all poles in the left half plane)")
+        ax.set_ylabel("Im(pole) [rad/s]")
+        ax.set_title("Closed loop linearised along the Section 4 trajectory")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        paths.append(_save(fig, out / "poles.png"))
+
+    sc = ScenarioParams.section4()
+    M = build_plant(sc.actual).M
+    q2 = np.linspace(-np.pi, np.pi, 721)
+    eig = np.array([np.linalg.eigvalsh(np.asarray(M(np.array([0.0, v])))) for v in q2])
+    fig, ax = plt.subplots(figsize=(7.5, 4))
+    ax.plot(q2, eig[:, 0], label="lambda_min(M)")
+    ax.plot(q2, eig[:, 1], label="lambda_max(M)")
+    ax.axhline(report.inertia_actual.lambda_min, color="C0", ls=":", lw=0.8)
+    ax.axhline(report.inertia_actual.lambda_max, color="C1", ls=":", lw=0.8)
+    ax.set_xlabel("q2 [rad]")
+    ax.set_ylabel("eigenvalue [kg m^2]")
+    ax.set_title("Eigenvalues of the actual M(q) (depends on q2 only)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    paths.append(_save(fig, out / "inertia_eigenvalues.png"))
+    return paths
+
+
+def _fmt(v: float | None) -> str:
+    if v is None:
+        return "-"
+    if v == 0 or (abs(v) >= 1e-3 and abs(v) < 1e5):
+        return f"{v:.6g}"
+    return f"{v:.3e}"
+
+
+def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_dir: Path | str) -> list[Path]:
+    """report.md, report.json and the plots."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    first = next(iter(gain_sets.values()))
+    figures = _plots(report, first, out)
+    report.figures = [p.name for p in figures]
+    ia = report.inertia_actual
+    lines = ["# fjrm-cg verification report", "",
+             "Section 4 plant (actual masses and link inertias 1.2 x nominal). Identities use the gain set "
+             f"\"{next(iter(gain_sets))}\".", "", "## 1. Identities (CasADi Lie derivatives)", "",
+             "| check | equation | method | residual | tolerance | passed |", "| --- | --- | --- | --- | --- | --- |"]
+    for r in report.identities:
+        lines.append(f"| {r.name} | {r.equation} | {r.method} | {r.residual:.2e} | {r.tolerance:g} | "
+                     f"{'yes' if r.passed else 'NO'} |")
+    lines += ["", "Estimation-error terms of the full law (derived for this report; the identity above checks them):",
+              "",
+              "    dA = (A) + K1 s = -(M - M_no)(ddq_d - k1 de - k2 e) - (C - C_NN)(dq_d - k1 e - k2 int e)",
+              "                      - (G - G_NN) + tau_d - F - tauD_hat",
+              "    dB = (B) + K2 s_m = (K2 + Jm k1)(dqmd_hat - dqmd) + Jm (ddqmd_hat - ddqmd)",
+              "",
+              "with (A) = Psi + M ds/dt + C s + K(e - e_m) and (B) = e_m + Jm ds_m/dt - K(e - e_m) as in (20), "
+              "s_m built with the exact derivative of e_m, and dqmd, ddqmd the exact derivatives of q_md along "
+              "the closed loop. Then dV2/dt = (26) + s^T dA + s_m^T dB.", "",
+              "### The same checks on deliberately wrong laws (each must fail somewhere)", "",
+              "| wrong law | " + " | ".join(r.name for r in report.identities[1:]) + " |",
+              "| --- |" + " --- |" * (len(report.identities) - 1)]
+    for name, rows in report.mutation_table.items():
+        lines.append(f"| {name} | " + " | ".join(
+            f"{'fails' if not r.passed else 'holds'} ({r.residual:.1e})" for r in rows) + " |")
+    lines += ["", "## 2. Gain conditions", "",
+              f"lambda_min(M) = {ia.lambda_min:.6g} kg m^2 (at q2 = {ia.q2_at_min:.4g}), lambda_max(M) = "
+              f"{ia.lambda_max:.6g} kg m^2 (at q2 = {ia.q2_at_max:.4g}) over all q, actual plant; "
+              f"method: {ia.method} (grid excess {ia.grid_check:.1e}). Nominal plant: "
+              f"{report.inertia_nominal.lambda_min:.6g}, {report.inertia_nominal.lambda_max:.6g}.", "",
+              "Conditions as printed; `?` marks a reading the extraction leaves uncertain. "
+              "Margin = lhs - rhs (>= 0 holds, > 0 for strict conditions).", ""]
+    for name, rows in report.conditions.items():
+        lines += [f"### {name}", "", "| # | after | condition | lhs | rhs | margin | verdict |",
+                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        for r in rows:
+            verdict = "not evaluable" if r.passed is None else ("holds" if r.passed else "VIOLATED")
+            lines.append(f"| {r.key}{' ?' if r.uncertain else ''} | {r.after} | {r.printed} | {_fmt(r.lhs)} | "
+                         f"{_fmt(r.rhs)} | {_fmt(r.margin)} | {verdict} |")
+        lines.append("")
+    unc = [c for c in CONDITIONS if c.uncertain]
+    lines += ["Uncertain readings:", ""] + [f"- {c.key}: {c.uncertain}" for c in unc] + [""]
+    f = report.feasibility
+    lines += ["## 3. Feasibility (CasADi nlpsol with IPOPT)", "",
+              "Search over uniform diagonal gains K1, K2, k1, k2, Ko, Lambda, zeta1, zeta2, Gamma_C, Gamma_G, "
+              "eta_C, eta_G (in log scale, nearest to the first gain set), subject to every evaluable condition; "
+              "multi-start, two stages (feasibility, then distance).", ""]
+    if f.feasible:
+        lines += [f"A gain set satisfying every evaluable condition exists: {f.gains} "
+                  f"(log distance {f.log_distance:.3g})."]
+    else:
+        fixes = [k for k, r in report.conflicts.items() if r.feasible]
+        lines += [f"**No gain set satisfies all conditions** (IPOPT: {f.solver_status}; smallest relative "
+                  f"violation reached {f.worst_violation:.3g}).", "",
+                  "Dropping one condition at a time, the rest becomes feasible only without: "
+                  f"{', '.join(fixes) if fixes else 'none'}.", "",
+                  "Argument: 71.1 needs c lambda_min(M) - 4 - K/2 - K1/2 >= lambda_max(M) with c = k1 - Lambda - "
+                  "k1 Lambda/2 - (Lambda^2 + k2)/2 < k1 - k2/2, so K1 < 2 (k1 - k2/2) lambda_min(M) - "
+                  "2 lambda_max(M) - 8 - K; 28.2 needs K1 >= (k1 - k2/2) lambda_max(M). Both together need "
+                  "(k1 - k2/2)(2 lambda_min(M) - lambda_max(M)) > 2 lambda_max(M) + 8 + K > 0, with k1 - k2/2 > 0 "
+                  f"by 28.1, hence 2 lambda_min(M) > lambda_max(M). Here 2 lambda_min(M) - lambda_max(M) = "
+                  f"{2 * ia.lambda_min - ia.lambda_max:.4g} kg m^2 < 0: conditions 28.1, 28.2 (or 65.2) and 71.1 "
+                  "cannot hold at once for this plant, whatever the gains."]
+    if report.relaxed is not None:
+        rl = report.relaxed
+        tr, pt = rl["tracking"], rl["paper_tracking"]
+        lines += ["", f"Nearest gain set found satisfying every evaluable condition"
+                      f"{' except ' + ', '.join(rl['dropped']) if rl['dropped'] else ''}: "
+                  + ", ".join(f"{k} = {v:.4g}" for k, v in rl["gains"].items())
+                  + f" (log distance {rl['log_distance']:.3g}).", "",
+                  "| gain set | status | tail max abs e [rad] | max abs tau [N m] |", "| --- | --- | --- | --- |",
+                  f"| first set | {pt['status']} | {', '.join(f'{v:.3e}' for v in pt.get('tail_max_abs_e', []))} | "
+                  f"{', '.join(f'{v:.3e}' for v in pt.get('max_abs_tau', []))} |",
+                  f"| relaxed feasible set | {tr['status']} | "
+                  f"{', '.join(f'{v:.3e}' for v in tr.get('tail_max_abs_e', [])) or tr.get('error', '').replace('|', '')} | "
+                  f"{', '.join(f'{v:.3e}' for v in tr.get('max_abs_tau', []))} |"]
+    lines += ["", "## 4. Linear analysis (python-control)", "", "ISS error polynomial s^2 + k1 s + k2:", "",
+              "| k1 | k2 | roots | damping | natural frequency [rad/s] |", "| --- | --- | --- | --- | --- |"]
+    for a in report.iss:
+        lines.append(f"| {a.k1:g} | {a.k2:g} | {', '.join(f'{r.real:.4g}' for r in a.roots)} | "
+                     f"{', '.join(f'{z:.3g}' for z in a.damping)} | "
+                     f"{', '.join(f'{w:.4g}' for w in a.natural_frequency)} |")
+    lines += ["", f"Filters and DO as estimators (plot `bode_filters_do.png`), at the {DISTURBANCE_FREQUENCY:g} rad/s "
+                  "disturbance:", "", "| transfer function | -3 dB bandwidth [rad/s] | gain | phase [deg] | "
+                  "relative error |1 - H| |", "| --- | --- | --- | --- | --- |"]
+    for a in report.filters:
+        lines.append(f"| {a.name} | {a.bandwidth:.4g} | {a.gain_at_disturbance:.4f} | {a.phase_at_disturbance:.3g} | "
+                     f"{a.error_at_disturbance:.3g} |")
+    lines += ["", "Closed loop linearised (CasADi Jacobian) along the Section 4 trajectory, as `control.ss` "
+                  "systems (input tau_d, output e; plot `poles.png`):", "",
+              "| t [s] | states | max Re(pole) | min Re(pole) | slowest |Re| | unstable |",
+              "| --- | --- | --- | --- | --- | --- |"]
+    for p in report.linear:
+        lines.append(f"| {p.t:g} | {p.n_states} | {p.max_real:.4g} | {p.min_real:.4g} | {p.slowest:.3g} | {p.unstable} |")
+    lines += ["", "Figures: " + ", ".join(report.figures), ""]
+    md = write_text_atomic(out / "report.md", "\n".join(lines))
+
+    def conv(obj):
+        if dataclasses.is_dataclass(obj):
+            return conv(obj.as_dict() if hasattr(obj, "as_dict") else dataclasses.asdict(obj))
+        if isinstance(obj, dict):
+            return {k: conv(v) for k, v in obj.items()}
+        if isinstance(obj, (list, tuple)):
+            return [conv(v) for v in obj]
+        if isinstance(obj, complex):
+            return [obj.real, obj.imag]
+        if isinstance(obj, float) and not math.isfinite(obj):
+            return str(obj)
+        return obj
+
+    data = conv({"identities": report.identities, "identities_passed": report.identities_passed,
+                 "mutation_table": report.mutation_table, "inertia_actual": report.inertia_actual,
+                 "inertia_nominal": report.inertia_nominal, "conditions": report.conditions,
+                 "conditions_passed": report.conditions_passed, "feasibility": report.feasibility,
+                 "conflicts": report.conflicts, "relaxed": report.relaxed, "iss": report.iss,
+                 "filters": report.filters, "linear": report.linear, "figures": report.figures,
+                 "gain_sets": {k: dataclasses.asdict(v) for k, v in gain_sets.items()}})
+    js = write_json_atomic(out / "report.json", data)
+    return [md, js, *figures]
+
+
+

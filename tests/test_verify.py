@@ -1,0 +1,155 @@
+"""Verification: identities (and their failure on wrong laws), gain conditions, feasibility,
+linear analysis, the TOML parameter file and the verify command."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, main
+from fjrm_cg.verify import MUTATIONS, load_gains_toml
+from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco
+from verification.conditions import CONDITIONS, evaluate_conditions, inertia_extremes, paper_gain_sets
+from verification.feasibility import gains_from_solution, nearest_feasible
+from verification.linear import filter_analysis, iss_analysis, linearised_closed_loop
+from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
+from verification.numpy_oracle import section4_M
+
+CHECKS = {
+    "dV1": lambda sc, m: check_dV1(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m), samples=60),
+    "ideal": lambda sc, m: check_ideal_law(sc, mutation=m, samples=60),
+    "do": lambda sc, m: check_do_error(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m), samples=60),
+    "full": lambda sc, m: check_full_law(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m), samples=60),
+}
+
+#: Which wrong law each identity must catch.
+MUST_FAIL = {
+    "dV1": ["Psi dropped from (49)"],
+    "ideal": ["K1 sign flipped in (49)", "Psi dropped from (49)", "integral gain 1.5 k2 in (49)"],
+    "do": ["G_NN dropped from the DO (47)"],
+    "full": ["K1 sign flipped in (49)", "Psi dropped from (49)", "integral gain 1.5 k2 in (49)"],
+}
+
+
+@pytest.mark.parametrize("check", sorted(CHECKS))
+def test_identity_holds_for_dnismco(section4, check):
+    r = CHECKS[check](section4, None)
+    assert r.passed, r
+    assert r.residual < 1e-12
+
+
+@pytest.mark.parametrize("check, wrong", [(c, w) for c, ws in MUST_FAIL.items() for w in ws])
+def test_identity_fails_for_wrong_law(section4, check, wrong):
+    r = CHECKS[check](section4, MUTATIONS[wrong])
+    assert not r.passed, r
+    assert r.residual > 100 * r.tolerance
+
+
+def test_inertia_extremes_are_global(section4):
+    ext = inertia_extremes(section4.actual)
+    grid = np.array([np.linalg.eigvalsh(section4_M(section4.actual, np.array([0.0, q2])))
+                     for q2 in np.linspace(-np.pi, np.pi, 2001)])
+    assert ext.lambda_min == pytest.approx(grid[:, 0].min(), rel=1e-12)
+    assert ext.lambda_max == pytest.approx(grid[:, 1].max(), rel=1e-12)
+    assert ext.grid_check <= 0.0
+
+
+def test_conditions_for_the_five_sets(section4):
+    sets = paper_gain_sets()
+    assert len(sets) == 5
+    for name, g in sets.items():
+        rows = evaluate_conditions(g, section4.actual, name)
+        assert [r.key for r in rows] == [c.key for c in CONDITIONS]
+        assert {r.key for r in rows if r.passed is None} == {"31", "82.3"}
+    rows = {r.key: r for r in evaluate_conditions(DnismcoGains.section4(), section4.actual, "s4")}
+    assert rows["28.1"].passed and rows["28.1"].margin == pytest.approx(25.0)
+    assert rows["71.2"].passed is False and rows["71.2"].margin == pytest.approx(1e-4 / 2 - 1 / 100)
+    assert rows["65.1"].lhs == pytest.approx(500 - 1 - 35 - 1) and rows["65.1"].rhs == pytest.approx(50)
+    assert rows["65.3"].passed is False and rows["65.3"].uncertain
+
+
+def test_no_gain_set_meets_all_conditions_but_dropping_71_1_does(section4):
+    full = nearest_feasible(section4.actual, section4.gains)
+    assert not full.feasible
+    relaxed = nearest_feasible(section4.actual, section4.gains, exclude=("71.1",))
+    assert relaxed.feasible and relaxed.gains is not None
+    rows = evaluate_conditions(gains_from_solution(DnismcoGains.section4(), relaxed.gains), section4.actual,
+                               "relaxed")
+    assert all(r.passed is not False for r in rows if r.key != "71.1")
+    ext = inertia_extremes(section4.actual)
+    assert 2 * ext.lambda_min - ext.lambda_max < 0      # the analytic reason 71.1 conflicts
+
+
+def test_linear_analysis(section4, section4_run, dnismco):
+    iss = iss_analysis(35.0, 20.0)
+    np.testing.assert_allclose(sorted(r.real for r in iss.roots), sorted(np.roots([1, 35, 20]).real), rtol=1e-12)
+    do = [f for f in filter_analysis(1e-4, 1e-4, 500.0) if f.name.startswith("DO")][0]
+    assert do.bandwidth == pytest.approx(500.0, rel=1e-2)
+    assert do.gain_at_disturbance == pytest.approx(500 / abs(200j + 500), rel=1e-12)
+    X = np.hstack([section4_run.y, section4_run.xi])
+    pts = linearised_closed_loop(section4, dnismco, section4_run.t[[0, 5000]], X[[0, 5000]])
+    for p, sys in pts:
+        assert p.n_states == 84 and p.unstable == 0 and p.max_real < 0
+        assert sys.ninputs == 2 and sys.noutputs == 2
+
+
+def _write_toml(path, **change):
+    g = DnismcoGains.section4()
+    fields = {"K1": list(g.K1), "K2": list(g.K2), "k1": g.k1, "k2": g.k2, "ka": list(g.ka), "b": g.b,
+              "nodes": g.nodes, "gamma_C": g.gamma_C, "gamma_G": g.gamma_G, "eta_C": g.eta_C,
+              "eta_G": g.eta_G, "Lambda": list(g.Lambda), "Ko": list(g.Ko), "zeta1": g.zeta1, "zeta2": g.zeta2}
+    fields.update(change)
+    lines = []
+    for k, v in fields.items():
+        if v is None:
+            continue
+        lines.append(f"{k} = {json.dumps(v)}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_toml_gains_round_trip(tmp_path):
+    g = load_gains_toml(_write_toml(tmp_path / "g.toml", K1=450.0))
+    assert g.K1 == (450.0, 450.0)
+    assert load_gains_toml(_write_toml(tmp_path / "h.toml")) == DnismcoGains.section4()
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"kappa": 3.0}, "unknown field(s) kappa"),
+    ({"zeta2": None}, "missing field(s) zeta2"),
+    ({"k2": -20.0}, "DnismcoGains.k2 = -20.0: must be > 0"),
+    ({"Ko": [500.0, 0.0]}, r"DnismcoGains.Ko[1] = 0.0: must be > 0"),
+])
+def test_toml_errors_name_the_field(tmp_path, change, message):
+    with pytest.raises(ParameterError) as info:
+        load_gains_toml(_write_toml(tmp_path / "g.toml", **change))
+    assert message in str(info.value)
+
+
+def test_verify_cli_with_user_params_and_strict(tmp_path, cache_dir, capsys):
+    params = _write_toml(tmp_path / "mine.toml")
+    out = tmp_path / "verify"
+    rc = main(["verify", "--params", str(params), "--out", str(out), "--strict", "--cache", str(cache_dir)])
+    assert rc == EXIT_FAILED            # identities pass, conditions are violated, --strict
+    data = json.loads((out / "report.json").read_text())
+    assert data["identities_passed"] is True and data["conditions_passed"] is False
+    assert list(data["conditions"]) == ["user (mine.toml)"]
+    assert data["feasibility"]["feasible"] is False
+    for name in ("report.md", "bode_filters_do.png", "poles.png", "inertia_eigenvalues.png"):
+        assert (out / name).stat().st_size > 1000
+    text = (out / "report.md").read_text()
+    assert "dA = (A) + K1 s" in text and "No gain set satisfies all conditions" in text
+    assert "PASS  dV2/dt under DNISMCO" in capsys.readouterr().out
+
+
+def test_verify_cli_bad_toml(tmp_path, capsys):
+    bad = _write_toml(tmp_path / "bad.toml", nodes=None)
+    assert main(["verify", "--params", str(bad), "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
+    assert "missing field(s) nodes" in capsys.readouterr().err
+
+
+def test_mutation_default_is_the_paper_law():
+    assert LawMutation().is_identity and not LawMutation(psi_scale=0.0).is_identity
+    assert ScenarioParams.section4().gains == DnismcoGains.section4()
