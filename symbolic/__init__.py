@@ -5,7 +5,8 @@ Pure builders that return named ``casadi.Function`` objects; no I/O.
 
 from .closed_loop import build_closed_loop, build_plant_rk4, build_rk4_step, closed_loop_size
 from .controller import Controller, ParametricController, VectorLayout, build_zero_torque
-from .dnismco import (DEFAULT_TS, DNISMCO_PARAM_DOCS, DNISMCO_SIGNALS, LawMutation, build_dnismco, dnismco_layout,
+from .dnismco import (DEFAULT_TS, DNISMCO_PARAM_DOCS, DNISMCO_SIGNALS, VARIANTS, LawMutation, TsmdoGains,
+                      Variant, build_dnismco, dnismco_layout,
                       dnismco_param_defaults, dnismco_param_layout)
 from .params import (DisturbanceParams, DnismcoGains, InitialState, ParameterError, PlantParams,
                      ReferenceParams, ScenarioParams, SinusoidTerm)
@@ -15,7 +16,7 @@ from .signals import build_disturbance, build_reference
 __all__ = [
     "Controller", "ParametricController", "VectorLayout", "build_zero_torque", "DNISMCO_SIGNALS",
     "build_dnismco", "dnismco_layout", "dnismco_param_defaults", "dnismco_param_layout", "DEFAULT_TS",
-    "LawMutation",
+    "LawMutation", "TsmdoGains", "Variant", "VARIANTS",
     "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams",
     "ReferenceParams", "ScenarioParams", "SinusoidTerm", "PlantModel", "build_plant",
     "split_state", "build_disturbance", "build_reference", "build_closed_loop", "build_rk4_step",
