@@ -13,7 +13,7 @@ from symbolic import ParameterError, ScenarioParams
 from verification.conditions import paper_gain_sets
 
 from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
-from .controllers import CONTROLLER_NAMES, UnknownControllerError, build_controller
+from .controllers import CONTROLLER_NAMES, UnknownControllerError, build_controller, stops_at_constraint
 from .crosscheck import run_crosscheck
 from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, write_deploy_study
 from .figures import plot_paper_figures
@@ -140,7 +140,8 @@ def _simulate(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     try:
-        result = sim.run(progress=_Progress(f"simulate {args.controller}"))
+        result = sim.run(progress=_Progress(f"simulate {controller.name}"),
+                         stop_at_constraint=stops_at_constraint(controller.name))
     except SimulationError as exc:
         path = write_failure_json(exc, scenario_name=scenario.name, controller=controller.name,
                                   links=scenario.n, path=out / "metrics.json")

@@ -8,7 +8,8 @@ from .controller import Controller, ParametricController, VectorLayout, build_ze
 from .dnismco import (DEFAULT_TS, DNISMCO_PARAM_DOCS, DNISMCO_SIGNALS, VARIANTS, LawMutation, TsmdoGains,
                       Variant, build_dnismco, dnismco_layout,
                       dnismco_param_defaults, dnismco_param_layout)
-from .params import (DisturbanceParams, DnismcoGains, InitialState, ParameterError, PlantParams,
+from .dsc import DSC_PARAM_DOCS, DSC_SIGNALS, build_dsc
+from .params import (DisturbanceParams, DnismcoGains, DscGains, InitialState, ParameterError, PlantParams,
                      ReferenceParams, ScenarioParams, SinusoidTerm)
 from .plant import PlantModel, build_plant, split_state
 from .signals import build_disturbance, build_reference
@@ -17,6 +18,7 @@ __all__ = [
     "Controller", "ParametricController", "VectorLayout", "build_zero_torque", "DNISMCO_SIGNALS",
     "build_dnismco", "dnismco_layout", "dnismco_param_defaults", "dnismco_param_layout", "DEFAULT_TS",
     "LawMutation", "TsmdoGains", "Variant", "VARIANTS",
+    "DSC_PARAM_DOCS", "DSC_SIGNALS", "build_dsc", "DscGains",
     "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams",
     "ReferenceParams", "ScenarioParams", "SinusoidTerm", "PlantModel", "build_plant",
     "split_state", "build_disturbance", "build_reference", "build_closed_loop", "build_rk4_step",

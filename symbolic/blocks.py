@@ -40,6 +40,7 @@ __all__ = [
     "exponential_ab2",
     "filter_cascade_zoh",
     "filter_cascade_foh",
+    "first_order_filter_foh",
 ]
 
 Vec = ca.SX
@@ -238,6 +239,16 @@ def filter_cascade_foh(a: Vec, b: Vec, u: Vec, u_prev: Vec, zeta1: float | ca.SX
     b_next = (E2 * b + Ts * l2 * phi1(-l2 * Ts) * v
               + (w0 - v) * l2 * Ts * ca.fmax(E1, E2) * phi1(-ca.fabs(l2 - l1) * Ts))
     return a_next, b_next
+
+
+def first_order_filter_foh(x: Vec, u: Vec, u_prev: Vec, tau: float | ca.SX, Ts: float | ca.SX) -> Vec:
+    """Exact sample update of tau dx/dt + x = u(t) for u extrapolated linearly from its last
+    two samples, u(s) = u + v s, v = (u - u_prev)/Ts (the DSC filters of [26]):
+
+    x(Ts) = u + v Ts - tau v + (x - u + tau v) e^{-Ts/tau}; stable for every Ts > 0.
+    """
+    v = (u - u_prev) / Ts
+    return u + v * Ts - tau * v + (x - u + tau * v) * ca.exp(-Ts / tau)
 
 
 def exponential_euler(x: Vec, lam: Vec | float, c: Vec, Ts: float | ca.SX) -> Vec:

@@ -22,6 +22,7 @@ __all__ = [
     "DisturbanceParams",
     "InitialState",
     "DnismcoGains",
+    "DscGains",
     "ScenarioParams",
 ]
 
@@ -301,6 +302,33 @@ class DnismcoGains:
     @classmethod
     def field_names(cls) -> tuple[str, ...]:
         return tuple(f.name for f in fields(cls))
+
+
+@dataclass(frozen=True, kw_only=True)
+class DscGains:
+    """Gains of the DSC baseline (fourth-order backstepping with dynamic-surface filters, [26])."""
+
+    c1: float = 35.0         # link position error gain [1/s], > 0 (DNISMCO's k1)
+    c2: float = 50.0         # link velocity error gain [1/s], > 0
+    c3: float = 100.0        # motor position error gain [1/s], > 0
+    c4: float = 100.0        # motor velocity error gain [1/s], > 0
+    tau_f: float = 1e-3      # dynamic-surface filter time constant [s], > 0
+    gamma_S: float = 100.0   # RBFNN update gain, > 0
+    eta_S: float = 1e-4      # sigma-modification, > 0
+    b: float = 10.0          # RBF width, > 0
+    nodes: int = 11          # RBF nodes per joint, >= 1
+    centre_span: tuple[float, float] = (-0.3, 0.3)
+
+    def __post_init__(self) -> None:
+        owner = "DscGains"
+        for name in ("c1", "c2", "c3", "c4", "tau_f", "gamma_S", "eta_S", "b"):
+            object.__setattr__(self, name, _check_scalar(owner, name, getattr(self, name)))
+        if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or self.nodes < 1:
+            raise ParameterError(f"{owner}.nodes = {self.nodes!r}: must be an integer >= 1")
+        span = _as_float_tuple(owner, "centre_span", self.centre_span)
+        if len(span) != 2 or not span[0] <= span[1]:
+            raise ParameterError(f"{owner}.centre_span = {span}: must be (low, high) with low <= high")
+        object.__setattr__(self, "centre_span", span)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,0 +1,192 @@
+"""DSC baseline (comparison II): classical fourth-order backstepping with dynamic-surface
+filters, ref [26] as reconstructed in the reading notes.
+
+Errors and virtual controls (per joint; K, Jm diagonal; M_no the nominal inertia):
+
+    z1 = q - q_d,                       a1 = dq_d - c1 z1                      (desired dq)
+    z2 = dq - x2c,                      a2 = q + K^-1 (M_no (dx2c - c2 z2) + f_NN - z1)   (desired qm)
+    z3 = qm - x3c,                      a3 = dx3c - c3 z3 - K z2               (desired dqm)
+    z4 = dqm - x4c,                     tau = K (qm - q) + Jm (dx4c - c4 z4 - z3)
+
+with the dynamic-surface filters tau_f dx_kc/dt + x_kc = a_{k-1}, x_kc(0) = a_{k-1}(0), whose
+derivative (a_{k-1} - x_kc)/tau_f replaces the analytic one, and f_NN = W^T h([q; dq]) one
+RBFNN per joint for the unknown link terms C dq + G + F - tau_d (ref [26] uses fuzzy
+systems), updated by dW_i = -Gamma (h z2_i + eta W_i).
+
+Internal state xi = [W (n*l); x2c; x3c; x4c]; the sampled-data state adds the previous
+samples of a1, a2, a3 (FOH filter updates).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import SimpleNamespace
+
+import casadi as ca
+
+from . import blocks as B
+from .controller import Controller, ParametricController, VectorLayout
+from .params import DscGains, ParameterError, PlantParams, ReferenceParams
+from .plant import mass_matrix_expr, split_state
+from .signals import build_reference
+
+__all__ = ["build_dsc", "dsc_layout", "dsc_param_layout", "DSC_SIGNALS", "DSC_PARAM_DOCS"]
+
+DSC_SIGNALS = ("qd", "dqd", "e", "de", "z2", "z3", "z4", "alpha1", "alpha2", "alpha3", "f_NN", "tau")
+_GAINS = ("c1", "c2", "c3", "c4", "tau_f", "gamma_S", "eta_S", "b")
+_PLANT = ("lengths", "masses", "link_inertias", "stiffness", "motor_inertias", "gravity")
+_PER_JOINT = {"ka", "lengths", "masses", "link_inertias", "stiffness", "motor_inertias"}
+
+DSC_PARAM_DOCS = {
+    "c1": "link position error gain c1 [1/s]", "c2": "link velocity error gain c2 [1/s]",
+    "c3": "motor position error gain c3 [1/s]", "c4": "motor velocity error gain c4 [1/s]",
+    "tau_f": "dynamic-surface filter time constant [s]", "gamma_S": "RBFNN update gain",
+    "eta_S": "RBFNN sigma-modification", "b": "RBF width", "ka": "output bound ka_i on |e_i| [rad]",
+    "Ts": "controller sample time Ts [s]", "lengths": "nominal link lengths l_k [m]",
+    "masses": "nominal tip masses m_k [kg]", "link_inertias": "nominal link inertias J_k [kg m^2]",
+    "stiffness": "joint stiffness diag(K) [N m/rad]", "motor_inertias": "motor inertias diag(Jm) [kg m^2]",
+    "gravity": "gravitational acceleration g [m/s^2]",
+}
+
+
+def dsc_layout(n: int, nodes: int) -> VectorLayout:
+    return VectorLayout(blocks=(("W", n * nodes), ("x2c", n), ("x3c", n), ("x4c", n)))
+
+
+def dsc_history_layout(n: int) -> VectorLayout:
+    return VectorLayout(blocks=(("a1_prev", n), ("a2_prev", n), ("a3_prev", n)))
+
+
+def dsc_param_layout(n: int) -> VectorLayout:
+    names = _GAINS + ("ka", "Ts") + _PLANT
+    return VectorLayout(blocks=tuple((k, n if k in _PER_JOINT else 1) for k in names))
+
+
+@dataclass(frozen=True)
+class _DscLaws:
+    sig: dict[str, ca.SX]
+    dxi: ca.SX
+    guard: ca.SX
+    alphas: tuple[ca.SX, ca.SX, ca.SX]
+    w_decay: ca.SX
+    w_input: ca.SX
+
+
+def _dsc_laws(g: SimpleNamespace, nominal: SimpleNamespace, reference: ReferenceParams, t: ca.SX, y: ca.SX,
+              xi: ca.SX) -> _DscLaws:
+    n = nominal.n
+    x = dsc_layout(n, g.nodes).split(xi)
+    q, dq, qm, dqm = split_state(y, n)
+    qd, dqd, _ = build_reference(reference)(t)
+    K, Jm = nominal.stiffness, nominal.motor_inertias
+    M_no = mass_matrix_expr(nominal, q)
+    h = B.rbf_basis(ca.vertcat(q, dq), B.rbf_centres(2 * n, g.nodes, g.centre_span), g.b)
+    f_NN = B.rbfnn_G_vector(x["W"], h, n)
+
+    z1 = q - qd
+    a1 = dqd - g.c1 * z1
+    dx2c = B.first_order_filter_derivative(x["x2c"], a1, g.tau_f)
+    z2 = dq - x["x2c"]
+    a2 = q + (ca.mtimes(M_no, dx2c - g.c2 * z2) + f_NN - z1) / K
+    dx3c = B.first_order_filter_derivative(x["x3c"], a2, g.tau_f)
+    z3 = qm - x["x3c"]
+    a3 = dx3c - g.c3 * z3 - K * z2
+    dx4c = B.first_order_filter_derivative(x["x4c"], a3, g.tau_f)
+    z4 = dqm - x["x4c"]
+    tau = K * (qm - q) + Jm * (dx4c - g.c4 * z4 - z3)
+
+    w_input = -g.gamma_S * B.rbfnn_G_drive(h, z2)
+    w_decay = g.gamma_S * g.eta_S
+    dW = w_input - w_decay * x["W"]
+    sig = dict(qd=qd, dqd=dqd, e=z1, de=dq - dqd, z2=z2, z3=z3, z4=z4, alpha1=a1, alpha2=a2, alpha3=a3,
+               f_NN=f_NN, tau=tau)
+    ka = B.column(g.ka)
+    return _DscLaws(sig=sig, dxi=ca.vertcat(dW, dx2c, dx3c, dx4c), guard=ka ** 2 - z1 ** 2,
+                    alphas=(a1, a2, a3), w_decay=w_decay, w_input=w_input)
+
+
+def _bake(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
+    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
+    outs = f(*ins, p0)
+    return ca.Function(name, ins, list(outs) if isinstance(outs, (list, tuple)) else [outs],
+                       [f.name_in(i) for i in range(f.n_in() - 1)], [f.name_out(i) for i in range(f.n_out())],
+                       {"cse": True})
+
+
+def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams, *, ka: tuple[float, ...],
+              Ts: float = 1e-4) -> Controller:
+    """The DSC baseline behind the common interface (see the module docstring).
+
+    ``ka`` [rad] is only the output bound of the guard (the DSC law has no BLF).
+    """
+    n = nominal.n
+    if reference.n != n:
+        raise ParameterError(f"ReferenceParams: has {reference.n} joints, expected {n} (the plant's)")
+    if len(ka) != n or not all(v > 0 for v in ka):
+        raise ParameterError(f"build_dsc: ka = {ka}: must be {n} numbers > 0")
+    if not Ts > 0:
+        raise ParameterError(f"build_dsc: Ts = {Ts}: must be > 0")
+    layout = dsc_layout(n, gains.nodes)
+    history = dsc_history_layout(n)
+    playout = dsc_param_layout(n)
+    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
+    xi = ca.SX.sym("xi", layout.size)
+    P = ca.SX.sym("p", playout.size)
+    blocks = playout.split(P)
+    g = SimpleNamespace(**{k: blocks[k] for k in _GAINS}, ka=blocks["ka"], nodes=gains.nodes,
+                        centre_span=gains.centre_span)
+    plant = SimpleNamespace(**{k: blocks[k] for k in _PLANT}, n=n)
+    Ts_sym = blocks["Ts"]
+    laws = _dsc_laws(g, plant, reference, t, y, xi)
+
+    xs = ca.SX.sym("xs", layout.size + history.size)
+    ls = _dsc_laws(g, plant, reference, t, y, xs[:layout.size])
+    xv = layout.split(xs[:layout.size])
+    hv = history.split(xs[layout.size:])
+    xs_next = ca.vertcat(
+        B.exponential_euler(xv["W"], ls.w_decay, ls.w_input, Ts_sym),
+        B.first_order_filter_foh(xv["x2c"], ls.alphas[0], hv["a1_prev"], g.tau_f, Ts_sym),
+        B.first_order_filter_foh(xv["x3c"], ls.alphas[1], hv["a2_prev"], g.tau_f, Ts_sym),
+        B.first_order_filter_foh(xv["x4c"], ls.alphas[2], hv["a3_prev"], g.tau_f, Ts_sym),
+        *ls.alphas)
+
+    opts = {"cse": True}
+    args, names = [t, y, xi, P], ["t", "y", "xi", "p"]
+    output_p = ca.Function("fjrm_dsc_output_p", args, [laws.sig["tau"]], names, ["tau"], opts)
+    dynamics_p = ca.Function("fjrm_dsc_dynamics_p", args, [laws.dxi], names, ["dxi"], opts)
+    signals_p = ca.Function("fjrm_dsc_signals_p", args, [laws.sig[k] for k in DSC_SIGNALS], names,
+                            list(DSC_SIGNALS), opts)
+    guard_p = ca.Function("fjrm_dsc_guard_p", args, [laws.guard], names, ["guard"], opts)
+    update_p = ca.Function("fjrm_dsc_update_p", [t, y, xs, P], [xs_next], ["t", "y", "xs", "p"], ["xs_next"], opts)
+    positive = tuple(k for k in playout.names if k != "gravity")
+    param_guard_p = ca.Function("fjrm_dsc_param_guard_p", [P], [ca.vertcat(*[P[playout.slice(k)] for k in positive])],
+                                ["p"], ["pg"])
+
+    # x_kc(0) = a_{k-1}(0): each filter starts at its input (so its derivative estimate is 0).
+    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 4 * n)
+    xi0 = ca.SX.zeros(layout.size)
+    for k, block in enumerate(("x2c", "x3c", "x4c")):
+        a = _dsc_laws(g, plant, reference, t0, y0, xi0).alphas[k]
+        xi0[layout.slice(block)] = a
+    init_p = ca.Function("fjrm_dsc_init_p", [t0, y0, P], [xi0], ["t0", "y0", "p"], ["xi0"], opts)
+    alphas0 = _dsc_laws(g, plant, reference, t0, y0, xi0).alphas
+    init_sampled_p = ca.Function("fjrm_dsc_init_sampled_p", [t0, y0, P], [ca.vertcat(xi0, *alphas0)],
+                                 ["t0", "y0", "p"], ["xs0"], opts)
+
+    defaults: list[float] = [getattr(gains, k) for k in _GAINS] + list(ka) + [Ts]
+    for k in _PLANT:
+        v = getattr(nominal, k)
+        defaults += list(v) if k in _PER_JOINT else [v]
+    defaults_t = tuple(float(v) for v in defaults)
+    parametric = ParametricController(
+        params=playout, defaults=defaults_t, positive=positive, init=init_p, output=output_p,
+        dynamics=dynamics_p, signals=signals_p, guard=guard_p, param_guard=param_guard_p, history=history,
+        init_sampled=init_sampled_p, update=update_p, hold="foh")
+    p0 = ca.DM(defaults_t)
+    return Controller(name="dsc", n=n, layout=layout, init=_bake(init_p, "fjrm_dsc_init", p0),
+                      output=_bake(output_p, "fjrm_dsc_output", p0),
+                      dynamics=_bake(dynamics_p, "fjrm_dsc_dynamics", p0),
+                      signals=_bake(signals_p, "fjrm_dsc_signals", p0), parametric=parametric)
+
+
+
