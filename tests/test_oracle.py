@@ -111,3 +111,32 @@ def test_sampled_update_matches_oracle(links):
         worst_tau = max(worst_tau, _rel(tau, tau_o))
         worst_x = max(worst_x, _rel(xs_next, xs_o))
     assert worst_tau < ORACLE_RTOL and worst_x < ORACLE_RTOL, (worst_tau, worst_x)
+
+
+def _baseline_oracle(name, sc):
+    from symbolic import DscGains
+    from verification.numpy_oracle import DscOracle, FamilyOracle
+    if name == "dsc":
+        d = DscGains()
+        return DscOracle(nominal=sc.nominal, c=(d.c1, d.c2, d.c3, d.c4), tau_f=d.tau_f, gamma=d.gamma_S,
+                         eta=d.eta_S, b=d.b, nodes=d.nodes, span=d.centre_span, ref=sc.reference)
+    return FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference, variant=name)
+
+
+@pytest.mark.parametrize("name", ["lss", "dsc", "nnc", "nn_tsmd", "snnc"])
+@pytest.mark.parametrize("links", [2, 3])
+def test_baseline_laws_match_numpy(name, links):
+    """Each baseline's torque and state derivative equal an independent numpy evaluation."""
+    from fjrm_cg.controllers import build_controller
+    sc = ScenarioParams.section4(links=links)
+    ctrl = build_controller(name, sc)
+    oracle = _baseline_oracle(name, sc)
+    assert ctrl.nx == oracle.nx
+    rng = np.random.default_rng(60 + links)
+    worst = {"tau": 0.0, "dxi": 0.0}
+    for _ in range(SAMPLES):
+        t, y, xi = _random_point(rng, sc, ctrl.nx)
+        ref = oracle.evaluate(t, y, xi)
+        worst["tau"] = max(worst["tau"], _rel(ctrl.output(t, y, xi), ref["tau"]))
+        worst["dxi"] = max(worst["dxi"], _rel(ctrl.dynamics(t, y, xi), ref["dxi"]))
+    assert worst["tau"] < ORACLE_RTOL and worst["dxi"] < ORACLE_RTOL, worst

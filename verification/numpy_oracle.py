@@ -20,7 +20,7 @@ from symbolic import (DisturbanceParams, DnismcoGains, PlantParams, ReferencePar
 __all__ = [
     "section4_M", "section4_C", "section4_G",
     "mass_matrix", "mass_matrix_partials", "coriolis_matrix", "gravity_vector", "plant_ode",
-    "reference", "disturbance", "DnismcoOracle", "NumpyClosedLoop",
+    "reference", "disturbance", "DnismcoOracle", "NumpyClosedLoop", "FamilyOracle", "DscOracle",
 ]
 
 
@@ -285,3 +285,134 @@ class NumpyClosedLoop:
             k4 = self.rhs(ctrl, t + dt, x + dt * k3)
             x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         return x
+
+
+@dataclass(frozen=True)
+class FamilyOracle:
+    """The baselines of the DNISMCO family in numpy, from the reading notes' equations:
+
+    LSS (s = de + k1 e, s_m = de_m + k1 e_m, no integral terms), NNC (tauD_hat = 0), NN-TSMD
+    (terminal sliding-mode observer instead of the DO) and SNNC (one RBFNN per joint for the
+    lumped term C_NN (...) + G_NN).  State layouts as in :func:`symbolic.dnismco_layout`.
+    """
+
+    nominal: PlantParams
+    gains: DnismcoGains
+    ref: ReferenceParams
+    variant: str                                   # "lss", "nnc", "nn_tsmd", "snnc"
+    tsmdo: tuple[float, float, float] = (50.0, 0.6, 20.0)   # beta, p/q, l_d + eta_o
+
+    def _sizes(self) -> list[tuple[str, int]]:
+        n, l = self.nominal.n, self.gains.nodes
+        nn = [("W_S", n * l)] if self.variant == "snnc" else [("W_C", n * n * l), ("W_G", n * l)]
+        obs = {"nnc": [], "nn_tsmd": [("zeta_o", n), ("int_sig", n)]}.get(self.variant, [("p", n)])
+        return [("int_e", n), ("int_em", n)] + nn + obs + [("a", n), ("b", n)]
+
+    @property
+    def nx(self) -> int:
+        return sum(s for _, s in self._sizes())
+
+    def evaluate(self, t: float, y: np.ndarray, xi: np.ndarray) -> dict[str, np.ndarray]:
+        n, g, l = self.nominal.n, self.gains, self.gains.nodes
+        parts, off = {}, 0
+        for name, size in self._sizes():
+            parts[name] = xi[off:off + size]
+            off += size
+        q, dq, qm, dqm = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+        qd, dqd, ddqd = reference(self.ref, t)
+        K, Jm = np.asarray(self.nominal.stiffness), np.asarray(self.nominal.motor_inertias)
+        K1, K2 = np.asarray(g.K1), np.asarray(g.K2)
+        Lam, Ko, ka = np.asarray(g.Lambda), np.asarray(g.Ko), np.asarray(g.ka)
+        k1 = g.k1
+        k2 = 0.0 if self.variant == "lss" else g.k2
+        M_no = mass_matrix(self.nominal, q)
+        mu = np.linspace(g.centre_span[0], g.centre_span[1], l)
+        basis = lambda z: np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * g.b ** 2))  # noqa: E731
+        e, de = q - qd, dq - dqd
+        int_e, int_em = parts["int_e"], parts["int_em"]
+        s = de + k1 * e + k2 * int_e
+        Psi = e / (ka ** 2 - e ** 2)
+        r, dqr = -de - Lam * e, dqd - Lam * e
+        if self.variant == "snnc":
+            hS = basis(np.concatenate([q, dq]))
+            WS = parts["W_S"].reshape(n, l)
+            F = WS @ hS
+            term, accel_model = F, F
+            dW = [(g.gamma_G * (r[:, None] * hS[None, :]) - g.gamma_G * g.eta_G * WS).ravel()]
+        else:
+            hC, hG = basis(np.concatenate([q, dq])), basis(q)
+            WC, WG = parts["W_C"].reshape(n, n, l), parts["W_G"].reshape(n, l)
+            C_NN, G_NN = WC @ hC, WG @ hG
+            term = C_NN @ (dqd - k1 * e - k2 * int_e) + G_NN
+            accel_model = C_NN @ dq + G_NN
+            dW = [(g.gamma_C * hC[None, None, :] * (r[:, None] * dqr[None, :])[:, :, None]
+                   - g.gamma_C * g.eta_C * WC).ravel(),
+                  (g.gamma_G * r[:, None] * hG[None, :] - g.gamma_G * g.eta_G * WG).ravel()]
+        na = np.linalg.solve(M_no, K * (qm - q) - accel_model)
+        if self.variant == "nnc":
+            Dh, obs = np.zeros(n), []
+        elif self.variant == "nn_tsmd":
+            beta, power, sw = self.tsmdo
+            z = dq - parts["zeta_o"]
+            sz = np.sign(z) * np.abs(z) ** power
+            so = z + beta * parts["int_sig"]
+            Dh = beta * sz + sw * np.sign(so)
+            obs = [na + Dh, sz]
+        else:
+            Dh = parts["p"] + Ko * dq
+            obs = [-Ko * (na + Dh)]
+        qmd = (-K1 * s - Psi + M_no @ (ddqd - k1 * de - k2 * e) + term - M_no @ Dh) / K + qd
+        a, b = parts["a"], parts["b"]
+        dqmd = (qmd - a) / g.zeta1
+        ddqmd = (dqmd - b) / g.zeta2
+        em, dem = qm - qmd, dqm - dqmd
+        sm = dem + k1 * em + k2 * int_em
+        tau = -K2 * sm - em + Jm * (ddqmd - k1 * dem - k2 * em) + K * (qmd - qd)
+        dxi = np.concatenate([e, em, *dW, *obs, dqmd, ddqmd])
+        return {"tau": tau, "dxi": dxi, "qmd": qmd}
+
+
+@dataclass(frozen=True)
+class DscOracle:
+    """The DSC baseline in numpy (equations of :mod:`symbolic.dsc`)."""
+
+    nominal: PlantParams
+    c: tuple[float, float, float, float]      # c1..c4
+    tau_f: float
+    gamma: float
+    eta: float
+    b: float
+    nodes: int
+    span: tuple[float, float]
+    ref: ReferenceParams
+
+    @property
+    def nx(self) -> int:
+        n = self.nominal.n
+        return n * self.nodes + 3 * n
+
+    def evaluate(self, t: float, y: np.ndarray, xi: np.ndarray) -> dict[str, np.ndarray]:
+        n, l = self.nominal.n, self.nodes
+        q, dq, qm, dqm = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
+        W = xi[:n * l].reshape(n, l)
+        x2c, x3c, x4c = xi[n * l:n * l + n], xi[n * l + n:n * l + 2 * n], xi[n * l + 2 * n:]
+        qd, dqd, _ = reference(self.ref, t)
+        K, Jm = np.asarray(self.nominal.stiffness), np.asarray(self.nominal.motor_inertias)
+        c1, c2, c3, c4 = self.c
+        mu = np.linspace(self.span[0], self.span[1], l)
+        z = np.concatenate([q, dq])
+        h = np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * self.b ** 2))
+        f = W @ h
+        z1 = q - qd
+        a1 = dqd - c1 * z1
+        dx2c = (a1 - x2c) / self.tau_f
+        z2 = dq - x2c
+        a2 = q + (mass_matrix(self.nominal, q) @ (dx2c - c2 * z2) + f - z1) / K
+        dx3c = (a2 - x3c) / self.tau_f
+        z3 = qm - x3c
+        a3 = dx3c - c3 * z3 - K * z2
+        dx4c = (a3 - x4c) / self.tau_f
+        z4 = dqm - x4c
+        tau = K * (qm - q) + Jm * (dx4c - c4 * z4 - z3)
+        dW = -self.gamma * (z2[:, None] * h[None, :] + self.eta * W)
+        return {"tau": tau, "dxi": np.concatenate([dW.ravel(), dx2c, dx3c, dx4c])}
