@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from concurrent.futures import ProcessPoolExecutor
 import time
 from pathlib import Path
 from typing import Sequence
@@ -17,6 +18,7 @@ from .controllers import CONTROLLER_NAMES, UnknownControllerError, build_control
 from .crosscheck import run_crosscheck
 from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, write_deploy_study
 from .figures import plot_paper_figures
+from .reproduce import run_reproduce
 from .verify import load_gains_toml, run_verify, write_report
 from .outputs import write_failure_json, write_json_atomic, write_metrics_json, write_trajectory_csv
 from .simulate import SimulationError, Simulator
@@ -101,6 +103,13 @@ def build_parser() -> argparse.ArgumentParser:
                      help="update input models to compare (default both)")
     dep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
+    rep = sub.add_parser("reproduce", help="the main job: every Section 4 run, Figs 3-12, comparison, claims, C check")
+    rep.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder")
+    rep.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
+    rep.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
+    rep.add_argument("--no-crosscheck", action="store_true", help="skip regenerating and cross-checking the C")
+    rep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+
     ver = sub.add_parser("verify", help="Lyapunov identities, gain conditions, feasibility, linear analysis")
     ver.add_argument("--params", type=Path, default=None,
                      help="TOML file of gains (DnismcoGains field names); default: the paper's five sets")
@@ -108,6 +117,31 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--strict", action="store_true", help="exit 1 also when a gain condition is violated")
     ver.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     return parser
+
+
+def _reproduce(args: argparse.Namespace) -> int:
+    if args.workers is not None and args.workers < 1:
+        raise ParameterError(f"--workers = {args.workers}: must be >= 1")
+    executor = ProcessPoolExecutor(max_workers=args.workers) if args.workers else None
+    try:
+        info = run_reproduce(args.out, T=args.T, executor=executor, cache_dir=args.cache,
+                             crosscheck=not args.no_crosscheck)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+    t = info["timing"]
+    print(f"reproduce: {len(info['figures'])} figures, comparison.md, claims.md in {args.out}; "
+          f"{t['total_s']:.1f} s wall (simulations {t['simulations_s']:.1f} s, figures {t['figures_s']:.1f} s"
+          + (f", C cross-check {t['crosscheck_s']:.1f} s in parallel" if t["crosscheck_s"] else "") + ")")
+    if info["failed"]:
+        print(f"runs that stopped early (recorded in comparison.md): {', '.join(info['failed'])}")
+    if info["crosscheck_passed"] is not None:
+        print(f"C controller regenerated in {args.out / 'codegen'}; cross-check "
+              f"{'passed' if info['crosscheck_passed'] else 'FAILED'}; committed files "
+              f"{'match' if info['committed_differs'] == [] else 'DIFFER: ' + str(info['committed_differs'])}")
+        if not info["crosscheck_passed"] or info["committed_differs"]:
+            return EXIT_FAILED
+    return EXIT_OK
 
 
 def _verify(args: argparse.Namespace) -> int:
@@ -227,6 +261,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _deploy_study(args)
         if args.command == "verify":
             return _verify(args)
+        if args.command == "reproduce":
+            return _reproduce(args)
     except (ParameterError, UnknownControllerError) as exc:
         print(f"fjrm-cg: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -77,6 +77,8 @@ class Metrics:
     tail_rms_e: tuple[float, ...]       # [rad]
     tail_rms_de: tuple[float, ...]      # [rad/s]
     max_abs_tau: tuple[float, ...]      # [N m]
+    tail_tv_tau_per_s: tuple[float, ...]  # total variation of tau per second in the tail [N m/s]
+    tail_tv_de_per_s: tuple[float, ...]   # total variation of de per second in the tail [rad/s^2]
     constraint_held: bool               # |e_i| < ka_i at every step
     steps: int
     dt: float                           # [s]
@@ -92,6 +94,8 @@ class Metrics:
             "tail_rms_e": list(self.tail_rms_e),
             "tail_rms_de": list(self.tail_rms_de),
             "max_abs_tau": list(self.max_abs_tau),
+            "tail_tv_tau_per_s": list(self.tail_tv_tau_per_s),
+            "tail_tv_de_per_s": list(self.tail_tv_de_per_s),
             "constraint_held": self.constraint_held,
             "steps": self.steps,
             "dt": self.dt,
@@ -148,6 +152,9 @@ class _Accumulator:
         self.tail_sq_de = np.zeros(n)
         self.tail_count = 0
         self.max_tau = np.zeros(n)
+        self.tail_tv_tau = np.zeros(n)
+        self.tail_tv_de = np.zeros(n)
+        self._last: tuple[np.ndarray, np.ndarray] | None = None   # (tau, de) of the last tail step
 
     def add(self, t: np.ndarray, e: np.ndarray, de: np.ndarray, tau: np.ndarray) -> None:
         """t (N,), e/de/tau (n, N)."""
@@ -160,6 +167,13 @@ class _Accumulator:
             self.tail_sq_e += (e[:, tail] ** 2).sum(axis=1)
             self.tail_sq_de += (de[:, tail] ** 2).sum(axis=1)
             self.tail_count += int(tail.sum())
+            tt, dt_ = tau[:, tail], de[:, tail]
+            if self._last is not None:
+                tt = np.concatenate([self._last[0], tt], axis=1)
+                dt_ = np.concatenate([self._last[1], dt_], axis=1)
+            self.tail_tv_tau += np.abs(np.diff(tt, axis=1)).sum(axis=1)
+            self.tail_tv_de += np.abs(np.diff(dt_, axis=1)).sum(axis=1)
+            self._last = (tau[:, tail][:, -1:], de[:, tail][:, -1:])
 
 
 def _state_name(index: int, n: int, controller: Controller) -> tuple[str, int | None]:
@@ -365,7 +379,9 @@ class _LoopSimulator:
             max_abs_e=tuple(acc.max_e.tolist()), tail_max_abs_e=tuple(acc.tail_max_e.tolist()),
             tail_rms_e=tuple(np.sqrt(acc.tail_sq_e / count).tolist()),
             tail_rms_de=tuple(np.sqrt(acc.tail_sq_de / count).tolist()),
-            max_abs_tau=tuple(acc.max_tau.tolist()), constraint_held=bool(held), steps=steps,
+            max_abs_tau=tuple(acc.max_tau.tolist()),
+            tail_tv_tau_per_s=tuple((acc.tail_tv_tau / (0.5 * sc.T)).tolist()),
+            tail_tv_de_per_s=tuple((acc.tail_tv_de / (0.5 * sc.T)).tolist()), constraint_held=bool(held), steps=steps,
             dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s)
         return SimulationResult(
             scenario=sc, controller=self.controller.name, t=T_rec, y=X[:, :4 * n],

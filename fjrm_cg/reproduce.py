@@ -1,0 +1,302 @@
+"""``fjrm-cg reproduce``: every simulation of Section 4, Figs 3-12, the comparison table,
+the claims table, and the C controller regenerated and cross-checked.
+
+Runs go through a ``concurrent.futures.Executor`` (a process pool by default); any
+executor with ``submit`` returning futures works (e.g. a Dask ``distributed.Client``'s
+``get_executor()`` or Ray's ``ray.util.ActorPool``-backed executors).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+import time
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from symbolic import DnismcoGains, ScenarioParams
+from verification.conditions import paper_gain_sets
+
+from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
+from .controllers import BASELINES, build_controller, stops_at_constraint
+from .crosscheck import run_crosscheck
+from .figures import plot_reproduce_figures
+from .outputs import write_json_atomic, write_text_atomic
+from .simulate import SimulationError, SimulationResult, Simulator
+
+__all__ = ["RunSpec", "RunOutcome", "reproduce_specs", "run_reproduce", "SETTLE_THRESHOLD", "run_metrics"]
+
+#: |e_i| below this for the rest of the run counts as converged [rad].
+SETTLE_THRESHOLD = 1e-3
+#: A claim "X has lower errors than Y" is supported when X is lower by more than this factor
+#: on every joint: smaller differences are within what a reconstructed baseline can decide.
+CLEAR_MARGIN = 1.1
+#: Display names of the controllers.
+LABELS = {"dnismco": "DNISMCO", "lss": "LSS [28]", "dsc": "DSC [26]", "nnc": "NNC [15]",
+          "nn_tsmd": "NN-TSMD [22]", "snnc": "SNNC [14]"}
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One simulation of the study: a controller and a gain set on the Section 4 scenario."""
+
+    key: str                 # e.g. "dnismco", "table1-first"
+    label: str
+    controller: str
+    gains: DnismcoGains
+    T: float
+    dt: float
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    spec: RunSpec
+    result: SimulationResult | None
+    error: str | None
+    compile_s: float
+    wall_s: float
+
+
+def reproduce_specs(T: float = 10.0, dt: float = 1e-4) -> list[RunSpec]:
+    """The 10 runs of Section 4: DNISMCO and the five baselines, and the resettings of Tables 1, 2."""
+    sets = paper_gain_sets()
+    g0 = sets["original (Section 4)"]
+    specs = [RunSpec("dnismco", LABELS["dnismco"], "dnismco", g0, T, dt)]
+    specs += [RunSpec(b, LABELS[b], b, g0, T, dt) for b in BASELINES]
+    for table, a, b in (("table1", "Table 1, first resetting", "Table 1, second resetting"),
+                        ("table2", "Table 2, first resetting", "Table 2, second resetting")):
+        specs.append(RunSpec(f"{table}-first", f"{a.split(', ')[1]}", "dnismco", sets[a], T, dt))
+        specs.append(RunSpec(f"{table}-second", f"{b.split(', ')[1]}", "dnismco", sets[b], T, dt))
+    return specs
+
+
+def _run(spec: RunSpec, cache_dir: str | None) -> RunOutcome:
+    sc = dataclasses.replace(ScenarioParams.section4(T=spec.T, dt=spec.dt), gains=spec.gains)
+    started = time.perf_counter()
+    sim = Simulator(sc, build_controller(spec.controller, sc), cache_dir=cache_dir)
+    try:
+        result = sim.run(stop_at_constraint=stops_at_constraint(spec.controller))
+        error = None
+    except SimulationError as exc:
+        result, error = None, str(exc)
+    return RunOutcome(spec=spec, result=result, error=error, compile_s=sim.compile_s,
+                      wall_s=time.perf_counter() - started)
+
+
+def _crosscheck(out: str, cache_dir: str | None, T: float) -> dict:
+    started = time.perf_counter()
+    sc = ScenarioParams.section4(T=T)
+    controller = build_controller("dnismco", sc)
+    fresh = generate_controller_module(controller, sc, Path(out) / "codegen" / "dnismco")
+    committed = GENERATED_ROOT / "dnismco"
+    differs = (check_controller_module(controller, sc, committed) if (committed / "manifest.json").is_file()
+               else None)
+    with tempfile.TemporaryDirectory() as tmp:
+        records = run_crosscheck(controller, sc, work=Path(tmp), count=10_000,
+                                 cache_dir=Path(cache_dir) if cache_dir else None)
+    return {"generated": str(fresh), "committed_differs": differs,
+            "checks": [r.as_dict() for r in records], "passed": all(r.passed for r in records),
+            "wall_s": time.perf_counter() - started}
+
+
+def run_metrics(result: SimulationResult) -> dict:
+    """Per-joint metrics of one run for the comparison: the simulator's metrics plus
+    convergence time, zero crossings and the sign share of the tail error."""
+    m = result.metrics
+    e = result.e
+    tail = result.t >= 0.5 * m.T
+    settle = []
+    for i in range(result.n):
+        above = np.nonzero(np.abs(e[:, i]) >= SETTLE_THRESHOLD)[0]
+        settle.append(float(result.t[above[-1] + 1]) if above.size and above[-1] + 1 < result.t.size else
+                      (0.0 if not above.size else float("inf")))
+    et = e[tail]
+    crossings = [int(np.count_nonzero(np.diff(np.sign(et[:, i])) != 0)) for i in range(result.n)]
+    negative = [float(np.mean(et[:, i] < 0)) for i in range(result.n)]
+    return {"tail_max_abs_e": list(m.tail_max_abs_e), "tail_rms_e": list(m.tail_rms_e),
+            "tail_rms_de": list(m.tail_rms_de), "max_abs_tau": list(m.max_abs_tau),
+            "tail_tv_tau_per_s": list(m.tail_tv_tau_per_s), "tail_tv_de_per_s": list(m.tail_tv_de_per_s),
+            "settle_time": settle, "tail_zero_crossings": crossings, "tail_negative_share": negative,
+            "constraint_held": m.constraint_held}
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.3e}" if np.isfinite(v) else "never"
+
+
+def _comparison_md(rows: dict[str, dict], outcomes: list[RunOutcome]) -> str:
+    lines = ["# Comparison of the Section 4 runs", "",
+             f"T = {outcomes[0].spec.T:g} s, dt = {outcomes[0].spec.dt:g} s; tail = second half of the run; "
+             "tau TV/s = total variation of the torque per second in the tail (the paper's \"jumps\"); "
+             f"settle = time after which |e| stays below {SETTLE_THRESHOLD:g} rad. Two values: joints 1, 2.", "",
+             "| run | controller | tail max abs e [rad] | tail RMS e [rad] | tail RMS de [rad/s] | max abs tau [N m] "
+             "| tail tau TV/s [N m/s] | settle [s] | constraint held |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for o in outcomes:
+        r = rows.get(o.spec.key)
+        if r is None:
+            lines.append(f"| {o.spec.key} | {o.spec.label} | failed: {o.error} | | | | | | no |")
+            continue
+        lines.append(" | ".join([f"| {o.spec.key}", o.spec.label] + [
+            ", ".join(_fmt(v) for v in r[k]) for k in ("tail_max_abs_e", "tail_rms_e", "tail_rms_de", "max_abs_tau",
+                                                       "tail_tv_tau_per_s", "settle_time")]
+            + [("yes" if r["constraint_held"] else "no") + " |"]))
+    return "\n".join(lines) + "\n"
+
+
+def _verdict(ok: bool | None) -> str:
+    return "not measurable" if ok is None else ("supported" if ok else "**not supported**")
+
+
+def _claims_md(rows: dict[str, dict]) -> str:
+    def v(key: str, metric: str) -> np.ndarray:
+        return np.array(rows[key][metric], dtype=float)
+
+    def show(keys: list[str], metric: str) -> str:
+        return "; ".join(f"{k}: " + ", ".join(_fmt(x) for x in rows[k][metric]) for k in keys if k in rows)
+
+    have = lambda *ks: all(k in rows for k in ks)  # noqa: E731
+
+    def lower(a: str, b: str, metric: str) -> bool:
+        """a's metric is lower than b's by more than CLEAR_MARGIN on every joint."""
+        return bool(np.all(v(a, metric) * CLEAR_MARGIN < v(b, metric)))
+
+    def ratio(a: str, b: str, metric: str) -> str:
+        return " (ratio " + ", ".join(f"{x:.3g}" for x in v(b, metric) / v(a, metric)) + ")"
+
+    claims = []
+    if have("dnismco", "lss"):
+        claims.append(("I", "ISS gives faster convergence than LSS", "settle time (abs e < 1e-3 rad from then on)",
+                       show(["dnismco", "lss"], "settle_time"),
+                       bool(np.all(v("dnismco", "settle_time") <= v("lss", "settle_time")))))
+        claims.append(("I", "ISS gives lower steady-state position errors than LSS", "tail RMS e",
+                       show(["dnismco", "lss"], "tail_rms_e") + ratio("dnismco", "lss", "tail_rms_e"),
+                       lower("dnismco", "lss", "tail_rms_e")))
+        claims.append(("I", "ISS gives lower steady-state velocity errors than LSS", "tail RMS de",
+                       show(["dnismco", "lss"], "tail_rms_de") + ratio("dnismco", "lss", "tail_rms_de"),
+                       lower("dnismco", "lss", "tail_rms_de")))
+    if have("dnismco", "dsc"):
+        claims.append(("II", "DNISMCO has lower steady-state position and velocity errors than DSC",
+                       "tail RMS e and tail RMS de", show(["dnismco", "dsc"], "tail_rms_e") + " / "
+                       + show(["dnismco", "dsc"], "tail_rms_de"),
+                       lower("dnismco", "dsc", "tail_rms_e") and lower("dnismco", "dsc", "tail_rms_de")))
+        claims.append(("II", "DSC shows high-frequency jumps in velocity errors; DNISMCO does not",
+                       "tail TV of de per second", show(["dnismco", "dsc"], "tail_tv_de_per_s"),
+                       bool(np.all(v("dsc", "tail_tv_de_per_s") > v("dnismco", "tail_tv_de_per_s")))))
+        claims.append(("II", "DSC torques show periodic jumps; DNISMCO torques are smooth",
+                       "tail TV of tau per second", show(["dnismco", "dsc"], "tail_tv_tau_per_s"),
+                       bool(np.all(v("dsc", "tail_tv_tau_per_s") > v("dnismco", "tail_tv_tau_per_s")))))
+        claims.append(("II", "DSC's jumps come from singularities of multiple differentiation",
+                       "(a cause, not a measured quantity)", "-", None))
+    if have("dnismco", "nn_tsmd", "nnc"):
+        claims.append(("III", "NN-TSMD shows periodic sudden jumps, more pronounced in velocity tracking",
+                       "tail TV of de and of tau per second", show(["dnismco", "nn_tsmd"], "tail_tv_de_per_s") + " / "
+                       + show(["dnismco", "nn_tsmd"], "tail_tv_tau_per_s"),
+                       bool(np.all(v("nn_tsmd", "tail_tv_de_per_s") > v("dnismco", "tail_tv_de_per_s"))
+                            and np.all(v("nn_tsmd", "tail_tv_tau_per_s") > v("dnismco", "tail_tv_tau_per_s")))))
+        claims.append(("III", "NNC has larger steady-state position and velocity errors than DNISMCO",
+                       "tail RMS e and tail RMS de", show(["dnismco", "nnc"], "tail_rms_e") + " / "
+                       + show(["dnismco", "nnc"], "tail_rms_de"),
+                       lower("dnismco", "nnc", "tail_rms_e") and lower("dnismco", "nnc", "tail_rms_de")))
+    if have("dnismco", "snnc"):
+        claims.append(("IV", "SNNC's position errors stay below zero rather than periodically crossing it "
+                       "as DNISMCO's do", "share of the tail with e < 0; zero crossings in the tail",
+                       "negative share " + show(["snnc", "dnismco"], "tail_negative_share") + "; crossings "
+                       + show(["snnc", "dnismco"], "tail_zero_crossings"),
+                       bool(np.all(v("snnc", "tail_negative_share") > 0.99)
+                            and np.all(v("dnismco", "tail_zero_crossings") > 0))))
+        claims.append(("IV", "SNNC tracks less precisely than DNISMCO", "tail RMS e",
+                       show(["dnismco", "snnc"], "tail_rms_e") + ratio("dnismco", "snnc", "tail_rms_e"),
+                       lower("dnismco", "snnc", "tail_rms_e")))
+    if have("dnismco", "table1-first", "table1-second"):
+        keys = ["dnismco", "table1-first", "table1-second"]
+        rms = [v(k, "tail_rms_e")[0] for k in keys]
+        claims.append(("V", "With the gains lowered twice, position errors stay of the same order of magnitude",
+                       "tail RMS e joint 1, max/min over the three sets", show(keys, "tail_rms_e"),
+                       bool(max(rms) / min(rms) < 10)))
+        claims.append(("V", "Higher gains give lower steady-state errors", "tail RMS e joint 1 decreasing with the gains",
+                       show(keys, "tail_rms_e"), bool(rms[0] < rms[1] < rms[2])))
+        st = [v(k, "settle_time")[0] for k in keys]
+        claims.append(("V", "Higher gains give faster convergence", "settle time joint 1 decreasing with the gains",
+                       show(keys, "settle_time"), bool(st[0] <= st[1] <= st[2])))
+    if have("dnismco", "table2-first", "table2-second"):
+        keys = ["dnismco", "table2-first", "table2-second"]
+        mx = [v(k, "tail_max_abs_e")[0] for k in keys]
+        rms = [v(k, "tail_rms_e")[0] for k in keys]
+        claims.append(("VI", "Changing the RBFNN parameters has no significant effect (curves overlap at 1e-4)",
+                       "tail max abs e joint 1 of all three sets below 1e-4 rad and within a factor 2",
+                       show(keys, "tail_max_abs_e"), bool(max(mx) < 1e-4 and max(mx) / min(mx) < 2)))
+        claims.append(("VI", "The original RBFNN setting gives the best results", "smallest tail RMS e joint 1",
+                       show(keys, "tail_rms_e"), bool(rms[0] <= min(rms))))
+    lines = ["# Claims of Section 4 against our runs", "",
+             "Baselines are reconstructions (see the README); a verdict is about this reconstruction. "
+             f"\"Lower errors\" claims need a factor of more than {CLEAR_MARGIN:g} on every joint; ordering "
+             "claims need a strict order. Two values: joints 1, 2.", "",
+             "| comparison | claim | metric | measured | verdict |", "| --- | --- | --- | --- | --- |"]
+    for comp, claim, metric, measured, ok in claims:
+        lines.append(f"| {comp} | {claim} | {metric} | {measured} | {_verdict(ok)} |")
+    return "\n".join(lines) + "\n"
+
+
+def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, executor: Executor | None = None,
+                  cache_dir: Path | str | None = None, crosscheck: bool = True) -> dict:
+    """Run the study and write every file; returns the timing and the file list.
+
+    Parameters
+    ----------
+    executor : concurrent.futures.Executor, optional
+        Runs the simulations (and the C cross-check); default a process pool with one
+        worker per core.  Results are collected in submission order, so the output does
+        not depend on the executor.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    cache = None if cache_dir is None else str(cache_dir)
+    specs = reproduce_specs(T, dt)
+    own = executor is None
+    pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
+    try:
+        xc_future = pool.submit(_crosscheck, str(out), cache, T) if crosscheck else None
+        futures = [pool.submit(_run, s, cache) for s in specs]
+        outcomes = [f.result() for f in futures]
+        sims_done = time.perf_counter()
+        xc = xc_future.result() if xc_future is not None else None
+    finally:
+        if own:
+            pool.shutdown()
+    results = {o.spec.key: o.result for o in outcomes if o.result is not None}
+    rows = {k: run_metrics(r) for k, r in results.items()}
+    t_fig = time.perf_counter()
+    comp = [(LABELS[k], results[k]) for k in ("dnismco",) + BASELINES if k in results]
+    t1 = [(lab, results[k]) for k, lab in (("dnismco", "original setting"), ("table1-first", "first resetting"),
+                                           ("table1-second", "second resetting")) if k in results]
+    t2 = [(lab, results[k]) for k, lab in (("dnismco", "original setting"), ("table2-first", "first resetting"),
+                                           ("table2-second", "second resetting")) if k in results]
+    figures = plot_reproduce_figures(comp, t1, t2, out) if comp else []
+    fig_s = time.perf_counter() - t_fig
+    write_json_atomic(out / "comparison.json", {
+        "T": T, "dt": dt, "settle_threshold": SETTLE_THRESHOLD,
+        "runs": [{"key": o.spec.key, "label": o.spec.label, "controller": o.spec.controller,
+                  "gains": dataclasses.asdict(o.spec.gains), "error": o.error, "metrics": rows.get(o.spec.key)}
+                 for o in outcomes]})
+    write_text_atomic(out / "comparison.md", _comparison_md(rows, outcomes))
+    write_text_atomic(out / "claims.md", _claims_md(rows))
+    if xc is not None:
+        write_json_atomic(out / "crosscheck.json", xc)
+    timing = {"total_s": time.perf_counter() - started, "simulations_s": sims_done - started,
+              "figures_s": fig_s, "per_run": {o.spec.key: {"compile_s": o.compile_s, "wall_s": o.wall_s}
+                                              for o in outcomes},
+              "crosscheck_s": xc["wall_s"] if xc else None, "workers": os.cpu_count() if own else None}
+    write_json_atomic(out / "timing.json", timing)
+    return {"timing": timing, "figures": [p.name for p in figures],
+            "failed": [o.spec.key for o in outcomes if o.result is None],
+            "crosscheck_passed": None if xc is None else xc["passed"],
+            "committed_differs": None if xc is None else xc["committed_differs"]}
+
+
+
