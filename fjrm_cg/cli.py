@@ -19,6 +19,7 @@ from .crosscheck import run_crosscheck
 from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, write_deploy_study
 from .figures import plot_paper_figures
 from .reproduce import run_reproduce
+from .sweep import run_sweep, write_sweep
 from .verify import load_gains_toml, run_verify, write_report
 from .outputs import write_failure_json, write_json_atomic, write_metrics_json, write_trajectory_csv
 from .simulate import SimulationError, Simulator
@@ -110,6 +111,15 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--no-crosscheck", action="store_true", help="skip regenerating and cross-checking the C")
     rep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
+    sw = sub.add_parser("sweep", help="Monte Carlo over plant uncertainty (masses, inertias +-40%, disturbance +-50%)")
+    sw.add_argument("--controller", required=True,
+                    help=f"controller name(s), comma-separated, or 'all' ({', '.join(CONTROLLER_NAMES)})")
+    sw.add_argument("--n", type=int, required=True, help="number of uncertain plants (>= 1)")
+    sw.add_argument("--seed", type=int, required=True, help="random seed (>= 0)")
+    sw.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
+    sw.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
+    sw.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+
     ver = sub.add_parser("verify", help="Lyapunov identities, gain conditions, feasibility, linear analysis")
     ver.add_argument("--params", type=Path, default=None,
                      help="TOML file of gains (DnismcoGains field names); default: the paper's five sets")
@@ -141,6 +151,16 @@ def _reproduce(args: argparse.Namespace) -> int:
               f"{'match' if info['committed_differs'] == [] else 'DIFFER: ' + str(info['committed_differs'])}")
         if not info["crosscheck_passed"] or info["committed_differs"]:
             return EXIT_FAILED
+    return EXIT_OK
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    names = list(CONTROLLER_NAMES) if args.controller.strip().lower() == "all" else \
+        [c for c in args.controller.split(",") if c.strip()]
+    rows = run_sweep(names, args.n, args.seed, T=args.T, cache_dir=args.cache)
+    paths = write_sweep(rows, args.out, n=args.n, seed=args.seed, T=args.T)
+    print((args.out / "sweep.md").read_text())
+    print(f"wrote {', '.join(str(p) for p in paths)}")
     return EXIT_OK
 
 
@@ -263,6 +283,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _verify(args)
         if args.command == "reproduce":
             return _reproduce(args)
+        if args.command == "sweep":
+            return _sweep(args)
     except (ParameterError, UnknownControllerError) as exc:
         print(f"fjrm-cg: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -7,6 +7,7 @@ sample counts are fixed and stated in the records' ``method``.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import subprocess
 import tempfile
@@ -257,5 +258,7 @@ def run_crosscheck(controller: Controller, scenario: ScenarioParams, *, work: Pa
         build = prepare_module(controller, scenario, Path(work) if work is not None else Path(tmp))
         records = pointwise_checks(controller, scenario, build, count=count)
         records += closed_loop_checks(controller, scenario, build, cache_dir=cache_dir)
-        records.append(sampled_vs_continuous_check(controller, scenario, cache_dir=cache_dir))
+        # The 10% criterion is about the Section 4 run's tail, whatever horizon the loop checks use.
+        full = dataclasses.replace(scenario, T=10.0)
+        records.append(sampled_vs_continuous_check(controller, full, cache_dir=cache_dir))
     return records

@@ -91,9 +91,10 @@ def _crosscheck(out: str, cache_dir: str | None, T: float) -> dict:
     started = time.perf_counter()
     sc = ScenarioParams.section4(T=T)
     controller = build_controller("dnismco", sc)
-    fresh = generate_controller_module(controller, sc, Path(out) / "codegen" / "dnismco")
+    standard = ScenarioParams.section4()        # the committed module's demo runs the 10 s case
+    fresh = generate_controller_module(controller, standard, Path(out) / "codegen" / "dnismco")
     committed = GENERATED_ROOT / "dnismco"
-    differs = (check_controller_module(controller, sc, committed) if (committed / "manifest.json").is_file()
+    differs = (check_controller_module(controller, standard, committed) if (committed / "manifest.json").is_file()
                else None)
     with tempfile.TemporaryDirectory() as tmp:
         records = run_crosscheck(controller, sc, work=Path(tmp), count=10_000,

@@ -1,0 +1,143 @@
+"""``fjrm-cg sweep``: Monte Carlo over plant uncertainty for one or more controllers.
+
+Each sample draws, independently and uniformly, every tip mass and link inertia of the
+simulated plant within +-40% of nominal and every disturbance amplitude within +-50% of
+Section 4's; every controller runs on the same samples (common random numbers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from concurrent.futures import Executor, ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from symbolic import ParameterError, ScenarioParams  # noqa: E402
+
+from .controllers import build_controller, canonical_name, stops_at_constraint  # noqa: E402
+from .outputs import write_json_atomic, write_text_atomic  # noqa: E402
+from .simulate import SimulationError, Simulator  # noqa: E402
+
+__all__ = ["MASS_SPREAD", "DISTURBANCE_SPREAD", "SweepRow", "sample_scenarios", "run_sweep", "write_sweep"]
+
+MASS_SPREAD = 0.4          # masses and link inertias within +-40% of nominal
+DISTURBANCE_SPREAD = 0.5   # disturbance amplitudes within +-50%
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    controller: str
+    sample: int
+    masses: tuple[float, ...]
+    link_inertias: tuple[float, ...]
+    status: str                                  # "ok", "constraint", "non-finite"
+    tail_max_abs_e: float | None                 # max over joints [rad]
+    max_abs_tau: float | None                    # max over joints [N m]
+    message: str
+
+
+def sample_scenarios(n: int, seed: int, *, T: float = 10.0, dt: float = 1e-4) -> list[ScenarioParams]:
+    """``n`` seeded Section 4 scenarios with uncertain plant and disturbance."""
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+        raise ParameterError(f"sweep: --n = {n!r}: must be an integer >= 1")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ParameterError(f"sweep: --seed = {seed!r}: must be an integer >= 0")
+    base = ScenarioParams.section4(T=T, dt=dt)
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n):
+        masses = tuple(m * rng.uniform(1 - MASS_SPREAD, 1 + MASS_SPREAD) for m in base.nominal.masses)
+        inertias = tuple(j * rng.uniform(1 - MASS_SPREAD, 1 + MASS_SPREAD) for j in base.nominal.link_inertias)
+        actual = dataclasses.replace(base.nominal, masses=masses, link_inertias=inertias)
+        terms = tuple(tuple(dataclasses.replace(t, amplitude=t.amplitude * rng.uniform(1 - DISTURBANCE_SPREAD,
+                                                                                        1 + DISTURBANCE_SPREAD))
+                            for t in joint) for joint in base.disturbance.terms)
+        dist = dataclasses.replace(base.disturbance, terms=terms)
+        out.append(dataclasses.replace(base, actual=actual, disturbance=dist, name=f"sweep-{seed}-{k}"))
+    return out
+
+
+def _run(controller: str, k: int, sc: ScenarioParams, cache_dir: str | None) -> SweepRow:
+    ctrl = build_controller(controller, sc)
+    try:
+        m = Simulator(sc, ctrl, cache_dir=cache_dir).run(stop_at_constraint=stops_at_constraint(controller)).metrics
+    except SimulationError as exc:
+        return SweepRow(controller=controller, sample=k, masses=sc.actual.masses, link_inertias=sc.actual.link_inertias,
+                        status=exc.kind, tail_max_abs_e=None, max_abs_tau=None, message=str(exc))
+    return SweepRow(controller=controller, sample=k, masses=sc.actual.masses, link_inertias=sc.actual.link_inertias,
+                    status="ok" if m.constraint_held else "constraint", tail_max_abs_e=max(m.tail_max_abs_e),
+                    max_abs_tau=max(m.max_abs_tau), message="")
+
+
+def run_sweep(controllers: Sequence[str], n: int, seed: int, *, T: float = 10.0,
+              executor: Executor | None = None, cache_dir: Path | str | None = None) -> list[SweepRow]:
+    """Every controller on every sample; results in (controller, sample) order."""
+    names = [canonical_name(c) for c in controllers]
+    if not names:
+        raise ParameterError("sweep: --controller: name at least one controller (or 'all')")
+    scenarios = sample_scenarios(n, seed, T=T)
+    cache = None if cache_dir is None else str(cache_dir)
+    own = executor is None
+    pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
+    try:
+        futures = [pool.submit(_run, c, k, sc, cache) for c in names for k, sc in enumerate(scenarios)]
+        return [f.result() for f in futures]
+    finally:
+        if own:
+            pool.shutdown()
+
+
+def _stats(values: list[float]) -> str:
+    if not values:
+        return "-"
+    a = np.array(values)
+    return f"{np.median(a):.3e} / {np.percentile(a, 90):.3e} / {a.max():.3e}"
+
+
+def write_sweep(rows: Sequence[SweepRow], out_dir: Path | str, *, n: int, seed: int, T: float) -> list[Path]:
+    """``sweep.json``, ``sweep.md`` (median / 90th percentile / max per controller), ``sweep.png``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    names = list(dict.fromkeys(r.controller for r in rows))
+    paths = [write_json_atomic(out / "sweep.json", {"n": n, "seed": seed, "T": T, "mass_spread": MASS_SPREAD,
+                                                    "disturbance_spread": DISTURBANCE_SPREAD,
+                                                    "rows": [dataclasses.asdict(r) for r in rows]})]
+    lines = [f"# Monte Carlo sweep: n = {n}, seed = {seed}, T = {T:g} s", "",
+             f"Masses and link inertias uniform within +-{MASS_SPREAD:.0%} of nominal, disturbance amplitudes within "
+             f"+-{DISTURBANCE_SPREAD:.0%}; the same samples for every controller. Values: median / 90th percentile / "
+             "max over the samples that completed, of the largest joint value.", "",
+             "| controller | completed | constraint held | tail max abs e [rad] | max abs tau [N m] |",
+             "| --- | --- | --- | --- | --- |"]
+    for c in names:
+        rs = [r for r in rows if r.controller == c]
+        done = [r for r in rs if r.tail_max_abs_e is not None]
+        held = [r for r in rs if r.status == "ok"]
+        lines.append(f"| {c} | {len(done)}/{len(rs)} | {len(held)}/{len(rs)} | "
+                     f"{_stats([r.tail_max_abs_e for r in done])} | {_stats([r.max_abs_tau for r in done])} |")
+    lines.append("")
+    paths.append(write_text_atomic(out / "sweep.md", "\n".join(lines)))
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, key, label in ((a1, "tail_max_abs_e", "tail max |e_i| over joints [rad]"),
+                           (a2, "max_abs_tau", "max |tau_i| over joints [N m]")):
+        data = [[getattr(r, key) for r in rows if r.controller == c and getattr(r, key) is not None] for c in names]
+        ax.boxplot([d if d else [np.nan] for d in data], tick_labels=names)
+        ax.set_yscale("log")
+        ax.set_ylabel(label)
+        ax.grid(True, which="both", alpha=0.3)
+    a1.set_title(f"Tracking error, {n} uncertain plants (seed {seed})")
+    a2.set_title("Peak torque")
+    fig.tight_layout()
+    tmp = out / f".sweep.{os.getpid()}.tmp.png"
+    fig.savefig(tmp, dpi=120)
+    plt.close(fig)
+    os.replace(tmp, out / "sweep.png")
+    paths.append(out / "sweep.png")
+    return paths

@@ -1,0 +1,34 @@
+"""``fjrm-cg reproduce`` on a short horizon writes all its files."""
+
+from __future__ import annotations
+
+import json
+from concurrent.futures import ProcessPoolExecutor
+
+from fjrm_cg.cli import EXIT_OK, main
+from fjrm_cg.reproduce import reproduce_specs, run_reproduce
+
+
+def test_reproduce_short_writes_everything(tmp_path, cache_dir, capsys):
+    out = tmp_path / "rep"
+    assert main(["reproduce", "--out", str(out), "--T", "0.5", "--cache", str(cache_dir)]) == EXIT_OK
+    names = {p.name for p in out.iterdir()}
+    assert {f"fig{k:02d}.png" for k in range(3, 13)} <= names
+    assert {"comparison.json", "comparison.md", "claims.md", "crosscheck.json", "timing.json"} <= names
+    comp = json.loads((out / "comparison.json").read_text())
+    assert [r["key"] for r in comp["runs"]] == [s.key for s in reproduce_specs(0.5)]
+    assert all(r["metrics"] is not None and r["metrics"]["constraint_held"] for r in comp["runs"])
+    claims = (out / "claims.md").read_text()
+    for comparison in ("I", "II", "III", "IV", "V", "VI"):
+        assert f"\n| {comparison} | " in claims
+    xc = json.loads((out / "crosscheck.json").read_text())
+    assert xc["passed"] and xc["committed_differs"] == []
+    assert (out / "codegen" / "dnismco" / "fjrm_dnismco.h").is_file()
+    assert "cross-check passed" in capsys.readouterr().out
+
+
+def test_reproduce_accepts_an_executor(tmp_path, cache_dir):
+    with ProcessPoolExecutor(max_workers=1) as pool:
+        info = run_reproduce(tmp_path / "r", T=0.2, executor=pool, cache_dir=cache_dir, crosscheck=False)
+    assert info["failed"] == [] and len(info["figures"]) == 10
+    assert info["timing"]["workers"] is None
