@@ -146,9 +146,11 @@ def _reproduce(args: argparse.Namespace) -> int:
     if info["failed"]:
         print(f"runs that stopped early (recorded in comparison.md): {', '.join(info['failed'])}")
     if info["crosscheck_passed"] is not None:
+        differs = info["committed_differs"]
+        committed = ("not found here (run from the repository root to compare them)" if differs is None
+                     else "match" if not differs else "DIFFER: " + ", ".join(differs))
         print(f"C controller regenerated in {args.out / 'codegen'}; cross-check "
-              f"{'passed' if info['crosscheck_passed'] else 'FAILED'}; committed files "
-              f"{'match' if info['committed_differs'] == [] else 'DIFFER: ' + str(info['committed_differs'])}")
+              f"{'passed' if info['crosscheck_passed'] else 'FAILED'}; committed files {committed}")
         if not info["crosscheck_passed"] or info["committed_differs"]:
             return EXIT_FAILED
     return EXIT_OK
