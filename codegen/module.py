@@ -252,7 +252,7 @@ def _header(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
         f"#define {P}_STACK_BYTES {_stack_bytes(spec, kernels)}",
         "",
         "/* Initial internal state from the first measurement.",
-        f" *   t0       time of the first sample [s]",
+        " *   t0       time of the first sample [s]",
     ]
     for b in spec.measurements:
         lines.append(f" *   {b.name:<8} [{P}_N_{b.name.upper()}] {b.doc}")
@@ -566,7 +566,7 @@ def _makefile(spec: ModuleSpec) -> str:
         ]
     lines += [
         "clean:",
-        f"\trm -f $(BUILD)/*.o $(LIB)" + (" $(DEMO)" if demo else ""),
+        "\trm -f $(BUILD)/*.o $(LIB)" + (" $(DEMO)" if demo else ""),
         "",
         ".PHONY: all clean",
         "",

@@ -11,7 +11,7 @@ import casadi as ca
 
 from codegen import CodegenError
 from codegen.ctypes_api import CtypesModule, load_ctypes
-from codegen.module import (Block, DemoSpec, ModuleSpec, build_module, compare_dirs, generate_module,
+from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_module, compare_dirs, generate_module,
                             module_files)
 from symbolic import (DNISMCO_PARAM_DOCS, DSC_PARAM_DOCS, Controller, ScenarioParams, build_disturbance, build_plant,
                       build_plant_rk4)
@@ -119,9 +119,8 @@ class BuiltModule:
 
 
 def build_controller_module(source_dir: Path | str, build_dir: Path | str, *, prefix: str,
-                            flags: tuple[str, ...] | None = None) -> BuiltModule:
+                            flags: tuple[str, ...] = MODULE_FLAGS) -> BuiltModule:
     """Compile a generated module (API + kernels) into ``build_dir/lib<prefix>.so``."""
     src = Path(source_dir)
-    kwargs = {} if flags is None else {"flags": flags}
-    lib = build_module(src, Path(build_dir) / f"lib{prefix}.so", prefix=prefix, **kwargs)
+    lib = build_module(src, Path(build_dir) / f"lib{prefix}.so", prefix=prefix, flags=flags)
     return BuiltModule(source_dir=src, library=lib, prefix=prefix)

@@ -19,7 +19,7 @@ import numpy as np  # noqa: E402
 from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant  # noqa: E402
 from verification.checks import CheckResult  # noqa: E402
 from verification.conditions import (CONDITIONS, ConditionResult, InertiaExtremes, evaluate_conditions,  # noqa: E402
-                                     inertia_extremes, paper_gain_sets)
+                                     inertia_extremes)
 from verification.feasibility import FeasibilityResult, find_conflicts, gains_from_solution, nearest_feasible  # noqa: E402
 from verification.identities import skew_symmetry_check  # noqa: E402
 from verification.linear import (DISTURBANCE_FREQUENCY, FilterAnalysis, IssAnalysis, LinearisedPoint,  # noqa: E402

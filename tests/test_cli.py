@@ -67,3 +67,17 @@ def test_non_positive_times_rejected(flag, capsys):
         main(["simulate", flag, "-1"])
     assert info.value.code == 2
     assert f"argument {flag}" in capsys.readouterr().err
+
+
+def test_progress_prints_only_for_long_runs(capsys, monkeypatch):
+    from fjrm_cg import cli
+    clock = iter([0.0, 0.5, 3.0, 3.2, 4.5])
+    monkeypatch.setattr(cli.time, "perf_counter", lambda: next(clock))
+    p = cli._Progress("simulate x")          # start at 0.0
+    p(1.0, 10.0)                              # 0.5 s: quiet
+    p(5.0, 10.0)                              # 3.0 s: prints
+    p(6.0, 10.0)                              # 3.2 s: within a second of the last line
+    p(8.0, 10.0)                              # 4.5 s: prints
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["simulate x: t = 5.000 s of 10 s ( 50%), 3.0 s elapsed",
+                   "simulate x: t = 8.000 s of 10 s ( 80%), 4.5 s elapsed"]

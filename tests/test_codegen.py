@@ -190,3 +190,25 @@ def test_sanitizers_find_nothing_in_100000_random_inputs(committed_module_dir, d
     # Every path was exercised: success, non-finite input, bad parameter, guard, non-finite output.
     for status in ("status0", "status2", "status3", "status4", "status5"):
         assert int(counts[status]) > 100, counts
+
+
+def test_missing_compiler_is_a_clear_error(tmp_path):
+    from codegen import CompilerNotFoundError, find_compiler
+    from codegen.pipeline import build
+    with pytest.raises(CompilerNotFoundError, match="C compiler 'no-such-cc' not found on PATH; install gcc"):
+        find_compiler("no-such-cc")
+    src = tmp_path / "x.c"
+    src.write_text("int x;\n")
+    with pytest.raises(CompilerNotFoundError):
+        build(src, tmp_path / "x.so", compiler="no-such-cc")
+    assert not (tmp_path / "x.so").exists()
+
+
+def test_compile_error_leaves_nothing(tmp_path):
+    from codegen import CompileError
+    from codegen.pipeline import build
+    src = tmp_path / "bad.c"
+    src.write_text("int f(void) { return 1 }\n")
+    with pytest.raises(CompileError, match="failed"):
+        build(src, tmp_path / "bad.so")
+    assert list(tmp_path.iterdir()) == [src]

@@ -10,7 +10,6 @@ import pytest
 from fjrm_cg.cli import EXIT_FAILED, EXIT_OK, main
 from fjrm_cg.crosscheck import (LOOP_RTOL, POINTWISE_RTOL, closed_loop_checks, pointwise_checks,
                                 random_points, sampled_vs_continuous_check)
-from fjrm_cg.sampled import controller_params
 from verification.compare import compare_arrays, ulp_distance
 
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from symbolic import DnismcoGains, PlantParams
 
-from .conditions import CONDITIONS, GAIN_SYMBOLS, gain_symbols, plant_quantities
+from .conditions import CONDITIONS, GAIN_SYMBOLS, plant_quantities
 
 __all__ = ["STARTS", "FEASIBILITY_TOL", "FeasibilityResult", "nearest_feasible", "find_conflicts", "gains_from_solution"]
 

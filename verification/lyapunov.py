@@ -13,8 +13,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from symbolic import (Controller, DisturbanceParams, DnismcoGains, LawMutation, PlantParams,
-                      ReferenceParams, ScenarioParams, build_disturbance, build_plant, build_reference)
+from symbolic import (Controller, DnismcoGains, LawMutation, ReferenceParams, ScenarioParams, build_disturbance, build_plant, build_reference)
 from symbolic import blocks as B
 from symbolic.ideal import build_ideal_closed_loop, lie_derivative
 from symbolic.plant import mass_matrix_expr
@@ -285,7 +284,7 @@ def check_full_law(scenario: ScenarioParams, controller: Controller, *, samples:
     qmd = L.sig["qmd"]
     dqmd = lie_derivative(qmd, L.x, L.t, L.f)
     ddqmd = lie_derivative(dqmd, L.x, L.t, L.f)
-    q, dq, qm, dqm = L.y[:n], L.y[n:2 * n], L.y[2 * n:3 * n], L.y[3 * n:]
+    q, qm, dqm = L.y[:n], L.y[2 * n:3 * n], L.y[3 * n:]
     int_e, int_em = L.xi[:n], L.xi[n:2 * n]
     e = L.sig["e"]
     s = L.sig["s"]
