@@ -29,7 +29,7 @@ from typing import Sequence
 
 import casadi as ca
 
-from .pipeline import STRICT_FLAGS, CodegenError, CompileError, find_compiler, generate
+from .pipeline import STRICT_FLAGS, CodegenError, CompileError, build, find_compiler, generate
 
 __all__ = [
     "Block",
@@ -652,19 +652,9 @@ def build_module(src_dir: Path | str, out_file: Path | str, *, prefix: str,
                  flags: Sequence[str] = MODULE_FLAGS, extra_sources: Sequence[str] = (),
                  compiler: str = "gcc") -> Path:
     """Compile the module's API and kernels (and ``extra_sources``) into a shared library."""
-    cc = find_compiler(compiler)
     src = Path(src_dir)
-    out_file = Path(out_file)
-    out_file.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_file.with_name(f".{out_file.name}.{os.getpid()}.tmp")
     sources = [src / f"{prefix}.c", src / f"{prefix}_kernels.c", *[src / s for s in extra_sources]]
-    cmd = [cc, *flags, "-fPIC", "-shared", *map(str, sources), "-o", str(tmp), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        tmp.unlink(missing_ok=True)
-        raise CompileError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
-    os.replace(tmp, out_file)
-    return out_file
+    return build(sources, out_file, flags=flags, compiler=compiler)
 
 
 def build_with_make(src_dir: Path | str, build_dir: Path | str, *, make: str = "make") -> Path:

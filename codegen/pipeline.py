@@ -140,20 +140,20 @@ def find_compiler(compiler: str = "gcc") -> str:
     return path
 
 
-def build(c_file: Path | str, out_file: Path | str, *, flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS,
-          compiler: str = "gcc") -> Path:
-    """Compile ``c_file`` into the shared library ``out_file`` and return its path.
+def build(c_file: Path | str | Sequence[Path | str], out_file: Path | str, *,
+          flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS, compiler: str = "gcc") -> Path:
+    """Compile ``c_file`` (one C file or several) into the shared library ``out_file``.
 
     Raises :class:`CompilerNotFoundError` without a compiler and :class:`CompileError`
     (with the compiler's messages) when compilation fails.  The library is written under a
     temporary name and renamed on success.
     """
     cc = find_compiler(compiler)
-    c_file = Path(c_file)
+    sources = [c_file] if isinstance(c_file, (str, Path)) else list(c_file)
     out_file = Path(out_file)
     out_file.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_file.with_name(f".{out_file.name}.{os.getpid()}.tmp")
-    cmd = [cc, *flags, "-fPIC", "-shared", str(c_file), "-o", str(tmp), "-lm"]
+    cmd = [cc, *flags, "-fPIC", "-shared", *map(str, sources), "-o", str(tmp), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         tmp.unlink(missing_ok=True)

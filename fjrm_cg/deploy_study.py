@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from symbolic import ParameterError, ScenarioParams, build_dnismco  # noqa: E402
 
-from .outputs import write_json_atomic, write_text_atomic  # noqa: E402
+from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
 from .sampled import SampledDataSimulator  # noqa: E402
 from .simulate import SimulationError  # noqa: E402
 
@@ -152,9 +152,5 @@ def write_deploy_study(rows: Sequence[DeployRow], out_dir: Path | str, *, scenar
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
-    tmp = out / f".deploy.{os.getpid()}.tmp.png"
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, out / "deploy.png")
-    paths.append(out / "deploy.png")
+    paths.append(save_figure(fig, out / "deploy.png"))
     return paths

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -13,6 +12,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .outputs import save_figure  # noqa: E402
 from .simulate import SimulationResult  # noqa: E402
 
 __all__ = ["FigureSpec", "PAPER_FIGURES", "figure_specs", "plot_paper_figures", "plot_reproduce_figures"]
@@ -117,11 +117,7 @@ def _plot_one(spec: FigureSpec, runs: Labelled, path: Path) -> Path:
         inset.tick_params(labelsize=6)
         inset.grid(True, alpha=0.3)
     fig.tight_layout()
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=DPI)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
+    return save_figure(fig, path, dpi=DPI)
 
 
 def plot_paper_figures(results: Sequence[SimulationResult], out_dir: Path | str) -> list[Path]:

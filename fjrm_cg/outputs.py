@@ -11,7 +11,7 @@ import numpy as np
 
 from .simulate import SimulationError, SimulationResult
 
-__all__ = ["trajectory_header", "write_trajectory_csv", "write_metrics_json", "write_failure_json",
+__all__ = ["save_figure", "trajectory_header", "write_trajectory_csv", "write_metrics_json", "write_failure_json",
            "write_json_atomic", "write_text_atomic"]
 
 
@@ -20,6 +20,18 @@ def write_text_atomic(path: Path, text: str) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
+
+
+def save_figure(fig, path: Path, *, dpi: int = 120) -> Path:
+    """Save a matplotlib figure atomically (temporary file, then rename) and close it."""
+    import matplotlib.pyplot as plt
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=dpi)
+    plt.close(fig)
     os.replace(tmp, path)
     return path
 

@@ -23,7 +23,7 @@ import numpy as np  # noqa: E402
 from symbolic import ParameterError, ScenarioParams  # noqa: E402
 
 from .controllers import build_controller, canonical_name, stops_at_constraint  # noqa: E402
-from .outputs import write_json_atomic, write_text_atomic  # noqa: E402
+from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
 from .simulate import SimulationError, Simulator  # noqa: E402
 
 __all__ = ["MASS_SPREAD", "DISTURBANCE_SPREAD", "SweepRow", "sample_scenarios", "run_sweep", "write_sweep"]
@@ -135,9 +135,5 @@ def write_sweep(rows: Sequence[SweepRow], out_dir: Path | str, *, n: int, seed: 
     a1.set_title(f"Tracking error, {n} uncertain plants (seed {seed})")
     a2.set_title("Peak torque")
     fig.tight_layout()
-    tmp = out / f".sweep.{os.getpid()}.tmp.png"
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, out / "sweep.png")
-    paths.append(out / "sweep.png")
+    paths.append(save_figure(fig, out / "sweep.png"))
     return paths

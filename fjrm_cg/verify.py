@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -26,7 +25,7 @@ from verification.linear import (DISTURBANCE_FREQUENCY, FilterAnalysis, IssAnaly
                                  filter_analysis, filter_transfer_functions, iss_analysis, linearised_closed_loop)
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law  # noqa: E402
 
-from .outputs import write_json_atomic, write_text_atomic  # noqa: E402
+from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
 from .simulate import SimulationError, Simulator  # noqa: E402
 
 __all__ = ["load_gains_toml", "MUTATIONS", "VerifyReport", "run_verify", "write_report"]
@@ -160,14 +159,6 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, cache_dir: Path | None = N
                         linear=linear)
 
 
-def _save(fig, path: Path) -> Path:
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.png")
-    fig.savefig(tmp, dpi=120)
-    plt.close(fig)
-    os.replace(tmp, path)
-    return path
-
-
 def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
     paths = []
     tfs = filter_transfer_functions(gains.zeta1, gains.zeta2, min(gains.Ko))
@@ -186,7 +177,7 @@ def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
     ax_m.set_title("Estimate / true signal: filters (33)-(36) and the DO (46)-(47)")
     ax_m.legend(fontsize=8)
     fig.tight_layout()
-    paths.append(_save(fig, out / "bode_filters_do.png"))
+    paths.append(save_figure(fig, out / "bode_filters_do.png"))
 
     if report.linear:
         fig, ax = plt.subplots(figsize=(7.5, 4.5))
@@ -200,7 +191,7 @@ def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
         fig.tight_layout()
-        paths.append(_save(fig, out / "poles.png"))
+        paths.append(save_figure(fig, out / "poles.png"))
 
     sc = ScenarioParams.section4()
     M = build_plant(sc.actual).M
@@ -217,7 +208,7 @@ def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    paths.append(_save(fig, out / "inertia_eigenvalues.png"))
+    paths.append(save_figure(fig, out / "inertia_eigenvalues.png"))
     return paths
 
 

@@ -63,6 +63,16 @@ def _check_scalar(owner: str, name: str, value: float, *, lower: float = 0.0,
     return v
 
 
+def _check_rbf_layout(owner: str, nodes: object, centre_span: object) -> tuple[float, float]:
+    """RBF node count (integer >= 1) and centre span (low <= high); returns the span."""
+    if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 1:
+        raise ParameterError(f"{owner}.nodes = {nodes!r}: must be an integer >= 1")
+    span = _as_float_tuple(owner, "centre_span", centre_span)
+    if len(span) != 2 or not span[0] <= span[1]:
+        raise ParameterError(f"{owner}.centre_span = {span}: must be (low, high) with low <= high")
+    return span[0], span[1]
+
+
 def _check_len(owner: str, name: str, values: Sequence[float], n: int) -> None:
     if len(values) != n:
         raise ParameterError(
@@ -281,12 +291,7 @@ class DnismcoGains:
             _check_positive(owner, name, getattr(self, name))
         for name in ("k1", "k2", "b", "gamma_C", "gamma_G", "eta_C", "eta_G", "zeta1", "zeta2"):
             object.__setattr__(self, name, _check_scalar(owner, name, getattr(self, name)))
-        if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or self.nodes < 1:
-            raise ParameterError(f"{owner}.nodes = {self.nodes!r}: must be an integer >= 1")
-        span = _as_float_tuple(owner, "centre_span", self.centre_span)
-        if len(span) != 2 or not span[0] <= span[1]:
-            raise ParameterError(f"{owner}.centre_span = {span}: must be (low, high) with low <= high")
-        object.__setattr__(self, "centre_span", span)
+        object.__setattr__(self, "centre_span", _check_rbf_layout(owner, self.nodes, self.centre_span))
 
     @property
     def n(self) -> int:
@@ -323,12 +328,7 @@ class DscGains:
         owner = "DscGains"
         for name in ("c1", "c2", "c3", "c4", "tau_f", "gamma_S", "eta_S", "b"):
             object.__setattr__(self, name, _check_scalar(owner, name, getattr(self, name)))
-        if isinstance(self.nodes, bool) or not isinstance(self.nodes, int) or self.nodes < 1:
-            raise ParameterError(f"{owner}.nodes = {self.nodes!r}: must be an integer >= 1")
-        span = _as_float_tuple(owner, "centre_span", self.centre_span)
-        if len(span) != 2 or not span[0] <= span[1]:
-            raise ParameterError(f"{owner}.centre_span = {span}: must be (low, high) with low <= high")
-        object.__setattr__(self, "centre_span", span)
+        object.__setattr__(self, "centre_span", _check_rbf_layout(owner, self.nodes, self.centre_span))
 
 
 @dataclass(frozen=True, kw_only=True)
