@@ -20,8 +20,9 @@ import casadi as ca
 import numpy as np
 
 from codegen import compile_cached, load
-from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance, build_plant,
-                      build_reference, build_rk4_step)
+from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance,
+                      build_disturbance_uncertain, build_plant, build_plant_ode_uncertain, build_reference,
+                      build_rk4_step, disturbance_amplitudes)
 
 __all__ = [
     "SimulationError",
@@ -402,27 +403,53 @@ class Simulator(_LoopSimulator):
         Where the compiled library is kept (default :func:`default_cache_dir`).
     chunk_steps : int
         RK4 steps per compiled call (rounded to a multiple of the recording stride).
+    uncertain : bool
+        Make the simulated plant's tip masses and link inertias and the disturbance
+        amplitudes runtime inputs of the compiled code, so that scenarios differing only in
+        those share one library (Monte Carlo sweeps).  Results are the same.
     """
 
     def __init__(self, scenario: ScenarioParams, controller: Controller, *,
-                 cache_dir: Path | str | None = None, chunk_steps: int = 1000) -> None:
+                 cache_dir: Path | str | None = None, chunk_steps: int = 1000, uncertain: bool = False) -> None:
         if controller.n != scenario.n:
             raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
         n = scenario.n
-        plant = build_plant(scenario.actual)
-        f = build_closed_loop(plant, controller, build_disturbance(scenario.disturbance))
         reference = build_reference(scenario.reference)
         t = ca.SX.sym("t")
-        x = ca.SX.sym("x", f.size1_in(1))
+        x = ca.SX.sym("x", 4 * n + controller.nx)
+        y, xi = x[:4 * n], x[4 * n:]
+        tau = controller.output(t, y, xi)
         qd, dqd, _ = reference(t)
-        tau = controller.output(t, x[:4 * n], x[4 * n:])
-        monitor = ca.Function("fjrm_monitor", [t, x], [ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, tau)],
-                              ["t", "x"], ["mon"])
+        mon = ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, tau)
+        monitor = ca.Function("fjrm_monitor", [t, x], [mon], ["t", "x"], ["mon"])
         y0 = np.array(scenario.initial.vector)
         x0 = np.concatenate([y0, np.array(controller.init(0.0, y0)).ravel()])
-        self._setup(scenario, controller, build_rk4_step(f, scenario.dt, monitor), dt=scenario.dt,
-                    x0=x0, library=f"fjrm_sim_{controller.name}", cache_dir=cache_dir,
-                    chunk_steps=chunk_steps)
+        library = f"fjrm_sim_{controller.name}"
+        if not uncertain:
+            f = build_closed_loop(build_plant(scenario.actual), controller, build_disturbance(scenario.disturbance))
+            self._setup(scenario, controller, build_rk4_step(f, scenario.dt, monitor), dt=scenario.dt, x0=x0,
+                        library=library, cache_dir=cache_dir, chunk_steps=chunk_steps)
+            return
+        ode = build_plant_ode_uncertain(scenario.actual)
+        dist = build_disturbance_uncertain(scenario.disturbance)
+        theta = np.concatenate([scenario.actual.masses, scenario.actual.link_inertias,
+                                disturbance_amplitudes(scenario.disturbance)])
+        P = ca.SX.sym("theta", theta.size)
+
+        def field(tt: ca.SX, xx: ca.SX) -> ca.SX:
+            yy, xii = xx[:4 * n], xx[4 * n:]
+            return ca.vertcat(ode(yy, controller.output(tt, yy, xii), dist(tt, P[2 * n:]), P[:2 * n]),
+                              controller.dynamics(tt, yy, xii))
+
+        h = scenario.dt
+        k1 = field(t, x)
+        k2 = field(t + h / 2, x + h / 2 * k1)
+        k3 = field(t + h / 2, x + h / 2 * k2)
+        k4 = field(t + h, x + h * k3)
+        step = ca.Function("fjrm_rk4_step_u", [x, t, P], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), mon],
+                           ["x", "t", "theta"], ["x_next", "mon"], {"cse": True})
+        self._setup(scenario, controller, step, dt=h, x0=x0, library=library + "_u", cache_dir=cache_dir,
+                    chunk_steps=chunk_steps, params=theta)
 
 
 def steps_per_second(result: SimulationResult) -> float:

@@ -68,7 +68,8 @@ def sample_scenarios(n: int, seed: int, *, T: float = 10.0, dt: float = 1e-4) ->
 def _run(controller: str, k: int, sc: ScenarioParams, cache_dir: str | None) -> SweepRow:
     ctrl = build_controller(controller, sc)
     try:
-        m = Simulator(sc, ctrl, cache_dir=cache_dir).run(stop_at_constraint=stops_at_constraint(controller)).metrics
+        m = Simulator(sc, ctrl, cache_dir=cache_dir, uncertain=True).run(
+            stop_at_constraint=stops_at_constraint(controller)).metrics
     except SimulationError as exc:
         return SweepRow(controller=controller, sample=k, masses=sc.actual.masses, link_inertias=sc.actual.link_inertias,
                         status=exc.kind, tail_max_abs_e=None, max_abs_tau=None, message=str(exc))

@@ -11,8 +11,9 @@ from .dnismco import (DEFAULT_TS, DNISMCO_PARAM_DOCS, DNISMCO_SIGNALS, VARIANTS,
 from .dsc import DSC_PARAM_DOCS, DSC_SIGNALS, build_dsc
 from .params import (DisturbanceParams, DnismcoGains, DscGains, InitialState, ParameterError, PlantParams,
                      ReferenceParams, ScenarioParams, SinusoidTerm)
-from .plant import PlantModel, build_plant, split_state
-from .signals import build_disturbance, build_reference
+from .plant import PlantModel, build_plant, build_plant_ode_uncertain, split_state
+from .signals import (build_disturbance, build_disturbance_uncertain, build_reference,
+                      disturbance_amplitudes)
 
 __all__ = [
     "Controller", "ParametricController", "VectorLayout", "build_zero_torque", "DNISMCO_SIGNALS",
@@ -21,6 +22,7 @@ __all__ = [
     "DSC_PARAM_DOCS", "DSC_SIGNALS", "build_dsc", "DscGains",
     "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams",
     "ReferenceParams", "ScenarioParams", "SinusoidTerm", "PlantModel", "build_plant",
-    "split_state", "build_disturbance", "build_reference", "build_closed_loop", "build_rk4_step",
+    "split_state", "build_disturbance", "build_reference", "build_plant_ode_uncertain",
+    "build_disturbance_uncertain", "disturbance_amplitudes", "build_closed_loop", "build_rk4_step",
     "build_plant_rk4", "closed_loop_size", "DNISMCO_PARAM_DOCS",
 ]

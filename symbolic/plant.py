@@ -11,12 +11,13 @@ Measured plant state y = [q; dq; qm; dqm] in R^{4n}.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import casadi as ca
 
 from .params import PlantParams
 
-__all__ = ["PlantModel", "build_plant", "split_state", "mass_matrix_expr", "coriolis_matrix_expr",
+__all__ = ["PlantModel", "build_plant", "build_plant_ode_uncertain", "split_state", "mass_matrix_expr", "coriolis_matrix_expr",
            "potential_expr"]
 
 
@@ -104,6 +105,24 @@ class PlantModel:
         return self.params.n
 
 
+def _plant_expressions(p, q: ca.SX, dq: ca.SX, qm: ca.SX, dqm: ca.SX, tau: ca.SX, tau_d: ca.SX) -> dict:
+    """M, C, G, F, dy and the energy of (1)-(2); ``p`` may hold expressions for the masses
+    and link inertias (runtime plant parameters)."""
+    M = mass_matrix_expr(p, q)
+    C = coriolis_matrix_expr(M, q, dq)
+    U = potential_expr(p, q)
+    G = ca.gradient(U, q)
+    F = p.friction * ca.sign(dq)
+    K = ca.diag(ca.DM(p.stiffness))
+    Jm = ca.diag(ca.DM(p.motor_inertias))
+    spring = ca.mtimes(K, qm - q)
+    ddq = ca.solve(M, spring + tau_d - ca.mtimes(C, dq) - G - F)      # (1)
+    ddqm = (tau - spring) / ca.DM(p.motor_inertias)                    # (2), Jm diagonal
+    energy = (0.5 * ca.dot(dq, ca.mtimes(M, dq)) + 0.5 * ca.dot(dqm, ca.mtimes(Jm, dqm))
+              + 0.5 * ca.dot(qm - q, spring) + U)
+    return {"M": M, "C": C, "G": G, "F": F, "dy": ca.vertcat(dq, ddq, dqm, ddqm), "energy": energy}
+
+
 def build_plant(p: PlantParams) -> PlantModel:
     """Build the plant Functions of eq. (1)-(2) for parameters ``p``."""
     n = p.n
@@ -114,29 +133,30 @@ def build_plant(p: PlantParams) -> PlantModel:
     tau = ca.SX.sym("tau", n)
     tau_d = ca.SX.sym("tau_d", n)
     y = ca.vertcat(q, dq, qm, dqm)
-
-    M = mass_matrix_expr(p, q)
-    C = coriolis_matrix_expr(M, q, dq)
-    U = potential_expr(p, q)
-    G = ca.gradient(U, q)
-    F = p.friction * ca.sign(dq)
-    K = ca.diag(ca.DM(p.stiffness))
-    Jm = ca.diag(ca.DM(p.motor_inertias))
-
-    spring = ca.mtimes(K, qm - q)
-    ddq = ca.solve(M, spring + tau_d - ca.mtimes(C, dq) - G - F)      # (1)
-    ddqm = (tau - spring) / ca.DM(p.motor_inertias)                    # (2), Jm diagonal
-    dy = ca.vertcat(dq, ddq, dqm, ddqm)
-
-    energy = (0.5 * ca.dot(dq, ca.mtimes(M, dq)) + 0.5 * ca.dot(dqm, ca.mtimes(Jm, dqm))
-              + 0.5 * ca.dot(qm - q, spring) + U)
-
+    ex = _plant_expressions(p, q, dq, qm, dqm, tau, tau_d)
     return PlantModel(
         params=p,
-        M=ca.Function("fjrm_plant_M", [q], [M], ["q"], ["M"]),
-        C=ca.Function("fjrm_plant_C", [q, dq], [C], ["q", "dq"], ["C"]),
-        G=ca.Function("fjrm_plant_G", [q], [G], ["q"], ["G"]),
-        F=ca.Function("fjrm_plant_F", [dq], [F], ["dq"], ["F"]),
-        ode=ca.Function("fjrm_plant_ode", [y, tau, tau_d], [dy], ["y", "tau", "tau_d"], ["dy"]),
-        energy=ca.Function("fjrm_plant_energy", [y], [energy], ["y"], ["E"]),
+        M=ca.Function("fjrm_plant_M", [q], [ex["M"]], ["q"], ["M"]),
+        C=ca.Function("fjrm_plant_C", [q, dq], [ex["C"]], ["q", "dq"], ["C"]),
+        G=ca.Function("fjrm_plant_G", [q], [ex["G"]], ["q"], ["G"]),
+        F=ca.Function("fjrm_plant_F", [dq], [ex["F"]], ["dq"], ["F"]),
+        ode=ca.Function("fjrm_plant_ode", [y, tau, tau_d], [ex["dy"]], ["y", "tau", "tau_d"], ["dy"]),
+        energy=ca.Function("fjrm_plant_energy", [y], [ex["energy"]], ["y"], ["E"]),
     )
+
+
+def build_plant_ode_uncertain(p: PlantParams) -> ca.Function:
+    """``fjrm_plant_ode_u(y, tau, tau_d, theta) -> dy``, eq. (1)-(2) with the tip masses and
+    link inertias as a runtime input theta = [masses; link_inertias] (2n,); the other
+    parameters are ``p``'s.  One compiled simulator then serves every sample of a sweep."""
+    n = p.n
+    q, dq, qm, dqm = (ca.SX.sym(k, n) for k in ("q", "dq", "qm", "dqm"))
+    tau = ca.SX.sym("tau", n)
+    tau_d = ca.SX.sym("tau_d", n)
+    theta = ca.SX.sym("theta", 2 * n)
+    like = SimpleNamespace(n=n, lengths=p.lengths, masses=theta[:n], link_inertias=theta[n:],
+                           stiffness=p.stiffness, motor_inertias=p.motor_inertias, gravity=p.gravity,
+                           friction=p.friction)
+    dy = _plant_expressions(like, q, dq, qm, dqm, tau, tau_d)["dy"]
+    return ca.Function("fjrm_plant_ode_u", [ca.vertcat(q, dq, qm, dqm), tau, tau_d, theta], [dy],
+                       ["y", "tau", "tau_d", "theta"], ["dy"])

@@ -6,7 +6,7 @@ import casadi as ca
 
 from .params import DisturbanceParams, ReferenceParams, SinusoidTerm
 
-__all__ = ["build_reference", "build_disturbance"]
+__all__ = ["build_reference", "build_disturbance", "build_disturbance_uncertain", "disturbance_amplitudes"]
 
 
 def _sum_of_sines(t: ca.SX, terms: tuple[SinusoidTerm, ...]) -> ca.SX:
@@ -33,3 +33,23 @@ def build_disturbance(p: DisturbanceParams) -> ca.Function:
     t = ca.SX.sym("t")
     tau_d = ca.vertcat(*[_sum_of_sines(t, p.terms[i]) for i in range(p.n)])
     return ca.Function("fjrm_disturbance", [t], [tau_d], ["t"], ["tau_d"])
+
+
+def disturbance_amplitudes(p: DisturbanceParams) -> tuple[float, ...]:
+    """Every term's amplitude, joint by joint, in the order of :func:`build_disturbance_uncertain`."""
+    return tuple(term.amplitude for terms in p.terms for term in terms)
+
+
+def build_disturbance_uncertain(p: DisturbanceParams) -> ca.Function:
+    """``fjrm_disturbance_u(t, amps) -> tau_d``: ``p``'s sinusoids with the amplitudes as a
+    runtime input (one per term, :func:`disturbance_amplitudes` order)."""
+    t = ca.SX.sym("t")
+    amps = ca.SX.sym("amps", len(disturbance_amplitudes(p)))
+    rows, k = [], 0
+    for terms in p.terms:
+        out = ca.SX(0)
+        for term in terms:
+            out = out + amps[k] * ca.sin(term.frequency * t + term.phase)
+            k += 1
+        rows.append(out)
+    return ca.Function("fjrm_disturbance_u", [t, amps], [ca.vertcat(*rows)], ["t", "amps"], ["tau_d"])

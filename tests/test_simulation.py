@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,9 @@ from symbolic import ScenarioParams
 
 #: The paper's Fig 12 reports steady errors of order 1e-4 rad; the issue asks at most this.
 TAIL_ERROR_BOUND = 1e-4
+#: Runtime and compiled-in plant parameters: same closed loop up to rounding, held to the
+#: 1e-9 relative bound the C cross-check uses for closed loops.
+UNCERTAIN_RTOL = 1e-9
 #: Halving dt may change tail_max_abs_e by less than this fraction (the issue's bound).
 DT_CONVERGENCE = 0.05
 
@@ -62,3 +67,21 @@ def test_unstable_run_stops_with_time_and_joint(cache_dir, stop_at_constraint, e
     assert 0 < info.value.time < 1.0
     assert f"t = {info.value.time:.6g} s" in str(info.value)
     assert f"joint {info.value.joint}" in str(info.value) or f"e_{info.value.joint}" in str(info.value)
+
+
+def test_uncertain_simulator_matches_compiled_in_plant(cache_dir):
+    """Runtime plant and disturbance parameters give the same run as constants compiled in."""
+    from fjrm_cg.sweep import sample_scenarios
+    sc = dataclasses.replace(sample_scenarios(1, seed=11)[0], T=1.0)
+    ctrl = build_controller("dnismco", sc)
+    a = Simulator(sc, ctrl, cache_dir=cache_dir).run()
+    b = Simulator(sc, ctrl, cache_dir=cache_dir, uncertain=True).run()
+    # Folding constants or not changes the operation order, so results differ by rounding
+    # (observed 9e-12 after 10,000 steps); the closed-loop bound of the C cross-check applies.
+    scale = np.abs(a.y).max(axis=0)
+    assert np.all(np.abs(b.y - a.y).max(axis=0) <= UNCERTAIN_RTOL * scale)
+    assert b.metrics.tail_max_abs_e == pytest.approx(a.metrics.tail_max_abs_e, rel=1e-9)
+    # A second sample reuses the same library.
+    other = dataclasses.replace(sample_scenarios(2, seed=11)[1], T=1.0)
+    assert Simulator(other, ctrl, cache_dir=cache_dir, uncertain=True).library == \
+        Simulator(sc, ctrl, cache_dir=cache_dir, uncertain=True).library
