@@ -4,7 +4,7 @@ Pure builders that return named ``casadi.Function`` objects; no I/O.
 """
 
 from .closed_loop import build_closed_loop, build_plant_rk4, build_rk4_step, closed_loop_size
-from .controller import Controller, ParametricController, VectorLayout, build_zero_torque
+from .controller import Controller, ParametricController, VectorLayout, bake_parameters, build_zero_torque
 from .dnismco import (DEFAULT_TS, DNISMCO_PARAM_DOCS, DNISMCO_SIGNALS, VARIANTS, LawMutation, TsmdoGains,
                       Variant, build_dnismco, dnismco_layout,
                       dnismco_param_defaults, dnismco_param_layout)
@@ -16,7 +16,7 @@ from .signals import (build_disturbance, build_disturbance_uncertain, build_refe
                       disturbance_amplitudes)
 
 __all__ = [
-    "Controller", "ParametricController", "VectorLayout", "build_zero_torque", "DNISMCO_SIGNALS",
+    "Controller", "ParametricController", "VectorLayout", "bake_parameters", "build_zero_torque", "DNISMCO_SIGNALS",
     "build_dnismco", "dnismco_layout", "dnismco_param_defaults", "dnismco_param_layout", "DEFAULT_TS",
     "LawMutation", "TsmdoGains", "Variant", "VARIANTS",
     "DSC_PARAM_DOCS", "DSC_SIGNALS", "build_dsc", "DscGains",

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["Controller", "ParametricController", "VectorLayout", "build_zero_torque"]
+__all__ = ["Controller", "ParametricController", "VectorLayout", "build_zero_torque", "bake_parameters"]
 
 
 @dataclass(frozen=True)
@@ -141,6 +141,16 @@ class Controller:
     def functions(self) -> tuple[ca.Function, ...]:
         """The Functions to generate code for, in a fixed order."""
         return (self.init, self.output, self.dynamics, self.signals)
+
+
+def bake_parameters(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
+    """``f`` with its last input (the parameter vector) replaced by the constant ``p0``;
+    CasADi folds the constants.  Named ``name``, with common subexpressions eliminated."""
+    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
+    outs = f(*ins, p0)
+    return ca.Function(name, ins, list(outs) if isinstance(outs, (list, tuple)) else [outs],
+                       [f.name_in(i) for i in range(f.n_in() - 1)], [f.name_out(i) for i in range(f.n_out())],
+                       {"cse": True})
 
 
 def build_zero_torque(n: int) -> Controller:

@@ -30,7 +30,7 @@ from types import SimpleNamespace
 import casadi as ca
 
 from . import blocks as B
-from .controller import Controller, ParametricController, VectorLayout
+from .controller import Controller, ParametricController, VectorLayout, bake_parameters
 from .params import DnismcoGains, ParameterError, PlantParams, ReferenceParams
 from .plant import mass_matrix_expr, split_state
 from .signals import build_reference
@@ -335,14 +335,6 @@ def _sample_update(g: SimpleNamespace, Ts: ca.SX, xi: ca.SX, hist: ca.SX, laws: 
                       a_next, b_next, *history)
 
 
-def _bake(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
-    """``f`` with its last input (the parameter vector) replaced by the constant ``p0``."""
-    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
-    return ca.Function(name, ins, f(*ins, p0) if f.n_out() > 1 else [f(*ins, p0)],
-                       [f.name_in(i) for i in range(f.n_in() - 1)],
-                       [f.name_out(i) for i in range(f.n_out())], {"cse": True})
-
-
 def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams, *,
                   Ts: float = DEFAULT_TS, hold: str = "foh", mutation: LawMutation | None = None,
                   variant: Variant | None = None, tsmdo: TsmdoGains | None = None) -> Controller:
@@ -442,8 +434,8 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
         history=history, init_sampled=init_sampled_p, update=update_p, hold=hold)
     p0 = ca.DM(defaults)
     return Controller(name=name, n=n, layout=layout,
-                      init=_bake(init_p, f"{px}_init", p0),
-                      output=_bake(output_p, f"{px}_output", p0),
-                      dynamics=_bake(dynamics_p, f"{px}_dynamics", p0),
-                      signals=_bake(signals_p, f"{px}_signals", p0),
+                      init=bake_parameters(init_p, f"{px}_init", p0),
+                      output=bake_parameters(output_p, f"{px}_output", p0),
+                      dynamics=bake_parameters(dynamics_p, f"{px}_dynamics", p0),
+                      signals=bake_parameters(signals_p, f"{px}_signals", p0),
                       parametric=parametric)

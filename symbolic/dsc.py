@@ -25,7 +25,7 @@ from types import SimpleNamespace
 import casadi as ca
 
 from . import blocks as B
-from .controller import Controller, ParametricController, VectorLayout
+from .controller import Controller, ParametricController, VectorLayout, bake_parameters
 from .params import DscGains, ParameterError, PlantParams, ReferenceParams
 from .plant import mass_matrix_expr, split_state
 from .signals import build_reference
@@ -105,14 +105,6 @@ def _dsc_laws(g: SimpleNamespace, nominal: SimpleNamespace, reference: Reference
                     alphas=(a1, a2, a3), w_decay=w_decay, w_input=w_input)
 
 
-def _bake(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
-    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
-    outs = f(*ins, p0)
-    return ca.Function(name, ins, list(outs) if isinstance(outs, (list, tuple)) else [outs],
-                       [f.name_in(i) for i in range(f.n_in() - 1)], [f.name_out(i) for i in range(f.n_out())],
-                       {"cse": True})
-
-
 def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams, *, ka: tuple[float, ...],
               Ts: float = 1e-4) -> Controller:
     """The DSC baseline behind the common interface (see the module docstring).
@@ -183,10 +175,10 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
         dynamics=dynamics_p, signals=signals_p, guard=guard_p, param_guard=param_guard_p, history=history,
         init_sampled=init_sampled_p, update=update_p, hold="foh")
     p0 = ca.DM(defaults_t)
-    return Controller(name="dsc", n=n, layout=layout, init=_bake(init_p, "fjrm_dsc_init", p0),
-                      output=_bake(output_p, "fjrm_dsc_output", p0),
-                      dynamics=_bake(dynamics_p, "fjrm_dsc_dynamics", p0),
-                      signals=_bake(signals_p, "fjrm_dsc_signals", p0), parametric=parametric)
+    return Controller(name="dsc", n=n, layout=layout, init=bake_parameters(init_p, "fjrm_dsc_init", p0),
+                      output=bake_parameters(output_p, "fjrm_dsc_output", p0),
+                      dynamics=bake_parameters(dynamics_p, "fjrm_dsc_dynamics", p0),
+                      signals=bake_parameters(signals_p, "fjrm_dsc_signals", p0), parametric=parametric)
 
 
 
