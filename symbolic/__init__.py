@@ -3,7 +3,7 @@
 Pure builders that return named ``casadi.Function`` objects; no I/O.
 """
 
-from .closed_loop import build_closed_loop, build_plant_rk4, build_rk4_step, closed_loop_size
+from .closed_loop import build_closed_loop, build_plant_rk4, build_rk4_step, closed_loop_field, closed_loop_size
 from .controller import Controller, ParametricController, VectorLayout, bake_parameters, build_zero_torque
 from .dnismco import (DEFAULT_TS, DNISMCO_PARAM_DOCS, DNISMCO_SIGNALS, VARIANTS, LawMutation, TsmdoGains,
                       Variant, build_dnismco, dnismco_layout,
@@ -24,5 +24,5 @@ __all__ = [
     "ReferenceParams", "ScenarioParams", "SinusoidTerm", "PlantModel", "build_plant",
     "split_state", "build_disturbance", "build_reference", "build_plant_ode_uncertain",
     "build_disturbance_uncertain", "disturbance_amplitudes", "build_closed_loop", "build_rk4_step",
-    "build_plant_rk4", "closed_loop_size", "DNISMCO_PARAM_DOCS",
+    "build_plant_rk4", "closed_loop_field", "closed_loop_size", "DNISMCO_PARAM_DOCS",
 ]

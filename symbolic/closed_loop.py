@@ -7,12 +7,22 @@ import casadi as ca
 from .controller import Controller
 from .plant import PlantModel
 
-__all__ = ["build_closed_loop", "build_rk4_step", "build_plant_rk4", "closed_loop_size"]
+__all__ = ["closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4", "closed_loop_size"]
 
 
 def closed_loop_size(plant: PlantModel, controller: Controller) -> int:
     """Size of the closed-loop state x = [y; xi]: 4n + nx."""
     return 4 * plant.n + controller.nx
+
+
+def closed_loop_field(plant: PlantModel, controller: Controller, disturbance: ca.Function, t: ca.SX, x: ca.SX,
+                      w: ca.SX | None = None) -> ca.SX:
+    """dx/dt of x = [y; xi] as an expression: plant (1)-(2) under tau = controller.output, with
+    tau_d = disturbance(t) (+ w, an extra disturbance input, when given)."""
+    n = plant.n
+    y, xi = x[:4 * n], x[4 * n:]
+    tau_d = disturbance(t) if w is None else disturbance(t) + w
+    return ca.vertcat(plant.ode(y, controller.output(t, y, xi), tau_d), controller.dynamics(t, y, xi))
 
 
 def build_closed_loop(plant: PlantModel, controller: Controller, disturbance: ca.Function) -> ca.Function:
@@ -23,14 +33,10 @@ def build_closed_loop(plant: PlantModel, controller: Controller, disturbance: ca
     """
     if plant.n != controller.n:
         raise ValueError(f"controller has {controller.n} joints, plant has {plant.n}")
-    n = plant.n
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", closed_loop_size(plant, controller))
-    y = x[:4 * n]
-    xi = x[4 * n:]
-    tau = controller.output(t, y, xi)
-    dx = ca.vertcat(plant.ode(y, tau, disturbance(t)), controller.dynamics(t, y, xi))
-    return ca.Function("fjrm_closed_loop", [t, x], [dx], ["t", "x"], ["dx"])
+    return ca.Function("fjrm_closed_loop", [t, x], [closed_loop_field(plant, controller, disturbance, t, x)],
+                       ["t", "x"], ["dx"])
 
 
 def build_rk4_step(f: ca.Function, dt: float, monitor: ca.Function) -> ca.Function:

@@ -10,6 +10,7 @@ import control
 import numpy as np
 
 from symbolic import Controller, ScenarioParams, build_disturbance, build_plant, build_reference
+from symbolic.closed_loop import closed_loop_field
 
 __all__ = ["IssAnalysis", "iss_analysis", "FilterAnalysis", "filter_analysis", "LinearisedPoint",
            "linearised_closed_loop", "filter_transfer_functions", "DISTURBANCE_FREQUENCY"]
@@ -104,10 +105,8 @@ def linearised_closed_loop(scenario: ScenarioParams, controller: Controller, tim
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", 4 * n + controller.nx)
     w = ca.SX.sym("w", n)
-    y, xi = x[:4 * n], x[4 * n:]
-    tau = controller.output(t, y, xi)
-    f = ca.vertcat(plant.ode(y, tau, build_disturbance(scenario.disturbance)(t) + w), controller.dynamics(t, y, xi))
-    e = y[:n] - build_reference(scenario.reference)(t)[0]
+    f = closed_loop_field(plant, controller, build_disturbance(scenario.disturbance), t, x, w)
+    e = x[:n] - build_reference(scenario.reference)(t)[0]
     jac = ca.Function("fjrm_linearise", [t, x, w], [ca.jacobian(f, x), ca.jacobian(f, w), ca.jacobian(e, x)])
     out = []
     for tk, xk in zip(times, states):

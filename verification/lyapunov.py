@@ -15,6 +15,7 @@ import numpy as np
 
 from symbolic import (Controller, DnismcoGains, LawMutation, ReferenceParams, ScenarioParams, build_disturbance, build_plant, build_reference)
 from symbolic import blocks as B
+from symbolic.closed_loop import closed_loop_field
 from symbolic.ideal import build_ideal_closed_loop, lie_derivative
 from symbolic.plant import mass_matrix_expr
 
@@ -137,8 +138,7 @@ def _closed_loop(scenario: ScenarioParams, controller: Controller) -> _Loop:
     sig_out = controller.signals(t, y, xi)
     names = [controller.signals.name_out(i) for i in range(controller.signals.n_out())]
     sig = dict(zip(names, sig_out))
-    tau = controller.output(t, y, xi)
-    f = ca.vertcat(plant.ode(y, tau, build_disturbance(scenario.disturbance)(t)), controller.dynamics(t, y, xi))
+    f = closed_loop_field(plant, controller, build_disturbance(scenario.disturbance), t, x)
     return _Loop(t=t, x=x, y=y, xi=xi, f=f, sig=sig)
 
 
