@@ -81,3 +81,10 @@ def test_progress_prints_only_for_long_runs(capsys, monkeypatch):
     err = capsys.readouterr().err.splitlines()
     assert err == ["simulate x: t = 5.000 s of 10 s ( 50%), 3.0 s elapsed",
                    "simulate x: t = 8.000 s of 10 s ( 80%), 4.5 s elapsed"]
+
+
+def test_json_outputs_are_strict(tmp_path):
+    from fjrm_cg.outputs import write_json_atomic
+    path = write_json_atomic(tmp_path / "x.json", {"a": float("nan"), "b": [1.0, float("inf")], "c": (2,)})
+    assert json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict {c}")) == \
+        {"a": None, "b": [1.0, None], "c": [2]}
