@@ -14,7 +14,8 @@ from symbolic import ParameterError, ScenarioParams
 from verification.conditions import paper_gain_sets
 
 from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
-from .controllers import CONTROLLER_NAMES, UnknownControllerError, build_controller, stops_at_constraint
+from .controllers import (CONTROLLER_NAMES, UnknownControllerError, build_controller, canonical_name,
+                          stops_at_constraint)
 from .crosscheck import run_crosscheck
 from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, write_deploy_study
 from .figures import plot_paper_figures
@@ -96,6 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     xc.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     dep = sub.add_parser("deploy-study", help="sampled-data runs over controller sample times Ts")
+    dep.add_argument("--controller", default="dnismco", help="controller name (default dnismco)")
     dep.add_argument("--out", type=Path, default=Path("out/deploy-study"), help="output folder")
     dep.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
     dep.add_argument("--Ts", type=_positive_float, nargs="+", default=None,
@@ -259,9 +261,10 @@ def _crosscheck(args: argparse.Namespace) -> int:
 def _deploy_study(args: argparse.Namespace) -> int:
     scenario = ScenarioParams.section4(T=args.T)
     grid = tuple(args.Ts) if args.Ts else DEFAULT_TS_GRID
-    rows = run_deploy_study(scenario, Ts_grid=grid, holds=tuple(args.hold), cache_dir=args.cache)
-    paths = write_deploy_study(rows, args.out, scenario=scenario)
-    for h in args.hold:
+    name = canonical_name(args.controller)
+    rows = run_deploy_study(scenario, Ts_grid=grid, holds=tuple(args.hold), cache_dir=args.cache, controller=name)
+    paths = write_deploy_study(rows, args.out, scenario=scenario, controller=name)
+    for h in sorted({r.hold for r in rows}):
         best = largest_ts_within(rows, h)
         print(f"deploy-study {h}: largest Ts with tail max |e| <= 1e-4 rad (and at every smaller Ts): "
               f"{'none' if best is None else f'{best:g} s'}")

@@ -13,7 +13,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from symbolic import ParameterError, ScenarioParams, build_dnismco  # noqa: E402
+from symbolic import VARIANTS, ParameterError, ScenarioParams, build_dnismco  # noqa: E402
+
+from .controllers import build_controller, canonical_name, stops_at_constraint  # noqa: E402
 
 from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
 from .sampled import SampledDataSimulator  # noqa: E402
@@ -47,11 +49,17 @@ class DeployRow:
         return self.status == "ok" and max(self.tail_max_abs_e or (float("inf"),)) <= TAIL_BOUND
 
 
-def _run_one(scenario: ScenarioParams, Ts: float, hold: str, cache_dir: str | None) -> DeployRow:
-    controller = build_dnismco(scenario.nominal, scenario.gains, scenario.reference, hold=hold)
+def _build(name: str, scenario: ScenarioParams, hold: str):
+    if name == "dsc":
+        return build_controller("dsc", scenario)          # its filters always use the FOH update
+    return build_dnismco(scenario.nominal, scenario.gains, scenario.reference, hold=hold, variant=VARIANTS[name])
+
+
+def _run_one(name: str, scenario: ScenarioParams, Ts: float, hold: str, cache_dir: str | None) -> DeployRow:
+    controller = _build(name, scenario, hold)
     sim = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir)
     try:
-        m = sim.run().metrics
+        m = sim.run(stop_at_constraint=stops_at_constraint(name)).metrics
     except SimulationError as exc:
         return DeployRow(Ts=Ts, hold=hold, status=exc.kind, tail_max_abs_e=None, max_abs_tau=None,
                          failed_at=exc.time, failed_joint=exc.joint, message=str(exc), wall_s=0.0)
@@ -62,9 +70,13 @@ def _run_one(scenario: ScenarioParams, Ts: float, hold: str, cache_dir: str | No
 
 def run_deploy_study(scenario: ScenarioParams, *, Ts_grid: Sequence[float] = DEFAULT_TS_GRID,
                      holds: Sequence[str] = ("foh", "zoh"), cache_dir: Path | str | None = None,
-                     executor: Executor | None = None) -> list[DeployRow]:
-    """Run the sampled-data loop for every (hold, Ts); runs go through ``executor``
-    (default: a process pool with one worker per core)."""
+                     executor: Executor | None = None, controller: str = "dnismco") -> list[DeployRow]:
+    """Run the sampled-data loop of ``controller`` for every (hold, Ts); runs go through
+    ``executor`` (default: a process pool with one worker per core).  DSC has only the FOH
+    update, so its study runs ``foh`` alone."""
+    name = canonical_name(controller)
+    if name == "dsc":
+        holds = tuple(h for h in holds if h == "foh") or ("foh",)
     for Ts in Ts_grid:
         if not Ts > 0:
             raise ParameterError(f"deploy study: Ts = {Ts}: must be > 0")
@@ -78,7 +90,7 @@ def run_deploy_study(scenario: ScenarioParams, *, Ts_grid: Sequence[float] = DEF
     own = executor is None
     pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
     try:
-        futures = [pool.submit(_run_one, scenario, Ts, hold, cache) for hold, Ts in jobs]
+        futures = [pool.submit(_run_one, name, scenario, Ts, hold, cache) for hold, Ts in jobs]
         return [f.result() for f in futures]
     finally:
         if own:
@@ -99,17 +111,18 @@ def _fmt(values: tuple[float, ...] | None) -> str:
     return "-" if values is None else ", ".join(f"{v:.3e}" for v in values)
 
 
-def write_deploy_study(rows: Sequence[DeployRow], out_dir: Path | str, *, scenario: ScenarioParams) -> list[Path]:
+def write_deploy_study(rows: Sequence[DeployRow], out_dir: Path | str, *, scenario: ScenarioParams,
+                       controller: str = "dnismco") -> list[Path]:
     """``deploy.json``, ``deploy.md`` (table) and ``deploy.png`` (tail error and peak torque vs Ts)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     holds = sorted({r.hold for r in rows})
     largest = {h: largest_ts_within(rows, h) for h in holds}
-    data = {"scenario": scenario.name, "T": scenario.T, "tail_bound": TAIL_BOUND,
+    data = {"controller": controller, "scenario": scenario.name, "T": scenario.T, "tail_bound": TAIL_BOUND,
             "largest_Ts_within_bound": largest, "rows": [asdict(r) for r in rows]}
     paths = [write_json_atomic(out / "deploy.json", data)]
     lines = [
-        f"# Deployment study: sampled-data DNISMCO, {scenario.name}, T = {scenario.T:g} s",
+        f"# Deployment study: sampled-data {controller}, {scenario.name}, T = {scenario.T:g} s",
         "",
         "Plant integrated by RK4 (sub-steps <= 1e-4 s) between samples with the torque held;",
         "the controller's internal state advances by its sampled-data update (`hold` = input",

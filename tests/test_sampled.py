@@ -98,3 +98,12 @@ def test_largest_ts_within_stops_at_first_failure():
 def test_deploy_study_rejects_bad_arguments(kwargs, message):
     with pytest.raises(ParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
         run_deploy_study(ScenarioParams.section4(T=0.1), **kwargs)
+
+
+def test_deploy_study_for_a_baseline(tmp_path, cache_dir):
+    """DSC has no held-input variant: its study runs the FOH update alone."""
+    sc = ScenarioParams.section4(T=0.3)
+    rows = run_deploy_study(sc, Ts_grid=(1e-4,), cache_dir=cache_dir, controller="dsc")
+    assert [(r.hold, r.status) for r in rows] == [("foh", "ok")]
+    write_deploy_study(rows, tmp_path, scenario=sc, controller="dsc")
+    assert "sampled-data dsc" in (tmp_path / "deploy.md").read_text()
