@@ -8,6 +8,8 @@ executor with ``submit`` returning futures works (e.g. a Dask ``distributed.Clie
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import dataclasses
 import os
 import tempfile
@@ -36,8 +38,8 @@ SETTLE_THRESHOLD = 1e-3
 #: on every joint: smaller differences are within what a reconstructed baseline can decide.
 CLEAR_MARGIN = 1.1
 #: Display names of the controllers.
-LABELS = {"dnismco": "DNISMCO", "lss": "LSS [28]", "dsc": "DSC [26]", "nnc": "NNC [15]",
-          "nn_tsmd": "NN-TSMD [22]", "snnc": "SNNC [14]"}
+LABELS = MappingProxyType({"dnismco": "DNISMCO", "lss": "LSS [28]", "dsc": "DSC [26]", "nnc": "NNC [15]",
+          "nn_tsmd": "NN-TSMD [22]", "snnc": "SNNC [14]"})
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import dataclasses
 import math
 import tomllib
@@ -31,12 +33,12 @@ from .simulate import SimulationError, Simulator  # noqa: E402
 __all__ = ["load_gains_toml", "MUTATIONS", "VerifyReport", "run_verify", "write_report"]
 
 #: The deliberately wrong laws the report (and the tests) run every identity on.
-MUTATIONS = {
+MUTATIONS = MappingProxyType({
     "K1 sign flipped in (49)": LawMutation(K1_sign=-1.0),
     "Psi dropped from (49)": LawMutation(psi_scale=0.0),
     "integral gain 1.5 k2 in (49)": LawMutation(integral_gain_scale=1.5),
     "G_NN dropped from the DO (47)": LawMutation(drop_do_gnn=True),
-}
+})
 
 #: Times along the Section 4 trajectory at which the closed loop is linearised [s].
 LINEARISATION_TIMES = (0.0, 0.5, 1.0, 2.5, 5.0, 7.5, 10.0)

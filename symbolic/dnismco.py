@@ -25,7 +25,7 @@ has ``zeta_o`` and ``int_sig`` (n each) instead of ``p``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
+from types import MappingProxyType, SimpleNamespace
 
 import casadi as ca
 
@@ -87,17 +87,17 @@ class Variant:
 
 
 #: The DNISMCO family: the paper's controller and the baselines built from its blocks.
-VARIANTS = {
+VARIANTS = MappingProxyType({
     "dnismco": Variant(),
     "lss": Variant(name="lss", integral=False),
     "nnc": Variant(name="nnc", observer="none"),
     "nn_tsmd": Variant(name="nn_tsmd", observer="tsmdo"),
     "snnc": Variant(name="snnc", approximator="single"),
-}
+})
 
 
 #: One-line description and unit of each parameter block.
-DNISMCO_PARAM_DOCS = {
+DNISMCO_PARAM_DOCS = MappingProxyType({
     "K1": "link-subsystem gain diag(K1) in (49) [N m/(rad/s)]",
     "K2": "motor-subsystem gain diag(K2) in (25) [N m/(rad/s)]",
     "k1": "ISS proportional gain k1 in (5), (6) [1/s]",
@@ -122,7 +122,7 @@ DNISMCO_PARAM_DOCS = {
     "beta_o": "TSMDO gain beta [1/s^(2 - p/q)]",
     "power_o": "TSMDO fractional power p/q",
     "switch_o": "TSMDO switching gain l_d + eta_o [rad/s^2]",
-}
+})
 
 
 def dnismco_layout(n: int, nodes: int, variant: Variant | None = None) -> VectorLayout:

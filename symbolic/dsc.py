@@ -20,7 +20,7 @@ samples of a1, a2, a3 (FOH filter updates).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
+from types import MappingProxyType, SimpleNamespace
 
 import casadi as ca
 
@@ -37,7 +37,7 @@ _GAINS = ("c1", "c2", "c3", "c4", "tau_f", "gamma_S", "eta_S", "b")
 _PLANT = ("lengths", "masses", "link_inertias", "stiffness", "motor_inertias", "gravity")
 _PER_JOINT = {"ka", "lengths", "masses", "link_inertias", "stiffness", "motor_inertias"}
 
-DSC_PARAM_DOCS = {
+DSC_PARAM_DOCS = MappingProxyType({
     "c1": "link position error gain c1 [1/s]", "c2": "link velocity error gain c2 [1/s]",
     "c3": "motor position error gain c3 [1/s]", "c4": "motor velocity error gain c4 [1/s]",
     "tau_f": "dynamic-surface filter time constant [s]", "gamma_S": "RBFNN update gain",
@@ -46,7 +46,7 @@ DSC_PARAM_DOCS = {
     "masses": "nominal tip masses m_k [kg]", "link_inertias": "nominal link inertias J_k [kg m^2]",
     "stiffness": "joint stiffness diag(K) [N m/rad]", "motor_inertias": "motor inertias diag(Jm) [kg m^2]",
     "gravity": "gravitational acceleration g [m/s^2]",
-}
+})
 
 
 def dsc_layout(n: int, nodes: int) -> VectorLayout:
