@@ -138,10 +138,6 @@ class Controller:
         """Size of the internal state xi."""
         return self.layout.size
 
-    def functions(self) -> tuple[ca.Function, ...]:
-        """The Functions to generate code for, in a fixed order."""
-        return (self.init, self.output, self.dynamics, self.signals)
-
 
 def bake_parameters(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
     """``f`` with its last input (the parameter vector) replaced by the constant ``p0``;
