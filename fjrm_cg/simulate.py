@@ -23,6 +23,7 @@ from codegen import compile_cached, load
 from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance,
                       build_disturbance_uncertain, build_plant, build_plant_ode_uncertain, build_reference,
                       build_rk4_step, disturbance_amplitudes)
+from symbolic.closed_loop import rk4
 
 __all__ = [
     "SimulationError",
@@ -442,11 +443,7 @@ class Simulator(_LoopSimulator):
                               controller.dynamics(tt, yy, xii))
 
         h = scenario.dt
-        k1 = field(t, x)
-        k2 = field(t + h / 2, x + h / 2 * k1)
-        k3 = field(t + h / 2, x + h / 2 * k2)
-        k4 = field(t + h, x + h * k3)
-        step = ca.Function("fjrm_rk4_step_u", [x, t, P], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4), mon],
+        step = ca.Function("fjrm_rk4_step_u", [x, t, P], [rk4(field, t, x, h), mon],
                            ["x", "t", "theta"], ["x_next", "mon"], {"cse": True})
         self._setup(scenario, controller, step, dt=h, x0=x0, library=library + "_u", cache_dir=cache_dir,
                     chunk_steps=chunk_steps, params=theta)

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from typing import Callable
+
 import casadi as ca
 
 from .controller import Controller
 from .plant import PlantModel
 
-__all__ = ["closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4", "closed_loop_size"]
+__all__ = ["rk4", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4", "closed_loop_size"]
 
 
 def closed_loop_size(plant: PlantModel, controller: Controller) -> int:
@@ -39,6 +41,15 @@ def build_closed_loop(plant: PlantModel, controller: Controller, disturbance: ca
                        ["t", "x"], ["dx"])
 
 
+def rk4(f: Callable[[ca.SX, ca.SX], ca.SX], t: ca.SX, x: ca.SX, h: float | ca.SX) -> ca.SX:
+    """x after one classical RK4 step of dx/dt = f(t, x) over h, as an expression."""
+    k1 = f(t, x)
+    k2 = f(t + h / 2, x + h / 2 * k1)
+    k3 = f(t + h / 2, x + h / 2 * k2)
+    k4 = f(t + h, x + h * k3)
+    return x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
 def build_rk4_step(f: ca.Function, dt: float, monitor: ca.Function) -> ca.Function:
     """One classical RK4 step of ``f(t, x)`` over ``dt`` [s], with a monitor output.
 
@@ -49,11 +60,7 @@ def build_rk4_step(f: ca.Function, dt: float, monitor: ca.Function) -> ca.Functi
     """
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", f.size1_in(1))
-    k1 = f(t, x)
-    k2 = f(t + dt / 2, x + dt / 2 * k1)
-    k3 = f(t + dt / 2, x + dt / 2 * k2)
-    k4 = f(t + dt, x + dt * k3)
-    x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    x_next = rk4(f, t, x, dt)
     return ca.Function("fjrm_rk4_step", [x, t], [x_next, monitor(t, x)], ["x", "t"], ["x_next", "mon"],
                        {"cse": True})
 
@@ -70,10 +77,5 @@ def build_plant_rk4(plant: PlantModel, disturbance: ca.Function) -> ca.Function:
     def f(tt: ca.SX, xx: ca.SX) -> ca.SX:
         return plant.ode(xx, u, disturbance(tt))
 
-    k1 = f(t, x)
-    k2 = f(t + h / 2, x + h / 2 * k1)
-    k3 = f(t + h / 2, x + h / 2 * k2)
-    k4 = f(t + h, x + h * k3)
-    x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("fjrm_plant_rk4", [x, u, t, h], [x_next], ["x", "u", "t", "h"], ["x_next"],
+    return ca.Function("fjrm_plant_rk4", [x, u, t, h], [rk4(f, t, x, h)], ["x", "u", "t", "h"], ["x_next"],
                        {"cse": True})
