@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from concurrent.futures import ProcessPoolExecutor
 import time
@@ -10,7 +11,7 @@ from pathlib import Path
 from typing import Sequence
 
 from codegen import CodegenError
-from symbolic import ParameterError, ScenarioParams
+from symbolic import HOLDS, ParameterError, ScenarioParams
 from verification.conditions import paper_gain_sets
 
 from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
@@ -21,6 +22,7 @@ from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, 
 from .figures import plot_paper_figures
 from .reproduce import run_reproduce
 from .sweep import run_sweep, write_sweep
+from .scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_text
 from .verify import load_gains_toml, run_verify, write_report
 from .outputs import write_failure_json, write_json_atomic, write_metrics_json, write_trajectory_csv
 from .simulate import SimulationError, Simulator
@@ -63,47 +65,64 @@ def _positive_float(text: str) -> float:
     return v
 
 
+def _add_scenario(p: argparse.ArgumentParser, *, horizon: bool = True, dt: bool = False,
+                  controller: bool = True) -> None:
+    """The options every command shares: the scenario file and what may override it."""
+    p.add_argument("--scenario", type=Path, default=None,
+                   help="scenario TOML file (default: the paper's Section 4; see 'fjrm-cg scenario --show section4')")
+    if controller:
+        p.add_argument("--controller", default=None,
+                       help=f"controller name (one of: {', '.join(CONTROLLER_NAMES)}; default: the scenario's)")
+    if horizon:
+        p.add_argument("--T", type=_positive_float, default=None, help="horizon [s] (default: the scenario's, 10)")
+    if dt:
+        p.add_argument("--dt", type=_positive_float, default=None,
+                       help="RK4 step [s] (default: the scenario's, 1e-4)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="fjrm-cg",
         description="DNISMCO for flexible-joint robots: symbolic models, simulation, C code.")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    sim = sub.add_parser("simulate", help="simulate the Section 4 scenario and write CSV, JSON, figures")
-    sim.add_argument("--controller", default="dnismco",
-                     help=f"controller name (one of: {', '.join(CONTROLLER_NAMES)}; default dnismco)")
-    sim.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
-    sim.add_argument("--dt", type=_positive_float, default=1e-4, help="RK4 step [s] (default 1e-4)")
-    sim.add_argument("--links", type=int, default=2, help="number of links: 2 (Section 4) or 3")
+    sc = sub.add_parser("scenario", help="print a built-in scenario file, or check one")
+    what = sc.add_mutually_exclusive_group(required=True)
+    what.add_argument("--show", metavar="NAME", help=f"print a built-in scenario ({', '.join(BUILTIN_SCENARIOS)})")
+    what.add_argument("--check", metavar="FILE", type=Path, help="validate a scenario file")
+
+    sim = sub.add_parser("simulate", help="simulate a scenario and write CSV, JSON, figures")
+    _add_scenario(sim, dt=True)
+    sim.add_argument("--links", type=int, default=None,
+                     help="without --scenario: 2 (Section 4, default) or 3 (the built-in three-link arm)")
     sim.add_argument("--out", type=Path, default=Path("out/simulate"), help="output directory")
     sim.add_argument("--cache", type=Path, default=None,
                      help="directory for compiled simulators (default $FJRM_CG_CACHE or ~/.cache/fjrm-cg)")
     sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
     gen = sub.add_parser("codegen", help="generate the C controller module (or check the committed one)")
-    gen.add_argument("--controller", default="dnismco", help="controller name (default dnismco)")
+    _add_scenario(gen, horizon=False)
     gen.add_argument("--out", type=Path, default=None,
-                     help="output folder (default codegen/generated/<controller>[_baked])")
+                     help="output folder (default codegen/generated/<controller>[_baked]; with --scenario "
+                          "out/codegen/<controller>[_baked])")
     gen.add_argument("--baked", action="store_true",
                      help="compile the parameters in as constants (the C API then takes no p)")
     gen.add_argument("--check", action="store_true",
                      help="do not write: exit 1 if the folder differs from a fresh generation")
 
     xc = sub.add_parser("crosscheck", help="cross-check the generated C against the CasADi Functions")
-    xc.add_argument("--controller", default="dnismco", help="controller name (default dnismco)")
+    _add_scenario(xc)
     xc.add_argument("--out", type=Path, default=Path("out/crosscheck"), help="output folder")
     xc.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
-    xc.add_argument("--T", type=_positive_float, default=10.0, help="closed-loop horizon [s] (default 10)")
     xc.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     dep = sub.add_parser("deploy-study", help="sampled-data runs over controller sample times Ts")
-    dep.add_argument("--controller", default="dnismco", help="controller name (default dnismco)")
+    _add_scenario(dep)
     dep.add_argument("--out", type=Path, default=Path("out/deploy-study"), help="output folder")
-    dep.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
     dep.add_argument("--Ts", type=_positive_float, nargs="+", default=None,
                      help="sample times [s] (default 1e-5 ... 2e-3)")
-    dep.add_argument("--hold", nargs="+", default=["foh", "zoh"], choices=["foh", "zoh"],
-                     help="update input models to compare (default both)")
+    dep.add_argument("--hold", nargs="+", default=list(HOLDS), choices=list(HOLDS),
+                     help="update input models to compare (default all the controller offers)")
     dep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     rep = sub.add_parser("reproduce", help="the main job: every Section 4 run, Figs 3-12, comparison, claims, C check")
@@ -113,22 +132,47 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--no-crosscheck", action="store_true", help="skip regenerating and cross-checking the C")
     rep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
-    sw = sub.add_parser("sweep", help="Monte Carlo over plant uncertainty (masses, inertias +-40%, disturbance +-50%)")
-    sw.add_argument("--controller", required=True,
-                    help=f"controller name(s), comma-separated, or 'all' ({', '.join(CONTROLLER_NAMES)})")
+    sw = sub.add_parser("sweep", help="Monte Carlo over plant uncertainty (masses, inertias, disturbance)")
+    _add_scenario(sw, controller=False)
+    sw.add_argument("--controller", default=None,
+                    help=f"controller name(s), comma-separated, or 'all' ({', '.join(CONTROLLER_NAMES)}; "
+                         "default: the scenario's)")
     sw.add_argument("--n", type=int, required=True, help="number of uncertain plants (>= 1)")
     sw.add_argument("--seed", type=int, required=True, help="random seed (>= 0)")
-    sw.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
     sw.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
     sw.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     ver = sub.add_parser("verify", help="Lyapunov identities, gain conditions, feasibility, linear analysis")
+    _add_scenario(ver, horizon=False, controller=False)
     ver.add_argument("--params", type=Path, default=None,
-                     help="TOML file of gains (DnismcoGains field names); default: the paper's five sets")
+                     help="TOML file of gains (DnismcoGains field names); default: the scenario's gains, "
+                          "or without --scenario the paper's five sets")
     ver.add_argument("--out", type=Path, default=Path("out/verify"), help="output folder")
     ver.add_argument("--strict", action="store_true", help="exit 1 also when a gain condition is violated")
     ver.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     return parser
+
+
+def _load_scenario(args: argparse.Namespace) -> ScenarioParams:
+    """The scenario of ``--scenario`` (default Section 4), with ``--T``/``--dt`` applied."""
+    links = getattr(args, "links", None)
+    if args.scenario is not None:
+        if links is not None:
+            raise ParameterError("--links: not with --scenario (the scenario file sets the number of links)")
+        scenario = read_scenario(args.scenario)
+    else:
+        scenario = ScenarioParams.section4(links=2 if links is None else links)
+    change = {k: getattr(args, k) for k in ("T", "dt") if getattr(args, k, None) is not None}
+    if change:
+        try:
+            scenario = dataclasses.replace(scenario, **change)
+        except ParameterError as exc:
+            raise ParameterError(f"--{', --'.join(change)}: {exc}") from None
+    return scenario
+
+
+def _controller_name(args: argparse.Namespace, scenario: ScenarioParams) -> str:
+    return canonical_name(args.controller) if args.controller is not None else scenario.controller
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -158,30 +202,55 @@ def _reproduce(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _scenario_cmd(args: argparse.Namespace) -> int:
+    if args.show is not None:
+        sys.stdout.write(scenario_text(builtin_scenario(args.show)))
+        return EXIT_OK
+    sc = read_scenario(args.check)
+    print(f"{args.check}: valid scenario \"{sc.name}\": {sc.n} links, controller {sc.controller}, "
+          f"T = {sc.T:g} s, dt = {sc.dt:g} s, Ts = {sc.Ts:g} s")
+    return EXIT_OK
+
+
 def _sweep(args: argparse.Namespace) -> int:
-    names = list(CONTROLLER_NAMES) if args.controller.strip().lower() == "all" else \
-        [c for c in args.controller.split(",") if c.strip()]
-    rows = run_sweep(names, args.n, args.seed, T=args.T, cache_dir=args.cache)
-    paths = write_sweep(rows, args.out, n=args.n, seed=args.seed, T=args.T)
+    scenario = _load_scenario(args)
+    text = args.controller if args.controller is not None else scenario.controller
+    names = list(CONTROLLER_NAMES) if text.strip().lower() == "all" else \
+        [c for c in text.split(",") if c.strip()]
+    rows = run_sweep(names, args.n, args.seed, T=scenario.T, cache_dir=args.cache, base=scenario)
+    paths = write_sweep(rows, args.out, n=args.n, seed=args.seed, T=scenario.T, scenario=scenario)
     print((args.out / "sweep.md").read_text())
     print(f"wrote {', '.join(str(p) for p in paths)}")
     return EXIT_OK
 
 
 def _verify(args: argparse.Namespace) -> int:
+    scenario = _load_scenario(args) if args.scenario is not None else None
+    n = scenario.n if scenario is not None else 2
     if args.params is not None:
-        gain_sets = {f"user ({args.params.name})": load_gains_toml(args.params)}
+        gain_sets = {f"user ({args.params.name})": load_gains_toml(args.params, n=n)}
+    elif scenario is not None:
+        gain_sets = {f"{scenario.name} ({args.scenario.name})": scenario.gains}
     else:
         gain_sets = paper_gain_sets()
-    report = run_verify(gain_sets, cache_dir=args.cache)
+    report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache)
     paths = write_report(report, gain_sets, args.out)
     for r in report.identities:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name} {r.equation}: residual {r.residual:.2e} "
               f"(tol {r.tolerance:g})")
+    ia = report.inertia_actual
+    print(f"lambda(M) over all q, actual plant: min {ia.lambda_min:.6g}, max {ia.lambda_max:.6g} kg m^2 "
+          f"({ia.method})")
     for name, rows in report.conditions.items():
         bad = [r.key for r in rows if r.passed is False]
         print(f"conditions, {name}: {sum(r.passed is True for r in rows)} hold, "
               f"{len(bad)} violated ({', '.join(bad) or 'none'}), {sum(r.passed is None for r in rows)} not evaluable")
+        for r in rows:
+            if r.passed is None:
+                continue
+            where = f", joint {r.entry}" if r.entry else ""
+            used = f", uses {' and '.join(r.extremes)}" if r.extremes else ""
+            print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} margin {r.margin:.4g}{where}{used}")
     print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
     print(f"wrote {', '.join(str(p) for p in paths[:2])} and {len(paths) - 2} plots")
     if not report.identities_passed:
@@ -192,8 +261,9 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    scenario = ScenarioParams.section4(links=args.links, T=args.T, dt=args.dt)
-    controller = build_controller(args.controller, scenario)
+    scenario = _load_scenario(args)
+    name = _controller_name(args, scenario)
+    controller = build_controller(name, scenario)
     sim = Simulator(scenario, controller, cache_dir=args.cache)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
@@ -209,7 +279,7 @@ def _simulate(args: argparse.Namespace) -> int:
     write_metrics_json(result, out / "metrics.json")
     figures = [] if args.no_figures else plot_paper_figures([result], out)
     m = result.metrics
-    print(f"simulate {controller.name}: {scenario.n} links, T = {m.T:g} s, dt = {m.dt:g} s, "
+    print(f"simulate {controller.name}: {scenario.name}, {scenario.n} links, T = {m.T:g} s, dt = {m.dt:g} s, "
           f"{m.steps} steps in {m.wall_s:.3f} s ({m.steps / m.wall_s:,.0f} steps/s; "
           f"compile {m.compile_s:.2f} s)")
     for i in range(scenario.n):
@@ -222,9 +292,13 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _codegen(args: argparse.Namespace) -> int:
-    scenario = ScenarioParams.section4()
-    controller = build_controller(args.controller, scenario)
-    out = args.out if args.out is not None else GENERATED_ROOT / (controller.name + ("_baked" if args.baked else ""))
+    scenario = _load_scenario(args)
+    name = _controller_name(args, scenario)
+    controller = build_controller(name, scenario)
+    folder = controller.name + ("_baked" if args.baked else "")
+    # A user's scenario never overwrites the committed Section 4 module by default.
+    default_root = GENERATED_ROOT if args.scenario is None else Path("out") / "codegen"
+    out = args.out if args.out is not None else default_root / folder
     if args.check:
         if not (out / "manifest.json").is_file():
             print(f"fjrm-cg: codegen --check: {out} holds no generated module", file=sys.stderr)
@@ -238,18 +312,20 @@ def _codegen(args: argparse.Namespace) -> int:
         print(f"codegen --check: {out} matches a fresh generation byte for byte")
         return EXIT_OK
     generate_controller_module(controller, scenario, out, baked=args.baked)
-    print(f"codegen {controller.name}: wrote {out} ({'baked' if args.baked else 'runtime'} parameters)")
+    print(f"codegen {controller.name}: {scenario.name}, {scenario.n} links; wrote {out} "
+          f"({'baked' if args.baked else 'runtime'} parameters; build with 'make -C {out}')")
     return EXIT_OK
 
 
 def _crosscheck(args: argparse.Namespace) -> int:
     if args.count < 1:
         raise ParameterError(f"--count = {args.count}: must be >= 1")
-    scenario = ScenarioParams.section4(T=args.T)
-    controller = build_controller(args.controller, scenario)
+    scenario = _load_scenario(args)
+    controller = build_controller(_controller_name(args, scenario), scenario)
     records = run_crosscheck(controller, scenario, work=args.out / "build", count=args.count,
                              cache_dir=args.cache)
-    write_json_atomic(args.out / "crosscheck.json", {"controller": controller.name,
+    write_json_atomic(args.out / "crosscheck.json", {"controller": controller.name, "scenario": scenario.name,
+                                                     "passed": all(r.passed for r in records),
                                                      "checks": [r.as_dict() for r in records]})
     for r in records:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: max abs {r.max_abs:.3e}, max rel {r.max_rel:.3e}"
@@ -259,9 +335,9 @@ def _crosscheck(args: argparse.Namespace) -> int:
 
 
 def _deploy_study(args: argparse.Namespace) -> int:
-    scenario = ScenarioParams.section4(T=args.T)
+    scenario = _load_scenario(args)
     grid = tuple(args.Ts) if args.Ts else DEFAULT_TS_GRID
-    name = canonical_name(args.controller)
+    name = _controller_name(args, scenario)
     rows = run_deploy_study(scenario, Ts_grid=grid, holds=tuple(args.hold), cache_dir=args.cache, controller=name)
     paths = write_deploy_study(rows, args.out, scenario=scenario, controller=name)
     for h in sorted({r.hold for r in rows}):
@@ -272,31 +348,23 @@ def _deploy_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+#: The handler of each command.
+_COMMANDS = {"scenario": _scenario_cmd, "simulate": _simulate, "codegen": _codegen, "crosscheck": _crosscheck,
+             "deploy-study": _deploy_study, "verify": _verify, "reproduce": _reproduce, "sweep": _sweep}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``fjrm-cg``; returns the exit status."""
     args = build_parser().parse_args(argv)
+    handler = _COMMANDS[args.command]
     try:
-        if args.command == "simulate":
-            return _simulate(args)
-        if args.command == "codegen":
-            return _codegen(args)
-        if args.command == "crosscheck":
-            return _crosscheck(args)
-        if args.command == "deploy-study":
-            return _deploy_study(args)
-        if args.command == "verify":
-            return _verify(args)
-        if args.command == "reproduce":
-            return _reproduce(args)
-        if args.command == "sweep":
-            return _sweep(args)
+        return handler(args)
     except (ParameterError, UnknownControllerError) as exc:
         print(f"fjrm-cg: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except CodegenError as exc:
         print(f"fjrm-cg: code generation failed: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    raise AssertionError(f"unhandled command {args.command!r}")
 
 
 if __name__ == "__main__":

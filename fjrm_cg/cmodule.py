@@ -13,8 +13,8 @@ from codegen import CodegenError
 from codegen.ctypes_api import CtypesModule, load_ctypes
 from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_module, compare_dirs, generate_module,
                             module_files)
-from symbolic import (DNISMCO_PARAM_DOCS, DSC_PARAM_DOCS, Controller, ScenarioParams, build_disturbance, build_plant,
-                      build_plant_rk4)
+from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
+                      controller_entry)
 
 __all__ = ["GENERATED_ROOT", "module_prefix", "controller_module_spec", "generate_controller_module",
            "check_controller_module", "BuiltModule", "build_controller_module", "step_function",
@@ -78,10 +78,8 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
                     "blocks " + ", ".join(f"{k}[{s}]" for k, s in controller.layout.blocks + par.history.blocks)),
         output=Block("tau", n, "motor torques [N m]"),
         guard=Block("guard", n, "ka_i^2 - e_i^2, e = q - q_d(t)"),
-        guard_doc=("a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined"
-                   if controller.name != "dsc" else "a link error reached its output bound, |e_i| >= ka_i"),
-        params=tuple(Block(name, size, {**DSC_PARAM_DOCS, **DNISMCO_PARAM_DOCS}.get(name, name))
-                     for name, size in par.params.blocks),
+        guard_doc=controller_entry(controller.name.removesuffix("_mutant")).guard_doc,
+        params=tuple(Block(name, size, doc) for (name, size), doc in zip(par.params.blocks, par.param_docs)),
         param_defaults=par.defaults, positive_params=par.positive, sample_time_param="Ts",
         init=par.init_sampled, step=step_function(controller), param_check=par.param_guard,
         baked=baked, demo=demo)

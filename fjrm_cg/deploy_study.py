@@ -13,9 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from symbolic import VARIANTS, ParameterError, ScenarioParams, build_dnismco  # noqa: E402
-
-from .controllers import build_controller, canonical_name, stops_at_constraint  # noqa: E402
+from symbolic import HOLDS, ParameterError, ScenarioParams, controller_entry  # noqa: E402
 
 from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
 from .sampled import SampledDataSimulator  # noqa: E402
@@ -49,17 +47,12 @@ class DeployRow:
         return self.status == "ok" and max(self.tail_max_abs_e or (float("inf"),)) <= TAIL_BOUND
 
 
-def _build(name: str, scenario: ScenarioParams, hold: str):
-    if name == "dsc":
-        return build_controller("dsc", scenario)          # its filters always use the FOH update
-    return build_dnismco(scenario.nominal, scenario.gains, scenario.reference, hold=hold, variant=VARIANTS[name])
-
-
 def _run_one(name: str, scenario: ScenarioParams, Ts: float, hold: str, cache_dir: str | None) -> DeployRow:
-    controller = _build(name, scenario, hold)
+    entry = controller_entry(name)
+    controller = entry.build(scenario, hold=hold)
     sim = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir)
     try:
-        m = sim.run(stop_at_constraint=stops_at_constraint(name)).metrics
+        m = sim.run(stop_at_constraint=entry.stops_at_constraint).metrics
     except SimulationError as exc:
         return DeployRow(Ts=Ts, hold=hold, status=exc.kind, tail_max_abs_e=None, max_abs_tau=None,
                          failed_at=exc.time, failed_joint=exc.joint, message=str(exc), wall_s=0.0)
@@ -72,19 +65,19 @@ def run_deploy_study(scenario: ScenarioParams, *, Ts_grid: Sequence[float] = DEF
                      holds: Sequence[str] = ("foh", "zoh"), cache_dir: Path | str | None = None,
                      executor: Executor | None = None, controller: str = "dnismco") -> list[DeployRow]:
     """Run the sampled-data loop of ``controller`` for every (hold, Ts); runs go through
-    ``executor`` (default: a process pool with one worker per core).  DSC has only the FOH
-    update, so its study runs ``foh`` alone."""
-    name = canonical_name(controller)
-    if name == "dsc":
-        holds = tuple(h for h in holds if h == "foh") or ("foh",)
+    ``executor`` (default: a process pool with one worker per core).  A controller runs only
+    the update input models its registry entry offers (DSC: ``foh`` alone)."""
+    entry = controller_entry(controller)
+    name = entry.name
+    for hold in holds:
+        if hold not in HOLDS:
+            raise ParameterError(f"deploy study: hold = {hold!r}: must be one of {', '.join(HOLDS)}")
+    holds = tuple(h for h in holds if h in entry.holds) or entry.holds[:1]
     for Ts in Ts_grid:
         if not Ts > 0:
             raise ParameterError(f"deploy study: Ts = {Ts}: must be > 0")
         if Ts > scenario.T:
             raise ParameterError(f"deploy study: Ts = {Ts}: must be <= T = {scenario.T}")
-    for hold in holds:
-        if hold not in ("foh", "zoh"):
-            raise ParameterError(f"deploy study: hold = {hold!r}: must be 'foh' or 'zoh'")
     cache = None if cache_dir is None else str(cache_dir)
     jobs = [(hold, Ts) for hold in holds for Ts in Ts_grid]
     own = executor is None

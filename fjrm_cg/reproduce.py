@@ -24,7 +24,7 @@ from symbolic import DnismcoGains, ScenarioParams
 from verification.conditions import paper_gain_sets
 
 from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
-from .controllers import BASELINES, build_controller, stops_at_constraint
+from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_constraint
 from .crosscheck import run_crosscheck
 from .figures import plot_reproduce_figures
 from .outputs import write_json_atomic, write_text_atomic
@@ -37,9 +37,8 @@ SETTLE_THRESHOLD = 1e-3
 #: A claim "X has lower errors than Y" is supported when X is lower by more than this factor
 #: on every joint: smaller differences are within what a reconstructed baseline can decide.
 CLEAR_MARGIN = 1.1
-#: Display names of the controllers.
-LABELS = MappingProxyType({"dnismco": "DNISMCO", "lss": "LSS [28]", "dsc": "DSC [26]", "nnc": "NNC [15]",
-          "nn_tsmd": "NN-TSMD [22]", "snnc": "SNNC [14]"})
+#: Display names of the controllers (from the registry).
+LABELS = MappingProxyType({k: e.label for k, e in CONTROLLERS.items()})
 
 
 @dataclass(frozen=True)

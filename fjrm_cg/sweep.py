@@ -1,8 +1,9 @@
 """``fjrm-cg sweep``: Monte Carlo over plant uncertainty for one or more controllers.
 
 Each sample draws, independently and uniformly, every tip mass and link inertia of the
-simulated plant within +-40% of nominal and every disturbance amplitude within +-50% of
-Section 4's; every controller runs on the same samples (common random numbers).
+simulated plant within +-40% of the scenario's nominal plant and every disturbance amplitude
+within +-50% of the scenario's (Section 4 by default); every controller runs on the same
+samples (common random numbers).
 """
 
 from __future__ import annotations
@@ -44,13 +45,16 @@ class SweepRow:
     message: str
 
 
-def sample_scenarios(n: int, seed: int, *, T: float = 10.0, dt: float = 1e-4) -> list[ScenarioParams]:
-    """``n`` seeded Section 4 scenarios with uncertain plant and disturbance."""
+def sample_scenarios(n: int, seed: int, *, T: float | None = None, dt: float | None = None,
+                     base: ScenarioParams | None = None) -> list[ScenarioParams]:
+    """``n`` seeded scenarios around ``base`` (default Section 4) with uncertain plant and
+    disturbance; ``T`` and ``dt`` [s] default to the base scenario's."""
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ParameterError(f"sweep: --n = {n!r}: must be an integer >= 1")
     if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
         raise ParameterError(f"sweep: --seed = {seed!r}: must be an integer >= 0")
-    base = ScenarioParams.section4(T=T, dt=dt)
+    base = base if base is not None else ScenarioParams.section4()
+    base = dataclasses.replace(base, T=base.T if T is None else T, dt=base.dt if dt is None else dt)
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):
@@ -61,7 +65,7 @@ def sample_scenarios(n: int, seed: int, *, T: float = 10.0, dt: float = 1e-4) ->
                                                                                         1 + DISTURBANCE_SPREAD))
                             for t in joint) for joint in base.disturbance.terms)
         dist = dataclasses.replace(base.disturbance, terms=terms)
-        out.append(dataclasses.replace(base, actual=actual, disturbance=dist, name=f"sweep-{seed}-{k}"))
+        out.append(dataclasses.replace(base, actual=actual, disturbance=dist, name=f"{base.name}-sweep-{seed}-{k}"))
     return out
 
 
@@ -78,13 +82,15 @@ def _run(controller: str, k: int, sc: ScenarioParams, cache_dir: str | None) -> 
                     max_abs_tau=max(m.max_abs_tau), message="")
 
 
-def run_sweep(controllers: Sequence[str], n: int, seed: int, *, T: float = 10.0,
-              executor: Executor | None = None, cache_dir: Path | str | None = None) -> list[SweepRow]:
-    """Every controller on every sample; results in (controller, sample) order."""
+def run_sweep(controllers: Sequence[str], n: int, seed: int, *, T: float | None = None,
+              executor: Executor | None = None, cache_dir: Path | str | None = None,
+              base: ScenarioParams | None = None) -> list[SweepRow]:
+    """Every controller on every sample around ``base`` (default Section 4); results in
+    (controller, sample) order."""
     names = [canonical_name(c) for c in controllers]
     if not names:
         raise ParameterError("sweep: --controller: name at least one controller (or 'all')")
-    scenarios = sample_scenarios(n, seed, T=T)
+    scenarios = sample_scenarios(n, seed, T=T, base=base)
     cache = None if cache_dir is None else str(cache_dir)
     own = executor is None
     pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
@@ -103,15 +109,18 @@ def _stats(values: list[float]) -> str:
     return f"{np.median(a):.3e} / {np.percentile(a, 90):.3e} / {a.max():.3e}"
 
 
-def write_sweep(rows: Sequence[SweepRow], out_dir: Path | str, *, n: int, seed: int, T: float) -> list[Path]:
+def write_sweep(rows: Sequence[SweepRow], out_dir: Path | str, *, n: int, seed: int, T: float,
+                scenario: ScenarioParams | None = None) -> list[Path]:
     """``sweep.json``, ``sweep.md`` (median / 90th percentile / max per controller), ``sweep.png``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     names = list(dict.fromkeys(r.controller for r in rows))
-    paths = [write_json_atomic(out / "sweep.json", {"n": n, "seed": seed, "T": T, "mass_spread": MASS_SPREAD,
+    name = scenario.name if scenario is not None else ScenarioParams.section4().name
+    paths = [write_json_atomic(out / "sweep.json", {"scenario": name, "n": n, "seed": seed, "T": T,
+                                                    "mass_spread": MASS_SPREAD,
                                                     "disturbance_spread": DISTURBANCE_SPREAD,
                                                     "rows": [dataclasses.asdict(r) for r in rows]})]
-    lines = [f"# Monte Carlo sweep: n = {n}, seed = {seed}, T = {T:g} s", "",
+    lines = [f"# Monte Carlo sweep: {name}, n = {n}, seed = {seed}, T = {T:g} s", "",
              f"Masses and link inertias uniform within +-{MASS_SPREAD:.0%} of nominal, disturbance amplitudes within "
              f"+-{DISTURBANCE_SPREAD:.0%}; the same samples for every controller. Values: median / 90th percentile / "
              "max over the samples that completed, of the largest joint value.", "",

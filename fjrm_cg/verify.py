@@ -28,6 +28,7 @@ from verification.linear import (DISTURBANCE_FREQUENCY, FilterAnalysis, IssAnaly
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law  # noqa: E402
 
 from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
+from .scenario_file import read_record_file  # noqa: E402
 from .simulate import SimulationError, Simulator  # noqa: E402
 
 __all__ = ["load_gains_toml", "MUTATIONS", "VerifyReport", "run_verify", "write_report"]
@@ -44,41 +45,15 @@ MUTATIONS = MappingProxyType({
 LINEARISATION_TIMES = (0.0, 0.5, 1.0, 2.5, 5.0, 7.5, 10.0)
 
 
-def load_gains_toml(path: Path | str, *, n: int = 2) -> DnismcoGains:
-    """A DnismcoGains from a TOML file whose top-level keys are the dataclass's field names.
+def load_gains_toml(path: Path | str, *, n: int = 2, gains_type: type = DnismcoGains) -> DnismcoGains:
+    """A gains record (``gains_type``) from a TOML file whose top-level keys are its fields.
 
-    Per-joint fields take a list of n numbers (or one number, used for every joint). Unknown
-    and missing fields are errors that name them; ranges are checked by the dataclass.
+    Read strictly from the field declarations (:func:`~fjrm_cg.scenario_file.read_record_file`):
+    per-joint fields take a list of n numbers (or one number, used for every joint); unknown
+    and missing keys, wrong types and lengths are errors that name them; ranges are checked by
+    the record.
     """
-    path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ParameterError(f"--params: file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ParameterError(f"--params: {path} is not valid TOML: {exc}") from None
-    names = [f.name for f in dataclasses.fields(DnismcoGains)]
-    optional = {f.name for f in dataclasses.fields(DnismcoGains)
-                if f.default is not dataclasses.MISSING or f.default_factory is not dataclasses.MISSING}
-    unknown = sorted(set(data) - set(names))
-    if unknown:
-        raise ParameterError(f"--params: unknown field(s) {', '.join(unknown)} in {path}; "
-                             f"allowed: {', '.join(names)}")
-    missing = [k for k in names if k not in data and k not in optional]
-    if missing:
-        raise ParameterError(f"--params: missing field(s) {', '.join(missing)} in {path}")
-    per_joint = {"K1", "K2", "ka", "Lambda", "Ko"}
-    kwargs = {}
-    for k, v in data.items():
-        if k in per_joint and isinstance(v, (int, float)) and not isinstance(v, bool):
-            v = [v] * n
-        if k == "centre_span":
-            v = tuple(v)
-        kwargs[k] = v
-    try:
-        return DnismcoGains(**kwargs)
-    except TypeError as exc:
-        raise ParameterError(f"--params: {exc}") from None
+    return read_record_file(path, gains_type, n=n, option="--params")
 
 
 @dataclass
@@ -96,6 +71,7 @@ class VerifyReport:
     iss: list[IssAnalysis]
     filters: list[FilterAnalysis]
     linear: list[LinearisedPoint]
+    scenario: ScenarioParams | None = None
     figures: list[str] = field(default_factory=list)
 
     @property
@@ -123,14 +99,21 @@ def _track(scenario: ScenarioParams, gains: DnismcoGains, cache_dir: Path | None
             "max_abs_tau": list(m.max_abs_tau)}
 
 
-def run_verify(gain_sets: dict[str, DnismcoGains], *, cache_dir: Path | None = None,
-               with_relaxed: bool = True) -> VerifyReport:
-    """Run every check on the Section 4 plant; identities with the first gain set."""
+def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams | None = None,
+               cache_dir: Path | None = None, with_relaxed: bool = True) -> VerifyReport:
+    """Run every check on ``scenario``'s plants (default Section 4); identities, feasibility and
+    the linear analysis with the first gain set, conditions for every set on the actual plant."""
     first = next(iter(gain_sets.values()))
-    scenario = dataclasses.replace(ScenarioParams.section4(), gains=first)
+    base = scenario if scenario is not None else ScenarioParams.section4()
+    for name, g in gain_sets.items():
+        if g.n != base.n:
+            raise ParameterError(f"verify: gain set {name!r} has {g.n} joints, the scenario's plant {base.n}")
+    scenario = dataclasses.replace(base, gains=first)
     identities = [skew_symmetry_check(build_plant(scenario.actual))] + _identities(scenario, None)
     mutation_table = {name: _identities(scenario, m) for name, m in MUTATIONS.items()}
-    conditions = {name: evaluate_conditions(g, scenario.actual, name) for name, g in gain_sets.items()}
+    inertia_actual = inertia_extremes(scenario.actual)
+    conditions = {name: evaluate_conditions(g, scenario.actual, name, extremes=inertia_actual)
+                  for name, g in gain_sets.items()}
     feas = nearest_feasible(scenario.actual, first)
     conflicts = {} if feas.feasible else find_conflicts(scenario.actual, first)
     relaxed = None
@@ -155,7 +138,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, cache_dir: Path | None = N
     except SimulationError:
         linear = []
     return VerifyReport(identities=identities, mutation_table=mutation_table,
-                        inertia_actual=inertia_extremes(scenario.actual),
+                        inertia_actual=inertia_actual, scenario=scenario,
                         inertia_nominal=inertia_extremes(scenario.nominal), conditions=conditions,
                         feasibility=feas, conflicts=conflicts, relaxed=relaxed, iss=iss, filters=filters,
                         linear=linear)
@@ -195,23 +178,35 @@ def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
         fig.tight_layout()
         paths.append(save_figure(fig, out / "poles.png"))
 
-    sc = ScenarioParams.section4()
+    sc = report.scenario if report.scenario is not None else ScenarioParams.section4()
     M = build_plant(sc.actual).M
+    n = sc.n
+    ia = report.inertia_actual
     q2 = np.linspace(-np.pi, np.pi, 721)
-    eig = np.array([np.linalg.eigvalsh(np.asarray(M(np.array([0.0, v])))) for v in q2])
+
+    def eig_along(at: tuple[float, ...]) -> np.ndarray:
+        # q2 swept, the other relative angles held where the extreme was found
+        return np.array([np.linalg.eigvalsh(np.asarray(M(np.array([0.0, v, *at[1:]])))) for v in q2])
     fig, ax = plt.subplots(figsize=(7.5, 4))
-    ax.plot(q2, eig[:, 0], label="lambda_min(M)")
-    ax.plot(q2, eig[:, 1], label="lambda_max(M)")
-    ax.axhline(report.inertia_actual.lambda_min, color="C0", ls=":", lw=0.8)
-    ax.axhline(report.inertia_actual.lambda_max, color="C1", ls=":", lw=0.8)
-    ax.set_xlabel("q2 [rad]")
+    if n >= 2:
+        lo, hi = eig_along(ia.q_at_min), eig_along(ia.q_at_max)
+        ax.plot(q2, lo[:, 0], label="lambda_min(M)")
+        ax.plot(q2, hi[:, -1], label="lambda_max(M)")
+    ax.axhline(ia.lambda_min, color="C0", ls=":", lw=0.8)
+    ax.axhline(ia.lambda_max, color="C1", ls=":", lw=0.8)
+    ax.set_xlabel("q2 [rad]" + (" (q3.. held at the angles of each extreme)" if n > 2 else ""))
     ax.set_ylabel("eigenvalue [kg m^2]")
-    ax.set_title("Eigenvalues of the actual M(q) (depends on q2 only)")
+    ax.set_title("Eigenvalues of the actual M(q); dotted: the global extremes" if n != 2 else
+                 "Eigenvalues of the actual M(q) (depends on q2 only)")
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
     paths.append(save_figure(fig, out / "inertia_eigenvalues.png"))
     return paths
+
+
+def _angles(q: tuple[float, ...]) -> str:
+    return ", ".join(f"q{i + 2} = {v:.4g}" for i, v in enumerate(q)) or "any q"
 
 
 def _fmt(v: float | None) -> str:
@@ -230,9 +225,10 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
     figures = _plots(report, first, out)
     report.figures = [p.name for p in figures]
     ia = report.inertia_actual
+    sc = report.scenario if report.scenario is not None else ScenarioParams.section4()
+    plant_text = f"Scenario \"{sc.name}\", {sc.n} links; the conditions are evaluated on its actual plant"
     lines = ["# fjrm-cg verification report", "",
-             "Section 4 plant (actual masses and link inertias 1.2 x nominal). Identities use the gain set "
-             f"\"{next(iter(gain_sets))}\".", "", "## 1. Identities (CasADi Lie derivatives)", "",
+             f"{plant_text}. Identities use the gain set \"{next(iter(gain_sets))}\".", "", "## 1. Identities (CasADi Lie derivatives)", "",
              "| check | equation | method | residual | tolerance | passed |", "| --- | --- | --- | --- | --- | --- |"]
     for r in report.identities:
         lines.append(f"| {r.name} | {r.equation} | {r.method} | {r.residual:.2e} | {r.tolerance:g} | "
@@ -253,19 +249,21 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
         lines.append(f"| {name} | " + " | ".join(
             f"{'fails' if not r.passed else 'holds'} ({r.residual:.1e})" for r in rows) + " |")
     lines += ["", "## 2. Gain conditions", "",
-              f"lambda_min(M) = {ia.lambda_min:.6g} kg m^2 (at q2 = {ia.q2_at_min:.4g}), lambda_max(M) = "
-              f"{ia.lambda_max:.6g} kg m^2 (at q2 = {ia.q2_at_max:.4g}) over all q, actual plant; "
-              f"method: {ia.method} (grid excess {ia.grid_check:.1e}). Nominal plant: "
+              f"lambda_min(M) = {ia.lambda_min:.6g} kg m^2 (at {_angles(ia.q_at_min)}), lambda_max(M) = "
+              f"{ia.lambda_max:.6g} kg m^2 (at {_angles(ia.q_at_max)}) over all q, actual plant; "
+              f"method: {ia.method} ({'grid excess' if sc.n <= 2 else 'refinement gain over the grid'} "
+              f"{ia.grid_check:.1e}). Nominal plant: "
               f"{report.inertia_nominal.lambda_min:.6g}, {report.inertia_nominal.lambda_max:.6g}.", "",
               "Conditions as printed; `?` marks a reading the extraction leaves uncertain. "
               "Margin = lhs - rhs (>= 0 holds, > 0 for strict conditions).", ""]
     for name, rows in report.conditions.items():
-        lines += [f"### {name}", "", "| # | after | condition | lhs | rhs | margin | verdict |",
-                  "| --- | --- | --- | --- | --- | --- | --- |"]
+        lines += [f"### {name}", "", "| # | after | condition | lhs | rhs | margin | hardest joint | "
+                  "lambda(M) used | verdict |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
         for r in rows:
             verdict = "not evaluable" if r.passed is None else ("holds" if r.passed else "VIOLATED")
             lines.append(f"| {r.key}{' ?' if r.uncertain else ''} | {r.after} | {r.printed} | {_fmt(r.lhs)} | "
-                         f"{_fmt(r.rhs)} | {_fmt(r.margin)} | {verdict} |")
+                         f"{_fmt(r.rhs)} | {_fmt(r.margin)} | {r.entry or '-'} | {', '.join(r.extremes) or '-'} | "
+                         f"{verdict} |")
         lines.append("")
     unc = [c for c in CONDITIONS if c.uncertain]
     lines += ["Uncertain readings:", ""] + [f"- {c.key}: {c.uncertain}" for c in unc] + [""]

@@ -4,25 +4,37 @@ Pure builders that return named ``casadi.Function`` objects; no I/O.
 """
 
 from .closed_loop import build_closed_loop, build_plant_rk4, build_rk4_step, closed_loop_field, closed_loop_size
-from .controller import Controller, ParametricController, VectorLayout, bake_parameters, build_zero_torque
-from .dnismco import (DEFAULT_TS, DNISMCO_PARAM_DOCS, DNISMCO_SIGNALS, VARIANTS, LawMutation, TsmdoGains,
-                      Variant, build_dnismco, dnismco_layout,
-                      dnismco_param_defaults, dnismco_param_layout)
-from .dsc import DSC_PARAM_DOCS, DSC_SIGNALS, build_dsc
-from .params import (DisturbanceParams, DnismcoGains, DscGains, InitialState, ParameterError, PlantParams,
-                     ReferenceParams, ScenarioParams, SinusoidTerm)
+from .controller import (Controller, ParametricController, ParamVector, VectorLayout, bake_parameters,
+                         build_zero_torque)
+from .declare import (COUNT, PER_JOINT, REAL, SPAN, TERMS, TEXT, Kind, Param, ParameterError, Record, RecordKind,
+                      declarations, declared, param, parameter_table, record_from_mapping, record_to_mapping,
+                      runtime_blocks, runtime_values)
+from .dnismco import (APPROXIMATORS, DEFAULT_TS, DNISMCO_SIGNALS, HOLDS, OBSERVERS, VARIANTS, Approximator,
+                      Hold, LawMutation, Observer, Variant, build_dnismco, dnismco_layout, dnismco_param_defaults,
+                      dnismco_param_layout, dnismco_param_vector)
+from .dsc import DSC_SIGNALS, build_dsc, dsc_param_vector
+from .params import (SAMPLE_TIME, DisturbanceParams, DnismcoGains, DscGains, InitialState, PlantParams,
+                     ReferenceParams, ScenarioParams, SinusoidTerm, TsmdoGains)
 from .plant import PlantModel, build_plant, build_plant_ode_uncertain, split_state
+from .registry import (BASELINES, CONTROLLER_NAMES, CONTROLLERS, PARAMETER_RECORDS, ControllerEntry,
+                       UnknownControllerError, canonical_name, controller_entry)
 from .signals import (build_disturbance, build_disturbance_uncertain, build_reference,
                       disturbance_amplitudes)
 
 __all__ = [
-    "Controller", "ParametricController", "VectorLayout", "bake_parameters", "build_zero_torque", "DNISMCO_SIGNALS",
-    "build_dnismco", "dnismco_layout", "dnismco_param_defaults", "dnismco_param_layout", "DEFAULT_TS",
-    "LawMutation", "TsmdoGains", "Variant", "VARIANTS",
-    "DSC_PARAM_DOCS", "DSC_SIGNALS", "build_dsc", "DscGains",
+    "Controller", "ParametricController", "ParamVector", "VectorLayout", "bake_parameters", "build_zero_torque",
+    "COUNT", "PER_JOINT", "REAL", "SPAN", "TERMS", "TEXT", "Kind", "Param", "Record", "RecordKind",
+    "declarations", "declared", "param", "parameter_table", "record_from_mapping", "record_to_mapping",
+    "runtime_blocks", "runtime_values",
+    "DNISMCO_SIGNALS", "build_dnismco", "dnismco_layout", "dnismco_param_defaults", "dnismco_param_layout",
+    "dnismco_param_vector", "DEFAULT_TS", "LawMutation", "TsmdoGains", "Variant", "VARIANTS", "Observer",
+    "OBSERVERS", "Approximator", "APPROXIMATORS", "Hold", "HOLDS",
+    "DSC_SIGNALS", "build_dsc", "dsc_param_vector", "DscGains", "SAMPLE_TIME",
     "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams",
     "ReferenceParams", "ScenarioParams", "SinusoidTerm", "PlantModel", "build_plant",
     "split_state", "build_disturbance", "build_reference", "build_plant_ode_uncertain",
     "build_disturbance_uncertain", "disturbance_amplitudes", "build_closed_loop", "build_rk4_step",
-    "build_plant_rk4", "closed_loop_field", "closed_loop_size", "DNISMCO_PARAM_DOCS",
+    "build_plant_rk4", "closed_loop_field", "closed_loop_size",
+    "BASELINES", "CONTROLLER_NAMES", "CONTROLLERS", "PARAMETER_RECORDS", "ControllerEntry",
+    "UnknownControllerError", "canonical_name", "controller_entry",
 ]

@@ -22,7 +22,10 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-__all__ = ["Controller", "ParametricController", "VectorLayout", "build_zero_torque", "bake_parameters"]
+from .declare import Param, declarations, vector_doc
+
+__all__ = ["Controller", "ParametricController", "VectorLayout", "ParamVector", "build_zero_torque",
+           "bake_parameters"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +64,57 @@ class VectorLayout:
 
 
 @dataclass(frozen=True)
+class ParamVector:
+    """A controller's runtime parameter vector p, derived from the parameter declarations.
+
+    Attributes
+    ----------
+    layout : VectorLayout
+        The named blocks of p, in the order of the parts given to :meth:`of`.
+    docs : tuple of str
+        One comment per block (C header, manifest, docs).
+    decls : tuple of Param
+        The declaration of each block (its bounds make :meth:`guard`).
+    """
+
+    layout: VectorLayout
+    docs: tuple[str, ...]
+    decls: tuple[Param, ...]
+
+    @classmethod
+    def of(cls, n: int, *parts: tuple[object, bool]) -> "ParamVector":
+        """From ``parts``: each ``(source, plant)`` with source a record class (its runtime
+        fields, in declaration order) or a ``(name, Param)`` pair; ``plant`` marks nominal
+        plant quantities (documented as "nominal" unless known exactly)."""
+        blocks, docs, decls = [], [], []
+        for source, plant in parts:
+            items = [source] if isinstance(source, tuple) else [(k, p) for k, p in declarations(source) if p.runtime]
+            for name, p in items:
+                blocks.append((name, p.kind.size(n)))
+                docs.append(vector_doc(p, plant=plant))
+                decls.append(p)
+        return cls(layout=VectorLayout(blocks=tuple(blocks)), docs=tuple(docs), decls=tuple(decls))
+
+    @property
+    def positive(self) -> tuple[str, ...]:
+        """Blocks that must be > 0 (declared with the strict lower bound 0)."""
+        return tuple(name for name, p in zip(self.layout.names, self.decls)
+                     if p.lower == 0 and p.lower_strict)
+
+    def guard(self, P: ca.SX) -> ca.SX:
+        """pg(P): every entry > 0 iff P meets the declared bounds (strict lower bounds of
+        each block, in order, then the upper bounds)."""
+        lows, highs = [], []
+        for name, p in zip(self.layout.names, self.decls):
+            block = P[self.layout.slice(name)]
+            if p.lower is not None and p.lower_strict:
+                lows.append(block if p.lower == 0 else block - p.lower)
+            if p.upper is not None and p.upper_strict:
+                highs.append(p.upper - block)
+        return ca.vertcat(*lows, *highs)
+
+
+@dataclass(frozen=True)
 class ParametricController:
     """A controller's laws with a runtime parameter vector p as last input.
 
@@ -86,6 +140,8 @@ class ParametricController:
         of p) later; the output at a sample is ``output(t, y, xs[:nx], p)``.
     hold : str
         The input model of the update (documented by the controller's builder).
+    param_docs : tuple of str
+        One comment per block of ``params`` (from the parameter declarations).
     """
 
     params: VectorLayout
@@ -101,6 +157,7 @@ class ParametricController:
     init_sampled: ca.Function
     update: ca.Function
     hold: str
+    param_docs: tuple[str, ...] = ()
 
     def defaults_array(self) -> np.ndarray:
         return np.array(self.defaults, dtype=float)

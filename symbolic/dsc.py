@@ -25,28 +25,15 @@ from types import MappingProxyType, SimpleNamespace
 import casadi as ca
 
 from . import blocks as B
-from .controller import Controller, ParametricController, VectorLayout, bake_parameters
-from .params import DscGains, ParameterError, PlantParams, ReferenceParams
+from .controller import Controller, ParametricController, ParamVector, VectorLayout, bake_parameters
+from .declare import declarations, declared, runtime_values
+from .params import SAMPLE_TIME, DnismcoGains, DscGains, ParameterError, PlantParams, ReferenceParams
 from .plant import mass_matrix_expr, split_state
 from .signals import build_reference
 
-__all__ = ["build_dsc", "dsc_layout", "dsc_param_layout", "DSC_SIGNALS", "DSC_PARAM_DOCS"]
+__all__ = ["build_dsc", "dsc_layout", "dsc_param_layout", "dsc_param_vector", "DSC_SIGNALS"]
 
 DSC_SIGNALS = ("qd", "dqd", "e", "de", "z2", "z3", "z4", "alpha1", "alpha2", "alpha3", "f_NN", "tau")
-_GAINS = ("c1", "c2", "c3", "c4", "tau_f", "gamma_S", "eta_S", "b")
-_PLANT = ("lengths", "masses", "link_inertias", "stiffness", "motor_inertias", "gravity")
-_PER_JOINT = {"ka", "lengths", "masses", "link_inertias", "stiffness", "motor_inertias"}
-
-DSC_PARAM_DOCS = MappingProxyType({
-    "c1": "link position error gain c1 [1/s]", "c2": "link velocity error gain c2 [1/s]",
-    "c3": "motor position error gain c3 [1/s]", "c4": "motor velocity error gain c4 [1/s]",
-    "tau_f": "dynamic-surface filter time constant [s]", "gamma_S": "RBFNN update gain",
-    "eta_S": "RBFNN sigma-modification", "b": "RBF width", "ka": "output bound ka_i on |e_i| [rad]",
-    "Ts": "controller sample time Ts [s]", "lengths": "nominal link lengths l_k [m]",
-    "masses": "nominal tip masses m_k [kg]", "link_inertias": "nominal link inertias J_k [kg m^2]",
-    "stiffness": "joint stiffness diag(K) [N m/rad]", "motor_inertias": "motor inertias diag(Jm) [kg m^2]",
-    "gravity": "gravitational acceleration g [m/s^2]",
-})
 
 
 def dsc_layout(n: int, nodes: int) -> VectorLayout:
@@ -57,9 +44,15 @@ def dsc_history_layout(n: int) -> VectorLayout:
     return VectorLayout(blocks=(("a1_prev", n), ("a2_prev", n), ("a3_prev", n)))
 
 
-def dsc_param_layout(n: int) -> VectorLayout:
-    names = _GAINS + ("ka", "Ts") + _PLANT
-    return VectorLayout(blocks=tuple((k, n if k in _PER_JOINT else 1) for k in names))
+def dsc_param_vector(n: int, gains_type: type = DscGains) -> ParamVector:
+    """Runtime parameters: the runtime fields of ``gains_type``, the output bound ka (declared
+    with the DNISMCO gains, shared by every controller of a scenario), Ts, the nominal plant."""
+    return ParamVector.of(n, (gains_type, False), (("ka", declared(DnismcoGains, "ka")), False),
+                          (("Ts", SAMPLE_TIME), False), (PlantParams, True))
+
+
+def dsc_param_layout(n: int, gains_type: type = DscGains) -> VectorLayout:
+    return dsc_param_vector(n, gains_type).layout
 
 
 @dataclass(frozen=True)
@@ -120,14 +113,16 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
         raise ParameterError(f"build_dsc: Ts = {Ts}: must be > 0")
     layout = dsc_layout(n, gains.nodes)
     history = dsc_history_layout(n)
-    playout = dsc_param_layout(n)
+    pvec = dsc_param_vector(n, type(gains))
+    playout = pvec.layout
     t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
     xi = ca.SX.sym("xi", layout.size)
     P = ca.SX.sym("p", playout.size)
     blocks = playout.split(P)
-    g = SimpleNamespace(**{k: blocks[k] for k in _GAINS}, ka=blocks["ka"], nodes=gains.nodes,
-                        centre_span=gains.centre_span)
-    plant = SimpleNamespace(**{k: blocks[k] for k in _PLANT}, n=n)
+    plant_names = {k for k, _ in declarations(PlantParams)}
+    g = SimpleNamespace(**{k: v for k, v in blocks.items() if k not in plant_names and k != "Ts"},
+                        nodes=gains.nodes, centre_span=gains.centre_span)
+    plant = SimpleNamespace(**{k: v for k, v in blocks.items() if k in plant_names}, n=n)
     Ts_sym = blocks["Ts"]
     laws = _dsc_laws(g, plant, reference, t, y, xi)
 
@@ -150,9 +145,7 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
                             list(DSC_SIGNALS), opts)
     guard_p = ca.Function("fjrm_dsc_guard_p", args, [laws.guard], names, ["guard"], opts)
     update_p = ca.Function("fjrm_dsc_update_p", [t, y, xs, P], [xs_next], ["t", "y", "xs", "p"], ["xs_next"], opts)
-    positive = tuple(k for k in playout.names if k != "gravity")
-    param_guard_p = ca.Function("fjrm_dsc_param_guard_p", [P], [ca.vertcat(*[P[playout.slice(k)] for k in positive])],
-                                ["p"], ["pg"])
+    param_guard_p = ca.Function("fjrm_dsc_param_guard_p", [P], [pvec.guard(P)], ["p"], ["pg"])
 
     # x_kc(0) = a_{k-1}(0): each filter starts at its input (so its derivative estimate is 0).
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 4 * n)
@@ -165,15 +158,11 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
     init_sampled_p = ca.Function("fjrm_dsc_init_sampled_p", [t0, y0, P], [ca.vertcat(xi0, *alphas0)],
                                  ["t0", "y0", "p"], ["xs0"], opts)
 
-    defaults: list[float] = [getattr(gains, k) for k in _GAINS] + list(ka) + [Ts]
-    for k in _PLANT:
-        v = getattr(nominal, k)
-        defaults += list(v) if k in _PER_JOINT else [v]
-    defaults_t = tuple(float(v) for v in defaults)
+    defaults_t = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
     parametric = ParametricController(
-        params=playout, defaults=defaults_t, positive=positive, init=init_p, output=output_p,
+        params=playout, defaults=defaults_t, positive=pvec.positive, init=init_p, output=output_p,
         dynamics=dynamics_p, signals=signals_p, guard=guard_p, param_guard=param_guard_p, history=history,
-        init_sampled=init_sampled_p, update=update_p, hold="foh")
+        init_sampled=init_sampled_p, update=update_p, hold="foh", param_docs=pvec.docs)
     p0 = ca.DM(defaults_t)
     return Controller(name="dsc", n=n, layout=layout, init=bake_parameters(init_p, "fjrm_dsc_init", p0),
                       output=bake_parameters(output_p, "fjrm_dsc_output", p0),

@@ -1,18 +1,24 @@
 """Frozen, self-validating parameter records.
 
-Every record is a ``@dataclass(frozen=True, kw_only=True)`` whose ``__post_init__``
-checks ranges and dimensions and raises :class:`ParameterError` naming the field
-and the allowed range.  Per-joint quantities are tuples of length ``n`` (the
-number of links); diagonal gain matrices are stored as their diagonals.
+Every record is a ``@dataclass(frozen=True, kw_only=True)`` whose fields are declared once
+with :func:`~symbolic.declare.param` (kind, doc, unit, equations, bounds, runtime entry).
+Validation (by :class:`~symbolic.declare.Record`), the controllers' runtime parameter
+vectors, the C header, the TOML reader and the docs all derive from these declarations;
+a bad value raises :class:`ParameterError` naming the field and the allowed range.
+Per-joint quantities are tuples of length ``n`` (the number of links); diagonal gain
+matrices are stored as their diagonals.
 
-Units are SI (m, kg, kg m^2, N m/rad, s, rad) and given beside each field.
+Units are SI (m, kg, kg m^2, N m/rad, s, rad).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, replace
 from typing import Sequence
+
+from .declare import (COUNT, PER_JOINT, REAL, SPAN, TERMS, TEXT, ParameterError, Record, RecordKind,
+                      declared, param)
 
 __all__ = [
     "ParameterError",
@@ -23,90 +29,38 @@ __all__ = [
     "InitialState",
     "DnismcoGains",
     "DscGains",
+    "TsmdoGains",
     "ScenarioParams",
 ]
 
 
-class ParameterError(ValueError):
-    """A parameter is outside its allowed range or has the wrong dimension."""
-
-
-def _as_float_tuple(owner: str, name: str, value: object) -> tuple[float, ...]:
-    try:
-        out = tuple(float(v) for v in value)  # type: ignore[union-attr]
-    except TypeError as exc:
-        raise ParameterError(f"{owner}.{name}: expected a sequence of numbers, got {value!r}") from exc
-    for i, v in enumerate(out):
-        if not math.isfinite(v):
-            raise ParameterError(f"{owner}.{name}[{i}] = {v}: must be finite")
-    return out
-
-
-def _check_positive(owner: str, name: str, values: Sequence[float]) -> None:
-    for i, v in enumerate(values):
-        if not v > 0.0:
-            raise ParameterError(f"{owner}.{name}[{i}] = {v}: must be > 0")
-
-
-def _check_scalar(owner: str, name: str, value: float, *, lower: float = 0.0,
-                  strict: bool = True) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ParameterError(f"{owner}.{name}: expected a number, got {value!r}") from exc
-    if not math.isfinite(v):
-        raise ParameterError(f"{owner}.{name} = {v}: must be finite")
-    if strict and not v > lower:
-        raise ParameterError(f"{owner}.{name} = {v}: must be > {lower:g}")
-    if not strict and not v >= lower:
-        raise ParameterError(f"{owner}.{name} = {v}: must be >= {lower:g}")
-    return v
-
-
-def _check_rbf_layout(owner: str, nodes: object, centre_span: object) -> tuple[float, float]:
-    """RBF node count (integer >= 1) and centre span (low <= high); returns the span."""
-    if isinstance(nodes, bool) or not isinstance(nodes, int) or nodes < 1:
-        raise ParameterError(f"{owner}.nodes = {nodes!r}: must be an integer >= 1")
-    span = _as_float_tuple(owner, "centre_span", centre_span)
-    if len(span) != 2 or not span[0] <= span[1]:
-        raise ParameterError(f"{owner}.centre_span = {span}: must be (low, high) with low <= high")
-    return span[0], span[1]
-
-
-def _check_len(owner: str, name: str, values: Sequence[float], n: int) -> None:
-    if len(values) != n:
-        raise ParameterError(
-            f"{owner}.{name}: has {len(values)} entries, expected {n} (one per joint)")
+def _positive_factor(owner: str, name: str, value: float) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not value > 0:
+        raise ParameterError(f"{owner}.{name} = {value!r}: must be a finite number > 0")
 
 
 @dataclass(frozen=True, kw_only=True)
-class PlantParams:
+class PlantParams(Record):
     """Planar n-link flexible-joint robot of the reading notes (eq. (1)-(2)).
 
     Point masses at the link tips, link inertia ``J[k]`` added to the k-th
     diagonal entry of M, linear joint springs, diagonal motor inertias.
     """
 
-    lengths: tuple[float, ...]          # l_k [m], > 0
-    masses: tuple[float, ...]           # m_k [kg], > 0, point mass at the tip of link k
-    link_inertias: tuple[float, ...]    # J_k [kg m^2], > 0
-    stiffness: tuple[float, ...]        # diag(K) [N m/rad], > 0
-    motor_inertias: tuple[float, ...]   # diag(Jm) [kg m^2], > 0
-    gravity: float = 9.8                # g [m/s^2], >= 0
-    friction: float = 0.2               # F = friction * sign(dq) [N m], >= 0
-
-    def __post_init__(self) -> None:
-        owner = "PlantParams"
-        for name in ("lengths", "masses", "link_inertias", "stiffness", "motor_inertias"):
-            object.__setattr__(self, name, _as_float_tuple(owner, name, getattr(self, name)))
-        n = len(self.lengths)
-        if n < 1:
-            raise ParameterError(f"{owner}.lengths: need at least 1 link, got 0")
-        for name in ("lengths", "masses", "link_inertias", "stiffness", "motor_inertias"):
-            _check_len(owner, name, getattr(self, name), n)
-            _check_positive(owner, name, getattr(self, name))
-        object.__setattr__(self, "gravity", _check_scalar(owner, "gravity", self.gravity, strict=False))
-        object.__setattr__(self, "friction", _check_scalar(owner, "friction", self.friction, strict=False))
+    lengths: tuple[float, ...] = param(PER_JOINT, doc="link lengths l_k", unit="m", eq="(1)", lower=0.0,
+                                       runtime=True)
+    masses: tuple[float, ...] = param(PER_JOINT, doc="tip masses m_k", unit="kg", eq="(1)", lower=0.0,
+                                      runtime=True)
+    link_inertias: tuple[float, ...] = param(PER_JOINT, doc="link inertias J_k", unit="kg m^2", eq="(1)",
+                                             lower=0.0, runtime=True)
+    stiffness: tuple[float, ...] = param(PER_JOINT, doc="joint stiffness diag(K)", unit="N m/rad",
+                                         eq="(1), (2)", lower=0.0, runtime=True, exact=True)
+    motor_inertias: tuple[float, ...] = param(PER_JOINT, doc="motor inertias diag(Jm)", unit="kg m^2",
+                                              eq="(2)", lower=0.0, runtime=True, exact=True)
+    gravity: float = param(REAL, 9.8, doc="gravitational acceleration g", unit="m/s^2", eq="(1)", lower=0.0,
+                           lower_strict=False, runtime=True, exact=True)
+    friction: float = param(REAL, 0.2, doc="Coulomb friction F = friction * sign(dq) (simulated plant only)",
+                            unit="N m", eq="(1)", lower=0.0, lower_strict=False)
 
     @property
     def n(self) -> int:
@@ -127,8 +81,8 @@ class PlantParams:
 
     def scaled(self, *, mass_factor: float, inertia_factor: float) -> "PlantParams":
         """Return a copy with masses and link inertias multiplied (the "actual" plant)."""
-        _check_scalar("PlantParams.scaled", "mass_factor", mass_factor)
-        _check_scalar("PlantParams.scaled", "inertia_factor", inertia_factor)
+        _positive_factor("PlantParams.scaled", "mass_factor", mass_factor)
+        _positive_factor("PlantParams.scaled", "inertia_factor", inertia_factor)
         return replace(self, masses=tuple(m * mass_factor for m in self.masses),
                        link_inertias=tuple(j * inertia_factor for j in self.link_inertias))
 
@@ -138,50 +92,29 @@ class PlantParams:
 
 
 @dataclass(frozen=True, kw_only=True)
-class SinusoidTerm:
+class SinusoidTerm(Record):
     """One term ``amplitude * sin(frequency * t + phase)``."""
 
-    amplitude: float            # [rad] for references, [N m] for disturbances
-    frequency: float            # omega [rad/s], >= 0
-    phase: float = 0.0          # [rad]
-
-    def __post_init__(self) -> None:
-        owner = "SinusoidTerm"
-        object.__setattr__(self, "amplitude", _check_scalar(owner, "amplitude", self.amplitude,
-                                                            lower=-math.inf))
-        object.__setattr__(self, "frequency", _check_scalar(owner, "frequency", self.frequency,
-                                                            strict=False))
-        object.__setattr__(self, "phase", _check_scalar(owner, "phase", self.phase, lower=-math.inf))
-
-
-def _check_terms(owner: str, name: str, joints: object) -> tuple[tuple[SinusoidTerm, ...], ...]:
-    try:
-        out = tuple(tuple(terms) for terms in joints)  # type: ignore[union-attr]
-    except TypeError as exc:
-        raise ParameterError(f"{owner}.{name}: expected one sequence of SinusoidTerm per joint") from exc
-    for i, terms in enumerate(out):
-        for k, term in enumerate(terms):
-            if not isinstance(term, SinusoidTerm):
-                raise ParameterError(f"{owner}.{name}[{i}][{k}]: expected SinusoidTerm, got {term!r}")
-    if len(out) < 1:
-        raise ParameterError(f"{owner}.{name}: need at least one joint")
-    return out
+    amplitude: float = param(REAL, doc="amplitude (rad for references, N m for disturbances)")
+    frequency: float = param(REAL, doc="angular frequency omega", unit="rad/s", lower=0.0, lower_strict=False)
+    phase: float = param(REAL, 0.0, doc="phase", unit="rad")
 
 
 @dataclass(frozen=True, kw_only=True)
-class ReferenceParams:
+class ReferenceParams(Record):
     """Desired link trajectory: q_d,i(t) = offset_i + sum of sinusoid terms (Assumption 1)."""
 
-    terms: tuple[tuple[SinusoidTerm, ...], ...]   # per joint
-    offsets: tuple[float, ...] | None = None       # [rad], default zeros
+    terms: tuple[tuple[SinusoidTerm, ...], ...] = param(
+        TERMS, doc="per joint, the sinusoid terms of q_d,i", unit="rad", eq="Assumption 1")
+    offsets: tuple[float, ...] | None = param(PER_JOINT, None, doc="constant offsets of q_d (default 0)",
+                                              unit="rad", eq="Assumption 1")
 
-    def __post_init__(self) -> None:
-        owner = "ReferenceParams"
-        object.__setattr__(self, "terms", _check_terms(owner, "terms", self.terms))
+    def _check(self) -> None:
         if self.offsets is None:
             object.__setattr__(self, "offsets", tuple(0.0 for _ in self.terms))
-        object.__setattr__(self, "offsets", _as_float_tuple(owner, "offsets", self.offsets))
-        _check_len(owner, "offsets", self.offsets, len(self.terms))
+        if len(self.offsets) != len(self.terms):
+            raise ParameterError(f"ReferenceParams.offsets: has {len(self.offsets)} entries, expected "
+                                 f"{len(self.terms)} (one per joint)")
 
     @property
     def n(self) -> int:
@@ -194,13 +127,11 @@ class ReferenceParams:
 
 
 @dataclass(frozen=True, kw_only=True)
-class DisturbanceParams:
+class DisturbanceParams(Record):
     """Time-varying external disturbance tau_d(t) on the link side, eq. (1)."""
 
-    terms: tuple[tuple[SinusoidTerm, ...], ...]   # per joint, [N m]
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "terms", _check_terms("DisturbanceParams", "terms", self.terms))
+    terms: tuple[tuple[SinusoidTerm, ...], ...] = param(
+        TERMS, doc="per joint, the sinusoid terms of tau_d,i", unit="N m", eq="(1)")
 
     @property
     def n(self) -> int:
@@ -223,27 +154,22 @@ class DisturbanceParams:
 
     def scaled(self, factors: Sequence[float]) -> "DisturbanceParams":
         """Return a copy with joint i's amplitudes multiplied by factors[i]."""
-        _check_len("DisturbanceParams.scaled", "factors", factors, self.n)
+        if len(factors) != self.n:
+            raise ParameterError(f"DisturbanceParams.scaled.factors: has {len(factors)} entries, "
+                                 f"expected {self.n} (one per joint)")
         return DisturbanceParams(terms=tuple(
             tuple(replace(t, amplitude=t.amplitude * f) for t in terms)
             for terms, f in zip(self.terms, factors)))
 
 
 @dataclass(frozen=True, kw_only=True)
-class InitialState:
+class InitialState(Record):
     """Initial plant state y0 = [q, dq, qm, dqm] (Section 4)."""
 
-    q: tuple[float, ...]      # [rad]
-    dq: tuple[float, ...]     # [rad/s]
-    qm: tuple[float, ...]     # [rad]
-    dqm: tuple[float, ...]    # [rad/s]
-
-    def __post_init__(self) -> None:
-        owner = "InitialState"
-        for name in ("q", "dq", "qm", "dqm"):
-            object.__setattr__(self, name, _as_float_tuple(owner, name, getattr(self, name)))
-        for name in ("dq", "qm", "dqm"):
-            _check_len(owner, name, getattr(self, name), len(self.q))
+    q: tuple[float, ...] = param(PER_JOINT, doc="link angles q(0)", unit="rad")
+    dq: tuple[float, ...] = param(PER_JOINT, doc="link velocities dq(0)", unit="rad/s")
+    qm: tuple[float, ...] = param(PER_JOINT, doc="motor angles qm(0)", unit="rad")
+    dqm: tuple[float, ...] = param(PER_JOINT, doc="motor velocities dqm(0)", unit="rad/s")
 
     @property
     def n(self) -> int:
@@ -259,39 +185,41 @@ class InitialState:
 
 
 @dataclass(frozen=True, kw_only=True)
-class DnismcoGains:
-    """Gains of DNISMCO, Section 3 and Section 4 (diagonal matrices as diagonals)."""
+class DnismcoGains(Record):
+    """Gains of DNISMCO, Section 3 and Section 4 (diagonal matrices as diagonals).
 
-    K1: tuple[float, ...]        # link-subsystem gain in (49) [N m / (rad/s)], > 0
-    K2: tuple[float, ...]        # motor-subsystem gain in (25) [N m / (rad/s)], > 0
-    k1: float                    # ISS proportional gain (5)-(6) [1/s], > 0
-    k2: float                    # ISS integral gain (5)-(6) [1/s^2], > 0
-    ka: tuple[float, ...]        # BLF bound on |e_i| (16), (21) [rad], > 0
-    b: float                     # RBF width (8)-(9) [rad or rad/s], > 0
-    nodes: int                   # RBF nodes per network l, >= 1
-    centre_span: tuple[float, float] = (-0.3, 0.3)   # centres c_k = mu_k * ones over this span
-    gamma_C: float               # update gain Gamma_C in (41), > 0
-    gamma_G: float               # update gain Gamma_G in (42), > 0
-    eta_C: float                 # sigma-modification eta_C in (41), > 0
-    eta_G: float                 # sigma-modification eta_G in (42), > 0
-    Lambda: tuple[float, ...]    # diag(Lambda) in (43)-(44) [1/s], > 0
-    Ko: tuple[float, ...]        # DO gain diag(Ko) in (46)-(47) [1/s], > 0
-    zeta1: float                 # FOF1 time constant (33) [s], > 0
-    zeta2: float                 # FOF2 time constant (35) [s], > 0
+    Shared by the DNISMCO family (LSS, NNC, NN-TSMD, SNNC); ``ka`` is also the output
+    bound every controller of a scenario is judged against.
+    """
 
-    def __post_init__(self) -> None:
-        owner = "DnismcoGains"
-        for name in ("K1", "K2", "ka", "Lambda", "Ko"):
-            object.__setattr__(self, name, _as_float_tuple(owner, name, getattr(self, name)))
-        n = len(self.K1)
-        if n < 1:
-            raise ParameterError(f"{owner}.K1: need at least one joint")
-        for name in ("K1", "K2", "ka", "Lambda", "Ko"):
-            _check_len(owner, name, getattr(self, name), n)
-            _check_positive(owner, name, getattr(self, name))
-        for name in ("k1", "k2", "b", "gamma_C", "gamma_G", "eta_C", "eta_G", "zeta1", "zeta2"):
-            object.__setattr__(self, name, _check_scalar(owner, name, getattr(self, name)))
-        object.__setattr__(self, "centre_span", _check_rbf_layout(owner, self.nodes, self.centre_span))
+    K1: tuple[float, ...] = param(PER_JOINT, doc="link-subsystem gain diag(K1) in (49)", unit="N m/(rad/s)",
+                                  eq="(49)", lower=0.0, runtime=True)
+    K2: tuple[float, ...] = param(PER_JOINT, doc="motor-subsystem gain diag(K2) in (25)", unit="N m/(rad/s)",
+                                  eq="(25)", lower=0.0, runtime=True)
+    k1: float = param(REAL, doc="ISS proportional gain k1 in (5), (6)", unit="1/s", eq="(5), (6)", lower=0.0,
+                      runtime=True)
+    k2: float = param(REAL, doc="ISS integral gain k2 in (5), (6)", unit="1/s^2", eq="(5), (6)", lower=0.0,
+                      runtime=True)
+    ka: tuple[float, ...] = param(PER_JOINT, doc="BLF bound ka_i on |e_i| in (16), (21)", unit="rad",
+                                  eq="(16), (21)", lower=0.0, runtime=True)
+    b: float = param(REAL, doc="RBF width b in (8), (9)", eq="(8), (9)", lower=0.0, runtime=True)
+    nodes: int = param(COUNT, doc="RBF nodes per network l (the state size depends on it)", eq="(8), (9)",
+                       lower=1, lower_strict=False)
+    centre_span: tuple[float, float] = param(SPAN, (-0.3, 0.3),
+                                             doc="RBF centres c_k = mu_k * ones, mu_k evenly over this span",
+                                             eq="(8), (9)")
+    gamma_C: float = param(REAL, doc="update gain Gamma_C in (41)", eq="(41)", lower=0.0, runtime=True)
+    gamma_G: float = param(REAL, doc="update gain Gamma_G in (42)", eq="(42)", lower=0.0, runtime=True)
+    eta_C: float = param(REAL, doc="sigma-modification eta_C in (41)", eq="(41)", lower=0.0, runtime=True)
+    eta_G: float = param(REAL, doc="sigma-modification eta_G in (42)", eq="(42)", lower=0.0, runtime=True)
+    Lambda: tuple[float, ...] = param(PER_JOINT, doc="diag(Lambda) in (43), (44)", unit="1/s", eq="(43), (44)",
+                                      lower=0.0, runtime=True)
+    Ko: tuple[float, ...] = param(PER_JOINT, doc="DO gain diag(Ko) in (46), (47)", unit="1/s", eq="(46), (47)",
+                                  lower=0.0, runtime=True)
+    zeta1: float = param(REAL, doc="FOF1 time constant zeta1 in (33)", unit="s", eq="(33)", lower=0.0,
+                         runtime=True)
+    zeta2: float = param(REAL, doc="FOF2 time constant zeta2 in (35)", unit="s", eq="(35)", lower=0.0,
+                         runtime=True)
 
     @property
     def n(self) -> int:
@@ -304,48 +232,56 @@ class DnismcoGains:
                    b=10.0, nodes=11, gamma_C=100.0, gamma_G=100.0, eta_C=1e-4, eta_G=1e-4,
                    Lambda=(50.0,) * n, Ko=(500.0,) * n, zeta1=1e-4, zeta2=1e-4)
 
-    @classmethod
-    def field_names(cls) -> tuple[str, ...]:
-        return tuple(f.name for f in fields(cls))
+
+@dataclass(frozen=True, kw_only=True)
+class TsmdoGains(Record):
+    """Terminal sliding-mode disturbance observer of NN-TSMD (reading notes, ref [22]); ours."""
+
+    beta_o: float = param(REAL, 50.0, doc="TSMDO gain beta", unit="1/s^(2 - p/q)", lower=0.0, runtime=True)
+    power_o: float = param(REAL, 0.6, doc="TSMDO fractional power p/q", lower=0.0, upper=1.0, runtime=True)
+    switch_o: float = param(REAL, 20.0, doc="TSMDO switching gain l_d + eta_o", unit="rad/s^2", lower=0.0,
+                            runtime=True)
 
 
 @dataclass(frozen=True, kw_only=True)
-class DscGains:
-    """Gains of the DSC baseline (fourth-order backstepping with dynamic-surface filters, [26])."""
+class DscGains(Record):
+    """Gains of the DSC baseline (fourth-order backstepping with dynamic-surface filters, [26]); ours."""
 
-    c1: float = 35.0         # link position error gain [1/s], > 0 (DNISMCO's k1)
-    c2: float = 50.0         # link velocity error gain [1/s], > 0
-    c3: float = 100.0        # motor position error gain [1/s], > 0
-    c4: float = 100.0        # motor velocity error gain [1/s], > 0
-    tau_f: float = 1e-3      # dynamic-surface filter time constant [s], > 0
-    gamma_S: float = 100.0   # RBFNN update gain, > 0
-    eta_S: float = 1e-4      # sigma-modification, > 0
-    b: float = 10.0          # RBF width, > 0
-    nodes: int = 11          # RBF nodes per joint, >= 1
-    centre_span: tuple[float, float] = (-0.3, 0.3)
-
-    def __post_init__(self) -> None:
-        owner = "DscGains"
-        for name in ("c1", "c2", "c3", "c4", "tau_f", "gamma_S", "eta_S", "b"):
-            object.__setattr__(self, name, _check_scalar(owner, name, getattr(self, name)))
-        object.__setattr__(self, "centre_span", _check_rbf_layout(owner, self.nodes, self.centre_span))
+    c1: float = param(REAL, 35.0, doc="link position error gain c1", unit="1/s", lower=0.0, runtime=True)
+    c2: float = param(REAL, 50.0, doc="link velocity error gain c2", unit="1/s", lower=0.0, runtime=True)
+    c3: float = param(REAL, 100.0, doc="motor position error gain c3", unit="1/s", lower=0.0, runtime=True)
+    c4: float = param(REAL, 100.0, doc="motor velocity error gain c4", unit="1/s", lower=0.0, runtime=True)
+    tau_f: float = param(REAL, 1e-3, doc="dynamic-surface filter time constant", unit="s", lower=0.0,
+                         runtime=True)
+    gamma_S: float = param(REAL, 100.0, doc="RBFNN update gain", lower=0.0, runtime=True)
+    eta_S: float = param(REAL, 1e-4, doc="RBFNN sigma-modification", lower=0.0, runtime=True)
+    b: float = param(REAL, 10.0, doc="RBF width", lower=0.0, runtime=True)
+    nodes: int = param(COUNT, 11, doc="RBF nodes per joint", lower=1, lower_strict=False)
+    centre_span: tuple[float, float] = param(SPAN, (-0.3, 0.3), doc="RBF centres span")
 
 
 @dataclass(frozen=True, kw_only=True)
-class ScenarioParams:
-    """One closed-loop simulation case: plants, reference, disturbance, initial state, gains."""
+class ScenarioParams(Record):
+    """One study: plants, reference, disturbance, initial state, controller and gains, horizon.
 
-    nominal: PlantParams             # what the controller knows (M_no)
-    actual: PlantParams              # what is simulated
-    reference: ReferenceParams
-    disturbance: DisturbanceParams
-    initial: InitialState
-    gains: DnismcoGains
-    T: float = 10.0                  # horizon [s], > 0
-    dt: float = 1e-4                 # integration step [s], > 0
-    name: str = "section4"
+    The file form is a TOML file with the same keys (``fjrm-cg scenario --show section4``).
+    """
 
-    def __post_init__(self) -> None:
+    name: str = param(TEXT, "section4", doc="name of the scenario (recorded in the outputs)")
+    controller: str = param(TEXT, "dnismco", doc="controller the commands run unless --controller is given")
+    T: float = param(REAL, 10.0, doc="horizon", unit="s", lower=0.0)
+    dt: float = param(REAL, 1e-4, doc="RK4 integration step of the simulation", unit="s", lower=0.0)
+    Ts: float = param(REAL, 1e-4, doc="controller sample time Ts", unit="s", lower=0.0, runtime=True)
+    nominal: PlantParams = param(RecordKind(PlantParams), doc="the plant model the controller knows (M_no, K, Jm)")
+    actual: PlantParams = param(RecordKind(PlantParams), doc="the plant that is simulated")
+    reference: ReferenceParams = param(RecordKind(ReferenceParams), doc="desired link trajectory q_d(t)")
+    disturbance: DisturbanceParams = param(RecordKind(DisturbanceParams), doc="external disturbance tau_d(t)")
+    initial: InitialState = param(RecordKind(InitialState), doc="initial plant state y0")
+    gains: DnismcoGains = param(RecordKind(DnismcoGains), doc="gains of the DNISMCO family (ka: output bound)")
+    tsmdo: TsmdoGains = param(RecordKind(TsmdoGains), TsmdoGains(), doc="observer gains of NN-TSMD")
+    dsc: DscGains = param(RecordKind(DscGains), DscGains(), doc="gains of the DSC baseline")
+
+    def _check(self) -> None:
         owner = "ScenarioParams"
         n = self.nominal.n
         for name in ("actual", "reference", "disturbance", "initial", "gains"):
@@ -353,8 +289,6 @@ class ScenarioParams:
             if got != n:
                 raise ParameterError(
                     f"{owner}.{name}: has {got} joints, expected {n} (the nominal plant's)")
-        object.__setattr__(self, "T", _check_scalar(owner, "T", self.T))
-        object.__setattr__(self, "dt", _check_scalar(owner, "dt", self.dt))
         if self.dt > self.T:
             raise ParameterError(f"{owner}.dt = {self.dt}: must be <= T = {self.T}")
         # The BLF law is only defined for |e_i| < ka_i: check e(0) = q(0) - q_d(0).
@@ -366,6 +300,9 @@ class ScenarioParams:
                 raise ParameterError(
                     f"{owner}.gains.ka[{i}] = {self.gains.ka[i]}: must be > |e_{i + 1}(0)| = {abs(e0)}"
                     " (the BLF (16) is only defined while |e_i| < ka_i)")
+        from .registry import CONTROLLERS, canonical_name   # the registry is built from these records
+        object.__setattr__(self, "controller", canonical_name(self.controller, owner=f"{owner}.controller"))
+        assert self.controller in CONTROLLERS
 
     @property
     def n(self) -> int:
@@ -393,3 +330,7 @@ class ScenarioParams:
                    disturbance=DisturbanceParams.section4(links),
                    initial=InitialState.section4(links), gains=DnismcoGains.section4(links),
                    T=T, dt=dt, name=f"section4-{links}link")
+
+
+#: The declaration of the sample time block Ts of every controller's runtime vector.
+SAMPLE_TIME = declared(ScenarioParams, "Ts")

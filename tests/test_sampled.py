@@ -93,7 +93,7 @@ def test_largest_ts_within_stops_at_first_failure():
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"Ts_grid": (0.0,)}, "Ts = 0.0: must be > 0"),
-    ({"holds": ("cubic",)}, "hold = 'cubic': must be 'foh' or 'zoh'"),
+    ({"holds": ("cubic",)}, "hold = 'cubic': must be one of foh, zoh"),
 ])
 def test_deploy_study_rejects_bad_arguments(kwargs, message):
     with pytest.raises(ParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):

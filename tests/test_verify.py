@@ -117,8 +117,8 @@ def test_toml_gains_round_trip(tmp_path):
 
 
 @pytest.mark.parametrize("change, message", [
-    ({"kappa": 3.0}, "unknown field(s) kappa"),
-    ({"zeta2": None}, "missing field(s) zeta2"),
+    ({"kappa": 3.0}, "unknown key(s) kappa"),
+    ({"zeta2": None}, "missing key(s) zeta2"),
     ({"k2": -20.0}, "DnismcoGains.k2 = -20.0: must be > 0"),
     ({"Ko": [500.0, 0.0]}, r"DnismcoGains.Ko[1] = 0.0: must be > 0"),
 ])
@@ -147,7 +147,7 @@ def test_verify_cli_with_user_params_and_strict(tmp_path, cache_dir, capsys):
 def test_verify_cli_bad_toml(tmp_path, capsys):
     bad = _write_toml(tmp_path / "bad.toml", nodes=None)
     assert main(["verify", "--params", str(bad), "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
-    assert "missing field(s) nodes" in capsys.readouterr().err
+    assert "missing key(s) nodes" in capsys.readouterr().err
 
 
 def test_mutation_default_is_the_paper_law():

@@ -7,70 +7,153 @@ and lambda_max of M(q) are over all q (:func:`inertia_extremes`).
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass, replace
 from typing import Callable
 
 import casadi as ca
 import numpy as np
 
-from symbolic import DnismcoGains, PlantParams, build_plant
+from symbolic import DnismcoGains, PlantParams, build_plant, declarations
 
 __all__ = ["InertiaExtremes", "inertia_extremes", "Condition", "ConditionResult", "CONDITIONS",
-           "GAIN_SYMBOLS", "gain_symbols", "evaluate_conditions", "paper_gain_sets"]
+           "condition_inputs", "plant_symbols", "plant_quantities", "evaluate_conditions", "paper_gain_sets",
+           "INERTIA_GRID_POINTS", "PLANT_SYMBOLS"]
+
+#: Grid points over the relative angles q2..qn for n >= 3 (about; the per-angle count is
+#: the (n-1)-th root): dense enough that the local refinement starts in the right basin.
+INERTIA_GRID_POINTS = 200_000
+#: The grid points the local refinement starts from (for each extreme).
+INERTIA_REFINE_STARTS = 8
 
 
 @dataclass(frozen=True)
 class InertiaExtremes:
-    """Global extremes of the eigenvalues of M(q) over q (2-link plant)."""
+    """Global extremes of the eigenvalues of M(q) over q.
 
-    lambda_min: float      # [kg m^2]
-    lambda_max: float      # [kg m^2]
-    q2_at_min: float       # [rad]
-    q2_at_max: float       # [rad]
+    M depends on q only through the relative angles q2..qn; ``q_at_min`` and ``q_at_max``
+    are those angles [rad] where the extremes are attained.
+    """
+
+    lambda_min: float                 # [kg m^2]
+    lambda_max: float                 # [kg m^2]
+    q_at_min: tuple[float, ...]       # q2..qn [rad]
+    q_at_max: tuple[float, ...]       # q2..qn [rad]
     method: str
-    grid_check: float      # max violation found on a dense grid (<= 0: none)
+    grid_check: float      # n = 2: max excess of a dense grid over the extremes (<= 0: none);
+    #                        n >= 3: how much the refinement improved on the best grid point
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
-def inertia_extremes(plant: PlantParams, *, grid: int = 7201) -> InertiaExtremes:
-    """lambda_min, lambda_max of M(q) over all q for the 2-link planar arm.
-
-    M depends on q only through c = cos q2 and is affine in c: M = A + c B.  lambda_max of
-    an affine symmetric family is convex in c (a maximum of linear functions) and lambda_min
-    concave, so over c in [-1, 1] both extremes sit at c = +-1, i.e. q2 in {0, pi}.  A dense
-    grid over q2 in [-pi, pi] confirms it (``grid_check`` is the largest amount by which a
-    grid value goes beyond the endpoint extremes).
-    """
-    if plant.n != 2:
-        raise ValueError(f"inertia_extremes: the global argument is for 2 links, got {plant.n}")
+def _eig_batch(plant: PlantParams, rel: np.ndarray) -> np.ndarray:
+    """Eigenvalues (ascending) of M at the relative angles ``rel`` (N, n-1): (N, n)."""
+    n = plant.n
     M = build_plant(plant).M
-
-    def eig(q2: float) -> np.ndarray:
-        return np.linalg.eigvalsh(np.asarray(M(np.array([0.0, q2]))))
-
-    ends = {0.0: eig(0.0), np.pi: eig(np.pi)}
-    q2_min = min(ends, key=lambda k: ends[k][0])
-    q2_max = max(ends, key=lambda k: ends[k][-1])
-    lo, hi = ends[q2_min][0], ends[q2_max][-1]
-    vals = np.array([eig(q2) for q2 in np.linspace(-np.pi, np.pi, grid)])
-    check = max(lo - vals[:, 0].min(), vals[:, -1].max() - hi)
-    return InertiaExtremes(lambda_min=float(lo), lambda_max=float(hi), q2_at_min=float(q2_min),
-                           q2_at_max=float(q2_max),
-                           method="M affine in cos q2: lambda_max convex, lambda_min concave, extremes at "
-                                  f"q2 in {{0, pi}}; confirmed on a {grid}-point grid of q2",
-                           grid_check=float(check))
+    N = rel.shape[0]
+    Q = np.zeros((n, N))
+    Q[1:, :] = rel.T
+    vals = np.asarray(M.map(N)(Q))                    # (n, n*N), one M after another
+    mats = vals.reshape(n, N, n).transpose(1, 0, 2)
+    return np.linalg.eigvalsh(0.5 * (mats + mats.transpose(0, 2, 1)))
 
 
-#: Scalar symbols of the gains (diagonal gains as their smallest or largest entry, as each
-#: condition needs) and of the plant quantities the conditions use.
-GAIN_SYMBOLS = ("K1", "K2", "k1", "k2", "Ko", "Lambda", "zeta1", "zeta2", "gamma_C", "gamma_G",
-                "eta_C", "eta_G", "K1_max")
+def _refine(plant: PlantParams, starts: np.ndarray, sign: float) -> tuple[float, np.ndarray]:
+    """Local refinement by IPOPT of the Rayleigh quotient: min (sign = 1) or max (sign = -1)
+    of v'M(q)v over the relative angles and |v| = 1, from each start."""
+    n = plant.n
+    q = ca.SX.sym("q", n)
+    v = ca.SX.sym("v", n)
+    M = build_plant(plant).M
+    rel = ca.SX.sym("rel", n - 1)
+    Mq = M(ca.vertcat(0, rel))
+    f = sign * ca.mtimes([v.T, Mq, v])
+    solver = ca.nlpsol("fjrm_inertia_extreme", "ipopt", {"x": ca.vertcat(rel, v), "f": f,
+                                                           "g": ca.sumsqr(v) - 1},
+                       {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 200})
+    del q
+    best_val, best_q = np.inf, starts[0]
+    for q0 in starts:
+        Mn = np.asarray(M(np.concatenate([[0.0], q0])))
+        w, V = np.linalg.eigh(0.5 * (Mn + Mn.T))
+        v0 = V[:, 0] if sign > 0 else V[:, -1]
+        sol = solver(x0=np.concatenate([q0, v0]), lbg=0, ubg=0)
+        x = np.asarray(sol["x"]).ravel()
+        qs = np.mod(x[:n - 1] + np.pi, 2 * np.pi) - np.pi
+        lam = _eig_batch(plant, qs[None, :])[0]     # the exact eigenvalue at the refined angles
+        val = sign * (lam[0] if sign > 0 else lam[-1])
+        if val < best_val:
+            best_val, best_q = val, qs
+    return sign * best_val, best_q
 
 
-def gain_symbols() -> dict[str, ca.SX]:
-    return {name: ca.SX.sym(name) for name in GAIN_SYMBOLS}
+def inertia_extremes(plant: PlantParams, *, grid: int = 7201) -> InertiaExtremes:
+    """lambda_min, lambda_max of M(q) over all q, for any number of links.
+
+    - n = 1: M is constant.
+    - n = 2: M depends on q only through c = cos q2 and is affine in c: M = A + c B.
+      lambda_max of an affine symmetric family is convex in c (a maximum of linear
+      functions) and lambda_min concave, so over c in [-1, 1] both extremes sit at c = +-1,
+      i.e. q2 in {0, pi}.  A dense grid over q2 (``grid`` points) confirms it
+      (``grid_check`` is the largest amount by which a grid value goes beyond them).
+    - n >= 3: M depends on q through the relative angles q2..qn only (periodic in each);
+      a dense grid over them (about :data:`INERTIA_GRID_POINTS` points), then IPOPT on the
+      Rayleigh quotient v'M(q)v, |v| = 1, from the :data:`INERTIA_REFINE_STARTS` best grid
+      points of each extreme.  A search, not a proof: the method and resolution are reported.
+    """
+    n = plant.n
+    if n == 1:
+        lam = float(_eig_batch(plant, np.zeros((1, 0)))[0, 0])
+        return InertiaExtremes(lambda_min=lam, lambda_max=lam, q_at_min=(), q_at_max=(),
+                               method="one link: M is constant", grid_check=0.0)
+    if n == 2:
+        ends = {0.0: _eig_batch(plant, np.array([[0.0]]))[0], np.pi: _eig_batch(plant, np.array([[np.pi]]))[0]}
+        q2_min = min(ends, key=lambda k: ends[k][0])
+        q2_max = max(ends, key=lambda k: ends[k][-1])
+        lo, hi = ends[q2_min][0], ends[q2_max][-1]
+        vals = _eig_batch(plant, np.linspace(-np.pi, np.pi, grid)[:, None])
+        check = max(lo - vals[:, 0].min(), vals[:, -1].max() - hi)
+        return InertiaExtremes(lambda_min=float(lo), lambda_max=float(hi), q_at_min=(float(q2_min),),
+                               q_at_max=(float(q2_max),),
+                               method="M affine in cos q2: lambda_max convex, lambda_min concave, extremes at "
+                                      f"q2 in {{0, pi}}; confirmed on a {grid}-point grid of q2",
+                               grid_check=float(check))
+    per = max(4, int(INERTIA_GRID_POINTS ** (1.0 / (n - 1))))
+    axis = np.linspace(-np.pi, np.pi, per, endpoint=False)
+    rel = np.array(list(itertools.product(axis, repeat=n - 1)))
+    vals = _eig_batch(plant, rel)
+    k = min(INERTIA_REFINE_STARTS, rel.shape[0])
+    lo_idx = np.argsort(vals[:, 0])[:k]
+    hi_idx = np.argsort(-vals[:, -1])[:k]
+    lo, q_lo = _refine(plant, rel[lo_idx], 1.0)
+    hi, q_hi = _refine(plant, rel[hi_idx], -1.0)
+    lo, hi = min(lo, float(vals[lo_idx[0], 0])), max(hi, float(vals[hi_idx[0], -1]))
+    improve = max(float(vals[lo_idx[0], 0]) - lo, hi - float(vals[hi_idx[0], -1]))
+    return InertiaExtremes(lambda_min=float(lo), lambda_max=float(hi), q_at_min=tuple(float(v) for v in q_lo),
+                           q_at_max=tuple(float(v) for v in q_hi),
+                           method=f"{n} links, M depends on the relative angles q2..q{n}: grid of {per}^{n - 1} = "
+                                  f"{rel.shape[0]} points (step {360 / per:.3g} deg), then IPOPT on the Rayleigh "
+                                  f"quotient from the {k} best grid points of each extreme",
+                           grid_check=float(improve))
+
+
+def plant_symbols(n: int) -> dict[str, ca.SX]:
+    """The plant quantities the conditions use, as symbols: lambda_min(M), lambda_max(M) over
+    all q (scalars), diag(Jm) and diag(K) (n each)."""
+    return {"lmin": ca.SX.sym("lambda_min_M"), "lmax": ca.SX.sym("lambda_max_M"),
+            "Jm": ca.SX.sym("Jm", n), "K": ca.SX.sym("K", n)}
+
+
+#: What each plant symbol is, as the report names it.
+PLANT_SYMBOLS = {"lmin": "lambda_min(M)", "lmax": "lambda_max(M)", "Jm": "Jm", "K": "K"}
+
+
+def condition_inputs(gains_type: type, n: int) -> dict[str, ca.SX]:
+    """One symbol per runtime field of ``gains_type`` (its declarations): per-joint fields
+    as vectors (n,), scalars as scalars.  A condition on lambda_min of a diagonal matrix
+    takes the minimum over its entries, so the hardest entry is found, not chosen."""
+    return {name: ca.SX.sym(name, p.kind.size(n)) for name, p in declarations(gains_type) if p.runtime}
 
 
 @dataclass(frozen=True)
@@ -87,11 +170,12 @@ class Condition:
 
 
 def _c71_lhs(g: dict, pl: dict) -> ca.SX:
-    """min over q of lambda_min(Sym(M(q) D) - E), D, E diagonal (scalars here), exact for
-    M affine in cos q2: with c = k1 - Lambda - k1 Lambda/2 - (Lambda^2 + k2)/2 the matrix is
-    c M - e I, whose smallest eigenvalue over q is min(c lmin, c lmax) - e."""
-    c = g["k1"] - g["Lambda"] - g["k1"] * g["Lambda"] / 2 - (g["Lambda"] ** 2 + g["k2"]) / 2
-    e = 4 + pl["Kmax"] / 2 + g["K1_max"] / 2
+    """min over q of lambda_min(Sym(M(q) D) - E), D = diag(c), E = diag(e), read with the
+    hardest entries c_min = min_i c_i and e_max = max_i e_i (exact for the paper's uniform
+    gains): with c = k1 - Lambda - k1 Lambda/2 - (Lambda^2 + k2)/2 the matrix is then
+    c_min M - e_max I, whose smallest eigenvalue over q is min(c_min lmin, c_min lmax) - e_max."""
+    c = ca.mmin(g["k1"] - g["Lambda"] - g["k1"] * g["Lambda"] / 2 - (g["Lambda"] ** 2 + g["k2"]) / 2)
+    e = ca.mmax(4 + pl["K"] / 2 + g["K1"] / 2)
     return ca.fmin(c * pl["lmin"], c * pl["lmax"]) - e
 
 
@@ -100,10 +184,10 @@ CONDITIONS: tuple[Condition, ...] = (
     Condition("28.2", "(28)", "lambda_max(M) <= lambda_min(K1/(k1 - k2/2))", "", True,
               lambda g, pl: (g["K1"] / (g["k1"] - g["k2"] / 2), pl["lmax"])),
     Condition("28.3", "(28)", "lambda_max(Jm) <= lambda_min(K2/(k1 - k2/2))", "", True,
-              lambda g, pl: (g["K2"] / (g["k1"] - g["k2"] / 2), pl["jmax"])),
+              lambda g, pl: (g["K2"] / (g["k1"] - g["k2"] / 2), ca.mmax(pl["Jm"]))),
     Condition("31", "(31)", "Q_max/(2 p1) <= k1 - k2/2", "", False, None),
     Condition("65.1", "(65)", "lambda_min(K2 - Jm - k1 Jm - I) >= (2 k1 - k2) lambda_max(Jm)", "", True,
-              lambda g, pl: (g["K2"] - pl["jmax"] - g["k1"] * pl["jmax"] - 1, (2 * g["k1"] - g["k2"]) * pl["jmax"])),
+              lambda g, pl: (g["K2"] - pl["Jm"] - g["k1"] * pl["Jm"] - 1, (2 * g["k1"] - g["k2"]) * ca.mmax(pl["Jm"]))),
     Condition("65.2", "(65)", "lambda_min(K1 - 5/2 I) >= (k1 - k2/2) lambda_max(M)", "", True,
               lambda g, pl: (g["K1"] - 2.5, (g["k1"] - g["k2"] / 2) * pl["lmax"])),
     Condition("65.3", "(65)", "1/zeta1 - 1/(2 zeta1^2 zeta2) - 1/2 >= k1 - k2/2",
@@ -116,14 +200,14 @@ CONDITIONS: tuple[Condition, ...] = (
               "the display (65) has 1/(2 zeta2) where the condition has 1/(2 zeta1); transcribed as the "
               "condition is printed", True,
               lambda g, pl: (1 / (2 * g["zeta1"]) - 1 / (2 * g["zeta1"] ** 2 * g["zeta2"])
-                             - 1 / (2 * g["zeta1"] * g["zeta2"]) - 0.5 - pl["jmax"] / 2, g["k1"] - g["k2"] / 2)),
+                             - 1 / (2 * g["zeta1"] * g["zeta2"]) - 0.5 - pl["Jm"] / 2, g["k1"] - g["k2"] / 2)),
     Condition("65.6", "(65)", "lambda_min(I/zeta1 - I/2 - (Jm k1 + K2)/2) >= k1 - k2/2",
               "the filter error this coefficient multiplies lost its hats in the extraction", True,
-              lambda g, pl: (1 / g["zeta1"] - 0.5 - (pl["jmax"] * g["k1"] + g["K2"]) / 2, g["k1"] - g["k2"] / 2)),
+              lambda g, pl: (1 / g["zeta1"] - 0.5 - (pl["Jm"] * g["k1"] + g["K2"]) / 2, g["k1"] - g["k2"] / 2)),
     Condition("71.1", "(71)", "lambda_min(M (k1 I - Lambda - k1 Lambda/2 - (Lambda^2 + k2 I)/2) - 4 I - K/2 "
               "- K1/2) >= lambda_max(M)",
-              "M times a diagonal matrix is symmetric only for a scalar Lambda (Section 4); lambda_min is "
-              "taken over all q", True,
+              "M times a diagonal matrix is symmetric only for a scalar Lambda (Section 4): read with the "
+              "hardest entries of Lambda, K and K1; lambda_min is taken over all q", True,
               lambda g, pl: (_c71_lhs(g, pl), pl["lmax"])),
     Condition("71.2", "(71)", "eta_C/2 >= lambda_max(Gamma_C^-1)", "", True,
               lambda g, pl: (g["eta_C"] / 2, 1 / g["gamma_C"])),
@@ -140,7 +224,10 @@ CONDITIONS: tuple[Condition, ...] = (
 
 @dataclass(frozen=True)
 class ConditionResult:
-    """A condition evaluated for one gain set: lhs, rhs, margin = lhs - rhs, passed."""
+    """A condition evaluated for one gain set: lhs, rhs, margin = lhs - rhs, passed.
+
+    For a per-joint condition, lhs, rhs and margin are those of the hardest entry
+    (``entry``, 1-based joint); ``extremes`` names the lambda(M) extremes it used."""
 
     key: str
     after: str
@@ -151,48 +238,47 @@ class ConditionResult:
     rhs: float | None
     margin: float | None
     passed: bool | None     # None: not evaluable
+    entry: int | None = None
+    extremes: tuple[str, ...] = ()
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
-def _worst(gains: DnismcoGains) -> dict[str, float]:
-    """The scalars the conditions use: for each diagonal gain its adverse entry.
-
-    lambda_min of a diagonal matrix is its smallest entry, so K1, K2, Ko enter as their
-    minima; in 71.1 K1 and Lambda lower lambda_min, so their maxima are used there (exact
-    for the uniform gains of the paper, a conservative reading otherwise)."""
-    return {"K1": min(gains.K1), "K2": min(gains.K2), "k1": gains.k1, "k2": gains.k2, "Ko": min(gains.Ko),
-            "Lambda": max(gains.Lambda), "zeta1": gains.zeta1, "zeta2": gains.zeta2, "gamma_C": gains.gamma_C,
-            "gamma_G": gains.gamma_G, "eta_C": gains.eta_C, "eta_G": gains.eta_G, "K1_max": max(gains.K1)}
+def plant_quantities(plant: PlantParams, extremes: "InertiaExtremes | None" = None) -> dict[str, object]:
+    """Numeric values of :func:`plant_symbols` for ``plant`` (true plant of the analysis)."""
+    ext = extremes if extremes is not None else inertia_extremes(plant)
+    return {"lmin": ext.lambda_min, "lmax": ext.lambda_max, "Jm": np.array(plant.motor_inertias),
+            "K": np.array(plant.stiffness)}
 
 
-def plant_quantities(plant: PlantParams) -> dict[str, float]:
-    ext = inertia_extremes(plant)
-    return {"lmin": ext.lambda_min, "lmax": ext.lambda_max, "jmax": max(plant.motor_inertias),
-            "Kmax": max(plant.stiffness)}
-
-
-def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str) -> list[ConditionResult]:
-    """Every condition of :data:`CONDITIONS` for ``gains`` on the true ``plant``."""
-    sym = gain_symbols()
-    pl = plant_quantities(plant)
-    values = _worst(gains)
-    vec = ca.vertcat(*[sym[k] for k in GAIN_SYMBOLS])
-    num = [values[k] for k in GAIN_SYMBOLS]
+def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, *,
+                        extremes: "InertiaExtremes | None" = None) -> list[ConditionResult]:
+    """Every condition of :data:`CONDITIONS` for ``gains`` (any record with the DNISMCO
+    fields, subclasses included) on the true ``plant``."""
+    n = plant.n
+    sym = condition_inputs(type(gains), n)
+    psym = plant_symbols(n)
+    pl = plant_quantities(plant, extremes)
+    ins = list(sym.values()) + list(psym.values())
+    num = [np.array(getattr(gains, k), dtype=float) for k in sym] + [np.asarray(pl[k], dtype=float) for k in psym]
     out = []
     for c in CONDITIONS:
         if not c.evaluable or c.build is None:
             out.append(ConditionResult(key=c.key, after=c.after, printed=c.printed, uncertain=c.uncertain,
                                        gain_set=gain_set, lhs=None, rhs=None, margin=None, passed=None))
             continue
-        lhs, rhs = c.build(sym, pl)
-        f = ca.Function("fjrm_condition", [vec], [lhs, rhs])
-        lv, rv = (float(v) for v in f(num))
-        margin = lv - rv
-        passed = margin > 0 if c.strict else margin >= 0
+        lhs, rhs = (ca.SX(v) for v in c.build(sym, psym))
+        f = ca.Function("fjrm_condition", ins, [lhs, rhs])
+        lv, rv = (np.asarray(v, dtype=float).ravel() for v in f(*num))
+        lv, rv = np.broadcast_arrays(lv, rv)
+        margins = lv - rv
+        i = int(np.argmin(margins))
+        passed = margins[i] > 0 if c.strict else margins[i] >= 0
+        used = tuple(PLANT_SYMBOLS[k] for k in ("lmin", "lmax") if ca.depends_on(ca.vertcat(lhs, rhs), psym[k]))
         out.append(ConditionResult(key=c.key, after=c.after, printed=c.printed, uncertain=c.uncertain,
-                                   gain_set=gain_set, lhs=lv, rhs=rv, margin=margin, passed=bool(passed)))
+                                   gain_set=gain_set, lhs=float(lv[i]), rhs=float(rv[i]), margin=float(margins[i]),
+                                   passed=bool(passed), entry=i + 1 if margins.size > 1 else None, extremes=used))
     return out
 
 

@@ -7,17 +7,27 @@ from dataclasses import asdict, dataclass, replace
 import casadi as ca
 import numpy as np
 
-from symbolic import DnismcoGains, PlantParams
+from symbolic import DnismcoGains, PlantParams, declared
 
-from .conditions import CONDITIONS, GAIN_SYMBOLS, plant_quantities
+from .conditions import CONDITIONS, condition_inputs, plant_quantities, plant_symbols
 
-__all__ = ["STARTS", "FEASIBILITY_TOL", "FeasibilityResult", "nearest_feasible", "find_conflicts", "gains_from_solution"]
+__all__ = ["STARTS", "FEASIBILITY_TOL", "FeasibilityResult", "free_gains", "nearest_feasible", "find_conflicts",
+           "gains_from_solution"]
 
 #: A constraint counts as met when lhs - rhs >= -1e-7 relative to 1 + |lhs| + |rhs| (IPOPT's
 #: default tolerance is 1e-8 on the scaled problem); strict conditions need margin > 1e-9.
 FEASIBILITY_TOL = 1e-7
 _STRICT_EPS = 1e-9
-_FREE = tuple(k for k in GAIN_SYMBOLS if k != "K1_max")     # K1_max is tied to K1 (uniform gains)
+
+
+def free_gains(gains_type: type, n: int) -> tuple[str, ...]:
+    """The gains the search varies: every runtime field of ``gains_type`` that some evaluable
+    condition depends on (found from the expressions, in declaration order)."""
+    sym = condition_inputs(gains_type, n)
+    psym = plant_symbols(n)
+    exprs = [ca.vertcat(*(ca.SX(v) for v in c.build(sym, psym))) for c in CONDITIONS
+             if c.evaluable and c.build is not None]
+    return tuple(k for k, v in sym.items() if any(ca.depends_on(e, v) for e in exprs))
 
 
 @dataclass(frozen=True)
@@ -35,10 +45,9 @@ class FeasibilityResult:
         return asdict(self)
 
 
-def _start(g0: DnismcoGains) -> dict[str, float]:
-    return {"K1": min(g0.K1), "K2": min(g0.K2), "k1": g0.k1, "k2": g0.k2, "Ko": min(g0.Ko),
-            "Lambda": max(g0.Lambda), "zeta1": g0.zeta1, "zeta2": g0.zeta2, "gamma_C": g0.gamma_C,
-            "gamma_G": g0.gamma_G, "eta_C": g0.eta_C, "eta_G": g0.eta_G}
+def _start(g0: DnismcoGains, names: tuple[str, ...]) -> dict[str, float]:
+    """The uniform starting value of each free gain: its geometric mean over the joints."""
+    return {k: float(np.exp(np.mean(np.log(np.atleast_1d(getattr(g0, k)))))) for k in names}
 
 
 #: Starting points of the multi-start search, as overrides of g0 (the problem is not convex:
@@ -77,24 +86,31 @@ class _Problem:
     """The condition constraints over z = ln(gains)."""
 
     def __init__(self, plant: PlantParams, g0: DnismcoGains, exclude: tuple[str, ...]) -> None:
+        n = plant.n
         pl = plant_quantities(plant)
-        self.z = ca.SX.sym("z", len(_FREE))
-        sym = {k: ca.exp(self.z[i]) for i, k in enumerate(_FREE)}
-        sym["K1_max"] = sym["K1"]
-        self.start0 = _start(g0)
-        self.z0 = np.log([self.start0[k] for k in _FREE])
+        self.free = free_gains(type(g0), n)
+        self.z = ca.SX.sym("z", len(self.free))
+        # Uniform diagonal gains: one scalar per gain, the same on every joint.
+        sym = {k: ca.repmat(ca.exp(self.z[i]), declared(type(g0), k).kind.size(n), 1)
+               for i, k in enumerate(self.free)}
+        self.start0 = _start(g0, self.free)
+        self.z0 = np.log([self.start0[k] for k in self.free])
         keys, g_list, margins, lbg, rel = [], [], [], [], []
         for c in CONDITIONS:
             if not c.evaluable or c.build is None or c.key in exclude:
                 continue
-            lhs, rhs = c.build(sym, pl)
+            lhs, rhs = (ca.SX(v) for v in c.build(sym, {k: ca.DM(np.atleast_1d(v)) for k, v in pl.items()}))
+            m = max(lhs.numel(), rhs.numel())     # per-joint conditions: one constraint per entry
+            lhs = lhs if lhs.numel() == m else ca.repmat(lhs, m, 1)
+            rhs = rhs if rhs.numel() == m else ca.repmat(rhs, m, 1)
             keys.append(c.key)
-            # asinh keeps the sign of lhs - rhs and compresses its range (65.3 spans 1e11
-            # near zeta = 1e-4); the check uses the margin itself.
-            g_list.append(ca.asinh(lhs - rhs))
-            margins.append(lhs - rhs)
-            lbg.append(float(np.arcsinh(_STRICT_EPS)) if c.strict else 0.0)
-            rel.append(1 + ca.fabs(lhs) + ca.fabs(rhs))
+            for j in range(m):
+                # asinh keeps the sign of lhs - rhs and compresses its range (65.3 spans 1e11
+                # near zeta = 1e-4); the check uses the margin itself.
+                g_list.append(ca.asinh(lhs[j] - rhs[j]))
+                margins.append(lhs[j] - rhs[j])
+                lbg.append(float(np.arcsinh(_STRICT_EPS)) if c.strict else 0.0)
+                rel.append(1 + ca.fabs(lhs[j]) + ca.fabs(rhs[j]))
         self.keys = tuple(keys)
         self.lbg = lbg
         self.need = np.array([_STRICT_EPS if lb > 0 else 0.0 for lb in lbg])
@@ -106,7 +122,7 @@ class _Problem:
                               {"x": self.z, "f": ca.sumsqr(self.z - self.z0), "g": self.g}, opts)
 
     def start_point(self, overrides: dict[str, float]) -> np.ndarray:
-        return np.log([overrides.get(k, self.start0[k]) for k in _FREE])
+        return np.log([overrides.get(k, self.start0[k]) for k in self.free])
 
     def solve(self, x0: np.ndarray, *, distance: bool) -> tuple[FeasibilityResult, np.ndarray]:
         solver = self.dist if distance else self.feas
@@ -116,7 +132,7 @@ class _Problem:
         gv, sc = (np.asarray(v).ravel() for v in self.check(zs))
         viol = float(np.max(np.maximum(self.need - gv, 0.0) / sc))
         feasible = viol <= FEASIBILITY_TOL
-        gains = {k: float(np.exp(zs[i])) for i, k in enumerate(_FREE)} if feasible else None
+        gains = {k: float(np.exp(zs[i])) for i, k in enumerate(self.free)} if feasible else None
         return (FeasibilityResult(feasible=feasible, conditions=self.keys, solver_status=str(status),
                                   gains=gains,
                                   log_distance=float(np.linalg.norm(zs - self.z0)) if feasible else None,
@@ -134,10 +150,8 @@ def find_conflicts(plant: PlantParams, g0: DnismcoGains) -> dict[str, Feasibilit
 
 
 def gains_from_solution(g0: DnismcoGains, solution: dict[str, float]) -> DnismcoGains:
-    """A DnismcoGains with the uniform diagonal gains of ``solution`` (other fields from g0)."""
+    """``g0`` with the uniform gains of ``solution`` (per-joint fields get the value on every
+    joint; other fields from g0)."""
     n = g0.n
-    v = lambda x: (float(x),) * n  # noqa: E731
-    return replace(g0, K1=v(solution["K1"]), K2=v(solution["K2"]), k1=solution["k1"], k2=solution["k2"],
-                   Ko=v(solution["Ko"]), Lambda=v(solution["Lambda"]), zeta1=solution["zeta1"],
-                   zeta2=solution["zeta2"], gamma_C=solution["gamma_C"], gamma_G=solution["gamma_G"],
-                   eta_C=solution["eta_C"], eta_G=solution["eta_G"])
+    change = {k: (float(v),) * n if declared(type(g0), k).kind.per_joint else float(v) for k, v in solution.items()}
+    return replace(g0, **change)

@@ -1,0 +1,160 @@
+"""Scenario files (TOML): one file describes a whole study; read strictly, written with comments.
+
+The keys are the fields of :class:`~symbolic.params.ScenarioParams` and of its records, so
+the reader and the writer derive from the parameter declarations
+(:mod:`symbolic.declare`): a new field is read, validated and written with no edit here.
+``fjrm-cg scenario --show section4`` prints the Section 4 file with every unit and equation
+number as a comment (README "Your own robot").
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from pathlib import Path
+from types import MappingProxyType
+from typing import Callable
+
+from symbolic import (CONTROLLER_NAMES, ParameterError, RecordKind, ScenarioParams, declarations,
+                      record_from_mapping, record_to_mapping)
+
+__all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
+           "builtin_scenario", "load_toml"]
+
+
+class ScenarioFileError(ParameterError):
+    """A scenario or parameter file cannot be read: names the file, the key and what was expected."""
+
+
+#: Scenarios ``fjrm-cg scenario --show`` knows by name.
+BUILTIN_SCENARIOS: MappingProxyType = MappingProxyType({
+    "section4": lambda: ScenarioParams.section4(),
+    "three-link": lambda: ScenarioParams.section4(links=3),
+})
+
+
+def builtin_scenario(name: str) -> ScenarioParams:
+    """A scenario of :data:`BUILTIN_SCENARIOS` by name."""
+    make: Callable[[], ScenarioParams] | None = BUILTIN_SCENARIOS.get(name)
+    if make is None:
+        raise ParameterError(f"scenario --show: {name!r} is not a built-in scenario; allowed: "
+                             f"{', '.join(BUILTIN_SCENARIOS)}")
+    return make()
+
+
+def load_toml(path: Path | str, option: str = "--scenario") -> dict:
+    """The parsed TOML of ``path``; any reason it cannot be read is a :class:`ScenarioFileError`."""
+    p = Path(path)
+    if p.is_dir():
+        raise ScenarioFileError(f"{option} {p}: is a directory, expected a TOML file")
+    try:
+        raw = p.read_bytes()
+    except FileNotFoundError:
+        raise ScenarioFileError(f"{option} {p}: file does not exist") from None
+    except OSError as exc:
+        raise ScenarioFileError(f"{option} {p}: cannot be read ({exc.strerror})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioFileError(f"{option} {p}: not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                                f"{exc.start}); expected a TOML file") from None
+    if "\x00" in text:
+        raise ScenarioFileError(f"{option} {p}: holds NUL bytes (a binary file?); expected a TOML file")
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioFileError(f"{option} {p}: not valid TOML: {exc}") from None
+
+
+def read_record_file(path: Path | str, cls: type, *, n: int | None = None, option: str = "--params") -> object:
+    """A record of type ``cls`` from a TOML file whose top-level keys are its fields."""
+    data = load_toml(path, option)
+    try:
+        return record_from_mapping(cls, data, "", n)
+    except ParameterError as exc:
+        raise ScenarioFileError(f"{option} {path}: {_strip(exc)}") from None
+
+
+def _strip(exc: Exception) -> str:
+    return str(exc).removeprefix(": ")
+
+
+def read_scenario(path: Path | str) -> ScenarioParams:
+    """The :class:`ScenarioParams` of a scenario file, read strictly (see the module docstring)."""
+    data = load_toml(path)
+    try:
+        return record_from_mapping(ScenarioParams, data, "", None)
+    except ParameterError as exc:
+        raise ScenarioFileError(f"{path}: {_strip(exc)}") from None
+
+
+# ---- writing ----------------------------------------------------------------------------------
+
+def _value(v: object) -> str:
+    """A TOML literal (floats by repr, which round-trips exactly)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            raise ValueError(f"non-finite value {v} cannot be written")
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")
+
+
+def _comment(p, runtime_note: bool) -> str:
+    parts = [p.doc + (f" [{p.unit}]" if p.unit else "")]
+    if p.lower is not None or p.upper is not None:
+        parts.append(p.bounds)
+    if p.eq and p.eq not in p.doc:
+        parts.append(f"eq. {p.eq}" if p.eq.startswith("(") else p.eq)
+    if p.runtime and runtime_note:
+        parts.append("C runtime parameter")
+    return "; ".join(parts)
+
+
+#: Sections whose runtime fields are not the C module's (the simulated plant).
+_SIMULATED_ONLY = ("actual",)
+
+
+def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note: bool = True) -> list[str]:
+    out = []
+    values = record_to_mapping(record)
+    for name, p in declarations(record):
+        if isinstance(p.kind, RecordKind):
+            continue
+        v = values[name]
+        comment = _comment(p, runtime_note) + ((extra or {}).get(name, ""))
+        if isinstance(v, list) and v and isinstance(v[0], list):      # per-joint sinusoid terms
+            out.append(f"# {name}: {comment}; one list per joint")
+            out.append(f"{name} = [")
+            for i, terms in enumerate(v):
+                out.append(f"    {_value(terms)},   # joint {i + 1}")
+            out.append("]")
+        else:
+            out.append(f"{name} = {_value(v)}".ljust(34) + f"  # {comment}")
+    return out
+
+
+def scenario_text(scenario: ScenarioParams, *, title: str | None = None) -> str:
+    """The scenario as a TOML file with units, bounds and equation numbers as comments;
+    :func:`read_scenario` of the text gives ``scenario`` back exactly."""
+    lines = [f"# fjrm-cg scenario file: {title or scenario.name}",
+             "# Check it with `fjrm-cg scenario --check FILE`; every command takes `--scenario FILE`.",
+             "# SI units. Per-joint keys take a list with one number per joint (or one number for all).",
+             "# Equation numbers are the paper's (Wen et al.); README \"Your own robot\" walks through it.",
+             ""]
+    lines += _lines(scenario, {"controller": f"; one of: {', '.join(CONTROLLER_NAMES)}"})
+    for name, p in declarations(scenario):
+        if not isinstance(p.kind, RecordKind):
+            continue
+        lines += ["", f"[{name}]  # {p.doc} ({p.kind.cls.__name__})"]
+        lines += _lines(getattr(scenario, name), runtime_note=name not in _SIMULATED_ONLY)
+    return "\n".join(lines) + "\n"

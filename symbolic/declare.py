@@ -1,0 +1,495 @@
+"""Parameter declarations: each field of a parameter record is declared once, here derived from.
+
+A record field is declared with :func:`param`, which stores a :class:`Param` in the
+field's metadata: its :class:`Kind` (a real number, a per-joint vector, a count, a span,
+per-joint sinusoid terms, a nested record, a text), a one-line doc, unit, paper equation,
+bounds and their strictness, and whether it is an entry of the controller's runtime
+parameter vector.  Everything else is derived from these declarations:
+
+- validation (:class:`Record`, run by ``__post_init__``), with messages that name the
+  field and its allowed range;
+- the runtime parameter vector's blocks, defaults and positivity guard
+  (:func:`runtime_blocks`, :func:`runtime_values`, :func:`runtime_docs`,
+  :func:`runtime_bounds`), hence the C header offsets, their comments and the manifest;
+- the strict reading of a mapping (a parsed TOML table) into a record
+  (:func:`record_from_mapping`) and the writing of a record back (:func:`record_to_mapping`);
+- the symbols of the gain conditions (``verification.conditions``) and the README's
+  parameter table (:func:`parameter_table`).
+
+Pure functions, no I/O.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any, Callable, Mapping, Sequence
+
+__all__ = ["ParameterError", "Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TERMS", "TEXT", "RecordKind",
+           "Param", "param", "declared", "declarations", "Record", "runtime_blocks", "runtime_values",
+           "runtime_docs", "runtime_bounds", "record_from_mapping", "record_to_mapping", "parameter_table",
+           "vector_doc"]
+
+
+class ParameterError(ValueError):
+    """A parameter is outside its allowed range or has the wrong dimension."""
+
+
+def _number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _type_name(value: object) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, Mapping):
+        return "a table"
+    if isinstance(value, (list, tuple)):
+        return f"a list of {len(value)}"
+    if isinstance(value, (set, frozenset)):
+        return "a set"
+    if _number(value):
+        return "a number"
+    return type(value).__name__
+
+
+class Kind:
+    """How a declared field is stored, checked, read and written (one object per kind)."""
+
+    name = "kind"
+    #: Entries in the runtime parameter vector for ``n`` joints (None: not a vector entry).
+    per_joint = False
+
+    def size(self, n: int) -> int:
+        return n if self.per_joint else 1
+
+    def coerce(self, owner: str, name: str, value: object, p: "Param") -> object:
+        """The stored value of a field given ``value`` (in Python), or ParameterError."""
+        raise NotImplementedError
+
+    def joints(self, value: object) -> int | None:
+        """The number of joints a stored value has (None: not per joint)."""
+        return None
+
+    def read(self, where: str, value: object, p: "Param", n: int | None) -> object:
+        """The Python value for a parsed TOML value (strict types), or ParameterError."""
+        raise NotImplementedError
+
+    def write(self, value: object) -> object:
+        """The TOML value of a stored value."""
+        return value
+
+    def expected(self, p: "Param", n: int | None) -> str:
+        return self.name
+
+    def entries(self, value: object) -> list[float]:
+        """The runtime vector entries of a stored value."""
+        return [float(value)] if not self.per_joint else [float(v) for v in value]  # type: ignore[union-attr]
+
+
+def _bound_text(p: "Param") -> str:
+    lo = None if p.lower is None else f"{'>' if p.lower_strict else '>='} {p.lower:g}"
+    hi = None if p.upper is None else f"{'<' if p.upper_strict else '<='} {p.upper:g}"
+    if lo and hi:
+        return (f"in {'(' if p.lower_strict else '['}{p.lower:g}, {p.upper:g}{')' if p.upper_strict else ']'}")
+    return lo or hi or "finite"
+
+
+def _check_bounds(label: str, v: float, p: "Param") -> None:
+    if not math.isfinite(v):
+        raise ParameterError(f"{label} = {v}: must be finite")
+    ok_lo = p.lower is None or (v > p.lower if p.lower_strict else v >= p.lower)
+    ok_hi = p.upper is None or (v < p.upper if p.upper_strict else v <= p.upper)
+    if not (ok_lo and ok_hi):
+        raise ParameterError(f"{label} = {v}: must be {_bound_text(p)}")
+
+
+class _Real(Kind):
+    name = "a number"
+
+    def coerce(self, owner, name, value, p):
+        if isinstance(value, bool) or isinstance(value, str):
+            raise ParameterError(f"{owner}.{name}: expected a number, got {value!r}")
+        try:
+            v = float(value)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise ParameterError(f"{owner}.{name}: expected a number, got {value!r}") from None
+        _check_bounds(f"{owner}.{name}", v, p)
+        return v
+
+    def read(self, where, value, p, n):
+        if not _number(value):
+            raise ParameterError(f"{where}: expected a number ({_bound_text(p)}), got {_type_name(value)}")
+        return float(value)  # type: ignore[arg-type]
+
+    def expected(self, p, n):
+        return f"a number, {_bound_text(p)}"
+
+
+class _PerJoint(Kind):
+    name = "a list of numbers, one per joint"
+    per_joint = True
+
+    def coerce(self, owner, name, value, p):
+        if isinstance(value, (str, Mapping)):
+            raise ParameterError(f"{owner}.{name}: expected a sequence of numbers, got {value!r}")
+        try:
+            out = tuple(value)  # type: ignore[arg-type]
+        except TypeError:
+            raise ParameterError(f"{owner}.{name}: expected a sequence of numbers, got {value!r}") from None
+        vals = []
+        for i, v in enumerate(out):
+            if isinstance(v, (bool, str)):
+                raise ParameterError(f"{owner}.{name}[{i}]: expected a number, got {v!r}")
+            try:
+                fv = float(v)
+            except (TypeError, ValueError):
+                raise ParameterError(f"{owner}.{name}[{i}]: expected a number, got {v!r}") from None
+            vals.append(fv)
+        for i, fv in enumerate(vals):
+            _check_bounds(f"{owner}.{name}[{i}]", fv, p)
+        return tuple(vals)
+
+    def joints(self, value):
+        return len(value)  # type: ignore[arg-type]
+
+    def read(self, where, value, p, n):
+        if _number(value):          # a scalar is broadcast to every joint
+            if n is None:
+                raise ParameterError(f"{where}: expected a list of numbers (one per joint), got a number")
+            return (float(value),) * n   # type: ignore[arg-type]
+        if not isinstance(value, list):
+            raise ParameterError(f"{where}: expected {self.expected(p, n)}, got {_type_name(value)}")
+        for i, v in enumerate(value):
+            if not _number(v):
+                raise ParameterError(f"{where}[{i}]: expected a number, got {_type_name(v)}")
+        if n is not None and len(value) != n:
+            raise ParameterError(f"{where}: expected {self.expected(p, n)}, got a list of {len(value)}")
+        return tuple(float(v) for v in value)
+
+    def write(self, value):
+        return list(value)  # type: ignore[call-overload]
+
+    def expected(self, p, n):
+        count = "one per joint" if n is None else f"{n} numbers, one per joint,"
+        return f"a list of {count} {_bound_text(p)} (or one number for all)"
+
+
+class _Count(Kind):
+    name = "an integer"
+
+    def coerce(self, owner, name, value, p):
+        if isinstance(value, bool) or not isinstance(value, int) or (p.lower is not None and value < p.lower):
+            raise ParameterError(f"{owner}.{name} = {value!r}: must be an integer >= {p.lower:g}")
+        return value
+
+    def read(self, where, value, p, n):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(f"{where}: expected an integer >= {p.lower:g}, got {_type_name(value)}")
+        return value
+
+    def expected(self, p, n):
+        return f"an integer >= {p.lower:g}"
+
+    def entries(self, value):
+        return [float(value)]  # type: ignore[arg-type]
+
+
+class _Span(Kind):
+    name = "a list [low, high]"
+
+    def coerce(self, owner, name, value, p):
+        try:
+            span = tuple(float(v) for v in value)  # type: ignore[union-attr]
+        except (TypeError, ValueError):
+            raise ParameterError(f"{owner}.{name}: expected a sequence of numbers, got {value!r}") from None
+        for i, v in enumerate(span):
+            if not math.isfinite(v):
+                raise ParameterError(f"{owner}.{name}[{i}] = {v}: must be finite")
+        if len(span) != 2 or not span[0] <= span[1]:
+            raise ParameterError(f"{owner}.{name} = {span}: must be (low, high) with low <= high")
+        return span
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, list) or len(value) != 2 or not all(_number(v) for v in value):
+            raise ParameterError(f"{where}: expected a list of two numbers [low, high], got {_type_name(value)}")
+        return tuple(float(v) for v in value)
+
+    def write(self, value):
+        return list(value)  # type: ignore[call-overload]
+
+    def expected(self, p, n):
+        return "a list [low, high] with low <= high"
+
+
+class _Text(Kind):
+    name = "a string"
+
+    def coerce(self, owner, name, value, p):
+        if not isinstance(value, str) or not value:
+            raise ParameterError(f"{owner}.{name} = {value!r}: must be a non-empty string")
+        return value
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, str):
+            raise ParameterError(f"{where}: expected a string, got {_type_name(value)}")
+        return value
+
+    def expected(self, p, n):
+        return "a string"
+
+
+class _Terms(Kind):
+    """Per joint, a sequence of SinusoidTerm (a sum of sinusoids)."""
+
+    name = "per joint, a list of terms {amplitude, frequency, phase}"
+    per_joint = True
+
+    def coerce(self, owner, name, value, p):
+        from .params import SinusoidTerm   # the term record is declared with the other records
+        if isinstance(value, (str, Mapping)):
+            raise ParameterError(f"{owner}.{name}: expected one sequence of SinusoidTerm per joint")
+        try:
+            out = tuple(tuple(terms) for terms in value)  # type: ignore[union-attr]
+        except TypeError:
+            raise ParameterError(f"{owner}.{name}: expected one sequence of SinusoidTerm per joint") from None
+        for i, terms in enumerate(out):
+            for k, term in enumerate(terms):
+                if not isinstance(term, SinusoidTerm):
+                    raise ParameterError(f"{owner}.{name}[{i}][{k}]: expected SinusoidTerm, got {term!r}")
+        if len(out) < 1:
+            raise ParameterError(f"{owner}.{name}: need at least one joint")
+        return out
+
+    def joints(self, value):
+        return len(value)  # type: ignore[arg-type]
+
+    def read(self, where, value, p, n):
+        from .params import SinusoidTerm
+        if not isinstance(value, list):
+            raise ParameterError(f"{where}: expected {self.expected(p, n)}, got {_type_name(value)}")
+        if n is not None and len(value) != n:
+            raise ParameterError(f"{where}: expected {self.expected(p, n)}, got a list of {len(value)}")
+        out = []
+        for i, terms in enumerate(value):
+            if not isinstance(terms, list):
+                raise ParameterError(f"{where}[{i}]: expected a list of terms {{amplitude, frequency, phase}}, "
+                                     f"got {_type_name(terms)}")
+            out.append(tuple(record_from_mapping(SinusoidTerm, term, f"{where}[{i}][{k}]", None)
+                             for k, term in enumerate(terms)))
+        return tuple(out)
+
+    def write(self, value):
+        return [[record_to_mapping(t) for t in terms] for terms in value]  # type: ignore[union-attr]
+
+    def expected(self, p, n):
+        count = "one list per joint" if n is None else f"{n} lists, one per joint,"
+        return f"{count} of terms {{amplitude, frequency, phase}}"
+
+
+class RecordKind(Kind):
+    """A nested record (a TOML table)."""
+
+    name = "a table"
+
+    def __init__(self, cls: type) -> None:
+        self.cls = cls
+
+    def coerce(self, owner, name, value, p):
+        if not isinstance(value, self.cls):
+            raise ParameterError(f"{owner}.{name}: expected a {self.cls.__name__}, got {value!r}")
+        return value
+
+    def joints(self, value):
+        return getattr(value, "n", None)
+
+    def read(self, where, value, p, n):
+        return record_from_mapping(self.cls, value, where, n)
+
+    def write(self, value):
+        return record_to_mapping(value)
+
+    def expected(self, p, n):
+        return f"a table ({self.cls.__name__})"
+
+
+REAL: Kind = _Real()
+PER_JOINT: Kind = _PerJoint()
+COUNT: Kind = _Count()
+SPAN: Kind = _Span()
+TERMS: Kind = _Terms()
+TEXT: Kind = _Text()
+
+
+@dataclass(frozen=True)
+class Param:
+    """The declaration of one record field.
+
+    Attributes
+    ----------
+    kind : Kind
+    doc : str
+        One line, as it appears in the C header and the docs (without the unit).
+    unit : str
+        SI unit, "" when dimensionless or mixed.
+    eq : str
+        The paper's equations that use it, e.g. "(49)"; "" for none.
+    lower, upper : float or None
+        Bounds; ``lower_strict``/``upper_strict`` say whether they are excluded.
+    runtime : bool
+        An entry of the controller's runtime parameter vector (C ``p``).
+    exact : bool
+        A plant quantity the controller is taken to know exactly (K, Jm, g): its
+        runtime entry is documented without "nominal".
+    """
+
+    kind: Kind
+    doc: str
+    unit: str = ""
+    eq: str = ""
+    lower: float | None = None
+    upper: float | None = None
+    lower_strict: bool = True
+    upper_strict: bool = True
+    runtime: bool = False
+    exact: bool = False
+
+    @property
+    def bounds(self) -> str:
+        return _bound_text(self)
+
+
+def param(kind: Kind, default: Any = dataclasses.MISSING, **meta: Any) -> Any:
+    """A dataclass field declared by a :class:`Param` (``meta`` are its attributes)."""
+    return dataclasses.field(default=default, metadata=MappingProxyType({"param": Param(kind=kind, **meta)}))
+
+
+def declarations(cls_or_record: object) -> tuple[tuple[str, Param], ...]:
+    """(name, Param) of every declared field, in declaration order."""
+    return tuple((f.name, f.metadata["param"]) for f in dataclasses.fields(cls_or_record)  # type: ignore[arg-type]
+                 if "param" in f.metadata)
+
+
+def declared(cls_or_record: object, name: str) -> Param:
+    """The declaration of field ``name``."""
+    for k, p in declarations(cls_or_record):
+        if k == name:
+            return p
+    raise KeyError(f"{name!r} is not a declared field of {getattr(cls_or_record, '__name__', cls_or_record)}")
+
+
+class Record:
+    """Base of the frozen parameter records: ``__post_init__`` validates every declared field
+    (type, finiteness, bounds) and the per-joint lengths, then runs :meth:`_check` (the
+    record's cross-field rules).  The number of joints n is that of the first per-joint field."""
+
+    def __post_init__(self) -> None:
+        owner = type(self).__name__
+        n: int | None = None
+        first = ""
+        for name, p in declarations(self):
+            value = getattr(self, name)
+            if value is None and p.kind.per_joint:      # an optional per-joint field (default filled in)
+                continue
+            value = p.kind.coerce(owner, name, value, p)
+            object.__setattr__(self, name, value)
+            count = p.kind.joints(value)
+            if count is None or isinstance(p.kind, RecordKind):
+                continue
+            if n is None:
+                if count < 1:
+                    raise ParameterError(f"{owner}.{name}: need at least 1 joint, got 0")
+                n, first = count, name
+            elif count != n:
+                raise ParameterError(f"{owner}.{name}: has {count} entries, expected {n} (one per joint, as {first})")
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field rules of the record (override)."""
+
+
+def runtime_blocks(cls_or_record: object, n: int) -> tuple[tuple[str, int], ...]:
+    """(name, size) of the runtime-parameter fields, in declaration order."""
+    return tuple((name, p.kind.size(n)) for name, p in declarations(cls_or_record) if p.runtime)
+
+
+def runtime_values(record: object) -> list[float]:
+    """The runtime-vector entries of ``record``, in :func:`runtime_blocks` order."""
+    out: list[float] = []
+    for name, p in declarations(record):
+        if p.runtime:
+            out += p.kind.entries(getattr(record, name))
+    return out
+
+
+def vector_doc(p: Param, *, plant: bool = False) -> str:
+    """The one-line comment of a runtime block (C header, docs): doc, unit; plant quantities
+    the controller only has a model of are marked "nominal"."""
+    text = ("nominal " if plant and not p.exact else "") + p.doc
+    return f"{text} [{p.unit}]" if p.unit else text
+
+
+def runtime_docs(cls_or_record: object, *, plant: bool = False) -> dict[str, str]:
+    """Block name -> :func:`vector_doc` of each runtime field."""
+    return {name: vector_doc(p, plant=plant) for name, p in declarations(cls_or_record) if p.runtime}
+
+
+def runtime_bounds(cls_or_record: object) -> dict[str, Param]:
+    """Block name -> declaration, for the runtime fields (their bounds make the parameter guard)."""
+    return {name: p for name, p in declarations(cls_or_record) if p.runtime}
+
+
+def record_from_mapping(cls: type, data: object, where: str, n: int | None,
+                        *, inherit: Mapping[str, object] | None = None) -> Any:
+    """A record of type ``cls`` from a parsed TOML table, strictly.
+
+    ``where`` names the table in messages (``file: key``); ``n`` is the number of joints
+    (None: take it from the table's first per-joint field).  Unknown keys, missing keys
+    without a default, wrong types and wrong lengths raise :class:`ParameterError` naming the
+    key and what was expected; ranges are then checked by the record itself.
+    """
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"{where}: expected a table, got {_type_name(data)}")
+    decl = dict(declarations(cls))
+    unknown = sorted(set(data) - set(decl))
+    if unknown:
+        raise ParameterError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(decl)}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    missing = [k for k in decl if k not in data and fields[k].default is dataclasses.MISSING
+               and fields[k].default_factory is dataclasses.MISSING]     # type: ignore[misc]
+    if missing:
+        raise ParameterError(f"{where}: missing key(s) {', '.join(missing)}")
+    kwargs: dict[str, object] = {}
+    for name, p in decl.items():
+        if name not in data:
+            continue
+        sub = f"{where}.{name}" if where else name
+        value = p.kind.read(sub, data[name], p, n)
+        if n is None and (p.kind.per_joint or isinstance(p.kind, RecordKind)):
+            n = p.kind.joints(value)    # the first per-joint field fixes n for the rest
+        kwargs[name] = value
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        raise ParameterError(f"{where}: {exc}") from None
+
+
+def record_to_mapping(record: object) -> dict[str, object]:
+    """The inverse of :func:`record_from_mapping` (every declared field, optional ones included)."""
+    return {name: p.kind.write(getattr(record, name)) for name, p in declarations(record)}
+
+
+def parameter_table(records: Sequence[type], *, header: Callable[[type], str] = lambda c: c.__name__) -> str:
+    """A Markdown table of every declared field of ``records`` (the README's parameter table)."""
+    lines = ["| record | field | kind | unit | equations | allowed | runtime | meaning |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for cls in records:
+        for name, p in declarations(cls):
+            allowed = p.kind.expected(p, None) if not isinstance(p.kind, RecordKind) else p.kind.expected(p, None)
+            lines.append(f"| {header(cls)} | `{name}` | {p.kind.name} | {p.unit or '-'} | {p.eq or '-'} | "
+                         f"{allowed} | {'yes' if p.runtime else 'no'} | {p.doc} |")
+    return "\n".join(lines)

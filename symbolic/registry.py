@@ -1,0 +1,124 @@
+"""The registry of controllers: one entry per controller, the only place that names them.
+
+Each :class:`ControllerEntry` holds the controller's builder (from a
+:class:`~symbolic.params.ScenarioParams`), its display label, whether its runs stop at the BLF
+limit, the sampled-data update input models it offers, its parameter records and the text of
+its C guard error.  ``dnismco`` is the paper's controller; ``lss``, ``dsc``, ``nnc``,
+``nn_tsmd`` and ``snnc`` are the Section 4 baselines as reconstructed in the reading notes
+(``nn-tsmd`` is accepted for ``nn_tsmd``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Callable
+
+from .controller import Controller
+from .declare import ParameterError
+from .dnismco import HOLDS, VARIANTS, build_dnismco
+from .dsc import build_dsc
+from .params import DnismcoGains, DscGains, PlantParams, ScenarioParams
+
+__all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "UnknownControllerError",
+           "canonical_name", "controller_entry"]
+
+
+class UnknownControllerError(ParameterError):
+    """The controller name is not one of :data:`CONTROLLER_NAMES`."""
+
+
+@dataclass(frozen=True)
+class ControllerEntry:
+    """One controller of the registry.
+
+    Attributes
+    ----------
+    name : str
+        Registry key, also the C prefix ``fjrm_<name>``.
+    label : str
+        Display name in tables and figures (with the paper's reference).
+    builder : callable
+        ``(scenario, hold, Ts) -> Controller``.
+    stops_at_constraint : bool
+        Whether |e_i| >= ka_i ends a run (the BLF term (21) is undefined there).
+    holds : tuple of str
+        The sampled-data update input models it offers (:data:`~symbolic.dnismco.HOLDS`).
+    records : tuple of type
+        Its parameter records (besides the plant), for the docs.
+    guard_doc : str
+        What the C module's guard error means for it.
+    baseline : bool
+        A baseline of the paper's comparison (not the paper's controller).
+    """
+
+    name: str
+    label: str
+    builder: Callable[[ScenarioParams, str, float], Controller]
+    stops_at_constraint: bool
+    holds: tuple[str, ...]
+    records: tuple[type, ...]
+    guard_doc: str
+    baseline: bool = True
+
+    def build(self, scenario: ScenarioParams, *, hold: str = "foh", Ts: float | None = None) -> Controller:
+        """The controller for ``scenario`` (its nominal plant, gains and reference); ``Ts``
+        defaults to the scenario's sample time."""
+        if hold not in self.holds:
+            raise ParameterError(f"{self.name}: hold = {hold!r}: must be one of {', '.join(self.holds)}")
+        return self.builder(scenario, hold, scenario.Ts if Ts is None else Ts)
+
+
+_BLF_GUARD = "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined"
+
+
+def _family(name: str) -> Callable[[ScenarioParams, str, float], Controller]:
+    variant = VARIANTS[name]
+
+    def build(sc: ScenarioParams, hold: str, Ts: float) -> Controller:
+        observer_gains = getattr(sc, "tsmdo") if variant.observer.gains is not None else None
+        return build_dnismco(sc.nominal, sc.gains, sc.reference, variant=variant, hold=hold, Ts=Ts,
+                             observer_gains=observer_gains)
+    return build
+
+
+def _dsc(sc: ScenarioParams, hold: str, Ts: float) -> Controller:
+    return build_dsc(sc.nominal, sc.dsc, sc.reference, ka=sc.gains.ka, Ts=Ts)
+
+
+_FAMILY_HOLDS = tuple(HOLDS)
+
+#: The controllers by name, in the paper's order (DNISMCO, then comparisons I-IV).
+CONTROLLERS = MappingProxyType({e.name: e for e in (
+    ControllerEntry("dnismco", "DNISMCO", _family("dnismco"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD,
+                    baseline=False),
+    ControllerEntry("lss", "LSS [28]", _family("lss"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD),
+    ControllerEntry("dsc", "DSC [26]", _dsc, False, ("foh",), (DscGains,),
+                    "a link error reached its output bound, |e_i| >= ka_i"),
+    ControllerEntry("nnc", "NNC [15]", _family("nnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD),
+    ControllerEntry("nn_tsmd", "NN-TSMD [22]", _family("nn_tsmd"), True, _FAMILY_HOLDS,
+                    (DnismcoGains, VARIANTS["nn_tsmd"].observer.gains), _BLF_GUARD),
+    ControllerEntry("snnc", "SNNC [14]", _family("snnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD),
+)})
+
+#: Names accepted by ``--controller``.
+CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLERS)
+#: The baselines of Section 4, in the paper's order of comparisons I-IV.
+BASELINES: tuple[str, ...] = tuple(k for k, e in CONTROLLERS.items() if e.baseline)
+#: Records whose fields a scenario may set (for the docs' parameter table).
+PARAMETER_RECORDS: tuple[type, ...] = (PlantParams,) + tuple(dict.fromkeys(
+    r for e in CONTROLLERS.values() for r in e.records))
+
+
+def canonical_name(name: str, *, owner: str = "controller") -> str:
+    """``nn-tsmd`` -> ``nn_tsmd``; raises :class:`UnknownControllerError` for unknown names."""
+    key = str(name).strip().lower().replace("-", "_")
+    if key not in CONTROLLERS:
+        raise UnknownControllerError(
+            f"{owner} {name!r} is unknown; allowed: {', '.join(CONTROLLER_NAMES)}")
+    return key
+
+
+def controller_entry(name: str) -> ControllerEntry:
+    """The registry entry of ``name`` (aliases accepted)."""
+    return CONTROLLERS[canonical_name(name)]
