@@ -39,7 +39,8 @@ POINTWISE_RTOL = 1e-12
 #: Over 100,000 samples of a strongly damped loop, rounding differences stay small: the
 #: issue's bound, 1e-9 relative to each signal's range.
 LOOP_RTOL = 1e-9
-#: The sampled-data run at Ts = 1e-4 s must reproduce the continuous tail error within 10%.
+#: The sampled-data run at the scenario's Ts (Section 4: 1e-4 s) must reproduce the continuous tail error
+#: within 10%.
 SAMPLED_VS_CONTINUOUS = 0.10
 #: Seed of the random operating points.
 POINTWISE_SEED = 20221114
@@ -257,8 +258,8 @@ def run_crosscheck(controller: Controller, scenario: ScenarioParams, *, work: Pa
     with tempfile.TemporaryDirectory() as tmp:
         build = prepare_module(controller, scenario, Path(work) if work is not None else Path(tmp))
         records = pointwise_checks(controller, scenario, build, count=count)
-        records += closed_loop_checks(controller, scenario, build, cache_dir=cache_dir)
-        # The 10% criterion is about the Section 4 run's tail, whatever horizon the loop checks use.
+        records += closed_loop_checks(controller, scenario, build, Ts=scenario.Ts, cache_dir=cache_dir)
+        # The 10% criterion is about a 10 s run's tail, whatever horizon the loop checks use.
         full = dataclasses.replace(scenario, T=10.0)
-        records.append(sampled_vs_continuous_check(controller, full, cache_dir=cache_dir))
+        records.append(sampled_vs_continuous_check(controller, full, Ts=scenario.Ts, cache_dir=cache_dir))
     return records
