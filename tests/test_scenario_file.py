@@ -1,0 +1,145 @@
+"""Scenario files: round trips, the examples, and one exit-2 line per kind of bad file."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+import pytest
+
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from fjrm_cg.scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_text
+from symbolic import ParameterError, ScenarioParams
+
+REPO = Path(__file__).resolve().parents[1]
+EXAMPLES = sorted((REPO / "examples").glob("*.toml"))
+
+
+@pytest.mark.parametrize("name", list(BUILTIN_SCENARIOS))
+def test_shown_scenario_reads_back_exactly(name, tmp_path):
+    sc = builtin_scenario(name)
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_text(sc))
+    assert read_scenario(path) == sc
+
+
+def test_show_section4_is_the_papers_scenario(tmp_path, capsys):
+    assert main(["scenario", "--show", "section4"]) == EXIT_OK
+    text = capsys.readouterr().out
+    assert "# link-subsystem gain diag(K1) in (49) [N m/(rad/s)]" in text
+    (tmp_path / "s4.toml").write_text(text)
+    assert read_scenario(tmp_path / "s4.toml") == ScenarioParams.section4()
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_examples_are_valid(path, capsys):
+    assert main(["scenario", "--check", str(path)]) == EXIT_OK
+    assert "valid scenario" in capsys.readouterr().out
+
+
+def test_examples_cover_the_issue():
+    links = {read_scenario(p).n for p in EXAMPLES}
+    assert {2, 3, 4, 6} <= links
+    assert (REPO / "examples" / "section4.toml").is_file()
+    assert read_scenario(REPO / "examples" / "section4.toml") == ScenarioParams.section4()
+
+
+def test_simulate_from_the_shown_file_is_byte_identical(tmp_path, cache_dir, capsys):
+    assert main(["scenario", "--show", "section4"]) == EXIT_OK
+    s4 = tmp_path / "s4.toml"
+    s4.write_text(capsys.readouterr().out)
+    a, b = tmp_path / "A", tmp_path / "B"
+    common = ["--no-figures", "--cache", str(cache_dir)]
+    assert main(["simulate", "--scenario", str(s4), "--out", str(a), *common]) == EXIT_OK
+    assert main(["simulate", "--out", str(b), *common]) == EXIT_OK
+    assert (a / "trajectory.csv").read_bytes() == (b / "trajectory.csv").read_bytes()
+
+
+_GOOD = (REPO / "examples" / "section4.toml").read_text()
+
+
+def _edit(pattern: str, replacement: str) -> str:
+    """The Section 4 file with the first line matching ``pattern`` (in its section) replaced."""
+    text, count = re.subn(pattern, replacement, _GOOD, count=1, flags=re.MULTILINE)
+    assert count == 1, pattern
+    return text
+
+
+# (file text, what the one-line message must contain)
+BAD_TEXTS = {
+    "string for a per-joint number": (_edit(r"^K1 = .*$", 'K1 = "55"'),
+                                      "gains.K1: expected a list of 2 numbers, one per joint, > 0 (or one number "
+                                      "for all), got a string"),
+    "string for a number": (_edit(r"^k1 = .*$", 'k1 = "35"'), "gains.k1: expected a number (> 0), got a string"),
+    "boolean for a number": (_edit(r"^k2 = .*$", "k2 = true"), "gains.k2: expected a number (> 0), got a boolean"),
+    "boolean in a list": (_edit(r"^ka = .*$", "ka = [0.1, false]"), "gains.ka[1]: expected a number, got a boolean"),
+    "table for a list": (_edit(r"^Ko = .*$", "Ko = { a = 1.0 }"), "gains.Ko: expected a list of 2 numbers"),
+    "list of the wrong length": (_edit(r"^Lambda = .*$", "Lambda = [50.0, 50.0, 50.0]"),
+                                 "gains.Lambda: expected a list of 2 numbers, one per joint, > 0 (or one number "
+                                 "for all), got a list of 3"),
+    "wrong length in the plant": (_edit(r"^motor_inertias = .*$", "motor_inertias = [1.0]"),
+                                  "nominal.motor_inertias: expected a list of 2 numbers"),
+    "unknown key": (_edit(r"^zeta2 = .*$", "zeta2 = 0.0001\nzeta3 = 1.0"), "gains: unknown key(s) zeta3"),
+    "missing key": (_edit(r"^zeta1 = .*$", ""), "gains: missing key(s) zeta1"),
+    "unknown top-level key": ("horizon = 3.0\n" + _GOOD, "unknown key(s) horizon"),
+    "misspelt section": (_GOOD.replace("[initial]", "[initial_state]"), "unknown key(s) initial_state"),
+    "missing section": (_GOOD[:_GOOD.index("[initial]")] + _GOOD[_GOOD.index("[gains]"):], "missing key(s) initial"),
+    "value out of range": (_edit(r"^zeta1 = .*$", "zeta1 = -1e-4"), "DnismcoGains.zeta1 = -0.0001: must be > 0"),
+    "unknown controller": (_edit(r"^controller = .*$", 'controller = "pid"'), "controller 'pid' is unknown"),
+    "term with a wrong key": (_GOOD.replace("amplitude = 0.3", "amp = 0.3", 1), "reference.terms[0][0]: unknown key(s) amp"),
+    "terms not a list per joint": (_edit(r"^    \[\{ amplitude = 0\.3.*joint 1$", "    { amplitude = 0.3, frequency = 2.0 },"),
+                                   "reference.terms[0]: expected a list of terms"),
+    "not TOML": ("K1 = [1.0,\n", "not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_TEXTS))
+def test_bad_scenario_file_is_one_line_exit_2(case, tmp_path, capsys):
+    text, expected = BAD_TEXTS[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    assert main(["simulate", "--scenario", str(path), "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert str(path) in err and expected in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("case, make, expected", [
+    ("non-UTF-8", lambda p: p.write_bytes(b"name = \"\xff\xfe\"\n"), "not UTF-8 text (byte 0xff at offset 8)"),
+    ("binary", lambda p: p.write_bytes(b"\x00\x01\x02ELF"), "holds NUL bytes"),
+    ("directory", lambda p: p.mkdir(), "is a directory, expected a TOML file"),
+    ("missing", lambda p: None, "file does not exist"),
+])
+def test_unreadable_scenario_path_is_one_line_exit_2(case, make, expected, tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    make(path)
+    assert main(["scenario", "--check", str(path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err and str(path) in err, err
+
+
+def test_scalar_is_broadcast_to_every_joint(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(_edit(r"^K1 = .*$", "K1 = 450"))
+    assert read_scenario(path).gains.K1 == (450.0, 450.0)
+
+
+def test_links_and_scenario_do_not_mix(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(_GOOD)
+    assert main(["simulate", "--scenario", str(path), "--links", "3"]) == EXIT_BAD_INPUT
+    assert "--links: not with --scenario" in capsys.readouterr().err
+
+
+def test_command_line_overrides_are_validated(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(_edit(r"^T = .*$", "T = 0.001"))
+    assert main(["simulate", "--scenario", str(path), "--dt", "0.01"]) == EXIT_BAD_INPUT
+    assert "ScenarioParams.dt = 0.01: must be <= T = 0.001" in capsys.readouterr().err
+
+
+def test_scenario_record_rejects_an_unknown_controller():
+    with pytest.raises(ParameterError, match="ScenarioParams.controller 'pid' is unknown"):
+        dataclasses.replace(ScenarioParams.section4(), controller="pid")
