@@ -22,7 +22,7 @@ from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, 
 from .figures import plot_paper_figures
 from .reproduce import run_reproduce
 from .sweep import run_sweep, write_sweep
-from .scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_text
+from .scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table, scenario_text
 from .verify import load_gains_toml, run_verify, write_report
 from .outputs import write_failure_json, write_json_atomic, write_metrics_json, write_trajectory_csv
 from .simulate import SimulationError, Simulator
@@ -90,6 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
     what = sc.add_mutually_exclusive_group(required=True)
     what.add_argument("--show", metavar="NAME", help=f"print a built-in scenario ({', '.join(BUILTIN_SCENARIOS)})")
     what.add_argument("--check", metavar="FILE", type=Path, help="validate a scenario file")
+    what.add_argument("--parameters", action="store_true",
+                      help="print every key of a scenario file as a Markdown table (units, equations, ranges)")
 
     sim = sub.add_parser("simulate", help="simulate a scenario and write CSV, JSON, figures")
     _add_scenario(sim, dt=True)
@@ -203,6 +205,9 @@ def _reproduce(args: argparse.Namespace) -> int:
 
 
 def _scenario_cmd(args: argparse.Namespace) -> int:
+    if args.parameters:
+        print(scenario_parameter_table())
+        return EXIT_OK
     if args.show is not None:
         sys.stdout.write(scenario_text(builtin_scenario(args.show)))
         return EXIT_OK

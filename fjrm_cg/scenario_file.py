@@ -15,11 +15,11 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Callable
 
-from symbolic import (CONTROLLER_NAMES, ParameterError, RecordKind, ScenarioParams, declarations,
-                      record_from_mapping, record_to_mapping)
+from symbolic import (CONTROLLER_NAMES, ParameterError, RecordKind, ScenarioParams, SinusoidTerm, declarations,
+                      parameter_table, record_from_mapping, record_to_mapping)
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
-           "builtin_scenario", "load_toml"]
+           "builtin_scenario", "load_toml", "scenario_parameter_table"]
 
 
 class ScenarioFileError(ParameterError):
@@ -158,3 +158,16 @@ def scenario_text(scenario: ScenarioParams, *, title: str | None = None) -> str:
         lines += ["", f"[{name}]  # {p.doc} ({p.kind.cls.__name__})"]
         lines += _lines(getattr(scenario, name), runtime_note=name not in _SIMULATED_ONLY)
     return "\n".join(lines) + "\n"
+
+
+def scenario_parameter_table() -> str:
+    """Every key of a scenario file, by section (``fjrm-cg scenario --parameters``; the README's
+    parameter table is this output)."""
+    by_class: dict[type, list[str]] = {}
+    for name, p in declarations(ScenarioParams):
+        if isinstance(p.kind, RecordKind):
+            by_class.setdefault(p.kind.cls, []).append(f"[{name}]")
+    sections: list[tuple[str, type]] = [("(top level)", ScenarioParams)]
+    sections += [(" and ".join(names), cls) for cls, names in by_class.items()]
+    sections.append(("(each term)", SinusoidTerm))
+    return parameter_table(sections)

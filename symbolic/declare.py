@@ -483,13 +483,24 @@ def record_to_mapping(record: object) -> dict[str, object]:
     return {name: p.kind.write(getattr(record, name)) for name, p in declarations(record)}
 
 
-def parameter_table(records: Sequence[type], *, header: Callable[[type], str] = lambda c: c.__name__) -> str:
-    """A Markdown table of every declared field of ``records`` (the README's parameter table)."""
-    lines = ["| record | field | kind | unit | equations | allowed | runtime | meaning |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for cls in records:
+def _allowed(p: Param) -> str:
+    if p.kind.per_joint and not isinstance(p.kind, RecordKind) and p.kind is not TERMS:
+        return f"one number per joint, {p.bounds}"
+    if p.kind is TERMS:
+        return "per joint, a list of {amplitude, frequency, phase}"
+    return p.kind.expected(p, None)
+
+
+def parameter_table(sections: Sequence[tuple[str, type]]) -> str:
+    """A Markdown table of every declared field of each ``(section, record class)`` (the
+    README's parameter table); nested records are listed by their own sections."""
+    lines = ["| section | key | unit | equations | allowed | C runtime | meaning |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for section, cls in sections:
         for name, p in declarations(cls):
-            allowed = p.kind.expected(p, None) if not isinstance(p.kind, RecordKind) else p.kind.expected(p, None)
-            lines.append(f"| {header(cls)} | `{name}` | {p.kind.name} | {p.unit or '-'} | {p.eq or '-'} | "
-                         f"{allowed} | {'yes' if p.runtime else 'no'} | {p.doc} |")
+            if isinstance(p.kind, RecordKind):
+                continue
+            cell = lambda t: t.replace("|", "\\|")  # noqa: E731  (|e_i| in a Markdown cell)
+            lines.append(f"| {section} | `{name}` | {p.unit or '-'} | {p.eq or '-'} | {cell(_allowed(p))} | "
+                         f"{'yes' if p.runtime else 'no'} | {cell(p.doc)} |")
     return "\n".join(lines)

@@ -66,13 +66,18 @@ def test_module_compiles_with_strict_flags(committed_module_dir, tmp_path, opt):
     assert lib.stat().st_size > 0
 
 
-def test_header_documents_status_codes_and_sizes(committed_module_dir):
+def test_header_documents_status_codes_and_sizes(committed_module_dir, dnismco):
     header = (committed_module_dir / "fjrm_dnismco.h").read_text()
     for code in ("OK 0", "ERR_NULL 1", "ERR_NONFINITE_INPUT 2", "ERR_BAD_PARAM 3", "ERR_GUARD 4",
                  "ERR_NONFINITE_OUTPUT 5", "ERR_KERNEL 6"):
         assert f"#define FJRM_DNISMCO_{code}  /* " in header
-    assert "#define FJRM_DNISMCO_NX 80 " in header and "#define FJRM_DNISMCO_NP 31 " in header
-    assert "#define FJRM_DNISMCO_P_DEFAULTS { 500.0, 500.0, 500.0, 500.0, 35.0, 20.0," in header
+    par = dnismco.parametric
+    nx = dnismco.nx + par.history.size
+    assert f"#define FJRM_DNISMCO_NX {nx} " in header and f"#define FJRM_DNISMCO_NP {par.params.size} " in header
+    assert "#define FJRM_DNISMCO_P_DEFAULTS { " + ", ".join(repr(v) for v in par.defaults) + " }" in header
+    for (name, size), doc in zip(par.params.blocks, par.param_docs):    # offsets and comments
+        start = par.params.slice(name).start
+        assert f"#define FJRM_DNISMCO_P_{name} {start}  /* {doc} ({size} entr" in header
 
 
 def _point(dnismco, section4):

@@ -27,3 +27,12 @@ def test_readme_opens_with_the_two_commands():
                                             "pip install '.[test]' && python -m pytest"]
     ci = (README.parent / ".ci" / "run").read_text()
     assert "pip install '.[test]' && python -m pytest" in ci
+
+
+def test_readme_parameter_table_is_the_declarations():
+    """The README's table of scenario keys is `fjrm-cg scenario --parameters`, derived from
+    the parameter declarations; a new or changed field must be copied in."""
+    from fjrm_cg.scenario_file import scenario_parameter_table
+    text = README.read_text()
+    block = text.split("<!-- parameters:start -->\n", 1)[1].split("<!-- parameters:end -->", 1)[0]
+    assert block.strip() == scenario_parameter_table().strip()
