@@ -45,6 +45,20 @@ class FeasibilityResult:
         return asdict(self)
 
 
+def _distinct_entries(z: ca.SX, margin: ca.SX) -> list[int]:
+    """The entries of a per-joint constraint that are different functions of z: with uniform
+    gains, joints whose plant values coincide give the same constraint twice, and duplicated
+    constraints break IPOPT's constraint qualification.  Compared at seeded random points."""
+    f = ca.Function("fjrm_entries", [z], [margin])
+    rng = np.random.default_rng(0)
+    vals = np.hstack([np.asarray(f(rng.uniform(-3, 3, z.numel()))) for _ in range(3)])
+    keep: list[int] = []
+    for j in range(margin.numel()):
+        if not any(np.array_equal(vals[j], vals[k]) for k in keep):
+            keep.append(j)
+    return keep
+
+
 def _start(g0: DnismcoGains, names: tuple[str, ...]) -> dict[str, float]:
     """The uniform starting value of each free gain: its geometric mean over the joints."""
     return {k: float(np.exp(np.mean(np.log(np.atleast_1d(getattr(g0, k)))))) for k in names}
@@ -104,7 +118,7 @@ class _Problem:
             lhs = lhs if lhs.numel() == m else ca.repmat(lhs, m, 1)
             rhs = rhs if rhs.numel() == m else ca.repmat(rhs, m, 1)
             keys.append(c.key)
-            for j in range(m):
+            for j in _distinct_entries(self.z, lhs - rhs):
                 # asinh keeps the sign of lhs - rhs and compresses its range (65.3 spans 1e11
                 # near zeta = 1e-4); the check uses the margin itself.
                 g_list.append(ca.asinh(lhs[j] - rhs[j]))
