@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_reproduce.py [--out out/bench-reproduce]
 
 Prints the wall time and how it splits (simulations with their compilation, figures, the
-C cross-check that runs in parallel).  Target (issue 5): at most 60 s on this 2-core
+C cross-check that runs in parallel).  Target (README "Speed"): at most 60 s on this 2-core
 machine.  Exit status 1 when it is missed.
 """
 

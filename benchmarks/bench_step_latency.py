@@ -6,7 +6,7 @@ Usage::
 
 In one run: the generated C step (runtime parameters and baked, -O3) timed by a C harness
 (median over batches of many iterations), the CasADi step Function called from Python, and
-the numpy oracle's sampled step.  Target (issue 3): at most 0.5 us per step for the 2-link
+the numpy oracle's sampled step.  Target (README "Speed"): at most 0.5 us per step for the 2-link
 DNISMCO at -O3.  Exit status 1 when the target is missed.
 """
 

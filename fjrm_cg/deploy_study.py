@@ -8,16 +8,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from symbolic import HOLDS, ParameterError, ScenarioParams, controller_entry
 
-from symbolic import HOLDS, ParameterError, ScenarioParams, controller_entry  # noqa: E402
-
-from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
-from .sampled import SampledDataSimulator  # noqa: E402
-from .simulate import SimulationError  # noqa: E402
+from .plotting import pyplot
+from .outputs import save_figure, write_json_atomic, write_text_atomic
+from .sampled import SampledDataSimulator
+from .simulate import SimulationError
 
 __all__ = ["DEFAULT_TS_GRID", "TAIL_BOUND", "DeployRow", "run_deploy_study", "largest_ts_within",
            "write_deploy_study"]
@@ -107,6 +104,7 @@ def _fmt(values: tuple[float, ...] | None) -> str:
 def write_deploy_study(rows: Sequence[DeployRow], out_dir: Path | str, *, scenario: ScenarioParams,
                        controller: str = "dnismco") -> list[Path]:
     """``deploy.json``, ``deploy.md`` (table) and ``deploy.png`` (tail error and peak torque vs Ts)."""
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     holds = sorted({r.hold for r in rows})

@@ -6,14 +6,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from .outputs import save_figure  # noqa: E402
-from .simulate import SimulationResult  # noqa: E402
+from .plotting import pyplot
+from .outputs import save_figure
+from .simulate import SimulationResult
 
 __all__ = ["FigureSpec", "PAPER_FIGURES", "figure_specs", "plot_paper_figures", "plot_reproduce_figures"]
 
@@ -79,6 +76,7 @@ Labelled = Sequence[tuple[str, SimulationResult]]
 
 
 def _plot_one(spec: FigureSpec, runs: Labelled, path: Path) -> Path:
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     # Largest excursions first, so that a chattering run does not hide the others.
     colors = {label: f"C{k}" for k, (label, _) in enumerate(runs)}

@@ -15,17 +15,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from symbolic import ParameterError, ScenarioParams
 
-from symbolic import ParameterError, ScenarioParams  # noqa: E402
-
-from .controllers import build_controller, canonical_name, stops_at_constraint  # noqa: E402
-from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
-from .simulate import SimulationError, Simulator  # noqa: E402
+from .controllers import build_controller, canonical_name, stops_at_constraint
+from .plotting import pyplot
+from .outputs import save_figure, write_json_atomic, write_text_atomic
+from .simulate import SimulationError, Simulator
 
 __all__ = ["MASS_SPREAD", "DISTURBANCE_SPREAD", "SweepRow", "sample_scenarios", "run_sweep", "write_sweep"]
 
@@ -112,6 +109,7 @@ def _stats(values: list[float]) -> str:
 def write_sweep(rows: Sequence[SweepRow], out_dir: Path | str, *, n: int, seed: int, T: float,
                 scenario: ScenarioParams | None = None) -> list[Path]:
     """``sweep.json``, ``sweep.md`` (median / 90th percentile / max per controller), ``sweep.png``."""
+    plt = pyplot()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     names = list(dict.fromkeys(r.controller for r in rows))

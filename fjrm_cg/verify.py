@@ -6,30 +6,26 @@ from types import MappingProxyType
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import matplotlib
+import control
+import numpy as np
 
-matplotlib.use("Agg")
-import control  # noqa: E402
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant  # noqa: E402
-from verification.checks import CheckResult  # noqa: E402
-from verification.conditions import (CONDITIONS, ConditionResult, InertiaExtremes, evaluate_conditions,  # noqa: E402
+from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant
+from verification.checks import CheckResult
+from verification.conditions import (CONDITIONS, ConditionResult, InertiaExtremes, evaluate_conditions,
                                      inertia_extremes)
-from verification.feasibility import FeasibilityResult, find_conflicts, gains_from_solution, nearest_feasible  # noqa: E402
-from verification.identities import skew_symmetry_check  # noqa: E402
-from verification.linear import (DISTURBANCE_FREQUENCY, FilterAnalysis, IssAnalysis, LinearisedPoint,  # noqa: E402
+from verification.feasibility import FeasibilityResult, find_conflicts, gains_from_solution, nearest_feasible
+from verification.identities import skew_symmetry_check
+from verification.linear import (DISTURBANCE_FREQUENCY, FilterAnalysis, IssAnalysis, LinearisedPoint,
                                  filter_analysis, filter_transfer_functions, iss_analysis, linearised_closed_loop)
-from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law  # noqa: E402
+from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
 
-from .outputs import save_figure, write_json_atomic, write_text_atomic  # noqa: E402
-from .scenario_file import read_record_file  # noqa: E402
-from .simulate import SimulationError, Simulator  # noqa: E402
+from .plotting import pyplot
+from .outputs import save_figure, write_json_atomic, write_text_atomic
+from .scenario_file import read_record_file
+from .simulate import SimulationError, Simulator
 
 __all__ = ["load_gains_toml", "MUTATIONS", "VerifyReport", "run_verify", "write_report"]
 
@@ -145,6 +141,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
 
 
 def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
+    plt = pyplot()
     paths = []
     tfs = filter_transfer_functions(gains.zeta1, gains.zeta2, min(gains.Ko))
     omega = np.logspace(0, 6, 600)

@@ -25,8 +25,6 @@ __all__ = [
     "rbfnn_G_vector",
     "rbfnn_C_drive",
     "rbfnn_G_drive",
-    "rbfnn_C_update",
-    "rbfnn_G_update",
     "nn_auxiliary_r",
     "nn_reference_velocity",
     "do_estimate",
@@ -143,16 +141,6 @@ def rbfnn_C_drive(h_C: Vec, dqr: Vec, r: Vec) -> Vec:
 def rbfnn_G_drive(h_G: Vec, r: Vec) -> Vec:
     """The learning signal of (42): h_Gi r_i, stacked like W_G."""
     return ca.vertcat(*[h_G * r[i] for i in range(r.shape[0])])
-
-
-def rbfnn_C_update(W_C: Vec, h_C: Vec, dqr: Vec, r: Vec, gamma: float, eta: float) -> Vec:
-    """Update law (41): dW_Cij = Gamma h_Cij dqr_j r_i - Gamma eta W_Cij, stacked like W_C."""
-    return gamma * rbfnn_C_drive(h_C, dqr, r) - gamma * eta * W_C
-
-
-def rbfnn_G_update(W_G: Vec, h_G: Vec, r: Vec, gamma: float, eta: float) -> Vec:
-    """Update law (42): dW_Gi = Gamma h_Gi r_i - Gamma eta W_Gi, stacked like W_G."""
-    return gamma * rbfnn_G_drive(h_G, r) - gamma * eta * W_G
 
 
 def nn_auxiliary_r(de: Vec, e: Vec, Lambda: Sequence[float]) -> Vec:

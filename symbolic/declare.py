@@ -25,7 +25,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 __all__ = ["ParameterError", "Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TERMS", "TEXT", "RecordKind",
            "Param", "param", "declared", "declarations", "Record", "runtime_blocks", "runtime_values",

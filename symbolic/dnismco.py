@@ -387,7 +387,7 @@ class _Laws:
     observer: ObserverOutput
 
 
-def _laws(g: SimpleNamespace, nominal: SimpleNamespace, Ts: ca.SX, reference: ReferenceParams,
+def _laws(g: SimpleNamespace, nominal: SimpleNamespace, reference: ReferenceParams,
           t: ca.SX, y: ca.SX, xi: ca.SX, mutation: LawMutation | None = None) -> _Laws:
     """The continuous-time laws: errors (3)-(4), ISS (5)-(6), BLF (21), RBFNN (38)-(44),
     nominal acceleration (45), DO (46)-(48), virtual control (49), filters (33)-(36) and the
@@ -520,10 +520,10 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     xi = ca.SX.sym("xi", layout.size)
     P = ca.SX.sym("p", playout.size)
     g, plant, Ts_sym = _unpack(P, n, gains, v)
-    laws = _laws(g, plant, Ts_sym, reference, t, y, xi, mutation)
+    laws = _laws(g, plant, reference, t, y, xi, mutation)
     history = dnismco_history_layout(n, v)
     xs = ca.SX.sym("xs", layout.size + history.size)     # sampled-data state [xi; history]
-    laws_s = _laws(g, plant, Ts_sym, reference, t, y, xs[:layout.size], mutation)
+    laws_s = _laws(g, plant, reference, t, y, xs[:layout.size], mutation)
     xs_next = _sample_update(g, Ts_sym, xs[:layout.size], xs[layout.size:], laws_s, hold_model, n)
 
     px = f"fjrm_{v.name}"
@@ -553,7 +553,7 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     init_p = ca.Function(f"{px}_init_p", [t0, y0, P], [xi0], ["t0", "y0", "p"], ["xi0"], opts)
     # The history starts as if the previous sample equalled the first: no extrapolation at t0.
     hist0 = [xi0[layout.slice("a")]]
-    hist0 += v.observer.history(_laws(g, plant, Ts_sym, reference, t0, y0, xi0, mutation).observer)
+    hist0 += v.observer.history(_laws(g, plant, reference, t0, y0, xi0, mutation).observer)
     init_sampled_p = ca.Function(f"{px}_init_sampled_p", [t0, y0, P], [ca.vertcat(xi0, *hist0)],
                                  ["t0", "y0", "p"], ["xs0"], opts)
 

@@ -20,7 +20,7 @@ samples of a1, a2, a3 (FOH filter updates).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import MappingProxyType, SimpleNamespace
+from types import SimpleNamespace
 
 import casadi as ca
 

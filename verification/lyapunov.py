@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from symbolic import (Controller, DnismcoGains, LawMutation, ReferenceParams, ScenarioParams, build_disturbance, build_plant, build_reference)
+from symbolic import (Controller, DnismcoGains, LawMutation, ScenarioParams, build_disturbance, build_plant, build_reference)
 from symbolic import blocks as B
 from symbolic.closed_loop import closed_loop_field
 from symbolic.ideal import build_ideal_closed_loop, lie_derivative
@@ -70,11 +70,6 @@ def _evaluate(name: str, equation: str, ident: _Identity, sampler, *, samples: i
                        method=f"seeded sampling ({samples} points, seed {seed}); {BOX}; residual relative "
                               "to |lhs| + sum of |terms|",
                        residual=worst, tolerance=IDENTITY_TOL, passed=bool(worst <= IDENTITY_TOL))
-
-
-def _reference_at(reference: ReferenceParams, t: float) -> tuple[np.ndarray, np.ndarray]:
-    qd, dqd, _ = build_reference(reference)(t)
-    return np.asarray(qd).ravel(), np.asarray(dqd).ravel()
 
 
 def _plant_sampler(scenario: ScenarioParams, extra: int, extra_fill):
