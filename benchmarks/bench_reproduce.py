@@ -33,16 +33,16 @@ def main() -> int:
         t0 = time.perf_counter()
         info = run_reproduce(args.out, cache_dir=cache)
         wall = time.perf_counter() - t0
-    t = info["timing"]
-    compile_total = sum(r["compile_s"] for r in t["per_run"].values())
-    run_total = sum(r["wall_s"] for r in t["per_run"].values())
-    print(f"fjrm-cg reproduce, fresh compile cache, {t['workers']} workers: {wall:.1f} s wall")
-    print(f"  simulations (10 runs, in parallel): {t['simulations_s']:.1f} s wall; summed over runs "
+    t = info.timing
+    compile_total = sum(r.compile_s for r in t.per_run.values())
+    run_total = sum(r.wall_s for r in t.per_run.values())
+    print(f"fjrm-cg reproduce, fresh compile cache, {t.workers} workers: {wall:.1f} s wall")
+    print(f"  simulations (10 runs, in parallel): {t.simulations_s:.1f} s wall; summed over runs "
           f"{run_total:.1f} s, of which code generation + gcc {compile_total:.1f} s")
-    print(f"  C module regeneration + cross-check (in parallel with the runs): {t['crosscheck_s']:.1f} s")
-    print(f"  figures: {t['figures_s']:.1f} s")
-    print(json.dumps({k: round(v["wall_s"], 2) for k, v in t["per_run"].items()}))
-    ok = wall <= TARGET_S and info["crosscheck_passed"]
+    print(f"  C module regeneration + cross-check (in parallel with the runs): {t.crosscheck_s:.1f} s")
+    print(f"  figures: {t.figures_s:.1f} s")
+    print(json.dumps({k: round(v.wall_s, 2) for k, v in t.per_run.items()}))
+    ok = wall <= TARGET_S and info.crosscheck_passed
     print(f"target <= {TARGET_S:g} s: {'met' if ok else 'MISSED'}")
     return 0 if ok else 1
 

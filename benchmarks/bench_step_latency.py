@@ -27,7 +27,7 @@ import numpy as np  # noqa: E402
 from codegen import OPT_FLAGS, STRICT_FLAGS  # noqa: E402
 from codegen.harness import latency_harness_source  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
-from fjrm_cg.cmodule import controller_module_spec, generate_controller_module, step_function  # noqa: E402
+from fjrm_cg.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
 from fjrm_cg.sampled import controller_params  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
 from verification.numpy_oracle import DnismcoOracle  # noqa: E402
@@ -71,7 +71,7 @@ def main() -> int:
 
     sc = ScenarioParams.section4()
     controller = build_controller("dnismco", sc)
-    f = step_function(controller)
+    f = controller.step_function()
     y = np.array(sc.initial.vector)
     p = controller_params(controller, 1e-4)
     xs = np.asarray(controller.parametric.init_sampled(0.0, y, p)).ravel()

@@ -11,8 +11,7 @@ from pathlib import Path
 from typing import Sequence
 
 from codegen import CodegenError
-from symbolic import HOLDS, ParameterError, ScenarioParams
-from verification.conditions import paper_gain_sets
+from symbolic import HOLDS, ParameterError, ScenarioParams, paper_gain_sets
 
 from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
 from .controllers import (CONTROLLER_NAMES, UnknownControllerError, build_controller, canonical_name,
@@ -187,19 +186,19 @@ def _reproduce(args: argparse.Namespace) -> int:
     finally:
         if executor is not None:
             executor.shutdown()
-    t = info["timing"]
-    print(f"reproduce: {len(info['figures'])} figures, comparison.md, claims.md in {args.out}; "
-          f"{t['total_s']:.1f} s wall (simulations {t['simulations_s']:.1f} s, figures {t['figures_s']:.1f} s"
-          + (f", C cross-check {t['crosscheck_s']:.1f} s in parallel" if t["crosscheck_s"] else "") + ")")
-    if info["failed"]:
-        print(f"runs that stopped early (recorded in comparison.md): {', '.join(info['failed'])}")
-    if info["crosscheck_passed"] is not None:
-        differs = info["committed_differs"]
+    t = info.timing
+    print(f"reproduce: {len(info.figures)} figures, comparison.md, claims.md in {args.out}; "
+          f"{t.total_s:.1f} s wall (simulations {t.simulations_s:.1f} s, figures {t.figures_s:.1f} s"
+          + (f", C cross-check {t.crosscheck_s:.1f} s in parallel" if t.crosscheck_s else "") + ")")
+    if info.failed:
+        print(f"runs that stopped early (recorded in comparison.md): {', '.join(info.failed)}")
+    if info.crosscheck_passed is not None:
+        differs = info.committed_differs
         committed = ("not found here (run from the repository root to compare them)" if differs is None
                      else "match" if not differs else "DIFFER: " + ", ".join(differs))
         print(f"C controller regenerated in {args.out / 'codegen'}; cross-check "
-              f"{'passed' if info['crosscheck_passed'] else 'FAILED'}; committed files {committed}")
-        if not info["crosscheck_passed"] or info["committed_differs"]:
+              f"{'passed' if info.crosscheck_passed else 'FAILED'}; committed files {committed}")
+        if not info.crosscheck_passed or info.committed_differs:
             return EXIT_FAILED
     return EXIT_OK
 
@@ -237,7 +236,7 @@ def _verify(args: argparse.Namespace) -> int:
     elif scenario is not None:
         gain_sets = {f"{scenario.name} ({args.scenario.name})": scenario.gains}
     else:
-        gain_sets = paper_gain_sets()
+        gain_sets = {s.label: s.gains for s in paper_gain_sets()}
     report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache)
     paths = write_report(report, gain_sets, args.out)
     for r in report.identities:

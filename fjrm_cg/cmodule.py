@@ -17,8 +17,7 @@ from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant
                       controller_entry)
 
 __all__ = ["GENERATED_ROOT", "module_prefix", "controller_module_spec", "generate_controller_module",
-           "check_controller_module", "BuiltModule", "build_controller_module", "step_function",
-           "sampled_state_size"]
+           "check_controller_module", "BuiltModule", "build_controller_module"]
 
 #: Where the committed generated modules live, relative to the repository root.
 GENERATED_ROOT = Path("codegen") / "generated"
@@ -31,33 +30,10 @@ def module_prefix(controller: Controller) -> str:
     return f"fjrm_{controller.name}"
 
 
-def sampled_state_size(controller: Controller) -> int:
-    """Size of the sampled-data controller state xs = [xi; history]."""
-    return controller.nx + _parametric(controller).history.size
-
-
 def _parametric(controller: Controller):
     if controller.parametric is None:
         raise CodegenError(f"controller {controller.name!r} has no parametric form to generate C for")
     return controller.parametric
-
-
-def step_function(controller: Controller) -> ca.Function:
-    """``(t, y, xs, p) -> (tau, xs_next, guard)``: the controller's one-sample step.
-
-    tau and the guard are the continuous laws at the sample (on xs[:nx]); xs_next is the
-    parametric form's sampled-data update.
-    """
-    par = _parametric(controller)
-    n = controller.n
-    t = ca.SX.sym("t")
-    y = ca.SX.sym("y", 4 * n)
-    xs = ca.SX.sym("xs", sampled_state_size(controller))
-    p = ca.SX.sym("p", par.params.size)
-    xi = xs[:controller.nx]
-    return ca.Function(f"fjrm_{controller.name}_step_p", [t, y, xs, p],
-                       [par.output(t, y, xi, p), par.update(t, y, xs, p), par.guard(t, y, xi, p)],
-                       ["t", "y", "xs", "p"], ["tau", "xs_next", "guard"], {"cse": True})
 
 
 def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
@@ -74,14 +50,14 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         title=f"{controller.name.upper()} controller, {n} joints, generated from CasADi",
         measurements=(Block("q", n, "link angles [rad]"), Block("dq", n, "link velocities [rad/s]"),
                       Block("qm", n, "motor angles [rad]"), Block("dqm", n, "motor velocities [rad/s]")),
-        state=Block("xi", sampled_state_size(controller),
+        state=Block("xi", controller.sampled_state_size,
                     "blocks " + ", ".join(f"{k}[{s}]" for k, s in controller.layout.blocks + par.history.blocks)),
         output=Block("tau", n, "motor torques [N m]"),
         guard=Block("guard", n, "ka_i^2 - e_i^2, e = q - q_d(t)"),
         guard_doc=controller_entry(controller.name.removesuffix("_mutant")).guard_doc,
         params=tuple(Block(name, size, doc) for (name, size), doc in zip(par.params.blocks, par.param_docs)),
         param_defaults=par.defaults, positive_params=par.positive, sample_time_param="Ts",
-        init=par.init_sampled, step=step_function(controller), param_check=par.param_guard,
+        init=par.init_sampled, step=controller.step_function(), param_check=par.param_guard,
         baked=baked, demo=demo)
 
 

@@ -22,8 +22,7 @@ from codegen.module import build_with_make
 from symbolic import Controller, ScenarioParams
 from verification.compare import Comparison, compare_arrays
 
-from .cmodule import (BuiltModule, build_controller_module, generate_controller_module, module_prefix,
-                      sampled_state_size, step_function)
+from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
 from .sampled import (SampledDataSimulator, SampledTrace, controller_params, plant_sample_function,
                       plant_substeps)
 from .simulate import Simulator, default_cache_dir
@@ -74,7 +73,7 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
     par = controller.parametric
     rng = np.random.default_rng(seed)
     n = controller.n
-    nxs = sampled_state_size(controller)
+    nxs = controller.sampled_state_size
     p0 = par.defaults_array()
     ref = scenario.reference
     out = []
@@ -99,7 +98,7 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
 def pointwise_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,
                      count: int = 10_000, seed: int = POINTWISE_SEED) -> list[Comparison]:
     """The C step (ctypes API, and casadi.external kernel) against the CasADi Function."""
-    f = step_function(controller)
+    f = controller.step_function()
     ext = build.built.external("step")
     m = build.module
     pts = random_points(controller, scenario, count, seed)
@@ -175,7 +174,7 @@ def closed_loop_traces(controller: Controller, scenario: ScenarioParams, module:
     y0 = np.array(scenario.initial.vector)
     samples = int(round(scenario.T / Ts))
     plant = _CompiledPlant(scenario, Ts, cache_dir)
-    f = step_function(controller)
+    f = controller.step_function()
     u = np.zeros(module.nu)
 
     def c_step(t: float, y: np.ndarray, xs: np.ndarray):

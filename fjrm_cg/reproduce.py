@@ -20,8 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symbolic import DnismcoGains, ScenarioParams
-from verification.conditions import paper_gain_sets
+from symbolic import DnismcoGains, ScenarioParams, paper_gain_sets
 
 from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
 from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_constraint
@@ -30,7 +29,8 @@ from .figures import plot_reproduce_figures
 from .outputs import write_json_atomic, write_text_atomic
 from .simulate import SimulationError, SimulationResult, Simulator
 
-__all__ = ["RunSpec", "RunOutcome", "reproduce_specs", "run_reproduce", "SETTLE_THRESHOLD", "run_metrics"]
+__all__ = ["RunSpec", "RunOutcome", "RunTiming", "ReproduceTiming", "ReproduceOutcome", "reproduce_specs",
+           "run_reproduce", "SETTLE_THRESHOLD", "run_metrics"]
 
 #: |e_i| below this for the rest of the run counts as converged [rad].
 SETTLE_THRESHOLD = 1e-3
@@ -64,14 +64,10 @@ class RunOutcome:
 
 def reproduce_specs(T: float = 10.0, dt: float = 1e-4) -> list[RunSpec]:
     """The 10 runs of Section 4: DNISMCO and the five baselines, and the resettings of Tables 1, 2."""
-    sets = paper_gain_sets()
-    g0 = sets["original (Section 4)"]
-    specs = [RunSpec("dnismco", LABELS["dnismco"], "dnismco", g0, T, dt)]
-    specs += [RunSpec(b, LABELS[b], b, g0, T, dt) for b in BASELINES]
-    for table, a, b in (("table1", "Table 1, first resetting", "Table 1, second resetting"),
-                        ("table2", "Table 2, first resetting", "Table 2, second resetting")):
-        specs.append(RunSpec(f"{table}-first", f"{a.split(', ')[1]}", "dnismco", sets[a], T, dt))
-        specs.append(RunSpec(f"{table}-second", f"{b.split(', ')[1]}", "dnismco", sets[b], T, dt))
+    original, *resettings = paper_gain_sets()
+    specs = [RunSpec(original.key, LABELS["dnismco"], "dnismco", original.gains, T, dt)]
+    specs += [RunSpec(b, LABELS[b], b, original.gains, T, dt) for b in BASELINES]
+    specs += [RunSpec(s.key, s.setting, "dnismco", s.gains, T, dt) for s in resettings]
     return specs
 
 
@@ -244,8 +240,39 @@ def _claims_md(rows: dict[str, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+@dataclass(frozen=True)
+class RunTiming:
+    """Where a run's time went [s]."""
+
+    compile_s: float
+    wall_s: float
+
+
+@dataclass(frozen=True)
+class ReproduceTiming:
+    """Wall times of the study [s] (``timing.json``)."""
+
+    total_s: float
+    simulations_s: float
+    figures_s: float
+    per_run: dict[str, RunTiming]
+    crosscheck_s: float | None      # None: not run
+    workers: int | None             # None: the caller's executor
+
+
+@dataclass(frozen=True)
+class ReproduceOutcome:
+    """What :func:`run_reproduce` did."""
+
+    timing: ReproduceTiming
+    figures: tuple[str, ...]                  # file names written
+    failed: tuple[str, ...]                   # keys of runs that stopped early
+    crosscheck_passed: bool | None            # None: not run
+    committed_differs: tuple[str, ...] | None  # None: not run, or no committed module here
+
+
 def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, executor: Executor | None = None,
-                  cache_dir: Path | str | None = None, crosscheck: bool = True) -> dict:
+                  cache_dir: Path | str | None = None, crosscheck: bool = True) -> ReproduceOutcome:
     """Run the study and write every file; returns the timing and the file list.
 
     Parameters
@@ -290,15 +317,15 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
     write_text_atomic(out / "claims.md", _claims_md(rows))
     if xc is not None:
         write_json_atomic(out / "crosscheck.json", xc)
-    timing = {"total_s": time.perf_counter() - started, "simulations_s": sims_done - started,
-              "figures_s": fig_s, "per_run": {o.spec.key: {"compile_s": o.compile_s, "wall_s": o.wall_s}
-                                              for o in outcomes},
-              "crosscheck_s": xc["wall_s"] if xc else None, "workers": os.cpu_count() if own else None}
-    write_json_atomic(out / "timing.json", timing)
-    return {"timing": timing, "figures": [p.name for p in figures],
-            "failed": [o.spec.key for o in outcomes if o.result is None],
-            "crosscheck_passed": None if xc is None else xc["passed"],
-            "committed_differs": None if xc is None else xc["committed_differs"]}
+    timing = ReproduceTiming(total_s=time.perf_counter() - started, simulations_s=sims_done - started,
+                             figures_s=fig_s,
+                             per_run={o.spec.key: RunTiming(compile_s=o.compile_s, wall_s=o.wall_s) for o in outcomes},
+                             crosscheck_s=xc["wall_s"] if xc else None, workers=os.cpu_count() if own else None)
+    write_json_atomic(out / "timing.json", dataclasses.asdict(timing))
+    differs = None if xc is None or xc["committed_differs"] is None else tuple(xc["committed_differs"])
+    return ReproduceOutcome(timing=timing, figures=tuple(p.name for p in figures),
+                            failed=tuple(o.spec.key for o in outcomes if o.result is None),
+                            crosscheck_passed=None if xc is None else xc["passed"], committed_differs=differs)
 
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from symbolic import (Controller, ParameterError, ScenarioParams, build_disturbance, build_plant,
                       build_plant_rk4, build_reference)
 
-from .cmodule import PLANT_MAX_SUBSTEP, sampled_state_size, step_function
+from .cmodule import PLANT_MAX_SUBSTEP
 from .simulate import _LoopSimulator
 
 __all__ = ["SampledDataSimulator", "SampledTrace", "plant_substeps", "plant_sample_function",
@@ -79,8 +79,8 @@ class SampledDataSimulator(_LoopSimulator):
                  chunk_steps: int = 1000) -> None:
         p = controller_params(controller, Ts) if params is None else np.asarray(params, dtype=float)
         n = scenario.n
-        nx = 4 * n + sampled_state_size(controller)
-        step = step_function(controller)
+        nx = 4 * n + controller.sampled_state_size
+        step = controller.step_function()
         plant = plant_sample_function(scenario, plant_substeps(Ts))
         x = ca.SX.sym("x", nx)
         t = ca.SX.sym("t")

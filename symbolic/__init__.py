@@ -13,8 +13,8 @@ from .dnismco import (APPROXIMATORS, DEFAULT_TS, DNISMCO_SIGNALS, HOLDS, OBSERVE
                       Hold, LawMutation, Observer, Variant, build_dnismco, dnismco_layout, dnismco_param_defaults,
                       dnismco_param_layout, dnismco_param_vector)
 from .dsc import DSC_SIGNALS, build_dsc, dsc_param_vector
-from .params import (SAMPLE_TIME, DisturbanceParams, DnismcoGains, DscGains, InitialState, PlantParams,
-                     ReferenceParams, ScenarioParams, SinusoidTerm, TsmdoGains)
+from .params import (SAMPLE_TIME, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
+                     ReferenceParams, ScenarioParams, SinusoidTerm, TsmdoGains, paper_gain_sets)
 from .plant import PlantModel, build_plant, build_plant_ode_uncertain, split_state
 from .registry import (BASELINES, CONTROLLER_NAMES, CONTROLLERS, PARAMETER_RECORDS, ControllerEntry,
                        UnknownControllerError, canonical_name, controller_entry)
@@ -31,7 +31,7 @@ __all__ = [
     "OBSERVERS", "Approximator", "APPROXIMATORS", "Hold", "HOLDS",
     "DSC_SIGNALS", "build_dsc", "dsc_param_vector", "DscGains", "SAMPLE_TIME",
     "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams",
-    "ReferenceParams", "ScenarioParams", "SinusoidTerm", "PlantModel", "build_plant",
+    "ReferenceParams", "ScenarioParams", "SinusoidTerm", "GainSet", "paper_gain_sets", "PlantModel", "build_plant",
     "split_state", "build_disturbance", "build_reference", "build_plant_ode_uncertain",
     "build_disturbance_uncertain", "disturbance_amplitudes", "build_closed_loop", "build_rk4_step",
     "build_plant_rk4", "closed_loop_field", "closed_loop_size",

@@ -195,6 +195,33 @@ class Controller:
         """Size of the internal state xi."""
         return self.layout.size
 
+    def _parametric(self) -> ParametricController:
+        if self.parametric is None:
+            raise ValueError(f"controller {self.name!r} has no parametric (sampled-data) form")
+        return self.parametric
+
+    @property
+    def sampled_state_size(self) -> int:
+        """Size of the sampled-data controller state xs = [xi; history]."""
+        return self.nx + self._parametric().history.size
+
+    def step_function(self) -> ca.Function:
+        """``(t, y, xs, p) -> (tau, xs_next, guard)``: the controller's one-sample step, the
+        kernel of the generated C step and of the sampled-data simulator.
+
+        tau and the guard are the continuous laws at the sample (on xs[:nx]); xs_next is the
+        parametric form's sampled-data update.
+        """
+        par = self._parametric()
+        t = ca.SX.sym("t")
+        y = ca.SX.sym("y", 4 * self.n)
+        xs = ca.SX.sym("xs", self.sampled_state_size)
+        p = ca.SX.sym("p", par.params.size)
+        xi = xs[:self.nx]
+        return ca.Function(f"fjrm_{self.name}_step_p", [t, y, xs, p],
+                           [par.output(t, y, xi, p), par.update(t, y, xs, p), par.guard(t, y, xi, p)],
+                           ["t", "y", "xs", "p"], ["tau", "xs_next", "guard"], {"cse": True})
+
 
 def bake_parameters(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
     """``f`` with its last input (the parameter vector) replaced by the constant ``p0``;

@@ -31,6 +31,8 @@ __all__ = [
     "DscGains",
     "TsmdoGains",
     "ScenarioParams",
+    "GainSet",
+    "paper_gain_sets",
 ]
 
 
@@ -330,6 +332,38 @@ class ScenarioParams(Record):
                    disturbance=DisturbanceParams.section4(links),
                    initial=InitialState.section4(links), gains=DnismcoGains.section4(links),
                    T=T, dt=dt, name=f"section4-{links}link")
+
+
+@dataclass(frozen=True)
+class GainSet:
+    """One of the paper's gain settings (Section 4 and the resettings of Tables 1 and 2)."""
+
+    key: str            # run key, e.g. "dnismco" (the original setting), "table1-first"
+    table: str          # "Section 4", "Table 1" or "Table 2"
+    setting: str        # "original setting", "first resetting", "second resetting"
+    gains: DnismcoGains
+
+    @property
+    def label(self) -> str:
+        """The report label, e.g. "Table 1, first resetting", "original (Section 4)"."""
+        return "original (Section 4)" if self.table == "Section 4" else f"{self.table}, {self.setting}"
+
+
+def paper_gain_sets(n: int = 2) -> tuple[GainSet, ...]:
+    """Section 4 (original setting) and the two resettings of Tables 1 and 2."""
+    g0 = DnismcoGains.section4(n)
+    v = lambda x: (float(x),) * n  # noqa: E731
+    return (
+        GainSet("dnismco", "Section 4", "original setting", g0),
+        GainSet("table1-first", "Table 1", "first resetting",
+                replace(g0, K1=v(450), K2=v(450), k1=30.0, k2=15.0, Ko=v(450))),
+        GainSet("table1-second", "Table 1", "second resetting",
+                replace(g0, K1=v(400), K2=v(400), k1=25.0, k2=10.0, Ko=v(400))),
+        GainSet("table2-first", "Table 2", "first resetting",
+                replace(g0, b=5.0, gamma_C=75.0, gamma_G=75.0, eta_C=5e-4, eta_G=5e-4, Lambda=v(40))),
+        GainSet("table2-second", "Table 2", "second resetting",
+                replace(g0, b=1.0, gamma_C=50.0, gamma_G=50.0, eta_C=1e-3, eta_G=1e-3, Lambda=v(30))),
+    )
 
 
 #: The declaration of the sample time block Ts of every controller's runtime vector.

@@ -11,8 +11,7 @@ import pytest
 from codegen import STRICT_FLAGS
 from codegen.harness import fuzz_harness_source
 from codegen.module import build_module, module_files
-from fjrm_cg.cmodule import (check_controller_module, controller_module_spec, generate_controller_module,
-                             sampled_state_size)
+from fjrm_cg.cmodule import check_controller_module, controller_module_spec, generate_controller_module
 from fjrm_cg.sampled import controller_params
 
 CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.h", "fjrm_dnismco_kernels.h")
@@ -167,7 +166,7 @@ def test_two_controllers_in_one_process_are_independent(module_build, dnismco, s
 def test_casadi_external_loads_the_kernels(module_build, dnismco, section4):
     y, p = _point(dnismco, section4)
     xs = np.asarray(dnismco.parametric.init_sampled(0.0, y, p)).ravel()
-    assert xs.size == sampled_state_size(dnismco)
+    assert xs.size == dnismco.sampled_state_size
     ext = module_build.built.external("step")
     tau, xs_next, guard = ext(0.0, y, xs, p)
     u, xn = module_build.module.step(0.0, y, xs, p)

@@ -94,17 +94,17 @@ def test_oracle_comparison_can_fail():
 @pytest.mark.parametrize("links", [2, 3])
 def test_sampled_update_matches_oracle(links):
     """The CasADi sampled-data step (torque and next state) equals the numpy one."""
-    from fjrm_cg.cmodule import sampled_state_size, step_function
+
     from fjrm_cg.sampled import controller_params
     sc = ScenarioParams.section4(links=links)
     ctrl = build_dnismco(sc.nominal, sc.gains, sc.reference)
     oracle = DnismcoOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
-    f = step_function(ctrl)
+    f = ctrl.step_function()
     rng = np.random.default_rng(40 + links)
     worst_tau = worst_x = 0.0
     for _ in range(SAMPLES):
         t, y, _ = _random_point(rng, sc, ctrl.nx)
-        xs = rng.uniform(-1, 1, sampled_state_size(ctrl))
+        xs = rng.uniform(-1, 1, ctrl.sampled_state_size)
         Ts = 10 ** rng.uniform(-5, -3)
         tau, xs_next, _ = f(t, y, xs, controller_params(ctrl, Ts))
         tau_o, xs_o = oracle.sampled_step(t, y, xs, Ts)

@@ -30,5 +30,5 @@ def test_reproduce_short_writes_everything(tmp_path, cache_dir, capsys):
 def test_reproduce_accepts_an_executor(tmp_path, cache_dir):
     with ProcessPoolExecutor(max_workers=1) as pool:
         info = run_reproduce(tmp_path / "r", T=0.2, executor=pool, cache_dir=cache_dir, crosscheck=False)
-    assert info["failed"] == [] and len(info["figures"]) == 10
-    assert info["timing"]["workers"] is None
+    assert info.failed == () and len(info.figures) == 10
+    assert info.timing.workers is None

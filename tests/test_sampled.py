@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fjrm_cg.cmodule import sampled_state_size
+
 from fjrm_cg.deploy_study import DeployRow, largest_ts_within, run_deploy_study, write_deploy_study
 from fjrm_cg.sampled import SampledDataSimulator, controller_params
 from symbolic import ParameterError, ScenarioParams, build_dnismco
@@ -20,7 +20,7 @@ def _jacobians(controller):
     par = controller.parametric
     t = ca.SX.sym("t")
     y = ca.SX.sym("y", 4 * controller.n)
-    xs = ca.SX.sym("xs", sampled_state_size(controller))
+    xs = ca.SX.sym("xs", controller.sampled_state_size)
     p = ca.SX.sym("p", par.params.size)
     upd = ca.Function("J_update", [t, y, xs, p], [ca.jacobian(par.update(t, y, xs, p), xs)])
     xi = xs[:controller.nx]
@@ -43,11 +43,11 @@ def test_update_is_stable_for_every_sample_time(section4, hold):
     for Ts in TS_GRID:
         p = controller_params(c, Ts)
         for _ in range(3):
-            xs = rng.uniform(-1, 1, sampled_state_size(c))
+            xs = rng.uniform(-1, 1, c.sampled_state_size)
             assert _radius(upd(0.3, y, xs, p)) <= 1 + RADIUS_TOL, Ts
     # The check is not vacuous: explicit Euler of the same dynamics is unstable past 2 zeta.
     p = controller_params(c, 1e-3)
-    assert _radius(eul(0.3, y, rng.uniform(-1, 1, sampled_state_size(c)), p)) > 5.0
+    assert _radius(eul(0.3, y, rng.uniform(-1, 1, c.sampled_state_size), p)) > 5.0
 
 
 def test_foh_update_reproduces_a_ramp_exactly():

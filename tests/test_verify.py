@@ -11,7 +11,8 @@ import pytest
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, main
 from fjrm_cg.verify import MUTATIONS, load_gains_toml
 from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco
-from verification.conditions import CONDITIONS, evaluate_conditions, inertia_extremes, paper_gain_sets
+from symbolic import paper_gain_sets
+from verification.conditions import CONDITIONS, evaluate_conditions, inertia_extremes
 from verification.feasibility import gains_from_solution, nearest_feasible
 from verification.linear import filter_analysis, iss_analysis, linearised_closed_loop
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
@@ -59,8 +60,8 @@ def test_inertia_extremes_are_global(section4):
 def test_conditions_for_the_five_sets(section4):
     sets = paper_gain_sets()
     assert len(sets) == 5
-    for name, g in sets.items():
-        rows = evaluate_conditions(g, section4.actual, name)
+    for s in sets:
+        rows = evaluate_conditions(s.gains, section4.actual, s.label)
         assert [r.key for r in rows] == [c.key for c in CONDITIONS]
         assert {r.key for r in rows if r.passed is None} == {"31", "82.3"}
     rows = {r.key: r for r in evaluate_conditions(DnismcoGains.section4(), section4.actual, "s4")}

@@ -8,7 +8,7 @@ and lambda_max of M(q) are over all q (:func:`inertia_extremes`).
 from __future__ import annotations
 
 import itertools
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from typing import Callable
 
 import casadi as ca
@@ -17,7 +17,7 @@ import numpy as np
 from symbolic import DnismcoGains, PlantParams, build_plant, declarations
 
 __all__ = ["InertiaExtremes", "inertia_extremes", "Condition", "ConditionResult", "CONDITIONS",
-           "condition_inputs", "plant_symbols", "plant_quantities", "evaluate_conditions", "paper_gain_sets",
+           "condition_inputs", "plant_symbols", "plant_quantities", "evaluate_conditions",
            "INERTIA_GRID_POINTS", "PLANT_SYMBOLS"]
 
 #: Grid points over the relative angles q2..qn for n >= 3 (about; the per-angle count is
@@ -280,21 +280,3 @@ def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, 
                                    gain_set=gain_set, lhs=float(lv[i]), rhs=float(rv[i]), margin=float(margins[i]),
                                    passed=bool(passed), entry=i + 1 if margins.size > 1 else None, extremes=used))
     return out
-
-
-def paper_gain_sets(n: int = 2) -> dict[str, DnismcoGains]:
-    """Section 4 (original setting) and the two resettings of Tables 1 and 2."""
-    g0 = DnismcoGains.section4(n)
-    v = lambda x: (float(x),) * n  # noqa: E731
-    return {
-        "original (Section 4)": g0,
-        "Table 1, first resetting": replace(g0, K1=v(450), K2=v(450), k1=30.0, k2=15.0, Ko=v(450)),
-        "Table 1, second resetting": replace(g0, K1=v(400), K2=v(400), k1=25.0, k2=10.0, Ko=v(400)),
-        "Table 2, first resetting": replace(g0, b=5.0, gamma_C=75.0, gamma_G=75.0, eta_C=5e-4, eta_G=5e-4,
-                                            Lambda=v(40)),
-        "Table 2, second resetting": replace(g0, b=1.0, gamma_C=50.0, gamma_G=50.0, eta_C=1e-3, eta_G=1e-3,
-                                             Lambda=v(30)),
-    }
-
-
-
