@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from .module import ModuleSpec, _num
+from .spec import ModuleSpec, c_number
 
 __all__ = ["fuzz_harness_source", "latency_harness_source"]
 
@@ -57,7 +57,7 @@ def fuzz_harness_source(spec: ModuleSpec, *, iterations: int, seed: int,
     if len(ranges) != len(spec.measurements):
         raise ValueError(f"fuzz harness: {len(ranges)} ranges for {len(spec.measurements)} measurement blocks")
     fill = "\n    ".join(
-        f"for (i = 0; i < {P}_N_{b.name.upper()}; ++i) {b.name}[i] = pick({_num(lo)}, {_num(hi)}, rate);"
+        f"for (i = 0; i < {P}_N_{b.name.upper()}; ++i) {b.name}[i] = pick({c_number(lo)}, {c_number(hi)}, rate);"
         for b, (lo, hi) in zip(spec.measurements, ranges))
     meas = _meas_args(spec)
     first = spec.measurements[0].name
@@ -107,7 +107,7 @@ int main(void) {{
   {prefix}_default_params(p0);
   for (it = 0; it < {int(iterations)}L; ++it) {{
     int rate = (it % 4 == 0) ? 4 : 200;       /* a quarter of the calls: many specials */
-    double t = pick({_num(t_range[0])}, {_num(t_range[1])}, rate);
+    double t = pick({c_number(t_range[0])}, {c_number(t_range[1])}, rate);
     {fill}
     for (i = 0; i < {P}_NP; ++i) p[i] = p0[i] * pick(0.5, 2.0, rate * 4);
     if (it % 2 == 0) {{
@@ -161,7 +161,7 @@ def latency_harness_source(spec: ModuleSpec, y0: Sequence[float], *, iterations:
     inits = []
     off = 0
     for b in spec.measurements:
-        vals = ", ".join(_num(v) for v in y0[off:off + b.size])
+        vals = ", ".join(c_number(v) for v in y0[off:off + b.size])
         inits.append(f"double {b.name}[{P}_N_{b.name.upper()}] = {{ {vals} }};")
         off += b.size
     decl = "\n  ".join(inits)

@@ -12,9 +12,9 @@ import casadi as ca
 from codegen import CodegenError
 from codegen.ctypes_api import CtypesModule, load_ctypes
 from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_module, compare_dirs, generate_module,
-                            module_files)
+                            kernel_names, module_files)
 from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
-                      controller_entry)
+                      controller_entry, rewrap)
 
 __all__ = ["GENERATED_ROOT", "module_prefix", "controller_module_spec", "generate_controller_module",
            "check_controller_module", "BuiltModule", "build_controller_module"]
@@ -41,12 +41,23 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
     """The :class:`~codegen.module.ModuleSpec` of ``controller`` with ``scenario``'s plant in the demo."""
     par = _parametric(controller)
     n = controller.n
-    plant_step = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance))
+    px = module_prefix(controller)
+    plant_step = rewrap(build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance)),
+                        f"{px}_plant_step")
+    k_init, k_step, k_pcheck = kernel_names(px)
+    if baked:      # parameters substituted, a 0-size p kept: the C wrapper is the same in both modes
+        p0 = ca.DM(par.defaults)
+        kernels = (rewrap(par.init_sampled, k_init, p0=p0, keep_p=True),
+                   rewrap(controller.step_function(), k_step, p0=p0, keep_p=True),
+                   ca.Function(k_pcheck, [ca.SX.sym("p", 0)], [ca.DM.ones(1)], ["p"], ["pg"]))
+    else:
+        kernels = (rewrap(par.init_sampled, k_init), rewrap(controller.step_function(), k_step),
+                   rewrap(par.param_guard, k_pcheck))
     demo = DemoSpec(plant_step=plant_step, x0=scenario.initial.vector, horizon=scenario.T,
                     max_substep=PLANT_MAX_SUBSTEP, print_period=1e-3,
                     columns=tuple(f"{s}{i + 1}" for s in ("q", "dq", "qm", "dqm") for i in range(n)))
     return ModuleSpec(
-        prefix=module_prefix(controller),
+        prefix=px,
         title=f"{controller.name.upper()} controller, {n} joints, generated from CasADi",
         measurements=(Block("q", n, "link angles [rad]"), Block("dq", n, "link velocities [rad/s]"),
                       Block("qm", n, "motor angles [rad]"), Block("dqm", n, "motor velocities [rad/s]")),
@@ -57,8 +68,7 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         guard_doc=controller_entry(controller.name.removesuffix("_mutant")).guard_doc,
         params=tuple(Block(name, size, doc) for (name, size), doc in zip(par.params.blocks, par.param_docs)),
         param_defaults=par.defaults, positive_params=par.positive, sample_time_param="Ts",
-        init=par.init_sampled, step=controller.step_function(), param_check=par.param_guard,
-        baked=baked, demo=demo)
+        init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo)
 
 
 def generate_controller_module(controller: Controller, scenario: ScenarioParams, out_dir: Path | str, *,

@@ -25,7 +25,7 @@ import numpy as np
 from .declare import Param, declarations, vector_doc
 
 __all__ = ["Controller", "ParametricController", "VectorLayout", "ParamVector", "build_zero_torque",
-           "bake_parameters"]
+           "bake_parameters", "rewrap"]
 
 
 @dataclass(frozen=True)
@@ -223,14 +223,25 @@ class Controller:
                            ["t", "y", "xs", "p"], ["tau", "xs_next", "guard"], {"cse": True})
 
 
+def rewrap(f: ca.Function, name: str, *, p0: ca.DM | None = None, keep_p: bool = False) -> ca.Function:
+    """The one helper that re-wraps a Function: ``f`` named ``name`` (the C symbol), with
+    common subexpressions eliminated; with ``p0``, its last input (the parameter vector)
+    replaced by the constant ``p0`` (CasADi folds the constants); ``keep_p`` then keeps a
+    0-size last input ``p``, so a baked C kernel has the signature of the runtime one."""
+    keep = f.n_in() - (1 if p0 is not None else 0)
+    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(keep)]
+    outs = f(*ins, p0) if p0 is not None else f(*ins)
+    outs = list(outs) if isinstance(outs, (list, tuple)) else [outs]
+    names_in = [f.name_in(i) for i in range(keep)]
+    if p0 is not None and keep_p:
+        ins, names_in = ins + [ca.SX.sym("p_unused", 0)], names_in + ["p"]
+    return ca.Function(name, ins, outs, names_in, [f.name_out(i) for i in range(f.n_out())], {"cse": True})
+
+
 def bake_parameters(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
-    """``f`` with its last input (the parameter vector) replaced by the constant ``p0``;
-    CasADi folds the constants.  Named ``name``, with common subexpressions eliminated."""
-    ins = [ca.SX.sym(f.name_in(i), f.sparsity_in(i)) for i in range(f.n_in() - 1)]
-    outs = f(*ins, p0)
-    return ca.Function(name, ins, list(outs) if isinstance(outs, (list, tuple)) else [outs],
-                       [f.name_in(i) for i in range(f.n_in() - 1)], [f.name_out(i) for i in range(f.n_out())],
-                       {"cse": True})
+    """``f`` with its last input (the parameter vector) replaced by the constant ``p0``, named
+    ``name`` (:func:`rewrap`)."""
+    return rewrap(f, name, p0=p0)
 
 
 def build_zero_torque(n: int) -> Controller:

@@ -1,0 +1,152 @@
+"""What the C module generator needs: the :class:`ModuleSpec` (kernels, names, sizes, docs),
+its status codes and flags, and the C literal of a number."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from .pipeline import STRICT_FLAGS, CodegenError
+
+__all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names"]
+
+#: Flags the Makefile and :func:`build_module` use: strict ISO C99, warnings as errors, -O2.
+MODULE_FLAGS = STRICT_FLAGS + ("-O2",)
+
+#: (suffix, value, meaning) of the status codes every generated module returns.
+STATUS_CODES = (
+    ("OK", 0, "success: outputs and state were written"),
+    ("ERR_NULL", 1, "a pointer argument is NULL; nothing was written"),
+    ("ERR_NONFINITE_INPUT", 2, "an input (time, measurement, state or parameter) is NaN or Inf; "
+                               "nothing was written"),
+    ("ERR_BAD_PARAM", 3, "a parameter that must be positive is not; nothing was written"),
+    ("ERR_GUARD", 4, "the guard was violated (see the guard description); nothing was written"),
+    ("ERR_NONFINITE_OUTPUT", 5, "the computed output or next state is not finite; nothing was written"),
+    ("ERR_KERNEL", 6, "the generated kernel reported an error; nothing was written"),
+)
+
+
+def kernel_names(prefix: str) -> tuple[str, str, str]:
+    """The C names of a module's init, step and parameter-check kernels."""
+    return f"{prefix}_k_init", f"{prefix}_k_step", f"{prefix}_k_pcheck"
+
+
+@dataclass(frozen=True)
+class Block:
+    """A named vector argument: ``name`` (a C identifier), ``size``, and a one-line doc."""
+
+    name: str
+    size: int
+    doc: str
+
+
+@dataclass(frozen=True)
+class DemoSpec:
+    """A closed-loop demo: ``plant_step(x, u, t, h) -> x_next`` integrates the plant one step h
+    with the controller output u held; the measurement is the plant state itself."""
+
+    plant_step: ca.Function
+    x0: tuple[float, ...]
+    horizon: float            # [s]
+    max_substep: float        # plant steps per sample: ceil(Ts / max_substep)
+    print_period: float       # one CSV row per this period [s]
+    columns: tuple[str, ...]  # CSV column names of the plant state (t and the outputs are added)
+
+
+@dataclass(frozen=True)
+class ModuleSpec:
+    """Everything the C module generator needs.
+
+    Attributes
+    ----------
+    prefix : C identifier prefix of every symbol (e.g. ``fjrm_dnismco``).
+    title : one line for the header comment.
+    measurements : blocks concatenated (in order) into the kernels' measurement vector y.
+    state, output, guard : blocks of the internal state, the output and the guard vector.
+    guard_doc : what a guard violation means (ERR_GUARD is returned when any guard <= 0).
+    params : blocks of the parameter vector.
+    param_defaults : default parameter values (baked in when ``baked``).
+    positive_params : names of the parameter blocks that must be > 0.
+    sample_time_param : the parameter block that holds the sample time Ts [s].
+    init : ``(t0, y, p) -> xi0``, named ``<prefix>_k_init``.
+    step : ``(t, y, xi, p) -> (u, xi_next, guard)``, named ``<prefix>_k_step``.
+    param_check : ``(p) -> pg``, named ``<prefix>_k_pcheck``; every pg_i must be > 0.
+    baked : parameters compiled in as constants (the API then takes no p); the kernels then
+        have the parameters substituted and a 0-size last input ``p``, so the C wrapper is
+        the same in both modes (:func:`kernel_names` gives the names).
+    demo : optional closed-loop demo.
+    """
+
+    prefix: str
+    title: str
+    measurements: tuple[Block, ...]
+    state: Block
+    output: Block
+    guard: Block
+    guard_doc: str
+    params: tuple[Block, ...]
+    param_defaults: tuple[float, ...]
+    positive_params: tuple[str, ...]
+    sample_time_param: str
+    init: ca.Function
+    step: ca.Function
+    param_check: ca.Function
+    baked: bool = False
+    demo: DemoSpec | None = None
+
+    def __post_init__(self) -> None:
+        if not self.prefix.isidentifier():
+            raise CodegenError(f"ModuleSpec.prefix = {self.prefix!r}: must be a C identifier")
+        np_ = sum(b.size for b in self.params)
+        if len(self.param_defaults) != np_:
+            raise CodegenError(f"ModuleSpec.param_defaults: has {len(self.param_defaults)} values, "
+                               f"expected {np_} (the parameter blocks' total)")
+        ny = sum(b.size for b in self.measurements)
+        np_in = 0 if self.baked else np_
+        checks = [(self.init, (1, ny, np_in), (self.state.size,)),
+                  (self.step, (1, ny, self.state.size, np_in),
+                   (self.output.size, self.state.size, self.guard.size)),
+                  (self.param_check, (np_in,), None)]
+        for f, name in zip((self.init, self.step, self.param_check), kernel_names(self.prefix)):
+            if f.name() != name:
+                raise CodegenError(f"ModuleSpec: kernel {f.name()!r} must be named {name!r}")
+        if self.demo is not None and self.demo.plant_step.name() != f"{self.prefix}_plant_step":
+            raise CodegenError(f"ModuleSpec.demo.plant_step: must be named {self.prefix}_plant_step")
+        for f, ins, outs in checks:
+            got = tuple(f.numel_in(i) for i in range(f.n_in()))
+            if got != ins:
+                raise CodegenError(f"ModuleSpec: {f.name()} inputs have sizes {got}, expected {ins}")
+            if outs is not None:
+                got = tuple(f.numel_out(i) for i in range(f.n_out()))
+                if got != outs:
+                    raise CodegenError(f"ModuleSpec: {f.name()} outputs have sizes {got}, expected {outs}")
+        if self.sample_time_param not in {b.name for b in self.params}:
+            raise CodegenError(f"ModuleSpec.sample_time_param = {self.sample_time_param!r}: "
+                               "not a parameter block")
+
+    @property
+    def ny(self) -> int:
+        return sum(b.size for b in self.measurements)
+
+    @property
+    def np(self) -> int:
+        return sum(b.size for b in self.params)
+
+    def param_offset(self, name: str) -> int:
+        off = 0
+        for b in self.params:
+            if b.name == name:
+                return off
+            off += b.size
+        raise KeyError(name)
+
+
+def c_number(v: float) -> str:
+    """A C double literal that round-trips (shortest repr), deterministic."""
+    text = repr(float(v))
+    if text in ("inf", "-inf", "nan"):
+        raise CodegenError(f"cannot write {text} as a C constant")
+    if "e" not in text and "." not in text:
+        text += ".0"
+    return text

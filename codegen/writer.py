@@ -1,0 +1,98 @@
+"""Writing a generated module: every file into a temporary folder, then moved into place,
+with ``manifest.json`` (versions, flags, expression hash, layout, file hashes); comparing a
+folder with a fresh generation."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+import casadi as ca
+
+from .c_demo import demo_text
+from .c_header import header_text
+from .c_source import source_text
+from .makefile import makefile_text
+from .pipeline import generate
+from .spec import MODULE_FLAGS, STATUS_CODES, ModuleSpec
+
+__all__ = ["generate_module", "module_files", "compare_dirs"]
+
+def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
+    h = hashlib.sha256()
+    for k in kernels:
+        h.update(k.serialize().encode())
+    if spec.demo is not None:
+        h.update(spec.demo.plant_step.serialize().encode())
+    h.update(json.dumps([list(spec.param_defaults), spec.baked]).encode())
+    return h.hexdigest()
+
+
+def module_files(spec: ModuleSpec) -> list[str]:
+    """Names of the files :func:`generate_module` writes, sorted."""
+    px = spec.prefix
+    names = [f"{px}.h", f"{px}.c", f"{px}_kernels.c", f"{px}_kernels.h", "Makefile", "manifest.json"]
+    if spec.demo is not None:
+        names += [f"{px}_demo.c", f"{px}_plant.c", f"{px}_plant.h"]
+    return sorted(names)
+
+
+def generate_module(spec: ModuleSpec, out_dir: Path | str) -> Path:
+    """Write the module's files into ``out_dir`` (created) and return ``out_dir``.
+
+    Everything is generated in a temporary folder first and then moved into place, so a
+    failure leaves no half-written module.  Files of earlier generations that this spec no
+    longer produces are left alone.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    kernels = (spec.init, spec.step, spec.param_check)
+    px = spec.prefix
+    with tempfile.TemporaryDirectory(dir=out) as tmp_s:
+        tmp = Path(tmp_s)
+        generate(kernels, tmp, f"{px}_kernels")
+        (tmp / f"{px}.h").write_text(header_text(spec, kernels))
+        (tmp / f"{px}.c").write_text(source_text(spec, kernels))
+        (tmp / "Makefile").write_text(makefile_text(spec))
+        if spec.demo is not None:
+            generate([spec.demo.plant_step], tmp, f"{px}_plant")
+            (tmp / f"{px}_demo.c").write_text(demo_text(spec))
+        files = {name: hashlib.sha256((tmp / name).read_bytes()).hexdigest()
+                 for name in module_files(spec) if name != "manifest.json"}
+        manifest = {
+            "generator": "fjrm-cg",
+            "prefix": px,
+            "title": spec.title,
+            "casadi_version": ca.__version__,
+            "compiler_flags": list(MODULE_FLAGS),
+            "expression_hash": _expression_hash(spec, kernels),
+            "baked": spec.baked,
+            "sizes": {"ny": spec.ny, "nx": spec.state.size, "nu": spec.output.size,
+                      "ng": spec.guard.size, "np": spec.np,
+                      "measurements": [[b.name, b.size] for b in spec.measurements]},
+            "parameters": {"blocks": [[b.name, b.size] for b in spec.params],
+                           "defaults": list(spec.param_defaults),
+                           "positive": list(spec.positive_params),
+                           "sample_time": spec.sample_time_param},
+            "status_codes": {f"{px.upper()}_{s}": v for s, v, _ in STATUS_CODES},
+            "kernels": [k.name() for k in kernels],
+            "files": files,
+        }
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        for name in module_files(spec):
+            os.replace(tmp / name, out / name)
+    return out
+
+
+def compare_dirs(expected: Path | str, actual: Path | str, names: Sequence[str]) -> list[str]:
+    """Names among ``names`` whose bytes differ between the two folders (or are missing)."""
+    out = []
+    for name in names:
+        a, b = Path(expected) / name, Path(actual) / name
+        if not a.is_file() or not b.is_file() or a.read_bytes() != b.read_bytes():
+            out.append(name)
+    return out
