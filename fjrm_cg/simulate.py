@@ -23,7 +23,7 @@ from codegen import compile_cached, load
 from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance,
                       build_disturbance_uncertain, build_plant, build_plant_ode_uncertain, build_reference,
                       build_rk4_step, disturbance_amplitudes)
-from symbolic.closed_loop import rk4
+from symbolic.closed_loop import PlantOde, closed_loop_field, rk4
 
 __all__ = [
     "SimulationError",
@@ -437,10 +437,10 @@ class Simulator(_LoopSimulator):
                                 disturbance_amplitudes(scenario.disturbance)])
         P = ca.SX.sym("theta", theta.size)
 
+        plant = PlantOde(n=n, ode=lambda yy, tau, tau_d: ode(yy, tau, tau_d, P[:2 * n]))
+
         def field(tt: ca.SX, xx: ca.SX) -> ca.SX:
-            yy, xii = xx[:4 * n], xx[4 * n:]
-            return ca.vertcat(ode(yy, controller.output(tt, yy, xii), dist(tt, P[2 * n:]), P[:2 * n]),
-                              controller.dynamics(tt, yy, xii))
+            return closed_loop_field(plant, controller, lambda t_: dist(t_, P[2 * n:]), tt, xx)
 
         h = scenario.dt
         step = ca.Function("fjrm_rk4_step_u", [x, t, P], [rk4(field, t, x, h), mon],

@@ -25,6 +25,8 @@ __all__ = [
     "rbfnn_G_vector",
     "rbfnn_C_drive",
     "rbfnn_G_drive",
+    "virtual_control",
+    "motor_torque",
     "nn_auxiliary_r",
     "nn_reference_velocity",
     "do_estimate",
@@ -273,3 +275,18 @@ def first_order_filter_derivative(state: Vec, u: Vec, zeta: float) -> Vec:
     The derivative dx/dt is the filter's estimate of du/dt.
     """
     return (u - state) / zeta
+
+
+def virtual_control(k1_term: Vec, Psi: Vec, M_no: ca.SX, ddqd: Vec, de: Vec, e: Vec, k1: float, k2: float,
+                    model_term: Vec, tauD_hat: Vec, K: Vec, qd: Vec) -> Vec:
+    """The virtual control q_md of (49):
+    K^-1 (k1_term - Psi + M_no (ddq_d - k1 de - k2 e) + model_term - tauD_hat) + q_d, with
+    k1_term = -K1 s and model_term = C_NN (dq_d - k1 e - k2 int e) + G_NN (the RBFNN terms)."""
+    return (k1_term - Psi + ca.mtimes(M_no, ddqd - k1 * de - k2 * e) + model_term - tauD_hat) / K + qd
+
+
+def motor_torque(K2: Vec, sm: Vec, em: Vec, Jm: Vec, ddqmd_hat: Vec, dem: Vec, k1: float, k2: float, K: Vec,
+                 qmd: Vec, qd: Vec) -> Vec:
+    """The motor torque of (25) with the filter estimates of dq_md, ddq_md:
+    tau = -K2 s_m - e_m + Jm (ddqmd_hat - k1 de_m - k2 e_m) + K (q_md - q_d)."""
+    return diag_times(K2, -sm) - em + Jm * (ddqmd_hat - k1 * dem - k2 * em) + K * (qmd - qd)

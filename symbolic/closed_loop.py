@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import casadi as ca
@@ -9,7 +10,17 @@ import casadi as ca
 from .controller import Controller
 from .plant import PlantModel
 
-__all__ = ["rk4", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4", "closed_loop_size"]
+__all__ = ["rk4", "PlantOde", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4",
+           "closed_loop_size"]
+
+
+@dataclass(frozen=True)
+class PlantOde:
+    """What the closed loop needs of a plant: n and ``ode(y, tau, tau_d) -> dy`` (1)-(2)
+    (a :class:`~symbolic.plant.PlantModel` is one; so is a plant with runtime parameters)."""
+
+    n: int
+    ode: Callable[[ca.SX, ca.SX, ca.SX], ca.SX]
 
 
 def closed_loop_size(plant: PlantModel, controller: Controller) -> int:
@@ -17,10 +28,12 @@ def closed_loop_size(plant: PlantModel, controller: Controller) -> int:
     return 4 * plant.n + controller.nx
 
 
-def closed_loop_field(plant: PlantModel, controller: Controller, disturbance: ca.Function, t: ca.SX, x: ca.SX,
+def closed_loop_field(plant: PlantModel | PlantOde, controller: Controller,
+                      disturbance: ca.Function | Callable[[ca.SX], ca.SX], t: ca.SX, x: ca.SX,
                       w: ca.SX | None = None) -> ca.SX:
     """dx/dt of x = [y; xi] as an expression: plant (1)-(2) under tau = controller.output, with
-    tau_d = disturbance(t) (+ w, an extra disturbance input, when given)."""
+    tau_d = disturbance(t) (+ w, an extra disturbance input, when given).  The one closed loop
+    of simulation, verification and linearisation."""
     n = plant.n
     y, xi = x[:4 * n], x[4 * n:]
     tau_d = disturbance(t) if w is None else disturbance(t) + w

@@ -20,12 +20,13 @@ samples of a1, a2, a3 (FOH filter updates).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
+from typing import Mapping
 
 import casadi as ca
 
 from . import blocks as B
-from .controller import Controller, ParametricController, ParamVector, VectorLayout, bake_parameters
+from .assemble import LawExpressions, assemble_controller, unpack_params
+from .controller import Controller, ParamVector, VectorLayout
 from .declare import declarations, declared, runtime_values
 from .params import SAMPLE_TIME, DnismcoGains, DscGains, ParameterError, PlantParams, ReferenceParams
 from .plant import mass_matrix_expr, split_state
@@ -65,7 +66,7 @@ class _DscLaws:
     w_input: ca.SX
 
 
-def _dsc_laws(g: SimpleNamespace, nominal: SimpleNamespace, reference: ReferenceParams, t: ca.SX, y: ca.SX,
+def _dsc_laws(g, nominal, reference: ReferenceParams, t: ca.SX, y: ca.SX,
               xi: ca.SX) -> _DscLaws:
     n = nominal.n
     x = dsc_layout(n, g.nodes).split(xi)
@@ -114,16 +115,11 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
     layout = dsc_layout(n, gains.nodes)
     history = dsc_history_layout(n)
     pvec = dsc_param_vector(n, type(gains))
-    playout = pvec.layout
     t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
     xi = ca.SX.sym("xi", layout.size)
-    P = ca.SX.sym("p", playout.size)
-    blocks = playout.split(P)
-    plant_names = {k for k, _ in declarations(PlantParams)}
-    g = SimpleNamespace(**{k: v for k, v in blocks.items() if k not in plant_names and k != "Ts"},
-                        nodes=gains.nodes, centre_span=gains.centre_span)
-    plant = SimpleNamespace(**{k: v for k, v in blocks.items() if k in plant_names}, n=n)
-    Ts_sym = blocks["Ts"]
+    P = ca.SX.sym("p", pvec.layout.size)
+    g, plant, Ts_sym = unpack_params(pvec, P, n, {k for k, _ in declarations(PlantParams)}, nodes=gains.nodes,
+                                     centre_span=gains.centre_span)
     laws = _dsc_laws(g, plant, reference, t, y, xi)
 
     xs = ca.SX.sym("xs", layout.size + history.size)
@@ -137,37 +133,15 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
         B.first_order_filter_foh(xv["x4c"], ls.alphas[2], hv["a3_prev"], g.tau_f, Ts_sym),
         *ls.alphas)
 
-    opts = {"cse": True}
-    args, names = [t, y, xi, P], ["t", "y", "xi", "p"]
-    output_p = ca.Function("fjrm_dsc_output_p", args, [laws.sig["tau"]], names, ["tau"], opts)
-    dynamics_p = ca.Function("fjrm_dsc_dynamics_p", args, [laws.dxi], names, ["dxi"], opts)
-    signals_p = ca.Function("fjrm_dsc_signals_p", args, [laws.sig[k] for k in DSC_SIGNALS], names,
-                            list(DSC_SIGNALS), opts)
-    guard_p = ca.Function("fjrm_dsc_guard_p", args, [laws.guard], names, ["guard"], opts)
-    update_p = ca.Function("fjrm_dsc_update_p", [t, y, xs, P], [xs_next], ["t", "y", "xs", "p"], ["xs_next"], opts)
-    param_guard_p = ca.Function("fjrm_dsc_param_guard_p", [P], [pvec.guard(P)], ["p"], ["pg"])
+    def init(f: Mapping[str, ca.Function], t0: ca.SX, y0: ca.SX) -> tuple[ca.SX, ca.SX]:
+        # x_kc(0) = a_{k-1}(0): each filter starts at its input (so its derivative estimate is 0).
+        xi0 = ca.SX.zeros(layout.size)
+        for k, block in enumerate(("x2c", "x3c", "x4c")):
+            xi0[layout.slice(block)] = _dsc_laws(g, plant, reference, t0, y0, xi0).alphas[k]
+        return xi0, ca.vertcat(xi0, *_dsc_laws(g, plant, reference, t0, y0, xi0).alphas)
 
-    # x_kc(0) = a_{k-1}(0): each filter starts at its input (so its derivative estimate is 0).
-    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 4 * n)
-    xi0 = ca.SX.zeros(layout.size)
-    for k, block in enumerate(("x2c", "x3c", "x4c")):
-        a = _dsc_laws(g, plant, reference, t0, y0, xi0).alphas[k]
-        xi0[layout.slice(block)] = a
-    init_p = ca.Function("fjrm_dsc_init_p", [t0, y0, P], [xi0], ["t0", "y0", "p"], ["xi0"], opts)
-    alphas0 = _dsc_laws(g, plant, reference, t0, y0, xi0).alphas
-    init_sampled_p = ca.Function("fjrm_dsc_init_sampled_p", [t0, y0, P], [ca.vertcat(xi0, *alphas0)],
-                                 ["t0", "y0", "p"], ["xs0"], opts)
-
-    defaults_t = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
-    parametric = ParametricController(
-        params=playout, defaults=defaults_t, positive=pvec.positive, init=init_p, output=output_p,
-        dynamics=dynamics_p, signals=signals_p, guard=guard_p, param_guard=param_guard_p, history=history,
-        init_sampled=init_sampled_p, update=update_p, hold="foh", param_docs=pvec.docs)
-    p0 = ca.DM(defaults_t)
-    return Controller(name="dsc", n=n, layout=layout, init=bake_parameters(init_p, "fjrm_dsc_init", p0),
-                      output=bake_parameters(output_p, "fjrm_dsc_output", p0),
-                      dynamics=bake_parameters(dynamics_p, "fjrm_dsc_dynamics", p0),
-                      signals=bake_parameters(signals_p, "fjrm_dsc_signals", p0), parametric=parametric)
-
-
-
+    expressions = LawExpressions(t=t, y=y, xi=xi, P=P, tau=laws.sig["tau"], dxi=laws.dxi, guard=laws.guard,
+                                 signals={k: laws.sig[k] for k in DSC_SIGNALS}, xs=xs, xs_next=xs_next)
+    defaults = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
+    return assemble_controller(name="dsc", n=n, layout=layout, history=history, pvec=pvec, defaults=defaults,
+                               hold="foh", laws=expressions, init=init)

@@ -1,0 +1,111 @@
+"""From a controller's law expressions to its named Functions, behind the one interface.
+
+Every controller (the DNISMCO family, DSC) writes its laws as expressions of (t, y, xi, p);
+:func:`assemble_controller` turns them into the parametric Functions
+``fjrm_<name>_{output,dynamics,signals,guard,update,param_guard,init,init_sampled}_p`` and the
+baked ``fjrm_<name>_{init,output,dynamics,signals}`` of :class:`~symbolic.controller.Controller`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Callable, Mapping
+
+import casadi as ca
+
+from .controller import Controller, ParametricController, ParamVector, VectorLayout, rewrap
+
+__all__ = ["LawExpressions", "RecordSymbols", "assemble_controller", "unpack_params"]
+
+#: Options of every controller Function: common subexpressions eliminated.
+_OPTS = {"cse": True}
+
+
+class RecordSymbols:
+    """The runtime (symbolic) values of a parameter record's fields, by attribute: what a law
+    reads as ``g.K1`` or ``plant.masses``; ``n`` is the number of joints."""
+
+    def __init__(self, values: Mapping[str, object], n: int, **structural: object) -> None:
+        self._values = MappingProxyType({**values, **structural, "n": n})
+
+    def __getattr__(self, name: str) -> object:
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(f"no parameter {name!r} (have: {', '.join(self._values)})") from None
+
+
+def unpack_params(pvec: ParamVector, P: ca.SX, n: int, plant_blocks: set[str], **structural: object
+                  ) -> tuple[RecordSymbols, RecordSymbols, ca.SX]:
+    """Split the runtime vector P into the gains (every block that is neither the plant's nor
+    Ts, plus the ``structural`` values such as the RBF node count), the nominal plant, and Ts."""
+    blocks = pvec.layout.split(P)
+    gains = RecordSymbols({k: v for k, v in blocks.items() if k not in plant_blocks and k != "Ts"}, n, **structural)
+    plant = RecordSymbols({k: v for k, v in blocks.items() if k in plant_blocks}, n)
+    return gains, plant, blocks["Ts"]
+
+
+@dataclass(frozen=True)
+class LawExpressions:
+    """A controller's laws as expressions.
+
+    Attributes
+    ----------
+    t, y, xi, P : the symbols of time [s], measurement (4n,), internal state and parameters.
+    tau, dxi, guard : torque (n,) [N m], state derivative, guard (> 0 where the law is defined).
+    signals : named internal signals, in output order.
+    xs, xs_next : the sampled-data state [xi; history] and its value one sample Ts later.
+    """
+
+    t: ca.SX
+    y: ca.SX
+    xi: ca.SX
+    P: ca.SX
+    tau: ca.SX
+    dxi: ca.SX
+    guard: ca.SX
+    signals: Mapping[str, ca.SX]
+    xs: ca.SX
+    xs_next: ca.SX
+
+
+#: ``init(functions, t0, y0) -> (xi0, xs0)``: the initial states, given the parametric
+#: Functions already built (a law may evaluate its own signals at t0).
+InitBuilder = Callable[[Mapping[str, ca.Function], ca.SX, ca.SX], tuple[ca.SX, ca.SX]]
+
+
+def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: VectorLayout, pvec: ParamVector,
+                        defaults: tuple[float, ...], hold: str, laws: LawExpressions, init: InitBuilder,
+                        prefix: str | None = None) -> Controller:
+    """The controller ``name`` (Functions prefixed ``fjrm_<prefix or name>``) from its laws.
+
+    ``defaults`` is the default parameter vector (baked into the plain Functions); ``hold``
+    names the input model of the sampled-data update.
+    """
+    px = f"fjrm_{prefix or name}"
+    args, names = [laws.t, laws.y, laws.xi, laws.P], ["t", "y", "xi", "p"]
+    f = {
+        "output": ca.Function(f"{px}_output_p", args, [laws.tau], names, ["tau"], _OPTS),
+        "dynamics": ca.Function(f"{px}_dynamics_p", args, [laws.dxi], names, ["dxi"], _OPTS),
+        "update": ca.Function(f"{px}_update_p", [laws.t, laws.y, laws.xs, laws.P], [laws.xs_next],
+                              ["t", "y", "xs", "p"], ["xs_next"], _OPTS),
+        "guard": ca.Function(f"{px}_guard_p", args, [laws.guard], names, ["guard"], _OPTS),
+        "signals": ca.Function(f"{px}_signals_p", args, list(laws.signals.values()), names,
+                               list(laws.signals), _OPTS),
+        "param_guard": ca.Function(f"{px}_param_guard_p", [laws.P], [pvec.guard(laws.P)], ["p"], ["pg"]),
+    }
+    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 4 * n)
+    xi0, xs0 = init(MappingProxyType(f), t0, y0)
+    f["init"] = ca.Function(f"{px}_init_p", [t0, y0, laws.P], [xi0], ["t0", "y0", "p"], ["xi0"], _OPTS)
+    f["init_sampled"] = ca.Function(f"{px}_init_sampled_p", [t0, y0, laws.P], [xs0], ["t0", "y0", "p"], ["xs0"],
+                                    _OPTS)
+    parametric = ParametricController(
+        params=pvec.layout, defaults=defaults, positive=pvec.positive, init=f["init"], output=f["output"],
+        dynamics=f["dynamics"], signals=f["signals"], guard=f["guard"], param_guard=f["param_guard"],
+        history=history, init_sampled=f["init_sampled"], update=f["update"], hold=hold, param_docs=pvec.docs)
+    p0 = ca.DM(defaults)
+    return Controller(name=name, n=n, layout=layout,
+                      **{role: rewrap(f[role], f"{px}_{role}", p0=p0) for role in ("init", "output", "dynamics",
+                                                                                  "signals")},
+                      parametric=parametric)

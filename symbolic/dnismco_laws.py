@@ -1,0 +1,102 @@
+"""The continuous-time DNISMCO laws, one block function per equation (:mod:`symbolic.blocks`),
+assembled over the runtime parameters for any variant of the family."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+
+from . import blocks as B
+from .family import Variant, dnismco_layout
+from .observers import ObserverOutput
+from .params import ReferenceParams
+from .plant import mass_matrix_expr, split_state
+from .signals import build_reference
+
+__all__ = ["DNISMCO_SIGNALS", "LawMutation", "DnismcoLaws", "dnismco_laws"]
+
+#: Names of the outputs of ``fjrm_dnismco_signals``, in order.
+DNISMCO_SIGNALS = ("qd", "dqd", "ddqd", "e", "de", "s", "Psi", "qmd", "dqmd_hat", "ddqmd_hat",
+                   "em", "dem", "sm", "Delta_hat", "tauD_hat", "C_NN", "G_NN", "r", "dqr", "tau")
+
+
+@dataclass(frozen=True, kw_only=True)
+class LawMutation:
+    """Deliberately wrong variants of the law, so that verification can show its checks fail.
+
+    The default is the correct law.  Used only by the identity checks' tests and reports.
+    """
+
+    psi_scale: float = 1.0            # 0 drops the BLF term Psi from (49)
+    K1_sign: float = 1.0              # -1 flips the sign of -K1 s in (49)
+    integral_gain_scale: float = 1.0  # scales k2 in the M_no and C_NN terms of (49)
+    drop_do_gnn: bool = False         # leaves G_NN out of the DO (47)
+
+    @property
+    def is_identity(self) -> bool:
+        return self == LawMutation()
+
+
+@dataclass(frozen=True)
+class DnismcoLaws:
+    """Every DNISMCO signal, the state derivative and the inputs of its linear blocks."""
+
+    sig: dict[str, ca.SX]
+    dxi: ca.SX
+    guard: ca.SX
+    drives: tuple             # (block, decay rate, input) of each weight update, (41)-(42)
+    observer: ObserverOutput
+
+
+def dnismco_laws(g, nominal, reference: ReferenceParams,
+          t: ca.SX, y: ca.SX, xi: ca.SX, mutation: LawMutation | None = None) -> DnismcoLaws:
+    """The continuous-time laws: errors (3)-(4), ISS (5)-(6), BLF (21), RBFNN (38)-(44),
+    nominal acceleration (45), DO (46)-(48), virtual control (49), filters (33)-(36) and the
+    torque (25) with the filter estimates."""
+    n = nominal.n
+    v: Variant = g.variant
+    layout = dnismco_layout(n, g.nodes, v)
+    x = layout.split(xi)
+    q, dq, qm, dqm = split_state(y, n)
+    qd, dqd, ddqd = build_reference(reference)(t)
+    M_no = mass_matrix_expr(nominal, q)
+    K = nominal.stiffness
+    Jm = nominal.motor_inertias
+    k2 = g.k2 if v.integral else 0                                  # LSS: no integral terms
+
+    e = q - qd                                                      # (3)
+    de = dq - dqd
+    s = B.iss_surface(de, e, x["int_e"], g.k1, k2)                  # (5)
+    mu = mutation if mutation is not None else LawMutation()
+    Psi = mu.psi_scale * B.blf_psi(e, g.ka)                         # (21)
+    k2_law = mu.integral_gain_scale * k2
+
+    r = B.nn_auxiliary_r(de, e, g.Lambda)                           # (43)
+    dqr = B.nn_reference_velocity(dqd, e, g.Lambda)                 # (44)
+    nn = v.approximator.terms(x, g, q, dq, dqd, e, k2_law, r, dqr)  # (38)-(42)
+
+    nominal_accel = ca.solve(M_no, K * (qm - q) - nn.model_accel)   # (45)
+    if mu.drop_do_gnn:      # a deliberately wrong observer: the G_NN term left out of (47)
+        nominal_accel = nominal_accel + ca.solve(M_no, nn.G_NN)
+    obs = v.observer.estimate(x, dq, g, nominal_accel)             # (46)-(47) or a baseline's
+    tauD_hat = B.do_torque(M_no, obs.Delta_hat)                     # (48)
+
+    qmd = B.virtual_control(mu.K1_sign * B.diag_times(g.K1, -s), Psi, M_no, ddqd, de, e, g.k1, k2_law,  # (49)
+                            nn.model_term, tauD_hat, K, qd)
+
+    dqmd_hat = B.first_order_filter_derivative(x["a"], qmd, g.zeta1)        # (33)
+    ddqmd_hat = B.first_order_filter_derivative(x["b"], dqmd_hat, g.zeta2)  # (35)
+
+    em = qm - qmd                                                   # (4)
+    dem = dqm - dqmd_hat
+    sm = B.iss_surface(dem, em, x["int_em"], g.k1, k2)              # (6)
+    tau = B.motor_torque(g.K2, sm, em, Jm, ddqmd_hat, dem, g.k1, k2, K, qmd, qd)   # (25)
+
+    dW = [drive - lam * x[name] for name, lam, drive in nn.drives]
+    sig = dict(qd=qd, dqd=dqd, ddqd=ddqd, e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat,
+               ddqmd_hat=ddqmd_hat, em=em, dem=dem, sm=sm, Delta_hat=obs.Delta_hat, tauD_hat=tauD_hat,
+               C_NN=ca.reshape(nn.C_NN.T, n * n, 1), G_NN=nn.G_NN, r=r, dqr=dqr, tau=tau)
+    dxi = ca.vertcat(e, em, *dW, *obs.dxi, dqmd_hat, ddqmd_hat)
+    ka = B.column(g.ka)
+    return DnismcoLaws(sig=sig, dxi=dxi, guard=ka ** 2 - e ** 2, drives=nn.drives, observer=obs)
