@@ -16,14 +16,14 @@ from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_mod
 from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
                       controller_entry, rewrap)
 
+from .sampled import PLANT_MAX_SUBSTEP
+
 __all__ = ["GENERATED_ROOT", "module_prefix", "controller_module_spec", "generate_controller_module",
            "check_controller_module", "BuiltModule", "build_controller_module"]
 
 #: Where the committed generated modules live, relative to the repository root.
 GENERATED_ROOT = Path("codegen") / "generated"
 
-#: Plant RK4 sub-step bound of the demo and the sampled-data loops [s].
-PLANT_MAX_SUBSTEP = 1e-4
 
 
 def module_prefix(controller: Controller) -> str:

@@ -10,20 +10,19 @@ and finiteness checks, metrics, recording), never per-step arithmetic.
 from __future__ import annotations
 
 import math
-import os
-import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import casadi as ca
 import numpy as np
 
-from codegen import compile_cached, load
-from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance,
-                      build_disturbance_uncertain, build_plant, build_plant_ode_uncertain, build_reference,
-                      build_rk4_step, disturbance_amplitudes)
+from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance, build_disturbance_uncertain,
+                      build_plant, build_plant_ode_uncertain, build_reference, build_rk4_step, disturbance_amplitudes)
 from symbolic.closed_loop import PlantOde, closed_loop_field, rk4
+
+from .loop import RECORD_PERIOD, CompiledLoop, default_cache_dir
+from .metrics import Metrics, SimulationResult
+from .sim_errors import ConstraintViolation, Divergence, SimulationError
 
 __all__ = [
     "SimulationError",
@@ -37,361 +36,8 @@ __all__ = [
     "steps_per_second",
 ]
 
-#: Period of the recorded trajectory rows [s] (one row per millisecond).
-RECORD_PERIOD = 1e-3
 
-
-class SimulationError(RuntimeError):
-    """A run stopped before its horizon; ``time`` [s] and ``joint`` (1-based) say where."""
-
-    def __init__(self, message: str, *, time: float, joint: int | None, kind: str) -> None:
-        super().__init__(message)
-        self.time = time
-        self.joint = joint
-        self.kind = kind
-
-
-class ConstraintViolation(SimulationError):
-    """|e_i| reached ka_i: the BLF law (21) is undefined from there on."""
-
-
-class Divergence(SimulationError):
-    """The closed-loop state or the torque became non-finite."""
-
-
-def default_cache_dir() -> Path:
-    """Where compiled simulators are cached: ``$FJRM_CG_CACHE`` or ``~/.cache/fjrm-cg``."""
-    env = os.environ.get("FJRM_CG_CACHE")
-    if env:
-        return Path(env)
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fjrm-cg"
-
-
-@dataclass(frozen=True)
-class Metrics:
-    """Run metrics over every integration step (per-joint tuples, joint 1 first).
-
-    The tail is the second half of the run, t >= T/2.
-    """
-
-    max_abs_e: tuple[float, ...]        # [rad], whole run
-    tail_max_abs_e: tuple[float, ...]   # [rad]
-    tail_rms_e: tuple[float, ...]       # [rad]
-    tail_rms_de: tuple[float, ...]      # [rad/s]
-    max_abs_tau: tuple[float, ...]      # [N m]
-    tail_tv_tau_per_s: tuple[float, ...]  # total variation of tau per second in the tail [N m/s]
-    tail_tv_de_per_s: tuple[float, ...]   # total variation of de per second in the tail [rad/s^2]
-    constraint_held: bool               # |e_i| < ka_i at every step
-    steps: int
-    dt: float                           # [s]
-    T: float                            # [s]
-    wall_s: float                       # stepping wall time, compilation excluded [s]
-    compile_s: float                    # code generation + compilation (0 when cached) [s]
-
-    def as_dict(self) -> dict:
-        return {
-            "status": "ok",
-            "max_abs_e": list(self.max_abs_e),
-            "tail_max_abs_e": list(self.tail_max_abs_e),
-            "tail_rms_e": list(self.tail_rms_e),
-            "tail_rms_de": list(self.tail_rms_de),
-            "max_abs_tau": list(self.max_abs_tau),
-            "tail_tv_tau_per_s": list(self.tail_tv_tau_per_s),
-            "tail_tv_de_per_s": list(self.tail_tv_de_per_s),
-            "constraint_held": self.constraint_held,
-            "steps": self.steps,
-            "dt": self.dt,
-            "T": self.T,
-            "wall_s": self.wall_s,
-            "compile_s": self.compile_s,
-        }
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """A finished run: trajectory rows every :data:`RECORD_PERIOD` and the metrics.
-
-    Attributes
-    ----------
-    t : (rows,) [s]
-    y : (rows, 4n) plant state [q, dq, qm, dqm]
-    qd, dqd : (rows, n) reference [rad], [rad/s]
-    tau : (rows, n) torque [N m]
-    xi : (rows, nx) controller state
-    """
-
-    scenario: ScenarioParams
-    controller: str
-    t: np.ndarray
-    y: np.ndarray
-    qd: np.ndarray
-    dqd: np.ndarray
-    tau: np.ndarray
-    xi: np.ndarray
-    metrics: Metrics
-
-    @property
-    def n(self) -> int:
-        return self.scenario.n
-
-    @property
-    def e(self) -> np.ndarray:
-        return self.y[:, :self.n] - self.qd
-
-    @property
-    def de(self) -> np.ndarray:
-        return self.y[:, self.n:2 * self.n] - self.dqd
-
-
-class _Accumulator:
-    """Running per-joint metrics over chunks of per-step samples."""
-
-    def __init__(self, n: int, t_tail: float) -> None:
-        self.t_tail = t_tail
-        self.max_e = np.zeros(n)
-        self.tail_max_e = np.zeros(n)
-        self.tail_sq_e = np.zeros(n)
-        self.tail_sq_de = np.zeros(n)
-        self.tail_count = 0
-        self.max_tau = np.zeros(n)
-        self.tail_tv_tau = np.zeros(n)
-        self.tail_tv_de = np.zeros(n)
-        self._last: tuple[np.ndarray, np.ndarray] | None = None   # (tau, de) of the last tail step
-
-    def add(self, t: np.ndarray, e: np.ndarray, de: np.ndarray, tau: np.ndarray) -> None:
-        """t (N,), e/de/tau (n, N)."""
-        ae = np.abs(e)
-        self.max_e = np.maximum(self.max_e, ae.max(axis=1))
-        self.max_tau = np.maximum(self.max_tau, np.abs(tau).max(axis=1))
-        tail = t >= self.t_tail
-        if tail.any():
-            self.tail_max_e = np.maximum(self.tail_max_e, ae[:, tail].max(axis=1))
-            self.tail_sq_e += (e[:, tail] ** 2).sum(axis=1)
-            self.tail_sq_de += (de[:, tail] ** 2).sum(axis=1)
-            self.tail_count += int(tail.sum())
-            tt, dt_ = tau[:, tail], de[:, tail]
-            if self._last is not None:
-                tt = np.concatenate([self._last[0], tt], axis=1)
-                dt_ = np.concatenate([self._last[1], dt_], axis=1)
-            self.tail_tv_tau += np.abs(np.diff(tt, axis=1)).sum(axis=1)
-            self.tail_tv_de += np.abs(np.diff(dt_, axis=1)).sum(axis=1)
-            self._last = (tau[:, tail][:, -1:], de[:, tail][:, -1:])
-
-
-def _state_name(index: int, n: int, controller: Controller) -> tuple[str, int | None]:
-    if index < 4 * n:
-        return ("q", "dq", "qm", "dqm")[index // n], index % n + 1
-    k = index - 4 * n
-    start = 0
-    for name, size in controller.layout.blocks:
-        if k < start + size:
-            return f"xi.{name}[{k - start}]", None
-        start += size
-    return f"xi[{k}]", None
-
-
-class _LoopSimulator:
-    """Runs a step Function ``(x, t) -> (x_next, [e; de; tau])`` as compiled C, in chunks.
-
-    One compiled call runs ``chunk_steps`` steps and returns the monitor
-    [e; de; tau; sum(x_next)] of every step (so every step is checked) but the full state
-    only once per millisecond (so little data crosses into Python).
-    """
-
-    def _setup(self, scenario: ScenarioParams, controller: Controller, step: ca.Function, *,
-               dt: float, x0: np.ndarray, library: str, cache_dir: Path | str | None,
-               chunk_steps: int, params: np.ndarray | None = None) -> None:
-        """``step`` is ``(x, t) -> (x_next, mon)`` or, with ``params``, ``(x, t, p) -> ...``;
-        p is then a runtime input of the compiled code (one library serves every p)."""
-        if controller.n != scenario.n:
-            raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
-        if chunk_steps < 1:
-            raise ValueError(f"chunk_steps = {chunk_steps}: must be >= 1")
-        self.scenario = scenario
-        self.controller = controller
-        self.dt = dt
-        self.steps = int(round(scenario.T / dt))
-        self._x0 = np.asarray(x0, dtype=float)
-        self._reference = build_reference(scenario.reference)
-        self.stride = max(1, int(round(RECORD_PERIOD / dt)))
-        blocks = max(1, chunk_steps // self.stride)
-        self.chunk_steps = blocks * self.stride
-        self.nx = step.size1_in(0)
-        # Without parameters a 1-entry dummy keeps every signature the same (CasADi's code for
-        # an empty input does not compile with -Werror).
-        self._p = np.zeros(1) if params is None else np.asarray(params, dtype=float)
-        x = ca.SX.sym("x", self.nx)
-        t = ca.SX.sym("t")
-        p = ca.SX.sym("p", self._p.size)
-        x_next, mon = step(x, t) if params is None else step(x, t, p)
-        # A non-finite entry anywhere in x_next makes its sum non-finite.
-        full = ca.Function("fjrm_sim_step", [x, t, p], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
-                           ["x", "t", "p"], ["x_next", "mon"])
-        xb = ca.MX.sym("x", self.nx)
-        tb = ca.MX.sym("t", 1, self.stride)
-        pb = ca.MX.sym("p", self._p.size)
-        xs_b, mon_b = full.mapaccum("fjrm_sim_block_acc", self.stride)(xb, tb, pb)
-        block = ca.Function("fjrm_sim_block", [xb, tb, pb], [xs_b[:, -1], mon_b], ["x", "t", "p"],
-                            ["x_end", "mon"])
-        xc = ca.MX.sym("x0", self.nx)
-        tc = ca.MX.sym("t", 1, self.chunk_steps)
-        pc = ca.MX.sym("p", self._p.size)
-        chunk = ca.Function("fjrm_sim_chunk", [xc, tc, pc],
-                            block.mapaccum("fjrm_sim_acc", blocks)(xc, tc, pc), ["x0", "t", "p"],
-                            ["x_rec", "mon"])
-        started = time.perf_counter()
-        lib = compile_cached([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
-                             library)
-        self.compile_s = time.perf_counter() - started
-        self._chunk = load(lib, "fjrm_sim_chunk")
-        self._step = load(lib, "fjrm_sim_step")
-        self.library = lib
-
-    def initial_state(self) -> np.ndarray:
-        """x0 = [y0; xi0]."""
-        return self._x0.copy()
-
-    def _nonfinite_state(self, x_start: np.ndarray, k_start: int, count: int) -> tuple[str, int | None]:
-        """Replay ``count`` steps from ``x_start`` and name the first non-finite state entry."""
-        x = x_start
-        for k in range(k_start, k_start + count):
-            x = np.asarray(self._step(x, k * self.dt, self._p)[0]).ravel()
-            bad = ~np.isfinite(x)
-            if bad.any():
-                return _state_name(int(np.argmax(bad)), self.scenario.n, self.controller)
-        return "x", None
-
-    def _check(self, t: np.ndarray, mon: np.ndarray, x_start: np.ndarray, k_start: int,
-               stop_at_constraint: bool) -> bool:
-        """Raise at the earliest failure in a chunk; return whether the constraint held.
-
-        ``mon[:, j]`` is [e; de; tau] at t[j] and sum(x) at t[j] + dt.  Failures: a
-        non-finite entry (:class:`Divergence`), and, if ``stop_at_constraint``,
-        |e_i| >= ka_i (:class:`ConstraintViolation`).
-        """
-        n = self.scenario.n
-        dt = self.dt
-        events: list[tuple[float, SimulationError]] = []
-        bad = ~np.isfinite(mon[:3 * n])
-        if bad.any():
-            col = int(np.argmax(bad.any(axis=0)))
-            row = int(np.argmax(bad[:, col]))
-            what = ("e", "de", "tau")[row // n]
-            tt = float(t[col])
-            events.append((tt, Divergence(
-                f"run diverged: {what} of joint {row % n + 1} is non-finite at t = {tt:.6g} s",
-                time=tt, joint=row % n + 1, kind="non-finite")))
-        if mon.shape[0] > 3 * n:
-            bad = ~np.isfinite(mon[3 * n])
-            if bad.any():
-                col = int(np.argmax(bad))
-                tt = float(t[col] + dt)
-                name, joint = self._nonfinite_state(x_start, k_start, col + 1)
-                where = f" of joint {joint}" if joint is not None else ""
-                events.append((tt, Divergence(
-                    f"run diverged: state {name}{where} is non-finite at t = {tt:.6g} s",
-                    time=tt, joint=joint, kind="non-finite")))
-        ka = np.array(self.scenario.gains.ka)[:, None]
-        over = np.abs(mon[:n]) >= ka
-        held = not over.any()
-        if not held and stop_at_constraint:
-            col = int(np.argmax(over.any(axis=0)))
-            joint = int(np.argmax(over[:, col])) + 1
-            e = float(mon[joint - 1, col])
-            tt = float(t[col])
-            events.append((tt, ConstraintViolation(
-                f"output constraint violated: |e_{joint}| = {abs(e):.6g} rad reached "
-                f"ka_{joint} = {ka[joint - 1, 0]:g} rad at t = {tt:.6g} s",
-                time=tt, joint=joint, kind="constraint")))
-        if events:
-            raise min(events, key=lambda ev: ev[0])[1]
-        return held
-
-    def run(self, *, progress: Callable[[float, float], None] | None = None,
-            stop_at_constraint: bool = True) -> SimulationResult:
-        """Integrate from t = 0 to T.
-
-        Parameters
-        ----------
-        progress : callable(t, T), optional
-            Called after every compiled chunk with the simulated time reached.
-        stop_at_constraint : bool
-            Raise :class:`ConstraintViolation` when |e_i| reaches ka_i (default); otherwise
-            record ``constraint_held = False`` and go on.
-
-        Raises
-        ------
-        ConstraintViolation, Divergence
-        """
-        sc = self.scenario
-        n = sc.n
-        dt = self.dt
-        steps = self.steps
-        acc = _Accumulator(n, 0.5 * sc.T)
-        held = True
-        x = self.initial_state()
-        rows_x: list[np.ndarray] = []
-        rows_t: list[np.ndarray] = []
-        rows_tau: list[np.ndarray] = []
-        started = time.perf_counter()
-        k = 0
-        while k < steps:
-            if steps - k >= self.chunk_steps:
-                m = self.chunk_steps
-                t = (k + np.arange(m)) * dt
-                x_rec, mon = self._chunk(x, t[None, :], self._p)
-                x_rec, mon = np.asarray(x_rec), np.asarray(mon)
-                held &= self._check(t, mon, x, k, stop_at_constraint)
-                # k is a multiple of the stride here: rows at k, k + stride, ...
-                rows_x.append(np.concatenate([x[:, None], x_rec[:, :-1]], axis=1))
-                rows_t.append(t[::self.stride])
-                rows_tau.append(mon[2 * n:3 * n, ::self.stride])
-                x_next = x_rec[:, -1]
-            else:
-                m = 1
-                t = np.array([k * dt])
-                x_next, mon = self._step(x, t[0], self._p)
-                x_next, mon = np.asarray(x_next).ravel(), np.asarray(mon)
-                held &= self._check(t, mon, x, k, stop_at_constraint)
-                if k % self.stride == 0:
-                    rows_x.append(x[:, None])
-                    rows_t.append(t)
-                    rows_tau.append(mon[2 * n:3 * n])
-            acc.add(t, mon[:n], mon[n:2 * n], mon[2 * n:3 * n])
-            x = x_next
-            k += m
-            if progress is not None and (m > 1 or k == steps):
-                progress(k * dt, sc.T)
-        # Final sample at t = steps * dt.
-        t_end = steps * dt
-        mon_end = np.asarray(self._step(x, t_end, self._p)[1]).reshape(-1, 1)[:3 * n]
-        held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
-        acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
-        if steps % self.stride == 0:
-            rows_x.append(x[:, None])
-            rows_t.append(np.array([t_end]))
-            rows_tau.append(mon_end[2 * n:])
-        wall = time.perf_counter() - started
-
-        X = np.concatenate(rows_x, axis=1).T
-        T_rec = np.concatenate(rows_t)
-        ref = self._reference.map(T_rec.size)(T_rec[None, :])
-        count = max(acc.tail_count, 1)
-        metrics = Metrics(
-            max_abs_e=tuple(acc.max_e.tolist()), tail_max_abs_e=tuple(acc.tail_max_e.tolist()),
-            tail_rms_e=tuple(np.sqrt(acc.tail_sq_e / count).tolist()),
-            tail_rms_de=tuple(np.sqrt(acc.tail_sq_de / count).tolist()),
-            max_abs_tau=tuple(acc.max_tau.tolist()),
-            tail_tv_tau_per_s=tuple((acc.tail_tv_tau / (0.5 * sc.T)).tolist()),
-            tail_tv_de_per_s=tuple((acc.tail_tv_de / (0.5 * sc.T)).tolist()), constraint_held=bool(held), steps=steps,
-            dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s)
-        return SimulationResult(
-            scenario=sc, controller=self.controller.name, t=T_rec, y=X[:, :4 * n],
-            qd=np.asarray(ref[0]).T, dqd=np.asarray(ref[1]).T,
-            tau=np.concatenate(rows_tau, axis=1).T, xi=X[:, 4 * n:], metrics=metrics)
-
-
-class Simulator(_LoopSimulator):
+class Simulator:
     """A compiled continuous-time closed-loop simulator (RK4 on plant + controller state).
 
     Parameters
@@ -428,8 +74,8 @@ class Simulator(_LoopSimulator):
         library = f"fjrm_sim_{controller.name}"
         if not uncertain:
             f = build_closed_loop(build_plant(scenario.actual), controller, build_disturbance(scenario.disturbance))
-            self._setup(scenario, controller, build_rk4_step(f, scenario.dt, monitor), dt=scenario.dt, x0=x0,
-                        library=library, cache_dir=cache_dir, chunk_steps=chunk_steps)
+            self.loop = CompiledLoop(scenario, controller, build_rk4_step(f, scenario.dt, monitor), dt=scenario.dt,
+                                     x0=x0, library=library, cache_dir=cache_dir, chunk_steps=chunk_steps)
             return
         ode = build_plant_ode_uncertain(scenario.actual)
         dist = build_disturbance_uncertain(scenario.disturbance)
@@ -445,8 +91,27 @@ class Simulator(_LoopSimulator):
         h = scenario.dt
         step = ca.Function("fjrm_rk4_step_u", [x, t, P], [rk4(field, t, x, h), mon],
                            ["x", "t", "theta"], ["x_next", "mon"], {"cse": True})
-        self._setup(scenario, controller, step, dt=h, x0=x0, library=library + "_u", cache_dir=cache_dir,
-                    chunk_steps=chunk_steps, params=theta)
+        self.loop = CompiledLoop(scenario, controller, step, dt=h, x0=x0, library=library + "_u",
+                                 cache_dir=cache_dir, chunk_steps=chunk_steps, params=theta)
+
+    @property
+    def controller(self) -> Controller:
+        return self.loop.controller
+
+    @property
+    def compile_s(self) -> float:
+        """Code generation + compilation [s] (0 when the library was cached)."""
+        return self.loop.compile_s
+
+    @property
+    def library(self) -> Path:
+        """The compiled library (shared by scenarios that differ only in runtime inputs)."""
+        return self.loop.library
+
+    def run(self, *, progress: Callable[[float, float], None] | None = None,
+            stop_at_constraint: bool = True) -> SimulationResult:
+        """Integrate from t = 0 to T (:meth:`CompiledLoop.run`)."""
+        return self.loop.run(progress=progress, stop_at_constraint=stop_at_constraint)
 
 
 def steps_per_second(result: SimulationResult) -> float:

@@ -1,0 +1,123 @@
+"""Run metrics over every integration step, accumulated chunk by chunk, and the result record
+of a finished run."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from symbolic import ScenarioParams
+
+__all__ = ["Metrics", "MetricsAccumulator", "SimulationResult"]
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Run metrics over every integration step (per-joint tuples, joint 1 first).
+
+    The tail is the second half of the run, t >= T/2.
+    """
+
+    max_abs_e: tuple[float, ...]        # [rad], whole run
+    tail_max_abs_e: tuple[float, ...]   # [rad]
+    tail_rms_e: tuple[float, ...]       # [rad]
+    tail_rms_de: tuple[float, ...]      # [rad/s]
+    max_abs_tau: tuple[float, ...]      # [N m]
+    tail_tv_tau_per_s: tuple[float, ...]  # total variation of tau per second in the tail [N m/s]
+    tail_tv_de_per_s: tuple[float, ...]   # total variation of de per second in the tail [rad/s^2]
+    constraint_held: bool               # |e_i| < ka_i at every step
+    steps: int
+    dt: float                           # [s]
+    T: float                            # [s]
+    wall_s: float                       # stepping wall time, compilation excluded [s]
+    compile_s: float                    # code generation + compilation (0 when cached) [s]
+
+    def as_dict(self) -> dict:
+        return {
+            "status": "ok",
+            "max_abs_e": list(self.max_abs_e),
+            "tail_max_abs_e": list(self.tail_max_abs_e),
+            "tail_rms_e": list(self.tail_rms_e),
+            "tail_rms_de": list(self.tail_rms_de),
+            "max_abs_tau": list(self.max_abs_tau),
+            "tail_tv_tau_per_s": list(self.tail_tv_tau_per_s),
+            "tail_tv_de_per_s": list(self.tail_tv_de_per_s),
+            "constraint_held": self.constraint_held,
+            "steps": self.steps,
+            "dt": self.dt,
+            "T": self.T,
+            "wall_s": self.wall_s,
+            "compile_s": self.compile_s,
+        }
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A finished run: trajectory rows every :data:`RECORD_PERIOD` and the metrics.
+
+    Attributes
+    ----------
+    t : (rows,) [s]
+    y : (rows, 4n) plant state [q, dq, qm, dqm]
+    qd, dqd : (rows, n) reference [rad], [rad/s]
+    tau : (rows, n) torque [N m]
+    xi : (rows, nx) controller state
+    """
+
+    scenario: ScenarioParams
+    controller: str
+    t: np.ndarray
+    y: np.ndarray
+    qd: np.ndarray
+    dqd: np.ndarray
+    tau: np.ndarray
+    xi: np.ndarray
+    metrics: Metrics
+
+    @property
+    def n(self) -> int:
+        return self.scenario.n
+
+    @property
+    def e(self) -> np.ndarray:
+        return self.y[:, :self.n] - self.qd
+
+    @property
+    def de(self) -> np.ndarray:
+        return self.y[:, self.n:2 * self.n] - self.dqd
+
+
+class MetricsAccumulator:
+    """Running per-joint metrics over chunks of per-step samples."""
+
+    def __init__(self, n: int, t_tail: float) -> None:
+        self.t_tail = t_tail
+        self.max_e = np.zeros(n)
+        self.tail_max_e = np.zeros(n)
+        self.tail_sq_e = np.zeros(n)
+        self.tail_sq_de = np.zeros(n)
+        self.tail_count = 0
+        self.max_tau = np.zeros(n)
+        self.tail_tv_tau = np.zeros(n)
+        self.tail_tv_de = np.zeros(n)
+        self._last: tuple[np.ndarray, np.ndarray] | None = None   # (tau, de) of the last tail step
+
+    def add(self, t: np.ndarray, e: np.ndarray, de: np.ndarray, tau: np.ndarray) -> None:
+        """t (N,), e/de/tau (n, N)."""
+        ae = np.abs(e)
+        self.max_e = np.maximum(self.max_e, ae.max(axis=1))
+        self.max_tau = np.maximum(self.max_tau, np.abs(tau).max(axis=1))
+        tail = t >= self.t_tail
+        if tail.any():
+            self.tail_max_e = np.maximum(self.tail_max_e, ae[:, tail].max(axis=1))
+            self.tail_sq_e += (e[:, tail] ** 2).sum(axis=1)
+            self.tail_sq_de += (de[:, tail] ** 2).sum(axis=1)
+            self.tail_count += int(tail.sum())
+            tt, dt_ = tau[:, tail], de[:, tail]
+            if self._last is not None:
+                tt = np.concatenate([self._last[0], tt], axis=1)
+                dt_ = np.concatenate([self._last[1], dt_], axis=1)
+            self.tail_tv_tau += np.abs(np.diff(tt, axis=1)).sum(axis=1)
+            self.tail_tv_de += np.abs(np.diff(dt_, axis=1)).sum(axis=1)
+            self._last = (tau[:, tail][:, -1:], de[:, tail][:, -1:])
