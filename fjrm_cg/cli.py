@@ -210,7 +210,7 @@ def _scenario_cmd(args: argparse.Namespace) -> int:
     if args.show is not None:
         sys.stdout.write(scenario_text(builtin_scenario(args.show)))
         return EXIT_OK
-    sc = read_scenario(args.check)
+    sc = read_scenario(args.check, option="--check")
     print(f"{args.check}: valid scenario \"{sc.name}\": {sc.n} links, controller {sc.controller}, "
           f"T = {sc.T:g} s, dt = {sc.dt:g} s, Ts = {sc.Ts:g} s")
     return EXIT_OK

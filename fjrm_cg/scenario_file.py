@@ -9,6 +9,7 @@ number as a comment (README "Your own robot").
 
 from __future__ import annotations
 
+import json
 import math
 import tomllib
 from pathlib import Path
@@ -42,17 +43,27 @@ def builtin_scenario(name: str) -> ScenarioParams:
     return make()
 
 
+#: A scenario or parameter file is at most this large [bytes]: any real one is a few kB.
+MAX_FILE_BYTES = 1 << 20
+
+
 def load_toml(path: Path | str, option: str = "--scenario") -> dict:
     """The parsed TOML of ``path``; any reason it cannot be read is a :class:`ScenarioFileError`."""
     p = Path(path)
     if p.is_dir():
         raise ScenarioFileError(f"{option} {p}: is a directory, expected a TOML file")
+    if not p.exists():
+        raise ScenarioFileError(f"{option} {p}: file does not exist")
+    if not p.is_file():
+        raise ScenarioFileError(f"{option} {p}: not a regular file (a device or a pipe?), expected a TOML file")
     try:
-        raw = p.read_bytes()
-    except FileNotFoundError:
-        raise ScenarioFileError(f"{option} {p}: file does not exist") from None
+        with p.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ScenarioFileError(f"{option} {p}: cannot be read ({exc.strerror})") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise ScenarioFileError(f"{option} {p}: larger than {MAX_FILE_BYTES} bytes, expected a TOML file")
+    raw = raw.removeprefix(b"\xef\xbb\xbf")     # a UTF-8 byte order mark, as some editors write
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -79,9 +90,10 @@ def _strip(exc: Exception) -> str:
     return str(exc).removeprefix(": ")
 
 
-def read_scenario(path: Path | str) -> ScenarioParams:
-    """The :class:`ScenarioParams` of a scenario file, read strictly (see the module docstring)."""
-    data = load_toml(path)
+def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioParams:
+    """The :class:`ScenarioParams` of a scenario file, read strictly (see the module docstring);
+    ``option`` is how messages name where the path came from."""
+    data = load_toml(path, option)
     try:
         return record_from_mapping(ScenarioParams, data, "", None)
     except ParameterError as exc:
@@ -101,7 +113,9 @@ def _value(v: object) -> str:
             raise ValueError(f"non-finite value {v} cannot be written")
         return repr(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        # JSON's escapes (\n, \", \\, \uXXXX; every control and non-ASCII character) are
+        # valid in a TOML basic string, so any name round-trips.
+        return json.dumps(v, ensure_ascii=True)
     if isinstance(v, dict):
         return "{ " + ", ".join(f"{k} = {_value(x)}" for k, x in v.items()) + " }"
     if isinstance(v, (list, tuple)):
@@ -146,7 +160,7 @@ def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note:
 def scenario_text(scenario: ScenarioParams, *, title: str | None = None) -> str:
     """The scenario as a TOML file with units, bounds and equation numbers as comments;
     :func:`read_scenario` of the text gives ``scenario`` back exactly."""
-    lines = [f"# fjrm-cg scenario file: {title or scenario.name}",
+    lines = [f"# fjrm-cg scenario file: {title or _value(scenario.name)}",
              "# Check it with `fjrm-cg scenario --check FILE`; every command takes `--scenario FILE`.",
              "# SI units. Per-joint keys take a list with one number per joint (or one number for all).",
              "# Equation numbers are the paper's (Wen et al.); README \"Your own robot\" walks through it.",

@@ -41,6 +41,14 @@ def _number(value: object) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
+def _as_float(where: str, value: object) -> float:
+    """A parsed TOML number as a float; an integer beyond the double range is an error."""
+    try:
+        return float(value)  # type: ignore[arg-type]
+    except OverflowError:
+        raise ParameterError(f"{where}: {str(value)[:20]}... is too large for a double (|x| < 1.8e308)") from None
+
+
 def _type_name(value: object) -> str:
     if isinstance(value, bool):
         return "a boolean"
@@ -124,7 +132,7 @@ class _Real(Kind):
     def read(self, where, value, p, n):
         if not _number(value):
             raise ParameterError(f"{where}: expected a number ({_bound_text(p)}), got {_type_name(value)}")
-        return float(value)  # type: ignore[arg-type]
+        return _as_float(where, value)
 
     def expected(self, p, n):
         return f"a number, {_bound_text(p)}"
@@ -160,40 +168,47 @@ class _PerJoint(Kind):
     def read(self, where, value, p, n):
         if _number(value):          # a scalar is broadcast to every joint
             if n is None:
-                raise ParameterError(f"{where}: expected a list of numbers (one per joint), got a number")
-            return (float(value),) * n   # type: ignore[arg-type]
+                raise ParameterError(f"{where}: expected a list of numbers, one per joint (this key fixes the "
+                                     "number of joints, so it cannot be one number for all), got a number")
+            return (_as_float(where, value),) * n
         if not isinstance(value, list):
             raise ParameterError(f"{where}: expected {self.expected(p, n)}, got {_type_name(value)}")
         for i, v in enumerate(value):
             if not _number(v):
                 raise ParameterError(f"{where}[{i}]: expected a number, got {_type_name(v)}")
+        if n is None and not value:
+            raise ParameterError(f"{where}: expected a list of numbers, one per joint (at least one joint), "
+                                 "got an empty list")
         if n is not None and len(value) != n:
             raise ParameterError(f"{where}: expected {self.expected(p, n)}, got a list of {len(value)}")
-        return tuple(float(v) for v in value)
+        return tuple(_as_float(f"{where}[{i}]", v) for i, v in enumerate(value))
 
     def write(self, value):
         return list(value)  # type: ignore[call-overload]
 
     def expected(self, p, n):
-        count = "one per joint" if n is None else f"{n} numbers, one per joint,"
-        return f"a list of {count} {_bound_text(p)} (or one number for all)"
+        if n is None:
+            return f"a list of numbers, one per joint, each {_bound_text(p)}"
+        return f"a list of {n} numbers, one per joint, {_bound_text(p)} (or one number for all)"
 
 
 class _Count(Kind):
     name = "an integer"
 
     def coerce(self, owner, name, value, p):
-        if isinstance(value, bool) or not isinstance(value, int) or (p.lower is not None and value < p.lower):
-            raise ParameterError(f"{owner}.{name} = {value!r}: must be an integer >= {p.lower:g}")
+        if (isinstance(value, bool) or not isinstance(value, int) or (p.lower is not None and value < p.lower)
+                or (p.upper is not None and value > p.upper)):
+            raise ParameterError(f"{owner}.{name} = {value!r}: must be {self.expected(p, None)}")
         return value
 
     def read(self, where, value, p, n):
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ParameterError(f"{where}: expected an integer >= {p.lower:g}, got {_type_name(value)}")
+            got = f"{value!r} (not an integer)" if isinstance(value, float) else _type_name(value)
+            raise ParameterError(f"{where}: expected {self.expected(p, n)}, got {got}")
         return value
 
     def expected(self, p, n):
-        return f"an integer >= {p.lower:g}"
+        return f"an integer >= {p.lower:g}" + (f" and <= {p.upper:g}" if p.upper is not None else "")
 
     def entries(self, value):
         return [float(value)]  # type: ignore[arg-type]
@@ -215,9 +230,12 @@ class _Span(Kind):
         return span
 
     def read(self, where, value, p, n):
-        if not isinstance(value, list) or len(value) != 2 or not all(_number(v) for v in value):
+        if not isinstance(value, list) or len(value) != 2:
             raise ParameterError(f"{where}: expected a list of two numbers [low, high], got {_type_name(value)}")
-        return tuple(float(v) for v in value)
+        for i, v in enumerate(value):
+            if not _number(v):
+                raise ParameterError(f"{where}[{i}]: expected a number, got {_type_name(v)}")
+        return tuple(_as_float(f"{where}[{i}]", v) for i, v in enumerate(value))
 
     def write(self, value):
         return list(value)  # type: ignore[call-overload]
@@ -274,6 +292,8 @@ class _Terms(Kind):
             raise ParameterError(f"{where}: expected {self.expected(p, n)}, got {_type_name(value)}")
         if n is not None and len(value) != n:
             raise ParameterError(f"{where}: expected {self.expected(p, n)}, got a list of {len(value)}")
+        if n is None and not value:
+            raise ParameterError(f"{where}: expected {self.expected(p, n)} (at least one joint), got an empty list")
         out = []
         for i, terms in enumerate(value):
             if not isinstance(terms, list):
@@ -475,7 +495,14 @@ def record_from_mapping(cls: type, data: object, where: str, n: int | None,
     try:
         return cls(**kwargs)
     except ParameterError as exc:
-        raise ParameterError(f"{where}: {exc}") from None
+        # "PlantParams.masses[0] = ..." from the record becomes "nominal.masses[0] = ...": the key
+        text = str(exc)
+        owner = f"{cls.__name__}."
+        if text.startswith(owner):
+            text = (f"{where}." if where else "") + text[len(owner):]
+        elif where:
+            text = f"{where}: {text}"
+        raise ParameterError(text) from None
 
 
 def record_to_mapping(record: object) -> dict[str, object]:

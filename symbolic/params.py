@@ -36,6 +36,14 @@ __all__ = [
 ]
 
 
+#: RBF nodes per network at most: the controller state grows as n^2 l and its C code with it.
+MAX_NODES = 1000
+#: Integration steps of one run at most (T/dt): beyond this a run is a mistake, not a study.
+MAX_STEPS = 10**9
+#: T/dt within this relative distance of a whole number counts as a whole number of steps.
+_STEP_ROUNDING = 1e-9
+
+
 def _positive_factor(owner: str, name: str, value: float) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not value > 0:
         raise ParameterError(f"{owner}.{name} = {value!r}: must be a finite number > 0")
@@ -206,7 +214,7 @@ class DnismcoGains(Record):
                                   eq="(16), (21)", lower=0.0, runtime=True)
     b: float = param(REAL, doc="RBF width b in (8), (9)", eq="(8), (9)", lower=0.0, runtime=True)
     nodes: int = param(COUNT, doc="RBF nodes per network l (the state size depends on it)", eq="(8), (9)",
-                       lower=1, lower_strict=False)
+                       lower=1, lower_strict=False, upper=MAX_NODES, upper_strict=False)
     centre_span: tuple[float, float] = param(SPAN, (-0.3, 0.3),
                                              doc="RBF centres c_k = mu_k * ones, mu_k evenly over this span",
                                              eq="(8), (9)")
@@ -258,7 +266,8 @@ class DscGains(Record):
     gamma_S: float = param(REAL, 100.0, doc="RBFNN update gain", lower=0.0, runtime=True)
     eta_S: float = param(REAL, 1e-4, doc="RBFNN sigma-modification", lower=0.0, runtime=True)
     b: float = param(REAL, 10.0, doc="RBF width", lower=0.0, runtime=True)
-    nodes: int = param(COUNT, 11, doc="RBF nodes per joint", lower=1, lower_strict=False)
+    nodes: int = param(COUNT, 11, doc="RBF nodes per joint", lower=1, lower_strict=False, upper=MAX_NODES,
+                       upper_strict=False)
     centre_span: tuple[float, float] = param(SPAN, (-0.3, 0.3), doc="RBF centres span")
 
 
@@ -269,7 +278,7 @@ class ScenarioParams(Record):
     The file form is a TOML file with the same keys (``fjrm-cg scenario --show section4``).
     """
 
-    name: str = param(TEXT, "section4", doc="name of the scenario (recorded in the outputs)")
+    name: str = param(TEXT, "unnamed", doc="name of the scenario (recorded in the outputs)")
     controller: str = param(TEXT, "dnismco", doc="controller the commands run unless --controller is given")
     T: float = param(REAL, 10.0, doc="horizon", unit="s", lower=0.0)
     dt: float = param(REAL, 1e-4, doc="RK4 integration step of the simulation", unit="s", lower=0.0)
@@ -293,6 +302,13 @@ class ScenarioParams(Record):
                     f"{owner}.{name}: has {got} joints, expected {n} (the nominal plant's)")
         if self.dt > self.T:
             raise ParameterError(f"{owner}.dt = {self.dt}: must be <= T = {self.T}")
+        ratio = self.T / self.dt
+        if not ratio <= MAX_STEPS:
+            raise ParameterError(f"{owner}.dt = {self.dt}: T/dt = {ratio:.3g} steps, at most {MAX_STEPS:.0e} "
+                                 "allowed (raise dt or lower T)")
+        if abs(ratio - round(ratio)) > _STEP_ROUNDING * ratio:
+            raise ParameterError(f"{owner}.T = {self.T}: must be a whole number of steps dt = {self.dt} "
+                                 f"(T/dt = {ratio:.6g})")
         # The BLF law is only defined for |e_i| < ka_i: check e(0) = q(0) - q_d(0).
         for i in range(n):
             qd0 = self.reference.offsets[i] + sum(
@@ -300,8 +316,8 @@ class ScenarioParams(Record):
             e0 = self.initial.q[i] - qd0
             if not abs(e0) < self.gains.ka[i]:
                 raise ParameterError(
-                    f"{owner}.gains.ka[{i}] = {self.gains.ka[i]}: must be > |e_{i + 1}(0)| = {abs(e0)}"
-                    " (the BLF (16) is only defined while |e_i| < ka_i)")
+                    f"{owner}.gains.ka[{i}] = {self.gains.ka[i]}: must be > |e_{i + 1}(0)| = {abs(e0)}, with "
+                    f"e(0) = initial.q - q_d(0) (the BLF (16) is only defined while |e_i| < ka_i)")
         from .registry import CONTROLLERS, canonical_name   # the registry is built from these records
         object.__setattr__(self, "controller", canonical_name(self.controller, owner=f"{owner}.controller"))
         assert self.controller in CONTROLLERS

@@ -85,12 +85,26 @@ BAD_TEXTS = {
     "unknown top-level key": ("horizon = 3.0\n" + _GOOD, "unknown key(s) horizon"),
     "misspelt section": (_GOOD.replace("[initial]", "[initial_state]"), "unknown key(s) initial_state"),
     "missing section": (_GOOD[:_GOOD.index("[initial]")] + _GOOD[_GOOD.index("[gains]"):], "missing key(s) initial"),
-    "value out of range": (_edit(r"^zeta1 = .*$", "zeta1 = -1e-4"), "DnismcoGains.zeta1 = -0.0001: must be > 0"),
+    "value out of range": (_edit(r"^zeta1 = .*$", "zeta1 = -1e-4"), "gains.zeta1 = -0.0001: must be > 0"),
     "unknown controller": (_edit(r"^controller = .*$", 'controller = "pid"'), "controller 'pid' is unknown"),
     "term with a wrong key": (_GOOD.replace("amplitude = 0.3", "amp = 0.3", 1), "reference.terms[0][0]: unknown key(s) amp"),
     "terms not a list per joint": (_edit(r"^    \[\{ amplitude = 0\.3.*joint 1$", "    { amplitude = 0.3, frequency = 2.0 },"),
                                    "reference.terms[0]: expected a list of terms"),
     "not TOML": ("K1 = [1.0,\n", "not valid TOML"),
+    "empty first per-joint list": (_edit(r"^lengths = .*$", "lengths = []"),
+                                   "nominal.lengths: expected a list of numbers, one per joint (at least one joint)"),
+    "scalar for the key that fixes n": (_edit(r"^lengths = .*$", "lengths = 1.0"),
+                                        "nominal.lengths: expected a list of numbers, one per joint (this key fixes"),
+    "integer beyond a double": (_edit(r"^T = .*$", "T = 1" + "0" * 400), "T: 10000000000000000000... is too large for a double"),
+    "fractional node count": (_edit(r"^nodes = 11 .*$", "nodes = 2.5"), "gains.nodes: expected an integer >= 1 and "
+                                                                       "<= 1000, got 2.5 (not an integer)"),
+    "node count too large": (_edit(r"^nodes = 11 .*$", "nodes = 100000000000000000000000"),
+                             "gains.nodes = 100000000000000000000000: must be an integer >= 1 and <= 1000"),
+    "string in a span": (_edit(r"^centre_span = .*$", 'centre_span = [-0.3, "0.3"]'),
+                         "gains.centre_span[1]: expected a number, got a string"),
+    "too many steps": (_edit(r"^dt = .*$", "dt = 1e-300"), "dt = 1e-300: T/dt = 1e+301 steps, at most 1e+09"),
+    "T not a whole number of steps": (_edit(r"^T = .*$", "T = 0.00015"), "T = 0.00015: must be a whole number of steps"),
+    "initial error beyond ka": (_edit(r"^q = .*$", "q = [0.5, 0.02]"), "with e(0) = initial.q - q_d(0)"),
 }
 
 
@@ -120,6 +134,24 @@ def test_unreadable_scenario_path_is_one_line_exit_2(case, make, expected, tmp_p
     assert err.count("\n") == 1 and expected in err and str(path) in err, err
 
 
+def test_fifo_and_byte_order_mark(tmp_path, capsys):
+    import os
+    fifo = tmp_path / "fifo.toml"
+    os.mkfifo(fifo)
+    assert main(["scenario", "--check", str(fifo)]) == EXIT_BAD_INPUT        # and does not hang
+    assert "not a regular file" in capsys.readouterr().err
+    bom = tmp_path / "bom.toml"
+    bom.write_bytes(b"\xef\xbb\xbf" + _GOOD.encode())
+    assert read_scenario(bom) == ScenarioParams.section4()
+
+
+def test_any_name_round_trips(tmp_path):
+    sc = dataclasses.replace(ScenarioParams.section4(), name='arm "A"\n\x07 \u00e9')
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_text(sc))
+    assert read_scenario(path) == sc
+
+
 def test_scalar_is_broadcast_to_every_joint(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(_edit(r"^K1 = .*$", "K1 = 450"))
@@ -137,7 +169,7 @@ def test_command_line_overrides_are_validated(tmp_path, capsys):
     path = tmp_path / "s.toml"
     path.write_text(_edit(r"^T = .*$", "T = 0.001"))
     assert main(["simulate", "--scenario", str(path), "--dt", "0.01"]) == EXIT_BAD_INPUT
-    assert "ScenarioParams.dt = 0.01: must be <= T = 0.001" in capsys.readouterr().err
+    assert "dt = 0.01: must be <= T = 0.001" in capsys.readouterr().err
 
 
 def test_scenario_record_rejects_an_unknown_controller():
