@@ -30,7 +30,7 @@ from fjrm_cg import build_controller  # noqa: E402
 from fjrm_cg.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
 from fjrm_cg.sampled import controller_params  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
-from verification.numpy_oracle import DnismcoOracle  # noqa: E402
+from verification.numpy_oracle import FamilyOracle  # noqa: E402
 
 TARGET_NS = 500.0
 
@@ -76,7 +76,7 @@ def main() -> int:
     p = controller_params(controller, 1e-4)
     xs = np.asarray(controller.parametric.init_sampled(0.0, y, p)).ravel()
     casadi_ns = python_latency(lambda: f(0.0, y, xs, p), 2000, 9)
-    oracle = DnismcoOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
+    oracle = FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
     numpy_ns = python_latency(lambda: oracle.sampled_step(0.0, y, xs, 1e-4), 300, 9)
 
     print("2-link DNISMCO, one controller step (torque + next internal state), median:")

@@ -13,7 +13,7 @@ from typing import Sequence
 from codegen import CodegenError
 from symbolic import HOLDS, ParameterError, ScenarioParams, paper_gain_sets
 
-from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
+from .cmodule import generated_root, check_controller_module, generate_controller_module
 from .controllers import (CONTROLLER_NAMES, UnknownControllerError, build_controller, canonical_name,
                           stops_at_constraint)
 from .crosscheck import run_crosscheck
@@ -122,8 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
     dep.add_argument("--out", type=Path, default=Path("out/deploy-study"), help="output folder")
     dep.add_argument("--Ts", type=_positive_float, nargs="+", default=None,
                      help="sample times [s] (default 1e-5 ... 2e-3)")
-    dep.add_argument("--hold", nargs="+", default=list(HOLDS), choices=list(HOLDS),
-                     help="update input models to compare (default all the controller offers)")
+    dep.add_argument("--hold", nargs="+", default=None, choices=list(HOLDS),
+                     help="update input models to compare (default: all the controller offers)")
     dep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     rep = sub.add_parser("reproduce", help="the main job: every Section 4 run, Figs 3-12, comparison, claims, C check")
@@ -301,11 +301,12 @@ def _codegen(args: argparse.Namespace) -> int:
     controller = build_controller(name, scenario)
     folder = controller.name + ("_baked" if args.baked else "")
     # A user's scenario never overwrites the committed Section 4 module by default.
-    default_root = GENERATED_ROOT if args.scenario is None else Path("out") / "codegen"
+    default_root = generated_root() if args.scenario is None else Path("out") / "codegen"
     out = args.out if args.out is not None else default_root / folder
     if args.check:
         if not (out / "manifest.json").is_file():
-            print(f"fjrm-cg: codegen --check: {out} holds no generated module", file=sys.stderr)
+            print(f"fjrm-cg: codegen --check: {out.resolve()} holds no generated module (looked for its "
+                  "manifest.json; name the folder with --out)", file=sys.stderr)
             return EXIT_FAILED
         differ = check_controller_module(controller, scenario, out, baked=args.baked)
         if differ:
@@ -342,7 +343,7 @@ def _deploy_study(args: argparse.Namespace) -> int:
     scenario = _load_scenario(args)
     grid = tuple(args.Ts) if args.Ts else DEFAULT_TS_GRID
     name = _controller_name(args, scenario)
-    rows = run_deploy_study(scenario, Ts_grid=grid, holds=tuple(args.hold), cache_dir=args.cache, controller=name)
+    rows = run_deploy_study(scenario, Ts_grid=grid, holds=args.hold, cache_dir=args.cache, controller=name)
     paths = write_deploy_study(rows, args.out, scenario=scenario, controller=name)
     for h in sorted({r.hold for r in rows}):
         best = largest_ts_within(rows, h)

@@ -18,11 +18,15 @@ from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant
 
 from .sampled import PLANT_MAX_SUBSTEP
 
-__all__ = ["GENERATED_ROOT", "module_prefix", "controller_module_spec", "generate_controller_module",
+__all__ = ["generated_root", "module_prefix", "controller_module_spec", "generate_controller_module",
            "check_controller_module", "BuiltModule", "build_controller_module"]
 
-#: Where the committed generated modules live, relative to the repository root.
-GENERATED_ROOT = Path("codegen") / "generated"
+def generated_root() -> Path:
+    """Where the committed generated modules live: ``codegen/generated`` of the checkout this
+    package runs from (an editable install), else of the working directory (an installed
+    package carries no committed C)."""
+    here = Path(__file__).resolve().parents[1] / "codegen" / "generated"
+    return here if here.is_dir() else Path("codegen") / "generated"
 
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import dataclasses
+import math
 import io
 import subprocess
 import tempfile
@@ -19,7 +20,7 @@ import numpy as np
 from codegen import compile_cached, load
 from codegen.ctypes_api import CtypesModule
 from codegen.module import build_with_make
-from symbolic import Controller, ScenarioParams
+from symbolic import DEFAULT_TS, Controller, ScenarioParams
 from verification.compare import Comparison, compare_arrays
 
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
@@ -63,11 +64,17 @@ def prepare_module(controller: Controller, scenario: ScenarioParams, work: Path)
     return ModuleBuild(built=built, module=built.ctypes(), make_dir=make_dir)
 
 
+#: Draws of a parameter vector near the defaults before giving up (each passes with
+#: probability > 1/2 for any default inside its bounds).
+_PARAM_DRAWS = 100
+
+
 def random_points(controller: Controller, scenario: ScenarioParams, count: int, seed: int = POINTWISE_SEED
                   ) -> list[tuple[float, np.ndarray, np.ndarray, np.ndarray]]:
     """``count`` seeded (t, y, xs, p) inside the operating region.
 
-    p: every positive parameter at U(0.7, 1.3) x its default, Ts log-uniform in [1e-5, 1e-3] s;
+    p: every positive parameter at U(0.7, 1.3) x its default, Ts log-uniform in [1e-5, 1e-3] s,
+    drawn again while the controller's parameter check fails (an upper bound such as p/q < 1);
     y: |e_i| < 0.9 ka_i, velocity errors and motor offsets of order 1; xs: U(-1, 1).
     """
     par = controller.parametric
@@ -78,11 +85,16 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
     ref = scenario.reference
     out = []
     for _ in range(count):
-        p = p0.copy()
-        for name in par.positive:
-            sl = par.params.slice(name)
-            p[sl] = p0[sl] * rng.uniform(0.7, 1.3, sl.stop - sl.start)
-        p[par.params.slice("Ts")] = 10 ** rng.uniform(-5, -3)
+        for _attempt in range(_PARAM_DRAWS):
+            p = p0.copy()
+            for name in par.positive:
+                sl = par.params.slice(name)
+                p[sl] = p0[sl] * rng.uniform(0.7, 1.3, sl.stop - sl.start)
+            p[par.params.slice("Ts")] = 10 ** rng.uniform(-5, -3)
+            if np.all(np.asarray(par.param_guard(p)) > 0):
+                break
+        else:
+            raise ValueError(f"random_points: no valid parameter vector in {_PARAM_DRAWS} draws around the defaults")
         t = rng.uniform(0, scenario.T)
         qd = np.array([ref.offsets[i] + sum(s.amplitude * np.sin(s.frequency * t + s.phase) for s in ref.terms[i])
                        for i in range(n)])
@@ -199,7 +211,7 @@ def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
 
 
 def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,
-                       Ts: float = 1e-4, cache_dir: Path | None = None) -> list[Comparison]:
+                       Ts: float = DEFAULT_TS, cache_dir: Path | None = None) -> list[Comparison]:
     """C-driven vs CasADi-driven sampled-data loop, and the standalone C demo's CSV."""
     cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     n = scenario.n
@@ -219,7 +231,7 @@ def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: 
     if proc.returncode != 0:
         raise RuntimeError(f"{px}_demo failed ({proc.returncode}): {proc.stderr}")
     header, data = read_demo_csv(proc.stdout)
-    every = int(round(1e-3 / Ts))
+    every = max(1, math.floor(1e-3 / Ts + 0.5))      # as the demo computes it
     ref_rows = ref_tr.y[::every]
     ref_tau = ref_tr.tau[::every]
     k = min(len(data), len(ref_rows))
@@ -235,7 +247,7 @@ def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: 
     return out
 
 
-def sampled_vs_continuous_check(controller: Controller, scenario: ScenarioParams, *, Ts: float = 1e-4,
+def sampled_vs_continuous_check(controller: Controller, scenario: ScenarioParams, *, Ts: float = DEFAULT_TS,
                                 cache_dir: Path | None = None) -> Comparison:
     """tail_max_abs_e of the sampled-data run at Ts against the continuous-time simulation."""
     cont = Simulator(scenario, controller, cache_dir=cache_dir).run().metrics.tail_max_abs_e

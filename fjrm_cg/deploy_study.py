@@ -59,17 +59,19 @@ def _run_one(name: str, scenario: ScenarioParams, Ts: float, hold: str, cache_di
 
 
 def run_deploy_study(scenario: ScenarioParams, *, Ts_grid: Sequence[float] = DEFAULT_TS_GRID,
-                     holds: Sequence[str] = ("foh", "zoh"), cache_dir: Path | str | None = None,
+                     holds: Sequence[str] | None = None, cache_dir: Path | str | None = None,
                      executor: Executor | None = None, controller: str = "dnismco") -> list[DeployRow]:
     """Run the sampled-data loop of ``controller`` for every (hold, Ts); runs go through
-    ``executor`` (default: a process pool with one worker per core).  A controller runs only
-    the update input models its registry entry offers (DSC: ``foh`` alone)."""
+    ``executor`` (default: a process pool with one worker per core).  ``holds`` defaults to
+    every update input model the controller's registry entry offers (DSC: ``foh`` alone)."""
     entry = controller_entry(controller)
     name = entry.name
+    holds = tuple(holds) if holds is not None else entry.holds
     for hold in holds:
         if hold not in HOLDS:
             raise ParameterError(f"deploy study: hold = {hold!r}: must be one of {', '.join(HOLDS)}")
-    holds = tuple(h for h in holds if h in entry.holds) or entry.holds[:1]
+        if hold not in entry.holds:
+            raise ParameterError(f"deploy study: hold = {hold!r}: {name} offers only {', '.join(entry.holds)}")
     for Ts in Ts_grid:
         if not Ts > 0:
             raise ParameterError(f"deploy study: Ts = {Ts}: must be > 0")

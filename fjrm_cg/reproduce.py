@@ -22,7 +22,7 @@ import numpy as np
 
 from symbolic import DnismcoGains, ScenarioParams, paper_gain_sets
 
-from .cmodule import GENERATED_ROOT, check_controller_module, generate_controller_module
+from .cmodule import generated_root, check_controller_module, generate_controller_module
 from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_constraint
 from .crosscheck import run_crosscheck
 from .figures import plot_reproduce_figures
@@ -90,7 +90,7 @@ def _crosscheck(out: str, cache_dir: str | None, T: float) -> dict:
     controller = build_controller("dnismco", sc)
     standard = ScenarioParams.section4()        # the committed module's demo runs the 10 s case
     fresh = generate_controller_module(controller, standard, Path(out) / "codegen" / "dnismco")
-    committed = GENERATED_ROOT / "dnismco"
+    committed = generated_root() / "dnismco"
     differs = (check_controller_module(controller, standard, committed) if (committed / "manifest.json").is_file()
                else None)
     with tempfile.TemporaryDirectory() as tmp:

@@ -110,8 +110,8 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
     inertia_actual = inertia_extremes(scenario.actual)
     conditions = {name: evaluate_conditions(g, scenario.actual, name, extremes=inertia_actual)
                   for name, g in gain_sets.items()}
-    feas = nearest_feasible(scenario.actual, first)
-    conflicts = {} if feas.feasible else find_conflicts(scenario.actual, first)
+    feas = nearest_feasible(scenario.actual, first, extremes=inertia_actual)
+    conflicts = {} if feas.feasible else find_conflicts(scenario.actual, first, extremes=inertia_actual)
     relaxed = None
     if with_relaxed:
         fixes = {k: r for k, r in conflicts.items() if r.feasible}

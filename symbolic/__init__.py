@@ -16,7 +16,7 @@ from .dsc import DSC_SIGNALS, build_dsc, dsc_param_vector
 from .params import (SAMPLE_TIME, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
                      ReferenceParams, ScenarioParams, SinusoidTerm, TsmdoGains, paper_gain_sets)
 from .plant import PlantModel, build_plant, build_plant_ode_uncertain, split_state
-from .registry import (BASELINES, CONTROLLER_NAMES, CONTROLLERS, PARAMETER_RECORDS, ControllerEntry,
+from .registry import (BASELINES, CONTROLLER_NAMES, CONTROLLERS, ControllerEntry,
                        UnknownControllerError, canonical_name, controller_entry)
 from .signals import (build_disturbance, build_disturbance_uncertain, build_reference,
                       disturbance_amplitudes)
@@ -35,6 +35,6 @@ __all__ = [
     "split_state", "build_disturbance", "build_reference", "build_plant_ode_uncertain",
     "build_disturbance_uncertain", "disturbance_amplitudes", "build_closed_loop", "build_rk4_step",
     "build_plant_rk4", "closed_loop_field", "closed_loop_size",
-    "BASELINES", "CONTROLLER_NAMES", "CONTROLLERS", "PARAMETER_RECORDS", "ControllerEntry",
+    "BASELINES", "CONTROLLER_NAMES", "CONTROLLERS", "ControllerEntry",
     "UnknownControllerError", "canonical_name", "controller_entry",
 ]

@@ -15,25 +15,12 @@ from typing import Callable, Mapping
 import casadi as ca
 
 from .controller import Controller, ParametricController, ParamVector, VectorLayout, rewrap
+from .declare import RecordSymbols
 
-__all__ = ["LawExpressions", "RecordSymbols", "assemble_controller", "unpack_params"]
+__all__ = ["LawExpressions", "assemble_controller", "unpack_params"]
 
 #: Options of every controller Function: common subexpressions eliminated.
 _OPTS = {"cse": True}
-
-
-class RecordSymbols:
-    """The runtime (symbolic) values of a parameter record's fields, by attribute: what a law
-    reads as ``g.K1`` or ``plant.masses``; ``n`` is the number of joints."""
-
-    def __init__(self, values: Mapping[str, object], n: int, **structural: object) -> None:
-        self._values = MappingProxyType({**values, **structural, "n": n})
-
-    def __getattr__(self, name: str) -> object:
-        try:
-            return self._values[name]
-        except KeyError:
-            raise AttributeError(f"no parameter {name!r} (have: {', '.join(self._values)})") from None
 
 
 def unpack_params(pvec: ParamVector, P: ca.SX, n: int, plant_blocks: set[str], **structural: object

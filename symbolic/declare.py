@@ -30,7 +30,7 @@ from typing import Any, Mapping, Sequence
 __all__ = ["ParameterError", "Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TERMS", "TEXT", "RecordKind",
            "Param", "param", "declared", "declarations", "Record", "runtime_blocks", "runtime_values",
            "runtime_docs", "runtime_bounds", "record_from_mapping", "record_to_mapping", "parameter_table",
-           "vector_doc"]
+           "vector_doc", "RecordSymbols"]
 
 
 class ParameterError(ValueError):
@@ -521,7 +521,7 @@ def _allowed(p: Param) -> str:
 def parameter_table(sections: Sequence[tuple[str, type]]) -> str:
     """A Markdown table of every declared field of each ``(section, record class)`` (the
     README's parameter table); nested records are listed by their own sections."""
-    lines = ["| section | key | unit | equations | allowed | C runtime | meaning |",
+    lines = ["| section | key | unit | equations | allowed | C runtime ([nominal] only) | meaning |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
     for section, cls in sections:
         for name, p in declarations(cls):
@@ -531,3 +531,17 @@ def parameter_table(sections: Sequence[tuple[str, type]]) -> str:
             lines.append(f"| {section} | `{name}` | {p.unit or '-'} | {p.eq or '-'} | {cell(_allowed(p))} | "
                          f"{'yes' if p.runtime else 'no'} | {cell(p.doc)} |")
     return "\n".join(lines)
+
+
+class RecordSymbols:
+    """The runtime (symbolic) values of a parameter record's fields, by attribute: what a law
+    reads as ``g.K1`` or ``plant.masses``; ``n`` is the number of joints."""
+
+    def __init__(self, values: Mapping[str, object], n: int, **structural: object) -> None:
+        self._values = MappingProxyType({**values, **structural, "n": n})
+
+    def __getattr__(self, name: str) -> object:
+        try:
+            return self._values[name]
+        except KeyError:
+            raise AttributeError(f"no parameter {name!r} (have: {', '.join(self._values)})") from None

@@ -27,6 +27,7 @@ import casadi as ca
 from . import blocks as B
 from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller, ParamVector, VectorLayout
+from .family import DEFAULT_TS
 from .declare import declarations, declared, runtime_values
 from .params import SAMPLE_TIME, DnismcoGains, DscGains, ParameterError, PlantParams, ReferenceParams
 from .plant import mass_matrix_expr, split_state
@@ -100,7 +101,7 @@ def _dsc_laws(g, nominal, reference: ReferenceParams, t: ca.SX, y: ca.SX,
 
 
 def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams, *, ka: tuple[float, ...],
-              Ts: float = 1e-4) -> Controller:
+              Ts: float = DEFAULT_TS) -> Controller:
     """The DSC baseline behind the common interface (see the module docstring).
 
     ``ka`` [rad] is only the output bound of the guard (the DSC law has no BLF).

@@ -11,10 +11,10 @@ Measured plant state y = [q; dq; qm; dqm] in R^{4n}.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from types import SimpleNamespace
 
 import casadi as ca
 
+from .declare import RecordSymbols, declarations
 from .params import PlantParams
 
 __all__ = ["PlantModel", "build_plant", "build_plant_ode_uncertain", "split_state", "mass_matrix_expr", "coriolis_matrix_expr",
@@ -154,9 +154,8 @@ def build_plant_ode_uncertain(p: PlantParams) -> ca.Function:
     tau = ca.SX.sym("tau", n)
     tau_d = ca.SX.sym("tau_d", n)
     theta = ca.SX.sym("theta", 2 * n)
-    like = SimpleNamespace(n=n, lengths=p.lengths, masses=theta[:n], link_inertias=theta[n:],
-                           stiffness=p.stiffness, motor_inertias=p.motor_inertias, gravity=p.gravity,
-                           friction=p.friction)
+    like = RecordSymbols({**{k: getattr(p, k) for k, _ in declarations(p)}, "masses": theta[:n],
+                          "link_inertias": theta[n:]}, n)
     dy = _plant_expressions(like, q, dq, qm, dqm, tau, tau_d)["dy"]
     return ca.Function("fjrm_plant_ode_u", [ca.vertcat(q, dq, qm, dqm), tau, tau_d, theta], [dy],
                        ["y", "tau", "tau_d", "theta"], ["dy"])

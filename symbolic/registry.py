@@ -15,10 +15,10 @@ from types import MappingProxyType
 from typing import Callable
 
 from .controller import Controller
-from .declare import ParameterError
+from .declare import ParameterError, RecordKind, declarations
 from .dnismco import HOLDS, VARIANTS, build_dnismco
 from .dsc import build_dsc
-from .params import DnismcoGains, DscGains, PlantParams, ScenarioParams
+from .params import DnismcoGains, DscGains, ScenarioParams
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "UnknownControllerError",
            "canonical_name", "controller_entry"]
@@ -72,11 +72,20 @@ class ControllerEntry:
 _BLF_GUARD = "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined"
 
 
+def _section_of(record_type: type) -> str:
+    """The scenario field that holds a record of ``record_type`` (e.g. NN-TSMD's observer gains)."""
+    for name, p in declarations(ScenarioParams):
+        if isinstance(p.kind, RecordKind) and p.kind.cls is record_type:
+            return name
+    raise KeyError(f"ScenarioParams has no section of type {record_type.__name__}")
+
+
 def _family(name: str) -> Callable[[ScenarioParams, str, float], Controller]:
     variant = VARIANTS[name]
+    section = _section_of(variant.observer.gains) if variant.observer.gains is not None else None
 
     def build(sc: ScenarioParams, hold: str, Ts: float) -> Controller:
-        observer_gains = getattr(sc, "tsmdo") if variant.observer.gains is not None else None
+        observer_gains = getattr(sc, section) if section is not None else None
         return build_dnismco(sc.nominal, sc.gains, sc.reference, variant=variant, hold=hold, Ts=Ts,
                              observer_gains=observer_gains)
     return build
@@ -105,11 +114,6 @@ CONTROLLERS = MappingProxyType({e.name: e for e in (
 CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLERS)
 #: The baselines of Section 4, in the paper's order of comparisons I-IV.
 BASELINES: tuple[str, ...] = tuple(k for k, e in CONTROLLERS.items() if e.baseline)
-#: Records whose fields a scenario may set (for the docs' parameter table).
-PARAMETER_RECORDS: tuple[type, ...] = (PlantParams,) + tuple(dict.fromkeys(
-    r for e in CONTROLLERS.values() for r in e.records))
-
-
 def canonical_name(name: str, *, owner: str = "controller") -> str:
     """``nn-tsmd`` -> ``nn_tsmd``; raises :class:`UnknownControllerError` for unknown names."""
     key = str(name).strip().lower().replace("-", "_")

@@ -81,6 +81,8 @@ def test_registry_entries_build_and_describe_themselves(name, section4):
     c = entry.build(section4)
     assert c.name == name and entry.label
     assert len(c.parametric.param_docs) == len(c.parametric.params.blocks)
+    for record in entry.records:        # every runtime field of its records is a block of p
+        assert {k for k, p in declarations(record) if p.runtime} <= set(c.parametric.params.names)
     assert all(h in HOLDS for h in entry.holds)
     with pytest.raises(ParameterError):
         entry.build(section4, hold="cubic")

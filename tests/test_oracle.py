@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from symbolic import DNISMCO_SIGNALS, ScenarioParams, build_dnismco, build_plant
-from verification.numpy_oracle import DnismcoOracle, plant_ode, reference
+from verification.numpy_oracle import FamilyOracle, plant_ode, reference
 
 #: Two independent double-precision evaluations of the same formulas differ by rounding
 #: only; 1e-10 relative (the issue's bound) is still ~1e6 ulp of headroom.
@@ -52,7 +52,7 @@ def test_plant_ode_matches_oracle(links):
 def test_dnismco_matches_oracle(links, output):
     sc = ScenarioParams.section4(links=links)
     ctrl = build_dnismco(sc.nominal, sc.gains, sc.reference)
-    oracle = DnismcoOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
+    oracle = FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
     fn = ctrl.output if output == "tau" else ctrl.dynamics
     rng = np.random.default_rng(20 + links)
     worst = 0.0
@@ -66,7 +66,7 @@ def test_dnismco_matches_oracle(links, output):
 def test_dnismco_init_matches_oracle(links):
     sc = ScenarioParams.section4(links=links)
     ctrl = build_dnismco(sc.nominal, sc.gains, sc.reference)
-    oracle = DnismcoOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
+    oracle = FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
     y0 = np.array(sc.initial.vector)
     xi0 = np.asarray(ctrl.init(0.0, y0)).ravel()
     assert _rel(xi0, oracle.init(0.0, y0)) < ORACLE_RTOL
@@ -84,7 +84,7 @@ def test_oracle_comparison_can_fail():
     import dataclasses
     sc = ScenarioParams.section4()
     ctrl = build_dnismco(sc.nominal, sc.gains, sc.reference)
-    wrong = DnismcoOracle(nominal=sc.nominal, gains=dataclasses.replace(sc.gains, k2=20.0 * (1 + 1e-6)),
+    wrong = FamilyOracle(nominal=sc.nominal, gains=dataclasses.replace(sc.gains, k2=20.0 * (1 + 1e-6)),
                           ref=sc.reference)
     rng = np.random.default_rng(0)
     t, y, xi = _random_point(rng, sc, ctrl.nx)
@@ -98,7 +98,7 @@ def test_sampled_update_matches_oracle(links):
     from fjrm_cg.sampled import controller_params
     sc = ScenarioParams.section4(links=links)
     ctrl = build_dnismco(sc.nominal, sc.gains, sc.reference)
-    oracle = DnismcoOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
+    oracle = FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
     f = ctrl.step_function()
     rng = np.random.default_rng(40 + links)
     worst_tau = worst_x = 0.0
@@ -115,7 +115,7 @@ def test_sampled_update_matches_oracle(links):
 
 def _baseline_oracle(name, sc):
     from symbolic import DscGains
-    from verification.numpy_oracle import DscOracle, FamilyOracle
+    from verification.numpy_oracle import DscOracle
     if name == "dsc":
         d = DscGains()
         return DscOracle(nominal=sc.nominal, c=(d.c1, d.c2, d.c3, d.c4), tau_f=d.tau_f, gamma=d.gamma_S,

@@ -4,6 +4,6 @@ Checks return :class:`CheckResult` records; the CLI prints them.
 """
 
 from .checks import CheckResult
-from .numpy_oracle import DnismcoOracle, NumpyClosedLoop
+from .numpy_oracle import FamilyOracle, NumpyClosedLoop
 
-__all__ = ["CheckResult", "DnismcoOracle", "NumpyClosedLoop"]
+__all__ = ["CheckResult", "FamilyOracle", "NumpyClosedLoop"]

@@ -25,6 +25,10 @@ __all__ = ["InertiaExtremes", "inertia_extremes", "Condition", "ConditionResult"
 INERTIA_GRID_POINTS = 200_000
 #: The grid points the local refinement starts from (for each extreme).
 INERTIA_REFINE_STARTS = 8
+#: Below this many grid points per angle (n >= 8) seeded uniform points replace the grid.
+INERTIA_MIN_PER_ANGLE = 6
+#: Seed of those points.
+INERTIA_SEED = 20261214
 
 
 @dataclass(frozen=True)
@@ -119,22 +123,31 @@ def inertia_extremes(plant: PlantParams, *, grid: int = 7201) -> InertiaExtremes
                                method="M affine in cos q2: lambda_max convex, lambda_min concave, extremes at "
                                       f"q2 in {{0, pi}}; confirmed on a {grid}-point grid of q2",
                                grid_check=float(check))
-    per = max(4, int(INERTIA_GRID_POINTS ** (1.0 / (n - 1))))
-    axis = np.linspace(-np.pi, np.pi, per, endpoint=False)
-    rel = np.array(list(itertools.product(axis, repeat=n - 1)))
+    per = int(INERTIA_GRID_POINTS ** (1.0 / (n - 1)))
+    if per >= INERTIA_MIN_PER_ANGLE:
+        axis = np.linspace(-np.pi, np.pi, per, endpoint=False)
+        rel = np.array(list(itertools.product(axis, repeat=n - 1)))
+        coverage = f"grid of {per}^{n - 1} = {rel.shape[0]} points (step {360 / per:.3g} deg)"
+    else:      # a grid this coarse says little: seeded uniform points, as many
+        rel = np.random.default_rng(INERTIA_SEED).uniform(-np.pi, np.pi, (INERTIA_GRID_POINTS, n - 1))
+        coverage = f"{INERTIA_GRID_POINTS} seeded uniform points (seed {INERTIA_SEED}; a grid would have " \
+                   f"{per} per angle)"
     vals = _eig_batch(plant, rel)
     k = min(INERTIA_REFINE_STARTS, rel.shape[0])
     lo_idx = np.argsort(vals[:, 0])[:k]
     hi_idx = np.argsort(-vals[:, -1])[:k]
     lo, q_lo = _refine(plant, rel[lo_idx], 1.0)
     hi, q_hi = _refine(plant, rel[hi_idx], -1.0)
-    lo, hi = min(lo, float(vals[lo_idx[0], 0])), max(hi, float(vals[hi_idx[0], -1]))
-    improve = max(float(vals[lo_idx[0], 0]) - lo, hi - float(vals[hi_idx[0], -1]))
+    grid_lo, grid_hi = float(vals[lo_idx[0], 0]), float(vals[hi_idx[0], -1])
+    if grid_lo < lo:       # the refinement did not improve on the best point: report that point
+        lo, q_lo = grid_lo, rel[lo_idx[0]]
+    if grid_hi > hi:
+        hi, q_hi = grid_hi, rel[hi_idx[0]]
+    improve = max(grid_lo - lo, hi - grid_hi)
     return InertiaExtremes(lambda_min=float(lo), lambda_max=float(hi), q_at_min=tuple(float(v) for v in q_lo),
                            q_at_max=tuple(float(v) for v in q_hi),
-                           method=f"{n} links, M depends on the relative angles q2..q{n}: grid of {per}^{n - 1} = "
-                                  f"{rel.shape[0]} points (step {360 / per:.3g} deg), then IPOPT on the Rayleigh "
-                                  f"quotient from the {k} best grid points of each extreme",
+                           method=f"{n} links, M depends on the relative angles q2..q{n}: {coverage}, then IPOPT "
+                                  f"on the Rayleigh quotient from the {k} best points of each extreme",
                            grid_check=float(improve))
 
 

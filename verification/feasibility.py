@@ -9,7 +9,8 @@ import numpy as np
 
 from symbolic import DnismcoGains, PlantParams, declared
 
-from .conditions import CONDITIONS, condition_inputs, plant_quantities, plant_symbols
+from .conditions import (CONDITIONS, InertiaExtremes, condition_inputs, inertia_extremes, plant_quantities,
+                         plant_symbols)
 
 __all__ = ["STARTS", "FEASIBILITY_TOL", "FeasibilityResult", "free_gains", "nearest_feasible", "find_conflicts",
            "gains_from_solution"]
@@ -70,7 +71,8 @@ STARTS = tuple({"zeta1": z1, "zeta2": z2, "eta_C": eta, "eta_G": eta, "Lambda": 
                for z1 in (None, 1e-3) for z2 in (None, 1e4) for eta in (None, 0.05) for lam in (None, 0.1))
 
 
-def nearest_feasible(plant: PlantParams, g0: DnismcoGains, *, exclude: tuple[str, ...] = ()) -> FeasibilityResult:
+def nearest_feasible(plant: PlantParams, g0: DnismcoGains, *, exclude: tuple[str, ...] = (),
+                     extremes: InertiaExtremes | None = None) -> FeasibilityResult:
     """Minimise sum (ln g - ln g0)^2 subject to every evaluable condition not in ``exclude``.
 
     The problem is not convex (from g0 alone IPOPT can stop at a point of local
@@ -79,7 +81,7 @@ def nearest_feasible(plant: PlantParams, g0: DnismcoGains, *, exclude: tuple[str
     solution nearest to g0 is kept; a run that never finds a feasible point reports the
     smallest violation it reached.
     """
-    prob = _Problem(plant, g0, exclude)
+    prob = _Problem(plant, g0, exclude, extremes)
     best: FeasibilityResult | None = None
     for start in STARTS:
         x0 = prob.start_point({k: v for k, v in start.items() if v is not None})
@@ -99,9 +101,10 @@ def nearest_feasible(plant: PlantParams, g0: DnismcoGains, *, exclude: tuple[str
 class _Problem:
     """The condition constraints over z = ln(gains)."""
 
-    def __init__(self, plant: PlantParams, g0: DnismcoGains, exclude: tuple[str, ...]) -> None:
+    def __init__(self, plant: PlantParams, g0: DnismcoGains, exclude: tuple[str, ...],
+                 extremes: InertiaExtremes | None) -> None:
         n = plant.n
-        pl = plant_quantities(plant)
+        pl = plant_quantities(plant, extremes)
         self.free = free_gains(type(g0), n)
         self.z = ca.SX.sym("z", len(self.free))
         # Uniform diagonal gains: one scalar per gain, the same on every joint.
@@ -153,14 +156,12 @@ class _Problem:
                                   worst_violation=viol), zs)
 
 
-def find_conflicts(plant: PlantParams, g0: DnismcoGains) -> dict[str, FeasibilityResult]:
+def find_conflicts(plant: PlantParams, g0: DnismcoGains, *,
+                   extremes: InertiaExtremes | None = None) -> dict[str, FeasibilityResult]:
     """For each evaluable condition, the search without it: the conditions whose removal makes
     the rest feasible are the ones in conflict."""
-    out = {}
-    for c in CONDITIONS:
-        if c.evaluable:
-            out[c.key] = nearest_feasible(plant, g0, exclude=(c.key,))
-    return out
+    ext = extremes if extremes is not None else inertia_extremes(plant)
+    return {c.key: nearest_feasible(plant, g0, exclude=(c.key,), extremes=ext) for c in CONDITIONS if c.evaluable}
 
 
 def gains_from_solution(g0: DnismcoGains, solution: dict[str, float]) -> DnismcoGains:

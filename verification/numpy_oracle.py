@@ -20,7 +20,7 @@ from symbolic import (DisturbanceParams, DnismcoGains, PlantParams, ReferencePar
 __all__ = [
     "section4_M", "section4_C", "section4_G",
     "mass_matrix", "mass_matrix_partials", "coriolis_matrix", "gravity_vector", "plant_ode",
-    "reference", "disturbance", "DnismcoOracle", "NumpyClosedLoop", "FamilyOracle", "DscOracle",
+    "reference", "disturbance", "NumpyClosedLoop", "FamilyOracle", "DscOracle",
 ]
 
 
@@ -144,103 +144,144 @@ def _phi2(y: np.ndarray | float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class DnismcoOracle:
-    """DNISMCO written directly from (5), (21), (38)-(49), (25), (33)-(36) in numpy."""
+class FamilyOracle:
+    """DNISMCO and the baselines of its family written directly in numpy from (5), (21),
+    (38)-(49), (25), (33)-(36) and the reading notes, independent of the CasADi code:
+
+    ``dnismco``; LSS (s = de + k1 e, s_m = de_m + k1 e_m, no integral terms); NNC
+    (tauD_hat = 0); NN-TSMD (terminal sliding-mode observer instead of the DO); SNNC (one
+    RBFNN per joint for the lumped term C_NN (...) + G_NN).  State layouts as in
+    :func:`symbolic.dnismco_layout`.
+    """
 
     nominal: PlantParams
     gains: DnismcoGains
     ref: ReferenceParams
+    variant: str = "dnismco"                       # "dnismco", "lss", "nnc", "nn_tsmd", "snnc"
+    tsmdo: tuple[float, float, float] = (50.0, 0.6, 20.0)   # beta, p/q, l_d + eta_o
 
     @property
     def n(self) -> int:
         return self.nominal.n
 
+    def _sizes(self) -> list[tuple[str, int]]:
+        n, l = self.nominal.n, self.gains.nodes
+        nn = [("W_S", n * l)] if self.variant == "snnc" else [("W_C", n * n * l), ("W_G", n * l)]
+        obs = {"nnc": [], "nn_tsmd": [("zeta_o", n), ("int_sig", n)]}.get(self.variant, [("p", n)])
+        return [("int_e", n), ("int_em", n)] + nn + obs + [("a", n), ("b", n)]
+
     @property
     def nx(self) -> int:
-        n, l = self.n, self.gains.nodes
-        return 5 * n + n * n * l + n * l
+        return sum(s for _, s in self._sizes())
 
-    def _split(self, xi: np.ndarray) -> tuple[np.ndarray, ...]:
-        n, l = self.n, self.gains.nodes
-        sizes = [n, n, n * n * l, n * l, n, n, n]
-        return tuple(np.split(xi, np.cumsum(sizes)[:-1]))
-
-    def _basis(self, z: np.ndarray) -> np.ndarray:
-        g = self.gains
-        mu = np.linspace(g.centre_span[0], g.centre_span[1], g.nodes)
-        return np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * g.b ** 2))
+    def _split(self, xi: np.ndarray) -> dict[str, np.ndarray]:
+        parts, off = {}, 0
+        for name, size in self._sizes():
+            parts[name] = xi[off:off + size]
+            off += size
+        return parts
 
     def evaluate(self, t: float, y: np.ndarray, xi: np.ndarray) -> dict[str, np.ndarray]:
         """All signals, the torque ``tau`` and the state derivative ``dxi``."""
-        n, g, l = self.n, self.gains, self.gains.nodes
+        n, g, l = self.nominal.n, self.gains, self.gains.nodes
+        parts = self._split(xi)
         q, dq, qm, dqm = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
-        int_e, int_em, W_C, W_G, p, a, b = self._split(xi)
         qd, dqd, ddqd = reference(self.ref, t)
-        K = np.asarray(self.nominal.stiffness)
-        Jm = np.asarray(self.nominal.motor_inertias)
+        K, Jm = np.asarray(self.nominal.stiffness), np.asarray(self.nominal.motor_inertias)
         K1, K2 = np.asarray(g.K1), np.asarray(g.K2)
         Lam, Ko, ka = np.asarray(g.Lambda), np.asarray(g.Ko), np.asarray(g.ka)
+        k1 = g.k1
+        k2 = 0.0 if self.variant == "lss" else g.k2
         M_no = mass_matrix(self.nominal, q)
+        mu = np.linspace(g.centre_span[0], g.centre_span[1], l)
 
-        e = q - qd
-        de = dq - dqd
-        s = de + g.k1 * e + g.k2 * int_e
+        def basis(z: np.ndarray) -> np.ndarray:
+            return np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * g.b ** 2))
+
+        e, de = q - qd, dq - dqd
+        int_e, int_em = parts["int_e"], parts["int_em"]
+        s = de + k1 * e + k2 * int_e
         Psi = e / (ka ** 2 - e ** 2)
-        hC = self._basis(np.concatenate([q, dq]))
-        hG = self._basis(q)
-        WC = W_C.reshape(n, n, l)
-        WG = W_G.reshape(n, l)
-        C_NN = WC @ hC
-        G_NN = WG @ hG
-        Delta_hat = p + Ko * dq
-        tauD_hat = M_no @ Delta_hat
-        qmd = (-K1 * s - Psi + M_no @ (ddqd - g.k1 * de - g.k2 * e)
-               + C_NN @ (dqd - g.k1 * e - g.k2 * int_e) + G_NN - tauD_hat) / K + qd
-        dqmd_hat = (qmd - a) / g.zeta1
-        ddqmd_hat = (dqmd_hat - b) / g.zeta2
-        em = qm - qmd
-        dem = dqm - dqmd_hat
-        sm = dem + g.k1 * em + g.k2 * int_em
-        tau = -K2 * sm - em + Jm * (ddqmd_hat - g.k1 * dem - g.k2 * em) + K * (qmd - qd)
-        r = -de - Lam * e
-        dqr = dqd - Lam * e
-        dWC = g.gamma_C * (hC[None, None, :] * (r[:, None] * dqr[None, :])[:, :, None]) - g.gamma_C * g.eta_C * WC
-        dWG = g.gamma_G * (r[:, None] * hG[None, :]) - g.gamma_G * g.eta_G * WG
-        dp = -Ko * (np.linalg.solve(M_no, K * (qm - q) - C_NN @ dq - G_NN) + Delta_hat)
-        dxi = np.concatenate([e, em, dWC.ravel(), dWG.ravel(), dp, dqmd_hat, ddqmd_hat])
-        do_input = -Ko * (np.linalg.solve(M_no, K * (qm - q) - C_NN @ dq - G_NN) + Ko * dq)
-        return dict(e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat, ddqmd_hat=ddqmd_hat,
-                    em=em, dem=dem, sm=sm, Delta_hat=Delta_hat, tauD_hat=tauD_hat,
-                    C_NN=C_NN.ravel(), G_NN=G_NN, r=r, dqr=dqr, tau=tau, dxi=dxi,
-                    drive_C=(dWC + g.gamma_C * g.eta_C * WC).ravel(),
-                    drive_G=(dWG + g.gamma_G * g.eta_G * WG).ravel(), do_input=do_input)
+        r, dqr = -de - Lam * e, dqd - Lam * e
+        if self.variant == "snnc":
+            hS = basis(np.concatenate([q, dq]))
+            WS = parts["W_S"].reshape(n, l)
+            G_NN = WS @ hS
+            C_NN = np.zeros((n, n))
+            term, accel_model = G_NN, G_NN
+            drives = [(g.gamma_G * (r[:, None] * hS[None, :])).ravel()]
+            dW = [drives[0] - g.gamma_G * g.eta_G * WS.ravel()]
+        else:
+            hC, hG = basis(np.concatenate([q, dq])), basis(q)
+            WC, WG = parts["W_C"].reshape(n, n, l), parts["W_G"].reshape(n, l)
+            C_NN, G_NN = WC @ hC, WG @ hG
+            term = C_NN @ (dqd - k1 * e - k2 * int_e) + G_NN
+            accel_model = C_NN @ dq + G_NN
+            drives = [(g.gamma_C * hC[None, None, :] * (r[:, None] * dqr[None, :])[:, :, None]).ravel(),
+                      (g.gamma_G * r[:, None] * hG[None, :]).ravel()]
+            dW = [drives[0] - g.gamma_C * g.eta_C * WC.ravel(), drives[1] - g.gamma_G * g.eta_G * WG.ravel()]
+        na = np.linalg.solve(M_no, K * (qm - q) - accel_model)
+        do_input = np.zeros(n)
+        if self.variant == "nnc":
+            Dh, obs = np.zeros(n), []
+        elif self.variant == "nn_tsmd":
+            beta, power, sw = self.tsmdo
+            z = dq - parts["zeta_o"]
+            sz = np.sign(z) * np.abs(z) ** power
+            so = z + beta * parts["int_sig"]
+            Dh = beta * sz + sw * np.sign(so)
+            obs = [na + Dh, sz]
+        else:
+            Dh = parts["p"] + Ko * dq
+            obs = [-Ko * (na + Dh)]
+            do_input = -Ko * (na + Ko * dq)
+        tauD_hat = M_no @ Dh
+        qmd = (-K1 * s - Psi + M_no @ (ddqd - k1 * de - k2 * e) + term - tauD_hat) / K + qd
+        a, b = parts["a"], parts["b"]
+        dqmd = (qmd - a) / g.zeta1
+        ddqmd = (dqmd - b) / g.zeta2
+        em, dem = qm - qmd, dqm - dqmd
+        sm = dem + k1 * em + k2 * int_em
+        tau = -K2 * sm - em + Jm * (ddqmd - k1 * dem - k2 * em) + K * (qmd - qd)
+        dxi = np.concatenate([e, em, *dW, *obs, dqmd, ddqmd])
+        out = dict(e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd, ddqmd_hat=ddqmd, em=em, dem=dem, sm=sm,
+                   Delta_hat=Dh, tauD_hat=tauD_hat, C_NN=C_NN.ravel(), G_NN=G_NN, r=r, dqr=dqr, tau=tau, dxi=dxi,
+                   do_input=do_input)
+        out.update(zip(("drive_C", "drive_G") if self.variant != "snnc" else ("drive_S",), drives))
+        return out
 
     def sampled_step(self, t: float, y: np.ndarray, xs: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-        """(tau, xs_next) of the sampled-data controller, xs = [xi; qmd_prev; do_input_prev]:
+        """(tau, xs_next) of the sampled-data DNISMCO, xs = [xi; qmd_prev; do_input_prev]:
         rectangle-rule integrals, exponential Euler weights, ETD2 observer, FOH filters."""
+        if self.variant != "dnismco":
+            raise ValueError(f"sampled_step: written for dnismco, not {self.variant}")
         n, g = self.n, self.gains
         xi, qmd_prev, c_prev = xs[:self.nx], xs[self.nx:self.nx + n], xs[self.nx + n:]
-        int_e, int_em, W_C, W_G, p, a, b = self._split(xi)
+        x = self._split(xi)
         sig = self.evaluate(t, y, xi)
         Ko = np.asarray(g.Ko)
         lam_C, lam_G = g.gamma_C * g.eta_C, g.gamma_G * g.eta_G
-        W_C1 = np.exp(-lam_C * Ts) * W_C + Ts * _phi1(-lam_C * Ts) * sig["drive_C"]
-        W_G1 = np.exp(-lam_G * Ts) * W_G + Ts * _phi1(-lam_G * Ts) * sig["drive_G"]
+        W_C1 = np.exp(-lam_C * Ts) * x["W_C"] + Ts * _phi1(-lam_C * Ts) * sig["drive_C"]
+        W_G1 = np.exp(-lam_G * Ts) * x["W_G"] + Ts * _phi1(-lam_G * Ts) * sig["drive_G"]
         c = sig["do_input"]
-        p1 = np.exp(-Ko * Ts) * p + Ts * _phi1(-Ko * Ts) * c + Ts * _phi2(-Ko * Ts) * (c - c_prev)
+        p1 = np.exp(-Ko * Ts) * x["p"] + Ts * _phi1(-Ko * Ts) * c + Ts * _phi2(-Ko * Ts) * (c - c_prev)
         l1, l2 = 1 / g.zeta1, 1 / g.zeta2
         E1, E2 = np.exp(-l1 * Ts), np.exp(-l2 * Ts)
+        a, b = x["a"], x["b"]
         u = sig["qmd"]
         v = (u - qmd_prev) / Ts
         w0 = (u - a) * l1
         a1 = u + v * Ts - g.zeta1 * (v + (w0 - v) * E1)
         b1 = E2 * b + (1 - E2) * v + (w0 - v) * l2 * (E1 - E2) / (l2 - l1) if l1 != l2 else \
             E2 * b + (1 - E2) * v + (w0 - v) * l2 * Ts * E2
-        xs1 = np.concatenate([int_e + Ts * sig["e"], int_em + Ts * sig["em"], W_C1, W_G1, p1, a1, b1, u, c])
+        xs1 = np.concatenate([x["int_e"] + Ts * sig["e"], x["int_em"] + Ts * sig["em"], W_C1, W_G1, p1, a1, b1,
+                              u, c])
         return sig["tau"], xs1
 
     def init(self, t0: float, y0: np.ndarray) -> np.ndarray:
-        """xi0: zero integrals and weights, p = -Ko dq0, a = qmd(0), b = 0."""
+        """xi0 of DNISMCO: zero integrals and weights, p = -Ko dq0, a = qmd(0), b = 0."""
+        if self.variant != "dnismco":
+            raise ValueError(f"init: written for dnismco, not {self.variant}")
         n = self.n
         xi = np.zeros(self.nx)
         sizes = np.cumsum([n, n, n * n * self.gains.nodes, n * self.gains.nodes])
@@ -256,11 +297,11 @@ class NumpyClosedLoop:
     scenario: ScenarioParams
 
     @property
-    def controller(self) -> DnismcoOracle:
+    def controller(self) -> FamilyOracle:
         sc = self.scenario
-        return DnismcoOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
+        return FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
 
-    def rhs(self, ctrl: DnismcoOracle, t: float, x: np.ndarray) -> np.ndarray:
+    def rhs(self, ctrl: FamilyOracle, t: float, x: np.ndarray) -> np.ndarray:
         sc = self.scenario
         n4 = 4 * sc.n
         y, xi = x[:n4], x[n4:]
@@ -285,91 +326,6 @@ class NumpyClosedLoop:
             k4 = self.rhs(ctrl, t + dt, x + dt * k3)
             x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         return x
-
-
-@dataclass(frozen=True)
-class FamilyOracle:
-    """The baselines of the DNISMCO family in numpy, from the reading notes' equations:
-
-    LSS (s = de + k1 e, s_m = de_m + k1 e_m, no integral terms), NNC (tauD_hat = 0), NN-TSMD
-    (terminal sliding-mode observer instead of the DO) and SNNC (one RBFNN per joint for the
-    lumped term C_NN (...) + G_NN).  State layouts as in :func:`symbolic.dnismco_layout`.
-    """
-
-    nominal: PlantParams
-    gains: DnismcoGains
-    ref: ReferenceParams
-    variant: str                                   # "lss", "nnc", "nn_tsmd", "snnc"
-    tsmdo: tuple[float, float, float] = (50.0, 0.6, 20.0)   # beta, p/q, l_d + eta_o
-
-    def _sizes(self) -> list[tuple[str, int]]:
-        n, l = self.nominal.n, self.gains.nodes
-        nn = [("W_S", n * l)] if self.variant == "snnc" else [("W_C", n * n * l), ("W_G", n * l)]
-        obs = {"nnc": [], "nn_tsmd": [("zeta_o", n), ("int_sig", n)]}.get(self.variant, [("p", n)])
-        return [("int_e", n), ("int_em", n)] + nn + obs + [("a", n), ("b", n)]
-
-    @property
-    def nx(self) -> int:
-        return sum(s for _, s in self._sizes())
-
-    def evaluate(self, t: float, y: np.ndarray, xi: np.ndarray) -> dict[str, np.ndarray]:
-        n, g, l = self.nominal.n, self.gains, self.gains.nodes
-        parts, off = {}, 0
-        for name, size in self._sizes():
-            parts[name] = xi[off:off + size]
-            off += size
-        q, dq, qm, dqm = y[:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:]
-        qd, dqd, ddqd = reference(self.ref, t)
-        K, Jm = np.asarray(self.nominal.stiffness), np.asarray(self.nominal.motor_inertias)
-        K1, K2 = np.asarray(g.K1), np.asarray(g.K2)
-        Lam, Ko, ka = np.asarray(g.Lambda), np.asarray(g.Ko), np.asarray(g.ka)
-        k1 = g.k1
-        k2 = 0.0 if self.variant == "lss" else g.k2
-        M_no = mass_matrix(self.nominal, q)
-        mu = np.linspace(g.centre_span[0], g.centre_span[1], l)
-        basis = lambda z: np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * g.b ** 2))  # noqa: E731
-        e, de = q - qd, dq - dqd
-        int_e, int_em = parts["int_e"], parts["int_em"]
-        s = de + k1 * e + k2 * int_e
-        Psi = e / (ka ** 2 - e ** 2)
-        r, dqr = -de - Lam * e, dqd - Lam * e
-        if self.variant == "snnc":
-            hS = basis(np.concatenate([q, dq]))
-            WS = parts["W_S"].reshape(n, l)
-            F = WS @ hS
-            term, accel_model = F, F
-            dW = [(g.gamma_G * (r[:, None] * hS[None, :]) - g.gamma_G * g.eta_G * WS).ravel()]
-        else:
-            hC, hG = basis(np.concatenate([q, dq])), basis(q)
-            WC, WG = parts["W_C"].reshape(n, n, l), parts["W_G"].reshape(n, l)
-            C_NN, G_NN = WC @ hC, WG @ hG
-            term = C_NN @ (dqd - k1 * e - k2 * int_e) + G_NN
-            accel_model = C_NN @ dq + G_NN
-            dW = [(g.gamma_C * hC[None, None, :] * (r[:, None] * dqr[None, :])[:, :, None]
-                   - g.gamma_C * g.eta_C * WC).ravel(),
-                  (g.gamma_G * r[:, None] * hG[None, :] - g.gamma_G * g.eta_G * WG).ravel()]
-        na = np.linalg.solve(M_no, K * (qm - q) - accel_model)
-        if self.variant == "nnc":
-            Dh, obs = np.zeros(n), []
-        elif self.variant == "nn_tsmd":
-            beta, power, sw = self.tsmdo
-            z = dq - parts["zeta_o"]
-            sz = np.sign(z) * np.abs(z) ** power
-            so = z + beta * parts["int_sig"]
-            Dh = beta * sz + sw * np.sign(so)
-            obs = [na + Dh, sz]
-        else:
-            Dh = parts["p"] + Ko * dq
-            obs = [-Ko * (na + Dh)]
-        qmd = (-K1 * s - Psi + M_no @ (ddqd - k1 * de - k2 * e) + term - M_no @ Dh) / K + qd
-        a, b = parts["a"], parts["b"]
-        dqmd = (qmd - a) / g.zeta1
-        ddqmd = (dqmd - b) / g.zeta2
-        em, dem = qm - qmd, dqm - dqmd
-        sm = dem + k1 * em + k2 * int_em
-        tau = -K2 * sm - em + Jm * (ddqmd - k1 * dem - k2 * em) + K * (qmd - qd)
-        dxi = np.concatenate([e, em, *dW, *obs, dqmd, ddqmd])
-        return {"tau": tau, "dxi": dxi, "qmd": qmd}
 
 
 @dataclass(frozen=True)
