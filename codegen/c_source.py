@@ -12,6 +12,9 @@ from .spec import STATUS_CODES, ModuleSpec
 __all__ = ["source_text"]
 
 def source_text(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
+    # The kernel's work arrays, on the stack of every API function (README "The generated C").
+    kernel_work = ("  const casadi_real *arg[K_SZ_ARG];\n  casadi_real *res[K_SZ_RES];\n"
+                   "  casadi_int iw[K_SZ_IW];\n  casadi_real w[K_SZ_W];\n")
     P = spec.prefix.upper()
     px = spec.prefix
     k_pcheck = kernels[2]
@@ -60,11 +63,7 @@ static int all_finite(const double *v, int n) {{
 
 /* Every pg_i must be > 0 (also false for NaN). */
 static int params_ok(const double *p) {{
-  const casadi_real *arg[K_SZ_ARG];
-  casadi_real *res[K_SZ_RES];
-  casadi_int iw[K_SZ_IW];
-  casadi_real w[K_SZ_W];
-  double pg[{k_pcheck.numel_out(0)}];
+{kernel_work}  double pg[{k_pcheck.numel_out(0)}];
   int i;
   arg[0] = p;
   res[0] = pg;
@@ -89,11 +88,7 @@ const char *{px}_status_string(int status) {{
 }}
 
 int {px}_init(double t0, {meas_args}{p_arg}, double *{xi}) {{
-  const casadi_real *arg[K_SZ_ARG];
-  casadi_real *res[K_SZ_RES];
-  casadi_int iw[K_SZ_IW];
-  casadi_real w[K_SZ_W];
-  double y[{P}_NY];
+{kernel_work}  double y[{P}_NY];
   double xi_new[{P}_NX];
   int i;
   if ({null_meas}{p_null} || !{xi}) return {P}_ERR_NULL;
@@ -111,11 +106,7 @@ int {px}_init(double t0, {meas_args}{p_arg}, double *{xi}) {{
 }}
 
 int {px}_step(double t, {meas_args}, double *{xi}{p_arg}, double *{u}) {{
-  const casadi_real *arg[K_SZ_ARG];
-  casadi_real *res[K_SZ_RES];
-  casadi_int iw[K_SZ_IW];
-  casadi_real w[K_SZ_W];
-  double y[{P}_NY];
+{kernel_work}  double y[{P}_NY];
   double xi_new[{P}_NX];
   double u_new[{P}_NU];
   double g[{P}_NG];

@@ -11,12 +11,15 @@ Nothing here knows about robots; nothing here prints, changes directory, or uses
 
 from __future__ import annotations
 
+import atexit
 import hashlib
+import logging
 import os
 import re
 import shutil
 import subprocess
 import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -36,6 +39,7 @@ __all__ = [
     "load",
     "find_compiler",
     "compile_cached",
+    "compile_and_load",
 ]
 
 #: Warnings are errors; the generated C must be clean ISO C99.  Never -ffast-math.
@@ -173,24 +177,109 @@ def load(library: Path | str, function_name: str) -> ca.Function:
         raise CodegenError(f"load: cannot load {function_name!r} from {library}: {exc}") from exc
 
 
+#: Temporary files of interrupted builds older than this are removed from a cache [s].
+STALE_TMP_AGE = 86_400.0
+
+#: Where the cache reports a rebuild or a fallback (one line each; the CLI prints them).
+log = logging.getLogger("fjrm_cg.cache")
+
+_private_cache: Path | None = None
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _private() -> Path:
+    """A per-process temporary cache (removed at exit), when the configured one is unusable."""
+    global _private_cache
+    if _private_cache is None:
+        _private_cache = Path(tempfile.mkdtemp(prefix="fjrm-cg-cache-"))
+        atexit.register(shutil.rmtree, _private_cache, True)
+    return _private_cache
+
+
+def _usable(cache: Path) -> Path:
+    """``cache``, created if needed, or (with one warning) a private temporary cache."""
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        probe = cache / f".probe.{os.getpid()}.tmp"
+        probe.write_bytes(b"")
+        probe.unlink()
+        return cache
+    except OSError as exc:
+        private = _private()
+        log.warning("compile cache %s is unusable (%s); using a private temporary cache %s", cache,
+                    exc.strerror or exc, private)
+        return private
+
+
+def _remove_stale_tmp(cache: Path) -> None:
+    now = time.time()
+    for entry in cache.glob(".*.tmp"):
+        try:
+            if now - entry.stat().st_mtime > STALE_TMP_AGE:
+                entry.unlink()
+        except OSError:
+            pass      # another process's file, gone or not ours: leave it
+
+
+def _verified(lib: Path) -> bool:
+    """Whether ``lib`` is the library that was built: its SHA-256 against the one recorded."""
+    digest = lib.with_name(lib.name + ".sha256")
+    try:
+        return lib.is_file() and digest.read_text().strip() == _sha256(lib)
+    except OSError:
+        return False
+
+
 def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name: str, *,
-                   flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS) -> Path:
+                   flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS, rebuild: bool = False) -> Path:
     """Generate and build ``functions`` once per content: returns the library path.
 
     The library is keyed by a SHA-256 of the generated C and the flags, so an unchanged
-    model is not recompiled.
+    model is not recompiled.  The library's own SHA-256 is recorded beside it when it is
+    built and checked before it is handed out: a damaged library (truncated, emptied,
+    overwritten) is rebuilt, with one warning on :data:`log`.  An unusable cache folder
+    (read-only, a file in its place) falls back to a private temporary cache, with one
+    warning.  ``rebuild`` forces a new build (after a failed load).
     """
-    cache = Path(cache_dir)
+    cache = _usable(Path(cache_dir))
     with tempfile.TemporaryDirectory() as tmp:
         src = generate(functions, tmp, name, with_header=False)
         text = src.c_file.read_bytes()
         key = hashlib.sha256(text + "\0".join(flags).encode()).hexdigest()[:16]
         lib = cache / f"{name}_{key}.so"
-        if lib.is_file():
+        if not rebuild and _verified(lib):
             return lib
-        cache.mkdir(parents=True, exist_ok=True)
+        if lib.exists() and not rebuild:
+            log.warning("cached library %s is damaged (its SHA-256 differs from the one recorded at build); "
+                        "rebuilding", lib)
+        _remove_stale_tmp(cache)
         c_copy = cache / f"{name}_{key}.c"
         tmp_c = c_copy.with_name(f".{c_copy.name}.{os.getpid()}.tmp")
         tmp_c.write_bytes(text)
         os.replace(tmp_c, c_copy)
-    return build(c_copy, lib, flags=flags)
+    build(c_copy, lib, flags=flags)
+    digest = lib.with_name(lib.name + ".sha256")
+    tmp_d = digest.with_name(f".{digest.name}.{os.getpid()}.tmp")
+    tmp_d.write_text(_sha256(lib) + "\n")
+    os.replace(tmp_d, digest)
+    return lib
+
+
+def compile_and_load(functions: Sequence[ca.Function], cache_dir: Path | str, name: str, *,
+                     flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS) -> tuple[Path, dict[str, ca.Function]]:
+    """:func:`compile_cached`, then every function loaded by name; a load that fails is
+    followed by one rebuild (with a warning) and a second load."""
+    lib = compile_cached(functions, cache_dir, name, flags=flags)
+    try:
+        return lib, {f.name(): load(lib, f.name()) for f in functions}
+    except CodegenError as exc:
+        log.warning("cannot load %s (%s); rebuilding", lib, str(exc).splitlines()[0])
+        lib = compile_cached(functions, cache_dir, name, flags=flags, rebuild=True)
+        return lib, {f.name(): load(lib, f.name()) for f in functions}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import logging
 import sys
 from concurrent.futures import ProcessPoolExecutor
 import time
@@ -21,6 +22,7 @@ from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, 
 from .figures import plot_paper_figures
 from .reproduce import run_reproduce
 from .sweep import run_sweep, write_sweep
+from .rundir import RunFolder
 from .scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table, scenario_text
 from .verify import load_gains_toml, run_verify, write_report
 from .outputs import write_failure_json, write_json_atomic, write_metrics_json, write_trajectory_csv
@@ -187,7 +189,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         if executor is not None:
             executor.shutdown()
     t = info.timing
-    print(f"reproduce: {len(info.figures)} figures, comparison.md, claims.md in {args.out}; "
+    print(f"reproduce: {len(info.figures)} figures, comparison.md, claims.md in {_final(args, args.out)}; "
           f"{t.total_s:.1f} s wall (simulations {t.simulations_s:.1f} s, figures {t.figures_s:.1f} s"
           + (f", C cross-check {t.crosscheck_s:.1f} s in parallel" if t.crosscheck_s else "") + ")")
     if info.failed:
@@ -196,7 +198,7 @@ def _reproduce(args: argparse.Namespace) -> int:
         differs = info.committed_differs
         committed = ("not found here (run from the repository root to compare them)" if differs is None
                      else "match" if not differs else "DIFFER: " + ", ".join(differs))
-        print(f"C controller regenerated in {args.out / 'codegen'}; cross-check "
+        print(f"C controller regenerated in {_final(args, args.out / 'codegen')}; cross-check "
               f"{'passed' if info.crosscheck_passed else 'FAILED'}; committed files {committed}")
         if not info.crosscheck_passed or info.committed_differs:
             return EXIT_FAILED
@@ -224,7 +226,7 @@ def _sweep(args: argparse.Namespace) -> int:
     rows = run_sweep(names, args.n, args.seed, T=scenario.T, cache_dir=args.cache, base=scenario)
     paths = write_sweep(rows, args.out, n=args.n, seed=args.seed, T=scenario.T, scenario=scenario)
     print((args.out / "sweep.md").read_text())
-    print(f"wrote {', '.join(str(p) for p in paths)}")
+    print(f"wrote {', '.join(str(_final(args, p)) for p in paths)}")
     return EXIT_OK
 
 
@@ -256,7 +258,7 @@ def _verify(args: argparse.Namespace) -> int:
             used = f", uses {' and '.join(r.extremes)}" if r.extremes else ""
             print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} margin {r.margin:.4g}{where}{used}")
     print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
-    print(f"wrote {', '.join(str(p) for p in paths[:2])} and {len(paths) - 2} plots")
+    print(f"wrote {', '.join(str(_final(args, p)) for p in paths[:2])} and {len(paths) - 2} plots")
     if not report.identities_passed:
         return EXIT_FAILED
     if args.strict and not report.conditions_passed:
@@ -275,9 +277,9 @@ def _simulate(args: argparse.Namespace) -> int:
         result = sim.run(progress=_Progress(f"simulate {controller.name}"),
                          stop_at_constraint=stops_at_constraint(controller.name))
     except SimulationError as exc:
-        path = write_failure_json(exc, scenario_name=scenario.name, controller=controller.name,
-                                  links=scenario.n, path=out / "metrics.json")
-        print(f"fjrm-cg: run failed: {exc} (recorded in {path})", file=sys.stderr)
+        write_failure_json(exc, scenario_name=scenario.name, controller=controller.name, links=scenario.n,
+                           path=out / "metrics.json", T=scenario.T, dt=scenario.dt, command="simulate")
+        print(f"fjrm-cg: run failed: {exc} (recorded in {_final(args, out / 'metrics.json')})", file=sys.stderr)
         return EXIT_RUN_FAILED
     write_trajectory_csv(result, out / "trajectory.csv")
     write_metrics_json(result, out / "metrics.json")
@@ -290,8 +292,8 @@ def _simulate(args: argparse.Namespace) -> int:
         print(f"  joint {i + 1}: max|e| = {m.max_abs_e[i]:.3e} rad, tail max|e| = "
               f"{m.tail_max_abs_e[i]:.3e} rad, tail rms e = {m.tail_rms_e[i]:.3e} rad, "
               f"max|tau| = {m.max_abs_tau[i]:.3e} N m")
-    print(f"  constraint held: {m.constraint_held}; wrote {out / 'trajectory.csv'}, "
-          f"{out / 'metrics.json'} and {len(figures)} figures")
+    print(f"  constraint held: {m.constraint_held}; wrote {_final(args, out / 'trajectory.csv')}, "
+          f"{_final(args, out / 'metrics.json')} and {len(figures)} figures")
     return EXIT_OK
 
 
@@ -335,7 +337,7 @@ def _crosscheck(args: argparse.Namespace) -> int:
     for r in records:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: max abs {r.max_abs:.3e}, max rel {r.max_rel:.3e}"
               f" (tol {r.tolerance:g}), max ulp {r.max_ulp:g}")
-    print(f"wrote {args.out / 'crosscheck.json'}")
+    print(f"wrote {_final(args, args.out / 'crosscheck.json')}")
     return EXIT_OK if all(r.passed for r in records) else EXIT_FAILED
 
 
@@ -349,27 +351,82 @@ def _deploy_study(args: argparse.Namespace) -> int:
         best = largest_ts_within(rows, h)
         print(f"deploy-study {h}: largest Ts with tail max |e| <= 1e-4 rad (and at every smaller Ts): "
               f"{'none' if best is None else f'{best:g} s'}")
-    print(f"wrote {', '.join(str(p) for p in paths)}")
+    print(f"wrote {', '.join(str(_final(args, p)) for p in paths)}")
     return EXIT_OK
 
 
 #: The handler of each command.
 _COMMANDS = {"scenario": _scenario_cmd, "simulate": _simulate, "codegen": _codegen, "crosscheck": _crosscheck,
              "deploy-study": _deploy_study, "verify": _verify, "reproduce": _reproduce, "sweep": _sweep}
+#: Commands whose --out folder holds one whole run (README "Faults tried").
+_RUN_FOLDER_COMMANDS = frozenset({"simulate", "crosscheck", "deploy-study", "verify", "reproduce", "sweep"})
+#: Exit status after SIGINT (128 + SIGINT), as shells report it.
+EXIT_INTERRUPTED = 130
+
+
+def _final(args: argparse.Namespace, path: Path) -> Path:
+    """Where a file written into the staging folder will be once the run is committed."""
+    staging = getattr(args, "staging", None)
+    if staging is None:
+        return path
+    try:
+        return args.final_out / Path(path).relative_to(staging)
+    except ValueError:
+        return path
+
+
+def _scenario_source(args: argparse.Namespace) -> str | None:
+    """The scenario file's text for the run manifest (None: the built-in Section 4)."""
+    path = getattr(args, "scenario", None)
+    if path is None:
+        return None
+    try:
+        return Path(path).read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def _log_to_stderr() -> None:
+    """Library warnings (a cache rebuilt or replaced) as one line each on stderr."""
+    logger = logging.getLogger("fjrm_cg")
+    if not any(getattr(h, "_fjrm_cg", False) for h in logger.handlers):
+        handler = logging.StreamHandler(sys.stderr)
+        handler.setFormatter(logging.Formatter("fjrm-cg: warning: %(message)s"))
+        handler._fjrm_cg = True  # type: ignore[attr-defined]
+        logger.addHandler(handler)
+        logger.propagate = False
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``fjrm-cg``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    _log_to_stderr()
     handler = _COMMANDS[args.command]
+    run: RunFolder | None = None
     try:
-        return handler(args)
+        if args.command in _RUN_FOLDER_COMMANDS:
+            run = RunFolder(out=args.out, command=args.command, argv=argv, scenario_text=_scenario_source(args))
+            args.final_out, args.staging = args.out, run.open()
+            args.out = args.staging
+        status = handler(args)
+        if run is not None:
+            run.commit(status={EXIT_OK: "ok", EXIT_FAILED: "check failed", EXIT_RUN_FAILED: "run failed"}
+                       .get(status, str(status)))
+            run = None
+        return status
     except (ParameterError, UnknownControllerError) as exc:
         print(f"fjrm-cg: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except CodegenError as exc:
-        print(f"fjrm-cg: code generation failed: {exc}", file=sys.stderr)
+        print(f"fjrm-cg: code generation failed: {str(exc).splitlines()[0]}", file=sys.stderr)
         return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        if run is not None:
+            run.discard()
 
 
 if __name__ == "__main__":

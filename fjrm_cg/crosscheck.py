@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import compile_cached, load
+from codegen import compile_and_load
 from codegen.ctypes_api import CtypesModule
 from codegen.module import build_with_make
 from symbolic import DEFAULT_TS, Controller, ScenarioParams
@@ -156,8 +156,8 @@ class _CompiledPlant:
 
     def __init__(self, scenario: ScenarioParams, Ts: float, cache_dir: Path) -> None:
         f = plant_sample_function(scenario, plant_substeps(Ts))
-        lib = compile_cached([f], cache_dir, f"fjrm_plant_sample_m{plant_substeps(Ts)}")
-        self.f = load(lib, "fjrm_plant_sample")
+        _, loaded = compile_and_load([f], cache_dir, f"fjrm_plant_sample_m{plant_substeps(Ts)}")
+        self.f = loaded["fjrm_plant_sample"]
         self.Ts = Ts
 
     def __call__(self, y: np.ndarray, tau: np.ndarray, t: float) -> np.ndarray:

@@ -11,13 +11,13 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from codegen import compile_cached, load
+from codegen import compile_and_load
 from symbolic import Controller, ScenarioParams, build_reference
 
 from .metrics import Metrics, MetricsAccumulator, SimulationResult
 from .sim_errors import ConstraintViolation, Divergence, SimulationError
 
-__all__ = ["CompiledLoop", "RECORD_PERIOD", "default_cache_dir"]
+__all__ = ["CompiledLoop", "LoopRunner", "RECORD_PERIOD", "default_cache_dir"]
 
 #: Period of the recorded trajectory rows [s] (one row per millisecond).
 RECORD_PERIOD = 1e-3
@@ -93,11 +93,11 @@ class CompiledLoop:
                             block.mapaccum("fjrm_sim_acc", blocks)(xc, tc, pc), ["x0", "t", "p"],
                             ["x_rec", "mon"])
         started = time.perf_counter()
-        lib = compile_cached([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
-                             library)
+        lib, loaded = compile_and_load([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
+                                       library)
         self.compile_s = time.perf_counter() - started
-        self._chunk = load(lib, "fjrm_sim_chunk")
-        self._step = load(lib, "fjrm_sim_step")
+        self._chunk = loaded["fjrm_sim_chunk"]
+        self._step = loaded["fjrm_sim_step"]
         self.library = lib
 
     def initial_state(self) -> np.ndarray:
@@ -242,3 +242,29 @@ class CompiledLoop:
             scenario=sc, controller=self.controller.name, t=T_rec, y=X[:, :4 * n],
             qd=np.asarray(ref[0]).T, dqd=np.asarray(ref[1]).T,
             tau=np.concatenate(rows_tau, axis=1).T, xi=X[:, 4 * n:], metrics=metrics)
+
+
+class LoopRunner:
+    """What a simulator that holds a :class:`CompiledLoop` (``self.loop``) offers: the
+    controller, the compile time, the library, and :meth:`run`."""
+
+    loop: CompiledLoop
+
+    @property
+    def controller(self) -> Controller:
+        return self.loop.controller
+
+    @property
+    def compile_s(self) -> float:
+        """Code generation + compilation [s] (0 when the library was cached)."""
+        return self.loop.compile_s
+
+    @property
+    def library(self) -> Path:
+        """The compiled library (shared by runs that differ only in runtime inputs)."""
+        return self.loop.library
+
+    def run(self, *, progress: Callable[[float, float], None] | None = None,
+            stop_at_constraint: bool = True) -> SimulationResult:
+        """Integrate from t = 0 to T (:meth:`CompiledLoop.run`)."""
+        return self.loop.run(progress=progress, stop_at_constraint=stop_at_constraint)

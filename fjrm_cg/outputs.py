@@ -84,9 +84,11 @@ def write_metrics_json(result: SimulationResult, path: Path) -> Path:
 
 
 def write_failure_json(error: SimulationError, *, scenario_name: str, controller: str, links: int,
-                       path: Path) -> Path:
-    """A ``metrics.json`` that records a failed run and claims no metrics."""
+                       path: Path, T: float | None = None, dt: float | None = None,
+                       command: str | None = None) -> Path:
+    """A ``metrics.json`` that records a failed run (what was run, where it stopped) and
+    claims no metrics."""
     data = _run_info(scenario_name, controller, links)
-    data.update({"status": "failed", "error": str(error), "kind": error.kind, "time": error.time,
-                 "joint": error.joint})
+    data.update({"status": "failed", "command": command, "T": T, "dt": dt, "error": str(error),
+                 "kind": error.kind, "time": error.time, "joint": error.joint})
     return write_json_atomic(path, data)

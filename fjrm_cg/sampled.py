@@ -18,8 +18,7 @@ import numpy as np
 from symbolic import (Controller, ParameterError, ScenarioParams, build_disturbance, build_plant,
                       build_plant_rk4, build_reference)
 
-from .loop import CompiledLoop
-from .metrics import SimulationResult
+from .loop import CompiledLoop, LoopRunner
 
 __all__ = ["SampledDataSimulator", "SampledTrace", "plant_substeps", "plant_sample_function",
            "controller_params", "PLANT_MAX_SUBSTEP"]
@@ -62,7 +61,7 @@ def plant_sample_function(scenario: ScenarioParams, substeps: int) -> ca.Functio
                        {"cse": True})
 
 
-class SampledDataSimulator:
+class SampledDataSimulator(LoopRunner):
     """The sampled-data loop compiled to C: x = [y; xi], one step per controller sample.
 
     Parameters
@@ -102,18 +101,6 @@ class SampledDataSimulator:
             scenario, controller, sample, dt=Ts, x0=x0,
             library=f"fjrm_sampled_{controller.name}_{controller.parametric.hold}_m{plant_substeps(Ts)}",
             cache_dir=cache_dir, chunk_steps=chunk_steps, params=p)
-
-    @property
-    def controller(self) -> Controller:
-        return self.loop.controller
-
-    @property
-    def compile_s(self) -> float:
-        return self.loop.compile_s
-
-    def run(self, *, progress=None, stop_at_constraint: bool = True) -> SimulationResult:
-        """Run the sampled-data loop from t = 0 to T (:meth:`~fjrm_cg.loop.CompiledLoop.run`)."""
-        return self.loop.run(progress=progress, stop_at_constraint=stop_at_constraint)
 
 
 def _errors(scenario: ScenarioParams, t: ca.SX, y: ca.SX) -> ca.SX:

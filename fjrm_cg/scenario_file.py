@@ -77,27 +77,23 @@ def load_toml(path: Path | str, option: str = "--scenario") -> dict:
         raise ScenarioFileError(f"{option} {p}: not valid TOML: {exc}") from None
 
 
-def read_record_file(path: Path | str, cls: type, *, n: int | None = None, option: str = "--params") -> object:
-    """A record of type ``cls`` from a TOML file whose top-level keys are its fields."""
+def read_record_file(path: Path | str, cls: type, *, n: int | None = None, option: str = "--params",
+                     name_option: bool = True) -> object:
+    """A record of type ``cls`` from a TOML file whose top-level keys are its fields; a fault
+    is one :class:`ScenarioFileError` naming the file (after ``option`` when ``name_option``),
+    the key and what was expected."""
     data = load_toml(path, option)
     try:
         return record_from_mapping(cls, data, "", n)
     except ParameterError as exc:
-        raise ScenarioFileError(f"{option} {path}: {_strip(exc)}") from None
-
-
-def _strip(exc: Exception) -> str:
-    return str(exc).removeprefix(": ")
+        where = f"{option} {path}" if name_option else str(path)
+        raise ScenarioFileError(f"{where}: {str(exc).removeprefix(': ')}") from None
 
 
 def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioParams:
     """The :class:`ScenarioParams` of a scenario file, read strictly (see the module docstring);
     ``option`` is how messages name where the path came from."""
-    data = load_toml(path, option)
-    try:
-        return record_from_mapping(ScenarioParams, data, "", None)
-    except ParameterError as exc:
-        raise ScenarioFileError(f"{path}: {_strip(exc)}") from None
+    return read_record_file(path, ScenarioParams, option=option, name_option=False)
 
 
 # ---- writing ----------------------------------------------------------------------------------

@@ -11,16 +11,15 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Callable
 
 import casadi as ca
 import numpy as np
 
 from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance, build_disturbance_uncertain,
                       build_plant, build_plant_ode_uncertain, build_reference, build_rk4_step, disturbance_amplitudes)
-from symbolic.closed_loop import PlantOde, closed_loop_field, rk4
+from symbolic.closed_loop import PlantOde, closed_loop_field, closed_loop_symbols, rk4
 
-from .loop import RECORD_PERIOD, CompiledLoop, default_cache_dir
+from .loop import RECORD_PERIOD, CompiledLoop, LoopRunner, default_cache_dir
 from .metrics import Metrics, SimulationResult
 from .sim_errors import ConstraintViolation, Divergence, SimulationError
 
@@ -37,7 +36,7 @@ __all__ = [
 ]
 
 
-class Simulator:
+class Simulator(LoopRunner):
     """A compiled continuous-time closed-loop simulator (RK4 on plant + controller state).
 
     Parameters
@@ -62,9 +61,7 @@ class Simulator:
             raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
         n = scenario.n
         reference = build_reference(scenario.reference)
-        t = ca.SX.sym("t")
-        x = ca.SX.sym("x", 4 * n + controller.nx)
-        y, xi = x[:4 * n], x[4 * n:]
+        t, x, y, xi = closed_loop_symbols(controller)
         tau = controller.output(t, y, xi)
         qd, dqd, _ = reference(t)
         mon = ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, tau)
@@ -93,25 +90,6 @@ class Simulator:
                            ["x", "t", "theta"], ["x_next", "mon"], {"cse": True})
         self.loop = CompiledLoop(scenario, controller, step, dt=h, x0=x0, library=library + "_u",
                                  cache_dir=cache_dir, chunk_steps=chunk_steps, params=theta)
-
-    @property
-    def controller(self) -> Controller:
-        return self.loop.controller
-
-    @property
-    def compile_s(self) -> float:
-        """Code generation + compilation [s] (0 when the library was cached)."""
-        return self.loop.compile_s
-
-    @property
-    def library(self) -> Path:
-        """The compiled library (shared by scenarios that differ only in runtime inputs)."""
-        return self.loop.library
-
-    def run(self, *, progress: Callable[[float, float], None] | None = None,
-            stop_at_constraint: bool = True) -> SimulationResult:
-        """Integrate from t = 0 to T (:meth:`CompiledLoop.run`)."""
-        return self.loop.run(progress=progress, stop_at_constraint=stop_at_constraint)
 
 
 def steps_per_second(result: SimulationResult) -> float:

@@ -10,7 +10,7 @@ import casadi as ca
 from .controller import Controller
 from .plant import PlantModel
 
-__all__ = ["rk4", "PlantOde", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4",
+__all__ = ["rk4", "PlantOde", "closed_loop_symbols", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4",
            "closed_loop_size"]
 
 
@@ -21,6 +21,15 @@ class PlantOde:
 
     n: int
     ode: Callable[[ca.SX, ca.SX, ca.SX], ca.SX]
+
+
+def closed_loop_symbols(controller: Controller) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """(t, x, y, xi): time and the closed-loop state x = [y; xi] with its two parts, for
+    expressions along the closed loop (simulation, identities, linearisation)."""
+    n = controller.n
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", 4 * n + controller.nx)
+    return t, x, x[:4 * n], x[4 * n:]
 
 
 def closed_loop_size(plant: PlantModel, controller: Controller) -> int:

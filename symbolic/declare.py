@@ -99,6 +99,17 @@ class Kind:
         return [float(value)] if not self.per_joint else [float(v) for v in value]  # type: ignore[union-attr]
 
 
+def _sequence(label: str, value: object, what: str) -> tuple:
+    """``value`` as a tuple if it is an ordered sequence (list, tuple, array); strings, tables
+    and sets are not (a string would be split into characters, a set has no order)."""
+    if isinstance(value, (str, bytes, Mapping, set, frozenset)) or not hasattr(value, "__len__"):
+        raise ParameterError(f"{label}: expected {what}, got {value!r}")
+    try:
+        return tuple(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise ParameterError(f"{label}: expected {what}, got {value!r}") from None
+
+
 def _bound_text(p: "Param") -> str:
     lo = None if p.lower is None else f"{'>' if p.lower_strict else '>='} {p.lower:g}"
     hi = None if p.upper is None else f"{'<' if p.upper_strict else '<='} {p.upper:g}"
@@ -143,12 +154,7 @@ class _PerJoint(Kind):
     per_joint = True
 
     def coerce(self, owner, name, value, p):
-        if isinstance(value, (str, Mapping)):
-            raise ParameterError(f"{owner}.{name}: expected a sequence of numbers, got {value!r}")
-        try:
-            out = tuple(value)  # type: ignore[arg-type]
-        except TypeError:
-            raise ParameterError(f"{owner}.{name}: expected a sequence of numbers, got {value!r}") from None
+        out = _sequence(f"{owner}.{name}", value, "a sequence of numbers, one per joint")
         vals = []
         for i, v in enumerate(out):
             if isinstance(v, (bool, str)):
@@ -218,10 +224,13 @@ class _Span(Kind):
     name = "a list [low, high]"
 
     def coerce(self, owner, name, value, p):
+        raw = _sequence(f"{owner}.{name}", value, "a sequence (low, high)")
+        if any(isinstance(v, (bool, str)) for v in raw):
+            raise ParameterError(f"{owner}.{name}: expected two numbers (low, high), got {value!r}")
         try:
-            span = tuple(float(v) for v in value)  # type: ignore[union-attr]
+            span = tuple(float(v) for v in raw)
         except (TypeError, ValueError):
-            raise ParameterError(f"{owner}.{name}: expected a sequence of numbers, got {value!r}") from None
+            raise ParameterError(f"{owner}.{name}: expected two numbers (low, high), got {value!r}") from None
         for i, v in enumerate(span):
             if not math.isfinite(v):
                 raise ParameterError(f"{owner}.{name}[{i}] = {v}: must be finite")
@@ -269,12 +278,9 @@ class _Terms(Kind):
 
     def coerce(self, owner, name, value, p):
         from .params import SinusoidTerm   # the term record is declared with the other records
-        if isinstance(value, (str, Mapping)):
-            raise ParameterError(f"{owner}.{name}: expected one sequence of SinusoidTerm per joint")
-        try:
-            out = tuple(tuple(terms) for terms in value)  # type: ignore[union-attr]
-        except TypeError:
-            raise ParameterError(f"{owner}.{name}: expected one sequence of SinusoidTerm per joint") from None
+        what = "one sequence of SinusoidTerm per joint"
+        out = tuple(_sequence(f"{owner}.{name}[{i}]", terms, "a sequence of SinusoidTerm")
+                    for i, terms in enumerate(_sequence(f"{owner}.{name}", value, what)))
         for i, terms in enumerate(out):
             for k, term in enumerate(terms):
                 if not isinstance(term, SinusoidTerm):

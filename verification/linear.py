@@ -10,7 +10,7 @@ import control
 import numpy as np
 
 from symbolic import Controller, ScenarioParams, build_disturbance, build_plant, build_reference
-from symbolic.closed_loop import closed_loop_field
+from symbolic.closed_loop import closed_loop_field, closed_loop_symbols
 
 __all__ = ["IssAnalysis", "iss_analysis", "FilterAnalysis", "filter_analysis", "LinearisedPoint",
            "linearised_closed_loop", "filter_transfer_functions", "DISTURBANCE_FREQUENCY"]
@@ -102,8 +102,7 @@ def linearised_closed_loop(scenario: ScenarioParams, controller: Controller, tim
     Jacobian), B = df/d(tau_d) (an extra disturbance input), C = de/dx (e = q - q_d)."""
     n = scenario.n
     plant = build_plant(scenario.actual)
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", 4 * n + controller.nx)
+    t, x, _, _ = closed_loop_symbols(controller)
     w = ca.SX.sym("w", n)
     f = closed_loop_field(plant, controller, build_disturbance(scenario.disturbance), t, x, w)
     e = x[:n] - build_reference(scenario.reference)(t)[0]

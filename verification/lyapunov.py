@@ -15,7 +15,7 @@ import numpy as np
 
 from symbolic import (Controller, DnismcoGains, LawMutation, ScenarioParams, build_disturbance, build_plant, build_reference)
 from symbolic import blocks as B
-from symbolic.closed_loop import closed_loop_field
+from symbolic.closed_loop import closed_loop_field, closed_loop_symbols
 from symbolic.ideal import build_ideal_closed_loop, lie_derivative
 from symbolic.plant import mass_matrix_expr
 
@@ -125,11 +125,8 @@ class _Loop:
 
 
 def _closed_loop(scenario: ScenarioParams, controller: Controller) -> _Loop:
-    n = scenario.n
     plant = build_plant(scenario.actual)
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", 4 * n + controller.nx)
-    y, xi = x[:4 * n], x[4 * n:]
+    t, x, y, xi = closed_loop_symbols(controller)
     sig_out = controller.signals(t, y, xi)
     names = [controller.signals.name_out(i) for i in range(controller.signals.n_out())]
     sig = dict(zip(names, sig_out))

@@ -1,0 +1,147 @@
+"""All-or-nothing output folders (README "Faults tried").
+
+A command writes into a temporary sibling of its ``--out`` folder; when the run is complete
+(or has failed and written its failure record) the sibling gets a ``run.json`` manifest,
+written last, and takes the place of ``--out`` in one step.  So ``--out`` holds either one
+whole run or the previous whole run, and a killed run leaves only its sibling, which the
+next run into the same folder removes.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Sequence
+
+from symbolic import ParameterError
+
+from .outputs import write_json_atomic
+
+__all__ = ["OutputError", "RunFolder", "RUN_MANIFEST", "file_hashes"]
+
+#: The manifest of a run, written last.
+RUN_MANIFEST = "run.json"
+
+_STAGING = ".{name}.partial-{pid}"
+_OLD = ".{name}.old-{pid}"
+#: renameat2(2) flag that swaps two paths atomically (Linux >= 3.15).
+_RENAME_EXCHANGE = 2
+_AT_FDCWD = -100
+
+
+class OutputError(ParameterError):
+    """``--out`` cannot hold a run (a file in its place, no permission): checked before computing."""
+
+
+def file_hashes(folder: Path) -> dict[str, str]:
+    """SHA-256 of every file below ``folder`` (relative POSIX paths), the manifest excluded."""
+    out = {}
+    for path in sorted(p for p in folder.rglob("*") if p.is_file()):
+        rel = path.relative_to(folder).as_posix()
+        if rel != RUN_MANIFEST:
+            out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two existing paths atomically; False where the system cannot."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    return fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0
+
+
+@dataclass
+class RunFolder:
+    """The staging folder of one run into ``out``.
+
+    Use :meth:`open` before computing (it fails with :class:`OutputError` at once when ``out``
+    cannot hold a run), write every file into :attr:`path`, then :meth:`commit` (or
+    :meth:`discard`, which keeps the previous run).
+    """
+
+    out: Path
+    command: str
+    argv: Sequence[str]
+    scenario_text: str | None = None
+    path: Path = field(init=False)
+    started: float = field(init=False, default=0.0)
+
+    def open(self) -> Path:
+        out = Path(self.out)
+        if out.exists() and not out.is_dir():
+            raise OutputError(f"--out {out}: is a file, expected a folder (or a path that does not exist)")
+        parent = out.absolute().parent
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"--out {out}: cannot create its parent folder {parent} ({exc.strerror})") from None
+        self._remove_leftovers(parent, out.name)
+        self.path = parent / _STAGING.format(name=out.name, pid=os.getpid())
+        try:
+            self.path.mkdir()
+        except OSError as exc:
+            raise OutputError(f"--out {out}: cannot write in {parent} ({exc.strerror})") from None
+        self.started = time.time()
+        return self.path
+
+    @staticmethod
+    def _remove_leftovers(parent: Path, name: str) -> None:
+        """Staging and old folders of earlier runs into the same ``--out`` whose process is gone."""
+        for pattern in (_STAGING, _OLD):
+            for entry in parent.glob(pattern.format(name=name, pid="*")):
+                pid = entry.name.rsplit("-", 1)[-1]
+                if pid.isdigit() and not _alive(int(pid)):
+                    shutil.rmtree(entry, ignore_errors=True)
+
+    def commit(self, *, status: str = "ok") -> Path:
+        """Write ``run.json`` (command, arguments, scenario hash, version, times, every file's
+        SHA-256) and put the folder in place of ``out``; returns ``out``."""
+        out = Path(self.out).absolute()
+        try:
+            version = metadata.version("fjrm-cg")
+        except metadata.PackageNotFoundError:
+            version = "unknown"
+        manifest = {
+            "command": self.command, "arguments": list(self.argv), "status": status,
+            "scenario_sha256": (hashlib.sha256(self.scenario_text.encode()).hexdigest()
+                                if self.scenario_text is not None else None),
+            "version": version, "python": sys.version.split()[0],
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime(self.started)),
+            "ended": time.strftime("%Y-%m-%dT%H:%M:%S%z", time.localtime()),
+            "files": file_hashes(self.path),
+        }
+        write_json_atomic(self.path / RUN_MANIFEST, manifest)
+        if out.is_dir() and _exchange(self.path, out):
+            shutil.rmtree(self.path, ignore_errors=True)      # now the previous run
+        else:
+            old = out.parent / _OLD.format(name=out.name, pid=os.getpid())
+            if out.is_dir():
+                os.replace(out, old)
+            os.replace(self.path, out)
+            shutil.rmtree(old, ignore_errors=True)
+        return Path(self.out)
+
+    def discard(self) -> None:
+        """Remove the staging folder: ``out`` keeps the previous whole run."""
+        shutil.rmtree(self.path, ignore_errors=True)
