@@ -6,7 +6,6 @@ import argparse
 import dataclasses
 import logging
 import sys
-from concurrent.futures import ProcessPoolExecutor
 import time
 from pathlib import Path
 from typing import Sequence
@@ -181,13 +180,8 @@ def _controller_name(args: argparse.Namespace, scenario: ScenarioParams) -> str:
 def _reproduce(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers = {args.workers}: must be >= 1")
-    executor = ProcessPoolExecutor(max_workers=args.workers) if args.workers else None
-    try:
-        info = run_reproduce(args.out, T=args.T, executor=executor, cache_dir=args.cache,
-                             crosscheck=not args.no_crosscheck)
-    finally:
-        if executor is not None:
-            executor.shutdown()
+    info = run_reproduce(args.out, T=args.T, cache_dir=args.cache, crosscheck=not args.no_crosscheck,
+                         workers=args.workers)
     t = info.timing
     print(f"reproduce: {len(info.figures)} figures, comparison.md, claims.md in {_final(args, args.out)}; "
           f"{t.total_s:.1f} s wall (simulations {t.simulations_s:.1f} s, figures {t.figures_s:.1f} s"

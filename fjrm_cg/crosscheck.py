@@ -20,7 +20,7 @@ import numpy as np
 from codegen import compile_and_load
 from codegen.ctypes_api import CtypesModule
 from codegen.module import build_with_make
-from symbolic import DEFAULT_TS, Controller, ScenarioParams
+from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams
 from verification.compare import Comparison, compare_arrays
 
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
@@ -266,6 +266,9 @@ def sampled_vs_continuous_check(controller: Controller, scenario: ScenarioParams
 def run_crosscheck(controller: Controller, scenario: ScenarioParams, *, work: Path | None = None,
                    count: int = 10_000, cache_dir: Path | None = None) -> list[Comparison]:
     """Every check, in order: pointwise, closed loop and demo, sampled vs continuous."""
+    if scenario.Ts > scenario.T:
+        raise ParameterError(f"crosscheck: Ts = {scenario.Ts:g} s: must be <= T = {scenario.T:g} s (the closed-loop "
+                             "check runs whole samples)")
     with tempfile.TemporaryDirectory() as tmp:
         build = prepare_module(controller, scenario, Path(work) if work is not None else Path(tmp))
         records = pointwise_checks(controller, scenario, build, count=count)

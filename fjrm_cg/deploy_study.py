@@ -2,16 +2,17 @@
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
 
 
 from symbolic import HOLDS, ParameterError, ScenarioParams, controller_entry
+from symbolic.params import MAX_STEPS
 
 from .plotting import pyplot
+from .pool import study_pool
 from .outputs import save_figure, write_json_atomic, write_text_atomic
 from .sampled import SampledDataSimulator
 from .simulate import SimulationError
@@ -77,16 +78,14 @@ def run_deploy_study(scenario: ScenarioParams, *, Ts_grid: Sequence[float] = DEF
             raise ParameterError(f"deploy study: Ts = {Ts}: must be > 0")
         if Ts > scenario.T:
             raise ParameterError(f"deploy study: Ts = {Ts}: must be <= T = {scenario.T}")
+        if scenario.T / Ts > MAX_STEPS:
+            raise ParameterError(f"deploy study: Ts = {Ts}: T/Ts = {scenario.T / Ts:.3g} samples, at most "
+                                 f"{MAX_STEPS:.0e} allowed")
     cache = None if cache_dir is None else str(cache_dir)
     jobs = [(hold, Ts) for hold in holds for Ts in Ts_grid]
-    own = executor is None
-    pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
-    try:
+    with study_pool(executor, len(jobs)) as pool:
         futures = [pool.submit(_run_one, name, scenario, Ts, hold, cache) for hold, Ts in jobs]
         return [f.result() for f in futures]
-    finally:
-        if own:
-            pool.shutdown()
 
 
 def largest_ts_within(rows: Sequence[DeployRow], hold: str = "foh") -> float | None:

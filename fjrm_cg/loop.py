@@ -3,6 +3,7 @@ compiled, and run chunk by chunk with every step checked (README "fjrm-cg simula
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from pathlib import Path
@@ -12,7 +13,8 @@ import casadi as ca
 import numpy as np
 
 from codegen import compile_and_load
-from symbolic import Controller, ScenarioParams, build_reference
+from symbolic import Controller, ParameterError, ScenarioParams, build_reference
+from symbolic.params import MAX_STEPS
 
 from .metrics import Metrics, MetricsAccumulator, SimulationResult
 from .sim_errors import ConstraintViolation, Divergence, SimulationError
@@ -21,6 +23,18 @@ __all__ = ["CompiledLoop", "LoopRunner", "RECORD_PERIOD", "default_cache_dir"]
 
 #: Period of the recorded trajectory rows [s] (one row per millisecond).
 RECORD_PERIOD = 1e-3
+#: Steps in one compiled block at most: bounds the generated code's work arrays whatever dt.
+MAX_BLOCK = 1000
+#: Recorded rows (t, y, tau: 1 + 5n doubles each) of one run at most [bytes].
+MAX_RECORD_BYTES = 4e9
+
+
+#: Recorded rows whose reference is evaluated at a time.
+_REFERENCE_BLOCK = 50_000
+
+
+def _largest_divisor(k: int, at_most: int) -> int:
+    return max(d for d in range(1, at_most + 1) if k % d == 0)
 
 
 def default_cache_dir() -> Path:
@@ -63,12 +77,25 @@ class CompiledLoop:
         self.scenario = scenario
         self.controller = controller
         self.dt = dt
+        if not (math.isfinite(dt) and dt > 0 and scenario.T / dt <= MAX_STEPS):
+            raise ParameterError(f"step {dt:g} s over T = {scenario.T:g} s: {scenario.T / dt:.3g} steps, at most "
+                                 f"{MAX_STEPS:.0e} allowed (README \"Faults tried\")")
         self.steps = int(round(scenario.T / dt))
         self._x0 = np.asarray(x0, dtype=float)
         self._reference = build_reference(scenario.reference)
         self.stride = max(1, int(round(RECORD_PERIOD / dt)))
-        blocks = max(1, chunk_steps // self.stride)
-        self.chunk_steps = blocks * self.stride
+        # A compiled block is at most MAX_BLOCK steps (its work arrays grow with it): one
+        # recording stride, or, for a stride longer than that, its largest divisor that fits,
+        # so every recorded step still starts a block.
+        self.block = self.stride if self.stride <= MAX_BLOCK else _largest_divisor(self.stride, MAX_BLOCK)
+        blocks = max(1, chunk_steps // self.stride) if self.block == self.stride else 1
+        self.chunk_steps = blocks * self.block
+        rows = self.steps // self.stride + 1
+        need = rows * (1 + 5 * scenario.n) * 8
+        if need > MAX_RECORD_BYTES:
+            raise ParameterError(f"T = {scenario.T:g} s at dt = {dt:g} s records {rows} rows ({need / 1e9:.3g} GB), "
+                                 f"more than the {MAX_RECORD_BYTES / 1e9:g} GB allowed (README \"Faults tried\"); "
+                                 "lower T")
         self.nx = step.size1_in(0)
         # Without parameters a 1-entry dummy keeps every signature the same (CasADi's code for
         # an empty input does not compile with -Werror).
@@ -81,9 +108,9 @@ class CompiledLoop:
         full = ca.Function("fjrm_sim_step", [x, t, p], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
                            ["x", "t", "p"], ["x_next", "mon"])
         xb = ca.MX.sym("x", self.nx)
-        tb = ca.MX.sym("t", 1, self.stride)
+        tb = ca.MX.sym("t", 1, self.block)
         pb = ca.MX.sym("p", self._p.size)
-        xs_b, mon_b = full.mapaccum("fjrm_sim_block_acc", self.stride)(xb, tb, pb)
+        xs_b, mon_b = full.mapaccum("fjrm_sim_block_acc", self.block)(xb, tb, pb)
         block = ca.Function("fjrm_sim_block", [xb, tb, pb], [xs_b[:, -1], mon_b], ["x", "t", "p"],
                             ["x_end", "mon"])
         xc = ca.MX.sym("x0", self.nx)
@@ -99,6 +126,20 @@ class CompiledLoop:
         self._chunk = loaded["fjrm_sim_chunk"]
         self._step = loaded["fjrm_sim_step"]
         self.library = lib
+
+    def _reference_rows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """q_d and dq_d (rows, n) at the recorded times, evaluated in blocks (bounded memory)."""
+        n = self.scenario.n
+        qd, dqd = np.empty((t.size, n)), np.empty((t.size, n))
+        block = max(1, min(t.size, _REFERENCE_BLOCK))
+        f = self._reference.map(block)
+        for a in range(0, t.size, block):
+            tt = t[a:a + block]
+            padded = np.concatenate([tt, np.full(block - tt.size, tt[-1])])
+            out = f(padded[None, :])
+            qd[a:a + tt.size] = np.asarray(out[0]).T[:tt.size]
+            dqd[a:a + tt.size] = np.asarray(out[1]).T[:tt.size]
+        return qd, dqd
 
     def initial_state(self) -> np.ndarray:
         """x0 = [y0; xi0]."""
@@ -161,7 +202,7 @@ class CompiledLoop:
         return held
 
     def run(self, *, progress: Callable[[float, float], None] | None = None,
-            stop_at_constraint: bool = True) -> SimulationResult:
+            stop_at_constraint: bool = True, record_xi: bool = False) -> SimulationResult:
         """Integrate from t = 0 to T.
 
         Parameters
@@ -171,6 +212,9 @@ class CompiledLoop:
         stop_at_constraint : bool
             Raise :class:`ConstraintViolation` when |e_i| reaches ka_i (default); otherwise
             record ``constraint_held = False`` and go on.
+        record_xi : bool
+            Also keep the controller state at every recorded row (``result.xi``; by default
+            None: it is most of the memory of a long run).
 
         Raises
         ------
@@ -183,9 +227,27 @@ class CompiledLoop:
         acc = MetricsAccumulator(n, 0.5 * sc.T)
         held = True
         x = self.initial_state()
-        rows_x: list[np.ndarray] = []
-        rows_t: list[np.ndarray] = []
-        rows_tau: list[np.ndarray] = []
+        # Rows every `stride` steps, t = 0 and t = steps * dt included, preallocated: memory
+        # is what is kept (t, y, tau; xi only when asked), not what is stepped.
+        rows = steps // self.stride + 1
+        rec_t = np.empty(rows)
+        rec_y = np.empty((rows, 4 * n))
+        rec_tau = np.empty((rows, n))
+        rec_xi = np.empty((rows, self.nx - 4 * n)) if record_xi else None
+        r = 0
+
+        def record(k_at: np.ndarray, states: np.ndarray, taus: np.ndarray) -> None:
+            nonlocal r
+            keep = k_at % self.stride == 0
+            m = int(keep.sum())
+            if m:
+                rec_t[r:r + m] = k_at[keep] * dt
+                rec_y[r:r + m] = states[:4 * n, keep].T
+                rec_tau[r:r + m] = taus[:, keep].T
+                if rec_xi is not None:
+                    rec_xi[r:r + m] = states[4 * n:, keep].T
+                r += m
+
         started = time.perf_counter()
         k = 0
         while k < steps:
@@ -195,10 +257,10 @@ class CompiledLoop:
                 x_rec, mon = self._chunk(x, t[None, :], self._p)
                 x_rec, mon = np.asarray(x_rec), np.asarray(mon)
                 held &= self._check(t, mon, x, k, stop_at_constraint)
-                # k is a multiple of the stride here: rows at k, k + stride, ...
-                rows_x.append(np.concatenate([x[:, None], x_rec[:, :-1]], axis=1))
-                rows_t.append(t[::self.stride])
-                rows_tau.append(mon[2 * n:3 * n, ::self.stride])
+                # the states that start each block: x, then every block's end but the last
+                starts = np.concatenate([x[:, None], x_rec[:, :-1]], axis=1)
+                offsets = np.arange(starts.shape[1]) * self.block
+                record(k + offsets, starts, mon[2 * n:3 * n, offsets])
                 x_next = x_rec[:, -1]
             else:
                 m = 1
@@ -206,10 +268,7 @@ class CompiledLoop:
                 x_next, mon = self._step(x, t[0], self._p)
                 x_next, mon = np.asarray(x_next).ravel(), np.asarray(mon)
                 held &= self._check(t, mon, x, k, stop_at_constraint)
-                if k % self.stride == 0:
-                    rows_x.append(x[:, None])
-                    rows_t.append(t)
-                    rows_tau.append(mon[2 * n:3 * n])
+                record(np.array([k]), x[:, None], mon[2 * n:3 * n])
             acc.add(t, mon[:n], mon[n:2 * n], mon[2 * n:3 * n])
             x = x_next
             k += m
@@ -220,15 +279,11 @@ class CompiledLoop:
         mon_end = np.asarray(self._step(x, t_end, self._p)[1]).reshape(-1, 1)[:3 * n]
         held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
         acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
-        if steps % self.stride == 0:
-            rows_x.append(x[:, None])
-            rows_t.append(np.array([t_end]))
-            rows_tau.append(mon_end[2 * n:])
+        record(np.array([steps]), x[:, None], mon_end[2 * n:])
         wall = time.perf_counter() - started
 
-        X = np.concatenate(rows_x, axis=1).T
-        T_rec = np.concatenate(rows_t)
-        ref = self._reference.map(T_rec.size)(T_rec[None, :])
+        rec_t, rec_y, rec_tau = rec_t[:r], rec_y[:r], rec_tau[:r]
+        qd, dqd = self._reference_rows(rec_t)
         count = max(acc.tail_count, 1)
         metrics = Metrics(
             max_abs_e=tuple(acc.max_e.tolist()), tail_max_abs_e=tuple(acc.tail_max_e.tolist()),
@@ -239,9 +294,8 @@ class CompiledLoop:
             tail_tv_de_per_s=tuple((acc.tail_tv_de / (0.5 * sc.T)).tolist()), constraint_held=bool(held), steps=steps,
             dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s)
         return SimulationResult(
-            scenario=sc, controller=self.controller.name, t=T_rec, y=X[:, :4 * n],
-            qd=np.asarray(ref[0]).T, dqd=np.asarray(ref[1]).T,
-            tau=np.concatenate(rows_tau, axis=1).T, xi=X[:, 4 * n:], metrics=metrics)
+            scenario=sc, controller=self.controller.name, t=rec_t, y=rec_y, qd=qd, dqd=dqd, tau=rec_tau,
+            xi=rec_xi[:r] if rec_xi is not None else None, metrics=metrics)
 
 
 class LoopRunner:
@@ -265,6 +319,6 @@ class LoopRunner:
         return self.loop.library
 
     def run(self, *, progress: Callable[[float, float], None] | None = None,
-            stop_at_constraint: bool = True) -> SimulationResult:
+            stop_at_constraint: bool = True, record_xi: bool = False) -> SimulationResult:
         """Integrate from t = 0 to T (:meth:`CompiledLoop.run`)."""
-        return self.loop.run(progress=progress, stop_at_constraint=stop_at_constraint)
+        return self.loop.run(progress=progress, stop_at_constraint=stop_at_constraint, record_xi=record_xi)

@@ -62,7 +62,7 @@ class SimulationResult:
     y : (rows, 4n) plant state [q, dq, qm, dqm]
     qd, dqd : (rows, n) reference [rad], [rad/s]
     tau : (rows, n) torque [N m]
-    xi : (rows, nx) controller state
+    xi : (rows, nx) controller state, or None (recorded only when asked: ``run(record_xi=True)``)
     """
 
     scenario: ScenarioParams
@@ -72,7 +72,7 @@ class SimulationResult:
     qd: np.ndarray
     dqd: np.ndarray
     tau: np.ndarray
-    xi: np.ndarray
+    xi: np.ndarray | None
     metrics: Metrics
 
     @property

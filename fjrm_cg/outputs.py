@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -61,15 +60,24 @@ def trajectory_header(n: int) -> list[str]:
     return cols
 
 
+#: Rows of trajectory.csv formatted at a time.
+_CSV_BLOCK = 50_000
+
+
 def write_trajectory_csv(result: SimulationResult, path: Path) -> Path:
     """One row per recorded sample (every millisecond) with :func:`trajectory_header` columns."""
     n = result.n
-    data = np.column_stack([result.t, result.y[:, :n], result.qd, result.y[:, n:2 * n], result.dqd,
-                            result.y[:, 2 * n:3 * n], result.tau])
-    buf = io.StringIO()
-    np.savetxt(buf, data, delimiter=",", fmt="%.12g", header=",".join(trajectory_header(n)),
-               comments="")
-    return write_text_atomic(path, buf.getvalue())
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with tmp.open("w") as fh:      # streamed in blocks: memory does not grow with the run
+        fh.write(",".join(trajectory_header(n)) + "\n")
+        for a in range(0, result.t.size, _CSV_BLOCK):
+            b = a + _CSV_BLOCK
+            data = np.column_stack([result.t[a:b], result.y[a:b, :n], result.qd[a:b], result.y[a:b, n:2 * n],
+                                    result.dqd[a:b], result.y[a:b, 2 * n:3 * n], result.tau[a:b]])
+            np.savetxt(fh, data, delimiter=",", fmt="%.12g")
+    os.replace(tmp, path)
+    return path
 
 
 def _run_info(result_or_scenario_name: str, controller: str, links: int) -> dict:

@@ -11,10 +11,9 @@ from __future__ import annotations
 from types import MappingProxyType
 
 import dataclasses
-import os
 import tempfile
 import time
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +26,7 @@ from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_cons
 from .crosscheck import run_crosscheck
 from .figures import plot_reproduce_figures
 from .outputs import write_json_atomic, write_text_atomic
+from .pool import study_pool, worker_count
 from .simulate import SimulationError, SimulationResult, Simulator
 
 __all__ = ["RunSpec", "RunOutcome", "RunTiming", "ReproduceTiming", "ReproduceOutcome", "reproduce_specs",
@@ -272,14 +272,15 @@ class ReproduceOutcome:
 
 
 def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, executor: Executor | None = None,
-                  cache_dir: Path | str | None = None, crosscheck: bool = True) -> ReproduceOutcome:
+                  cache_dir: Path | str | None = None, crosscheck: bool = True,
+                  workers: int | None = None) -> ReproduceOutcome:
     """Run the study and write every file; returns the timing and the file list.
 
     Parameters
     ----------
     executor : concurrent.futures.Executor, optional
-        Runs the simulations (and the C cross-check); default a process pool with one
-        worker per core.  Results are collected in submission order, so the output does
+        Runs the simulations (and the C cross-check); default a process pool with
+        ``workers`` workers (default one per core, at most one per run).  Results are collected in submission order, so the output does
         not depend on the executor.
     """
     out = Path(out_dir)
@@ -288,16 +289,13 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
     cache = None if cache_dir is None else str(cache_dir)
     specs = reproduce_specs(T, dt)
     own = executor is None
-    pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
-    try:
+    tasks = len(specs) + (1 if crosscheck else 0)
+    with study_pool(executor, tasks, workers) as pool:
         xc_future = pool.submit(_crosscheck, str(out), cache, T) if crosscheck else None
         futures = [pool.submit(_run, s, cache) for s in specs]
         outcomes = [f.result() for f in futures]
         sims_done = time.perf_counter()
         xc = xc_future.result() if xc_future is not None else None
-    finally:
-        if own:
-            pool.shutdown()
     results = {o.spec.key: o.result for o in outcomes if o.result is not None}
     rows = {k: run_metrics(r) for k, r in results.items()}
     t_fig = time.perf_counter()
@@ -320,7 +318,8 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
     timing = ReproduceTiming(total_s=time.perf_counter() - started, simulations_s=sims_done - started,
                              figures_s=fig_s,
                              per_run={o.spec.key: RunTiming(compile_s=o.compile_s, wall_s=o.wall_s) for o in outcomes},
-                             crosscheck_s=xc["wall_s"] if xc else None, workers=os.cpu_count() if own else None)
+                             crosscheck_s=xc["wall_s"] if xc else None,
+                             workers=worker_count(tasks, workers) if own else None)
     write_json_atomic(out / "timing.json", dataclasses.asdict(timing))
     differs = None if xc is None or xc["committed_differs"] is None else tuple(xc["committed_differs"])
     return ReproduceOutcome(timing=timing, figures=tuple(p.name for p in figures),

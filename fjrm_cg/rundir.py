@@ -84,7 +84,7 @@ class RunFolder:
     command: str
     argv: Sequence[str]
     scenario_text: str | None = None
-    path: Path = field(init=False)
+    path: Path | None = field(init=False, default=None)
     started: float = field(init=False, default=0.0)
 
     def open(self) -> Path:
@@ -143,5 +143,6 @@ class RunFolder:
         return Path(self.out)
 
     def discard(self) -> None:
-        """Remove the staging folder: ``out`` keeps the previous whole run."""
-        shutil.rmtree(self.path, ignore_errors=True)
+        """Remove the staging folder (if :meth:`open` made one): ``out`` keeps the previous whole run."""
+        if self.path is not None:
+            shutil.rmtree(self.path, ignore_errors=True)

@@ -9,8 +9,7 @@ samples (common random numbers).
 from __future__ import annotations
 
 import dataclasses
-import os
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -21,6 +20,7 @@ from symbolic import ParameterError, ScenarioParams
 
 from .controllers import build_controller, canonical_name, stops_at_constraint
 from .plotting import pyplot
+from .pool import study_pool
 from .outputs import save_figure, write_json_atomic, write_text_atomic
 from .simulate import SimulationError, Simulator
 
@@ -89,14 +89,9 @@ def run_sweep(controllers: Sequence[str], n: int, seed: int, *, T: float | None 
         raise ParameterError("sweep: --controller: name at least one controller (or 'all')")
     scenarios = sample_scenarios(n, seed, T=T, base=base)
     cache = None if cache_dir is None else str(cache_dir)
-    own = executor is None
-    pool = ProcessPoolExecutor(max_workers=os.cpu_count() or 1) if own else executor
-    try:
+    with study_pool(executor, len(names) * len(scenarios)) as pool:
         futures = [pool.submit(_run, c, k, sc, cache) for c in names for k, sc in enumerate(scenarios)]
         return [f.result() for f in futures]
-    finally:
-        if own:
-            pool.shutdown()
 
 
 def _stats(values: list[float]) -> str:

@@ -127,7 +127,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
     filters = filter_analysis(first.zeta1, first.zeta2, min(first.Ko))
     sim = Simulator(scenario, build_dnismco(scenario.nominal, first, scenario.reference), cache_dir=cache_dir)
     try:
-        res = sim.run()
+        res = sim.run(record_xi=True)
         X = np.hstack([res.y, res.xi])
         idx = [int(np.argmin(np.abs(res.t - tk))) for tk in LINEARISATION_TIMES]
         linear = [p for p, _ in linearised_closed_loop(scenario, sim.controller, res.t[idx], X[idx])]

@@ -302,8 +302,6 @@ class ScenarioParams(Record):
                     f"{owner}.{name}: has {got} joints, expected {n} (the nominal plant's)")
         if self.dt > self.T:
             raise ParameterError(f"{owner}.dt = {self.dt}: must be <= T = {self.T}")
-        if self.Ts > self.T:
-            raise ParameterError(f"{owner}.Ts = {self.Ts}: must be <= T = {self.T}")
         ratio = self.T / self.dt
         if not ratio <= MAX_STEPS:
             raise ParameterError(f"{owner}.dt = {self.dt}: T/dt = {ratio:.3g} steps, at most {MAX_STEPS:.0e} "

@@ -23,7 +23,7 @@ def section4():
 
 def _run(scenario, cache_dir):
     sim = Simulator(scenario, build_controller("dnismco", scenario), cache_dir=cache_dir)
-    return sim.run()
+    return sim.run(record_xi=True)
 
 
 @pytest.fixture(scope="session")
