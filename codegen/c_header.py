@@ -60,7 +60,7 @@ def header_text(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
         off += b.size
     lines.append(f"#define {P}_SAMPLE_TIME_DEFAULT {c_number(spec.param_defaults[spec.param_offset(spec.sample_time_param)])}  "
                  f"/* default {spec.sample_time_param} [s] */")
-    lines.append(f"/* Positive parameter blocks (else {P}_ERR_BAD_PARAM): {', '.join(spec.positive_params)} */")
+    lines.append(f"/* Parameter bounds (else {P}_ERR_BAD_PARAM): {', '.join(spec.param_bounds)} */")
     defaults = ", ".join(c_number(v) for v in spec.param_defaults)
     lines += [
         f"#define {P}_P_DEFAULTS {{ {defaults} }}",

@@ -35,7 +35,7 @@ def source_text(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
     p_finite = f" || !all_finite(p, {P}_NP)" if not spec.baked else ""
     p_ptr = "p" if not spec.baked else "0"
     status_cases = "\n".join(
-        f"    case {P}_{suffix}: return \"{(spec.guard_doc if suffix == 'ERR_GUARD' else meaning)}\";"
+        f"    case {P}_{suffix}: return \"{(spec.guard_doc + '; nothing was written' if suffix == 'ERR_GUARD' else meaning)}\";"
         for suffix, _, meaning in STATUS_CODES)
     return f"""/* {px}.c: {spec.title}
  *

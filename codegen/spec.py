@@ -20,7 +20,7 @@ STATUS_CODES = (
     ("ERR_NULL", 1, "a pointer argument is NULL; nothing was written"),
     ("ERR_NONFINITE_INPUT", 2, "an input (time, measurement, state or parameter) is NaN or Inf; "
                                "nothing was written"),
-    ("ERR_BAD_PARAM", 3, "a parameter that must be positive is not; nothing was written"),
+    ("ERR_BAD_PARAM", 3, "a parameter is outside its declared bounds (see the header); nothing was written"),
     ("ERR_GUARD", 4, "the guard was violated (see the guard description); nothing was written"),
     ("ERR_NONFINITE_OUTPUT", 5, "the computed output or next state is not finite; nothing was written"),
     ("ERR_KERNEL", 6, "the generated kernel reported an error; nothing was written"),
@@ -67,7 +67,8 @@ class ModuleSpec:
     guard_doc : what a guard violation means (ERR_GUARD is returned when any guard <= 0).
     params : blocks of the parameter vector.
     param_defaults : default parameter values (baked in when ``baked``).
-    positive_params : names of the parameter blocks that must be > 0.
+    param_bounds : the bound of each bounded parameter block, e.g. ``"K1 > 0"``, ``"gravity >= 0"``
+        (what ``param_check`` enforces; documented in the header).
     sample_time_param : the parameter block that holds the sample time Ts [s].
     init : ``(t0, y, p) -> xi0``, named ``<prefix>_k_init``.
     step : ``(t, y, xi, p) -> (u, xi_next, guard)``, named ``<prefix>_k_step``.
@@ -87,7 +88,7 @@ class ModuleSpec:
     guard_doc: str
     params: tuple[Block, ...]
     param_defaults: tuple[float, ...]
-    positive_params: tuple[str, ...]
+    param_bounds: tuple[str, ...]
     sample_time_param: str
     init: ca.Function
     step: ca.Function

@@ -76,7 +76,7 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str) -> Path:
                       "measurements": [[b.name, b.size] for b in spec.measurements]},
             "parameters": {"blocks": [[b.name, b.size] for b in spec.params],
                            "defaults": list(spec.param_defaults),
-                           "positive": list(spec.positive_params),
+                           "bounds": list(spec.param_bounds),
                            "sample_time": spec.sample_time_param},
             "status_codes": {f"{px.upper()}_{s}": v for s, v, _ in STATUS_CODES},
             "kernels": [k.name() for k in kernels],

@@ -71,7 +71,7 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         guard=Block("guard", n, "ka_i^2 - e_i^2, e = q - q_d(t)"),
         guard_doc=controller_entry(controller.name.removesuffix("_mutant")).guard_doc,
         params=tuple(Block(name, size, doc) for (name, size), doc in zip(par.params.blocks, par.param_docs)),
-        param_defaults=par.defaults, positive_params=par.positive, sample_time_param="Ts",
+        param_defaults=par.defaults, param_bounds=par.bounds, sample_time_param="Ts",
         init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo)
 
 

@@ -90,7 +90,8 @@ def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: Vec
     parametric = ParametricController(
         params=pvec.layout, defaults=defaults, positive=pvec.positive, init=f["init"], output=f["output"],
         dynamics=f["dynamics"], signals=f["signals"], guard=f["guard"], param_guard=f["param_guard"],
-        history=history, init_sampled=f["init_sampled"], update=f["update"], hold=hold, param_docs=pvec.docs)
+        history=history, init_sampled=f["init_sampled"], update=f["update"], hold=hold, param_docs=pvec.docs,
+        bounds=pvec.bounds)
     p0 = ca.DM(defaults)
     return Controller(name=name, n=n, layout=layout,
                       **{role: rewrap(f[role], f"{px}_{role}", p0=p0) for role in ("init", "output", "dynamics",

@@ -101,17 +101,30 @@ class ParamVector:
         return tuple(name for name, p in zip(self.layout.names, self.decls)
                      if p.lower == 0 and p.lower_strict)
 
+    @property
+    def bounds(self) -> tuple[str, ...]:
+        """The declared bound of each bounded block, as text (``"K1 > 0"``, ``"gravity >= 0"``)."""
+        return tuple(f"{name} {p.bounds}" for name, p in zip(self.layout.names, self.decls)
+                     if p.lower is not None or p.upper is not None)
+
     def guard(self, P: ca.SX) -> ca.SX:
-        """pg(P): every entry > 0 iff P meets the declared bounds (strict lower bounds of
-        each block, in order, then the upper bounds)."""
-        lows, highs = [], []
+        """pg(P): every entry > 0 iff P meets every declared bound (the strict lower bounds of
+        each block, in order, then the upper bounds, then the non-strict ones as +-1), so the
+        C parameter check enforces what the Python records do."""
+        lows, highs, closed = [], [], []
         for name, p in zip(self.layout.names, self.decls):
             block = P[self.layout.slice(name)]
-            if p.lower is not None and p.lower_strict:
-                lows.append(block if p.lower == 0 else block - p.lower)
-            if p.upper is not None and p.upper_strict:
-                highs.append(p.upper - block)
-        return ca.vertcat(*lows, *highs)
+            if p.lower is not None:
+                if p.lower_strict:
+                    lows.append(block if p.lower == 0 else block - p.lower)
+                else:
+                    closed.append(ca.if_else(block >= p.lower, 1, -1))
+            if p.upper is not None:
+                if p.upper_strict:
+                    highs.append(p.upper - block)
+                else:
+                    closed.append(ca.if_else(block <= p.upper, 1, -1))
+        return ca.vertcat(*lows, *highs, *closed)
 
 
 @dataclass(frozen=True)
@@ -126,6 +139,8 @@ class ParametricController:
         The default p (the paper's Section 4 values for DNISMCO).
     positive : tuple of str
         Parameter blocks that must be > 0.
+    bounds : tuple of str
+        The declared bound of each bounded block, as text (C header, manifest).
     init : ``(t0, y0, p) -> xi0``
     output : ``(t, y, xi, p) -> tau``
     dynamics : ``(t, y, xi, p) -> dxi``
@@ -158,6 +173,7 @@ class ParametricController:
     update: ca.Function
     hold: str
     param_docs: tuple[str, ...] = ()
+    bounds: tuple[str, ...] = ()
 
     def defaults_array(self) -> np.ndarray:
         return np.array(self.defaults, dtype=float)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import re
 import subprocess
 
@@ -13,6 +15,7 @@ from codegen.harness import fuzz_harness_source
 from codegen.module import build_module, module_files
 from fjrm_cg.cmodule import check_controller_module, controller_module_spec, generate_controller_module
 from fjrm_cg.sampled import controller_params
+from symbolic import ParameterError
 
 CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.h", "fjrm_dnismco_kernels.h")
 
@@ -140,6 +143,20 @@ def test_non_positive_parameter_is_rejected(module_build, dnismco, section4, blo
     u = np.zeros(m.nu)
     assert m.step_raw(0.0, y, xi.copy(), bad, u) == m.status_codes["FJRM_DNISMCO_ERR_BAD_PARAM"]
     assert m.init_raw(0.0, y, bad, xi.copy()) == m.status_codes["FJRM_DNISMCO_ERR_BAD_PARAM"]
+
+
+@pytest.mark.parametrize("value, accepted", [(-9.8, False), (-1e-12, False), (0.0, True), (9.8, True)])
+def test_c_parameter_check_enforces_the_declared_bounds(module_build, dnismco, section4, value, accepted):
+    """gravity is declared >= 0 (non-strict): the C check rejects what the Python record does."""
+    m = module_build.module
+    y, p = _point(dnismco, section4)
+    xi = m.init(0.0, y, p)
+    p[dnismco.parametric.params.slice("gravity").start] = value
+    status = m.step_raw(0.0, y, xi.copy(), p, np.zeros(m.nu))
+    assert status == (0 if accepted else m.status_codes["FJRM_DNISMCO_ERR_BAD_PARAM"])
+    with pytest.raises(ParameterError) if not accepted else contextlib.nullcontext():
+        dataclasses.replace(section4.nominal, gravity=value)
+    assert "nothing was written" in m.status_string(m.status_codes["FJRM_DNISMCO_ERR_GUARD"])
 
 
 def test_two_controllers_in_one_process_are_independent(module_build, dnismco, section4):

@@ -28,12 +28,12 @@ static int params_ok(const double *p) {
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
   casadi_real w[K_SZ_W];
-  double pg[30];
+  double pg[31];
   int i;
   arg[0] = p;
   res[0] = pg;
   if (fjrm_dnismco_k_pcheck(arg, res, iw, w, 0)) return 0;
-  for (i = 0; i < 30; ++i) {
+  for (i = 0; i < 31; ++i) {
     if (!(pg[i] > 0.0)) return 0;
   }
   return 1;
@@ -50,8 +50,8 @@ const char *fjrm_dnismco_status_string(int status) {
     case FJRM_DNISMCO_OK: return "success: outputs and state were written";
     case FJRM_DNISMCO_ERR_NULL: return "a pointer argument is NULL; nothing was written";
     case FJRM_DNISMCO_ERR_NONFINITE_INPUT: return "an input (time, measurement, state or parameter) is NaN or Inf; nothing was written";
-    case FJRM_DNISMCO_ERR_BAD_PARAM: return "a parameter that must be positive is not; nothing was written";
-    case FJRM_DNISMCO_ERR_GUARD: return "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined";
+    case FJRM_DNISMCO_ERR_BAD_PARAM: return "a parameter is outside its declared bounds (see the header); nothing was written";
+    case FJRM_DNISMCO_ERR_GUARD: return "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined; nothing was written";
     case FJRM_DNISMCO_ERR_NONFINITE_OUTPUT: return "the computed output or next state is not finite; nothing was written";
     case FJRM_DNISMCO_ERR_KERNEL: return "the generated kernel reported an error; nothing was written";
     default: return "unknown status code";

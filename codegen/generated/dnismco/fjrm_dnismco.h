@@ -28,7 +28,7 @@ extern "C" {
 #define FJRM_DNISMCO_OK 0  /* success: outputs and state were written */
 #define FJRM_DNISMCO_ERR_NULL 1  /* a pointer argument is NULL; nothing was written */
 #define FJRM_DNISMCO_ERR_NONFINITE_INPUT 2  /* an input (time, measurement, state or parameter) is NaN or Inf; nothing was written */
-#define FJRM_DNISMCO_ERR_BAD_PARAM 3  /* a parameter that must be positive is not; nothing was written */
+#define FJRM_DNISMCO_ERR_BAD_PARAM 3  /* a parameter is outside its declared bounds (see the header); nothing was written */
 #define FJRM_DNISMCO_ERR_GUARD 4  /* a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined; nothing was written */
 #define FJRM_DNISMCO_ERR_NONFINITE_OUTPUT 5  /* the computed output or next state is not finite; nothing was written */
 #define FJRM_DNISMCO_ERR_KERNEL 6  /* the generated kernel reported an error; nothing was written */
@@ -56,7 +56,7 @@ extern "C" {
 #define FJRM_DNISMCO_P_motor_inertias 28  /* motor inertias diag(Jm) [kg m^2] (2 entries) */
 #define FJRM_DNISMCO_P_gravity 30  /* gravitational acceleration g [m/s^2] (1 entry) */
 #define FJRM_DNISMCO_SAMPLE_TIME_DEFAULT 0.0001  /* default Ts [s] */
-/* Positive parameter blocks (else FJRM_DNISMCO_ERR_BAD_PARAM): K1, K2, k1, k2, ka, b, gamma_C, gamma_G, eta_C, eta_G, Lambda, Ko, zeta1, zeta2, Ts, lengths, masses, link_inertias, stiffness, motor_inertias */
+/* Parameter bounds (else FJRM_DNISMCO_ERR_BAD_PARAM): K1 > 0, K2 > 0, k1 > 0, k2 > 0, ka > 0, b > 0, gamma_C > 0, gamma_G > 0, eta_C > 0, eta_G > 0, Lambda > 0, Ko > 0, zeta1 > 0, zeta2 > 0, Ts > 0, lengths > 0, masses > 0, link_inertias > 0, stiffness > 0, motor_inertias > 0, gravity >= 0 */
 #define FJRM_DNISMCO_P_DEFAULTS { 500.0, 500.0, 500.0, 500.0, 35.0, 20.0, 0.1, 0.1, 10.0, 100.0, 100.0, 0.0001, 0.0001, 50.0, 50.0, 500.0, 500.0, 0.0001, 0.0001, 0.0001, 1.0, 0.8, 0.5, 1.5, 5.0, 5.0, 400.0, 400.0, 1.0, 1.0, 9.8 }
 
 /* Work memory each call puts on the stack, in bytes (upper bound). */

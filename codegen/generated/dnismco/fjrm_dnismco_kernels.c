@@ -40,7 +40,6 @@ extern "C" {
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
-#define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -105,7 +104,6 @@ static const casadi_int casadi_s1[3] = {8, 1, 1};
 static const casadi_int casadi_s2[3] = {31, 1, 1};
 static const casadi_int casadi_s3[3] = {80, 1, 1};
 static const casadi_int casadi_s4[3] = {2, 1, 1};
-static const casadi_int casadi_s5[3] = {30, 1, 1};
 
 /* fjrm_dnismco_k_init:(t0,y0[8],p[31])->(xs0[80]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -1806,10 +1804,10 @@ CASADI_SYMBOL_EXPORT int fjrm_dnismco_k_step_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* fjrm_dnismco_k_pcheck:(p[31])->(pg[30]) */
+/* fjrm_dnismco_k_pcheck:(p[31])->(pg[31]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0;
+  casadi_real a0, a1, a2;
   a0=arg[0]? arg[0][0] : 0;
   if (res[0]!=0) res[0][0]=a0;
   a0=arg[0]? arg[0][1] : 0;
@@ -1870,6 +1868,16 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][28]=a0;
   a0=arg[0]? arg[0][29] : 0;
   if (res[0]!=0) res[0][29]=a0;
+  a0=0.;
+  a1=arg[0]? arg[0][30] : 0;
+  a0=(a0<=a1);
+  a1=1.;
+  a1=(a0?a1:0);
+  a0=(!a0);
+  a2=-1.;
+  a0=(a0?a2:0);
+  a1=(a1+a0);
+  if (res[0]!=0) res[0][30]=a1;
   return 0;
 }
 
@@ -1929,7 +1937,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_k_pcheck_sparsity_in(casadi_
 CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_k_pcheck_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s5;
+    case 0: return casadi_s2;
     default: return 0;
   }
 }

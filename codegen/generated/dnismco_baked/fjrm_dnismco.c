@@ -50,8 +50,8 @@ const char *fjrm_dnismco_status_string(int status) {
     case FJRM_DNISMCO_OK: return "success: outputs and state were written";
     case FJRM_DNISMCO_ERR_NULL: return "a pointer argument is NULL; nothing was written";
     case FJRM_DNISMCO_ERR_NONFINITE_INPUT: return "an input (time, measurement, state or parameter) is NaN or Inf; nothing was written";
-    case FJRM_DNISMCO_ERR_BAD_PARAM: return "a parameter that must be positive is not; nothing was written";
-    case FJRM_DNISMCO_ERR_GUARD: return "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined";
+    case FJRM_DNISMCO_ERR_BAD_PARAM: return "a parameter is outside its declared bounds (see the header); nothing was written";
+    case FJRM_DNISMCO_ERR_GUARD: return "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined; nothing was written";
     case FJRM_DNISMCO_ERR_NONFINITE_OUTPUT: return "the computed output or next state is not finite; nothing was written";
     case FJRM_DNISMCO_ERR_KERNEL: return "the generated kernel reported an error; nothing was written";
     default: return "unknown status code";
