@@ -380,14 +380,17 @@ def _scenario_source(args: argparse.Namespace) -> str | None:
         return None
 
 
+class _StderrLines(logging.Handler):
+    """Library warnings (a cache rebuilt or replaced) as one line each on the current stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"fjrm-cg: warning: {record.getMessage()}", file=sys.stderr)
+
+
 def _log_to_stderr() -> None:
-    """Library warnings (a cache rebuilt or replaced) as one line each on stderr."""
     logger = logging.getLogger("fjrm_cg")
-    if not any(getattr(h, "_fjrm_cg", False) for h in logger.handlers):
-        handler = logging.StreamHandler(sys.stderr)
-        handler.setFormatter(logging.Formatter("fjrm-cg: warning: %(message)s"))
-        handler._fjrm_cg = True  # type: ignore[attr-defined]
-        logger.addHandler(handler)
+    if not any(isinstance(h, _StderrLines) for h in logger.handlers):
+        logger.addHandler(_StderrLines())
         logger.propagate = False
 
 
@@ -414,6 +417,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     except CodegenError as exc:
         print(f"fjrm-cg: code generation failed: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return EXIT_FAILED
+    except OSError as exc:      # a disk full or a folder gone mid-run: the previous run stays
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"fjrm-cg: error: cannot write the output: {exc.strerror or exc}{where}; the previous run, if any, "
+              "is untouched", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         print("fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)", file=sys.stderr)

@@ -1,0 +1,198 @@
+"""Fault injection (README "Faults tried"): damaged caches, unusable output folders, a failure
+at every file replacement, signals, absurd horizons, wrong types.  No run leaves a folder
+whose run.json disagrees with its files."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+import fjrm_cg.outputs
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, main
+from fjrm_cg.rundir import RUN_MANIFEST, file_hashes
+from symbolic import DnismcoGains, ParameterError, PlantParams
+
+SHORT = ["--T", "0.05", "--no-figures"]
+
+
+def _consistent(folder: Path) -> dict:
+    """The folder's run.json names exactly its files with their SHA-256; returns the manifest."""
+    manifest = json.loads((folder / RUN_MANIFEST).read_text())
+    assert manifest["files"] == file_hashes(folder), folder
+    return manifest
+
+
+def _no_leftovers(parent: Path) -> None:
+    assert not [p.name for p in parent.iterdir() if ".partial-" in p.name or ".old-" in p.name]
+
+
+@pytest.mark.parametrize("damage", ["truncate", "empty", "garbage"])
+def test_damaged_cached_library_is_rebuilt(damage, tmp_path, capsys):
+    cache, out = tmp_path / "cache", tmp_path / "A"
+    assert main(["simulate", *SHORT, "--cache", str(cache), "--out", str(out)]) == EXIT_OK
+    (lib,) = cache.glob("fjrm_sim_dnismco_*.so")
+    data = lib.read_bytes()
+    lib.write_bytes({"truncate": data[:50_000], "empty": b"", "garbage": os.urandom(len(data))}[damage])
+    capsys.readouterr()
+    assert main(["simulate", *SHORT, "--cache", str(cache), "--out", str(out)]) == EXIT_OK
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is damaged" in err and "rebuilding" in err, err
+    assert lib.read_bytes() == data          # the same library again
+    _consistent(out)
+
+
+def test_unusable_cache_falls_back_to_a_private_one(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    assert main(["simulate", *SHORT, "--cache", str(blocker / "cache"), "--out", str(tmp_path / "A")]) == EXIT_OK
+    err = capsys.readouterr().err
+    assert "is unusable" in err and "private temporary cache" in err and err.count("\n") == 1
+
+
+def test_stale_tmp_files_are_removed(tmp_path):
+    cache = tmp_path / "cache"
+    cache.mkdir()
+    stale, fresh = cache / ".x.so.1.tmp", cache / ".y.so.2.tmp"
+    for f in (stale, fresh):
+        f.write_bytes(b"")
+    old = time.time() - 2 * 86_400
+    os.utime(stale, (old, old))
+    assert main(["simulate", *SHORT, "--cache", str(cache), "--out", str(tmp_path / "A")]) == EXIT_OK
+    assert not stale.exists() and fresh.exists()
+
+
+@pytest.mark.parametrize("command", [["simulate", *SHORT], ["sweep", "--n", "1", "--seed", "0", "--T", "0.05"],
+                                     ["deploy-study", "--T", "0.05", "--Ts", "1e-4"], ["verify"],
+                                     ["crosscheck", "--T", "0.01", "--count", "10"]])
+@pytest.mark.parametrize("kind", ["a file", "below a file"])
+def test_unusable_out_exits_2_at_once(command, kind, tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    out = blocker if kind == "a file" else blocker / "out"
+    started = time.perf_counter()
+    assert main([*command, "--out", str(out)]) == EXIT_BAD_INPUT
+    assert time.perf_counter() - started < 1.0
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out" in err and "Traceback" not in err, err
+    assert blocker.read_text() == "x"
+
+
+def test_failed_run_folder_holds_only_the_failure(tmp_path, capsys, cache_dir):
+    out = tmp_path / "A"
+    assert main(["simulate", "--T", "0.05", "--cache", str(cache_dir), "--out", str(out)]) == EXIT_OK
+    assert (out / "trajectory.csv").is_file() and (out / "fig05.png").is_file()
+    # dt = 2e-3 s is outside RK4's stability region for zeta = 1e-4 s: the run diverges
+    assert main(["simulate", "--T", "0.1", "--dt", "2e-3", "--cache", str(cache_dir), "--out", str(out)]) == 3
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", RUN_MANIFEST]
+    record = json.loads((out / "metrics.json").read_text())
+    assert record["status"] == "failed" and record["command"] == "simulate"
+    assert record["T"] == 0.1 and record["dt"] == 2e-3 and record["controller"] == "dnismco"
+    assert _consistent(out)["status"] == "run failed"
+
+
+def test_a_failure_at_every_file_replacement_leaves_a_whole_run(tmp_path, cache_dir, monkeypatch, capsys):
+    """Make the k-th os.replace of a run fail, for every k: --out then holds the previous
+    whole run, or (when the failure comes after the swap) the new one, never a mix."""
+    out = tmp_path / "A"
+    args = ["simulate", "--T", "0.05", "--cache", str(cache_dir), "--out", str(out)]
+    assert main(args) == EXIT_OK
+    previous = _consistent(out)
+    real = os.replace
+    k = 0
+    while True:
+        k += 1
+        calls = 0
+
+        def failing(src, dst, *, _k=k):
+            nonlocal calls
+            calls += 1
+            if calls == _k:
+                raise OSError(28, "No space left on device", str(dst))
+            return real(src, dst)
+
+        monkeypatch.setattr(os, "replace", failing)
+        status = main(args)
+        monkeypatch.setattr(os, "replace", real)
+        now = _consistent(out)
+        _no_leftovers(tmp_path)
+        if status == EXIT_OK:       # k beyond the run's replacements: the run went through
+            assert k > 1
+            break
+        assert status == EXIT_FAILED
+        assert now == previous      # the previous whole run, untouched
+        assert "No space left on device" in capsys.readouterr().err
+    assert k >= 4                   # csv, metrics, several figures, run.json were each tried
+
+
+@pytest.mark.parametrize("command", [["simulate"], ["reproduce", "--no-crosscheck"], ["sweep", "--n", "1", "--seed", "0"],
+                                     ["deploy-study"], ["crosscheck"]])
+def test_absurd_horizon_is_exit_2(command, tmp_path, capsys):
+    assert main([*command, "--T", "1e308", "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "steps" in err and "Traceback" not in err, err
+    assert not (tmp_path / "o").exists()
+    _no_leftovers(tmp_path)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: DnismcoGains(**{**DnismcoGains.section4().__dict__, "K1": "55"}), "K1: expected a sequence"),
+    (lambda: DnismcoGains(**{**DnismcoGains.section4().__dict__, "k1": "35"}), "k1: expected a number, got '35'"),
+    (lambda: DnismcoGains(**{**DnismcoGains.section4().__dict__, "k1": True}), "k1: expected a number, got True"),
+    (lambda: DnismcoGains(**{**DnismcoGains.section4().__dict__, "K1": {500.0, 400.0}}), "K1: expected a sequence"),
+    (lambda: DnismcoGains(**{**DnismcoGains.section4().__dict__, "Ko": {"a": 1.0, "b": 2.0}}), "Ko: expected a seq"),
+    (lambda: DnismcoGains(**{**DnismcoGains.section4().__dict__, "K1": (500.0, 500.0, 500.0)}),
+     "K2: has 2 entries, expected 3 (one per joint, as K1)"),
+    (lambda: PlantParams(**{**PlantParams.section4_nominal().__dict__, "gravity": -9.8}), "gravity = -9.8: must be >= 0"),
+])
+def test_python_api_rejects_wrong_types(make, message):
+    with pytest.raises(ParameterError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        make()
+
+
+def _ours(marker: str) -> list[int]:
+    """PIDs of live processes whose command line holds ``marker`` (workers are forks)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                if marker in (entry / "cmdline").read_bytes().decode(errors="replace"):
+                    pids.append(int(entry.name))
+            except OSError:
+                pass
+    return pids
+
+
+def _start_reproduce(tmp_path: Path, cache_dir: Path) -> tuple[subprocess.Popen, Path]:
+    out = tmp_path / "R"
+    proc = subprocess.Popen([sys.executable, "-m", "fjrm_cg.cli", "reproduce", "--T", "5", "--no-crosscheck",
+                             "--cache", str(cache_dir), "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(tmp_path.glob(".R.partial-*")):
+        time.sleep(0.05)
+    time.sleep(1.0)             # the pool is up and the runs are going
+    assert proc.poll() is None, proc.communicate()
+    return proc, out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
+def test_reproduce_interrupted_leaves_no_orphan_and_no_partial_folder(sig, tmp_path, cache_dir):
+    proc, out = _start_reproduce(tmp_path, cache_dir)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    if sig == signal.SIGINT:
+        assert proc.returncode == EXIT_INTERRUPTED
+        assert err.count("\n") == 1 and "interrupted" in err and "Traceback" not in err, err
+        _no_leftovers(tmp_path)
+    deadline = time.time() + 10
+    while _ours(str(out)) and time.time() < deadline:
+        time.sleep(0.1)
+    assert _ours(str(out)) == []      # every pool worker ended with its parent
+    assert not out.exists()
