@@ -14,7 +14,6 @@ from pathlib import Path
 
 import pytest
 
-import fjrm_cg.outputs
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, main
 from fjrm_cg.rundir import RUN_MANIFEST, file_hashes
 from symbolic import DnismcoGains, ParameterError, PlantParams
