@@ -195,3 +195,8 @@ def test_reproduce_interrupted_leaves_no_orphan_and_no_partial_folder(sig, tmp_p
         time.sleep(0.1)
     assert _ours(str(out)) == []      # every pool worker ended with its parent
     assert not out.exists()
+
+
+def test_pool_never_has_more_workers_than_tasks():
+    from fjrm_cg.pool import worker_count
+    assert worker_count(11, 1500) == 11 and worker_count(3) <= 3 and worker_count(0) == 1
