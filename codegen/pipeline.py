@@ -257,8 +257,10 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
         if not rebuild and _verified(lib):
             return lib
         if lib.exists() and not rebuild:
-            log.warning("cached library %s is damaged (its SHA-256 differs from the one recorded at build); "
-                        "rebuilding", lib)
+            recorded = lib.with_name(lib.name + ".sha256").is_file()
+            log.warning("cached library %s %s; rebuilding", lib,
+                        "is damaged (its SHA-256 differs from the one recorded at build)" if recorded
+                        else "has no recorded SHA-256 (from an older version, or the record was lost)")
         _remove_stale_tmp(cache)
         c_copy = cache / f"{name}_{key}.c"
         tmp_c = c_copy.with_name(f".{c_copy.name}.{os.getpid()}.tmp")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import logging
 import sys
@@ -21,6 +22,8 @@ from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, 
 from .figures import plot_paper_figures
 from .reproduce import run_reproduce
 from .sweep import run_sweep, write_sweep
+from .executors import dask_executor
+from .progress import Reporter, make_reporter
 from .rundir import RunFolder
 from .scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table, scenario_text
 from .verify import load_gains_toml, run_verify, write_report
@@ -85,15 +88,18 @@ def build_parser() -> argparse.ArgumentParser:
         prog="fjrm-cg",
         description="DNISMCO for flexible-joint robots: symbolic models, simulation, C code.")
     sub = parser.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--quiet", action="store_true",
+                        help="no progress on stderr (errors and warnings still are)")
 
-    sc = sub.add_parser("scenario", help="print a built-in scenario file, or check one")
+    sc = sub.add_parser("scenario", parents=[common], help="print a built-in scenario file, or check one")
     what = sc.add_mutually_exclusive_group(required=True)
     what.add_argument("--show", metavar="NAME", help=f"print a built-in scenario ({', '.join(BUILTIN_SCENARIOS)})")
     what.add_argument("--check", metavar="FILE", type=Path, help="validate a scenario file")
     what.add_argument("--parameters", action="store_true",
                       help="print every key of a scenario file as a Markdown table (units, equations, ranges)")
 
-    sim = sub.add_parser("simulate", help="simulate a scenario and write CSV, JSON, figures")
+    sim = sub.add_parser("simulate", parents=[common], help="simulate a scenario and write CSV, JSON, figures")
     _add_scenario(sim, dt=True)
     sim.add_argument("--links", type=int, default=None,
                      help="without --scenario: 2 (Section 4, default) or 3 (the built-in three-link arm)")
@@ -102,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="directory for compiled simulators (default $FJRM_CG_CACHE or ~/.cache/fjrm-cg)")
     sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
 
-    gen = sub.add_parser("codegen", help="generate the C controller module (or check the committed one)")
+    gen = sub.add_parser("codegen", parents=[common], help="generate the C controller module (or check the committed one)")
     _add_scenario(gen, horizon=False)
     gen.add_argument("--out", type=Path, default=None,
                      help="output folder (default codegen/generated/<controller>[_baked]; with --scenario "
@@ -112,13 +118,13 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--check", action="store_true",
                      help="do not write: exit 1 if the folder differs from a fresh generation")
 
-    xc = sub.add_parser("crosscheck", help="cross-check the generated C against the CasADi Functions")
+    xc = sub.add_parser("crosscheck", parents=[common], help="cross-check the generated C against the CasADi Functions")
     _add_scenario(xc)
     xc.add_argument("--out", type=Path, default=Path("out/crosscheck"), help="output folder")
     xc.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
     xc.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
-    dep = sub.add_parser("deploy-study", help="sampled-data runs over controller sample times Ts")
+    dep = sub.add_parser("deploy-study", parents=[common], help="sampled-data runs over controller sample times Ts")
     _add_scenario(dep)
     dep.add_argument("--out", type=Path, default=Path("out/deploy-study"), help="output folder")
     dep.add_argument("--Ts", type=_positive_float, nargs="+", default=None,
@@ -127,14 +133,16 @@ def build_parser() -> argparse.ArgumentParser:
                      help="update input models to compare (default: all the controller offers)")
     dep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
-    rep = sub.add_parser("reproduce", help="the main job: every Section 4 run, Figs 3-12, comparison, claims, C check")
+    rep = sub.add_parser("reproduce", parents=[common], help="the main job: every Section 4 run, Figs 3-12, comparison, claims, C check")
     rep.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder")
     rep.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
     rep.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
     rep.add_argument("--no-crosscheck", action="store_true", help="skip regenerating and cross-checking the C")
     rep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+    rep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                     help="run on a Dask scheduler (tcp://host:port) instead of a local process pool")
 
-    sw = sub.add_parser("sweep", help="Monte Carlo over plant uncertainty (masses, inertias, disturbance)")
+    sw = sub.add_parser("sweep", parents=[common], help="Monte Carlo over plant uncertainty (masses, inertias, disturbance)")
     _add_scenario(sw, controller=False)
     sw.add_argument("--controller", default=None,
                     help=f"controller name(s), comma-separated, or 'all' ({', '.join(CONTROLLER_NAMES)}; "
@@ -143,8 +151,10 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--seed", type=int, required=True, help="random seed (>= 0)")
     sw.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
     sw.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+    sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="run on a Dask scheduler (tcp://host:port) instead of a local process pool")
 
-    ver = sub.add_parser("verify", help="Lyapunov identities, gain conditions, feasibility, linear analysis")
+    ver = sub.add_parser("verify", parents=[common], help="Lyapunov identities, gain conditions, feasibility, linear analysis")
     _add_scenario(ver, horizon=False, controller=False)
     ver.add_argument("--params", type=Path, default=None,
                      help="TOML file of gains (DnismcoGains field names); default: the scenario's gains, "
@@ -173,6 +183,21 @@ def _load_scenario(args: argparse.Namespace) -> ScenarioParams:
     return scenario
 
 
+@contextlib.contextmanager
+def _executor(args: argparse.Namespace):
+    """``--scheduler``'s Dask executor, or None (the default process pool)."""
+    if getattr(args, "scheduler", None) is None:
+        yield None
+        return
+    with dask_executor(args.scheduler) as executor:
+        yield executor
+
+
+def _reporter(args: argparse.Namespace) -> Reporter:
+    """Progress on stderr: a bar on a terminal, plain lines otherwise, nothing with --quiet."""
+    return make_reporter(getattr(args, "quiet", False))
+
+
 def _controller_name(args: argparse.Namespace, scenario: ScenarioParams) -> str:
     return canonical_name(args.controller) if args.controller is not None else scenario.controller
 
@@ -180,8 +205,9 @@ def _controller_name(args: argparse.Namespace, scenario: ScenarioParams) -> str:
 def _reproduce(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise ParameterError(f"--workers = {args.workers}: must be >= 1")
-    info = run_reproduce(args.out, T=args.T, cache_dir=args.cache, crosscheck=not args.no_crosscheck,
-                         workers=args.workers)
+    with _executor(args) as executor:
+        info = run_reproduce(args.out, T=args.T, cache_dir=args.cache, crosscheck=not args.no_crosscheck,
+                             workers=args.workers, reporter=_reporter(args), executor=executor)
     t = info.timing
     print(f"reproduce: {len(info.figures)} figures, comparison.md, claims.md in {_final(args, args.out)}; "
           f"{t.total_s:.1f} s wall (simulations {t.simulations_s:.1f} s, figures {t.figures_s:.1f} s"
@@ -217,7 +243,9 @@ def _sweep(args: argparse.Namespace) -> int:
     text = args.controller if args.controller is not None else scenario.controller
     names = list(CONTROLLER_NAMES) if text.strip().lower() == "all" else \
         [c for c in text.split(",") if c.strip()]
-    rows = run_sweep(names, args.n, args.seed, T=scenario.T, cache_dir=args.cache, base=scenario)
+    with _executor(args) as executor:
+        rows = run_sweep(names, args.n, args.seed, T=scenario.T, cache_dir=args.cache, base=scenario,
+                         reporter=_reporter(args), executor=executor)
     paths = write_sweep(rows, args.out, n=args.n, seed=args.seed, T=scenario.T, scenario=scenario)
     print((args.out / "sweep.md").read_text())
     print(f"wrote {', '.join(str(_final(args, p)) for p in paths)}")
@@ -233,7 +261,7 @@ def _verify(args: argparse.Namespace) -> int:
         gain_sets = {f"{scenario.name} ({args.scenario.name})": scenario.gains}
     else:
         gain_sets = {s.label: s.gains for s in paper_gain_sets()}
-    report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache)
+    report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache, reporter=_reporter(args))
     paths = write_report(report, gain_sets, args.out)
     for r in report.identities:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name} {r.equation}: residual {r.residual:.2e} "
@@ -268,7 +296,7 @@ def _simulate(args: argparse.Namespace) -> int:
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     try:
-        result = sim.run(progress=_Progress(f"simulate {controller.name}"),
+        result = sim.run(progress=None if args.quiet else _Progress(f"simulate {controller.name}"),
                          stop_at_constraint=stops_at_constraint(controller.name))
     except SimulationError as exc:
         write_failure_json(exc, scenario_name=scenario.name, controller=controller.name, links=scenario.n,
@@ -323,8 +351,11 @@ def _crosscheck(args: argparse.Namespace) -> int:
         raise ParameterError(f"--count = {args.count}: must be >= 1")
     scenario = _load_scenario(args)
     controller = build_controller(_controller_name(args, scenario), scenario)
+    # Every horizon follows --T when it is given; else the closed loops run the scenario's T
+    # and the sampled-vs-continuous criterion a 10 s run (README "Cross-checks").
     records = run_crosscheck(controller, scenario, work=args.out / "build", count=args.count,
-                             cache_dir=args.cache)
+                             cache_dir=args.cache, reporter=_reporter(args),
+                             full_horizon=args.T if args.T is not None else 10.0)
     write_json_atomic(args.out / "crosscheck.json", {"controller": controller.name, "scenario": scenario.name,
                                                      "passed": all(r.passed for r in records),
                                                      "checks": [r.as_dict() for r in records]})
@@ -339,7 +370,8 @@ def _deploy_study(args: argparse.Namespace) -> int:
     scenario = _load_scenario(args)
     grid = tuple(args.Ts) if args.Ts else DEFAULT_TS_GRID
     name = _controller_name(args, scenario)
-    rows = run_deploy_study(scenario, Ts_grid=grid, holds=args.hold, cache_dir=args.cache, controller=name)
+    rows = run_deploy_study(scenario, Ts_grid=grid, holds=args.hold, cache_dir=args.cache, controller=name,
+                            reporter=_reporter(args))
     paths = write_deploy_study(rows, args.out, scenario=scenario, controller=name)
     for h in sorted({r.hold for r in rows}):
         best = largest_ts_within(rows, h)

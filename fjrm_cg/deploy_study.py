@@ -13,6 +13,7 @@ from symbolic.params import MAX_STEPS
 
 from .plotting import pyplot
 from .pool import study_pool
+from .progress import SILENT, Reporter, collect
 from .outputs import save_figure, write_json_atomic, write_text_atomic
 from .sampled import SampledDataSimulator
 from .simulate import SimulationError
@@ -61,7 +62,8 @@ def _run_one(name: str, scenario: ScenarioParams, Ts: float, hold: str, cache_di
 
 def run_deploy_study(scenario: ScenarioParams, *, Ts_grid: Sequence[float] = DEFAULT_TS_GRID,
                      holds: Sequence[str] | None = None, cache_dir: Path | str | None = None,
-                     executor: Executor | None = None, controller: str = "dnismco") -> list[DeployRow]:
+                     executor: Executor | None = None, controller: str = "dnismco",
+                     reporter: Reporter = SILENT) -> list[DeployRow]:
     """Run the sampled-data loop of ``controller`` for every (hold, Ts); runs go through
     ``executor`` (default: a process pool with one worker per core).  ``holds`` defaults to
     every update input model the controller's registry entry offers (DSC: ``foh`` alone)."""
@@ -85,7 +87,7 @@ def run_deploy_study(scenario: ScenarioParams, *, Ts_grid: Sequence[float] = DEF
     jobs = [(hold, Ts) for hold in holds for Ts in Ts_grid]
     with study_pool(executor, len(jobs)) as pool:
         futures = [pool.submit(_run_one, name, scenario, Ts, hold, cache) for hold, Ts in jobs]
-        return [f.result() for f in futures]
+        return collect(futures, reporter.runs("sampled-data runs", len(futures)))
 
 
 def largest_ts_within(rows: Sequence[DeployRow], hold: str = "foh") -> float | None:
@@ -110,7 +112,9 @@ def write_deploy_study(rows: Sequence[DeployRow], out_dir: Path | str, *, scenar
     out.mkdir(parents=True, exist_ok=True)
     holds = sorted({r.hold for r in rows})
     largest = {h: largest_ts_within(rows, h) for h in holds}
-    data = {"controller": controller, "scenario": scenario.name, "T": scenario.T, "tail_bound": TAIL_BOUND,
+    # passed: every sampled-data run went to its horizon (the study itself has no pass mark)
+    data = {"passed": all(r.status == "ok" for r in rows), "controller": controller, "scenario": scenario.name,
+            "T": scenario.T, "tail_bound": TAIL_BOUND,
             "largest_Ts_within_bound": largest, "rows": [asdict(r) for r in rows]}
     paths = [write_json_atomic(out / "deploy.json", data)]
     lines = [

@@ -88,6 +88,7 @@ def write_metrics_json(result: SimulationResult, path: Path) -> Path:
     """``metrics.json``: per-joint lists of the metrics plus run information."""
     data = _run_info(result.scenario.name, result.controller, result.n)
     data.update(result.metrics.as_dict())
+    data["passed"] = bool(result.metrics.constraint_held)     # the run ended, |e_i| < ka_i throughout
     return write_json_atomic(path, data)
 
 
@@ -97,6 +98,6 @@ def write_failure_json(error: SimulationError, *, scenario_name: str, controller
     """A ``metrics.json`` that records a failed run (what was run, where it stopped) and
     claims no metrics."""
     data = _run_info(scenario_name, controller, links)
-    data.update({"status": "failed", "command": command, "T": T, "dt": dt, "error": str(error),
+    data.update({"status": "failed", "passed": False, "command": command, "T": T, "dt": dt, "error": str(error),
                  "kind": error.kind, "time": error.time, "joint": error.joint})
     return write_json_atomic(path, data)

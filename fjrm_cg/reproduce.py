@@ -27,6 +27,7 @@ from .crosscheck import run_crosscheck
 from .figures import plot_reproduce_figures
 from .outputs import write_json_atomic, write_text_atomic
 from .pool import study_pool, worker_count
+from .progress import SILENT, Reporter, collect
 from .simulate import SimulationError, SimulationResult, Simulator
 
 __all__ = ["RunSpec", "RunOutcome", "RunTiming", "ReproduceTiming", "ReproduceOutcome", "reproduce_specs",
@@ -67,7 +68,7 @@ def reproduce_specs(T: float = 10.0, dt: float = 1e-4) -> list[RunSpec]:
     original, *resettings = paper_gain_sets()
     specs = [RunSpec(original.key, LABELS["dnismco"], "dnismco", original.gains, T, dt)]
     specs += [RunSpec(b, LABELS[b], b, original.gains, T, dt) for b in BASELINES]
-    specs += [RunSpec(s.key, s.setting, "dnismco", s.gains, T, dt) for s in resettings]
+    specs += [RunSpec(s.key, s.label, "dnismco", s.gains, T, dt) for s in resettings]
     return specs
 
 
@@ -273,7 +274,7 @@ class ReproduceOutcome:
 
 def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, executor: Executor | None = None,
                   cache_dir: Path | str | None = None, crosscheck: bool = True,
-                  workers: int | None = None) -> ReproduceOutcome:
+                  workers: int | None = None, reporter: Reporter = SILENT) -> ReproduceOutcome:
     """Run the study and write every file; returns the timing and the file list.
 
     Parameters
@@ -293,8 +294,10 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
     with study_pool(executor, tasks, workers) as pool:
         xc_future = pool.submit(_crosscheck, str(out), cache, T) if crosscheck else None
         futures = [pool.submit(_run, s, cache) for s in specs]
-        outcomes = [f.result() for f in futures]
+        outcomes = collect(futures, reporter.runs("Section 4 runs", len(futures)))
         sims_done = time.perf_counter()
+        if xc_future is not None:
+            reporter.stage("waiting for the C regeneration and cross-check")
         xc = xc_future.result() if xc_future is not None else None
     results = {o.spec.key: o.result for o in outcomes if o.result is not None}
     rows = {k: run_metrics(r) for k, r in results.items()}
@@ -304,9 +307,11 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
                                            ("table1-second", "second resetting")) if k in results]
     t2 = [(lab, results[k]) for k, lab in (("dnismco", "original setting"), ("table2-first", "first resetting"),
                                            ("table2-second", "second resetting")) if k in results]
+    reporter.stage("figures and tables")
     figures = plot_reproduce_figures(comp, t1, t2, out) if comp else []
     fig_s = time.perf_counter() - t_fig
     write_json_atomic(out / "comparison.json", {
+        "passed": all(o.result is not None for o in outcomes),      # every run reached its horizon
         "T": T, "dt": dt, "settle_threshold": SETTLE_THRESHOLD,
         "runs": [{"key": o.spec.key, "label": o.spec.label, "controller": o.spec.controller,
                   "gains": dataclasses.asdict(o.spec.gains), "error": o.error, "metrics": rows.get(o.spec.key)}

@@ -21,6 +21,7 @@ from symbolic import ParameterError, ScenarioParams
 from .controllers import build_controller, canonical_name, stops_at_constraint
 from .plotting import pyplot
 from .pool import study_pool
+from .progress import SILENT, Reporter, collect
 from .outputs import save_figure, write_json_atomic, write_text_atomic
 from .simulate import SimulationError, Simulator
 
@@ -81,7 +82,7 @@ def _run(controller: str, k: int, sc: ScenarioParams, cache_dir: str | None) -> 
 
 def run_sweep(controllers: Sequence[str], n: int, seed: int, *, T: float | None = None,
               executor: Executor | None = None, cache_dir: Path | str | None = None,
-              base: ScenarioParams | None = None) -> list[SweepRow]:
+              base: ScenarioParams | None = None, reporter: Reporter = SILENT) -> list[SweepRow]:
     """Every controller on every sample around ``base`` (default Section 4); results in
     (controller, sample) order."""
     names = [canonical_name(c) for c in controllers]
@@ -91,7 +92,7 @@ def run_sweep(controllers: Sequence[str], n: int, seed: int, *, T: float | None 
     cache = None if cache_dir is None else str(cache_dir)
     with study_pool(executor, len(names) * len(scenarios)) as pool:
         futures = [pool.submit(_run, c, k, sc, cache) for c in names for k, sc in enumerate(scenarios)]
-        return [f.result() for f in futures]
+        return collect(futures, reporter.runs("sweep runs", len(futures)))
 
 
 def _stats(values: list[float]) -> str:
@@ -109,7 +110,7 @@ def write_sweep(rows: Sequence[SweepRow], out_dir: Path | str, *, n: int, seed: 
     out.mkdir(parents=True, exist_ok=True)
     names = list(dict.fromkeys(r.controller for r in rows))
     name = scenario.name if scenario is not None else ScenarioParams.section4().name
-    paths = [write_json_atomic(out / "sweep.json", {"scenario": name, "n": n, "seed": seed, "T": T,
+    paths = [write_json_atomic(out / "sweep.json", {"passed": all(r.status == "ok" for r in rows), "scenario": name, "n": n, "seed": seed, "T": T,
                                                     "mass_spread": MASS_SPREAD,
                                                     "disturbance_spread": DISTURBANCE_SPREAD,
                                                     "rows": [dataclasses.asdict(r) for r in rows]})]

@@ -24,6 +24,7 @@ from verification.lyapunov import check_do_error, check_dV1, check_full_law, che
 
 from .plotting import pyplot
 from .outputs import save_figure, write_json_atomic, write_text_atomic
+from .progress import SILENT, Reporter
 from .scenario_file import read_record_file
 from .simulate import SimulationError, Simulator
 
@@ -96,7 +97,7 @@ def _track(scenario: ScenarioParams, gains: DnismcoGains, cache_dir: Path | None
 
 
 def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams | None = None,
-               cache_dir: Path | None = None, with_relaxed: bool = True) -> VerifyReport:
+               cache_dir: Path | None = None, with_relaxed: bool = True, reporter: Reporter = SILENT) -> VerifyReport:
     """Run every check on ``scenario``'s plants (default Section 4); identities, feasibility and
     the linear analysis with the first gain set, conditions for every set on the actual plant."""
     first = next(iter(gain_sets.values()))
@@ -105,13 +106,17 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
         if g.n != base.n:
             raise ParameterError(f"verify: gain set {name!r} has {g.n} joints, the scenario's plant {base.n}")
     scenario = dataclasses.replace(base, gains=first)
+    reporter.stage("Lyapunov identities (CasADi Lie derivatives), and on the wrong laws")
     identities = [skew_symmetry_check(build_plant(scenario.actual))] + _identities(scenario, None)
     mutation_table = {name: _identities(scenario, m) for name, m in MUTATIONS.items()}
+    reporter.stage("lambda(M) over all q and the gain conditions")
     inertia_actual = inertia_extremes(scenario.actual)
     conditions = {name: evaluate_conditions(g, scenario.actual, name, extremes=inertia_actual)
                   for name, g in gain_sets.items()}
+    reporter.stage("feasibility search (IPOPT), then one search without each condition")
     feas = nearest_feasible(scenario.actual, first, extremes=inertia_actual)
     conflicts = {} if feas.feasible else find_conflicts(scenario.actual, first, extremes=inertia_actual)
+    reporter.stage("simulation, linear analysis (python-control)")
     relaxed = None
     if with_relaxed:
         fixes = {k: r for k, r in conflicts.items() if r.feasible}
@@ -332,7 +337,7 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
             return str(obj)
         return obj
 
-    data = conv({"identities": report.identities, "identities_passed": report.identities_passed,
+    data = conv({"passed": report.identities_passed, "identities": report.identities, "identities_passed": report.identities_passed,
                  "mutation_table": report.mutation_table, "inertia_actual": report.inertia_actual,
                  "inertia_nominal": report.inertia_nominal, "conditions": report.conditions,
                  "conditions_passed": report.conditions_passed, "feasibility": report.feasibility,

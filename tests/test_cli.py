@@ -88,3 +88,24 @@ def test_json_outputs_are_strict(tmp_path):
     path = write_json_atomic(tmp_path / "x.json", {"a": float("nan"), "b": [1.0, float("inf")], "c": (2,)})
     assert json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict {c}")) == \
         {"a": None, "b": [1.0, None], "c": [2]}
+
+
+@pytest.mark.parametrize("command", [[], ["scenario"], ["simulate"], ["codegen"], ["crosscheck"], ["deploy-study"],
+                                     ["reproduce"], ["sweep"], ["verify"]])
+@pytest.mark.parametrize("flag", ["--help", "-h"])
+def test_every_help_works(command, flag, capsys):
+    with pytest.raises(SystemExit) as info:
+        main([*command, flag])
+    assert info.value.code == 0
+    assert "usage: fjrm-cg" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_long_commands_report_progress_unless_quiet(quiet, tmp_path, cache_dir, capsys):
+    args = ["sweep", "--n", "2", "--seed", "1", "--T", "0.05", "--out", str(tmp_path / "s"), "--cache", str(cache_dir)]
+    assert main(args + (["--quiet"] if quiet else [])) == EXIT_OK
+    err = capsys.readouterr().err
+    if quiet:
+        assert err == ""
+    else:   # stderr is not a terminal here: plain lines, runs done/total
+        assert "fjrm-cg: sweep runs: 2 to run" in err and "sweep runs: 2/2 done" in err
