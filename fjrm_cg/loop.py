@@ -16,7 +16,7 @@ from codegen import compile_and_load
 from symbolic import Controller, ParameterError, ScenarioParams, build_reference
 from symbolic.params import MAX_STEPS
 
-from .metrics import Metrics, MetricsAccumulator, SimulationResult
+from .metrics import EnvelopeAccumulator, Metrics, MetricsAccumulator, SimulationResult
 from .sim_errors import ConstraintViolation, Divergence, SimulationError
 
 __all__ = ["CompiledLoop", "LoopRunner", "RECORD_PERIOD", "default_cache_dir"]
@@ -225,6 +225,9 @@ class CompiledLoop:
         dt = self.dt
         steps = self.steps
         acc = MetricsAccumulator(n, 0.5 * sc.T)
+        t_end = steps * dt
+        env = EnvelopeAccumulator(n, 0.0, t_end)
+        tail_env = EnvelopeAccumulator(n, 0.5 * sc.T, t_end)
         held = True
         x = self.initial_state()
         # Rows every `stride` steps, t = 0 and t = steps * dt included, preallocated: memory
@@ -270,15 +273,18 @@ class CompiledLoop:
                 held &= self._check(t, mon, x, k, stop_at_constraint)
                 record(np.array([k]), x[:, None], mon[2 * n:3 * n])
             acc.add(t, mon[:n], mon[n:2 * n], mon[2 * n:3 * n])
+            env.add(t, mon[:3 * n])
+            tail_env.add(t, mon[:3 * n])
             x = x_next
             k += m
             if progress is not None and (m > 1 or k == steps):
                 progress(k * dt, sc.T)
         # Final sample at t = steps * dt.
-        t_end = steps * dt
         mon_end = np.asarray(self._step(x, t_end, self._p)[1]).reshape(-1, 1)[:3 * n]
         held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
         acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
+        env.add(np.array([t_end]), mon_end)
+        tail_env.add(np.array([t_end]), mon_end)
         record(np.array([steps]), x[:, None], mon_end[2 * n:])
         wall = time.perf_counter() - started
 
@@ -295,7 +301,8 @@ class CompiledLoop:
             dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s)
         return SimulationResult(
             scenario=sc, controller=self.controller.name, t=rec_t, y=rec_y, qd=qd, dqd=dqd, tau=rec_tau,
-            xi=rec_xi[:r] if rec_xi is not None else None, metrics=metrics)
+            xi=rec_xi[:r] if rec_xi is not None else None, metrics=metrics, envelope=env.result(),
+            tail_envelope=tail_env.result())
 
 
 class LoopRunner:

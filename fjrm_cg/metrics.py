@@ -9,7 +9,67 @@ import numpy as np
 
 from symbolic import ScenarioParams
 
-__all__ = ["Metrics", "MetricsAccumulator", "SimulationResult"]
+__all__ = ["Metrics", "MetricsAccumulator", "SimulationResult", "Envelope", "EnvelopeAccumulator",
+           "ENVELOPE_BINS", "ENVELOPE_SIGNALS"]
+
+#: Columns of an envelope: about one per pixel of a figure's axes (README "Figures").
+ENVELOPE_BINS = 1000
+#: The signals an envelope holds, in order, n columns each.
+ENVELOPE_SIGNALS = ("e", "de", "tau")
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """Min and max of e [rad], de [rad/s], tau [N m] over every integration step in each of
+    ``bins`` equal time columns of [t0, t1]: what a figure needs to show every peak.
+
+    Attributes
+    ----------
+    t0, t1 : the time span [s]; lo, hi : (bins, 3n), NaN where a column got no step.
+    """
+
+    t0: float
+    t1: float
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @property
+    def centres(self) -> np.ndarray:
+        bins = self.lo.shape[0]
+        return self.t0 + (np.arange(bins) + 0.5) * (self.t1 - self.t0) / bins
+
+    def signal(self, name: str, joint: int) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of signal ``name`` ("e", "de", "tau") of ``joint`` (1-based)."""
+        n = self.lo.shape[1] // len(ENVELOPE_SIGNALS)
+        col = ENVELOPE_SIGNALS.index(name) * n + joint - 1
+        return self.lo[:, col], self.hi[:, col]
+
+
+class EnvelopeAccumulator:
+    """Builds an :class:`Envelope` chunk by chunk (steps arrive in time order)."""
+
+    def __init__(self, n: int, t0: float, t1: float, bins: int = ENVELOPE_BINS) -> None:
+        self.t0, self.t1, self.bins = t0, t1, bins
+        self.lo = np.full((bins, 3 * n), np.inf)
+        self.hi = np.full((bins, 3 * n), -np.inf)
+
+    def add(self, t: np.ndarray, values: np.ndarray) -> None:
+        """t (N,) increasing, values (3n, N)."""
+        inside = (t >= self.t0) & (t <= self.t1)
+        if not inside.any():
+            return
+        t, v = t[inside], values[:, inside].T
+        idx = np.minimum(((t - self.t0) / (self.t1 - self.t0) * self.bins).astype(int), self.bins - 1)
+        starts = np.concatenate([[0], np.flatnonzero(np.diff(idx)) + 1])     # one segment per column
+        cols = idx[starts]
+        self.lo[cols] = np.minimum(self.lo[cols], np.minimum.reduceat(v, starts, axis=0))
+        self.hi[cols] = np.maximum(self.hi[cols], np.maximum.reduceat(v, starts, axis=0))
+
+    def result(self) -> Envelope:
+        lo, hi = self.lo.copy(), self.hi.copy()
+        empty = ~np.isfinite(lo)
+        lo[empty], hi[empty] = np.nan, np.nan
+        return Envelope(t0=self.t0, t1=self.t1, lo=lo, hi=hi)
 
 
 @dataclass(frozen=True)
@@ -63,6 +123,8 @@ class SimulationResult:
     qd, dqd : (rows, n) reference [rad], [rad/s]
     tau : (rows, n) torque [N m]
     xi : (rows, nx) controller state, or None (recorded only when asked: ``run(record_xi=True)``)
+    envelope, tail_envelope : :class:`Envelope` of e, de, tau over every step, of the whole
+        run and of its second half (the figures draw these).
     """
 
     scenario: ScenarioParams
@@ -74,6 +136,8 @@ class SimulationResult:
     tau: np.ndarray
     xi: np.ndarray | None
     metrics: Metrics
+    envelope: Envelope | None = None
+    tail_envelope: Envelope | None = None
 
     @property
     def n(self) -> int:

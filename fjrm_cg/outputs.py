@@ -24,15 +24,19 @@ def write_text_atomic(path: Path, text: str) -> Path:
     return path
 
 
-def save_figure(fig, path: Path, *, dpi: int = 120) -> Path:
-    """Save a matplotlib figure atomically (temporary file, then rename) and close it."""
+def save_figure(fig, path: Path, *, dpi: int = 120, svg: bool = False) -> Path:
+    """Save a matplotlib figure atomically (temporary file, then rename) and close it; with
+    ``svg`` also as ``<stem>.svg`` beside the PNG."""
     import matplotlib.pyplot as plt
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=dpi)
+    targets = [path] + ([path.with_suffix(".svg")] if svg else [])
+    for target in targets:
+        tmp = target.with_name(f".{target.stem}.{os.getpid()}.tmp{target.suffix}")
+        # a fixed date keeps the SVG the same from run to run
+        fig.savefig(tmp, dpi=dpi, metadata={"Date": None} if target.suffix == ".svg" else None)
+        os.replace(tmp, target)
     plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 

@@ -50,6 +50,8 @@ class ControllerEntry:
         What the C module's guard error means for it.
     baseline : bool
         A baseline of the paper's comparison (not the paper's controller).
+    color : str
+        Its colour in every figure (Okabe-Ito, colour-blind safe).
     """
 
     name: str
@@ -60,6 +62,7 @@ class ControllerEntry:
     records: tuple[type, ...]
     guard_doc: str
     baseline: bool = True
+    color: str = "#000000"
 
     def build(self, scenario: ScenarioParams, *, hold: str = "foh", Ts: float | None = None) -> Controller:
         """The controller for ``scenario`` (its nominal plant, gains and reference); ``Ts``
@@ -100,14 +103,17 @@ _FAMILY_HOLDS = tuple(HOLDS)
 #: The controllers by name, in the paper's order (DNISMCO, then comparisons I-IV).
 CONTROLLERS = MappingProxyType({e.name: e for e in (
     ControllerEntry("dnismco", "DNISMCO", _family("dnismco"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD,
-                    baseline=False),
-    ControllerEntry("lss", "LSS [28]", _family("lss"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD),
+                    baseline=False, color="#0072B2"),
+    ControllerEntry("lss", "LSS [28]", _family("lss"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD,
+                    color="#E69F00"),
     ControllerEntry("dsc", "DSC [26]", _dsc, False, ("foh",), (DscGains,),
-                    "a link error reached its output bound, |e_i| >= ka_i"),
-    ControllerEntry("nnc", "NNC [15]", _family("nnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD),
+                    "a link error reached its output bound, |e_i| >= ka_i", color="#009E73"),
+    ControllerEntry("nnc", "NNC [15]", _family("nnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD,
+                    color="#D55E00"),
     ControllerEntry("nn_tsmd", "NN-TSMD [22]", _family("nn_tsmd"), True, _FAMILY_HOLDS,
-                    (DnismcoGains, VARIANTS["nn_tsmd"].observer.gains), _BLF_GUARD),
-    ControllerEntry("snnc", "SNNC [14]", _family("snnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD),
+                    (DnismcoGains, VARIANTS["nn_tsmd"].observer.gains), _BLF_GUARD, color="#CC79A7"),
+    ControllerEntry("snnc", "SNNC [14]", _family("snnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD,
+                    color="#56B4E9"),
 )})
 
 #: Names accepted by ``--controller``.
