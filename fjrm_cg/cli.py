@@ -207,7 +207,8 @@ def _reproduce(args: argparse.Namespace) -> int:
         raise ParameterError(f"--workers = {args.workers}: must be >= 1")
     with _executor(args) as executor:
         info = run_reproduce(args.out, T=args.T, cache_dir=args.cache, crosscheck=not args.no_crosscheck,
-                             workers=args.workers, reporter=_reporter(args), executor=executor)
+                             workers=args.workers, reporter=_reporter(args), executor=executor,
+                             arguments=getattr(args, "argv", None))
     t = info.timing
     print(f"reproduce: {len(info.figures)} figures, comparison.md, claims.md in {_final(args, args.out)}; "
           f"{t.total_s:.1f} s wall (simulations {t.simulations_s:.1f} s, figures {t.figures_s:.1f} s"
@@ -430,6 +431,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``fjrm-cg``; returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
     _log_to_stderr()
     handler = _COMMANDS[args.command]
     run: RunFolder | None = None

@@ -16,6 +16,7 @@ import time
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 
@@ -27,6 +28,7 @@ from .crosscheck import run_crosscheck
 from .figures import plot_reproduce_figures
 from .outputs import write_json_atomic, write_text_atomic
 from .pool import study_pool, worker_count
+from .report_html import write_report_html
 from .progress import SILENT, Reporter, collect
 from .simulate import SimulationError, SimulationResult, Simulator
 
@@ -274,7 +276,8 @@ class ReproduceOutcome:
 
 def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, executor: Executor | None = None,
                   cache_dir: Path | str | None = None, crosscheck: bool = True,
-                  workers: int | None = None, reporter: Reporter = SILENT) -> ReproduceOutcome:
+                  workers: int | None = None, reporter: Reporter = SILENT,
+                  arguments: Sequence[str] | None = None) -> ReproduceOutcome:
     """Run the study and write every file; returns the timing and the file list.
 
     Parameters
@@ -326,6 +329,7 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
                              crosscheck_s=xc["wall_s"] if xc else None,
                              workers=worker_count(tasks, workers) if own else None)
     write_json_atomic(out / "timing.json", dataclasses.asdict(timing))
+    write_report_html(out, figures=[p.name for p in figures], arguments=arguments)
     differs = None if xc is None or xc["committed_differs"] is None else tuple(xc["committed_differs"])
     return ReproduceOutcome(timing=timing, figures=tuple(p.name for p in figures),
                             failed=tuple(o.spec.key for o in outcomes if o.result is None),

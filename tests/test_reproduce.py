@@ -25,6 +25,41 @@ def test_reproduce_short_writes_everything(tmp_path, cache_dir, capsys):
     assert xc["passed"] and xc["committed_differs"] == []
     assert (out / "codegen" / "dnismco" / "fjrm_dnismco.h").is_file()
     assert "cross-check passed" in capsys.readouterr().out
+    _check_report_html(out)
+
+
+def _check_report_html(out):
+    """report.html parsed by a real HTML parser: every figure embedded, every table row there."""
+    from html.parser import HTMLParser
+
+    from fjrm_cg.report_html import markdown_tables
+
+    class Page(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.images, self.rows, self.tables, self.links = [], 0, 0, []
+
+        def handle_starttag(self, tag, attrs):
+            a = dict(attrs)
+            if tag == "img":
+                self.images.append((a.get("alt"), a.get("src", "")))
+            elif tag == "tr":
+                self.rows += 1
+            elif tag == "table":
+                self.tables += 1
+            elif tag in ("link", "script") and (a.get("href") or a.get("src")):
+                self.links.append(a)
+
+    page = Page()
+    page.feed((out / "report.html").read_text())
+    figures = sorted(p.name for p in out.glob("fig*.png"))
+    assert sorted(alt for alt, _ in page.images) == figures
+    assert all(src.startswith("data:image/png;base64,") and len(src) > 10_000 for _, src in page.images)
+    assert page.links == []          # self-contained: nothing to fetch
+    expected = sum(len(markdown_tables((out / f).read_text())[0]) for f in ("claims.md", "comparison.md"))
+    xc = json.loads((out / "crosscheck.json").read_text())
+    expected += 1 + len(xc["checks"]) + 4 + (1 if xc else 0)      # cross-check and timing tables, headers
+    assert page.rows == expected and page.tables == 4
 
 
 def test_reproduce_accepts_an_executor(tmp_path, cache_dir):
