@@ -245,7 +245,9 @@ def _errors_or_torque(spec: FigureSpec, runs: list[_Run], path: Path) -> Path:
     plt = pyplot()
     loud = _outliers(runs, spec)
     quiet = [r for r in runs if r.label not in loud]
-    panels = [quiet] + ([[r for r in runs if r.label in loud]] if loud else [])
+    # the outliers' own axis also shows the first run, for scale (a line near zero there)
+    scale = [runs[0]] if runs[0].label not in loud else []
+    panels = [quiet] + ([scale + [r for r in runs if r.label in loud]] if loud else [])
     fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 4.2 if len(panels) == 1 else 6.6), sharex=True,
                              squeeze=False, gridspec_kw={"height_ratios": [2.2, 1][:len(panels)]})
     for k, (ax, group) in enumerate(zip(axes[:, 0], panels)):
@@ -263,8 +265,9 @@ def _errors_or_torque(spec: FigureSpec, runs: list[_Run], path: Path) -> Path:
             _inset(ax, group, spec)
         else:
             ax.set_title("runs whose peaks are over "
-                         f"{OUTLIER_FACTOR:g}x the others' (own axis): " + ", ".join(r.label for r in group),
-                         fontsize=8)
+                         f"{OUTLIER_FACTOR:g}x the others' (own axis"
+                         + (f", with {scale[0].label} for scale" if scale else "") + "): "
+                         + ", ".join(r.label for r in group if r.label in loud), fontsize=8)
         ax.set_ylabel(_YLABEL[spec.quantity] if k == 0 else _SHORT[spec.quantity])
         ax.grid(True, alpha=0.3)
         _legend(ax)

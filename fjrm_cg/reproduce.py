@@ -291,6 +291,7 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     cache = None if cache_dir is None else str(cache_dir)
+    ScenarioParams.section4(T=T, dt=dt)       # bad T, dt: a ParameterError now, not in every worker
     specs = reproduce_specs(T, dt)
     own = executor is None
     tasks = len(specs) + (1 if crosscheck else 0)

@@ -133,7 +133,7 @@ def test_a_failure_at_every_file_replacement_leaves_a_whole_run(tmp_path, cache_
 @pytest.mark.parametrize("command", [["simulate"], ["reproduce", "--no-crosscheck"], ["sweep", "--n", "1", "--seed", "0"],
                                      ["deploy-study"], ["crosscheck"]])
 def test_absurd_horizon_is_exit_2(command, tmp_path, capsys):
-    assert main([*command, "--T", "1e308", "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
+    assert main([*command, "--T", "1e308", "--out", str(tmp_path / "o"), "--quiet"]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "steps" in err and "Traceback" not in err, err
     assert not (tmp_path / "o").exists()
@@ -170,7 +170,7 @@ def _ours(marker: str) -> list[int]:
 
 def _start_reproduce(tmp_path: Path, cache_dir: Path) -> tuple[subprocess.Popen, Path]:
     out = tmp_path / "R"
-    proc = subprocess.Popen([sys.executable, "-m", "fjrm_cg.cli", "reproduce", "--T", "5", "--no-crosscheck",
+    proc = subprocess.Popen([sys.executable, "-m", "fjrm_cg.cli", "reproduce", "--T", "5", "--no-crosscheck", "--quiet",
                              "--cache", str(cache_dir), "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
