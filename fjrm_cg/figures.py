@@ -137,7 +137,7 @@ def _outliers(runs: list[_Run], spec: FigureSpec) -> set[str]:
     return out
 
 
-def _draw(ax, runs: list[_Run], spec: FigureSpec, *, tail: bool, lw: float) -> None:
+def _draw(ax, runs: list[_Run], spec: FigureSpec, *, tail: bool, lw: float, first_on_top: bool = False) -> None:
     # The first run (the paper's controller, or the original setting) is a wide, light band
     # underneath; the others are thin lines on top: where the traces coincide each stays
     # visible.  The legend keeps the given order.
@@ -145,11 +145,12 @@ def _draw(ax, runs: list[_Run], spec: FigureSpec, *, tail: bool, lw: float) -> N
         env = run.result.tail_envelope if tail else run.result.envelope
         x, y = _envelope_line(env, _SIGNAL[spec.quantity], spec.joint)
         first = k == 0 and len(runs) > 1
-        ax.plot(x, y, lw=lw * (3.0 if first else 0.8), color=run.color, ls=run.style, label=run.label,
-                alpha=0.45 if first else 1.0, marker=run.marker, markersize=3.5,
+        band = first and not first_on_top      # on the outliers' axis the first run is a line on top
+        ax.plot(x, y, lw=lw * (3.0 if band else (1.6 if first else 0.8)), color=run.color, ls=run.style,
+                label=run.label, alpha=0.45 if band else 1.0, marker=run.marker, markersize=3.5,
                 # markers of different runs at different places, so coinciding curves show
                 markevery=(k * max(1, x.size // 12) // max(1, len(runs)), max(1, x.size // 12)),
-                zorder=1 if first else 2 + k)
+                zorder=(1 if band else 10) if first else 2 + k)
     handles, labels = ax.get_legend_handles_labels()
     order = {run.label: k for k, run in enumerate(runs)}
     pairs = sorted(zip(handles, labels), key=lambda hl: order.get(hl[1], len(order)))
@@ -251,7 +252,7 @@ def _errors_or_torque(spec: FigureSpec, runs: list[_Run], path: Path) -> Path:
     fig, axes = plt.subplots(len(panels), 1, figsize=(7.5, 4.2 if len(panels) == 1 else 6.6), sharex=True,
                              squeeze=False, gridspec_kw={"height_ratios": [2.2, 1][:len(panels)]})
     for k, (ax, group) in enumerate(zip(axes[:, 0], panels)):
-        _draw(ax, group, spec, tail=False, lw=0.9)
+        _draw(ax, group, spec, tail=False, lw=0.9, first_on_top=k > 0)
         if spec.quantity == "position_error":
             _ka_bounds(ax, group, spec)
         if k == 0:

@@ -113,7 +113,7 @@ CONTROLLERS = MappingProxyType({e.name: e for e in (
     ControllerEntry("nn_tsmd", "NN-TSMD [22]", _family("nn_tsmd"), True, _FAMILY_HOLDS,
                     (DnismcoGains, VARIANTS["nn_tsmd"].observer.gains), _BLF_GUARD, color="#CC79A7"),
     ControllerEntry("snnc", "SNNC [14]", _family("snnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD,
-                    color="#56B4E9"),
+                    color="#000000"),
 )})
 
 #: Names accepted by ``--controller``.
