@@ -325,6 +325,8 @@ def _codegen(args: argparse.Namespace) -> int:
     name = _controller_name(args, scenario)
     controller = build_controller(name, scenario)
     folder = controller.name + ("_baked" if args.baked else "")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise ParameterError(f"--out {args.out}: is a file, expected a folder")
     # A user's scenario never overwrites the committed Section 4 module by default.
     default_root = generated_root() if args.scenario is None else Path("out") / "codegen"
     out = args.out if args.out is not None else default_root / folder
@@ -452,10 +454,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CodegenError as exc:
         print(f"fjrm-cg: code generation failed: {str(exc).splitlines()[0]}", file=sys.stderr)
         return EXIT_FAILED
-    except OSError as exc:      # a disk full or a folder gone mid-run: the previous run stays
+    except SimulationError as exc:      # a run inside a check (crosscheck's continuous run) failed
+        print(f"fjrm-cg: run failed: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    except OSError as exc:      # a disk full, a folder gone mid-run: the previous run stays
         where = f" ({exc.filename})" if exc.filename else ""
-        print(f"fjrm-cg: error: cannot write the output: {exc.strerror or exc}{where}; the previous run, if any, "
-              "is untouched", file=sys.stderr)
+        print(f"fjrm-cg: error: a file could not be read or written: {exc.strerror or exc}{where}; the previous "
+              "run in --out, if any, is untouched", file=sys.stderr)
         return EXIT_FAILED
     except KeyboardInterrupt:
         print("fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)", file=sys.stderr)

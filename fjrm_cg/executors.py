@@ -27,6 +27,9 @@ def dask_executor(address: str) -> Iterator[Executor]:
         raise ParameterError("--scheduler: needs dask.distributed (pip install 'fjrm-cg[dask]')") from None
     try:
         client = Client(address, timeout=DASK_CONNECT_TIMEOUT)
+    except ValueError as exc:
+        raise ParameterError(f"--scheduler {address!r}: not a scheduler address, expected tcp://HOST:PORT "
+                             f"({exc})") from None
     except (OSError, TimeoutError) as exc:
         raise ParameterError(f"--scheduler {address}: no Dask scheduler answers there ({exc})") from None
     try:
@@ -49,11 +52,17 @@ class RayExecutor(Executor):
         except ImportError:
             raise ParameterError("RayExecutor: needs ray (pip install 'fjrm-cg[ray]')") from None
         self._ray = ray
-        if not ray.is_initialized():
+        self._owns = not ray.is_initialized()      # shut down only a Ray this executor started
+        if self._owns:
             ray.init(**init)
+        self._remote: dict = {}
 
     def submit(self, fn: Callable[..., Any], /, *args: Any, **kwargs: Any) -> Future:
-        return self._ray.remote(fn).remote(*args, **kwargs).future()
+        task = self._remote.get(fn)
+        if task is None:
+            task = self._remote[fn] = self._ray.remote(fn)
+        return task.remote(*args, **kwargs).future()
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        self._ray.shutdown()
+        if self._owns:
+            self._ray.shutdown()

@@ -38,6 +38,8 @@ def as_nlsys(controller: Controller, scenario: ScenarioParams, Ts: float, *,
     feedthrough).  The state's initial value is ``controller.parametric.init_sampled``.
     """
     n = controller.n
+    if scenario.n != n:      # the scenario names the loop the controller is for
+        raise ValueError(f"as_nlsys: controller has {n} joints, scenario {scenario.n}")
     p = controller_params(controller, Ts) if params is None else np.asarray(params, dtype=float)
     step = controller.step_function()
 

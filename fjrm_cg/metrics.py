@@ -10,7 +10,10 @@ import numpy as np
 from symbolic import ScenarioParams
 
 __all__ = ["Metrics", "MetricsAccumulator", "SimulationResult", "Envelope", "EnvelopeAccumulator",
-           "ENVELOPE_BINS", "ENVELOPE_SIGNALS"]
+           "ENVELOPE_BINS", "ENVELOPE_SIGNALS", "SETTLE_THRESHOLD", "run_metrics"]
+
+#: |e_i| below this for the rest of the run counts as converged [rad].
+SETTLE_THRESHOLD = 1e-3
 
 #: Columns of an envelope: about one per pixel of a figure's axes (README "Figures").
 ENVELOPE_BINS = 1000
@@ -185,3 +188,24 @@ class MetricsAccumulator:
             self.tail_tv_tau += np.abs(np.diff(tt, axis=1)).sum(axis=1)
             self.tail_tv_de += np.abs(np.diff(dt_, axis=1)).sum(axis=1)
             self._last = (tau[:, tail][:, -1:], de[:, tail][:, -1:])
+
+
+def run_metrics(result: SimulationResult) -> dict:
+    """Per-joint metrics of one run for the comparison: the simulator's metrics plus
+    convergence time, zero crossings and the sign share of the tail error."""
+    m = result.metrics
+    e = result.e
+    tail = result.t >= 0.5 * m.T
+    settle = []
+    for i in range(result.n):
+        above = np.nonzero(np.abs(e[:, i]) >= SETTLE_THRESHOLD)[0]
+        settle.append(float(result.t[above[-1] + 1]) if above.size and above[-1] + 1 < result.t.size else
+                      (0.0 if not above.size else float("inf")))
+    et = e[tail]
+    crossings = [int(np.count_nonzero(np.diff(np.sign(et[:, i])) != 0)) for i in range(result.n)]
+    negative = [float(np.mean(et[:, i] < 0)) for i in range(result.n)]
+    return {"tail_max_abs_e": list(m.tail_max_abs_e), "tail_rms_e": list(m.tail_rms_e),
+            "tail_rms_de": list(m.tail_rms_de), "max_abs_tau": list(m.max_abs_tau),
+            "tail_tv_tau_per_s": list(m.tail_tv_tau_per_s), "tail_tv_de_per_s": list(m.tail_tv_de_per_s),
+            "settle_time": settle, "tail_zero_crossings": crossings, "tail_negative_share": negative,
+            "constraint_held": m.constraint_held}

@@ -89,15 +89,15 @@ def write_report_html(out: Path, *, figures: Sequence[str], arguments: Sequence[
         rows += [[c["name"], f"{c['max_abs']:.3e}", f"{c['max_rel']:.3e}",
                   "-" if c["max_ulp"] is None else f"{c['max_ulp']:g}", f"{c['tolerance']:g}",
                   "yes" if c["passed"] else "NO"] for c in xc["checks"]]
+        differs = xc.get("committed_differs")
+        committed = ("was not compared (no committed module where the run was made)" if differs is None
+                     else "matches the fresh generation" if not differs
+                     else "DIFFERS in " + ", ".join(differs))
         parts += ["<h2>Generated C against CasADi</h2>",
-                  f"<p>Cross-check {'passed' if xc['passed'] else '<strong>FAILED</strong>'}; committed module "
-                  f"{'matches' if not xc.get('committed_differs') else 'differs: ' + html.escape(str(xc['committed_differs']))}.</p>",
-                  _table(rows)]
-    verify = out / "report.json"
-    if verify.is_file():
-        v = json.loads(verify.read_text())
-        parts += ["<h2>Verification</h2>", f"<p>Identities {'hold' if v.get('identities_passed') else 'FAIL'}; "
-                  f"gain conditions {'hold' if v.get('conditions_passed') else 'are violated'}.</p>"]
+                  f"<p>Cross-check {'passed' if xc['passed'] else '<strong>FAILED</strong>'}; the committed module "
+                  f"{html.escape(committed)}.</p>", _table(rows)]
+    else:
+        parts += ["<h2>Generated C against CasADi</h2>", "<p>Not run (<code>--no-crosscheck</code>).</p>"]
     parts.append("<h2>Figures</h2>")
     for name in figures:
         data = base64.b64encode((out / name).read_bytes()).decode()

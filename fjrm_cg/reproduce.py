@@ -26,6 +26,7 @@ from .cmodule import generated_root, check_controller_module, generate_controlle
 from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_constraint
 from .crosscheck import run_crosscheck
 from .figures import plot_reproduce_figures
+from .metrics import SETTLE_THRESHOLD, run_metrics
 from .outputs import write_json_atomic, write_text_atomic
 from .pool import study_pool, worker_count
 from .report_html import write_report_html
@@ -35,8 +36,6 @@ from .simulate import SimulationError, SimulationResult, Simulator
 __all__ = ["RunSpec", "RunOutcome", "RunTiming", "ReproduceTiming", "ReproduceOutcome", "reproduce_specs",
            "run_reproduce", "SETTLE_THRESHOLD", "run_metrics"]
 
-#: |e_i| below this for the rest of the run counts as converged [rad].
-SETTLE_THRESHOLD = 1e-3
 #: A claim "X has lower errors than Y" is supported when X is lower by more than this factor
 #: on every joint: smaller differences are within what a reconstructed baseline can decide.
 CLEAR_MARGIN = 1.1
@@ -102,27 +101,6 @@ def _crosscheck(out: str, cache_dir: str | None, T: float) -> dict:
     return {"generated": str(fresh), "committed_differs": differs,
             "checks": [r.as_dict() for r in records], "passed": all(r.passed for r in records),
             "wall_s": time.perf_counter() - started}
-
-
-def run_metrics(result: SimulationResult) -> dict:
-    """Per-joint metrics of one run for the comparison: the simulator's metrics plus
-    convergence time, zero crossings and the sign share of the tail error."""
-    m = result.metrics
-    e = result.e
-    tail = result.t >= 0.5 * m.T
-    settle = []
-    for i in range(result.n):
-        above = np.nonzero(np.abs(e[:, i]) >= SETTLE_THRESHOLD)[0]
-        settle.append(float(result.t[above[-1] + 1]) if above.size and above[-1] + 1 < result.t.size else
-                      (0.0 if not above.size else float("inf")))
-    et = e[tail]
-    crossings = [int(np.count_nonzero(np.diff(np.sign(et[:, i])) != 0)) for i in range(result.n)]
-    negative = [float(np.mean(et[:, i] < 0)) for i in range(result.n)]
-    return {"tail_max_abs_e": list(m.tail_max_abs_e), "tail_rms_e": list(m.tail_rms_e),
-            "tail_rms_de": list(m.tail_rms_de), "max_abs_tau": list(m.max_abs_tau),
-            "tail_tv_tau_per_s": list(m.tail_tv_tau_per_s), "tail_tv_de_per_s": list(m.tail_tv_de_per_s),
-            "settle_time": settle, "tail_zero_crossings": crossings, "tail_negative_share": negative,
-            "constraint_held": m.constraint_held}
 
 
 def _fmt(v: float) -> str:

@@ -91,13 +91,20 @@ class RunFolder:
         out = Path(self.out)
         if out.exists() and not out.is_dir():
             raise OutputError(f"--out {out}: is a file, expected a folder (or a path that does not exist)")
-        parent = out.absolute().parent
+        resolved, here = out.resolve(), Path.cwd().resolve()
+        if resolved == here or resolved in here.parents:
+            raise OutputError(f"--out {out}: is the working folder or above it; a run replaces its --out folder "
+                              "whole, so name a folder of its own")
+        if out.is_dir() and any(out.iterdir()) and not (out / RUN_MANIFEST).is_file():
+            raise OutputError(f"--out {out}: holds files that are not an fjrm-cg run (no {RUN_MANIFEST}); a run "
+                              "replaces its --out folder whole, so name an empty or new folder, or a previous run's")
+        parent = out.resolve().parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError(f"--out {out}: cannot create its parent folder {parent} ({exc.strerror})") from None
-        self._remove_leftovers(parent, out.name)
-        self.path = parent / _STAGING.format(name=out.name, pid=os.getpid())
+        self._remove_leftovers(parent, resolved.name)
+        self.path = parent / _STAGING.format(name=resolved.name, pid=os.getpid())
         try:
             self.path.mkdir()
         except OSError as exc:
@@ -116,8 +123,9 @@ class RunFolder:
 
     def commit(self, *, status: str = "ok") -> Path:
         """Write ``run.json`` (command, arguments, scenario hash, version, times, every file's
-        SHA-256) and put the folder in place of ``out``; returns ``out``."""
-        out = Path(self.out).absolute()
+        SHA-256) and put the folder in place of ``out`` (empty, new, or a previous run: checked
+        by :meth:`open`); returns ``out``."""
+        out = Path(self.out).resolve()
         try:
             version = metadata.version("fjrm-cg")
         except metadata.PackageNotFoundError:

@@ -469,8 +469,7 @@ def runtime_bounds(cls_or_record: object) -> dict[str, Param]:
     return {name: p for name, p in declarations(cls_or_record) if p.runtime}
 
 
-def record_from_mapping(cls: type, data: object, where: str, n: int | None,
-                        *, inherit: Mapping[str, object] | None = None) -> Any:
+def record_from_mapping(cls: type, data: object, where: str, n: int | None) -> Any:
     """A record of type ``cls`` from a parsed TOML table, strictly.
 
     ``where`` names the table in messages (``file: key``); ``n`` is the number of joints

@@ -4,7 +4,7 @@ Each :class:`ControllerEntry` holds the controller's builder (from a
 :class:`~symbolic.params.ScenarioParams`), its display label, whether its runs stop at the BLF
 limit, the sampled-data update input models it offers, its parameter records and the text of
 its C guard error.  ``dnismco`` is the paper's controller; ``lss``, ``dsc``, ``nnc``,
-``nn_tsmd`` and ``snnc`` are the Section 4 baselines as reconstructed in the reading notes
+``nn_tsmd`` and ``snnc`` are the Section 4 baselines as reconstructed in README "The baselines"
 (``nn-tsmd`` is accepted for ``nn_tsmd``).
 """
 

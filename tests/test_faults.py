@@ -200,3 +200,24 @@ def test_reproduce_interrupted_leaves_no_orphan_and_no_partial_folder(sig, tmp_p
 def test_pool_never_has_more_workers_than_tasks():
     from fjrm_cg.pool import worker_count
     assert worker_count(11, 1500) == 11 and worker_count(3) <= 3 and worker_count(0) == 1
+
+
+def test_a_folder_that_is_not_a_run_is_never_replaced(tmp_path, capsys, monkeypatch):
+    precious = tmp_path / "mine"
+    (precious / "sub").mkdir(parents=True)
+    (precious / "notes.txt").write_text("keep")
+    assert main(["simulate", *SHORT, "--out", str(precious)]) == EXIT_BAD_INPUT
+    assert "not an fjrm-cg run" in capsys.readouterr().err
+    assert (precious / "notes.txt").read_text() == "keep" and (precious / "sub").is_dir()
+    monkeypatch.chdir(precious / "sub")
+    for out in (".", ".."):
+        assert main(["simulate", *SHORT, "--out", out]) == EXIT_BAD_INPUT
+        assert "the working folder or above it" in capsys.readouterr().err
+    assert (precious / "notes.txt").read_text() == "keep"
+
+
+def test_malformed_scheduler_address_is_exit_2(tmp_path, capsys):
+    pytest.importorskip("distributed")
+    assert main(["sweep", "--n", "1", "--seed", "0", "--T", "0.05", "--scheduler", "foo",
+                 "--out", str(tmp_path / "s"), "--quiet"]) == EXIT_BAD_INPUT
+    assert "not a scheduler address" in capsys.readouterr().err

@@ -38,7 +38,7 @@ def test_examples_are_valid(path, capsys):
     assert "valid scenario" in capsys.readouterr().out
 
 
-def test_examples_cover_the_issue():
+def test_examples_cover_2_3_4_and_6_links():
     links = {read_scenario(p).n for p in EXAMPLES}
     assert {2, 3, 4, 6} <= links
     assert (REPO / "examples" / "section4.toml").is_file()

@@ -10,12 +10,12 @@ import pytest
 from fjrm_cg import ConstraintViolation, Divergence, Simulator, build_controller
 from symbolic import ScenarioParams
 
-#: The paper's Fig 12 reports steady errors of order 1e-4 rad; the issue asks at most this.
+#: The paper's Fig 12 reports steady errors of order 1e-4 rad; the test asks at most this (README "Findings at a glance").
 TAIL_ERROR_BOUND = 1e-4
 #: Runtime and compiled-in plant parameters: same closed loop up to rounding, held to the
 #: 1e-9 relative bound the C cross-check uses for closed loops.
 UNCERTAIN_RTOL = 1e-9
-#: Halving dt may change tail_max_abs_e by less than this fraction (the issue's bound).
+#: Halving dt may change tail_max_abs_e by less than this fraction (README "Verification in the test suite").
 DT_CONVERGENCE = 0.05
 
 

@@ -51,3 +51,17 @@ def test_the_graph_is_what_the_code_does():
         used[layer] |= _imports(path) - {layer}
     for layer in ("verification", "fjrm_cg"):
         assert used[layer] == ALLOWED[layer], (layer, used[layer])
+
+
+def test_readme_layout_table_names_every_module():
+    """Every module of the packages appears in README "Layout" (by path or in a shared row)."""
+    text = (REPO / "README.md").read_text()
+    layout = text.split("## Layout", 1)[1].split("\n## ", 1)[0]
+    missing = []
+    for layer in ("symbolic", "codegen", "verification", "fjrm_cg"):
+        for path in sorted((REPO / layer).glob("*.py")):
+            if path.name == "__init__.py":
+                continue
+            if f"`{layer}/{path.name}`" not in layout and f"`{path.name}`" not in layout:
+                missing.append(f"{layer}/{path.name}")
+    assert not missing, f"README Layout does not name: {missing}"
