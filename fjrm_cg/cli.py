@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", type=Path, default=Path("out/simulate"), help="output directory")
     sim.add_argument("--cache", type=Path, default=None,
                      help="directory for compiled simulators (default $FJRM_CG_CACHE or ~/.cache/fjrm-cg)")
-    sim.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    sim.add_argument("--no-figures", action="store_true", help="skip the figures (PNG and SVG)")
 
     gen = sub.add_parser("codegen", parents=[common], help="generate the C controller module (or check the committed one)")
     _add_scenario(gen, horizon=False)
@@ -210,7 +210,7 @@ def _reproduce(args: argparse.Namespace) -> int:
                              workers=args.workers, reporter=_reporter(args), executor=executor,
                              arguments=getattr(args, "argv", None))
     t = info.timing
-    print(f"reproduce: {len(info.figures)} figures, comparison.md, claims.md in {_final(args, args.out)}; "
+    print(f"reproduce: {len(info.figures)} figures, comparison.md, claims.md, report.html in {_final(args, args.out)}; "
           f"{t.total_s:.1f} s wall (simulations {t.simulations_s:.1f} s, figures {t.figures_s:.1f} s"
           + (f", C cross-check {t.crosscheck_s:.1f} s in parallel" if t.crosscheck_s else "") + ")")
     if info.failed:

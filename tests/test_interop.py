@@ -3,7 +3,6 @@ studies on a local Dask cluster (loopback only) give what the default pool gives
 
 from __future__ import annotations
 
-import dataclasses
 import json
 
 import numpy as np
