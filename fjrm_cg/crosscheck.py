@@ -26,7 +26,7 @@ from verification.compare import Comparison, compare_arrays
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
 from .sampled import (SampledDataSimulator, SampledTrace, controller_params, plant_sample_function,
                       plant_substeps)
-from .progress import SILENT, Reporter
+from .progress import SILENT, Reporter, Stages
 from .simulate import Simulator, default_cache_dir
 
 __all__ = ["POINTWISE_RTOL", "LOOP_RTOL", "SAMPLED_VS_CONTINUOUS", "POINTWISE_SEED", "random_points",
@@ -272,15 +272,17 @@ def run_crosscheck(controller: Controller, scenario: ScenarioParams, *, work: Pa
         raise ParameterError(f"crosscheck: Ts = {scenario.Ts:g} s: must be <= T = {scenario.T:g} s (the closed-loop "
                              "check runs whole samples)")
     with tempfile.TemporaryDirectory() as tmp:
-        reporter.stage("generating and compiling the C module")
+        stages = Stages(reporter, "crosscheck stages", 4)
+        stages.begin("generating and compiling the C module")
         build = prepare_module(controller, scenario, Path(work) if work is not None else Path(tmp))
-        reporter.stage(f"{count} seeded points through the C API and casadi.external")
+        stages.begin(f"{count} seeded points through the C API and casadi.external")
         records = pointwise_checks(controller, scenario, build, count=count)
-        reporter.stage(f"closed loops over {scenario.T:g} s (C API, CasADi, the C demo)")
+        stages.begin(f"closed loops over {scenario.T:g} s (C API, CasADi, the C demo)")
         records += closed_loop_checks(controller, scenario, build, Ts=scenario.Ts, cache_dir=cache_dir)
         # The 10% criterion is about a full run's tail (``full_horizon``, 10 s by default:
         # the Section 4 horizon), whatever horizon the loop checks use.
-        reporter.stage(f"sampled-data against continuous, T = {full_horizon:g} s")
+        stages.begin(f"sampled-data against continuous, T = {full_horizon:g} s")
         full = dataclasses.replace(scenario, T=full_horizon)
         records.append(sampled_vs_continuous_check(controller, full, Ts=scenario.Ts, cache_dir=cache_dir))
+        stages.close()
     return records

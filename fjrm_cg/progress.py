@@ -9,7 +9,7 @@ import time
 from concurrent.futures import Future, as_completed
 from typing import IO, Sequence, TypeVar
 
-__all__ = ["Reporter", "SILENT", "LineReporter", "BarReporter", "make_reporter", "collect"]
+__all__ = ["Reporter", "SILENT", "LineReporter", "BarReporter", "make_reporter", "collect", "Stages"]
 
 T = TypeVar("T")
 
@@ -113,3 +113,25 @@ def collect(futures: Sequence[Future[T]], counter: Counter) -> list[T]:
     finally:
         counter.close()
     return [f.result() for f in futures]
+
+
+class Stages:
+    """Named stages of one command counted as runs (a bar with stages done/total and the
+    ETA on a terminal): ``begin(text)`` ends the previous stage and starts the next."""
+
+    def __init__(self, reporter: Reporter, label: str, total: int) -> None:
+        self.reporter = reporter
+        self.counter = reporter.runs(label, total)
+        self.open = False
+
+    def begin(self, text: str) -> None:
+        if self.open:
+            self.counter.advance()
+        self.reporter.stage(text)
+        self.open = True
+
+    def close(self) -> None:
+        if self.open:
+            self.counter.advance()
+            self.open = False
+        self.counter.close()

@@ -24,7 +24,7 @@ from verification.lyapunov import check_do_error, check_dV1, check_full_law, che
 
 from .plotting import pyplot
 from .outputs import save_figure, write_json_atomic, write_text_atomic
-from .progress import SILENT, Reporter
+from .progress import SILENT, Reporter, Stages
 from .scenario_file import read_record_file
 from .simulate import SimulationError, Simulator
 
@@ -106,17 +106,18 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
         if g.n != base.n:
             raise ParameterError(f"verify: gain set {name!r} has {g.n} joints, the scenario's plant {base.n}")
     scenario = dataclasses.replace(base, gains=first)
-    reporter.stage("Lyapunov identities (CasADi Lie derivatives), and on the wrong laws")
+    stages = Stages(reporter, "verify stages", 4)
+    stages.begin("Lyapunov identities (CasADi Lie derivatives), and on the wrong laws")
     identities = [skew_symmetry_check(build_plant(scenario.actual))] + _identities(scenario, None)
     mutation_table = {name: _identities(scenario, m) for name, m in MUTATIONS.items()}
-    reporter.stage("lambda(M) over all q and the gain conditions")
+    stages.begin("lambda(M) over all q and the gain conditions")
     inertia_actual = inertia_extremes(scenario.actual)
     conditions = {name: evaluate_conditions(g, scenario.actual, name, extremes=inertia_actual)
                   for name, g in gain_sets.items()}
-    reporter.stage("feasibility search (IPOPT), then one search without each condition")
+    stages.begin("feasibility search (IPOPT), then one search without each condition")
     feas = nearest_feasible(scenario.actual, first, extremes=inertia_actual)
     conflicts = {} if feas.feasible else find_conflicts(scenario.actual, first, extremes=inertia_actual)
-    reporter.stage("simulation, linear analysis (python-control)")
+    stages.begin("simulation, linear analysis (python-control)")
     relaxed = None
     if with_relaxed:
         fixes = {k: r for k, r in conflicts.items() if r.feasible}
@@ -138,6 +139,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
         linear = [p for p, _ in linearised_closed_loop(scenario, sim.controller, res.t[idx], X[idx])]
     except SimulationError:
         linear = []
+    stages.close()
     return VerifyReport(identities=identities, mutation_table=mutation_table,
                         inertia_actual=inertia_actual, scenario=scenario,
                         inertia_nominal=inertia_extremes(scenario.nominal), conditions=conditions,
