@@ -15,19 +15,19 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
-from codegen import compile_and_load
 from codegen.ctypes_api import CtypesModule
-from codegen.module import build_with_make
+from codegen import build as build_library
+from codegen.module import MODULE_FLAGS, build_with_make
 from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams
 from verification.compare import Comparison, compare_arrays
 
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
-from .sampled import (SampledDataSimulator, SampledTrace, controller_params, plant_sample_function,
-                      plant_substeps)
+from .sampled import (SampledDataSimulator, SampledTrace, controller_params, plant_substeps)
 from .progress import SILENT, Reporter, Stages
-from .simulate import Simulator, default_cache_dir
+from .simulate import Simulator
 
 __all__ = ["POINTWISE_RTOL", "LOOP_RTOL", "SAMPLED_VS_CONTINUOUS", "POINTWISE_SEED", "random_points",
            "pointwise_checks", "closed_loop_checks", "sampled_vs_continuous_check", "run_crosscheck",
@@ -152,58 +152,73 @@ def _rowwise(name: str, method: str, actual: np.ndarray, reference: np.ndarray) 
                       max_rel=worst.max_rel, max_ulp=ulp, tolerance=POINTWISE_RTOL, passed=passed)
 
 
-class _CompiledPlant:
-    """The plant over one sample, compiled (shared by both loop drivers)."""
-
-    def __init__(self, scenario: ScenarioParams, Ts: float, cache_dir: Path) -> None:
-        f = plant_sample_function(scenario, plant_substeps(Ts))
-        _, loaded = compile_and_load([f], cache_dir, f"fjrm_plant_sample_m{plant_substeps(Ts)}")
-        self.f = loaded["fjrm_plant_sample"]
-        self.Ts = Ts
-
-    def __call__(self, y: np.ndarray, tau: np.ndarray, t: float) -> np.ndarray:
-        return np.asarray(self.f(y, tau, t, self.Ts)).ravel()
+#: Samples of the CasADi-driven loop per ``mapaccum`` call (bounds its memory).
+_VM_BLOCK = 10_000
 
 
-def _drive(scenario: ScenarioParams, Ts: float, samples: int, y0: np.ndarray, xs0: np.ndarray,
-           step, plant: _CompiledPlant) -> SampledTrace:
-    y, xs = y0.copy(), xs0.copy()
+def _run_demo(build: ModuleBuild, controller: Controller, T: float, every: int | None = None) -> np.ndarray:
+    """The module's own closed-loop program (plant and C step, all in compiled C): its CSV
+    rows as an array (t, y, tau), a row every ``every`` samples (default: every millisecond)."""
+    px = module_prefix(controller)
+    cmd = [str(build.make_dir / f"{px}_demo"), repr(T)] + ([str(every)] if every is not None else [])
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{px}_demo failed ({proc.returncode}): {proc.stderr}")
+    return read_demo_csv(proc.stdout)[1]
+
+
+def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float,
+                  samples: int) -> SampledTrace:
+    """The same loop in CasADi's virtual machine: the controller step (its SX Function, no
+    generated code) and the demo's own compiled plant kernel (``casadi.external``, so that
+    both loops integrate the plant with the same arithmetic), chained by ``mapaccum``."""
     n = scenario.n
+    px = module_prefix(controller)
+    src = build.built.source_dir
+    plant_lib = build_library([src / f"{px}_plant.c"], build.make_dir / f"lib{px}_plant.so", flags=MODULE_FLAGS)
+    plant = ca.external(f"{px}_plant_step", str(plant_lib.resolve()))
+    sub = plant_substeps(Ts)
+    h = Ts / sub                                         # as the demo computes them
+    p = ca.DM(controller_params(controller, Ts))
+    step = controller.step_function()
+    x = ca.MX.sym("x", 4 * n + controller.sampled_state_size)
+    t = ca.MX.sym("t")
+    y, xs = x[:4 * n], x[4 * n:]
+    tau, xs_next, _ = step(t, y, xs, p)
+    y_next = y
+    for j in range(sub):
+        y_next = plant(y_next, tau, t + float(j) * h, h)
+    sample = ca.Function("fjrm_sample_vm", [x, t], [ca.vertcat(y_next, xs_next), tau])
+    y0 = np.array(scenario.initial.vector)
+    state = np.concatenate([y0, np.asarray(controller.parametric.init_sampled(0.0, y0, p)).ravel()])
     ts = np.arange(samples) * Ts
-    ys = np.empty((samples, 4 * n))
-    taus = np.empty((samples, n))
-    for k in range(samples):
-        tau, xs = step(ts[k], y, xs)
-        ys[k] = y
-        taus[k] = tau
-        y = plant(y, tau, ts[k])
+    ys, taus = np.empty((samples, 4 * n)), np.empty((samples, n))
+    chained: dict[int, ca.Function] = {}
+    for a in range(0, samples, _VM_BLOCK):
+        m = min(_VM_BLOCK, samples - a)
+        f = chained.setdefault(m, sample.mapaccum("fjrm_sample_vm_acc", m))
+        xs_out, tau_out = (np.asarray(v) for v in f(state, ts[None, a:a + m]))
+        ys[a:a + m] = np.concatenate([state[:4 * n, None], xs_out[:4 * n, :-1]], axis=1).T
+        taus[a:a + m] = tau_out.T
+        state = xs_out[:, -1]
     return SampledTrace(t=ts, y=ys, tau=taus)
 
 
-def closed_loop_traces(controller: Controller, scenario: ScenarioParams, module: CtypesModule, Ts: float,
-                       cache_dir: Path) -> tuple[SampledTrace, SampledTrace]:
-    """The sampled-data loop over the scenario horizon driven by the C API and by CasADi."""
-    p = controller_params(controller, Ts)
-    y0 = np.array(scenario.initial.vector)
+def closed_loop_traces(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float
+                       ) -> tuple[SampledTrace, SampledTrace]:
+    """The sampled-data loop over the scenario horizon, every sample: driven in compiled C
+    (the module's demo program: plant RK4 sub-steps and the C API step) and in CasADi's
+    virtual machine (``mapaccum`` of the CasADi step and the demo's plant kernel)."""
+    par = controller.parametric
+    if abs(par.defaults[par.params.slice("Ts").start] - Ts) > 0:
+        raise ValueError(f"closed_loop_traces: the module's default Ts is not {Ts} (the demo runs its defaults)")
     samples = int(round(scenario.T / Ts))
-    plant = _CompiledPlant(scenario, Ts, cache_dir)
-    f = controller.step_function()
-    u = np.zeros(module.nu)
-
-    def c_step(t: float, y: np.ndarray, xs: np.ndarray):
-        status = module.step_raw(t, y, xs, p, u)
-        if status:
-            raise RuntimeError(f"C step failed at t = {t}: {module.status_string(status)}")
-        return u.copy(), xs
-
-    def casadi_step(t: float, y: np.ndarray, xs: np.ndarray):
-        tau, xs_next, _ = f(t, y, xs, p)
-        return np.asarray(tau).ravel(), np.asarray(xs_next).ravel()
-
-    xs0_c = module.init(0.0, y0, p)
-    xs0 = np.asarray(controller.parametric.init_sampled(0.0, y0, p)).ravel()
-    return (_drive(scenario, Ts, samples, y0, xs0_c, c_step, plant),
-            _drive(scenario, Ts, samples, y0, xs0, casadi_step, plant))
+    n = scenario.n
+    rows = _run_demo(build, controller, scenario.T, every=1)
+    c_tr = SampledTrace(t=rows[:, 0], y=rows[:, 1:1 + 4 * n], tau=rows[:, 1 + 4 * n:])
+    if c_tr.t.size != samples:
+        raise RuntimeError(f"demo printed {c_tr.t.size} samples, expected {samples}")
+    return c_tr, _casadi_trace(controller, scenario, build, Ts, samples)
 
 
 def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
@@ -214,24 +229,19 @@ def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
 def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,
                        Ts: float = DEFAULT_TS, cache_dir: Path | None = None) -> list[Comparison]:
     """C-driven vs CasADi-driven sampled-data loop, and the standalone C demo's CSV."""
-    cache = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     n = scenario.n
-    c_tr, ref_tr = closed_loop_traces(controller, scenario, build.module, Ts, cache)
-    method = (f"sampled-data loop, Ts = {Ts:g} s, T = {scenario.T:g} s, plant RK4 between samples; "
-              "relative to each signal's largest magnitude")
+    c_tr, ref_tr = closed_loop_traces(controller, scenario, build, Ts)
+    method = (f"sampled-data loop, Ts = {Ts:g} s, T = {scenario.T:g} s, plant RK4 between samples, every sample: "
+              "the C API step driven in compiled C (the module's demo) against the CasADi step in CasADi's "
+              "virtual machine (mapaccum, with the demo's plant kernel); relative to each signal's largest magnitude")
     out = []
     for label, sl in (("q", slice(0, n)), ("qm", slice(2 * n, 3 * n))):
         out.append(compare_arrays(f"closed loop {label}: C API vs CasADi step", method,
                                   c_tr.y[:, sl], ref_tr.y[:, sl], rtol=LOOP_RTOL))
     out.append(compare_arrays("closed loop tau: C API vs CasADi step", method, c_tr.tau, ref_tr.tau,
                               rtol=LOOP_RTOL))
-    # The standalone demo (built by the generated Makefile) prints every millisecond.
-    px = module_prefix(controller)
-    proc = subprocess.run([str(build.make_dir / f"{px}_demo"), repr(scenario.T)], capture_output=True,
-                          text=True, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{px}_demo failed ({proc.returncode}): {proc.stderr}")
-    header, data = read_demo_csv(proc.stdout)
+    # The standalone demo as a user runs it (built by the generated Makefile): a row per millisecond.
+    data = _run_demo(build, controller, scenario.T)
     every = max(1, math.floor(1e-3 / Ts + 0.5))      # as the demo computes it
     ref_rows = ref_tr.y[::every]
     ref_tau = ref_tr.tau[::every]
