@@ -8,6 +8,7 @@ from .spec import ModuleSpec, c_number
 __all__ = ["demo_text"]
 
 def demo_text(spec: ModuleSpec) -> str:
+    """The text of ``<prefix>_demo.c``, the closed-loop demo of ``spec.demo``."""
     assert spec.demo is not None
     d = spec.demo
     P = spec.prefix.upper()

@@ -12,10 +12,13 @@ from .spec import STATUS_CODES, ModuleSpec, c_number
 __all__ = ["header_text", "doc_lines", "stack_bytes"]
 
 def doc_lines(text: str, indent: str = " * ") -> str:
+    """``text`` as the lines of a C block comment, each after ``indent``."""
     return "\n".join(indent + line if line else indent.rstrip() for line in text.splitlines())
 
 
 def header_text(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
+    """The text of ``<prefix>.h``: sizes, status codes, parameter offsets, bounds and defaults,
+    stack use, and the documented API."""
     P = spec.prefix.upper()
     px = spec.prefix
     meas_args = ", ".join(f"const double *{b.name}" for b in spec.measurements)
@@ -105,6 +108,8 @@ def header_text(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
 
 
 def stack_bytes(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> int:
+    """An upper bound of the bytes one API call puts on the stack [bytes]: the kernels' work
+    arrays and the API's own buffers."""
     w = max(k.sz_w() for k in kernels)
     iw = max(k.sz_iw() for k in kernels)
     arg = max(k.sz_arg() for k in kernels)

@@ -12,6 +12,8 @@ from .spec import STATUS_CODES, ModuleSpec
 __all__ = ["source_text"]
 
 def source_text(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
+    """The text of ``<prefix>.c``: init, step, default parameters and status strings around the
+    three ``kernels`` (init, step, parameter check)."""
     # The kernel's work arrays, on the stack of every API function (README "The generated C").
     kernel_work = ("  const casadi_real *arg[K_SZ_ARG];\n  casadi_real *res[K_SZ_RES];\n"
                    "  casadi_int iw[K_SZ_IW];\n  casadi_real w[K_SZ_W];\n")

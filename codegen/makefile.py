@@ -7,6 +7,7 @@ from .spec import MODULE_FLAGS, ModuleSpec
 __all__ = ["makefile_text"]
 
 def makefile_text(spec: ModuleSpec) -> str:
+    """The text of the module's ``Makefile`` (static library and demo, :data:`MODULE_FLAGS`)."""
     px = spec.prefix
     flags = " ".join(MODULE_FLAGS)
     demo = spec.demo is not None

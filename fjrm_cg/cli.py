@@ -84,6 +84,7 @@ def _add_scenario(p: argparse.ArgumentParser, *, horizon: bool = True, dt: bool 
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``fjrm-cg`` argument parser: one sub-command per study (``--help`` lists them)."""
     parser = argparse.ArgumentParser(
         prog="fjrm-cg",
         description="DNISMCO for flexible-joint robots: symbolic models, simulation, C code.")

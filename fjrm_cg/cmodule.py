@@ -31,6 +31,7 @@ def generated_root() -> Path:
 
 
 def module_prefix(controller: Controller) -> str:
+    """The C prefix of a controller's module, ``fjrm_<name>``."""
     return f"fjrm_{controller.name}"
 
 

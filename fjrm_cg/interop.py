@@ -26,6 +26,7 @@ def measurement_names(n: int) -> list[str]:
 
 
 def torque_names(n: int) -> list[str]:
+    """tau1..taun, the torque signal names."""
     return [f"tau{i + 1}" for i in range(n)]
 
 

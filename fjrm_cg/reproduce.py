@@ -57,6 +57,8 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class RunOutcome:
+    """One run of the study: its spec, its result (None when it stopped early, with the error),
+    compile and wall time [s]."""
     spec: RunSpec
     result: SimulationResult | None
     error: str | None

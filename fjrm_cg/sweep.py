@@ -33,6 +33,8 @@ DISTURBANCE_SPREAD = 0.5   # disturbance amplitudes within +-50%
 
 @dataclass(frozen=True)
 class SweepRow:
+    """One (controller, sample) run of a sweep: the sample's masses [kg] and link inertias
+    [kg m^2], status, tail max |e| [rad] and peak |tau| [N m] over the joints."""
     controller: str
     sample: int
     masses: tuple[float, ...]

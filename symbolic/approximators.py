@@ -16,6 +16,8 @@ __all__ = ["ApproximatorOutput", "Approximator", "APPROXIMATORS"]
 
 @dataclass(frozen=True)
 class ApproximatorOutput:
+    """What an approximator contributes: C_NN (n, n), G_NN (n,), its terms of (49) and (45),
+    and (block, decay rate, input) of each weight update."""
     C_NN: ca.SX
     G_NN: ca.SX
     model_term: ca.SX       # the RBFNN term of (49)

@@ -39,6 +39,7 @@ DSC_SIGNALS = ("qd", "dqd", "e", "de", "z2", "z3", "z4", "alpha1", "alpha2", "al
 
 
 def dsc_layout(n: int, nodes: int) -> VectorLayout:
+    """DSC state blocks for n joints and ``nodes`` RBF nodes: W (n*l), x2c, x3c, x4c (n each)."""
     return VectorLayout(blocks=(("W", n * nodes), ("x2c", n), ("x3c", n), ("x4c", n)))
 
 
@@ -54,6 +55,7 @@ def dsc_param_vector(n: int, gains_type: type = DscGains) -> ParamVector:
 
 
 def dsc_param_layout(n: int, gains_type: type = DscGains) -> VectorLayout:
+    """The blocks of :func:`dsc_param_vector`."""
     return dsc_param_vector(n, gains_type).layout
 
 

@@ -58,6 +58,7 @@ HOLDS = MappingProxyType({
 
 
 def hold_model(name: str) -> Hold:
+    """The :class:`Hold` named ``name`` (``"foh"`` or ``"zoh"``), or ParameterError."""
     if name not in HOLDS:
         raise ParameterError(f"build_dnismco: hold = {name!r}: must be one of {', '.join(repr(k) for k in HOLDS)}")
     return HOLDS[name]

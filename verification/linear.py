@@ -36,6 +36,8 @@ class IssAnalysis:
 
 
 def iss_analysis(k1: float, k2: float) -> IssAnalysis:
+    """Roots, damping and natural frequency [rad/s] of the ISS error polynomial s^2 + k1 s + k2
+    (python-control)."""
     sys = control.tf([1.0], [1.0, k1, k2])
     wn, zeta, poles = control.damp(sys, doprint=False)
     return IssAnalysis(k1=k1, k2=k2, roots=tuple(complex(p) for p in poles),
@@ -58,6 +60,8 @@ def filter_transfer_functions(zeta1: float, zeta2: float, Ko: float) -> dict[str
 
 @dataclass(frozen=True)
 class FilterAnalysis:
+    """One estimator as a transfer function: -3 dB bandwidth [rad/s], gain, phase [deg] and
+    relative error |1 - H| at the disturbance frequency."""
     name: str
     bandwidth: float              # [rad/s], -3 dB
     gain_at_disturbance: float    # |H(j 200)|
@@ -69,6 +73,8 @@ class FilterAnalysis:
 
 
 def filter_analysis(zeta1: float, zeta2: float, Ko: float) -> list[FilterAnalysis]:
+    """FOF1 (33), the filter cascade (35) and the DO (46)-(47) as estimators: zeta1, zeta2 [s],
+    Ko [1/s]."""
     out = []
     for name, tf in filter_transfer_functions(zeta1, zeta2, Ko).items():
         h = complex(tf(1j * DISTURBANCE_FREQUENCY))

@@ -126,6 +126,7 @@ def reference(p: ReferenceParams, t: float) -> tuple[np.ndarray, np.ndarray, np.
 
 
 def disturbance(p: DisturbanceParams, t: float) -> np.ndarray:
+    """tau_d(t) (n,) [N m], the sums of sinusoids of ``p``."""
     return np.array([sum(s.amplitude * np.sin(s.frequency * t + s.phase) for s in terms)
                      for terms in p.terms], dtype=float)
 
