@@ -272,11 +272,16 @@ def _verify(args: argparse.Namespace) -> int:
     print(f"lambda(M) over all q, actual plant: min {ia.lambda_min:.6g}, max {ia.lambda_max:.6g} kg m^2 "
           f"({ia.method})")
     for name, rows in report.conditions.items():
-        bad = [r.key for r in rows if r.passed is False]
-        print(f"conditions, {name}: {sum(r.passed is True for r in rows)} hold, "
-              f"{len(bad)} violated ({', '.join(bad) or 'none'}), {sum(r.passed is None for r in rows)} not evaluable")
+        distinct = [r for r in rows if r.duplicate_of is None]     # the same inequality counted once
+        bad = [r.key for r in distinct if r.passed is False]
+        print(f"conditions, {name}: {len(distinct)} distinct ({len(rows) - len(distinct)} repeat an earlier one): "
+              f"{sum(r.passed is True for r in distinct)} hold, {len(bad)} violated ({', '.join(bad) or 'none'}), "
+              f"{sum(r.passed is None for r in distinct)} not evaluable")
         for r in rows:
             if r.passed is None:
+                continue
+            if r.duplicate_of is not None:
+                print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} the same inequality as {r.duplicate_of}")
                 continue
             where = f", joint {r.entry}" if r.entry else ""
             used = f", uses {' and '.join(r.extremes)}" if r.extremes else ""

@@ -263,9 +263,18 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
     for name, rows in report.conditions.items():
         lines += [f"### {name}", "", "| # | after | condition | lhs | rhs | margin | hardest joint | "
                   "lambda(M) used | verdict |", "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        copies = {}
         for r in rows:
+            if r.duplicate_of is not None:
+                copies.setdefault(r.duplicate_of, []).append(r)
+        for r in rows:
+            if r.duplicate_of is not None:
+                continue        # the same inequality as an earlier row: reported once, there
             verdict = "not evaluable" if r.passed is None else ("holds" if r.passed else "VIOLATED")
-            lines.append(f"| {r.key}{' ?' if r.uncertain else ''} | {r.after} | {r.printed} | {_fmt(r.lhs)} | "
+            same = copies.get(r.key, [])
+            key = r.key + (f" = {' = '.join(c.key for c in same)}" if same else "")
+            after = ", ".join([r.after] + [c.after for c in same])
+            lines.append(f"| {key}{' ?' if r.uncertain else ''} | {after} | {r.printed} | {_fmt(r.lhs)} | "
                          f"{_fmt(r.rhs)} | {_fmt(r.margin)} | {r.entry or '-'} | {', '.join(r.extremes) or '-'} | "
                          f"{verdict} |")
         lines.append("")

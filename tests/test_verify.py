@@ -154,3 +154,10 @@ def test_verify_cli_bad_toml(tmp_path, capsys):
 def test_mutation_default_is_the_paper_law():
     assert LawMutation().is_identity and not LawMutation(psi_scale=0.0).is_identity
     assert ScenarioParams.section4().gains == DnismcoGains.section4()
+
+
+def test_duplicate_conditions_are_found_and_reported_once(section4, tmp_path, cache_dir):
+    from verification.conditions import duplicate_of
+    assert duplicate_of() == {"65.4": "28.1", "82.1": "28.1", "82.2": "80"}
+    rows = {r.key: r for r in evaluate_conditions(DnismcoGains.section4(), section4.actual, "s4")}
+    assert rows["82.1"].duplicate_of == "28.1" and rows["28.1"].duplicate_of is None

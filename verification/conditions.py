@@ -7,6 +7,7 @@ and lambda_max of M(q) are over all q (:func:`inertia_extremes`).
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import asdict, dataclass
 from typing import Callable
@@ -18,7 +19,7 @@ from symbolic import DnismcoGains, PlantParams, build_plant, declarations
 
 __all__ = ["InertiaExtremes", "inertia_extremes", "Condition", "ConditionResult", "CONDITIONS",
            "condition_inputs", "plant_symbols", "plant_quantities", "evaluate_conditions",
-           "INERTIA_GRID_POINTS", "PLANT_SYMBOLS"]
+           "INERTIA_GRID_POINTS", "PLANT_SYMBOLS", "duplicate_of"]
 
 #: Grid points over the relative angles q2..qn for n >= 3 (about; the per-angle count is
 #: the (n-1)-th root): dense enough that the local refinement starts in the right basin.
@@ -253,6 +254,7 @@ class ConditionResult:
     passed: bool | None     # None: not evaluable
     entry: int | None = None
     extremes: tuple[str, ...] = ()
+    duplicate_of: str | None = None     # the first condition that is the same inequality
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -265,6 +267,42 @@ def plant_quantities(plant: PlantParams, extremes: "InertiaExtremes | None" = No
             "K": np.array(plant.stiffness)}
 
 
+#: Seeded points (gains and plant quantities, log-uniform) at which conditions are compared.
+_SAME_POINTS, _SAME_SEED = 200, 20261214
+
+
+@functools.lru_cache(maxsize=None)
+def duplicate_of(gains_type: type = DnismcoGains, n: int = 2) -> dict[str, str]:
+    """Conditions that are the same inequality as an earlier one, by key: the same strictness
+    and margins positively proportional at seeded points (28.1, 65.4 and 82.1 are all
+    k1 > k2/2; 80 and 82.2 are both Ko > 2)."""
+    sym, psym = condition_inputs(gains_type, n), plant_symbols(n)
+    ins = list(sym.values()) + list(psym.values())
+    rng = np.random.default_rng(_SAME_SEED)
+    points = [[np.exp(rng.uniform(-5, 5, v.numel())) for v in ins] for _ in range(_SAME_POINTS)]
+    margins = {}
+    for c in CONDITIONS:
+        if not c.evaluable or c.build is None:
+            continue
+        lhs, rhs = (ca.SX(v) for v in c.build(sym, psym))
+        f = ca.Function("fjrm_same", ins, [ca.mmin(lhs - rhs)])
+        margins[c.key] = (c.strict, np.array([float(f(*pt)) for pt in points]))
+    out: dict[str, str] = {}
+    keys = list(margins)
+    for i, a in enumerate(keys):
+        if a in out:
+            continue
+        sa, ma = margins[a]
+        for b in keys[i + 1:]:
+            sb, mb = margins[b]
+            if b in out or sa != sb or not np.all(np.sign(ma) == np.sign(mb)):
+                continue
+            ratio = mb / np.where(ma == 0, np.nan, ma)
+            if np.all(np.isfinite(ratio)) and np.allclose(ratio, ratio[0], rtol=1e-9) and ratio[0] > 0:
+                out[b] = a
+    return out
+
+
 def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, *,
                         extremes: "InertiaExtremes | None" = None) -> list[ConditionResult]:
     """Every condition of :data:`CONDITIONS` for ``gains`` (any record with the DNISMCO
@@ -273,6 +311,7 @@ def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, 
     sym = condition_inputs(type(gains), n)
     psym = plant_symbols(n)
     pl = plant_quantities(plant, extremes)
+    same = duplicate_of(type(gains), n)
     ins = list(sym.values()) + list(psym.values())
     num = [np.array(getattr(gains, k), dtype=float) for k in sym] + [np.asarray(pl[k], dtype=float) for k in psym]
     out = []
@@ -291,5 +330,6 @@ def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, 
         used = tuple(PLANT_SYMBOLS[k] for k in ("lmin", "lmax") if ca.depends_on(ca.vertcat(lhs, rhs), psym[k]))
         out.append(ConditionResult(key=c.key, after=c.after, printed=c.printed, uncertain=c.uncertain,
                                    gain_set=gain_set, lhs=float(lv[i]), rhs=float(rv[i]), margin=float(margins[i]),
-                                   passed=bool(passed), entry=i + 1 if margins.size > 1 else None, extremes=used))
+                                   passed=bool(passed), entry=i + 1 if margins.size > 1 else None, extremes=used,
+                                   duplicate_of=same.get(c.key)))
     return out
