@@ -210,7 +210,7 @@ def closed_loop_traces(controller: Controller, scenario: ScenarioParams, build: 
     (the module's demo program: plant RK4 sub-steps and the C API step) and in CasADi's
     virtual machine (``mapaccum`` of the CasADi step and the demo's plant kernel)."""
     par = controller.parametric
-    if abs(par.defaults[par.params.slice("Ts").start] - Ts) > 0:
+    if par.defaults[par.params.slice("Ts").start] != Ts:
         raise ValueError(f"closed_loop_traces: the module's default Ts is not {Ts} (the demo runs its defaults)")
     samples = int(round(scenario.T / Ts))
     n = scenario.n
@@ -227,7 +227,7 @@ def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
 
 
 def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,
-                       Ts: float = DEFAULT_TS, cache_dir: Path | None = None) -> list[Comparison]:
+                       Ts: float = DEFAULT_TS) -> list[Comparison]:
     """C-driven vs CasADi-driven sampled-data loop, and the standalone C demo's CSV."""
     n = scenario.n
     c_tr, ref_tr = closed_loop_traces(controller, scenario, build, Ts)
@@ -288,7 +288,7 @@ def run_crosscheck(controller: Controller, scenario: ScenarioParams, *, work: Pa
         stages.begin(f"{count} seeded points through the C API and casadi.external")
         records = pointwise_checks(controller, scenario, build, count=count)
         stages.begin(f"closed loops over {scenario.T:g} s (C API, CasADi, the C demo)")
-        records += closed_loop_checks(controller, scenario, build, Ts=scenario.Ts, cache_dir=cache_dir)
+        records += closed_loop_checks(controller, scenario, build, Ts=scenario.Ts)
         # The 10% criterion is about a full run's tail (``full_horizon``, 10 s by default:
         # the Section 4 horizon), whatever horizon the loop checks use.
         stages.begin(f"sampled-data against continuous, T = {full_horizon:g} s")

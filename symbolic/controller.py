@@ -25,7 +25,7 @@ import numpy as np
 from .declare import Param, declarations, vector_doc
 
 __all__ = ["Controller", "ParametricController", "VectorLayout", "ParamVector", "build_zero_torque",
-           "bake_parameters", "rewrap"]
+           "rewrap"]
 
 
 @dataclass(frozen=True)
@@ -252,12 +252,6 @@ def rewrap(f: ca.Function, name: str, *, p0: ca.DM | None = None, keep_p: bool =
     if p0 is not None and keep_p:
         ins, names_in = ins + [ca.SX.sym("p_unused", 0)], names_in + ["p"]
     return ca.Function(name, ins, outs, names_in, [f.name_out(i) for i in range(f.n_out())], {"cse": True})
-
-
-def bake_parameters(f: ca.Function, name: str, p0: ca.DM) -> ca.Function:
-    """``f`` with its last input (the parameter vector) replaced by the constant ``p0``, named
-    ``name`` (:func:`rewrap`)."""
-    return rewrap(f, name, p0=p0)
 
 
 def build_zero_torque(n: int) -> Controller:

@@ -8,9 +8,9 @@ parameter vector.  Everything else is derived from these declarations:
 
 - validation (:class:`Record`, run by ``__post_init__``), with messages that name the
   field and its allowed range;
-- the runtime parameter vector's blocks, defaults and positivity guard
-  (:func:`runtime_blocks`, :func:`runtime_values`, :func:`runtime_docs`,
-  :func:`runtime_bounds`), hence the C header offsets, their comments and the manifest;
+- the runtime parameter vector's blocks, docs and bound guard
+  (:class:`~symbolic.controller.ParamVector`) and its defaults (:func:`runtime_values`),
+  hence the C header offsets, their comments and the manifest;
 - the strict reading of a mapping (a parsed TOML table) into a record
   (:func:`record_from_mapping`) and the writing of a record back (:func:`record_to_mapping`);
 - the symbols of the gain conditions (``verification.conditions``) and the README's
@@ -28,8 +28,8 @@ from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
 __all__ = ["ParameterError", "Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TERMS", "TEXT", "RecordKind",
-           "Param", "param", "declared", "declarations", "Record", "runtime_blocks", "runtime_values",
-           "runtime_docs", "runtime_bounds", "record_from_mapping", "record_to_mapping", "parameter_table",
+           "Param", "param", "declared", "declarations", "Record", "runtime_values",
+           "record_from_mapping", "record_to_mapping", "parameter_table",
            "vector_doc", "RecordSymbols"]
 
 
@@ -438,13 +438,9 @@ class Record:
         """Cross-field rules of the record (override)."""
 
 
-def runtime_blocks(cls_or_record: object, n: int) -> tuple[tuple[str, int], ...]:
-    """(name, size) of the runtime-parameter fields, in declaration order."""
-    return tuple((name, p.kind.size(n)) for name, p in declarations(cls_or_record) if p.runtime)
-
-
 def runtime_values(record: object) -> list[float]:
-    """The runtime-vector entries of ``record``, in :func:`runtime_blocks` order."""
+    """The runtime-vector entries of ``record``, in declaration order (the order of
+    :meth:`~symbolic.controller.ParamVector.of`)."""
     out: list[float] = []
     for name, p in declarations(record):
         if p.runtime:
@@ -457,16 +453,6 @@ def vector_doc(p: Param, *, plant: bool = False) -> str:
     the controller only has a model of are marked "nominal"."""
     text = ("nominal " if plant and not p.exact else "") + p.doc
     return f"{text} [{p.unit}]" if p.unit else text
-
-
-def runtime_docs(cls_or_record: object, *, plant: bool = False) -> dict[str, str]:
-    """Block name -> :func:`vector_doc` of each runtime field."""
-    return {name: vector_doc(p, plant=plant) for name, p in declarations(cls_or_record) if p.runtime}
-
-
-def runtime_bounds(cls_or_record: object) -> dict[str, Param]:
-    """Block name -> declaration, for the runtime fields (their bounds make the parameter guard)."""
-    return {name: p for name, p in declarations(cls_or_record) if p.runtime}
 
 
 def record_from_mapping(cls: type, data: object, where: str, n: int | None) -> Any:

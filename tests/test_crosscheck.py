@@ -19,8 +19,8 @@ def pointwise(dnismco, section4, module_build):
 
 
 @pytest.fixture(scope="session")
-def closed_loop(dnismco, section4, module_build, cache_dir):
-    return closed_loop_checks(dnismco, section4, module_build, cache_dir=cache_dir)
+def closed_loop(dnismco, section4, module_build):
+    return closed_loop_checks(dnismco, section4, module_build)
 
 
 def test_pointwise_10000_points_agree(pointwise):
