@@ -2,17 +2,21 @@
 
 Usage::
 
-    python benchmarks/bench_step_latency.py [--iterations 200000] [--batches 31]
+    python benchmarks/bench_step_latency.py [--iterations 200000] [--batches 15] [--rounds 5]
 
-In one run: the generated C step (runtime parameters and baked, -O3) timed by a C harness
-(median over batches of many iterations), the CasADi step Function called from Python, and
-the numpy oracle's sampled step.  Target (README "Speed"): at most 0.5 us per step for the 2-link
-DNISMCO at -O3.  Exit status 1 when the target is missed.
+In one run: the SX operation counts of the step before and after the prepare split and of
+the RBF basis by the direct formula and by the shared-centre recurrence; the generated C step
+(runtime parameters checked every call, step_prepared, and baked; -O3) timed by C harnesses
+run in turn (median over batches of many iterations, then over rounds), the CasADi step
+Function called from Python, and the numpy oracle's sampled step.  Goals (issue 10, README
+"Speed"): step_prepared at most 250 ns and baked at most 200 ns.  Prints a JSON line; exit
+status 1 when a goal is missed.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import statistics
 import subprocess
 import sys
@@ -22,31 +26,72 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import casadi as ca  # noqa: E402
 import numpy as np  # noqa: E402
 
 from codegen import OPT_FLAGS, STRICT_FLAGS  # noqa: E402
 from codegen.harness import latency_harness_source  # noqa: E402
+from codegen.hoist import count_operations, split_parametric  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
 from fjrm_cg.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
 from fjrm_cg.sampled import controller_params  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
+from symbolic import blocks as B  # noqa: E402
 from verification.numpy_oracle import FamilyOracle  # noqa: E402
 
-TARGET_NS = 500.0
+#: Goals of issue 10 on this machine (README "Speed"): the prepared runtime-parameter step and
+#: the baked step.
+RUNTIME_GOAL_NS = 250.0
+BAKED_GOAL_NS = 200.0
 
 
-def c_latency(baked: bool, work: Path, iterations: int, batches: int) -> float:
+def c_harness(mode: str, work: Path, iterations: int, batches: int) -> Path:
+    """Build the timing program of one C step: ``mode`` is ``step`` (runtime p, checked every
+    call), ``prepared`` (step_prepared on a block prepared once) or ``baked``."""
     sc = ScenarioParams.section4()
     controller = build_controller("dnismco", sc)
-    src = generate_controller_module(controller, sc, work / ("baked" if baked else "runtime"), baked=baked)
+    baked = mode == "baked"
+    src = generate_controller_module(controller, sc, work / mode, baked=baked)
     spec = controller_module_spec(controller, sc, baked=baked)
     harness = src / "latency.c"
-    harness.write_text(latency_harness_source(spec, sc.initial.vector, iterations=iterations, batches=batches))
+    harness.write_text(latency_harness_source(spec, sc.initial.vector, iterations=iterations, batches=batches,
+                                              prepared=mode == "prepared"))
     exe = src / "latency"
     subprocess.run(["gcc", *STRICT_FLAGS, *OPT_FLAGS, "-I", str(src), str(harness), str(src / "fjrm_dnismco.c"),
                     str(src / "fjrm_dnismco_kernels.c"), "-o", str(exe), "-lm"], check=True)
-    out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
-    return float(out.split("median_ns_per_step=")[1].split()[0])
+    return exe
+
+
+def c_latencies(work: Path, iterations: int, batches: int, rounds: int) -> dict[str, float]:
+    """Median ns per step of each mode: the programs run in turn, ``rounds`` times, so that
+    a slow spell of this shared machine falls on every mode alike; the median over rounds."""
+    exes = {mode: c_harness(mode, work, iterations, batches) for mode in ("step", "prepared", "baked")}
+    runs: dict[str, list[float]] = {mode: [] for mode in exes}
+    for _ in range(rounds):
+        for mode, exe in exes.items():
+            out = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+            runs[mode].append(float(out.split("median_ns_per_step=")[1].split()[0]))
+    return {mode: statistics.median(v) for mode, v in runs.items()}
+
+
+def op_counts(controller, scenario) -> list[tuple[str, dict[str, int]]]:
+    """SX operation counts: the whole step (p as input), the prepare/step split, and one RBF
+    basis of the C network (4 inputs, 11 nodes) by the direct formula (7)-(9) and by the
+    shared-centre recurrence."""
+    spec = controller_module_spec(controller, scenario)
+    prepare, stepp = spec.prepared
+    ops = (ca.OP_EXP, ca.OP_EXPM1, ca.OP_DIV)
+    g = scenario.gains
+    z, b = ca.SX.sym("z", 2 * scenario.n), ca.SX.sym("b")
+    mu = B.rbf_nodes(g.nodes, g.centre_span)
+    direct = ca.Function("direct", [z, b], [B.rbf_basis(z, np.tile(mu, (2 * scenario.n, 1)), b)])
+    shared = ca.Function("shared", [z, b], [B.rbf_basis_shared(z, mu, b)])
+    _, shared_fast = split_parametric(shared, "i1", prepare_name="bp", fast_name="bf")
+    return [("step, p as input (before the split)", count_operations(controller.step_function(), *ops)),
+            ("prepare (once per parameter change)", count_operations(prepare, *ops)),
+            ("step on the prepared block (after)", count_operations(stepp, *ops)),
+            ("RBF basis, direct formula (7)-(9)", count_operations(direct, *ops)),
+            ("RBF basis, shared-centre recurrence, per step", count_operations(shared_fast, *ops))]
 
 
 def python_latency(fn, calls: int, batches: int) -> float:
@@ -62,12 +107,12 @@ def python_latency(fn, calls: int, batches: int) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=200_000)
-    parser.add_argument("--batches", type=int, default=31)
+    parser.add_argument("--batches", type=int, default=15)
+    parser.add_argument("--rounds", type=int, default=5, help="the three C programs run in turn this many times")
     args = parser.parse_args()
 
     with tempfile.TemporaryDirectory() as tmp:
-        c_runtime = c_latency(False, Path(tmp), args.iterations, args.batches)
-        c_baked = c_latency(True, Path(tmp), args.iterations, args.batches)
+        c_ns = c_latencies(Path(tmp), args.iterations, args.batches, args.rounds)
 
     sc = ScenarioParams.section4()
     controller = build_controller("dnismco", sc)
@@ -79,13 +124,21 @@ def main() -> int:
     oracle = FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
     numpy_ns = python_latency(lambda: oracle.sampled_step(0.0, y, xs, 1e-4), 300, 9)
 
+    print("SX operation counts (total, exp, expm1, div):")
+    for label, c in op_counts(controller, sc):
+        print(f"  {label:<46} {c['total']:6d} {c['exp']:4d} {c['expm1']:4d} {c['div']:4d}")
+    runtime = c_ns["prepared"]
     print("2-link DNISMCO, one controller step (torque + next internal state), median:")
-    print(f"  generated C, runtime parameters, -O3: {c_runtime:10.1f} ns")
-    print(f"  generated C, baked parameters,   -O3: {c_baked:10.1f} ns")
-    print(f"  CasADi Function called from Python : {casadi_ns:10.1f} ns  ({casadi_ns / c_runtime:,.0f}x the C step)")
-    print(f"  numpy oracle (Python)              : {numpy_ns:10.1f} ns  ({numpy_ns / c_runtime:,.0f}x the C step)")
-    ok = c_runtime <= TARGET_NS
-    print(f"target <= {TARGET_NS:g} ns (runtime parameters): {'met' if ok else 'MISSED'}")
+    print(f"  generated C, step_prepared (runtime p), -O3: {runtime:10.1f} ns  (goal <= {RUNTIME_GOAL_NS:g})")
+    print(f"  generated C, baked parameters,        -O3: {c_ns['baked']:10.1f} ns  (goal <= {BAKED_GOAL_NS:g})")
+    print(f"  generated C, step with p checked,     -O3: {c_ns['step']:10.1f} ns")
+    print(f"  CasADi Function called from Python       : {casadi_ns:10.1f} ns  ({casadi_ns / runtime:,.0f}x the C step)")
+    print(f"  numpy oracle (Python)                    : {numpy_ns:10.1f} ns  ({numpy_ns / runtime:,.0f}x the C step)")
+    ok = runtime <= RUNTIME_GOAL_NS and c_ns["baked"] <= BAKED_GOAL_NS
+    print(json.dumps({"benchmark": "step_latency", "step_prepared_ns": runtime, "baked_ns": c_ns["baked"],
+                      "step_ns": c_ns["step"], "casadi_python_ns": casadi_ns, "numpy_oracle_ns": numpy_ns,
+                      "goals_met": ok}))
+    print(f"goals (prepared <= {RUNTIME_GOAL_NS:g} ns, baked <= {BAKED_GOAL_NS:g} ns): {'met' if ok else 'MISSED'}")
     return 0 if ok else 1
 
 

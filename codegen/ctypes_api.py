@@ -17,7 +17,9 @@ from .pipeline import CodegenError
 
 __all__ = ["CtypesModule", "load_ctypes", "StepError"]
 
-_DOUBLE_P = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+_PTR = {"double": np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS"),
+        "float": np.ctypeslib.ndpointer(dtype=np.float32, flags="C_CONTIGUOUS")}
+_SCALAR = {"double": ctypes.c_double, "float": ctypes.c_float}
 
 
 class StepError(RuntimeError):
@@ -41,40 +43,86 @@ class CtypesModule:
     np: int
     baked: bool
     status_codes: dict[str, int]
+    real: str = "double"
+    nprep: int = 0
+
+    @property
+    def dtype(self) -> type:
+        """The numpy dtype of the module's real type (float64 or float32)."""
+        return np.float64 if self.real == "double" else np.float32
+
+    def _arr(self, v) -> np.ndarray:
+        return np.ascontiguousarray(v, dtype=self.dtype)
 
     def _split(self, y: np.ndarray) -> list[np.ndarray]:
         out, off = [], 0
         for _, size in self.measurements:
-            out.append(np.ascontiguousarray(y[off:off + size], dtype=np.float64))
+            out.append(self._arr(y[off:off + size]))
             off += size
         return out
 
+    def _t(self, t: float):
+        return _SCALAR[self.real](t)
+
     def default_params(self) -> np.ndarray:
-        p = np.zeros(max(self.np, 1))
+        p = np.zeros(max(self.np, 1), dtype=self.dtype)
         getattr(self.lib, f"{self.prefix}_default_params")(p)
         return p[:self.np]
+
+    def param_index(self, name: str) -> int:
+        """``<prefix>_param_index(name)``: the offset of block ``name`` in p, or -1."""
+        return int(getattr(self.lib, f"{self.prefix}_param_index")(name.encode()))
+
+    def prepare_raw(self, p: np.ndarray, prep: np.ndarray) -> int:
+        """Call ``<prefix>_prepare``; writes ``prep`` in place and returns the status."""
+        return getattr(self.lib, f"{self.prefix}_prepare")(self._arr(p), prep)
+
+    def prepare(self, p: np.ndarray) -> np.ndarray:
+        """The prepared parameter block of ``p``; raises :class:`StepError` on a non-zero status."""
+        if self.baked:
+            raise CodegenError(f"{self.prefix}: a baked module has no prepare step")
+        prep = np.zeros(max(self.nprep, 1), dtype=self.dtype)
+        status = self.prepare_raw(p, prep)
+        if status:
+            raise StepError(f"{self.prefix}_prepare", status, self.status_string(status))
+        return prep
+
+    def step_prepared_raw(self, t: float, y: np.ndarray, xi: np.ndarray, prep: np.ndarray, u: np.ndarray) -> int:
+        """Call ``<prefix>_step_prepared``; updates ``xi`` and writes ``u`` in place."""
+        return getattr(self.lib, f"{self.prefix}_step_prepared")(self._t(t), *self._split(np.asarray(y)), xi,
+                                                                  prep, u)
+
+    def step_prepared(self, t: float, y: np.ndarray, xi: np.ndarray, prep: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+        """(u, xi_next) of ``<prefix>_step_prepared`` without modifying ``xi``."""
+        xi_next = np.array(xi, dtype=self.dtype, copy=True)
+        u = np.zeros(self.nu, dtype=self.dtype)
+        status = self.step_prepared_raw(t, y, xi_next, prep, u)
+        if status:
+            raise StepError(f"{self.prefix}_step_prepared", status, self.status_string(status))
+        return u, xi_next
 
     def status_string(self, status: int) -> str:
         return getattr(self.lib, f"{self.prefix}_status_string")(int(status)).decode()
 
     def init_raw(self, t0: float, y0: np.ndarray, p: np.ndarray | None, xi: np.ndarray) -> int:
         """Call ``<prefix>_init``; writes ``xi`` in place and returns the status."""
-        args = [ctypes.c_double(t0), *self._split(np.asarray(y0, float))]
+        args = [self._t(t0), *self._split(np.asarray(y0))]
         if not self.baked:
-            args.append(np.ascontiguousarray(p, dtype=np.float64))
+            args.append(self._arr(p))
         return getattr(self.lib, f"{self.prefix}_init")(*args, xi)
 
     def step_raw(self, t: float, y: np.ndarray, xi: np.ndarray, p: np.ndarray | None,
                  u: np.ndarray) -> int:
         """Call ``<prefix>_step``; updates ``xi`` and writes ``u`` in place; returns the status."""
-        args = [ctypes.c_double(t), *self._split(np.asarray(y, float)), xi]
+        args = [self._t(t), *self._split(np.asarray(y)), xi]
         if not self.baked:
-            args.append(np.ascontiguousarray(p, dtype=np.float64))
+            args.append(self._arr(p))
         return getattr(self.lib, f"{self.prefix}_step")(*args, u)
 
     def init(self, t0: float, y0: np.ndarray, p: np.ndarray | None = None) -> np.ndarray:
         """The initial internal state; raises :class:`StepError` on a non-zero status."""
-        xi = np.zeros(self.nx)
+        xi = np.zeros(self.nx, dtype=self.dtype)
         status = self.init_raw(t0, y0, p, xi)
         if status:
             raise StepError(f"{self.prefix}_init", status, self.status_string(status))
@@ -83,8 +131,8 @@ class CtypesModule:
     def step(self, t: float, y: np.ndarray, xi: np.ndarray, p: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
         """(u, xi_next) without modifying ``xi``; raises :class:`StepError` on error."""
-        xi_next = np.array(xi, dtype=np.float64, copy=True)
-        u = np.zeros(self.nu)
+        xi_next = np.array(xi, dtype=self.dtype, copy=True)
+        u = np.zeros(self.nu, dtype=self.dtype)
         status = self.step_raw(t, y, xi_next, p, u)
         if status:
             raise StepError(f"{self.prefix}_step", status, self.status_string(status))
@@ -101,15 +149,25 @@ def load_ctypes(library: Path | str, manifest: Path | str) -> CtypesModule:
     lib = ctypes.CDLL(str(library.resolve()))
     meas = tuple((name, int(size)) for name, size in info["sizes"]["measurements"])
     baked = bool(info["baked"])
-    common = [ctypes.c_double] + [_DOUBLE_P] * len(meas)
-    getattr(lib, f"{px}_init").restype = ctypes.c_int
-    getattr(lib, f"{px}_init").argtypes = common + ([] if baked else [_DOUBLE_P]) + [_DOUBLE_P]
-    getattr(lib, f"{px}_step").restype = ctypes.c_int
-    getattr(lib, f"{px}_step").argtypes = common + [_DOUBLE_P] + ([] if baked else [_DOUBLE_P]) + [_DOUBLE_P]
-    getattr(lib, f"{px}_default_params").restype = None
-    getattr(lib, f"{px}_default_params").argtypes = [_DOUBLE_P]
-    getattr(lib, f"{px}_status_string").restype = ctypes.c_char_p
-    getattr(lib, f"{px}_status_string").argtypes = [ctypes.c_int]
+    real = info.get("real", "double")
+    ptr = _PTR[real]
+    common = [_SCALAR[real]] + [ptr] * len(meas)
+    p_args = [] if baked else [ptr]
+
+    def declare(name: str, restype, argtypes) -> None:
+        fn = getattr(lib, f"{px}_{name}")
+        fn.restype = restype
+        fn.argtypes = argtypes
+
+    declare("init", ctypes.c_int, common + p_args + [ptr])
+    declare("step", ctypes.c_int, common + [ptr] + p_args + [ptr])
+    declare("default_params", None, [ptr])
+    declare("status_string", ctypes.c_char_p, [ctypes.c_int])
+    declare("param_index", ctypes.c_int, [ctypes.c_char_p])
+    if not baked:
+        declare("prepare", ctypes.c_int, [ptr, ptr])
+        declare("step_prepared", ctypes.c_int, common + [ptr, ptr, ptr])
     sizes = info["sizes"]
     return CtypesModule(lib=lib, prefix=px, measurements=meas, nx=int(sizes["nx"]), nu=int(sizes["nu"]),
-                        np=int(sizes["np"]), baked=baked, status_codes=dict(info["status_codes"]))
+                        np=int(sizes["np"]), baked=baked, status_codes=dict(info["status_codes"]), real=real,
+                        nprep=int(sizes.get("nprep", 0)))

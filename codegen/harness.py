@@ -137,6 +137,7 @@ int main(void) {{
       for (i = 0; i < {P}_NU; ++i) if (!isfinite(tau[i])) {{ printf("non-finite tau with OK\\n"); ++failures; }}
       for (i = 0; i < {P}_NX; ++i) if (!isfinite(xi[i])) {{ printf("non-finite xi with OK\\n"); ++failures; }}
     }}
+{_fuzz_prepared(spec)}
   }}
   /* NULL pointers are rejected. */
   if ({prefix}_step(0.0, {null_first}, xi P_ARG, tau) != {P}_ERR_NULL) ++failures;
@@ -151,18 +152,56 @@ int main(void) {{
 """
 
 
-def latency_harness_source(spec: ModuleSpec, y0: Sequence[float], *, iterations: int, batches: int) -> str:
+def _fuzz_prepared(spec: ModuleSpec) -> str:
+    """The fuzz loop's second half with runtime parameters: prepare on the same p, then
+    step_prepared from the state before the step; the same status and bits as the step, and
+    nothing written on error by either call."""
+    if spec.baked:
+        return ""
+    px = spec.prefix
+    P = px.upper()
+    meas = _meas_args(spec)
+    return f"""    {{
+      double prep[{max(spec.nprep, 1)}], prep_copy[{max(spec.nprep, 1)}], xi2[{P}_NX], tau2[{P}_NU];
+      int s1, s2;
+      for (i = 0; i < {max(spec.nprep, 1)}; ++i) prep[i] = -777.0;
+      memcpy(prep_copy, prep, sizeof prep);
+      memcpy(xi2, xi_copy, sizeof xi2);
+      memcpy(tau2, tau_copy, sizeof tau2);
+      s1 = {px}_prepare(p, prep);
+      if (s1 != {P}_OK && memcmp(prep, prep_copy, sizeof prep) != 0) {{
+        printf("prepare status %d wrote prep at iteration %ld\\n", s1, it); ++failures;
+      }}
+      if (s1 == {P}_OK) {{
+        s2 = {px}_step_prepared(t, {meas}, xi2, prep, tau2);
+        if (s2 != status) {{ printf("step_prepared status %d, step %d at iteration %ld\\n", s2, status, it); ++failures; }}
+        if (s2 == {P}_OK && (memcmp(xi2, xi, sizeof xi2) != 0 || memcmp(tau2, tau, sizeof tau2) != 0)) {{
+          printf("step_prepared differs from step at iteration %ld\\n", it); ++failures;
+        }}
+        if (s2 != {P}_OK && (memcmp(xi2, xi_copy, sizeof xi2) != 0 || memcmp(tau2, tau_copy, sizeof tau2) != 0)) {{
+          printf("step_prepared status %d wrote state or output at iteration %ld\\n", s2, it); ++failures;
+        }}
+      }}
+    }}"""
+
+
+def latency_harness_source(spec: ModuleSpec, y0: Sequence[float], *, iterations: int, batches: int,
+                           prepared: bool = False) -> str:
     """A C program printing ``median_ns_per_step=<x>`` over ``batches`` of ``iterations`` steps,
-    all at the measurement ``y0`` (the blocks concatenated), the state restarted every 8 steps."""
+    all at the measurement ``y0`` (the blocks concatenated), the state restarted every 8 steps;
+    ``prepared`` times ``<prefix>_step_prepared`` on a block prepared once instead of ``<prefix>_step``."""
     prefix = spec.prefix
     P = prefix.upper()
+    R = spec.rt.c_type
     if len(y0) != spec.ny:
         raise ValueError(f"latency harness: y0 has {len(y0)} entries, expected {spec.ny}")
+    if prepared and spec.baked:
+        raise ValueError("latency harness: a baked module has no prepared step")
     inits = []
     off = 0
     for b in spec.measurements:
-        vals = ", ".join(c_number(v) for v in y0[off:off + b.size])
-        inits.append(f"double {b.name}[{P}_N_{b.name.upper()}] = {{ {vals} }};")
+        vals = ", ".join(c_number(v, spec.real) for v in y0[off:off + b.size])
+        inits.append(f"{R} {b.name}[{P}_N_{b.c_macro}] = {{ {vals} }};")
         off += b.size
     decl = "\n  ".join(inits)
     meas = _meas_args(spec)
@@ -187,23 +226,26 @@ static int cmp(const void *a, const void *b) {{
 
 int main(void) {{
   {decl}
-  double xi[{P}_NX], tau[{P}_NU], p[{P}_NP];
+  {R} xi[{P}_NX], tau[{P}_NU], p[{P}_NP];
+{f"  {R} prep[{max(spec.nprep, 1)}];" if prepared else ""}
   double ns[{int(batches)}];
   volatile double sink = 0.0;
   int i, b, status;
   long k;
   {prefix}_default_params(p);
-  status = {prefix}_init(0.0, {meas} P_ARG, xi);
+  status = {prefix}_init(({R})0.0, {meas} P_ARG, xi);
   if (status) return status;
+{f"  status = {prefix}_prepare(p, prep);{chr(10)}  if (status) return status;" if prepared else ""}
   for (b = 0; b < {int(batches)}; ++b) {{
     struct timespec t0, t1;
-    double xi_start[{P}_NX];
+    {R} xi_start[{P}_NX];
     for (i = 0; i < {P}_NX; ++i) xi_start[i] = xi[i];
     clock_gettime(CLOCK_MONOTONIC, &t0);
     for (k = 0; k < {int(iterations)}L; ++k) {{
       /* restart from the same state each time so every step sees the same inputs */
-      status = {prefix}_step(1e-4 * (double)(k & 7), {meas}, xi P_ARG, tau);
-      sink += tau[0];
+      {R} t = ({R})(1e-4 * (double)(k & 7));
+      status = {f"{prefix}_step_prepared(t, {meas}, xi, prep, tau)" if prepared else f"{prefix}_step(t, {meas}, xi P_ARG, tau)"};
+      sink += (double)tau[0];
       if ((k & 7) == 7) for (i = 0; i < {P}_NX; ++i) xi[i] = xi_start[i];
     }}
     clock_gettime(CLOCK_MONOTONIC, &t1);

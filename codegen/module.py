@@ -19,8 +19,9 @@ come from the spec.
 """
 
 from .build_module import build_module, build_with_make
-from .spec import MODULE_FLAGS, STATUS_CODES, Block, DemoSpec, ModuleSpec, c_number, kernel_names
+from .spec import MODULE_FLAGS, STATUS_CODES, Block, DemoSpec, ModuleSpec, c_number, kernel_names, prepared_kernel_names
 from .writer import compare_dirs, generate_module, module_files
 
 __all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names",
+           "prepared_kernel_names",
            "generate_module", "module_files", "build_module", "build_with_make", "compare_dirs"]

@@ -67,10 +67,11 @@ class GeneratedSources:
     c_file: Path
     h_file: Path
     function_names: tuple[str, ...]
+    libm: tuple[str, ...] = ()      # libm functions declared in the file (freestanding generation)
 
 
 def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *,
-             with_header: bool = True) -> GeneratedSources:
+             with_header: bool = True, real: str = "double", freestanding: bool = False) -> GeneratedSources:
     """Generate ``out_dir/name.c`` (and ``name.h``) for ``functions``.
 
     The output is a pure function of the Functions and the CasADi version: the same inputs
@@ -85,7 +86,16 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         Created if missing.
     name : str
         Base name of the generated files (a C identifier).
+    real : str
+        The floating-point type, a key of :data:`codegen.precision.REALS`; ``float`` converts
+        literals and libm calls too (:func:`codegen.precision.convert_kernels`).
+    freestanding : bool
+        Generate with ``include_math=False`` and declare the libm functions the code calls, so
+        that no C library header is needed (implied by ``real="float"``).
     """
+    from .precision import convert_kernels, real_type   # the precision module imports this one
+    rt = real_type(real)
+    freestanding = freestanding or rt.name != "double"
     if not name.isidentifier():
         raise CodegenError(f"generate: name {name!r} must be a C identifier")
     if not functions:
@@ -93,18 +103,23 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=out) as tmp:
-        gen = ca.CodeGenerator(f"{name}.c", {"with_header": with_header, "casadi_real": "double",
-                                             "casadi_int": "long long int", "verbose": False})
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": with_header, "casadi_real": rt.c_type,
+                                             "casadi_int": "long long int", "verbose": False,
+                                             "include_math": not freestanding})
         for f in functions:
             gen.add(f)
         gen.generate(str(Path(tmp)) + os.sep)
         c_tmp = Path(tmp) / f"{name}.c"
-        c_tmp.write_text(mark_parameters_used(c_tmp.read_text()))
+        text = mark_parameters_used(c_tmp.read_text())
+        libm: tuple[str, ...] = ()
+        if freestanding:
+            text, libm = convert_kernels(text, rt)
+        c_tmp.write_text(text)
         os.replace(Path(tmp) / f"{name}.c", out / f"{name}.c")
         if with_header:
             os.replace(Path(tmp) / f"{name}.h", out / f"{name}.h")
     return GeneratedSources(c_file=out / f"{name}.c", h_file=out / f"{name}.h",
-                            function_names=tuple(f.name() for f in functions))
+                            function_names=tuple(f.name() for f in functions), libm=libm)
 
 
 _DEFINITION = re.compile(r"^(?:static |CASADI_SYMBOL_EXPORT )*[A-Za-z_][\w \*]*?\b\w+\((?P<params>[^()]*)\) \{$")

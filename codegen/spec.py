@@ -4,12 +4,16 @@ its status codes and flags, and the C literal of a number."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import casadi as ca
 
+from .hoist import split_parametric
 from .pipeline import STRICT_FLAGS, CodegenError
+from .precision import Real, real_type
 
-__all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names"]
+__all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names",
+           "prepared_kernel_names"]
 
 #: Flags the Makefile and :func:`build_module` use: strict ISO C99, warnings as errors, -O2.
 MODULE_FLAGS = STRICT_FLAGS + ("-O2",)
@@ -32,13 +36,24 @@ def kernel_names(prefix: str) -> tuple[str, str, str]:
     return f"{prefix}_k_init", f"{prefix}_k_step", f"{prefix}_k_pcheck"
 
 
+def prepared_kernel_names(prefix: str) -> tuple[str, str]:
+    """The C names of the prepare kernel ``(p) -> prep`` and of the step on ``prep``."""
+    return f"{prefix}_k_prepare", f"{prefix}_k_stepp"
+
+
 @dataclass(frozen=True)
 class Block:
-    """A named vector argument: ``name`` (a C identifier), ``size``, and a one-line doc."""
+    """A named vector argument: ``name`` (a C identifier), ``size``, a one-line doc, and the
+    suffix of its C macros (``macro``; default the upper-cased name)."""
 
     name: str
     size: int
     doc: str
+    macro: str = ""
+
+    @property
+    def c_macro(self) -> str:
+        return self.macro or self.name.upper()
 
 
 @dataclass(frozen=True)
@@ -52,6 +67,8 @@ class DemoSpec:
     max_substep: float        # plant steps per sample: ceil(Ts / max_substep)
     print_period: float       # one CSV row per this period [s]
     columns: tuple[str, ...]  # CSV column names of the plant state (t and the outputs are added)
+    reference: ca.Function | None = None   # (t) -> the reference of the first measurement block,
+    #                                        named <prefix>_reference: adds its columns and the error
 
 
 @dataclass(frozen=True)
@@ -73,10 +90,18 @@ class ModuleSpec:
     init : ``(t0, y, p) -> xi0``, named ``<prefix>_k_init``.
     step : ``(t, y, xi, p) -> (u, xi_next, guard)``, named ``<prefix>_k_step``.
     param_check : ``(p) -> pg``, named ``<prefix>_k_pcheck``; every pg_i must be > 0.
-    baked : parameters compiled in as constants (the API then takes no p); the kernels then
-        have the parameters substituted and a 0-size last input ``p``, so the C wrapper is
-        the same in both modes (:func:`kernel_names` gives the names).
+    baked : parameters compiled in as constants (the API then takes no p): the same kernels,
+        with the defaults and their prepared block (:attr:`prepared_defaults`) as constant
+        arrays, so that a baked module computes bit for bit what a runtime one does with the
+        defaults.
     demo : optional closed-loop demo.
+    real : the floating-point type of storage and arithmetic (a key of
+        :data:`codegen.precision.REALS`); the prefix should say it (``..._f32``) so that modules
+        of both types link into one program.
+
+    With runtime parameters the step is split (:func:`codegen.hoist.split_parametric`) into a
+    prepare kernel ``(p) -> prep``, computing every parameter-only subexpression once, and a
+    step kernel on ``prep``; :attr:`kernels` lists what is generated.
     """
 
     prefix: str
@@ -95,6 +120,7 @@ class ModuleSpec:
     param_check: ca.Function
     baked: bool = False
     demo: DemoSpec | None = None
+    real: str = "double"
 
     def __post_init__(self) -> None:
         if not self.prefix.isidentifier():
@@ -104,7 +130,7 @@ class ModuleSpec:
             raise CodegenError(f"ModuleSpec.param_defaults: has {len(self.param_defaults)} values, "
                                f"expected {np_} (the parameter blocks' total)")
         ny = sum(b.size for b in self.measurements)
-        np_in = 0 if self.baked else np_
+        np_in = np_
         checks = [(self.init, (1, ny, np_in), (self.state.size,)),
                   (self.step, (1, ny, self.state.size, np_in),
                    (self.output.size, self.state.size, self.guard.size)),
@@ -114,6 +140,11 @@ class ModuleSpec:
                 raise CodegenError(f"ModuleSpec: kernel {f.name()!r} must be named {name!r}")
         if self.demo is not None and self.demo.plant_step.name() != f"{self.prefix}_plant_step":
             raise CodegenError(f"ModuleSpec.demo.plant_step: must be named {self.prefix}_plant_step")
+        if self.demo is not None and self.demo.reference is not None:
+            ref = self.demo.reference
+            if ref.name() != f"{self.prefix}_reference" or ref.numel_out(0) != self.measurements[0].size:
+                raise CodegenError(f"ModuleSpec.demo.reference: must be named {self.prefix}_reference and give "
+                                   f"{self.measurements[0].size} values")
         for f, ins, outs in checks:
             got = tuple(f.numel_in(i) for i in range(f.n_in()))
             if got != ins:
@@ -125,6 +156,43 @@ class ModuleSpec:
         if self.sample_time_param not in {b.name for b in self.params}:
             raise CodegenError(f"ModuleSpec.sample_time_param = {self.sample_time_param!r}: "
                                "not a parameter block")
+        real_type(self.real)
+        seen: dict[str, str] = {}
+        for b in self.params:     # C users must not meet macros that differ only in case
+            key = b.c_macro.upper()
+            if not b.c_macro.isidentifier() or key in seen:
+                raise CodegenError(f"ModuleSpec.params: block {b.name!r} has the C macro suffix {b.c_macro!r}, "
+                                   + (f"which clashes with block {seen[key]!r}; give one a distinct macro"
+                                      if key in seen else "not an identifier"))
+            seen[key] = b.name
+
+    @property
+    def rt(self) -> Real:
+        """The :class:`~codegen.precision.Real` of the module."""
+        return real_type(self.real)
+
+    @cached_property
+    def prepared(self) -> tuple[ca.Function, ca.Function]:
+        """(prepare, step on prep): the step split at its parameter input."""
+        return split_parametric(self.step, self.step.name_in()[-1],
+                                prepare_name=prepared_kernel_names(self.prefix)[0],
+                                fast_name=prepared_kernel_names(self.prefix)[1])
+
+    @property
+    def kernels(self) -> tuple[ca.Function, ...]:
+        """The generated kernels, in both modes: (init, prepare, step on prep, param_check)."""
+        return (self.init, *self.prepared, self.param_check)
+
+    @property
+    def nprep(self) -> int:
+        """Entries of the prepared parameter block."""
+        return self.prepared[0].numel_out(0)
+
+    @cached_property
+    def prepared_defaults(self) -> tuple[float, ...]:
+        """The prepared block of the default parameters (CasADi's virtual machine, double)."""
+        return tuple(float(v) for v in ca.DM(self.prepared[0](ca.DM(self.param_defaults))).full().ravel())
+
 
     @property
     def ny(self) -> int:
@@ -143,11 +211,6 @@ class ModuleSpec:
         raise KeyError(name)
 
 
-def c_number(v: float) -> str:
-    """A C double literal that round-trips (shortest repr), deterministic."""
-    text = repr(float(v))
-    if text in ("inf", "-inf", "nan"):
-        raise CodegenError(f"cannot write {text} as a C constant")
-    if "e" not in text and "." not in text:
-        text += ".0"
-    return text
+def c_number(v: float, real: str = "double") -> str:
+    """A C literal of type ``real`` that round-trips (shortest repr), deterministic."""
+    return real_type(real).literal(v)

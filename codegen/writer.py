@@ -28,7 +28,9 @@ def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
         h.update(k.serialize().encode())
     if spec.demo is not None:
         h.update(spec.demo.plant_step.serialize().encode())
-    h.update(json.dumps([list(spec.param_defaults), spec.baked]).encode())
+        if spec.demo.reference is not None:
+            h.update(spec.demo.reference.serialize().encode())
+    h.update(json.dumps([list(spec.param_defaults), spec.baked, spec.real]).encode())
     return h.hexdigest()
 
 
@@ -50,16 +52,17 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str) -> Path:
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    kernels = (spec.init, spec.step, spec.param_check)
+    kernels = spec.kernels
     px = spec.prefix
     with tempfile.TemporaryDirectory(dir=out) as tmp_s:
         tmp = Path(tmp_s)
-        generate(kernels, tmp, f"{px}_kernels")
-        (tmp / f"{px}.h").write_text(header_text(spec, kernels))
-        (tmp / f"{px}.c").write_text(source_text(spec, kernels))
+        gen = generate(kernels, tmp, f"{px}_kernels", real=spec.real, freestanding=True)
+        (tmp / f"{px}.h").write_text(header_text(spec))
+        (tmp / f"{px}.c").write_text(source_text(spec))
         (tmp / "Makefile").write_text(makefile_text(spec))
-        if spec.demo is not None:
-            generate([spec.demo.plant_step], tmp, f"{px}_plant")
+        if spec.demo is not None:     # the demo's plant is the (double, hosted) world around the controller
+            generate([spec.demo.plant_step, *([spec.demo.reference] if spec.demo.reference is not None else [])],
+                     tmp, f"{px}_plant")
             (tmp / f"{px}_demo.c").write_text(demo_text(spec))
         files = {name: hashlib.sha256((tmp / name).read_bytes()).hexdigest()
                  for name in module_files(spec) if name != "manifest.json"}
@@ -71,10 +74,13 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str) -> Path:
             "compiler_flags": list(MODULE_FLAGS),
             "expression_hash": _expression_hash(spec, kernels),
             "baked": spec.baked,
+            "real": spec.real,
+            "libm": [spec.rt.libm(name) for name in gen.libm],
             "sizes": {"ny": spec.ny, "nx": spec.state.size, "nu": spec.output.size,
-                      "ng": spec.guard.size, "np": spec.np,
+                      "ng": spec.guard.size, "np": spec.np, "nprep": spec.nprep,
                       "measurements": [[b.name, b.size] for b in spec.measurements]},
             "parameters": {"blocks": [[b.name, b.size] for b in spec.params],
+                           "macros": {b.name: f"{px.upper()}_P_{b.c_macro}" for b in spec.params},
                            "defaults": list(spec.param_defaults),
                            "bounds": list(spec.param_bounds),
                            "sample_time": spec.sample_time_param},

@@ -12,9 +12,10 @@ from pathlib import Path
 from typing import Sequence
 
 from codegen import CodegenError
+from codegen.precision import REALS
 from symbolic import HOLDS, ParameterError, ScenarioParams, paper_gain_sets
 
-from .cmodule import generated_root, check_controller_module, generate_controller_module
+from .cmodule import generated_root, check_controller_module, generate_controller_module, module_prefix
 from .controllers import (CONTROLLER_NAMES, UnknownControllerError, build_controller, canonical_name,
                           stops_at_constraint)
 from .crosscheck import run_crosscheck
@@ -118,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="compile the parameters in as constants (the C API then takes no p)")
     gen.add_argument("--check", action="store_true",
                      help="do not write: exit 1 if the folder differs from a fresh generation")
+    gen.add_argument("--real", choices=tuple(REALS), default="double",
+                     help="floating-point type of storage and arithmetic (float: single precision, prefix "
+                          "fjrm_<controller>_f32, folder <controller>_f32; README \"Deployment\")")
 
     xc = sub.add_parser("crosscheck", parents=[common], help="cross-check the generated C against the CasADi Functions")
     _add_scenario(xc)
@@ -330,7 +334,8 @@ def _codegen(args: argparse.Namespace) -> int:
     scenario = _load_scenario(args)
     name = _controller_name(args, scenario)
     controller = build_controller(name, scenario)
-    folder = controller.name + ("_baked" if args.baked else "")
+    folder = module_prefix(controller, args.real).removeprefix("fjrm_") + ("_baked" if args.baked else "")
+    flag = (" --baked" if args.baked else "") + ("" if args.real == "double" else f" --real {args.real}")
     if args.out is not None and args.out.exists() and not args.out.is_dir():
         raise ParameterError(f"--out {args.out}: is a file, expected a folder")
     # A user's scenario never overwrites the committed Section 4 module by default.
@@ -341,17 +346,16 @@ def _codegen(args: argparse.Namespace) -> int:
             print(f"fjrm-cg: codegen --check: {out.resolve()} holds no generated module (looked for its "
                   "manifest.json; name the folder with --out)", file=sys.stderr)
             return EXIT_FAILED
-        differ = check_controller_module(controller, scenario, out, baked=args.baked)
+        differ = check_controller_module(controller, scenario, out, baked=args.baked, real=args.real)
         if differ:
             print(f"fjrm-cg: codegen --check: {out} differs from a fresh generation in: "
-                  f"{', '.join(differ)} (run 'fjrm-cg codegen{' --baked' if args.baked else ''}')",
-                  file=sys.stderr)
+                  f"{', '.join(differ)} (run 'fjrm-cg codegen{flag}')", file=sys.stderr)
             return EXIT_FAILED
         print(f"codegen --check: {out} matches a fresh generation byte for byte")
         return EXIT_OK
-    generate_controller_module(controller, scenario, out, baked=args.baked)
+    generate_controller_module(controller, scenario, out, baked=args.baked, real=args.real)
     print(f"codegen {controller.name}: {scenario.name}, {scenario.n} links; wrote {out} "
-          f"({'baked' if args.baked else 'runtime'} parameters; build with 'make -C {out}')")
+          f"({'baked' if args.baked else 'runtime'} parameters, {args.real}; build with 'make -C {out}')")
     return EXIT_OK
 
 

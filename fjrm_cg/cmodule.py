@@ -12,9 +12,10 @@ import casadi as ca
 from codegen import CodegenError
 from codegen.ctypes_api import CtypesModule, load_ctypes
 from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_module, compare_dirs, generate_module,
-                            kernel_names, module_files)
+                            kernel_names, module_files, prepared_kernel_names)
+from codegen.precision import real_type
 from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
-                      controller_entry, rewrap)
+                      build_reference, controller_entry, rewrap)
 
 from .sampled import PLANT_MAX_SUBSTEP
 
@@ -30,9 +31,9 @@ def generated_root() -> Path:
 
 
 
-def module_prefix(controller: Controller) -> str:
-    """The C prefix of a controller's module, ``fjrm_<name>``."""
-    return f"fjrm_{controller.name}"
+def module_prefix(controller: Controller, real: str = "double") -> str:
+    """The C prefix of a controller's module, ``fjrm_<name>`` (``fjrm_<name>_f32`` in float)."""
+    return f"fjrm_{controller.name}{real_type(real).prefix_suffix}"
 
 
 def _parametric(controller: Controller):
@@ -42,25 +43,22 @@ def _parametric(controller: Controller):
 
 
 def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
-                           baked: bool = False) -> ModuleSpec:
-    """The :class:`~codegen.module.ModuleSpec` of ``controller`` with ``scenario``'s plant in the demo."""
+                           baked: bool = False, real: str = "double") -> ModuleSpec:
+    """The :class:`~codegen.module.ModuleSpec` of ``controller`` with ``scenario``'s plant and
+    reference in the demo; ``real`` is the module's floating-point type (``double``, ``float``)."""
     par = _parametric(controller)
     n = controller.n
-    px = module_prefix(controller)
+    px = module_prefix(controller, real)
     plant_step = rewrap(build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance)),
                         f"{px}_plant_step")
     k_init, k_step, k_pcheck = kernel_names(px)
-    if baked:      # parameters substituted, a 0-size p kept: the C wrapper is the same in both modes
-        p0 = ca.DM(par.defaults)
-        kernels = (rewrap(par.init_sampled, k_init, p0=p0, keep_p=True),
-                   rewrap(controller.step_function(), k_step, p0=p0, keep_p=True),
-                   ca.Function(k_pcheck, [ca.SX.sym("p", 0)], [ca.DM.ones(1)], ["p"], ["pg"]))
-    else:
-        kernels = (rewrap(par.init_sampled, k_init), rewrap(controller.step_function(), k_step),
-                   rewrap(par.param_guard, k_pcheck))
+    # Baked or not, the kernels take p: a baked module holds the defaults as constants.
+    kernels = (rewrap(par.init_sampled, k_init), rewrap(controller.step_function(), k_step),
+               rewrap(par.param_guard, k_pcheck))
     demo = DemoSpec(plant_step=plant_step, x0=scenario.initial.vector, horizon=scenario.T,
                     max_substep=PLANT_MAX_SUBSTEP, print_period=1e-3,
-                    columns=tuple(f"{s}{i + 1}" for s in ("q", "dq", "qm", "dqm") for i in range(n)))
+                    columns=tuple(f"{s}{i + 1}" for s in ("q", "dq", "qm", "dqm") for i in range(n)),
+                    reference=_reference_kernel(scenario, px))
     return ModuleSpec(
         prefix=px,
         title=f"{controller.name.upper()} controller, {n} joints, generated from CasADi",
@@ -71,21 +69,29 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         output=Block("tau", n, "motor torques [N m]"),
         guard=Block("guard", n, "ka_i^2 - e_i^2, e = q - q_d(t)"),
         guard_doc=controller_entry(controller.name.removesuffix("_mutant")).guard_doc,
-        params=tuple(Block(name, size, doc) for (name, size), doc in zip(par.params.blocks, par.param_docs)),
+        params=tuple(Block(name, size, doc, macro) for (name, size), doc, macro
+                     in zip(par.params.blocks, par.param_docs, par.c_names or ("",) * len(par.params.blocks))),
         param_defaults=par.defaults, param_bounds=par.bounds, sample_time_param="Ts",
-        init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo)
+        init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real)
+
+
+def _reference_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
+    """``(t) -> q_d(t)`` of the scenario's reference (the demo's q_d and e columns)."""
+    t = ca.SX.sym("t")
+    qd = build_reference(scenario.reference)(t)[0]
+    return ca.Function(f"{px}_reference", [t], [qd], ["t"], ["qd"])
 
 
 def generate_controller_module(controller: Controller, scenario: ScenarioParams, out_dir: Path | str, *,
-                               baked: bool = False) -> Path:
+                               baked: bool = False, real: str = "double") -> Path:
     """Generate the C module into ``out_dir`` and return it."""
-    return generate_module(controller_module_spec(controller, scenario, baked=baked), out_dir)
+    return generate_module(controller_module_spec(controller, scenario, baked=baked, real=real), out_dir)
 
 
 def check_controller_module(controller: Controller, scenario: ScenarioParams, committed: Path | str, *,
-                            baked: bool = False) -> list[str]:
+                            baked: bool = False, real: str = "double") -> list[str]:
     """Regenerate into a temporary folder; return the names of files that differ from ``committed``."""
-    spec = controller_module_spec(controller, scenario, baked=baked)
+    spec = controller_module_spec(controller, scenario, baked=baked, real=real)
     with tempfile.TemporaryDirectory() as tmp:
         generate_module(spec, tmp)
         return compare_dirs(committed, tmp, module_files(spec))
@@ -103,8 +109,21 @@ class BuiltModule:
         return load_ctypes(self.library, self.source_dir / "manifest.json")
 
     def external(self, kernel: str = "step") -> ca.Function:
-        """The CasADi kernel ``<prefix>_k_<kernel>`` through ``casadi.external``."""
-        return ca.external(f"{self.prefix}_k_{kernel}", str(self.library.resolve()))
+        """The CasADi kernel ``<prefix>_k_<kernel>`` through ``casadi.external``; ``step`` of a
+        runtime-parameter module is its prepare and prepared-step kernels chained, so that it
+        takes (t, y, xs, p) in both modes."""
+        lib = str(self.library.resolve())
+        try:
+            return ca.external(f"{self.prefix}_k_{kernel}", lib)
+        except RuntimeError:
+            if kernel != "step":
+                raise
+        prepare, stepp = (ca.external(name, lib) for name in prepared_kernel_names(self.prefix))
+        ins = [ca.MX.sym(stepp.name_in(i), stepp.sparsity_in(i)) for i in range(3)]
+        p = ca.MX.sym("p", prepare.sparsity_in(0))
+        outs = stepp(*ins, prepare(p))
+        return ca.Function(f"{self.prefix}_k_step", [*ins, p], list(outs), ["t", "y", "xs", "p"],
+                           [stepp.name_out(i) for i in range(stepp.n_out())])
 
 
 def build_controller_module(source_dir: Path | str, build_dir: Path | str, *, prefix: str,

@@ -21,7 +21,7 @@ import numpy as np
 from codegen.ctypes_api import CtypesModule
 from codegen import build as build_library
 from codegen.module import MODULE_FLAGS, build_with_make
-from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams
+from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams, build_reference
 from verification.compare import Comparison, compare_arrays
 
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
@@ -156,15 +156,24 @@ def _rowwise(name: str, method: str, actual: np.ndarray, reference: np.ndarray) 
 _VM_BLOCK = 10_000
 
 
-def _run_demo(build: ModuleBuild, controller: Controller, T: float, every: int | None = None) -> np.ndarray:
+def _run_demo(build: ModuleBuild, controller: Controller, T: float, every: int | None = None
+              ) -> dict[str, np.ndarray]:
     """The module's own closed-loop program (plant and C step, all in compiled C): its CSV
-    rows as an array (t, y, tau), a row every ``every`` samples (default: every millisecond)."""
+    columns by name (t, q1.., dq1.., qm1.., dqm1.., q_d1.., e1.., tau1..), a row every
+    ``every`` samples (default: every millisecond)."""
     px = module_prefix(controller)
     cmd = [str(build.make_dir / f"{px}_demo"), repr(T)] + ([str(every)] if every is not None else [])
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise RuntimeError(f"{px}_demo failed ({proc.returncode}): {proc.stderr}")
-    return read_demo_csv(proc.stdout)[1]
+    header, rows = read_demo_csv(proc.stdout)
+    return {name: rows[:, k] for k, name in enumerate(header)}
+
+
+def _demo_signals(table: dict[str, np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(y (rows, 4n), tau (rows, n)) of a demo table."""
+    y = np.column_stack([table[f"{s}{i + 1}"] for s in ("q", "dq", "qm", "dqm") for i in range(n)])
+    return y, np.column_stack([table[f"tau{i + 1}"] for i in range(n)])
 
 
 def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float,
@@ -214,8 +223,9 @@ def closed_loop_traces(controller: Controller, scenario: ScenarioParams, build: 
         raise ValueError(f"closed_loop_traces: the module's default Ts is not {Ts} (the demo runs its defaults)")
     samples = int(round(scenario.T / Ts))
     n = scenario.n
-    rows = _run_demo(build, controller, scenario.T, every=1)
-    c_tr = SampledTrace(t=rows[:, 0], y=rows[:, 1:1 + 4 * n], tau=rows[:, 1 + 4 * n:])
+    table = _run_demo(build, controller, scenario.T, every=1)
+    y, tau = _demo_signals(table, n)
+    c_tr = SampledTrace(t=table["t"], y=y, tau=tau)
     if c_tr.t.size != samples:
         raise RuntimeError(f"demo printed {c_tr.t.size} samples, expected {samples}")
     return c_tr, _casadi_trace(controller, scenario, build, Ts, samples)
@@ -241,20 +251,25 @@ def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: 
     out.append(compare_arrays("closed loop tau: C API vs CasADi step", method, c_tr.tau, ref_tr.tau,
                               rtol=LOOP_RTOL))
     # The standalone demo as a user runs it (built by the generated Makefile): a row per millisecond.
-    data = _run_demo(build, controller, scenario.T)
+    table = _run_demo(build, controller, scenario.T)
+    data_y, data_tau = _demo_signals(table, n)
     every = max(1, math.floor(1e-3 / Ts + 0.5))      # as the demo computes it
     ref_rows = ref_tr.y[::every]
     ref_tau = ref_tr.tau[::every]
-    k = min(len(data), len(ref_rows))
+    k = min(len(data_y), len(ref_rows))
     demo_method = method + f"; demo CSV rows every {every} samples ({k} rows)"
-    out.append(compare_arrays("demo CSV q: C demo vs CasADi step", demo_method, data[:k, 1:1 + n],
+    out.append(compare_arrays("demo CSV q: C demo vs CasADi step", demo_method, data_y[:k, :n],
                               ref_rows[:k, :n], rtol=LOOP_RTOL))
-    out.append(compare_arrays("demo CSV qm: C demo vs CasADi step", demo_method, data[:k, 1 + 2 * n:1 + 3 * n],
+    out.append(compare_arrays("demo CSV qm: C demo vs CasADi step", demo_method, data_y[:k, 2 * n:3 * n],
                               ref_rows[:k, 2 * n:3 * n], rtol=LOOP_RTOL))
-    out.append(compare_arrays("demo CSV tau: C demo vs CasADi step", demo_method, data[:k, 1 + 4 * n:],
+    out.append(compare_arrays("demo CSV tau: C demo vs CasADi step", demo_method, data_tau[:k],
                               ref_tau[:k], rtol=LOOP_RTOL))
+    qd = np.asarray(build_reference(scenario.reference).map(k)(table["t"][None, :k])[0]).T
+    e = np.column_stack([table[f"e{i + 1}"] for i in range(n)])[:k]
+    out.append(compare_arrays("demo CSV e: C demo vs q - q_d(t) of the CasADi loop", demo_method, e,
+                              ref_rows[:k, :n] - qd, rtol=LOOP_RTOL))
     if k != int(round(scenario.T / Ts)) // every:
-        raise RuntimeError(f"demo printed {len(data)} rows, expected {int(round(scenario.T / Ts)) // every}")
+        raise RuntimeError(f"demo printed {len(data_y)} rows, expected {int(round(scenario.T / Ts)) // every}")
     return out
 
 

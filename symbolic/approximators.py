@@ -48,8 +48,8 @@ class _MatrixNetworks(Approximator):
 
     def terms(self, x, g, q, dq, dqd, e, k2_law, r, dqr):
         n = q.numel()
-        h_C = B.rbf_basis(ca.vertcat(q, dq), B.rbf_centres(2 * n, g.nodes, g.centre_span), g.b)
-        h_G = B.rbf_basis(q, B.rbf_centres(n, g.nodes, g.centre_span), g.b)
+        h_C = B.rbf_basis_shared(ca.vertcat(q, dq), B.rbf_nodes(g.nodes, g.centre_span), g.b)
+        h_G = B.rbf_basis_shared(q, B.rbf_nodes(g.nodes, g.centre_span), g.b)
         C_NN = B.rbfnn_C_matrix(x["W_C"], h_C, n)                   # (12), (38)
         G_NN = B.rbfnn_G_vector(x["W_G"], h_G, n)                   # (13), (39)
         return ApproximatorOutput(
@@ -70,7 +70,7 @@ class _SingleNetwork(Approximator):
 
     def terms(self, x, g, q, dq, dqd, e, k2_law, r, dqr):
         n = q.numel()
-        h_S = B.rbf_basis(ca.vertcat(q, dq), B.rbf_centres(2 * n, g.nodes, g.centre_span), g.b)
+        h_S = B.rbf_basis_shared(ca.vertcat(q, dq), B.rbf_nodes(g.nodes, g.centre_span), g.b)
         F_NN = B.rbfnn_G_vector(x["W_S"], h_S, n)
         return ApproximatorOutput(C_NN=ca.SX.zeros(n, n), G_NN=F_NN, model_term=F_NN, model_accel=F_NN,
                                   drives=(("W_S", g.gamma_G * g.eta_G, g.gamma_G * B.rbfnn_G_drive(h_S, r)),))

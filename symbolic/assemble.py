@@ -43,6 +43,8 @@ class LawExpressions:
     tau, dxi, guard : torque (n,) [N m], state derivative, guard (> 0 where the law is defined).
     signals : named internal signals, in output order.
     xs, xs_next : the sampled-data state [xi; history] and its value one sample Ts later.
+    limits : (bound text, margin) of parameter limits the laws' formulation adds to the declared
+        bounds (margin > 0 where allowed), e.g. the RBF recurrence's smallest width.
     """
 
     t: ca.SX
@@ -55,6 +57,7 @@ class LawExpressions:
     signals: Mapping[str, ca.SX]
     xs: ca.SX
     xs_next: ca.SX
+    limits: tuple[tuple[str, ca.SX], ...] = ()
 
 
 #: ``init(functions, t0, y0) -> (xi0, xs0)``: the initial states, given the parametric
@@ -80,7 +83,8 @@ def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: Vec
         "guard": ca.Function(f"{px}_guard_p", args, [laws.guard], names, ["guard"], _OPTS),
         "signals": ca.Function(f"{px}_signals_p", args, list(laws.signals.values()), names,
                                list(laws.signals), _OPTS),
-        "param_guard": ca.Function(f"{px}_param_guard_p", [laws.P], [pvec.guard(laws.P)], ["p"], ["pg"]),
+        "param_guard": ca.Function(f"{px}_param_guard_p", [laws.P],
+                                   [ca.vertcat(pvec.guard(laws.P), *(m for _, m in laws.limits))], ["p"], ["pg"]),
     }
     t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 4 * n)
     xi0, xs0 = init(MappingProxyType(f), t0, y0)
@@ -91,7 +95,7 @@ def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: Vec
         params=pvec.layout, defaults=defaults, positive=pvec.positive, init=f["init"], output=f["output"],
         dynamics=f["dynamics"], signals=f["signals"], guard=f["guard"], param_guard=f["param_guard"],
         history=history, init_sampled=f["init_sampled"], update=f["update"], hold=hold, param_docs=pvec.docs,
-        bounds=pvec.bounds)
+        bounds=pvec.bounds + tuple(text for text, _ in laws.limits), c_names=pvec.c_names)
     p0 = ca.DM(defaults)
     return Controller(name=name, n=n, layout=layout,
                       **{role: rewrap(f[role], f"{px}_{role}", p0=p0) for role in ("init", "output", "dynamics",

@@ -20,7 +20,12 @@ __all__ = [
     "blf_psi",
     "blf_value",
     "rbf_centres",
+    "rbf_nodes",
     "rbf_basis",
+    "rbf_basis_shared",
+    "rbf_recurrence_bound",
+    "rbf_recurrence_limit",
+    "RBF_RECURRENCE_REACH",
     "rbfnn_C_matrix",
     "rbfnn_G_vector",
     "rbfnn_C_drive",
@@ -85,8 +90,12 @@ def rbf_centres(dim: int, nodes: int, span: tuple[float, float]) -> np.ndarray:
     -------
     ndarray (dim, nodes)
     """
-    mu = np.linspace(span[0], span[1], nodes) if nodes > 1 else np.array([0.5 * (span[0] + span[1])])
-    return np.tile(mu, (dim, 1))
+    return np.tile(rbf_nodes(nodes, span), (dim, 1))
+
+
+def rbf_nodes(nodes: int, span: tuple[float, float]) -> np.ndarray:
+    """The centre values mu_k (nodes,), evenly spaced over ``span`` (one node: its middle)."""
+    return np.linspace(span[0], span[1], nodes) if nodes > 1 else np.array([0.5 * (span[0] + span[1])])
 
 
 def rbf_basis(z: Vec, centres: np.ndarray, b: float | ca.SX) -> Vec:
@@ -107,6 +116,75 @@ def rbf_basis(z: Vec, centres: np.ndarray, b: float | ca.SX) -> Vec:
     diff = ca.repmat(z, 1, l) - C
     sq = ca.sum1(diff ** 2).T
     return ca.exp(-sq / (2 * b ** 2))
+
+
+#: The shared-centre recurrence is used only where the spread of the centres is small against
+#: the width: sqrt(dim) * max|mu_k - mu_mid| <= RBF_RECURRENCE_REACH * b.  Then a basis value the
+#: recurrence could lose to underflow of its middle factor is below 1e-200 in exact arithmetic
+#: (README "The faster step"), and the parameter check enforces the bound at run time.
+RBF_RECURRENCE_REACH = 8.0
+
+
+def rbf_recurrence_bound(dim: int, nodes: int, span: tuple[float, float]) -> float:
+    """The smallest width b for which :func:`rbf_basis_shared` is used with ``dim`` inputs and
+    ``nodes`` centres over ``span``: sqrt(dim) max|mu_k - mu_mid| / RBF_RECURRENCE_REACH."""
+    mu = rbf_nodes(nodes, span)
+    return float(np.sqrt(dim) * np.max(np.abs(mu - mu[len(mu) // 2]))) / RBF_RECURRENCE_REACH
+
+
+def rbf_recurrence_limit(dim: int, nodes: int, span: tuple[float, float], b_value: float,
+                         b: ca.SX, owner: str) -> tuple[str, ca.SX]:
+    """(bound text, margin b - bound) of the width limit of :func:`rbf_basis_shared`, for a
+    controller's parameter check; raises ParameterError (naming ``owner``.b) when the record's
+    own ``b_value`` is below it."""
+    from .declare import ParameterError     # blocks stays free of the records otherwise
+    bound = rbf_recurrence_bound(dim, nodes, span)
+    if not b_value > bound:
+        raise ParameterError(f"{owner}.b = {b_value!r}: must be > {bound:.6g} = sqrt({dim}) max|mu_k - mu_mid| / "
+                             f"{RBF_RECURRENCE_REACH:g} for centre_span {tuple(span)} and {nodes} nodes "
+                             "(the RBF recurrence's domain, README \"The faster step\")")
+    return (f"b > {bound!r} (RBF recurrence domain)", b - bound)
+
+
+def rbf_basis_shared(z: Vec, mu: np.ndarray, b: float | ca.SX) -> Vec:
+    """The Gaussian basis of eq. (7)-(9) for the paper's centres c_k = mu_k 1 (Section 4),
+    evenly spaced mu_k, by a recurrence that needs two exp calls instead of one per node.
+
+    With s = sum(z) and the middle node m,
+    h_k = exp(-|z - mu_k 1|^2 / (2 b^2)) and h_{k+1} / h_k = exp(d s / b^2) exp(-dim (mu_{k+1}^2 - mu_k^2) / (2 b^2)),
+    d = mu_{k+1} - mu_k, so h_m takes one exp, the up ratio one and the down ratio its inverse; the second
+    factor depends only on the parameters (computed once by the module's prepare step).
+    Exact in real arithmetic; in floating point within a few ulp per node of the direct formula
+    inside the domain of :func:`rbf_recurrence_margin`.
+
+    Parameters
+    ----------
+    z : (dim,) input of the network.
+    mu : (l,) evenly spaced centre values, ascending.
+    b : width (float or a parameter symbol).
+
+    Returns
+    -------
+    (l,) expression.
+    """
+    mu = np.asarray(mu, dtype=float)
+    l = len(mu)
+    dim = z.shape[0]
+    inv2b2 = 1.0 / (2 * b ** 2)
+    if l == 1:
+        return ca.exp(-ca.sumsqr(z - mu[0]) * inv2b2)
+    d = float(mu[1] - mu[0])
+    m = l // 2
+    s = ca.sum1(z)
+    up = ca.exp(2 * d * s * inv2b2)           # exp(d s / b^2)
+    down = 1 / up                              # a division is cheaper than a third exp
+    h = [None] * l
+    h[m] = ca.exp(-ca.sumsqr(z - mu[m]) * inv2b2)
+    for k in range(m + 1, l):
+        h[k] = h[k - 1] * up * ca.exp(-dim * (mu[k] ** 2 - mu[k - 1] ** 2) * inv2b2)
+    for k in range(m - 1, -1, -1):
+        h[k] = h[k + 1] * down * ca.exp(-dim * (mu[k] ** 2 - mu[k + 1] ** 2) * inv2b2)
+    return ca.vertcat(*h)
 
 
 def _wc_block(W_C: Vec, n: int, l: int, i: int, j: int) -> Vec:

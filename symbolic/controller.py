@@ -96,6 +96,11 @@ class ParamVector:
         return cls(layout=VectorLayout(blocks=tuple(blocks)), docs=tuple(docs), decls=tuple(decls))
 
     @property
+    def c_names(self) -> tuple[str, ...]:
+        """The declared C macro suffix of each block ("" for the upper-cased name)."""
+        return tuple(p.c_name for p in self.decls)
+
+    @property
     def positive(self) -> tuple[str, ...]:
         """Blocks that must be > 0 (declared with the strict lower bound 0)."""
         return tuple(name for name, p in zip(self.layout.names, self.decls)
@@ -157,6 +162,10 @@ class ParametricController:
         The input model of the update (documented by the controller's builder).
     param_docs : tuple of str
         One comment per block of ``params`` (from the parameter declarations).
+    bounds : tuple of str
+        The bound of each bounded block and the formulation's limits, as text (C header).
+    c_names : tuple of str
+        The C macro suffix of each block ("" for the upper-cased name).
     """
 
     params: VectorLayout
@@ -174,6 +183,7 @@ class ParametricController:
     hold: str
     param_docs: tuple[str, ...] = ()
     bounds: tuple[str, ...] = ()
+    c_names: tuple[str, ...] = ()
 
     def defaults_array(self) -> np.ndarray:
         return np.array(self.defaults, dtype=float)

@@ -371,6 +371,9 @@ class Param:
     exact : bool
         A plant quantity the controller is taken to know exactly (K, Jm, g): its
         runtime entry is documented without "nominal".
+    c_name : str
+        The suffix of its C macro (``FJRM_<NAME>_P_<c_name>``); "" for the upper-cased field
+        name.  Set where two names differ only in case (K1 and k1), a trap for C users.
     """
 
     kind: Kind
@@ -383,6 +386,7 @@ class Param:
     upper_strict: bool = True
     runtime: bool = False
     exact: bool = False
+    c_name: str = ""
 
     @property
     def bounds(self) -> str:

@@ -28,6 +28,7 @@ from typing import Mapping
 
 import casadi as ca
 
+from . import blocks as B
 from .approximators import APPROXIMATORS, Approximator
 from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller
@@ -130,7 +131,9 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
 
     name = v.name if mutation is None or mutation.is_identity else f"{v.name}_mutant"
     expressions = LawExpressions(t=t, y=y, xi=xi, P=P, tau=laws.sig["tau"], dxi=laws.dxi, guard=laws.guard,
-                                 signals={k: laws.sig[k] for k in DNISMCO_SIGNALS}, xs=xs, xs_next=xs_next)
+                                 signals={k: laws.sig[k] for k in DNISMCO_SIGNALS}, xs=xs, xs_next=xs_next,
+                                 limits=(B.rbf_recurrence_limit(2 * n, gains.nodes, gains.centre_span, gains.b, g.b,
+                                                                type(gains).__name__),))
     return assemble_controller(name=name, prefix=v.name, n=n, layout=layout, history=history, pvec=pvec,
                                defaults=dnismco_param_defaults(nominal, gains, Ts, observer_gains), hold=hold,
                                laws=expressions, init=init)

@@ -77,7 +77,7 @@ def _dsc_laws(g, nominal, reference: ReferenceParams, t: ca.SX, y: ca.SX,
     qd, dqd, _ = build_reference(reference)(t)
     K, Jm = nominal.stiffness, nominal.motor_inertias
     M_no = mass_matrix_expr(nominal, q)
-    h = B.rbf_basis(ca.vertcat(q, dq), B.rbf_centres(2 * n, g.nodes, g.centre_span), g.b)
+    h = B.rbf_basis_shared(ca.vertcat(q, dq), B.rbf_nodes(g.nodes, g.centre_span), g.b)
     f_NN = B.rbfnn_G_vector(x["W"], h, n)
 
     z1 = q - qd
@@ -144,7 +144,9 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
         return xi0, ca.vertcat(xi0, *_dsc_laws(g, plant, reference, t0, y0, xi0).alphas)
 
     expressions = LawExpressions(t=t, y=y, xi=xi, P=P, tau=laws.sig["tau"], dxi=laws.dxi, guard=laws.guard,
-                                 signals={k: laws.sig[k] for k in DSC_SIGNALS}, xs=xs, xs_next=xs_next)
+                                 signals={k: laws.sig[k] for k in DSC_SIGNALS}, xs=xs, xs_next=xs_next,
+                                 limits=(B.rbf_recurrence_limit(2 * n, gains.nodes, gains.centre_span, gains.b, g.b,
+                                                                "DscGains"),))
     defaults = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
     return assemble_controller(name="dsc", n=n, layout=layout, history=history, pvec=pvec, defaults=defaults,
                                hold="foh", laws=expressions, init=init)

@@ -203,13 +203,13 @@ class DnismcoGains(Record):
     """
 
     K1: tuple[float, ...] = param(PER_JOINT, doc="link-subsystem gain diag(K1) in (49)", unit="N m/(rad/s)",
-                                  eq="(49)", lower=0.0, runtime=True)
+                                  eq="(49)", lower=0.0, runtime=True, c_name="DIAG_K1")
     K2: tuple[float, ...] = param(PER_JOINT, doc="motor-subsystem gain diag(K2) in (25)", unit="N m/(rad/s)",
-                                  eq="(25)", lower=0.0, runtime=True)
+                                  eq="(25)", lower=0.0, runtime=True, c_name="DIAG_K2")
     k1: float = param(REAL, doc="ISS proportional gain k1 in (5), (6)", unit="1/s", eq="(5), (6)", lower=0.0,
-                      runtime=True)
+                      runtime=True, c_name="ISS_K1")
     k2: float = param(REAL, doc="ISS integral gain k2 in (5), (6)", unit="1/s^2", eq="(5), (6)", lower=0.0,
-                      runtime=True)
+                      runtime=True, c_name="ISS_K2")
     ka: tuple[float, ...] = param(PER_JOINT, doc="BLF bound ka_i on |e_i| in (16), (21)", unit="rad",
                                   eq="(16), (21)", lower=0.0, runtime=True)
     b: float = param(REAL, doc="RBF width b in (8), (9)", eq="(8), (9)", lower=0.0, runtime=True)

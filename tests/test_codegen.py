@@ -77,9 +77,15 @@ def test_header_documents_status_codes_and_sizes(committed_module_dir, dnismco):
     nx = dnismco.nx + par.history.size
     assert f"#define FJRM_DNISMCO_NX {nx} " in header and f"#define FJRM_DNISMCO_NP {par.params.size} " in header
     assert "#define FJRM_DNISMCO_P_DEFAULTS { " + ", ".join(repr(v) for v in par.defaults) + " }" in header
-    for (name, size), doc in zip(par.params.blocks, par.param_docs):    # offsets and comments
+    macros = set()
+    for (name, size), doc, c_name in zip(par.params.blocks, par.param_docs, par.c_names):  # offsets and comments
         start = par.params.slice(name).start
-        assert f"#define FJRM_DNISMCO_P_{name} {start}  /* {doc} ({size} entr" in header
+        macro = c_name or name.upper()
+        assert f"#define FJRM_DNISMCO_P_{macro} {start}  /* {name}: {doc} ({size} entr" in header
+        macros.add(macro)
+    # No two parameter macros differ only in case (K1 and k1 once did: issue 10).
+    assert len({m.upper() for m in macros}) == len(macros) == len(par.params.blocks)
+    assert "FJRM_DNISMCO_P_K1 " not in header and "FJRM_DNISMCO_P_DIAG_K1 0" in header
 
 
 def _point(dnismco, section4):

@@ -34,7 +34,8 @@ def test_closed_loop_and_demo_agree(closed_loop):
     names = [r.name for r in closed_loop]
     assert names == ["closed loop q: C API vs CasADi step", "closed loop qm: C API vs CasADi step",
                      "closed loop tau: C API vs CasADi step", "demo CSV q: C demo vs CasADi step",
-                     "demo CSV qm: C demo vs CasADi step", "demo CSV tau: C demo vs CasADi step"]
+                     "demo CSV qm: C demo vs CasADi step", "demo CSV tau: C demo vs CasADi step",
+                     "demo CSV e: C demo vs q - q_d(t) of the CasADi loop"]
     for r in closed_loop:
         assert r.passed and r.max_rel <= LOOP_RTOL, r
 
@@ -78,7 +79,7 @@ def test_crosscheck_cli_writes_records(tmp_path, cache_dir, capsys):
     rc = main(["crosscheck", "--out", str(out), "--count", "200", "--T", "1", "--cache", str(cache_dir)])
     data = json.loads((out / "crosscheck.json").read_text())
     assert rc == EXIT_OK
-    assert len(data["checks"]) == 11
+    assert len(data["checks"]) == 12
     for rec in data["checks"]:
         assert set(rec) >= {"name", "max_abs", "max_rel", "max_ulp", "passed"}
         assert rec["passed"] is True

@@ -40,7 +40,7 @@ def test_new_field_reaches_layout_header_reader_and_conditions(tmp_path):
     # the C header: offset, comment and default
     out = generate_controller_module(c, sc, tmp_path / "c")
     header = (out / "fjrm_dnismco.h").read_text()
-    assert f"#define FJRM_DNISMCO_P_k3 {layout.slice('k3').start}  /* a new gain k3 in (99) [1/s] (1 entry) */" \
+    assert f"#define FJRM_DNISMCO_P_K3 {layout.slice('k3').start}  /* k3: a new gain k3 in (99) [1/s] (1 entry) */" \
         in header
     assert f"#define FJRM_DNISMCO_NP {layout.size}" in header
     manifest = json.loads((out / "manifest.json").read_text())

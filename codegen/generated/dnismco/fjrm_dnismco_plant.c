@@ -30,6 +30,7 @@ extern "C" {
 
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
+#define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
@@ -881,6 +882,102 @@ CASADI_SYMBOL_EXPORT int fjrm_dnismco_plant_step_work(casadi_int *sz_arg, casadi
 CASADI_SYMBOL_EXPORT int fjrm_dnismco_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* fjrm_dnismco_reference:(t)->(qd[2]) */
+static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2;
+  a0=2.9999999999999999e-01;
+  a1=arg[0]? arg[0][0] : 0;
+  a2=(2.*a1);
+  a2=sin(a2);
+  a2=(a0*a2);
+  if (res[0]!=0) res[0][0]=a2;
+  a1=(2.*a1);
+  a1=sin(a1);
+  a0=(a0*a1);
+  if (res[0]!=0) res[0][1]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f1(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_reference_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_reference_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_reference_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_reference_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int fjrm_dnismco_reference_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int fjrm_dnismco_reference_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real fjrm_dnismco_reference_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* fjrm_dnismco_reference_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "t";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* fjrm_dnismco_reference_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "qd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_reference_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_reference_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s1;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

@@ -2,8 +2,9 @@
  *
  * Usage: fjrm_dnismco_demo [T [EVERY]]   (horizon in seconds, default 10.0; a row every
  * EVERY samples, default one per print period)
- * Integrates the plant by RK4 between controller samples (output held), calls
- * fjrm_dnismco_step once per sample, and prints a CSV row every 0.001 s to stdout.
+ * Integrates the plant by RK4 between controller samples (output held, in double), calls
+ * fjrm_dnismco_step once per sample (double), and prints a CSV row every
+ * 0.001 s to stdout: t,q1,q2,dq1,dq2,qm1,qm2,dqm1,dqm2,q_d1,q_d2,e1,e2,tau1,tau2.
  * Exit status: 0 on success, otherwise the controller's status code.
  */
 #include <math.h>
@@ -31,46 +32,65 @@ static void plant_step(double *x, const double *u, double t, double h) {
   for (i = 0; i < NXP; ++i) x[i] = x_next[i];
 }
 
+static void reference(double t, double *qd) {
+  const casadi_real *arg[1];
+  casadi_real *res[1];
+  casadi_int iw[1];
+  casadi_real w[3];
+  arg[0] = &t;
+  res[0] = qd;
+  fjrm_dnismco_reference(arg, res, iw, w, 0);
+}
+
 int main(int argc, char **argv) {
   double x[NXP] = { 0.02, 0.02, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001 };
+  double uw[FJRM_DNISMCO_NU];
+  double qd[2];
+  double y[NXP];
   double xi[FJRM_DNISMCO_NX];
-  double p[FJRM_DNISMCO_NP];
   double u[FJRM_DNISMCO_NU];
   double T = 10.0;
   double Ts, h;
   long k, steps, every, sub, j;
   int status, i;
+  (void)qd;
   if (argc > 1) T = atof(argv[1]);
   if (argc > 2) every = atol(argv[2]);   /* a row every so many samples (default: each print period) */
   else every = 0;
-  fjrm_dnismco_default_params(p);
-  Ts = FJRM_DNISMCO_SAMPLE_TIME_DEFAULT;
+  Ts = (double)FJRM_DNISMCO_SAMPLE_TIME_DEFAULT;
   sub = (long)ceil(Ts / 0.0001 - 1e-9);
   if (sub < 1) sub = 1;
   h = Ts / (double)sub;
   steps = (long)floor(T / Ts + 0.5);
   if (every < 1) every = (long)floor(0.001 / Ts + 0.5);
   if (every < 1) every = 1;
-  status = fjrm_dnismco_init(0.0, x + 0, x + 2, x + 4, x + 6, xi);
+  for (i = 0; i < NXP; ++i) y[i] = (double)x[i];
+  status = fjrm_dnismco_init((double)0.0, y + 0, y + 2, y + 4, y + 6, xi);
   if (status != FJRM_DNISMCO_OK) {
     fprintf(stderr, "init failed: %s\n", fjrm_dnismco_status_string(status));
     return status;
   }
-  printf("t,q1,q2,dq1,dq2,qm1,qm2,dqm1,dqm2,tau1,tau2\n");
+  printf("t,q1,q2,dq1,dq2,qm1,qm2,dqm1,dqm2,q_d1,q_d2,e1,e2,tau1,tau2\n");
   for (k = 0; k < steps; ++k) {
     double t = (double)k * Ts;
-    status = fjrm_dnismco_step(t, x + 0, x + 2, x + 4, x + 6, xi, u);
+    double tk = (double)t;
+    for (i = 0; i < NXP; ++i) y[i] = (double)x[i];
+    status = fjrm_dnismco_step(tk, y + 0, y + 2, y + 4, y + 6, xi, u);
     if (status != FJRM_DNISMCO_OK) {
       fprintf(stderr, "step failed at t = %.17g s: %s\n", t, fjrm_dnismco_status_string(status));
       return status;
     }
+    for (i = 0; i < FJRM_DNISMCO_NU; ++i) uw[i] = (double)u[i];
     if (k % every == 0) {
       printf("%.17g", t);
       for (i = 0; i < NXP; ++i) printf(",%.17g", x[i]);
-      for (i = 0; i < FJRM_DNISMCO_NU; ++i) printf(",%.17g", u[i]);
+      reference(t, qd);
+      for (i = 0; i < 2; ++i) printf(",%.17g", qd[i]);
+      for (i = 0; i < 2; ++i) printf(",%.17g", x[i] - qd[i]);
+      for (i = 0; i < FJRM_DNISMCO_NU; ++i) printf(",%.17g", uw[i]);
       printf("\n");
     }
-    for (j = 0; j < sub; ++j) plant_step(x, u, t + (double)j * h, h);
+    for (j = 0; j < sub; ++j) plant_step(x, uw, t + (double)j * h, h);
   }
   return 0;
 }

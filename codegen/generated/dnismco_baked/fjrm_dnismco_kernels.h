@@ -35,24 +35,42 @@ int fjrm_dnismco_k_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define fjrm_dnismco_k_init_SZ_RES 1
 #define fjrm_dnismco_k_init_SZ_IW 0
 #define fjrm_dnismco_k_init_SZ_W 0
-int fjrm_dnismco_k_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int fjrm_dnismco_k_step_checkout(void);
-void fjrm_dnismco_k_step_release(int mem);
-void fjrm_dnismco_k_step_incref(void);
-void fjrm_dnismco_k_step_decref(void);
-casadi_int fjrm_dnismco_k_step_n_in(void);
-casadi_int fjrm_dnismco_k_step_n_out(void);
-casadi_real fjrm_dnismco_k_step_default_in(casadi_int i);
-const char* fjrm_dnismco_k_step_name_in(casadi_int i);
-const char* fjrm_dnismco_k_step_name_out(casadi_int i);
-const casadi_int* fjrm_dnismco_k_step_sparsity_in(casadi_int i);
-const casadi_int* fjrm_dnismco_k_step_sparsity_out(casadi_int i);
-int fjrm_dnismco_k_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int fjrm_dnismco_k_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define fjrm_dnismco_k_step_SZ_ARG 4
-#define fjrm_dnismco_k_step_SZ_RES 3
-#define fjrm_dnismco_k_step_SZ_IW 0
-#define fjrm_dnismco_k_step_SZ_W 0
+int fjrm_dnismco_k_prepare(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int fjrm_dnismco_k_prepare_checkout(void);
+void fjrm_dnismco_k_prepare_release(int mem);
+void fjrm_dnismco_k_prepare_incref(void);
+void fjrm_dnismco_k_prepare_decref(void);
+casadi_int fjrm_dnismco_k_prepare_n_in(void);
+casadi_int fjrm_dnismco_k_prepare_n_out(void);
+casadi_real fjrm_dnismco_k_prepare_default_in(casadi_int i);
+const char* fjrm_dnismco_k_prepare_name_in(casadi_int i);
+const char* fjrm_dnismco_k_prepare_name_out(casadi_int i);
+const casadi_int* fjrm_dnismco_k_prepare_sparsity_in(casadi_int i);
+const casadi_int* fjrm_dnismco_k_prepare_sparsity_out(casadi_int i);
+int fjrm_dnismco_k_prepare_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int fjrm_dnismco_k_prepare_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define fjrm_dnismco_k_prepare_SZ_ARG 1
+#define fjrm_dnismco_k_prepare_SZ_RES 1
+#define fjrm_dnismco_k_prepare_SZ_IW 0
+#define fjrm_dnismco_k_prepare_SZ_W 0
+int fjrm_dnismco_k_stepp(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int fjrm_dnismco_k_stepp_checkout(void);
+void fjrm_dnismco_k_stepp_release(int mem);
+void fjrm_dnismco_k_stepp_incref(void);
+void fjrm_dnismco_k_stepp_decref(void);
+casadi_int fjrm_dnismco_k_stepp_n_in(void);
+casadi_int fjrm_dnismco_k_stepp_n_out(void);
+casadi_real fjrm_dnismco_k_stepp_default_in(casadi_int i);
+const char* fjrm_dnismco_k_stepp_name_in(casadi_int i);
+const char* fjrm_dnismco_k_stepp_name_out(casadi_int i);
+const casadi_int* fjrm_dnismco_k_stepp_sparsity_in(casadi_int i);
+const casadi_int* fjrm_dnismco_k_stepp_sparsity_out(casadi_int i);
+int fjrm_dnismco_k_stepp_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int fjrm_dnismco_k_stepp_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define fjrm_dnismco_k_stepp_SZ_ARG 4
+#define fjrm_dnismco_k_stepp_SZ_RES 3
+#define fjrm_dnismco_k_stepp_SZ_IW 0
+#define fjrm_dnismco_k_stepp_SZ_W 0
 int fjrm_dnismco_k_pcheck(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int fjrm_dnismco_k_pcheck_checkout(void);
 void fjrm_dnismco_k_pcheck_release(int mem);

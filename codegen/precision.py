@@ -1,0 +1,129 @@
+"""The floating-point type of generated C: a registry of :class:`Real` types (double, float),
+the C literal of a number in each, and the text transform that makes CasADi's generated code
+single precision throughout (float literals, ``expf``/``sinf``/..., no promotion to double).
+
+CasADi's ``casadi_real`` option changes the storage type only: its code keeps double
+literals and calls ``exp`` on floats, which ``-Wdouble-promotion -Wfloat-conversion`` reject.
+:func:`convert_kernels` rewrites both, and declares the libm functions the code calls, so the
+kernels build without any C library header (``include_math=False``; README "Deployment").
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+
+from .pipeline import CodegenError
+
+__all__ = ["Real", "REALS", "real_type", "LIBM_FUNCTIONS", "libm_calls", "libm_declarations",
+           "convert_kernels"]
+
+#: The C99 libm functions CasADi's generated code may call, with their arity.
+LIBM_FUNCTIONS = MappingProxyType({
+    "exp": 1, "expm1": 1, "log": 1, "log1p": 1, "sqrt": 1, "sin": 1, "cos": 1, "tan": 1, "asin": 1,
+    "acos": 1, "atan": 1, "sinh": 1, "cosh": 1, "tanh": 1, "asinh": 1, "acosh": 1, "atanh": 1,
+    "erf": 1, "erfinv": 1, "floor": 1, "ceil": 1, "fabs": 1, "pow": 2, "atan2": 2, "fmin": 2,
+    "fmax": 2, "fmod": 2, "copysign": 2, "hypot": 2, "log10": 1, "log2": 1, "exp2": 1, "cbrt": 1,
+    "round": 1, "trunc": 1,
+})
+
+_CALL = re.compile(r"(?<![\w.])(" + "|".join(sorted(LIBM_FUNCTIONS, key=len, reverse=True)) + r")\(")
+#: CasADi prints a constant with %.16e, or as an integer with a trailing dot (``2.*a``, ``a=0.;``).
+_LITERAL = re.compile(r"(?<![\w.])(\d\.\d{16}e[+-]\d{2,3}|\d+\.)(?![\w.])")
+
+
+_ANY_DOUBLE = re.compile(r"(?<![\w.])(\d+\.\d*|\.\d+)([eE][+-]?\d+)?(?![\w.])")
+
+
+@dataclass(frozen=True)
+class Real:
+    """A floating-point type of the generated module.
+
+    Attributes
+    ----------
+    name : the registry key and ``--real`` value (``double``, ``float``).
+    c_type : the C type.
+    libm_suffix : suffix of the libm functions of this type (``f`` for ``expf``).
+    dtype : the numpy dtype of the same type.
+    prefix_suffix : appended to a module's prefix, so that modules of both types link into one program.
+    """
+
+    name: str
+    c_type: str
+    libm_suffix: str
+    literal_suffix: str
+    dtype: type
+    prefix_suffix: str
+
+    def literal(self, v: float) -> str:
+        """A C literal of this type that round-trips ``v`` rounded to the type (shortest repr)."""
+        x = self.dtype(v)
+        if not np.isfinite(x):
+            raise CodegenError(f"cannot write {float(v)!r} as a C {self.c_type} constant (not finite in {self.c_type})")
+        if self.dtype is np.float64:
+            text = repr(float(x))
+            if "e" not in text and "." not in text:
+                text += ".0"
+            return text
+        text = np.format_float_scientific(x, unique=True)
+        return text + self.literal_suffix
+
+    @property
+    def largest(self) -> str:
+        """The C literal of the largest finite value of this type."""
+        return self.literal(float(np.finfo(self.dtype).max))
+
+    def libm(self, name: str) -> str:
+        """The libm function ``name`` of this type (``exp`` -> ``expf``)."""
+        return name + self.libm_suffix
+
+
+#: The floating-point types a module can be generated in, by name.
+REALS = MappingProxyType({r.name: r for r in (
+    Real(name="double", c_type="double", libm_suffix="", literal_suffix="", dtype=np.float64, prefix_suffix=""),
+    Real(name="float", c_type="float", libm_suffix="f", literal_suffix="f", dtype=np.float32,
+         prefix_suffix="_f32"),
+)})
+
+
+def real_type(name: str) -> Real:
+    """The :class:`Real` called ``name``; :class:`CodegenError` naming the allowed ones otherwise."""
+    try:
+        return REALS[name]
+    except KeyError:
+        raise CodegenError(f"real type {name!r}: allowed {', '.join(REALS)}") from None
+
+
+def libm_calls(text: str) -> tuple[str, ...]:
+    """The libm functions (double names) called in C ``text``, sorted."""
+    return tuple(sorted({m.group(1) for m in _CALL.finditer(text)}))
+
+
+def libm_declarations(names: tuple[str, ...], real: Real) -> str:
+    """C prototypes of the libm functions ``names`` in ``real``'s type."""
+    t = real.c_type
+    return "".join(f"{t} {real.libm(name)}({', '.join([t] * LIBM_FUNCTIONS[name])});\n" for name in names)
+
+
+def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
+    """CasADi-generated kernel code (generated with ``include_math=False``) in ``real``'s type:
+    literals and libm calls converted, and the libm functions it calls declared after the
+    ``casadi_int`` definition.  Returns (text, the libm functions called, double names)."""
+    calls = libm_calls(text)
+    if real.libm_suffix:
+        text = _CALL.sub(lambda m: real.libm(m.group(1)) + "(", text)
+    if real.literal_suffix:
+        text = _LITERAL.sub(lambda m: real.literal(float(m.group(1))), text)
+        left = _ANY_DOUBLE.search(text)
+        if left is not None:     # a constant form this transform does not know: refuse, never promote
+            raise CodegenError(f"convert_kernels: cannot convert the constant {left.group(0)!r} to {real.c_type}")
+    anchor = "#ifndef casadi_int\n#define casadi_int long long int\n#endif\n"
+    if anchor not in text:
+        raise CodegenError("convert_kernels: the casadi_int definition was not found in the generated code")
+    decl = ("\n/* libm functions the kernels call, declared here so that no C library header is needed\n"
+            " * (bare-metal targets); link with the target's libm (README \"Deployment\"). */\n"
+            + libm_declarations(calls, real))
+    return text.replace(anchor, anchor + decl, 1), calls
