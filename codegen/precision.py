@@ -35,6 +35,8 @@ _CALL = re.compile(r"(?<![\w.])(" + "|".join(sorted(LIBM_FUNCTIONS, key=len, rev
 _LITERAL = re.compile(r"(?<![\w.])(\d\.\d{16}e[+-]\d{2,3}|\d+\.)(?![\w.])")
 
 
+_COND = re.compile(r"\((a\d+)\?")
+_NOT = re.compile(r"\(!(a\d+)\)")
 _ANY_DOUBLE = re.compile(r"(?<![\w.])(\d+\.\d*|\.\d+)([eE][+-]?\d+)?(?![\w.])")
 
 
@@ -113,6 +115,10 @@ def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
     literals and libm calls converted, and the libm functions it calls declared after the
     ``casadi_int`` definition.  Returns (text, the libm functions called, double names)."""
     calls = libm_calls(text)
+    # CasADi's if_else tests a real as a condition; say "!= 0" so that no real is converted to
+    # a truth value (clang's -Wfloat-conversion); NaN is "true" either way, so nothing changes.
+    text = _COND.sub(lambda m: f"({m.group(1)}!=0?", text)
+    text = _NOT.sub(lambda m: f"({m.group(1)}==0)", text)
     if real.libm_suffix:
         text = _CALL.sub(lambda m: real.libm(m.group(1)) + "(", text)
     if real.literal_suffix:

@@ -15,8 +15,9 @@ from .precision import Real, real_type
 __all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names",
            "prepared_kernel_names"]
 
-#: Flags the Makefile and :func:`build_module` use: strict ISO C99, warnings as errors, -O2.
-MODULE_FLAGS = STRICT_FLAGS + ("-O2",)
+#: Flags the Makefile and :func:`build_module` use: strict ISO C99, warnings as errors, no implicit
+#: promotion or narrowing of reals (the float module must stay float), -O2.
+MODULE_FLAGS = STRICT_FLAGS + ("-Wdouble-promotion", "-Wfloat-conversion", "-O2")
 
 #: (suffix, value, meaning) of the status codes every generated module returns.
 STATUS_CODES = (

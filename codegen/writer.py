@@ -16,11 +16,12 @@ import casadi as ca
 from .c_demo import demo_text
 from .c_header import header_text
 from .c_source import source_text
+from .cross import Target, cross_compile
 from .makefile import makefile_text
 from .pipeline import generate
 from .spec import MODULE_FLAGS, STATUS_CODES, ModuleSpec
 
-__all__ = ["generate_module", "module_files", "compare_dirs"]
+__all__ = ["generate_module", "module_files", "compare_dirs", "manifest_targets"]
 
 def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
     h = hashlib.sha256()
@@ -43,12 +44,14 @@ def module_files(spec: ModuleSpec) -> list[str]:
     return sorted(names)
 
 
-def generate_module(spec: ModuleSpec, out_dir: Path | str) -> Path:
+def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[Target] = ()) -> Path:
     """Write the module's files into ``out_dir`` (created) and return ``out_dir``.
 
     Everything is generated in a temporary folder first and then moved into place, so a
     failure leaves no half-written module.  Files of earlier generations that this spec no
-    longer produces are left alone.
+    longer produces are left alone.  With ``targets``, the API and kernels are also
+    cross-compiled for each (:func:`codegen.cross.cross_compile`, the module's flags) and the
+    manifest records their section sizes and worst stack frame under ``targets``.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -88,10 +91,24 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str) -> Path:
             "kernels": [k.name() for k in kernels],
             "files": files,
         }
+        if targets:
+            sources = [tmp / f"{px}.c", tmp / f"{px}_kernels.c"]
+            manifest["targets"] = {t.name: {"triple": t.triple, "cpu": t.cpu, **cross_compile(sources, t).as_dict()}
+                                   for t in targets}
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
         for name in module_files(spec):
             os.replace(tmp / name, out / name)
     return out
+
+
+def manifest_targets(folder: Path | str) -> tuple[Target, ...]:
+    """The cross targets a generated module's manifest records (none if it has no manifest)."""
+    path = Path(folder) / "manifest.json"
+    if not path.is_file():
+        return ()
+    from .cross import TARGETS
+    names = json.loads(path.read_text()).get("targets", {})
+    return tuple(TARGETS[name] for name in names if name in TARGETS)
 
 
 def compare_dirs(expected: Path | str, actual: Path | str, names: Sequence[str]) -> list[str]:

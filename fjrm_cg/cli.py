@@ -12,7 +12,9 @@ from pathlib import Path
 from typing import Sequence
 
 from codegen import CodegenError
+from codegen.cross import TARGETS, zig_command
 from codegen.precision import REALS
+from codegen.writer import manifest_targets
 from symbolic import HOLDS, ParameterError, ScenarioParams, paper_gain_sets
 
 from .cmodule import generated_root, check_controller_module, generate_controller_module, module_prefix
@@ -119,6 +121,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="compile the parameters in as constants (the C API then takes no p)")
     gen.add_argument("--check", action="store_true",
                      help="do not write: exit 1 if the folder differs from a fresh generation")
+    gen.add_argument("--targets", default="",
+                     help="also cross-compile with zig cc and record sizes and the worst stack frame in the "
+                          f"manifest: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross extra)")
     gen.add_argument("--real", choices=tuple(REALS), default="double",
                      help="floating-point type of storage and arithmetic (float: single precision, prefix "
                           "fjrm_<controller>_f32, folder <controller>_f32; README \"Deployment\")")
@@ -330,6 +335,19 @@ def _simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _targets(text: str) -> tuple:
+    """The cross targets of ``--targets``: none, ``all``, or a comma list of names."""
+    if not text:
+        return ()
+    names = list(TARGETS) if text == "all" else [t.strip() for t in text.split(",") if t.strip()]
+    unknown = [t for t in names if t not in TARGETS]
+    if unknown:
+        raise ParameterError(f"--targets: {', '.join(unknown)} unknown; allowed: all, {', '.join(TARGETS)}")
+    if zig_command() is None:
+        raise ParameterError("--targets: zig cc is not installed (pip install 'fjrm-cg[cross]', the ziglang package)")
+    return tuple(TARGETS[t] for t in names)
+
+
 def _codegen(args: argparse.Namespace) -> int:
     scenario = _load_scenario(args)
     name = _controller_name(args, scenario)
@@ -346,6 +364,12 @@ def _codegen(args: argparse.Namespace) -> int:
             print(f"fjrm-cg: codegen --check: {out.resolve()} holds no generated module (looked for its "
                   "manifest.json; name the folder with --out)", file=sys.stderr)
             return EXIT_FAILED
+        recorded = manifest_targets(out)
+        if recorded:
+            flag += " --targets " + ",".join(t.name for t in recorded)
+            if zig_command() is None:
+                raise ParameterError(f"codegen --check: {out} records cross targets; checking them needs zig cc "
+                                     "(pip install 'fjrm-cg[cross]')")
         differ = check_controller_module(controller, scenario, out, baked=args.baked, real=args.real)
         if differ:
             print(f"fjrm-cg: codegen --check: {out} differs from a fresh generation in: "
@@ -353,7 +377,8 @@ def _codegen(args: argparse.Namespace) -> int:
             return EXIT_FAILED
         print(f"codegen --check: {out} matches a fresh generation byte for byte")
         return EXIT_OK
-    generate_controller_module(controller, scenario, out, baked=args.baked, real=args.real)
+    generate_controller_module(controller, scenario, out, baked=args.baked, real=args.real,
+                               targets=_targets(args.targets))
     print(f"codegen {controller.name}: {scenario.name}, {scenario.n} links; wrote {out} "
           f"({'baked' if args.baked else 'runtime'} parameters, {args.real}; build with 'make -C {out}')")
     return EXIT_OK

@@ -13,7 +13,9 @@ from codegen import CodegenError
 from codegen.ctypes_api import CtypesModule, load_ctypes
 from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_module, compare_dirs, generate_module,
                             kernel_names, module_files, prepared_kernel_names)
+from codegen.cross import Target
 from codegen.precision import real_type
+from codegen.writer import manifest_targets
 from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
                       build_reference, controller_entry, rewrap)
 
@@ -83,17 +85,20 @@ def _reference_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
 
 
 def generate_controller_module(controller: Controller, scenario: ScenarioParams, out_dir: Path | str, *,
-                               baked: bool = False, real: str = "double") -> Path:
-    """Generate the C module into ``out_dir`` and return it."""
-    return generate_module(controller_module_spec(controller, scenario, baked=baked, real=real), out_dir)
+                               baked: bool = False, real: str = "double", targets: tuple[Target, ...] = ()) -> Path:
+    """Generate the C module into ``out_dir`` and return it (cross-compiled for ``targets``,
+    their sizes in the manifest)."""
+    return generate_module(controller_module_spec(controller, scenario, baked=baked, real=real), out_dir,
+                           targets=targets)
 
 
 def check_controller_module(controller: Controller, scenario: ScenarioParams, committed: Path | str, *,
                             baked: bool = False, real: str = "double") -> list[str]:
-    """Regenerate into a temporary folder; return the names of files that differ from ``committed``."""
+    """Regenerate into a temporary folder (for the cross targets the committed manifest
+    records); return the names of files that differ from ``committed``."""
     spec = controller_module_spec(controller, scenario, baked=baked, real=real)
     with tempfile.TemporaryDirectory() as tmp:
-        generate_module(spec, tmp)
+        generate_module(spec, tmp, targets=manifest_targets(committed))
         return compare_dirs(committed, tmp, module_files(spec))
 
 

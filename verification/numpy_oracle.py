@@ -20,7 +20,7 @@ from symbolic import (DisturbanceParams, DnismcoGains, PlantParams, ReferencePar
 __all__ = [
     "section4_M", "section4_C", "section4_G",
     "mass_matrix", "mass_matrix_partials", "coriolis_matrix", "gravity_vector", "plant_ode",
-    "reference", "disturbance", "NumpyClosedLoop", "FamilyOracle", "DscOracle",
+    "reference", "disturbance", "rbf_basis", "NumpyClosedLoop", "FamilyOracle", "DscOracle",
 ]
 
 
@@ -144,6 +144,12 @@ def _phi2(y: np.ndarray | float) -> np.ndarray:
     return np.where(np.abs(y) < 1e-4, 0.5 + y / 6 + y ** 2 / 24, (np.expm1(safe) - safe) / safe ** 2)
 
 
+def rbf_basis(z: np.ndarray, mu: np.ndarray, b: float) -> np.ndarray:
+    """The Gaussian basis of eq. (7)-(9) by its plain formula, h_k = exp(-|z - mu_k 1|^2 / (2 b^2)),
+    (l,) for z (dim,) and centre values mu (l,): the reference of the controller's recurrence."""
+    return np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * b ** 2))
+
+
 @dataclass(frozen=True)
 class FamilyOracle:
     """DNISMCO and the baselines of its family written directly in numpy from (5), (21),
@@ -197,7 +203,7 @@ class FamilyOracle:
         mu = np.linspace(g.centre_span[0], g.centre_span[1], l)
 
         def basis(z: np.ndarray) -> np.ndarray:
-            return np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * g.b ** 2))
+            return rbf_basis(z, mu, g.b)
 
         e, de = q - qd, dq - dqd
         int_e, int_em = parts["int_e"], parts["int_em"]
@@ -358,7 +364,7 @@ class DscOracle:
         c1, c2, c3, c4 = self.c
         mu = np.linspace(self.span[0], self.span[1], l)
         z = np.concatenate([q, dq])
-        h = np.exp(-((z[:, None] - mu[None, :]) ** 2).sum(axis=0) / (2 * self.b ** 2))
+        h = rbf_basis(z, mu, self.b)
         f = W @ h
         z1 = q - qd
         a1 = dqd - c1 * z1

@@ -1,0 +1,143 @@
+"""Cross-compiling a generated module for other targets with ``zig cc`` (the ``ziglang`` pip
+package), and what it costs there: section sizes read from the objects' ELF headers and the
+worst stack frame from clang's stack-usage file.
+
+The module's API and kernels include no C library header, so the same sources build for a
+Linux target and for a bare-metal Cortex-M4F (README "Deployment").  Nothing here knows about
+robots; nothing prints, changes directory or uses a shell.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Sequence
+
+from .pipeline import CodegenError, CompileError
+from .spec import MODULE_FLAGS
+
+__all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "cross_compile", "elf_sizes"]
+
+
+@dataclass(frozen=True)
+class Target:
+    """A cross target: ``zig cc -target <triple> [-mcpu=<cpu>]``."""
+
+    name: str
+    triple: str
+    cpu: str = ""
+    doc: str = ""
+
+    def flags(self) -> list[str]:
+        return ["-target", self.triple] + ([f"-mcpu={self.cpu}"] if self.cpu else [])
+
+
+#: The targets issue 10 names, by name.
+TARGETS = MappingProxyType({t.name: t for t in (
+    Target("aarch64-linux-musl", "aarch64-linux-musl", doc="64-bit Arm Linux (Raspberry Pi 4/5, Jetson)"),
+    Target("arm-linux-musleabihf", "arm-linux-musleabihf", doc="32-bit Arm Linux, hard float"),
+    Target("cortex-m4f", "thumb-freestanding-eabihf", cpu="cortex_m4",
+           doc="bare-metal Cortex-M4F (single-precision FPU), no C library"),
+)})
+
+
+def zig_command() -> list[str] | None:
+    """The command that runs ``zig`` (the ``ziglang`` package, else ``zig`` on PATH), or None."""
+    if importlib.util.find_spec("ziglang") is not None:
+        return [sys.executable, "-m", "ziglang"]
+    exe = shutil.which("zig")
+    return [exe] if exe else None
+
+
+@dataclass(frozen=True)
+class CrossBuild:
+    """One module compiled for one target.
+
+    Attributes
+    ----------
+    target : the :class:`Target` name.
+    text, data, bss : bytes, as ``size`` counts them (text includes read-only data).
+    worst_frame : (function, bytes) of the largest stack frame.
+    """
+
+    target: str
+    text: int
+    data: int
+    bss: int
+    worst_frame: tuple[str, int]
+
+    def as_dict(self) -> dict:
+        return {"text": self.text, "data": self.data, "bss": self.bss,
+                "worst_frame": {"function": self.worst_frame[0], "bytes": self.worst_frame[1]}}
+
+
+def cross_compile(sources: Sequence[Path | str], target: Target, *, flags: Sequence[str] = MODULE_FLAGS,
+                  zig: Sequence[str] | None = None) -> CrossBuild:
+    """Compile ``sources`` (C files, each to an object) for ``target`` with the strict flags;
+    :class:`CompileError` with the compiler's messages when one is rejected."""
+    zig = list(zig) if zig is not None else zig_command()
+    if zig is None:
+        raise CodegenError("zig not found: install the ziglang package ('pip install .[cross]')")
+    totals = {"text": 0, "data": 0, "bss": 0}
+    frames: list[tuple[str, int]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for src in map(Path, sources):
+            obj = Path(tmp) / (src.stem + ".o")
+            su = Path(tmp) / (src.stem + ".su")
+            cmd = [*zig, "cc", *target.flags(), *flags, "-fstack-usage", "-Xclang", "-stack-usage-file",
+                   "-Xclang", str(su), "-I", str(src.parent), "-c", str(src), "-o", str(obj)]
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if proc.returncode != 0:
+                raise CompileError(f"{target.name}: {' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+            for key, value in elf_sizes(obj).items():
+                totals[key] += value
+            frames += _stack_frames(su)
+    worst = max(frames, key=lambda f: (f[1], f[0])) if frames else ("", 0)
+    return CrossBuild(target=target.name, worst_frame=worst, **totals)
+
+
+def _stack_frames(path: Path) -> list[tuple[str, int]]:
+    """(function, bytes) of each line of a stack-usage file (``file:line:col:function<TAB>bytes<TAB>kind``)."""
+    out = []
+    for line in path.read_text().splitlines():
+        parts = line.split("\t")
+        if len(parts) >= 2 and parts[1].isdigit():
+            out.append((parts[0].rsplit(":", 1)[-1], int(parts[1])))
+    return out
+
+
+_SHF_ALLOC, _SHF_WRITE, _SHF_EXECINSTR = 0x2, 0x1, 0x4
+_SHT_NOBITS = 8
+
+
+def elf_sizes(path: Path | str) -> dict[str, int]:
+    """Section sizes of an ELF object as ``size`` (Berkeley) counts them: ``text`` (allocated,
+    not writable: code and read-only data), ``data`` (allocated, writable, with contents) and
+    ``bss`` (allocated, no contents) [bytes]."""
+    b = Path(path).read_bytes()
+    if b[:4] != b"\x7fELF":
+        raise CodegenError(f"{path}: not an ELF file")
+    is64, end = b[4] == 2, "<" if b[5] == 1 else ">"
+    if is64:
+        shoff = struct.unpack_from(end + "Q", b, 0x28)[0]
+        shentsize, shnum = struct.unpack_from(end + "HH", b, 0x3A)
+        fmt = end + "IIQQQQ"
+    else:
+        shoff = struct.unpack_from(end + "I", b, 0x20)[0]
+        shentsize, shnum = struct.unpack_from(end + "HH", b, 0x2E)
+        fmt = end + "IIIIII"
+    out = {"text": 0, "data": 0, "bss": 0}
+    for i in range(shnum):
+        _, sh_type, flags, _, _, size = struct.unpack_from(fmt, b, shoff + i * shentsize)
+        if not flags & _SHF_ALLOC:
+            continue
+        key = "bss" if sh_type == _SHT_NOBITS else ("data" if flags & _SHF_WRITE else "text")
+        out[key] += size
+    return out

@@ -1,0 +1,53 @@
+"""The generated modules (double and float) compile with the strict flags for the cross targets
+of issue 10, and their sizes are read from the objects (skipped, with the reason, without zig)."""
+
+from __future__ import annotations
+
+import pytest
+
+from codegen.cross import TARGETS, cross_compile, elf_sizes, zig_command
+from codegen.pipeline import CodegenError
+
+ZIG = zig_command()
+needs_zig = pytest.mark.skipif(ZIG is None, reason="zig cc not installed (pip install 'fjrm-cg[cross]')")
+
+
+@pytest.fixture(scope="session")
+def fresh_modules(dnismco, section4, tmp_path_factory):
+    from fjrm_cg.cmodule import generate_controller_module
+    root = tmp_path_factory.mktemp("cross")
+    return {real: generate_controller_module(dnismco, section4, root / real, real=real) for real in ("double", "float")}
+
+
+@needs_zig
+@pytest.mark.parametrize("real", ["double", "float"])
+@pytest.mark.parametrize("target", list(TARGETS))
+def test_module_cross_compiles_with_strict_flags(fresh_modules, real, target):
+    src = fresh_modules[real]
+    px = "fjrm_dnismco" + ("_f32" if real == "float" else "")
+    build = cross_compile([src / f"{px}.c", src / f"{px}_kernels.c"], TARGETS[target])
+    assert build.text > 5_000 and build.bss == 0 and build.data == 0     # all constants are const
+    assert build.worst_frame[0].startswith(px) and 0 < build.worst_frame[1] < 4096
+
+
+@needs_zig
+def test_cross_compile_reports_the_compilers_refusal(tmp_path):
+    bad = tmp_path / "bad.c"
+    bad.write_text("int f(int x) { int unused; return x; }\n")     # -Wunused-variable, an error with -Werror
+    with pytest.raises(CodegenError, match="cortex-m4f"):
+        cross_compile([bad], TARGETS["cortex-m4f"])
+
+
+def test_elf_sizes_refuses_a_non_elf_file(tmp_path):
+    p = tmp_path / "x.o"
+    p.write_bytes(b"not an object")
+    with pytest.raises(CodegenError, match="not an ELF"):
+        elf_sizes(p)
+
+
+def test_committed_manifests_record_every_target(committed_module_dir):
+    import json
+    for variant in ("dnismco", "dnismco_baked", "dnismco_f32", "dnismco_f32_baked"):
+        m = json.loads((committed_module_dir.parent / variant / "manifest.json").read_text())
+        assert set(m["targets"]) == set(TARGETS), variant
+        assert m["libm"] and all(name.endswith("f") for name in m["libm"]) == (m["real"] == "float")
