@@ -21,12 +21,14 @@ from .cmodule import generated_root, check_controller_module, generate_controlle
 from .controllers import (CONTROLLER_NAMES, UnknownControllerError, build_controller, canonical_name,
                           stops_at_constraint)
 from .crosscheck import run_crosscheck
+from .float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_STUDY_TS, FLOAT_TAU_BOUND, float_closed_loop,
+                          float_pointwise, measurement_rounding)
 from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, write_deploy_study
 from .figures import plot_paper_figures
 from .reproduce import run_reproduce
 from .sweep import run_sweep, write_sweep
 from .executors import dask_executor
-from .progress import Reporter, make_reporter
+from .progress import Reporter, Stages, make_reporter
 from .rundir import RunFolder
 from .scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table, scenario_text
 from .verify import load_gains_toml, run_verify, write_report
@@ -132,6 +134,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario(xc)
     xc.add_argument("--out", type=Path, default=Path("out/crosscheck"), help="output folder")
     xc.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
+    xc.add_argument("--real", choices=tuple(REALS), default="double",
+                    help="float: the single-precision module against the double one instead (pointwise drift, "
+                         "closed loops at each --float-ts, the share of the measurement's rounding; README \"float32\")")
+    xc.add_argument("--float-ts", default=f"{FLOAT_STUDY_TS[0]:g},{FLOAT_STUDY_TS[1]:g}",
+                    help="with --real float: comma list of sample times of the closed loops [s] (default: the "
+                         "scenario's Ts and the deployment study's largest, 3e-4 s)")
     xc.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     dep = sub.add_parser("deploy-study", parents=[common], help="sampled-data runs over controller sample times Ts")
@@ -389,6 +397,8 @@ def _crosscheck(args: argparse.Namespace) -> int:
         raise ParameterError(f"--count = {args.count}: must be >= 1")
     scenario = _load_scenario(args)
     controller = build_controller(_controller_name(args, scenario), scenario)
+    if args.real == "float":
+        return _float_crosscheck(args, scenario, controller)
     # Every horizon follows --T when it is given; else the closed loops run the scenario's T
     # and the sampled-vs-continuous criterion a 10 s run (README "Cross-checks").
     records = run_crosscheck(controller, scenario, work=args.out / "build", count=args.count,
@@ -402,6 +412,44 @@ def _crosscheck(args: argparse.Namespace) -> int:
               f" (tol {r.tolerance:g}), max ulp {r.max_ulp:g}")
     print(f"wrote {_final(args, args.out / 'crosscheck.json')}")
     return EXIT_OK if all(r.passed for r in records) else EXIT_FAILED
+
+
+def _float_crosscheck(args: argparse.Namespace, scenario: ScenarioParams, controller) -> int:
+    try:
+        ts_list = [float(v) for v in args.float_ts.split(",") if v.strip()]
+    except ValueError:
+        raise ParameterError(f"--float-ts {args.float_ts!r}: expected a comma list of sample times in seconds") from None
+    if not ts_list or not all(0 < v <= scenario.T for v in ts_list):
+        raise ParameterError(f"--float-ts {args.float_ts!r}: each sample time must be in (0, T = {scenario.T:g}] s")
+    work = args.out / "build"
+    stages = Stages(_reporter(args), "float crosscheck stages", 2 + len(ts_list))
+    stages.begin(f"{args.count} seeded points, float module against double")
+    point = float_pointwise(controller, scenario, work, count=args.count)
+    loops = []
+    for Ts in ts_list:
+        stages.begin(f"closed loop at Ts = {Ts:g} s, float and double controllers")
+        loops.append(float_closed_loop(controller.name, scenario, Ts, work))
+    stages.begin("the double controller on float-rounded measurements")
+    share = measurement_rounding(controller, scenario, work)
+    stages.close()
+    passed = point.passed and all(loop.passed for loop in loops)
+    write_json_atomic(args.out / "float.json", {
+        "controller": controller.name, "scenario": scenario.name, "passed": passed,
+        "bounds": {"tau": FLOAT_TAU_BOUND, "state": FLOAT_STATE_BOUND, "loop_tail": FLOAT_LOOP_TAIL},
+        "pointwise": dataclasses.asdict(point), "loops": [dataclasses.asdict(v) for v in loops],
+        "measurement_rounding": dataclasses.asdict(share)})
+    print(f"{'PASS' if point.passed else 'FAIL'}  pointwise, {point.count} points (seed {point.seed}): torque rel. "
+          f"error max {point.tau_max:.2e} (bound {FLOAT_TAU_BOUND:g}), median {point.tau_median:.2e}; next state "
+          f"max {point.state_max:.2e} (bound {FLOAT_STATE_BOUND:g}), median {point.state_median:.2e}")
+    for v in loops:
+        e_d = ", ".join(f"{x:.3e}" for x in v.tail_max_e_double)
+        e_f = ", ".join(f"{x:.3e}" for x in v.tail_max_e_float)
+        print(f"{'PASS' if v.passed else 'FAIL'}  closed loop Ts = {v.Ts:g} s: tail max|e| double ({e_d}) float "
+              f"({e_f}) rad; tail max|tau| {v.tail_tau_double:.3e}, tail max|tau diff| {v.tail_tau_difference:.3e} N m")
+    print(f"      the double controller on float-rounded measurements: tail max|tau diff| "
+          f"{share.tail_tau_difference:.3e} N m (of tail max|tau| {share.tail_tau:.3e})")
+    print(f"wrote {_final(args, args.out / 'float.json')}")
+    return EXIT_OK if passed else EXIT_FAILED
 
 
 def _deploy_study(args: argparse.Namespace) -> int:

@@ -22,17 +22,24 @@ from .cmodule import build_controller_module, generate_controller_module, module
 from .controllers import build_controller
 from .crosscheck import POINTWISE_SEED, read_demo_csv, random_points
 
-__all__ = ["FLOAT_TAU_BOUND", "FLOAT_STATE_BOUND", "FloatPointwise", "FloatLoop", "float_pointwise",
+__all__ = ["FLOAT_TAU_BOUND", "FLOAT_STATE_BOUND", "FLOAT_LOOP_TAIL", "FLOAT_STUDY_TS", "FloatPointwise", "FloatLoop", "RoundingShare", "float_pointwise", "measurement_rounding",
            "float_closed_loop"]
 
 #: Stated bound of the worst pointwise relative error (normwise per point) of the float torque
-#: against the double one over the seeded points: float's unit roundoff is 6e-8, and the
-#: filter derivatives (a - qmd)/zeta1 and (b - dqmd)/zeta2 of (33), (35) divide a difference
-#: of rounded numbers by 1e-4 s twice, which magnifies it by up to ~1e8 relative to qmd
-#: (README "float32"); measured 2026-12-14 (see the README table).
-FLOAT_TAU_BOUND = 1e-1
-#: Stated bound for the next internal state (the filter states a, b carry the same division).
-FLOAT_STATE_BOUND = 1e-3
+#: against the double one at 10,000 seeded points: float's unit roundoff is 6e-8, and the
+#: filter derivatives (33), (35) divide differences of rounded numbers by zeta = 1e-4 s; measured
+#: 5.6e-6 on 2026-12-14 (README "float32"), so 1e-4 leaves a factor 18.
+FLOAT_TAU_BOUND = 1e-4
+#: The same for the next internal state: measured 1.2e-6, bound 1e-5 (a factor 8).
+FLOAT_STATE_BOUND = 1e-5
+#: The closed loop with the float controller must keep each joint's tail max |e| within this
+#: fraction of the double controller's (the deployment study's 10% criterion, tightened: the
+#: plant's flexible joints low-pass the float torque noise).
+FLOAT_LOOP_TAIL = 0.01
+#: Sample times of the study's closed loops [s]: Section 4's, and the largest Ts at which the
+#: paper's gains keep tail max |e| <= 1e-4 rad (measured by 'fjrm-cg deploy-study', README
+#: "Sampled-data deployment").
+FLOAT_STUDY_TS = (1e-4, 3e-4)
 
 
 @dataclass(frozen=True)
@@ -64,7 +71,14 @@ class FloatLoop:
     peak_tau_double: float                   # max |tau| over the run [N m]
     peak_tau_float: float
     peak_tau_difference: float               # max |tau_float - tau_double| over the run [N m]
+    tail_tau_double: float                   # max |tau| of the double controller, t >= T/2 [N m]
+    tail_tau_difference: float               # max |tau_float - tau_double|, t >= T/2 [N m]
     float_status: int                        # the float demo's exit status (0: ran to T)
+
+    @property
+    def passed(self) -> bool:
+        return self.float_status == 0 and all(
+            abs(f - d) <= FLOAT_LOOP_TAIL * d for f, d in zip(self.tail_max_e_float, self.tail_max_e_double))
 
 
 def _modules(controller: Controller, scenario: ScenarioParams, work: Path):
@@ -131,8 +145,60 @@ def float_closed_loop(name: str, scenario: ScenarioParams, Ts: float, work: Path
                      for i in range(n))
 
     tau = {real: np.column_stack([tables[real][f"tau{i + 1}"] for i in range(n)]) for real in tables}
-    return FloatLoop(Ts=Ts, T=sc.T, tail_max_e_double=tail(tables["double"]), tail_max_e_float=tail(tables["float"]),
+    late = tables["double"]["t"][:k] >= sc.T / 2
+    diff = np.abs(tau["float"][:k] - tau["double"][:k])
+    return FloatLoop(tail_tau_double=float(np.abs(tau["double"][:k][late]).max()),
+                     tail_tau_difference=float(diff[late].max()),Ts=Ts, T=sc.T, tail_max_e_double=tail(tables["double"]), tail_max_e_float=tail(tables["float"]),
                      peak_tau_double=float(np.abs(tau["double"]).max()),
                      peak_tau_float=float(np.abs(tau["float"]).max()),
                      peak_tau_difference=float(np.abs(tau["float"][:k] - tau["double"][:k]).max()),
                      float_status=status["float"])
+
+
+@dataclass(frozen=True)
+class RoundingShare:
+    """How much of the float torque difference the measurement's rounding alone explains: the
+    double controller run twice over the scenario (its plant in CasADi), once on the exact
+    measurement and once on the measurement rounded to float."""
+
+    Ts: float
+    tail_tau: float                  # max |tau|, t >= T/2, exact measurement [N m]
+    tail_tau_difference: float       # max |tau_rounded - tau_exact|, t >= T/2 [N m]
+
+
+def measurement_rounding(controller: Controller, scenario: ScenarioParams, work: Path) -> RoundingShare:
+    """The double module's closed loop on exact and on float-rounded measurements
+    (:class:`RoundingShare`); Ts is the scenario's."""
+    from symbolic import build_disturbance, build_plant, build_plant_rk4
+
+    from .sampled import plant_substeps
+    src = generate_controller_module(controller, scenario, work / "rounding" / "src")
+    m = build_controller_module(src, work / "rounding" / "lib", prefix=module_prefix(controller)).ctypes()
+    plant = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance))
+    Ts = scenario.Ts
+    sub = plant_substeps(Ts)
+    h = Ts / sub
+    samples = int(round(scenario.T / Ts))
+
+    def run(rounded: bool) -> np.ndarray:
+        p = m.default_params()
+        prep = m.prepare(p)
+        x = np.array(scenario.initial.vector)
+        xi = m.init(0.0, x.astype(np.float32).astype(float) if rounded else x, p)
+        taus = np.empty((samples, scenario.n))
+        u = np.zeros(scenario.n)
+        for k in range(samples):
+            t = k * Ts
+            y = x.astype(np.float32).astype(float) if rounded else x
+            status = m.step_prepared_raw(t, y, xi, prep, u)
+            if status:
+                raise RuntimeError(f"measurement_rounding: step returned {status} at t = {t:g} s")
+            taus[k] = u
+            for j in range(sub):
+                x = np.asarray(plant(x, u, t + j * h, h)).ravel()
+        return taus
+
+    exact, rounded = run(False), run(True)
+    late = np.arange(samples) * Ts >= scenario.T / 2
+    return RoundingShare(Ts=Ts, tail_tau=float(np.abs(exact[late]).max()),
+                         tail_tau_difference=float(np.abs(rounded[late] - exact[late]).max()))
