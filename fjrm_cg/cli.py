@@ -6,13 +6,17 @@ import argparse
 import contextlib
 import dataclasses
 import logging
+import shutil
 import sys
 import time
 from pathlib import Path
 from typing import Sequence
 
+import numpy as np
+
 from codegen import CodegenError
 from codegen.cross import TARGETS, zig_command
+from codegen.fmu import FMU_PLATFORM
 from codegen.precision import REALS
 from codegen.writer import manifest_targets
 from symbolic import HOLDS, ParameterError, ScenarioParams, paper_gain_sets
@@ -21,6 +25,7 @@ from .cmodule import generated_root, check_controller_module, generate_controlle
 from .controllers import (CONTROLLER_NAMES, UnknownControllerError, build_controller, canonical_name,
                           stops_at_constraint)
 from .crosscheck import run_crosscheck
+from .fmu_cosim import COSIM_TAIL, cosim_against_sampled, export_fmus, replay_against_c_api, validate
 from .float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_STUDY_TS, FLOAT_TAU_BOUND, float_closed_loop,
                           float_pointwise, measurement_rounding)
 from .deploy_study import DEFAULT_TS_GRID, largest_ts_within, run_deploy_study, write_deploy_study
@@ -129,6 +134,14 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--real", choices=tuple(REALS), default="double",
                      help="floating-point type of storage and arithmetic (float: single precision, prefix "
                           "fjrm_<controller>_f32, folder <controller>_f32; README \"Deployment\")")
+
+    fm = sub.add_parser("fmu", parents=[common],
+                        help="export the controller and its plant as FMI 2.0 co-simulation FMUs, validate them with "
+                             "fmpy, replay the controller FMU against the C API and co-simulate the two")
+    _add_scenario(fm)
+    fm.add_argument("--out", type=Path, default=Path("out/fmu"), help="output folder")
+    fm.add_argument("--no-checks", action="store_true", help="only export (no validation, replay or co-simulation)")
+    fm.add_argument("--cache", type=Path, default=None, help="compile cache folder (the sampled-data reference run)")
 
     xc = sub.add_parser("crosscheck", parents=[common], help="cross-check the generated C against the CasADi Functions")
     _add_scenario(xc)
@@ -452,6 +465,50 @@ def _float_crosscheck(args: argparse.Namespace, scenario: ScenarioParams, contro
     return EXIT_OK if passed else EXIT_FAILED
 
 
+def _fmu(args: argparse.Namespace) -> int:
+    scenario = _load_scenario(args)
+    controller = build_controller(_controller_name(args, scenario), scenario)
+    if scenario.Ts > scenario.T:
+        raise ParameterError(f"fmu: Ts = {scenario.Ts:g} s: must be <= T = {scenario.T:g} s")
+    stages = Stages(_reporter(args), "fmu stages", 1 if args.no_checks else 4)
+    stages.begin("generating the module and building the two FMUs")
+    files = export_fmus(controller, scenario, args.out)
+    report: dict = {"controller": controller.name, "scenario": scenario.name, "Ts": scenario.Ts, "T": scenario.T,
+                    "controller_fmu": files.controller.name, "plant_fmu": files.plant.name}
+    passed = True
+    if not args.no_checks:
+        stages.begin("fmpy validation of both FMUs")
+        problems = {f.name: validate(f) for f in (files.controller, files.plant)}
+        stages.begin(f"co-simulating the two FMUs over {scenario.T:g} s, and the sampled-data reference")
+        co, co_tail, ref_tail = cosim_against_sampled(files, controller, scenario, cache_dir=args.cache)
+        stages.begin("replaying the co-simulation's measurements into the controller FMU and the C API")
+        tau_f, tau_c = replay_against_c_api(files, controller, scenario, args.out / "build", co.y, scenario.Ts)
+        shutil.rmtree(args.out / "build", ignore_errors=True)
+        identical = bool(np.array_equal(tau_f, tau_c))
+        within = all(abs(a - b) <= COSIM_TAIL * b for a, b in zip(co_tail, ref_tail))
+        passed = not any(problems.values()) and identical and within
+        report.update({"validation": problems, "replay_bit_identical": identical,
+                       "replay_max_abs_difference": float(np.abs(tau_f - tau_c).max()),
+                       "replay_samples": int(len(tau_f)), "cosim_tail_max_abs_e": list(co_tail),
+                       "sampled_tail_max_abs_e": list(ref_tail), "cosim_within": COSIM_TAIL})
+    stages.close()
+    report["passed"] = passed
+    write_json_atomic(args.out / "fmu.json", report)
+    print(f"fmu {controller.name}: wrote {_final(args, files.controller)} and {_final(args, files.plant)} "
+          f"(FMI 2.0 co-simulation, {FMU_PLATFORM}, Ts = {scenario.Ts:g} s)")
+    if not args.no_checks:
+        for name, probs in report["validation"].items():
+            print(f"{'PASS' if not probs else 'FAIL'}  fmpy validation of {name}: "
+                  + ("no problem" if not probs else "; ".join(probs)))
+        print(f"{'PASS' if report['replay_bit_identical'] else 'FAIL'}  controller FMU vs C API on the recorded "
+              f"{report['replay_samples']} measurements: max |tau difference| {report['replay_max_abs_difference']:g} N m")
+        tails = ", ".join(f"{a:.4e} vs {b:.4e}" for a, b in zip(co_tail, ref_tail))
+        print(f"{'PASS' if within else 'FAIL'}  two FMUs co-simulated by fmpy: tail max|e| per joint {tails} rad "
+              f"(sampled-data run; within {COSIM_TAIL:.0%})")
+    print(f"wrote {_final(args, args.out / 'fmu.json')}")
+    return EXIT_OK if passed else EXIT_FAILED
+
+
 def _deploy_study(args: argparse.Namespace) -> int:
     scenario = _load_scenario(args)
     grid = tuple(args.Ts) if args.Ts else DEFAULT_TS_GRID
@@ -469,9 +526,10 @@ def _deploy_study(args: argparse.Namespace) -> int:
 
 #: The handler of each command.
 _COMMANDS = {"scenario": _scenario_cmd, "simulate": _simulate, "codegen": _codegen, "crosscheck": _crosscheck,
+             "fmu": _fmu,
              "deploy-study": _deploy_study, "verify": _verify, "reproduce": _reproduce, "sweep": _sweep}
 #: Commands whose --out folder holds one whole run (README "Faults tried").
-_RUN_FOLDER_COMMANDS = frozenset({"simulate", "crosscheck", "deploy-study", "verify", "reproduce", "sweep"})
+_RUN_FOLDER_COMMANDS = frozenset({"simulate", "crosscheck", "fmu", "deploy-study", "verify", "reproduce", "sweep"})
 #: Exit status after SIGINT (128 + SIGINT), as shells report it.
 EXIT_INTERRUPTED = 130
 

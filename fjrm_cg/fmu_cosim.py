@@ -1,0 +1,200 @@
+"""The FMUs of a scenario's controller (issue 10, README "FMU"): export, fmpy validation, the
+controller FMU replayed against the C API, and the two FMUs co-simulated by a small fmpy
+master against the project's own sampled-data run.
+
+fmpy (the ``fmu`` extra) is the host; importing this module does not need it, running does.
+"""
+
+from __future__ import annotations
+
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from codegen import CodegenError
+from codegen.fmu import controller_fmu, plant_fmu
+from symbolic import Controller, ScenarioParams, build_reference
+
+from .cmodule import build_controller_module, controller_module_spec, generate_controller_module, module_prefix
+from .sampled import SampledDataSimulator
+
+__all__ = ["COSIM_TAIL", "FmuFiles", "export_fmus", "validate", "FmuRunner", "replay_against_c_api",
+           "cosimulate", "CosimResult", "cosim_against_sampled"]
+
+#: The two-FMU loop's tail max |e| must be within 10% of the project's sampled-data run at the
+#: same Ts (issue 10; the deployment study's criterion).
+COSIM_TAIL = 0.10
+
+
+def _fmpy():
+    try:
+        import fmpy
+        import fmpy.fmi2
+        import fmpy.validation
+    except ImportError:
+        raise CodegenError("the FMU host is fmpy: pip install 'fjrm-cg[fmu]'") from None
+    return fmpy
+
+
+@dataclass(frozen=True)
+class FmuFiles:
+    """The exported FMUs and the module they wrap."""
+
+    controller: Path
+    plant: Path
+    module_dir: Path
+
+
+def export_fmus(controller: Controller, scenario: ScenarioParams, out: Path) -> FmuFiles:
+    """``out/<prefix>.fmu`` (the controller) and ``out/<prefix>_plant.fmu``, with the module
+    generated under ``out/module``."""
+    spec = controller_module_spec(controller, scenario)
+    src = generate_controller_module(controller, scenario, out / "module")
+    px = spec.prefix
+    par = controller.parametric
+    units = [_declared_unit(doc) for doc in par.param_docs]
+    return FmuFiles(controller=controller_fmu(spec, src, out / f"{px}.fmu", stop=scenario.T, param_units=units),
+                    plant=plant_fmu(spec, src, out / f"{px}_plant.fmu", stop=scenario.T), module_dir=src)
+
+
+def _declared_unit(doc: str) -> str:
+    if doc.endswith("]") and "[" in doc:
+        return doc[doc.rindex("[") + 1:-1]
+    return ""
+
+
+def validate(path: Path) -> list[str]:
+    """fmpy's validation problems of an FMU (empty when it is clean)."""
+    return list(_fmpy().validation.validate_fmu(str(path)))
+
+
+class FmuRunner:
+    """One FMU instantiated by fmpy (extracted into a private folder), its reals by name."""
+
+    def __init__(self, path: Path, name: str) -> None:
+        fmpy = _fmpy()
+        self.md = fmpy.read_model_description(str(path))
+        self._dir = tempfile.mkdtemp(prefix="fjrm-fmu-")
+        fmpy.extract(str(path), self._dir)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.causality = {v.name: v.causality for v in self.md.modelVariables}
+        self.fmu = fmpy.fmi2.FMU2Slave(guid=self.md.guid, unzipDirectory=self._dir,
+                                       modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.log: list[str] = []       # the FMU's log messages
+        self.fmu.instantiate(callbacks=self._callbacks(fmpy))
+
+    def _callbacks(self, fmpy):
+        import ctypes
+
+        from fmpy.logging import addLoggerProxy
+
+        def logger(component, instance, status, category, message):
+            self.log.append(message.decode(errors="replace"))
+
+        cb = fmpy.fmi2.fmi2CallbackFunctions()
+        cb.logger = fmpy.fmi2.fmi2CallbackLoggerTYPE(logger)
+        cb.allocateMemory = fmpy.fmi2.fmi2CallbackAllocateMemoryTYPE(fmpy.calloc)
+        cb.freeMemory = fmpy.fmi2.fmi2CallbackFreeMemoryTYPE(fmpy.free)
+        addLoggerProxy(ctypes.byref(cb))
+        self._keep = (cb, logger)       # the C side holds pointers to both
+        return cb
+
+    def refs(self, causality: str) -> list[int]:
+        return [self.vr[n] for n, c in self.causality.items() if c == causality]
+
+    def start(self, t0: float = 0.0, parameters: dict[str, float] | None = None) -> None:
+        self.fmu.setupExperiment(startTime=t0)
+        self.fmu.enterInitializationMode()
+        if parameters:
+            self.fmu.setReal([self.vr[k] for k in parameters], list(parameters.values()))
+        self.fmu.exitInitializationMode()
+
+    def close(self) -> None:
+        try:
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+        finally:
+            shutil.rmtree(self._dir, ignore_errors=True)
+
+
+def replay_against_c_api(files: FmuFiles, controller: Controller, scenario: ScenarioParams, work: Path,
+                         ys: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """The controller FMU driven by the recorded measurements ``ys`` (samples, 4n) at t_k = k Ts,
+    and the module's C API (ctypes) on the same sequence: (tau_fmu, tau_c), each (samples, n)."""
+    m = build_controller_module(files.module_dir, work / "replay_lib", prefix=module_prefix(controller)).ctypes()
+    p = m.default_params()
+    prep = m.prepare(p)
+    xi = m.init(0.0, ys[0], p)
+    tau_c = np.empty((len(ys), m.nu))
+    u = np.zeros(m.nu)
+    for k, y in enumerate(ys):
+        status = m.step_prepared_raw(k * Ts, y, xi, prep, u)
+        if status:
+            raise RuntimeError(f"C API step returned {status} at sample {k}")
+        tau_c[k] = u
+    f = FmuRunner(files.controller, "controller")
+    try:
+        f.start(0.0)
+        vin, vout = f.refs("input"), f.refs("output")
+        tau_f = np.empty_like(tau_c)
+        for k, y in enumerate(ys):
+            f.fmu.setReal(vin, list(map(float, y)))
+            tau_f[k] = f.fmu.getReal(vout)
+            f.fmu.doStep(currentCommunicationPoint=k * Ts, communicationStepSize=Ts)
+    finally:
+        f.close()
+    return tau_f, tau_c
+
+
+@dataclass(frozen=True)
+class CosimResult:
+    """The two-FMU loop: time (samples,), plant outputs (samples, 4n), torques (samples, n)."""
+
+    t: np.ndarray
+    y: np.ndarray
+    tau: np.ndarray
+
+
+def cosimulate(files: FmuFiles, T: float, Ts: float) -> CosimResult:
+    """A fixed-step fmpy master: at each t_k read the plant's outputs, give them to the
+    controller, read its torque (direct feedthrough), give it to the plant, step both by Ts."""
+    ctrl, plant = FmuRunner(files.controller, "controller"), FmuRunner(files.plant, "plant")
+    try:
+        ctrl.start(0.0)
+        plant.start(0.0)
+        c_in, c_out = ctrl.refs("input"), ctrl.refs("output")
+        p_in, p_out = plant.refs("input"), plant.refs("output")
+        samples = int(round(T / Ts))
+        ys = np.empty((samples, len(p_out)))
+        taus = np.empty((samples, len(c_out)))
+        for k in range(samples):
+            t = k * Ts
+            y = plant.fmu.getReal(p_out)
+            ctrl.fmu.setReal(c_in, y)
+            tau = ctrl.fmu.getReal(c_out)
+            plant.fmu.setReal(p_in, tau)
+            ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=Ts)
+            plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=Ts)
+            ys[k], taus[k] = y, tau
+    finally:
+        ctrl.close()
+        plant.close()
+    return CosimResult(t=np.arange(samples) * Ts, y=ys, tau=taus)
+
+
+def cosim_against_sampled(files: FmuFiles, controller: Controller, scenario: ScenarioParams, *,
+                          cache_dir: Path | None = None) -> tuple[CosimResult, tuple[float, ...], tuple[float, ...]]:
+    """The two-FMU loop and the project's sampled-data simulator at the scenario's Ts:
+    (co-simulation, its tail max |e| per joint, the simulator's) [rad]."""
+    Ts = scenario.Ts
+    co = cosimulate(files, scenario.T, Ts)
+    ref = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    n = scenario.n
+    qd = np.asarray(build_reference(scenario.reference).map(len(co.t))(co.t[None, :])[0]).T
+    e = co.y[:, :n] - qd
+    late = co.t >= scenario.T / 2
+    co_tail = tuple(float(np.abs(e[late, i]).max()) for i in range(n))
+    return co, co_tail, tuple(float(v) for v in ref)
