@@ -134,18 +134,28 @@ def header_text(spec: ModuleSpec) -> str:
 
 
 def stack_bytes(spec: ModuleSpec) -> int:
-    """An upper bound of the bytes one API call puts on the stack [bytes]: the nested frames'
-    kernel work arrays and buffers (``step`` -> ``prepare`` -> parameter check, or ``step`` ->
-    ``step_prepared``), plus 64 bytes of call overhead per frame."""
-    kernels = spec.kernels
+    """An upper bound of the bytes one API call puts on the stack [bytes], over the call chains
+    of the API (``step`` -> ``prepare`` -> parameter check -> kernel, ``step`` ->
+    ``step_prepared`` -> kernel, ``init`` -> parameter check or kernel): each API frame's
+    arrays (the kernels' work arrays, buffers) plus 64 bytes, and each kernel's frame, whose
+    SX work variables are locals (one real each) plus 128 bytes.  tests/test_cross.py checks
+    it against the frames gcc reports (-fstack-usage)."""
+    init_k, prepare_k, stepp_k, pcheck_k = spec.kernels
     size = spec.rt.dtype(0).itemsize
-    work = (size * max(k.sz_w() for k in kernels)
-            + 8 * (max(k.sz_iw() for k in kernels) + max(k.sz_arg() for k in kernels) + max(k.sz_res() for k in kernels)))
+    work = (size * max(k.sz_w() for k in spec.kernels)
+            + 8 * (max(k.sz_iw() for k in spec.kernels) + max(k.sz_arg() for k in spec.kernels)
+                   + max(k.sz_res() for k in spec.kernels)))
+
+    def kernel(k) -> int:
+        return size * k.sz_w() + 128
+
     npg = spec.param_check.numel_out(0)
-    step_frame = work + size * (spec.ny + 2 * spec.state.size + spec.output.size + spec.guard.size) + 64
-    check_frame = work + size * max(npg, 1) + 64
-    if spec.baked:
-        return step_frame
     prep = size * max(spec.nprep, 1)
-    prepare_frame = work + prep + 64 + check_frame
-    return prep + 64 + max(prepare_frame, step_frame)
+    step_prepared = work + size * (spec.ny + 2 * spec.state.size + spec.output.size + spec.guard.size) + 64 \
+        + kernel(stepp_k)
+    check = work + size * max(npg, 1) + 64 + kernel(pcheck_k)
+    init = work + size * (spec.ny + spec.state.size) + 64 + max(kernel(init_k), 0 if spec.baked else check)
+    if spec.baked:
+        return max(step_prepared, init)
+    prepare = work + prep + 64 + max(check, kernel(prepare_k))
+    return max(prep + 64 + max(prepare, step_prepared), init)

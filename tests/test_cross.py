@@ -51,3 +51,35 @@ def test_committed_manifests_record_every_target(committed_module_dir):
         m = json.loads((committed_module_dir.parent / variant / "manifest.json").read_text())
         assert set(m["targets"]) == set(TARGETS), variant
         assert m["libm"] and all(name.endswith("f") for name in m["libm"]) == (m["real"] == "float")
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+@pytest.mark.parametrize("baked", [False, True], ids=["runtime", "baked"])
+def test_header_stack_bound_covers_the_frames_gcc_reports(dnismco, section4, tmp_path, real, baked):
+    """FJRM_..._STACK_BYTES >= the deepest API call chain, from gcc's -fstack-usage frames."""
+    import re
+    import subprocess
+    from codegen.spec import MODULE_FLAGS
+    from fjrm_cg.cmodule import generate_controller_module
+    px = "fjrm_dnismco" + ("_f32" if real == "float" else "")
+    src = generate_controller_module(dnismco, section4, tmp_path / "m", baked=baked, real=real)
+    frames = {}
+    for name in (f"{px}.c", f"{px}_kernels.c"):
+        subprocess.run(["gcc", *MODULE_FLAGS, "-fstack-usage", "-c", name, "-o", name.replace(".c", ".o")], cwd=src,
+                       check=True)
+        for line in (src / name.replace(".c", ".su")).read_text().splitlines():
+            fn, size = line.split("\t")[:2]
+            frames[fn.rsplit(":", 1)[-1]] = int(size)
+    kernel = lambda k: frames.get(f"{px}_k_{k}", 0) + max(   # noqa: E731  (the exported kernel calls casadi_fN)
+        (v for f, v in frames.items() if f.startswith(f"{px}_kernels_f") or f.startswith("casadi_f")), default=0)
+    check = frames.get("params_ok", 0) + kernel("pcheck")
+    chains = [frames.get(f"{px}_init", 0) + max(kernel("init"), check)]
+    if baked:
+        chains.append(frames[f"{px}_step"] + kernel("stepp"))
+    else:
+        prepare = frames[f"{px}_prepare"] + max(check, kernel("prepare"))
+        chains.append(frames[f"{px}_step"] + max(prepare, frames[f"{px}_step_prepared"] + kernel("stepp")))
+    header = (src / f"{px}.h").read_text()
+    bound = int(re.search(rf"#define {px.upper()}_STACK_BYTES (\d+)", header).group(1))
+    print(f"{px} baked={baked}: bound {bound} B, deepest chain gcc reports {max(chains)} B")
+    assert bound >= max(chains), (bound, max(chains), frames)
