@@ -21,6 +21,10 @@ from verification.identities import skew_symmetry_check
 from verification.linear import (DISTURBANCE_FREQUENCY, FilterAnalysis, IssAnalysis, LinearisedPoint,
                                  filter_analysis, filter_transfer_functions, iss_analysis, linearised_closed_loop)
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
+from verification.lyapunov_chain import (TERM_NAMES, check_do_energy, check_filter_errors, check_nn_update,
+                                         paper_vartheta, sigma_modification_forms)
+
+from .lyapunov_study import LyapunovRun, assembled_check, lyapunov_runs, plot_lyapunov
 
 from .plotting import pyplot
 from .outputs import save_figure, write_json_atomic, write_text_atomic
@@ -36,6 +40,8 @@ MUTATIONS = MappingProxyType({
     "Psi dropped from (49)": LawMutation(psi_scale=0.0),
     "integral gain 1.5 k2 in (49)": LawMutation(integral_gain_scale=1.5),
     "G_NN dropped from the DO (47)": LawMutation(drop_do_gnn=True),
+    "NN learning signals of (41)-(42) with the wrong sign": LawMutation(nn_drive_scale=-1.0),
+    "FOF1 (33) with 2 zeta1": LawMutation(zeta1_scale=2.0),
 })
 
 #: Times along the Section 4 trajectory at which the closed loop is linearised [s].
@@ -70,6 +76,9 @@ class VerifyReport:
     linear: list[LinearisedPoint]
     scenario: ScenarioParams | None = None
     figures: list[str] = field(default_factory=list)
+    printed_forms: list[CheckResult] = field(default_factory=list)   # steps that fail as printed (findings)
+    lyapunov: list[LyapunovRun] = field(default_factory=list)        # V3 along the family's runs
+    assembled: CheckResult | None = None                              # (80)-(82) over the operating region
 
     @property
     def identities_passed(self) -> bool:
@@ -83,7 +92,24 @@ class VerifyReport:
 def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[CheckResult]:
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference, mutation=mutation)
     return [check_dV1(scenario, c), check_ideal_law(scenario, mutation=mutation),
-            check_do_error(scenario, c), check_full_law(scenario, c)]
+            check_do_error(scenario, c), check_full_law(scenario, c),
+            check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c)]
+
+
+def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
+    """Steps of the paper that fail as printed, each beside the corrected form that holds."""
+    c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference)
+    out = sigma_modification_forms()
+    out.append(check_do_energy(scenario, c, printed_sign=True))
+    if len(set(scenario.gains.Ko)) == 1:     # (77) needs Ko M_no = M_no Ko: show it with unequal Ko
+        ko = scenario.gains.Ko[0]
+        g = dataclasses.replace(scenario.gains, Ko=tuple(ko * (0.8 + 0.4 * i / max(scenario.n - 1, 1))
+                                                         for i in range(scenario.n)))
+        sc = dataclasses.replace(scenario, gains=g)
+        r = check_do_energy(sc, build_dnismco(sc.nominal, g, sc.reference))
+        out.append(dataclasses.replace(r, name=f"dV_D/dt of the observer error with unequal Ko = {g.Ko} "
+                                               "((77) takes Ko tau~ for M_no Ko M_no^-1 tau~)"))
+    return out
 
 
 def _track(scenario: ScenarioParams, gains: DnismcoGains, cache_dir: Path | None) -> dict:
@@ -110,6 +136,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
     stages.begin("Lyapunov identities (CasADi Lie derivatives), and on the wrong laws")
     identities = [skew_symmetry_check(build_plant(scenario.actual))] + _identities(scenario, None)
     mutation_table = {name: _identities(scenario, m) for name, m in MUTATIONS.items()}
+    printed = _printed_forms(scenario)
     stages.begin("lambda(M) over all q and the gain conditions")
     inertia_actual = inertia_extremes(scenario.actual)
     conditions = {name: evaluate_conditions(g, scenario.actual, name, extremes=inertia_actual)
@@ -139,8 +166,11 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
         linear = [p for p, _ in linearised_closed_loop(scenario, sim.controller, res.t[idx], X[idx])]
     except SimulationError:
         linear = []
+    runs = lyapunov_runs(scenario, cache_dir=cache_dir)
+    assembled = assembled_check(scenario, runs[0]) if runs and runs[0].status == "ok" else None
     stages.close()
-    return VerifyReport(identities=identities, mutation_table=mutation_table,
+    return VerifyReport(identities=identities, mutation_table=mutation_table, printed_forms=printed,
+                        lyapunov=runs, assembled=assembled,
                         inertia_actual=inertia_actual, scenario=scenario,
                         inertia_nominal=inertia_extremes(scenario.nominal), conditions=conditions,
                         feasibility=feas, conflicts=conflicts, relaxed=relaxed, iss=iss, filters=filters,
@@ -227,6 +257,8 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
     out.mkdir(parents=True, exist_ok=True)
     first = next(iter(gain_sets.values()))
     figures = _plots(report, first, out)
+    if report.lyapunov and any(r.status == "ok" for r in report.lyapunov):
+        figures.append(plot_lyapunov(report.lyapunov, out / "lyapunov.png"))
     report.figures = [p.name for p in figures]
     ia = report.inertia_actual
     sc = report.scenario if report.scenario is not None else ScenarioParams.section4()
@@ -252,6 +284,39 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
     for name, rows in report.mutation_table.items():
         lines.append(f"| {name} | " + " | ".join(
             f"{'fails' if not r.passed else 'holds'} ({r.residual:.1e})" for r in rows) + " |")
+    if report.printed_forms:
+        lines += ["", "### Steps that fail as printed (findings; each beside its corrected form)", "",
+                  "| step | equation | method | residual or margin | passed |", "| --- | --- | --- | --- | --- |"]
+        for r in report.printed_forms:
+            lines.append(f"| {r.name} | {r.equation} | {r.method} | {r.residual:.3g} | {'yes' if r.passed else 'NO'} |")
+    if report.lyapunov:
+        th = paper_vartheta(sc)
+        lines += ["", "### The theorem's conclusion along the runs (plot `lyapunov.png`)", "",
+                  "V3 (52) = V1 + the rest of V2 (55) + the filter errors (54) + V_NN (56) + V_D (57) and its "
+                  "exact derivative at every recorded sample of each run; W* of (53) = the least-squares fit of "
+                  "the true C and G over the DNISMCO run (worst relative residual "
+                  f"{report.lyapunov[0].ls_residual:.2g}); for each vartheta the smallest N with "
+                  "dV3/dt <= -vartheta V3 + N over the run (the frontier of (81)) and over its second half; the "
+                  "bound on |e| that the second half's N implies, V3 <= V3(T/2) + N/vartheta and "
+                  "1/2 ln(ka^2/(ka^2 - e^2)) <= V3, against the measured tail error. The paper's vartheta = "
+                  f"{th:g} 1/s.", "",
+                  "| controller | V3(T/2) | V_NN(T/2) | filters(T/2) | vartheta | N (whole run) | N (t >= T/2) | "
+                  "implied tail bound on abs e [rad] | measured tail max abs e [rad] |",
+                  "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+        for run in report.lyapunov:
+            if run.status != "ok":
+                lines.append(f"| {run.controller} | {run.status} | | | | | | | |")
+                continue
+            k = int(np.argmax(run.t >= run.t[-1] / 2))
+            for (th_, N), (_, Nt), (_, bound) in zip(run.frontier, run.tail_frontier, run.implied):
+                lines.append(f"| {run.controller} | {run.terms['V3'][k]:.3e} | {run.terms['V_NN'][k]:.3e} | "
+                             f"{run.terms['filters (q~, dq~, ddq~)'][k]:.3e} | {th_:g} | {_fmt(N)} | {_fmt(Nt)} | "
+                             f"{', '.join(f'{b:.3g}' for b in bound)} | "
+                             f"{', '.join(f'{v:.3e}' for v in run.measured_tail)} |")
+        if report.assembled is not None:
+            a = report.assembled
+            lines += ["", f"Assembled inequality: {a.name}: {a.method}; worst margin {a.residual:.3e} "
+                          f"({'holds' if a.passed else 'does NOT hold everywhere'})."]
     lines += ["", "## 2. Gain conditions", "",
               f"lambda_min(M) = {ia.lambda_min:.6g} kg m^2 (at {_angles(ia.q_at_min)}), lambda_max(M) = "
               f"{ia.lambda_max:.6g} kg m^2 (at {_angles(ia.q_at_max)}) over all q, actual plant; "
@@ -354,6 +419,14 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
                  "conditions_passed": report.conditions_passed, "feasibility": report.feasibility,
                  "conflicts": report.conflicts, "relaxed": report.relaxed, "iss": report.iss,
                  "filters": report.filters, "linear": report.linear, "figures": report.figures,
+                 "printed_forms": report.printed_forms, "assembled": report.assembled,
+                 "lyapunov": [{"controller": r.controller, "status": r.status, "frontier": r.frontier,
+                               "tail_frontier": r.tail_frontier, "implied_tail_bound": r.implied,
+                               "measured_tail_max_abs_e": r.measured_tail, "ls_residual": r.ls_residual,
+                               "nonfinite_samples": r.nonfinite,
+                               "at_half": {n: float(r.terms[n][int(np.argmax(r.t >= r.t[-1] / 2))])
+                                           for n in TERM_NAMES} if r.status == "ok" else {}}
+                              for r in report.lyapunov],
                  "gain_sets": {k: dataclasses.asdict(v) for k, v in gain_sets.items()}})
     js = write_json_atomic(out / "report.json", data)
     return [md, js, *figures]

@@ -32,6 +32,8 @@ class LawMutation:
     K1_sign: float = 1.0              # -1 flips the sign of -K1 s in (49)
     integral_gain_scale: float = 1.0  # scales k2 in the M_no and C_NN terms of (49)
     drop_do_gnn: bool = False         # leaves G_NN out of the DO (47)
+    nn_drive_scale: float = 1.0       # scales the learning signals of (41)-(42) (-1: the wrong sign)
+    zeta1_scale: float = 1.0          # FOF1 (33) with zeta1 scaled (2: the filter twice as slow)
 
     @property
     def is_identity(self) -> bool:
@@ -85,7 +87,7 @@ def dnismco_laws(g, nominal, reference: ReferenceParams,
     qmd = B.virtual_control(mu.K1_sign * B.diag_times(g.K1, -s), Psi, M_no, ddqd, de, e, g.k1, k2_law,  # (49)
                             nn.model_term, tauD_hat, K, qd)
 
-    dqmd_hat = B.first_order_filter_derivative(x["a"], qmd, g.zeta1)        # (33)
+    dqmd_hat = B.first_order_filter_derivative(x["a"], qmd, mu.zeta1_scale * g.zeta1)   # (33)
     ddqmd_hat = B.first_order_filter_derivative(x["b"], dqmd_hat, g.zeta2)  # (35)
 
     em = qm - qmd                                                   # (4)
@@ -93,7 +95,7 @@ def dnismco_laws(g, nominal, reference: ReferenceParams,
     sm = B.iss_surface(dem, em, x["int_em"], g.k1, k2)              # (6)
     tau = B.motor_torque(g.K2, sm, em, Jm, ddqmd_hat, dem, g.k1, k2, K, qmd, qd)   # (25)
 
-    dW = [drive - lam * x[name] for name, lam, drive in nn.drives]
+    dW = [mu.nn_drive_scale * drive - lam * x[name] for name, lam, drive in nn.drives]
     sig = dict(qd=qd, dqd=dqd, ddqd=ddqd, e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat,
                ddqmd_hat=ddqmd_hat, em=em, dem=dem, sm=sm, Delta_hat=obs.Delta_hat, tauD_hat=tauD_hat,
                C_NN=ca.reshape(nn.C_NN.T, n * n, 1), G_NN=nn.G_NN, r=r, dqr=dqr, tau=tau)

@@ -16,6 +16,8 @@ from verification.conditions import CONDITIONS, evaluate_conditions, inertia_ext
 from verification.feasibility import gains_from_solution, nearest_feasible
 from verification.linear import filter_analysis, iss_analysis, linearised_closed_loop
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
+from verification.lyapunov_chain import (check_do_energy, check_filter_errors, check_nn_update,
+                                         sigma_modification_forms)
 from verification.numpy_oracle import section4_M
 
 CHECKS = {
@@ -23,6 +25,13 @@ CHECKS = {
     "ideal": lambda sc, m: check_ideal_law(sc, mutation=m, samples=60),
     "do": lambda sc, m: check_do_error(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m), samples=60),
     "full": lambda sc, m: check_full_law(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m), samples=60),
+    "nn": lambda sc, m: check_nn_update(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m), samples=60),
+    "do_energy": lambda sc, m: check_do_energy(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m),
+                                               samples=60),
+    "fof1": lambda sc, m: check_filter_errors(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m),
+                                              samples=60)[0],
+    "fof2": lambda sc, m: check_filter_errors(sc, build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=m),
+                                              samples=60)[1],
 }
 
 #: Which wrong law each identity must catch.
@@ -31,7 +40,40 @@ MUST_FAIL = {
     "ideal": ["K1 sign flipped in (49)", "Psi dropped from (49)", "integral gain 1.5 k2 in (49)"],
     "do": ["G_NN dropped from the DO (47)"],
     "full": ["K1 sign flipped in (49)", "Psi dropped from (49)", "integral gain 1.5 k2 in (49)"],
+    "nn": ["NN learning signals of (41)-(42) with the wrong sign"],
+    "do_energy": ["G_NN dropped from the DO (47)"],
+    "fof1": ["FOF1 (33) with 2 zeta1"],
+    "fof2": ["FOF1 (33) with 2 zeta1"],
 }
+
+
+def test_full_law_check_alone_misses_a_wrong_filter(section4):
+    """Why the filter checks exist (issue 11): the full-law identity reads the filter estimates
+    from the controller, so a filter with 2 zeta1 passes it; the FOF checks catch it."""
+    assert CHECKS["full"](section4, MUTATIONS["FOF1 (33) with 2 zeta1"]).passed
+    assert not CHECKS["fof1"](section4, MUTATIONS["FOF1 (33) with 2 zeta1"]).passed
+
+
+def test_printed_steps_fail_and_corrected_forms_hold(section4):
+    printed, corrected = sigma_modification_forms()
+    assert not printed.passed and printed.residual < 0 and corrected.passed and corrected.residual >= 0
+    c = build_dnismco(section4.nominal, section4.gains, section4.reference)
+    assert not check_do_energy(section4, c, printed_sign=True, samples=60).passed
+    g = section4.gains.__class__(**{**section4.gains.__dict__, "Ko": (400.0, 600.0)})
+    sc = section4.__class__(**{**section4.__dict__, "gains": g})
+    assert not check_do_energy(sc, build_dnismco(sc.nominal, g, sc.reference), samples=60).passed
+
+
+def test_lyapunov_frontier_and_bound(section4, cache_dir):
+    from fjrm_cg.lyapunov_study import implied_bound, lyapunov_runs
+    run, = lyapunov_runs(section4, names=("dnismco",), cache_dir=cache_dir)
+    V3, dV3 = run.terms["V3"], run.dV3
+    for th, N in run.frontier:          # N is the smallest constant that covers the run
+        assert np.all(dV3 <= -th * V3 + N + 1e-9 * abs(N)) and np.isclose(np.max(dV3 + th * V3), N)
+    for (_, bound), ka in zip(run.implied, [section4.gains.ka] * len(run.implied)):
+        assert all(b >= m for b, m in zip(bound, run.measured_tail))     # a bound, if a loose one
+        assert all(b <= k for b, k in zip(bound, ka))
+    assert implied_bound(0.0, 1e-12, 1.0, 0.0, (0.1,))[0] < 1e-6        # a small V3 gives a small bound
 
 
 @pytest.mark.parametrize("check", sorted(CHECKS))
