@@ -36,7 +36,8 @@ from .executors import dask_executor
 from .progress import Reporter, Stages, make_reporter
 from .rundir import RunFolder
 from .scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table, scenario_text
-from .verify import load_gains_toml, run_verify, write_report
+from .verify import load_gains_toml, run_design, run_verify, write_report
+from verification.conditions import CONDITIONS
 from .outputs import write_failure_json, write_json_atomic, write_metrics_json, write_trajectory_csv
 from .simulate import SimulationError, Simulator
 
@@ -193,6 +194,11 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--out", type=Path, default=Path("out/verify"), help="output folder")
     ver.add_argument("--strict", action="store_true", help="exit 1 also when a gain condition is violated")
     ver.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+    ver.add_argument("--design", action="store_true",
+                     help="instead of the report: search (IPOPT) the gains that maximise the smallest normalised "
+                          "margin of the evaluable conditions, then simulate them (README \"Verification\")")
+    ver.add_argument("--drop", action="append", default=[], metavar="KEY",
+                     help="with --design: leave condition KEY out (repeatable), e.g. --drop 71.1")
     return parser
 
 
@@ -284,7 +290,42 @@ def _sweep(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _verify_design(args: argparse.Namespace) -> int:
+    scenario = _load_scenario(args)
+    start = load_gains_toml(args.params, n=scenario.n) if args.params is not None else scenario.gains
+    known = {c.key for c in CONDITIONS}
+    unknown = [k for k in args.drop if k not in known]
+    if unknown:
+        raise ParameterError(f"--drop {', '.join(unknown)}: not a condition; allowed: {', '.join(sorted(known))}")
+    d = run_design(scenario, start, drop=tuple(args.drop), cache_dir=args.cache)
+    write_json_atomic(args.out / "design.json", d)
+    r = d["design"]
+    print(f"design over {len(r['conditions'])} conditions" + (f" (dropped: {', '.join(args.drop)})" if args.drop else "")
+          + f", each gain within a factor {r['span']:g} of the start:")
+    print("  " + ", ".join(f"{k} = {v:.4g}" for k, v in r["gains"].items()))
+    if r["exists"]:
+        print(f"  every imposed condition holds: smallest normalised margin {r['smallest_margin']:.4g} ({r['hardest']})")
+    else:
+        print(f"  NO gain set meets every imposed condition: the best smallest normalised margin found is "
+              f"{r['smallest_margin']:.4g} ({r['hardest']}) at the gains above")
+    for row in d["conditions"]:
+        if row["passed"] is not None and row["duplicate_of"] is None:
+            print(f"  {'holds   ' if row['passed'] else 'VIOLATED'} {row['key']:5s} margin {row['margin']:.4g}")
+    for label in ("start", "designed"):
+        tr = d["tracking"][label]
+        text = (", ".join(f"{v:.3e}" for v in tr["tail_max_abs_e"]) + " rad tail max|e|, max|tau| "
+                + ", ".join(f"{v:.3e}" for v in tr["max_abs_tau"]) + " N m") if tr["status"] == "ok" else \
+            f"{tr['status']}: {tr['error']}"
+        print(f"  {label} gains, simulated over {scenario.T:g} s: {text}")
+    print(f"wrote {_final(args, args.out / 'design.json')}")
+    return EXIT_OK if r["exists"] else EXIT_FAILED
+
+
 def _verify(args: argparse.Namespace) -> int:
+    if args.design:
+        return _verify_design(args)
+    if args.drop:
+        raise ParameterError("--drop: only with --design")
     scenario = _load_scenario(args) if args.scenario is not None else None
     n = scenario.n if scenario is not None else 2
     if args.params is not None:

@@ -16,7 +16,8 @@ from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, 
 from verification.checks import CheckResult
 from verification.conditions import (CONDITIONS, ConditionResult, InertiaExtremes, evaluate_conditions,
                                      inertia_extremes)
-from verification.feasibility import FeasibilityResult, find_conflicts, gains_from_solution, nearest_feasible
+from verification.feasibility import (FeasibilityResult, design_gains, find_conflicts, gains_from_solution,
+                                      nearest_feasible)
 from verification.identities import skew_symmetry_check
 from verification.linear import (DISTURBANCE_FREQUENCY, FilterAnalysis, IssAnalysis, LinearisedPoint,
                                  filter_analysis, filter_transfer_functions, iss_analysis, linearised_closed_loop)
@@ -32,7 +33,7 @@ from .progress import SILENT, Reporter, Stages
 from .scenario_file import read_record_file
 from .simulate import SimulationError, Simulator
 
-__all__ = ["load_gains_toml", "MUTATIONS", "VerifyReport", "run_verify", "write_report"]
+__all__ = ["load_gains_toml", "MUTATIONS", "VerifyReport", "run_verify", "write_report", "run_design"]
 
 #: The deliberately wrong laws the report (and the tests) run every identity on.
 MUTATIONS = MappingProxyType({
@@ -175,6 +176,21 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
                         inertia_nominal=inertia_extremes(scenario.nominal), conditions=conditions,
                         feasibility=feas, conflicts=conflicts, relaxed=relaxed, iss=iss, filters=filters,
                         linear=linear)
+
+
+def run_design(scenario: ScenarioParams, start: DnismcoGains, *, drop: tuple[str, ...] = (),
+               cache_dir: Path | None = None) -> dict:
+    """The gain designer (``verify --design``): the design record, every condition's verdict for
+    the designed gains, and the simulated tracking of the start and of the designed gains."""
+    ext = inertia_extremes(scenario.actual)
+    d = design_gains(scenario.actual, start, drop=drop, extremes=ext)
+    designed = gains_from_solution(start, d.gains)
+    rows = evaluate_conditions(designed, scenario.actual, "designed", extremes=ext)
+    return {"design": d.as_dict(), "conditions": [dataclasses.asdict(r) for r in rows],
+            "gains": dataclasses.asdict(designed),
+            "tracking": {"start": _track(scenario, start, cache_dir),
+                         "designed": _track(scenario, designed, cache_dir) if d.exists else
+                         {"status": "not run", "error": "no gain set meets the imposed conditions"}}}
 
 
 def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:

@@ -203,3 +203,21 @@ def test_duplicate_conditions_are_found_and_reported_once(section4, tmp_path, ca
     assert duplicate_of() == {"65.4": "28.1", "82.1": "28.1", "82.2": "80"}
     rows = {r.key: r for r in evaluate_conditions(DnismcoGains.section4(), section4.actual, "s4")}
     assert rows["82.1"].duplicate_of == "28.1" and rows["28.1"].duplicate_of is None
+
+
+def test_design_with_71_1_dropped_meets_every_other_condition(tmp_path):
+    rc = main(["verify", "--design", "--drop", "71.1", "--out", str(tmp_path / "d"), "--quiet"])
+    assert rc == 0
+    d = json.loads((tmp_path / "d" / "design.json").read_text())
+    assert d["design"]["exists"] and d["design"]["smallest_margin"] > 0
+    for row in d["conditions"]:
+        if row["key"] != "71.1" and row["passed"] is not None:
+            assert row["passed"], row
+    assert d["tracking"]["designed"]["status"] == "ok"
+
+
+def test_design_says_when_no_set_exists(tmp_path, capsys):
+    rc = main(["verify", "--design", "--out", str(tmp_path / "d"), "--quiet"])
+    assert rc == EXIT_FAILED
+    assert "NO gain set meets every imposed condition" in capsys.readouterr().out
+    assert main(["verify", "--design", "--drop", "99.9", "--out", str(tmp_path / "e")]) == EXIT_BAD_INPUT

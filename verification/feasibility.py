@@ -3,17 +3,18 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from typing import Sequence
 
 import casadi as ca
 import numpy as np
 
 from symbolic import DnismcoGains, PlantParams, declared
 
-from .conditions import (CONDITIONS, InertiaExtremes, condition_inputs, inertia_extremes, plant_quantities,
-                         plant_symbols)
+from .conditions import (CONDITIONS, Condition, InertiaExtremes, condition_inputs, inertia_extremes,
+                         plant_quantities, plant_symbols)
 
 __all__ = ["STARTS", "FEASIBILITY_TOL", "FeasibilityResult", "free_gains", "nearest_feasible", "find_conflicts",
-           "gains_from_solution"]
+           "gains_from_solution", "DESIGN_SPAN", "DesignResult", "design_gains"]
 
 #: A constraint counts as met when lhs - rhs >= -1e-7 relative to 1 + |lhs| + |rhs| (IPOPT's
 #: default tolerance is 1e-8 on the scaled problem); strict conditions need margin > 1e-9.
@@ -21,12 +22,12 @@ FEASIBILITY_TOL = 1e-7
 _STRICT_EPS = 1e-9
 
 
-def free_gains(gains_type: type, n: int) -> tuple[str, ...]:
+def free_gains(gains_type: type, n: int, conditions: Sequence[Condition] = CONDITIONS) -> tuple[str, ...]:
     """The gains the search varies: every runtime field of ``gains_type`` that some evaluable
     condition depends on (found from the expressions, in declaration order)."""
     sym = condition_inputs(gains_type, n)
     psym = plant_symbols(n)
-    exprs = [ca.vertcat(*(ca.SX(v) for v in c.build(sym, psym))) for c in CONDITIONS
+    exprs = [ca.vertcat(*(ca.SX(v) for v in c.build(sym, psym))) for c in conditions
              if c.evaluable and c.build is not None]
     return tuple(k for k, v in sym.items() if any(ca.depends_on(e, v) for e in exprs))
 
@@ -72,7 +73,8 @@ STARTS = tuple({"zeta1": z1, "zeta2": z2, "eta_C": eta, "eta_G": eta, "Lambda": 
 
 
 def nearest_feasible(plant: PlantParams, g0: DnismcoGains, *, exclude: tuple[str, ...] = (),
-                     extremes: InertiaExtremes | None = None) -> FeasibilityResult:
+                     extremes: InertiaExtremes | None = None,
+                     conditions: Sequence[Condition] = CONDITIONS) -> FeasibilityResult:
     """Minimise sum (ln g - ln g0)^2 subject to every evaluable condition not in ``exclude``.
 
     The problem is not convex (from g0 alone IPOPT can stop at a point of local
@@ -81,7 +83,7 @@ def nearest_feasible(plant: PlantParams, g0: DnismcoGains, *, exclude: tuple[str
     solution nearest to g0 is kept; a run that never finds a feasible point reports the
     smallest violation it reached.
     """
-    prob = _Problem(plant, g0, exclude, extremes)
+    prob = _Problem(plant, g0, exclude, extremes, conditions)
     best: FeasibilityResult | None = None
     for start in STARTS:
         x0 = prob.start_point({k: v for k, v in start.items() if v is not None})
@@ -102,18 +104,18 @@ class _Problem:
     """The condition constraints over z = ln(gains)."""
 
     def __init__(self, plant: PlantParams, g0: DnismcoGains, exclude: tuple[str, ...],
-                 extremes: InertiaExtremes | None) -> None:
+                 extremes: InertiaExtremes | None, conditions: Sequence[Condition] = CONDITIONS) -> None:
         n = plant.n
         pl = plant_quantities(plant, extremes)
-        self.free = free_gains(type(g0), n)
+        self.free = free_gains(type(g0), n, conditions)
         self.z = ca.SX.sym("z", len(self.free))
         # Uniform diagonal gains: one scalar per gain, the same on every joint.
         sym = {k: ca.repmat(ca.exp(self.z[i]), declared(type(g0), k).kind.size(n), 1)
                for i, k in enumerate(self.free)}
         self.start0 = _start(g0, self.free)
         self.z0 = np.log([self.start0[k] for k in self.free])
-        keys, g_list, margins, lbg, rel = [], [], [], [], []
-        for c in CONDITIONS:
+        keys, g_list, margins, lbg, rel, entry_keys = [], [], [], [], [], []
+        for c in conditions:
             if not c.evaluable or c.build is None or c.key in exclude:
                 continue
             lhs, rhs = (ca.SX(v) for v in c.build(sym, {k: ca.DM(np.atleast_1d(v)) for k, v in pl.items()}))
@@ -122,6 +124,7 @@ class _Problem:
             rhs = rhs if rhs.numel() == m else ca.repmat(rhs, m, 1)
             keys.append(c.key)
             for j in _distinct_entries(self.z, lhs - rhs):
+                entry_keys.append(c.key)
                 # asinh keeps the sign of lhs - rhs and compresses its range (65.3 spans 1e11
                 # near zeta = 1e-4); the check uses the margin itself.
                 g_list.append(ca.asinh(lhs[j] - rhs[j]))
@@ -130,6 +133,8 @@ class _Problem:
                 rel.append(1 + ca.fabs(lhs[j]) + ca.fabs(rhs[j]))
         self.keys = tuple(keys)
         self.lbg = lbg
+        self.margins, self.rel = ca.vertcat(*margins), ca.vertcat(*rel)
+        self.entry_keys = tuple(entry_keys)
         self.need = np.array([_STRICT_EPS if lb > 0 else 0.0 for lb in lbg])
         self.g = ca.vertcat(*g_list)
         self.check = ca.Function("fjrm_feas_check", [self.z], [ca.vertcat(*margins), ca.vertcat(*rel)])
@@ -170,3 +175,70 @@ def gains_from_solution(g0: DnismcoGains, solution: dict[str, float]) -> Dnismco
     n = g0.n
     change = {k: (float(v),) * n if declared(type(g0), k).kind.per_joint else float(v) for k, v in solution.items()}
     return replace(g0, **change)
+
+
+@dataclass(frozen=True)
+class DesignResult:
+    """The gain designer's outcome: uniform gains maximising the smallest normalised margin
+    (lhs - rhs)/(1 + |lhs| + |rhs|) over the imposed conditions."""
+
+    conditions: tuple[str, ...]          # the condition keys imposed
+    dropped: tuple[str, ...]
+    span: float                          # each gain within this factor of the starting set
+    gains: dict[str, float]              # the free gains at the best point found
+    smallest_margin: float               # the smallest normalised margin there (>= 0: all hold)
+    hardest: str                         # the condition that sets it
+    solver_status: str
+    starts: int
+
+    @property
+    def exists(self) -> bool:
+        """Whether the gains meet every imposed condition (the smallest margin >= 0)."""
+        return self.smallest_margin >= -FEASIBILITY_TOL
+
+    def as_dict(self) -> dict:
+        return {**asdict(self), "exists": self.exists}
+
+
+#: The designer keeps each gain within this factor of the starting set (both ways): the
+#: normalised margins saturate at 1 as gains grow, so without a box they run to 1e13.
+DESIGN_SPAN = 1e8
+#: Weight of the squared log distance to the starting set in the designer's objective: among
+#: gain sets with (nearly) the same smallest margin, the nearest one.
+DESIGN_PULL = 1e-4
+
+
+def design_gains(plant: PlantParams, g0: DnismcoGains, *, drop: tuple[str, ...] = (),
+                 extremes: InertiaExtremes | None = None, span: float = DESIGN_SPAN,
+                 conditions: Sequence[Condition] = CONDITIONS) -> DesignResult:
+    """Uniform diagonal gains that maximise the smallest normalised margin
+    t = min_i (lhs_i - rhs_i)/(1 + |lhs_i| + |rhs_i|) over the evaluable conditions not in
+    ``drop`` (every distinct per-joint entry), each gain within a factor ``span`` of ``g0``'s.
+
+    Two stages, IPOPT: :func:`nearest_feasible` (multi-start) finds a point where every imposed
+    condition holds, or reports none exists; from there (or from the least-violating point)
+    maximise t - DESIGN_PULL |ln g - ln g0|^2 / dim.  The normalised margin is flat far from
+    feasibility, which is why the first stage works on asinh(lhs - rhs) instead."""
+    prob = _Problem(plant, g0, drop, extremes, conditions)
+    lo, hi = prob.z0 - np.log(span), prob.z0 + np.log(span)
+    first = nearest_feasible(plant, g0, exclude=drop, extremes=extremes, conditions=conditions)
+    z_start = (np.log([first.gains[k] for k in prob.free]) if first.gains is not None else prob.z0)
+    t = ca.SX.sym("t")
+    x = ca.vertcat(prob.z, t)
+    norm = prob.margins / prob.rel
+    opts = {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 2000}
+    f = -t + DESIGN_PULL * ca.sumsqr(prob.z - prob.z0) / prob.z.numel()
+    solver = ca.nlpsol("fjrm_design", "ipopt", {"x": x, "f": f, "g": norm - t}, opts)
+    score = ca.Function("fjrm_design_score", [prob.z], [norm])
+    z0 = np.clip(z_start, lo, hi)
+    t0 = float(np.min(np.asarray(score(z0)).ravel()))
+    sol = solver(x0=np.concatenate([z0, [t0]]), lbg=0.0, ubg=np.inf, lbx=[*lo, -1.0], ubx=[*hi, 1.0])
+    zs = np.asarray(sol["x"]).ravel()[:-1]
+    vals = np.asarray(score(zs)).ravel()
+    if np.min(vals) < t0:             # IPOPT did worse than its start: keep the start
+        zs, vals = z0, np.asarray(score(z0)).ravel()
+    k = int(np.argmin(vals))
+    return DesignResult(conditions=prob.keys, dropped=tuple(drop), span=span,
+                        gains={name: float(np.exp(zs[i])) for i, name in enumerate(prob.free)},
+                        smallest_margin=float(vals[k]), hardest=prob.entry_keys[k],
+                        solver_status=str(solver.stats()["return_status"]), starts=len(STARTS))
