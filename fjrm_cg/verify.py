@@ -25,6 +25,8 @@ from verification.lyapunov import check_do_error, check_dV1, check_full_law, che
 from verification.lyapunov_chain import (TERM_NAMES, check_do_energy, check_filter_errors, check_nn_update,
                                          paper_vartheta, sigma_modification_forms)
 
+from verification.readings import ReadingSensitivity, reading_sensitivity
+
 from .lyapunov_study import LyapunovRun, assembled_check, lyapunov_runs, plot_lyapunov
 
 from .plotting import pyplot
@@ -80,6 +82,7 @@ class VerifyReport:
     printed_forms: list[CheckResult] = field(default_factory=list)   # steps that fail as printed (findings)
     lyapunov: list[LyapunovRun] = field(default_factory=list)        # V3 along the family's runs
     assembled: CheckResult | None = None                              # (80)-(82) over the operating region
+    readings: list[ReadingSensitivity] = field(default_factory=list)  # the uncertain readings' effect
 
     @property
     def identities_passed(self) -> bool:
@@ -145,6 +148,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
     stages.begin("feasibility search (IPOPT), then one search without each condition")
     feas = nearest_feasible(scenario.actual, first, extremes=inertia_actual)
     conflicts = {} if feas.feasible else find_conflicts(scenario.actual, first, extremes=inertia_actual)
+    readings = reading_sensitivity(gain_sets, scenario.actual, extremes=inertia_actual)
     stages.begin("simulation, linear analysis (python-control)")
     relaxed = None
     if with_relaxed:
@@ -170,7 +174,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
     runs = lyapunov_runs(scenario, cache_dir=cache_dir)
     assembled = assembled_check(scenario, runs[0]) if runs and runs[0].status == "ok" else None
     stages.close()
-    return VerifyReport(identities=identities, mutation_table=mutation_table, printed_forms=printed,
+    return VerifyReport(identities=identities, mutation_table=mutation_table, printed_forms=printed, readings=readings,
                         lyapunov=runs, assembled=assembled,
                         inertia_actual=inertia_actual, scenario=scenario,
                         inertia_nominal=inertia_extremes(scenario.nominal), conditions=conditions,
@@ -362,6 +366,16 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
     unc = [c for c in CONDITIONS if c.uncertain]
     lines += ["Uncertain readings:", ""] + [f"- {c.key}: {c.uncertain}" for c in unc] + [""]
     f = report.feasibility
+    if report.readings:
+        lines += ["### Reading sensitivity", "",
+                  "Each uncertain condition under its alternative reading (the display's, or the plain one), "
+                  "against the reading as printed: the verdict for every gain set, and the feasibility of every "
+                  "condition, of every condition but 71.1, and of the conditions after the same display.", "",
+                  "| condition | alternative reading | why | what changes |", "| --- | --- | --- | --- |"]
+        for rs in report.readings:
+            lines.append(f"| {rs.key} | {rs.alternative} | {rs.why} | "
+                         f"{'; '.join(rs.changes) if rs.changes else 'no verdict and no feasibility result'} |")
+        lines.append("")
     lines += ["## 3. Feasibility (CasADi nlpsol with IPOPT)", "",
               "Search over uniform diagonal gains K1, K2, k1, k2, Ko, Lambda, zeta1, zeta2, Gamma_C, Gamma_G, "
               "eta_C, eta_G (in log scale, nearest to the first gain set), subject to every evaluable condition; "
@@ -436,6 +450,7 @@ def write_report(report: VerifyReport, gain_sets: dict[str, DnismcoGains], out_d
                  "conflicts": report.conflicts, "relaxed": report.relaxed, "iss": report.iss,
                  "filters": report.filters, "linear": report.linear, "figures": report.figures,
                  "printed_forms": report.printed_forms, "assembled": report.assembled,
+                 "readings": [r.as_dict() for r in report.readings],
                  "lyapunov": [{"controller": r.controller, "status": r.status, "frontier": r.frontier,
                                "tail_frontier": r.tail_frontier, "implied_tail_bound": r.implied,
                                "measured_tail_max_abs_e": r.measured_tail, "ls_residual": r.ls_residual,

@@ -221,3 +221,14 @@ def test_design_says_when_no_set_exists(tmp_path, capsys):
     assert rc == EXIT_FAILED
     assert "NO gain set meets every imposed condition" in capsys.readouterr().out
     assert main(["verify", "--design", "--drop", "99.9", "--out", str(tmp_path / "e")]) == EXIT_BAD_INPUT
+
+
+def test_reading_sensitivity_names_what_the_display_reading_changes(section4):
+    from verification.readings import reading_sensitivity
+    ext = inertia_extremes(section4.actual)
+    rows = {r.key: r for r in reading_sensitivity({"original": section4.gains}, section4.actual, extremes=ext)}
+    r65 = rows["65.5"]
+    assert r65.verdicts["original"] == (False, False)
+    assert r65.feasible_same_display == (True, False) and r65.feasible_without_71_1 == (True, False)
+    assert any("every condition but 71.1" in c for c in r65.changes)
+    assert rows["71.1"].changes == []

@@ -19,7 +19,7 @@ from symbolic import DnismcoGains, PlantParams, build_plant, declarations
 
 __all__ = ["InertiaExtremes", "inertia_extremes", "Condition", "ConditionResult", "CONDITIONS",
            "condition_inputs", "plant_symbols", "plant_quantities", "evaluate_conditions",
-           "INERTIA_GRID_POINTS", "PLANT_SYMBOLS", "duplicate_of"]
+           "INERTIA_GRID_POINTS", "PLANT_SYMBOLS", "duplicate_of", "ALTERNATIVE_READINGS", "with_reading"]
 
 #: Grid points over the relative angles q2..qn for n >= 3 (about; the per-angle count is
 #: the (n-1)-th root): dense enough that the local refinement starts in the right basin.
@@ -236,6 +236,28 @@ CONDITIONS: tuple[Condition, ...] = (
 )
 
 
+#: The other readings of the uncertain conditions: the display's where it differs from the
+#: condition as printed, and the plain reading of 71.1 (README "Verification").
+ALTERNATIVE_READINGS: dict[str, Condition] = {
+    "65.5": Condition("65.5", "(65)", "lambda_min(I/(2 zeta2) - I/(2 zeta1^2 zeta2) - I/(2 zeta1 zeta2) - I/2 - Jm/2) "
+                      ">= k1 - k2/2", "the display's reading: 1/(2 zeta2) where the condition has 1/(2 zeta1)", True,
+                      lambda g, pl: (1 / (2 * g["zeta2"]) - 1 / (2 * g["zeta1"] ** 2 * g["zeta2"])
+                                     - 1 / (2 * g["zeta1"] * g["zeta2"]) - 0.5 - pl["Jm"] / 2, g["k1"] - g["k2"] / 2)),
+    "71.1": Condition("71.1", "(71)", "c lambda_min(M) - 4 - K/2 - K1/2 >= lambda_max(M), c = k1 - Lambda - "
+                      "k1 Lambda/2 - (Lambda^2 + k2)/2", "the plain reading: lambda_min(M c) as c lambda_min(M), "
+                      "whatever the sign of c", True,
+                      lambda g, pl: (ca.mmin(g["k1"] - g["Lambda"] - g["k1"] * g["Lambda"] / 2
+                                             - (g["Lambda"] ** 2 + g["k2"]) / 2) * pl["lmin"]
+                                     - ca.mmax(4 + pl["K"] / 2 + g["K1"] / 2), pl["lmax"])),
+}
+
+
+def with_reading(key: str) -> tuple[Condition, ...]:
+    """:data:`CONDITIONS` with condition ``key`` read as in :data:`ALTERNATIVE_READINGS`."""
+    alt = ALTERNATIVE_READINGS[key]
+    return tuple(alt if c.key == key else c for c in CONDITIONS)
+
+
 @dataclass(frozen=True)
 class ConditionResult:
     """A condition evaluated for one gain set: lhs, rhs, margin = lhs - rhs, passed.
@@ -304,7 +326,8 @@ def duplicate_of(gains_type: type = DnismcoGains, n: int = 2) -> dict[str, str]:
 
 
 def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, *,
-                        extremes: "InertiaExtremes | None" = None) -> list[ConditionResult]:
+                        extremes: "InertiaExtremes | None" = None,
+                        conditions: tuple[Condition, ...] | None = None) -> list[ConditionResult]:
     """Every condition of :data:`CONDITIONS` for ``gains`` (any record with the DNISMCO
     fields, subclasses included) on the true ``plant``."""
     n = plant.n
@@ -315,7 +338,7 @@ def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, 
     ins = list(sym.values()) + list(psym.values())
     num = [np.array(getattr(gains, k), dtype=float) for k in sym] + [np.asarray(pl[k], dtype=float) for k in psym]
     out = []
-    for c in CONDITIONS:
+    for c in (conditions if conditions is not None else CONDITIONS):
         if not c.evaluable or c.build is None:
             out.append(ConditionResult(key=c.key, after=c.after, printed=c.printed, uncertain=c.uncertain,
                                        gain_set=gain_set, lhs=None, rhs=None, margin=None, passed=None))
