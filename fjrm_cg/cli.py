@@ -25,6 +25,7 @@ from .cmodule import generated_root, check_controller_module, generate_controlle
 from .controllers import (CONTROLLER_NAMES, UnknownControllerError, build_controller, canonical_name,
                           stops_at_constraint)
 from .crosscheck import run_crosscheck
+from .horizon import run_horizon_study, write_horizon_study
 from .fmu_cosim import COSIM_TAIL, cosim_against_sampled, export_fmus, replay_against_c_api, validate
 from .float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_STUDY_TS, FLOAT_TAU_BOUND, float_closed_loop,
                           float_pointwise, measurement_rounding)
@@ -143,6 +144,17 @@ def build_parser() -> argparse.ArgumentParser:
     fm.add_argument("--out", type=Path, default=Path("out/fmu"), help="output folder")
     fm.add_argument("--no-checks", action="store_true", help="only export (no validation, replay or co-simulation)")
     fm.add_argument("--cache", type=Path, default=None, help="compile cache folder (the sampled-data reference run)")
+
+    cl = sub.add_parser("claims", parents=[common],
+                        help="every claim of comparisons I-VI on the paper's window, on later windows of a longer run "
+                             "and over uncertain plants")
+    cl.add_argument("--T", type=_positive_float, default=30.0, help="horizon of the long run [s] (default 30)")
+    cl.add_argument("--windows", default="5-10,10-15,15-30",
+                    help="comma list of start-end windows of the long run [s] (default 5-10,10-15,15-30)")
+    cl.add_argument("--plants", type=int, default=10, help="uncertain plants (the sweep's sampling; 0: none)")
+    cl.add_argument("--seed", type=int, default=7, help="seed of the plants")
+    cl.add_argument("--out", type=Path, default=Path("out/claims"), help="output folder")
+    cl.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     xc = sub.add_parser("crosscheck", parents=[common], help="cross-check the generated C against the CasADi Functions")
     _add_scenario(xc)
@@ -550,6 +562,31 @@ def _fmu(args: argparse.Namespace) -> int:
     return EXIT_OK if passed else EXIT_FAILED
 
 
+def _claims(args: argparse.Namespace) -> int:
+    windows = []
+    for part in (p for p in args.windows.split(",") if p.strip()):
+        try:
+            a, b = (float(v) for v in part.split("-"))
+        except ValueError:
+            raise ParameterError(f"--windows {args.windows!r}: expected start-end pairs in seconds, e.g. 5-10,10-15") \
+                from None
+        windows.append((a, b))
+    if not windows:
+        raise ParameterError("--windows: name at least one window")
+    if args.plants < 0 or args.seed < 0:
+        raise ParameterError(f"--plants {args.plants}, --seed {args.seed}: must be >= 0")
+    study = run_horizon_study(T_long=args.T, windows=tuple(windows), plants=args.plants, seed=args.seed,
+                              cache_dir=args.cache, reporter=_reporter(args))
+    paths = write_horizon_study(study, args.out)
+    for (comp, claim), v in study.verdicts.items():
+        s, n = study.plants[(comp, claim)]
+        print(f"{comp:>4}  {claim[:70]:<70}  " + " ".join(f"{'yes' if x else ('no' if x is False else '-'):>3}" for x in v)
+              + f"  plants {s}/{n}")
+    print(f"columns: {'; '.join(study.columns)}")
+    print(f"wrote {', '.join(str(_final(args, p)) for p in paths)}")
+    return EXIT_OK if not study.failed else EXIT_RUN_FAILED
+
+
 def _deploy_study(args: argparse.Namespace) -> int:
     scenario = _load_scenario(args)
     grid = tuple(args.Ts) if args.Ts else DEFAULT_TS_GRID
@@ -567,10 +604,10 @@ def _deploy_study(args: argparse.Namespace) -> int:
 
 #: The handler of each command.
 _COMMANDS = {"scenario": _scenario_cmd, "simulate": _simulate, "codegen": _codegen, "crosscheck": _crosscheck,
-             "fmu": _fmu,
+             "fmu": _fmu, "claims": _claims,
              "deploy-study": _deploy_study, "verify": _verify, "reproduce": _reproduce, "sweep": _sweep}
 #: Commands whose --out folder holds one whole run (README "Faults tried").
-_RUN_FOLDER_COMMANDS = frozenset({"simulate", "crosscheck", "fmu", "deploy-study", "verify", "reproduce", "sweep"})
+_RUN_FOLDER_COMMANDS = frozenset({"simulate", "crosscheck", "fmu", "claims", "deploy-study", "verify", "reproduce", "sweep"})
 #: Exit status after SIGINT (128 + SIGINT), as shells report it.
 EXIT_INTERRUPTED = 130
 

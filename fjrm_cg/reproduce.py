@@ -27,6 +27,7 @@ from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_cons
 from .crosscheck import run_crosscheck
 from .figures import plot_reproduce_figures
 from .metrics import SETTLE_THRESHOLD, run_metrics
+from .claims import claim_verdicts, claims_markdown
 from .outputs import write_json_atomic, write_text_atomic
 from .pool import study_pool, worker_count
 from .report_html import write_report_html
@@ -36,9 +37,6 @@ from .simulate import SimulationError, SimulationResult, Simulator
 __all__ = ["RunSpec", "RunOutcome", "RunTiming", "ReproduceTiming", "ReproduceOutcome", "reproduce_specs",
            "run_reproduce", "SETTLE_THRESHOLD", "run_metrics"]
 
-#: A claim "X has lower errors than Y" is supported when X is lower by more than this factor
-#: on every joint: smaller differences are within what a reconstructed baseline can decide.
-CLEAR_MARGIN = 1.1
 #: Display names of the controllers (from the registry).
 LABELS = MappingProxyType({k: e.label for k, e in CONTROLLERS.items()})
 
@@ -129,100 +127,6 @@ def _comparison_md(rows: dict[str, dict], outcomes: list[RunOutcome]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _verdict(ok: bool | None) -> str:
-    return "not measurable" if ok is None else ("supported" if ok else "**not supported**")
-
-
-def _claims_md(rows: dict[str, dict]) -> str:
-    def v(key: str, metric: str) -> np.ndarray:
-        return np.array(rows[key][metric], dtype=float)
-
-    def show(keys: list[str], metric: str) -> str:
-        return "; ".join(f"{k}: " + ", ".join(_fmt(x) for x in rows[k][metric]) for k in keys if k in rows)
-
-    have = lambda *ks: all(k in rows for k in ks)  # noqa: E731
-
-    def lower(a: str, b: str, metric: str) -> bool:
-        """a's metric is lower than b's by more than CLEAR_MARGIN on every joint."""
-        return bool(np.all(v(a, metric) * CLEAR_MARGIN < v(b, metric)))
-
-    def ratio(a: str, b: str, metric: str) -> str:
-        return " (ratio " + ", ".join(f"{x:.3g}" for x in v(b, metric) / v(a, metric)) + ")"
-
-    claims = []
-    if have("dnismco", "lss"):
-        claims.append(("I", "ISS gives faster convergence than LSS", "settle time (abs e < 1e-3 rad from then on)",
-                       show(["dnismco", "lss"], "settle_time"),
-                       bool(np.all(v("dnismco", "settle_time") <= v("lss", "settle_time")))))
-        claims.append(("I", "ISS gives lower steady-state position errors than LSS", "tail RMS e",
-                       show(["dnismco", "lss"], "tail_rms_e") + ratio("dnismco", "lss", "tail_rms_e"),
-                       lower("dnismco", "lss", "tail_rms_e")))
-        claims.append(("I", "ISS gives lower steady-state velocity errors than LSS", "tail RMS de",
-                       show(["dnismco", "lss"], "tail_rms_de") + ratio("dnismco", "lss", "tail_rms_de"),
-                       lower("dnismco", "lss", "tail_rms_de")))
-    if have("dnismco", "dsc"):
-        claims.append(("II", "DNISMCO has lower steady-state position and velocity errors than DSC",
-                       "tail RMS e and tail RMS de", show(["dnismco", "dsc"], "tail_rms_e") + " / "
-                       + show(["dnismco", "dsc"], "tail_rms_de"),
-                       lower("dnismco", "dsc", "tail_rms_e") and lower("dnismco", "dsc", "tail_rms_de")))
-        claims.append(("II", "DSC shows high-frequency jumps in velocity errors; DNISMCO does not",
-                       "tail TV of de per second", show(["dnismco", "dsc"], "tail_tv_de_per_s"),
-                       bool(np.all(v("dsc", "tail_tv_de_per_s") > v("dnismco", "tail_tv_de_per_s")))))
-        claims.append(("II", "DSC torques show periodic jumps; DNISMCO torques are smooth",
-                       "tail TV of tau per second", show(["dnismco", "dsc"], "tail_tv_tau_per_s"),
-                       bool(np.all(v("dsc", "tail_tv_tau_per_s") > v("dnismco", "tail_tv_tau_per_s")))))
-        claims.append(("II", "DSC's jumps come from singularities of multiple differentiation",
-                       "(a cause, not a measured quantity)", "-", None))
-    if have("dnismco", "nn_tsmd", "nnc"):
-        claims.append(("III", "NN-TSMD shows periodic sudden jumps, more pronounced in velocity tracking",
-                       "tail TV of de and of tau per second", show(["dnismco", "nn_tsmd"], "tail_tv_de_per_s") + " / "
-                       + show(["dnismco", "nn_tsmd"], "tail_tv_tau_per_s"),
-                       bool(np.all(v("nn_tsmd", "tail_tv_de_per_s") > v("dnismco", "tail_tv_de_per_s"))
-                            and np.all(v("nn_tsmd", "tail_tv_tau_per_s") > v("dnismco", "tail_tv_tau_per_s")))))
-        claims.append(("III", "NNC has larger steady-state position and velocity errors than DNISMCO",
-                       "tail RMS e and tail RMS de", show(["dnismco", "nnc"], "tail_rms_e") + " / "
-                       + show(["dnismco", "nnc"], "tail_rms_de"),
-                       lower("dnismco", "nnc", "tail_rms_e") and lower("dnismco", "nnc", "tail_rms_de")))
-    if have("dnismco", "snnc"):
-        claims.append(("IV", "SNNC's position errors stay below zero rather than periodically crossing it "
-                       "as DNISMCO's do", "share of the tail with e < 0; zero crossings in the tail",
-                       "negative share " + show(["snnc", "dnismco"], "tail_negative_share") + "; crossings "
-                       + show(["snnc", "dnismco"], "tail_zero_crossings"),
-                       bool(np.all(v("snnc", "tail_negative_share") > 0.99)
-                            and np.all(v("dnismco", "tail_zero_crossings") > 0))))
-        claims.append(("IV", "SNNC tracks less precisely than DNISMCO", "tail RMS e",
-                       show(["dnismco", "snnc"], "tail_rms_e") + ratio("dnismco", "snnc", "tail_rms_e"),
-                       lower("dnismco", "snnc", "tail_rms_e")))
-    if have("dnismco", "table1-first", "table1-second"):
-        keys = ["dnismco", "table1-first", "table1-second"]
-        rms = [v(k, "tail_rms_e")[0] for k in keys]
-        claims.append(("V", "With the gains lowered twice, position errors stay of the same order of magnitude",
-                       "tail RMS e joint 1, max/min over the three sets", show(keys, "tail_rms_e"),
-                       bool(max(rms) / min(rms) < 10)))
-        claims.append(("V", "Higher gains give lower steady-state errors", "tail RMS e joint 1 decreasing with the gains",
-                       show(keys, "tail_rms_e"), bool(rms[0] < rms[1] < rms[2])))
-        st = [v(k, "settle_time")[0] for k in keys]
-        claims.append(("V", "Higher gains give faster convergence", "settle time joint 1 decreasing with the gains",
-                       show(keys, "settle_time"), bool(st[0] <= st[1] <= st[2])))
-    if have("dnismco", "table2-first", "table2-second"):
-        keys = ["dnismco", "table2-first", "table2-second"]
-        mx = [v(k, "tail_max_abs_e")[0] for k in keys]
-        rms = [v(k, "tail_rms_e")[0] for k in keys]
-        claims.append(("VI", "Changing the RBFNN parameters has no significant effect (curves overlap at 1e-4)",
-                       "tail max abs e joint 1 of all three sets below 1e-4 rad and within a factor 2",
-                       show(keys, "tail_max_abs_e"), bool(max(mx) < 1e-4 and max(mx) / min(mx) < 2)))
-        claims.append(("VI", "The original RBFNN setting gives the best results", "smallest tail RMS e joint 1",
-                       show(keys, "tail_rms_e"), bool(rms[0] <= min(rms))))
-    lines = ["# Claims of Section 4 against our runs", "",
-             "Baselines are reconstructions (see the README); a verdict is about this reconstruction. "
-             f"\"Lower errors\" claims need a factor of more than {CLEAR_MARGIN:g} on every joint; ordering "
-             "claims need a strict order. Two values: joints 1, 2.", "",
-             "| comparison | claim | metric | measured | verdict |", "| --- | --- | --- | --- | --- |"]
-    for comp, claim, metric, measured, ok in claims:
-        lines.append(f"| {comp} | {claim} | {metric} | {measured} | {_verdict(ok)} |")
-    return "\n".join(lines) + "\n"
-
-
 @dataclass(frozen=True)
 class RunTiming:
     """Where a run's time went [s]."""
@@ -301,7 +205,7 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
                   "gains": dataclasses.asdict(o.spec.gains), "error": o.error, "metrics": rows.get(o.spec.key)}
                  for o in outcomes]})
     write_text_atomic(out / "comparison.md", _comparison_md(rows, outcomes))
-    write_text_atomic(out / "claims.md", _claims_md(rows))
+    write_text_atomic(out / "claims.md", claims_markdown(claim_verdicts(rows)))
     if xc is not None:
         write_json_atomic(out / "crosscheck.json", xc)
     timing = ReproduceTiming(total_s=time.perf_counter() - started, simulations_s=sims_done - started,
