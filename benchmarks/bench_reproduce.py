@@ -41,8 +41,10 @@ def main() -> int:
           f"{run_total:.1f} s, of which code generation + gcc {compile_total:.1f} s")
     print(f"  C module regeneration + cross-check (in parallel with the runs): {t.crosscheck_s:.1f} s")
     print(f"  figures: {t.figures_s:.1f} s")
-    print(json.dumps({k: round(v.wall_s, 2) for k, v in t.per_run.items()}))
     ok = wall <= TARGET_S and info.crosscheck_passed
+    print(json.dumps({"benchmark": "reproduce", "wall_s": wall, "simulations_s": t.simulations_s,
+                      "compile_s": compile_total, "crosscheck_s": t.crosscheck_s, "figures_s": t.figures_s,
+                      "per_run_s": {k: round(v.wall_s, 2) for k, v in t.per_run.items()}, "target_met": bool(ok)}))
     print(f"target <= {TARGET_S:g} s: {'met' if ok else 'MISSED'}")
     return 0 if ok else 1
 

@@ -12,6 +12,7 @@ ratio, and the wall time of the 10 s run after compilation.  Targets (README "Sp
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -59,6 +60,8 @@ def main() -> int:
     print(f"ratio compiled/numpy: {ratio:,.0f}x (target >= {RATIO_TARGET:.0f}x)")
     print(f"10 s Section 4 run after compilation: {wall:.3f} s (target < {WALL_TARGET_S:g} s)")
     ok = ratio >= RATIO_TARGET and wall < WALL_TARGET_S
+    print(json.dumps({"benchmark": "simulator", "build_s": build_s, "compiled_steps_per_s": compiled_sps,
+                      "numpy_steps_per_s": numpy_sps, "ratio": ratio, "run_s": wall, "targets_met": ok}))
     print("targets met" if ok else "TARGET MISSED")
     return 0 if ok else 1
 
