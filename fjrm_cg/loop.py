@@ -3,6 +3,7 @@ compiled, and run chunk by chunk with every step checked (README "fjrm-cg simula
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import time
@@ -126,6 +127,20 @@ class CompiledLoop:
         self._chunk = loaded["fjrm_sim_chunk"]
         self._step = loaded["fjrm_sim_step"]
         self.library = lib
+
+    def rebound(self, scenario: ScenarioParams, params: np.ndarray) -> "CompiledLoop":
+        """The same compiled loop for another scenario that differs only in the runtime inputs
+        ``params`` (same structure, T, dt, reference and initial state: checked), without
+        building or loading anything again (Monte Carlo batches)."""
+        same = (scenario.T == self.scenario.T and scenario.dt == self.scenario.dt and scenario.n == self.scenario.n
+                and scenario.reference == self.scenario.reference and scenario.initial == self.scenario.initial)
+        p = np.asarray(params, dtype=float)
+        if not same or p.shape != self._p.shape:
+            raise ValueError("rebound: the scenario differs in more than the loop's runtime inputs")
+        out = copy.copy(self)
+        out.scenario = scenario
+        out._p = p
+        return out
 
     def _reference_rows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """q_d and dq_d (rows, n) at the recorded times, evaluated in blocks (bounded memory)."""

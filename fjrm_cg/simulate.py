@@ -9,6 +9,7 @@ and finiteness checks, metrics, recording), never per-step arithmetic.
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 
@@ -90,6 +91,16 @@ class Simulator(LoopRunner):
                            ["x", "t", "theta"], ["x_next", "mon"], {"cse": True})
         self.loop = CompiledLoop(scenario, controller, step, dt=h, x0=x0, library=library + "_u",
                                  cache_dir=cache_dir, chunk_steps=chunk_steps, params=theta)
+
+    def for_plant(self, scenario: ScenarioParams) -> "Simulator":
+        """This (``uncertain``) simulator for ``scenario``, which differs only in the simulated
+        plant's masses and link inertias and the disturbance amplitudes: the compiled library
+        is reused, nothing is built again (a Monte Carlo batch)."""
+        theta = np.concatenate([scenario.actual.masses, scenario.actual.link_inertias,
+                                disturbance_amplitudes(scenario.disturbance)])
+        out = copy.copy(self)
+        out.loop = self.loop.rebound(scenario, theta)
+        return out
 
 
 def steps_per_second(result: SimulationResult) -> float:

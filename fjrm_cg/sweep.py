@@ -9,6 +9,7 @@ samples (common random numbers).
 from __future__ import annotations
 
 import dataclasses
+import math
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +21,7 @@ from symbolic import ParameterError, ScenarioParams
 
 from .controllers import build_controller, canonical_name, stops_at_constraint
 from .plotting import pyplot
-from .pool import study_pool
+from .pool import study_pool, worker_count
 from .progress import SILENT, Reporter, collect
 from .outputs import save_figure, write_json_atomic, write_text_atomic
 from .simulate import SimulationError, Simulator
@@ -69,11 +70,9 @@ def sample_scenarios(n: int, seed: int, *, T: float | None = None, dt: float | N
     return out
 
 
-def _run(controller: str, k: int, sc: ScenarioParams, cache_dir: str | None) -> SweepRow:
-    ctrl = build_controller(controller, sc)
+def _run_one(sim: Simulator, controller: str, k: int, sc: ScenarioParams) -> SweepRow:
     try:
-        m = Simulator(sc, ctrl, cache_dir=cache_dir, uncertain=True).run(
-            stop_at_constraint=stops_at_constraint(controller)).metrics
+        m = sim.run(stop_at_constraint=stops_at_constraint(controller)).metrics
     except SimulationError as exc:
         return SweepRow(controller=controller, sample=k, masses=sc.actual.masses, link_inertias=sc.actual.link_inertias,
                         status=exc.kind, tail_max_abs_e=None, max_abs_tau=None, message=str(exc))
@@ -82,19 +81,41 @@ def _run(controller: str, k: int, sc: ScenarioParams, cache_dir: str | None) -> 
                     max_abs_tau=max(m.max_abs_tau), message="")
 
 
+def _run(controller: str, batch: list[tuple[int, ScenarioParams]], cache_dir: str | None) -> list[SweepRow]:
+    """One batch of samples for one controller: the simulator is built (and its library loaded)
+    once, then rebound to each sample's plant (:meth:`Simulator.for_plant`)."""
+    first = batch[0][1]
+    sim = Simulator(first, build_controller(controller, first), cache_dir=cache_dir, uncertain=True)
+    return [_run_one(sim.for_plant(sc), controller, k, sc) for k, sc in batch]
+
+
+#: Batches per worker: enough that the pool balances unequal runs, few enough that building
+#: the simulator (0.1-0.3 s) stays small against a batch's runs.
+BATCHES_PER_WORKER = 4
+
+
 def run_sweep(controllers: Sequence[str], n: int, seed: int, *, T: float | None = None,
               executor: Executor | None = None, cache_dir: Path | str | None = None,
-              base: ScenarioParams | None = None, reporter: Reporter = SILENT) -> list[SweepRow]:
+              base: ScenarioParams | None = None, reporter: Reporter = SILENT,
+              batch_size: int | None = None) -> list[SweepRow]:
     """Every controller on every sample around ``base`` (default Section 4); results in
-    (controller, sample) order."""
+    (controller, sample) order.  Samples run in batches (``batch_size``, default
+    :data:`BATCHES_PER_WORKER` batches per worker), each building its simulator once."""
     names = [canonical_name(c) for c in controllers]
     if not names:
         raise ParameterError("sweep: --controller: name at least one controller (or 'all')")
     scenarios = sample_scenarios(n, seed, T=T, base=base)
     cache = None if cache_dir is None else str(cache_dir)
-    with study_pool(executor, len(names) * len(scenarios)) as pool:
-        futures = [pool.submit(_run, c, k, sc, cache) for c in names for k, sc in enumerate(scenarios)]
-        return collect(futures, reporter.runs("sweep runs", len(futures)))
+    indexed = list(enumerate(scenarios))
+    size = batch_size if batch_size is not None else \
+        max(1, math.ceil(len(indexed) / (BATCHES_PER_WORKER * max(1, worker_count(len(indexed))))))
+    if size < 1:
+        raise ParameterError(f"sweep: batch size {size}: must be >= 1")
+    batches = [(c, indexed[i:i + size]) for c in names for i in range(0, len(indexed), size)]
+    with study_pool(executor, len(batches)) as pool:
+        futures = [pool.submit(_run, c, b, cache) for c, b in batches]
+        done = collect(futures, reporter.runs("sweep batches", len(futures)))
+    return [row for rows in done for row in rows]
 
 
 def _stats(values: list[float]) -> str:

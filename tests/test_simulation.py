@@ -85,3 +85,21 @@ def test_uncertain_simulator_matches_compiled_in_plant(cache_dir):
     other = dataclasses.replace(sample_scenarios(2, seed=11)[1], T=1.0)
     assert Simulator(other, ctrl, cache_dir=cache_dir, uncertain=True).library == \
         Simulator(sc, ctrl, cache_dir=cache_dir, uncertain=True).library
+
+
+def test_batched_sweep_equals_the_per_run_path(cache_dir):
+    """A batch rebinds one simulator to each sample's plant (issue 13): the same rows as a
+    simulator built for every sample."""
+    from fjrm_cg.sweep import run_sweep
+    batched = run_sweep(["dnismco"], 4, 3, T=0.3, cache_dir=cache_dir, batch_size=4)
+    single = run_sweep(["dnismco"], 4, 3, T=0.3, cache_dir=cache_dir, batch_size=1)
+    assert batched == single and len({r.masses for r in batched}) == 4
+
+
+def test_rebinding_refuses_a_different_structure(cache_dir):
+    import dataclasses
+    from fjrm_cg.sweep import sample_scenarios
+    sc = sample_scenarios(1, 0, T=0.2)[0]
+    sim = Simulator(sc, build_controller("dnismco", sc), cache_dir=cache_dir, uncertain=True)
+    with pytest.raises(ValueError, match="more than the loop's runtime inputs"):
+        sim.for_plant(dataclasses.replace(sc, T=0.4))
