@@ -22,7 +22,7 @@ from codegen.ctypes_api import CtypesModule
 from codegen import build as build_library
 from codegen.module import MODULE_FLAGS, build_with_make
 from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams, build_reference
-from verification.compare import Comparison, compare_arrays
+from verification.compare import Comparison, compare_arrays, ulp_distance
 
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
 from .sampled import (SampledDataSimulator, SampledTrace, controller_params, plant_substeps)
@@ -115,19 +115,17 @@ def pointwise_checks(controller: Controller, scenario: ScenarioParams, build: Mo
     ext = build.built.external("step")
     m = build.module
     pts = random_points(controller, scenario, count, seed)
-    ref_tau, ref_x, c_tau, c_x, e_tau, e_x = [], [], [], [], [], []
-    for t, y, xs, p in pts:
-        tau, xs_next, _ = f(t, y, xs, p)
-        ref_tau.append(np.asarray(tau).ravel())
-        ref_x.append(np.asarray(xs_next).ravel())
+    c_tau, c_x = [], []
+    for t, y, xs, p in pts:           # the C API one call at a time, as a user's loop calls it
         u, xn = m.step(t, y, xs, p)
         c_tau.append(u)
         c_x.append(xn)
-        tau_e, xs_e, _ = ext(t, y, xs, p)
-        e_tau.append(np.asarray(tau_e).ravel())
-        e_x.append(np.asarray(xs_e).ravel())
+    # CasADi's Function and the casadi.external kernel over all points in one call each (map):
+    # the same evaluations as one call per point, without 10,000 Python round trips.
+    cols = [np.array([np.atleast_1d(pt[k]) for pt in pts], dtype=float).T for k in range(4)]
+    ref_tau, ref_x, _ = (np.asarray(v).T for v in f.map(len(pts))(*cols))
+    e_tau, e_x, _ = (np.asarray(v).T for v in ext.map(len(pts))(*cols))
     method = f"{count} seeded random (t, y, xs, p), seed {seed}, inside the operating region"
-    ref_tau, ref_x = np.array(ref_tau), np.array(ref_x)
     return [
         _rowwise("pointwise torque: C API (ctypes) vs CasADi", method, np.array(c_tau), ref_tau),
         _rowwise("pointwise next state: C API (ctypes) vs CasADi", method, np.array(c_x), ref_x),
@@ -137,19 +135,21 @@ def pointwise_checks(controller: Controller, scenario: ScenarioParams, build: Mo
 
 
 def _rowwise(name: str, method: str, actual: np.ndarray, reference: np.ndarray) -> Comparison:
-    """Relative error per point (normwise over the point's vector); worst over the points."""
-    worst = None
-    for a, r in zip(actual, reference):
-        c = compare_arrays(name, method, a, r, rtol=POINTWISE_RTOL)
-        if worst is None or c.max_rel > worst.max_rel:
-            worst = c
-    ulp = max(compare_arrays(name, method, a, r, rtol=POINTWISE_RTOL).max_ulp
-              for a, r in zip(actual, reference))
-    abs_ = float(np.abs(actual - reference).max())
-    assert worst is not None
-    passed = bool(np.all(np.isfinite(actual)) and worst.max_rel <= POINTWISE_RTOL)
-    return Comparison(name=name, method=method + "; relative per point, normwise", max_abs=abs_,
-                      max_rel=worst.max_rel, max_ulp=ulp, tolerance=POINTWISE_RTOL, passed=passed)
+    """Relative error per point (normwise over the point's vector: max |a - r| / max |r| of
+    the row, as :func:`compare_arrays` on that row); the worst over the points, and the
+    largest ulp distance of any entry.  Vectorised over the points."""
+    a = np.asarray(actual, dtype=float)
+    r = np.asarray(reference, dtype=float)
+    diff = np.abs(a - r)
+    scale = np.abs(r).max(axis=1)
+    dmax = diff.max(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(scale > 0, dmax / np.where(scale > 0, scale, 1.0), np.where(dmax == 0, 0.0, np.inf))
+    worst = float(rel.max())
+    passed = bool(np.all(np.isfinite(a)) and np.all(np.isfinite(r)) and worst <= POINTWISE_RTOL)
+    return Comparison(name=name, method=method + "; relative per point, normwise", max_abs=float(diff.max()),
+                      max_rel=worst, max_ulp=float(ulp_distance(a.ravel(), r.ravel()).max()),
+                      tolerance=POINTWISE_RTOL, passed=passed)
 
 
 #: Samples of the CasADi-driven loop per ``mapaccum`` call (bounds its memory).
@@ -205,7 +205,9 @@ def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: Modul
     chained: dict[int, ca.Function] = {}
     for a in range(0, samples, _VM_BLOCK):
         m = min(_VM_BLOCK, samples - a)
-        f = chained.setdefault(m, sample.mapaccum("fjrm_sample_vm_acc", m))
+        if m not in chained:      # built once per block length (0.6 s each: not inside the loop)
+            chained[m] = sample.mapaccum("fjrm_sample_vm_acc", m)
+        f = chained[m]
         xs_out, tau_out = (np.asarray(v) for v in f(state, ts[None, a:a + m]))
         ys[a:a + m] = np.concatenate([state[:4 * n, None], xs_out[:4 * n, :-1]], axis=1).T
         taus[a:a + m] = tau_out.T
