@@ -5,8 +5,8 @@ Usage::
     python benchmarks/bench_reproduce.py [--out out/bench-reproduce]
 
 Prints the wall time and how it splits (simulations with their compilation, figures, the
-C cross-check that runs in parallel).  Target (README "Speed"): at most 60 s on this 2-core
-machine.  Exit status 1 when it is missed.
+C cross-check that runs in parallel).  Goal (issue 13, README "Speed"): at most 12 s on
+this 2-core machine, cross-checks unchanged and passing.  Exit status 1 when it is missed.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fjrm_cg.reproduce import run_reproduce  # noqa: E402
 
-TARGET_S = 60.0
+TARGET_S = 12.0
 
 
 def main() -> int:

@@ -76,7 +76,8 @@ def reproduce_specs(T: float = 10.0, dt: float = 1e-4) -> list[RunSpec]:
 def _run(spec: RunSpec, cache_dir: str | None) -> RunOutcome:
     sc = dataclasses.replace(ScenarioParams.section4(T=spec.T, dt=spec.dt), gains=spec.gains)
     started = time.perf_counter()
-    sim = Simulator(sc, build_controller(spec.controller, sc), cache_dir=cache_dir)
+    # Gains as runtime inputs: the Table 1 and 2 runs share DNISMCO's library (compiled once).
+    sim = Simulator(sc, build_controller(spec.controller, sc), cache_dir=cache_dir, runtime_gains=True)
     try:
         result = sim.run(stop_at_constraint=stops_at_constraint(spec.controller))
         error = None
@@ -184,20 +185,21 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
         futures = [pool.submit(_run, s, cache) for s in specs]
         outcomes = collect(futures, reporter.runs("Section 4 runs", len(futures)))
         sims_done = time.perf_counter()
+        # The figures are drawn here while the cross-check is still running in the pool.
+        results = {o.spec.key: o.result for o in outcomes if o.result is not None}
+        rows = {k: run_metrics(r) for k, r in results.items()}
+        t_fig = time.perf_counter()
+        comp = [(LABELS[k], results[k]) for k in ("dnismco",) + BASELINES if k in results]
+        t1 = [(lab, results[k]) for k, lab in (("dnismco", "original setting"), ("table1-first", "first resetting"),
+                                               ("table1-second", "second resetting")) if k in results]
+        t2 = [(lab, results[k]) for k, lab in (("dnismco", "original setting"), ("table2-first", "first resetting"),
+                                               ("table2-second", "second resetting")) if k in results]
+        reporter.stage("figures and tables")
+        figures = plot_reproduce_figures(comp, t1, t2, out) if comp else []
+        fig_s = time.perf_counter() - t_fig
         if xc_future is not None:
             reporter.stage("waiting for the C regeneration and cross-check")
         xc = xc_future.result() if xc_future is not None else None
-    results = {o.spec.key: o.result for o in outcomes if o.result is not None}
-    rows = {k: run_metrics(r) for k, r in results.items()}
-    t_fig = time.perf_counter()
-    comp = [(LABELS[k], results[k]) for k in ("dnismco",) + BASELINES if k in results]
-    t1 = [(lab, results[k]) for k, lab in (("dnismco", "original setting"), ("table1-first", "first resetting"),
-                                           ("table1-second", "second resetting")) if k in results]
-    t2 = [(lab, results[k]) for k, lab in (("dnismco", "original setting"), ("table2-first", "first resetting"),
-                                           ("table2-second", "second resetting")) if k in results]
-    reporter.stage("figures and tables")
-    figures = plot_reproduce_figures(comp, t1, t2, out) if comp else []
-    fig_s = time.perf_counter() - t_fig
     write_json_atomic(out / "comparison.json", {
         "passed": all(o.result is not None for o in outcomes),      # every run reached its horizon
         "T": T, "dt": dt, "settle_threshold": SETTLE_THRESHOLD,

@@ -54,10 +54,16 @@ class Simulator(LoopRunner):
         Make the simulated plant's tip masses and link inertias and the disturbance
         amplitudes runtime inputs of the compiled code, so that scenarios differing only in
         those share one library (Monte Carlo sweeps).  Results are the same.
+    runtime_gains : bool
+        Make the controller's runtime parameter vector (gains, Ts, nominal plant) a runtime
+        input of the compiled code, so that runs of one controller structure with different
+        gains share one library (the Table 1 and 2 resettings).  The results agree with the
+        baked ones to rounding (constants are no longer folded into the expressions).
     """
 
     def __init__(self, scenario: ScenarioParams, controller: Controller, *,
-                 cache_dir: Path | str | None = None, chunk_steps: int = 1000, uncertain: bool = False) -> None:
+                 cache_dir: Path | str | None = None, chunk_steps: int = 1000, uncertain: bool = False,
+                 runtime_gains: bool = False) -> None:
         if controller.n != scenario.n:
             raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
         n = scenario.n
@@ -70,6 +76,21 @@ class Simulator(LoopRunner):
         y0 = np.array(scenario.initial.vector)
         x0 = np.concatenate([y0, np.array(controller.init(0.0, y0)).ravel()])
         library = f"fjrm_sim_{controller.name}"
+        if runtime_gains:
+            if uncertain or controller.parametric is None:
+                raise ValueError("runtime_gains: needs a parametric controller and a certain plant")
+            par = controller.parametric
+            P = ca.SX.sym("pc", par.params.size)
+            with_p = _WithParams(par, P)
+            mon = ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, par.output(t, y, xi, P))    # no baked gain in the code
+            plant_model = build_plant(scenario.actual)
+            disturbance = build_disturbance(scenario.disturbance)
+            step = ca.Function("fjrm_rk4_step_g", [x, t, P],
+                               [rk4(lambda tt, xx: closed_loop_field(plant_model, with_p, disturbance, tt, xx),
+                                    t, x, scenario.dt), mon], ["x", "t", "p"], ["x_next", "mon"], {"cse": True})
+            self.loop = CompiledLoop(scenario, controller, step, dt=scenario.dt, x0=x0, library=library + "_g",
+                                     cache_dir=cache_dir, chunk_steps=chunk_steps, params=par.defaults_array())
+            return
         if not uncertain:
             f = build_closed_loop(build_plant(scenario.actual), controller, build_disturbance(scenario.disturbance))
             self.loop = CompiledLoop(scenario, controller, build_rk4_step(f, scenario.dt, monitor), dt=scenario.dt,
@@ -101,6 +122,15 @@ class Simulator(LoopRunner):
         out = copy.copy(self)
         out.loop = self.loop.rebound(scenario, theta)
         return out
+
+
+class _WithParams:
+    """A controller's laws with its parameter vector bound to a symbol: what
+    :func:`~symbolic.closed_loop.closed_loop_field` calls (``output``, ``dynamics``)."""
+
+    def __init__(self, parametric, P: ca.SX) -> None:
+        self.output = lambda t, y, xi: parametric.output(t, y, xi, P)
+        self.dynamics = lambda t, y, xi: parametric.dynamics(t, y, xi, P)
 
 
 def steps_per_second(result: SimulationResult) -> float:
