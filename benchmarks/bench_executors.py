@@ -12,6 +12,7 @@ target: both are interoperability paths, the numbers say what they cost.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import tempfile
 import time
@@ -62,6 +63,9 @@ def main() -> int:
             rows_d = run_sweep(["dnismco"], args.n, 1, T=args.T, cache_dir=cache, executor=client.get_executor())
             dask = time.perf_counter() - t0
         same = rows == rows_d
+        print(json.dumps({"benchmark": "executors", "nlsys_s": nlsys, "compiled_loop_s": compiled,
+                          "nlsys_ratio": nlsys / compiled, "sweep_n": args.n, "pool_s": pool, "dask_s": dask,
+                          "identical": same}))
         print(f"sweep --controller dnismco --n {args.n} --T {args.T:g}: default pool {pool:.1f} s "
               f"({args.n / pool:.1f} runs/s), local Dask cluster (2 workers) {dask:.1f} s ({args.n / dask:.1f} runs/s), "
               f"ratio {dask / pool:.2f}; results identical: {same}")
