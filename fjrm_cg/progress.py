@@ -105,11 +105,13 @@ def make_reporter(quiet: bool, stream: IO[str] | None = None) -> Reporter:
     return BarReporter(s) if getattr(s, "isatty", lambda: False)() else LineReporter(s)
 
 
-def collect(futures: Sequence[Future[T]], counter: Counter) -> list[T]:
-    """The futures' results in submission order, advancing ``counter`` as each completes."""
+def collect(futures: Sequence[Future[T]], counter: Counter, weights: Sequence[int] | None = None) -> list[T]:
+    """The futures' results in submission order, advancing ``counter`` as each completes (by
+    its weight: the runs a batch holds; default 1)."""
+    weight = {id(f): (1 if weights is None else int(w)) for f, w in zip(futures, weights or [1] * len(futures))}
     try:
-        for _ in as_completed(futures):
-            counter.advance()
+        for f in as_completed(futures):
+            counter.advance(weight[id(f)])
     finally:
         counter.close()
     return [f.result() for f in futures]

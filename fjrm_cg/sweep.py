@@ -114,7 +114,7 @@ def run_sweep(controllers: Sequence[str], n: int, seed: int, *, T: float | None 
     batches = [(c, indexed[i:i + size]) for c in names for i in range(0, len(indexed), size)]
     with study_pool(executor, len(batches)) as pool:
         futures = [pool.submit(_run, c, b, cache) for c, b in batches]
-        done = collect(futures, reporter.runs("sweep batches", len(futures)))
+        done = collect(futures, reporter.runs("sweep runs", len(names) * len(indexed)), [len(b) for _, b in batches])
     return [row for rows in done for row in rows]
 
 
