@@ -5,7 +5,7 @@ Usage::
 
     python benchmarks/bench_executors.py [--n 400] [--T 10] [--nlsys-T 0.2]
 
-Prints the wall time of each and the ratios (README "python-control and executors").  No
+Prints the wall time of each and the ratios (docs/study.md "python-control and executors").  No
 target: both are interoperability paths, the numbers say what they cost.
 """
 

@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_reproduce.py [--out out/bench-reproduce]
 
 Prints the wall time and how it splits (simulations with their compilation, figures, the
-C cross-check that runs in parallel).  Goal (issue 13, README "Speed"): at most 12 s on
+C cross-check that runs in parallel).  Goal (issue 13, docs/performance.md "Speed"): at most 12 s on
 this 2-core machine, cross-checks unchanged and passing.  Exit status 1 when it is missed.
 """
 

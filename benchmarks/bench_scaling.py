@@ -10,7 +10,7 @@ generation + gcc seconds of the compiled simulator, its steps per second on a 1 
 the C step's median nanoseconds (runtime parameters, -O3).  Then the growth exponent of each
 against n (least squares on log-log) and a log-log figure.  Peer: the n^3 of the mass-matrix
 solve.  One JSON line per n and one for the fit, so the README table is regenerated, not
-typed (README "Scaling with the number of links").
+typed (docs/performance.md "Scaling with the number of links").
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_simulator.py [--numpy-steps 2000] [--repeats 3]
 
 Prints the steps per second of both on the Section 4 run (2 links, dt = 1e-4 s), their
-ratio, and the wall time of the 10 s run after compilation.  Targets (README "Speed"): ratio
+ratio, and the wall time of the 10 s run after compilation.  Targets (docs/performance.md "Speed"): ratio
 >= 200 and the 10 s run under 2 s.  Exit status 1 when a target is missed.
 """
 

@@ -39,7 +39,7 @@ from symbolic import ScenarioParams  # noqa: E402
 from symbolic import blocks as B  # noqa: E402
 from verification.numpy_oracle import FamilyOracle  # noqa: E402
 
-#: Goals of issue 10 on this machine (README "Speed"): the prepared runtime-parameter step and
+#: Goals of issue 10 on this machine (docs/performance.md "Speed"): the prepared runtime-parameter step and
 #: the baked step.
 RUNTIME_GOAL_NS = 250.0
 BAKED_GOAL_NS = 200.0

@@ -10,7 +10,7 @@ __all__ = ["source_text"]
 
 def _finite_fn(R: str, largest: str) -> str:
     # No <math.h>: v * 0 is 0 for every finite v and NaN for +-Inf and NaN (IEEE 754; the module
-    # is never built with -ffast-math, README "The generated C"), and a NaN survives any sum.
+    # is never built with -ffast-math, docs/c-module.md "The generated C"), and a NaN survives any sum.
     # Eight independent sums, no branch per value: the compiler keeps them in vector registers.
     # A branch per value made these checks 40% of the step's instructions (callgrind, issue 10).
     del largest
@@ -58,7 +58,7 @@ int {px}_param_index(const char *name) {{
 def source_text(spec: ModuleSpec) -> str:
     """The text of ``<prefix>.c``: init, step (and prepare, step_prepared with runtime
     parameters), default parameters, parameter lookup and status strings around the kernels."""
-    # The kernel's work arrays, on the stack of every API function (README "The generated C").
+    # The kernel's work arrays, on the stack of every API function (docs/c-module.md "The generated C").
     kernel_work = ("  const casadi_real *arg[K_SZ_ARG];\n  casadi_real *res[K_SZ_RES];\n"
                    "  casadi_int iw[K_SZ_IW];\n  casadi_real w[K_SZ_W];\n")
     P = spec.prefix.upper()

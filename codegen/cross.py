@@ -3,7 +3,7 @@ package), and what it costs there: section sizes read from the objects' ELF head
 worst stack frame from clang's stack-usage file.
 
 The module's API and kernels include no C library header, so the same sources build for a
-Linux target and for a bare-metal Cortex-M4F (README "Deployment").  Nothing here knows about
+Linux target and for a bare-metal Cortex-M4F (docs/deployment.md "Deployment").  Nothing here knows about
 robots; nothing prints, changes directory or uses a shell.
 """
 

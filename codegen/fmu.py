@@ -1,7 +1,7 @@
 """FMI 2.0 co-simulation FMUs around generated C: the controller module (a sampled-data step
 with direct feedthrough) and a plant stepper ``(x, u, t, h) -> x_next``.
 
-Semantics of the controller FMU (README "FMU"): inputs set at t_k give the output at t_k
+Semantics of the controller FMU (docs/deployment.md "FMU"): inputs set at t_k give the output at t_k
 (the output depends directly on the inputs); ``fmi2DoStep(t_k, Ts)`` then advances the
 internal state by one sample.  The communication step must equal the module's sample time.
 A non-zero status of the module's step becomes ``fmi2Error``, with the module's status

@@ -5,7 +5,7 @@ single precision throughout (float literals, ``expf``/``sinf``/..., no promotion
 CasADi's ``casadi_real`` option changes the storage type only: its code keeps double
 literals and calls ``exp`` on floats, which ``-Wdouble-promotion -Wfloat-conversion`` reject.
 :func:`convert_kernels` rewrites both, and declares the libm functions the code calls, so the
-kernels build without any C library header (``include_math=False``; README "Deployment").
+kernels build without any C library header (``include_math=False``; docs/deployment.md "Deployment").
 """
 
 from __future__ import annotations
@@ -130,6 +130,6 @@ def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
     if anchor not in text:
         raise CodegenError("convert_kernels: the casadi_int definition was not found in the generated code")
     decl = ("\n/* libm functions the kernels call, declared here so that no C library header is needed\n"
-            " * (bare-metal targets); link with the target's libm (README \"Deployment\"). */\n"
+            " * (bare-metal targets); link with the target's libm (docs/deployment.md). */\n"
             + libm_declarations(calls, real))
     return text.replace(anchor, anchor + decl, 1), calls

@@ -135,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
                           f"manifest: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross extra)")
     gen.add_argument("--real", choices=tuple(REALS), default="double",
                      help="floating-point type of storage and arithmetic (float: single precision, prefix "
-                          "fjrm_<controller>_f32, folder <controller>_f32; README \"Deployment\")")
+                          "fjrm_<controller>_f32, folder <controller>_f32; docs/deployment.md)")
 
     fm = sub.add_parser("fmu", parents=[common],
                         help="export the controller and its plant as FMI 2.0 co-simulation FMUs, validate them with "
@@ -162,7 +162,7 @@ def build_parser() -> argparse.ArgumentParser:
     xc.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
     xc.add_argument("--real", choices=tuple(REALS), default="double",
                     help="float: the single-precision module against the double one instead (pointwise drift, "
-                         "closed loops at each --float-ts, the share of the measurement's rounding; README \"float32\")")
+                         "closed loops at each --float-ts, the share of the measurement's rounding; docs/deployment.md \"float32\")")
     xc.add_argument("--float-ts", default=f"{FLOAT_STUDY_TS[0]:g},{FLOAT_STUDY_TS[1]:g}",
                     help="with --real float: comma list of sample times of the closed loops [s] (default: the "
                          "scenario's Ts and the deployment study's largest, 3e-4 s)")
@@ -208,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     ver.add_argument("--design", action="store_true",
                      help="instead of the report: search (IPOPT) the gains that maximise the smallest normalised "
-                          "margin of the evaluable conditions, then simulate them (README \"Verification\")")
+                          "margin of the evaluable conditions, then simulate them (docs/verification.md)")
     ver.add_argument("--drop", action="append", default=[], metavar="KEY",
                      help="with --design: leave condition KEY out (repeatable), e.g. --drop 71.1")
     return parser
@@ -466,7 +466,7 @@ def _crosscheck(args: argparse.Namespace) -> int:
     if args.real == "float":
         return _float_crosscheck(args, scenario, controller)
     # Every horizon follows --T when it is given; else the closed loops run the scenario's T
-    # and the sampled-vs-continuous criterion a 10 s run (README "Cross-checks").
+    # and the sampled-vs-continuous criterion a 10 s run (docs/c-module.md "Cross-checks").
     records = run_crosscheck(controller, scenario, work=args.out / "build", count=args.count,
                              cache_dir=args.cache, reporter=_reporter(args),
                              full_horizon=args.T if args.T is not None else 10.0)
@@ -606,7 +606,7 @@ def _deploy_study(args: argparse.Namespace) -> int:
 _COMMANDS = {"scenario": _scenario_cmd, "simulate": _simulate, "codegen": _codegen, "crosscheck": _crosscheck,
              "fmu": _fmu, "claims": _claims,
              "deploy-study": _deploy_study, "verify": _verify, "reproduce": _reproduce, "sweep": _sweep}
-#: Commands whose --out folder holds one whole run (README "Faults tried").
+#: Commands whose --out folder holds one whole run (docs/reliability.md "Faults tried").
 _RUN_FOLDER_COMMANDS = frozenset({"simulate", "crosscheck", "fmu", "claims", "deploy-study", "verify", "reproduce", "sweep"})
 #: Exit status after SIGINT (128 + SIGINT), as shells report it.
 EXIT_INTERRUPTED = 130

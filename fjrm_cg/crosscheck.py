@@ -35,10 +35,10 @@ __all__ = ["POINTWISE_RTOL", "LOOP_RTOL", "SAMPLED_VS_CONTINUOUS", "POINTWISE_SE
 
 #: Compiled C and CasADi's virtual machine evaluate the same expression graph in IEEE
 #: double; differences come from operation order and libm only (a few ulp): 1e-12 relative
-#: is the cross-check bound of README "Cross-checks" and leaves ~1e3 ulp of headroom.
+#: is the cross-check bound of docs/c-module.md "Cross-checks" and leaves ~1e3 ulp of headroom.
 POINTWISE_RTOL = 1e-12
 #: Over 100,000 samples of a strongly damped loop, rounding differences stay small: the
-#: bound of README "Cross-checks", 1e-9 relative to each signal's range.
+#: bound of docs/c-module.md "Cross-checks", 1e-9 relative to each signal's range.
 LOOP_RTOL = 1e-9
 #: The sampled-data run at the scenario's Ts (Section 4: 1e-4 s) must reproduce the continuous tail error
 #: within 10%.

@@ -1,5 +1,5 @@
 """The paper's Figs 3-12 (tracking, position and velocity errors, torques) from runs
-(README "Figures").
+(docs/study.md "Figures").
 
 Errors and torques are drawn from every integration step, reduced to a min/max envelope per
 pixel column (:class:`~fjrm_cg.metrics.Envelope`), so every peak shows and files stay

@@ -1,4 +1,4 @@
-"""The single-precision module against the double one (issue 10, README "Deployment"):
+"""The single-precision module against the double one (issue 10, docs/deployment.md "Deployment"):
 pointwise drift of torque and next state, and the closed loop with the float controller.
 
 Both modules get the same inputs (rounded to float once, so that the records measure the
@@ -28,7 +28,7 @@ __all__ = ["FLOAT_TAU_BOUND", "FLOAT_STATE_BOUND", "FLOAT_LOOP_TAIL", "FLOAT_STU
 #: Stated bound of the worst pointwise relative error (normwise per point) of the float torque
 #: against the double one at 10,000 seeded points: float's unit roundoff is 6e-8, and the
 #: filter derivatives (33), (35) divide differences of rounded numbers by zeta = 1e-4 s; measured
-#: 5.6e-6 on 2026-12-14 (README "float32"), so 1e-4 leaves a factor 18.
+#: 5.6e-6 on 2026-12-14 (docs/deployment.md "float32"), so 1e-4 leaves a factor 18.
 FLOAT_TAU_BOUND = 1e-4
 #: The same for the next internal state: measured 1.2e-6, bound 1e-5 (a factor 8).
 FLOAT_STATE_BOUND = 1e-5

@@ -1,4 +1,4 @@
-"""The FMUs of a scenario's controller (issue 10, README "FMU"): export, fmpy validation, the
+"""The FMUs of a scenario's controller (issue 10, docs/deployment.md "FMU"): export, fmpy validation, the
 controller FMU replayed against the C API, and the two FMUs co-simulated by a small fmpy
 master against the project's own sampled-data run.
 

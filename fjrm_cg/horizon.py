@@ -1,4 +1,4 @@
-"""Claims that survive a change of horizon (issue 11, README "The comparison study"): every
+"""Claims that survive a change of horizon (issue 11, docs/study.md "The comparison study"): every
 claim of comparisons I-VI decided on the paper's window (the second half of a 10 s run), on
 later windows of a longer run, and on each of the sweep's uncertain plants.
 

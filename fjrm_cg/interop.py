@@ -1,4 +1,4 @@
-"""python-control systems of the sampled controller and the plant (README "python-control").
+"""python-control systems of the sampled controller and the plant (docs/study.md "python-control").
 
 ``as_nlsys`` wraps the controller's one-sample CasADi step as a discrete-time
 ``control.NonlinearIOSystem``; ``plant_nlsys`` wraps the plant over one sample (RK4

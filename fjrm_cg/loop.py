@@ -1,5 +1,5 @@
 """The compiled loop: a step Function chained by ``mapaccum`` into chunks, generated as C,
-compiled, and run chunk by chunk with every step checked (README "fjrm-cg simulate")."""
+compiled, and run chunk by chunk with every step checked (docs/getting-started.md "fjrm-cg simulate")."""
 
 from __future__ import annotations
 
@@ -80,7 +80,7 @@ class CompiledLoop:
         self.dt = dt
         if not (math.isfinite(dt) and dt > 0 and scenario.T / dt <= MAX_STEPS):
             raise ParameterError(f"step {dt:g} s over T = {scenario.T:g} s: {scenario.T / dt:.3g} steps, at most "
-                                 f"{MAX_STEPS:.0e} allowed (README \"Faults tried\")")
+                                 f"{MAX_STEPS:.0e} allowed (docs/reliability.md)")
         self.steps = int(round(scenario.T / dt))
         self._x0 = np.asarray(x0, dtype=float)
         self._reference = build_reference(scenario.reference)
@@ -95,7 +95,7 @@ class CompiledLoop:
         need = rows * (1 + 5 * scenario.n) * 8
         if need > MAX_RECORD_BYTES:
             raise ParameterError(f"T = {scenario.T:g} s at dt = {dt:g} s records {rows} rows ({need / 1e9:.3g} GB), "
-                                 f"more than the {MAX_RECORD_BYTES / 1e9:g} GB allowed (README \"Faults tried\"); "
+                                 f"more than the {MAX_RECORD_BYTES / 1e9:g} GB allowed (docs/reliability.md); "
                                  "lower T")
         self.nx = step.size1_in(0)
         # Without parameters a 1-entry dummy keeps every signature the same (CasADi's code for

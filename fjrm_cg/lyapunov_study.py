@@ -1,4 +1,4 @@
-"""The theorem's conclusion along real trajectories (issue 11, README "Verification"): the terms
+"""The theorem's conclusion along real trajectories (issue 11, docs/verification.md "Verification"): the terms
 of V3 (52) and its exact derivative along the Section 4 run of DNISMCO and of each baseline of
 its family, the frontier of (81) (for each vartheta the smallest N with dV3/dt <= -vartheta V3 + N
 over the run), the bound on |e| that it implies, against the measured tail error; and the

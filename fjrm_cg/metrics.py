@@ -15,7 +15,7 @@ __all__ = ["Metrics", "MetricsAccumulator", "SimulationResult", "Envelope", "Env
 #: |e_i| below this for the rest of the run counts as converged [rad].
 SETTLE_THRESHOLD = 1e-3
 
-#: Columns of an envelope: about one per pixel of a figure's axes (README "Figures").
+#: Columns of an envelope: about one per pixel of a figure's axes (docs/study.md "Figures").
 ENVELOPE_BINS = 1000
 #: The signals an envelope holds, in order, n columns each.
 ENVELOPE_SIGNALS = ("e", "de", "tau")

@@ -1,5 +1,5 @@
 """The process pool of the studies: no more workers than tasks, and workers that end with
-their parent (README "Faults tried": a killed ``reproduce`` leaves no orphan)."""
+their parent (docs/reliability.md "Faults tried": a killed ``reproduce`` leaves no orphan)."""
 
 from __future__ import annotations
 

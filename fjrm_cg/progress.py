@@ -1,6 +1,6 @@
 """Progress of the long commands: a tqdm bar on a terminal (runs done/total, ETA), one plain
 line per stage otherwise, nothing when quiet.  Library functions take a reporter and never
-print themselves; the CLI chooses which (README "fjrm-cg simulate", "--quiet")."""
+print themselves; the CLI chooses which (docs/getting-started.md "fjrm-cg simulate", "--quiet")."""
 
 from __future__ import annotations
 

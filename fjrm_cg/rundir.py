@@ -1,4 +1,4 @@
-"""All-or-nothing output folders (README "Faults tried").
+"""All-or-nothing output folders (docs/reliability.md "Faults tried").
 
 A command writes into a temporary sibling of its ``--out`` folder; when the run is complete
 (or has failed and written its failure record) the sibling gets a ``run.json`` manifest,

@@ -4,7 +4,7 @@ The keys are the fields of :class:`~symbolic.params.ScenarioParams` and of its r
 the reader and the writer derive from the parameter declarations
 (:mod:`symbolic.declare`): a new field is read, validated and written with no edit here.
 ``fjrm-cg scenario --show section4`` prints the Section 4 file with every unit and equation
-number as a comment (README "Your own robot").
+number as a comment (docs/robot.md "Your own robot").
 """
 
 from __future__ import annotations
@@ -159,7 +159,7 @@ def scenario_text(scenario: ScenarioParams, *, title: str | None = None) -> str:
     lines = [f"# fjrm-cg scenario file: {title or _value(scenario.name)}",
              "# Check it with `fjrm-cg scenario --check FILE`; every command takes `--scenario FILE`.",
              "# SI units. Per-joint keys take a list with one number per joint (or one number for all).",
-             "# Equation numbers are the paper's (Wen et al.); README \"Your own robot\" walks through it.",
+             "# Equation numbers are the paper's (Wen et al.); docs/robot.md walks through it.",
              ""]
     lines += _lines(scenario, {"controller": f"; one of: {', '.join(CONTROLLER_NAMES)}"})
     for name, p in declarations(scenario):

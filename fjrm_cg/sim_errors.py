@@ -16,7 +16,7 @@ class SimulationError(RuntimeError):
 
 
 class ConstraintViolation(SimulationError):
-    """|e_i| reached ka_i: the BLF law (21) is undefined from there on."""
+    """``|e_i|`` reached ka_i: the BLF law (21) is undefined from there on."""
 
 
 class Divergence(SimulationError):

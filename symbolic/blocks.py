@@ -121,7 +121,7 @@ def rbf_basis(z: Vec, centres: np.ndarray, b: float | ca.SX) -> Vec:
 #: The shared-centre recurrence is used only where the spread of the centres is small against
 #: the width: sqrt(dim) * max|mu_k - mu_mid| <= RBF_RECURRENCE_REACH * b.  Then a basis value the
 #: recurrence could lose to underflow of its middle factor is below 1e-200 in exact arithmetic
-#: (README "The faster step"), and the parameter check enforces the bound at run time.
+#: (docs/c-module.md "The faster step"), and the parameter check enforces the bound at run time.
 RBF_RECURRENCE_REACH = 8.0
 
 
@@ -142,7 +142,7 @@ def rbf_recurrence_limit(dim: int, nodes: int, span: tuple[float, float], b_valu
     if not b_value > bound:
         raise ParameterError(f"{owner}.b = {b_value!r}: must be > {bound:.6g} = sqrt({dim}) max|mu_k - mu_mid| / "
                              f"{RBF_RECURRENCE_REACH:g} for centre_span {tuple(span)} and {nodes} nodes "
-                             "(the RBF recurrence's domain, README \"The faster step\")")
+                             "(the RBF recurrence's domain, docs/c-module.md \"The RBF basis by recurrence\")")
     return (f"b > {bound!r} (RBF recurrence domain)", b - bound)
 
 

@@ -15,7 +15,7 @@ sample time; :func:`dnismco_param_layout`).  The simulation Functions are these 
 with the parameter values substituted (CasADi folds the constants).
 
 The same construction gives the baselines that differ from DNISMCO in one ingredient
-(:class:`Variant`, README "The baselines"): LSS (no integral terms), NNC (no disturbance observer),
+(:class:`Variant`, docs/study.md "The baselines"): LSS (no integral terms), NNC (no disturbance observer),
 NN-TSMD (a terminal sliding-mode disturbance observer instead of the DO) and SNNC (one
 lumped RBFNN per joint instead of the matrices C_NN, G_NN).  Their state blocks differ
 accordingly: SNNC has ``W_S`` (n*l) instead of ``W_C``, ``W_G``; NNC has no ``p``; NN-TSMD

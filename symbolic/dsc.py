@@ -1,5 +1,5 @@
 """DSC baseline (comparison II): classical fourth-order backstepping with dynamic-surface
-filters, ref [26] as reconstructed in README "The baselines".
+filters, ref [26] as reconstructed in docs/study.md "The baselines".
 
 Errors and virtual controls (per joint; K, Jm diagonal; M_no the nominal inertia):
 

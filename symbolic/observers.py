@@ -96,7 +96,7 @@ class _NoObserver(Observer):
 
 
 class _TerminalSlidingModeObserver(Observer):
-    """NN-TSMD's observer (README "The baselines", ref [22]):
+    """NN-TSMD's observer (docs/study.md "The baselines", ref [22]):
 
         d zeta/dt = nominal accel + nu, z = dq - zeta, s_o = z + beta int sig^(p/q)(z),
         nu = beta sig^(p/q)(z) + (l_d + eta_o) sign(s_o), Delta_hat = nu.

@@ -51,7 +51,7 @@ def _positive_factor(owner: str, name: str, value: float) -> None:
 
 @dataclass(frozen=True, kw_only=True)
 class PlantParams(Record):
-    """Planar n-link flexible-joint robot of README "Readings of the paper" (eq. (1)-(2)).
+    """Planar n-link flexible-joint robot of docs/readings.md "Readings of the paper" (eq. (1)-(2)).
 
     Point masses at the link tips, link inertia ``J[k]`` added to the k-th
     diagonal entry of M, linear joint springs, diagonal motor inertias.
@@ -245,7 +245,7 @@ class DnismcoGains(Record):
 
 @dataclass(frozen=True, kw_only=True)
 class TsmdoGains(Record):
-    """Terminal sliding-mode disturbance observer of NN-TSMD (README "The baselines", ref [22]); ours."""
+    """Terminal sliding-mode disturbance observer of NN-TSMD (docs/study.md "The baselines", ref [22]); ours."""
 
     beta_o: float = param(REAL, 50.0, doc="TSMDO gain beta", unit="1/s^(2 - p/q)", lower=0.0, runtime=True)
     power_o: float = param(REAL, 0.6, doc="TSMDO fractional power p/q", lower=0.0, upper=1.0, runtime=True)

@@ -4,7 +4,7 @@ Each :class:`ControllerEntry` holds the controller's builder (from a
 :class:`~symbolic.params.ScenarioParams`), its display label, whether its runs stop at the BLF
 limit, the sampled-data update input models it offers, its parameter records and the text of
 its C guard error.  ``dnismco`` is the paper's controller; ``lss``, ``dsc``, ``nnc``,
-``nn_tsmd`` and ``snnc`` are the Section 4 baselines as reconstructed in README "The baselines"
+``nn_tsmd`` and ``snnc`` are the Section 4 baselines as reconstructed in docs/study.md "The baselines"
 (``nn-tsmd`` is accepted for ``nn_tsmd``).
 """
 
@@ -41,7 +41,7 @@ class ControllerEntry:
     builder : callable
         ``(scenario, hold, Ts) -> Controller``.
     stops_at_constraint : bool
-        Whether |e_i| >= ka_i ends a run (the BLF term (21) is undefined there).
+        Whether ``|e_i| >= ka_i`` ends a run (the BLF term (21) is undefined there).
     holds : tuple of str
         The sampled-data update input models it offers (:data:`~symbolic.dnismco.HOLDS`).
     records : tuple of type

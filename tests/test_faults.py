@@ -1,4 +1,4 @@
-"""Fault injection (README "Faults tried"): damaged caches, unusable output folders, a failure
+"""Fault injection (docs/reliability.md "Faults tried"): damaged caches, unusable output folders, a failure
 at every file replacement, signals, absurd horizons, wrong types.  No run leaves a folder
 whose run.json disagrees with its files."""
 

@@ -51,5 +51,5 @@ def test_float_closed_loop_tracks_like_double(section4, tmp_path):
     assert loop.float_status == 0 and loop.passed, loop
     for f, d in zip(loop.tail_max_e_float, loop.tail_max_e_double):
         assert abs(f - d) <= FLOAT_LOOP_TAIL * d
-    # the torque is where float shows (README "float32"): it differs, by far more than rounding
+    # the torque is where float shows (docs/deployment.md "float32"): it differs, by far more than rounding
     assert loop.tail_tau_difference > 1e-3 * loop.tail_tau_double

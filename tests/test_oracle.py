@@ -9,7 +9,7 @@ from symbolic import DNISMCO_SIGNALS, ScenarioParams, build_dnismco, build_plant
 from verification.numpy_oracle import FamilyOracle, plant_ode, reference
 
 #: Two independent double-precision evaluations of the same formulas differ by rounding
-#: only; 1e-10 relative (README "Verification in the test suite") is still ~1e6 ulp of headroom.
+#: only; 1e-10 relative (docs/verification.md "Verification in the test suite") is still ~1e6 ulp of headroom.
 ORACLE_RTOL = 1e-10
 SAMPLES = 300
 

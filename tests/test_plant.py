@@ -17,7 +17,7 @@ from verification.numpy_oracle import section4_C, section4_G, section4_M
 #: The printed formulas and the kinematic construction agree to rounding: |M| ~ 10, so
 #: 1e-12 absolute is ~100 ulp.
 FORMULA_TOL = 1e-12
-#: RK4 at dt = 1e-4 s drifts the energy by ~1e-10 relative over 2 s; the bound is 1e-6 (README "Verification in the test suite").
+#: RK4 at dt = 1e-4 s drifts the energy by ~1e-10 relative over 2 s; the bound is 1e-6 (docs/verification.md "Verification in the test suite").
 ENERGY_TOL = 1e-6
 
 

@@ -15,7 +15,7 @@ TAIL_ERROR_BOUND = 1e-4
 #: Runtime and compiled-in plant parameters: same closed loop up to rounding, held to the
 #: 1e-9 relative bound the C cross-check uses for closed loops.
 UNCERTAIN_RTOL = 1e-9
-#: Halving dt may change tail_max_abs_e by less than this fraction (README "Verification in the test suite").
+#: Halving dt may change tail_max_abs_e by less than this fraction (docs/verification.md "Verification in the test suite").
 DT_CONVERGENCE = 0.05
 
 

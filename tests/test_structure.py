@@ -1,4 +1,4 @@
-"""The import graph of README "Layout", enforced: imports point down only, never up."""
+"""The import graph of docs/layout.md "Layout", enforced: imports point down only, never up."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 OURS = ("symbolic", "codegen", "verification", "fjrm_cg", "benchmarks")
 
-#: What each layer may import of ours (itself always).  README "Layout" shows the same graph.
+#: What each layer may import of ours (itself always).  docs/layout.md "Layout" shows the same graph.
 ALLOWED = {
     "symbolic": set(),
     "codegen": set(),
@@ -54,7 +54,7 @@ def test_the_graph_is_what_the_code_does():
 
 
 def test_readme_layout_table_names_every_module():
-    """Every module of the packages appears in README "Layout" (by path or in a shared row)."""
+    """Every module of the packages appears in docs/layout.md "Layout" (by path or in a shared row)."""
     text = (REPO / "README.md").read_text()
     layout = text.split("## Layout", 1)[1].split("\n## ", 1)[0]
     missing = []

@@ -237,7 +237,7 @@ CONDITIONS: tuple[Condition, ...] = (
 
 
 #: The other readings of the uncertain conditions: the display's where it differs from the
-#: condition as printed, and the plain reading of 71.1 (README "Verification").
+#: condition as printed, and the plain reading of 71.1 (docs/verification.md "Verification").
 ALTERNATIVE_READINGS: dict[str, Condition] = {
     "65.5": Condition("65.5", "(65)", "lambda_min(I/(2 zeta2) - I/(2 zeta1^2 zeta2) - I/(2 zeta1 zeta2) - I/2 - Jm/2) "
                       ">= k1 - k2/2", "the display's reading: 1/(2 zeta2) where the condition has 1/(2 zeta1)", True,

@@ -8,7 +8,7 @@ written here from the paper's definitions (the basis by the plain formula (7)-(9
 from (43)-(44), the filter estimates from (33), (35), the observer estimate from (46)), never
 with the controller's own signals for the quantity under test.
 
-Operational choices where the paper leaves quantities undefined (README "Verification"):
+Operational choices where the paper leaves quantities undefined (docs/verification.md "Verification"):
 
 - the ideal weights W* of (53) are constants; the identities hold for any constant W*, so the
   checks draw them at random; the trajectory study uses the least-squares weights that best fit

@@ -153,7 +153,7 @@ def rbf_basis(z: np.ndarray, mu: np.ndarray, b: float) -> np.ndarray:
 @dataclass(frozen=True)
 class FamilyOracle:
     """DNISMCO and the baselines of its family written directly in numpy from (5), (21),
-    (38)-(49), (25), (33)-(36) and README "The baselines", independent of the CasADi code:
+    (38)-(49), (25), (33)-(36) and docs/study.md "The baselines", independent of the CasADi code:
 
     ``dnismco``; LSS (s = de + k1 e, s_m = de_m + k1 e_m, no integral terms); NNC
     (tauD_hat = 0); NN-TSMD (terminal sliding-mode observer instead of the DO); SNNC (one

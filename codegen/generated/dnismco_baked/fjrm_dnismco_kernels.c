@@ -28,7 +28,7 @@ extern "C" {
 #endif
 
 /* libm functions the kernels call, declared here so that no C library header is needed
- * (bare-metal targets); link with the target's libm (README "Deployment"). */
+ * (bare-metal targets); link with the target's libm (docs/deployment.md). */
 double cos(double);
 double exp(double);
 double expm1(double);

@@ -28,7 +28,7 @@ extern "C" {
 #endif
 
 /* libm functions the kernels call, declared here so that no C library header is needed
- * (bare-metal targets); link with the target's libm (README "Deployment"). */
+ * (bare-metal targets); link with the target's libm (docs/deployment.md). */
 float cosf(float);
 float expf(float);
 float expm1f(float);
