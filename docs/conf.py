@@ -24,7 +24,8 @@ autodoc_member_order = "bysource"
 autodoc_typehints = "none"               # the numpydoc sections give the types
 
 
-_EQ = re.compile(r"\((\d{1,2})\)")
+#: An equation number: "(49)", not the argument of "p(0)".
+_EQ = re.compile(r"(?<![\w])\((\d{1,2})\)")
 
 
 def _equation_table() -> str:
@@ -38,9 +39,11 @@ def _equation_table() -> str:
             if not (inspect.isfunction(obj) and obj.__doc__):
                 continue
             first = obj.__doc__.strip().split("\n\n", 1)[0].replace("\n", " ")
-            eqs = sorted({int(m) for m in _EQ.findall(first)})
+            eqs = sorted({int(m) for m in _EQ.findall(first)} - {0})
             if eqs and obj.__module__.startswith("symbolic"):
-                rows.append((eqs, f"{obj.__module__}.{obj.__qualname__}", first.replace("|", "\\|")))
+                # the name the API page documents it under: the package's, else the module's
+                target = f"symbolic.{name}" if name in symbolic.__all__ else f"{obj.__module__}.{obj.__qualname__}"
+                rows.append((eqs, target, first.replace("|", "\\|")))
     rows.sort()
     seen, lines = set(), ["| equations | function | what it computes |", "| --- | --- | --- |"]
     for eqs, target, doc in rows:
