@@ -72,7 +72,7 @@ def iss_surface(de: Vec, e: Vec, int_e: Vec, k1: float, k2: float) -> Vec:
 
 
 def blf_psi(e: Vec, ka: Sequence[float] | ca.DM) -> Vec:
-    """BLF term Psi of eq. (21): Psi_i = e_i / (ka_i^2 - e_i^2), defined for |e_i| < ka_i."""
+    """BLF term Psi of eq. (21): Psi_i = e_i / (ka_i^2 - e_i^2), defined for ``|e_i| < ka_i``."""
     ka = column(ka)
     return e / (ka ** 2 - e ** 2)
 
@@ -99,7 +99,7 @@ def rbf_nodes(nodes: int, span: tuple[float, float]) -> np.ndarray:
 
 
 def rbf_basis(z: Vec, centres: np.ndarray, b: float | ca.SX) -> Vec:
-    """Gaussian basis vector h(z) of eq. (7)-(9): h_k = exp(-|z - c_k|^2 / (2 b^2)).
+    """Gaussian basis vector h(z) of eq. (7)-(9): ``h_k = exp(-|z - c_k|^2 / (2 b^2))``.
 
     Parameters
     ----------
@@ -151,7 +151,7 @@ def rbf_basis_shared(z: Vec, mu: np.ndarray, b: float | ca.SX) -> Vec:
     evenly spaced mu_k, by a recurrence that needs two exp calls instead of one per node.
 
     With s = sum(z) and the middle node m,
-    h_k = exp(-|z - mu_k 1|^2 / (2 b^2)) and h_{k+1} / h_k = exp(d s / b^2) exp(-dim (mu_{k+1}^2 - mu_k^2) / (2 b^2)),
+    ``h_k = exp(-|z - mu_k 1|^2 / (2 b^2))`` and ``h_{k+1} / h_k = exp(d s / b^2) exp(-dim (mu_{k+1}^2 - mu_k^2) / (2 b^2))``,
     d = mu_{k+1} - mu_k, so h_m takes one exp, the up ratio one and the down ratio its inverse; the second
     factor depends only on the parameters (computed once by the module's prepare step).
     Exact in real arithmetic; in floating point within a few ulp per node of the direct formula
@@ -293,7 +293,7 @@ def filter_cascade_foh(a: Vec, b: Vec, u: Vec, u_prev: Vec, zeta1: float | ca.SX
 
     With w = (u - a)/zeta1 (the estimate of du/dt): dw/ds = (v - w)/zeta1, so
     w(s) = v + (w(0) - v) e^{-s/zeta1}, a = u(s) - zeta1 w(s), and
-    b(Ts) = e^{-Ts/zeta2} b + (1 - e^{-Ts/zeta2}) v + (w(0) - v) Ts max(E1, E2) phi(-|1/zeta2 - 1/zeta1| Ts) / zeta2.
+    ``b(Ts) = e^{-Ts/zeta2} b + (1 - e^{-Ts/zeta2}) v + (w(0) - v) Ts max(E1, E2) phi(-|1/zeta2 - 1/zeta1| Ts) / zeta2``.
     The coefficients of a and b are e^{-Ts/zeta1} and e^{-Ts/zeta2}: stable for every Ts > 0.
     A ramp input is reproduced exactly (no lag bias of the held-input update).
     """
@@ -334,7 +334,7 @@ def filter_cascade_zoh(a: Vec, b: Vec, u: Vec, zeta1: float | ca.SX, zeta2: floa
     zeta1 da/dt = u - a;  zeta2 db/dt = (u - a)/zeta1 - b.  With v0 = (u - a(0))/zeta1,
     a(Ts) = e^{-Ts/zeta1} a + (1 - e^{-Ts/zeta1}) u and
     b(Ts) = e^{-Ts/zeta2} b + v0/zeta2 (e^{-Ts/zeta1} - e^{-Ts/zeta2}) / (1/zeta2 - 1/zeta1),
-    the last fraction written as Ts max(E1, E2) phi(-|1/zeta2 - 1/zeta1| Ts), which is
+    the last fraction written as ``Ts max(E1, E2) phi(-|1/zeta2 - 1/zeta1| Ts)``, which is
     finite and accurate for zeta1 = zeta2 (the paper's case) and for any Ts > 0.
     """
     l1 = 1 / zeta1
