@@ -22,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from codegen.cross import TARGETS, elf_sizes, cross_compile, zig_command  # noqa: E402
+from codegen.cross import TARGETS, cross_compile, elf_sizes, stack_frames, worst_frame, zig_command  # noqa: E402
 from codegen.spec import MODULE_FLAGS  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
 from fjrm_cg.cmodule import generate_controller_module, module_prefix  # noqa: E402
@@ -39,10 +39,8 @@ def host_build(sources: list[Path], work: Path) -> dict:
                        cwd=work)
         s = elf_sizes(obj)
         text, data, bss = text + s["text"], data + s["data"], bss + s["bss"]
-        for line in (work / (src.stem + ".su")).read_text().splitlines():
-            parts = line.split("\t")
-            frames.append((parts[0].rsplit(":", 1)[-1], int(parts[1])))
-    worst = max(frames, key=lambda f: f[1])
+        frames += stack_frames(work / (src.stem + ".su"))
+    worst = worst_frame(frames)
     return {"text": text, "data": data, "bss": bss, "worst_frame": {"function": worst[0], "bytes": worst[1]}}
 
 

@@ -8,12 +8,11 @@ from .spec import STATUS_CODES, ModuleSpec
 
 __all__ = ["source_text"]
 
-def _finite_fn(R: str, largest: str) -> str:
+def _finite_fn(R: str) -> str:
     # No <math.h>: v * 0 is 0 for every finite v and NaN for +-Inf and NaN (IEEE 754; the module
     # is never built with -ffast-math, docs/c-module.md "The generated C"), and a NaN survives any sum.
     # Eight independent sums, no branch per value: the compiler keeps them in vector registers.
     # A branch per value made these checks 40% of the step's instructions (callgrind, issue 10).
-    del largest
     return f"""static int all_finite(const {R} *v, int n) {{
   {R} acc[8] = {{ 0, 0, 0, 0, 0, 0, 0, 0 }};
   {R} sum;
@@ -100,7 +99,7 @@ def source_text(spec: ModuleSpec) -> str:
 
 static const {R} default_params[{P}_NP] = {P}_P_DEFAULTS;
 
-{_finite_fn(R, spec.rt.largest)}
+{_finite_fn(R)}
 
 /* Every pg_i must be > 0 (also false for NaN). */
 static int params_ok(const {R} *p) {{

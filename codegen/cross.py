@@ -23,7 +23,8 @@ from typing import Sequence
 from .pipeline import CodegenError, CompileError
 from .spec import MODULE_FLAGS
 
-__all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "cross_compile", "elf_sizes"]
+__all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "cross_compile", "elf_sizes", "stack_frames",
+           "worst_frame"]
 
 
 @dataclass(frozen=True)
@@ -98,15 +99,19 @@ def cross_compile(sources: Sequence[Path | str], target: Target, *, flags: Seque
                 raise CompileError(f"{target.name}: {' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
             for key, value in elf_sizes(obj).items():
                 totals[key] += value
-            frames += _stack_frames(su)
-    worst = max(frames, key=lambda f: (f[1], f[0])) if frames else ("", 0)
-    return CrossBuild(target=target.name, worst_frame=worst, **totals)
+            frames += stack_frames(su)
+    return CrossBuild(target=target.name, worst_frame=worst_frame(frames), **totals)
 
 
-def _stack_frames(path: Path) -> list[tuple[str, int]]:
+def worst_frame(frames: Sequence[tuple[str, int]]) -> tuple[str, int]:
+    """The largest of (function, bytes) frames (ties by name, so the answer is deterministic)."""
+    return max(frames, key=lambda f: (f[1], f[0])) if frames else ("", 0)
+
+
+def stack_frames(path: Path | str) -> list[tuple[str, int]]:
     """(function, bytes) of each line of a stack-usage file (``file:line:col:function<TAB>bytes<TAB>kind``)."""
     out = []
-    for line in path.read_text().splitlines():
+    for line in Path(path).read_text().splitlines():
         parts = line.split("\t")
         if len(parts) >= 2 and parts[1].isdigit():
             out.append((parts[0].rsplit(":", 1)[-1], int(parts[1])))

@@ -73,11 +73,6 @@ class Real:
         text = np.format_float_scientific(x, unique=True)
         return text + self.literal_suffix
 
-    @property
-    def largest(self) -> str:
-        """The C literal of the largest finite value of this type."""
-        return self.literal(float(np.finfo(self.dtype).max))
-
     def libm(self, name: str) -> str:
         """The libm function ``name`` of this type (``exp`` -> ``expf``)."""
         return name + self.libm_suffix

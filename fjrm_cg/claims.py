@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["CLEAR_MARGIN", "Claim", "claim_verdicts", "claims_markdown", "verdict_text"]
+__all__ = ["CLEAR_MARGIN", "Claim", "claim_verdicts", "claims_markdown", "verdict_text", "format_metric"]
 
 #: A claim "X has lower errors than Y" is supported when X is lower by more than this factor
 #: on every joint: smaller differences are within what a reconstructed baseline can decide.
@@ -27,7 +27,8 @@ class Claim:
     ok: bool | None
 
 
-def _fmt(v: float) -> str:
+def format_metric(v: float) -> str:
+    """A metric value as the study's tables print it (``never`` for an infinite settle time)."""
     return f"{v:.3e}" if np.isfinite(v) else "never"
 
 
@@ -43,7 +44,7 @@ def claim_verdicts(rows: dict[str, dict]) -> list[Claim]:
         return np.array(rows[key][metric], dtype=float)
 
     def show(keys: list[str], metric: str) -> str:
-        return "; ".join(f"{k}: " + ", ".join(_fmt(x) for x in rows[k][metric]) for k in keys if k in rows)
+        return "; ".join(f"{k}: " + ", ".join(format_metric(x) for x in rows[k][metric]) for k in keys if k in rows)
 
     have = lambda *ks: all(k in rows for k in ks)  # noqa: E731
 

@@ -54,16 +54,8 @@ def export_fmus(controller: Controller, scenario: ScenarioParams, out: Path) -> 
     spec = controller_module_spec(controller, scenario)
     src = generate_controller_module(controller, scenario, out / "module")
     px = spec.prefix
-    par = controller.parametric
-    units = [_declared_unit(doc) for doc in par.param_docs]
-    return FmuFiles(controller=controller_fmu(spec, src, out / f"{px}.fmu", stop=scenario.T, param_units=units),
+    return FmuFiles(controller=controller_fmu(spec, src, out / f"{px}.fmu", stop=scenario.T),
                     plant=plant_fmu(spec, src, out / f"{px}_plant.fmu", stop=scenario.T), module_dir=src)
-
-
-def _declared_unit(doc: str) -> str:
-    if doc.endswith("]") and "[" in doc:
-        return doc[doc.rindex("[") + 1:-1]
-    return ""
 
 
 def validate(path: Path) -> list[str]:

@@ -20,7 +20,7 @@ from symbolic import ParameterError, ScenarioParams
 
 from .claims import Claim, claim_verdicts, verdict_text
 from .controllers import build_controller, stops_at_constraint
-from .metrics import SETTLE_THRESHOLD, SimulationResult
+from .metrics import SimulationResult, settle_times
 from .outputs import write_json_atomic, write_text_atomic
 from .pool import study_pool
 from .progress import SILENT, Reporter, collect
@@ -48,16 +48,11 @@ def window_metrics(result: SimulationResult, a: float, b: float) -> dict:
     de = (result.y[:, result.n:2 * result.n] - result.dqd)[keep]
     tau = result.tau[keep]
     span = float(t[keep][-1] - t[keep][0])
-    settle = []
-    for i in range(result.n):
-        above = np.nonzero(np.abs(result.e[:, i]) >= SETTLE_THRESHOLD)[0]
-        settle.append(float(t[above[-1] + 1]) if above.size and above[-1] + 1 < t.size else
-                      (0.0 if not above.size else float("inf")))
     return {"tail_max_abs_e": list(np.abs(e).max(axis=0)), "tail_rms_e": list(np.sqrt((e ** 2).mean(axis=0))),
             "tail_rms_de": list(np.sqrt((de ** 2).mean(axis=0))), "max_abs_tau": list(np.abs(result.tau).max(axis=0)),
             "tail_tv_tau_per_s": list(np.abs(np.diff(tau, axis=0)).sum(axis=0) / span),
             "tail_tv_de_per_s": list(np.abs(np.diff(de, axis=0)).sum(axis=0) / span),
-            "settle_time": settle,
+            "settle_time": settle_times(result),
             "tail_zero_crossings": [int(np.count_nonzero(np.diff(np.sign(e[:, i])) != 0)) for i in range(result.n)],
             "tail_negative_share": [float(np.mean(e[:, i] < 0)) for i in range(result.n)],
             "constraint_held": result.metrics.constraint_held}

@@ -55,17 +55,20 @@ class LyapunovRun:
     implied: tuple[tuple[float, tuple[float, ...]], ...]   # (vartheta, bound per joint) on t >= T/2
     measured_tail: tuple[float, ...]
     ls_residual: float
+    W_star: dict[str, np.ndarray]          # the ideal weights of (53) the terms use
     status: str = "ok"
     nonfinite: int = 0                     # samples where dV3/dt is not finite (left out of N)
 
 
-def _terms_along(scenario: ScenarioParams, name: str, W_star: dict, cache_dir: Path | None):
+def _simulate(scenario: ScenarioParams, name: str, cache_dir: Path | None):
     controller = build_controller(name, scenario)
-    res = Simulator(scenario, controller, cache_dir=cache_dir).run(record_xi=True)
+    return controller, Simulator(scenario, controller, cache_dir=cache_dir).run(record_xi=True)
+
+
+def _terms_along(scenario: ScenarioParams, controller, res, W_star: dict) -> list[np.ndarray]:
     F = lyapunov_terms(scenario, controller, W_star).function
     X = np.hstack([res.y, res.xi])
-    out = [np.asarray(v).ravel() for v in F.map(len(res.t))(res.t[None, :], X.T)]
-    return res, out
+    return [np.asarray(v).ravel() for v in F.map(len(res.t))(res.t[None, :], X.T)]
 
 
 def _max(v: np.ndarray, keep: np.ndarray) -> float:
@@ -74,18 +77,20 @@ def _max(v: np.ndarray, keep: np.ndarray) -> float:
 
 def lyapunov_runs(scenario: ScenarioParams, *, names: tuple[str, ...] = FAMILY,
                   cache_dir: Path | None = None) -> list[LyapunovRun]:
-    """The study over ``names`` (W* fitted once, on the DNISMCO run's states)."""
-    dn = Simulator(scenario, build_controller("dnismco", scenario), cache_dir=cache_dir).run()
-    W_star, ls_residual = least_squares_weights(scenario, dn.y)
+    """The study over ``names`` (W* fitted once, on the DNISMCO run's states; that run is
+    simulated once and serves both)."""
+    dnismco = _simulate(scenario, "dnismco", cache_dir)
+    W_star, ls_residual = least_squares_weights(scenario, dnismco[1].y)
     runs = []
     for name in names:
         try:
-            res, out = _terms_along(scenario, name, W_star, cache_dir)
+            controller, res = dnismco if name == "dnismco" else _simulate(scenario, name, cache_dir)
         except SimulationError as exc:
             runs.append(LyapunovRun(controller=name, t=np.zeros(0), terms={}, dV3=np.zeros(0), frontier=(),
                                     tail_frontier=(), implied=(), measured_tail=(), ls_residual=ls_residual,
-                                    status=f"run failed: {exc}"))
+                                    W_star=W_star, status=f"run failed: {exc}"))
             continue
+        out = _terms_along(scenario, controller, res, W_star)
         V3, dV3 = out[5], out[6]
         tail = res.t >= scenario.T / 2
         finite = np.isfinite(dV3) & np.isfinite(V3)     # NN-TSMD's fractional powers: no derivative at 0
@@ -97,7 +102,7 @@ def lyapunov_runs(scenario: ScenarioParams, *, names: tuple[str, ...] = FAMILY,
         runs.append(LyapunovRun(controller=name, t=res.t, terms=dict(zip(TERM_NAMES, out[:6])), dV3=dV3,
                                 frontier=frontier, tail_frontier=tail_frontier, implied=implied,
                                 measured_tail=tuple(float(v) for v in res.metrics.tail_max_abs_e),
-                                ls_residual=ls_residual, nonfinite=int(np.sum(~finite))))
+                                ls_residual=ls_residual, W_star=W_star, nonfinite=int(np.sum(~finite))))
     return runs
 
 
@@ -108,9 +113,7 @@ def assembled_check(scenario: ScenarioParams, run: LyapunovRun, *, samples: int 
     the paper never gives N2, N_N, N_D); the fraction of points where it holds and the worst
     margin (-vartheta V3 + N - dV3/dt)."""
     controller = build_controller(run.controller, scenario)
-    dn = Simulator(scenario, controller).run()
-    W_star, _ = least_squares_weights(scenario, dn.y)
-    F = lyapunov_terms(scenario, controller, W_star).function
+    F = lyapunov_terms(scenario, controller, run.W_star).function
     th = paper_vartheta(scenario)
     N = dict(run.frontier)[th] if th in dict(run.frontier) else float(np.max(run.dV3 + th * run.terms["V3"]))
     sampler = _controller_sampler(scenario, controller)

@@ -10,7 +10,7 @@ import numpy as np
 from symbolic import ScenarioParams
 
 __all__ = ["Metrics", "MetricsAccumulator", "SimulationResult", "Envelope", "EnvelopeAccumulator",
-           "ENVELOPE_BINS", "ENVELOPE_SIGNALS", "SETTLE_THRESHOLD", "run_metrics"]
+           "ENVELOPE_BINS", "ENVELOPE_SIGNALS", "SETTLE_THRESHOLD", "run_metrics", "settle_times"]
 
 #: |e_i| below this for the rest of the run counts as converged [rad].
 SETTLE_THRESHOLD = 1e-3
@@ -190,17 +190,24 @@ class MetricsAccumulator:
             self._last = (tau[:, tail][:, -1:], de[:, tail][:, -1:])
 
 
+def settle_times(result: SimulationResult) -> list[float]:
+    """Per joint, the time after which |e_i| stays below :data:`SETTLE_THRESHOLD` [s]
+    (0 if it always did, inf if it never settles within the run)."""
+    out = []
+    for i in range(result.n):
+        above = np.nonzero(np.abs(result.e[:, i]) >= SETTLE_THRESHOLD)[0]
+        out.append(float(result.t[above[-1] + 1]) if above.size and above[-1] + 1 < result.t.size else
+                   (0.0 if not above.size else float("inf")))
+    return out
+
+
 def run_metrics(result: SimulationResult) -> dict:
     """Per-joint metrics of one run for the comparison: the simulator's metrics plus
     convergence time, zero crossings and the sign share of the tail error."""
     m = result.metrics
     e = result.e
     tail = result.t >= 0.5 * m.T
-    settle = []
-    for i in range(result.n):
-        above = np.nonzero(np.abs(e[:, i]) >= SETTLE_THRESHOLD)[0]
-        settle.append(float(result.t[above[-1] + 1]) if above.size and above[-1] + 1 < result.t.size else
-                      (0.0 if not above.size else float("inf")))
+    settle = settle_times(result)
     et = e[tail]
     crossings = [int(np.count_nonzero(np.diff(np.sign(et[:, i])) != 0)) for i in range(result.n)]
     negative = [float(np.mean(et[:, i] < 0)) for i in range(result.n)]

@@ -108,10 +108,10 @@ def make_reporter(quiet: bool, stream: IO[str] | None = None) -> Reporter:
 def collect(futures: Sequence[Future[T]], counter: Counter, weights: Sequence[int] | None = None) -> list[T]:
     """The futures' results in submission order, advancing ``counter`` as each completes (by
     its weight: the runs a batch holds; default 1)."""
-    weight = {id(f): (1 if weights is None else int(w)) for f, w in zip(futures, weights or [1] * len(futures))}
+    weight = dict(zip(futures, weights if weights is not None else [1] * len(futures)))
     try:
         for f in as_completed(futures):
-            counter.advance(weight[id(f)])
+            counter.advance(int(weight[f]))
     finally:
         counter.close()
     return [f.result() for f in futures]

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 
 from symbolic import DnismcoGains, ScenarioParams, paper_gain_sets
 
@@ -27,7 +26,7 @@ from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_cons
 from .crosscheck import run_crosscheck
 from .figures import plot_reproduce_figures
 from .metrics import SETTLE_THRESHOLD, run_metrics
-from .claims import claim_verdicts, claims_markdown
+from .claims import claim_verdicts, claims_markdown, format_metric
 from .outputs import write_json_atomic, write_text_atomic
 from .pool import study_pool, worker_count
 from .report_html import write_report_html
@@ -104,10 +103,6 @@ def _crosscheck(out: str, cache_dir: str | None, T: float) -> dict:
             "wall_s": time.perf_counter() - started}
 
 
-def _fmt(v: float) -> str:
-    return f"{v:.3e}" if np.isfinite(v) else "never"
-
-
 def _comparison_md(rows: dict[str, dict], outcomes: list[RunOutcome]) -> str:
     lines = ["# Comparison of the Section 4 runs", "",
              f"T = {outcomes[0].spec.T:g} s, dt = {outcomes[0].spec.dt:g} s; tail = second half of the run; "
@@ -122,7 +117,7 @@ def _comparison_md(rows: dict[str, dict], outcomes: list[RunOutcome]) -> str:
             lines.append(f"| {o.spec.key} | {o.spec.label} | failed: {o.error} | | | | | | no |")
             continue
         lines.append(" | ".join([f"| {o.spec.key}", o.spec.label] + [
-            ", ".join(_fmt(v) for v in r[k]) for k in ("tail_max_abs_e", "tail_rms_e", "tail_rms_de", "max_abs_tau",
+            ", ".join(format_metric(v) for v in r[k]) for k in ("tail_max_abs_e", "tail_rms_e", "tail_rms_de", "max_abs_tau",
                                                        "tail_tv_tau_per_s", "settle_time")]
             + [("yes" if r["constraint_held"] else "no") + " |"]))
     return "\n".join(lines) + "\n"

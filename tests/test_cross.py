@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from codegen.cross import TARGETS, cross_compile, elf_sizes, zig_command
+from codegen.cross import TARGETS, cross_compile, elf_sizes, stack_frames, zig_command
 from codegen.pipeline import CodegenError
 
 ZIG = zig_command()
@@ -67,9 +67,7 @@ def test_header_stack_bound_covers_the_frames_gcc_reports(dnismco, section4, tmp
     for name in (f"{px}.c", f"{px}_kernels.c"):
         subprocess.run(["gcc", *MODULE_FLAGS, "-fstack-usage", "-c", name, "-o", name.replace(".c", ".o")], cwd=src,
                        check=True)
-        for line in (src / name.replace(".c", ".su")).read_text().splitlines():
-            fn, size = line.split("\t")[:2]
-            frames[fn.rsplit(":", 1)[-1]] = int(size)
+        frames.update(stack_frames(src / name.replace(".c", ".su")))
     kernel = lambda k: frames.get(f"{px}_k_{k}", 0) + max(   # noqa: E731  (the exported kernel calls casadi_fN)
         (v for f, v in frames.items() if f.startswith(f"{px}_kernels_f") or f.startswith("casadi_f")), default=0)
     check = frames.get("params_ok", 0) + kernel("pcheck")

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import re
 
-import pytest
 
 from fjrm_cg.float_study import FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_TAU_BOUND, float_closed_loop, float_pointwise
 

@@ -34,7 +34,7 @@ from symbolic.ideal import lie_derivative
 from symbolic.plant import mass_matrix_expr
 
 from .checks import CheckResult
-from .lyapunov import SAMPLES, SEED, _closed_loop, _controller_sampler, _evaluate, _Identity, _Loop
+from .lyapunov import SAMPLES, SEED, _closed_loop, _controller_sampler, _evaluate, _Identity, _Loop, _nominal_accel
 
 __all__ = ["check_nn_update", "sigma_modification_forms", "check_do_energy", "check_filter_errors",
            "LyapunovTerms", "lyapunov_terms", "least_squares_weights", "TERM_NAMES", "paper_vartheta"]
@@ -131,19 +131,22 @@ def sigma_modification_forms(*, samples: int = 10_000, seed: int = SEED, size: i
     return out
 
 
+def _lumped_uncertainty(scenario: ScenarioParams, L: _Loop) -> tuple[ca.SX, ca.SX]:
+    """(M_no, tau_D = M_no Delta): Delta the part of ddq the observer's nominal model
+    (:func:`~verification.lyapunov._nominal_accel`) does not explain (module docstring)."""
+    n = scenario.n
+    M_no = mass_matrix_expr(scenario.nominal, L.y[:n])
+    return M_no, ca.mtimes(M_no, L.f[n:2 * n] - _nominal_accel(scenario, L))
+
+
 def _observer(scenario: ScenarioParams, controller: Controller, L: _Loop):
     """Delta_hat = p + Ko dq (46) from the state p, tau^_D = M_no Delta_hat (48), and
-    tau_D = M_no Delta (the operational lumped uncertainty, module docstring)."""
+    tau_D = M_no Delta (:func:`_lumped_uncertainty`)."""
     n = scenario.n
-    g = scenario.gains
-    q, dq, qm = L.y[:n], L.y[n:2 * n], L.y[2 * n:3 * n]
-    Ko = ca.DM(g.Ko)
-    Delta_hat = L.xi[controller.layout.slice("p")] + Ko * dq
-    M_no = mass_matrix_expr(scenario.nominal, q)
-    C_NN = ca.reshape(L.sig["C_NN"], n, n).T
-    K = ca.DM(scenario.nominal.stiffness)
-    Delta = L.f[n:2 * n] - ca.solve(M_no, K * (qm - q) - ca.mtimes(C_NN, dq) - L.sig["G_NN"])
-    return M_no, Ko, Delta_hat, ca.mtimes(M_no, Delta_hat), ca.mtimes(M_no, Delta)
+    Ko = ca.DM(scenario.gains.Ko)
+    Delta_hat = L.xi[controller.layout.slice("p")] + Ko * L.y[n:2 * n]
+    M_no, tau_D = _lumped_uncertainty(scenario, L)
+    return M_no, Ko, Delta_hat, ca.mtimes(M_no, Delta_hat), tau_D
 
 
 def check_do_energy(scenario: ScenarioParams, controller: Controller, *, printed_sign: bool = False,
@@ -259,10 +262,7 @@ def lyapunov_terms(scenario: ScenarioParams, controller: Controller, W_star: dic
         _, _, _, tau_hat, tau_D = _observer(scenario, controller, L)
         V_D = 0.5 * ca.dot(tau_hat - tau_D, tau_hat - tau_D)                      # (57)
     elif controller.name != "nnc" and "tauD_hat" in L.sig:
-        M_no = mass_matrix_expr(scenario.nominal, q)
-        C_NN = ca.reshape(L.sig["C_NN"], n, n).T
-        Kn = ca.DM(scenario.nominal.stiffness)
-        tau_D = ca.mtimes(M_no, L.f[n:2 * n] - ca.solve(M_no, Kn * (qm - q) - ca.mtimes(C_NN, dq) - L.sig["G_NN"]))
+        _, tau_D = _lumped_uncertainty(scenario, L)
         V_D = 0.5 * ca.dot(L.sig["tauD_hat"] - tau_D, L.sig["tauD_hat"] - tau_D)
     else:
         V_D = ca.SX(0)
