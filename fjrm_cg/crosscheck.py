@@ -31,7 +31,7 @@ from .simulate import Simulator
 
 __all__ = ["POINTWISE_RTOL", "LOOP_RTOL", "SAMPLED_VS_CONTINUOUS", "POINTWISE_SEED", "random_points",
            "pointwise_checks", "closed_loop_checks", "sampled_vs_continuous_check", "run_crosscheck",
-           "ModuleBuild", "prepare_module"]
+           "ModuleBuild", "prepare_module", "demo_table"]
 
 #: Compiled C and CasADi's virtual machine evaluate the same expression graph in IEEE
 #: double; differences come from operation order and libm only (a few ulp): 1e-12 relative
@@ -162,12 +162,19 @@ def _run_demo(build: ModuleBuild, controller: Controller, T: float, every: int |
     columns by name (t, q1.., dq1.., qm1.., dqm1.., q_d1.., e1.., tau1..), a row every
     ``every`` samples (default: every millisecond)."""
     px = module_prefix(controller)
-    cmd = [str(build.make_dir / f"{px}_demo"), repr(T)] + ([str(every)] if every is not None else [])
+    table, status, stderr = demo_table(build.make_dir / f"{px}_demo", T, every)
+    if status != 0:
+        raise RuntimeError(f"{px}_demo failed ({status}): {stderr}")
+    return table
+
+
+def demo_table(exe: Path, T: float, every: int | None = None) -> tuple[dict[str, np.ndarray], int, str]:
+    """Run a module's demo program ``exe`` over ``T`` [s] (a row every ``every`` samples):
+    (its CSV columns by name, as far as it got; its exit status; its stderr)."""
+    cmd = [str(exe), repr(T)] + ([str(every)] if every is not None else [])
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(f"{px}_demo failed ({proc.returncode}): {proc.stderr}")
     header, rows = read_demo_csv(proc.stdout)
-    return {name: rows[:, k] for k, name in enumerate(header)}
+    return {name: rows[:, k] for k, name in enumerate(header)}, proc.returncode, proc.stderr
 
 
 def _demo_signals(table: dict[str, np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:

@@ -9,7 +9,6 @@ double (the demo's world) around each controller.
 from __future__ import annotations
 
 import dataclasses
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,7 +19,7 @@ from symbolic import Controller, ScenarioParams
 
 from .cmodule import build_controller_module, generate_controller_module, module_prefix
 from .controllers import build_controller
-from .crosscheck import POINTWISE_SEED, read_demo_csv, random_points
+from .crosscheck import POINTWISE_SEED, demo_table, random_points
 
 __all__ = ["FLOAT_TAU_BOUND", "FLOAT_STATE_BOUND", "FLOAT_LOOP_TAIL", "FLOAT_STUDY_TS", "FloatPointwise", "FloatLoop", "RoundingShare", "float_pointwise", "measurement_rounding",
            "float_closed_loop"]
@@ -116,11 +115,8 @@ def float_pointwise(controller: Controller, scenario: ScenarioParams, work: Path
 
 
 def _demo_table(src: Path, build: Path, prefix: str, T: float) -> tuple[dict[str, np.ndarray], int]:
-    make_dir = build_with_make(src, build)
-    proc = subprocess.run([str(make_dir / f"{prefix}_demo"), repr(T), "1"], capture_output=True, text=True,
-                          check=False)
-    header, rows = read_demo_csv(proc.stdout)
-    return {name: rows[:, k] for k, name in enumerate(header)}, proc.returncode
+    table, status, _ = demo_table(build_with_make(src, build) / f"{prefix}_demo", T, every=1)
+    return table, status
 
 
 def float_closed_loop(name: str, scenario: ScenarioParams, Ts: float, work: Path) -> FloatLoop:
