@@ -180,10 +180,13 @@ def rbf_basis_shared(z: Vec, mu: np.ndarray, b: float | ca.SX) -> Vec:
     down = 1 / up                              # a division is cheaper than a third exp
     h = [None] * l
     h[m] = ca.exp(-ca.sumsqr(z - mu[m]) * inv2b2)
+    # Each node's ratio is formed apart from the chain, h_k = h_(k-1) (up c_k): the chain is then
+    # one multiplication per node, not a division by up (CasADi folds h (1/up) into h/up), whose
+    # latency made it the step's critical path (docs/performance.md "Speed").
     for k in range(m + 1, l):
-        h[k] = h[k - 1] * up * ca.exp(-dim * (mu[k] ** 2 - mu[k - 1] ** 2) * inv2b2)
+        h[k] = h[k - 1] * (up * ca.exp(-dim * (mu[k] ** 2 - mu[k - 1] ** 2) * inv2b2))
     for k in range(m - 1, -1, -1):
-        h[k] = h[k + 1] * down * ca.exp(-dim * (mu[k] ** 2 - mu[k + 1] ** 2) * inv2b2)
+        h[k] = h[k + 1] * (down * ca.exp(-dim * (mu[k] ** 2 - mu[k + 1] ** 2) * inv2b2))
     return ca.vertcat(*h)
 
 
