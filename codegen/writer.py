@@ -111,11 +111,25 @@ def manifest_targets(folder: Path | str) -> tuple[Target, ...]:
     return tuple(TARGETS[name] for name in names if name in TARGETS)
 
 
-def compare_dirs(expected: Path | str, actual: Path | str, names: Sequence[str]) -> list[str]:
-    """Names among ``names`` whose bytes differ between the two folders (or are missing)."""
+def compare_dirs(expected: Path | str, actual: Path | str, names: Sequence[str], *,
+                 target_sizes: bool = True) -> list[str]:
+    """Names among ``names`` whose bytes differ between the two folders (or are missing).
+
+    ``target_sizes=False`` compares ``manifest.json`` without its ``targets`` entry (the
+    cross compilers' section sizes, a measurement of the sources rather than generated text):
+    ``actual`` may then be a generation without ``targets``.
+    """
     out = []
     for name in names:
         a, b = Path(expected) / name, Path(actual) / name
-        if not a.is_file() or not b.is_file() or a.read_bytes() != b.read_bytes():
+        if not a.is_file() or not b.is_file():
+            out.append(name)
+        elif name == "manifest.json" and not target_sizes:
+            ea, eb = (json.loads(f.read_text()) for f in (a, b))
+            ea.pop("targets", None)
+            eb.pop("targets", None)
+            if ea != eb:
+                out.append(name)
+        elif a.read_bytes() != b.read_bytes():
             out.append(name)
     return out

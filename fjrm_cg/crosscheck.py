@@ -77,6 +77,11 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
     p: every positive parameter at U(0.7, 1.3) x its default, Ts log-uniform in [1e-5, 1e-3] s,
     drawn again while the controller's parameter check fails (an upper bound such as p/q < 1);
     y: |e_i| < 0.9 ka_i, velocity errors and motor offsets of order 1; xs: U(-1, 1).
+
+    The draws, in this order per point: the positive parameters' factors (blocks in
+    ``positive`` order), the Ts exponent, then t, the q offsets, dq, the qm offsets, dqm and xs.
+    Each group is one ``rng.random`` block mapped as ``Generator.uniform`` maps it
+    (``low + (high - low) u``), so the points equal those of one ``uniform`` call per block.
     """
     par = controller.parametric
     rng = np.random.default_rng(seed)
@@ -84,27 +89,41 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
     nxs = controller.sampled_state_size
     p0 = par.defaults_array()
     ref = scenario.reference
+    pos = np.concatenate([np.arange(par.params.slice(name).start, par.params.slice(name).stop)
+                          for name in par.positive]).astype(int) if par.positive else np.zeros(0, int)
+    ts_index = par.params.slice("Ts").start
+    ka = par.params.slice("ka")
+    guard = par.param_guard
+    buf, evaluate = guard.buffer()     # the check once per draw, without a DM round trip
+    p = np.empty_like(p0)
+    pg = np.empty(guard.numel_out(0))
+    buf.set_arg(0, memoryview(p))
+    buf.set_res(0, memoryview(pg))
+    lows = np.concatenate([[0.0], np.full(n, -0.9), np.full(n, -1.0), np.full(n, -0.2), np.full(n, -1.0),
+                           np.full(nxs, -1.0)])
+    highs = np.concatenate([[scenario.T], np.full(n, 0.9), np.full(n, 1.0), np.full(n, 0.2), np.full(n, 1.0),
+                            np.full(nxs, 1.0)])
     out = []
     for _ in range(count):
         for _attempt in range(_PARAM_DRAWS):
-            p = p0.copy()
-            for name in par.positive:
-                sl = par.params.slice(name)
-                p[sl] = p0[sl] * rng.uniform(0.7, 1.3, sl.stop - sl.start)
-            p[par.params.slice("Ts")] = 10 ** rng.uniform(-5, -3)
-            if np.all(np.asarray(par.param_guard(p)) > 0):
+            u = rng.random(pos.size + 1)
+            p[:] = p0
+            p[pos] = p0[pos] * (0.7 + (1.3 - 0.7) * u[:-1])
+            p[ts_index] = 10 ** (-5.0 + (-3.0 - -5.0) * u[-1])
+            evaluate()
+            if np.all(pg > 0):
                 break
         else:
             raise ValueError(f"random_points: no valid parameter vector in {_PARAM_DRAWS} draws around the defaults")
-        t = rng.uniform(0, scenario.T)
+        r = lows + (highs - lows) * rng.random(lows.size)
+        t = float(r[0])
         qd = np.array([ref.offsets[i] + sum(s.amplitude * np.sin(s.frequency * t + s.phase) for s in ref.terms[i])
                        for i in range(n)])
-        ka = p[par.params.slice("ka")]
-        q = qd + rng.uniform(-0.9, 0.9, n) * ka
-        dq = rng.uniform(-1, 1, n)
-        qm = q + rng.uniform(-0.2, 0.2, n)
-        dqm = dq + rng.uniform(-1, 1, n)
-        out.append((t, np.concatenate([q, dq, qm, dqm]), rng.uniform(-1, 1, nxs), p))
+        q = qd + r[1:1 + n] * p[ka]
+        dq = r[1 + n:1 + 2 * n]
+        qm = q + r[1 + 2 * n:1 + 3 * n]
+        dqm = dq + r[1 + 3 * n:1 + 4 * n]
+        out.append((t, np.concatenate([q, dq, qm, dqm]), r[1 + 4 * n:].copy(), p.copy()))
     return out
 
 
@@ -241,8 +260,13 @@ def closed_loop_traces(controller: Controller, scenario: ScenarioParams, build: 
 
 
 def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
-    rows = list(csv.reader(io.StringIO(text)))
-    return rows[0], np.array(rows[1:], dtype=float)
+    """(header, rows (k, columns)) of a demo's CSV: numpy's C reader, correctly rounded like
+    ``float`` (0.1 s for 100,000 rows instead of 0.3 s with the csv module)."""
+    head, _, body = text.partition("\n")
+    header = next(csv.reader([head]))
+    if not body.strip():
+        return header, np.zeros((0, len(header)))
+    return header, np.loadtxt(io.StringIO(body), delimiter=",", dtype=float, ndmin=2)
 
 
 def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,

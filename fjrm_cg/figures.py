@@ -24,7 +24,8 @@ from .metrics import Envelope, SimulationResult
 from .outputs import save_figure
 from .plotting import pyplot
 
-__all__ = ["FigureSpec", "PAPER_FIGURES", "figure_specs", "plot_paper_figures", "plot_reproduce_figures",
+__all__ = ["FigureSpec", "FigureJob", "PAPER_FIGURES", "figure_specs", "plot_paper_figures", "plot_reproduce_figures",
+           "reproduce_figure_jobs", "draw_figures",
            "OUTLIER_FACTOR", "SETTING_STYLES"]
 
 #: Pixels per inch of the written PNG files.
@@ -300,19 +301,40 @@ def plot_paper_figures(results: Sequence[SimulationResult], out_dir: Path | str)
     return [_plot_one(spec, runs, out / spec.filename) for spec in figure_specs(n)]
 
 
+@dataclass(frozen=True)
+class FigureJob:
+    """One figure to draw: its spec, its styled runs and its file (picklable, so that a pool
+    worker can draw it)."""
+
+    spec: FigureSpec
+    runs: tuple[_Run, ...]
+    path: Path
+
+
+def draw_figures(jobs: Sequence[FigureJob]) -> list[Path]:
+    """Draw ``jobs`` in order; the written paths."""
+    return [_plot_one(j.spec, list(j.runs), j.path) for j in jobs]
+
+
+def reproduce_figure_jobs(comparison: Labelled, table1: Labelled, table2: Labelled,
+                          out_dir: Path | str) -> list[FigureJob]:
+    """The jobs of :func:`plot_reproduce_figures`, in figure order."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    specs = {s.filename: s for s in figure_specs(2)}
+    comp = tuple(_styled(comparison, settings=False))
+    jobs = [FigureJob(specs[f"fig{k:02d}.png"], comp[:1], out / f"fig{k:02d}.png") for k in (3, 4)]
+    jobs += [FigureJob(specs[f"fig{k:02d}.png"], comp, out / f"fig{k:02d}.png") for k in range(5, 11)]
+    for num, runs, what in ((11, table1, "V: gain settings of Table 1"), (12, table2, "VI: RBFNN settings of Table 2")):
+        spec = FigureSpec(filename=f"fig{num:02d}.png", quantity="position_error", joint=1,
+                          title=f"Fig. {num}: Position tracking error of joint 1 in {what}")
+        jobs.append(FigureJob(spec, tuple(_styled(runs, settings=True)), out / spec.filename))
+    return jobs
+
+
 def plot_reproduce_figures(comparison: Labelled, table1: Labelled, table2: Labelled,
                            out_dir: Path | str) -> list[Path]:
     """Figs 3-12 of the paper: 3-4 DNISMCO's tracking, 5-10 every controller of comparisons
     I-IV, 11 the gain sets of Table 1 and 12 the RBFNN sets of Table 2 (position error of
     joint 1), each error and torque figure with an enlarged view of the second half."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    specs = {s.filename: s for s in figure_specs(2)}
-    comp = _styled(comparison, settings=False)
-    paths = [_plot_one(specs[f"fig{k:02d}.png"], comp[:1], out / f"fig{k:02d}.png") for k in (3, 4)]
-    paths += [_plot_one(specs[f"fig{k:02d}.png"], comp, out / f"fig{k:02d}.png") for k in range(5, 11)]
-    for num, runs, what in ((11, table1, "V: gain settings of Table 1"), (12, table2, "VI: RBFNN settings of Table 2")):
-        spec = FigureSpec(filename=f"fig{num:02d}.png", quantity="position_error", joint=1,
-                          title=f"Fig. {num}: Position tracking error of joint 1 in {what}")
-        paths.append(_plot_one(spec, _styled(runs, settings=True), out / spec.filename))
-    return paths
+    return draw_figures(reproduce_figure_jobs(comparison, table1, table2, out_dir))

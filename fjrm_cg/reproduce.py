@@ -19,12 +19,13 @@ from pathlib import Path
 from typing import Sequence
 
 
+from codegen.module import compare_dirs, module_files
 from symbolic import DnismcoGains, ScenarioParams, paper_gain_sets
 
-from .cmodule import generated_root, check_controller_module, generate_controller_module
+from .cmodule import controller_module_spec, generated_root, generate_controller_module
 from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_constraint
 from .crosscheck import run_crosscheck
-from .figures import plot_reproduce_figures
+from .figures import draw_figures, reproduce_figure_jobs
 from .metrics import SETTLE_THRESHOLD, run_metrics
 from .claims import claim_verdicts, claims_markdown, format_metric
 from .outputs import write_json_atomic, write_text_atomic
@@ -93,8 +94,10 @@ def _crosscheck(out: str, cache_dir: str | None, T: float) -> dict:
     standard = ScenarioParams.section4()        # the committed module's demo runs the 10 s case
     fresh = generate_controller_module(controller, standard, Path(out) / "codegen" / "dnismco")
     committed = generated_root() / "dnismco"
-    differs = (check_controller_module(controller, standard, committed) if (committed / "manifest.json").is_file()
-               else None)
+    # The fresh generation against the committed files, byte for byte but for the manifest's
+    # cross-target sizes (re-measured by `fjrm-cg codegen --check`, which CI runs).
+    differs = (compare_dirs(committed, fresh, module_files(controller_module_spec(controller, standard)),
+                            target_sizes=False) if (committed / "manifest.json").is_file() else None)
     with tempfile.TemporaryDirectory() as tmp:
         records = run_crosscheck(controller, sc, work=Path(tmp), count=10_000,
                                  cache_dir=Path(cache_dir) if cache_dir else None)
@@ -190,7 +193,15 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
         t2 = [(lab, results[k]) for k, lab in (("dnismco", "original setting"), ("table2-first", "first resetting"),
                                                ("table2-second", "second resetting")) if k in results]
         reporter.stage("figures and tables")
-        figures = plot_reproduce_figures(comp, t1, t2, out) if comp else []
+        jobs = reproduce_figure_jobs(comp, t1, t2, out) if comp else []
+        # Every other figure is drawn in the pool (a worker is free once the runs are done), the
+        # rest here: the figures' matplotlib time is the main job's last stretch
+        # (docs/performance.md "Speed").
+        far = pool.submit(draw_figures, jobs[1::2]) if len(jobs) > 1 else None
+        draw_figures(jobs[0::2])
+        if far is not None:
+            far.result()
+        figures = [j.path for j in jobs]
         fig_s = time.perf_counter() - t_fig
         if xc_future is not None:
             reporter.stage("waiting for the C regeneration and cross-check")

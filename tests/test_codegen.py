@@ -40,6 +40,24 @@ def test_check_detects_a_changed_file(dnismco, section4, tmp_path):
     assert check_controller_module(dnismco, section4, folder) == ["fjrm_dnismco.c"]
 
 
+def test_compare_without_target_sizes(dnismco, section4, committed_module_dir, tmp_path):
+    """reproduce's check: the committed module (its manifest records cross targets) against a
+    generation without targets matches with target_sizes=False, and any other manifest change
+    is still found."""
+    import json
+
+    from codegen.module import compare_dirs
+    names = module_files(controller_module_spec(dnismco, section4))
+    assert "targets" in json.loads((committed_module_dir / "manifest.json").read_text())
+    fresh = generate_controller_module(dnismco, section4, tmp_path / "fresh")
+    assert compare_dirs(committed_module_dir, fresh, names) == ["manifest.json"]
+    assert compare_dirs(committed_module_dir, fresh, names, target_sizes=False) == []
+    manifest = json.loads((fresh / "manifest.json").read_text())
+    manifest["real"] = "float"
+    (fresh / "manifest.json").write_text(json.dumps(manifest))
+    assert compare_dirs(committed_module_dir, fresh, names, target_sizes=False) == ["manifest.json"]
+
+
 _FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|printf|fprintf|puts|putchar|fopen|exit|abort)\s*\(")
 # File-scope "static" data that is not const (functions and const tables are fine).
 _STATIC_DATA = re.compile(r"^static\s+(?!const\b)(?!inline\b)[^(]*?(=|;)\s*$", re.MULTILINE)

@@ -94,3 +94,41 @@ def test_codegen_check_cli(tmp_path, capsys):
     assert main(["codegen", "--check", "--out", str(out)]) == EXIT_FAILED
     assert "differs from a fresh generation in: Makefile" in capsys.readouterr().err
     assert main(["codegen", "--check", "--out", str(tmp_path / "missing")]) == EXIT_FAILED
+
+
+def _points_by_uniform(controller, scenario, count, seed):
+    """The draws as random_points documents them, one Generator.uniform call per block: the
+    points the cross-check has used since issue 4 (the fast path must give the same ones)."""
+    par = controller.parametric
+    rng = np.random.default_rng(seed)
+    n, nxs, p0 = controller.n, controller.sampled_state_size, par.defaults_array()
+    out = []
+    for _ in range(count):
+        while True:
+            p = p0.copy()
+            for name in par.positive:
+                sl = par.params.slice(name)
+                p[sl] = p0[sl] * rng.uniform(0.7, 1.3, sl.stop - sl.start)
+            p[par.params.slice("Ts")] = 10 ** rng.uniform(-5, -3)
+            if np.all(np.asarray(par.param_guard(p)) > 0):
+                break
+        t = rng.uniform(0, scenario.T)
+        qd = 0.3 * np.sin(2 * t)
+        q = qd + rng.uniform(-0.9, 0.9, n) * p[par.params.slice("ka")]
+        dq = rng.uniform(-1, 1, n)
+        qm = q + rng.uniform(-0.2, 0.2, n)
+        dqm = dq + rng.uniform(-1, 1, n)
+        out.append((t, np.concatenate([q, dq, qm, dqm]), rng.uniform(-1, 1, nxs), p))
+    return out
+
+
+@pytest.mark.parametrize("name", ["dnismco", "nn_tsmd"])
+def test_random_points_equal_one_uniform_call_per_block(name, section4):
+    from fjrm_cg import build_controller
+    controller = build_controller(name, section4)
+    fast = random_points(controller, section4, 300, seed=3)
+    plain = _points_by_uniform(controller, section4, 300, seed=3)
+    for a, b in zip(fast, plain, strict=True):
+        assert a[0] == b[0]
+        for k in (1, 2, 3):
+            np.testing.assert_array_equal(a[k], b[k])
