@@ -3,7 +3,7 @@ Monte Carlo sweep on a local Dask cluster against the default process pool, in o
 
 Usage::
 
-    python benchmarks/bench_executors.py [--n 400] [--T 10] [--nlsys-T 0.2]
+    python benchmarks/bench_executors.py [--n 400] [--T 10] [--nlsys-T 0.2] [--record]
 
 Prints the wall time of each and the ratios (docs/study.md "python-control and executors").  No
 target: both are interoperability paths, the numbers say what they cost.
@@ -12,7 +12,6 @@ target: both are interoperability paths, the numbers say what they cost.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tempfile
 import time
@@ -29,13 +28,17 @@ from fjrm_cg.sampled import SampledDataSimulator  # noqa: E402
 from fjrm_cg.sweep import run_sweep  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
 
+from benchmarks.record import Recorder, add_record_option  # noqa: E402
+
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=400, help="sweep samples")
     parser.add_argument("--T", type=float, default=10.0, help="sweep horizon [s]")
     parser.add_argument("--nlsys-T", type=float, default=0.2, help="horizon of the nlsys comparison [s]")
+    add_record_option(parser)
     args = parser.parse_args()
+    rec = Recorder("executors", record=args.record)
     with tempfile.TemporaryDirectory() as cache:
         sc = ScenarioParams.section4(T=args.nlsys_T)
         c = build_controller("dnismco", sc)
@@ -63,9 +66,10 @@ def main() -> int:
             rows_d = run_sweep(["dnismco"], args.n, 1, T=args.T, cache_dir=cache, executor=client.get_executor())
             dask = time.perf_counter() - t0
         same = rows == rows_d
-        print(json.dumps({"benchmark": "executors", "nlsys_s": nlsys, "compiled_loop_s": compiled,
-                          "nlsys_ratio": nlsys / compiled, "sweep_n": args.n, "pool_s": pool, "dask_s": dask,
-                          "identical": same}))
+        rec.emit({"nlsys_T": sc.T, "Ts": Ts, "nlsys_s": nlsys, "compiled_loop_s": compiled,
+                  "nlsys_ratio": nlsys / compiled, "sweep_n": args.n, "sweep_T": args.T, "pool_s": pool,
+                  "dask_s": dask, "identical": same})
+        rec.close()
         print(f"sweep --controller dnismco --n {args.n} --T {args.T:g}: default pool {pool:.1f} s "
               f"({args.n / pool:.1f} runs/s), local Dask cluster (2 workers) {dask:.1f} s ({args.n / dask:.1f} runs/s), "
               f"ratio {dask / pool:.2f}; results identical: {same}")

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_scaling.py [--links 2 3 4 6] [--figure docs/figures/scaling.png]
+    python benchmarks/bench_scaling.py [--links 2 3 4 6] [--figure docs/figures/scaling.png] [--record]
 
 For each n (the examples' arm: lengths 1, 0.8, 0.6, ..., Section 4 gains on every joint):
 the SX instruction counts of the closed-loop RK4 step and of the C controller step,
@@ -16,7 +16,6 @@ typed (docs/performance.md "Scaling with the number of links").
 from __future__ import annotations
 
 import argparse
-import json
 import subprocess
 import sys
 import tempfile
@@ -37,6 +36,8 @@ from symbolic import (DisturbanceParams, DnismcoGains, InitialState, PlantParams
 from symbolic.closed_loop import closed_loop_symbols  # noqa: E402
 
 import casadi as ca  # noqa: E402
+
+from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
 _LENGTHS = (1.0, 0.8, 0.6, 0.5, 0.4, 0.3, 0.25, 0.2, 0.15, 0.1)
 _MASSES = (0.5, 1.5, 1.0, 0.8, 0.6, 0.4, 0.3, 0.2, 0.15, 0.1)
@@ -85,16 +86,18 @@ def main() -> int:
     parser.add_argument("--links", type=int, nargs="+", default=[2, 3, 4, 6])
     parser.add_argument("--iterations", type=int, default=20_000, help="C steps per latency batch")
     parser.add_argument("--figure", type=Path, default=None, help="write the log-log figure here (PNG)")
+    add_record_option(parser)
     args = parser.parse_args()
+    rec = Recorder("scaling", record=args.record)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.links:
             row = measure(n, Path(tmp), args.iterations)
             rows.append(row)
-            print(json.dumps(row), flush=True)
+            rec.emit(row)
     ns = np.array([r["n"] for r in rows], dtype=float)
     fit = {k: float(np.polyfit(np.log(ns), np.log([r[k] for r in rows]), 1)[0]) for k, _ in _METRICS}
-    print(json.dumps({"growth_exponent": fit}))
+    rec.emit({"growth_exponent": fit})
     print("| n | RK4 step instr. | C step instr. | controller state | sim. gen+gcc [s] | sim. steps/s | C step [ns] |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
@@ -117,6 +120,7 @@ def main() -> int:
         fig.tight_layout()
         args.figure.parent.mkdir(parents=True, exist_ok=True)
         fig.savefig(args.figure, dpi=120)
+    rec.close()
     return 0
 
 

@@ -2,21 +2,21 @@
 
 Usage::
 
-    python benchmarks/bench_step_latency.py [--iterations 200000] [--batches 15] [--rounds 5]
+    python benchmarks/bench_step_latency.py [--iterations 200000] [--batches 15] [--rounds 5] [--record]
 
 In one run: the SX operation counts of the step before and after the prepare split and of
 the RBF basis by the direct formula and by the shared-centre recurrence; the generated C step
 (runtime parameters checked every call, step_prepared, and baked; -O3) timed by C harnesses
 run in turn (median over batches of many iterations, then over rounds), the CasADi step
-Function called from Python, and the numpy oracle's sampled step.  Goals (issue 10, README
-"Speed"): step_prepared at most 250 ns and baked at most 200 ns.  Prints a JSON line; exit
-status 1 when a goal is missed.
+Function called from Python, and the numpy oracle's sampled step.  Goals (issue 10,
+docs/performance.md "Speed"): step_prepared at most 250 ns and baked at most 200 ns.  Prints a
+JSON line (``--record`` keeps it for ``benchmarks/tables.py``); exit status 1 when a goal is
+missed.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import subprocess
 import sys
@@ -38,6 +38,8 @@ from fjrm_cg.sampled import controller_params  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
 from symbolic import blocks as B  # noqa: E402
 from verification.numpy_oracle import FamilyOracle  # noqa: E402
+
+from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
 #: Goals of issue 10 on this machine (docs/performance.md "Speed"): the prepared runtime-parameter step and
 #: the baked step.
@@ -109,7 +111,9 @@ def main() -> int:
     parser.add_argument("--iterations", type=int, default=200_000)
     parser.add_argument("--batches", type=int, default=15)
     parser.add_argument("--rounds", type=int, default=5, help="the three C programs run in turn this many times")
+    add_record_option(parser)
     args = parser.parse_args()
+    rec = Recorder("step_latency", record=args.record)
 
     with tempfile.TemporaryDirectory() as tmp:
         c_ns = c_latencies(Path(tmp), args.iterations, args.batches, args.rounds)
@@ -124,8 +128,9 @@ def main() -> int:
     oracle = FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)
     numpy_ns = python_latency(lambda: oracle.sampled_step(0.0, y, xs, 1e-4), 300, 9)
 
+    counts = op_counts(controller, sc)
     print("SX operation counts (total, exp, expm1, div):")
-    for label, c in op_counts(controller, sc):
+    for label, c in counts:
         print(f"  {label:<46} {c['total']:6d} {c['exp']:4d} {c['expm1']:4d} {c['div']:4d}")
     runtime = c_ns["prepared"]
     print("2-link DNISMCO, one controller step (torque + next internal state), median:")
@@ -135,9 +140,12 @@ def main() -> int:
     print(f"  CasADi Function called from Python       : {casadi_ns:10.1f} ns  ({casadi_ns / runtime:,.0f}x the C step)")
     print(f"  numpy oracle (Python)                    : {numpy_ns:10.1f} ns  ({numpy_ns / runtime:,.0f}x the C step)")
     ok = runtime <= RUNTIME_GOAL_NS and c_ns["baked"] <= BAKED_GOAL_NS
-    print(json.dumps({"benchmark": "step_latency", "step_prepared_ns": runtime, "baked_ns": c_ns["baked"],
-                      "step_ns": c_ns["step"], "casadi_python_ns": casadi_ns, "numpy_oracle_ns": numpy_ns,
-                      "goals_met": ok}))
+    rec.emit({"step_prepared_ns": runtime, "baked_ns": c_ns["baked"], "step_ns": c_ns["step"],
+              "casadi_python_ns": casadi_ns, "numpy_oracle_ns": numpy_ns,
+              "runtime_goal_ns": RUNTIME_GOAL_NS, "baked_goal_ns": BAKED_GOAL_NS, "goals_met": ok,
+              "iterations": args.iterations, "batches": args.batches, "rounds": args.rounds,
+              "op_counts": [{"function": label, **c} for label, c in counts]})
+    rec.close()
     print(f"goals (prepared <= {RUNTIME_GOAL_NS:g} ns, baked <= {BAKED_GOAL_NS:g} ns): {'met' if ok else 'MISSED'}")
     return 0 if ok else 1
 

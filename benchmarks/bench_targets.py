@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_targets.py
+    python benchmarks/bench_targets.py [--record]
 
 For the Section 4 DNISMCO module in double and in float, runtime parameters and baked: the
 API and kernels compiled by ``zig cc`` with the module's strict flags (-O2) for
@@ -14,7 +14,7 @@ figures are in each committed module's manifest (``fjrm-cg codegen --targets all
 
 from __future__ import annotations
 
-import json
+import argparse
 import subprocess
 import sys
 import tempfile
@@ -27,6 +27,8 @@ from codegen.spec import MODULE_FLAGS  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
 from fjrm_cg.cmodule import generate_controller_module, module_prefix  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
+
+from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
 
 def host_build(sources: list[Path], work: Path) -> dict:
@@ -45,6 +47,10 @@ def host_build(sources: list[Path], work: Path) -> dict:
 
 
 def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_record_option(parser)
+    args = parser.parse_args()
+    rec = Recorder("targets", record=args.record)
     if zig_command() is None:
         print("zig cc not installed: pip install 'fjrm-cg[cross]'", file=sys.stderr)
         return 2
@@ -70,7 +76,8 @@ def main() -> int:
         print(f"| {variant} | {target} | {r['text']:,} | {r['data']} | {r['bss']} | {wf['bytes']:,} "
               f"(`{wf['function']}`) |")
     for variant, target, r in rows:
-        print(json.dumps({"benchmark": "targets", "module": variant, "target": target, **r}))
+        rec.emit({"module": variant, "target": target, **r})
+    rec.close()
     return 0
 
 

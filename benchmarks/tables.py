@@ -1,0 +1,274 @@
+"""The docs' benchmark tables, rendered from the recorded runs (``benchmarks/results``).
+
+Usage::
+
+    python benchmarks/tables.py            # rewrite every marked block from the results
+    python benchmarks/tables.py --check    # exit 1 if a marked block differs from its rendering
+
+A block in ``README.md`` or ``docs/*.md`` between ``<!-- bench:KEY -->`` and
+``<!-- /bench:KEY -->`` is what :data:`RENDERERS` [KEY] makes of the benchmark's results
+file, which ``python benchmarks/bench_<name>.py --record`` writes; each table ends with the
+command, date, machine and commit of the run (docs/performance.md "How these tables are
+made").  tests/test_bench_tables.py runs the check, so a typed number cannot stay.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks.record import RESULTS_DIR, read_results  # noqa: E402
+
+__all__ = ["RENDERERS", "TablesError", "doc_files", "render_text", "stale_blocks", "update_docs"]
+
+_REPO = Path(__file__).resolve().parents[1]
+_MARKER = re.compile(r"<!-- bench:(?P<key>[a-z_.]+) -->(?P<body>.*?)<!-- /bench:(?P=key) -->", re.S)
+
+
+class TablesError(ValueError):
+    """A marker without a renderer, or a renderer without its results."""
+
+
+@dataclass(frozen=True)
+class Renderer:
+    """How one marked block is made: the benchmark whose results it reads, and the function
+    from (provenance, measurements) to the block's text; ``inline`` blocks are a few words in
+    a sentence, the others a table on lines of their own."""
+
+    benchmark: str
+    render: Callable[[dict, list[dict]], str]
+    inline: bool = False
+
+
+def _provenance(meta: dict) -> str:
+    return (f"Measured by `{meta['command']}` on {meta['date']} ({meta['cpu']}, {meta['cores']} cores, "
+            f"Python {meta['python']}, commit {meta['commit']}).")
+
+
+def _table(header: list[str], rows: list[list[str]], align: list[str] | None = None) -> str:
+    align = align or ["---"] * len(header)
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join(align) + " |"]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _goal(value: float, goal: float, *, at_most: bool, unit: str) -> str:
+    met = value <= goal if at_most else value >= goal
+    return f"{'<=' if at_most else '>='} {goal:g}{unit}: {'met' if met else '**missed**'}"
+
+
+def _only(lines: list[dict], benchmark: str) -> dict:
+    if len(lines) != 1:
+        raise TablesError(f"{benchmark}: expected one measurement line, the results hold {len(lines)}")
+    return lines[0]
+
+
+def _step_ops(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "step_latency")
+    rows = [[c["function"], f"{c['total']:,}", str(c["exp"]), str(c["expm1"]), str(c["div"])] for c in r["op_counts"]]
+    return _table(["SX Function", "operations", "exp", "expm1", "div"], rows,
+                  ["---", "---:", "---:", "---:", "---:"]) + "\n\n" + _provenance(meta)
+
+
+def _step_latency(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "step_latency")
+    c = r["step_prepared_ns"]
+    rows = [
+        ["generated C, `step_prepared` (runtime parameters, prepared once), -O3", f"{c:.0f}",
+         _goal(c, r["runtime_goal_ns"], at_most=True, unit=" ns")],
+        ["generated C, baked parameters, -O3", f"{r['baked_ns']:.0f}",
+         _goal(r["baked_ns"], r["baked_goal_ns"], at_most=True, unit=" ns")],
+        ["generated C, `step` (p checked and prepared on every call), -O3", f"{r['step_ns']:.0f}", ""],
+        ["CasADi Function called from Python", f"{r['casadi_python_ns']:,.0f} ({r['casadi_python_ns'] / c:,.0f}x)", ""],
+        ["numpy oracle (Python)", f"{r['numpy_oracle_ns']:,.0f} ({r['numpy_oracle_ns'] / c:,.0f}x)", ""],
+    ]
+    note = (f"The C programs run in turn, {r['rounds']} rounds of {r['batches']} batches x "
+            f"{r['iterations']:,} steps; the median of the rounds' medians.")
+    return _table(["implementation", "ns per step", "goal"], rows, ["---", "---:", "---"]) + "\n\n" + note + " " \
+        + _provenance(meta)
+
+
+def _step_prepared_inline(meta: dict, lines: list[dict]) -> str:
+    return f"{_only(lines, 'step_latency')['step_prepared_ns']:.0f} ns"
+
+
+def _reproduce(meta: dict, lines: list[dict]) -> str:
+    rows = [[str(r["run"]), f"{r['wall_s']:.1f}", f"{r['simulations_s']:.1f}", f"{r['compile_s']:.1f}",
+             f"{r['crosscheck_s']:.1f}" + ("" if r["crosscheck_passed"] else " (FAILED)"), f"{r['figures_s']:.1f}",
+             "met" if r["target_met"] else "**missed**"] for r in lines]
+    met = sum(r["target_met"] for r in lines)
+    target = lines[0]["target_s"]
+    return (_table(["run", "wall [s]", "simulations [s]", "of which generation + gcc, summed [s]",
+                    "C regeneration + cross-check [s]", "figures [s]", f"goal <= {target:g} s"], rows,
+                   ["---:", "---:", "---:", "---:", "---:", "---:", "---"])
+            + f"\n\nGoal met in {met} of {len(lines)} runs, each with a fresh compile cache and "
+              f"{lines[0]['workers']} workers; the cross-check passed in every run: "
+              f"{'yes' if all(r['crosscheck_passed'] for r in lines) else 'NO'}. " + _provenance(meta))
+
+
+def _reproduce_inline(meta: dict, lines: list[dict]) -> str:
+    walls = [r["wall_s"] for r in lines]
+    lo, hi = min(walls), max(walls)
+    return f"{lo:.1f} s" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f} s"
+
+
+def _sweep(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "sweep")
+    rows = [["batched (the default: one simulator per batch, rebound per sample)", f"{r['batched_s']:.1f}",
+             f"{r['runs_per_s']:.2f}", _goal(r["runs_per_s"], r["goal_runs_per_s"], at_most=False, unit=" runs/s")],
+            ["per run (`batch_size=1`, the peer)", f"{r['per_run_s']:.1f}", f"{r['per_run_runs_per_s']:.2f}", ""]]
+    return (_table([f"`sweep --controller dnismco --n {r['n']} --T {r['T']:g}`", "wall [s]", "runs/s", "goal"], rows,
+                   ["---", "---:", "---:", "---"])
+            + f"\n\nRows of the two sweeps identical: {'yes' if r['identical'] else 'NO'}. " + _provenance(meta))
+
+
+def _simulator(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "simulator")
+    numpy_run = r["steps"] / r["numpy_steps_per_s"]
+    rows = [["compiled simulator (C, -O3)", f"{r['compiled_steps_per_s']:,.0f}",
+             f"{r['run_s']:.3f} s (< {r['wall_target_s']:g} s: {'met' if r['run_s'] < r['wall_target_s'] else '**missed**'})"],
+            ["plain-numpy oracle (Python RK4 loop)", f"{r['numpy_steps_per_s']:,.0f}", f"(about {numpy_run:,.0f} s)"],
+            ["ratio", f"{r['ratio']:,.0f}x ({_goal(r['ratio'], r['ratio_target'], at_most=False, unit='x')})", ""]]
+    return (_table(["", "steps/s", f"{r['steps']:,}-step run (10 s)"], rows, ["---", "---:", "---"])
+            + f"\n\nBest of {r['repeats']} runs each; the numpy loop over {r['numpy_steps']:,} steps. Building "
+              f"the symbolic model, generating the C and compiling it: {r['build_s']:.1f} s; the same with the "
+              f"library in the compile cache: {r['cached_build_s']:.2f} s. " + _provenance(meta))
+
+
+_SCALING = ("rk4_step_instructions", "c_step_instructions", "simulator_compile_s", "steps_per_s", "c_step_ns")
+
+
+def _scaling(meta: dict, lines: list[dict]) -> str:
+    rows_in = [r for r in lines if "n" in r]
+    fits = [r["growth_exponent"] for r in lines if "growth_exponent" in r]
+    if len(fits) != 1:
+        raise TablesError("scaling: the results hold no growth-exponent line")
+    fit = fits[0]
+    rows = [[str(r["n"]), f"{r['rk4_step_instructions']:,}", f"{r['c_step_instructions']:,}", str(r["controller_state"]),
+             f"{r['simulator_compile_s']:.1f}", f"{r['steps_per_s']:,.0f}", f"{r['c_step_ns']:.0f}"] for r in rows_in]
+    rows.append(["growth exponent", f"{fit[_SCALING[0]]:.2f}", f"{fit[_SCALING[1]]:.2f}", "-",
+                 *(f"{fit[k]:.2f}" for k in _SCALING[2:])])
+    return (_table(["n", "RK4 step instr.", "C step instr.", "controller state", "sim. gen+gcc [s]", "sim. steps/s",
+                    "C step [ns]"], rows, ["---", "---:", "---:", "---:", "---:", "---:", "---:"])
+            + "\n\n" + _provenance(meta))
+
+
+def _targets(meta: dict, lines: list[dict]) -> str:
+    rows = [[r["module"], r["target"], f"{r['text']:,}", str(r["data"]), str(r["bss"]),
+             f"{r['worst_frame']['bytes']:,} (`{r['worst_frame']['function']}`)"] for r in lines]
+    return (_table(["module", "target", "text [B]", "data [B]", "bss [B]", "worst stack frame [B]"], rows,
+                   ["---", "---", "---:", "---:", "---:", "---"]) + "\n\n" + _provenance(meta))
+
+
+def _executors(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "executors")
+    n = r["sweep_n"]
+    rows = [[f"sampled-data loop, {r['nlsys_T']:g} s at Ts = {r['Ts']:g} s", f"compiled loop {r['compiled_loop_s']:.4f} s",
+             f"python-control `input_output_response` on `closed_loop_nlsys` {r['nlsys_s']:.2f} s",
+             f"{r['nlsys_ratio']:,.0f}x"],
+            [f"`sweep --controller dnismco --n {n} --T {r['sweep_T']:g}`",
+             f"default process pool {r['pool_s']:.1f} s ({n / r['pool_s']:.1f} runs/s)",
+             f"local Dask cluster, 2 worker processes, {r['dask_s']:.1f} s ({n / r['dask_s']:.1f} runs/s)",
+             f"{r['dask_s'] / r['pool_s']:.2f}x"]]
+    return (_table(["measurement", "ours", "peer", "peer / ours"], rows)
+            + f"\n\nSweep rows identical on both executors: {'yes' if r['identical'] else 'NO'}. " + _provenance(meta))
+
+
+#: Marker key -> renderer.  A key names its benchmark; ``.suffix`` keys are other views of it.
+RENDERERS: dict[str, Renderer] = {
+    "step_latency": Renderer("step_latency", _step_latency),
+    "step_latency.ops": Renderer("step_latency", _step_ops),
+    "step_latency.prepared": Renderer("step_latency", _step_prepared_inline, inline=True),
+    "reproduce": Renderer("reproduce", _reproduce),
+    "reproduce.wall": Renderer("reproduce", _reproduce_inline, inline=True),
+    "sweep": Renderer("sweep", _sweep),
+    "simulator": Renderer("simulator", _simulator),
+    "scaling": Renderer("scaling", _scaling),
+    "targets": Renderer("targets", _targets),
+    "executors": Renderer("executors", _executors),
+}
+
+
+def doc_files(root: Path = _REPO) -> list[Path]:
+    """The files whose marked blocks are rendered: README.md and docs/*.md."""
+    return [root / "README.md", *sorted((root / "docs").glob("*.md"))]
+
+
+def _block(key: str, results_dir: Path) -> str:
+    renderer = RENDERERS.get(key)
+    if renderer is None:
+        raise TablesError(f"marker bench:{key}: no such table (known: {', '.join(sorted(RENDERERS))})")
+    try:
+        meta, lines = read_results(renderer.benchmark, results_dir)
+    except FileNotFoundError:
+        raise TablesError(f"marker bench:{key}: no results file {renderer.benchmark}.jsonl in {results_dir}; run "
+                          f"python benchmarks/bench_{renderer.benchmark}.py --record") from None
+    except (KeyError, ValueError) as exc:
+        raise TablesError(f"marker bench:{key}: {exc}") from None
+    try:
+        text = renderer.render(meta, lines)
+    except (KeyError, TypeError, IndexError) as exc:
+        raise TablesError(f"marker bench:{key}: {renderer.benchmark}.jsonl lacks {exc} (recorded by an older "
+                          f"benchmark? run python benchmarks/bench_{renderer.benchmark}.py --record)") from None
+    return text if renderer.inline else "\n" + text + "\n"
+
+
+def render_text(text: str, results_dir: Path = RESULTS_DIR) -> str:
+    """``text`` with every marked block rendered from ``results_dir``."""
+    return _MARKER.sub(lambda m: f"<!-- bench:{m['key']} -->{_block(m['key'], results_dir)}<!-- /bench:{m['key']} -->",
+                       text)
+
+
+def stale_blocks(root: Path = _REPO, results_dir: Path = RESULTS_DIR) -> list[str]:
+    """``file: key`` of every marked block that differs from its rendering."""
+    out = []
+    for path in doc_files(root):
+        text = path.read_text()
+        for m in _MARKER.finditer(text):
+            body = _block(m["key"], results_dir)
+            if body != m["body"]:
+                out.append(f"{path.relative_to(root)}: bench:{m['key']}")
+    return out
+
+
+def update_docs(root: Path = _REPO, results_dir: Path = RESULTS_DIR) -> list[Path]:
+    """Rewrite the files whose blocks are stale (each whole, by rename); the rewritten paths."""
+    changed = []
+    for path in doc_files(root):
+        text = path.read_text()
+        new = render_text(text, results_dir)
+        if new != text:
+            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+            tmp.write_text(new)
+            os.replace(tmp, path)
+            changed.append(path)
+    return changed
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="do not write: exit 1 if a block is stale")
+    args = parser.parse_args(argv)
+    try:
+        if args.check:
+            stale = stale_blocks()
+            for s in stale:
+                print(f"stale: {s} (python benchmarks/tables.py rewrites it)")
+            return 1 if stale else 0
+        for path in update_docs():
+            print(f"rewrote {path.relative_to(_REPO)}")
+    except TablesError as exc:
+        print(f"benchmarks/tables.py: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

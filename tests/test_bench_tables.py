@@ -1,0 +1,97 @@
+"""The docs' benchmark tables are rendered from recorded runs, never typed (issue 13)."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from benchmarks.record import RESULTS_DIR, Recorder, read_results
+from benchmarks.tables import RENDERERS, TablesError, doc_files, render_text, stale_blocks, update_docs
+
+_USED = re.compile(r"<!-- bench:([a-z_.]+) -->")
+
+
+def test_every_marked_block_matches_its_recorded_run():
+    assert stale_blocks() == []
+
+
+def test_every_renderer_is_used_and_every_benchmark_recorded():
+    used = {key for path in doc_files() for key in _USED.findall(path.read_text())}
+    assert used == set(RENDERERS)
+    for benchmark in {r.benchmark for r in RENDERERS.values()}:
+        meta, lines = read_results(benchmark)
+        assert lines, benchmark
+        assert meta["command"].startswith(f"python benchmarks/bench_{benchmark}.py"), meta
+        assert {"date", "cpu", "cores", "commit"} <= set(meta)
+
+
+def test_recorded_goals_are_met():
+    """The recorded runs meet the issues' goals (the tables show the same records)."""
+    _, (step,) = read_results("step_latency")
+    assert step["goals_met"] and step["baked_ns"] <= step["baked_goal_ns"], step
+    _, runs = read_results("reproduce")
+    assert runs and all(r["target_met"] and r["crosscheck_passed"] for r in runs), runs
+    _, (sweep,) = read_results("sweep")
+    assert sweep["goal_met"] and sweep["identical"], sweep
+
+
+def test_recorded_scaling_supports_the_prose():
+    """docs/performance.md "Scaling": nothing above n^3; generation + gcc grows fastest, then the
+    RK4 step's instructions, and the C step more slowly than both."""
+    _, lines = read_results("scaling")
+    (fit,) = [x["growth_exponent"] for x in lines if "growth_exponent" in x]
+    assert max(fit.values()) < 3.0, fit
+    assert fit["simulator_compile_s"] > fit["rk4_step_instructions"] > fit["c_step_instructions"], fit
+    assert fit["rk4_step_instructions"] > fit["c_step_ns"], fit
+    assert max(x["n"] for x in lines if "n" in x) >= 6
+
+
+def _doc(tmp_path, text):
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "README.md").write_text(text)
+    return tmp_path
+
+
+def test_a_typed_number_is_found_and_rewritten(tmp_path):
+    rendered = render_text("x <!-- bench:step_latency.prepared --><!-- /bench:step_latency.prepared --> y")
+    typed = re.sub(r"-->[0-9]+ ns<!--", "-->1 ns<!--", rendered)
+    assert typed != rendered
+    root = _doc(tmp_path, typed)
+    assert stale_blocks(root) == ["README.md: bench:step_latency.prepared"]
+    assert update_docs(root) == [root / "README.md"]
+    assert (root / "README.md").read_text() == rendered
+    assert stale_blocks(root) == []
+
+
+def test_unknown_marker_and_missing_results_are_named(tmp_path):
+    root = _doc(tmp_path, "<!-- bench:nosuch --><!-- /bench:nosuch -->")
+    with pytest.raises(TablesError, match="bench:nosuch: no such table"):
+        stale_blocks(root)
+    empty = tmp_path / "results"
+    empty.mkdir()
+    with pytest.raises(TablesError, match="no results file sweep.jsonl.*bench_sweep.py --record"):
+        render_text("<!-- bench:sweep --><!-- /bench:sweep -->", empty)
+
+
+def test_results_lacking_a_field_are_reported(tmp_path):
+    meta, (line,) = read_results("sweep")
+    del line["runs_per_s"]
+    (tmp_path / "sweep.jsonl").write_text("\n".join(json.dumps(x) for x in
+                                                    [{"benchmark": "sweep", "meta": meta}, line]) + "\n")
+    with pytest.raises(TablesError, match="sweep.jsonl lacks 'runs_per_s'"):
+        render_text("<!-- bench:sweep --><!-- /bench:sweep -->", tmp_path)
+
+
+def test_recorder_writes_provenance_then_lines(tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr("benchmarks.record.RESULTS_DIR", tmp_path)
+    rec = Recorder("demo", record=True, argv=["benchmarks/bench_demo.py", "--n", "3", "--record"])
+    rec.emit({"x": 1.5})
+    path = rec.close()
+    assert json.loads(capsys.readouterr().out) == {"benchmark": "demo", "x": 1.5}
+    meta, lines = read_results("demo", tmp_path)
+    assert meta["command"] == "python benchmarks/bench_demo.py --n 3"
+    assert lines == [{"benchmark": "demo", "x": 1.5}]
+    assert path == tmp_path / "demo.jsonl" and not list(tmp_path.glob(".*tmp"))
+    assert RESULTS_DIR.name == "results"
