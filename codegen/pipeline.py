@@ -87,8 +87,8 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
     name : str
         Base name of the generated files (a C identifier).
     real : str
-        The floating-point type, a key of :data:`codegen.precision.REALS`; ``float`` converts
-        literals and libm calls too (:func:`codegen.precision.convert_kernels`).
+        The floating-point type, a key of ``codegen.precision.REALS``; ``float`` converts
+        literals and libm calls too (``codegen.precision.convert_kernels``).
     freestanding : bool
         Generate with ``include_math=False`` and declare the libm functions the code calls, so
         that no C library header is needed (implied by ``real="float"``).
@@ -259,7 +259,7 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
     The library is keyed by a SHA-256 of the generated C and the flags, so an unchanged
     model is not recompiled.  The library's own SHA-256 is recorded beside it when it is
     built and checked before it is handed out: a damaged library (truncated, emptied,
-    overwritten) is rebuilt, with one warning on :data:`log`.  An unusable cache folder
+    overwritten) is rebuilt, with one warning on the module's ``log``.  An unusable cache folder
     (read-only, a file in its place) falls back to a private temporary cache, with one
     warning.  ``rebuild`` forces a new build (after a failed load).
     """

@@ -97,7 +97,7 @@ class ModuleSpec:
         defaults.
     demo : optional closed-loop demo.
     real : the floating-point type of storage and arithmetic (a key of
-        :data:`codegen.precision.REALS`); the prefix should say it (``..._f32``) so that modules
+        ``codegen.precision.REALS``); the prefix should say it (``..._f32``) so that modules
         of both types link into one program.
 
     With runtime parameters the step is split (:func:`codegen.hoist.split_parametric`) into a

@@ -38,17 +38,14 @@ def module_prefix(controller: Controller, real: str = "double") -> str:
     return f"fjrm_{controller.name}{real_type(real).prefix_suffix}"
 
 
-def _parametric(controller: Controller):
-    if controller.parametric is None:
-        raise CodegenError(f"controller {controller.name!r} has no parametric form to generate C for")
-    return controller.parametric
-
-
 def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
                            baked: bool = False, real: str = "double") -> ModuleSpec:
     """The :class:`~codegen.module.ModuleSpec` of ``controller`` with ``scenario``'s plant and
     reference in the demo; ``real`` is the module's floating-point type (``double``, ``float``)."""
-    par = _parametric(controller)
+    try:
+        par = controller.require_parametric()
+    except ValueError as exc:
+        raise CodegenError(f"{exc}: there is no C module to generate") from None
     n = controller.n
     px = module_prefix(controller, real)
     plant_step = rewrap(build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance)),

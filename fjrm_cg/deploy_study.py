@@ -11,6 +11,7 @@ from typing import Sequence
 from symbolic import HOLDS, ParameterError, ScenarioParams, controller_entry
 from symbolic.params import MAX_STEPS
 
+from .claims import format_metric
 from .plotting import pyplot
 from .pool import study_pool
 from .progress import SILENT, Reporter, collect
@@ -101,7 +102,7 @@ def largest_ts_within(rows: Sequence[DeployRow], hold: str = "foh") -> float | N
 
 
 def _fmt(values: tuple[float, ...] | None) -> str:
-    return "-" if values is None else ", ".join(f"{v:.3e}" for v in values)
+    return "-" if values is None else ", ".join(format_metric(v) for v in values)
 
 
 def write_deploy_study(rows: Sequence[DeployRow], out_dir: Path | str, *, scenario: ScenarioParams,

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from symbolic import ScenarioParams
+from symbolic import Controller, ScenarioParams
 from verification.checks import CheckResult
 from verification.lyapunov import SEED, _controller_sampler
 from verification.lyapunov_chain import TERM_NAMES, least_squares_weights, lyapunov_terms, paper_vartheta
@@ -20,6 +20,7 @@ from verification.lyapunov_chain import TERM_NAMES, least_squares_weights, lyapu
 from .controllers import build_controller
 from .outputs import save_figure
 from .plotting import pyplot
+from .metrics import SimulationResult
 from .simulate import SimulationError, Simulator
 
 __all__ = ["FAMILY", "VARTHETAS", "LyapunovRun", "lyapunov_runs", "assembled_check", "plot_lyapunov",
@@ -76,10 +77,18 @@ def _max(v: np.ndarray, keep: np.ndarray) -> float:
 
 
 def lyapunov_runs(scenario: ScenarioParams, *, names: tuple[str, ...] = FAMILY,
-                  cache_dir: Path | None = None) -> list[LyapunovRun]:
+                  cache_dir: Path | None = None, dnismco_run: tuple[Controller, SimulationResult] | None = None
+                  ) -> list[LyapunovRun]:
     """The study over ``names`` (W* fitted once, on the DNISMCO run's states; that run is
-    simulated once and serves both)."""
-    dnismco = _simulate(scenario, "dnismco", cache_dir)
+    simulated once and serves both).
+
+    ``dnismco_run``: (controller, result recorded with ``record_xi=True``) of the scenario's
+    DNISMCO run when the caller has it (``fjrm-cg verify`` simulates it for the linearisation),
+    so that it is not simulated again.
+    """
+    if dnismco_run is not None and (dnismco_run[1].xi is None or dnismco_run[0].name != "dnismco"):
+        raise ValueError("lyapunov_runs: dnismco_run must be a DNISMCO run recorded with record_xi=True")
+    dnismco = dnismco_run if dnismco_run is not None else _simulate(scenario, "dnismco", cache_dir)
     W_star, ls_residual = least_squares_weights(scenario, dnismco[1].y)
     runs = []
     for name in names:

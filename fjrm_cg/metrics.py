@@ -49,7 +49,7 @@ class Envelope:
 
 
 class EnvelopeAccumulator:
-    """Builds an :class:`Envelope` chunk by chunk (steps arrive in time order)."""
+    """Builds an ``Envelope`` chunk by chunk (steps arrive in time order)."""
 
     def __init__(self, n: int, t0: float, t1: float, bins: int = ENVELOPE_BINS) -> None:
         self.t0, self.t1, self.bins = t0, t1, bins
@@ -117,7 +117,7 @@ class Metrics:
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """A finished run: trajectory rows every :data:`RECORD_PERIOD` and the metrics.
+    """A finished run: trajectory rows every ``RECORD_PERIOD`` and the metrics.
 
     Attributes
     ----------
@@ -126,7 +126,7 @@ class SimulationResult:
     qd, dqd : (rows, n) reference [rad], [rad/s]
     tau : (rows, n) torque [N m]
     xi : (rows, nx) controller state, or None (recorded only when asked: ``run(record_xi=True)``)
-    envelope, tail_envelope : :class:`Envelope` of e, de, tau over every step, of the whole
+    envelope, tail_envelope : ``Envelope`` of e, de, tau over every step, of the whole
         run and of its second half (the figures draw these).
     """
 

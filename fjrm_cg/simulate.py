@@ -45,7 +45,7 @@ class Simulator(LoopRunner):
     scenario : ScenarioParams
         Plants, reference, disturbance, initial state, horizon T and step dt.
     controller : Controller
-        Built for ``scenario.nominal`` (see :func:`fjrm_cg.controllers.build_controller`).
+        Built for ``scenario.nominal`` (see :func:`fjrm_cg.build_controller`).
     cache_dir : path, optional
         Where the compiled library is kept (default :func:`default_cache_dir`).
     chunk_steps : int

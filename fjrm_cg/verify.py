@@ -27,6 +27,7 @@ from verification.lyapunov_chain import (TERM_NAMES, check_do_energy, check_filt
 
 from verification.readings import ReadingSensitivity, reading_sensitivity
 
+from .controllers import build_controller
 from .lyapunov_study import LyapunovRun, assembled_check, lyapunov_runs, plot_lyapunov
 
 from .plotting import pyplot
@@ -163,15 +164,18 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
     k_sets = sorted({(g.k1, g.k2) for g in gain_sets.values()}, reverse=True)
     iss = [iss_analysis(k1, k2) for k1, k2 in k_sets]
     filters = filter_analysis(first.zeta1, first.zeta2, min(first.Ko))
-    sim = Simulator(scenario, build_dnismco(scenario.nominal, first, scenario.reference), cache_dir=cache_dir)
+    sim = Simulator(scenario, build_controller("dnismco", scenario), cache_dir=cache_dir)
     try:
         res = sim.run(record_xi=True)
+    except SimulationError:
+        res = None
+    linear = []
+    if res is not None:
         X = np.hstack([res.y, res.xi])
         idx = [int(np.argmin(np.abs(res.t - tk))) for tk in LINEARISATION_TIMES]
         linear = [p for p, _ in linearised_closed_loop(scenario, sim.controller, res.t[idx], X[idx])]
-    except SimulationError:
-        linear = []
-    runs = lyapunov_runs(scenario, cache_dir=cache_dir)
+    # The Lyapunov study reuses this run (the same controller) instead of simulating it again.
+    runs = lyapunov_runs(scenario, cache_dir=cache_dir, dnismco_run=(sim.controller, res) if res is not None else None)
     assembled = assembled_check(scenario, runs[0]) if runs and runs[0].status == "ok" else None
     stages.close()
     return VerifyReport(identities=identities, mutation_table=mutation_table, printed_forms=printed, readings=readings,

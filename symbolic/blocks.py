@@ -155,7 +155,7 @@ def rbf_basis_shared(z: Vec, mu: np.ndarray, b: float | ca.SX) -> Vec:
     d = mu_{k+1} - mu_k, so h_m takes one exp, the up ratio one and the down ratio its inverse; the second
     factor depends only on the parameters (computed once by the module's prepare step).
     Exact in real arithmetic; in floating point within a few ulp per node of the direct formula
-    inside the domain of :func:`rbf_recurrence_margin`.
+    inside the domain of ``rbf_recurrence_margin``.
 
     Parameters
     ----------

@@ -221,7 +221,14 @@ class Controller:
         """Size of the internal state xi."""
         return self.layout.size
 
-    def _parametric(self) -> ParametricController:
+    def require_parametric(self) -> ParametricController:
+        """The parametric (sampled-data) form, which the C module, the step and the sampled
+        simulator need.
+
+        Raises
+        ------
+        ValueError : the controller has none.
+        """
         if self.parametric is None:
             raise ValueError(f"controller {self.name!r} has no parametric (sampled-data) form")
         return self.parametric
@@ -229,7 +236,7 @@ class Controller:
     @property
     def sampled_state_size(self) -> int:
         """Size of the sampled-data controller state xs = [xi; history]."""
-        return self.nx + self._parametric().history.size
+        return self.nx + self.require_parametric().history.size
 
     def step_function(self) -> ca.Function:
         """``(t, y, xs, p) -> (tau, xs_next, guard)``: the controller's one-sample step, the
@@ -238,7 +245,7 @@ class Controller:
         tau and the guard are the continuous laws at the sample (on xs[:nx]); xs_next is the
         parametric form's sampled-data update.
         """
-        par = self._parametric()
+        par = self.require_parametric()
         t = ca.SX.sym("t")
         y = ca.SX.sym("y", 4 * self.n)
         xs = ca.SX.sym("xs", self.sampled_state_size)

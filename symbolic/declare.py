@@ -414,7 +414,7 @@ def declared(cls_or_record: object, name: str) -> Param:
 
 class Record:
     """Base of the frozen parameter records: ``__post_init__`` validates every declared field
-    (type, finiteness, bounds) and the per-joint lengths, then runs :meth:`_check` (the
+    (type, finiteness, bounds) and the per-joint lengths, then runs ``_check`` (the
     record's cross-field rules).  The number of joints n is that of the first per-joint field."""
 
     def __post_init__(self) -> None:
@@ -444,7 +444,7 @@ class Record:
 
 def runtime_values(record: object) -> list[float]:
     """The runtime-vector entries of ``record``, in declaration order (the order of
-    :meth:`~symbolic.controller.ParamVector.of`)."""
+    :meth:`~symbolic.ParamVector.of`)."""
     out: list[float] = []
     for name, p in declarations(record):
         if p.runtime:

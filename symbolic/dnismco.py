@@ -71,11 +71,11 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     Ts : float
         Default sample time [s] of the discrete-time update (a runtime parameter).
     hold : {"foh", "zoh"}
-        Input model of the sampled-data update of the DO and the filters (:data:`HOLDS`).
+        Input model of the sampled-data update of the DO and the filters (``symbolic.HOLDS``).
     mutation : LawMutation, optional
         A deliberately wrong law (for testing the verification); default the paper's.
     variant : Variant, optional
-        A baseline of the DNISMCO family (:data:`VARIANTS`); default DNISMCO itself.
+        A baseline of the DNISMCO family (``symbolic.VARIANTS``); default DNISMCO itself.
     observer_gains : record, optional
         The parameters of the variant's observer when it has its own (NN-TSMD:
         :class:`~symbolic.params.TsmdoGains`, default its declared defaults).

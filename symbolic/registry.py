@@ -25,7 +25,7 @@ __all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "U
 
 
 class UnknownControllerError(ParameterError):
-    """The controller name is not one of :data:`CONTROLLER_NAMES`."""
+    """The controller name is not one of ``symbolic.CONTROLLER_NAMES``."""
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,7 @@ class ControllerEntry:
     stops_at_constraint : bool
         Whether ``|e_i| >= ka_i`` ends a run (the BLF term (21) is undefined there).
     holds : tuple of str
-        The sampled-data update input models it offers (:data:`~symbolic.dnismco.HOLDS`).
+        The sampled-data update input models it offers (``symbolic.HOLDS``).
     records : tuple of type
         Its parameter records (besides the plant), for the docs.
     guard_doc : str
