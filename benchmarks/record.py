@@ -20,11 +20,23 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["RESULTS_DIR", "Recorder", "add_record_option", "read_results"]
+__all__ = ["RESULTS_DIR", "Recorder", "add_record_option", "read_results", "write_whole"]
 
 #: Where ``--record`` keeps each benchmark's last recorded run.
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 _REPO = Path(__file__).resolve().parents[1]
+
+
+def write_whole(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` whole or not at all: a temporary file beside it, then a rename
+    (the temporary file is removed if the write fails)."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def add_record_option(parser: argparse.ArgumentParser) -> None:
@@ -46,7 +58,15 @@ def _cpu() -> str:
 
 #: The packages a benchmark measures: a change to them not yet committed is marked in the
 #: provenance (a change to the benchmark scripts or the docs is not).
-_MEASURED = ("symbolic", "codegen", "verification", "fjrm_cg")
+_MEASURED = ("symbolic", "codegen", "verification", "fjrm_cg", "pyproject.toml")
+
+
+def _cores() -> int:
+    """The CPUs this process may run on (the affinity mask where the system has one)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def _commit() -> str:
@@ -58,7 +78,7 @@ def _commit() -> str:
                                capture_output=True, text=True, check=False, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return "unknown"
-    if head.returncode != 0 or not head.stdout.strip():
+    if head.returncode != 0 or not head.stdout.strip() or dirty.returncode != 0:
         return "unknown"
     return head.stdout.strip() + ("+uncommitted" if dirty.stdout.strip() else "")
 
@@ -83,8 +103,10 @@ class Recorder:
             args[0] = str(script.relative_to(_REPO))
         except (ValueError, IndexError):
             pass
-        self.meta = {"command": "python " + shlex.join([a for a in args if a != "--record"]),
-                     "date": datetime.date.today().isoformat(), "cpu": _cpu(), "cores": os.cpu_count(),
+        # the flag itself (or an abbreviation argparse accepted) is not part of what was measured
+        kept = [a for a in args if not (len(a) > 4 and "--record".startswith(a))]
+        self.meta = {"command": "python " + shlex.join(kept),
+                     "date": datetime.date.today().isoformat(), "cpu": _cpu(), "cores": _cores(),
                      "python": platform.python_version(), "commit": _commit()}
         self.lines: list[dict] = []
 
@@ -100,24 +122,49 @@ class Recorder:
             return None
         RESULTS_DIR.mkdir(parents=True, exist_ok=True)
         path = RESULTS_DIR / f"{self.benchmark}.jsonl"
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
         text = "".join(json.dumps(x, sort_keys=True) + "\n"
                        for x in [{"benchmark": self.benchmark, "meta": self.meta}, *self.lines])
-        tmp.write_text(text)
-        os.replace(tmp, path)
+        write_whole(path, text)
         return path
 
 
 def read_results(benchmark: str, results_dir: Path = RESULTS_DIR) -> tuple[dict, list[dict]]:
     """(provenance, measurements) of a benchmark's recorded run.
 
+    Parameters
+    ----------
+    benchmark : the benchmark's name (the file ``<benchmark>.jsonl``).
+    results_dir : the folder of the results files.
+
     Raises
     ------
-    FileNotFoundError, ValueError : no results file, or one that is not the benchmark's.
+    FileNotFoundError
+        No results file.
+    ValueError
+        A file that cannot be read, a line that is not a JSON object, or a file that is not the
+        benchmark's run (first line the provenance, every line ``"benchmark": <benchmark>``,
+        at least one measurement); the message names the file and line.
     """
     path = Path(results_dir) / f"{benchmark}.jsonl"
-    lines = [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
-    if not lines or "meta" not in lines[0] or any(x.get("benchmark") != benchmark for x in lines):
-        raise ValueError(f"{path}: not a recorded run of {benchmark} (first line: provenance, every line "
-                         f"'benchmark': {benchmark!r})")
+    if not path.exists():
+        raise FileNotFoundError(path)
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: cannot be read ({exc})") from None
+    lines = []
+    for k, raw in enumerate(text.splitlines(), start=1):
+        if not raw.strip():
+            continue
+        try:
+            line = json.loads(raw)
+        except ValueError as exc:
+            raise ValueError(f"{path}:{k}: not JSON ({exc})") from None
+        if not isinstance(line, dict) or line.get("benchmark") != benchmark:
+            raise ValueError(f"{path}:{k}: not a JSON object with \"benchmark\": {json.dumps(benchmark)}")
+        lines.append(line)
+    if not lines or not isinstance(lines[0].get("meta"), dict):
+        raise ValueError(f"{path}: the first line must be the run's provenance (\"meta\")")
+    if len(lines) < 2:
+        raise ValueError(f"{path}: holds no measurement (only the provenance line)")
     return lines[0]["meta"], lines[1:]

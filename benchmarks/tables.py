@@ -15,21 +15,24 @@ made").  tests/test_bench_tables.py runs the check, so a typed number cannot sta
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Callable
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+if not __package__:      # run as a script (python benchmarks/tables.py): the repository's root
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.record import RESULTS_DIR, read_results  # noqa: E402
+from benchmarks.record import RESULTS_DIR, read_results, write_whole  # noqa: E402
 
 __all__ = ["RENDERERS", "TablesError", "doc_files", "render_text", "stale_blocks", "update_docs"]
 
 _REPO = Path(__file__).resolve().parents[1]
-_MARKER = re.compile(r"<!-- bench:(?P<key>[a-z_.]+) -->(?P<body>.*?)<!-- /bench:(?P=key) -->", re.S)
+_MARKER = re.compile(r"<!-- bench:(?P<key>[a-z0-9_.]+) -->(?P<body>.*?)<!-- /bench:(?P=key) -->", re.S)
+#: Anything that looks like a marker, well formed or not: each must belong to a block above.
+_TOKEN = re.compile(r"<!--\s*/?\s*bench\s*:[^>]*?-->|<!--\s*/?\s*bench\s*:", re.I)
 
 
 class TablesError(ValueError):
@@ -167,6 +170,11 @@ def _targets(meta: dict, lines: list[dict]) -> str:
                    ["---", "---", "---:", "---:", "---:", "---"]) + "\n\n" + _provenance(meta))
 
 
+def _m4f_float_inline(lines: list[dict]) -> str:
+    (r,) = [x for x in lines if x["module"] == "float" and x["target"] == "cortex-m4f"]
+    return f"{r['text'] / 1000:.0f} kB"
+
+
 def _executors(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "executors")
     n = r["sweep_n"]
@@ -182,7 +190,7 @@ def _executors(meta: dict, lines: list[dict]) -> str:
 
 
 #: Marker key -> renderer.  A key names its benchmark; ``.suffix`` keys are other views of it.
-RENDERERS: dict[str, Renderer] = {
+RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "step_latency": Renderer("step_latency", _step_latency),
     "step_latency.ops": Renderer("step_latency", _step_ops),
     "step_latency.prepared": Renderer("step_latency", _step_prepared_inline, inline=True),
@@ -193,7 +201,8 @@ RENDERERS: dict[str, Renderer] = {
     "scaling": Renderer("scaling", _scaling),
     "targets": Renderer("targets", _targets),
     "executors": Renderer("executors", _executors),
-}
+    "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
+})
 
 
 def doc_files(root: Path = _REPO) -> list[Path]:
@@ -205,23 +214,57 @@ def _block(key: str, results_dir: Path) -> str:
     renderer = RENDERERS.get(key)
     if renderer is None:
         raise TablesError(f"marker bench:{key}: no such table (known: {', '.join(sorted(RENDERERS))})")
+    name = f"{renderer.benchmark}.jsonl"
+    rerun = f"python benchmarks/bench_{renderer.benchmark}.py --record"
     try:
         meta, lines = read_results(renderer.benchmark, results_dir)
     except FileNotFoundError:
-        raise TablesError(f"marker bench:{key}: no results file {renderer.benchmark}.jsonl in {results_dir}; run "
-                          f"python benchmarks/bench_{renderer.benchmark}.py --record") from None
-    except (KeyError, ValueError) as exc:
-        raise TablesError(f"marker bench:{key}: {exc}") from None
+        raise TablesError(f"marker bench:{key}: no results file {name} in {results_dir}; run {rerun}") from None
+    except ValueError as exc:
+        raise TablesError(f"marker bench:{key}: {exc}; run {rerun}") from None
     try:
         text = renderer.render(meta, lines)
-    except (KeyError, TypeError, IndexError) as exc:
-        raise TablesError(f"marker bench:{key}: {renderer.benchmark}.jsonl lacks {exc} (recorded by an older "
-                          f"benchmark? run python benchmarks/bench_{renderer.benchmark}.py --record)") from None
+    except KeyError as exc:
+        raise TablesError(f"marker bench:{key}: {name} lacks {exc} (recorded by an older benchmark? run "
+                          f"{rerun})") from None
+    except (TypeError, ValueError, IndexError, ZeroDivisionError, AttributeError) as exc:
+        raise TablesError(f"marker bench:{key}: {name} holds a field of the wrong type or value ({exc}); run "
+                          f"{rerun}") from None
     return text if renderer.inline else "\n" + text + "\n"
 
 
-def render_text(text: str, results_dir: Path = RESULTS_DIR) -> str:
-    """``text`` with every marked block rendered from ``results_dir``."""
+def _check_markers(path: Path, text: str) -> None:
+    """Every marker-like token must open or close a well-formed block: an unclosed, misspelt or
+    mismatched marker would leave a typed number unchecked."""
+    spans = [(m.start(), m.end()) for m in _MARKER.finditer(text)]
+    inside = {m.start() for m in _MARKER.finditer(text)} | {m.end() - len(f"<!-- /bench:{m['key']} -->")
+                                                              for m in _MARKER.finditer(text)}
+    for tok in _TOKEN.finditer(text):
+        if tok.start() in inside:
+            continue
+        if any(a < tok.start() < b for a, b in spans):
+            raise TablesError(f"{path}:{text.count(chr(10), 0, tok.start()) + 1}: marker {tok.group(0)!r} inside "
+                              "the block of another")
+        raise TablesError(f"{path}:{text.count(chr(10), 0, tok.start()) + 1}: {tok.group(0)!r} is not half of a "
+                          "block '<!-- bench:key -->...<!-- /bench:key -->' (key: lower-case letters, digits, _ and .)")
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise TablesError(f"{path}: cannot be read ({exc})") from None
+
+
+def render_text(text: str, results_dir: Path = RESULTS_DIR, *, path: Path = Path("<text>")) -> str:
+    """``text`` with every marked block rendered from ``results_dir``.
+
+    Raises
+    ------
+    TablesError
+        A malformed or unpaired marker, a key without a renderer, or missing or damaged results.
+    """
+    _check_markers(path, text)
     return _MARKER.sub(lambda m: f"<!-- bench:{m['key']} -->{_block(m['key'], results_dir)}<!-- /bench:{m['key']} -->",
                        text)
 
@@ -230,40 +273,42 @@ def stale_blocks(root: Path = _REPO, results_dir: Path = RESULTS_DIR) -> list[st
     """``file: key`` of every marked block that differs from its rendering."""
     out = []
     for path in doc_files(root):
-        text = path.read_text()
+        text = _read(path)
+        _check_markers(path.relative_to(root), text)
         for m in _MARKER.finditer(text):
-            body = _block(m["key"], results_dir)
-            if body != m["body"]:
+            if _block(m["key"], results_dir) != m["body"]:
                 out.append(f"{path.relative_to(root)}: bench:{m['key']}")
     return out
 
 
 def update_docs(root: Path = _REPO, results_dir: Path = RESULTS_DIR) -> list[Path]:
-    """Rewrite the files whose blocks are stale (each whole, by rename); the rewritten paths."""
-    changed = []
+    """Rewrite the files whose blocks are stale; the rewritten paths.  Every file is rendered
+    before any is written, so an error leaves all of them as they were; each is written whole."""
+    new = {}
     for path in doc_files(root):
-        text = path.read_text()
-        new = render_text(text, results_dir)
-        if new != text:
-            tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-            tmp.write_text(new)
-            os.replace(tmp, path)
-            changed.append(path)
-    return changed
+        text = _read(path)
+        rendered = render_text(text, results_dir, path=path.relative_to(root))
+        if rendered != text:
+            new[path] = rendered
+    for path, text in new.items():
+        write_whole(path, text)
+    return list(new)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--check", action="store_true", help="do not write: exit 1 if a block is stale")
+    parser.add_argument("--root", type=Path, default=_REPO, help="the checkout whose README.md and docs/ to render")
+    parser.add_argument("--results", type=Path, default=RESULTS_DIR, help="the folder of the recorded runs")
     args = parser.parse_args(argv)
     try:
         if args.check:
-            stale = stale_blocks()
+            stale = stale_blocks(args.root, args.results)
             for s in stale:
                 print(f"stale: {s} (python benchmarks/tables.py rewrites it)")
             return 1 if stale else 0
-        for path in update_docs():
-            print(f"rewrote {path.relative_to(_REPO)}")
+        for path in update_docs(args.root, args.results):
+            print(f"rewrote {path.relative_to(args.root)}")
     except TablesError as exc:
         print(f"benchmarks/tables.py: {exc}", file=sys.stderr)
         return 2

@@ -111,13 +111,34 @@ def manifest_targets(folder: Path | str) -> tuple[Target, ...]:
     return tuple(TARGETS[name] for name in names if name in TARGETS)
 
 
+def _manifest_without_targets(path: Path) -> dict | None:
+    """A manifest's entries but ``targets``; None if it is not a JSON object (damaged)."""
+    try:
+        entries = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    if not isinstance(entries, dict):
+        return None
+    entries.pop("targets", None)
+    return entries
+
+
 def compare_dirs(expected: Path | str, actual: Path | str, names: Sequence[str], *,
                  target_sizes: bool = True) -> list[str]:
     """Names among ``names`` whose bytes differ between the two folders (or are missing).
 
-    ``target_sizes=False`` compares ``manifest.json`` without its ``targets`` entry (the
-    cross compilers' section sizes, a measurement of the sources rather than generated text):
-    ``actual`` may then be a generation without ``targets``.
+    Parameters
+    ----------
+    expected, actual : the two folders (the committed module, a fresh generation).
+    names : the file names to compare.
+    target_sizes : with False, ``manifest.json`` is compared as JSON without its ``targets``
+        entry (the cross compilers' section sizes, a measurement of the sources rather than
+        generated text), so that ``actual`` may be a generation without targets; a manifest
+        that is not a JSON object differs.
+
+    Returns
+    -------
+    list of str : the names that differ, in the order of ``names``.
     """
     out = []
     for name in names:
@@ -125,10 +146,8 @@ def compare_dirs(expected: Path | str, actual: Path | str, names: Sequence[str],
         if not a.is_file() or not b.is_file():
             out.append(name)
         elif name == "manifest.json" and not target_sizes:
-            ea, eb = (json.loads(f.read_text()) for f in (a, b))
-            ea.pop("targets", None)
-            eb.pop("targets", None)
-            if ea != eb:
+            ea, eb = _manifest_without_targets(a), _manifest_without_targets(b)
+            if ea is None or eb is None or ea != eb:
                 out.append(name)
         elif a.read_bytes() != b.read_bytes():
             out.append(name)

@@ -83,7 +83,7 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
     Each group is one ``rng.random`` block mapped as ``Generator.uniform`` maps it
     (``low + (high - low) u``), so the points equal those of one ``uniform`` call per block.
     """
-    par = controller.parametric
+    par = controller.require_parametric()
     rng = np.random.default_rng(seed)
     n = controller.n
     nxs = controller.sampled_state_size
@@ -94,6 +94,9 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
     ts_index = par.params.slice("Ts").start
     ka = par.params.slice("ka")
     guard = par.param_guard
+    if not (guard.sparsity_in(0).is_dense() and guard.sparsity_out(0).is_dense()):
+        raise ValueError(f"random_points: {guard.name()} must have a dense input and output (the buffer below "
+                         "holds their nonzeros)")
     buf, evaluate = guard.buffer()     # the check once per draw, without a DM round trip
     p = np.empty_like(p0)
     pg = np.empty(guard.numel_out(0))
@@ -261,7 +264,7 @@ def closed_loop_traces(controller: Controller, scenario: ScenarioParams, build: 
 
 def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
     """(header, rows (k, columns)) of a demo's CSV: numpy's C reader, correctly rounded like
-    ``float`` (0.1 s for 100,000 rows instead of 0.3 s with the csv module)."""
+    ``float`` (0.4 s for the 100,000 rows of a closed loop instead of 0.6 s with the csv module)."""
     head, _, body = text.partition("\n")
     header = next(csv.reader([head]))
     if not body.strip():

@@ -24,7 +24,7 @@ from .metrics import Envelope, SimulationResult
 from .outputs import save_figure
 from .plotting import pyplot
 
-__all__ = ["FigureSpec", "FigureJob", "PAPER_FIGURES", "figure_specs", "plot_paper_figures", "plot_reproduce_figures",
+__all__ = ["FigureSpec", "FigureJob", "StyledRun", "PAPER_FIGURES", "figure_specs", "plot_paper_figures", "plot_reproduce_figures",
            "reproduce_figure_jobs", "draw_figures",
            "OUTLIER_FACTOR", "SETTING_STYLES"]
 
@@ -81,7 +81,8 @@ def figure_specs(n: int) -> list[FigureSpec]:
 
 
 @dataclass(frozen=True)
-class _Run:
+class StyledRun:
+    """A run as a figure draws it: its legend label, colour, line style and marker."""
     label: str
     result: SimulationResult
     color: str
@@ -92,16 +93,16 @@ class _Run:
 Labelled = Sequence[tuple[str, SimulationResult]]
 
 
-def _styled(runs: Labelled, *, settings: bool) -> list[_Run]:
+def _styled(runs: Labelled, *, settings: bool) -> list[StyledRun]:
     """Colours by controller (the registry's), or for gain settings by position, with styles."""
     out = []
     for k, (label, r) in enumerate(runs):
         if settings:
             style, marker = SETTING_STYLES[k % len(SETTING_STYLES)]
-            out.append(_Run(label, r, _SETTING_COLORS[k % len(_SETTING_COLORS)], style, marker))
+            out.append(StyledRun(label, r, _SETTING_COLORS[k % len(_SETTING_COLORS)], style, marker))
         else:
             entry = CONTROLLERS.get(r.controller)
-            out.append(_Run(label, r, entry.color if entry is not None else "#000000"))
+            out.append(StyledRun(label, r, entry.color if entry is not None else "#000000"))
     return out
 
 
@@ -119,13 +120,13 @@ def _envelope_line(env: Envelope, signal: str, joint: int) -> tuple[np.ndarray, 
     return x, y
 
 
-def _peak(run: _Run, spec: FigureSpec, tail: bool) -> float:
+def _peak(run: StyledRun, spec: FigureSpec, tail: bool) -> float:
     env = run.result.tail_envelope if tail else run.result.envelope
     lo, hi = env.signal(_SIGNAL[spec.quantity], spec.joint)
     return float(np.nanmax(np.abs(np.concatenate([lo, hi]))))
 
 
-def _outliers(runs: list[_Run], spec: FigureSpec) -> set[str]:
+def _outliers(runs: list[StyledRun], spec: FigureSpec) -> set[str]:
     """Runs whose tail peak is far above the median of the others' (their own panel)."""
     if len(runs) < 3:
         return set()
@@ -138,7 +139,7 @@ def _outliers(runs: list[_Run], spec: FigureSpec) -> set[str]:
     return out
 
 
-def _draw(ax, runs: list[_Run], spec: FigureSpec, *, tail: bool, lw: float, first_on_top: bool = False) -> None:
+def _draw(ax, runs: list[StyledRun], spec: FigureSpec, *, tail: bool, lw: float, first_on_top: bool = False) -> None:
     # The first run (the paper's controller, or the original setting) is a wide, light band
     # underneath; the others are thin lines on top: where the traces coincide each stays
     # visible.  The legend keeps the given order.
@@ -166,7 +167,7 @@ def _legend(ax) -> None:
     ax.legend([h for h, _ in items], [lab for _, lab in items], loc="lower left", fontsize=7, ncol=2)
 
 
-def _clip_transient(ax, runs: list[_Run], spec: FigureSpec) -> None:
+def _clip_transient(ax, runs: list[StyledRun], spec: FigureSpec) -> None:
     """Limit the main axes to the run after its first 2% when the t = 0 transient is far
     larger, and say how large it was."""
     sig = _SIGNAL[spec.quantity]
@@ -183,13 +184,13 @@ def _clip_transient(ax, runs: list[_Run], spec: FigureSpec) -> None:
                 transform=ax.transAxes, fontsize=7, va="top", color="0.3")
 
 
-def _ka_bounds(ax, runs: list[_Run], spec: FigureSpec) -> None:
+def _ka_bounds(ax, runs: list[StyledRun], spec: FigureSpec) -> None:
     ka = runs[0].result.scenario.gains.ka[spec.joint - 1]
     for sign in (-1, 1):
         ax.axhline(sign * ka, color="0.35", ls="--", lw=0.8, label="+-ka (output constraint)" if sign > 0 else None)
 
 
-def _inset(ax, runs: list[_Run], spec: FigureSpec) -> None:
+def _inset(ax, runs: list[StyledRun], spec: FigureSpec) -> None:
     """The second half enlarged, its range from the data it shows, axes labelled."""
     T = runs[0].result.metrics.T
     inset = ax.inset_axes((0.50, 0.56, 0.47, 0.38))
@@ -206,7 +207,7 @@ def _inset(ax, runs: list[_Run], spec: FigureSpec) -> None:
     inset.grid(True, alpha=0.3)
 
 
-def _position(spec: FigureSpec, runs: list[_Run], path: Path) -> Path:
+def _position(spec: FigureSpec, runs: list[StyledRun], path: Path) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(7.5, 4.2))
     i = spec.joint - 1
@@ -243,7 +244,7 @@ def _position(spec: FigureSpec, runs: list[_Run], path: Path) -> Path:
     return save_figure(fig, path, dpi=DPI, svg=True)
 
 
-def _errors_or_torque(spec: FigureSpec, runs: list[_Run], path: Path) -> Path:
+def _errors_or_torque(spec: FigureSpec, runs: list[StyledRun], path: Path) -> Path:
     plt = pyplot()
     loud = _outliers(runs, spec)
     quiet = [r for r in runs if r.label not in loud]
@@ -279,7 +280,7 @@ def _errors_or_torque(spec: FigureSpec, runs: list[_Run], path: Path) -> Path:
     return save_figure(fig, path, dpi=DPI, svg=True)
 
 
-def _plot_one(spec: FigureSpec, runs: list[_Run], path: Path) -> Path:
+def _plot_one(spec: FigureSpec, runs: list[StyledRun], path: Path) -> Path:
     if spec.quantity == "position":
         return _position(spec, runs, path)
     return _errors_or_torque(spec, runs, path)
@@ -307,7 +308,7 @@ class FigureJob:
     worker can draw it)."""
 
     spec: FigureSpec
-    runs: tuple[_Run, ...]
+    runs: tuple[StyledRun, ...]
     path: Path
 
 

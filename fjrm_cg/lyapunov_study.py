@@ -82,9 +82,23 @@ def lyapunov_runs(scenario: ScenarioParams, *, names: tuple[str, ...] = FAMILY,
     """The study over ``names`` (W* fitted once, on the DNISMCO run's states; that run is
     simulated once and serves both).
 
-    ``dnismco_run``: (controller, result recorded with ``record_xi=True``) of the scenario's
-    DNISMCO run when the caller has it (``fjrm-cg verify`` simulates it for the linearisation),
-    so that it is not simulated again.
+    Parameters
+    ----------
+    scenario : the plant, gains, reference and horizon of every run.
+    names : the controllers (registry names), DNISMCO's family by default.
+    cache_dir : the compile cache of the simulators.
+    dnismco_run : (controller, result recorded with ``record_xi=True``) of the scenario's
+        DNISMCO run when the caller has it (``fjrm-cg verify`` simulates it for the
+        linearisation), so that it is not simulated again.
+
+    Returns
+    -------
+    list of LyapunovRun : one per name, in order; a failed run has ``status`` saying why.
+
+    Raises
+    ------
+    ValueError
+        ``dnismco_run`` is not a DNISMCO run with its controller state recorded.
     """
     if dnismco_run is not None and (dnismco_run[1].xi is None or dnismco_run[0].name != "dnismco"):
         raise ValueError("lyapunov_runs: dnismco_run must be a DNISMCO run recorded with record_xi=True")

@@ -194,11 +194,12 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
                                                ("table2-second", "second resetting")) if k in results]
         reporter.stage("figures and tables")
         jobs = reproduce_figure_jobs(comp, t1, t2, out) if comp else []
-        # Every other figure is drawn in the pool (a worker is free once the runs are done), the
-        # rest here: the figures' matplotlib time is the main job's last stretch
-        # (docs/performance.md "Speed").
-        far = pool.submit(draw_figures, jobs[1::2]) if len(jobs) > 1 else None
-        draw_figures(jobs[0::2])
+        # Every other figure is drawn in our own pool (a worker is free once the runs are done),
+        # the rest here: the figures' matplotlib time is the main job's last stretch
+        # (docs/performance.md "Speed").  A caller's executor may run on other machines, which
+        # would write the files there: its figures are all drawn here.
+        far = pool.submit(draw_figures, jobs[1::2]) if own and len(jobs) > 1 else None
+        draw_figures(jobs[0::2] if far is not None else jobs)
         if far is not None:
             far.result()
         figures = [j.path for j in jobs]

@@ -34,9 +34,10 @@ def plant_substeps(Ts: float) -> int:
 
 def controller_params(controller: Controller, Ts: float) -> np.ndarray:
     """The controller's default parameter vector with the sample time set to ``Ts`` [s]."""
-    par = controller.parametric
-    if par is None:
-        raise ParameterError(f"controller {controller.name!r} has no parametric form")
+    try:
+        par = controller.require_parametric()
+    except ValueError as exc:
+        raise ParameterError(str(exc)) from None
     if not (math.isfinite(Ts) and Ts > 0):
         raise ParameterError(f"Ts = {Ts}: must be a finite number > 0 [s]")
     p = par.defaults_array()

@@ -121,7 +121,7 @@ def rbf_basis(z: Vec, centres: np.ndarray, b: float | ca.SX) -> Vec:
 #: The shared-centre recurrence is used only where the spread of the centres is small against
 #: the width: sqrt(dim) * max|mu_k - mu_mid| <= RBF_RECURRENCE_REACH * b.  Then a basis value the
 #: recurrence could lose to underflow of its middle factor is below 1e-200 in exact arithmetic
-#: (docs/c-module.md "The faster step"), and the parameter check enforces the bound at run time.
+#: (docs/c-module.md, "The RBF basis by recurrence"), and the parameter check enforces the bound at run time.
 RBF_RECURRENCE_REACH = 8.0
 
 
@@ -155,7 +155,7 @@ def rbf_basis_shared(z: Vec, mu: np.ndarray, b: float | ca.SX) -> Vec:
     d = mu_{k+1} - mu_k, so h_m takes one exp, the up ratio one and the down ratio its inverse; the second
     factor depends only on the parameters (computed once by the module's prepare step).
     Exact in real arithmetic; in floating point within a few ulp per node of the direct formula
-    inside the domain of ``rbf_recurrence_margin``.
+    inside the domain b > :func:`rbf_recurrence_bound`.
 
     Parameters
     ----------

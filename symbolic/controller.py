@@ -227,7 +227,8 @@ class Controller:
 
         Raises
         ------
-        ValueError : the controller has none.
+        ValueError
+            The controller has none.
         """
         if self.parametric is None:
             raise ValueError(f"controller {self.name!r} has no parametric (sampled-data) form")

@@ -10,7 +10,7 @@ import pytest
 from benchmarks.record import RESULTS_DIR, Recorder, read_results
 from benchmarks.tables import RENDERERS, TablesError, doc_files, render_text, stale_blocks, update_docs
 
-_USED = re.compile(r"<!-- bench:([a-z_.]+) -->")
+_USED = re.compile(r"<!-- bench:([a-z0-9_.]+) -->")
 
 
 def test_every_marked_block_matches_its_recorded_run():
@@ -95,3 +95,57 @@ def test_recorder_writes_provenance_then_lines(tmp_path, monkeypatch, capsys):
     assert lines == [{"benchmark": "demo", "x": 1.5}]
     assert path == tmp_path / "demo.jsonl" and not list(tmp_path.glob(".*tmp"))
     assert RESULTS_DIR.name == "results"
+
+
+@pytest.mark.parametrize("text", [
+    "<!-- bench:sweep --> a typed 9.9 runs/s with no closing marker",
+    "<!-- bench:sweep -->x<!-- /bench:sweep-->",
+    "<!--bench:sweep-->x<!--/bench:sweep-->",
+    "<!-- bench:Sweep -->x<!-- /bench:Sweep -->",
+    "<!-- /bench:sweep --> a closing marker alone",
+], ids=["unclosed", "closing-without-space", "no-spaces", "upper-case", "closing-alone"])
+def test_a_malformed_marker_is_an_error_naming_file_and_line(tmp_path, text):
+    root = _doc(tmp_path, "intro\n\n" + text + "\n")
+    with pytest.raises(TablesError, match=r"README.md:3: .*not half of a block"):
+        stale_blocks(root)
+
+
+@pytest.mark.parametrize("content, message", [
+    ('{"benchmark": "sweep", "meta": {}}\n{"benchmark": "sweep", "n": 4', r"sweep.jsonl:2: not JSON"),
+    ('{"benchmark": "sweep", "meta": {}}\n[1]\n', r"sweep.jsonl:2: not a JSON object"),
+    ('{"benchmark": "sweep", "meta": {}}\n', r"sweep.jsonl: holds no measurement"),
+    ('{"benchmark": "sweep", "n": 1}\n{"benchmark": "sweep", "n": 1}\n', r"first line must be the run's provenance"),
+], ids=["truncated", "not-an-object", "provenance-only", "no-provenance"])
+def test_a_damaged_results_file_is_named(tmp_path, content, message):
+    (tmp_path / "sweep.jsonl").write_text(content)
+    with pytest.raises(TablesError, match=message):
+        render_text("<!-- bench:sweep --><!-- /bench:sweep -->", tmp_path)
+
+
+def test_a_field_of_the_wrong_type_is_reported(tmp_path):
+    meta, (line,) = read_results("sweep")
+    line["runs_per_s"] = "fast"
+    (tmp_path / "sweep.jsonl").write_text("\n".join(json.dumps(x) for x in
+                                                    [{"benchmark": "sweep", "meta": meta}, line]) + "\n")
+    with pytest.raises(TablesError, match="field of the wrong type or value"):
+        render_text("<!-- bench:sweep --><!-- /bench:sweep -->", tmp_path)
+
+
+def test_update_writes_nothing_when_one_file_fails(tmp_path):
+    root = _doc(tmp_path, "<!-- bench:sweep -->typed<!-- /bench:sweep -->\n")
+    (root / "docs" / "z.md").write_text("<!-- bench:nosuch --><!-- /bench:nosuch -->\n")
+    with pytest.raises(TablesError, match="no such table"):
+        update_docs(root)
+    assert (root / "README.md").read_text() == "<!-- bench:sweep -->typed<!-- /bench:sweep -->\n"
+    assert sorted(p.name for p in root.rglob("*")) == ["README.md", "docs", "z.md"]
+
+
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys):
+    from benchmarks.tables import main
+    root = _doc(tmp_path, "<!-- bench:nosuch -->")
+    assert main(["--check", "--root", str(root)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "README.md:1" in err, err
+    (root / "README.md").write_text("<!-- bench:sweep -->typed<!-- /bench:sweep -->")
+    assert main(["--check", "--root", str(root)]) == 1
+    assert main(["--root", str(root)]) == 0 and main(["--check", "--root", str(root)]) == 0

@@ -56,6 +56,9 @@ def test_compare_without_target_sizes(dnismco, section4, committed_module_dir, t
     manifest["real"] = "float"
     (fresh / "manifest.json").write_text(json.dumps(manifest))
     assert compare_dirs(committed_module_dir, fresh, names, target_sizes=False) == ["manifest.json"]
+    for damaged in ('{"real": "dou', "[1, 2]"):
+        (fresh / "manifest.json").write_text(damaged)
+        assert compare_dirs(committed_module_dir, fresh, names, target_sizes=False) == ["manifest.json"]
 
 
 _FORBIDDEN = re.compile(r"\b(malloc|calloc|realloc|free|printf|fprintf|puts|putchar|fopen|exit|abort)\s*\(")

@@ -132,3 +132,26 @@ def test_random_points_equal_one_uniform_call_per_block(name, section4):
         assert a[0] == b[0]
         for k in (1, 2, 3):
             np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_random_points_equal_the_plain_draws_when_the_guard_rejects(section4):
+    """A guard that refuses about half the draws (the first positive parameter below its
+    default): the redraws consume the generator as the plain formulation does."""
+    import dataclasses
+
+    import casadi as ca
+
+    from fjrm_cg import build_controller
+    base = build_controller("dnismco", section4)
+    par = base.parametric
+    k = par.params.slice(par.positive[0]).start
+    p = ca.SX.sym("p", par.params.size)
+    guard = ca.Function("reject_half", [p], [ca.vertcat(par.param_guard(p), p[k] - par.defaults_array()[k])])
+    controller = dataclasses.replace(base, parametric=dataclasses.replace(par, param_guard=guard))
+    fast = random_points(controller, section4, 200, seed=4)
+    plain = _points_by_uniform(controller, section4, 200, seed=4)
+    assert all(pt[3][k] > par.defaults_array()[k] for pt in fast)
+    for a, b in zip(fast, plain, strict=True):
+        assert a[0] == b[0]
+        for j in (1, 2, 3):
+            np.testing.assert_array_equal(a[j], b[j])
