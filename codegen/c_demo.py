@@ -38,7 +38,7 @@ def demo_text(spec: ModuleSpec) -> str:
         step_call = f"{px}_step(tk, {meas}, xi, u)"
         decl_prep = ""
     else:
-        decl_prep = f"  {R} p[{P}_NP];\n  {R} prep[{max(spec.nprep, 1)}];\n"
+        decl_prep = f"  {R} p[{P}_NP];\n  {R} prep[{f'{P}_NPREP' if spec.nprep > 0 else 1}];\n"
         prepare = f"""  status = {px}_prepare(p, prep);
   if (status != {P}_OK) {{
     fprintf(stderr, "prepare failed: %s\\n", {px}_status_string(status));

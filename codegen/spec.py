@@ -21,7 +21,7 @@ MODULE_FLAGS = STRICT_FLAGS + ("-Wdouble-promotion", "-Wfloat-conversion", "-O2"
 
 #: (suffix, value, meaning) of the status codes every generated module returns.
 STATUS_CODES = (
-    ("OK", 0, "success: outputs and state were written"),
+    ("OK", 0, "success: the call's outputs were written"),
     ("ERR_NULL", 1, "a pointer argument is NULL; nothing was written"),
     ("ERR_NONFINITE_INPUT", 2, "an input (time, measurement, state or parameter) is NaN or Inf; "
                                "nothing was written"),
@@ -80,6 +80,8 @@ class ModuleSpec:
     ----------
     prefix : C identifier prefix of every symbol (e.g. ``fjrm_dnismco``).
     title : one line for the header comment.
+    description : more of the header comment (what the module was made for, what is compiled in);
+        also in the manifest.
     measurements : blocks concatenated (in order) into the kernels' measurement vector y.
     state, output, guard : blocks of the internal state, the output and the guard vector.
     guard_doc : what a guard violation means (ERR_GUARD is returned when any guard <= 0).
@@ -122,6 +124,7 @@ class ModuleSpec:
     baked: bool = False
     demo: DemoSpec | None = None
     real: str = "double"
+    description: str = ""
 
     def __post_init__(self) -> None:
         if not self.prefix.isidentifier():

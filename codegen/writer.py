@@ -18,10 +18,13 @@ from .c_header import header_text
 from .c_source import source_text
 from .cross import Target, cross_compile
 from .makefile import makefile_text
-from .pipeline import generate
+from .pipeline import CodegenError, generate
 from .spec import MODULE_FLAGS, STATUS_CODES, ModuleSpec
 
-__all__ = ["generate_module", "module_files", "compare_dirs", "manifest_targets"]
+#: The manifest's ``generator``: how a folder is known to hold a module generated here.
+_GENERATOR = "fjrm-cg"
+
+__all__ = ["module_folder_problem", "generate_module", "module_files", "compare_dirs", "manifest_targets"]
 
 def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
     h = hashlib.sha256()
@@ -44,6 +47,25 @@ def module_files(spec: ModuleSpec) -> list[str]:
     return sorted(names)
 
 
+def module_folder_problem(out_dir: Path | str) -> str | None:
+    """Why ``out_dir`` cannot take a generated module, or None: it must be new, empty, or a
+    module's folder (its ``manifest.json`` written by fjrm-cg), so that generating never
+    overwrites files of the user's own (a firmware Makefile, a run folder)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        return f"{out}: is a file, expected a folder"
+    if not out.is_dir() or not any(out.iterdir()):
+        return None
+    try:
+        manifest = json.loads((out / "manifest.json").read_text())
+    except (OSError, UnicodeDecodeError, ValueError):
+        manifest = None
+    if not (isinstance(manifest, dict) and manifest.get("generator") == _GENERATOR):
+        return (f"{out}: holds files but no generated module (no fjrm-cg manifest.json); the module's files would "
+                "overwrite or mix with them, so name an empty or new folder, or an earlier module's")
+    return None
+
+
 def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[Target] = ()) -> Path:
     """Write the module's files into ``out_dir`` (created) and return ``out_dir``.
 
@@ -53,6 +75,9 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
     cross-compiled for each (:func:`codegen.cross.cross_compile`, the module's flags) and the
     manifest records their section sizes and worst stack frame under ``targets``.
     """
+    problem = module_folder_problem(out_dir)
+    if problem is not None:
+        raise CodegenError(problem)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     kernels = spec.kernels
@@ -70,9 +95,10 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
         files = {name: hashlib.sha256((tmp / name).read_bytes()).hexdigest()
                  for name in module_files(spec) if name != "manifest.json"}
         manifest = {
-            "generator": "fjrm-cg",
+            "generator": _GENERATOR,
             "prefix": px,
             "title": spec.title,
+            "description": spec.description,
             "casadi_version": ca.__version__,
             "compiler_flags": list(MODULE_FLAGS),
             "expression_hash": _expression_hash(spec, kernels),

@@ -18,7 +18,7 @@ from codegen import CodegenError
 from codegen.cross import TARGETS, zig_command
 from codegen.fmu import FMU_PLATFORM
 from codegen.precision import REALS
-from codegen.writer import manifest_targets
+from codegen.writer import manifest_targets, module_folder_problem
 from symbolic import HOLDS, ParameterError, ScenarioParams, paper_gain_sets
 
 from .cmodule import generated_root, check_controller_module, generate_controller_module, module_prefix
@@ -116,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario(sim, dt=True)
     sim.add_argument("--links", type=int, default=None,
                      help="without --scenario: 2 (Section 4, default) or 3 (the built-in three-link arm)")
-    sim.add_argument("--out", type=Path, default=Path("out/simulate"), help="output directory")
+    sim.add_argument("--out", type=Path, default=Path("out/simulate"), help="output folder (default out/simulate)")
     sim.add_argument("--cache", type=Path, default=None,
                      help="directory for compiled simulators (default $FJRM_CG_CACHE or ~/.cache/fjrm-cg)")
     sim.add_argument("--no-figures", action="store_true", help="skip the figures (PNG and SVG)")
@@ -141,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="export the controller and its plant as FMI 2.0 co-simulation FMUs, validate them with "
                              "fmpy, replay the controller FMU against the C API and co-simulate the two")
     _add_scenario(fm)
-    fm.add_argument("--out", type=Path, default=Path("out/fmu"), help="output folder")
+    fm.add_argument("--out", type=Path, default=Path("out/fmu"), help="output folder (default out/fmu)")
     fm.add_argument("--no-checks", action="store_true", help="only export (no validation, replay or co-simulation)")
     fm.add_argument("--cache", type=Path, default=None, help="compile cache folder (the sampled-data reference run)")
 
@@ -153,12 +153,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma list of start-end windows of the long run [s] (default 5-10,10-15,15-30)")
     cl.add_argument("--plants", type=int, default=10, help="uncertain plants (the sweep's sampling; 0: none)")
     cl.add_argument("--seed", type=int, default=7, help="seed of the plants")
-    cl.add_argument("--out", type=Path, default=Path("out/claims"), help="output folder")
+    cl.add_argument("--out", type=Path, default=Path("out/claims"), help="output folder (default out/claims)")
     cl.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     xc = sub.add_parser("crosscheck", parents=[common], help="cross-check the generated C against the CasADi Functions")
     _add_scenario(xc)
-    xc.add_argument("--out", type=Path, default=Path("out/crosscheck"), help="output folder")
+    xc.add_argument("--out", type=Path, default=Path("out/crosscheck"), help="output folder (default out/crosscheck)")
     xc.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
     xc.add_argument("--real", choices=tuple(REALS), default="double",
                     help="float: the single-precision module against the double one instead (pointwise drift, "
@@ -170,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     dep = sub.add_parser("deploy-study", parents=[common], help="sampled-data runs over controller sample times Ts")
     _add_scenario(dep)
-    dep.add_argument("--out", type=Path, default=Path("out/deploy-study"), help="output folder")
+    dep.add_argument("--out", type=Path, default=Path("out/deploy-study"), help="output folder (default out/deploy-study)")
     dep.add_argument("--Ts", type=_positive_float, nargs="+", default=None,
                      help="sample times [s] (default 1e-5 ... 2e-3)")
     dep.add_argument("--hold", nargs="+", default=None, choices=list(HOLDS),
@@ -178,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     dep.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
     rep = sub.add_parser("reproduce", parents=[common], help="the main job: every Section 4 run, Figs 3-12, comparison, claims, C check")
-    rep.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder")
+    rep.add_argument("--out", type=Path, default=Path("out/reproduce"), help="output folder (default out/reproduce)")
     rep.add_argument("--T", type=_positive_float, default=10.0, help="horizon [s] (default 10)")
     rep.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
     rep.add_argument("--no-crosscheck", action="store_true", help="skip regenerating and cross-checking the C")
@@ -193,7 +193,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "default: the scenario's)")
     sw.add_argument("--n", type=int, required=True, help="number of uncertain plants (>= 1)")
     sw.add_argument("--seed", type=int, required=True, help="random seed (>= 0)")
-    sw.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder")
+    sw.add_argument("--out", type=Path, default=Path("out/sweep"), help="output folder (default out/sweep)")
     sw.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     sw.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="run on a Dask scheduler (tcp://host:port) instead of a local process pool")
@@ -203,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     ver.add_argument("--params", type=Path, default=None,
                      help="TOML file of gains (DnismcoGains field names); default: the scenario's gains, "
                           "or without --scenario the paper's five sets")
-    ver.add_argument("--out", type=Path, default=Path("out/verify"), help="output folder")
+    ver.add_argument("--out", type=Path, default=Path("out/verify"), help="output folder (default out/verify)")
     ver.add_argument("--strict", action="store_true", help="exit 1 also when a gain condition is violated")
     ver.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     ver.add_argument("--design", action="store_true",
@@ -428,16 +428,16 @@ def _codegen(args: argparse.Namespace) -> int:
     controller = build_controller(name, scenario)
     folder = module_prefix(controller, args.real).removeprefix("fjrm_") + ("_baked" if args.baked else "")
     flag = (" --baked" if args.baked else "") + ("" if args.real == "double" else f" --real {args.real}")
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        raise ParameterError(f"--out {args.out}: is a file, expected a folder")
     # A user's scenario never overwrites the committed Section 4 module by default.
     default_root = generated_root() if args.scenario is None else Path("out") / "codegen"
     out = args.out if args.out is not None else default_root / folder
+    problem = module_folder_problem(out)
+    if problem is not None:
+        raise ParameterError(f"--out {problem}")
     if args.check:
         if not (out / "manifest.json").is_file():
-            print(f"fjrm-cg: codegen --check: {out.resolve()} holds no generated module (looked for its "
-                  "manifest.json; name the folder with --out)", file=sys.stderr)
-            return EXIT_FAILED
+            raise ParameterError(f"codegen --check: {out.resolve()} holds no generated module (looked for its "
+                                 "manifest.json; name the folder with --out)")
         recorded = manifest_targets(out)
         if recorded:
             flag += " --targets " + ",".join(t.name for t in recorded)

@@ -4,6 +4,7 @@ build and load (the robot-specific side of :mod:`codegen.module`)."""
 from __future__ import annotations
 
 import tempfile
+import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,7 +72,20 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         params=tuple(Block(name, size, doc, macro) for (name, size), doc, macro
                      in zip(par.params.blocks, par.param_docs, par.c_names or ("",) * len(par.params.blocks))),
         param_defaults=par.defaults, param_bounds=par.bounds, sample_time_param="Ts",
-        init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real)
+        init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real,
+        description=_description(controller, scenario, baked))
+
+
+def _description(controller: Controller, scenario: ScenarioParams, baked: bool) -> str:
+    """What the module was made for and what is compiled into it (the header's comment and
+    the manifest; docs/c-module.md "What is compiled in")."""
+    runtime = ("The gains, the sample time and the nominal plant are compiled in too (baked)." if baked else
+               "The gains, the sample time Ts and the nominal plant are runtime parameters p.")
+    text = (f"Made for scenario \"{scenario.name}\" ({scenario.n} links). Compiled in: the number of joints, "
+            "the RBF nodes and centres, and the reference trajectory q_d(t) of the scenario's [reference] "
+            f"section (the step takes t and the measurements, not q_d). {runtime} Another trajectory or robot "
+            "structure needs a regenerated module (fjrm-cg codegen --scenario).")
+    return textwrap.fill(text, width=88)
 
 
 def _reference_kernel(scenario: ScenarioParams, px: str) -> ca.Function:

@@ -101,7 +101,8 @@ def _crosscheck(out: str, cache_dir: str | None, T: float) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         records = run_crosscheck(controller, sc, work=Path(tmp), count=10_000,
                                  cache_dir=Path(cache_dir) if cache_dir else None)
-    return {"generated": str(fresh), "committed_differs": differs,
+    # relative to the run's folder: ``out`` is the staging folder, renamed when the run completes
+    return {"generated": fresh.relative_to(out).as_posix(), "committed_differs": differs,
             "checks": [r.as_dict() for r in records], "passed": all(r.passed for r in records),
             "wall_s": time.perf_counter() - started}
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
 import os
 import shutil
 import sys
@@ -98,6 +99,8 @@ class RunFolder:
         if out.is_dir() and any(out.iterdir()) and not (out / RUN_MANIFEST).is_file():
             raise OutputError(f"--out {out}: holds files that are not an fjrm-cg run (no {RUN_MANIFEST}); a run "
                               "replaces its --out folder whole, so name an empty or new folder, or a previous run's")
+        if out.is_dir() and (out / RUN_MANIFEST).is_file():
+            self._refuse_foreign_files(out)
         parent = out.resolve().parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
@@ -111,6 +114,25 @@ class RunFolder:
             raise OutputError(f"--out {out}: cannot write in {parent} ({exc.strerror})") from None
         self.started = time.time()
         return self.path
+
+    @staticmethod
+    def _refuse_foreign_files(out: Path) -> None:
+        """A previous run's folder is replaced whole: refuse when it holds files that run did not
+        write (a user's notes, a module generated into it), which the replacement would delete."""
+        try:
+            listed = json.loads((out / RUN_MANIFEST).read_text()).get("files")
+        except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+            listed = None
+        if not isinstance(listed, dict):
+            raise OutputError(f"--out {out}: its {RUN_MANIFEST} is damaged (no file list), so the files a run would "
+                              "delete cannot be told from yours; name an empty or new folder")
+        foreign = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
+                         if (p.is_file() or p.is_symlink()) and p.relative_to(out).as_posix() not in listed
+                         and p.name != RUN_MANIFEST)
+        if foreign:
+            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+            raise OutputError(f"--out {out}: holds files the previous run did not write ({shown}); a run replaces "
+                              "its --out folder whole, so move them or name another folder")
 
     @staticmethod
     def _remove_leftovers(parent: Path, name: str) -> None:

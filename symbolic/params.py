@@ -194,6 +194,25 @@ class InitialState(Record):
         return cls(q=(0.02,) * n, dq=(0.001,) * n, qm=(0.001,) * n, dqm=(0.001,) * n)
 
 
+def rbf_width_check(owner: str, b: float, dim: int, nodes: int, span: tuple[float, float]) -> None:
+    """The RBF width's lower bound of :func:`symbolic.blocks.rbf_recurrence_bound` for networks
+    of ``dim`` inputs, checked where the record is made: the controllers evaluate the basis by
+    the shared-centre recurrence, so a width below it is refused when a scenario file is read
+    (``fjrm-cg scenario --check`` included), not first when a controller is built.
+
+    Raises
+    ------
+    ParameterError
+        ``<owner>.b`` below the bound, with the bound and how it is computed.
+    """
+    from .blocks import RBF_RECURRENCE_REACH, rbf_recurrence_bound   # numpy only: no records there
+    bound = rbf_recurrence_bound(dim, nodes, span)
+    if not b > bound:
+        raise ParameterError(f"{owner}.b = {b!r}: must be > {bound:.6g} = sqrt({dim}) max|mu_k - mu_mid| / "
+                             f"{RBF_RECURRENCE_REACH:g} for centre_span {tuple(span)} and {nodes} nodes (the "
+                             "RBF recurrence's domain, docs/c-module.md \"The RBF basis by recurrence\")")
+
+
 @dataclass(frozen=True, kw_only=True)
 class DnismcoGains(Record):
     """Gains of DNISMCO, Section 3 and Section 4 (diagonal matrices as diagonals).
@@ -212,7 +231,8 @@ class DnismcoGains(Record):
                       runtime=True, c_name="ISS_K2")
     ka: tuple[float, ...] = param(PER_JOINT, doc="BLF bound ka_i on |e_i| in (16), (21)", unit="rad",
                                   eq="(16), (21)", lower=0.0, runtime=True)
-    b: float = param(REAL, doc="RBF width b in (8), (9)", eq="(8), (9)", lower=0.0, runtime=True)
+    b: float = param(REAL, doc="RBF width b in (8), (9); also > sqrt(2n) max|mu_k - mu_mid| / 8 (the RBF "
+                     "recurrence's domain)", eq="(8), (9)", lower=0.0, runtime=True)
     nodes: int = param(COUNT, doc="RBF nodes per network l (the state size depends on it)", eq="(8), (9)",
                        lower=1, lower_strict=False, upper=MAX_NODES, upper_strict=False)
     centre_span: tuple[float, float] = param(SPAN, (-0.3, 0.3),
@@ -234,6 +254,9 @@ class DnismcoGains(Record):
     @property
     def n(self) -> int:
         return len(self.K1)
+
+    def _check(self) -> None:
+        rbf_width_check("DnismcoGains", self.b, 2 * self.n, self.nodes, self.centre_span)
 
     @classmethod
     def section4(cls, n: int = 2) -> "DnismcoGains":
@@ -265,7 +288,8 @@ class DscGains(Record):
                          runtime=True)
     gamma_S: float = param(REAL, 100.0, doc="RBFNN update gain", lower=0.0, runtime=True)
     eta_S: float = param(REAL, 1e-4, doc="RBFNN sigma-modification", lower=0.0, runtime=True)
-    b: float = param(REAL, 10.0, doc="RBF width", lower=0.0, runtime=True)
+    b: float = param(REAL, 10.0, doc="RBF width; also > sqrt(2n) max|mu_k - mu_mid| / 8 (the RBF recurrence's "
+                     "domain)", lower=0.0, runtime=True)
     nodes: int = param(COUNT, 11, doc="RBF nodes per joint", lower=1, lower_strict=False, upper=MAX_NODES,
                        upper_strict=False)
     centre_span: tuple[float, float] = param(SPAN, (-0.3, 0.3), doc="RBF centres span")
@@ -318,6 +342,8 @@ class ScenarioParams(Record):
                 raise ParameterError(
                     f"{owner}.gains.ka[{i}] = {self.gains.ka[i]}: must be > |e_{i + 1}(0)| = {abs(e0)}, with "
                     f"e(0) = initial.q - q_d(0) (the BLF (16) is only defined while |e_i| < ka_i)")
+        # DSC's network takes (q, dq): its width bound depends on the scenario's n
+        rbf_width_check(f"{owner}.dsc", self.dsc.b, 2 * n, self.dsc.nodes, self.dsc.centre_span)
         from .registry import CONTROLLERS, canonical_name   # the registry is built from these records
         object.__setattr__(self, "controller", canonical_name(self.controller, owner=f"{owner}.controller"))
         assert self.controller in CONTROLLERS

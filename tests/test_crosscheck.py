@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from fjrm_cg.cli import EXIT_FAILED, EXIT_OK, main
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
 from fjrm_cg.crosscheck import (LOOP_RTOL, POINTWISE_RTOL, closed_loop_checks, pointwise_checks,
                                 random_points, sampled_vs_continuous_check)
 from verification.compare import compare_arrays, ulp_distance
@@ -93,7 +93,23 @@ def test_codegen_check_cli(tmp_path, capsys):
     (out / "Makefile").write_text("changed\n")
     assert main(["codegen", "--check", "--out", str(out)]) == EXIT_FAILED
     assert "differs from a fresh generation in: Makefile" in capsys.readouterr().err
-    assert main(["codegen", "--check", "--out", str(tmp_path / "missing")]) == EXIT_FAILED
+    # a folder with no module is a wrong argument (exit 2), not a module that differs
+    assert main(["codegen", "--check", "--out", str(tmp_path / "missing")]) == EXIT_BAD_INPUT
+
+
+def test_codegen_refuses_a_folder_of_other_files(tmp_path, capsys):
+    """An embedded engineer's firmware folder: codegen must not overwrite its Makefile."""
+    fw = tmp_path / "fw"
+    fw.mkdir()
+    (fw / "Makefile").write_text("all:\n")
+    assert main(["codegen", "--out", str(fw)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no fjrm-cg manifest.json" in err, err
+    assert (fw / "Makefile").read_text() == "all:\n" and sorted(p.name for p in fw.iterdir()) == ["Makefile"]
+    mod = tmp_path / "mod"
+    assert main(["codegen", "--out", str(mod)]) == EXIT_OK
+    (mod / "fjrm_dnismco.o").write_text("a build product")      # make -C mod, then regenerate
+    assert main(["codegen", "--out", str(mod)]) == EXIT_OK
 
 
 def _points_by_uniform(controller, scenario, count, seed):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from codegen.hoist import split_parametric
-from symbolic import ParameterError, ScenarioParams, build_dnismco
+from symbolic import ParameterError, ScenarioParams
 from symbolic import blocks as B
 from verification.numpy_oracle import rbf_basis
 
@@ -49,9 +49,9 @@ def test_rbf_recurrence_uses_two_exp_per_network():
 def test_width_below_the_recurrence_limit_is_refused():
     sc = ScenarioParams.section4()
     bound = B.rbf_recurrence_bound(2 * sc.n, sc.gains.nodes, sc.gains.centre_span)
-    gains = dataclasses.replace(sc.gains, b=0.5 * bound)
+    # refused where the record is made (a scenario file with it fails when read), before any build
     with pytest.raises(ParameterError, match=r"DnismcoGains\.b = .*must be > 0\.075"):
-        build_dnismco(sc.nominal, gains, sc.reference)
+        dataclasses.replace(sc.gains, b=0.5 * bound)
 
 
 def test_prepare_split_is_bit_identical_in_casadi(dnismco, section4):

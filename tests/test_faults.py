@@ -202,6 +202,24 @@ def test_pool_never_has_more_workers_than_tasks():
     assert worker_count(11, 1500) == 11 and worker_count(3) <= 3 and worker_count(0) == 1
 
 
+def test_files_added_to_a_previous_run_are_never_deleted(tmp_path, capsys):
+    """A run replaces a previous run's folder whole: not when the user has put files of their
+    own in it (found by the new trial: they were deleted without a word)."""
+    out = tmp_path / "run"
+    assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_OK
+    (out / "my_analysis.txt").write_text("keep")
+    capsys.readouterr()
+    assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "did not write (my_analysis.txt)" in err, err
+    assert (out / "my_analysis.txt").read_text() == "keep"
+    (out / "my_analysis.txt").unlink()
+    assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_OK
+    (out / "run.json").write_text("{")          # a damaged manifest: refuse, do not guess
+    assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_BAD_INPUT
+    assert "is damaged" in capsys.readouterr().err
+
+
 def test_a_folder_that_is_not_a_run_is_never_replaced(tmp_path, capsys, monkeypatch):
     precious = tmp_path / "mine"
     (precious / "sub").mkdir(parents=True)

@@ -38,6 +38,26 @@ def test_examples_are_valid(path, capsys):
     assert "valid scenario" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
+def test_examples_comments_are_the_declarations(path):
+    """Every line but an example's own first (its description) is what `scenario --show`
+    writes for its values: the comments (docs, units, bounds) cannot drift from the declarations."""
+    text = path.read_text().splitlines(True)
+    assert text[1:] == scenario_text(read_scenario(path)).splitlines(True)[1:]
+
+
+@pytest.mark.parametrize("section", ["gains", "dsc"])
+def test_scenario_check_refuses_a_width_every_command_refuses(section, tmp_path, capsys):
+    text = scenario_text(builtin_scenario("three-link"))
+    head, sep, tail = text.partition(f"[{section}]")
+    tail = re.sub(r"^b = 10\.0 ", "b = 0.05 ", tail, count=1, flags=re.M)
+    path = tmp_path / "s.toml"
+    path.write_text(head + sep + tail)
+    assert main(["scenario", "--check", str(path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{path}: {section}.b = 0.05: must be > 0.0918559" in err, err
+
+
 def test_examples_cover_2_3_4_and_6_links():
     links = {read_scenario(p).n for p in EXAMPLES}
     assert {2, 3, 4, 6} <= links
@@ -105,6 +125,8 @@ BAD_TEXTS = {
     "too many steps": (_edit(r"^dt = .*$", "dt = 1e-300"), "dt = 1e-300: T/dt = 1e+301 steps, at most 1e+09"),
     "T not a whole number of steps": (_edit(r"^T = .*$", "T = 0.00015"), "T = 0.00015: must be a whole number of steps"),
     "initial error beyond ka": (_edit(r"^q = .*$", "q = [0.5, 0.02]"), "with e(0) = initial.q - q_d(0)"),
+    "RBF width below the recurrence's domain": (_edit(r"^b = 10\.0 .*$", "b = 0.05"),
+                                                "gains.b = 0.05: must be > 0.075"),
 }
 
 

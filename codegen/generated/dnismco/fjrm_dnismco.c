@@ -68,7 +68,7 @@ int fjrm_dnismco_param_index(const char *name) {
 
 const char *fjrm_dnismco_status_string(int status) {
   switch (status) {
-    case FJRM_DNISMCO_OK: return "success: outputs and state were written";
+    case FJRM_DNISMCO_OK: return "success: the call's outputs were written";
     case FJRM_DNISMCO_ERR_NULL: return "a pointer argument is NULL; nothing was written";
     case FJRM_DNISMCO_ERR_NONFINITE_INPUT: return "an input (time, measurement, state or parameter) is NaN or Inf; nothing was written";
     case FJRM_DNISMCO_ERR_BAD_PARAM: return "a parameter is outside its declared bounds (see the header); nothing was written";

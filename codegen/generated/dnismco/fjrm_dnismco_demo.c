@@ -49,7 +49,7 @@ int main(int argc, char **argv) {
   double y[NXP];
   double xi[FJRM_DNISMCO_NX];
   double p[FJRM_DNISMCO_NP];
-  double prep[57];
+  double prep[FJRM_DNISMCO_NPREP];
   double u[FJRM_DNISMCO_NU];
   double T = 10.0;
   double Ts, h;

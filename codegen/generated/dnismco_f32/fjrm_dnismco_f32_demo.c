@@ -49,7 +49,7 @@ int main(int argc, char **argv) {
   float y[NXP];
   float xi[FJRM_DNISMCO_F32_NX];
   float p[FJRM_DNISMCO_F32_NP];
-  float prep[57];
+  float prep[FJRM_DNISMCO_F32_NPREP];
   float u[FJRM_DNISMCO_F32_NU];
   double T = 10.0;
   double Ts, h;
