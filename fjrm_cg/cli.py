@@ -6,6 +6,7 @@ import argparse
 import contextlib
 import dataclasses
 import logging
+import math
 import shutil
 import sys
 import time
@@ -75,9 +76,17 @@ def _positive_float(text: str) -> float:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
     return v
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad command line is one line on stderr and exit 2 (docs/reliability.md),
+    not the usage block: ``fjrm-cg <command> --help`` prints that."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} ('{self.prog} --help' lists the options)\n")
 
 
 def _add_scenario(p: argparse.ArgumentParser, *, horizon: bool = True, dt: bool = False,
@@ -97,7 +106,7 @@ def _add_scenario(p: argparse.ArgumentParser, *, horizon: bool = True, dt: bool 
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``fjrm-cg`` argument parser: one sub-command per study (``--help`` lists them)."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="fjrm-cg",
         description="DNISMCO for flexible-joint robots: symbolic models, simulation, C code.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -222,13 +231,16 @@ def _load_scenario(args: argparse.Namespace) -> ScenarioParams:
             raise ParameterError("--links: not with --scenario (the scenario file sets the number of links)")
         scenario = read_scenario(args.scenario)
     else:
-        scenario = ScenarioParams.section4(links=2 if links is None else links)
+        try:
+            scenario = ScenarioParams.section4(links=2 if links is None else links)
+        except ParameterError as exc:
+            raise ParameterError(f"--links: {str(exc).removeprefix('ScenarioParams.section4: ')}") from None
     change = {k: getattr(args, k) for k in ("T", "dt") if getattr(args, k, None) is not None}
     if change:
         try:
             scenario = dataclasses.replace(scenario, **change)
         except ParameterError as exc:
-            raise ParameterError(f"--{', --'.join(change)}: {exc}") from None
+            raise ParameterError(f"--{', --'.join(change)}: {str(exc).removeprefix('ScenarioParams.')}") from None
     return scenario
 
 
@@ -248,7 +260,12 @@ def _reporter(args: argparse.Namespace) -> Reporter:
 
 
 def _controller_name(args: argparse.Namespace, scenario: ScenarioParams) -> str:
-    return canonical_name(args.controller) if args.controller is not None else scenario.controller
+    if args.controller is None:
+        return scenario.controller
+    try:
+        return canonical_name(args.controller)
+    except UnknownControllerError as exc:
+        raise ParameterError(f"--controller: {exc}") from None
 
 
 def _reproduce(args: argparse.Namespace) -> int:

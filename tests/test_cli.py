@@ -109,3 +109,22 @@ def test_long_commands_report_progress_unless_quiet(quiet, tmp_path, cache_dir, 
         assert err == ""
     else:   # stderr is not a terminal here: plain lines, runs done/total
         assert "fjrm-cg: sweep runs: 2 to run" in err and "sweep runs: 2/2 done" in err
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["simulate", "--T", "-1"], "argument --T: '-1' must be a finite number > 0"),
+    (["simulate", "--T", "nan"], "argument --T: 'nan' must be a finite number > 0"),
+    (["simulate", "--bogus"], "unrecognized arguments: --bogus"),
+    (["simulate", "--links", "1"], "--links: links = 1: must be 2 or 3"),
+    (["simulate", "--controller", "dnismko"], "--controller: controller 'dnismko' is unknown"),
+    (["simulate", "--T", "0.00015"], "--T: T = 0.00015: must be a whole number of steps"),
+], ids=["negative", "nan", "unknown-option", "links", "controller", "whole-steps"])
+def test_a_bad_command_line_is_one_line_exit_2(argv, expected, tmp_path, capsys):
+    """Not argparse's usage block: one line naming the option (docs/reliability.md)."""
+    try:
+        status = main([*argv, "--out", str(tmp_path / "o")])
+    except SystemExit as exc:       # argparse's own errors leave through parser.exit
+        status = exc.code
+    assert status == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err and "usage:" not in err, err
