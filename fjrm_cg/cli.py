@@ -379,6 +379,8 @@ def _verify(args: argparse.Namespace) -> int:
               f"{sum(r.passed is None for r in distinct)} not evaluable")
         for r in rows:
             if r.passed is None:
+                print(f"  n/a      {r.key:5s} not evaluable: {r.printed}"
+                      + (f" ({r.uncertain})" if r.uncertain else " (a quantity in it has no value in the paper)"))
                 continue
             if r.duplicate_of is not None:
                 print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} the same inequality as {r.duplicate_of}")

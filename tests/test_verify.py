@@ -184,7 +184,12 @@ def test_verify_cli_with_user_params_and_strict(tmp_path, cache_dir, capsys):
         assert (out / name).stat().st_size > 1000
     text = (out / "report.md").read_text()
     assert "dA = (A) + K1 s" in text and "No gain set satisfies all conditions" in text
-    assert "PASS  dV2/dt under DNISMCO" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "PASS  dV2/dt under DNISMCO" in printed
+    # the console lists every condition its summary counts, the not evaluable ones included
+    for row in data["conditions"]["user (mine.toml)"]:
+        assert f" {row['key']:5s} " in printed, row["key"]
+    assert "n/a      31    not evaluable: Q_max/(2 p1) <= k1 - k2/2" in printed
 
 
 def test_verify_cli_bad_toml(tmp_path, capsys):
