@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import hashlib
+import json
 import logging
 import math
 import shutil
@@ -169,6 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario(xc)
     xc.add_argument("--out", type=Path, default=Path("out/crosscheck"), help="output folder (default out/crosscheck)")
     xc.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
+    xc.add_argument("--module", type=Path, default=None,
+                    help="the generated module you ship (a codegen --out folder): first checked byte for byte "
+                         "against this scenario's generation, which the checks then run")
     xc.add_argument("--real", choices=tuple(REALS), default="double",
                     help="float: the single-precision module against the double one instead (pointwise drift, "
                          "closed loops at each --float-ts, the share of the measurement's rounding; docs/deployment.md \"float32\")")
@@ -482,6 +487,11 @@ def _crosscheck(args: argparse.Namespace) -> int:
         raise ParameterError(f"--count = {args.count}: must be >= 1")
     scenario = _load_scenario(args)
     controller = build_controller(_controller_name(args, scenario), scenario)
+    module = _shipped_module(args, scenario, controller)
+    if module is not None and not module["matches"]:
+        write_json_atomic(args.out / "crosscheck.json", {"controller": controller.name, "scenario": scenario.name,
+                                                         "passed": False, "module": module, "checks": []})
+        return EXIT_FAILED
     if args.real == "float":
         return _float_crosscheck(args, scenario, controller)
     # Every horizon follows --T when it is given; else the closed loops run the scenario's T
@@ -490,13 +500,48 @@ def _crosscheck(args: argparse.Namespace) -> int:
                              cache_dir=args.cache, reporter=_reporter(args),
                              full_horizon=args.T if args.T is not None else 10.0)
     write_json_atomic(args.out / "crosscheck.json", {"controller": controller.name, "scenario": scenario.name,
-                                                     "passed": all(r.passed for r in records),
+                                                     "passed": all(r.passed for r in records), "module": module,
                                                      "checks": [r.as_dict() for r in records]})
     for r in records:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: max abs {r.max_abs:.3e}, max rel {r.max_rel:.3e}"
               f" (tol {r.tolerance:g}), max ulp {r.max_ulp:g}")
     print(f"wrote {_final(args, args.out / 'crosscheck.json')}")
     return EXIT_OK if all(r.passed for r in records) else EXIT_FAILED
+
+
+def _shipped_module(args: argparse.Namespace, scenario: ScenarioParams, controller) -> dict | None:
+    """``--module DIR``: the module a user ships, compared byte for byte (the manifest without
+    its cross-target sizes) with what this scenario generates; the checks then run that
+    generation, so they hold for DIR.  None without ``--module``."""
+    if args.module is None:
+        return None
+    folder = args.module
+    try:
+        manifest = json.loads((folder / "manifest.json").read_text())
+        baked, real = bool(manifest["baked"]), str(manifest["real"])
+    except (OSError, ValueError, KeyError, TypeError):
+        raise ParameterError(f"--module {folder}: holds no generated module (no readable manifest.json with "
+                             "'baked' and 'real'; name a codegen --out folder)") from None
+    if real not in REALS:
+        raise ParameterError(f"--module {folder}: manifest.json has real = {real!r}, not one of {', '.join(REALS)}")
+    if real != args.real:
+        raise ParameterError(f"--module {folder}: a {real} module; cross-check it with --real {real}")
+    # against the scenario as codegen generates it: --T of the cross-check sets the checks' horizon,
+    # which is not part of the shipped module (it would change the demo's default horizon)
+    as_generated = _load_scenario(argparse.Namespace(**{**vars(args), "T": None, "dt": None}))
+    differ = check_controller_module(build_controller(controller.name, as_generated), as_generated, folder,
+                                     baked=baked, real=real, target_sizes=False)
+    digest = hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()
+    if differ:
+        print(f"FAIL  --module {folder}: differs from this scenario's generation in {', '.join(differ)} (regenerate "
+              f"it with fjrm-cg codegen{' --scenario ' + str(args.scenario) if args.scenario else ''}"
+              f"{' --baked' if baked else ''}{'' if real == 'double' else ' --real ' + real} --out {folder})")
+    else:
+        print(f"PASS  --module {folder}: byte-identical to this scenario's generation ({'baked' if baked else 'runtime'} "
+              f"parameters, {real}; manifest.json sha256 {digest[:16]}), which the checks below run"
+              + ("; the baked step equals the runtime step at the defaults bit for bit (tests)" if baked else ""))
+    return {"path": str(folder.resolve()), "baked": baked, "real": real, "manifest_sha256": digest,
+            "matches": not differ, "differs": differ}
 
 
 def _float_crosscheck(args: argparse.Namespace, scenario: ScenarioParams, controller) -> int:

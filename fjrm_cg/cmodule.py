@@ -104,13 +104,14 @@ def generate_controller_module(controller: Controller, scenario: ScenarioParams,
 
 
 def check_controller_module(controller: Controller, scenario: ScenarioParams, committed: Path | str, *,
-                            baked: bool = False, real: str = "double") -> list[str]:
+                            baked: bool = False, real: str = "double", target_sizes: bool = True) -> list[str]:
     """Regenerate into a temporary folder (for the cross targets the committed manifest
-    records); return the names of files that differ from ``committed``."""
+    records, unless ``target_sizes`` is False: then the manifests are compared without them);
+    return the names of files that differ from ``committed``."""
     spec = controller_module_spec(controller, scenario, baked=baked, real=real)
     with tempfile.TemporaryDirectory() as tmp:
-        generate_module(spec, tmp, targets=manifest_targets(committed))
-        return compare_dirs(committed, tmp, module_files(spec))
+        generate_module(spec, tmp, targets=manifest_targets(committed) if target_sizes else ())
+        return compare_dirs(committed, tmp, module_files(spec), target_sizes=target_sizes)
 
 
 @dataclass(frozen=True)

@@ -86,6 +86,25 @@ def test_crosscheck_cli_writes_records(tmp_path, cache_dir, capsys):
     assert "PASS  pointwise torque" in capsys.readouterr().out
 
 
+def test_crosscheck_of_the_module_a_user_ships(tmp_path, cache_dir, capsys):
+    """--module DIR: the shipped folder is compared byte for byte with the generation the checks
+    run; an edited module fails before any check, and crosscheck.json records which module."""
+    shipped = tmp_path / "shipped"
+    assert main(["codegen", "--out", str(shipped)]) == EXIT_OK
+    out = tmp_path / "xc"
+    args = ["crosscheck", "--module", str(shipped), "--count", "50", "--T", "0.2", "--cache", str(cache_dir)]
+    assert main([*args, "--out", str(out)]) == EXIT_OK
+    data = json.loads((out / "crosscheck.json").read_text())
+    assert data["module"]["matches"] is True and data["module"]["path"] == str(shipped.resolve())
+    assert "PASS  --module" in capsys.readouterr().out
+    text = (shipped / "fjrm_dnismco.c").read_text()
+    (shipped / "fjrm_dnismco.c").write_text(text.replace("return 1;", "return 2;", 1))
+    assert main([*args, "--out", str(tmp_path / "xc2")]) == EXIT_FAILED
+    data = json.loads((tmp_path / "xc2" / "crosscheck.json").read_text())
+    assert data["passed"] is False and data["module"]["differs"] == ["fjrm_dnismco.c"] and data["checks"] == []
+    assert main([*args[:2], str(tmp_path / "none"), *args[3:], "--out", str(tmp_path / "xc3")]) == EXIT_BAD_INPUT
+
+
 def test_codegen_check_cli(tmp_path, capsys):
     assert main(["codegen", "--check"]) == EXIT_OK
     out = tmp_path / "gen"
