@@ -121,6 +121,12 @@ def header_text(spec: ModuleSpec) -> str:
         f" * \"{spec.params[0].name}\"; case-sensitive), or -1 if there is none. */",
         f"int {px}_param_index(const char *name);",
         "",
+        *([] if spec.baked else [
+            f"/* Why {px}_prepare or _step would return {P}_ERR_BAD_PARAM for p: the first bound p breaks,",
+            " * as a constant string such as \"K1[1] > 0\" (the bounds listed above, entry by entry), or",
+            " * NULL (0) when p meets them all. For diagnostics; it writes nothing. */",
+            f"const char *{px}_param_problem(const {R} *p);",
+            ""]),
         "/* A constant English description of a status code. */",
         f"const char *{px}_status_string(int status);",
         "",

@@ -4,6 +4,8 @@ library header included (the module builds for bare-metal targets)."""
 
 from __future__ import annotations
 
+import json
+
 from .spec import STATUS_CODES, ModuleSpec
 
 __all__ = ["source_text"]
@@ -54,6 +56,25 @@ int {px}_param_index(const char *name) {{
 }}"""
 
 
+def _param_problem(spec: ModuleSpec, npg: int) -> str:
+    """``<prefix>_param_problem(p)``: the first bound p breaks, as text, or NULL (runtime modules)."""
+    px, P, R = spec.prefix, spec.prefix.upper(), spec.rt.c_type
+    labels = spec.param_check_labels or tuple(f"parameter check {i} > 0" for i in range(npg))
+    table = ", ".join(json.dumps(text) for text in labels)
+    return f"""
+static const char *const param_problems[{max(npg, 1)}] = {{ {table if npg else '""'} }};
+
+const char *{px}_param_problem(const {R} *p) {{
+  int k;
+  if (!p) return "p is NULL";
+  if (!all_finite(p, {P}_NP)) return "a parameter is NaN or Inf";
+  k = first_bad_param(p);
+  if (k < 0) return (const char *)0;
+  return k < {npg} ? param_problems[k] : "the parameter check kernel reported an error";
+}}
+"""
+
+
 def source_text(spec: ModuleSpec) -> str:
     """The text of ``<prefix>.c``: init, step (and prepare, step_prepared with runtime
     parameters), default parameters, parameter lookup and status strings around the kernels."""
@@ -101,17 +122,21 @@ static const {R} default_params[{P}_NP] = {P}_P_DEFAULTS;
 
 {_finite_fn(R)}
 
-/* Every pg_i must be > 0 (also false for NaN). */
-static int params_ok(const {R} *p) {{
+/* The first i with pg_i not > 0 (also for NaN), -1 if there is none, {npg} if the kernel failed. */
+static int first_bad_param(const {R} *p) {{
 {kernel_work}  {R} pg[{max(npg, 1)}];
   int i;
   arg[0] = p;
   res[0] = pg;
-  if ({k_pcheck}(arg, res, iw, w, 0)) return 0;
+  if ({k_pcheck}(arg, res, iw, w, 0)) return {npg};
   for (i = 0; i < {npg}; ++i) {{
-    if (!(pg[i] > {zero})) return 0;
+    if (!(pg[i] > {zero})) return i;
   }}
-  return 1;
+  return -1;
+}}
+
+static int params_ok(const {R} *p) {{
+  return first_bad_param(p) < 0;
 }}
 
 void {px}_default_params({R} *p) {{
@@ -121,7 +146,7 @@ void {px}_default_params({R} *p) {{
 }}
 
 {_param_index(spec)}
-
+{"" if spec.baked else _param_problem(spec, npg)}
 const char *{px}_status_string(int status) {{
   switch (status) {{
 {status_cases}

@@ -73,6 +73,13 @@ class CtypesModule:
         """``<prefix>_param_index(name)``: the offset of block ``name`` in p, or -1."""
         return int(getattr(self.lib, f"{self.prefix}_param_index")(name.encode()))
 
+    def param_problem(self, p: np.ndarray) -> str | None:
+        """``<prefix>_param_problem(p)``: the first bound p (NP,) breaks, or None."""
+        if self.baked:
+            raise CodegenError(f"{self.prefix}: a baked module takes no parameters")
+        out = getattr(self.lib, f"{self.prefix}_param_problem")(self._arr(p))
+        return None if out is None else out.decode()
+
     def prepare_raw(self, p: np.ndarray, prep: np.ndarray) -> int:
         """Call ``<prefix>_prepare``; writes ``prep`` in place and returns the status."""
         return getattr(self.lib, f"{self.prefix}_prepare")(self._arr(p), prep)
@@ -165,6 +172,7 @@ def load_ctypes(library: Path | str, manifest: Path | str) -> CtypesModule:
     declare("status_string", ctypes.c_char_p, [ctypes.c_int])
     declare("param_index", ctypes.c_int, [ctypes.c_char_p])
     if not baked:
+        declare("param_problem", ctypes.c_char_p, [ptr])
         declare("prepare", ctypes.c_int, [ptr, ptr])
         declare("step_prepared", ctypes.c_int, common + [ptr, ptr, ptr])
     sizes = info["sizes"]

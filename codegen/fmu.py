@@ -153,15 +153,19 @@ static int model_init(Instance *m);
 static int model_output(Instance *m);
 static int model_step(Instance *m, double h);
 static const char *model_status_string(int status);
+static const char *model_detail(const Instance *m, int status);
 
 static fmi2Status fail(Instance *m, const char *what, int status) {
-  char buf[256];
+  char buf[320];
   size_t i = 0, k;
-  const char *parts[3];
+  const char *parts[5];
+  const char *detail = model_detail(m, status);
   parts[0] = what;
   parts[1] = ": ";
   parts[2] = model_status_string(status);
-  for (k = 0; k < 3; ++k) {
+  parts[3] = detail ? ": " : "";
+  parts[4] = detail ? detail : "";
+  for (k = 0; k < 5; ++k) {
     const char *s = parts[k];
     while (*s && i + 1 < sizeof buf) buf[i++] = *s++;
   }
@@ -401,6 +405,11 @@ static const char *model_status_string(int status) {{
   return {px}_status_string(status);
 }}
 
+/* For a parameter error, the bound the parameters break ("zeta1 > 0"). */
+static const char *model_detail(const Instance *m, int status) {{
+  return status == {P}_ERR_BAD_PARAM ? {px}_param_problem(m->v + {p0}) : (const char *)0;
+}}
+
 /* The controller's clock: sample k is at t0 + k Ts (as the module's demo counts it), whatever
  * rounding the master's communication points carry. */
 static double sample_time(const Instance *m) {{
@@ -524,6 +533,12 @@ def plant_fmu(spec: ModuleSpec, module_dir: Path | str, out: Path | str, *, stop
 static const char *model_status_string(int status) {{
   (void)status;
   return "the plant step failed";
+}}
+
+static const char *model_detail(const Instance *m, int status) {{
+  (void)m;
+  (void)status;
+  return (const char *)0;
 }}
 
 static void plant_step(double *x, const double *u, double t, double h) {{

@@ -80,6 +80,8 @@ class ModuleSpec:
     ----------
     prefix : C identifier prefix of every symbol (e.g. ``fjrm_dnismco``).
     title : one line for the header comment.
+    param_check_labels : the bound each output entry of ``param_check`` checks (``"K1[1] > 0"``),
+        which ``<prefix>_param_problem`` returns; default ``"parameter check i > 0"``.
     description : more of the header comment (what the module was made for, what is compiled in);
         also in the manifest.
     measurements : blocks concatenated (in order) into the kernels' measurement vector y.
@@ -125,6 +127,7 @@ class ModuleSpec:
     demo: DemoSpec | None = None
     real: str = "double"
     description: str = ""
+    param_check_labels: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.prefix.isidentifier():
@@ -161,6 +164,9 @@ class ModuleSpec:
             raise CodegenError(f"ModuleSpec.sample_time_param = {self.sample_time_param!r}: "
                                "not a parameter block")
         real_type(self.real)
+        if self.param_check_labels and len(self.param_check_labels) != self.param_check.numel_out(0):
+            raise CodegenError(f"ModuleSpec.param_check_labels: {len(self.param_check_labels)} labels, expected "
+                               f"{self.param_check.numel_out(0)} (one per param_check output)")
         seen: dict[str, str] = {}
         for b in self.params:     # C users must not meet macros that differ only in case
             key = b.c_macro.upper()

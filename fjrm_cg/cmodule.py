@@ -73,7 +73,7 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
                      in zip(par.params.blocks, par.param_docs, par.c_names or ("",) * len(par.params.blocks))),
         param_defaults=par.defaults, param_bounds=par.bounds, sample_time_param="Ts",
         init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real,
-        description=_description(controller, scenario, baked))
+        description=_description(controller, scenario, baked), param_check_labels=par.guard_labels)
 
 
 def _description(controller: Controller, scenario: ScenarioParams, baked: bool) -> str:

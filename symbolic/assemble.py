@@ -95,7 +95,8 @@ def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: Vec
         params=pvec.layout, defaults=defaults, positive=pvec.positive, init=f["init"], output=f["output"],
         dynamics=f["dynamics"], signals=f["signals"], guard=f["guard"], param_guard=f["param_guard"],
         history=history, init_sampled=f["init_sampled"], update=f["update"], hold=hold, param_docs=pvec.docs,
-        bounds=pvec.bounds + tuple(text for text, _ in laws.limits), c_names=pvec.c_names)
+        bounds=pvec.bounds + tuple(text for text, _ in laws.limits), c_names=pvec.c_names,
+        guard_labels=pvec.guard_labels() + tuple(text for text, _ in laws.limits))
     p0 = ca.DM(defaults)
     return Controller(name=name, n=n, layout=layout,
                       **{role: rewrap(f[role], f"{px}_{role}", p0=p0) for role in ("init", "output", "dynamics",

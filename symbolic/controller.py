@@ -116,20 +116,37 @@ class ParamVector:
         """pg(P): every entry > 0 iff P meets every declared bound (the strict lower bounds of
         each block, in order, then the upper bounds, then the non-strict ones as +-1), so the
         C parameter check enforces what the Python records do."""
+        return ca.vertcat(*self._guard_entries(P, None))
+
+    def guard_labels(self) -> tuple[str, ...]:
+        """One label per entry of :meth:`guard`, in its order (``"K1[1] > 0"``, ``"b > 0"``):
+        the bound the entry checks, for the C module's ``param_problem``."""
+        return tuple(self._guard_entries(None, self._labels))
+
+    def _labels(self, name: str, op: str, value: float) -> list[str]:
+        sl = self.layout.slice(name)
+        size = sl.stop - sl.start
+        return ([f"{name} {op} {value:g}"] if size == 1 else [f"{name}[{i}] {op} {value:g}" for i in range(size)])
+
+    def _guard_entries(self, P: ca.SX | None, label) -> list:
+        """The guard's entries of P (``label`` None), or their labels: one walk for both, so the
+        labels cannot fall out of the entries' order."""
         lows, highs, closed = [], [], []
         for name, p in zip(self.layout.names, self.decls):
-            block = P[self.layout.slice(name)]
+            block = P[self.layout.slice(name)] if label is None else None
             if p.lower is not None:
                 if p.lower_strict:
-                    lows.append(block if p.lower == 0 else block - p.lower)
+                    lows += [block if p.lower == 0 else block - p.lower] if label is None else label(name, ">", p.lower)
                 else:
-                    closed.append(ca.if_else(block >= p.lower, 1, -1))
+                    closed += ([ca.if_else(block >= p.lower, 1, -1)] if label is None
+                               else label(name, ">=", p.lower))
             if p.upper is not None:
                 if p.upper_strict:
-                    highs.append(p.upper - block)
+                    highs += [p.upper - block] if label is None else label(name, "<", p.upper)
                 else:
-                    closed.append(ca.if_else(block <= p.upper, 1, -1))
-        return ca.vertcat(*lows, *highs, *closed)
+                    closed += ([ca.if_else(block <= p.upper, 1, -1)] if label is None
+                               else label(name, "<=", p.upper))
+        return lows + highs + closed
 
 
 @dataclass(frozen=True)
@@ -166,6 +183,8 @@ class ParametricController:
         The bound of each bounded block and the formulation's limits, as text (C header).
     c_names : tuple of str
         The C macro suffix of each block ("" for the upper-cased name).
+    guard_labels : tuple of str
+        The bound each entry of ``param_guard`` checks (``"K1[1] > 0"``), in its order.
     """
 
     params: VectorLayout
@@ -184,6 +203,7 @@ class ParametricController:
     param_docs: tuple[str, ...] = ()
     bounds: tuple[str, ...] = ()
     c_names: tuple[str, ...] = ()
+    guard_labels: tuple[str, ...] = ()
 
     def defaults_array(self) -> np.ndarray:
         return np.array(self.defaults, dtype=float)

@@ -36,7 +36,7 @@ def test_regeneration_is_byte_identical(dnismco, section4, tmp_path):
 def test_check_detects_a_changed_file(dnismco, section4, tmp_path):
     folder = generate_controller_module(dnismco, section4, tmp_path / "m")
     text = (folder / "fjrm_dnismco.c").read_text()
-    (folder / "fjrm_dnismco.c").write_text(text.replace("return 1;", "return 2;", 1))
+    (folder / "fjrm_dnismco.c").write_text(text + "/* a hand edit */\n")
     assert check_controller_module(dnismco, section4, folder) == ["fjrm_dnismco.c"]
 
 

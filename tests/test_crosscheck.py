@@ -98,7 +98,7 @@ def test_crosscheck_of_the_module_a_user_ships(tmp_path, cache_dir, capsys):
     assert data["module"]["matches"] is True and data["module"]["path"] == str(shipped.resolve())
     assert "PASS  --module" in capsys.readouterr().out
     text = (shipped / "fjrm_dnismco.c").read_text()
-    (shipped / "fjrm_dnismco.c").write_text(text.replace("return 1;", "return 2;", 1))
+    (shipped / "fjrm_dnismco.c").write_text(text + "/* a hand edit */\n")
     assert main([*args, "--out", str(tmp_path / "xc2")]) == EXIT_FAILED
     data = json.loads((tmp_path / "xc2" / "crosscheck.json").read_text())
     assert data["passed"] is False and data["module"]["differs"] == ["fjrm_dnismco.c"] and data["checks"] == []

@@ -4,6 +4,7 @@ bit for bit, baked = runtime at the defaults, and the C API's names and paramete
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import casadi as ca
 import numpy as np
@@ -124,3 +125,38 @@ def test_demo_csv_has_reference_and_error_columns(module_build):
     assert header[:1] == ["t"] and "q_d1" in header and "e2" in header and header[-2:] == ["tau1", "tau2"]
     row = dict(zip(header, map(float, out[-1].split(","))))
     assert row["e1"] == row["q1"] - row["q_d1"]
+
+
+def _violating(par, p0, label):
+    """p0 with the one entry ``label`` bounds moved just across its bound."""
+    m = re.match(r"(\w+)(?:\[(\d+)\])? (>=|>|<=|<) (\S+)", label)
+    name, idx, op, value = m.group(1), int(m.group(2) or 0), m.group(3), float(m.group(4))
+    q = p0.copy()
+    i = par.params.slice(name).start + idx
+    q[i] = value - 0.5 * abs(value) - 1e-3 if op.startswith(">") else value + 0.5 * abs(value) + 1e-3
+    return q
+
+
+@pytest.mark.parametrize("name", ["dnismco", "nn_tsmd", "dsc"])
+def test_guard_labels_name_the_entry_that_fails(name, section4):
+    """Each label of the parameter check is the bound of the entry it stands beside: breaking
+    that bound alone makes that entry the first that is not > 0."""
+    from fjrm_cg import build_controller
+    par = build_controller(name, section4).parametric
+    p0 = par.defaults_array()
+    assert len(par.guard_labels) == par.param_guard.numel_out(0)
+    for k, label in enumerate(par.guard_labels):
+        pg = np.asarray(par.param_guard(_violating(par, p0, label))).ravel()
+        assert int(np.argmax(~(pg > 0))) == k and not pg[k] > 0, label
+
+
+def test_c_param_problem_names_the_broken_bound(module_build, dnismco):
+    m = module_build.module
+    par = dnismco.parametric
+    p0 = m.default_params()
+    assert m.param_problem(p0) is None
+    for label in par.guard_labels:
+        assert m.param_problem(_violating(par, p0, label)) == label
+    bad = p0.copy()
+    bad[3] = np.nan
+    assert m.param_problem(bad) == "a parameter is NaN or Inf"

@@ -64,7 +64,7 @@ def test_bad_parameter_is_an_fmi_error_with_the_status_logged(fmus):
     try:
         with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
             f.start(0.0, {"zeta1": -1.0})
-        assert any("outside its declared bounds" in m for m in f.log), f.log
+        assert any("outside its declared bounds" in m and m.endswith(": zeta1 > 0") for m in f.log), f.log
     finally:
         f.close()
 

@@ -28,8 +28,8 @@ static int is_finite(double v) {
   return all_finite(&v, 1);
 }
 
-/* Every pg_i must be > 0 (also false for NaN). */
-static int params_ok(const double *p) {
+/* The first i with pg_i not > 0 (also for NaN), -1 if there is none, 32 if the kernel failed. */
+static int first_bad_param(const double *p) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
@@ -38,11 +38,15 @@ static int params_ok(const double *p) {
   int i;
   arg[0] = p;
   res[0] = pg;
-  if (fjrm_dnismco_k_pcheck(arg, res, iw, w, 0)) return 0;
+  if (fjrm_dnismco_k_pcheck(arg, res, iw, w, 0)) return 32;
   for (i = 0; i < 32; ++i) {
-    if (!(pg[i] > 0.0)) return 0;
+    if (!(pg[i] > 0.0)) return i;
   }
-  return 1;
+  return -1;
+}
+
+static int params_ok(const double *p) {
+  return first_bad_param(p) < 0;
 }
 
 void fjrm_dnismco_default_params(double *p) {
@@ -64,6 +68,17 @@ int fjrm_dnismco_param_index(const char *name) {
     if (a[i] == '\0' && name[i] == '\0') return param_offsets[k];
   }
   return -1;
+}
+
+static const char *const param_problems[32] = { "K1[0] > 0", "K1[1] > 0", "K2[0] > 0", "K2[1] > 0", "k1 > 0", "k2 > 0", "ka[0] > 0", "ka[1] > 0", "b > 0", "gamma_C > 0", "gamma_G > 0", "eta_C > 0", "eta_G > 0", "Lambda[0] > 0", "Lambda[1] > 0", "Ko[0] > 0", "Ko[1] > 0", "zeta1 > 0", "zeta2 > 0", "Ts > 0", "lengths[0] > 0", "lengths[1] > 0", "masses[0] > 0", "masses[1] > 0", "link_inertias[0] > 0", "link_inertias[1] > 0", "stiffness[0] > 0", "stiffness[1] > 0", "motor_inertias[0] > 0", "motor_inertias[1] > 0", "gravity >= 0", "b > 0.075 (RBF recurrence domain)" };
+
+const char *fjrm_dnismco_param_problem(const double *p) {
+  int k;
+  if (!p) return "p is NULL";
+  if (!all_finite(p, FJRM_DNISMCO_NP)) return "a parameter is NaN or Inf";
+  k = first_bad_param(p);
+  if (k < 0) return (const char *)0;
+  return k < 32 ? param_problems[k] : "the parameter check kernel reported an error";
 }
 
 const char *fjrm_dnismco_status_string(int status) {

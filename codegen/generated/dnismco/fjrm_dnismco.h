@@ -107,6 +107,11 @@ void fjrm_dnismco_default_params(double *p);
  * "K1"; case-sensitive), or -1 if there is none. */
 int fjrm_dnismco_param_index(const char *name);
 
+/* Why fjrm_dnismco_prepare or _step would return FJRM_DNISMCO_ERR_BAD_PARAM for p: the first bound p breaks,
+ * as a constant string such as "K1[1] > 0" (the bounds listed above, entry by entry), or
+ * NULL (0) when p meets them all. For diagnostics; it writes nothing. */
+const char *fjrm_dnismco_param_problem(const double *p);
+
 /* A constant English description of a status code. */
 const char *fjrm_dnismco_status_string(int status);
 

@@ -28,8 +28,8 @@ static int is_finite(float v) {
   return all_finite(&v, 1);
 }
 
-/* Every pg_i must be > 0 (also false for NaN). */
-static int params_ok(const float *p) {
+/* The first i with pg_i not > 0 (also for NaN), -1 if there is none, 32 if the kernel failed. */
+static int first_bad_param(const float *p) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
@@ -38,11 +38,15 @@ static int params_ok(const float *p) {
   int i;
   arg[0] = p;
   res[0] = pg;
-  if (fjrm_dnismco_f32_k_pcheck(arg, res, iw, w, 0)) return 0;
+  if (fjrm_dnismco_f32_k_pcheck(arg, res, iw, w, 0)) return 32;
   for (i = 0; i < 32; ++i) {
-    if (!(pg[i] > 0.e+00f)) return 0;
+    if (!(pg[i] > 0.e+00f)) return i;
   }
-  return 1;
+  return -1;
+}
+
+static int params_ok(const float *p) {
+  return first_bad_param(p) < 0;
 }
 
 void fjrm_dnismco_f32_default_params(float *p) {
