@@ -17,7 +17,7 @@ from types import MappingProxyType
 from typing import Callable
 
 from symbolic import (CONTROLLER_NAMES, ParameterError, RecordKind, ScenarioParams, SinusoidTerm, declarations,
-                      parameter_table, record_from_mapping, record_to_mapping)
+                      default_text, parameter_table, record_from_mapping, record_to_mapping)
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
            "builtin_scenario", "load_toml", "scenario_parameter_table"]
@@ -119,7 +119,7 @@ def _value(v: object) -> str:
     raise TypeError(f"cannot write {v!r} as TOML")
 
 
-def _comment(p, runtime_note: bool) -> str:
+def _comment(p, runtime_note: bool, optional: bool = False) -> str:
     parts = [p.doc + (f" [{p.unit}]" if p.unit else "")]
     if p.lower is not None or p.upper is not None:
         parts.append(p.bounds)
@@ -127,6 +127,8 @@ def _comment(p, runtime_note: bool) -> str:
         parts.append(f"eq. {p.eq}" if p.eq.startswith("(") else p.eq)
     if p.runtime and runtime_note:
         parts.append("C runtime parameter")
+    if optional:
+        parts.append("optional")
     return "; ".join(parts)
 
 
@@ -141,7 +143,8 @@ def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note:
         if isinstance(p.kind, RecordKind):
             continue
         v = values[name]
-        comment = _comment(p, runtime_note) + ((extra or {}).get(name, ""))
+        comment = (_comment(p, runtime_note, default_text(type(record), name) is not None)
+                   + ((extra or {}).get(name, "")))
         if isinstance(v, list) and v and isinstance(v[0], list):      # per-joint sinusoid terms
             out.append(f"# {name}: {comment}; one list per joint")
             out.append(f"{name} = [")
@@ -176,7 +179,8 @@ def scenario_parameter_table() -> str:
     by_class: dict[type, list[str]] = {}
     for name, p in declarations(ScenarioParams):
         if isinstance(p.kind, RecordKind):
-            by_class.setdefault(p.kind.cls, []).append(f"[{name}]")
+            optional = default_text(ScenarioParams, name) is not None
+            by_class.setdefault(p.kind.cls, []).append(f"[{name}]" + (" (optional section)" if optional else ""))
     sections: list[tuple[str, type]] = [("(top level)", ScenarioParams)]
     sections += [(" and ".join(names), cls) for cls, names in by_class.items()]
     sections.append(("(each term)", SinusoidTerm))

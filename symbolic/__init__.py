@@ -7,7 +7,7 @@ from .closed_loop import build_closed_loop, build_plant_rk4, build_rk4_step, clo
 from .controller import (Controller, ParametricController, ParamVector, VectorLayout, rewrap,
                          build_zero_torque)
 from .declare import (COUNT, PER_JOINT, REAL, SPAN, TERMS, TEXT, Kind, Param, ParameterError, Record, RecordKind,
-                      declarations, declared, param, parameter_table, record_from_mapping, record_to_mapping,
+                      declarations, declared, default_text, param, parameter_table, record_from_mapping, record_to_mapping,
                       runtime_values)
 from .dnismco import (APPROXIMATORS, DEFAULT_TS, DNISMCO_SIGNALS, HOLDS, OBSERVERS, VARIANTS, Approximator,
                       Hold, LawMutation, Observer, Variant, build_dnismco, dnismco_layout, dnismco_param_defaults,
@@ -24,7 +24,7 @@ from .signals import (build_disturbance, build_disturbance_uncertain, build_refe
 __all__ = [
     "Controller", "ParametricController", "ParamVector", "VectorLayout", "rewrap", "build_zero_torque",
     "COUNT", "PER_JOINT", "REAL", "SPAN", "TERMS", "TEXT", "Kind", "Param", "Record", "RecordKind",
-    "declarations", "declared", "param", "parameter_table", "record_from_mapping", "record_to_mapping",
+    "declarations", "declared", "default_text", "param", "parameter_table", "record_from_mapping", "record_to_mapping",
     "runtime_values",
     "DNISMCO_SIGNALS", "build_dnismco", "dnismco_layout", "dnismco_param_defaults", "dnismco_param_layout",
     "dnismco_param_vector", "DEFAULT_TS", "LawMutation", "TsmdoGains", "Variant", "VARIANTS", "Observer",

@@ -22,6 +22,7 @@ Pure functions, no I/O.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -513,18 +514,37 @@ def _allowed(p: Param) -> str:
     return p.kind.expected(p, None)
 
 
+def default_text(cls: type, name: str) -> str | None:
+    """How a file may leave field ``name`` of ``cls`` out: None if it is required, else its
+    default as the file would write it (``"none"`` for an absent optional value)."""
+    f = {f.name: f for f in dataclasses.fields(cls)}[name]
+    if f.default is not dataclasses.MISSING:
+        value = f.default
+    elif f.default_factory is not dataclasses.MISSING:     # type: ignore[misc]
+        value = f.default_factory()                          # type: ignore[misc]
+    else:
+        return None
+    if value is None:
+        return "none"
+    written = declared(cls, name).kind.write(value)
+    return json.dumps(written) if not isinstance(written, dict) else "its defaults"
+
+
 def parameter_table(sections: Sequence[tuple[str, type]]) -> str:
     """A Markdown table of every declared field of each ``(section, record class)`` (the
     README's parameter table); nested records are listed by their own sections."""
-    lines = ["| section | key | unit | equations | allowed | C runtime ([nominal] only) | meaning |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| section | key | unit | equations | allowed | default (blank: required) | C runtime ([nominal] only) "
+             "| meaning |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for section, cls in sections:
         for name, p in declarations(cls):
             if isinstance(p.kind, RecordKind):
                 continue
             cell = lambda t: t.replace("|", "\\|")  # noqa: E731  (|e_i| in a Markdown cell)
+            default = default_text(cls, name)
             lines.append(f"| {section} | `{name}` | {p.unit or '-'} | {p.eq or '-'} | {cell(_allowed(p))} | "
-                         f"{'yes' if p.runtime else 'no'} | {cell(p.doc)} |")
+                         f"{'' if default is None else f'`{default}`'} | {'yes' if p.runtime else 'no'} | "
+                         f"{cell(p.doc)} |")
     return "\n".join(lines)
 
 
