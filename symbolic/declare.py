@@ -165,8 +165,8 @@ class _PerJoint(Kind):
             except (TypeError, ValueError):
                 raise ParameterError(f"{owner}.{name}[{i}]: expected a number, got {v!r}") from None
             vals.append(fv)
-        for i, fv in enumerate(vals):
-            _check_bounds(f"{owner}.{name}[{i}]", fv, p)
+        for i, fv in enumerate(vals):      # entries count from 0 as in the file's list; joints from 1
+            _check_bounds(f"{owner}.{name}[{i}] (joint {i + 1})", fv, p)
         return tuple(vals)
 
     def joints(self, value):

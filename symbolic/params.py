@@ -340,7 +340,7 @@ class ScenarioParams(Record):
             e0 = self.initial.q[i] - qd0
             if not abs(e0) < self.gains.ka[i]:
                 raise ParameterError(
-                    f"{owner}.gains.ka[{i}] = {self.gains.ka[i]}: must be > |e_{i + 1}(0)| = {abs(e0)}, with "
+                    f"{owner}.gains.ka[{i}] (joint {i + 1}) = {self.gains.ka[i]}: must be > |e_{i + 1}(0)| = {abs(e0)}, with "
                     f"e(0) = initial.q - q_d(0) (the BLF (16) is only defined while |e_i| < ka_i)")
         # DSC's network takes (q, dq): its width bound depends on the scenario's n
         rbf_width_check(f"{owner}.dsc", self.dsc.b, 2 * n, self.dsc.nodes, self.dsc.centre_span)

@@ -163,7 +163,7 @@ def test_toml_gains_round_trip(tmp_path):
     ({"kappa": 3.0}, "unknown key(s) kappa"),
     ({"zeta2": None}, "missing key(s) zeta2"),
     ({"k2": -20.0}, "g.toml: k2 = -20.0: must be > 0"),
-    ({"Ko": [500.0, 0.0]}, r"g.toml: Ko[1] = 0.0: must be > 0"),
+    ({"Ko": [500.0, 0.0]}, r"g.toml: Ko[1] (joint 2) = 0.0: must be > 0"),
 ])
 def test_toml_errors_name_the_field(tmp_path, change, message):
     with pytest.raises(ParameterError) as info:
