@@ -123,8 +123,10 @@ def header_text(spec: ModuleSpec) -> str:
         "",
         *([] if spec.baked else [
             f"/* Why {px}_prepare or _step would return {P}_ERR_BAD_PARAM for p: the first bound p breaks,",
-            " * as a constant string such as \"K1[1] > 0\" (the bounds listed above, entry by entry), or",
-            " * NULL (0) when p meets them all. For diagnostics; it writes nothing. */",
+            " * as a constant string such as \"K1[1] > 0\" (a block name as param_index takes it, its entry",
+            " * counted from 0; the bounds listed above, entry by entry), or NULL (0) when p meets them all.",
+            " * For a NULL p or a NaN/Inf entry (ERR_NULL, ERR_NONFINITE_INPUT) it says so instead.",
+            " * For diagnostics; it writes nothing. */",
             f"const char *{px}_param_problem(const {R} *p);",
             ""]),
         "/* A constant English description of a status code. */",

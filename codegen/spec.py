@@ -13,7 +13,7 @@ from .pipeline import STRICT_FLAGS, CodegenError
 from .precision import Real, real_type
 
 __all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names",
-           "prepared_kernel_names"]
+           "prepared_kernel_names", "c_comment_problem", "c_comment_text"]
 
 #: Flags the Makefile and :func:`build_module` use: strict ISO C99, warnings as errors, no implicit
 #: promotion or narrowing of reals (the float module must stay float), -O2.
@@ -35,6 +35,29 @@ STATUS_CODES = (
 def kernel_names(prefix: str) -> tuple[str, str, str]:
     """The C names of a module's init, step and parameter-check kernels."""
     return f"{prefix}_k_init", f"{prefix}_k_step", f"{prefix}_k_pcheck"
+
+
+def c_comment_problem(text: str) -> str | None:
+    """Why ``text`` cannot stand inside a C99 block comment or string literal as it is, or None:
+    it must be printable ASCII (and newlines), without ``*/`` or ``/*`` (which would end or nest
+    the comment) and without ``??`` (trigraphs, read even in comments under ``-std=c99``)."""
+    bad = sorted({c for c in text if not (c == "\n" or 32 <= ord(c) < 127)})
+    if bad:
+        return f"holds characters outside printable ASCII ({', '.join(repr(c) for c in bad[:3])})"
+    for seq in ("*/", "/*", "??"):
+        if seq in text:
+            return f"holds {seq!r}"
+    return None
+
+
+def c_comment_text(text: str) -> str:
+    """``text`` made safe for :func:`c_comment_problem`: other characters become ``?``, and
+    ``*/``, ``/*``, ``??`` are broken by a space (for names a user chose, e.g. a scenario's)."""
+    out = "".join(c if c == "\n" or 32 <= ord(c) < 127 else "?" for c in text)
+    for seq, safe in (("*/", "* /"), ("/*", "/ *"), ("??", "? ?")):
+        while seq in out:
+            out = out.replace(seq, safe)
+    return out
 
 
 def prepared_kernel_names(prefix: str) -> tuple[str, str]:
@@ -164,6 +187,14 @@ class ModuleSpec:
             raise CodegenError(f"ModuleSpec.sample_time_param = {self.sample_time_param!r}: "
                                "not a parameter block")
         real_type(self.real)
+        for field_name in ("title", "description"):
+            problem = c_comment_problem(getattr(self, field_name))
+            if problem:
+                raise CodegenError(f"ModuleSpec.{field_name}: {problem} (it goes into the C files' comments)")
+        for label in self.param_check_labels:       # they become C string literals
+            if c_comment_problem(label) or '"' in label or "\\" in label or "\n" in label:
+                raise CodegenError(f"ModuleSpec.param_check_labels: {label!r}: printable ASCII without quotes, "
+                                   "backslashes, '*/' or '??' expected")
         if self.param_check_labels and len(self.param_check_labels) != self.param_check.numel_out(0):
             raise CodegenError(f"ModuleSpec.param_check_labels: {len(self.param_check_labels)} labels, expected "
                                f"{self.param_check.numel_out(0)} (one per param_check output)")

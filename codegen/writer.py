@@ -48,16 +48,31 @@ def module_files(spec: ModuleSpec) -> list[str]:
 
 
 def module_folder_problem(out_dir: Path | str) -> str | None:
-    """Why ``out_dir`` cannot take a generated module, or None: it must be new, empty, or a
-    module's folder (its ``manifest.json`` written by fjrm-cg), so that generating never
-    overwrites files of the user's own (a firmware Makefile, a run folder)."""
+    """Why ``out_dir`` cannot take a generated module, or None.
+
+    Parameters
+    ----------
+    out_dir : the folder a module would be written into.
+
+    Returns
+    -------
+    str or None
+        None when the folder is new, empty, or a module's folder (its ``manifest.json``
+        written by fjrm-cg), so that generating never overwrites files of the user's own (a
+        firmware Makefile, a run folder); else the reason, naming the folder.
+    """
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        return f"{out}: is a file, expected a folder"
+    if out.is_symlink() and not out.exists():
+        return f"{out}: is a symbolic link to nothing; name a folder"
+    for parent in [out, *out.parents]:
+        if parent.exists() and not parent.is_dir():
+            return f"{out}: {'is' if parent == out else f'is below {parent}, which is'} a file, expected a folder"
+        if parent.exists():
+            break
     if not out.is_dir() or not any(out.iterdir()):
         return None
     try:
-        manifest = json.loads((out / "manifest.json").read_text())
+        manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, ValueError):
         manifest = None
     if not (isinstance(manifest, dict) and manifest.get("generator") == _GENERATOR):
@@ -82,16 +97,18 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
     out.mkdir(parents=True, exist_ok=True)
     kernels = spec.kernels
     px = spec.prefix
-    with tempfile.TemporaryDirectory(dir=out) as tmp_s:
+    # staged beside the folder (same file system, so the moves below are renames), not inside
+    # it: a killed generation leaves nothing in the folder itself
+    with tempfile.TemporaryDirectory(dir=out.resolve().parent, prefix=f".{out.resolve().name}.gen-") as tmp_s:
         tmp = Path(tmp_s)
         gen = generate(kernels, tmp, f"{px}_kernels", real=spec.real, freestanding=True)
-        (tmp / f"{px}.h").write_text(header_text(spec))
-        (tmp / f"{px}.c").write_text(source_text(spec))
-        (tmp / "Makefile").write_text(makefile_text(spec))
+        (tmp / f"{px}.h").write_text(header_text(spec), encoding="utf-8")
+        (tmp / f"{px}.c").write_text(source_text(spec), encoding="utf-8")
+        (tmp / "Makefile").write_text(makefile_text(spec), encoding="utf-8")
         if spec.demo is not None:     # the demo's plant is the (double, hosted) world around the controller
             generate([spec.demo.plant_step, *([spec.demo.reference] if spec.demo.reference is not None else [])],
                      tmp, f"{px}_plant")
-            (tmp / f"{px}_demo.c").write_text(demo_text(spec))
+            (tmp / f"{px}_demo.c").write_text(demo_text(spec), encoding="utf-8")
         files = {name: hashlib.sha256((tmp / name).read_bytes()).hexdigest()
                  for name in module_files(spec) if name != "manifest.json"}
         manifest = {
@@ -121,7 +138,7 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
             sources = [tmp / f"{px}.c", tmp / f"{px}_kernels.c"]
             manifest["targets"] = {t.name: {"triple": t.triple, "cpu": t.cpu, **cross_compile(sources, t).as_dict()}
                                    for t in targets}
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
         for name in module_files(spec):
             os.replace(tmp / name, out / name)
     return out

@@ -455,13 +455,14 @@ def _codegen(args: argparse.Namespace) -> int:
     # A user's scenario never overwrites the committed Section 4 module by default.
     default_root = generated_root() if args.scenario is None else Path("out") / "codegen"
     out = args.out if args.out is not None else default_root / folder
-    problem = module_folder_problem(out)
-    if problem is not None:
-        raise ParameterError(f"--out {problem}")
     if args.check:
         if not (out / "manifest.json").is_file():
             raise ParameterError(f"codegen --check: {out.resolve()} holds no generated module (looked for its "
                                  "manifest.json; name the folder with --out)")
+    problem = module_folder_problem(out)
+    if problem is not None:
+        raise ParameterError(f"--out {problem}")
+    if args.check:
         recorded = manifest_targets(out)
         if recorded:
             flag += " --targets " + ",".join(t.name for t in recorded)
@@ -526,6 +527,10 @@ def _shipped_module(args: argparse.Namespace, scenario: ScenarioParams, controll
         raise ParameterError(f"--module {folder}: manifest.json has real = {real!r}, not one of {', '.join(REALS)}")
     if real != args.real:
         raise ParameterError(f"--module {folder}: a {real} module; cross-check it with --real {real}")
+    expected = module_prefix(controller, real)
+    if manifest.get("prefix") != expected:
+        raise ParameterError(f"--module {folder}: a module with prefix {manifest.get('prefix')!r}, not {expected!r}; "
+                             "name its controller with --controller")
     # against the scenario as codegen generates it: --T of the cross-check sets the checks' horizon,
     # which is not part of the shipped module (it would change the demo's default horizon)
     as_generated = _load_scenario(argparse.Namespace(**{**vars(args), "T": None, "dt": None}))
@@ -535,6 +540,7 @@ def _shipped_module(args: argparse.Namespace, scenario: ScenarioParams, controll
     if differ:
         print(f"FAIL  --module {folder}: differs from this scenario's generation in {', '.join(differ)} (regenerate "
               f"it with fjrm-cg codegen{' --scenario ' + str(args.scenario) if args.scenario else ''}"
+              f"{' --controller ' + controller.name if args.controller else ''}"
               f"{' --baked' if baked else ''}{'' if real == 'double' else ' --real ' + real} --out {folder})")
     else:
         print(f"PASS  --module {folder}: byte-identical to this scenario's generation ({'baked' if baked else 'runtime'} "

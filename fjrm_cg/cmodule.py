@@ -16,6 +16,7 @@ from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_mod
                             kernel_names, module_files, prepared_kernel_names)
 from codegen.cross import Target
 from codegen.precision import real_type
+from codegen.spec import c_comment_text
 from codegen.writer import manifest_targets
 from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
                       build_reference, controller_entry, rewrap)
@@ -81,7 +82,8 @@ def _description(controller: Controller, scenario: ScenarioParams, baked: bool) 
     the manifest; docs/c-module.md "What is compiled in")."""
     runtime = ("The gains, the sample time and the nominal plant are compiled in too (baked)." if baked else
                "The gains, the sample time Ts and the nominal plant are runtime parameters p.")
-    text = (f"Made for scenario \"{scenario.name}\" ({scenario.n} links). Compiled in: the number of joints, "
+    # the scenario's name is the user's text: made safe for a C comment (no "*/", ASCII only)
+    text = (f"Made for scenario \"{c_comment_text(scenario.name)}\" ({scenario.n} links). Compiled in: the number of joints, "
             "the RBF nodes and centres, and the reference trajectory q_d(t) of the scenario's [reference] "
             f"section (the step takes t and the measurements, not q_d). {runtime} Another trajectory or robot "
             "structure needs a regenerated module (fjrm-cg codegen --scenario).")

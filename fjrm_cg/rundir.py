@@ -117,8 +117,9 @@ class RunFolder:
 
     @staticmethod
     def _refuse_foreign_files(out: Path) -> None:
-        """A previous run's folder is replaced whole: refuse when it holds files that run did not
-        write (a user's notes, a module generated into it), which the replacement would delete."""
+        """A previous run's folder is replaced whole: refuse when it holds anything that run did
+        not write as it wrote it (a user's notes or folders, a module generated into it, an
+        edited report), which the replacement would delete."""
         try:
             listed = json.loads((out / RUN_MANIFEST).read_text()).get("files")
         except (OSError, UnicodeDecodeError, ValueError, AttributeError):
@@ -126,13 +127,25 @@ class RunFolder:
         if not isinstance(listed, dict):
             raise OutputError(f"--out {out}: its {RUN_MANIFEST} is damaged (no file list), so the files a run would "
                               "delete cannot be told from yours; name an empty or new folder")
-        foreign = sorted(p.relative_to(out).as_posix() for p in out.rglob("*")
-                         if (p.is_file() or p.is_symlink()) and p.relative_to(out).as_posix() not in listed
-                         and p.name != RUN_MANIFEST)
-        if foreign:
-            shown = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
-            raise OutputError(f"--out {out}: holds files the previous run did not write ({shown}); a run replaces "
-                              "its --out folder whole, so move them or name another folder")
+        folders = {parent.as_posix() for name in listed for parent in Path(name).parents}
+        foreign, edited = [], []
+        for p in sorted(out.rglob("*")):
+            rel = p.relative_to(out).as_posix()
+            if rel == RUN_MANIFEST:
+                continue
+            if p.is_dir() and not p.is_symlink():
+                if rel not in folders:
+                    foreign.append(rel + "/")
+            elif rel not in listed:
+                foreign.append(rel)
+            elif not p.is_file() or hashlib.sha256(p.read_bytes()).hexdigest() != listed[rel]:
+                edited.append(rel)
+        for what, names in (("files the previous run did not write", foreign), ("files edited since the run",
+                                                                               edited)):
+            if names:
+                shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+                raise OutputError(f"--out {out}: holds {what} ({shown}); a run replaces its --out folder whole, so "
+                                  "move them or name another folder")
 
     @staticmethod
     def _remove_leftovers(parent: Path, name: str) -> None:

@@ -25,6 +25,7 @@ __all__ = [
     "rbf_basis_shared",
     "rbf_recurrence_bound",
     "rbf_recurrence_limit",
+    "rbf_width_problem",
     "RBF_RECURRENCE_REACH",
     "rbfnn_C_matrix",
     "rbfnn_G_vector",
@@ -139,11 +140,21 @@ def rbf_recurrence_limit(dim: int, nodes: int, span: tuple[float, float], b_valu
     own ``b_value`` is below it."""
     from .declare import ParameterError     # blocks stays free of the records otherwise
     bound = rbf_recurrence_bound(dim, nodes, span)
-    if not b_value > bound:
-        raise ParameterError(f"{owner}.b = {b_value!r}: must be > {bound:.6g} = sqrt({dim}) max|mu_k - mu_mid| / "
-                             f"{RBF_RECURRENCE_REACH:g} for centre_span {tuple(span)} and {nodes} nodes "
-                             "(the RBF recurrence's domain, docs/c-module.md \"The RBF basis by recurrence\")")
+    problem = rbf_width_problem(owner, b_value, dim, nodes, span)
+    if problem is not None:
+        raise ParameterError(problem)
     return (f"b > {bound!r} (RBF recurrence domain)", b - bound)
+
+
+def rbf_width_problem(owner: str, b_value: float, dim: int, nodes: int, span: tuple[float, float]) -> str | None:
+    """The message for a width ``<owner>.b`` at or below :func:`rbf_recurrence_bound`, or None
+    (one wording for the records' check and the controllers' parameter check)."""
+    bound = rbf_recurrence_bound(dim, nodes, span)
+    if b_value > bound:
+        return None
+    return (f"{owner}.b = {b_value!r}: must be > {bound:.6g} = sqrt({dim}) max|mu_k - mu_mid| / "
+            f"{RBF_RECURRENCE_REACH:g} for centre_span {tuple(span)} and {nodes} nodes "
+            "(the RBF recurrence's domain, docs/c-module.md \"The RBF basis by recurrence\")")
 
 
 def rbf_basis_shared(z: Vec, mu: np.ndarray, b: float | ca.SX) -> Vec:

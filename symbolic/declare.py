@@ -515,8 +515,19 @@ def _allowed(p: Param) -> str:
 
 
 def default_text(cls: type, name: str) -> str | None:
-    """How a file may leave field ``name`` of ``cls`` out: None if it is required, else its
-    default as the file would write it (``"none"`` for an absent optional value)."""
+    """How a file may leave a field out.
+
+    Parameters
+    ----------
+    cls : a record class.
+    name : one of its declared fields.
+
+    Returns
+    -------
+    str or None
+        None if the field is required; else its default as a file would write it, or, for a
+        per-joint field the record fills in itself, ``"filled in (see meaning)"``.
+    """
     f = {f.name: f for f in dataclasses.fields(cls)}[name]
     if f.default is not dataclasses.MISSING:
         value = f.default
@@ -525,7 +536,7 @@ def default_text(cls: type, name: str) -> str | None:
     else:
         return None
     if value is None:
-        return "none"
+        return "filled in (see meaning)"
     written = declared(cls, name).kind.write(value)
     return json.dumps(written) if not isinstance(written, dict) else "its defaults"
 

@@ -205,12 +205,10 @@ def rbf_width_check(owner: str, b: float, dim: int, nodes: int, span: tuple[floa
     ParameterError
         ``<owner>.b`` below the bound, with the bound and how it is computed.
     """
-    from .blocks import RBF_RECURRENCE_REACH, rbf_recurrence_bound   # numpy only: no records there
-    bound = rbf_recurrence_bound(dim, nodes, span)
-    if not b > bound:
-        raise ParameterError(f"{owner}.b = {b!r}: must be > {bound:.6g} = sqrt({dim}) max|mu_k - mu_mid| / "
-                             f"{RBF_RECURRENCE_REACH:g} for centre_span {tuple(span)} and {nodes} nodes (the "
-                             "RBF recurrence's domain, docs/c-module.md \"The RBF basis by recurrence\")")
+    from .blocks import rbf_width_problem     # numpy only: blocks imports no records
+    problem = rbf_width_problem(owner, b, dim, nodes, span)
+    if problem is not None:
+        raise ParameterError(problem)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -260,3 +260,25 @@ def test_compile_error_leaves_nothing(tmp_path):
     with pytest.raises(CompileError, match="failed"):
         build(src, tmp_path / "bad.so")
     assert list(tmp_path.iterdir()) == [src]
+
+
+def test_a_scenario_name_cannot_break_the_c_comment(tmp_path, capsys):
+    """The scenario's name goes into the header's first comment: '*/', trigraphs and non-ASCII
+    text are made safe, so the module still builds (also with make -R, no built-in CC)."""
+    import dataclasses as dc
+
+    from fjrm_cg.cli import EXIT_OK, main
+    from fjrm_cg.scenario_file import scenario_text
+    from symbolic import ScenarioParams
+    sc = dc.replace(ScenarioParams.section4(), name="evil */ #error injected /* x ??= \u00e9")
+    path = tmp_path / "evil.toml"
+    path.write_text(scenario_text(sc), encoding="utf-8")
+    out = tmp_path / "m"
+    assert main(["codegen", "--scenario", str(path), "--out", str(out)]) == EXIT_OK
+    header = (out / "fjrm_dnismco.h").read_text(encoding="ascii")
+    assert 'scenario "evil * / #error injected / * x ? ?= ?"' in header
+    for flags in ([], ["-R"]):
+        (tmp_path / f"b{len(flags)}").mkdir()
+        subprocess.run(["make", "-s", *flags, "-C", str(out), "BUILD=" + str(tmp_path / f"b{len(flags)}")],
+                       check=True, capture_output=True)
+        assert (tmp_path / f"b{len(flags)}" / "libfjrm_dnismco.a").is_file()

@@ -103,6 +103,11 @@ def test_crosscheck_of_the_module_a_user_ships(tmp_path, cache_dir, capsys):
     data = json.loads((tmp_path / "xc2" / "crosscheck.json").read_text())
     assert data["passed"] is False and data["module"]["differs"] == ["fjrm_dnismco.c"] and data["checks"] == []
     assert main([*args[:2], str(tmp_path / "none"), *args[3:], "--out", str(tmp_path / "xc3")]) == EXIT_BAD_INPUT
+    dsc = tmp_path / "dsc"
+    assert main(["codegen", "--controller", "dsc", "--out", str(dsc)]) == EXIT_OK
+    capsys.readouterr()
+    assert main([*args[:2], str(dsc), *args[3:], "--out", str(tmp_path / "xc4")]) == EXIT_BAD_INPUT
+    assert "prefix 'fjrm_dsc', not 'fjrm_dnismco'; name its controller with --controller" in capsys.readouterr().err
 
 
 def test_codegen_check_cli(tmp_path, capsys):
@@ -129,6 +134,13 @@ def test_codegen_refuses_a_folder_of_other_files(tmp_path, capsys):
     assert main(["codegen", "--out", str(mod)]) == EXIT_OK
     (mod / "fjrm_dnismco.o").write_text("a build product")      # make -C mod, then regenerate
     assert main(["codegen", "--out", str(mod)]) == EXIT_OK
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    (tmp_path / "afile").write_text("x")
+    for bad, message in ((tmp_path / "dangling", "symbolic link to nothing"),
+                         (tmp_path / "afile" / "sub", "which is a file")):
+        capsys.readouterr()
+        assert main(["codegen", "--out", str(bad)]) == EXIT_BAD_INPUT
+        assert message in capsys.readouterr().err
 
 
 def _points_by_uniform(controller, scenario, count, seed):

@@ -215,6 +215,19 @@ def test_files_added_to_a_previous_run_are_never_deleted(tmp_path, capsys):
     assert (out / "my_analysis.txt").read_text() == "keep"
     (out / "my_analysis.txt").unlink()
     assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_OK
+    import shutil
+    metrics = (out / "metrics.json").read_bytes()
+    cases = ((lambda: (out / "sub").mkdir(), lambda: (out / "sub").rmdir(), "(sub/)"),    # an empty folder
+             (lambda: ((out / "sub").mkdir(), (out / "sub" / "run.json").write_text("x")),
+              lambda: shutil.rmtree(out / "sub"), "sub/run.json"),
+             (lambda: (out / "metrics.json").write_text("{}"), lambda: (out / "metrics.json").write_bytes(metrics),
+              "edited since the run (metrics.json)"))
+    for make, undo, named in cases:
+        make()
+        capsys.readouterr()
+        assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_BAD_INPUT
+        assert named in capsys.readouterr().err
+        undo()
     (out / "run.json").write_text("{")          # a damaged manifest: refuse, do not guess
     assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_BAD_INPUT
     assert "is damaged" in capsys.readouterr().err

@@ -108,8 +108,10 @@ void fjrm_dnismco_f32_default_params(float *p);
 int fjrm_dnismco_f32_param_index(const char *name);
 
 /* Why fjrm_dnismco_f32_prepare or _step would return FJRM_DNISMCO_F32_ERR_BAD_PARAM for p: the first bound p breaks,
- * as a constant string such as "K1[1] > 0" (the bounds listed above, entry by entry), or
- * NULL (0) when p meets them all. For diagnostics; it writes nothing. */
+ * as a constant string such as "K1[1] > 0" (a block name as param_index takes it, its entry
+ * counted from 0; the bounds listed above, entry by entry), or NULL (0) when p meets them all.
+ * For a NULL p or a NaN/Inf entry (ERR_NULL, ERR_NONFINITE_INPUT) it says so instead.
+ * For diagnostics; it writes nothing. */
 const char *fjrm_dnismco_f32_param_problem(const float *p);
 
 /* A constant English description of a status code. */
