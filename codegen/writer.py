@@ -24,7 +24,7 @@ from .spec import MODULE_FLAGS, STATUS_CODES, ModuleSpec
 #: The manifest's ``generator``: how a folder is known to hold a module generated here.
 _GENERATOR = "fjrm-cg"
 
-__all__ = ["module_folder_problem", "generate_module", "module_files", "compare_dirs", "manifest_targets"]
+__all__ = ["read_manifest", "module_folder_problem", "generate_module", "module_files", "compare_dirs", "manifest_targets"]
 
 def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
     h = hashlib.sha256()
@@ -45,6 +45,16 @@ def module_files(spec: ModuleSpec) -> list[str]:
     if spec.demo is not None:
         names += [f"{px}_demo.c", f"{px}_plant.c", f"{px}_plant.h"]
     return sorted(names)
+
+
+def read_manifest(folder: Path | str) -> dict | None:
+    """The entries of a module folder's ``manifest.json``; None when it has none, or one that
+    cannot be read or is not a JSON object (a damaged manifest)."""
+    try:
+        entries = json.loads((Path(folder) / "manifest.json").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return entries if isinstance(entries, dict) else None
 
 
 def module_folder_problem(out_dir: Path | str) -> str | None:
@@ -71,11 +81,8 @@ def module_folder_problem(out_dir: Path | str) -> str | None:
             break
     if not out.is_dir() or not any(out.iterdir()):
         return None
-    try:
-        manifest = json.loads((out / "manifest.json").read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        manifest = None
-    if not (isinstance(manifest, dict) and manifest.get("generator") == _GENERATOR):
+    manifest = read_manifest(out)
+    if manifest is None or manifest.get("generator") != _GENERATOR:
         return (f"{out}: holds files but no generated module (no fjrm-cg manifest.json); the module's files would "
                 "overwrite or mix with them, so name an empty or new folder, or an earlier module's")
     return None
@@ -145,25 +152,10 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
 
 
 def manifest_targets(folder: Path | str) -> tuple[Target, ...]:
-    """The cross targets a generated module's manifest records (none if it has no manifest)."""
-    path = Path(folder) / "manifest.json"
-    if not path.is_file():
-        return ()
+    """The cross targets a generated module's manifest records (none if it has no readable manifest)."""
     from .cross import TARGETS
-    names = json.loads(path.read_text()).get("targets", {})
+    names = (read_manifest(folder) or {}).get("targets", {})
     return tuple(TARGETS[name] for name in names if name in TARGETS)
-
-
-def _manifest_without_targets(path: Path) -> dict | None:
-    """A manifest's entries but ``targets``; None if it is not a JSON object (damaged)."""
-    try:
-        entries = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, ValueError):
-        return None
-    if not isinstance(entries, dict):
-        return None
-    entries.pop("targets", None)
-    return entries
 
 
 def compare_dirs(expected: Path | str, actual: Path | str, names: Sequence[str], *,
@@ -189,8 +181,8 @@ def compare_dirs(expected: Path | str, actual: Path | str, names: Sequence[str],
         if not a.is_file() or not b.is_file():
             out.append(name)
         elif name == "manifest.json" and not target_sizes:
-            ea, eb = _manifest_without_targets(a), _manifest_without_targets(b)
-            if ea is None or eb is None or ea != eb:
+            ea, eb = read_manifest(expected), read_manifest(actual)
+            if ea is None or eb is None or ({**ea, "targets": None} != {**eb, "targets": None}):
                 out.append(name)
         elif a.read_bytes() != b.read_bytes():
             out.append(name)

@@ -6,7 +6,6 @@ import argparse
 import contextlib
 import dataclasses
 import hashlib
-import json
 import logging
 import math
 import shutil
@@ -21,7 +20,7 @@ from codegen import CodegenError
 from codegen.cross import TARGETS, zig_command
 from codegen.fmu import FMU_PLATFORM
 from codegen.precision import REALS
-from codegen.writer import manifest_targets, module_folder_problem
+from codegen.writer import manifest_targets, module_folder_problem, read_manifest
 from symbolic import HOLDS, ParameterError, ScenarioParams, paper_gain_sets
 
 from .cmodule import generated_root, check_controller_module, generate_controller_module, module_prefix
@@ -517,10 +516,10 @@ def _shipped_module(args: argparse.Namespace, scenario: ScenarioParams, controll
     if args.module is None:
         return None
     folder = args.module
+    manifest = read_manifest(folder) or {}
     try:
-        manifest = json.loads((folder / "manifest.json").read_text())
         baked, real = bool(manifest["baked"]), str(manifest["real"])
-    except (OSError, ValueError, KeyError, TypeError):
+    except KeyError:
         raise ParameterError(f"--module {folder}: holds no generated module (no readable manifest.json with "
                              "'baked' and 'real'; name a codegen --out folder)") from None
     if real not in REALS:
