@@ -20,23 +20,13 @@ import subprocess
 import sys
 from pathlib import Path
 
-__all__ = ["RESULTS_DIR", "Recorder", "add_record_option", "read_results", "write_whole"]
+from fjrm_cg.outputs import write_text_atomic
+
+__all__ = ["RESULTS_DIR", "Recorder", "add_record_option", "read_results"]
 
 #: Where ``--record`` keeps each benchmark's last recorded run.
 RESULTS_DIR = Path(__file__).resolve().parent / "results"
 _REPO = Path(__file__).resolve().parents[1]
-
-
-def write_whole(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` whole or not at all: a temporary file beside it, then a rename
-    (the temporary file is removed if the write fails)."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def add_record_option(parser: argparse.ArgumentParser) -> None:
@@ -124,7 +114,7 @@ class Recorder:
         path = RESULTS_DIR / f"{self.benchmark}.jsonl"
         text = "".join(json.dumps(x, sort_keys=True) + "\n"
                        for x in [{"benchmark": self.benchmark, "meta": self.meta}, *self.lines])
-        write_whole(path, text)
+        write_text_atomic(path, text)
         return path
 
 

@@ -25,7 +25,8 @@ from typing import Callable
 if not __package__:      # run as a script (python benchmarks/tables.py): the repository's root
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks.record import RESULTS_DIR, read_results, write_whole  # noqa: E402
+from benchmarks.record import RESULTS_DIR, read_results  # noqa: E402
+from fjrm_cg.outputs import write_text_atomic  # noqa: E402
 
 __all__ = ["RENDERERS", "TablesError", "doc_files", "render_text", "stale_blocks", "update_docs"]
 
@@ -291,7 +292,7 @@ def update_docs(root: Path = _REPO, results_dir: Path = RESULTS_DIR) -> list[Pat
         if rendered != text:
             new[path] = rendered
     for path, text in new.items():
-        write_whole(path, text)
+        write_text_atomic(path, text)
     return list(new)
 
 
