@@ -47,8 +47,14 @@ def file_hashes(folder: Path) -> dict[str, str]:
     for path in sorted(p for p in folder.rglob("*") if p.is_file()):
         rel = path.relative_to(folder).as_posix()
         if rel != RUN_MANIFEST:
-            out[rel] = hashlib.sha256(path.read_bytes()).hexdigest()
+            out[rel] = _digest(path)
     return out
+
+
+def _digest(path: Path) -> str:
+    """SHA-256 of a file, read in chunks (a long run's trajectory need not fit in memory)."""
+    with path.open("rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 def _alive(pid: int) -> bool:
@@ -138,7 +144,7 @@ class RunFolder:
                     foreign.append(rel + "/")
             elif rel not in listed:
                 foreign.append(rel)
-            elif not p.is_file() or hashlib.sha256(p.read_bytes()).hexdigest() != listed[rel]:
+            elif not p.is_file() or _digest(p) != listed[rel]:
                 edited.append(rel)
         for what, names in (("files the previous run did not write", foreign), ("files edited since the run",
                                                                                edited)):
