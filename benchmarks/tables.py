@@ -237,13 +237,13 @@ def _block(key: str, results_dir: Path) -> str:
 def _check_markers(path: Path, text: str) -> None:
     """Every marker-like token must open or close a well-formed block: an unclosed, misspelt or
     mismatched marker would leave a typed number unchecked."""
-    spans = [(m.start(), m.end()) for m in _MARKER.finditer(text)]
-    inside = {m.start() for m in _MARKER.finditer(text)} | {m.end() - len(f"<!-- /bench:{m['key']} -->")
-                                                              for m in _MARKER.finditer(text)}
+    blocks = list(_MARKER.finditer(text))
+    # a block's own opening and closing markers start at its two ends
+    ends = {m.start() for m in blocks} | {m.end() - len(f"<!-- /bench:{m['key']} -->") for m in blocks}
     for tok in _TOKEN.finditer(text):
-        if tok.start() in inside:
+        if tok.start() in ends:
             continue
-        if any(a < tok.start() < b for a, b in spans):
+        if any(m.start() < tok.start() < m.end() for m in blocks):
             raise TablesError(f"{path}:{text.count(chr(10), 0, tok.start()) + 1}: marker {tok.group(0)!r} inside "
                               "the block of another")
         raise TablesError(f"{path}:{text.count(chr(10), 0, tok.start()) + 1}: {tok.group(0)!r} is not half of a "
