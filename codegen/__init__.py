@@ -3,8 +3,9 @@
 Knows nothing about robots.
 """
 
-from .pipeline import (OPT_FLAGS, STRICT_FLAGS, CodegenError, CompileError, CompilerNotFoundError,
-                       GeneratedSources, build, compile_and_load, compile_cached, find_compiler, generate, load)
+from .errors import CodegenError, CompileError, CompilerNotFoundError
+from .pipeline import (OPT_FLAGS, STRICT_FLAGS, GeneratedSources, build, compile_and_load, compile_cached, find_compiler,
+                       generate, load)
 
 __all__ = ["OPT_FLAGS", "STRICT_FLAGS", "CodegenError", "CompileError", "CompilerNotFoundError",
            "GeneratedSources", "build", "compile_and_load", "compile_cached", "find_compiler", "generate", "load"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from .pipeline import CodegenError
+from .errors import CodegenError
 
 __all__ = ["split_parametric", "count_operations"]
 

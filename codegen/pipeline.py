@@ -26,6 +26,9 @@ from typing import Sequence
 
 import casadi as ca
 
+from .errors import CodegenError, CompileError, CompilerNotFoundError
+from .precision import convert_kernels, real_type
+
 __all__ = [
     "STRICT_FLAGS",
     "OPT_FLAGS",
@@ -46,18 +49,6 @@ __all__ = [
 STRICT_FLAGS = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror")
 #: Optimisation used for simulation libraries and benchmarks.
 OPT_FLAGS = ("-O3",)
-
-
-class CodegenError(RuntimeError):
-    """Code generation, compilation or loading failed."""
-
-
-class CompilerNotFoundError(CodegenError):
-    """No C compiler was found."""
-
-
-class CompileError(CodegenError):
-    """The compiler rejected the generated code."""
 
 
 @dataclass(frozen=True)
@@ -93,7 +84,6 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         Generate with ``include_math=False`` and declare the libm functions the code calls, so
         that no C library header is needed (implied by ``real="float"``).
     """
-    from .precision import convert_kernels, real_type   # the precision module imports this one
     rt = real_type(real)
     freestanding = freestanding or rt.name != "double"
     if not name.isidentifier():

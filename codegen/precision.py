@@ -16,7 +16,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-from .pipeline import CodegenError
+from .errors import CodegenError
 
 __all__ = ["Real", "REALS", "real_type", "LIBM_FUNCTIONS", "libm_calls", "libm_declarations",
            "convert_kernels"]

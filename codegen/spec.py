@@ -8,8 +8,9 @@ from functools import cached_property
 
 import casadi as ca
 
+from .errors import CodegenError
 from .hoist import split_parametric
-from .pipeline import STRICT_FLAGS, CodegenError
+from .pipeline import STRICT_FLAGS
 from .precision import Real, real_type
 
 __all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names",
@@ -67,13 +68,16 @@ def prepared_kernel_names(prefix: str) -> tuple[str, str]:
 
 @dataclass(frozen=True)
 class Block:
-    """A named vector argument: ``name`` (a C identifier), ``size``, a one-line doc, and the
-    suffix of its C macros (``macro``; default the upper-cased name)."""
+    """A named vector argument: ``name`` (a C identifier), ``size``, a one-line doc (the C
+    header's comment, as it is), the suffix of its C macros (``macro``; default the
+    upper-cased name) and the unit of its entries (``unit``, e.g. ``rad/s``; "" for none: the
+    FMUs' unit attributes)."""
 
     name: str
     size: int
     doc: str
     macro: str = ""
+    unit: str = ""
 
     @property
     def c_macro(self) -> str:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import tempfile
 import textwrap
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 
 import casadi as ca
@@ -18,8 +19,8 @@ from codegen.cross import Target
 from codegen.precision import real_type
 from codegen.spec import c_comment_text
 from codegen.writer import manifest_targets
-from symbolic import (Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
-                      build_reference, controller_entry, rewrap)
+from symbolic import (Controller, RecordKind, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
+                      build_reference, controller_entry, declarations, rewrap)
 
 from .sampled import PLANT_MAX_SUBSTEP
 
@@ -63,18 +64,46 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
     return ModuleSpec(
         prefix=px,
         title=f"{controller.name.upper()} controller, {n} joints, generated from CasADi",
-        measurements=(Block("q", n, "link angles [rad]"), Block("dq", n, "link velocities [rad/s]"),
-                      Block("qm", n, "motor angles [rad]"), Block("dqm", n, "motor velocities [rad/s]")),
+        measurements=(Block("q", n, "link angles [rad]", unit="rad"),
+                      Block("dq", n, "link velocities [rad/s]", unit="rad/s"),
+                      Block("qm", n, "motor angles [rad]", unit="rad"),
+                      Block("dqm", n, "motor velocities [rad/s]", unit="rad/s")),
         state=Block("xi", controller.sampled_state_size,
                     "blocks " + ", ".join(f"{k}[{s}]" for k, s in controller.layout.blocks + par.history.blocks)),
-        output=Block("tau", n, "motor torques [N m]"),
+        output=Block("tau", n, "motor torques [N m]", unit="N m"),
         guard=Block("guard", n, "ka_i^2 - e_i^2, e = q - q_d(t)"),
         guard_doc=controller_entry(controller.name.removesuffix("_mutant")).guard_doc,
-        params=tuple(Block(name, size, doc, macro) for (name, size), doc, macro
+        params=tuple(Block(name, size, doc, macro, unit=_param_unit(name)) for (name, size), doc, macro
                      in zip(par.params.blocks, par.param_docs, par.c_names or ("",) * len(par.params.blocks))),
         param_defaults=par.defaults, param_bounds=par.bounds, sample_time_param="Ts",
         init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real,
         description=_description(controller, scenario, baked), param_check_labels=par.guard_labels)
+
+
+@cache
+def _declared_units() -> dict[str, str]:
+    """The unit of every runtime parameter a scenario declares (its records, walked into their
+    sections), by name: a runtime block of any controller is one of them."""
+    units: dict[str, str] = {}
+
+    def walk(record_type: type) -> None:
+        for name, p in declarations(record_type):
+            if isinstance(p.kind, RecordKind):
+                walk(p.kind.cls)
+            elif p.runtime and units.setdefault(name, p.unit) != p.unit:
+                raise CodegenError(f"runtime parameter {name!r} is declared with the units {units[name]!r} "
+                                   f"and {p.unit!r}: a C block of that name would have no one unit")
+    walk(ScenarioParams)
+    return units
+
+
+def _param_unit(name: str) -> str:
+    """The declared unit of the runtime parameter block ``name`` ("" for a dimensionless one)."""
+    try:
+        return _declared_units()[name]
+    except KeyError:
+        raise CodegenError(f"runtime parameter block {name!r} has no declaration in the scenario's records, "
+                           "so its unit is unknown") from None
 
 
 def _description(controller: Controller, scenario: ScenarioParams, baked: bool) -> str:
