@@ -1,86 +1,41 @@
 """The API source ``<prefix>.c`` of a generated module: init and step around the kernels,
 with input checks and status codes; nothing allocated, printed or kept in globals, and no C
-library header included (the module builds for bare-metal targets)."""
+library header included (the module builds for bare-metal targets).  The C is
+``templates/module*.c.in``."""
 
 from __future__ import annotations
 
 import json
 
+from .render import fragment, render
 from .spec import STATUS_CODES, ModuleSpec
 
 __all__ = ["source_text"]
 
-def _finite_fn(R: str) -> str:
-    # No <math.h>: v * 0 is 0 for every finite v and NaN for +-Inf and NaN (IEEE 754; the module
-    # is never built with -ffast-math, docs/c-module.md "The generated C"), and a NaN survives any sum.
-    # Eight independent sums, no branch per value: the compiler keeps them in vector registers.
-    # A branch per value made these checks 40% of the step's instructions (callgrind, issue 10).
-    return f"""static int all_finite(const {R} *v, int n) {{
-  {R} acc[8] = {{ 0, 0, 0, 0, 0, 0, 0, 0 }};
-  {R} sum;
-  int i, j;
-  for (i = 0; i + 8 <= n; i += 8) {{
-    for (j = 0; j < 8; ++j) acc[j] += v[i + j] * 0;
-  }}
-  for (j = 0; i + j < n; ++j) acc[j] += v[i + j] * 0;
-  sum = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
-  return sum == sum;
-}}
-
-static int is_finite({R} v) {{
-  return all_finite(&v, 1);
-}}"""
-
 
 def _param_index(spec: ModuleSpec) -> str:
-    px = spec.prefix
-    names = ", ".join(f'"{b.name}"' for b in spec.params)
+    """``<prefix>_param_index(name)`` and its tables of block names and offsets."""
     offsets = []
     off = 0
     for b in spec.params:
         offsets.append(str(off))
         off += b.size
-    return f"""static const char *const param_names[{len(spec.params)}] = {{ {names} }};
-static const int param_offsets[{len(spec.params)}] = {{ {", ".join(offsets)} }};
-
-int {px}_param_index(const char *name) {{
-  int k, i;
-  if (!name) return -1;
-  for (k = 0; k < {len(spec.params)}; ++k) {{
-    const char *a = param_names[k];
-    for (i = 0; a[i] != '\\0' && a[i] == name[i]; ++i) {{
-    }}
-    if (a[i] == '\\0' && name[i] == '\\0') return param_offsets[k];
-  }}
-  return -1;
-}}"""
+    return fragment("module_param_index.c.in", px=spec.prefix, nblocks=len(spec.params),
+                    names=", ".join(f'"{b.name}"' for b in spec.params), offsets=", ".join(offsets))
 
 
 def _param_problem(spec: ModuleSpec, npg: int) -> str:
-    """``<prefix>_param_problem(p)``: the first bound p breaks, as text, or NULL (runtime modules)."""
-    px, P, R = spec.prefix, spec.prefix.upper(), spec.rt.c_type
+    """``<prefix>_param_problem(p)``: the first bound p breaks, as text, or NULL (runtime
+    modules; after a blank line of its own)."""
     labels = spec.param_check_labels or tuple(f"parameter check {i} > 0" for i in range(npg))
-    table = ", ".join(json.dumps(text) for text in labels)
-    return f"""
-static const char *const param_problems[{max(npg, 1)}] = {{ {table if npg else '""'} }};
-
-const char *{px}_param_problem(const {R} *p) {{
-  int k;
-  if (!p) return "p is NULL";
-  if (!all_finite(p, {P}_NP)) return "a parameter is NaN or Inf";
-  k = first_bad_param(p);
-  if (k < 0) return (const char *)0;
-  return k < {npg} ? param_problems[k] : "the parameter check kernel reported an error";
-}}
-"""
+    table = ", ".join(json.dumps(text) for text in labels) if npg else '""'
+    return "\n" + render("module_param_problem.c.in", px=spec.prefix, PX=spec.prefix.upper(), R=spec.rt.c_type,
+                         npg=npg, npg1=max(npg, 1), table=table)
 
 
 def source_text(spec: ModuleSpec) -> str:
     """The text of ``<prefix>.c``: init, step (and prepare, step_prepared with runtime
     parameters), default parameters, parameter lookup and status strings around the kernels."""
-    # The kernel's work arrays, on the stack of every API function (docs/c-module.md "The generated C").
-    kernel_work = ("  const casadi_real *arg[K_SZ_ARG];\n  casadi_real *res[K_SZ_RES];\n"
-                   "  casadi_int iw[K_SZ_IW];\n  casadi_real w[K_SZ_W];\n")
     P = spec.prefix.upper()
     px = spec.prefix
     R = spec.rt.c_type
@@ -88,167 +43,49 @@ def source_text(spec: ModuleSpec) -> str:
     npg = spec.param_check.numel_out(0)
     sz = {name: max(1, max(getattr(k, f"sz_{name}")() for k in kernels))
           for name in ("arg", "res", "iw", "w")}
-    meas_args = ", ".join(f"const {R} *{b.name}" for b in spec.measurements)
-    meas_names = ", ".join(b.name for b in spec.measurements)
+    # The kernel's work arrays, on the stack of every API function (docs/c-module.md "The generated C").
+    kernel_work = fragment("module_kernel_work.c.in")
     xi = spec.state.name
     u = spec.output.name
-    null_meas = " || ".join(f"!{b.name}" for b in spec.measurements)
     copy_meas = []
     off = 0
     for b in spec.measurements:
         copy_meas.append(f"  for (i = 0; i < {b.size}; ++i) y[{off} + i] = {b.name}[i];")
         off += b.size
-    copy_meas_text = "\n".join(copy_meas)
+    common = {"px": px, "R": R, "meas_args": ", ".join(f"const {R} *{b.name}" for b in spec.measurements),
+              "xi": xi}
+    null_meas = " || ".join(f"!{b.name}" for b in spec.measurements)
     finite_meas = " || ".join(f"!all_finite({b.name}, {b.size})" for b in spec.measurements)
     zero = spec.rt.literal(0.0)
+    p_finite = "" if spec.baked else f" || !all_finite(p, {P}_NP)"
+
+    def checks(extra_null: str, extra_finite: str) -> str:
+        return fragment("module_step_checks.c.in", PX=P, xi=xi, u=u, null_meas=null_meas, finite_meas=finite_meas,
+                        extra_null=extra_null, extra_finite=extra_finite)
+
+    def step_body(last: str, step_checks: str) -> str:
+        return fragment("module_step_body.c.in", PX=P, R=R, xi=xi, u=u, kernel_work=kernel_work, zero=zero,
+                        kernel=kernels[2].name(), last=last, checks=step_checks, copy_meas="\n".join(copy_meas))
+
+    nprep1 = max(spec.nprep, 1)
+    if spec.baked:
+        steps = fragment("module_step_baked.c.in", **common, u=u, nprep1=nprep1,
+                         prep=", ".join(spec.rt.literal(v) for v in spec.prepared_defaults),
+                         body=step_body("prep_defaults", checks("", "")))
+    else:
+        steps = fragment("module_step_runtime.c.in", **common, PX=P, u=u, nprep1=nprep1, kernel_work=kernel_work,
+                         k_prepare=kernels[1].name(), body=step_body("prep", checks(" || !prep", "")),
+                         checks=checks(" || !p", p_finite), meas_names=", ".join(b.name for b in spec.measurements))
+    init = fragment("module_init.c.in", **common, PX=P, kernel_work=kernel_work, k_init=kernels[0].name(),
+                    p_arg="" if spec.baked else f", const {R} *p", p_null="" if spec.baked else " || !p",
+                    null_meas=null_meas, finite_meas=finite_meas, p_finite=p_finite, copy_meas="\n".join(copy_meas),
+                    p_check="  (void)params_ok;" if spec.baked else f"  if (!params_ok(p)) return {P}_ERR_BAD_PARAM;",
+                    p_kernel="default_params" if spec.baked else "p")
     status_cases = "\n".join(
         f"    case {P}_{suffix}: return \"{(spec.guard_doc + '; nothing was written' if suffix == 'ERR_GUARD' else meaning)}\";"
         for suffix, _, meaning in STATUS_CODES)
-    k_init = kernels[0].name()
-    k_pcheck = kernels[-1].name()
-    head = f"""/* {px}.c: {spec.title}
- *
- * Generated by fjrm-cg; do not edit (regenerate instead). See {px}.h for the API.
- */
-#include "{px}.h"
-#include "{px}_kernels.h"
-
-#define K_SZ_ARG {sz['arg']}
-#define K_SZ_RES {sz['res']}
-#define K_SZ_IW {sz['iw']}
-#define K_SZ_W {sz['w']}
-
-static const {R} default_params[{P}_NP] = {P}_P_DEFAULTS;
-
-{_finite_fn(R)}
-
-/* The first i with pg_i not > 0 (also for NaN), -1 if there is none, {npg} if the kernel failed. */
-static int first_bad_param(const {R} *p) {{
-{kernel_work}  {R} pg[{max(npg, 1)}];
-  int i;
-  arg[0] = p;
-  res[0] = pg;
-  if ({k_pcheck}(arg, res, iw, w, 0)) return {npg};
-  for (i = 0; i < {npg}; ++i) {{
-    if (!(pg[i] > {zero})) return i;
-  }}
-  return -1;
-}}
-
-static int params_ok(const {R} *p) {{
-  return first_bad_param(p) < 0;
-}}
-
-void {px}_default_params({R} *p) {{
-  int i;
-  if (!p) return;
-  for (i = 0; i < {P}_NP; ++i) p[i] = default_params[i];
-}}
-
-{_param_index(spec)}
-{"" if spec.baked else _param_problem(spec, npg)}
-const char *{px}_status_string(int status) {{
-  switch (status) {{
-{status_cases}
-    default: return "unknown status code";
-  }}
-}}
-"""
-    p_arg = "" if spec.baked else f", const {R} *p"
-    p_null = "" if spec.baked else " || !p"
-    p_finite = "" if spec.baked else f" || !all_finite(p, {P}_NP)"
-    p_check = "  (void)params_ok;" if spec.baked else f"  if (!params_ok(p)) return {P}_ERR_BAD_PARAM;"
-    init = f"""
-int {px}_init({R} t0, {meas_args}{p_arg}, {R} *{xi}) {{
-{kernel_work}  {R} y[{P}_NY];
-  {R} xi_new[{P}_NX];
-  int i;
-  if ({null_meas}{p_null} || !{xi}) return {P}_ERR_NULL;
-  if (!is_finite(t0) || {finite_meas}{p_finite}) return {P}_ERR_NONFINITE_INPUT;
-{p_check}
-{copy_meas_text}
-  arg[0] = &t0;
-  arg[1] = y;
-  arg[2] = {"default_params" if spec.baked else "p"};
-  res[0] = xi_new;
-  if ({k_init}(arg, res, iw, w, 0)) return {P}_ERR_KERNEL;
-  if (!all_finite(xi_new, {P}_NX)) return {P}_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < {P}_NX; ++i) {xi}[i] = xi_new[i];
-  return {P}_OK;
-}}
-"""
-
-    def step_body(kernel: str, last: str, checks: str) -> str:
-        return f"""{kernel_work}  {R} y[{P}_NY];
-  {R} xi_new[{P}_NX];
-  {R} u_new[{P}_NU];
-  {R} g[{P}_NG];
-  int i;
-{checks}
-{copy_meas_text}
-  arg[0] = &t;
-  arg[1] = y;
-  arg[2] = {xi};
-  arg[3] = {last};
-  res[0] = u_new;
-  res[1] = xi_new;
-  res[2] = g;
-  if ({kernel}(arg, res, iw, w, 0)) return {P}_ERR_KERNEL;
-  for (i = 0; i < {P}_NG; ++i) {{
-    if (!(g[i] > {zero})) return {P}_ERR_GUARD;
-  }}
-  if (!all_finite(u_new, {P}_NU) || !all_finite(xi_new, {P}_NX)) return {P}_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < {P}_NX; ++i) {xi}[i] = xi_new[i];
-  for (i = 0; i < {P}_NU; ++i) {u}[i] = u_new[i];
-  return {P}_OK;"""
-
-    def checks(extra_null: str, extra_finite: str) -> str:
-        return f"""  if ({null_meas} || !{xi}{extra_null} || !{u}) return {P}_ERR_NULL;
-  if (!is_finite(t) || {finite_meas} || !all_finite({xi}, {P}_NX){extra_finite}) {{
-    return {P}_ERR_NONFINITE_INPUT;
-  }}"""
-
-    k_prepare, k_stepp = kernels[1].name(), kernels[2].name()
-    if spec.baked:
-        prep = ", ".join(spec.rt.literal(v) for v in spec.prepared_defaults)
-        step = f"""
-/* The prepared block of the defaults, computed at generation (CasADi, double): the step is
- * the runtime module's step_prepared on it, bit for bit. */
-static const {R} prep_defaults[{max(spec.nprep, 1)}] = {{ {prep} }};
-
-int {px}_step({R} t, {meas_args}, {R} *{xi}, {R} *{u}) {{
-{step_body(k_stepp, "prep_defaults", checks("", ""))}
-}}
-"""
-        return head + init + step
-    prepared = f"""
-int {px}_prepare(const {R} *p, {R} *prep) {{
-{kernel_work}  {R} prep_new[{max(spec.nprep, 1)}];
-  int i;
-  if (!p || !prep) return {P}_ERR_NULL;
-  if (!all_finite(p, {P}_NP)) return {P}_ERR_NONFINITE_INPUT;
-  if (!params_ok(p)) return {P}_ERR_BAD_PARAM;
-  arg[0] = p;
-  res[0] = prep_new;
-  if ({k_prepare}(arg, res, iw, w, 0)) return {P}_ERR_KERNEL;
-  if (!all_finite(prep_new, {P}_NPREP)) return {P}_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < {P}_NPREP; ++i) prep[i] = prep_new[i];
-  return {P}_OK;
-}}
-
-int {px}_step_prepared({R} t, {meas_args}, {R} *{xi}, const {R} *prep, {R} *{u}) {{
-{step_body(k_stepp, "prep", checks(" || !prep", ""))}
-}}
-
-/* The checks of both halves first, so that the status of a call with several faults is the
- * same as before the split (NULL, then non-finite, then bad parameters). */
-int {px}_step({R} t, {meas_args}, {R} *{xi}, const {R} *p, {R} *{u}) {{
-  {R} prep[{max(spec.nprep, 1)}];
-  int status;
-{checks(" || !p", p_finite)}
-  status = {px}_prepare(p, prep);
-  if (status != {P}_OK) return status;
-  return {px}_step_prepared(t, {meas_names}, {xi}, prep, {u});
-}}
-"""
-    return head + init + prepared
+    return render("module.c.in", px=px, PX=P, R=R, title=spec.title, sz_arg=sz["arg"], sz_res=sz["res"],
+                  sz_iw=sz["iw"], sz_w=sz["w"], finite=fragment("module_finite.c.in", R=R), npg=npg,
+                  npg1=max(npg, 1), kernel_work=kernel_work, k_pcheck=kernels[-1].name(), zero=zero,
+                  param_index=_param_index(spec), param_problem="" if spec.baked else _param_problem(spec, npg),
+                  status_cases=status_cases, init=init, steps=steps)
