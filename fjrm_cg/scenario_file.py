@@ -16,8 +16,11 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Callable
 
-from symbolic import (CONTROLLER_NAMES, ParameterError, RecordKind, ScenarioParams, SinusoidTerm, declarations,
-                      default_text, parameter_table, record_from_mapping, record_to_mapping)
+from symbolic import (CONTROLLER_NAMES, ParameterError, RecordKind, ScenarioParams, SinusoidTerm,
+                      UnknownControllerError, declarations, default_text, parameter_table, record_from_mapping,
+                      record_to_mapping)
+
+from .controllers import known_controller
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
            "builtin_scenario", "load_toml", "scenario_parameter_table"]
@@ -91,9 +94,14 @@ def read_record_file(path: Path | str, cls: type, *, n: int | None = None, optio
 
 
 def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioParams:
-    """The :class:`ScenarioParams` of a scenario file, read strictly (see the module docstring);
-    ``option`` is how messages name where the path came from."""
-    return read_record_file(path, ScenarioParams, option=option, name_option=False)
+    """The :class:`ScenarioParams` of a scenario file, read strictly (see the module docstring),
+    its ``controller`` one of the registry's (canonical name); ``option`` is how messages name
+    where the path came from."""
+    scenario = read_record_file(path, ScenarioParams, option=option, name_option=False)
+    try:
+        return known_controller(scenario)
+    except UnknownControllerError as exc:
+        raise ScenarioFileError(f"{path}: {exc}") from None
 
 
 # ---- writing ----------------------------------------------------------------------------------

@@ -6,18 +6,18 @@ Pure builders that return named ``casadi.Function`` objects; no I/O.
 from .closed_loop import build_closed_loop, build_plant_rk4, build_rk4_step, closed_loop_field, closed_loop_size
 from .controller import (Controller, ParametricController, ParamVector, VectorLayout, rewrap,
                          build_zero_torque)
-from .declare import (COUNT, PER_JOINT, REAL, SPAN, TERMS, TEXT, Kind, Param, ParameterError, Record, RecordKind,
+from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Kind, Param, Record, RecordKind,
                       declarations, declared, default_text, param, parameter_table, record_from_mapping, record_to_mapping,
                       runtime_values)
 from .dnismco import (APPROXIMATORS, DEFAULT_TS, DNISMCO_SIGNALS, HOLDS, OBSERVERS, VARIANTS, Approximator,
                       Hold, LawMutation, Observer, Variant, build_dnismco, dnismco_layout, dnismco_param_defaults,
                       dnismco_param_layout, dnismco_param_vector)
 from .dsc import DSC_SIGNALS, build_dsc, dsc_param_vector
-from .params import (SAMPLE_TIME, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
+from .errors import ParameterError, UnknownControllerError
+from .params import (SAMPLE_TIME, TERMS, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
                      ReferenceParams, ScenarioParams, SinusoidTerm, TsmdoGains, paper_gain_sets)
 from .plant import PlantModel, build_plant, build_plant_ode_uncertain, split_state
-from .registry import (BASELINES, CONTROLLER_NAMES, CONTROLLERS, ControllerEntry,
-                       UnknownControllerError, canonical_name, controller_entry)
+from .registry import BASELINES, CONTROLLER_NAMES, CONTROLLERS, ControllerEntry, canonical_name, controller_entry
 from .signals import (build_disturbance, build_disturbance_uncertain, build_reference,
                       disturbance_amplitudes)
 

@@ -13,6 +13,8 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
+from .errors import ParameterError
+
 __all__ = [
     "column",
     "diag_times",
@@ -138,7 +140,6 @@ def rbf_recurrence_limit(dim: int, nodes: int, span: tuple[float, float], b_valu
     """(bound text, margin b - bound) of the width limit of :func:`rbf_basis_shared`, for a
     controller's parameter check; raises ParameterError (naming ``owner``.b) when the record's
     own ``b_value`` is below it."""
-    from .declare import ParameterError     # blocks stays free of the records otherwise
     bound = rbf_recurrence_bound(dim, nodes, span)
     problem = rbf_width_problem(owner, b_value, dim, nodes, span)
     if problem is not None:

@@ -28,14 +28,12 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
-__all__ = ["ParameterError", "Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TERMS", "TEXT", "RecordKind",
+from .errors import ParameterError
+
+__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind",
            "Param", "param", "declared", "declarations", "Record", "runtime_values",
            "record_from_mapping", "record_to_mapping", "parameter_table",
            "vector_doc", "RecordSymbols"]
-
-
-class ParameterError(ValueError):
-    """A parameter is outside its allowed range or has the wrong dimension."""
 
 
 def _number(value: object) -> bool:
@@ -271,21 +269,25 @@ class _Text(Kind):
         return "a string"
 
 
-class _Terms(Kind):
-    """Per joint, a sequence of SinusoidTerm (a sum of sinusoids)."""
+class TermsKind(Kind):
+    """Per joint, a sequence of term records (a sum of sinusoids: ``symbolic.params.TERMS``
+    holds its ``SinusoidTerm``), each a TOML table of the term's fields."""
 
     name = "per joint, a list of terms {amplitude, frequency, phase}"
     per_joint = True
 
+    def __init__(self, term: type) -> None:
+        self.term = term
+
     def coerce(self, owner, name, value, p):
-        from .params import SinusoidTerm   # the term record is declared with the other records
-        what = "one sequence of SinusoidTerm per joint"
-        out = tuple(_sequence(f"{owner}.{name}[{i}]", terms, "a sequence of SinusoidTerm")
+        term_name = self.term.__name__
+        what = f"one sequence of {term_name} per joint"
+        out = tuple(_sequence(f"{owner}.{name}[{i}]", terms, f"a sequence of {term_name}")
                     for i, terms in enumerate(_sequence(f"{owner}.{name}", value, what)))
         for i, terms in enumerate(out):
             for k, term in enumerate(terms):
-                if not isinstance(term, SinusoidTerm):
-                    raise ParameterError(f"{owner}.{name}[{i}][{k}]: expected SinusoidTerm, got {term!r}")
+                if not isinstance(term, self.term):
+                    raise ParameterError(f"{owner}.{name}[{i}][{k}]: expected {term_name}, got {term!r}")
         if len(out) < 1:
             raise ParameterError(f"{owner}.{name}: need at least one joint")
         return out
@@ -294,7 +296,6 @@ class _Terms(Kind):
         return len(value)  # type: ignore[arg-type]
 
     def read(self, where, value, p, n):
-        from .params import SinusoidTerm
         if not isinstance(value, list):
             raise ParameterError(f"{where}: expected {self.expected(p, n)}, got {_type_name(value)}")
         if n is not None and len(value) != n:
@@ -306,7 +307,7 @@ class _Terms(Kind):
             if not isinstance(terms, list):
                 raise ParameterError(f"{where}[{i}]: expected a list of terms {{amplitude, frequency, phase}}, "
                                      f"got {_type_name(terms)}")
-            out.append(tuple(record_from_mapping(SinusoidTerm, term, f"{where}[{i}][{k}]", None)
+            out.append(tuple(record_from_mapping(self.term, term, f"{where}[{i}][{k}]", None)
                              for k, term in enumerate(terms)))
         return tuple(out)
 
@@ -348,7 +349,6 @@ REAL: Kind = _Real()
 PER_JOINT: Kind = _PerJoint()
 COUNT: Kind = _Count()
 SPAN: Kind = _Span()
-TERMS: Kind = _Terms()
 TEXT: Kind = _Text()
 
 
@@ -507,9 +507,9 @@ def record_to_mapping(record: object) -> dict[str, object]:
 
 
 def _allowed(p: Param) -> str:
-    if p.kind.per_joint and not isinstance(p.kind, RecordKind) and p.kind is not TERMS:
+    if p.kind.per_joint and not isinstance(p.kind, (RecordKind, TermsKind)):
         return f"one number per joint, {p.bounds}"
-    if p.kind is TERMS:
+    if isinstance(p.kind, TermsKind):
         return "per joint, a list of {amplitude, frequency, phase}"
     return p.kind.expected(p, None)
 

@@ -32,14 +32,16 @@ from . import blocks as B
 from .approximators import APPROXIMATORS, Approximator
 from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller
-from .declare import ParameterError, declarations
+from .declare import declarations
 from .dnismco_laws import DNISMCO_SIGNALS, LawMutation, dnismco_laws
+from .errors import ParameterError
 from .family import (DEFAULT_TS, VARIANTS, Variant, dnismco_history_layout, dnismco_layout, dnismco_param_defaults,
                      dnismco_param_layout, dnismco_param_vector)
 from .observers import OBSERVERS, Observer
 from .params import DnismcoGains, PlantParams, ReferenceParams
+from .holds import HOLDS, Hold, hold_model
 from .plant import split_state
-from .sampled_update import HOLDS, Hold, hold_model, sample_update
+from .sampled_update import sample_update
 
 __all__ = ["build_dnismco", "dnismco_layout", "dnismco_history_layout", "dnismco_param_layout",
            "dnismco_param_vector", "dnismco_param_defaults", "DNISMCO_SIGNALS", "DEFAULT_TS", "LawMutation",

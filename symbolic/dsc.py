@@ -29,7 +29,8 @@ from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller, ParamVector, VectorLayout
 from .family import DEFAULT_TS
 from .declare import declarations, declared, runtime_values
-from .params import SAMPLE_TIME, DnismcoGains, DscGains, ParameterError, PlantParams, ReferenceParams
+from .errors import ParameterError
+from .params import SAMPLE_TIME, DnismcoGains, DscGains, PlantParams, ReferenceParams
 from .plant import mass_matrix_expr, split_state
 from .signals import build_reference
 

@@ -8,7 +8,8 @@ from types import MappingProxyType
 
 from .approximators import APPROXIMATORS, Approximator
 from .controller import ParamVector, VectorLayout
-from .declare import ParameterError, runtime_values
+from .declare import runtime_values
+from .errors import ParameterError
 from .observers import OBSERVERS, Observer
 from .params import SAMPLE_TIME, DnismcoGains, PlantParams, ScenarioParams
 

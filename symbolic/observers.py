@@ -6,15 +6,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from types import MappingProxyType
-from typing import TYPE_CHECKING
-
 import casadi as ca
 
 from . import blocks as B
+from .holds import Hold
 from .params import TsmdoGains
-
-if TYPE_CHECKING:
-    from .sampled_update import Hold
 
 __all__ = ["ObserverOutput", "Observer", "OBSERVERS"]
 
@@ -46,7 +42,7 @@ class Observer:
     def estimate(self, x: dict, dq: ca.SX, g, nominal_accel: ca.SX) -> ObserverOutput:
         raise NotImplementedError
 
-    def sample_update(self, x: dict, h: dict, g, obs: ObserverOutput, hold: "Hold",
+    def sample_update(self, x: dict, h: dict, g, obs: ObserverOutput, hold: Hold,
                       Ts: ca.SX) -> list:
         return []
 

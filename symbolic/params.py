@@ -17,13 +17,14 @@ import math
 from dataclasses import dataclass, replace
 from typing import Sequence
 
-from .declare import (COUNT, PER_JOINT, REAL, SPAN, TERMS, TEXT, ParameterError, Record, RecordKind,
-                      declared, param)
+from .blocks import rbf_width_problem
+from .declare import COUNT, PER_JOINT, REAL, SPAN, TEXT, Kind, Record, RecordKind, TermsKind, declared, param
+from .errors import ParameterError
 
 __all__ = [
-    "ParameterError",
     "PlantParams",
     "SinusoidTerm",
+    "TERMS",
     "ReferenceParams",
     "DisturbanceParams",
     "InitialState",
@@ -108,6 +109,10 @@ class SinusoidTerm(Record):
     amplitude: float = param(REAL, doc="amplitude (rad for references, N m for disturbances)")
     frequency: float = param(REAL, doc="angular frequency omega", unit="rad/s", lower=0.0, lower_strict=False)
     phase: float = param(REAL, 0.0, doc="phase", unit="rad")
+
+
+#: The kind of per-joint sums of sinusoids (references, disturbances): lists of SinusoidTerm.
+TERMS: Kind = TermsKind(SinusoidTerm)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -205,7 +210,6 @@ def rbf_width_check(owner: str, b: float, dim: int, nodes: int, span: tuple[floa
     ParameterError
         ``<owner>.b`` below the bound, with the bound and how it is computed.
     """
-    from .blocks import rbf_width_problem     # numpy only: blocks imports no records
     problem = rbf_width_problem(owner, b, dim, nodes, span)
     if problem is not None:
         raise ParameterError(problem)
@@ -298,6 +302,9 @@ class ScenarioParams(Record):
     """One study: plants, reference, disturbance, initial state, controller and gains, horizon.
 
     The file form is a TOML file with the same keys (``fjrm-cg scenario --show section4``).
+    ``controller`` is any non-empty name here: the registry is built from these records, so
+    the application checks it (``fjrm_cg.controllers.known_controller``, run on every
+    scenario file read).
     """
 
     name: str = param(TEXT, "unnamed", doc="name of the scenario (recorded in the outputs)")
@@ -342,9 +349,6 @@ class ScenarioParams(Record):
                     f"e(0) = initial.q - q_d(0) (the BLF (16) is only defined while |e_i| < ka_i)")
         # DSC's network takes (q, dq): its width bound depends on the scenario's n
         rbf_width_check(f"{owner}.dsc", self.dsc.b, 2 * n, self.dsc.nodes, self.dsc.centre_span)
-        from .registry import CONTROLLERS, canonical_name   # the registry is built from these records
-        object.__setattr__(self, "controller", canonical_name(self.controller, owner=f"{owner}.controller"))
-        assert self.controller in CONTROLLERS
 
     @property
     def n(self) -> int:

@@ -15,17 +15,14 @@ from types import MappingProxyType
 from typing import Callable
 
 from .controller import Controller
-from .declare import ParameterError, RecordKind, declarations
+from .declare import RecordKind, declarations
 from .dnismco import HOLDS, VARIANTS, build_dnismco
 from .dsc import build_dsc
+from .errors import ParameterError, UnknownControllerError
 from .params import DnismcoGains, DscGains, ScenarioParams
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "UnknownControllerError",
            "canonical_name", "controller_entry"]
-
-
-class UnknownControllerError(ParameterError):
-    """The controller name is not one of ``symbolic.CONTROLLER_NAMES``."""
 
 
 @dataclass(frozen=True)

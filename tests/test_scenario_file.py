@@ -9,8 +9,9 @@ from pathlib import Path
 import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from fjrm_cg.controllers import known_controller
 from fjrm_cg.scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_text
-from symbolic import ParameterError, ScenarioParams
+from symbolic import ParameterError, ScenarioParams, UnknownControllerError
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((REPO / "examples").glob("*.toml"))
@@ -194,6 +195,16 @@ def test_command_line_overrides_are_validated(tmp_path, capsys):
     assert "dt = 0.01: must be <= T = 0.001" in capsys.readouterr().err
 
 
-def test_scenario_record_rejects_an_unknown_controller():
-    with pytest.raises(ParameterError, match="ScenarioParams.controller 'pid' is unknown"):
-        dataclasses.replace(ScenarioParams.section4(), controller="pid")
+def test_the_application_rejects_an_unknown_controller():
+    """The record takes any controller text (symbolic.params does not import the registry);
+    fjrm_cg.controllers checks it against the registry and names the key."""
+    sc = dataclasses.replace(ScenarioParams.section4(), controller="pid")
+    with pytest.raises(UnknownControllerError, match="ScenarioParams.controller 'pid' is unknown; allowed: dnismco"):
+        known_controller(sc, owner="ScenarioParams.controller")
+    assert known_controller(dataclasses.replace(sc, controller="NN-TSMD")).controller == "nn_tsmd"
+
+
+def test_a_controller_alias_in_a_file_reads_as_its_registry_name(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(_edit(r"^controller = .*$", 'controller = "NN-TSMD"'))
+    assert read_scenario(path).controller == "nn_tsmd"
