@@ -1,8 +1,22 @@
-"""The import graph of docs/layout.md "Layout", enforced: imports point down only, never up."""
+"""The import graph of docs/layout.md "Layout", enforced.
+
+Between packages, imports point down only, never up.  Inside each package (symbolic, codegen,
+verification, fjrm_cg), docs/layout.md's table lists the files in import order, read top-down:
+a module imports only modules of its package in rows ABOVE its own, so the first rows import
+nothing of the package.  A row naming several files is one position (its files do not import
+each other); a row naming a folder (``fjrm_cg/cli/``) is one position for its subpackage, whose
+modules may import each other; ``__init__.py`` is exempt (it re-exports).  Every import counts:
+relative ones (``from .x import y``, ``from . import x``), those under ``if TYPE_CHECKING`` and
+those inside functions (the whole AST is walked), which are allowed only for a package from
+outside ours, with a comment saying why (an optional dependency or a deliberately lazy heavy one).
+"""
 
 from __future__ import annotations
 
 import ast
+import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -34,8 +48,9 @@ def _imports(path: Path) -> set[str]:
 
 def _modules():
     for layer in ALLOWED:
-        for path in sorted((REPO / layer).glob("*.py")):
-            yield layer, path
+        for path in sorted((REPO / layer).rglob("*.py")):
+            if "__pycache__" not in path.parts:
+                yield layer, path
 
 
 @pytest.mark.parametrize("layer, path", list(_modules()), ids=lambda v: str(v.relative_to(REPO)) if isinstance(v, Path) else v)
@@ -65,3 +80,230 @@ def test_readme_layout_table_names_every_module():
             if f"`{layer}/{path.name}`" not in layout and f"`{path.name}`" not in layout:
                 missing.append(f"{layer}/{path.name}")
     assert not missing, f"README Layout does not name: {missing}"
+
+
+# ---- inside each package: no circle, no import back up the file order of docs/layout.md ----------
+
+PACKAGES = ("symbolic", "codegen", "verification", "fjrm_cg")
+LAYOUT = REPO / "docs" / "layout.md"
+
+
+def _package_modules(package: str) -> dict[str, Path]:
+    """Dotted name -> path of every module of ``package`` (subpackages included)."""
+    out = {}
+    for path in sorted((REPO / package).rglob("*.py")):
+        if "__pycache__" in path.parts:
+            continue
+        parts = path.relative_to(REPO).with_suffix("").parts
+        out[".".join(parts[:-1] if parts[-1] == "__init__" else parts)] = path
+    return out
+
+
+def _resolve(dotted: str, modules: dict[str, Path]) -> str | None:
+    """The module ``dotted`` names, or for a name inside a module (a class, a function) that module."""
+    while dotted and dotted not in modules:
+        dotted = dotted.rpartition(".")[0]
+    return dotted or None
+
+
+def _inside_function(tree: ast.AST) -> set[int]:
+    """ids of the import nodes nested in a function or lambda."""
+    out: set[int] = set()
+    for fn in ast.walk(tree):
+        if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            out |= {id(n) for n in ast.walk(fn) if isinstance(n, (ast.Import, ast.ImportFrom))}
+    return out
+
+
+def _targets(node: ast.Import | ast.ImportFrom, name: str, is_package: bool) -> list[str]:
+    """The absolute dotted names an import statement of module ``name`` loads."""
+    if isinstance(node, ast.Import):
+        return [a.name for a in node.names]
+    if node.level:
+        base = name if is_package else name.rpartition(".")[0]
+        for _ in range(node.level - 1):
+            base = base.rpartition(".")[0]
+        base = f"{base}.{node.module}" if node.module else base
+    else:
+        base = node.module or ""
+    return [f"{base}.{a.name}" for a in node.names]      # a submodule, or a name in ``base``
+
+
+def _edges(package: str) -> list[tuple[str, str, int, bool]]:
+    """(importer, imported, line, inside a function) for every import between modules of ``package``.
+
+    Importing ``a.b.c`` also runs the ``__init__`` of every package on the way that does not
+    hold the importer (``a.b``), so that is an edge too.
+    """
+    modules = _package_modules(package)
+    out = []
+    for name, path in modules.items():
+        tree = ast.parse(path.read_text(), str(path))
+        nested = _inside_function(tree)
+        for node in ast.walk(tree):
+            if not isinstance(node, (ast.Import, ast.ImportFrom)):
+                continue
+            for dotted in _targets(node, name, path.name == "__init__.py"):
+                target = _resolve(dotted, modules) if dotted.split(".")[0] == package else None
+                if target is None:
+                    continue
+                parts = target.split(".")
+                run = [".".join(parts[:k]) for k in range(2, len(parts))] + [target]
+                for via in run:
+                    if via != name and not name.startswith(via + "."):
+                        out.append((name, via, node.lineno, id(node) in nested))
+    return sorted(set(out))
+
+
+def _layout_rows() -> list[list[str]]:
+    """The paths each row of docs/layout.md's table names (``pkg/x.py``, or ``pkg/sub/`` for a folder),
+    in the table's order; a row's later names are beside its first (``c_source.py``)."""
+    rows = []
+    for line in LAYOUT.read_text().splitlines():
+        if not line.startswith("| `"):
+            continue
+        names = re.findall(r"`([^`]+)`", line.split("|")[1])
+        folder = names[0].rpartition("/")[0] if not names[0].endswith("/") else names[0].rstrip("/").rpartition("/")[0]
+        rows.append([names[0]] + [f"{folder}/{n}" for n in names[1:]])
+    return rows
+
+
+def _positions(package: str) -> dict[str, tuple[int, str | None]]:
+    """Module -> (its row in docs/layout.md, the folder the row names or None), for the modules of
+    ``package`` the table lists (the first row that names one wins)."""
+    modules = _package_modules(package)
+    out: dict[str, tuple[int, str | None]] = {}
+    for k, row in enumerate(_layout_rows()):
+        for entry in row:
+            if entry.endswith("/"):
+                prefix = entry.rstrip("/").replace("/", ".")
+                hits = [m for m in modules if m == prefix or m.startswith(prefix + ".")]
+                for m in hits:
+                    out.setdefault(m, (k, prefix))
+            elif entry.endswith(".py"):
+                dotted = entry[:-3].replace("/", ".")
+                if dotted in modules:
+                    out.setdefault(dotted, (k, None))
+    return out
+
+
+def _short(package: str, module: str) -> str:
+    return module[len(package) + 1:] if module != package else "__init__"
+
+
+def _circles(package: str) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), and self-imports."""
+    graph: dict[str, set[str]] = {}
+    for a, b, _, _ in _edges(package):
+        graph.setdefault(a, set()).add(b)
+        graph.setdefault(b, set())
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    out = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1 or v in graph[v]:
+                out.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return out
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_no_import_circle_inside_a_package(package):
+    problems = []
+    for component in _circles(package):
+        inside = [f"{_short(package, a)} -> {_short(package, b)} (line {line})"
+                  for a, b, line, _ in _edges(package) if a in component and b in component]
+        problems.append(f"{len(component)} modules: " + "; ".join(inside))
+    assert not problems, f"{package}: import circles: " + " | ".join(problems)
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_no_import_runs_back_up_the_file_order(package):
+    """A module imports only modules in rows above its own (docs/layout.md's table)."""
+    pos = _positions(package)
+    modules = _package_modules(package)
+    back = []
+    for a, b, line, _ in _edges(package):
+        if modules[a].name == "__init__.py" or a not in pos or b not in pos:
+            continue
+        (row_a, folder_a), (row_b, folder_b) = pos[a], pos[b]
+        if folder_a is not None and folder_a == folder_b:
+            continue                    # inside one subpackage row
+        if row_b >= row_a:
+            back.append(f"{_short(package, a)} (row {row_a + 1}) -> {_short(package, b)} (row {row_b + 1}), line {line}")
+    assert not back, f"{package}: imports at or below the importer's row in docs/layout.md: " + "; ".join(back)
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_module_has_its_row_in_layout(package):
+    """Each module of the package (``__init__.py`` aside) is named in docs/layout.md's table, and
+    each file the table names exists."""
+    pos = _positions(package)
+    modules = _package_modules(package)
+    missing = [str(path.relative_to(REPO)) for name, path in modules.items()
+               if path.name != "__init__.py" and name not in pos]
+    assert not missing, f"docs/layout.md's table does not name: {missing}"
+    stale = [entry for row in _layout_rows() for entry in row
+             if entry.startswith(package + "/") and not (REPO / entry).exists()]
+    assert not stale, f"docs/layout.md's table names files that do not exist: {stale}"
+
+
+def _commented(lines: list[str], line: int) -> bool:
+    """A comment on the import's line or on the line above it."""
+    return "#" in lines[line - 1] or lines[line - 2].strip().startswith("#")
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_imports_inside_functions_are_commented_lazy_imports(package):
+    """An import inside a function hides an edge: allowed only for a package not of ours and not
+    of the standard library (an optional dependency or a lazy heavy one), with a comment why."""
+    bad = []
+    for path in _package_modules(package).values():
+        text = path.read_text()
+        lines = text.splitlines()
+        tree = ast.parse(text, str(path))
+        nested = _inside_function(tree)
+        for node in ast.walk(tree):
+            if id(node) not in nested:
+                continue
+            top = "." if getattr(node, "level", 0) else (
+                node.names[0].name if isinstance(node, ast.Import) else node.module).split(".")[0]
+            where = f"{path.relative_to(REPO)}:{node.lineno}"
+            if top == "." or top in OURS:
+                bad.append(f"{where} imports {top if top != '.' else 'its own package'} inside a function")
+            elif top in sys.stdlib_module_names:
+                bad.append(f"{where} imports the standard library's {top} inside a function")
+            elif not _commented(lines, node.lineno):
+                bad.append(f"{where} imports {top} inside a function with no comment saying why")
+    assert not bad, "; ".join(bad)
+
+
+@pytest.mark.xfail(strict=True, reason="issue 20: the cli package makes imports lazy")
+def test_the_command_line_imports_no_heavy_package():
+    """``import fjrm_cg.cli`` (what ``fjrm-cg --help`` costs) pulls in neither python-control,
+    scipy nor matplotlib: only the commands that use them import them."""
+    code = ("import fjrm_cg.cli, sys; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in {'control','scipy','matplotlib'}))")
+    run = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "[]", run.stdout.strip()[:400]
