@@ -22,7 +22,7 @@ def dask_executor(address: str) -> Iterator[Executor]:
     """The executor of a Dask ``distributed.Client`` connected to the scheduler at ``address``
     (``tcp://host:port``); needs the ``dask`` extra."""
     try:
-        from distributed import Client
+        from distributed import Client      # optional (the dask extra), and only --scheduler needs it
     except ImportError:
         raise ParameterError("--scheduler: needs dask.distributed (pip install 'fjrm-cg[dask]')") from None
     try:
@@ -48,7 +48,7 @@ class RayExecutor(Executor):
 
     def __init__(self, **init: Any) -> None:
         try:
-            import ray
+            import ray      # optional (the ray extra), and only a RayExecutor needs it
         except ImportError:
             raise ParameterError("RayExecutor: needs ray (pip install 'fjrm-cg[ray]')") from None
         self._ray = ray

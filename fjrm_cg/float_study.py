@@ -15,11 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from codegen.module import build_with_make
-from symbolic import Controller, ScenarioParams
+from symbolic import Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4
 
 from .cmodule import build_controller_module, generate_controller_module, module_prefix
 from .controllers import build_controller
 from .crosscheck import POINTWISE_SEED, demo_table, random_points
+from .sampled import plant_substeps
 
 __all__ = ["FLOAT_TAU_BOUND", "FLOAT_STATE_BOUND", "FLOAT_LOOP_TAIL", "FLOAT_STUDY_TS", "FloatPointwise", "FloatLoop", "RoundingShare", "float_pointwise", "measurement_rounding",
            "float_closed_loop"]
@@ -165,9 +166,6 @@ class RoundingShare:
 def measurement_rounding(controller: Controller, scenario: ScenarioParams, work: Path) -> RoundingShare:
     """The double module's closed loop on exact and on float-rounded measurements
     (:class:`RoundingShare`); Ts is the scenario's."""
-    from symbolic import build_disturbance, build_plant, build_plant_rk4
-
-    from .sampled import plant_substeps
     src = generate_controller_module(controller, scenario, work / "rounding" / "src")
     m = build_controller_module(src, work / "rounding" / "lib", prefix=module_prefix(controller)).ctypes()
     plant = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance))

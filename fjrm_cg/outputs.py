@@ -32,7 +32,7 @@ def write_text_atomic(path: Path, text: str) -> Path:
 def save_figure(fig, path: Path, *, dpi: int = 120, svg: bool = False) -> Path:
     """Save a matplotlib figure atomically (temporary file, then rename) and close it; with
     ``svg`` also as ``<stem>.svg`` beside the PNG."""
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt     # lazy: heavy, and only the commands that draw figures need it
 
     path.parent.mkdir(parents=True, exist_ok=True)
     targets = [path] + ([path.with_suffix(".svg")] if svg else [])

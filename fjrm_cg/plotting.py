@@ -7,9 +7,9 @@ __all__ = ["pyplot"]
 
 def pyplot():
     """``matplotlib.pyplot`` on the non-interactive Agg backend (figures go to files only)."""
-    import matplotlib
+    import matplotlib      # lazy: heavy, and only the commands that draw figures need it
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt     # after use("Agg"), so no interactive backend is loaded
 
     return plt
