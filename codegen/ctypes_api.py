@@ -13,22 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .pipeline import CodegenError
+from .errors import CodegenError, StepError
 
 __all__ = ["CtypesModule", "load_ctypes", "StepError"]
 
 _PTR = {"double": np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS"),
         "float": np.ctypeslib.ndpointer(dtype=np.float32, flags="C_CONTIGUOUS")}
 _SCALAR = {"double": ctypes.c_double, "float": ctypes.c_float}
-
-
-class StepError(RuntimeError):
-    """A C call returned a non-zero status; ``status`` and ``message`` say which."""
-
-    def __init__(self, function: str, status: int, message: str) -> None:
-        super().__init__(f"{function} returned {status}: {message}")
-        self.status = status
-        self.message = message
 
 
 @dataclass
@@ -102,11 +93,16 @@ class CtypesModule:
     def step_prepared(self, t: float, y: np.ndarray, xi: np.ndarray, prep: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray]:
         """(u, xi_next) of ``<prefix>_step_prepared`` without modifying ``xi``."""
+        return self._stepped("step_prepared", xi, lambda xi_next, u: self.step_prepared_raw(t, y, xi_next, prep, u))
+
+    def _stepped(self, function: str, xi: np.ndarray, call) -> tuple[np.ndarray, np.ndarray]:
+        """(u, xi_next) of ``call(xi_next, u)``, a raw step on a copy of ``xi``; raises
+        :class:`StepError` naming ``<prefix>_<function>`` on a non-zero status."""
         xi_next = np.array(xi, dtype=self.dtype, copy=True)
         u = np.zeros(self.nu, dtype=self.dtype)
-        status = self.step_prepared_raw(t, y, xi_next, prep, u)
+        status = call(xi_next, u)
         if status:
-            raise StepError(f"{self.prefix}_step_prepared", status, self.status_string(status))
+            raise StepError(f"{self.prefix}_{function}", status, self.status_string(status))
         return u, xi_next
 
     def status_string(self, status: int) -> str:
@@ -138,12 +134,7 @@ class CtypesModule:
     def step(self, t: float, y: np.ndarray, xi: np.ndarray, p: np.ndarray | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
         """(u, xi_next) without modifying ``xi``; raises :class:`StepError` on error."""
-        xi_next = np.array(xi, dtype=self.dtype, copy=True)
-        u = np.zeros(self.nu, dtype=self.dtype)
-        status = self.step_raw(t, y, xi_next, p, u)
-        if status:
-            raise StepError(f"{self.prefix}_step", status, self.status_string(status))
-        return u, xi_next
+        return self._stepped("step", xi, lambda xi_next, u: self.step_raw(t, y, xi_next, p, u))
 
 
 def load_ctypes(library: Path | str, manifest: Path | str) -> CtypesModule:

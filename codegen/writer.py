@@ -8,23 +8,25 @@ import hashlib
 import json
 import os
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import casadi as ca
 
 from .c_demo import demo_text
 from .c_header import header_text
 from .c_source import source_text
-from .cross import Target, cross_compile
+from .cross import TARGETS, Target, cross_compile
+from .errors import CodegenError
 from .makefile import makefile_text
-from .pipeline import CodegenError, generate
+from .pipeline import generate
 from .spec import MODULE_FLAGS, STATUS_CODES, ModuleSpec
 
 #: The manifest's ``generator``: how a folder is known to hold a module generated here.
 _GENERATOR = "fjrm-cg"
 
-__all__ = ["read_manifest", "module_folder_problem", "generate_module", "module_files", "compare_dirs", "manifest_targets"]
+__all__ = ["Artefact", "ARTEFACTS", "read_manifest", "module_folder_problem", "generate_module", "module_files", "compare_dirs", "manifest_targets"]
 
 def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
     h = hashlib.sha256()
@@ -38,13 +40,48 @@ def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
     return h.hexdigest()
 
 
+@dataclass(frozen=True)
+class Artefact:
+    """One file of a generated module.
+
+    Attributes
+    ----------
+    name : the file name, ``{prefix}`` standing for the module's prefix.
+    text : the function that writes its text from the spec; None for the files CasADi's
+        generator writes (the kernels, the demo's plant) and the manifest, written last.
+    demo : whether only a module with a demo has it.
+    """
+
+    name: str
+    text: Callable[[ModuleSpec], str] | None = None
+    demo: bool = False
+
+    def file_name(self, spec: ModuleSpec) -> str:
+        return self.name.format(prefix=spec.prefix)
+
+
+#: Every file a module consists of: the one list (what is written, hashed, moved and compared).
+ARTEFACTS = (
+    Artefact("{prefix}.h", header_text),
+    Artefact("{prefix}.c", source_text),
+    Artefact("{prefix}_kernels.c"),
+    Artefact("{prefix}_kernels.h"),
+    Artefact("Makefile", makefile_text),
+    Artefact("manifest.json"),
+    Artefact("{prefix}_demo.c", demo_text, demo=True),
+    Artefact("{prefix}_plant.c", demo=True),
+    Artefact("{prefix}_plant.h", demo=True),
+)
+
+
+def _artefacts(spec: ModuleSpec) -> list[Artefact]:
+    """The artefacts ``spec`` has (the demo's only with a demo)."""
+    return [a for a in ARTEFACTS if spec.demo is not None or not a.demo]
+
+
 def module_files(spec: ModuleSpec) -> list[str]:
     """Names of the files :func:`generate_module` writes, sorted."""
-    px = spec.prefix
-    names = [f"{px}.h", f"{px}.c", f"{px}_kernels.c", f"{px}_kernels.h", "Makefile", "manifest.json"]
-    if spec.demo is not None:
-        names += [f"{px}_demo.c", f"{px}_plant.c", f"{px}_plant.h"]
-    return sorted(names)
+    return sorted(a.file_name(spec) for a in _artefacts(spec))
 
 
 def read_manifest(folder: Path | str) -> dict | None:
@@ -109,13 +146,12 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
     with tempfile.TemporaryDirectory(dir=out.resolve().parent, prefix=f".{out.resolve().name}.gen-") as tmp_s:
         tmp = Path(tmp_s)
         gen = generate(kernels, tmp, f"{px}_kernels", real=spec.real, freestanding=True)
-        (tmp / f"{px}.h").write_text(header_text(spec), encoding="utf-8")
-        (tmp / f"{px}.c").write_text(source_text(spec), encoding="utf-8")
-        (tmp / "Makefile").write_text(makefile_text(spec), encoding="utf-8")
         if spec.demo is not None:     # the demo's plant is the (double, hosted) world around the controller
             generate([spec.demo.plant_step, *([spec.demo.reference] if spec.demo.reference is not None else [])],
                      tmp, f"{px}_plant")
-            (tmp / f"{px}_demo.c").write_text(demo_text(spec), encoding="utf-8")
+        for artefact in _artefacts(spec):
+            if artefact.text is not None:
+                (tmp / artefact.file_name(spec)).write_text(artefact.text(spec), encoding="utf-8")
         files = {name: hashlib.sha256((tmp / name).read_bytes()).hexdigest()
                  for name in module_files(spec) if name != "manifest.json"}
         manifest = {
@@ -153,7 +189,6 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
 
 def manifest_targets(folder: Path | str) -> tuple[Target, ...]:
     """The cross targets a generated module's manifest records (none if it has no readable manifest)."""
-    from .cross import TARGETS
     names = (read_manifest(folder) or {}).get("targets", {})
     return tuple(TARGETS[name] for name in names if name in TARGETS)
 
