@@ -8,7 +8,8 @@ import subprocess
 from pathlib import Path
 from typing import Sequence
 
-from .pipeline import CodegenError, CompileError, build, find_compiler
+from .errors import CodegenError, CompileError
+from .pipeline import build, find_compiler
 from .spec import MODULE_FLAGS
 
 __all__ = ["build_module", "build_with_make"]

@@ -20,7 +20,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Sequence
 
-from .pipeline import CodegenError, CompileError
+from .errors import CodegenError, CompileError
 from .spec import MODULE_FLAGS
 
 __all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "cross_compile", "elf_sizes", "stack_frames",

@@ -282,3 +282,42 @@ def test_a_scenario_name_cannot_break_the_c_comment(tmp_path, capsys):
         subprocess.run(["make", "-s", *flags, "-C", str(out), "BUILD=" + str(tmp_path / f"b{len(flags)}")],
                        check=True, capture_output=True)
         assert (tmp_path / f"b{len(flags)}" / "libfjrm_dnismco.a").is_file()
+
+
+def test_renderer_fills_every_placeholder_and_refuses_a_mismatch():
+    from codegen.errors import TemplateError
+    from codegen.render import placeholders, render, template_names
+    names = template_names()
+    assert "module.c.in" in names and "fmu_wrapper.c.in" in names and "Makefile.in" in names
+    for name in names:                       # each template fills with a value per placeholder, and leaves none
+        text = render(name, **{key: "X" for key in placeholders(name)})
+        assert "${" not in text
+    with pytest.raises(TemplateError, match="no placeholder for nonsense"):
+        render("module_finite.c.in", R="double", nonsense="1")
+    with pytest.raises(TemplateError, match="no value for R"):
+        render("module_finite.c.in")
+    with pytest.raises(TemplateError, match="text or an int"):
+        render("module_finite.c.in", R=1.5)
+    with pytest.raises(TemplateError, match="no template"):
+        render("missing.c.in")
+
+
+def test_every_template_is_used_and_the_files_come_from_one_table(dnismco, section4):
+    import pathlib
+
+    import codegen
+    from codegen.render import template_names
+    from codegen.writer import ARTEFACTS
+    sources = "".join(p.read_text() for p in pathlib.Path(codegen.__file__).parent.glob("*.py"))
+    assert [n for n in template_names() if f'"{n}"' not in sources] == []
+    spec = controller_module_spec(dnismco, section4)
+    assert module_files(spec) == sorted(a.file_name(spec) for a in ARTEFACTS)
+    assert len({a.name for a in ARTEFACTS}) == len(ARTEFACTS)
+
+
+def test_blocks_carry_their_units(dnismco, section4):
+    spec = controller_module_spec(dnismco, section4)
+    assert [b.unit for b in spec.measurements] == ["rad", "rad/s", "rad", "rad/s"] and spec.output.unit == "N m"
+    for b in spec.params:           # the declared unit is the one the header's doc text shows
+        assert b.doc.endswith(f"[{b.unit}]") if b.unit else not b.doc.endswith("]")
+    assert {b.name: b.unit for b in spec.params}["Ts"] == "s"
