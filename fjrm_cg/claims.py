@@ -1,136 +1,175 @@
-"""The claims of the paper's comparisons I-VI decided by the metrics of our runs (claims.md),
-independent of how the runs were made (the main job's 10 s runs, later windows of a longer
-run, the sweep's uncertain plants)."""
+"""The ``fjrm-cg claims`` study: claims that survive a change of horizon (issue 11, docs/study.md "The comparison study"): every
+claim of comparisons I-VI decided on the paper's window (the second half of a 10 s run), on
+later windows of a longer run, and on each of the sweep's uncertain plants.
+
+The window metrics come from the runs' 1 ms rows (:func:`window_metrics`), the paper's
+window included, so the columns compare like with like (claims.md uses the per-step tail
+metrics of the simulator; total variations at 1 ms are a little smaller).
+"""
 
 from __future__ import annotations
 
+import dataclasses
+from concurrent.futures import Executor
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-__all__ = ["CLEAR_MARGIN", "Claim", "claim_verdicts", "claims_markdown", "verdict_text", "format_metric"]
+from symbolic import ParameterError, ScenarioParams
 
-#: A claim "X has lower errors than Y" is supported when X is lower by more than this factor
-#: on every joint: smaller differences are within what a reconstructed baseline can decide.
-CLEAR_MARGIN = 1.1
+from .claim_rules import Claim, claim_verdicts, verdict_text
+from .controllers import build_controller, stops_at_constraint
+from .metrics import SimulationResult, settle_times
+from .document import Document, Paragraph, table
+from .pool import study_pool
+from .progress import SILENT, Reporter, collect
+from .reproduce import RunSpec, reproduce_specs
+from .simulate import SimulationError, Simulator
+from .sweep import sample_scenarios
+
+__all__ = ["DEFAULT_WINDOWS", "PAPER_WINDOW", "window_metrics", "HorizonStudy", "run_horizon_study",
+           "claims_document", "claims_json"]
+
+#: The paper's window: the second half of its 10 s horizon [s].
+PAPER_WINDOW = (5.0, 10.0)
+#: Later windows of the long run [s] (issue 11).
+DEFAULT_WINDOWS = ((5.0, 10.0), (10.0, 15.0), (15.0, 30.0))
+
+
+def window_metrics(result: SimulationResult, a: float, b: float) -> dict:
+    """The metrics of :func:`~fjrm_cg.metrics.run_metrics` on the window a <= t <= b [s], from
+    the 1 ms rows; the settle time and the constraint are the whole run's."""
+    t = result.t
+    keep = (t >= a - 1e-9) & (t <= b + 1e-9)
+    if keep.sum() < 2:
+        raise ParameterError(f"window {a:g}-{b:g} s: outside the run (0-{t[-1]:g} s)")
+    e = result.e[keep]
+    de = (result.y[:, result.n:2 * result.n] - result.dqd)[keep]
+    tau = result.tau[keep]
+    span = float(t[keep][-1] - t[keep][0])
+    return {"tail_max_abs_e": list(np.abs(e).max(axis=0)), "tail_rms_e": list(np.sqrt((e ** 2).mean(axis=0))),
+            "tail_rms_de": list(np.sqrt((de ** 2).mean(axis=0))), "max_abs_tau": list(np.abs(result.tau).max(axis=0)),
+            "tail_tv_tau_per_s": list(np.abs(np.diff(tau, axis=0)).sum(axis=0) / span),
+            "tail_tv_de_per_s": list(np.abs(np.diff(de, axis=0)).sum(axis=0) / span),
+            "settle_time": settle_times(result),
+            "tail_zero_crossings": [int(np.count_nonzero(np.diff(np.sign(e[:, i])) != 0)) for i in range(result.n)],
+            "tail_negative_share": [float(np.mean(e[:, i] < 0)) for i in range(result.n)],
+            "constraint_held": result.metrics.constraint_held}
+
+
+def _run(spec: RunSpec, scenario: ScenarioParams, uncertain: bool, cache_dir: str | None):
+    sc = dataclasses.replace(scenario, gains=spec.gains, T=spec.T)
+    try:
+        return spec.key, Simulator(sc, build_controller(spec.controller, sc), cache_dir=cache_dir,
+                                   uncertain=uncertain).run(stop_at_constraint=stops_at_constraint(spec.controller))
+    except SimulationError:
+        return spec.key, None
 
 
 @dataclass(frozen=True)
-class Claim:
-    """One claim: its comparison (I-VI), text, the metric that decides it, the measured values
-    (text) and the verdict (None: not measurable)."""
+class HorizonStudy:
+    """Verdicts per column: the paper's window, each window of the long run, and the plants.
 
-    comparison: str
-    claim: str
-    metric: str
-    measured: str
-    ok: bool | None
+    ``columns`` names the window columns; ``verdicts`` maps each claim (comparison, text) to
+    its verdicts in those columns; ``plants`` maps it to (supported, decided) counts over the
+    uncertain plants (paper's window of each plant's 10 s run).
+    """
 
-
-def format_metric(v: float) -> str:
-    """A metric value as the study's tables print it (``never`` for an infinite settle time)."""
-    return f"{v:.3e}" if np.isfinite(v) else "never"
-
-
-def verdict_text(ok: bool | None) -> str:
-    """supported, **not supported** or not measurable."""
-    return "not measurable" if ok is None else ("supported" if ok else "**not supported**")
-
-
-def claim_verdicts(rows: dict[str, dict]) -> list[Claim]:
-    """Every claim of comparisons I-VI that ``rows`` (run key -> :func:`run_metrics` dict) can
-    decide, with its measured values and verdict (None: not measurable)."""
-    def v(key: str, metric: str) -> np.ndarray:
-        return np.array(rows[key][metric], dtype=float)
-
-    def show(keys: list[str], metric: str) -> str:
-        return "; ".join(f"{k}: " + ", ".join(format_metric(x) for x in rows[k][metric]) for k in keys if k in rows)
-
-    have = lambda *ks: all(k in rows for k in ks)  # noqa: E731
-
-    def lower(a: str, b: str, metric: str) -> bool:
-        """a's metric is lower than b's by more than CLEAR_MARGIN on every joint."""
-        return bool(np.all(v(a, metric) * CLEAR_MARGIN < v(b, metric)))
-
-    def ratio(a: str, b: str, metric: str) -> str:
-        return " (ratio " + ", ".join(f"{x:.3g}" for x in v(b, metric) / v(a, metric)) + ")"
-
-    claims = []
-    if have("dnismco", "lss"):
-        claims.append(("I", "ISS gives faster convergence than LSS", "settle time (abs e < 1e-3 rad from then on)",
-                       show(["dnismco", "lss"], "settle_time"),
-                       bool(np.all(v("dnismco", "settle_time") <= v("lss", "settle_time")))))
-        claims.append(("I", "ISS gives lower steady-state position errors than LSS", "tail RMS e",
-                       show(["dnismco", "lss"], "tail_rms_e") + ratio("dnismco", "lss", "tail_rms_e"),
-                       lower("dnismco", "lss", "tail_rms_e")))
-        claims.append(("I", "ISS gives lower steady-state velocity errors than LSS", "tail RMS de",
-                       show(["dnismco", "lss"], "tail_rms_de") + ratio("dnismco", "lss", "tail_rms_de"),
-                       lower("dnismco", "lss", "tail_rms_de")))
-    if have("dnismco", "dsc"):
-        claims.append(("II", "DNISMCO has lower steady-state position and velocity errors than DSC",
-                       "tail RMS e and tail RMS de", show(["dnismco", "dsc"], "tail_rms_e") + " / "
-                       + show(["dnismco", "dsc"], "tail_rms_de"),
-                       lower("dnismco", "dsc", "tail_rms_e") and lower("dnismco", "dsc", "tail_rms_de")))
-        claims.append(("II", "DSC shows high-frequency jumps in velocity errors; DNISMCO does not",
-                       "tail TV of de per second", show(["dnismco", "dsc"], "tail_tv_de_per_s"),
-                       bool(np.all(v("dsc", "tail_tv_de_per_s") > v("dnismco", "tail_tv_de_per_s")))))
-        claims.append(("II", "DSC torques show periodic jumps; DNISMCO torques are smooth",
-                       "tail TV of tau per second", show(["dnismco", "dsc"], "tail_tv_tau_per_s"),
-                       bool(np.all(v("dsc", "tail_tv_tau_per_s") > v("dnismco", "tail_tv_tau_per_s")))))
-        claims.append(("II", "DSC's jumps come from singularities of multiple differentiation",
-                       "(a cause, not a measured quantity)", "-", None))
-    if have("dnismco", "nn_tsmd", "nnc"):
-        claims.append(("III", "NN-TSMD shows periodic sudden jumps, more pronounced in velocity tracking",
-                       "tail TV of de and of tau per second", show(["dnismco", "nn_tsmd"], "tail_tv_de_per_s") + " / "
-                       + show(["dnismco", "nn_tsmd"], "tail_tv_tau_per_s"),
-                       bool(np.all(v("nn_tsmd", "tail_tv_de_per_s") > v("dnismco", "tail_tv_de_per_s"))
-                            and np.all(v("nn_tsmd", "tail_tv_tau_per_s") > v("dnismco", "tail_tv_tau_per_s")))))
-        claims.append(("III", "NNC has larger steady-state position and velocity errors than DNISMCO",
-                       "tail RMS e and tail RMS de", show(["dnismco", "nnc"], "tail_rms_e") + " / "
-                       + show(["dnismco", "nnc"], "tail_rms_de"),
-                       lower("dnismco", "nnc", "tail_rms_e") and lower("dnismco", "nnc", "tail_rms_de")))
-    if have("dnismco", "snnc"):
-        claims.append(("IV", "SNNC's position errors stay below zero rather than periodically crossing it "
-                       "as DNISMCO's do", "share of the tail with e < 0; zero crossings in the tail",
-                       "negative share " + show(["snnc", "dnismco"], "tail_negative_share") + "; crossings "
-                       + show(["snnc", "dnismco"], "tail_zero_crossings"),
-                       bool(np.all(v("snnc", "tail_negative_share") > 0.99)
-                            and np.all(v("dnismco", "tail_zero_crossings") > 0))))
-        claims.append(("IV", "SNNC tracks less precisely than DNISMCO", "tail RMS e",
-                       show(["dnismco", "snnc"], "tail_rms_e") + ratio("dnismco", "snnc", "tail_rms_e"),
-                       lower("dnismco", "snnc", "tail_rms_e")))
-    if have("dnismco", "table1-first", "table1-second"):
-        keys = ["dnismco", "table1-first", "table1-second"]
-        rms = [v(k, "tail_rms_e")[0] for k in keys]
-        claims.append(("V", "With the gains lowered twice, position errors stay of the same order of magnitude",
-                       "tail RMS e joint 1, max/min over the three sets", show(keys, "tail_rms_e"),
-                       bool(max(rms) / min(rms) < 10)))
-        claims.append(("V", "Higher gains give lower steady-state errors", "tail RMS e joint 1 decreasing with the gains",
-                       show(keys, "tail_rms_e"), bool(rms[0] < rms[1] < rms[2])))
-        st = [v(k, "settle_time")[0] for k in keys]
-        claims.append(("V", "Higher gains give faster convergence", "settle time joint 1 decreasing with the gains",
-                       show(keys, "settle_time"), bool(st[0] <= st[1] <= st[2])))
-    if have("dnismco", "table2-first", "table2-second"):
-        keys = ["dnismco", "table2-first", "table2-second"]
-        mx = [v(k, "tail_max_abs_e")[0] for k in keys]
-        rms = [v(k, "tail_rms_e")[0] for k in keys]
-        claims.append(("VI", "Changing the RBFNN parameters has no significant effect (curves overlap at 1e-4)",
-                       "tail max abs e joint 1 of all three sets below 1e-4 rad and within a factor 2",
-                       show(keys, "tail_max_abs_e"), bool(max(mx) < 1e-4 and max(mx) / min(mx) < 2)))
-        claims.append(("VI", "The original RBFNN setting gives the best results", "smallest tail RMS e joint 1",
-                       show(keys, "tail_rms_e"), bool(rms[0] <= min(rms))))
-    return [Claim(*c) for c in claims]
+    T_long: float
+    windows: tuple[tuple[float, float], ...]
+    columns: tuple[str, ...]
+    claims: tuple[Claim, ...]                      # on the paper's window, with measured values
+    verdicts: dict[tuple[str, str], tuple[bool | None, ...]]
+    measured: dict[tuple[str, str], tuple[str, ...]]     # the measured values per column
+    plants: dict[tuple[str, str], tuple[int, int]]
+    n_plants: int
+    seed: int
+    failed: tuple[str, ...]
 
 
-def claims_markdown(claims: list[Claim]) -> str:
-    """claims.md: the table of :func:`claim_verdicts`."""
-    lines = ["# Claims of Section 4 against our runs", "",
-             "Baselines are reconstructions (see the README); a verdict is about this reconstruction. "
-             f"\"Lower errors\" claims need a factor of more than {CLEAR_MARGIN:g} on every joint; ordering "
-             "claims need a strict order. Two values: joints 1, 2.", "",
-             "| comparison | claim | metric | measured | verdict |", "| --- | --- | --- | --- | --- |"]
-    for c in claims:
-        lines.append(f"| {c.comparison} | {c.claim} | {c.metric} | {c.measured} | {verdict_text(c.ok)} |")
-    return "\n".join(lines) + "\n"
+def run_horizon_study(*, T_long: float = 30.0, windows: tuple[tuple[float, float], ...] = DEFAULT_WINDOWS,
+                      plants: int = 10, seed: int = 7, executor: Executor | None = None,
+                      cache_dir: Path | str | None = None, reporter: Reporter = SILENT) -> HorizonStudy:
+    """The study's ten runs at 10 s and at ``T_long``, and at 10 s on ``plants`` seeded
+    uncertain plants (the sweep's sampling, ``seed``)."""
+    for a, b in windows:
+        if not 0 <= a < b <= T_long:
+            raise ParameterError(f"--windows {a:g}-{b:g}: need 0 <= start < end <= T = {T_long:g} s")
+    base = ScenarioParams.section4()
+    cache = None if cache_dir is None else str(cache_dir)
+    jobs = [("paper", s, base, False) for s in reproduce_specs(T=10.0)]
+    jobs += [("long", s, base, False) for s in reproduce_specs(T=T_long)]
+    scenarios = sample_scenarios(plants, seed, T=10.0) if plants else []
+    jobs += [(f"plant{k}", s, sc, True) for k, sc in enumerate(scenarios) for s in reproduce_specs(T=10.0)]
+    with study_pool(executor, len(jobs)) as pool:
+        futures = [pool.submit(_run, spec, sc, unc, cache) for _, spec, sc, unc in jobs]
+        results = collect(futures, reporter.runs("horizon study runs", len(futures)))
+    groups: dict[str, dict[str, SimulationResult]] = {}
+    failed = []
+    for (group, spec, _, _), (key, res) in zip(jobs, results):
+        if res is None:
+            failed.append(f"{group}/{key}")
+        else:
+            groups.setdefault(group, {})[key] = res
+    paper_claims = claim_verdicts({k: window_metrics(r, *PAPER_WINDOW) for k, r in groups.get("paper", {}).items()})
+    columns = ["T = 10 s, 5-10 s (the paper's)"] + [f"T = {T_long:g} s, {a:g}-{b:g} s" for a, b in windows]
+    per_col = [paper_claims] + [claim_verdicts({k: window_metrics(r, a, b) for k, r in groups.get("long", {}).items()})
+                                for a, b in windows]
+    ident = [(c.comparison, c.claim) for c in paper_claims]
+    verdicts, measured = {}, {}
+    for cid in ident:
+        found = [next((c for c in col if (c.comparison, c.claim) == cid), None) for col in per_col]
+        verdicts[cid] = tuple(c.ok if c is not None else None for c in found)
+        measured[cid] = tuple(c.measured if c is not None else "-" for c in found)
+    counts = {cid: [0, 0] for cid in ident}
+    for k in range(plants):
+        rows = {key: window_metrics(r, *PAPER_WINDOW) for key, r in groups.get(f"plant{k}", {}).items()}
+        for c in claim_verdicts(rows):
+            cid = (c.comparison, c.claim)
+            if cid in counts and c.ok is not None:
+                counts[cid][0] += bool(c.ok)
+                counts[cid][1] += 1
+    return HorizonStudy(T_long=T_long, windows=tuple(windows), columns=tuple(columns), claims=tuple(paper_claims),
+                        verdicts=verdicts, measured=measured, plants={k: (v[0], v[1]) for k, v in counts.items()},
+                        n_plants=plants,
+                        seed=seed, failed=tuple(failed))
 
 
+def _robustness(v: tuple[bool | None, ...], plant: tuple[int, int]) -> str:
+    decided = [x for x in v if x is not None]
+    if not decided:
+        return "not measurable"
+    same = all(x == decided[0] for x in decided)
+    s, n = plant
+    plants_agree = n == 0 or (s == n if decided[0] else s == 0)
+    if same and plants_agree:
+        return "robust"
+    if not same:
+        return "depends on the window"
+    return "depends on the plant"
+
+
+def claims_document(study: HorizonStudy) -> Document:
+    """claims_windows.md: each claim's verdict per window and over the plants, with its robustness."""
+    intro = Paragraph(text=f"Each claim of claims.md decided on the paper's window and on the windows of a "
+                           f"{study.T_long:g} s run (metrics from the 1 ms rows), and on the paper's window of each of "
+                           f"{study.n_plants} uncertain plants (the sweep's sampling: masses and link inertias +-40%, "
+                           f"disturbance amplitudes +-50%, seed {study.seed}; supported / decided).")
+    rows = []
+    for (comp, claim), v in study.verdicts.items():
+        s, n = study.plants[(comp, claim)]
+        rows.append((comp, claim, *(verdict_text(x) for x in v), f"{s}/{n}", _robustness(v, (s, n))))
+    blocks = [intro, table(("comparison", "claim", *study.columns, "plants", "robustness"), rows)]
+    if study.failed:
+        blocks.append(Paragraph(text=f"Runs that stopped early (left out): {', '.join(study.failed)}"))
+    return Document(title="Claims per window and over uncertain plants", blocks=tuple(blocks))
+
+
+def claims_json(study: HorizonStudy) -> dict:
+    """claims_windows.json: the study's record, one entry per claim."""
+    return {"T_long": study.T_long, "windows": [list(w) for w in study.windows], "columns": list(study.columns),
+            "n_plants": study.n_plants, "seed": study.seed, "failed": list(study.failed),
+            "claims": [{"comparison": c, "claim": t, "verdicts": list(v), "measured": list(study.measured[(c, t)]),
+                        "plants_supported": study.plants[(c, t)][0], "plants_decided": study.plants[(c, t)][1],
+                        "robustness": _robustness(v, study.plants[(c, t)])} for (c, t), v in study.verdicts.items()]}

@@ -11,7 +11,7 @@ from typing import Sequence
 from symbolic import HOLDS, ParameterError, ScenarioParams, controller_entry
 from symbolic.params import MAX_STEPS
 
-from .claims import format_metric
+from .claim_rules import format_metric
 from .plotting import pyplot
 from .pool import study_pool
 from .progress import SILENT, Reporter, collect

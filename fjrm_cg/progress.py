@@ -9,7 +9,7 @@ import time
 from concurrent.futures import Future, as_completed
 from typing import IO, Sequence, TypeVar
 
-__all__ = ["Reporter", "SILENT", "LineReporter", "BarReporter", "make_reporter", "collect", "Stages"]
+__all__ = ["Reporter", "SILENT", "LineReporter", "BarReporter", "SimClock", "make_reporter", "collect", "Stages"]
 
 T = TypeVar("T")
 
@@ -24,11 +24,35 @@ class Counter:
         pass
 
 
+class SimClock:
+    """A simulation's progress, ``(t, T) -> None``: prints ``t = ... s of T`` at most every
+    ``period`` seconds of wall time, starting once the run has taken ``after`` seconds (short
+    runs stay quiet)."""
+
+    def __init__(self, stream: IO[str], label: str, *, after: float = 2.0, period: float = 1.0) -> None:
+        self.stream, self.label = stream, label
+        self.start = time.perf_counter()
+        self.last = self.start
+        self.after, self.period = after, period
+
+    def __call__(self, t: float, T: float) -> None:
+        now = time.perf_counter()
+        if now - self.start < self.after or now - self.last < self.period:
+            return
+        self.last = now
+        print(f"{self.label}: t = {t:.3f} s of {T:g} s ({100.0 * t / T:3.0f}%), "
+              f"{now - self.start:.1f} s elapsed", file=self.stream, flush=True)
+
+
 class Reporter:
-    """Stages and counted runs of a long command; this base reports nothing."""
+    """Stages, counted runs and simulated time of a long command; this base reports nothing."""
 
     def stage(self, text: str) -> None:
         """A new stage begins (one line where lines are shown)."""
+
+    def clock(self, label: str) -> SimClock | None:
+        """The progress callback of one simulation (None: none)."""
+        return None
 
     def runs(self, label: str, total: int) -> Counter:
         """``total`` runs of one kind begin; advance the returned counter as each ends."""
@@ -65,6 +89,9 @@ class LineReporter(Reporter):
     def stage(self, text: str) -> None:
         print(f"fjrm-cg: {text}", file=self.stream, flush=True)
 
+    def clock(self, label: str) -> SimClock:
+        return SimClock(self.stream, label)
+
     def runs(self, label: str, total: int) -> Counter:
         self.stage(f"{label}: {total} to run")
         return _LineCounter(self.stream, label, total)
@@ -90,6 +117,9 @@ class BarReporter(Reporter):
     def stage(self, text: str) -> None:
         from tqdm import tqdm
         tqdm.write(f"fjrm-cg: {text}", file=self.stream)
+
+    def clock(self, label: str) -> SimClock:
+        return SimClock(self.stream, label)
 
     def runs(self, label: str, total: int) -> Counter:
         from tqdm import tqdm

@@ -4,7 +4,6 @@ cross-check, the timings and how the run was produced."""
 
 from __future__ import annotations
 
-import base64
 import html
 import json
 from importlib import metadata
@@ -12,18 +11,9 @@ from pathlib import Path
 from typing import Sequence
 
 from .outputs import write_text_atomic
+from .render_html import STYLE, figure_html, table_html
 
 __all__ = ["write_report_html", "markdown_tables"]
-
-_STYLE = """
-body { font-family: sans-serif; max-width: 1100px; margin: 2em auto; color: #222; line-height: 1.4; }
-table { border-collapse: collapse; margin: 1em 0; font-size: 0.85em; }
-th, td { border: 1px solid #bbb; padding: 0.25em 0.5em; text-align: left; vertical-align: top; }
-th { background: #eee; }
-td.bad { background: #fde2e2; } td.good { background: #e2f5e2; }
-figure { margin: 1.5em 0; } img { max-width: 100%; } code { background: #f4f4f4; }
-"""
-
 
 def markdown_tables(text: str) -> list[list[list[str]]]:
     """The pipe tables of a Markdown text (ours: one row a line), each a list of rows of cells,
@@ -43,21 +33,6 @@ def markdown_tables(text: str) -> list[list[list[str]]]:
     return tables
 
 
-def _cell(text: str, *, tag: str = "td") -> str:
-    cls = ""
-    if tag == "td" and "not supported" in text:
-        cls = ' class="bad"'
-    elif tag == "td" and text == "supported":
-        cls = ' class="good"'
-    return f"<{tag}{cls}>{html.escape(text.replace('**', ''))}</{tag}>"
-
-
-def _table(rows: list[list[str]]) -> str:
-    head = "<tr>" + "".join(_cell(c, tag="th") for c in rows[0]) + "</tr>"
-    body = "".join("<tr>" + "".join(_cell(c) for c in r) + "</tr>" for r in rows[1:])
-    return f"<table><thead>{head}</thead><tbody>{body}</tbody></table>"
-
-
 def write_report_html(out: Path, *, figures: Sequence[str], arguments: Sequence[str] | None = None) -> Path:
     """Write ``out/report.html`` from the files of a reproduce run in ``out``."""
     out = Path(out)
@@ -67,7 +42,7 @@ def write_report_html(out: Path, *, figures: Sequence[str], arguments: Sequence[
         version = "unknown"
     parts = ["<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
              "<title>fjrm-cg reproduce: DNISMCO and five baselines, Section 4</title>",
-             f"<style>{_STYLE}</style></head><body>",
+             f"<style>{STYLE}</style></head><body>",
              "<h1>fjrm-cg reproduce: DNISMCO against five baselines (Section 4)</h1>"]
     claims = markdown_tables((out / "claims.md").read_text()) if (out / "claims.md").is_file() else []
     if claims:
@@ -78,10 +53,10 @@ def write_report_html(out: Path, *, figures: Sequence[str], arguments: Sequence[
                   f"<p>Of the paper's {len(verdicts)} claims checked, {supported} are supported by these runs, "
                   f"{refuted} are <strong>not supported</strong> and {len(verdicts) - supported - refuted} are not "
                   "measurable (the claims table below gives the metric and the measured values of each).</p>",
-                  "<h2>Claims</h2>", _table(claims[0])]
+                  "<h2>Claims</h2>", table_html(claims[0])]
     comparison = markdown_tables((out / "comparison.md").read_text()) if (out / "comparison.md").is_file() else []
     if comparison:
-        parts += ["<h2>Comparison</h2>", _table(comparison[0])]
+        parts += ["<h2>Comparison</h2>", table_html(comparison[0])]
     xc_path = out / "crosscheck.json"
     if xc_path.is_file():
         xc = json.loads(xc_path.read_text())
@@ -95,14 +70,11 @@ def write_report_html(out: Path, *, figures: Sequence[str], arguments: Sequence[
                      else "DIFFERS in " + ", ".join(differs))
         parts += ["<h2>Generated C against CasADi</h2>",
                   f"<p>Cross-check {'passed' if xc['passed'] else '<strong>FAILED</strong>'}; the committed module "
-                  f"{html.escape(committed)}.</p>", _table(rows)]
+                  f"{html.escape(committed)}.</p>", table_html(rows)]
     else:
         parts += ["<h2>Generated C against CasADi</h2>", "<p>Not run (<code>--no-crosscheck</code>).</p>"]
     parts.append("<h2>Figures</h2>")
-    for name in figures:
-        data = base64.b64encode((out / name).read_bytes()).decode()
-        parts.append(f'<figure><img alt="{html.escape(name)}" src="data:image/png;base64,{data}">'
-                     f"<figcaption>{html.escape(name)}</figcaption></figure>")
+    parts += [figure_html(out / name) for name in figures]
     timing_path = out / "timing.json"
     if timing_path.is_file():
         t = json.loads(timing_path.read_text())
@@ -110,7 +82,7 @@ def write_report_html(out: Path, *, figures: Sequence[str], arguments: Sequence[
                 ["figures", f"{t['figures_s']:.1f}"]]
         if t.get("crosscheck_s") is not None:
             rows.append(["C cross-check (in parallel)", f"{t['crosscheck_s']:.1f}"])
-        parts += ["<h2>Timings</h2>", _table(rows)]
+        parts += ["<h2>Timings</h2>", table_html(rows)]
     command = "fjrm-cg " + " ".join(arguments) if arguments else "fjrm-cg reproduce"
     parts += ["<h2>How this was produced</h2>",
               f"<p><code>{html.escape(command)}</code>; fjrm-cg {html.escape(version)}; the paper's Section 4 "

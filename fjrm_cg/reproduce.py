@@ -27,9 +27,10 @@ from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_cons
 from .crosscheck import run_crosscheck
 from .figures import draw_figures, reproduce_figure_jobs
 from .metrics import SETTLE_THRESHOLD, run_metrics
-from .claims import claim_verdicts, claims_markdown, format_metric
+from .claim_rules import claim_verdicts, claims_document, format_metric
 from .outputs import write_json_atomic, write_text_atomic
 from .pool import study_pool, worker_count
+from .render_md import to_markdown
 from .report_html import write_report_html
 from .progress import SILENT, Reporter, collect
 from .simulate import SimulationError, SimulationResult, Simulator
@@ -215,7 +216,7 @@ def run_reproduce(out_dir: Path | str, *, T: float = 10.0, dt: float = 1e-4, exe
                   "gains": dataclasses.asdict(o.spec.gains), "error": o.error, "metrics": rows.get(o.spec.key)}
                  for o in outcomes]})
     write_text_atomic(out / "comparison.md", _comparison_md(rows, outcomes))
-    write_text_atomic(out / "claims.md", claims_markdown(claim_verdicts(rows)))
+    write_text_atomic(out / "claims.md", to_markdown(claims_document(claim_verdicts(rows))))
     if xc is not None:
         write_json_atomic(out / "crosscheck.json", xc)
     timing = ReproduceTiming(total_s=time.perf_counter() - started, simulations_s=sims_done - started,

@@ -70,10 +70,11 @@ def test_non_positive_times_rejected(flag, capsys):
 
 
 def test_progress_prints_only_for_long_runs(capsys, monkeypatch):
-    from fjrm_cg import cli
+    import sys
+    from fjrm_cg import progress
     clock = iter([0.0, 0.5, 3.0, 3.2, 4.5])
-    monkeypatch.setattr(cli.time, "perf_counter", lambda: next(clock))
-    p = cli._Progress("simulate x")          # start at 0.0
+    monkeypatch.setattr(progress.time, "perf_counter", lambda: next(clock))
+    p = progress.LineReporter(sys.stderr).clock("simulate x")          # start at 0.0
     p(1.0, 10.0)                              # 0.5 s: quiet
     p(5.0, 10.0)                              # 3.0 s: prints
     p(6.0, 10.0)                              # 3.2 s: within a second of the last line

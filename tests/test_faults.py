@@ -18,7 +18,9 @@ from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, 
 from fjrm_cg.rundir import RUN_MANIFEST, file_hashes
 from symbolic import DnismcoGains, ParameterError, PlantParams
 
-SHORT = ["--T", "0.05", "--no-figures"]
+# --quiet: the tests count stderr lines, and a progress line (printed once a run passes 2 s, as on
+# a loaded machine) is not one of the faults they look for; warnings still print.
+SHORT = ["--T", "0.05", "--no-figures", "--quiet"]
 
 
 def _consistent(folder: Path) -> dict:

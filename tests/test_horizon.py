@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, main
-from fjrm_cg.horizon import window_metrics
+from fjrm_cg.claims import window_metrics
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,34 @@
+"""The ``fjrm-cg`` command line: one module per command (:mod:`fjrm_cg.cli.registry`).
+
+Importing this package loads only the standard library; the command's libraries load inside
+:func:`main`, so that a Ctrl-C at any moment, while they load too, is one line and exit 130
+(docs/reliability.md "Faults tried").
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Sequence
+
+from .parser import build_parser
+from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED
+
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT", "EXIT_RUN_FAILED", "EXIT_INTERRUPTED"]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``fjrm-cg``; returns the exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        # imported here, not above: the application (casadi, numpy, our packages) loads inside
+        # the KeyboardInterrupt guard, and `fjrm-cg --help` never waits for a study module
+        app = importlib.import_module(f"{__name__}.app")
+        return app.run_command(argv)
+    except KeyboardInterrupt:
+        print("fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

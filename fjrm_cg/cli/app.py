@@ -1,0 +1,88 @@
+"""Running one ``fjrm-cg`` command: parse, open its run folder, call its handler, map the
+library's errors to one line and an exit status (docs/reliability.md "Exit codes")."""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import sys
+from pathlib import Path
+from typing import Sequence
+
+from codegen import CodegenError
+from symbolic import ParameterError
+
+from ..controllers import UnknownControllerError
+from ..progress import make_reporter
+from ..rundir import RunFolder
+from ..simulate import SimulationError
+from .context import Context
+from .parser import build_parser, command_in
+from .registry import command_entry
+from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_RUN_FAILED, STATUS_WORDS
+
+__all__ = ["run_command"]
+
+
+class _StderrLines(logging.Handler):
+    """Library warnings (a cache rebuilt or replaced) as one line each on the current stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        print(f"fjrm-cg: warning: {record.getMessage()}", file=sys.stderr)
+
+
+def _log_to_stderr() -> None:
+    logger = logging.getLogger("fjrm_cg")
+    if not any(isinstance(h, _StderrLines) for h in logger.handlers):
+        logger.addHandler(_StderrLines())
+        logger.propagate = False
+
+
+def _scenario_source(args) -> str | None:
+    """The scenario file's text for the run manifest (None: the built-in Section 4)."""
+    path = getattr(args, "scenario", None)
+    if path is None:
+        return None
+    try:
+        return Path(path).read_text()
+    except (OSError, UnicodeDecodeError):
+        return None
+
+
+def run_command(argv: Sequence[str]) -> int:
+    """Parse ``argv`` and run its command; returns the exit status (argparse's own exits, for
+    ``--help`` and a bad command line, leave through SystemExit)."""
+    argv = list(argv)
+    args = build_parser(command_in(argv)).parse_args(argv)
+    _log_to_stderr()
+    module = importlib.import_module(command_entry(args.command).module)
+    reporter = make_reporter(args.quiet)
+    run: RunFolder | None = None
+    try:
+        if module.RUN_FOLDER:
+            run = RunFolder(out=args.out, command=args.command, argv=argv, scenario_text=_scenario_source(args))
+            ctx = Context(out=run.open(), final_out=Path(args.out), reporter=reporter, argv=tuple(argv))
+        else:
+            ctx = Context(out=getattr(args, "out", None), final_out=None, reporter=reporter, argv=tuple(argv))
+        status = module.run(args, ctx)
+        if run is not None:
+            run.commit(status=STATUS_WORDS.get(status, str(status)))
+            run = None
+        return status
+    except (ParameterError, UnknownControllerError) as exc:
+        print(f"fjrm-cg: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except CodegenError as exc:
+        print(f"fjrm-cg: code generation failed: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return EXIT_FAILED
+    except SimulationError as exc:      # a run inside a check (crosscheck's continuous run) failed
+        print(f"fjrm-cg: run failed: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    except OSError as exc:      # a disk full, a folder gone mid-run: the previous run stays
+        where = f" ({exc.filename})" if exc.filename else ""
+        print(f"fjrm-cg: error: a file could not be read or written: {exc.strerror or exc}{where}; the previous "
+              "run in --out, if any, is untouched", file=sys.stderr)
+        return EXIT_FAILED
+    finally:
+        if run is not None:
+            run.discard()

@@ -1,0 +1,85 @@
+"""``fjrm-cg codegen``: generate the C controller module of a scenario, or check a folder
+against a fresh generation (docs/c-module.md)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from codegen.cross import TARGETS, zig_command
+from codegen.precision import REALS
+from codegen.writer import manifest_targets, module_folder_problem
+from symbolic import ParameterError
+
+from ..cmodule import check_controller_module, generate_controller_module, generated_root, module_prefix
+from ..controllers import build_controller
+from .context import Context, add_scenario_options, controller_name, load_scenario
+from .status import EXIT_FAILED, EXIT_OK
+
+RUN_FOLDER = False
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_scenario_options(p, horizon=False)
+    p.add_argument("--out", type=Path, default=None,
+                   help="output folder (default codegen/generated/<controller>[_baked]; with --scenario "
+                        "out/codegen/<controller>[_baked])")
+    p.add_argument("--baked", action="store_true",
+                   help="compile the parameters in as constants (the C API then takes no p)")
+    p.add_argument("--check", action="store_true",
+                   help="do not write: exit 1 if the folder differs from a fresh generation")
+    p.add_argument("--targets", default="",
+                   help="also cross-compile with zig cc and record sizes and the worst stack frame in the "
+                        f"manifest: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross extra)")
+    p.add_argument("--real", choices=tuple(REALS), default="double",
+                   help="floating-point type of storage and arithmetic (float: single precision, prefix "
+                        "fjrm_<controller>_f32, folder <controller>_f32; docs/deployment.md)")
+
+
+def _targets(text: str) -> tuple:
+    """The cross targets of ``--targets``: none, ``all``, or a comma list of names."""
+    if not text:
+        return ()
+    names = list(TARGETS) if text == "all" else [t.strip() for t in text.split(",") if t.strip()]
+    unknown = [t for t in names if t not in TARGETS]
+    if unknown:
+        raise ParameterError(f"--targets: {', '.join(unknown)} unknown; allowed: all, {', '.join(TARGETS)}")
+    if zig_command() is None:
+        raise ParameterError("--targets: zig cc is not installed (pip install 'fjrm-cg[cross]', the ziglang package)")
+    return tuple(TARGETS[t] for t in names)
+
+
+def run(args: argparse.Namespace, ctx: Context) -> int:
+    scenario = load_scenario(args)
+    controller = build_controller(controller_name(args, scenario), scenario)
+    folder = module_prefix(controller, args.real).removeprefix("fjrm_") + ("_baked" if args.baked else "")
+    flag = (" --baked" if args.baked else "") + ("" if args.real == "double" else f" --real {args.real}")
+    # A user's scenario never overwrites the committed Section 4 module by default.
+    default_root = generated_root() if args.scenario is None else Path("out") / "codegen"
+    out = args.out if args.out is not None else default_root / folder
+    if args.check and not (out / "manifest.json").is_file():
+        raise ParameterError(f"codegen --check: {out.resolve()} holds no generated module (looked for its "
+                             "manifest.json; name the folder with --out)")
+    problem = module_folder_problem(out)
+    if problem is not None:
+        raise ParameterError(f"--out {problem}")
+    if args.check:
+        recorded = manifest_targets(out)
+        if recorded:
+            flag += " --targets " + ",".join(t.name for t in recorded)
+            if zig_command() is None:
+                raise ParameterError(f"codegen --check: {out} records cross targets; checking them needs zig cc "
+                                     "(pip install 'fjrm-cg[cross]')")
+        differ = check_controller_module(controller, scenario, out, baked=args.baked, real=args.real)
+        if differ:
+            print(f"fjrm-cg: codegen --check: {out} differs from a fresh generation in: "
+                  f"{', '.join(differ)} (run 'fjrm-cg codegen{flag}')", file=sys.stderr)
+            return EXIT_FAILED
+        print(f"codegen --check: {out} matches a fresh generation byte for byte")
+        return EXIT_OK
+    generate_controller_module(controller, scenario, out, baked=args.baked, real=args.real,
+                               targets=_targets(args.targets))
+    print(f"codegen {controller.name}: {scenario.name}, {scenario.n} links; wrote {out} "
+          f"({'baked' if args.baked else 'runtime'} parameters, {args.real}; build with 'make -C {out}')")
+    return EXIT_OK

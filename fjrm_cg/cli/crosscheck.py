@@ -1,0 +1,148 @@
+"""``fjrm-cg crosscheck``: the generated C against the CasADi Functions (docs/c-module.md
+"Cross-checks"), or with ``--real float`` the single-precision module against the double one."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+from pathlib import Path
+
+from codegen.precision import REALS
+from codegen.writer import read_manifest
+from symbolic import ParameterError, ScenarioParams
+
+from ..cmodule import check_controller_module, module_prefix
+from ..controllers import build_controller
+from ..crosscheck import run_crosscheck
+from ..float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_STUDY_TS, FLOAT_TAU_BOUND, float_closed_loop,
+                           float_pointwise, measurement_rounding)
+from ..outputs import write_json_atomic
+from ..progress import Stages
+from .context import Context, add_scenario_options, controller_name, load_scenario
+from .parser import add_out
+from .status import EXIT_FAILED, EXIT_OK
+
+RUN_FOLDER = True
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_scenario_options(p)
+    add_out(p, "crosscheck")
+    p.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
+    p.add_argument("--module", type=Path, default=None,
+                   help="the generated module you ship (a codegen --out folder): first checked byte for byte "
+                        "against this scenario's generation, which the checks then run")
+    p.add_argument("--real", choices=tuple(REALS), default="double",
+                   help="float: the single-precision module against the double one instead (pointwise drift, "
+                        "closed loops at each --float-ts, the share of the measurement's rounding; "
+                        "docs/deployment.md \"float32\")")
+    p.add_argument("--float-ts", default=f"{FLOAT_STUDY_TS[0]:g},{FLOAT_STUDY_TS[1]:g}",
+                   help="with --real float: comma list of sample times of the closed loops [s] (default: the "
+                        "scenario's Ts and the deployment study's largest, 3e-4 s)")
+    p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+
+
+def run(args: argparse.Namespace, ctx: Context) -> int:
+    if args.count < 1:
+        raise ParameterError(f"--count = {args.count}: must be >= 1")
+    scenario = load_scenario(args)
+    controller = build_controller(controller_name(args, scenario), scenario)
+    module = _shipped_module(args, controller)
+    if module is not None and not module["matches"]:
+        write_json_atomic(ctx.out / "crosscheck.json", {"controller": controller.name, "scenario": scenario.name,
+                                                        "passed": False, "module": module, "checks": []})
+        return EXIT_FAILED
+    if args.real == "float":
+        return _float_crosscheck(args, ctx, scenario, controller)
+    # Every horizon follows --T when it is given; else the closed loops run the scenario's T
+    # and the sampled-vs-continuous criterion a 10 s run (docs/c-module.md "Cross-checks").
+    records = run_crosscheck(controller, scenario, work=ctx.out / "build", count=args.count,
+                             cache_dir=args.cache, reporter=ctx.reporter,
+                             full_horizon=args.T if args.T is not None else 10.0)
+    write_json_atomic(ctx.out / "crosscheck.json", {"controller": controller.name, "scenario": scenario.name,
+                                                    "passed": all(r.passed for r in records), "module": module,
+                                                    "checks": [r.as_dict() for r in records]})
+    for r in records:
+        print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: max abs {r.max_abs:.3e}, max rel {r.max_rel:.3e}"
+              f" (tol {r.tolerance:g}), max ulp {r.max_ulp:g}")
+    print(f"wrote {ctx.shown(ctx.out / 'crosscheck.json')}")
+    return EXIT_OK if all(r.passed for r in records) else EXIT_FAILED
+
+
+def _shipped_module(args: argparse.Namespace, controller) -> dict | None:
+    """``--module DIR``: the module a user ships, compared byte for byte (the manifest without
+    its cross-target sizes) with what this scenario generates; the checks then run that
+    generation, so they hold for DIR.  None without ``--module``."""
+    if args.module is None:
+        return None
+    folder = args.module
+    manifest = read_manifest(folder) or {}
+    try:
+        baked, real = bool(manifest["baked"]), str(manifest["real"])
+    except KeyError:
+        raise ParameterError(f"--module {folder}: holds no generated module (no readable manifest.json with "
+                             "'baked' and 'real'; name a codegen --out folder)") from None
+    if real not in REALS:
+        raise ParameterError(f"--module {folder}: manifest.json has real = {real!r}, not one of {', '.join(REALS)}")
+    if real != args.real:
+        raise ParameterError(f"--module {folder}: a {real} module; cross-check it with --real {real}")
+    expected = module_prefix(controller, real)
+    if manifest.get("prefix") != expected:
+        raise ParameterError(f"--module {folder}: a module with prefix {manifest.get('prefix')!r}, not {expected!r}; "
+                             "name its controller with --controller")
+    # against the scenario as codegen generates it: --T of the cross-check sets the checks' horizon,
+    # which is not part of the shipped module (it would change the demo's default horizon)
+    as_generated = load_scenario(args, overrides=False)
+    differ = check_controller_module(build_controller(controller.name, as_generated), as_generated, folder,
+                                     baked=baked, real=real, target_sizes=False)
+    digest = hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()
+    if differ:
+        print(f"FAIL  --module {folder}: differs from this scenario's generation in {', '.join(differ)} (regenerate "
+              f"it with fjrm-cg codegen{' --scenario ' + str(args.scenario) if args.scenario else ''}"
+              f"{' --controller ' + controller.name if args.controller else ''}"
+              f"{' --baked' if baked else ''}{'' if real == 'double' else ' --real ' + real} --out {folder})")
+    else:
+        print(f"PASS  --module {folder}: byte-identical to this scenario's generation ({'baked' if baked else 'runtime'} "
+              f"parameters, {real}; manifest.json sha256 {digest[:16]}), which the checks below run"
+              + ("; the baked step equals the runtime step at the defaults bit for bit (tests)" if baked else ""))
+    return {"path": str(folder.resolve()), "baked": baked, "real": real, "manifest_sha256": digest,
+            "matches": not differ, "differs": differ}
+
+
+def _float_crosscheck(args: argparse.Namespace, ctx: Context, scenario: ScenarioParams, controller) -> int:
+    try:
+        ts_list = [float(v) for v in args.float_ts.split(",") if v.strip()]
+    except ValueError:
+        raise ParameterError(f"--float-ts {args.float_ts!r}: expected a comma list of sample times in seconds") from None
+    if not ts_list or not all(0 < v <= scenario.T for v in ts_list):
+        raise ParameterError(f"--float-ts {args.float_ts!r}: each sample time must be in (0, T = {scenario.T:g}] s")
+    work = ctx.out / "build"
+    stages = Stages(ctx.reporter, "float crosscheck stages", 2 + len(ts_list))
+    stages.begin(f"{args.count} seeded points, float module against double")
+    point = float_pointwise(controller, scenario, work, count=args.count)
+    loops = []
+    for Ts in ts_list:
+        stages.begin(f"closed loop at Ts = {Ts:g} s, float and double controllers")
+        loops.append(float_closed_loop(controller.name, scenario, Ts, work))
+    stages.begin("the double controller on float-rounded measurements")
+    share = measurement_rounding(controller, scenario, work)
+    stages.close()
+    passed = point.passed and all(loop.passed for loop in loops)
+    write_json_atomic(ctx.out / "float.json", {
+        "controller": controller.name, "scenario": scenario.name, "passed": passed,
+        "bounds": {"tau": FLOAT_TAU_BOUND, "state": FLOAT_STATE_BOUND, "loop_tail": FLOAT_LOOP_TAIL},
+        "pointwise": dataclasses.asdict(point), "loops": [dataclasses.asdict(v) for v in loops],
+        "measurement_rounding": dataclasses.asdict(share)})
+    print(f"{'PASS' if point.passed else 'FAIL'}  pointwise, {point.count} points (seed {point.seed}): torque rel. "
+          f"error max {point.tau_max:.2e} (bound {FLOAT_TAU_BOUND:g}), median {point.tau_median:.2e}; next state "
+          f"max {point.state_max:.2e} (bound {FLOAT_STATE_BOUND:g}), median {point.state_median:.2e}")
+    for v in loops:
+        e_d = ", ".join(f"{x:.3e}" for x in v.tail_max_e_double)
+        e_f = ", ".join(f"{x:.3e}" for x in v.tail_max_e_float)
+        print(f"{'PASS' if v.passed else 'FAIL'}  closed loop Ts = {v.Ts:g} s: tail max|e| double ({e_d}) float "
+              f"({e_f}) rad; tail max|tau| {v.tail_tau_double:.3e}, tail max|tau diff| {v.tail_tau_difference:.3e} N m")
+    print(f"      the double controller on float-rounded measurements: tail max|tau diff| "
+          f"{share.tail_tau_difference:.3e} N m (of tail max|tau| {share.tail_tau:.3e})")
+    print(f"wrote {ctx.shown(ctx.out / 'float.json')}")
+    return EXIT_OK if passed else EXIT_FAILED

@@ -1,0 +1,72 @@
+"""The ``fjrm-cg`` argument parser and the option types the commands share.
+
+Only the chosen command's module is imported to add its options, so ``fjrm-cg --help`` and
+``fjrm-cg scenario --check`` load no study (docs/performance.md "Startup").
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+from pathlib import Path
+from typing import Sequence
+
+from .registry import COMMANDS, command_entry
+from .status import EXIT_BAD_INPUT
+
+__all__ = ["Parser", "build_parser", "command_in", "positive_float", "add_common_options", "add_out"]
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, but a bad command line is one line on stderr and exit 2 (docs/reliability.md),
+    not the usage block: ``fjrm-cg <command> --help`` prints that."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} ('{self.prog} --help' lists the options)\n")
+
+
+def positive_float(text: str) -> float:
+    """An option's value: a finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return v
+
+
+def add_common_options(p: argparse.ArgumentParser) -> None:
+    """The options of every command."""
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr (errors and warnings still are)")
+
+
+def add_out(p: argparse.ArgumentParser, command: str) -> None:
+    """``--out`` of a command that writes one run folder (default ``out/<command>``)."""
+    p.add_argument("--out", type=Path, default=Path("out") / command,
+                   help=f"output folder (default out/{command})")
+
+
+def command_in(argv: Sequence[str]) -> str | None:
+    """The command an argument list names (its first word that is not an option)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``fjrm-cg`` parser: every command listed, the options of ``command`` (if it is one)
+    added from its module."""
+    parser = Parser(prog="fjrm-cg",
+                    description="DNISMCO for flexible-joint robots: symbolic models, simulation, C code.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for entry in COMMANDS:
+        p = sub.add_parser(entry.name, help=entry.help, description=entry.help)
+        if entry.name == command:
+            add_common_options(p)
+            importlib.import_module(entry.module).add_arguments(p)
+    return parser
+
+
+def known(command: str | None) -> bool:
+    """Whether ``command`` names a registered command."""
+    return command is not None and command_entry(command) is not None

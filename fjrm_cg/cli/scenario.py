@@ -1,0 +1,34 @@
+"""``fjrm-cg scenario``: print a built-in scenario file or the parameter table, or check a file."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table, scenario_text
+from .context import Context
+from .status import EXIT_OK
+
+RUN_FOLDER = False
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--show", metavar="NAME", help=f"print a built-in scenario ({', '.join(BUILTIN_SCENARIOS)})")
+    what.add_argument("--check", metavar="FILE", type=Path, help="validate a scenario file")
+    what.add_argument("--parameters", action="store_true",
+                      help="print every key of a scenario file as a Markdown table (units, equations, ranges)")
+
+
+def run(args: argparse.Namespace, ctx: Context) -> int:
+    if args.parameters:
+        print(scenario_parameter_table())
+        return EXIT_OK
+    if args.show is not None:
+        sys.stdout.write(scenario_text(builtin_scenario(args.show)))
+        return EXIT_OK
+    sc = read_scenario(args.check, option="--check")
+    print(f"{args.check}: valid scenario \"{sc.name}\": {sc.n} links, controller {sc.controller}, "
+          f"T = {sc.T:g} s, dt = {sc.dt:g} s, Ts = {sc.Ts:g} s")
+    return EXIT_OK

@@ -1,0 +1,56 @@
+"""``fjrm-cg simulate``: one closed-loop run of a scenario -> trajectory.csv, metrics.json, figures."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..controllers import build_controller, stops_at_constraint
+from ..figures import plot_paper_figures
+from ..outputs import write_failure_json, write_metrics_json, write_trajectory_csv
+from ..simulate import SimulationError, Simulator
+from .context import Context, add_scenario_options, controller_name, load_scenario
+from .parser import add_out
+from .status import EXIT_OK, EXIT_RUN_FAILED
+
+RUN_FOLDER = True
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_scenario_options(p, dt=True)
+    p.add_argument("--links", type=int, default=None,
+                   help="without --scenario: 2 (Section 4, default) or 3 (the built-in three-link arm)")
+    add_out(p, "simulate")
+    p.add_argument("--cache", type=Path, default=None,
+                   help="directory for compiled simulators (default $FJRM_CG_CACHE or ~/.cache/fjrm-cg)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures (PNG and SVG)")
+
+
+def run(args: argparse.Namespace, ctx: Context) -> int:
+    scenario = load_scenario(args)
+    controller = build_controller(controller_name(args, scenario), scenario)
+    sim = Simulator(scenario, controller, cache_dir=args.cache)
+    out = ctx.out
+    try:
+        result = sim.run(progress=ctx.reporter.clock(f"simulate {controller.name}"),
+                         stop_at_constraint=stops_at_constraint(controller.name))
+    except SimulationError as exc:
+        write_failure_json(exc, scenario_name=scenario.name, controller=controller.name, links=scenario.n,
+                           path=out / "metrics.json", T=scenario.T, dt=scenario.dt, command="simulate")
+        print(f"fjrm-cg: run failed: {exc} (recorded in {ctx.shown(out / 'metrics.json')})", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    write_trajectory_csv(result, out / "trajectory.csv")
+    write_metrics_json(result, out / "metrics.json")
+    figures = [] if args.no_figures else plot_paper_figures([result], out)
+    m = result.metrics
+    print(f"simulate {controller.name}: {scenario.name}, {scenario.n} links, T = {m.T:g} s, dt = {m.dt:g} s, "
+          f"{m.steps} steps in {m.wall_s:.3f} s ({m.steps / m.wall_s:,.0f} steps/s; "
+          f"compile {m.compile_s:.2f} s)")
+    for i in range(scenario.n):
+        print(f"  joint {i + 1}: max|e| = {m.max_abs_e[i]:.3e} rad, tail max|e| = "
+              f"{m.tail_max_abs_e[i]:.3e} rad, tail rms e = {m.tail_rms_e[i]:.3e} rad, "
+              f"max|tau| = {m.max_abs_tau[i]:.3e} N m")
+    print(f"  constraint held: {m.constraint_held}; wrote {ctx.shown(out / 'trajectory.csv')}, "
+          f"{ctx.shown(out / 'metrics.json')} and {len(figures)} figures")
+    return EXIT_OK

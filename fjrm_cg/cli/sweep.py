@@ -1,0 +1,40 @@
+"""``fjrm-cg sweep``: Monte Carlo over plant uncertainty (docs/study.md "Sweep")."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..controllers import CONTROLLER_NAMES
+from ..sweep import run_sweep, write_sweep
+from .context import Context, add_scenario_options, executor, load_scenario
+from .parser import add_out
+from .status import EXIT_OK
+
+RUN_FOLDER = True
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_scenario_options(p, controller=False)
+    p.add_argument("--controller", default=None,
+                   help=f"controller name(s), comma-separated, or 'all' ({', '.join(CONTROLLER_NAMES)}; "
+                        "default: the scenario's)")
+    p.add_argument("--n", type=int, required=True, help="number of uncertain plants (>= 1)")
+    p.add_argument("--seed", type=int, required=True, help="random seed (>= 0)")
+    add_out(p, "sweep")
+    p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask scheduler (tcp://host:port) instead of a local process pool")
+
+
+def run(args: argparse.Namespace, ctx: Context) -> int:
+    scenario = load_scenario(args)
+    text = args.controller if args.controller is not None else scenario.controller
+    names = list(CONTROLLER_NAMES) if text.strip().lower() == "all" else [c for c in text.split(",") if c.strip()]
+    with executor(args) as ex:
+        rows = run_sweep(names, args.n, args.seed, T=scenario.T, cache_dir=args.cache, base=scenario,
+                         reporter=ctx.reporter, executor=ex)
+    paths = write_sweep(rows, ctx.out, n=args.n, seed=args.seed, T=scenario.T, scenario=scenario)
+    print((ctx.out / "sweep.md").read_text())
+    print(f"wrote {', '.join(str(ctx.shown(p)) for p in paths)}")
+    return EXIT_OK

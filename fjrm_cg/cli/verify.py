@@ -1,0 +1,131 @@
+"""``fjrm-cg verify``: Lyapunov identities, gain conditions, feasibility, linear analysis
+(docs/verification.md); with ``--design`` the gain designer instead."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from symbolic import ParameterError, paper_gain_sets
+from verification.conditions import CONDITIONS
+
+from ..outputs import write_json_atomic, write_text_atomic
+from ..render_html import to_html
+from ..render_json import jsonable
+from ..render_md import to_markdown
+from ..verify import DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
+from ..verify_plots import verify_plots
+from ..verify_report import verify_document, verify_json
+from .context import Context, add_scenario_options, load_scenario
+from .parser import add_out
+from .status import EXIT_FAILED, EXIT_OK
+
+RUN_FOLDER = True
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_scenario_options(p, horizon=False, controller=False)
+    p.add_argument("--params", type=Path, default=None,
+                   help="TOML file of gains (DnismcoGains field names); default: the scenario's gains, "
+                        "or without --scenario the paper's five sets")
+    add_out(p, "verify")
+    p.add_argument("--strict", action="store_true", help="exit 1 also when a gain condition is violated")
+    p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+    p.add_argument("--design", action="store_true",
+                   help="instead of the report: search (IPOPT) the gains that maximise the smallest normalised "
+                        "margin of the evaluable conditions, then simulate them (docs/verification.md)")
+    p.add_argument("--drop", action="append", default=[], metavar="KEY",
+                   help="with --design: leave condition KEY out (repeatable), e.g. --drop 71.1")
+
+
+def run(args: argparse.Namespace, ctx: Context) -> int:
+    if args.design:
+        return _design(args, ctx)
+    if args.drop:
+        raise ParameterError("--drop: only with --design")
+    scenario = load_scenario(args) if args.scenario is not None else None
+    n = scenario.n if scenario is not None else 2
+    if args.params is not None:
+        gain_sets = {f"user ({args.params.name})": load_gains_toml(args.params, n=n)}
+    elif scenario is not None:
+        gain_sets = {f"{scenario.name} ({args.scenario.name})": scenario.gains}
+    else:
+        gain_sets = {s.label: s.gains for s in paper_gain_sets()}
+    report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache, reporter=ctx.reporter)
+    figures = verify_plots(report, next(iter(gain_sets.values())), ctx.out)
+    names = [p.name for p in figures]
+    doc = verify_document(report, gain_sets, names)
+    md = write_text_atomic(ctx.out / "report.md", to_markdown(doc))
+    js = write_json_atomic(ctx.out / "report.json", verify_json(report, gain_sets, names))
+    page = write_text_atomic(ctx.out / "report.html", to_html(doc, figures))
+    _print_report(report)
+    print(f"wrote {ctx.shown(md)}, {ctx.shown(js)}, {ctx.shown(page)} and {len(figures)} plots")
+    if not report.identities_passed:
+        return EXIT_FAILED
+    if args.strict and not report.conditions_passed:
+        return EXIT_FAILED
+    return EXIT_OK
+
+
+def _print_report(report: VerifyReport) -> None:
+    for r in report.identities:
+        print(f"{'PASS' if r.passed else 'FAIL'}  {r.name} {r.equation}: residual {r.residual:.2e} "
+              f"(tol {r.tolerance:g})")
+    ia = report.inertia_actual
+    print(f"lambda(M) over all q, actual plant: min {ia.lambda_min:.6g}, max {ia.lambda_max:.6g} kg m^2 "
+          f"({ia.method})")
+    for name, rows in report.conditions.items():
+        distinct = [r for r in rows if r.duplicate_of is None]     # the same inequality counted once
+        bad = [r.key for r in distinct if r.passed is False]
+        print(f"conditions, {name}: {len(distinct)} distinct ({len(rows) - len(distinct)} repeat an earlier one): "
+              f"{sum(r.passed is True for r in distinct)} hold, {len(bad)} violated ({', '.join(bad) or 'none'}), "
+              f"{sum(r.passed is None for r in distinct)} not evaluable")
+        for r in rows:
+            if r.passed is None:
+                print(f"  n/a      {r.key:5s} not evaluable: {r.printed}"
+                      + (f" ({r.uncertain})" if r.uncertain else " (a quantity in it has no value in the paper)"))
+                continue
+            if r.duplicate_of is not None:
+                print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} the same inequality as {r.duplicate_of}")
+                continue
+            where = f", joint {r.entry}" if r.entry else ""
+            used = f", uses {' and '.join(r.extremes)}" if r.extremes else ""
+            print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} margin {r.margin:.4g}{where}{used}")
+    print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
+
+
+def _tracking_text(tr: Tracking) -> str:
+    if not tr.ok:
+        return f"{tr.status}: {tr.error}"
+    return (", ".join(f"{v:.3e}" for v in tr.tail_max_abs_e) + " rad tail max|e|, max|tau| "
+            + ", ".join(f"{v:.3e}" for v in tr.max_abs_tau) + " N m")
+
+
+def _design(args: argparse.Namespace, ctx: Context) -> int:
+    scenario = load_scenario(args)
+    start = load_gains_toml(args.params, n=scenario.n) if args.params is not None else scenario.gains
+    known = {c.key for c in CONDITIONS}
+    unknown = [k for k in args.drop if k not in known]
+    if unknown:
+        raise ParameterError(f"--drop {', '.join(unknown)}: not a condition; allowed: {', '.join(sorted(known))}")
+    d: DesignReport = run_design(scenario, start, drop=tuple(args.drop), cache_dir=args.cache)
+    path = write_json_atomic(ctx.out / "design.json", jsonable(d))
+    r = d.design
+    print(f"design over {len(r.conditions)} conditions" + (f" (dropped: {', '.join(args.drop)})" if args.drop else "")
+          + f", each gain within a factor {r.span:g} of the start:")
+    print("  " + ", ".join(f"{k} = {v:.4g}" for k, v in r.gains.items()))
+    if r.exists:
+        print(f"  every imposed condition holds: smallest normalised margin {r.smallest_margin:.4g} ({r.hardest})")
+    else:
+        print(f"  NO gain set meets every imposed condition: the best smallest normalised margin found is "
+              f"{r.smallest_margin:.4g} ({r.hardest}) at the gains above")
+    for row in d.conditions:
+        if row.passed is not None and row.duplicate_of is None:
+            print(f"  {'holds   ' if row.passed else 'VIOLATED'} {row.key:5s} margin {row.margin:.4g}")
+    for label, tr in (("start", d.start), ("designed", d.designed)):
+        print(f"  {label} gains, simulated over {scenario.T:g} s: {_tracking_text(tr)}")
+    if r.exists and not d.designed.ok:
+        print("  the designed gains meet the imposed conditions but do not track this plant "
+              "(the conditions are sufficient, not a design rule: docs/verification.md \"The designer\")")
+    print(f"wrote {ctx.shown(path)}")
+    return EXIT_OK if d.passed else EXIT_FAILED
