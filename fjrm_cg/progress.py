@@ -115,14 +115,14 @@ class BarReporter(Reporter):
         self.stream = stream
 
     def stage(self, text: str) -> None:
-        from tqdm import tqdm
+        from tqdm import tqdm       # lazy: only a bar on a terminal needs it, not the startup
         tqdm.write(f"fjrm-cg: {text}", file=self.stream)
 
     def clock(self, label: str) -> SimClock:
         return SimClock(self.stream, label)
 
     def runs(self, label: str, total: int) -> Counter:
-        from tqdm import tqdm
+        from tqdm import tqdm       # lazy: only a bar on a terminal needs it, not the startup
         return _BarCounter(tqdm(total=total, desc=label, unit="run", file=self.stream, leave=False,
                                 dynamic_ncols=True))
 

@@ -298,7 +298,6 @@ def test_imports_inside_functions_are_commented_lazy_imports(package):
     assert not bad, "; ".join(bad)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 20: the cli package makes imports lazy")
 def test_the_command_line_imports_no_heavy_package():
     """``import fjrm_cg.cli`` (what ``fjrm-cg --help`` costs) pulls in neither python-control,
     scipy nor matplotlib: only the commands that use them import them."""
