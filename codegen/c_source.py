@@ -8,20 +8,16 @@ from __future__ import annotations
 import json
 
 from .render import fragment, render
-from .spec import STATUS_CODES, ModuleSpec
+from .spec import ModuleSpec
 
 __all__ = ["source_text"]
 
 
 def _param_index(spec: ModuleSpec) -> str:
     """``<prefix>_param_index(name)`` and its tables of block names and offsets."""
-    offsets = []
-    off = 0
-    for b in spec.params:
-        offsets.append(str(off))
-        off += b.size
     return fragment("module_param_index.c.in", px=spec.prefix, nblocks=len(spec.params),
-                    names=", ".join(f'"{b.name}"' for b in spec.params), offsets=", ".join(offsets))
+                    names=", ".join(f'"{b.name}"' for b in spec.params),
+                    offsets=", ".join(str(off) for off in spec.param_offsets))
 
 
 def _param_problem(spec: ModuleSpec, npg: int) -> str:
@@ -81,9 +77,7 @@ def source_text(spec: ModuleSpec) -> str:
                     null_meas=null_meas, finite_meas=finite_meas, p_finite=p_finite, copy_meas="\n".join(copy_meas),
                     p_check="  (void)params_ok;" if spec.baked else f"  if (!params_ok(p)) return {P}_ERR_BAD_PARAM;",
                     p_kernel="default_params" if spec.baked else "p")
-    status_cases = "\n".join(
-        f"    case {P}_{suffix}: return \"{(spec.guard_doc + '; nothing was written' if suffix == 'ERR_GUARD' else meaning)}\";"
-        for suffix, _, meaning in STATUS_CODES)
+    status_cases = "\n".join(f"    case {P}_{suffix}: return \"{meaning}\";" for suffix, _, meaning in spec.status_codes)
     return render("module.c.in", px=px, PX=P, R=R, title=spec.title, sz_arg=sz["arg"], sz_res=sz["res"],
                   sz_iw=sz["iw"], sz_w=sz["w"], finite=fragment("module_finite.c.in", R=R), npg=npg,
                   npg1=max(npg, 1), kernel_work=kernel_work, k_pcheck=kernels[-1].name(), zero=zero,

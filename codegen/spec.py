@@ -247,13 +247,27 @@ class ModuleSpec:
     def np(self) -> int:
         return sum(b.size for b in self.params)
 
-    def param_offset(self, name: str) -> int:
-        off = 0
+    @property
+    def param_offsets(self) -> tuple[int, ...]:
+        """The offset in p of each parameter block, in the order of :attr:`params`."""
+        offsets, off = [], 0
         for b in self.params:
+            offsets.append(off)
+            off += b.size
+        return tuple(offsets)
+
+    def param_offset(self, name: str) -> int:
+        for b, off in zip(self.params, self.param_offsets):
             if b.name == name:
                 return off
-            off += b.size
         raise KeyError(name)
+
+    @property
+    def status_codes(self) -> tuple[tuple[str, int, str], ...]:
+        """:data:`STATUS_CODES` with this module's meaning of ERR_GUARD (from :attr:`guard_doc`):
+        what the header's macros and ``<prefix>_status_string`` say."""
+        return tuple((suffix, value, f"{self.guard_doc}; nothing was written" if suffix == "ERR_GUARD" else meaning)
+                     for suffix, value, meaning in STATUS_CODES)
 
 
 def c_number(v: float, real: str = "double") -> str:
