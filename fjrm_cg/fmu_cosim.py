@@ -7,6 +7,7 @@ fmpy (the ``fmu`` extra) is the host; importing this module does not need it, ru
 
 from __future__ import annotations
 
+import ctypes
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -31,9 +32,10 @@ COSIM_TAIL = 0.10
 
 def _fmpy():
     try:
+        # fmpy is optional (the fmu extra): imported when an FMU is hosted, not with this module
         import fmpy
-        import fmpy.fmi2
-        import fmpy.validation
+        import fmpy.fmi2            # (the fmu extra, as above)
+        import fmpy.validation      # (the fmu extra, as above)
     except ImportError:
         raise CodegenError("the FMU host is fmpy: pip install 'fjrm-cg[fmu]'") from None
     return fmpy
@@ -79,9 +81,7 @@ class FmuRunner:
         self.fmu.instantiate(callbacks=self._callbacks(fmpy))
 
     def _callbacks(self, fmpy):
-        import ctypes
-
-        from fmpy.logging import addLoggerProxy
+        from fmpy.logging import addLoggerProxy     # fmpy is optional: see _fmpy
 
         def logger(component, instance, status, category, message):
             self.log.append(message.decode(errors="replace"))

@@ -10,6 +10,7 @@ next run into the same folder removes.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import hashlib
 import json
 import os
@@ -31,6 +32,9 @@ __all__ = ["OutputError", "RunFolder", "RUN_MANIFEST", "file_hashes"]
 RUN_MANIFEST = "run.json"
 
 _STAGING = ".{name}.partial-{pid}"
+#: The lock beside ``--out``, held from open to commit (one writer at a time; the kernel
+#: releases it when the process dies, so a killed run leaves no stale lock).
+_LOCK = ".{name}.lock"
 _OLD = ".{name}.old-{pid}"
 #: renameat2(2) flag that swaps two paths atomically (Linux >= 3.15).
 _RENAME_EXCHANGE = 2
@@ -93,6 +97,7 @@ class RunFolder:
     scenario_text: str | None = None
     path: Path | None = field(init=False, default=None)
     started: float = field(init=False, default=0.0)
+    _lock: int | None = field(init=False, default=None, repr=False)
 
     def open(self) -> Path:
         out = Path(self.out)
@@ -102,24 +107,56 @@ class RunFolder:
         if resolved == here or resolved in here.parents:
             raise OutputError(f"--out {out}: is the working folder or above it; a run replaces its --out folder "
                               "whole, so name a folder of its own")
-        if out.is_dir() and any(out.iterdir()) and not (out / RUN_MANIFEST).is_file():
-            raise OutputError(f"--out {out}: holds files that are not an fjrm-cg run (no {RUN_MANIFEST}); a run "
-                              "replaces its --out folder whole, so name an empty or new folder, or a previous run's")
-        if out.is_dir() and (out / RUN_MANIFEST).is_file():
-            self._refuse_foreign_files(out)
         parent = out.resolve().parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise OutputError(f"--out {out}: cannot create its parent folder {parent} ({exc.strerror})") from None
+        self._acquire(parent / _LOCK.format(name=resolved.name), out)
+        try:
+            self._check_contents(out)
+        except BaseException:
+            self._release()
+            raise
         self._remove_leftovers(parent, resolved.name)
         self.path = parent / _STAGING.format(name=resolved.name, pid=os.getpid())
         try:
             self.path.mkdir()
         except OSError as exc:
+            self._release()
             raise OutputError(f"--out {out}: cannot write in {parent} ({exc.strerror})") from None
         self.started = time.time()
         return self.path
+
+    def _acquire(self, lock: Path, out: Path) -> None:
+        """Take the folder's lock, or refuse at once when another command holds it."""
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise OutputError(f"--out {out}: cannot write in {lock.parent} ({exc.strerror})") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.read(fd, 32).decode("ascii", "replace").strip()
+            os.close(fd)
+            raise OutputError(f"--out {out}: another fjrm-cg command{' (pid ' + holder + ')' if holder else ''} is "
+                              "writing this folder; wait for it to end or name another folder") from None
+        os.ftruncate(fd, 0)
+        os.write(fd, str(os.getpid()).encode())
+        self._lock = fd
+
+    def _release(self) -> None:
+        if self._lock is not None:
+            os.close(self._lock)        # closing the descriptor releases the flock
+            self._lock = None
+
+    def _check_contents(self, out: Path) -> None:
+        """``out`` is empty, new, or a previous run holding only what that run wrote."""
+        if out.is_dir() and any(out.iterdir()) and not (out / RUN_MANIFEST).is_file():
+            raise OutputError(f"--out {out}: holds files that are not an fjrm-cg run (no {RUN_MANIFEST}); a run "
+                              "replaces its --out folder whole, so name an empty or new folder, or a previous run's")
+        if out.is_dir() and (out / RUN_MANIFEST).is_file():
+            self._refuse_foreign_files(out)
 
     @staticmethod
     def _refuse_foreign_files(out: Path) -> None:
@@ -189,9 +226,11 @@ class RunFolder:
                 os.replace(out, old)
             os.replace(self.path, out)
             shutil.rmtree(old, ignore_errors=True)
+        self._release()
         return Path(self.out)
 
     def discard(self) -> None:
         """Remove the staging folder (if :meth:`open` made one): ``out`` keeps the previous whole run."""
         if self.path is not None:
             shutil.rmtree(self.path, ignore_errors=True)
+        self._release()

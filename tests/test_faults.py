@@ -254,3 +254,49 @@ def test_malformed_scheduler_address_is_exit_2(tmp_path, capsys):
     assert main(["sweep", "--n", "1", "--seed", "0", "--T", "0.05", "--scheduler", "foo",
                  "--out", str(tmp_path / "s"), "--quiet"]) == EXIT_BAD_INPUT
     assert "not a scheduler address" in capsys.readouterr().err
+
+
+def test_a_second_writer_into_the_same_out_is_refused_at_once(tmp_path, cache_dir):
+    """Two commands into one --out: the second exits 2 with one line (the lock beside the
+    folder), the first finishes and its files stay (issue 20; before, both said they wrote)."""
+    proc, out = _start_reproduce(tmp_path, cache_dir)
+    try:
+        second = subprocess.run([sys.executable, "-m", "fjrm_cg.cli", "simulate", *SHORT, "--out", str(out)],
+                                capture_output=True, text=True, timeout=120)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
+    assert second.returncode == EXIT_BAD_INPUT
+    assert second.stderr.count("\n") == 1 and "another fjrm-cg command" in second.stderr, second.stderr
+    assert f"pid {proc.pid}" in second.stderr
+    _no_leftovers(tmp_path)
+
+
+#: Our packages: a traceback through any of them is ours.
+_OURS = ("fjrm_cg", "symbolic", "codegen", "verification")
+#: What the console script runs (pip's entry-point wrapper imports the package, then calls main).
+_ENTRY = "import sys; from fjrm_cg.cli import main; sys.exit(main())"
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0])
+def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(delay, tmp_path):
+    """SIGINT while the interpreter, the libraries or the run load, or while it runs: one
+    line and exit 130, never a traceback (issue 20).  A signal before the interpreter has
+    installed its own handler ends the process by SIGINT, silently, which a shell also reports
+    as 130."""
+    proc = subprocess.Popen([sys.executable, "-c", _ENTRY, "simulate", "--T", "2", "--no-figures",
+                             "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "S")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == EXIT_OK:      # the run ended before the signal (a fast machine)
+        return
+    if proc.returncode == -signal.SIGINT:
+        assert err == "", err
+    elif "Traceback" in err and "<frozen site>" in err and not any(f"/{pkg}/" in err for pkg in _OURS):
+        pass        # the interpreter's own startup (site-packages' .pth files), before any code of ours
+    else:
+        assert proc.returncode == EXIT_INTERRUPTED, (proc.returncode, err)
+        assert err.count("\n") == 1 and "interrupted" in err, err
+    assert not (tmp_path / "S").exists()

@@ -9,26 +9,22 @@ from __future__ import annotations
 
 import importlib
 import sys
-from typing import Sequence
 
-from .parser import build_parser
+# Only importlib, sys and the status codes before main(): everything else, argparse included, loads inside
+# its KeyboardInterrupt guard.
 from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_RUN_FAILED
 
-__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT", "EXIT_RUN_FAILED", "EXIT_INTERRUPTED"]
+__all__ = ["main", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT", "EXIT_RUN_FAILED", "EXIT_INTERRUPTED"]
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``fjrm-cg``; returns the exit status."""
+def main(argv=None) -> int:
+    """Entry point of ``fjrm-cg``: runs the command ``argv`` (default ``sys.argv[1:]``) names;
+    returns the exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         # imported here, not above: the application (casadi, numpy, our packages) loads inside
         # the KeyboardInterrupt guard, and `fjrm-cg --help` never waits for a study module
-        app = importlib.import_module(f"{__name__}.app")
-        return app.run_command(argv)
+        return importlib.import_module(f"{__name__}.app").run_command(argv)
     except KeyboardInterrupt:
         print("fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)", file=sys.stderr)
         return EXIT_INTERRUPTED
-
-
-if __name__ == "__main__":
-    sys.exit(main())
