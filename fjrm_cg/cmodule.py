@@ -6,7 +6,6 @@ from __future__ import annotations
 import tempfile
 import textwrap
 from dataclasses import dataclass
-from functools import cache
 from pathlib import Path
 
 import casadi as ca
@@ -61,6 +60,7 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
                     max_substep=PLANT_MAX_SUBSTEP, print_period=1e-3,
                     columns=tuple(f"{s}{i + 1}" for s in ("q", "dq", "qm", "dqm") for i in range(n)),
                     reference=_reference_kernel(scenario, px))
+    units = _declared_units(scenario)
     return ModuleSpec(
         prefix=px,
         title=f"{controller.name.upper()} controller, {n} joints, generated from CasADi",
@@ -73,34 +73,34 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         output=Block("tau", n, "motor torques [N m]", unit="N m"),
         guard=Block("guard", n, "ka_i^2 - e_i^2, e = q - q_d(t)"),
         guard_doc=controller_entry(controller.name.removesuffix("_mutant")).guard_doc,
-        params=tuple(Block(name, size, doc, macro, unit=_param_unit(name)) for (name, size), doc, macro
+        params=tuple(Block(name, size, doc, macro, unit=_param_unit(units, name)) for (name, size), doc, macro
                      in zip(par.params.blocks, par.param_docs, par.c_names or ("",) * len(par.params.blocks))),
         param_defaults=par.defaults, param_bounds=par.bounds, sample_time_param="Ts",
         init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real,
         description=_description(controller, scenario, baked), param_check_labels=par.guard_labels)
 
 
-@cache
-def _declared_units() -> dict[str, str]:
-    """The unit of every runtime parameter a scenario declares (its records, walked into their
-    sections), by name: a runtime block of any controller is one of them."""
+def _declared_units(scenario: ScenarioParams) -> dict[str, str]:
+    """The unit of every runtime parameter ``scenario`` declares (its records as they are, a
+    user's gains record with a new field included, walked into their sections), by name: a
+    runtime block of any controller is one of them."""
     units: dict[str, str] = {}
 
-    def walk(record_type: type) -> None:
-        for name, p in declarations(record_type):
+    def walk(record: object) -> None:
+        for name, p in declarations(record):
             if isinstance(p.kind, RecordKind):
-                walk(p.kind.cls)
+                walk(getattr(record, name))
             elif p.runtime and units.setdefault(name, p.unit) != p.unit:
                 raise CodegenError(f"runtime parameter {name!r} is declared with the units {units[name]!r} "
                                    f"and {p.unit!r}: a C block of that name would have no one unit")
-    walk(ScenarioParams)
+    walk(scenario)
     return units
 
 
-def _param_unit(name: str) -> str:
+def _param_unit(units: dict[str, str], name: str) -> str:
     """The declared unit of the runtime parameter block ``name`` ("" for a dimensionless one)."""
     try:
-        return _declared_units()[name]
+        return units[name]
     except KeyError:
         raise CodegenError(f"runtime parameter block {name!r} has no declaration in the scenario's records, "
                            "so its unit is unknown") from None
