@@ -24,7 +24,10 @@ def main(argv=None) -> int:
     try:
         # imported here, not above: the application (casadi, numpy, our packages) loads inside
         # the KeyboardInterrupt guard, and `fjrm-cg --help` never waits for a study module
-        return importlib.import_module(f"{__name__}.app").run_command(argv)
+        # the parser first: `fjrm-cg --help` loads argparse only, a command's help its module only
+        parser = importlib.import_module(f"{__name__}.parser")
+        args = parser.build_parser(parser.command_in(argv)).parse_args(argv)
+        return importlib.import_module(f"{__name__}.app").run_command(args, argv)
     except KeyboardInterrupt:
         print("fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)", file=sys.stderr)
         return EXIT_INTERRUPTED

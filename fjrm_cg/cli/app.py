@@ -3,6 +3,7 @@ library's errors to one line and an exit status (docs/reliability.md "Exit codes
 
 from __future__ import annotations
 
+import argparse
 import importlib
 import logging
 import sys
@@ -17,7 +18,6 @@ from ..progress import make_reporter
 from ..rundir import RunFolder
 from ..simulate import SimulationError
 from .context import Context
-from .parser import build_parser, command_in
 from .registry import command_entry
 from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_RUN_FAILED, STATUS_WORDS
 
@@ -49,11 +49,10 @@ def _scenario_source(args) -> str | None:
         return None
 
 
-def run_command(argv: Sequence[str]) -> int:
-    """Parse ``argv`` and run its command; returns the exit status (argparse's own exits, for
-    ``--help`` and a bad command line, leave through SystemExit)."""
+def run_command(args: argparse.Namespace, argv: Sequence[str]) -> int:
+    """Run the command of ``args`` (parsed from ``argv`` by :func:`~fjrm_cg.cli.parser.build_parser`);
+    returns the exit status."""
     argv = list(argv)
-    args = build_parser(command_in(argv)).parse_args(argv)
     _log_to_stderr()
     module = importlib.import_module(command_entry(args.command).module)
     reporter = make_reporter(args.quiet)
