@@ -176,6 +176,20 @@ def _m4f_float_inline(lines: list[dict]) -> str:
     return f"{r['text'] / 1000:.0f} kB"
 
 
+def _startup(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "startup")
+    base = r["python_pass_s"]
+    rows = [["`python -c pass` (the peer: the interpreter's own start)", f"{base:.3f}", "1.0x", ""],
+            ["`fjrm-cg --help`", f"{r['help_s']:.3f}", f"{r['help_s'] / base:.1f}x",
+             _goal(r["help_s"], r["goal_help_s"], at_most=True, unit=" s")],
+            ["`fjrm-cg scenario --check examples/three_link.toml`", f"{r['scenario_check_s']:.3f}",
+             f"{r['scenario_check_s'] / base:.1f}x",
+             _goal(r["scenario_check_s"], r["goal_scenario_check_s"], at_most=True, unit=" s")]]
+    heavy = ", ".join(r["help_heavy_modules"]) or "none of python-control, scipy, matplotlib"
+    return (_table(["command", "wall [s]", "against the peer", "goal"], rows, ["---", "---:", "---:", "---"])
+            + f"\n\nMedian of {r['repeat']} runs each, taken in turn; `--help` loaded {heavy}. " + _provenance(meta))
+
+
 def _executors(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "executors")
     n = r["sweep_n"]
@@ -202,6 +216,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "scaling": Renderer("scaling", _scaling),
     "targets": Renderer("targets", _targets),
     "executors": Renderer("executors", _executors),
+    "startup": Renderer("startup", _startup),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
 })
 

@@ -40,8 +40,8 @@ def _identities(report: VerifyReport) -> list:
            table(("check", "equation", "method", "residual", "tolerance", "passed"),
                  [(r.name, r.equation, r.method, f"{r.residual:.2e}", f"{r.tolerance:g}", "yes" if r.passed else "NO")
                   for r in report.identities]),
-           Paragraph(text="Estimation-error terms of the full law (derived in docs/verification.md \"The Lyapunov "
-                          "chain\"; the identity above checks them):"),
+           Paragraph(text="Estimation-error terms of the full law (derived in docs/verification.md, "
+                          "\"The identities checked hold\"; the identity above checks them):"),
            Preformatted(lines=(
                "dA = (A) + K1 s = -(M - M_no)(ddq_d - k1 de - k2 e) - (C - C_NN)(dq_d - k1 e - k2 int e)",
                "                  - (G - G_NN) + tau_d - F - tauD_hat",
@@ -77,8 +77,8 @@ def _lyapunov(report: VerifyReport, sc: ScenarioParams) -> list:
                           "least-squares fit of the true C and G over the DNISMCO run (worst relative residual "
                           f"{report.lyapunov[0].ls_residual:.2g}); for each vartheta the smallest N with "
                           "dV3/dt <= -vartheta V3 + N (the frontier of (81)) over the run and over its second half, "
-                          "and the bound on |e| the second half's N implies (docs/verification.md \"The theorem "
-                          f"along the runs\"). The paper's vartheta = {paper_vartheta(sc):g} 1/s."),
+                          "and the bound on |e| the second half's N implies (docs/verification.md, \"The theorem's "
+                          f"conclusion along real runs is vacuous\"). The paper's vartheta = {paper_vartheta(sc):g} 1/s."),
            table(("controller", "V3(T/2)", "V_NN(T/2)", "filters(T/2)", "vartheta", "N (whole run)", "N (t >= T/2)",
                   "implied tail bound on abs e [rad]", "measured tail max abs e [rad]"), rows)]
     if report.assembled is not None:
@@ -147,7 +147,8 @@ def _feasibility(report: VerifyReport) -> list:
                 Paragraph(text="Dropping one condition at a time, the rest becomes feasible only without: "
                                f"{', '.join(fixes) if fixes else 'none'}."),
                 Paragraph(text="28.1, 28.2 (or 65.2) and 71.1 together need 2 lambda_min(M) > lambda_max(M) "
-                               "(docs/verification.md \"Feasibility\" gives the argument); here 2 lambda_min(M) - "
+                               "(docs/verification.md, \"The stability "
+                               "conditions do not hold\", gives the argument); here 2 lambda_min(M) - "
                                f"lambda_max(M) = {2 * ia.lambda_min - ia.lambda_max:.4g} kg m^2"
                                + (" < 0: they cannot hold at once for this plant, whatever the gains."
                                   if 2 * ia.lambda_min < ia.lambda_max else "."))]

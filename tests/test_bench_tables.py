@@ -35,6 +35,9 @@ def test_recorded_goals_are_met():
     assert runs and all(r["target_met"] and r["crosscheck_passed"] for r in runs), runs
     _, (sweep,) = read_results("sweep")
     assert sweep["goal_met"] and sweep["identical"], sweep
+    _, (startup,) = read_results("startup")
+    assert startup["goal_met"] and startup["help_heavy_modules"] == [], startup
+    assert startup["help_s"] <= startup["goal_help_s"] and startup["scenario_check_s"] <= startup["goal_scenario_check_s"]
 
 
 def test_recorded_scaling_supports_the_prose():

@@ -126,6 +126,6 @@ def _design(args: argparse.Namespace, ctx: Context) -> int:
         print(f"  {label} gains, simulated over {scenario.T:g} s: {_tracking_text(tr)}")
     if r.exists and not d.designed.ok:
         print("  the designed gains meet the imposed conditions but do not track this plant "
-              "(the conditions are sufficient, not a design rule: docs/verification.md \"The designer\")")
+              "(the conditions are sufficient, not a design rule: docs/verification.md, \"A gain designer\")")
     print(f"wrote {ctx.shown(path)}")
     return EXIT_OK if d.passed else EXIT_FAILED
