@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -12,8 +13,14 @@ from symbolic import ScenarioParams
 
 @pytest.fixture(scope="session")
 def cache_dir(tmp_path_factory):
-    """A fresh compile cache for the session, so tests never reuse stale libraries."""
-    return tmp_path_factory.mktemp("fjrm_cache")
+    """A fresh compile cache for the session, so tests never reuse stale libraries; under
+    pytest-xdist one for all the session's workers (beside their own temporary folders), so
+    each library is compiled once, not once per worker (the cache's writes are atomic)."""
+    if os.environ.get("PYTEST_XDIST_WORKER") is None:
+        return tmp_path_factory.mktemp("fjrm_cache")
+    shared = tmp_path_factory.getbasetemp().parent / "fjrm_cache"
+    shared.mkdir(mode=0o700, exist_ok=True)
+    return shared
 
 
 @pytest.fixture(scope="session")

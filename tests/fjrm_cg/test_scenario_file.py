@@ -13,7 +13,7 @@ from fjrm_cg.controllers import known_controller
 from fjrm_cg.scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_text
 from symbolic import ParameterError, ScenarioParams, UnknownControllerError
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 EXAMPLES = sorted((REPO / "examples").glob("*.toml"))
 
 
