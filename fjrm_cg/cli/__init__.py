@@ -1,4 +1,4 @@
-"""The ``fjrm-cg`` command line: one module per command (:mod:`fjrm_cg.cli.registry`).
+"""The ``fjrm-cg`` command line: one module per command (``fjrm_cg/cli/registry.py`` lists them).
 
 Importing this package loads only the standard library; the command's libraries load inside
 :func:`main`, so that a Ctrl-C at any moment, while they load too, is one line and exit 130
