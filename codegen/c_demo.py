@@ -1,6 +1,7 @@
 """The closed-loop demo ``<prefix>_demo.c`` of a generated module: the plant integrated
 between samples (in double: it stands for the world around the controller), the controller
-stepped once per sample in its own precision, a CSV row per print period.  The C is
+stepped once per sample in its own precision, a CSV row per print period from t = 0 to the
+horizon, its columns and values the spec's (``DemoSpec.columns``, ``DemoSpec.row``).  The C is
 ``templates/demo*.c.in`` and ``templates/plant_step.c.in``."""
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ def demo_text(spec: ModuleSpec) -> str:
     P = spec.prefix.upper()
     px = spec.prefix
     R = spec.rt.c_type
-    nq = spec.measurements[0].size
     meas_ptrs = []
     off = 0
     for b in spec.measurements:
@@ -34,11 +34,6 @@ def demo_text(spec: ModuleSpec) -> str:
         off += b.size
     meas = ", ".join(meas_ptrs)
     ts_block = next(b for b in spec.params if b.name == spec.sample_time_param)
-    cols = ("t",) + d.columns
-    if d.reference is not None:
-        cols += tuple(f"{spec.measurements[0].name}_d{i + 1}" for i in range(nq))
-        cols += tuple(f"e{i + 1}" for i in range(nq))
-    cols += tuple(f"{spec.output.name}{i + 1}" for i in range(spec.output.size))
     if spec.baked:
         runtime = {"decl_prep": "", "prepare": "", "default_params": "", "p_init": "",
                    "step_call": f"{px}_step(tk, {meas}, xi, u)", "step_name": "step",
@@ -48,14 +43,10 @@ def demo_text(spec: ModuleSpec) -> str:
                    "prepare": render("demo_prepare.c.in", px=px, PX=P), "default_params": f"  {px}_default_params(p);\n",
                    "p_init": ", p", "step_call": f"{px}_step_prepared(tk, {meas}, xi, prep, u)",
                    "step_name": "step_prepared", "ts_expr": f"(double)p[{P}_P_{ts_block.c_macro}]"}
-    if d.reference is not None:
-        # the reference function stands after a blank line of its own (none without it)
-        ref = {"ref_fn": "\n" + render("demo_reference.c.in", px=px, iw=max(1, d.reference.sz_iw()),
-                                       w=max(1, d.reference.sz_w())),
-               "ref_print": render("demo_reference_print.c.in", nq=nq)}
-    else:
-        ref = {"ref_fn": "", "ref_print": ""}
-    return render("demo.c.in", px=px, PX=P, R=R, nq=nq, nxp=len(d.x0), meas=meas, header=",".join(cols),
-                  x0=", ".join(c_number(v) for v in d.x0), horizon=c_number(d.horizon),
+    row = d.row
+    csv_row = fragment("demo_row.c.in", px=px, sz_arg=max(3, row.sz_arg()), sz_res=max(1, row.sz_res()),
+                       iw=max(1, row.sz_iw()), w=max(1, row.sz_w()))
+    return render("demo.c.in", px=px, PX=P, R=R, nxp=len(d.x0), meas=meas, header=",".join(d.columns),
+                  nrow=len(d.columns), x0=", ".join(c_number(v) for v in d.x0), horizon=c_number(d.horizon),
                   print_period=c_number(d.print_period), max_substep=c_number(d.max_substep),
-                  plant_step=plant_step_function(spec, "NXP"), **runtime, **ref)
+                  plant_step=plant_step_function(spec, "NXP"), csv_row=csv_row, **runtime)

@@ -87,16 +87,18 @@ class Block:
 @dataclass(frozen=True)
 class DemoSpec:
     """A closed-loop demo: ``plant_step(x, u, t, h) -> x_next`` integrates the plant one step h
-    with the controller output u held; the measurement is the plant state itself."""
+    with the controller output u held; the measurement is the plant state itself.  The demo
+    prints a CSV row at t = 0, ``print_period``, ..., the horizon (both ends included): the
+    header ``columns``, and the values ``row(t, x, u)`` computes from the time, the plant state
+    and the controller output at t (what the columns mean is the spec's, not the generator's)."""
 
     plant_step: ca.Function
     x0: tuple[float, ...]
     horizon: float            # [s]
     max_substep: float        # plant steps per sample: ceil(Ts / max_substep)
     print_period: float       # one CSV row per this period [s]
-    columns: tuple[str, ...]  # CSV column names of the plant state (t and the outputs are added)
-    reference: ca.Function | None = None   # (t) -> the reference of the first measurement block,
-    #                                        named <prefix>_reference: adds its columns and the error
+    columns: tuple[str, ...]  # the CSV header: one C identifier per entry of row's output
+    row: ca.Function          # (t, x, u) -> the CSV row at t, named <prefix>_row
 
 
 @dataclass(frozen=True)
@@ -174,11 +176,8 @@ class ModuleSpec:
                 raise CodegenError(f"ModuleSpec: kernel {f.name()!r} must be named {name!r}")
         if self.demo is not None and self.demo.plant_step.name() != f"{self.prefix}_plant_step":
             raise CodegenError(f"ModuleSpec.demo.plant_step: must be named {self.prefix}_plant_step")
-        if self.demo is not None and self.demo.reference is not None:
-            ref = self.demo.reference
-            if ref.name() != f"{self.prefix}_reference" or ref.numel_out(0) != self.measurements[0].size:
-                raise CodegenError(f"ModuleSpec.demo.reference: must be named {self.prefix}_reference and give "
-                                   f"{self.measurements[0].size} values")
+        if self.demo is not None:
+            self._check_demo_row(self.demo)
         for f, ins, outs in checks:
             got = tuple(f.numel_in(i) for i in range(f.n_in()))
             if got != ins:
@@ -210,6 +209,20 @@ class ModuleSpec:
                                    + (f"which clashes with block {seen[key]!r}; give one a distinct macro"
                                       if key in seen else "not an identifier"))
             seen[key] = b.name
+
+    def _check_demo_row(self, demo: DemoSpec) -> None:
+        """The demo's row kernel takes (t, x, u) and gives one value per column; the columns
+        are C identifiers (they stand in a C string and comment and in a CSV header as they are)."""
+        row, name = demo.row, f"{self.prefix}_row"
+        ins = (1, len(demo.x0), self.output.size)
+        got = tuple(row.numel_in(i) for i in range(row.n_in()))
+        if row.name() != name or got != ins or row.n_out() != 1 or row.numel_out(0) != len(demo.columns):
+            raise CodegenError(f"ModuleSpec.demo.row: must be named {name}, take (t, x, u) of sizes {ins} and give "
+                               f"one value per column ({len(demo.columns)}); it is {row.name()} with inputs {got}")
+        bad = [c for c in demo.columns if not (c.isascii() and c.isidentifier())]
+        if bad or len(set(demo.columns)) != len(demo.columns):
+            raise CodegenError(f"ModuleSpec.demo.columns: distinct ASCII C identifiers expected"
+                               + (f", not {bad[0]!r}" if bad else " (a name repeats)"))
 
     @property
     def rt(self) -> Real:

@@ -21,6 +21,8 @@ from codegen.writer import manifest_targets
 from symbolic import (Controller, RecordKind, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
                       build_reference, controller_entry, declarations, rewrap)
 
+from .loop import RECORD_PERIOD
+from .outputs import trajectory_columns, trajectory_values
 from .sampled import PLANT_MAX_SUBSTEP
 
 __all__ = ["generated_root", "module_prefix", "controller_module_spec", "generate_controller_module",
@@ -56,10 +58,10 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
     # Baked or not, the kernels take p: a baked module holds the defaults as constants.
     kernels = (rewrap(par.init_sampled, k_init), rewrap(controller.step_function(), k_step),
                rewrap(par.param_guard, k_pcheck))
+    # the demo prints simulate's trajectory.csv columns, at its rows' times
     demo = DemoSpec(plant_step=plant_step, x0=scenario.initial.vector, horizon=scenario.T,
-                    max_substep=PLANT_MAX_SUBSTEP, print_period=1e-3,
-                    columns=tuple(f"{s}{i + 1}" for s in ("q", "dq", "qm", "dqm") for i in range(n)),
-                    reference=_reference_kernel(scenario, px))
+                    max_substep=PLANT_MAX_SUBSTEP, print_period=RECORD_PERIOD, columns=tuple(trajectory_columns(n)),
+                    row=_row_kernel(scenario, px))
     units = _declared_units(scenario)
     return ModuleSpec(
         prefix=px,
@@ -119,11 +121,14 @@ def _description(controller: Controller, scenario: ScenarioParams, baked: bool) 
     return textwrap.fill(text, width=88)
 
 
-def _reference_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
-    """``(t) -> q_d(t)`` of the scenario's reference (the demo's q_d and e columns)."""
-    t = ca.SX.sym("t")
-    qd = build_reference(scenario.reference)(t)[0]
-    return ca.Function(f"{px}_reference", [t], [qd], ["t"], ["qd"])
+def _row_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
+    """``(t, x, tau) -> row``: the demo's CSV row at t (:func:`~fjrm_cg.outputs.trajectory_values`)
+    from the plant state x = [q; dq; qm; dqm], the torque and the scenario's reference."""
+    n = scenario.n
+    t, x, tau = ca.SX.sym("t"), ca.SX.sym("x", 4 * n), ca.SX.sym("tau", n)
+    qd, dqd = build_reference(scenario.reference)(t)[:2]
+    row = ca.vertcat(*trajectory_values(t, x, qd, dqd, tau, n))
+    return ca.Function(f"{px}_row", [t, x, tau], [row], ["t", "x", "tau"], ["row"])
 
 
 def generate_controller_module(controller: Controller, scenario: ScenarioParams, out_dir: Path | str, *,

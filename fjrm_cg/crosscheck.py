@@ -181,8 +181,8 @@ _VM_BLOCK = 10_000
 def _run_demo(build: ModuleBuild, controller: Controller, T: float, every: int | None = None
               ) -> dict[str, np.ndarray]:
     """The module's own closed-loop program (plant and C step, all in compiled C): its CSV
-    columns by name (t, q1.., dq1.., qm1.., dqm1.., q_d1.., e1.., tau1..), a row every
-    ``every`` samples (default: every millisecond)."""
+    columns by name (:func:`~fjrm_cg.outputs.trajectory_columns`), a row every ``every``
+    samples (default: every millisecond), t = 0 and T included."""
     px = module_prefix(controller)
     table, status, stderr = demo_table(build.make_dir / f"{px}_demo", T, every)
     if status != 0:
@@ -234,8 +234,9 @@ def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: Modul
     chained: dict[int, ca.Function] = {}
     for a in range(0, samples, _VM_BLOCK):
         m = min(_VM_BLOCK, samples - a)
-        if m not in chained:      # built once per block length (0.6 s each: not inside the loop)
-            chained[m] = sample.mapaccum("fjrm_sample_vm_acc", m)
+        if m not in chained:      # built once per block length (0.6 s each: not inside the loop);
+            # the one sample at T after whole blocks is the sample Function itself
+            chained[m] = sample if m == 1 else sample.mapaccum("fjrm_sample_vm_acc", m)
         f = chained[m]
         xs_out, tau_out = (np.asarray(v) for v in f(state, ts[None, a:a + m]))
         ys[a:a + m] = np.concatenate([state[:4 * n, None], xs_out[:4 * n, :-1]], axis=1).T
@@ -246,7 +247,7 @@ def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: Modul
 
 def closed_loop_traces(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float
                        ) -> tuple[SampledTrace, SampledTrace]:
-    """The sampled-data loop over the scenario horizon, every sample: driven in compiled C
+    """The sampled-data loop over the scenario horizon, every sample, t = 0 to T: driven in compiled C
     (the module's demo program: plant RK4 sub-steps and the C API step) and in CasADi's
     virtual machine (``mapaccum`` of the CasADi step and the demo's plant kernel)."""
     par = controller.parametric
@@ -257,9 +258,9 @@ def closed_loop_traces(controller: Controller, scenario: ScenarioParams, build: 
     table = _run_demo(build, controller, scenario.T, every=1)
     y, tau = _demo_signals(table, n)
     c_tr = SampledTrace(t=table["t"], y=y, tau=tau)
-    if c_tr.t.size != samples:
-        raise RuntimeError(f"demo printed {c_tr.t.size} samples, expected {samples}")
-    return c_tr, _casadi_trace(controller, scenario, build, Ts, samples)
+    if c_tr.t.size != samples + 1:          # t = 0, Ts, ..., T: the demo steps once more at T
+        raise RuntimeError(f"demo printed {c_tr.t.size} samples, expected {samples + 1}")
+    return c_tr, _casadi_trace(controller, scenario, build, Ts, samples + 1)
 
 
 def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
@@ -292,7 +293,7 @@ def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: 
     every = max(1, math.floor(1e-3 / Ts + 0.5))      # as the demo computes it
     ref_rows = ref_tr.y[::every]
     ref_tau = ref_tr.tau[::every]
-    k = min(len(data_y), len(ref_rows))
+    k = min(len(data_y), len(ref_rows))     # equal (checked below): t = 0, 1 ms, ..., T
     demo_method = method + f"; demo CSV rows every {every} samples ({k} rows)"
     out.append(compare_arrays("demo CSV q: C demo vs CasADi step", demo_method, data_y[:k, :n],
                               ref_rows[:k, :n], rtol=LOOP_RTOL))
@@ -304,8 +305,8 @@ def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: 
     e = np.column_stack([table[f"e{i + 1}"] for i in range(n)])[:k]
     out.append(compare_arrays("demo CSV e: C demo vs q - q_d(t) of the CasADi loop", demo_method, e,
                               ref_rows[:k, :n] - qd, rtol=LOOP_RTOL))
-    if k != int(round(scenario.T / Ts)) // every:
-        raise RuntimeError(f"demo printed {len(data_y)} rows, expected {int(round(scenario.T / Ts)) // every}")
+    if len(data_y) != int(round(scenario.T / Ts)) // every + 1:       # t = 0, 1 ms, ..., T
+        raise RuntimeError(f"demo printed {len(data_y)} rows, expected {int(round(scenario.T / Ts)) // every + 1}")
     return out
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from .simulate import SimulationError, SimulationResult
 
-__all__ = ["save_figure", "trajectory_header", "write_trajectory_csv", "write_metrics_json", "write_failure_json",
+__all__ = ["save_figure", "TRAJECTORY_SIGNALS", "trajectory_columns", "trajectory_values", "write_trajectory_csv", "write_metrics_json", "write_failure_json",
            "write_json_atomic", "write_text_atomic"]
 
 
@@ -61,12 +61,29 @@ def write_json_atomic(path: Path, data: dict) -> Path:
     return write_text_atomic(path, json.dumps(_json_safe(data), indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
-def trajectory_header(n: int) -> list[str]:
-    """``t,q1..qn,qd1..qdn,dq1..dqn,dqd1..dqdn,qm1..qmn,tau1..taun``."""
-    cols = ["t"]
-    for stem in ("q", "qd", "dq", "dqd", "qm", "tau"):
-        cols += [f"{stem}{i + 1}" for i in range(n)]
-    return cols
+#: The signals of a trajectory CSV, in column order, each with one column per joint (after t):
+#: q [rad], q_d [rad], e = q - q_d [rad], dq [rad/s], dq_d [rad/s], qm [rad], dqm [rad/s],
+#: tau [N m] (docs/getting-started.md "Outputs").  simulate's trajectory.csv and the generated
+#: demo's CSV both have these columns.
+TRAJECTORY_SIGNALS = ("q", "q_d", "e", "dq", "dq_d", "qm", "dqm", "tau")
+
+
+def trajectory_columns(n: int) -> list[str]:
+    """The header of a trajectory CSV of an ``n``-joint arm: ``t``, then ``<signal><joint>``
+    (joints from 1) for each of :data:`TRAJECTORY_SIGNALS`: ``t,q1..qn,q_d1..q_dn,e1..en,
+    dq1..dqn,dq_d1..dq_dn,qm1..qmn,dqm1..dqmn,tau1..taun``."""
+    return ["t"] + [f"{signal}{i + 1}" for signal in TRAJECTORY_SIGNALS for i in range(n)]
+
+
+def trajectory_values(t, y, q_d, dq_d, tau, n: int) -> list:
+    """The blocks of a trajectory CSV row in :func:`trajectory_columns` order, from the time,
+    the plant state ``y = [q; dq; qm; dqm]``, the reference and the torque: numpy rows
+    (``y`` of shape (rows, 4n), stacked by ``np.column_stack``) or CasADi column vectors
+    (stacked by ``vertcat``, the generated demo's row kernel), so that both CSVs compute their
+    columns here."""
+    q, dq, qm, dqm = (y[:, k * n:(k + 1) * n] if isinstance(y, np.ndarray) else y[k * n:(k + 1) * n]
+                      for k in range(4))
+    return [t, q, q_d, q - q_d, dq, dq_d, qm, dqm, tau]
 
 
 #: Rows of trajectory.csv formatted at a time.
@@ -74,16 +91,17 @@ _CSV_BLOCK = 50_000
 
 
 def write_trajectory_csv(result: SimulationResult, path: Path) -> Path:
-    """One row per recorded sample (every millisecond) with :func:`trajectory_header` columns."""
+    """One row per recorded sample (every millisecond, t = 0 and T included) with
+    :func:`trajectory_columns` columns."""
     n = result.n
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     with tmp.open("w") as fh:      # streamed in blocks: memory does not grow with the run
-        fh.write(",".join(trajectory_header(n)) + "\n")
+        fh.write(",".join(trajectory_columns(n)) + "\n")
         for a in range(0, result.t.size, _CSV_BLOCK):
             b = a + _CSV_BLOCK
-            data = np.column_stack([result.t[a:b], result.y[a:b, :n], result.qd[a:b], result.y[a:b, n:2 * n],
-                                    result.dqd[a:b], result.y[a:b, 2 * n:3 * n], result.tau[a:b]])
+            data = np.column_stack(trajectory_values(result.t[a:b], result.y[a:b], result.qd[a:b],
+                                                     result.dqd[a:b], result.tau[a:b], n))
             np.savetxt(fh, data, delimiter=",", fmt="%.12g")
     os.replace(tmp, path)
     return path

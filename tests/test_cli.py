@@ -12,7 +12,7 @@ from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED, main
 
 def _header(n):
     cols = ["t"]
-    for stem in ("q", "qd", "dq", "dqd", "qm", "tau"):
+    for stem in ("q", "q_d", "e", "dq", "dq_d", "qm", "dqm", "tau"):
         cols += [f"{stem}{i}" for i in range(1, n + 1)]
     return cols
 

@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import csv
 import json
+import subprocess
 
 import numpy as np
 import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
 from fjrm_cg.crosscheck import (LOOP_RTOL, POINTWISE_RTOL, closed_loop_checks, pointwise_checks,
-                                random_points, sampled_vs_continuous_check)
+                                random_points, read_demo_csv, sampled_vs_continuous_check)
+from fjrm_cg.outputs import trajectory_columns
 from verification.compare import compare_arrays, ulp_distance
 
 
@@ -202,3 +205,24 @@ def test_random_points_equal_the_plain_draws_when_the_guard_rejects(section4):
         assert a[0] == b[0]
         for j in (1, 2, 3):
             np.testing.assert_array_equal(a[j], b[j])
+
+
+def test_simulate_and_the_demo_write_one_csv_format(module_build, cache_dir, tmp_path):
+    # the same short scenario (Section 4 over 0.05 s) through `fjrm-cg simulate` and the module's demo
+    out = tmp_path / "sim"
+    assert main(["simulate", "--quiet", "--T", "0.05", "--no-figures", "--out", str(out),
+                 "--cache", str(cache_dir)]) == EXIT_OK
+    with open(out / "trajectory.csv") as fh:
+        sim = list(csv.reader(fh))
+    demo = subprocess.run([str(module_build.make_dir / "fjrm_dnismco_demo"), "0.05"], capture_output=True,
+                          text=True, check=True).stdout
+    header, rows = read_demo_csv(demo)
+    assert sim[0] == header == trajectory_columns(2)
+    sim_t = np.array([float(r[0]) for r in sim[1:]])
+    assert sim_t.size == rows.shape[0] == 51 and sim_t[0] == 0.0 and sim_t[-1] == 0.05
+    # simulate prints 12 significant digits, the demo 17 (round trip): the same times at 12
+    assert [f"{t:.12g}" for t in rows[:, 0]] == [r[0] for r in sim[1:]]
+    # the columns mean the same: the reference (a function of t alone) agrees to print precision
+    sim_rows = np.array([[float(v) for v in r] for r in sim[1:]])
+    ref = [k for k, name in enumerate(header) if name.startswith(("q_d", "dq_d"))]
+    assert len(ref) == 4 and np.allclose(sim_rows[:, ref], rows[:, ref], rtol=1e-11, atol=1e-14)

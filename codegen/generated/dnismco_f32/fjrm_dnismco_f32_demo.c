@@ -3,8 +3,10 @@
  * Usage: fjrm_dnismco_f32_demo [T [EVERY]]   (horizon in seconds, default 10.0; a row every
  * EVERY samples, default one per print period)
  * Integrates the plant by RK4 between controller samples (output held, in double), calls
- * fjrm_dnismco_f32_step_prepared once per sample (float), and prints a CSV row every
- * 0.001 s to stdout: t,q1,q2,dq1,dq2,qm1,qm2,dqm1,dqm2,q_d1,q_d2,e1,e2,tau1,tau2.
+ * fjrm_dnismco_f32_step_prepared once per sample (float), and prints to stdout a CSV row at
+ * t = 0, 0.001, 2 x 0.001, ... s up to T, both included (the row at T
+ * from one more step, its output printed and its state not used), with the columns
+ *   t,q1,q2,q_d1,q_d2,e1,e2,dq1,dq2,dq_d1,dq_d2,qm1,qm2,dqm1,dqm2,tau1,tau2
  * Exit status: 0 on success, otherwise the controller's status code.
  */
 #include <math.h>
@@ -32,20 +34,22 @@ static void plant_step(double *x, const double *u, double t, double h) {
   for (i = 0; i < NXP; ++i) x[i] = x_next[i];
 }
 
-static void reference(double t, double *qd) {
-  const casadi_real *arg[1];
+static void csv_row(double t, const double *x, const double *u, double *row) {
+  const casadi_real *arg[3];
   casadi_real *res[1];
   casadi_int iw[1];
-  casadi_real w[3];
+  casadi_real w[7];
   arg[0] = &t;
-  res[0] = qd;
-  fjrm_dnismco_f32_reference(arg, res, iw, w, 0);
+  arg[1] = x;
+  arg[2] = u;
+  res[0] = row;
+  fjrm_dnismco_f32_row(arg, res, iw, w, 0);
 }
 
 int main(int argc, char **argv) {
   double x[NXP] = { 0.02, 0.02, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001 };
   double uw[FJRM_DNISMCO_F32_NU];
-  double qd[2];
+  double row[17];
   float y[NXP];
   float xi[FJRM_DNISMCO_F32_NX];
   float p[FJRM_DNISMCO_F32_NP];
@@ -55,7 +59,6 @@ int main(int argc, char **argv) {
   double Ts, h;
   long k, steps, every, sub, j;
   int status, i;
-  (void)qd;
   if (argc > 1) T = atof(argv[1]);
   if (argc > 2) every = atol(argv[2]);   /* a row every so many samples (default: each print period) */
   else every = 0;
@@ -78,8 +81,8 @@ int main(int argc, char **argv) {
     fprintf(stderr, "init failed: %s\n", fjrm_dnismco_f32_status_string(status));
     return status;
   }
-  printf("t,q1,q2,dq1,dq2,qm1,qm2,dqm1,dqm2,q_d1,q_d2,e1,e2,tau1,tau2\n");
-  for (k = 0; k < steps; ++k) {
+  printf("t,q1,q2,q_d1,q_d2,e1,e2,dq1,dq2,dq_d1,dq_d2,qm1,qm2,dqm1,dqm2,tau1,tau2\n");
+  for (k = 0; k <= steps; ++k) {
     double t = (double)k * Ts;
     float tk = (float)t;
     for (i = 0; i < NXP; ++i) y[i] = (float)x[i];
@@ -90,14 +93,12 @@ int main(int argc, char **argv) {
     }
     for (i = 0; i < FJRM_DNISMCO_F32_NU; ++i) uw[i] = (double)u[i];
     if (k % every == 0) {
-      printf("%.17g", t);
-      for (i = 0; i < NXP; ++i) printf(",%.17g", x[i]);
-      reference(t, qd);
-      for (i = 0; i < 2; ++i) printf(",%.17g", qd[i]);
-      for (i = 0; i < 2; ++i) printf(",%.17g", x[i] - qd[i]);
-      for (i = 0; i < FJRM_DNISMCO_F32_NU; ++i) printf(",%.17g", uw[i]);
+      csv_row(t, x, uw, row);
+      printf("%.17g", row[0]);
+      for (i = 1; i < 17; ++i) printf(",%.17g", row[i]);
       printf("\n");
     }
+    if (k == steps) break;   /* the row at T is printed; no plant step beyond the horizon */
     for (j = 0; j < sub; ++j) plant_step(x, uw, t + (double)j * h, h);
   }
   return 0;

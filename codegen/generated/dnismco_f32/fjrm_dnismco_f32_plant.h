@@ -35,24 +35,24 @@ int fjrm_dnismco_f32_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define fjrm_dnismco_f32_plant_step_SZ_RES 1
 #define fjrm_dnismco_f32_plant_step_SZ_IW 0
 #define fjrm_dnismco_f32_plant_step_SZ_W 0
-int fjrm_dnismco_f32_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int fjrm_dnismco_f32_reference_checkout(void);
-void fjrm_dnismco_f32_reference_release(int mem);
-void fjrm_dnismco_f32_reference_incref(void);
-void fjrm_dnismco_f32_reference_decref(void);
-casadi_int fjrm_dnismco_f32_reference_n_in(void);
-casadi_int fjrm_dnismco_f32_reference_n_out(void);
-casadi_real fjrm_dnismco_f32_reference_default_in(casadi_int i);
-const char* fjrm_dnismco_f32_reference_name_in(casadi_int i);
-const char* fjrm_dnismco_f32_reference_name_out(casadi_int i);
-const casadi_int* fjrm_dnismco_f32_reference_sparsity_in(casadi_int i);
-const casadi_int* fjrm_dnismco_f32_reference_sparsity_out(casadi_int i);
-int fjrm_dnismco_f32_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int fjrm_dnismco_f32_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define fjrm_dnismco_f32_reference_SZ_ARG 1
-#define fjrm_dnismco_f32_reference_SZ_RES 1
-#define fjrm_dnismco_f32_reference_SZ_IW 0
-#define fjrm_dnismco_f32_reference_SZ_W 0
+int fjrm_dnismco_f32_row(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int fjrm_dnismco_f32_row_checkout(void);
+void fjrm_dnismco_f32_row_release(int mem);
+void fjrm_dnismco_f32_row_incref(void);
+void fjrm_dnismco_f32_row_decref(void);
+casadi_int fjrm_dnismco_f32_row_n_in(void);
+casadi_int fjrm_dnismco_f32_row_n_out(void);
+casadi_real fjrm_dnismco_f32_row_default_in(casadi_int i);
+const char* fjrm_dnismco_f32_row_name_in(casadi_int i);
+const char* fjrm_dnismco_f32_row_name_out(casadi_int i);
+const casadi_int* fjrm_dnismco_f32_row_sparsity_in(casadi_int i);
+const casadi_int* fjrm_dnismco_f32_row_sparsity_out(casadi_int i);
+int fjrm_dnismco_f32_row_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int fjrm_dnismco_f32_row_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define fjrm_dnismco_f32_row_SZ_ARG 3
+#define fjrm_dnismco_f32_row_SZ_RES 1
+#define fjrm_dnismco_f32_row_SZ_IW 0
+#define fjrm_dnismco_f32_row_SZ_W 0
 void fjrm_dnismco_f32_plant_casadi_version(int* major, int* minor, int* patch);
 int fjrm_dnismco_f32_plant_casadi_int_size(void);
 int fjrm_dnismco_f32_plant_casadi_real_size(void);

@@ -34,6 +34,7 @@ extern "C" {
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
+#define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_sign CASADI_PREFIX(sign)
 #define casadi_sq CASADI_PREFIX(sq)
 
@@ -69,6 +70,7 @@ CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_plant_casadi_real_size(void) { return 
 static const casadi_int casadi_s0[3] = {8, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 1, 1};
 static const casadi_int casadi_s2[3] = {1, 1, 1};
+static const casadi_int casadi_s3[3] = {17, 1, 1};
 
 /* fjrm_dnismco_f32_plant_step:(x[8],u[2],t,h)->(x_next[8]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -888,96 +890,132 @@ CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_plant_step_work_bytes(casadi_int *sz_a
   return 0;
 }
 
-/* fjrm_dnismco_f32_reference:(t)->(qd[2]) */
+/* fjrm_dnismco_f32_row:(t,x[8],tau[2])->(row[17]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2;
-  a0=2.9999999999999999e-01;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=(2.*a1);
-  a2=sin(a2);
-  a2=(a0*a2);
-  if (res[0]!=0) res[0][0]=a2;
-  a1=(2.*a1);
-  a1=sin(a1);
-  a0=(a0*a1);
-  if (res[0]!=0) res[0][1]=a0;
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  a0=arg[0]? arg[0][0] : 0;
+  if (res[0]!=0) res[0][0]=a0;
+  a1=arg[1]? arg[1][0] : 0;
+  if (res[0]!=0) res[0][1]=a1;
+  a2=arg[1]? arg[1][1] : 0;
+  if (res[0]!=0) res[0][2]=a2;
+  a3=2.9999999999999999e-01;
+  a4=(2.*a0);
+  a5=sin(a4);
+  a5=(a3*a5);
+  if (res[0]!=0) res[0][3]=a5;
+  a0=(2.*a0);
+  a6=sin(a0);
+  a3=(a3*a6);
+  if (res[0]!=0) res[0][4]=a3;
+  a1=(a1-a5);
+  if (res[0]!=0) res[0][5]=a1;
+  a2=(a2-a3);
+  if (res[0]!=0) res[0][6]=a2;
+  a2=arg[1]? arg[1][2] : 0;
+  if (res[0]!=0) res[0][7]=a2;
+  a2=arg[1]? arg[1][3] : 0;
+  if (res[0]!=0) res[0][8]=a2;
+  a2=5.9999999999999998e-01;
+  a4=cos(a4);
+  a4=(a2*a4);
+  if (res[0]!=0) res[0][9]=a4;
+  a0=cos(a0);
+  a2=(a2*a0);
+  if (res[0]!=0) res[0][10]=a2;
+  a2=arg[1]? arg[1][4] : 0;
+  if (res[0]!=0) res[0][11]=a2;
+  a2=arg[1]? arg[1][5] : 0;
+  if (res[0]!=0) res[0][12]=a2;
+  a2=arg[1]? arg[1][6] : 0;
+  if (res[0]!=0) res[0][13]=a2;
+  a2=arg[1]? arg[1][7] : 0;
+  if (res[0]!=0) res[0][14]=a2;
+  a2=arg[2]? arg[2][0] : 0;
+  if (res[0]!=0) res[0][15]=a2;
+  a2=arg[2]? arg[2][1] : 0;
+  if (res[0]!=0) res[0][16]=a2;
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_reference(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_row(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
   return casadi_f1(arg, res, iw, w, mem);
 }
 
-CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_reference_checkout(void) {
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_row_checkout(void) {
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_reference_release(int mem) {
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_row_release(int mem) {
   (void)mem;
 }
 
-CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_reference_incref(void) {
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_row_incref(void) {
 }
 
-CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_reference_decref(void) {
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_row_decref(void) {
 }
 
-CASADI_SYMBOL_EXPORT casadi_int fjrm_dnismco_f32_reference_n_in(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int fjrm_dnismco_f32_row_n_in(void) { return 3;}
 
-CASADI_SYMBOL_EXPORT casadi_int fjrm_dnismco_f32_reference_n_out(void) { return 1;}
+CASADI_SYMBOL_EXPORT casadi_int fjrm_dnismco_f32_row_n_out(void) { return 1;}
 
-CASADI_SYMBOL_EXPORT casadi_real fjrm_dnismco_f32_reference_default_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT casadi_real fjrm_dnismco_f32_row_default_in(casadi_int i) {
   (void)i;
   switch (i) {
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* fjrm_dnismco_f32_reference_name_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* fjrm_dnismco_f32_row_name_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return "t";
+    case 1: return "x";
+    case 2: return "tau";
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const char* fjrm_dnismco_f32_reference_name_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const char* fjrm_dnismco_f32_row_name_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return "qd";
+    case 0: return "row";
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_f32_reference_sparsity_in(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_f32_row_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
     case 0: return casadi_s2;
+    case 1: return casadi_s0;
+    case 2: return casadi_s1;
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_f32_reference_sparsity_out(casadi_int i) {
+CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_f32_row_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s1;
+    case 0: return casadi_s3;
     default: return 0;
   }
 }
 
-CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_reference_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_row_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 1;
+  if (sz_arg) *sz_arg = 3;
   if (sz_res) *sz_res = 1;
   if (sz_iw) *sz_iw = 0;
   if (sz_w) *sz_w = 0;
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_reference_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_row_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
