@@ -24,7 +24,7 @@ from .metrics import Envelope, SimulationResult
 from .outputs import save_figure
 from .plotting import pyplot
 
-__all__ = ["FigureSpec", "FigureJob", "StyledRun", "PAPER_FIGURES", "figure_specs", "plot_paper_figures", "plot_reproduce_figures",
+__all__ = ["FigureSpec", "FigureJob", "StyledRun", "PAPER_FIGURES", "figure_filename", "figure_specs", "plot_paper_figures", "plot_reproduce_figures",
            "reproduce_figure_jobs", "draw_figures",
            "OUTLIER_FACTOR", "SETTING_STYLES"]
 
@@ -68,14 +68,35 @@ _YLABEL = {
 _SHORT = {"position_error": "e [rad]", "velocity_error": "de [rad/s]", "torque": "tau [N m]"}
 
 
+def figure_filename(number: int, joint: int | None = None) -> str:
+    """The file name of every figure of a run, one rule for any number of joints.
+
+    Parameters
+    ----------
+    number : the paper's figure number (3-12).
+    joint : None for the paper's Fig. ``number`` itself; for a joint beyond the paper's two,
+        that joint, ``number`` being the joint-1 figure of the quantity drawn (3 position,
+        5 position error, 7 velocity error, 9 torque).
+
+    Returns
+    -------
+    str : ``figNN.png`` (Fig. NN, e.g. ``fig05.png``), or ``figNN_jointJ.png`` (the quantity
+        of Fig. NN for joint J, e.g. ``fig05_joint3.png``: the position error of joint 3).
+    """
+    return f"fig{number:02d}" + ("" if joint is None else f"_joint{joint}") + ".png"
+
+
 def figure_specs(n: int) -> list[FigureSpec]:
-    """Figs 3-10 for joints 1-2 named ``figNN.png``; joints 3.. named ``<quantity>_joint<j>.png``."""
+    """The figures of an ``n``-joint run (:func:`figure_filename`): Figs 3-10 for joints 1-2,
+    then for each joint j >= 3 the four quantities, named after the quantity's joint-1 figure."""
     titles = dict(_QUANTITIES)
-    specs = [FigureSpec(filename=f"fig{num:02d}.png", quantity=q, joint=j,
+    specs = [FigureSpec(filename=figure_filename(num), quantity=q, joint=j,
                         title=f"Fig. {num}: " + titles[q].format(j=j))
              for num, q, j in PAPER_FIGURES if j <= n]
+    first = {q: num for num, q, j in PAPER_FIGURES if j == 1}
     for j in range(3, n + 1):
-        specs += [FigureSpec(filename=f"{q}_joint{j}.png", quantity=q, joint=j, title=t.format(j=j))
+        specs += [FigureSpec(filename=figure_filename(first[q], j), quantity=q, joint=j,
+                             title=f"As Fig. {first[q]}: " + t.format(j=j))
                   for q, t in _QUANTITIES]
     return specs
 
@@ -324,10 +345,10 @@ def reproduce_figure_jobs(comparison: Labelled, table1: Labelled, table2: Labell
     out.mkdir(parents=True, exist_ok=True)
     specs = {s.filename: s for s in figure_specs(2)}
     comp = tuple(_styled(comparison, settings=False))
-    jobs = [FigureJob(specs[f"fig{k:02d}.png"], comp[:1], out / f"fig{k:02d}.png") for k in (3, 4)]
-    jobs += [FigureJob(specs[f"fig{k:02d}.png"], comp, out / f"fig{k:02d}.png") for k in range(5, 11)]
+    jobs = [FigureJob(specs[figure_filename(k)], comp[:1], out / figure_filename(k)) for k in (3, 4)]
+    jobs += [FigureJob(specs[figure_filename(k)], comp, out / figure_filename(k)) for k in range(5, 11)]
     for num, runs, what in ((11, table1, "V: gain settings of Table 1"), (12, table2, "VI: RBFNN settings of Table 2")):
-        spec = FigureSpec(filename=f"fig{num:02d}.png", quantity="position_error", joint=1,
+        spec = FigureSpec(filename=figure_filename(num), quantity="position_error", joint=1,
                           title=f"Fig. {num}: Position tracking error of joint 1 in {what}")
         jobs.append(FigureJob(spec, tuple(_styled(runs, settings=True)), out / spec.filename))
     return jobs

@@ -35,7 +35,7 @@ def test_simulate_writes_all_outputs(tmp_path, cache_dir, links):
     figures = sorted(p.name for p in out.glob("*.png"))
     expected = [f"fig{k:02d}.png" for k in range(3, 11)]
     if links == 3:
-        expected += [f"{q}_joint3.png" for q in ("position", "position_error", "velocity_error", "torque")]
+        expected += [f"fig{k:02d}_joint3.png" for k in (3, 5, 7, 9)]     # the quantities' joint-1 figures
     assert figures == sorted(expected)
     assert all((out / f).stat().st_size > 10_000 for f in figures)
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from fjrm_cg import ConstraintViolation, Divergence, Simulator, build_controller
+from fjrm_cg.figures import figure_filename, figure_specs
 from symbolic import ScenarioParams
 
 #: The paper's Fig 12 reports steady errors of order 1e-4 rad; the test asks at most this (README "Findings at a glance").
@@ -103,3 +104,15 @@ def test_rebinding_refuses_a_different_structure(cache_dir):
     sim = Simulator(sc, build_controller("dnismco", sc), cache_dir=cache_dir, uncertain=True)
     with pytest.raises(ValueError, match="more than the loop's runtime inputs"):
         sim.for_plant(dataclasses.replace(sc, T=0.4))
+
+
+@pytest.mark.parametrize("n", [2, 3, 6])
+def test_figure_names_follow_one_rule_for_every_n(n):
+    # figNN.png for the paper's Figs 3-10 (joints 1-2), figNN_jointJ.png beyond, NN the quantity's joint-1 figure
+    specs = figure_specs(n)
+    assert [s.filename for s in specs[:8]] == [f"fig{k:02d}.png" for k in range(3, 11)]
+    first = {"position": 3, "position_error": 5, "velocity_error": 7, "torque": 9}
+    assert [(s.filename, s.joint) for s in specs[8:]] == [
+        (f"fig{first[s.quantity]:02d}_joint{s.joint}.png", s.joint) for s in specs[8:]]
+    assert sorted(s.joint for s in specs[8:]) == sorted(list(range(3, n + 1)) * 4)
+    assert len({s.filename for s in specs}) == 4 * n and figure_filename(12) == "fig12.png"
