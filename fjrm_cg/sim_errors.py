@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["SimulationError", "ConstraintViolation", "Divergence"]
+__all__ = ["SimulationError", "ConstraintViolation", "Divergence", "divergence_hint"]
 
 
 class SimulationError(RuntimeError):
@@ -21,3 +21,13 @@ class ConstraintViolation(SimulationError):
 
 class Divergence(SimulationError):
     """The closed-loop state or the torque became non-finite."""
+
+
+#: What a user can try when a run diverges (the paper's gains do not fit every plant).
+_DIVERGENCE_HINT = ("; the gains may not fit this plant: lower them (K1, K2, Ko, Gamma; docs/robot.md \"Gains for "
+                    "your arm\"), or let fjrm-cg verify --design search a set")
+
+
+def divergence_hint(kind: str) -> str:
+    """The hint appended to the message of a run that stopped with ``kind`` ("" but for a divergence)."""
+    return _DIVERGENCE_HINT if kind == "non-finite" else ""

@@ -6,6 +6,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
+from typing import Callable
 
 import numpy as np
 
@@ -27,7 +28,8 @@ from .progress import SILENT, Reporter, Stages
 from .scenario_file import read_record_file
 from .simulate import SimulationError, Simulator
 
-__all__ = ["load_gains_toml", "MUTATIONS", "VerifyReport", "Tracking", "DesignReport", "run_verify", "run_design"]
+__all__ = ["load_gains_toml", "MUTATIONS", "STAGES", "STAGE_NAMES", "VerifyStage", "StageFailure", "VerifyReport",
+           "Tracking", "DesignReport", "run_verify", "run_design"]
 
 #: The deliberately wrong laws the report (and the tests) run every identity on.
 MUTATIONS = MappingProxyType({
@@ -54,29 +56,42 @@ def load_gains_toml(path: Path | str, *, n: int = 2, gains_type: type = DnismcoG
     return read_record_file(path, gains_type, n=n, option="--params")
 
 
-@dataclass
-class VerifyReport:
-    """Everything ``fjrm-cg verify`` computed (records, not text)."""
+@dataclass(frozen=True, kw_only=True)
+class StageFailure:
+    """A stage of ``verify`` that did not finish: which, the kind of error and its message."""
 
-    identities: list[CheckResult]
-    mutation_table: dict[str, list[CheckResult]]
-    inertia_actual: InertiaExtremes
-    inertia_nominal: InertiaExtremes
-    conditions: dict[str, list[ConditionResult]]
-    feasibility: FeasibilityResult
-    conflicts: dict[str, FeasibilityResult]
-    relaxed: dict | None
-    iss: list[IssAnalysis]
-    filters: list[FilterAnalysis]
-    linear: list[LinearisedPoint]
-    scenario: ScenarioParams | None = None
+    stage: str
+    kind: str
+    message: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class VerifyReport:
+    """Everything ``fjrm-cg verify`` computed (records, not text); the fields of a stage not
+    run (``--only``) or not reached (``failure``) are empty."""
+
+    scenario: ScenarioParams
+    stages: tuple[str, ...]                                           # the stages finished, in order
+    failure: StageFailure | None = None                               # the stage that failed, if one did
+    identities: list[CheckResult] = field(default_factory=list)
+    mutation_table: dict[str, list[CheckResult]] = field(default_factory=dict)
     printed_forms: list[CheckResult] = field(default_factory=list)   # steps that fail as printed (findings)
+    inertia_actual: InertiaExtremes | None = None
+    inertia_nominal: InertiaExtremes | None = None
+    conditions: dict[str, list[ConditionResult]] = field(default_factory=dict)
+    feasibility: FeasibilityResult | None = None
+    conflicts: dict[str, FeasibilityResult] = field(default_factory=dict)
+    readings: list[ReadingSensitivity] = field(default_factory=list)  # the uncertain readings' effect
+    relaxed: dict | None = None
+    iss: list[IssAnalysis] = field(default_factory=list)
+    filters: list[FilterAnalysis] = field(default_factory=list)
+    linear: list[LinearisedPoint] = field(default_factory=list)
     lyapunov: list[LyapunovRun] = field(default_factory=list)        # V3 along the family's runs
     assembled: CheckResult | None = None                              # (80)-(82) over the operating region
-    readings: list[ReadingSensitivity] = field(default_factory=list)  # the uncertain readings' effect
 
     @property
     def identities_passed(self) -> bool:
+        """Every identity holds (True when the identities stage was not run)."""
         return all(r.passed for r in self.identities)
 
     @property
@@ -154,63 +169,125 @@ def _track(scenario: ScenarioParams, gains: DnismcoGains, cache_dir: Path | None
                     max_abs_tau=tuple(m.max_abs_tau))
 
 
-def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams | None = None,
-               cache_dir: Path | None = None, with_relaxed: bool = True, reporter: Reporter = SILENT) -> VerifyReport:
-    """Run every check on ``scenario``'s plants (default Section 4); identities, feasibility and
-    the linear analysis with the first gain set, conditions for every set on the actual plant."""
-    first = next(iter(gain_sets.values()))
-    base = scenario if scenario is not None else ScenarioParams.section4()
-    for name, g in gain_sets.items():
-        if g.n != base.n:
-            raise ParameterError(f"verify: gain set {name!r} has {g.n} joints, the scenario's plant {base.n}")
-    scenario = dataclasses.replace(base, gains=first)
-    stages = Stages(reporter, "verify stages", 4)
-    stages.begin("Lyapunov identities (CasADi Lie derivatives), and on the wrong laws")
-    identities = [skew_symmetry_check(build_plant(scenario.actual))] + _identities(scenario, None)
-    mutation_table = {name: _identities(scenario, m) for name, m in MUTATIONS.items()}
-    printed = _printed_forms(scenario)
-    stages.begin("lambda(M) over all q and the gain conditions")
-    inertia_actual = inertia_extremes(scenario.actual)
-    conditions = {name: evaluate_conditions(g, scenario.actual, name, extremes=inertia_actual)
-                  for name, g in gain_sets.items()}
-    stages.begin("feasibility search (IPOPT), then one search without each condition")
-    feas = nearest_feasible(scenario.actual, first, extremes=inertia_actual)
-    conflicts = {} if feas.feasible else find_conflicts(scenario.actual, first, extremes=inertia_actual)
-    readings = reading_sensitivity(gain_sets, scenario.actual, extremes=inertia_actual)
-    stages.begin("simulation, linear analysis (python-control)")
+@dataclass(frozen=True, kw_only=True)
+class _Work:
+    """What every stage of ``verify`` reads: the scenario (with the first gain set), the gain
+    sets, the cache, whether to simulate the relaxed set."""
+
+    scenario: ScenarioParams
+    gain_sets: dict[str, DnismcoGains]
+    cache_dir: Path | None
+    with_relaxed: bool
+
+    @property
+    def first(self) -> DnismcoGains:
+        return next(iter(self.gain_sets.values()))
+
+
+def _stage_identities(w: _Work, done: dict) -> dict:
+    sc = w.scenario
+    return {"identities": [skew_symmetry_check(build_plant(sc.actual))] + _identities(sc, None),
+            "mutation_table": {name: _identities(sc, m) for name, m in MUTATIONS.items()},
+            "printed_forms": _printed_forms(sc)}
+
+
+def _stage_conditions(w: _Work, done: dict) -> dict:
+    ia = inertia_extremes(w.scenario.actual)
+    return {"inertia_actual": ia, "inertia_nominal": inertia_extremes(w.scenario.nominal),
+            "conditions": {name: evaluate_conditions(g, w.scenario.actual, name, extremes=ia)
+                           for name, g in w.gain_sets.items()}}
+
+
+def _stage_feasibility(w: _Work, done: dict) -> dict:
+    ia = done["inertia_actual"]
+    feas = nearest_feasible(w.scenario.actual, w.first, extremes=ia)
+    conflicts = {} if feas.feasible else find_conflicts(w.scenario.actual, w.first, extremes=ia)
+    return {"feasibility": feas, "conflicts": conflicts,
+            "readings": reading_sensitivity(w.gain_sets, w.scenario.actual, extremes=ia)}
+
+
+def _stage_analysis(w: _Work, done: dict) -> dict:
+    sc, first = w.scenario, w.first
     relaxed = None
-    if with_relaxed:
+    feas, conflicts = done.get("feasibility"), done.get("conflicts", {})
+    if w.with_relaxed and feas is not None:
         fixes = {k: r for k, r in conflicts.items() if r.feasible}
         candidate = feas if feas.feasible else (min(fixes.values(), key=lambda r: r.log_distance) if fixes else None)
         if candidate is not None and candidate.gains is not None:
             g = gains_from_solution(first, candidate.gains)
             relaxed = {"dropped": [] if feas.feasible else [k for k, r in fixes.items() if r is candidate],
                        "gains": candidate.gains, "log_distance": candidate.log_distance,
-                       "tracking": dataclasses.asdict(_track(scenario, g, cache_dir)),
-                       "paper_tracking": dataclasses.asdict(_track(scenario, first, cache_dir))}
-    k_sets = sorted({(g.k1, g.k2) for g in gain_sets.values()}, reverse=True)
-    iss = [iss_analysis(k1, k2) for k1, k2 in k_sets]
-    filters = filter_analysis(first.zeta1, first.zeta2, min(first.Ko))
-    sim = Simulator(scenario, build_controller("dnismco", scenario), cache_dir=cache_dir)
-    try:
-        res = sim.run(record_xi=True)
-    except SimulationError:
-        res = None
-    linear = []
-    if res is not None:
-        X = np.hstack([res.y, res.xi])
-        idx = [int(np.argmin(np.abs(res.t - tk))) for tk in LINEARISATION_TIMES]
-        linear = [p for p, _ in linearised_closed_loop(scenario, sim.controller, res.t[idx], X[idx])]
+                       "tracking": dataclasses.asdict(_track(sc, g, w.cache_dir)),
+                       "paper_tracking": dataclasses.asdict(_track(sc, first, w.cache_dir))}
+    k_sets = sorted({(g.k1, g.k2) for g in w.gain_sets.values()}, reverse=True)
+    sim = Simulator(sc, build_controller("dnismco", sc), cache_dir=w.cache_dir)
+    res = sim.run(record_xi=True)       # a divergence here ends the stage: the report says so
+    X = np.hstack([res.y, res.xi])
+    idx = [int(np.argmin(np.abs(res.t - tk))) for tk in LINEARISATION_TIMES]
     # The Lyapunov study reuses this run (the same controller) instead of simulating it again.
-    runs = lyapunov_runs(scenario, cache_dir=cache_dir, dnismco_run=(sim.controller, res) if res is not None else None)
-    assembled = assembled_check(scenario, runs[0]) if runs and runs[0].status == "ok" else None
-    stages.close()
-    return VerifyReport(identities=identities, mutation_table=mutation_table, printed_forms=printed, readings=readings,
-                        lyapunov=runs, assembled=assembled,
-                        inertia_actual=inertia_actual, scenario=scenario,
-                        inertia_nominal=inertia_extremes(scenario.nominal), conditions=conditions,
-                        feasibility=feas, conflicts=conflicts, relaxed=relaxed, iss=iss, filters=filters,
-                        linear=linear)
+    runs = lyapunov_runs(sc, cache_dir=w.cache_dir, dnismco_run=(sim.controller, res))
+    return {"relaxed": relaxed, "iss": [iss_analysis(k1, k2) for k1, k2 in k_sets],
+            "filters": filter_analysis(first.zeta1, first.zeta2, min(first.Ko)),
+            "linear": [p for p, _ in linearised_closed_loop(sc, sim.controller, res.t[idx], X[idx])],
+            "lyapunov": runs, "assembled": assembled_check(sc, runs[0]) if runs and runs[0].status == "ok" else None}
+
+
+@dataclass(frozen=True, kw_only=True)
+class VerifyStage:
+    """One stage of ``fjrm-cg verify``: its name (``--only``), what it does, what it needs."""
+
+    name: str
+    text: str
+    run: Callable[[_Work, dict], dict]
+    needs: tuple[str, ...] = ()
+
+
+#: The stages of ``verify``, in order (docs/verification.md).
+STAGES = (
+    VerifyStage(name="identities", text="Lyapunov identities (CasADi Lie derivatives), and on the wrong laws",
+                run=_stage_identities),
+    VerifyStage(name="conditions", text="lambda(M) over all q and the gain conditions", run=_stage_conditions),
+    VerifyStage(name="feasibility", text="feasibility search (IPOPT), then one search without each condition",
+                run=_stage_feasibility, needs=("conditions",)),
+    VerifyStage(name="analysis", text="simulation, linear analysis (python-control), V3 along the runs",
+                run=_stage_analysis),
+)
+STAGE_NAMES = tuple(st.name for st in STAGES)
+
+
+def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams | None = None,
+               cache_dir: Path | None = None, with_relaxed: bool = True, reporter: Reporter = SILENT,
+               only: tuple[str, ...] = STAGE_NAMES) -> VerifyReport:
+    """Run the stages ``only`` names (default all, :data:`STAGES`) on ``scenario``'s plants
+    (default Section 4): identities, feasibility and the analysis with the first gain set,
+    conditions for every set on the actual plant.  A stage that fails (a run that diverges,
+    a solver error) ends the study: the report holds every stage finished before it and says
+    which failed and why."""
+    unknown = [s for s in only if s not in STAGE_NAMES]
+    if unknown:
+        raise ParameterError(f"--only {', '.join(unknown)}: not a stage; allowed: {', '.join(STAGE_NAMES)}")
+    base = scenario if scenario is not None else ScenarioParams.section4()
+    for name, g in gain_sets.items():
+        if g.n != base.n:
+            raise ParameterError(f"verify: gain set {name!r} has {g.n} joints, the scenario's plant {base.n}")
+    work = _Work(scenario=dataclasses.replace(base, gains=next(iter(gain_sets.values()))), gain_sets=gain_sets,
+                 cache_dir=cache_dir, with_relaxed=with_relaxed)
+    chosen = [st for st in STAGES if st.name in only or any(st.name in o.needs for o in STAGES if o.name in only)]
+    progress = Stages(reporter, "verify stages", len(chosen))
+    done: dict = {}
+    finished: list[str] = []
+    failure = None
+    for st in chosen:
+        progress.begin(st.text)
+        try:
+            done.update(st.run(work, done))
+        except RuntimeError as exc:      # SimulationError, a CasADi solver error: the stage is recorded as failed
+            failure = StageFailure(stage=st.name, kind=getattr(exc, "kind", type(exc).__name__),
+                                   message=str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+            break
+        finished.append(st.name)
+    progress.close()
+    return VerifyReport(scenario=work.scenario, stages=tuple(finished), failure=failure, **done)
 
 
 def run_design(scenario: ScenarioParams, start: DnismcoGains, *, drop: tuple[str, ...] = (),

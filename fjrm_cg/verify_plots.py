@@ -62,6 +62,8 @@ def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
         fig.tight_layout()
         paths.append(save_figure(fig, out / "poles.png"))
 
+    if report.inertia_actual is None:       # the conditions stage was not run
+        return paths
     sc = report.scenario if report.scenario is not None else ScenarioParams.section4()
     M = build_plant(sc.actual).M
     n = sc.n

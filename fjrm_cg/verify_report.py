@@ -36,6 +36,8 @@ def _join(values, fmt: str = ".3e") -> str:
 
 
 def _identities(report: VerifyReport) -> list:
+    if "identities" not in report.stages:
+        return []
     out = [Heading(text="1. Identities (CasADi Lie derivatives)"),
            table(("check", "equation", "method", "residual", "tolerance", "passed"),
                  [(r.name, r.equation, r.method, f"{r.residual:.2e}", f"{r.tolerance:g}", "yes" if r.passed else "NO")
@@ -89,6 +91,8 @@ def _lyapunov(report: VerifyReport, sc: ScenarioParams) -> list:
 
 
 def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
+    if "conditions" not in report.stages:
+        return []
     ia = report.inertia_actual
     out = [Heading(text="2. Gain conditions"),
            Paragraph(text=f"lambda_min(M) = {ia.lambda_min:.6g} kg m^2 (at {_angles(ia.q_at_min)}), lambda_max(M) = "
@@ -132,6 +136,8 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
 
 
 def _feasibility(report: VerifyReport) -> list:
+    if "feasibility" not in report.stages:
+        return []
     f, ia = report.feasibility, report.inertia_actual
     out = [Heading(text="3. Feasibility (CasADi nlpsol with IPOPT)"),
            Paragraph(text="Search over uniform diagonal gains K1, K2, k1, k2, Ko, Lambda, zeta1, zeta2, Gamma_C, "
@@ -168,6 +174,8 @@ def _feasibility(report: VerifyReport) -> list:
 
 
 def _linear(report: VerifyReport, figures: list[str]) -> list:
+    if "analysis" not in report.stages:
+        return [Paragraph(text="Figures: " + ", ".join(figures))] if figures else []
     return [Heading(text="4. Linear analysis (python-control)"),
             Paragraph(text="ISS error polynomial s^2 + k1 s + k2:"),
             table(("k1", "k2", "roots", "damping", "natural frequency [rad/s]"),
@@ -186,14 +194,22 @@ def _linear(report: VerifyReport, figures: list[str]) -> list:
             Paragraph(text="Figures: " + ", ".join(figures))]
 
 
+def _stages_paragraph(report: VerifyReport) -> Paragraph:
+    text = f"Stages finished: {', '.join(report.stages) or 'none'}."
+    if report.failure is not None:
+        f = report.failure
+        text += f" **The {f.stage} stage failed** ({f.kind}): {f.message}; the stages after it were not run."
+    return Paragraph(text=text)
+
+
 def verify_document(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figures: list[str]) -> Document:
     """The report's content: identities and wrong laws, the theorem along the runs, the gain
     conditions, feasibility, the linear analysis (``figures``: the plot file names)."""
     sc = report.scenario if report.scenario is not None else ScenarioParams.section4()
     intro = Paragraph(text=f"Scenario \"{sc.name}\", {sc.n} links; the conditions are evaluated on its actual plant. "
                            f"Identities use the gain set \"{next(iter(gain_sets))}\".")
-    blocks = [intro, *_identities(report), *_lyapunov(report, sc), *_conditions(report, sc), *_feasibility(report),
-              *_linear(report, figures)]
+    blocks = [intro, _stages_paragraph(report), *_identities(report), *_lyapunov(report, sc),
+              *_conditions(report, sc), *_feasibility(report), *_linear(report, figures)]
     return Document(title="fjrm-cg verification report", blocks=tuple(blocks))
 
 
@@ -205,7 +221,8 @@ def verify_json(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figure
                  "nonfinite_samples": r.nonfinite,
                  "at_half": {n: float(r.terms[n][int(np.argmax(r.t >= r.t[-1] / 2))]) for n in TERM_NAMES}
                  if r.status == "ok" else {}} for r in report.lyapunov]
-    return jsonable({"passed": report.identities_passed, "identities": report.identities,
+    return jsonable({"passed": report.identities_passed and report.failure is None, "stages": report.stages,
+                     "failure": report.failure, "identities": report.identities,
                      "identities_passed": report.identities_passed, "mutation_table": report.mutation_table,
                      "inertia_actual": report.inertia_actual, "inertia_nominal": report.inertia_nominal,
                      "conditions": report.conditions, "conditions_passed": report.conditions_passed,

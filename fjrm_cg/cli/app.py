@@ -16,6 +16,7 @@ from symbolic import ParameterError
 from ..controllers import UnknownControllerError
 from ..progress import make_reporter
 from ..rundir import RunFolder
+from ..sim_errors import divergence_hint
 from ..simulate import SimulationError
 from .context import Context
 from .registry import command_entry
@@ -75,7 +76,7 @@ def run_command(args: argparse.Namespace, argv: Sequence[str]) -> int:
         print(f"fjrm-cg: code generation failed: {str(exc).splitlines()[0]}", file=sys.stderr)
         return EXIT_FAILED
     except SimulationError as exc:      # a run inside a check (crosscheck's continuous run) failed
-        print(f"fjrm-cg: run failed: {exc}", file=sys.stderr)
+        print(f"fjrm-cg: run failed: {exc}{divergence_hint(exc.kind)}", file=sys.stderr)
         return EXIT_RUN_FAILED
     except OSError as exc:      # a disk full, a folder gone mid-run: the previous run stays
         where = f" ({exc.filename})" if exc.filename else ""

@@ -9,6 +9,7 @@ from pathlib import Path
 from ..controllers import build_controller, stops_at_constraint
 from ..figures import plot_paper_figures
 from ..outputs import write_failure_json, write_metrics_json, write_trajectory_csv
+from ..sim_errors import divergence_hint
 from ..simulate import SimulationError, Simulator
 from .context import Context, add_scenario_options, controller_name, load_scenario
 from .parser import add_out
@@ -38,7 +39,8 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     except SimulationError as exc:
         write_failure_json(exc, scenario_name=scenario.name, controller=controller.name, links=scenario.n,
                            path=out / "metrics.json", T=scenario.T, dt=scenario.dt, command="simulate")
-        print(f"fjrm-cg: run failed: {exc} (recorded in {ctx.shown(out / 'metrics.json')})", file=sys.stderr)
+        print(f"fjrm-cg: run failed: {exc}{divergence_hint(exc.kind)} (recorded in {ctx.shown(out / 'metrics.json')})",
+              file=sys.stderr)
         return EXIT_RUN_FAILED
     write_trajectory_csv(result, out / "trajectory.csv")
     write_metrics_json(result, out / "metrics.json")

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from symbolic import ParameterError, paper_gain_sets
@@ -13,12 +14,13 @@ from ..outputs import write_json_atomic, write_text_atomic
 from ..render_html import to_html
 from ..render_json import jsonable
 from ..render_md import to_markdown
-from ..verify import DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
+from ..sim_errors import divergence_hint
+from ..verify import STAGE_NAMES, DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
 from ..verify_plots import verify_plots
 from ..verify_report import verify_document, verify_json
 from .context import Context, add_scenario_options, load_scenario
 from .parser import add_out
-from .status import EXIT_FAILED, EXIT_OK
+from .status import EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED
 
 RUN_FOLDER = True
 
@@ -36,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "margin of the evaluable conditions, then simulate them (docs/verification.md)")
     p.add_argument("--drop", action="append", default=[], metavar="KEY",
                    help="with --design: leave condition KEY out (repeatable), e.g. --drop 71.1")
+    p.add_argument("--only", default=None, metavar="STAGES",
+                   help=f"run only these stages, a comma list of {', '.join(STAGE_NAMES)} (a stage another needs "
+                        "runs too); e.g. --only conditions gives the condition table in seconds")
 
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
@@ -43,6 +48,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         return _design(args, ctx)
     if args.drop:
         raise ParameterError("--drop: only with --design")
+    only = STAGE_NAMES if args.only is None else tuple(v.strip() for v in args.only.split(",") if v.strip())
     scenario = load_scenario(args) if args.scenario is not None else None
     n = scenario.n if scenario is not None else 2
     if args.params is not None:
@@ -51,7 +57,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         gain_sets = {f"{scenario.name} ({args.scenario.name})": scenario.gains}
     else:
         gain_sets = {s.label: s.gains for s in paper_gain_sets()}
-    report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache, reporter=ctx.reporter)
+    report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache, reporter=ctx.reporter, only=only)
     figures = verify_plots(report, next(iter(gain_sets.values())), ctx.out)
     names = [p.name for p in figures]
     doc = verify_document(report, gain_sets, names)
@@ -60,6 +66,11 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     page = write_text_atomic(ctx.out / "report.html", to_html(doc, figures))
     _print_report(report)
     print(f"wrote {ctx.shown(md)}, {ctx.shown(js)}, {ctx.shown(page)} and {len(figures)} plots")
+    if report.failure is not None:
+        f = report.failure
+        print(f"fjrm-cg: verify: the {f.stage} stage failed: {f.message}{divergence_hint(f.kind)}; the report holds "
+              f"the stages finished before it ({', '.join(report.stages) or 'none'})", file=sys.stderr)
+        return EXIT_RUN_FAILED
     if not report.identities_passed:
         return EXIT_FAILED
     if args.strict and not report.conditions_passed:
@@ -72,8 +83,9 @@ def _print_report(report: VerifyReport) -> None:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name} {r.equation}: residual {r.residual:.2e} "
               f"(tol {r.tolerance:g})")
     ia = report.inertia_actual
-    print(f"lambda(M) over all q, actual plant: min {ia.lambda_min:.6g}, max {ia.lambda_max:.6g} kg m^2 "
-          f"({ia.method})")
+    if ia is not None:
+        print(f"lambda(M) over all q, actual plant: min {ia.lambda_min:.6g}, max {ia.lambda_max:.6g} kg m^2 "
+              f"({ia.method})")
     for name, rows in report.conditions.items():
         distinct = [r for r in rows if r.duplicate_of is None]     # the same inequality counted once
         bad = [r.key for r in distinct if r.passed is False]
@@ -91,12 +103,13 @@ def _print_report(report: VerifyReport) -> None:
             where = f", joint {r.entry}" if r.entry else ""
             used = f", uses {' and '.join(r.extremes)}" if r.extremes else ""
             print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} margin {r.margin:.4g}{where}{used}")
-    print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
+    if report.feasibility is not None:
+        print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
 
 
 def _tracking_text(tr: Tracking) -> str:
     if not tr.ok:
-        return f"{tr.status}: {tr.error}"
+        return f"{tr.status}: {tr.error}{divergence_hint(tr.status)}"
     return (", ".join(f"{v:.3e}" for v in tr.tail_max_abs_e) + " rad tail max|e|, max|tau| "
             + ", ".join(f"{v:.3e}" for v in tr.max_abs_tau) + " N m")
 

@@ -3,12 +3,13 @@ linear analysis, the TOML parameter file and the verify command."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import pytest
 
-from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, main
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED, main
 from fjrm_cg.verify import MUTATIONS, load_gains_toml
 from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco
 from symbolic import paper_gain_sets
@@ -237,3 +238,49 @@ def test_reading_sensitivity_names_what_the_display_reading_changes(section4):
     assert r65.feasible_same_display == (True, False) and r65.feasible_without_71_1 == (True, False)
     assert any("every condition but 71.1" in c for c in r65.changes)
     assert rows["71.1"].changes == []
+
+
+def _light_arm(path):
+    """The issue-22 user's light 2-DOF arm with the paper's gains, which diverge on it at t = 0.2 ms."""
+    import math
+    from fjrm_cg.scenario_file import scenario_text
+    from symbolic import DisturbanceParams, InitialState, PlantParams, ReferenceParams
+    from symbolic.params import SinusoidTerm
+    nom = PlantParams(lengths=(0.343, 0.267), masses=(0.4, 0.15), link_inertias=(0.01, 0.004), stiffness=(9.0, 4.0),
+                      motor_inertias=(0.002, 0.0008), gravity=0.0, friction=0.02)
+    ref = ReferenceParams(terms=((SinusoidTerm(amplitude=0.5, frequency=math.pi),),) * 2)
+    dist = DisturbanceParams(terms=((SinusoidTerm(amplitude=0.01, frequency=1.0),),
+                                    (SinusoidTerm(amplitude=0.005, frequency=2.0, phase=math.pi / 2),)))
+    sc = dataclasses.replace(ScenarioParams.section4(), name="light-arm", nominal=nom,
+                             actual=nom.scaled(mass_factor=1.1, inertia_factor=1.1), reference=ref, disturbance=dist,
+                             initial=InitialState(q=(0.01, 0.01), dq=(0.0, 0.0), qm=(0.01, 0.01), dqm=(0.0, 0.0)))
+    path.write_text(scenario_text(sc))
+    return path
+
+
+def test_only_conditions_gives_the_table_alone(tmp_path, capsys):
+    out = tmp_path / "v"
+    assert main(["verify", "--only", "conditions", "--out", str(out), "--quiet"]) == EXIT_OK
+    data = json.loads((out / "report.json").read_text())
+    assert data["stages"] == ["conditions"] and data["failure"] is None and data["identities"] == []
+    assert len(next(iter(data["conditions"].values()))) == 17
+    md = (out / "report.md").read_text()
+    assert "## 2. Gain conditions" in md and "## 1. Identities" not in md
+    assert main(["verify", "--only", "bogus", "--out", str(tmp_path / "w")]) == EXIT_BAD_INPUT
+    assert "--only bogus: not a stage; allowed: identities, conditions, feasibility, analysis" in capsys.readouterr().err
+
+
+def test_a_failing_stage_keeps_the_stages_finished_before_it(tmp_path, cache_dir, capsys):
+    """issue 22: verify on a plant the gains do not fit wrote nothing; now the report holds the
+    finished stages, names the failed one, and the message says what to try."""
+    scenario = _light_arm(tmp_path / "arm.toml")
+    out = tmp_path / "v"
+    rc = main(["verify", "--scenario", str(scenario), "--only", "conditions,analysis", "--out", str(out),
+               "--cache", str(cache_dir), "--quiet"])
+    assert rc == EXIT_RUN_FAILED
+    data = json.loads((out / "report.json").read_text())
+    assert data["stages"] == ["conditions"] and data["failure"]["stage"] == "analysis"
+    assert data["failure"]["kind"] == "non-finite" and data["passed"] is False
+    assert "**The analysis stage failed** (non-finite)" in (out / "report.md").read_text()
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the gains may not fit this plant" in err, err
