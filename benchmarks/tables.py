@@ -9,7 +9,7 @@ A block in ``README.md`` or ``docs/*.md`` between ``<!-- bench:KEY -->`` and
 ``<!-- /bench:KEY -->`` is what :data:`RENDERERS` [KEY] makes of the benchmark's results
 file, which ``python benchmarks/bench_<name>.py --record`` writes; each table ends with the
 command, date, machine and commit of the run (docs/performance.md "How these tables are
-made").  tests/test_bench_tables.py runs the check, so a typed number cannot stay.
+made").  tests/benchmarks/test_bench_tables.py runs the check, so a typed number cannot stay.
 """
 
 from __future__ import annotations

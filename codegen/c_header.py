@@ -66,7 +66,7 @@ def stack_bytes(spec: ModuleSpec) -> int:
     of the API (``step`` -> ``prepare`` -> parameter check -> kernel, ``step`` ->
     ``step_prepared`` -> kernel, ``init`` -> parameter check or kernel): each API frame's
     arrays (the kernels' work arrays, buffers) plus 64 bytes, and each kernel's frame, whose
-    SX work variables are locals (one real each) plus 128 bytes.  tests/test_cross.py checks
+    SX work variables are locals (one real each) plus 128 bytes.  tests/codegen/test_cross.py checks
     it against the frames gcc reports (-fstack-usage)."""
     init_k, prepare_k, stepp_k, pcheck_k = spec.kernels
     size = spec.rt.dtype(0).itemsize

@@ -13,7 +13,7 @@ import pytest
 from fjrm_cg.cli import EXIT_OK, main
 from fjrm_cg.scenario_file import read_scenario
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 EXAMPLES = REPO / "examples"
 
 
