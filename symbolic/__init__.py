@@ -17,6 +17,8 @@ from .errors import ParameterError, UnknownControllerError
 from .params import (SAMPLE_TIME, TERMS, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
                      ReferenceParams, ScenarioParams, SinusoidTerm, TsmdoGains, paper_gain_sets)
 from .plant import PlantModel, build_plant, build_plant_ode_uncertain, split_state
+from .rigid_body import (JOINT_TYPES, STANDARD_GRAVITY, Body, JointLimits, KinematicTree, PlanarChain, RigidBodyModel,
+                         UrdfModel, forward_dynamics, solve_spd)
 from .registry import BASELINES, CONTROLLER_NAMES, CONTROLLERS, ControllerEntry, canonical_name, controller_entry
 from .signals import (build_disturbance, build_disturbance_uncertain, build_reference,
                       disturbance_amplitudes)
@@ -37,4 +39,6 @@ __all__ = [
     "build_plant_rk4", "closed_loop_field", "closed_loop_size",
     "BASELINES", "CONTROLLER_NAMES", "CONTROLLERS", "ControllerEntry",
     "UnknownControllerError", "canonical_name", "controller_entry",
+    "RigidBodyModel", "PlanarChain", "UrdfModel", "KinematicTree", "Body", "JointLimits", "JOINT_TYPES",
+    "STANDARD_GRAVITY", "solve_spd", "forward_dynamics",
 ]

@@ -16,6 +16,8 @@ import casadi as ca
 
 from .declare import RecordSymbols, declarations
 from .params import PlantParams
+# the planar chain's M, C and U are the rigid-body model's (symbolic/rigid_body.py), re-exported here
+from .rigid_body import coriolis_matrix_expr, mass_matrix_expr, potential_expr
 
 __all__ = ["PlantModel", "build_plant", "build_plant_ode_uncertain", "split_state", "mass_matrix_expr", "coriolis_matrix_expr",
            "potential_expr"]
@@ -24,56 +26,6 @@ __all__ = ["PlantModel", "build_plant", "build_plant_ode_uncertain", "split_stat
 def split_state(y: ca.SX, n: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     """Split y = [q; dq; qm; dqm] (4n,) into its four n-blocks."""
     return y[0:n], y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
-
-
-def _tip_positions(p: PlantParams, q: ca.SX) -> list[ca.SX]:
-    """Cartesian tip position [x_k; y_k] of each link, angles measured from the horizontal."""
-    out = []
-    x = ca.SX(0)
-    yv = ca.SX(0)
-    phi = ca.SX(0)
-    for k in range(p.n):
-        phi = phi + q[k]
-        x = x + p.lengths[k] * ca.cos(phi)
-        yv = yv + p.lengths[k] * ca.sin(phi)
-        out.append(ca.vertcat(x, yv))
-    return out
-
-
-def mass_matrix_expr(p: PlantParams, q: ca.SX) -> ca.SX:
-    """Inertia matrix M(q) (n, n) of eq. (1): sum_k m_k J_k^T J_k + diag(J) [kg m^2].
-
-    ``p`` may hold numbers (a PlantParams) or CasADi expressions (runtime parameters).
-    """
-    M = ca.SX(ca.diag(ca.vertcat(*[p.link_inertias[k] for k in range(p.n)])))
-    for k, pos in enumerate(_tip_positions(p, q)):
-        Jk = ca.jacobian(pos, q)
-        M = M + p.masses[k] * ca.mtimes(Jk.T, Jk)
-    return M
-
-
-def coriolis_matrix_expr(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
-    """C(q, dq) (n, n) from the Christoffel symbols of the first kind of M.
-
-    C_kj = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) dq_i, so that
-    dM/dt - 2C is skew-symmetric (used by the Lyapunov steps (19) and (58)).
-    """
-    n = q.shape[0]
-    dM = [ca.jacobian(M[:, :], q[i]) for i in range(n)]   # dM/dq_i as (n, n)
-    dM = [ca.reshape(d, n, n) for d in dM]
-    C = ca.SX(n, n)
-    for k in range(n):
-        for j in range(n):
-            c = ca.SX(0)
-            for i in range(n):
-                c = c + 0.5 * (dM[i][k, j] + dM[j][k, i] - dM[k][i, j]) * dq[i]
-            C[k, j] = c
-    return C
-
-
-def potential_expr(p: PlantParams, q: ca.SX) -> ca.SX:
-    """Gravitational potential U(q) = sum_k m_k g y_k [J]."""
-    return sum(p.masses[k] * p.gravity * pos[1] for k, pos in enumerate(_tip_positions(p, q)))
 
 
 @dataclass(frozen=True)
