@@ -6,12 +6,15 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+import pytest
+
 README = Path(__file__).resolve().parents[1] / "README.md"
 DOCS = README.parent / "docs"
 #: The README keeps the commands, the findings, the layout and links (issue 15).
 README_MAX_CHARS = 12_000
 
 
+@pytest.mark.slow
 def test_manual_python_example_runs(capsys):
     blocks = re.findall(r"```python\n(.*?)```", (DOCS / "getting-started.md").read_text(), flags=re.DOTALL)
     assert len(blocks) == 1

@@ -20,6 +20,7 @@ from symbolic import ParameterError
 CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.h", "fjrm_dnismco_kernels.h")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("baked", [False, True], ids=["runtime", "baked"])
 def test_committed_module_matches_fresh_generation(dnismco, section4, committed_module_dir, baked):
     folder = committed_module_dir.parent / ("dnismco_baked" if baked else "dnismco")
@@ -82,6 +83,7 @@ def test_hygiene_patterns_can_fail():
     assert not _STATIC_DATA.search("static const double table[2] = {1, 2};\n")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("opt", ["-O2", "-O3"])
 def test_module_compiles_with_strict_flags(committed_module_dir, tmp_path, opt):
     lib = build_module(committed_module_dir, tmp_path / "lib.so", prefix="fjrm_dnismco",
@@ -115,10 +117,12 @@ def _point(dnismco, section4):
     return y0, p
 
 
+@pytest.mark.slow
 def test_ctypes_defaults_match_python(module_build, dnismco):
     np.testing.assert_array_equal(module_build.module.default_params(), dnismco.parametric.defaults_array())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("where", ["t", "q", "dqm", "xi", "p"])
 @pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
 def test_nonfinite_input_is_rejected_and_leaves_state(module_build, dnismco, section4, where, value):
@@ -218,6 +222,7 @@ def test_casadi_external_loads_the_kernels(module_build, dnismco, section4):
     np.testing.assert_array_equal(np.asarray(xs_next).ravel(), xn)
 
 
+@pytest.mark.slow
 def test_sanitizers_find_nothing_in_100000_random_inputs(committed_module_dir, dnismco, section4, tmp_path):
     """AddressSanitizer + UndefinedBehaviorSanitizer over 100,000 seeded inputs (NaN, Inf, huge)."""
     spec = controller_module_spec(dnismco, section4)
@@ -262,6 +267,7 @@ def test_compile_error_leaves_nothing(tmp_path):
     assert list(tmp_path.iterdir()) == [src]
 
 
+@pytest.mark.slow
 def test_a_scenario_name_cannot_break_the_c_comment(tmp_path, capsys):
     """The scenario's name goes into the header's first comment: '*/', trigraphs and non-ASCII
     text are made safe, so the module still builds (also with make -R, no built-in CC)."""

@@ -19,6 +19,7 @@ def fresh_modules(dnismco, section4, tmp_path_factory):
     return {real: generate_controller_module(dnismco, section4, root / real, real=real) for real in ("double", "float")}
 
 
+@pytest.mark.slow
 @needs_zig
 @pytest.mark.parametrize("real", ["double", "float"])
 @pytest.mark.parametrize("target", list(TARGETS))
@@ -53,6 +54,7 @@ def test_committed_manifests_record_every_target(committed_module_dir):
         assert m["libm"] and all(name.endswith("f") for name in m["libm"]) == (m["real"] == "float")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("real", ["double", "float"])
 @pytest.mark.parametrize("baked", [False, True], ids=["runtime", "baked"])
 def test_header_stack_bound_covers_the_frames_gcc_reports(dnismco, section4, tmp_path, real, baked):

@@ -21,6 +21,7 @@ RBF_RTOL = 1e-12
 SEED = 1010
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dim, nodes, span, b", [(4, 11, (-0.3, 0.3), 10.0), (2, 11, (-0.3, 0.3), 10.0),
                                                  (12, 7, (-1.0, 2.0), 0.8), (4, 10, (-0.3, 0.3), 0.09)],
                          ids=["section4-C", "section4-G", "six-link-wide", "near-limit-even-nodes"])
@@ -66,6 +67,7 @@ def test_prepare_split_is_bit_identical_in_casadi(dnismco, section4):
             assert np.array_equal(a, b)
 
 
+@pytest.mark.slow
 def test_c_prepared_step_and_step_agree_bit_for_bit(module_build, dnismco, section4):
     from fjrm_cg.crosscheck import random_points
     m = module_build.module
@@ -75,6 +77,7 @@ def test_c_prepared_step_and_step_agree_bit_for_bit(module_build, dnismco, secti
         assert np.array_equal(u1, u2) and np.array_equal(x1, x2)
 
 
+@pytest.mark.slow
 def test_prepare_rejects_bad_parameters_and_writes_nothing(module_build):
     m = module_build.module
     p = m.default_params()
@@ -99,6 +102,7 @@ def test_param_index_finds_every_block_and_only_those(module_build, dnismco):
     assert m.param_index("K1") != m.param_index("k1")
 
 
+@pytest.mark.slow
 def test_baked_module_equals_runtime_module_at_defaults(dnismco, section4, module_build, tmp_path):
     from fjrm_cg.cmodule import build_controller_module, generate_controller_module
     from fjrm_cg.crosscheck import random_points

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import re
 
+import pytest
 
 from fjrm_cg.float_study import FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_TAU_BOUND, float_closed_loop, float_pointwise
 
@@ -20,6 +21,7 @@ def test_float_module_is_float_throughout(committed_module_dir):
     assert "-Wdouble-promotion" in (folder / "Makefile").read_text()
 
 
+@pytest.mark.slow
 def test_float_and_double_modules_link_into_one_program(dnismco, section4, tmp_path):
     import subprocess
     from codegen.spec import MODULE_FLAGS
@@ -38,6 +40,7 @@ def test_float_and_double_modules_link_into_one_program(dnismco, section4, tmp_p
     assert subprocess.run([str(exe)]).returncode == 0
 
 
+@pytest.mark.slow
 def test_float_pointwise_drift_within_stated_bounds(dnismco, section4, tmp_path):
     r = float_pointwise(dnismco, section4, tmp_path, count=10_000)
     assert r.statuses_differ == 0
@@ -45,6 +48,7 @@ def test_float_pointwise_drift_within_stated_bounds(dnismco, section4, tmp_path)
     assert r.tau_max > 0          # float is not double: the comparison can see a difference
 
 
+@pytest.mark.slow
 def test_float_closed_loop_tracks_like_double(section4, tmp_path):
     loop = float_closed_loop("dnismco", section4, 1e-4, tmp_path)
     assert loop.float_status == 0 and loop.passed, loop

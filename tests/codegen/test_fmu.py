@@ -24,10 +24,12 @@ def cosim(fmus, dnismco, section4, cache_dir):
     return cosim_against_sampled(fmus, dnismco, section4, cache_dir=cache_dir)
 
 
+@pytest.mark.slow
 def test_fmpy_validation_is_clean(fmus):
     assert validate(fmus.controller) == [] and validate(fmus.plant) == []
 
 
+@pytest.mark.slow
 def test_model_description_names_every_parameter_with_unit_and_default(fmus, dnismco, section4):
     md = fmpy.read_model_description(str(fmus.controller))
     par = dnismco.parametric
@@ -46,6 +48,7 @@ def test_model_description_names_every_parameter_with_unit_and_default(fmus, dni
     assert {v.name for v in md.outputs[0].dependencies} >= {"q[1]", "dqm[2]"}   # direct feedthrough
 
 
+@pytest.mark.slow
 def test_controller_fmu_replays_measurements_bit_identically_to_the_c_api(fmus, cosim, dnismco, section4,
                                                                             tmp_path):
     co, _, _ = cosim
@@ -53,6 +56,7 @@ def test_controller_fmu_replays_measurements_bit_identically_to_the_c_api(fmus, 
     assert np.array_equal(tau_f, tau_c)
 
 
+@pytest.mark.slow
 def test_two_fmus_track_like_the_sampled_data_run(cosim):
     _, co_tail, ref_tail = cosim
     for a, b in zip(co_tail, ref_tail):
@@ -90,6 +94,7 @@ def test_fixed_parameters_cannot_change_while_stepping(fmus):
         f.close()
 
 
+@pytest.mark.slow
 def test_export_is_byte_identical(fmus, dnismco, section4, tmp_path):
     again = export_fmus(dnismco, section4, tmp_path)
     assert again.controller.read_bytes() == fmus.controller.read_bytes()

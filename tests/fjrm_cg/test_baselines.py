@@ -15,6 +15,7 @@ from fjrm_cg.sweep import sample_scenarios
 from symbolic import ParameterError, ScenarioParams
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", BASELINES)
 def test_baseline_tracks_section4(name, section4, cache_dir):
     m = Simulator(section4, build_controller(name, section4), cache_dir=cache_dir).run(
@@ -24,6 +25,7 @@ def test_baseline_tracks_section4(name, section4, cache_dir):
     assert max(m.tail_max_abs_e) < 1e-3 < max(m.max_abs_e)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", BASELINES)
 def test_baseline_c_code_generates_and_cross_checks(name, section4, tmp_path):
     controller = build_controller(name, section4)
@@ -64,6 +66,7 @@ def test_sweep_samples_are_seeded_and_within_bounds():
         sample_scenarios(0, seed=1)
 
 
+@pytest.mark.slow
 def test_sweep_cli_short(tmp_path, cache_dir):
     out = tmp_path / "sw"
     assert main(["sweep", "--controller", "dnismco,dsc", "--n", "2", "--seed", "5", "--T", "0.5",

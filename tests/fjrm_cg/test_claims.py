@@ -21,6 +21,7 @@ def study(tmp_path_factory, cache_dir):
     return json.loads((out / "claims_windows.json").read_text())
 
 
+@pytest.mark.slow
 def test_every_claim_has_a_verdict_per_window_and_a_plant_count(study):
     assert len(study["columns"]) == 3 and study["n_plants"] == 2
     for c in study["claims"]:
@@ -29,6 +30,7 @@ def test_every_claim_has_a_verdict_per_window_and_a_plant_count(study):
         assert c["robustness"] in ("robust", "depends on the window", "depends on the plant", "not measurable")
 
 
+@pytest.mark.slow
 def test_the_iss_headline_depends_on_the_window(study):
     """The 13x of the paper's window shrinks later: the slow ISS mode (-0.58 1/s) decays."""
     c = next(c for c in study["claims"] if c["claim"] == "ISS gives lower steady-state position errors than LSS")
@@ -36,6 +38,7 @@ def test_the_iss_headline_depends_on_the_window(study):
     assert ratios[0] < 0.1 and ratios[2] > 3 * ratios[0]
 
 
+@pytest.mark.slow
 def test_window_metrics_of_the_paper_window_match_the_run_metrics(section4_run):
     from fjrm_cg.metrics import run_metrics
     w = window_metrics(section4_run, 5.0, 10.0)

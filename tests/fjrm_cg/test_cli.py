@@ -17,6 +17,7 @@ def _header(n):
     return cols
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("links", [2, 3])
 def test_simulate_writes_all_outputs(tmp_path, cache_dir, links):
     out = tmp_path / "run"
@@ -40,6 +41,7 @@ def test_simulate_writes_all_outputs(tmp_path, cache_dir, links):
     assert all((out / f).stat().st_size > 10_000 for f in figures)
 
 
+@pytest.mark.slow
 def test_failed_run_writes_no_success(tmp_path, cache_dir, capsys):
     out = tmp_path / "run"
     rc = main(["simulate", "--T", "1", "--dt", "1e-3", "--out", str(out), "--cache", str(cache_dir)])
@@ -101,6 +103,7 @@ def test_every_help_works(command, flag, capsys):
     assert "usage: fjrm-cg" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("quiet", [False, True])
 def test_long_commands_report_progress_unless_quiet(quiet, tmp_path, cache_dir, capsys):
     args = ["sweep", "--n", "2", "--seed", "1", "--T", "0.05", "--out", str(tmp_path / "s"), "--cache", str(cache_dir)]

@@ -26,6 +26,7 @@ def closed_loop(dnismco, section4, module_build):
     return closed_loop_checks(dnismco, section4, module_build)
 
 
+@pytest.mark.slow
 def test_pointwise_10000_points_agree(pointwise):
     assert len(pointwise) == 4
     for r in pointwise:
@@ -33,6 +34,7 @@ def test_pointwise_10000_points_agree(pointwise):
         assert "10000 seeded random" in r.method
 
 
+@pytest.mark.slow
 def test_closed_loop_and_demo_agree(closed_loop):
     names = [r.name for r in closed_loop]
     assert names == ["closed loop q: C API vs CasADi step", "closed loop qm: C API vs CasADi step",
@@ -43,6 +45,7 @@ def test_closed_loop_and_demo_agree(closed_loop):
         assert r.passed and r.max_rel <= LOOP_RTOL, r
 
 
+@pytest.mark.slow
 def test_sampled_at_1e4_within_10_percent_of_continuous(dnismco, section4, cache_dir):
     r = sampled_vs_continuous_check(dnismco, section4, cache_dir=cache_dir)
     assert r.passed, r
@@ -77,6 +80,7 @@ def test_random_points_are_inside_the_operating_region(dnismco, section4):
         assert np.all(p[par.params.slice("zeta1")] > 0)
 
 
+@pytest.mark.slow
 def test_crosscheck_cli_writes_records(tmp_path, cache_dir, capsys):
     out = tmp_path / "xc"
     rc = main(["crosscheck", "--out", str(out), "--count", "200", "--T", "1", "--cache", str(cache_dir)])
@@ -89,6 +93,7 @@ def test_crosscheck_cli_writes_records(tmp_path, cache_dir, capsys):
     assert "PASS  pointwise torque" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_crosscheck_of_the_module_a_user_ships(tmp_path, cache_dir, capsys):
     """--module DIR: the shipped folder is compared byte for byte with the generation the checks
     run; an edited module fails before any check, and crosscheck.json records which module."""
@@ -113,6 +118,7 @@ def test_crosscheck_of_the_module_a_user_ships(tmp_path, cache_dir, capsys):
     assert "prefix 'fjrm_dsc', not 'fjrm_dnismco'; name its controller with --controller" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_codegen_check_cli(tmp_path, capsys):
     assert main(["codegen", "--check"]) == EXIT_OK
     out = tmp_path / "gen"

@@ -34,6 +34,7 @@ def _no_leftovers(parent: Path) -> None:
     assert not [p.name for p in parent.iterdir() if ".partial-" in p.name or ".old-" in p.name]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("damage", ["truncate", "empty", "garbage"])
 def test_damaged_cached_library_is_rebuilt(damage, tmp_path, capsys):
     cache, out = tmp_path / "cache", tmp_path / "A"
@@ -49,6 +50,7 @@ def test_damaged_cached_library_is_rebuilt(damage, tmp_path, capsys):
     _consistent(out)
 
 
+@pytest.mark.slow
 def test_unusable_cache_falls_back_to_a_private_one(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")
@@ -57,6 +59,7 @@ def test_unusable_cache_falls_back_to_a_private_one(tmp_path, capsys):
     assert "is unusable" in err and "private temporary cache" in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_stale_tmp_files_are_removed(tmp_path):
     cache = tmp_path / "cache"
     cache.mkdir()
@@ -85,6 +88,7 @@ def test_unusable_out_exits_2_at_once(command, kind, tmp_path, capsys):
     assert blocker.read_text() == "x"
 
 
+@pytest.mark.slow
 def test_failed_run_folder_holds_only_the_failure(tmp_path, capsys, cache_dir):
     out = tmp_path / "A"
     assert main(["simulate", "--T", "0.05", "--cache", str(cache_dir), "--out", str(out)]) == EXIT_OK
@@ -98,6 +102,7 @@ def test_failed_run_folder_holds_only_the_failure(tmp_path, capsys, cache_dir):
     assert _consistent(out)["status"] == "run failed"
 
 
+@pytest.mark.slow
 def test_a_failure_at_every_file_replacement_leaves_a_whole_run(tmp_path, cache_dir, monkeypatch, capsys):
     """Make the k-th os.replace of a run fail, for every k: --out then holds the previous
     whole run, or (when the failure comes after the swap) the new one, never a mix."""
@@ -183,6 +188,7 @@ def _start_reproduce(tmp_path: Path, cache_dir: Path) -> tuple[subprocess.Popen,
     return proc, out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL])
 def test_reproduce_interrupted_leaves_no_orphan_and_no_partial_folder(sig, tmp_path, cache_dir):
     proc, out = _start_reproduce(tmp_path, cache_dir)
@@ -204,6 +210,7 @@ def test_pool_never_has_more_workers_than_tasks():
     assert worker_count(11, 1500) == 11 and worker_count(3) <= 3 and worker_count(0) == 1
 
 
+@pytest.mark.slow
 def test_files_added_to_a_previous_run_are_never_deleted(tmp_path, capsys):
     """A run replaces a previous run's folder whole: not when the user has put files of their
     own in it (found by the new trial: they were deleted without a word)."""
@@ -256,6 +263,7 @@ def test_malformed_scheduler_address_is_exit_2(tmp_path, capsys):
     assert "not a scheduler address" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_second_writer_into_the_same_out_is_refused_at_once(tmp_path, cache_dir):
     """Two commands into one --out: the second exits 2 with one line (the lock beside the
     folder), the first finishes and its files stay (issue 20; before, both said they wrote)."""
@@ -278,6 +286,7 @@ _OURS = ("fjrm_cg", "symbolic", "codegen", "verification")
 _ENTRY = "import sys; from fjrm_cg.cli import main; sys.exit(main())"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("delay", [0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0])
 def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(delay, tmp_path):
     """SIGINT while the interpreter, the libraries or the run load, or while it runs: one

@@ -21,6 +21,7 @@ from symbolic import ScenarioParams
 NLSYS_RTOL = 1e-9
 
 
+@pytest.mark.slow
 def test_nlsys_loop_reproduces_the_compiled_sampled_loop(cache_dir):
     control = pytest.importorskip("control")
     sc = ScenarioParams.section4(T=0.2)
@@ -47,6 +48,7 @@ def dask_client():
     cluster.close()
 
 
+@pytest.mark.slow
 def test_sweep_on_a_dask_cluster_equals_the_default_pool(dask_client, cache_dir):
     kwargs = dict(T=0.1, cache_dir=cache_dir)
     default = run_sweep(["dnismco", "lss"], 2, 7, **kwargs)
@@ -54,6 +56,7 @@ def test_sweep_on_a_dask_cluster_equals_the_default_pool(dask_client, cache_dir)
     assert on_dask == default
 
 
+@pytest.mark.slow
 def test_reproduce_on_a_dask_cluster_equals_the_default_pool(dask_client, cache_dir, tmp_path):
     run_reproduce(tmp_path / "a", T=0.1, cache_dir=cache_dir, crosscheck=False)
     run_reproduce(tmp_path / "b", T=0.1, cache_dir=cache_dir, crosscheck=False, executor=dask_client.get_executor())
@@ -61,6 +64,7 @@ def test_reproduce_on_a_dask_cluster_equals_the_default_pool(dask_client, cache_
     assert a == b and a["passed"] is True
 
 
+@pytest.mark.slow
 def test_sweep_cli_takes_a_scheduler_address(dask_client, cache_dir, tmp_path):
     out = tmp_path / "s"
     assert main(["sweep", "--n", "1", "--seed", "3", "--T", "0.05", "--scheduler", dask_client.scheduler.address,
@@ -79,6 +83,7 @@ def test_ray_executor_runs_a_sweep(cache_dir):
     assert rows == run_sweep(["dnismco"], 1, 3, T=0.05, cache_dir=cache_dir)
 
 
+@pytest.mark.slow
 def test_scheduler_that_does_not_answer_is_exit_2(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
     monkeypatch.setattr("fjrm_cg.executors.DASK_CONNECT_TIMEOUT", 1.0)

@@ -5,10 +5,13 @@ from __future__ import annotations
 import json
 from concurrent.futures import ProcessPoolExecutor
 
+import pytest
+
 from fjrm_cg.cli import EXIT_OK, main
 from fjrm_cg.reproduce import reproduce_specs, run_reproduce
 
 
+@pytest.mark.slow
 def test_reproduce_short_writes_everything(tmp_path, cache_dir, capsys):
     out = tmp_path / "rep"
     assert main(["reproduce", "--out", str(out), "--T", "0.5", "--cache", str(cache_dir)]) == EXIT_OK
@@ -62,6 +65,7 @@ def _check_report_html(out):
     assert page.rows == expected and page.tables == 4
 
 
+@pytest.mark.slow
 def test_reproduce_accepts_an_executor(tmp_path, cache_dir):
     with ProcessPoolExecutor(max_workers=1) as pool:
         info = run_reproduce(tmp_path / "r", T=0.2, executor=pool, cache_dir=cache_dir, crosscheck=False)

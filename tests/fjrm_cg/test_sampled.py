@@ -65,11 +65,13 @@ def test_foh_update_reproduces_a_ramp_exactly():
     assert abs((u_next - float(a0)) / zeta - v) > 0.1 * v
 
 
+@pytest.mark.slow
 def test_sampled_run_tracks_at_1e4(section4, dnismco, cache_dir):
     m = SampledDataSimulator(section4, dnismco, 1e-4, cache_dir=cache_dir).run().metrics
     assert m.constraint_held and max(m.tail_max_abs_e) <= 1e-4
 
 
+@pytest.mark.slow
 def test_deploy_study_short(tmp_path, cache_dir):
     sc = ScenarioParams.section4(T=0.5)
     rows = run_deploy_study(sc, Ts_grid=(1e-4, 2e-3), holds=("foh",), cache_dir=cache_dir)
@@ -100,6 +102,7 @@ def test_deploy_study_rejects_bad_arguments(kwargs, message):
         run_deploy_study(ScenarioParams.section4(T=0.1), **kwargs)
 
 
+@pytest.mark.slow
 def test_deploy_study_for_a_baseline(tmp_path, cache_dir):
     """DSC has no held-input variant: its study runs the FOH update alone."""
     sc = ScenarioParams.section4(T=0.3)

@@ -66,6 +66,7 @@ def test_examples_cover_2_3_4_and_6_links():
     assert read_scenario(REPO / "examples" / "section4.toml") == ScenarioParams.section4()
 
 
+@pytest.mark.slow
 def test_simulate_from_the_shown_file_is_byte_identical(tmp_path, cache_dir, capsys):
     assert main(["scenario", "--show", "section4"]) == EXIT_OK
     s4 = tmp_path / "s4.toml"

@@ -20,6 +20,7 @@ UNCERTAIN_RTOL = 1e-9
 DT_CONVERGENCE = 0.05
 
 
+@pytest.mark.slow
 def test_section4_run_tracks_within_bounds(section4_run):
     m = section4_run.metrics
     assert m.constraint_held
@@ -30,12 +31,14 @@ def test_section4_run_tracks_within_bounds(section4_run):
     assert all(0 < rms <= mx for rms, mx in zip(m.tail_rms_e, m.tail_max_abs_e))
 
 
+@pytest.mark.slow
 def test_halving_dt_changes_tail_error_little(section4_run, section4_run_half_dt):
     a = np.array(section4_run.metrics.tail_max_abs_e)
     b = np.array(section4_run_half_dt.metrics.tail_max_abs_e)
     assert np.all(np.abs(a - b) / b < DT_CONVERGENCE), (a, b)
 
 
+@pytest.mark.slow
 def test_recorded_rows_every_millisecond(section4_run):
     r = section4_run
     assert r.t.size == 10_001
@@ -46,6 +49,7 @@ def test_recorded_rows_every_millisecond(section4_run):
     np.testing.assert_allclose(r.qd[:, 0], 0.3 * np.sin(2 * r.t), atol=1e-15)
 
 
+@pytest.mark.slow
 def test_three_link_instance_simulates(three_link_run):
     m = three_link_run.metrics
     assert three_link_run.y.shape[1] == 12
@@ -53,6 +57,7 @@ def test_three_link_instance_simulates(three_link_run):
     assert len(m.tail_max_abs_e) == 3 and max(m.tail_max_abs_e) < 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stop_at_constraint, error, kind", [
     (True, ConstraintViolation, "constraint"),
     (False, Divergence, "non-finite"),
@@ -70,6 +75,7 @@ def test_unstable_run_stops_with_time_and_joint(cache_dir, stop_at_constraint, e
     assert f"joint {info.value.joint}" in str(info.value) or f"e_{info.value.joint}" in str(info.value)
 
 
+@pytest.mark.slow
 def test_uncertain_simulator_matches_compiled_in_plant(cache_dir):
     """Runtime plant and disturbance parameters give the same run as constants compiled in."""
     from fjrm_cg.sweep import sample_scenarios
@@ -88,6 +94,7 @@ def test_uncertain_simulator_matches_compiled_in_plant(cache_dir):
         Simulator(sc, ctrl, cache_dir=cache_dir, uncertain=True).library
 
 
+@pytest.mark.slow
 def test_batched_sweep_equals_the_per_run_path(cache_dir):
     """A batch rebinds one simulator to each sample's plant (issue 13): the same rows as a
     simulator built for every sample."""

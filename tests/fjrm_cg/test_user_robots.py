@@ -21,6 +21,7 @@ def _defaults(header: Path) -> str:
     return re.search(r"#define FJRM_DNISMCO_P_DEFAULTS (\{.*\})", header.read_text()).group(1)
 
 
+@pytest.mark.slow
 def test_own_two_link_arm_generates_builds_and_crosschecks(tmp_path, cache_dir, committed_module_dir, monkeypatch):
     f = EXAMPLES / "light_stiff_2link.toml"
     out = tmp_path / "D"
@@ -38,6 +39,7 @@ def test_own_two_link_arm_generates_builds_and_crosschecks(tmp_path, cache_dir, 
     assert main(["codegen", "--check"]) == EXIT_OK
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("example", ["four_link.toml", "six_link.toml"])
 def test_many_link_arm_tracks_and_its_c_crosschecks(example, tmp_path, cache_dir):
     f = EXAMPLES / example
@@ -55,6 +57,7 @@ def test_many_link_arm_tracks_and_its_c_crosschecks(example, tmp_path, cache_dir
     assert all(c["max_ulp"] == 0 for c in data["checks"] if not c["name"].startswith("sampled"))
 
 
+@pytest.mark.slow
 def test_verify_three_link_reports_extremes_and_method(tmp_path, cache_dir, capsys):
     out = tmp_path / "v"
     assert main(["verify", "--scenario", str(EXAMPLES / "three_link.toml"), "--out", str(out),

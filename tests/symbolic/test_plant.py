@@ -57,6 +57,7 @@ def test_skew_symmetry_check_can_fail():
     assert result.residual > 1e-3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("links", [2, 3])
 def test_energy_conserved_without_input(links, cache_dir):
     sc = ScenarioParams.section4(links=links, T=2.0)

@@ -65,6 +65,7 @@ def test_printed_steps_fail_and_corrected_forms_hold(section4):
     assert not check_do_energy(sc, build_dnismco(sc.nominal, g, sc.reference), samples=60).passed
 
 
+@pytest.mark.slow
 def test_lyapunov_frontier_and_bound(section4, cache_dir):
     from fjrm_cg.lyapunov_study import implied_bound, lyapunov_runs
     run, = lyapunov_runs(section4, names=("dnismco",), cache_dir=cache_dir)
@@ -114,6 +115,7 @@ def test_conditions_for_the_five_sets(section4):
     assert rows["65.3"].passed is False and rows["65.3"].uncertain
 
 
+@pytest.mark.slow
 def test_no_gain_set_meets_all_conditions_but_dropping_71_1_does(section4):
     full = nearest_feasible(section4.actual, section4.gains)
     assert not full.feasible
@@ -172,6 +174,7 @@ def test_toml_errors_name_the_field(tmp_path, change, message):
     assert message in str(info.value)
 
 
+@pytest.mark.slow
 def test_verify_cli_with_user_params_and_strict(tmp_path, cache_dir, capsys):
     params = _write_toml(tmp_path / "mine.toml")
     out = tmp_path / "verify"
@@ -204,6 +207,7 @@ def test_mutation_default_is_the_paper_law():
     assert ScenarioParams.section4().gains == DnismcoGains.section4()
 
 
+@pytest.mark.slow
 def test_duplicate_conditions_are_found_and_reported_once(section4, tmp_path, cache_dir):
     from verification.conditions import duplicate_of
     assert duplicate_of() == {"65.4": "28.1", "82.1": "28.1", "82.2": "80"}
@@ -211,6 +215,7 @@ def test_duplicate_conditions_are_found_and_reported_once(section4, tmp_path, ca
     assert rows["82.1"].duplicate_of == "28.1" and rows["28.1"].duplicate_of is None
 
 
+@pytest.mark.slow
 def test_design_with_71_1_dropped_meets_every_other_condition(tmp_path):
     rc = main(["verify", "--design", "--drop", "71.1", "--out", str(tmp_path / "d"), "--quiet"])
     assert rc == 0
@@ -222,6 +227,7 @@ def test_design_with_71_1_dropped_meets_every_other_condition(tmp_path):
     assert d["tracking"]["designed"]["status"] == "ok"
 
 
+@pytest.mark.slow
 def test_design_says_when_no_set_exists(tmp_path, capsys):
     rc = main(["verify", "--design", "--out", str(tmp_path / "d"), "--quiet"])
     assert rc == EXIT_FAILED
@@ -229,6 +235,7 @@ def test_design_says_when_no_set_exists(tmp_path, capsys):
     assert main(["verify", "--design", "--drop", "99.9", "--out", str(tmp_path / "e")]) == EXIT_BAD_INPUT
 
 
+@pytest.mark.slow
 def test_reading_sensitivity_names_what_the_display_reading_changes(section4):
     from verification.readings import reading_sensitivity
     ext = inertia_extremes(section4.actual)
@@ -258,6 +265,7 @@ def _light_arm(path):
     return path
 
 
+@pytest.mark.slow
 def test_only_conditions_gives_the_table_alone(tmp_path, capsys):
     out = tmp_path / "v"
     assert main(["verify", "--only", "conditions", "--out", str(out), "--quiet"]) == EXIT_OK
@@ -270,6 +278,7 @@ def test_only_conditions_gives_the_table_alone(tmp_path, capsys):
     assert "--only bogus: not a stage; allowed: identities, conditions, feasibility, analysis" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_a_failing_stage_keeps_the_stages_finished_before_it(tmp_path, cache_dir, capsys):
     """issue 22: verify on a plant the gains do not fit wrote nothing; now the report holds the
     finished stages, names the failed one, and the message says what to try."""
