@@ -34,7 +34,7 @@ from .errors import ParameterError
 from .params import PlantParams
 
 __all__ = ["RigidBodyModel", "PlanarChain", "UrdfModel", "KinematicTree", "Body", "JointLimits",
-           "JOINT_TYPES", "STANDARD_GRAVITY", "solve_spd", "forward_dynamics", "mass_matrix_expr",
+           "MovingBody", "JOINT_TYPES", "STANDARD_GRAVITY", "solve_spd", "merged_bodies", "forward_dynamics", "mass_matrix_expr",
            "coriolis_matrix_expr", "potential_expr", "tip_positions"]
 
 #: The joint types a :class:`Body` may hang from; "continuous" is a revolute joint without
@@ -81,7 +81,7 @@ def mass_matrix_expr(p: PlantParams, q: ca.SX) -> ca.SX:
 
 
 def coriolis_matrix_expr(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
-    """C(q, dq) (n, n) from the Christoffel symbols of the first kind of M.
+    """C(q, dq) (n, n) of eq. (1) from the Christoffel symbols of the first kind of M [kg m^2/s].
 
     C_kj = sum_i 1/2 (dM_kj/dq_i + dM_ki/dq_j - dM_ij/dq_k) dq_i, so that
     dM/dt - 2C is skew-symmetric (used by the Lyapunov steps (19) and (58)).
@@ -100,7 +100,7 @@ def coriolis_matrix_expr(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
 
 
 def potential_expr(p: PlantParams, q: ca.SX) -> ca.SX:
-    """Gravitational potential U(q) = sum_k m_k g y_k [J]."""
+    """Gravitational potential U(q) = sum_k m_k g y_k of the planar chain [J]; G(q) of eq. (1) is its gradient."""
     return sum(p.masses[k] * p.gravity * pos[1] for k, pos in enumerate(tip_positions(p, q)))
 
 
@@ -461,9 +461,22 @@ def _steiner(c):
 
 
 @dataclass(frozen=True)
-class _Moving:
-    """A moving body after merging (numbers): the link an active joint moves, with every link
-    rigidly attached to it (fixed joints, locked joints) merged in, in its own frame."""
+class MovingBody:
+    """A moving body after merging (numbers, SI units): the link an active joint moves, with
+    every link rigidly attached to it (by fixed joints, or joints locked at 0) merged in,
+    expressed in its own frame (its joint's frame).
+
+    Attributes
+    ----------
+    link, joint : the link's name and its active joint's.
+    prismatic : whether the joint slides (else it turns).
+    axis : (3,) the unit joint axis.
+    parent : the index of the parent moving body, -1 for the world-fixed root.
+    R0, p0 : (3, 3), (3,) the joint frame at q = 0 in the parent moving body's frame [m].
+    mass : [kg]; first_moment : (3,) mass times centre of mass [kg m];
+    inertia_origin : (3, 3) the rotational inertia about the body's origin [kg m^2].
+    body : the active joint's :class:`Body` (its limits).
+    """
 
     link: str
     joint: str
@@ -479,10 +492,12 @@ class _Moving:
 
     @property
     def com(self) -> np.ndarray:
+        """(3,) the centre of mass [m]."""
         return self.first_moment / self.mass
 
     @property
     def inertia_com(self) -> np.ndarray:
+        """(3, 3) the rotational inertia about the centre of mass [kg m^2]."""
         return self.inertia_origin - self.mass * _steiner(self.com)
 
 
@@ -506,7 +521,7 @@ def _check_joints(tree: KinematicTree, joints: Sequence[str]) -> None:
         raise ParameterError(f"the tree '{tree.name}' has no active joint")
 
 
-def merged_bodies(tree: KinematicTree, joints: Sequence[str]) -> tuple[_Moving, ...]:
+def merged_bodies(tree: KinematicTree, joints: Sequence[str]) -> tuple[MovingBody, ...]:
     """The moving bodies of ``tree`` when only ``joints`` move: every fixed joint, and every joint
     not in ``joints`` locked at 0, merged into its parent body (mass, centre of mass and inertia
     added exactly; what is rigid with the root goes to the world and plays no part).
@@ -552,7 +567,7 @@ def merged_bodies(tree: KinematicTree, joints: Sequence[str]) -> tuple[_Moving, 
         if not m["mass"] > 0:
             raise ParameterError(f"link '{m['link']}' (moved by joint '{m['joint']}') has zero mass, its fixed "
                                  "children merged (no <inertial>, or a mass of 0)")
-    return tuple(_Moving(**m) for m in moving)
+    return tuple(MovingBody(**m) for m in moving)
 
 
 # ---- the URDF model: CRBA and RNEA in SX ------------------------------------------------------
