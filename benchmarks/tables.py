@@ -204,6 +204,29 @@ def _executors(meta: dict, lines: list[dict]) -> str:
             + f"\n\nSweep rows identical on both executors: {'yes' if r['identical'] else 'NO'}. " + _provenance(meta))
 
 
+def _rbd(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "rbd")
+    ns, goals = r["ns"], r["goals"]
+    pin_three = ns["pin_crba"] + ns["pin_nle"] + ns["pin_gravity"]
+    kernels = [("M, h, G together (vs `crba` + `nonLinearEffects` + `computeGeneralizedGravity`)", "ours_mhg",
+                pin_three, "M, h, G <= crba + nle + gravity"),
+               ("M (vs `crba`)", "ours_M", ns["pin_crba"], "M <= crba"),
+               ("h = C dq + G (vs `nonLinearEffects`)", "ours_h", ns["pin_nle"], "h <= nle"),
+               ("G (vs `computeGeneralizedGravity`)", "ours_G", ns["pin_gravity"], None),
+               ("forward dynamics, unrolled L^T D L (vs `aba`)", "ours_fd", ns["pin_aba"], "fd <= aba")]
+    rows = [[label, f"{ns[ours]:.0f}", f"{peer:.0f}", f"{ns[ours] / peer:.2f}",
+             "" if goal is None else f"<= 1: {'met' if goals[goal] else '**missed**'}"]
+            for label, ours, peer, goal in kernels]
+    (tol_key,) = [k for k in goals if k.startswith("agreement <= ")]
+    agree = ", ".join(f"{k} {r['agreement'][k]:.1e}" for k in sorted(r["agreement"], key=["M", "h", "G", "ddq"].index))
+    return (_table(["kernel", "ours [ns]", f"pinocchio {r['pinocchio']} [ns]", "ours / pinocchio", "goal"], rows,
+                   ["---", "---:", "---:", "---:", "---"])
+            + f"\n\nMedian ns per call over {r['batches']} batches of {r['iterations']:,} calls, the kernels in turn, "
+              f"on {r['samples']:,} random states of the {r['n']} joints. The two sides agree to {agree} (max normwise "
+              f"relative difference; goal {tol_key.replace('agreement ', '')}: "
+              f"{'met' if goals[tol_key] else '**missed**'}). " + _provenance(meta))
+
+
 #: Marker key -> renderer.  A key names its benchmark; ``.suffix`` keys are other views of it.
 RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "step_latency": Renderer("step_latency", _step_latency),
@@ -217,6 +240,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "targets": Renderer("targets", _targets),
     "executors": Renderer("executors", _executors),
     "startup": Renderer("startup", _startup),
+    "rbd": Renderer("rbd", _rbd),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
 })
 

@@ -7,15 +7,16 @@ joint names and the joint-limit box, all as CasADi SX expressions of the symbols
 Two implementations:
 
 - :class:`PlanarChain`: the paper's planar chain of tip point masses (a
-  :class:`~symbolic.params.PlantParams`), whose formulas :func:`mass_matrix_expr`,
-  :func:`coriolis_matrix_expr` and :func:`potential_expr` live here and are what
-  :mod:`symbolic.plant` uses, expression for expression;
+  :class:`~symbolic.params.PlantParams`), whose formulas
+  :func:`~symbolic.rigid_body.mass_matrix_expr`, :func:`~symbolic.rigid_body.coriolis_matrix_expr`
+  and :func:`~symbolic.rigid_body.potential_expr` live here and are what ``symbolic.plant`` uses,
+  expression for expression;
 - :class:`UrdfModel`: a spatial arm or tree from a :class:`KinematicTree` record (what
   ``fjrm_cg.urdf`` reads from a URDF file): CRBA for M, RNEA for h and G, with revolute,
   continuous and prismatic joints, fixed joints (and joints not listed as active, locked at 0)
   merged into their parent body, per-body mass and inertia factors that may be symbols.
 
-:func:`solve_spd` is the forward dynamics' linear solve, an unrolled L^T D L factorisation
+:func:`~symbolic.solve_spd` is the forward dynamics' linear solve, an unrolled L^T D L factorisation
 (no pivoting, no branches).  Units are SI (m, kg, kg m^2, rad, N m, N).  Pure builders, no I/O.
 """
 
@@ -122,9 +123,9 @@ class JointLimits:
     lower, upper : tuple of float (n,)
         Position limits [rad or m], lower <= upper.
     velocity : tuple of float (n,)
-        Speed limits |dq| <= velocity [rad/s or m/s], > 0.
+        Speed limits ``|dq| <= velocity`` [rad/s or m/s], > 0.
     effort : tuple of float (n,)
-        Torque or force limits |tau| <= effort [N m or N], > 0.
+        Torque or force limits ``|tau| <= effort`` [N m or N], > 0.
     """
 
     lower: tuple[float, ...]
@@ -190,7 +191,8 @@ class RigidBodyModel(ABC):
         return ca.mtimes(self.coriolis_matrix(q, dq), dq) + self.gravity_torque(q)
 
     def coriolis_matrix(self, q: ca.SX, dq: ca.SX) -> ca.SX:
-        """C(q, dq) (n, n) of eq. (1) by the Christoffel symbols of M (:func:`coriolis_matrix_expr`):
+        """C(q, dq) (n, n) of eq. (1) by the Christoffel symbols of M
+        (:func:`~symbolic.rigid_body.coriolis_matrix_expr`):
         dM/dt - 2C is skew, as the Lyapunov steps (19) and (58) need.
 
         ``q`` must be a symbol (M is differentiated with respect to it).
@@ -254,10 +256,11 @@ def solve_spd(M: ca.SX, b: ca.SX) -> ca.SX:
 class PlanarChain(RigidBodyModel):
     """The paper's planar n-link chain (point masses at the link tips, link inertias on the
     diagonal of M), eq. (1), for a :class:`~symbolic.params.PlantParams` or the symbols of
-    one (:class:`~symbolic.declare.RecordSymbols`, runtime parameters).
+    one (``RecordSymbols``, runtime parameters).
 
-    Its M, C and G are exactly those of :mod:`symbolic.plant` (:func:`mass_matrix_expr`,
-    :func:`coriolis_matrix_expr`, the gradient of :func:`potential_expr`).  Joints are named
+    Its M, C and G are exactly those of ``symbolic.plant``
+    (:func:`~symbolic.rigid_body.mass_matrix_expr`, :func:`~symbolic.rigid_body.coriolis_matrix_expr`,
+    the gradient of :func:`~symbolic.rigid_body.potential_expr`).  Joints are named
     ``joint1`` ... ``jointn``; the chain has no joint limits.
     """
 
@@ -277,11 +280,12 @@ class PlanarChain(RigidBodyModel):
         return JointLimits.unbounded(self.n)
 
     def mass_matrix(self, q: ca.SX) -> ca.SX:
-        """M(q) (n, n) of eq. (1), :func:`mass_matrix_expr` [kg m^2]."""
+        """M(q) (n, n) of eq. (1), :func:`~symbolic.rigid_body.mass_matrix_expr` [kg m^2]."""
         return mass_matrix_expr(self.params, q)
 
     def gravity_torque(self, q: ca.SX) -> ca.SX:
-        """G(q) (n,) of eq. (1), the gradient of :func:`potential_expr` [N m].  ``q`` must be a symbol."""
+        """G(q) (n,) of eq. (1), the gradient of :func:`~symbolic.rigid_body.potential_expr` [N m].
+        ``q`` must be a symbol."""
         return ca.gradient(potential_expr(self.params, q), q)
 
 

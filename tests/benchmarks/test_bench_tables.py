@@ -38,6 +38,12 @@ def test_recorded_goals_are_met():
     _, (startup,) = read_results("startup")
     assert startup["goal_met"] and startup["help_heavy_modules"] == [], startup
     assert startup["help_s"] <= startup["goal_help_s"] and startup["scenario_check_s"] <= startup["goal_scenario_check_s"]
+    _, (rbd,) = read_results("rbd")
+    assert rbd["goal_met"] and all(rbd["goals"].values()) and len(rbd["goals"]) == 5, rbd["goals"]
+    ns = rbd["ns"]
+    assert ns["ours_M"] <= ns["pin_crba"] and ns["ours_h"] <= ns["pin_nle"] and ns["ours_fd"] <= ns["pin_aba"], ns
+    assert ns["ours_mhg"] <= ns["pin_crba"] + ns["pin_nle"] + ns["pin_gravity"], ns
+    assert max(rbd["agreement"].values()) <= 1e-12, rbd["agreement"]
 
 
 def test_recorded_scaling_supports_the_prose():
