@@ -14,7 +14,7 @@ from .dnismco import (APPROXIMATORS, DEFAULT_TS, DNISMCO_SIGNALS, HOLDS, OBSERVE
                       dnismco_param_layout, dnismco_param_vector)
 from .dsc import DSC_SIGNALS, build_dsc, dsc_param_vector
 from .errors import ParameterError, UnknownControllerError
-from .params import (SAMPLE_TIME, TERMS, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
+from .params import (SAMPLE_TIME, TERMS, ArmParams, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
                      ReferenceParams, ScenarioParams, SinusoidTerm, TsmdoGains, paper_gain_sets)
 from .plant import PlantModel, build_plant, build_plant_ode_uncertain, split_state
 from .rigid_body import (JOINT_TYPES, STANDARD_GRAVITY, Body, JointLimits, KinematicTree, PlanarChain, RigidBodyModel,
@@ -32,7 +32,7 @@ __all__ = [
     "dnismco_param_vector", "DEFAULT_TS", "LawMutation", "TsmdoGains", "Variant", "VARIANTS", "Observer",
     "OBSERVERS", "Approximator", "APPROXIMATORS", "Hold", "HOLDS",
     "DSC_SIGNALS", "build_dsc", "dsc_param_vector", "DscGains", "SAMPLE_TIME",
-    "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams",
+    "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams", "ArmParams",
     "ReferenceParams", "ScenarioParams", "SinusoidTerm", "GainSet", "paper_gain_sets", "PlantModel", "build_plant",
     "split_state", "build_disturbance", "build_reference", "build_plant_ode_uncertain",
     "build_disturbance_uncertain", "disturbance_amplitudes", "build_closed_loop", "build_rk4_step",

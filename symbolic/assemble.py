@@ -15,7 +15,7 @@ from typing import Callable, Mapping
 import casadi as ca
 
 from .controller import Controller, ParametricController, ParamVector, VectorLayout, rewrap
-from .declare import RecordSymbols
+from .declare import RecordSymbols, declarations
 
 __all__ = ["LawExpressions", "assemble_controller", "unpack_params"]
 
@@ -23,13 +23,19 @@ __all__ = ["LawExpressions", "assemble_controller", "unpack_params"]
 _OPTS = {"cse": True}
 
 
-def unpack_params(pvec: ParamVector, P: ca.SX, n: int, plant_blocks: set[str], **structural: object
+def unpack_params(pvec: ParamVector, P: ca.SX, n: int, nominal: object, **structural: object
                   ) -> tuple[RecordSymbols, RecordSymbols, ca.SX]:
     """Split the runtime vector P into the gains (every block that is neither the plant's nor
-    Ts, plus the ``structural`` values such as the RBF node count), the nominal plant, and Ts."""
+    Ts, plus the ``structural`` values such as the RBF node count), the nominal plant, and Ts.
+
+    ``nominal`` is the nominal plant record (a PlantParams or an ArmParams): its runtime fields
+    are the plant's blocks, and the plant's symbols carry ``link_model``, the rigid-body model
+    of eq. (1) (:meth:`nominal.links`) over those symbols, which the laws' M_no comes from."""
+    plant_blocks = {k for k, _ in declarations(type(nominal))}
     blocks = pvec.layout.split(P)
     gains = RecordSymbols({k: v for k, v in blocks.items() if k not in plant_blocks and k != "Ts"}, n, **structural)
-    plant = RecordSymbols({k: v for k, v in blocks.items() if k in plant_blocks}, n)
+    values = {k: v for k, v in blocks.items() if k in plant_blocks}
+    plant = RecordSymbols(values, n, link_model=nominal.links(RecordSymbols(values, n)))
     return gains, plant, blocks["Ts"]
 
 

@@ -24,13 +24,14 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import numbers
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any, Mapping, Sequence
 
 from .errors import ParameterError
 
-__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind",
+__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "NamesKind",
            "Param", "param", "declared", "declarations", "Record", "runtime_values",
            "record_from_mapping", "record_to_mapping", "parameter_table",
            "vector_doc", "RecordSymbols"]
@@ -267,6 +268,70 @@ class _Text(Kind):
 
     def expected(self, p, n):
         return "a string"
+
+
+class VectorKind(Kind):
+    """A fixed-length vector of finite numbers (a point, an axis, rpy angles, an inertia's six entries)."""
+
+    def __init__(self, size: int) -> None:
+        self.length = size
+        self.name = f"a list of {size} numbers"
+
+    def coerce(self, owner, name, value, p):
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != self.length:
+            raise ParameterError(f"{owner}.{name}: expected {self.length} numbers, got {value!r}")
+        out = []
+        for v in value:
+            if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(float(v)):
+                raise ParameterError(f"{owner}.{name}: expected {self.length} finite numbers, got {value!r}")
+            out.append(float(v))
+        return tuple(out)
+
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, list) or not all(_number(v) for v in value):
+            raise ParameterError(f"{where}: expected {self.name}, got {_type_name(value)}")
+        return self.coerce(where.rsplit(".", 1)[0], where.rsplit(".", 1)[-1], value, p)
+
+    def write(self, value):
+        return list(value)  # type: ignore[call-overload]
+
+    def size(self, n: int) -> int:
+        return self.length
+
+    def entries(self, value):
+        return [float(v) for v in value]  # type: ignore[union-attr]
+
+
+class NamesKind(Kind):
+    """Distinct non-empty names, in order (the active joints of an arm)."""
+
+    name = "a list of distinct names"
+
+    def coerce(self, owner, name, value, p):
+        out = _sequence(f"{owner}.{name}", value, "a sequence of names")
+        for i, v in enumerate(out):
+            if not isinstance(v, str) or not v:
+                raise ParameterError(f"{owner}.{name}[{i}] = {v!r}: must be a non-empty string")
+        seen = set()
+        for v in out:
+            if v in seen:
+                raise ParameterError(f"{owner}.{name}: '{v}' is listed twice")
+            seen.add(v)
+        if not out:
+            raise ParameterError(f"{owner}.{name}: name at least one")
+        return tuple(out)
+
+    def joints(self, value):
+        return len(value)  # type: ignore[arg-type]
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise ParameterError(f"{where}: expected a list of names (strings), got {_type_name(value)}")
+        return tuple(value)
+
+    def write(self, value):
+        return list(value)  # type: ignore[call-overload]
 
 
 class TermsKind(Kind):

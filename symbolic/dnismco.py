@@ -32,7 +32,6 @@ from . import blocks as B
 from .approximators import APPROXIMATORS, Approximator
 from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller
-from .declare import declarations
 from .dnismco_laws import DNISMCO_SIGNALS, LawMutation, dnismco_laws
 from .errors import ParameterError
 from .family import (DEFAULT_TS, VARIANTS, Variant, dnismco_history_layout, dnismco_layout, dnismco_param_defaults,
@@ -104,11 +103,11 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     n = nominal.n
     layout = dnismco_layout(n, gains.nodes, v)
     history = dnismco_history_layout(n, v)
-    pvec = dnismco_param_vector(n, v, type(gains))
+    pvec = dnismco_param_vector(n, v, type(gains), type(nominal))
     t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
     xi = ca.SX.sym("xi", layout.size)
     P = ca.SX.sym("p", pvec.layout.size)
-    g, plant, Ts_sym = unpack_params(pvec, P, n, {k for k, _ in declarations(PlantParams)}, nodes=gains.nodes,
+    g, plant, Ts_sym = unpack_params(pvec, P, n, nominal, nodes=gains.nodes,
                                      centre_span=gains.centre_span, variant=v)
     laws = dnismco_laws(g, plant, reference, t, y, xi, mutation)
     xs = ca.SX.sym("xs", layout.size + history.size)     # sampled-data state [xi; history]

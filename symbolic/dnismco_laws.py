@@ -11,7 +11,7 @@ from . import blocks as B
 from .family import Variant, dnismco_layout
 from .observers import ObserverOutput
 from .params import ReferenceParams
-from .plant import mass_matrix_expr, split_state
+from .plant import split_state
 from .signals import build_reference
 
 __all__ = ["DNISMCO_SIGNALS", "LawMutation", "DnismcoLaws", "dnismco_laws"]
@@ -62,7 +62,7 @@ def dnismco_laws(g, nominal, reference: ReferenceParams,
     x = layout.split(xi)
     q, dq, qm, dqm = split_state(y, n)
     qd, dqd, ddqd = build_reference(reference)(t)
-    M_no = mass_matrix_expr(nominal, q)
+    M_no = nominal.link_model.mass_matrix(q)                        # (1), the nominal model
     K = nominal.stiffness
     Jm = nominal.motor_inertias
     k2 = g.k2 if v.integral else 0                                  # LSS: no integral terms

@@ -28,10 +28,10 @@ from . import blocks as B
 from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller, ParamVector, VectorLayout
 from .family import DEFAULT_TS
-from .declare import declarations, declared, runtime_values
+from .declare import declared, runtime_values
 from .errors import ParameterError
 from .params import SAMPLE_TIME, DnismcoGains, DscGains, PlantParams, ReferenceParams
-from .plant import mass_matrix_expr, split_state
+from .plant import split_state
 from .signals import build_reference
 
 __all__ = ["build_dsc", "dsc_layout", "dsc_param_layout", "dsc_param_vector", "DSC_SIGNALS"]
@@ -48,16 +48,17 @@ def dsc_history_layout(n: int) -> VectorLayout:
     return VectorLayout(blocks=(("a1_prev", n), ("a2_prev", n), ("a3_prev", n)))
 
 
-def dsc_param_vector(n: int, gains_type: type = DscGains) -> ParamVector:
+def dsc_param_vector(n: int, gains_type: type = DscGains, plant_type: type = PlantParams) -> ParamVector:
     """Runtime parameters: the runtime fields of ``gains_type``, the output bound ka (declared
-    with the DNISMCO gains, shared by every controller of a scenario), Ts, the nominal plant."""
+    with the DNISMCO gains, shared by every controller of a scenario), Ts, the nominal plant's
+    runtime fields (``plant_type``: PlantParams or ArmParams)."""
     return ParamVector.of(n, (gains_type, False), (("ka", declared(DnismcoGains, "ka")), False),
-                          (("Ts", SAMPLE_TIME), False), (PlantParams, True))
+                          (("Ts", SAMPLE_TIME), False), (plant_type, True))
 
 
-def dsc_param_layout(n: int, gains_type: type = DscGains) -> VectorLayout:
+def dsc_param_layout(n: int, gains_type: type = DscGains, plant_type: type = PlantParams) -> VectorLayout:
     """The blocks of :func:`dsc_param_vector`."""
-    return dsc_param_vector(n, gains_type).layout
+    return dsc_param_vector(n, gains_type, plant_type).layout
 
 
 @dataclass(frozen=True)
@@ -77,7 +78,7 @@ def _dsc_laws(g, nominal, reference: ReferenceParams, t: ca.SX, y: ca.SX,
     q, dq, qm, dqm = split_state(y, n)
     qd, dqd, _ = build_reference(reference)(t)
     K, Jm = nominal.stiffness, nominal.motor_inertias
-    M_no = mass_matrix_expr(nominal, q)
+    M_no = nominal.link_model.mass_matrix(q)
     h = B.rbf_basis_shared(ca.vertcat(q, dq), B.rbf_nodes(g.nodes, g.centre_span), g.b)
     f_NN = B.rbfnn_G_vector(x["W"], h, n)
 
@@ -118,11 +119,11 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
         raise ParameterError(f"build_dsc: Ts = {Ts}: must be > 0")
     layout = dsc_layout(n, gains.nodes)
     history = dsc_history_layout(n)
-    pvec = dsc_param_vector(n, type(gains))
+    pvec = dsc_param_vector(n, type(gains), type(nominal))
     t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
     xi = ca.SX.sym("xi", layout.size)
     P = ca.SX.sym("p", pvec.layout.size)
-    g, plant, Ts_sym = unpack_params(pvec, P, n, {k for k, _ in declarations(PlantParams)}, nodes=gains.nodes,
+    g, plant, Ts_sym = unpack_params(pvec, P, n, nominal, nodes=gains.nodes,
                                      centre_span=gains.centre_span)
     laws = _dsc_laws(g, plant, reference, t, y, xi)
 

@@ -63,19 +63,21 @@ def dnismco_history_layout(n: int, variant: Variant | None = None) -> VectorLayo
 
 
 def dnismco_param_vector(n: int, variant: Variant | None = None,
-                         gains_type: type = DnismcoGains) -> ParamVector:
+                         gains_type: type = DnismcoGains, plant_type: type = PlantParams) -> ParamVector:
     """Runtime parameter vector: the runtime fields of ``gains_type`` (DnismcoGains), the
-    sample time Ts, the nominal plant's runtime fields, and the observer's own parameters."""
+    sample time Ts, the nominal plant's runtime fields (``plant_type``: PlantParams or
+    ArmParams), and the observer's own parameters."""
     v = variant if variant is not None else Variant()
-    parts: list[tuple[object, bool]] = [(gains_type, False), (("Ts", SAMPLE_TIME), False), (PlantParams, True)]
+    parts: list[tuple[object, bool]] = [(gains_type, False), (("Ts", SAMPLE_TIME), False), (plant_type, True)]
     if v.observer.gains is not None:
         parts.append((v.observer.gains, False))
     return ParamVector.of(n, *parts)
 
 
-def dnismco_param_layout(n: int, variant: Variant | None = None, gains_type: type = DnismcoGains) -> VectorLayout:
+def dnismco_param_layout(n: int, variant: Variant | None = None, gains_type: type = DnismcoGains,
+                         plant_type: type = PlantParams) -> VectorLayout:
     """The blocks of :func:`dnismco_param_vector`."""
-    return dnismco_param_vector(n, variant, gains_type).layout
+    return dnismco_param_vector(n, variant, gains_type, plant_type).layout
 
 
 def dnismco_param_defaults(nominal: PlantParams, gains: DnismcoGains, Ts: float = DEFAULT_TS,

@@ -18,11 +18,14 @@ from dataclasses import dataclass, replace
 from typing import Sequence
 
 from .blocks import rbf_width_problem
-from .declare import COUNT, PER_JOINT, REAL, SPAN, TEXT, Kind, Record, RecordKind, TermsKind, declared, param
+from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Kind, NamesKind, Record, RecordKind, TermsKind, VectorKind,
+                      declared, param)
 from .errors import ParameterError
+from .rigid_body import STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, merged_bodies
 
 __all__ = [
     "PlantParams",
+    "ArmParams",
     "SinusoidTerm",
     "TERMS",
     "ReferenceParams",
@@ -73,10 +76,18 @@ class PlantParams(Record):
     friction: float = param(REAL, 0.2, doc="Coulomb friction F = friction * sign(dq) (simulated plant only)",
                             unit="N m", eq="(1)", lower=0.0, lower_strict=False)
 
+    #: The fields a sweep draws and a simulator takes as its runtime plant input theta.
+    UNCERTAIN = ("masses", "link_inertias")
+
     @property
     def n(self) -> int:
         """Number of links (and joints, and motors)."""
         return len(self.lengths)
+
+    def links(self, values: object | None = None) -> RigidBodyModel:
+        """The link dynamics of eq. (1): the planar chain of these parameters, or of ``values``
+        (their runtime symbols, a ``RecordSymbols``)."""
+        return PlanarChain(self if values is None else values)
 
     @classmethod
     def section4_nominal(cls) -> "PlantParams":
@@ -100,6 +111,94 @@ class PlantParams(Record):
     def without_friction(self) -> "PlantParams":
         """Return a copy with F = 0."""
         return replace(self, friction=0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ArmParams(Record):
+    """A spatial arm with flexible joints (Spong's model) of docs/robot.md "From a URDF to a
+    running controller": the links of a URDF (a :class:`~symbolic.rigid_body.KinematicTree`,
+    which the application reads) moved by the joints ``joints``, eq. (1) by CRBA/RNEA
+    (:class:`~symbolic.rigid_body.UrdfModel`), each joint a spring K between link and motor and
+    a rotor inertia Jm on the motor side, eq. (2) (never a link armature).
+
+    The actual plant of a study is the nominal one with per-link mass and inertia factors
+    (:meth:`scaled`), or another URDF.
+    """
+
+    tree: KinematicTree = param(RecordKind(KinematicTree), doc="the links, joints and inertials of the URDF")
+    joints: tuple[str, ...] = param(NamesKind(), doc="the active joints, in the order of q (the others locked at 0)",
+                                    eq="(1)")
+    urdf: str = param(TEXT, "-", doc="the URDF file the tree was read from, as the scenario names it")
+    stiffness: tuple[float, ...] = param(PER_JOINT, doc="joint stiffness diag(K)", unit="N m/rad",
+                                         eq="(1), (2)", lower=0.0, runtime=True, exact=True)
+    motor_inertias: tuple[float, ...] = param(PER_JOINT, doc="rotor inertias diag(Jm), on the motor side",
+                                              unit="kg m^2", eq="(2)", lower=0.0, runtime=True, exact=True)
+    friction: tuple[float, ...] | None = param(PER_JOINT, None, doc="Coulomb friction F_i = friction_i * sign(dq_i) "
+                                               "(simulated plant only; default 0)", unit="N m", eq="(1)", lower=0.0,
+                                               lower_strict=False)
+    gravity: tuple[float, float, float] = param(VectorKind(3), STANDARD_GRAVITY, doc="the gravity vector in the "
+                                                "URDF's base frame", unit="m/s^2", eq="(1)")
+    mass_factors: tuple[float, ...] | None = param(PER_JOINT, None, doc="per link, its mass relative to the URDF's "
+                                                   "(the link joint i moves; default 1)", eq="(1)", lower=0.0,
+                                                   runtime=True)
+    inertia_factors: tuple[float, ...] | None = param(PER_JOINT, None, doc="per link, its inertia about its centre "
+                                                      "of mass relative to the URDF's (default 1)", eq="(1)",
+                                                      lower=0.0, runtime=True)
+
+    #: The fields a sweep draws and a simulator takes as its runtime plant input theta.
+    UNCERTAIN = ("mass_factors", "inertia_factors")
+
+    def _check(self) -> None:
+        n = len(self.joints)
+        for name, default in (("friction", 0.0), ("mass_factors", 1.0), ("inertia_factors", 1.0)):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, (default,) * n)
+        for name in ("stiffness", "motor_inertias", "friction", "mass_factors", "inertia_factors"):
+            got = len(getattr(self, name))
+            if got != n:
+                raise ParameterError(f"ArmParams.{name}: has {got} entries, expected {n} (one per joint of "
+                                     f"joints = {list(self.joints)})")
+        merged_bodies(self.tree, self.joints)       # every joint in the tree, movable, not a mimic; masses > 0
+
+    @property
+    def n(self) -> int:
+        """Number of active joints (and motors)."""
+        return len(self.joints)
+
+    def links(self, values: object | None = None) -> RigidBodyModel:
+        """The link dynamics of eq. (1) of the tree, with the mass and inertia factors of
+        ``values`` (their runtime symbols) or these."""
+        v = self if values is None else values
+        return UrdfModel(self.tree, self.joints, gravity=self.gravity, mass_factors=v.mass_factors,
+                         inertia_factors=v.inertia_factors)
+
+    def scaled(self, *, mass_factor: float, inertia_factor: float) -> "ArmParams":
+        """Return a copy with every link's mass and inertia multiplied (the "actual" plant)."""
+        _positive_factor("ArmParams.scaled", "mass_factor", mass_factor)
+        _positive_factor("ArmParams.scaled", "inertia_factor", inertia_factor)
+        return replace(self, mass_factors=tuple(f * mass_factor for f in self.mass_factors),
+                       inertia_factors=tuple(f * inertia_factor for f in self.inertia_factors))
+
+    def without_friction(self) -> "ArmParams":
+        """Return a copy with F = 0."""
+        return replace(self, friction=(0.0,) * self.n)
+
+
+class PlantKind(RecordKind):
+    """A plant: a :class:`PlantParams` (a planar chain, the TOML table of its fields) or an
+    :class:`ArmParams` (a URDF arm, which the application reads from a ``[robot]`` section)."""
+
+    def __init__(self) -> None:
+        super().__init__(PlantParams)
+
+    def coerce(self, owner, name, value, p):
+        if not isinstance(value, (PlantParams, ArmParams)):
+            raise ParameterError(f"{owner}.{name}: expected a PlantParams or an ArmParams, got {value!r}")
+        return value
+
+
+#: The kind of a scenario's nominal and actual plants.
+PLANT: Kind = PlantKind()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -312,8 +411,8 @@ class ScenarioParams(Record):
     T: float = param(REAL, 10.0, doc="horizon", unit="s", lower=0.0)
     dt: float = param(REAL, 1e-4, doc="RK4 integration step of the simulation", unit="s", lower=0.0)
     Ts: float = param(REAL, 1e-4, doc="controller sample time Ts", unit="s", lower=0.0, runtime=True)
-    nominal: PlantParams = param(RecordKind(PlantParams), doc="the plant model the controller knows (M_no, K, Jm)")
-    actual: PlantParams = param(RecordKind(PlantParams), doc="the plant that is simulated")
+    nominal: PlantParams | ArmParams = param(PLANT, doc="the plant model the controller knows (M_no, K, Jm)")
+    actual: PlantParams | ArmParams = param(PLANT, doc="the plant that is simulated")
     reference: ReferenceParams = param(RecordKind(ReferenceParams), doc="desired link trajectory q_d(t)")
     disturbance: DisturbanceParams = param(RecordKind(DisturbanceParams), doc="external disturbance tau_d(t)")
     initial: InitialState = param(RecordKind(InitialState), doc="initial plant state y0")
@@ -324,6 +423,9 @@ class ScenarioParams(Record):
     def _check(self) -> None:
         owner = "ScenarioParams"
         n = self.nominal.n
+        if type(self.actual) is not type(self.nominal):
+            raise ParameterError(f"{owner}.actual: a {type(self.actual).__name__}, the nominal plant a "
+                                 f"{type(self.nominal).__name__}: both planar chains or both URDF arms")
         for name in ("actual", "reference", "disturbance", "initial", "gains"):
             got = getattr(self, name).n
             if got != n:

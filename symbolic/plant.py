@@ -1,9 +1,13 @@
-"""The n-link planar flexible-joint robot, eq. (1)-(2), built symbolically.
+"""The n-link flexible-joint robot, eq. (1)-(2), built symbolically on either rigid-body model
+(:mod:`symbolic.rigid_body`): Spong's model, M(q) ddq + C(q, dq) dq + G(q) + F = K (qm - q) +
+tau_d and Jm ddqm + K (qm - q) = tau, the rotor inertia on the motor side.
 
-M(q) comes from the point-mass kinematics (mass m_k at the tip of link k) plus the
-link inertia J_k on the k-th diagonal entry; C(q, dq) from the Christoffel symbols
-of M (CasADi Jacobians); G(q) from the gradient of the potential.  For n = 2 these
-reduce to the Section 4 formulas (checked in the tests).
+The planar chain (:class:`~symbolic.params.PlantParams`): M(q) from the point-mass
+kinematics (mass m_k at the tip of link k) plus the link inertia J_k on the k-th diagonal
+entry; C(q, dq) from the Christoffel symbols of M (CasADi Jacobians); G(q) from the gradient
+of the potential.  For n = 2 these reduce to the Section 4 formulas (checked in the tests).
+A URDF arm (:class:`~symbolic.params.ArmParams`): M by CRBA, C dq + G by RNEA, the
+accelerations by an unrolled L^T D L solve, C (for the Lyapunov checks) by Christoffel.
 
 Measured plant state y = [q; dq; qm; dqm] in R^{4n}.
 """
@@ -15,9 +19,9 @@ from dataclasses import dataclass
 import casadi as ca
 
 from .declare import RecordSymbols, declarations
-from .params import PlantParams
+from .params import ArmParams, PlantParams
 # the planar chain's M, C and U are the rigid-body model's (symbolic/rigid_body.py), re-exported here
-from .rigid_body import coriolis_matrix_expr, mass_matrix_expr, potential_expr
+from .rigid_body import coriolis_matrix_expr, mass_matrix_expr, potential_expr, solve_spd
 
 __all__ = ["PlantModel", "build_plant", "build_plant_ode_uncertain", "split_state", "mass_matrix_expr", "coriolis_matrix_expr",
            "potential_expr"]
@@ -44,7 +48,7 @@ class PlantModel:
         gravity energy [J]; conserved when tau = 0, F = 0, tau_d = 0.
     """
 
-    params: PlantParams
+    params: PlantParams | ArmParams
     M: ca.Function
     C: ca.Function
     G: ca.Function
@@ -57,9 +61,14 @@ class PlantModel:
         return self.params.n
 
 
-def _plant_expressions(p, q: ca.SX, dq: ca.SX, qm: ca.SX, dqm: ca.SX, tau: ca.SX, tau_d: ca.SX) -> dict:
-    """M, C, G, F, dy and the energy of (1)-(2); ``p`` may hold expressions for the masses
-    and link inertias (runtime plant parameters)."""
+def _plant_expressions(p, q: ca.SX, dq: ca.SX, qm: ca.SX, dqm: ca.SX, tau: ca.SX, tau_d: ca.SX,
+                       record: PlantParams | ArmParams | None = None) -> dict:
+    """M, C, G, F, dy and the energy of (1)-(2); ``p`` may hold expressions for the uncertain
+    fields (runtime plant parameters), ``record`` is the plant record of its structure (default
+    ``p`` itself)."""
+    rec = p if record is None else record
+    if isinstance(rec, ArmParams):
+        return _arm_expressions(rec, p, q, dq, qm, dqm, tau, tau_d)
     M = mass_matrix_expr(p, q)
     C = coriolis_matrix_expr(M, q, dq)
     U = potential_expr(p, q)
@@ -75,7 +84,25 @@ def _plant_expressions(p, q: ca.SX, dq: ca.SX, qm: ca.SX, dqm: ca.SX, tau: ca.SX
     return {"M": M, "C": C, "G": G, "F": F, "dy": ca.vertcat(dq, ddq, dqm, ddqm), "energy": energy}
 
 
-def build_plant(p: PlantParams) -> PlantModel:
+def _arm_expressions(rec: ArmParams, p, q: ca.SX, dq: ca.SX, qm: ca.SX, dqm: ca.SX, tau: ca.SX,
+                     tau_d: ca.SX) -> dict:
+    """(1)-(2) of a URDF arm: the link side by CRBA (M) and RNEA (h = C dq + G), solved by
+    L^T D L; C by Christoffel (only the Lyapunov checks read it)."""
+    links = rec.links(p)
+    M = links.mass_matrix(q)
+    h = links.bias(q, dq)
+    G = links.gravity_torque(q)
+    F = ca.DM(rec.friction) * ca.sign(dq)
+    spring = ca.DM(rec.stiffness) * (qm - q)
+    ddq = solve_spd(M, spring + tau_d - h - F)                          # (1)
+    ddqm = (tau - spring) / ca.DM(rec.motor_inertias)                  # (2), Jm diagonal
+    energy = (0.5 * ca.dot(dq, ca.mtimes(M, dq)) + 0.5 * ca.dot(dqm, ca.DM(rec.motor_inertias) * dqm)
+              + 0.5 * ca.dot(qm - q, spring) + links.potential_energy(q))
+    return {"M": M, "C": coriolis_matrix_expr(M, q, dq), "G": G, "F": F, "dy": ca.vertcat(dq, ddq, dqm, ddqm),
+            "energy": energy}
+
+
+def build_plant(p: PlantParams | ArmParams) -> PlantModel:
     """Build the plant Functions of eq. (1)-(2) for parameters ``p``."""
     n = p.n
     q = ca.SX.sym("q", n)
@@ -97,17 +124,19 @@ def build_plant(p: PlantParams) -> PlantModel:
     )
 
 
-def build_plant_ode_uncertain(p: PlantParams) -> ca.Function:
-    """``fjrm_plant_ode_u(y, tau, tau_d, theta) -> dy``, eq. (1)-(2) with the tip masses and
-    link inertias as a runtime input theta = [masses; link_inertias] (2n,); the other
-    parameters are ``p``'s.  One compiled simulator then serves every sample of a sweep."""
+def build_plant_ode_uncertain(p: PlantParams | ArmParams) -> ca.Function:
+    """``fjrm_plant_ode_u(y, tau, tau_d, theta) -> dy``, eq. (1)-(2) with the plant's uncertain
+    fields (``p.UNCERTAIN``: the tip masses and link inertias of a planar chain, the per-link
+    mass and inertia factors of an arm) as a runtime input theta (2n,); the other parameters
+    are ``p``'s.  One compiled simulator then serves every sample of a sweep."""
     n = p.n
     q, dq, qm, dqm = (ca.SX.sym(k, n) for k in ("q", "dq", "qm", "dqm"))
     tau = ca.SX.sym("tau", n)
     tau_d = ca.SX.sym("tau_d", n)
     theta = ca.SX.sym("theta", 2 * n)
-    like = RecordSymbols({**{k: getattr(p, k) for k, _ in declarations(p)}, "masses": theta[:n],
-                          "link_inertias": theta[n:]}, n)
-    dy = _plant_expressions(like, q, dq, qm, dqm, tau, tau_d)["dy"]
+    first, second = p.UNCERTAIN
+    like = RecordSymbols({**{k: getattr(p, k) for k, _ in declarations(p)}, first: theta[:n],
+                          second: theta[n:]}, n)
+    dy = _plant_expressions(like, q, dq, qm, dqm, tau, tau_d, record=p)["dy"]
     return ca.Function("fjrm_plant_ode_u", [ca.vertcat(q, dq, qm, dqm), tau, tau_d, theta], [dy],
                        ["y", "tau", "tau_d", "theta"], ["dy"])

@@ -30,9 +30,8 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .declare import COUNT, REAL, TEXT, Kind, Record, param
+from .declare import COUNT, REAL, TEXT, Kind, Record, VectorKind, param
 from .errors import ParameterError
-from .params import PlantParams
 
 __all__ = ["RigidBodyModel", "PlanarChain", "UrdfModel", "KinematicTree", "Body", "JointLimits",
            "MovingBody", "JOINT_TYPES", "STANDARD_GRAVITY", "solve_spd", "merged_bodies", "forward_dynamics", "mass_matrix_expr",
@@ -51,7 +50,7 @@ ROTATION_SNAP = 1e-14
 
 # ---- the planar chain's formulas (eq. (1) for PlantParams), used by symbolic.plant ------------
 
-def tip_positions(p: PlantParams, q: ca.SX) -> list[ca.SX]:
+def tip_positions(p: "symbolic.params.PlantParams", q: ca.SX) -> list[ca.SX]:
     """Cartesian tip position [x_k; y_k] (2,) of each link of the planar chain [m].
 
     Angles are measured from the horizontal, each relative to the previous link; ``p`` may
@@ -69,7 +68,7 @@ def tip_positions(p: PlantParams, q: ca.SX) -> list[ca.SX]:
     return out
 
 
-def mass_matrix_expr(p: PlantParams, q: ca.SX) -> ca.SX:
+def mass_matrix_expr(p: "symbolic.params.PlantParams", q: ca.SX) -> ca.SX:
     """Inertia matrix M(q) (n, n) of eq. (1): sum_k m_k J_k^T J_k + diag(J) [kg m^2].
 
     ``p`` may hold numbers (a PlantParams) or CasADi expressions (runtime parameters).
@@ -100,7 +99,7 @@ def coriolis_matrix_expr(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
     return C
 
 
-def potential_expr(p: PlantParams, q: ca.SX) -> ca.SX:
+def potential_expr(p: "symbolic.params.PlantParams", q: ca.SX) -> ca.SX:
     """Gravitational potential U(q) = sum_k m_k g y_k of the planar chain [J]; G(q) of eq. (1) is its gradient."""
     return sum(p.masses[k] * p.gravity * pos[1] for k, pos in enumerate(tip_positions(p, q)))
 
@@ -264,7 +263,7 @@ class PlanarChain(RigidBodyModel):
     ``joint1`` ... ``jointn``; the chain has no joint limits.
     """
 
-    def __init__(self, params: PlantParams) -> None:
+    def __init__(self, params: "symbolic.params.PlantParams") -> None:
         self.params = params
 
     @property
@@ -290,24 +289,6 @@ class PlanarChain(RigidBodyModel):
 
 
 # ---- the kinematic tree record ----------------------------------------------------------------
-
-class _Vector(Kind):
-    """A fixed-length vector of finite numbers (a point, an axis, rpy angles, an inertia's six entries)."""
-
-    def __init__(self, size: int) -> None:
-        self.length = size
-        self.name = f"a list of {size} numbers"
-
-    def coerce(self, owner, name, value, p):
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != self.length:
-            raise ParameterError(f"{owner}.{name}: expected {self.length} numbers, got {value!r}")
-        out = []
-        for v in value:
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
-                raise ParameterError(f"{owner}.{name}: expected {self.length} finite numbers, got {value!r}")
-            out.append(float(v))
-        return tuple(out)
-
 
 class _Bound(Kind):
     """A limit: a number, or +-inf where the file gives none."""
@@ -346,7 +327,7 @@ class _Bodies(Kind):
         return out
 
 
-_VEC3 = _Vector(3)
+_VEC3 = VectorKind(3)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -374,7 +355,7 @@ class Body(Record):
                                             unit="m")
     inertial_rpy: tuple[float, float, float] = param(_VEC3, (0.0, 0.0, 0.0), doc="the rotation of the inertia's "
                                                      "axes from the link's frame (roll, pitch, yaw)", unit="rad")
-    inertia: tuple[float, ...] = param(_Vector(6), (0.0,) * 6, doc="the inertia tensor about the centre of mass, "
+    inertia: tuple[float, ...] = param(VectorKind(6), (0.0,) * 6, doc="the inertia tensor about the centre of mass, "
                                        "(ixx, ixy, ixz, iyy, iyz, izz) in the inertial axes", unit="kg m^2")
     lower: float = param(_Bound(), -math.inf, doc="the lower position limit", unit="rad or m")
     upper: float = param(_Bound(), math.inf, doc="the upper position limit", unit="rad or m")
@@ -805,6 +786,23 @@ class UrdfModel(RigidBodyModel):
     def gravity_torque(self, q: ca.SX) -> ca.SX:
         """G(q) (n,) of eq. (1) by RNEA with dq = ddq = 0 [N m or N]."""
         return self._rnea(q, None, None, True)
+
+    def potential_energy(self, q: ca.SX) -> ca.SX:
+        """U(q) = -sum_k m_k g . c_k(q), the links' gravitational energy with c_k the centre of
+        mass in the base frame [J]; its gradient is G of eq. (1) (used for the plant's energy)."""
+        qt = self._tree_order(q)
+        g = ca.vertcat(*self._gravity)
+        frames: list[tuple[ca.SX, ca.SX]] = []
+        U = ca.SX(0)
+        for i, b in enumerate(self._bodies):
+            R, p, _, _ = self._joint(i, qt[i])
+            if b.parent >= 0:
+                Rp, pp = frames[b.parent]
+                R, p = ca.mtimes(Rp, R), pp + ca.mtimes(Rp, p)
+            frames.append((R, p))
+            m, h, _ = self._inertias[i]                  # h = m c in the body frame
+            U = U - ca.dot(g, m * p + ca.mtimes(R, h))
+        return U
 
     def inverse_dynamics(self, q: ca.SX, dq: ca.SX, ddq: ca.SX) -> ca.SX:
         """tau = M(q) ddq + h(q, dq) (n,) of eq. (1) by RNEA [N m or N]."""
