@@ -37,6 +37,14 @@ __all__ = [
 ]
 
 
+def _theta(scenario: ScenarioParams) -> np.ndarray:
+    """The uncertain simulator's runtime input: the actual plant's uncertain fields (its
+    ``UNCERTAIN``: masses and link inertias, or an arm's mass and inertia factors), then the
+    disturbance amplitudes."""
+    return np.concatenate([*(getattr(scenario.actual, f) for f in scenario.actual.UNCERTAIN),
+                           disturbance_amplitudes(scenario.disturbance)])
+
+
 class Simulator(LoopRunner):
     """A compiled continuous-time closed-loop simulator (RK4 on plant + controller state).
 
@@ -98,8 +106,7 @@ class Simulator(LoopRunner):
             return
         ode = build_plant_ode_uncertain(scenario.actual)
         dist = build_disturbance_uncertain(scenario.disturbance)
-        theta = np.concatenate([scenario.actual.masses, scenario.actual.link_inertias,
-                                disturbance_amplitudes(scenario.disturbance)])
+        theta = _theta(scenario)
         P = ca.SX.sym("theta", theta.size)
 
         plant = PlantOde(n=n, ode=lambda yy, tau, tau_d: ode(yy, tau, tau_d, P[:2 * n]))
@@ -117,8 +124,7 @@ class Simulator(LoopRunner):
         """This (``uncertain``) simulator for ``scenario``, which differs only in the simulated
         plant's masses and link inertias and the disturbance amplitudes: the compiled library
         is reused, nothing is built again (a Monte Carlo batch)."""
-        theta = np.concatenate([scenario.actual.masses, scenario.actual.link_inertias,
-                                disturbance_amplitudes(scenario.disturbance)])
+        theta = _theta(scenario)
         out = copy.copy(self)
         out.loop = self.loop.rebound(scenario, theta)
         return out

@@ -34,12 +34,14 @@ DISTURBANCE_SPREAD = 0.5   # disturbance amplitudes within +-50%
 
 @dataclass(frozen=True)
 class SweepRow:
-    """One (controller, sample) run of a sweep: the sample's masses [kg] and link inertias
-    [kg m^2], status, tail max |e| [rad] and peak |tau| [N m] over the joints."""
+    """One (controller, sample) run of a sweep: the sample's uncertain plant fields (its
+    plant's ``UNCERTAIN``: a planar chain's masses [kg] and link inertias [kg m^2], an arm's
+    per-link mass and inertia factors), status, tail max |e| [rad] and peak |tau| [N m] over
+    the joints."""
     controller: str
     sample: int
-    masses: tuple[float, ...]
-    link_inertias: tuple[float, ...]
+    masses: tuple[float, ...]            # the first uncertain field (masses or mass_factors)
+    link_inertias: tuple[float, ...]     # the second (link_inertias or inertia_factors)
     status: str                                  # "ok", "constraint", "non-finite"
     tail_max_abs_e: float | None                 # max over joints [rad]
     max_abs_tau: float | None                    # max over joints [N m]
@@ -59,9 +61,11 @@ def sample_scenarios(n: int, seed: int, *, T: float | None = None, dt: float | N
     rng = np.random.default_rng(seed)
     out = []
     for k in range(n):
-        masses = tuple(m * rng.uniform(1 - MASS_SPREAD, 1 + MASS_SPREAD) for m in base.nominal.masses)
-        inertias = tuple(j * rng.uniform(1 - MASS_SPREAD, 1 + MASS_SPREAD) for j in base.nominal.link_inertias)
-        actual = dataclasses.replace(base.nominal, masses=masses, link_inertias=inertias)
+        # each uncertain field of the nominal plant (masses and link inertias of a planar chain,
+        # the per-link mass and inertia factors of an arm) drawn entry by entry
+        actual = dataclasses.replace(base.nominal, **{
+            name: tuple(v * rng.uniform(1 - MASS_SPREAD, 1 + MASS_SPREAD) for v in getattr(base.nominal, name))
+            for name in base.nominal.UNCERTAIN})
         terms = tuple(tuple(dataclasses.replace(t, amplitude=t.amplitude * rng.uniform(1 - DISTURBANCE_SPREAD,
                                                                                         1 + DISTURBANCE_SPREAD))
                             for t in joint) for joint in base.disturbance.terms)
@@ -70,14 +74,17 @@ def sample_scenarios(n: int, seed: int, *, T: float | None = None, dt: float | N
     return out
 
 
+def _uncertain(sc: ScenarioParams) -> dict:
+    first, second = sc.actual.UNCERTAIN
+    return {"masses": getattr(sc.actual, first), "link_inertias": getattr(sc.actual, second)}
+
+
 def _run_one(sim: Simulator, controller: str, k: int, sc: ScenarioParams) -> SweepRow:
     try:
         m = sim.run(stop_at_constraint=stops_at_constraint(controller)).metrics
     except SimulationError as exc:
-        return SweepRow(controller=controller, sample=k, masses=sc.actual.masses, link_inertias=sc.actual.link_inertias,
-                        status=exc.kind, tail_max_abs_e=None, max_abs_tau=None, message=str(exc))
-    return SweepRow(controller=controller, sample=k, masses=sc.actual.masses, link_inertias=sc.actual.link_inertias,
-                    status="ok" if m.constraint_held else "constraint", tail_max_abs_e=max(m.tail_max_abs_e),
+        return SweepRow(controller=controller, sample=k, **_uncertain(sc), status=exc.kind, tail_max_abs_e=None, max_abs_tau=None, message=str(exc))
+    return SweepRow(controller=controller, sample=k, **_uncertain(sc), status="ok" if m.constraint_held else "constraint", tail_max_abs_e=max(m.tail_max_abs_e),
                     max_abs_tau=max(m.max_abs_tau), message="")
 
 

@@ -15,7 +15,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from symbolic import DnismcoGains, PlantParams, build_plant, declarations
+from symbolic import ArmParams, DnismcoGains, PlantParams, build_plant, declarations
 
 __all__ = ["InertiaExtremes", "inertia_extremes", "Condition", "ConditionResult", "CONDITIONS",
            "condition_inputs", "plant_symbols", "plant_quantities", "evaluate_conditions",
@@ -93,7 +93,62 @@ def _refine(plant: PlantParams, starts: np.ndarray, sign: float) -> tuple[float,
     return sign * best_val, best_q
 
 
-def inertia_extremes(plant: PlantParams, *, grid: int = 7201) -> InertiaExtremes:
+#: Seeded points of the joint-limit box searched for an arm's lambda(M) extremes (each an
+#: (n, n) eigenvalue problem; 20,000 take a few seconds for a 7-joint arm).
+ARM_SEARCH_POINTS = 20_000
+#: An unbounded (continuous) joint of an arm is searched over one turn [rad].
+_TURN = (-np.pi, np.pi)
+
+
+def _arm_box(plant: ArmParams) -> tuple[np.ndarray, np.ndarray]:
+    """The joint-limit box of an arm (a continuous joint over one turn)."""
+    lim = plant.links().limits
+    lo = np.array([a if np.isfinite(a) else _TURN[0] for a in lim.lower])
+    hi = np.array([b if np.isfinite(b) else _TURN[1] for b in lim.upper])
+    return lo, hi
+
+
+def _arm_extremes(plant: ArmParams) -> InertiaExtremes:
+    """lambda(M) extremes of an arm over its joint-limit box: seeded uniform points, then IPOPT
+    on the Rayleigh quotient within the box from the best of each extreme.  A search, not a
+    proof (the report says so)."""
+    n = plant.n
+    M = build_plant(plant).M
+    lo, hi = _arm_box(plant)
+    Q = np.random.default_rng(INERTIA_SEED).uniform(lo, hi, (ARM_SEARCH_POINTS, n))
+    mats = np.asarray(M.map(ARM_SEARCH_POINTS)(Q.T)).reshape(n, ARM_SEARCH_POINTS, n).transpose(1, 0, 2)
+    vals = np.linalg.eigvalsh(0.5 * (mats + mats.transpose(0, 2, 1)))
+    k = min(INERTIA_REFINE_STARTS, ARM_SEARCH_POINTS)
+    q = ca.SX.sym("q", n)
+    v = ca.SX.sym("v", n)
+    out = []
+    for sign, col in ((1.0, 0), (-1.0, -1)):
+        solver = ca.nlpsol("fjrm_arm_inertia_extreme", "ipopt",
+                           {"x": ca.vertcat(q, v), "f": sign * ca.mtimes([v.T, M(q), v]), "g": ca.sumsqr(v) - 1},
+                           {"ipopt.print_level": 0, "ipopt.sb": "yes", "print_time": False, "ipopt.max_iter": 200})
+        order = np.argsort(sign * vals[:, col])[:k]
+        best, best_q = sign * vals[order[0], col], Q[order[0]]
+        grid_best = best
+        for i in order:
+            w, V = np.linalg.eigh(0.5 * (mats[i] + mats[i].T))
+            sol = solver(x0=np.concatenate([Q[i], V[:, col]]), lbx=np.concatenate([lo, -np.inf * np.ones(n)]),
+                         ubx=np.concatenate([hi, np.inf * np.ones(n)]), lbg=0, ubg=0)
+            qs = np.clip(np.asarray(sol["x"]).ravel()[:n], lo, hi)
+            Mn = np.asarray(M(qs))
+            lam = np.linalg.eigvalsh(0.5 * (Mn + Mn.T))[col]      # the exact eigenvalue at the refined q
+            if sign * lam < best:
+                best, best_q = sign * lam, qs
+        out.append((sign * best, tuple(float(x) for x in best_q), grid_best - best))
+    (lmin, qmin, dmin), (lmax, qmax, dmax) = out
+    return InertiaExtremes(lambda_min=float(lmin), lambda_max=float(lmax), q_at_min=qmin, q_at_max=qmax,
+                           method=f"{n}-joint arm ({plant.tree.name}): searched over the URDF's joint-limit box, "
+                                  f"{ARM_SEARCH_POINTS} seeded uniform points (seed {INERTIA_SEED}), then IPOPT on the "
+                                  f"Rayleigh quotient within the box from the {k} best points of each extreme "
+                                  "(a search, not a proof: the extremes found bound lambda(M) from inside)",
+                           grid_check=float(max(dmin, dmax)))
+
+
+def inertia_extremes(plant: PlantParams | ArmParams, *, grid: int = 7201) -> InertiaExtremes:
     """lambda_min, lambda_max of M(q) over all q, for any number of links.
 
     - n = 1: M is constant.
@@ -106,7 +161,12 @@ def inertia_extremes(plant: PlantParams, *, grid: int = 7201) -> InertiaExtremes
       a dense grid over them (about :data:`INERTIA_GRID_POINTS` points), then IPOPT on the
       Rayleigh quotient v'M(q)v, |v| = 1, from the :data:`INERTIA_REFINE_STARTS` best grid
       points of each extreme.  A search, not a proof: the method and resolution are reported.
+    - a URDF arm (:class:`~symbolic.params.ArmParams`): the same search over its joint-limit
+      box (:data:`ARM_SEARCH_POINTS` seeded points, IPOPT within the box); ``q_at_min`` and
+      ``q_at_max`` are then every joint's angle.
     """
+    if isinstance(plant, ArmParams):
+        return _arm_extremes(plant)
     n = plant.n
     if n == 1:
         lam = float(_eig_batch(plant, np.zeros((1, 0)))[0, 0])

@@ -17,7 +17,6 @@ from symbolic import (Controller, DnismcoGains, LawMutation, ScenarioParams, bui
 from symbolic import blocks as B
 from symbolic.closed_loop import closed_loop_field, closed_loop_symbols
 from symbolic.ideal import build_ideal_closed_loop, lie_derivative
-from symbolic.plant import mass_matrix_expr
 
 from .checks import CheckResult
 
@@ -197,7 +196,7 @@ def check_ideal_law(scenario: ScenarioParams, *, mutation: LawMutation | None = 
 def _nominal_accel(scenario: ScenarioParams, L: _Loop) -> ca.SX:
     n = scenario.n
     q, qm, dq = L.y[:n], L.y[2 * n:3 * n], L.y[n:2 * n]
-    M_no = mass_matrix_expr(scenario.nominal, q)
+    M_no = scenario.nominal.links().mass_matrix(q)
     C_NN = ca.reshape(L.sig["C_NN"], n, n).T
     K = ca.DM(scenario.nominal.stiffness)
     return ca.solve(M_no, K * (qm - q) - ca.mtimes(C_NN, dq) - L.sig["G_NN"])
@@ -251,7 +250,7 @@ def full_law_error_terms(scenario: ScenarioParams, L: _Loop, dqmd: ca.SX, ddqmd:
     qd, dqd, ddqd = build_reference(scenario.reference)(L.t)
     e, de = q - qd, dq - dqd
     int_e = L.xi[:n]
-    M_no = mass_matrix_expr(scenario.nominal, q)
+    M_no = scenario.nominal.links().mass_matrix(q)
     C_NN = ca.reshape(L.sig["C_NN"], n, n).T
     dA = (-ca.mtimes(plant.M(q) - M_no, ddqd - g.k1 * de - g.k2 * e)
           - ca.mtimes(plant.C(q, dq) - C_NN, dqd - g.k1 * e - g.k2 * int_e)

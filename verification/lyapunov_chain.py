@@ -31,7 +31,6 @@ import numpy as np
 from symbolic import Controller, ScenarioParams, build_plant, build_reference
 from symbolic import blocks as B
 from symbolic.ideal import lie_derivative
-from symbolic.plant import mass_matrix_expr
 
 from .checks import CheckResult
 from .lyapunov import SAMPLES, SEED, _closed_loop, _controller_sampler, _evaluate, _Identity, _Loop, _nominal_accel
@@ -135,7 +134,7 @@ def _lumped_uncertainty(scenario: ScenarioParams, L: _Loop) -> tuple[ca.SX, ca.S
     """(M_no, tau_D = M_no Delta): Delta the part of ddq the observer's nominal model
     (:func:`~verification.lyapunov._nominal_accel`) does not explain (module docstring)."""
     n = scenario.n
-    M_no = mass_matrix_expr(scenario.nominal, L.y[:n])
+    M_no = scenario.nominal.links().mass_matrix(L.y[:n])
     return M_no, ca.mtimes(M_no, L.f[n:2 * n] - _nominal_accel(scenario, L))
 
 
