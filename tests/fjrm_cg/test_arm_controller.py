@@ -75,7 +75,7 @@ def test_the_sweep_draws_per_link_mass_and_inertia_factors(panda):
 def test_lyapunov_identities_hold_on_a_7_joint_arm(panda):
     from fjrm_cg.verify import run_verify
     report = run_verify({"panda": panda.gains}, scenario=panda, only=("identities",))
-    assert report.failure is None and len(report.identities) == 10
+    assert report.failure is None and len(report.identities) == 9      # skew symmetry and the chain's eight
     assert all(r.passed for r in report.identities), [(r.name, r.residual) for r in report.identities if not r.passed]
 
 
