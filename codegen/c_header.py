@@ -1,6 +1,6 @@
-"""The public header ``<prefix>.h`` of a generated module (sizes, status codes, parameter
-offsets and defaults, stack use, the API's documentation).  The C is
-``templates/header*.h.in``: the pieces of a runtime-parameter module (``prepare``,
+"""The public header ``<prefix>.h`` of a generated module (sizes, the index macros of named
+entries, status codes, parameter offsets and defaults, stack use, the API's documentation).
+The C is ``templates/header*.h.in``: the pieces of a runtime-parameter module (``prepare``,
 ``step_prepared``, ``param_problem``, the p arguments) are templates of their own, left out
 of a baked module's header."""
 
@@ -21,9 +21,18 @@ def _defines(rows) -> str:
     return "\n".join(fragment("header_define.h.in", macro=macro, value=value, doc=doc) for macro, value, doc in rows)
 
 
+def _entry_indices(spec: ModuleSpec) -> str:
+    """The header's index macros of the named entries (``templates/header_entries.h.in``), each
+    section with the blank line before it; "" when no block names its entries."""
+    return "".join("\n" + fragment("header_entries.h.in", blocks=", ".join(index.blocks),
+                                    example=f"{index.blocks[0]}[{index.macros[-1]}]",
+                                    defines=_defines(zip(index.macros, range(len(index.macros)), index.entries)))
+                   + "\n" for index in spec.entry_indices)
+
+
 def header_text(spec: ModuleSpec) -> str:
-    """The text of ``<prefix>.h``: sizes, status codes, parameter offsets, bounds and defaults,
-    stack use, and the documented API (with ``prepare`` and ``step_prepared`` when the
+    """The text of ``<prefix>.h``: sizes, the indices of named entries, status codes, parameter
+    offsets, bounds and defaults, stack use, and the documented API (with ``prepare`` and ``step_prepared`` when the
     parameters are runtime)."""
     P = spec.prefix.upper()
     px = spec.prefix
@@ -50,7 +59,7 @@ def header_text(spec: ModuleSpec) -> str:
         size_macros=_defines((f"{P}_N_{b.c_macro}", b.size, b.doc) for b in spec.measurements),
         ny=spec.ny, nx=spec.state.size, xi=xi, xi_doc=spec.state.doc, nu=spec.output.size, u=u,
         u_doc=spec.output.doc, ng=spec.guard.size, guard=spec.guard.name, guard_doc=spec.guard.doc, np=spec.np,
-        baked=int(spec.baked),
+        baked=int(spec.baked), entry_indices=_entry_indices(spec),
         status_macros=_defines((f"{P}_{suffix}", value, meaning) for suffix, value, meaning in spec.status_codes),
         param_macros=_defines((f"{P}_P_{b.c_macro}", off,
                                f"{b.name}: {b.doc} ({b.size} entr{'y' if b.size == 1 else 'ies'})")

@@ -61,12 +61,13 @@ def fmi_headers() -> Path:
 
 
 def _blocks(blocks: Sequence[Block], causality: str, start: Sequence[float] | None = None) -> list[FmuVariable]:
-    """One variable per entry of ``blocks`` (``q[1]``, ...; a scalar block by its name), each with
-    its block's doc and unit, the start values ``start`` in order."""
+    """One variable per entry of ``blocks``, named by :meth:`~codegen.spec.Block.fmi_names`
+    (``q.joint1`` for a named entry, ``q[1]`` for a numbered one, a scalar block by its name),
+    each with its block's doc and unit, the start values ``start`` in order (the value
+    references are these positions, so naming entries moves none)."""
     out, k = [], 0
     for b in blocks:
-        for i in range(b.size):
-            name = b.name if b.size == 1 else f"{b.name}[{i + 1}]"
+        for name in b.fmi_names():
             out.append(FmuVariable(name=name, causality=causality, description=b.doc, unit=b.unit,
                                    start=None if start is None else float(start[k])))
             k += 1

@@ -3,6 +3,7 @@ its status codes and flags, and the C literal of a number."""
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -14,7 +15,8 @@ from .pipeline import STRICT_FLAGS
 from .precision import Real, real_type
 
 __all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names",
-           "prepared_kernel_names", "c_comment_problem", "c_comment_text"]
+           "prepared_kernel_names", "c_comment_problem", "c_comment_text", "entry_identifier", "fmi_entry_name",
+           "EntryIndex"]
 
 #: Flags the Makefile and :func:`build_module` use: strict ISO C99, warnings as errors, no implicit
 #: promotion or narrowing of reals (the float module must stay float), -O2.
@@ -66,22 +68,102 @@ def prepared_kernel_names(prefix: str) -> tuple[str, str]:
     return f"{prefix}_k_prepare", f"{prefix}_k_stepp"
 
 
+#: Characters an entry name may hold besides letters, digits and ``_``: FMI 2.0's quoted-name
+#: characters (a structured name ``q.'a b'`` without escapes), so no quotes, backslash or backtick.
+_ENTRY_PUNCTUATION = frozenset("!#$%&()*+,-./:;<>=?@[]^{}|~ ")
+
+#: An FMI 2.0 structured-name B-name (and an ASCII C identifier): written as it is, unquoted.
+_BNAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def entry_problem(entry: object) -> str | None:
+    """Why ``entry`` cannot name a block's entry, or None: it must be non-empty ASCII letters,
+    digits, ``_`` and FMI 2.0's quoted-name punctuation (it stands in an FMI name, quoted when
+    it is not an identifier), and safe in a C comment (:func:`c_comment_problem`)."""
+    if not isinstance(entry, str) or not entry:
+        return "a non-empty string expected"
+    bad = sorted({c for c in entry if not (c.isascii() and (c.isalnum() or c == "_" or c in _ENTRY_PUNCTUATION))})
+    if bad:
+        allowed = "".join(sorted(_ENTRY_PUNCTUATION))
+        return f"holds {', '.join(repr(c) for c in bad[:3])} (ASCII letters, digits, '_' and {allowed!r} allowed)"
+    return c_comment_problem(entry)
+
+
+def entry_identifier(entry: str) -> str:
+    """The C macro suffix of an entry name: every character but ASCII letters, digits and ``_``
+    made ``_``, upper-cased (``panda_joint4`` -> ``PANDA_JOINT4``, ``arm-1`` -> ``ARM_1``)."""
+    return re.sub(r"[^0-9A-Za-z_]", "_", entry).upper()
+
+
+def fmi_entry_name(block: str, entry: str) -> str:
+    """The FMI 2.0 structured name of a named entry: ``block.entry`` (``q.panda_joint1``), the
+    entry quoted when it is no identifier (``q.'arm-1'``)."""
+    return f"{block}.{entry}" if _BNAME.fullmatch(entry) else f"{block}.'{entry}'"
+
+
 @dataclass(frozen=True)
 class Block:
     """A named vector argument: ``name`` (a C identifier), ``size``, a one-line doc (the C
     header's comment, as it is), the suffix of its C macros (``macro``; default the
     upper-cased name) and the unit of its entries (``unit``, e.g. ``rad/s``; "" for none: the
-    FMUs' unit attributes)."""
+    FMUs' unit attributes).
+
+    ``entries`` names each entry (one per entry, distinct; empty: the entries are numbered),
+    e.g. the joints a robot's application gives: the FMUs' variables are then
+    ``name.entry`` (:func:`fmi_entry_name`) and, for a measurement or output block, the header
+    defines the index of each, ``<PREFIX>_<W>_<ENTRY>`` (:class:`EntryIndex`), W being
+    ``entry_macro`` (default the block's macro suffix); blocks sharing W share their entries.
+    """
 
     name: str
     size: int
     doc: str
     macro: str = ""
     unit: str = ""
+    entries: tuple[str, ...] = ()
+    entry_macro: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.entries, tuple):
+            raise CodegenError(f"Block {self.name!r}: entries must be a tuple of names, "
+                               f"not {type(self.entries).__name__}")
+        if self.entries and len(self.entries) != self.size:
+            raise CodegenError(f"Block {self.name!r}: {len(self.entries)} entry names for {self.size} entries")
+        for entry in self.entries:
+            problem = entry_problem(entry)
+            if problem:
+                raise CodegenError(f"Block {self.name!r}: entry name {entry!r}: {problem}")
+        if len(set(self.entries)) != len(self.entries):
+            twice = next(e for e in self.entries if self.entries.count(e) > 1)
+            raise CodegenError(f"Block {self.name!r}: the entry name {twice!r} repeats")
+        if self.entry_macro and not (self.entry_macro.isascii() and self.entry_macro.isidentifier()):
+            raise CodegenError(f"Block {self.name!r}: entry_macro = {self.entry_macro!r}: not a C identifier")
 
     @property
     def c_macro(self) -> str:
         return self.macro or self.name.upper()
+
+    @property
+    def c_entry_macro(self) -> str:
+        """W of the header's index macros ``<PREFIX>_<W>_<ENTRY>``."""
+        return (self.entry_macro or self.c_macro).upper()
+
+    def fmi_names(self) -> tuple[str, ...]:
+        """The FMU variable name of each entry: ``q.joint1`` when named, ``q[1]`` when
+        numbered (from 1), a scalar block by its name."""
+        if self.entries:
+            return tuple(fmi_entry_name(self.name, e) for e in self.entries)
+        return (self.name,) if self.size == 1 else tuple(f"{self.name}[{i + 1}]" for i in range(self.size))
+
+
+@dataclass(frozen=True)
+class EntryIndex:
+    """The header's index macros of the named entries that ``blocks`` share: ``macros[k]`` is
+    ``<PREFIX>_<W>_<ENTRY>``, defined as k, for ``entries[k]``."""
+
+    blocks: tuple[str, ...]
+    entries: tuple[str, ...]
+    macros: tuple[str, ...]
 
 
 @dataclass(frozen=True)
@@ -209,6 +291,46 @@ class ModuleSpec:
                                    + (f"which clashes with block {seen[key]!r}; give one a distinct macro"
                                       if key in seen else "not an identifier"))
             seen[key] = b.name
+        self._check_entry_macros()
+
+    def _check_entry_macros(self) -> None:
+        """Blocks sharing an index-macro word share their entries, and no index macro repeats
+        (two names equal once made identifiers, ``a-1`` and ``A_1``) or is another macro of the
+        header (``..._N_Q``, a parameter offset, a status code)."""
+        P = self.prefix.upper()
+        groups: dict[str, Block] = {}
+        for b in (*self.measurements, self.output):
+            first = groups.setdefault(b.c_entry_macro, b) if b.entries else b
+            if first.entries != b.entries:
+                raise CodegenError(f"ModuleSpec: blocks {first.name!r} and {b.name!r} share the index macros "
+                                   f"{P}_{b.c_entry_macro}_* but name different entries; give one another entry_macro")
+        others = {f"{P}_{s}" for s in ("H", "NY", "NX", "NU", "NG", "NP", "NPREP", "PARAMS_BAKED",
+                                        "SAMPLE_TIME_DEFAULT", "P_DEFAULTS", "STACK_BYTES")}
+        others |= {f"{P}_N_{b.c_macro}" for b in self.measurements} | {f"{P}_P_{b.c_macro}" for b in self.params}
+        others |= {f"{P}_{suffix}" for suffix, _, _ in STATUS_CODES}
+        taken: dict[str, str] = {}
+        for index in self.entry_indices:
+            for macro, entry in zip(index.macros, index.entries):
+                if macro in taken or macro in others:
+                    raise CodegenError(f"ModuleSpec: the entry {entry!r} of {', '.join(index.blocks)} gives the C "
+                                       f"macro {macro}, which is already "
+                                       + (f"the macro of the entry {taken[macro]!r}" if macro in taken
+                                          else "another macro of the header")
+                                       + "; rename one of them")
+                taken[macro] = entry
+
+    @property
+    def entry_indices(self) -> tuple[EntryIndex, ...]:
+        """The header's index macros of the named entries of the measurement and output blocks,
+        one :class:`EntryIndex` per macro word, in the blocks' order."""
+        P = self.prefix.upper()
+        groups: dict[str, list[Block]] = {}
+        for b in (*self.measurements, self.output):
+            if b.entries:
+                groups.setdefault(b.c_entry_macro, []).append(b)
+        return tuple(EntryIndex(blocks=tuple(b.name for b in bs), entries=bs[0].entries,
+                                macros=tuple(f"{P}_{w}_{entry_identifier(e)}" for e in bs[0].entries))
+                     for w, bs in groups.items())
 
     def _check_demo_row(self, demo: DemoSpec) -> None:
         """The demo's row kernel takes (t, x, u) and gives one value per column; the columns

@@ -1,5 +1,5 @@
 """Writing a generated module: every file into a temporary folder, then moved into place,
-with ``manifest.json`` (versions, flags, expression hash, layout, file hashes); comparing a
+with ``manifest.json`` (versions, flags, expression hash, layout, named entries, file hashes); comparing a
 folder with a fresh generation."""
 
 from __future__ import annotations
@@ -171,6 +171,10 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
                            "defaults": list(spec.param_defaults),
                            "bounds": list(spec.param_bounds),
                            "sample_time": spec.sample_time_param},
+            # the named entries (the FMUs' variable names) and the header's index macros
+            "entries": {"blocks": {b.name: list(b.entries) for b in (*spec.measurements, spec.state, spec.output,
+                                                                     spec.guard, *spec.params) if b.entries},
+                        "macros": {m: k for index in spec.entry_indices for k, m in enumerate(index.macros)}},
             "status_codes": {f"{px.upper()}_{s}": v for s, v, _ in STATUS_CODES},
             "kernels": [k.name() for k in kernels],
             "files": files,

@@ -63,16 +63,19 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
                     max_substep=PLANT_MAX_SUBSTEP, print_period=RECORD_PERIOD, columns=tuple(trajectory_columns(n)),
                     row=_row_kernel(scenario, px))
     units = _declared_units(scenario)
+    # the header's FJRM_..._JOINT_<NAME> indices and the FMUs' q.<name> variables, by the
+    # nominal model's joint names (the URDF's, or joint1..jointn of a planar chain)
+    by_joint = {"entries": tuple(scenario.nominal.links().joint_names), "entry_macro": "JOINT"}
     return ModuleSpec(
         prefix=px,
         title=f"{controller.name.upper()} controller, {n} joints, generated from CasADi",
-        measurements=(Block("q", n, "link angles [rad]", unit="rad"),
-                      Block("dq", n, "link velocities [rad/s]", unit="rad/s"),
-                      Block("qm", n, "motor angles [rad]", unit="rad"),
-                      Block("dqm", n, "motor velocities [rad/s]", unit="rad/s")),
+        measurements=(Block("q", n, "link angles [rad]", unit="rad", **by_joint),
+                      Block("dq", n, "link velocities [rad/s]", unit="rad/s", **by_joint),
+                      Block("qm", n, "motor angles [rad]", unit="rad", **by_joint),
+                      Block("dqm", n, "motor velocities [rad/s]", unit="rad/s", **by_joint)),
         state=Block("xi", controller.sampled_state_size,
                     "blocks " + ", ".join(f"{k}[{s}]" for k, s in controller.layout.blocks + par.history.blocks)),
-        output=Block("tau", n, "motor torques [N m]", unit="N m"),
+        output=Block("tau", n, "motor torques [N m]", unit="N m", **by_joint),
         guard=Block("guard", n, "ka_i^2 - e_i^2, e = q - q_d(t)"),
         guard_doc=controller_entry(controller.name.removesuffix("_mutant")).guard_doc,
         params=tuple(Block(name, size, doc, macro, unit=_param_unit(units, name)) for (name, size), doc, macro

@@ -44,8 +44,9 @@ def test_model_description_names_every_parameter_with_unit_and_default(fmus, dni
             if doc.endswith("]"):
                 assert v.unit == doc[doc.rindex("[") + 1:-1]
             k += 1
-    assert [v.name for v in md.modelVariables if v.causality == "output"] == ["tau[1]", "tau[2]"]
-    assert {v.name for v in md.outputs[0].dependencies} >= {"q[1]", "dqm[2]"}   # direct feedthrough
+    # the per-joint variables by the joints' names (the planar model's joint1, joint2)
+    assert [v.name for v in md.modelVariables if v.causality == "output"] == ["tau.joint1", "tau.joint2"]
+    assert {v.name for v in md.outputs[0].dependencies} >= {"q.joint1", "dqm.joint2"}   # direct feedthrough
 
 
 @pytest.mark.slow

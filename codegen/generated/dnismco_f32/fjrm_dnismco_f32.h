@@ -32,6 +32,10 @@ extern "C" {
 #define FJRM_DNISMCO_F32_NPREP 57  /* prepared parameters: every parameter-only subexpression of the step (fjrm_dnismco_f32_prepare) */
 #define FJRM_DNISMCO_F32_PARAMS_BAKED 0
 
+/* ---- entries by name: the index k of each in q, dq, qm, dqm, tau (e.g. q[FJRM_DNISMCO_F32_JOINT_JOINT2]) ---- */
+#define FJRM_DNISMCO_F32_JOINT_JOINT1 0  /* joint1 */
+#define FJRM_DNISMCO_F32_JOINT_JOINT2 1  /* joint2 */
+
 /* ---- status codes (return values of the functions below) ---- */
 #define FJRM_DNISMCO_F32_OK 0  /* success: the call's outputs were written */
 #define FJRM_DNISMCO_F32_ERR_NULL 1  /* a pointer argument is NULL; nothing was written */
