@@ -9,21 +9,25 @@ number as a comment (docs/robot.md "Your own robot").
 
 from __future__ import annotations
 
+import dataclasses
+import importlib.metadata
 import json
 import math
 import tomllib
 from pathlib import Path
 from types import MappingProxyType
-from typing import Callable
+from typing import Callable, Mapping
 
-from symbolic import (CONTROLLER_NAMES, ParameterError, RecordKind, ScenarioParams, SinusoidTerm,
-                      UnknownControllerError, declarations, default_text, parameter_table, record_from_mapping,
-                      record_to_mapping)
+from symbolic import (CONTROLLER_NAMES, ArmParams, ParameterError, PlantParams, RecordKind, ScenarioParams,
+                      SinusoidTerm, UnknownControllerError, declarations, default_text, parameter_table,
+                      record_from_mapping)
 
 from .controllers import known_controller
+from .urdf import read_urdf
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
-           "builtin_scenario", "load_toml", "scenario_parameter_table"]
+           "builtin_scenario", "load_toml", "scenario_parameter_table", "resolve_urdf", "scenario_summary",
+           "ARM_ACTUAL_KEYS"]
 
 
 class ScenarioFileError(ParameterError):
@@ -80,6 +84,11 @@ def load_toml(path: Path | str, option: str = "--scenario") -> dict:
         raise ScenarioFileError(f"{option} {p}: not valid TOML: {exc}") from None
 
 
+def _in_file(where: str, exc: ParameterError) -> ScenarioFileError:
+    """``exc`` as one line naming the file ``where`` (the key path follows it)."""
+    return ScenarioFileError(f"{where}: {str(exc).removeprefix(': ')}")
+
+
 def read_record_file(path: Path | str, cls: type, *, n: int | None = None, option: str = "--params",
                      name_option: bool = True) -> object:
     """A record of type ``cls`` from a TOML file whose top-level keys are its fields; a fault
@@ -89,19 +98,176 @@ def read_record_file(path: Path | str, cls: type, *, n: int | None = None, optio
     try:
         return record_from_mapping(cls, data, "", n)
     except ParameterError as exc:
-        where = f"{option} {path}" if name_option else str(path)
-        raise ScenarioFileError(f"{where}: {str(exc).removeprefix(': ')}") from None
+        raise _in_file(f"{option} {path}" if name_option else str(path), exc) from None
 
 
 def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioParams:
     """The :class:`ScenarioParams` of a scenario file, read strictly (see the module docstring),
     its ``controller`` one of the registry's (canonical name); ``option`` is how messages name
-    where the path came from."""
-    scenario = read_record_file(path, ScenarioParams, option=option, name_option=False)
+    where the path came from.  A file with a ``[robot]`` section (instead of ``[nominal]``)
+    describes a URDF arm (:class:`~symbolic.ArmParams`): its URDF is read relative to the
+    file's folder, and a fault in the URDF is one line naming the scenario file, the URDF and
+    the link or joint."""
+    data = load_toml(path, option)
+    try:
+        if isinstance(data, Mapping) and "robot" in data:
+            scenario = _arm_scenario(data, Path(path).parent)
+        else:
+            scenario = record_from_mapping(ScenarioParams, data, "", None)
+    except ParameterError as exc:
+        raise _in_file(str(path), exc) from None
     try:
         return known_controller(scenario)
     except UnknownControllerError as exc:
         raise ScenarioFileError(f"{path}: {exc}") from None
+
+
+# ---- URDF arms: [robot] and its [actual] ------------------------------------------------------
+
+#: The prefix of a URDF the installed example-robot-data wheel ships.
+PACKAGE_PREFIX = "package://example-robot-data/"
+#: Where that wheel keeps its robots (below its install prefix).
+_ROBOTS_FOLDER = "share/example-robot-data/robots/"
+#: The keys of an arm scenario's ``[actual]``: ArmParams fields; the rest is the ``[robot]``'s.
+ARM_ACTUAL_KEYS = ("urdf", "mass_factors", "inertia_factors")
+#: The ArmParams fields that are no key: the tree is read from the URDF.
+_NOT_KEYS = ("tree",)
+
+
+def resolve_urdf(name: str, folder: Path, where: str = "robot.urdf") -> Path:
+    """The file a scenario's ``urdf = name`` means: ``package://example-robot-data/<path>`` is
+    ``<path>`` below the robots folder of the installed example-robot-data package, any
+    other name a path relative to the scenario's ``folder`` (or absolute).
+
+    Raises
+    ------
+    ParameterError
+        ``where``: another package, the package not installed, or not holding the file.
+    """
+    if not name.startswith("package://"):
+        path = Path(name).expanduser()
+        return path if path.is_absolute() else folder / path
+    if not name.startswith(PACKAGE_PREFIX) or name == PACKAGE_PREFIX:
+        raise ParameterError(f"{where} = {name!r}: package:// paths name a file of example-robot-data: "
+                             f"{PACKAGE_PREFIX}<path below its {_ROBOTS_FOLDER}>")
+    rest = name.removeprefix(PACKAGE_PREFIX)
+    try:
+        dist = importlib.metadata.distribution("example-robot-data")
+    except importlib.metadata.PackageNotFoundError:
+        raise ParameterError(f"{where} = {name!r}: the example-robot-data package is not installed "
+                             "(pip install example-robot-data)") from None
+    wanted = _ROBOTS_FOLDER + rest
+    for f in dist.files or ():
+        text = f.as_posix()
+        if text == wanted or text.endswith("/" + wanted):
+            return Path(dist.locate_file(f))
+    raise ParameterError(f"{where} = {name!r}: example-robot-data {dist.version} ships no robots/{rest}")
+
+
+def _read_table(cls: type, data: object, where: str, n: int | None, given: Mapping[str, object],
+                keys: tuple[str, ...]) -> object:
+    """A record of type ``cls`` from a table holding its declared fields ``keys`` (strictly, as
+    :func:`~symbolic.record_from_mapping`), the fields ``given`` supplied by the caller (read
+    from elsewhere: a URDF's tree, the plants of a ``[robot]``)."""
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"{where}: expected a table, got {type(data).__name__}")
+    unknown = sorted(set(data) - set(keys))
+    if unknown:
+        raise ParameterError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(keys)}")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    missing = [k for k in keys if k not in data and k in fields and k not in given
+               and fields[k].default is dataclasses.MISSING]
+    if missing:
+        raise ParameterError(f"{where}: missing key(s) {', '.join(missing)}")
+    kwargs = dict(given)
+    for name, p in declarations(cls):
+        if name in data and name not in given:
+            kwargs[name] = p.kind.read(f"{where}.{name}" if where else name, data[name], p, n)
+    try:
+        return cls(**kwargs)
+    except ParameterError as exc:
+        text, owner = str(exc), f"{cls.__name__}."
+        if text.startswith(owner):
+            text = (f"{where}." if where else "") + text[len(owner):]
+        elif where:
+            text = f"{where}: {text}"
+        raise ParameterError(text) from None
+
+
+def _robot_keys() -> tuple[str, ...]:
+    return tuple(name for name, _ in declarations(ArmParams) if name not in _NOT_KEYS)
+
+
+def _tree(where: str, table: Mapping, folder: Path, base: ArmParams | None = None):
+    """The kinematic tree of the table's ``urdf`` on its (or ``base``'s) joints and links."""
+    def value(name: str):
+        p = dict(declarations(ArmParams))[name]
+        if name in table:
+            return p.kind.coerce(where, name, p.kind.read(f"{where}.{name}", table[name], p, None), p)
+        return getattr(base, name) if base is not None else None
+    urdf = value("urdf")
+    path = resolve_urdf(urdf, folder, f"{where}.urdf")
+    joints = value("joints")
+    try:
+        tree = read_urdf(path, joints, base_link=value("base_link"), tip_link=value("tip_link"))
+    except ParameterError as exc:      # names the URDF and the link or joint
+        raise ParameterError(f"{where}.urdf = {urdf!r}: {exc}") from None
+    return tree, len(joints)
+
+
+def _arm_scenario(data: Mapping, folder: Path) -> ScenarioParams:
+    """The scenario of a file with a ``[robot]`` section."""
+    if "nominal" in data:
+        raise ParameterError("robot, nominal: a scenario has one of them ([robot]: a URDF arm, "
+                             "[nominal]: a planar chain)")
+    names = tuple("robot" if k == "nominal" else k for k, _ in declarations(ScenarioParams))
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise ParameterError(f"unknown key(s) {', '.join(unknown)}; allowed: {', '.join(names)}")
+    if "actual" not in data:
+        raise ParameterError("missing key(s) actual")
+    robot, keys = data["robot"], _robot_keys()
+    if not isinstance(robot, Mapping):
+        raise ParameterError(f"robot: expected a table, got {type(robot).__name__}")
+    unknown = sorted(set(robot) - set(keys))
+    if unknown:
+        raise ParameterError(f"robot: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(keys)}")
+    missing = [k for k in ("urdf", "joints") if k not in robot]
+    if missing:
+        raise ParameterError(f"robot: missing key(s) {', '.join(missing)}")
+    tree, n = _tree("robot", robot, folder)
+    nominal = _read_table(ArmParams, robot, "robot", n, {"tree": tree}, keys)
+    actual = _arm_actual(data["actual"], nominal, folder)
+    rest = {k: v for k, v in data.items() if k not in ("robot", "actual")}
+    return _read_table(ScenarioParams, rest, "", nominal.n, {"nominal": nominal, "actual": actual},
+                       tuple(k for k in names if k not in ("robot", "actual")))
+
+
+def _arm_actual(table: object, nominal: ArmParams, folder: Path) -> ArmParams:
+    """The simulated arm of an ``[actual]`` table: the ``[robot]``'s, with its own URDF (the
+    same joints and links) and per-link mass and inertia factors; a key left out is the
+    ``[robot]``'s."""
+    if not isinstance(table, Mapping):
+        raise ParameterError(f"actual: expected a table, got {type(table).__name__}")
+    unknown = sorted(set(table) - set(ARM_ACTUAL_KEYS))
+    if unknown:
+        raise ParameterError(f"actual: unknown key(s) {', '.join(unknown)}; allowed in the [actual] of a [robot] "
+                             f"scenario: {', '.join(ARM_ACTUAL_KEYS)}")
+    tree = _tree("actual", table, folder, nominal)[0] if "urdf" in table else nominal.tree
+    given = {name: getattr(nominal, name) for name in _robot_keys() if name not in table}
+    return _read_table(ArmParams, table, "actual", nominal.n, {"tree": tree, **given}, ARM_ACTUAL_KEYS)
+
+
+def scenario_summary(scenario: ScenarioParams) -> str:
+    """What ``scenario --check`` says of a valid scenario's plant: for an arm its URDF, joints
+    and the links they move (fixed children merged in); for a planar chain its links."""
+    arm = scenario.nominal
+    if not isinstance(arm, ArmParams):
+        return f"{scenario.n} links (a planar chain)"
+    links = arm.links()
+    return (f"{arm.n} joints of {arm.tree.name} ({arm.urdf}): "
+            + ", ".join(f"{j} -> {link}" for j, link in zip(links.joint_names, links.link_names))
+            + f"; base link {arm.tree.root}")
 
 
 # ---- writing ----------------------------------------------------------------------------------
@@ -144,15 +310,19 @@ def _comment(p, runtime_note: bool, optional: bool = False) -> str:
 _SIMULATED_ONLY = ("actual",)
 
 
-def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note: bool = True) -> list[str]:
+def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note: bool = True,
+           only: tuple[str, ...] | None = None, required: tuple[str, ...] = ()) -> list[str]:
+    """The ``key = value  # comment`` lines of the declared fields of ``record`` (``only``
+    those); a field left at None (an optional one whose default is "the URDF's") is not written."""
     out = []
-    values = record_to_mapping(record)
     for name, p in declarations(record):
-        if isinstance(p.kind, RecordKind):
+        if isinstance(p.kind, RecordKind) or (only is not None and name not in only):
             continue
-        v = values[name]
-        comment = (_comment(p, runtime_note, default_text(type(record), name) is not None)
-                   + ((extra or {}).get(name, "")))
+        if getattr(record, name) is None:
+            continue
+        v = p.kind.write(getattr(record, name))
+        optional = name not in required and default_text(type(record), name) is not None
+        comment = _comment(p, runtime_note, optional) + ((extra or {}).get(name, ""))
         if isinstance(v, list) and v and isinstance(v[0], list):      # per-joint sinusoid terms
             out.append(f"# {name}: {comment}; one list per joint")
             out.append(f"{name} = [")
@@ -164,17 +334,50 @@ def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note:
     return out
 
 
+#: What the [robot] section's urdf comment adds to the declaration's doc.
+_URDF_NOTE = f"; a path relative to this file's folder, or {PACKAGE_PREFIX}<path below its robots/ folder>"
+
+
+def _arm_sections(scenario: ScenarioParams) -> list[str]:
+    """The ``[robot]`` and ``[actual]`` sections of an arm scenario."""
+    nominal, actual = scenario.nominal, scenario.actual
+    if nominal.urdf == "-":
+        raise ValueError("the arm's urdf is '-' (not read from a file): a scenario file names its URDF")
+    kept = {name: getattr(actual, name) for name in ARM_ACTUAL_KEYS}
+    if dataclasses.replace(nominal, tree=actual.tree, **kept) != actual or (
+            actual.urdf == nominal.urdf and actual.tree != nominal.tree):
+        raise ValueError("the actual arm differs from the nominal one in more than its URDF and its mass and "
+                         f"inertia factors: a scenario file's [actual] holds only {', '.join(ARM_ACTUAL_KEYS)}")
+    lines = ["", f"[robot]  # {declared_doc('nominal')}: a URDF arm (ArmParams)"]
+    lines += _lines(nominal, {"urdf": _URDF_NOTE}, required=("urdf",))
+    lines += ["", f"[actual]  # {declared_doc('actual')}: the [robot]'s with these keys (the others are the "
+              "[robot]'s)"]
+    lines += _lines(actual, {"urdf": "; another URDF, with the same joints and links"}, runtime_note=False,
+                    only=tuple(k for k in ARM_ACTUAL_KEYS if k != "urdf" or actual.urdf != nominal.urdf))
+    return lines
+
+
+def declared_doc(name: str) -> str:
+    return dict(declarations(ScenarioParams))[name].doc
+
+
 def scenario_text(scenario: ScenarioParams, *, title: str | None = None) -> str:
     """The scenario as a TOML file with units, bounds and equation numbers as comments;
-    :func:`read_scenario` of the text gives ``scenario`` back exactly."""
+    :func:`read_scenario` of the text gives ``scenario`` back exactly (an arm's text names its
+    URDF as ``scenario.nominal.urdf`` does: a relative path reads back from the same folder)."""
     lines = [f"# fjrm-cg scenario file: {title or _value(scenario.name)}",
              "# Check it with `fjrm-cg scenario --check FILE`; every command takes `--scenario FILE`.",
              "# SI units. Per-joint keys take a list with one number per joint (or one number for all).",
              "# Equation numbers are the paper's (Wen et al.); docs/robot.md walks through it.",
              ""]
     lines += _lines(scenario, {"controller": f"; one of: {', '.join(CONTROLLER_NAMES)}"})
+    arm = isinstance(scenario.nominal, ArmParams)
     for name, p in declarations(scenario):
         if not isinstance(p.kind, RecordKind):
+            continue
+        if arm and name in ("nominal", "actual"):
+            if name == "nominal":
+                lines += _arm_sections(scenario)
             continue
         lines += ["", f"[{name}]  # {p.doc} ({p.kind.cls.__name__})"]
         lines += _lines(getattr(scenario, name), runtime_note=name not in _SIMULATED_ONLY)
@@ -191,5 +394,17 @@ def scenario_parameter_table() -> str:
             by_class.setdefault(p.kind.cls, []).append(f"[{name}]" + (" (optional section)" if optional else ""))
     sections: list[tuple[str, type]] = [("(top level)", ScenarioParams)]
     sections += [(" and ".join(names), cls) for cls, names in by_class.items()]
-    sections.append(("(each term)", SinusoidTerm))
-    return parameter_table(sections)
+    arm_actual = "[actual] with [robot]"
+    sections[2:2] = [("[robot] (a URDF arm, instead of [nominal])", ArmParams), (arm_actual, ArmParams)]
+    rows = []
+    for row in parameter_table(sections).splitlines():
+        section, key = row.split(" | ")[0].removeprefix("| "), row.split("`")[1] if "`" in row else ""
+        if section == arm_actual:
+            if key not in ARM_ACTUAL_KEYS:
+                continue                 # the rest of an arm's [actual] is its [robot]'s
+            cells = row.split(" | ")
+            row = " | ".join(cells[:5] + ["`the [robot]'s`"] + cells[6:])
+        if section == sections[2][0] and key == "urdf":
+            row = row.replace(' | `"-"` | ', " |  | ")   # required in a file (the "-" of arms built in Python)
+        rows.append(row)
+    return "\n".join(rows)

@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from types import MappingProxyType
 from typing import Sequence
 
 from .blocks import rbf_width_problem
 from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Kind, NamesKind, Record, RecordKind, TermsKind, VectorKind,
                       declared, param)
 from .errors import ParameterError
-from .rigid_body import STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, merged_bodies
+from .rigid_body import (STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, _OptionalName,
+                         merged_bodies)
 
 __all__ = [
     "PlantParams",
@@ -113,6 +115,20 @@ class PlantParams(Record):
         return replace(self, friction=0.0)
 
 
+class _LinkName(_OptionalName):
+    """A link's name, or None (the field's default), as a scenario file writes it."""
+
+    name = "a link name"
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, str) or not value:
+            raise ParameterError(f"{where}: expected a link's name (a non-empty string), got {value!r}")
+        return value
+
+    def expected(self, p, n):
+        return "a link's name (a string)"
+
+
 @dataclass(frozen=True, kw_only=True)
 class ArmParams(Record):
     """A spatial arm with flexible joints (Spong's model) of docs/robot.md "From a URDF to a
@@ -126,9 +142,13 @@ class ArmParams(Record):
     """
 
     tree: KinematicTree = param(RecordKind(KinematicTree), doc="the links, joints and inertials of the URDF")
+    urdf: str = param(TEXT, "-", doc="the URDF file the tree was read from, as the scenario names it")
     joints: tuple[str, ...] = param(NamesKind(), doc="the active joints, in the order of q (the others locked at 0)",
                                     eq="(1)")
-    urdf: str = param(TEXT, "-", doc="the URDF file the tree was read from, as the scenario names it")
+    base_link: str | None = param(_LinkName(), None, doc="the link fixed to the world (default the URDF's root "
+                                  "link; the tree was read below it)")
+    tip_link: str | None = param(_LinkName(), None, doc="the last link kept (default none: the whole tree below "
+                                 "base_link)")
     stiffness: tuple[float, ...] = param(PER_JOINT, doc="joint stiffness diag(K)", unit="N m/rad",
                                          eq="(1), (2)", lower=0.0, runtime=True, exact=True)
     motor_inertias: tuple[float, ...] = param(PER_JOINT, doc="rotor inertias diag(Jm), on the motor side",
@@ -144,9 +164,20 @@ class ArmParams(Record):
     inertia_factors: tuple[float, ...] | None = param(PER_JOINT, None, doc="per link, its inertia about its centre "
                                                       "of mass relative to the URDF's (default 1)", eq="(1)",
                                                       lower=0.0, runtime=True)
+    position_lower: tuple[float, ...] | None = param(PER_JOINT, None, doc="lower position limits, replacing the "
+                                                     "URDF's (default the URDF's)", unit="rad or m")
+    position_upper: tuple[float, ...] | None = param(PER_JOINT, None, doc="upper position limits, replacing the "
+                                                     "URDF's (default the URDF's)", unit="rad or m")
+    velocity_limit: tuple[float, ...] | None = param(PER_JOINT, None, doc="speed limits, replacing the URDF's "
+                                                     "(default the URDF's)", unit="rad/s or m/s", lower=0.0)
+    effort_limit: tuple[float, ...] | None = param(PER_JOINT, None, doc="torque or force limits, replacing the "
+                                                   "URDF's (default the URDF's)", unit="N m or N", lower=0.0)
 
     #: The fields a sweep draws and a simulator takes as its runtime plant input theta.
     UNCERTAIN = ("mass_factors", "inertia_factors")
+    #: The limit overrides and the :class:`~symbolic.rigid_body.Body` field each one replaces.
+    LIMITS = MappingProxyType({"position_lower": "lower", "position_upper": "upper", "velocity_limit": "velocity",
+                               "effort_limit": "effort"})
 
     def _check(self) -> None:
         n = len(self.joints)
@@ -158,7 +189,32 @@ class ArmParams(Record):
             if got != n:
                 raise ParameterError(f"ArmParams.{name}: has {got} entries, expected {n} (one per joint of "
                                      f"joints = {list(self.joints)})")
+        for name in self.LIMITS:
+            value = getattr(self, name)
+            if value is not None and len(value) != n:
+                raise ParameterError(f"ArmParams.{name}: has {len(value)} entries, expected {n} (one per joint of "
+                                     f"joints = {list(self.joints)})")
         merged_bodies(self.tree, self.joints)       # every joint in the tree, movable, not a mimic; masses > 0
+        self._override_limits()
+
+    def _override_limits(self) -> None:
+        """The tree's Body records of the active joints with the limit overrides in place (the
+        rigid-body model's limits are the bodies'); applying them again changes nothing."""
+        given = {name: value for name in self.LIMITS if (value := getattr(self, name)) is not None}
+        if not given:
+            return
+        index = {joint: i for i, joint in enumerate(self.joints)}
+        bodies = []
+        for b in self.tree.bodies:
+            i = index.get(b.joint)
+            if i is None:
+                bodies.append(b)
+                continue
+            try:
+                bodies.append(replace(b, **{self.LIMITS[name]: value[i] for name, value in given.items()}))
+            except ParameterError as exc:
+                raise ParameterError(f"ArmParams.{', '.join(given)}: joint {i + 1} '{b.joint}': {exc}") from None
+        object.__setattr__(self, "tree", replace(self.tree, bodies=tuple(bodies)))
 
     @property
     def n(self) -> int:

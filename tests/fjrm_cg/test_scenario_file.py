@@ -41,10 +41,14 @@ def test_examples_are_valid(path, capsys):
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_examples_comments_are_the_declarations(path):
-    """Every line but an example's own first (its description) is what `scenario --show`
-    writes for its values: the comments (docs, units, bounds) cannot drift from the declarations."""
+    """Every line but an example's own first comment lines (its description, and for an arm the
+    sources of its stiffness and rotor inertia) is what `scenario --show` writes for its values:
+    the comments (docs, units, bounds) cannot drift from the declarations."""
     text = path.read_text().splitlines(True)
-    assert text[1:] == scenario_text(read_scenario(path)).splitlines(True)[1:]
+    written = scenario_text(read_scenario(path)).splitlines(True)[1:]
+    own = text.index(written[0])
+    assert own >= 1 and all(line.startswith("#") for line in text[:own])
+    assert text[own:] == written
 
 
 @pytest.mark.parametrize("section", ["gains", "dsc"])

@@ -1,0 +1,266 @@
+"""Scenario files of URDF arms: the [robot] section, its [actual], the examples (Panda, UR5,
+iiwa14), round trips, and one exit-2 line per kind of bad URDF naming the scenario file, the
+URDF and the link or joint."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib.metadata
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+from fjrm_cg import scenario_file
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from fjrm_cg.scenario_file import (read_scenario, resolve_urdf, scenario_parameter_table, scenario_summary,
+                                   scenario_text)
+from symbolic import ArmParams, ParameterError, declarations
+
+REPO = Path(__file__).resolve().parents[2]
+ARMS = {"panda": 7, "ur5": 6, "iiwa14": 7}
+
+_INERTIAL = ('<inertial><origin xyz="0 0 0.1"/><mass value="{m}"/>'
+             '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial>')
+
+
+def _link(name: str, mass: float | None = 1.0) -> str:
+    return f'<link name="{name}">{"" if mass is None else _INERTIAL.format(m=mass)}</link>'
+
+
+def _joint(name: str, parent: str, child: str, extra: str = "") -> str:
+    return (f'<joint name="{name}" type="revolute"><parent link="{parent}"/><child link="{child}"/>'
+            f'<origin xyz="0 0 0.2"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="10" velocity="2"/>'
+            f'{extra}</joint>')
+
+
+def _urdf(*parts: str) -> str:
+    return '<?xml version="1.0"?>\n<robot name="arm">' + "".join(parts) + "</robot>"
+
+
+#: A two-joint arm: base -j1-> l1 -j2-> l2.
+GOOD_URDF = _urdf(_link("base"), _link("l1"), _link("l2"), _joint("j1", "base", "l1"), _joint("j2", "l1", "l2"))
+
+
+def _scenario(urdf: str = "arm.urdf", joints=("j1", "j2"), robot_extra: str = "", actual: str = "mass_factors = 1.1",
+              head: str = "") -> str:
+    n = len(joints)
+    per = lambda v: "[" + ", ".join([v] * n) + "]"  # noqa: E731
+    return f"""{head}name = "arm"
+[robot]
+urdf = {json.dumps(urdf)}
+joints = {json.dumps(list(joints))}
+stiffness = 1000.0
+motor_inertias = 0.1
+{robot_extra}
+[actual]
+{actual}
+[reference]
+terms = {per("[{ amplitude = 0.1, frequency = 1.0 }]")}
+[disturbance]
+terms = {per("[]")}
+[initial]
+q = 0.0
+dq = 0.0
+qm = 0.0
+dqm = 0.0
+[gains]
+K1 = 20.0
+K2 = 50.0
+k1 = 35.0
+k2 = 20.0
+ka = 0.1
+b = 10.0
+nodes = 11
+gamma_C = 0.1
+gamma_G = 0.1
+eta_C = 1e-4
+eta_G = 1e-4
+Lambda = 50.0
+Ko = 50.0
+zeta1 = 2e-3
+zeta2 = 2e-3
+"""
+
+
+def _files(tmp_path: Path, urdf: str | None = GOOD_URDF, scenario: str | None = None) -> Path:
+    if urdf is not None:
+        (tmp_path / "arm.urdf").write_text(urdf)
+    path = tmp_path / "arm.toml"
+    path.write_text(_scenario() if scenario is None else scenario)
+    return path
+
+
+# ---- the examples -------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", list(ARMS))
+def test_arm_examples_read_and_round_trip(name, tmp_path):
+    sc = read_scenario(REPO / "examples" / f"{name}.toml")
+    assert isinstance(sc.nominal, ArmParams) and sc.n == ARMS[name]
+    assert sc.actual.mass_factors == (1.1,) * sc.n and sc.actual.inertia_factors == (1.1,) * sc.n
+    (tmp_path / "robots").symlink_to(REPO / "examples" / "robots")       # the iiwa14's relative urdf
+    path = tmp_path / "s.toml"
+    path.write_text(scenario_text(sc))
+    assert read_scenario(path) == sc
+
+
+def test_check_names_the_joints_and_links(capsys):
+    sc = read_scenario(REPO / "examples" / "panda.toml")
+    text = scenario_summary(sc)
+    assert text.startswith("7 joints of panda (package://example-robot-data/panda_description/urdf/panda.urdf)")
+    assert "panda_joint1 -> panda_link1" in text and "panda_joint7 -> panda_link7" in text
+    assert "base link panda_link0" in text
+    assert main(["scenario", "--check", str(REPO / "examples" / "panda.toml")]) == EXIT_OK
+    assert "valid scenario" in capsys.readouterr().out
+
+
+def test_package_paths_resolve_in_the_installed_wheel():
+    path = resolve_urdf("package://example-robot-data/ur_description/urdf/ur5_robot.urdf", Path("."))
+    assert path.is_file() and path.as_posix().endswith("share/example-robot-data/robots/ur_description/urdf/"
+                                                       "ur5_robot.urdf")
+    with pytest.raises(ParameterError, match="ships no robots/nope.urdf"):
+        resolve_urdf("package://example-robot-data/nope.urdf", Path("."))
+    with pytest.raises(ParameterError, match="package:// paths name a file of example-robot-data"):
+        resolve_urdf("package://other/x.urdf", Path("."))
+
+
+def test_a_missing_package_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    def missing(name):
+        raise importlib.metadata.PackageNotFoundError(name)
+    monkeypatch.setattr(scenario_file.importlib.metadata, "distribution", missing)
+    path = _files(tmp_path, None, _scenario("package://example-robot-data/panda_description/urdf/panda.urdf"))
+    assert main(["scenario", "--check", str(path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(path) in err and "pip install example-robot-data" in err, err
+
+
+def test_the_parameter_table_lists_the_robot_keys():
+    table = scenario_parameter_table()
+    robot = {row.split("`")[1] for row in table.splitlines() if row.startswith("| [robot] (a URDF arm")}
+    assert robot == {name for name, _ in declarations(ArmParams)} - {"tree"}
+    assert "| [actual] with [robot] | `mass_factors` |" in table
+    assert "| [actual] with [robot] | `stiffness` |" not in table
+
+
+# ---- [robot] and [actual] ------------------------------------------------------------------------
+
+def test_a_small_arm_reads_with_its_defaults(tmp_path):
+    sc = read_scenario(_files(tmp_path))
+    arm = sc.nominal
+    assert arm.urdf == "arm.urdf" and arm.joints == ("j1", "j2") and arm.gravity == (0.0, 0.0, -9.81)
+    assert arm.friction == (0.0, 0.0) and arm.mass_factors == (1.0, 1.0)
+    assert sc.actual.mass_factors == (1.1, 1.1) and sc.actual.inertia_factors == (1.0, 1.0)
+    assert sc.actual.tree == arm.tree and sc.actual.stiffness == arm.stiffness
+
+
+def test_limit_overrides_replace_the_urdfs(tmp_path):
+    sc = read_scenario(_files(tmp_path, scenario=_scenario(robot_extra="position_upper = [0.5, 0.8]\n"
+                                                                       "effort_limit = 5.0")))
+    limits = sc.nominal.links().limits
+    assert limits.upper == (0.5, 0.8) and limits.lower == (-1.0, -1.0) and limits.effort == (5.0, 5.0)
+    assert sc.actual.links().limits == limits
+    path = tmp_path / "again.toml"
+    path.write_text(scenario_text(sc))
+    assert read_scenario(path) == sc and "position_upper = [0.5, 0.8]" in path.read_text()
+    assert "position_lower" not in path.read_text()          # left to the URDF's, and so written
+
+
+def test_another_urdf_for_the_actual_plant(tmp_path):
+    (tmp_path / "heavier.urdf").write_text(GOOD_URDF.replace('value="1.0"', 'value="1.5"'))
+    sc = read_scenario(_files(tmp_path, scenario=_scenario(actual='urdf = "heavier.urdf"')))
+    assert sc.actual.urdf == "heavier.urdf" and sc.actual.links().masses == (1.5, 1.5)
+    assert sc.nominal.links().masses == (1.0, 1.0)
+    path = tmp_path / "again.toml"
+    path.write_text(scenario_text(sc))
+    assert read_scenario(path) == sc
+
+
+def test_an_actual_the_file_cannot_hold_is_refused(tmp_path):
+    sc = read_scenario(_files(tmp_path))
+    odd = dataclasses.replace(sc, actual=dataclasses.replace(sc.actual, stiffness=(1.0, 1.0)))
+    with pytest.raises(ValueError, match="holds only urdf, mass_factors, inertia_factors"):
+        scenario_text(odd)
+
+
+# ---- bad input: one line, exit 2, naming the scenario file, the URDF and the link or joint ---------
+
+BAD_URDFS = {
+    "does not parse": (GOOD_URDF[:-12], "the XML does not parse", None),
+    "not a robot": ('<?xml version="1.0"?><model/>', "its root element is <model>", None),
+    "joint not in it": (GOOD_URDF.replace('"j2"', '"elbow"'), "joint 'j2' is not in the file", "j2"),
+    "closed chain": (GOOD_URDF.replace("</robot>", _joint("j3", "base", "l2") + "</robot>"),
+                     "closed chain: link 'l2' is the child of joints 'j2' and 'j3'", "l2"),
+    "mimic joint": (GOOD_URDF.replace('velocity="2"/></joint></robot>',
+                                      'velocity="2"/><mimic joint="j1"/></joint></robot>'), "mimic", "j2"),
+    "zero mass": (_urdf(_link("base"), _link("l1"), _link("l2", 0.0), _joint("j1", "base", "l1"),
+                        _joint("j2", "l1", "l2")), "mass", "l2"),
+    "no inertial": (_urdf(_link("base"), _link("l1", None), _link("l2"), _joint("j1", "base", "l1"),
+                          _joint("j2", "l1", "l2")), "mass", "l1"),
+    "missing file": (None, "no such URDF file", None),
+}
+
+
+@pytest.mark.parametrize("command", ["check", "simulate"])
+@pytest.mark.parametrize("case", list(BAD_URDFS))
+def test_bad_urdf_is_one_line_exit_2(case, command, tmp_path, capsys):
+    urdf, expected, name = BAD_URDFS[case]
+    path = _files(tmp_path, urdf)
+    argv = (["scenario", "--check", str(path)] if command == "check"
+            else ["simulate", "--scenario", str(path), "--out", str(tmp_path / "o"), "--no-figures"])
+    assert main(argv) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert str(path) in err and str(tmp_path / "arm.urdf") in err and expected in err, err
+    assert name is None or f"'{name}'" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+BAD_TABLES = {
+    "unknown robot key": (_scenario(robot_extra="stiffnes = 1.0"), "robot: unknown key(s) stiffnes; allowed: urdf"),
+    "tree is no key": (_scenario(robot_extra="tree = 1.0"), "robot: unknown key(s) tree"),
+    "missing urdf": (_scenario().replace('urdf = "arm.urdf"\n', ""), "robot: missing key(s) urdf"),
+    "missing stiffness": (_scenario().replace("stiffness = 1000.0\n", ""), "robot: missing key(s) stiffness"),
+    "wrong length": (_scenario().replace("stiffness = 1000.0", "stiffness = [1.0, 2.0, 3.0]"),
+                     "robot.stiffness: expected a list of 2 numbers, one per joint, > 0 (or one number for all), "
+                     "got a list of 3"),
+    "string for a number": (_scenario().replace("motor_inertias = 0.1", 'motor_inertias = "0.1"'),
+                            "robot.motor_inertias: expected a list of 2 numbers"),
+    "gravity of 2": (_scenario(robot_extra="gravity = [0.0, -9.81]"), "robot.gravity: expected 3 numbers"),
+    "joint twice": (_scenario(joints=("j1", "j1")), "robot.joints: 'j1' is listed twice"),
+    "no joints": (_scenario(joints=()), "robot.joints: name at least one"),
+    "base_link not a link": (_scenario(robot_extra='base_link = "nope"'), "base_link 'nope' is not a link"),
+    "override below lower": (_scenario(robot_extra="position_upper = -2.0"), "robot.position_upper: joint 1 'j1'"),
+    "unknown actual key": (_scenario(actual="masses = 1.1"), "actual: unknown key(s) masses; allowed in the [actual] "
+                                                             "of a [robot] scenario: urdf, mass_factors"),
+    "actual factor out of range": (_scenario(actual="inertia_factors = -1.0"),
+                                   "actual.inertia_factors[0] (joint 1) = -1.0: must be > 0"),
+    "robot and nominal": (_scenario() + "[nominal]\nlengths = [1.0]\n", "robot, nominal: a scenario has one of them"),
+    "no actual": (re.sub(r"\[actual\]\n.*\n", "", _scenario()), "missing key(s) actual"),
+    "unknown top-level key": (_scenario(head="horizon = 3.0\n"), "unknown key(s) horizon; allowed: name"),
+    "gains wrong length": (_scenario().replace("K1 = 20.0", "K1 = [1.0]"), "gains.K1: expected a list of 2 numbers"),
+    "robot not a table": (re.sub(r"\[robot\]\n(.*\n)*?(?=\[actual\])", "", _scenario(head="robot = 1\n")),
+                          "robot: expected a table"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_TABLES))
+def test_bad_robot_or_actual_is_one_line_exit_2(case, tmp_path, capsys):
+    text, expected = BAD_TABLES[case]
+    path = _files(tmp_path, scenario=text)
+    assert main(["scenario", "--check", str(path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err, err
+    assert f"{path}: " in err and expected in err, err
+
+
+# ---- the examples track (a compile and a 10 s run each) ------------------------------------------
+
+@pytest.mark.slow
+def test_the_panda_example_tracks(tmp_path, cache_dir):
+    out = tmp_path / "panda"
+    assert main(["simulate", "--scenario", str(REPO / "examples" / "panda.toml"), "--out", str(out),
+                 "--no-figures", "--cache", str(cache_dir)]) == EXIT_OK
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "ok" and metrics["constraint_held"] and metrics["links"] == 7
+    assert max(metrics["tail_max_abs_e"]) < 5e-5, metrics["tail_max_abs_e"]     # measured 2.1e-5 rad
