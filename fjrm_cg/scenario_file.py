@@ -5,6 +5,11 @@ the reader and the writer derive from the parameter declarations
 (:mod:`symbolic.declare`): a new field is read, validated and written with no edit here.
 ``fjrm-cg scenario --show section4`` prints the Section 4 file with every unit and equation
 number as a comment (docs/robot.md "Your own robot").
+
+A URDF arm (:class:`~symbolic.ArmParams`) takes a ``[robot]`` section instead of ``[nominal]``:
+its keys are ArmParams's declared fields but the tree, which is read from ``urdf`` (relative
+to the scenario file, or ``package://example-robot-data/...``); its ``[actual]`` holds
+:data:`ARM_ACTUAL_KEYS` (docs/robot.md "From a URDF to a running controller").
 """
 
 from __future__ import annotations
