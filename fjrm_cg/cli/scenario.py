@@ -6,7 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table, scenario_text
+from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table,
+                             scenario_summary, scenario_text)
 from .context import Context
 from .status import EXIT_OK
 
@@ -29,6 +30,6 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         sys.stdout.write(scenario_text(builtin_scenario(args.show)))
         return EXIT_OK
     sc = read_scenario(args.check, option="--check")
-    print(f"{args.check}: valid scenario \"{sc.name}\": {sc.n} links, controller {sc.controller}, "
+    print(f"{args.check}: valid scenario \"{sc.name}\": {scenario_summary(sc)}, controller {sc.controller}, "
           f"T = {sc.T:g} s, dt = {sc.dt:g} s, Ts = {sc.Ts:g} s")
     return EXIT_OK
