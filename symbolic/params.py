@@ -55,6 +55,17 @@ def _positive_factor(owner: str, name: str, value: float) -> None:
         raise ParameterError(f"{owner}.{name} = {value!r}: must be a finite number > 0")
 
 
+def _scaled(plant, mass_factor: float, inertia_factor: float):
+    """A copy of ``plant`` with its two ``UNCERTAIN`` fields (masses and inertias, or their
+    factors) multiplied by ``mass_factor`` and ``inertia_factor``."""
+    owner = f"{type(plant).__name__}.scaled"
+    _positive_factor(owner, "mass_factor", mass_factor)
+    _positive_factor(owner, "inertia_factor", inertia_factor)
+    first, second = plant.UNCERTAIN
+    return replace(plant, **{first: tuple(v * mass_factor for v in getattr(plant, first)),
+                             second: tuple(v * inertia_factor for v in getattr(plant, second))})
+
+
 @dataclass(frozen=True, kw_only=True)
 class PlantParams(Record):
     """Planar n-link flexible-joint robot of docs/readings.md "Readings of the paper" (eq. (1)-(2)).
@@ -105,10 +116,7 @@ class PlantParams(Record):
 
     def scaled(self, *, mass_factor: float, inertia_factor: float) -> "PlantParams":
         """Return a copy with masses and link inertias multiplied (the "actual" plant)."""
-        _positive_factor("PlantParams.scaled", "mass_factor", mass_factor)
-        _positive_factor("PlantParams.scaled", "inertia_factor", inertia_factor)
-        return replace(self, masses=tuple(m * mass_factor for m in self.masses),
-                       link_inertias=tuple(j * inertia_factor for j in self.link_inertias))
+        return _scaled(self, mass_factor, inertia_factor)
 
     def without_friction(self) -> "PlantParams":
         """Return a copy with F = 0."""
@@ -230,10 +238,7 @@ class ArmParams(Record):
 
     def scaled(self, *, mass_factor: float, inertia_factor: float) -> "ArmParams":
         """Return a copy with every link's mass and inertia multiplied (the "actual" plant)."""
-        _positive_factor("ArmParams.scaled", "mass_factor", mass_factor)
-        _positive_factor("ArmParams.scaled", "inertia_factor", inertia_factor)
-        return replace(self, mass_factors=tuple(f * mass_factor for f in self.mass_factors),
-                       inertia_factors=tuple(f * inertia_factor for f in self.inertia_factors))
+        return _scaled(self, mass_factor, inertia_factor)
 
     def without_friction(self) -> "ArmParams":
         """Return a copy with F = 0."""
