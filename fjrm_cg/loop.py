@@ -13,7 +13,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from codegen import compile_and_load
+from codegen import OPT_FLAGS, STRICT_FLAGS, compile_and_load
 from symbolic import Controller, ParameterError, ScenarioParams, build_reference
 from symbolic.params import MAX_STEPS
 
@@ -22,6 +22,11 @@ from .sim_errors import ConstraintViolation, Divergence, SimulationError
 
 __all__ = ["CompiledLoop", "LoopRunner", "RECORD_PERIOD", "default_cache_dir"]
 
+#: gcc flags of the simulator libraries: the strict warnings and -O3.  Measured on the 7-joint
+#: Panda's 10 s loop (field called four times per step): -O1 compiles in half the time of -O3
+#: (4.2 vs 8.0 s) but runs 1.8x slower (3.4 vs 1.9 s), -O2 sits between; -march=native gave
+#: nothing measurable and would tie a cached library to one CPU.
+SIM_FLAGS = STRICT_FLAGS + OPT_FLAGS
 #: Period of the recorded trajectory rows [s] (one row per millisecond).
 RECORD_PERIOD = 1e-3
 #: Steps in one compiled block at most: bounds the generated code's work arrays whatever dt.
@@ -101,9 +106,12 @@ class CompiledLoop:
         # Without parameters a 1-entry dummy keeps every signature the same (CasADi's code for
         # an empty input does not compile with -Werror).
         self._p = np.zeros(1) if params is None else np.asarray(params, dtype=float)
-        x = ca.SX.sym("x", self.nx)
-        t = ca.SX.sym("t")
-        p = ca.SX.sym("p", self._p.size)
+        # An MX step (one that calls an SX field: symbolic.closed_loop.build_rk4_step_calls) is
+        # wrapped in MX, so that its calls stay calls; SX symbols would inline it whole.
+        sym = ca.MX if step.is_a("MXFunction") else ca.SX
+        x = sym.sym("x", self.nx)
+        t = sym.sym("t")
+        p = sym.sym("p", self._p.size)
         x_next, mon = step(x, t) if params is None else step(x, t, p)
         # A non-finite entry anywhere in x_next makes its sum non-finite.
         full = ca.Function("fjrm_sim_step", [x, t, p], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
@@ -122,7 +130,7 @@ class CompiledLoop:
                             ["x_rec", "mon"])
         started = time.perf_counter()
         lib, loaded = compile_and_load([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
-                                       library)
+                                       library, flags=SIM_FLAGS)
         self.compile_s = time.perf_counter() - started
         self._chunk = loaded["fjrm_sim_chunk"]
         self._step = loaded["fjrm_sim_step"]
@@ -267,19 +275,19 @@ class CompiledLoop:
                 r += m
 
         started = time.perf_counter()
+        call = _ChunkCall(self._chunk, self._p)
         k = 0
         while k < steps:
             if steps - k >= self.chunk_steps:
                 m = self.chunk_steps
                 t = (k + np.arange(m)) * dt
-                x_rec, mon = self._chunk(x, t[None, :], self._p)
-                x_rec, mon = np.asarray(x_rec), np.asarray(mon)
+                x_rec, mon = call(x, t)
                 held &= self._check(t, mon, x, k, stop_at_constraint)
                 # the states that start each block: x, then every block's end but the last
                 starts = np.concatenate([x[:, None], x_rec[:, :-1]], axis=1)
                 offsets = np.arange(starts.shape[1]) * self.block
                 record(k + offsets, starts, mon[2 * n:3 * n, offsets])
-                x_next = x_rec[:, -1]
+                x_next = x_rec[:, -1].copy()      # x_rec is overwritten by the next call
             else:
                 m = 1
                 t = np.array([k * dt])
@@ -318,6 +326,37 @@ class CompiledLoop:
             scenario=sc, controller=self.controller.name, t=rec_t, y=rec_y, qd=qd, dqd=dqd, tau=rec_tau,
             xi=rec_xi[:r] if rec_xi is not None else None, metrics=metrics, envelope=env.result(),
             tail_envelope=tail_env.result())
+
+
+class _ChunkCall:
+    """One run's calls of the compiled chunk through a CasADi function buffer: inputs and
+    outputs are numpy arrays the compiled code reads and writes in place.
+
+    A plain call converts each output DM to numpy through a Python list of its entries; for a
+    7-joint arm (679 states) that was a third of the run.  One buffer per run, so that runs of
+    one loop (``rebound`` copies) in several threads do not share memory.
+    """
+
+    def __init__(self, chunk: ca.Function, p: np.ndarray) -> None:
+        self._buf, self._trigger = chunk.buffer()
+        self._x = np.empty(chunk.nnz_in(0))
+        self._t = np.empty(chunk.nnz_in(1))
+        self._p = np.array(p, dtype=float).ravel()
+        # column-major outputs, held as their transposes (C order)
+        self._x_rec = np.empty((chunk.size2_out(0), chunk.size1_out(0)))
+        self._mon = np.empty((chunk.size2_out(1), chunk.size1_out(1)))
+        for k, a in enumerate((self._x, self._t, self._p)):
+            self._buf.set_arg(k, memoryview(a))
+        self._buf.set_res(0, memoryview(self._x_rec))
+        self._buf.set_res(1, memoryview(self._mon))
+
+    def __call__(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(x_rec, mon) of the chunk from ``x`` at the times ``t``: x_rec a view overwritten by
+        the next call, mon a C-ordered copy (the layout the metrics were always summed in)."""
+        self._x[:] = x
+        self._t[:] = t
+        self._trigger()
+        return self._x_rec.T, np.ascontiguousarray(self._mon.T)
 
 
 class LoopRunner:

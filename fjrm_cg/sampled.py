@@ -84,16 +84,25 @@ class SampledDataSimulator(LoopRunner):
         n = scenario.n
         nx = 4 * n + controller.sampled_state_size
         step = controller.step_function()
-        plant = plant_sample_function(scenario, plant_substeps(Ts))
-        x = ca.SX.sym("x", nx)
-        t = ca.SX.sym("t")
-        P = ca.SX.sym("p", p.size)
+        substeps = plant_substeps(Ts)
+        plant_rk4 = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance))
+        ty, yy = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
+        errors = ca.Function("fjrm_errors", [ty, yy], [_errors(scenario, ty, yy)], {"cse": True})
+        # MX over SX Functions: the generated C holds the controller step and one plant RK4 step
+        # once each, and calls the plant step ``substeps`` times (plant_sample_function unrolls
+        # them into one SX graph: the same operations, but gcc compiles every copy).
+        x = ca.MX.sym("x", nx)
+        t = ca.MX.sym("t")
+        P = ca.MX.sym("p", p.size)
         y, xs = x[:4 * n], x[4 * n:]
         tau, xs_next, _ = step(t, y, xs, P)
-        Ts_p = P[controller.parametric.params.slice("Ts")]
-        sample = ca.Function("fjrm_sample_step", [x, t, P], [ca.vertcat(plant(y, tau, t, Ts_p), xs_next),
-                                                             ca.vertcat(_errors(scenario, t, y), tau)],
-                             ["x", "t", "p"], ["x_next", "mon"], {"cse": True})
+        h = P[controller.parametric.params.slice("Ts")] / substeps
+        yk = y
+        for j in range(substeps):
+            yk = plant_rk4(yk, tau, t + j * h if j else t, h)
+        sample = ca.Function("fjrm_sample_step", [x, t, P], [ca.vertcat(yk, xs_next),
+                                                             ca.vertcat(errors(t, y), tau)],
+                             ["x", "t", "p"], ["x_next", "mon"])
         y0 = np.array(scenario.initial.vector)
         x0 = np.concatenate([y0, np.array(controller.parametric.init_sampled(0.0, y0, p)).ravel()])
         self.params = p

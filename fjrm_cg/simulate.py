@@ -1,8 +1,11 @@
 """Closed-loop simulation: fixed-step RK4 on plant + controller state, run as compiled C.
 
-The RK4 step of the closed loop is a CasADi Function; ``mapaccum`` chains
-``chunk_steps`` of them into one Function, which is generated as C, compiled with
-gcc (strict flags, -O3) and loaded through ``casadi.external``.  Python only calls one
+The RK4 step of a large closed loop is an MX Function that calls the closed loop's SX field
+(with its monitor) four times, so that the generated C holds the field once (a 7-joint arm: 8 s
+of code generation and gcc instead of 49 s); a small one (Section 4's) is one SX Function with
+the four stages inlined; ``mapaccum`` chains ``chunk_steps`` of them into one
+Function, which is generated as C, compiled with gcc (strict flags, -O3) and loaded through
+``casadi.external``.  Python only calls one
 chunk at a time and does vectorised bookkeeping on the chunk's output (constraint
 and finiteness checks, metrics, recording), never per-step arithmetic.
 """
@@ -18,7 +21,7 @@ import numpy as np
 
 from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance, build_disturbance_uncertain,
                       build_plant, build_plant_ode_uncertain, build_reference, build_rk4_step, disturbance_amplitudes)
-from symbolic.closed_loop import PlantOde, closed_loop_field, closed_loop_symbols, rk4
+from symbolic.closed_loop import INLINE_MAX_INSTRUCTIONS, PlantOde, build_rk4_step_calls, closed_loop_field, closed_loop_symbols, field_with_monitor
 
 from .loop import RECORD_PERIOD, CompiledLoop, LoopRunner, default_cache_dir
 from .metrics import Metrics, SimulationResult
@@ -93,15 +96,19 @@ class Simulator(LoopRunner):
             mon = ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, par.output(t, y, xi, P))    # no baked gain in the code
             plant_model = build_plant(scenario.actual)
             disturbance = build_disturbance(scenario.disturbance)
-            step = ca.Function("fjrm_rk4_step_g", [x, t, P],
-                               [rk4(lambda tt, xx: closed_loop_field(plant_model, with_p, disturbance, tt, xx),
-                                    t, x, scenario.dt), mon], ["x", "t", "p"], ["x_next", "mon"], {"cse": True})
+            field = ca.Function("fjrm_closed_loop_g", [t, x, P],
+                                [closed_loop_field(plant_model, with_p, disturbance, t, x), mon], ["t", "x", "p"],
+                                ["dx", "mon"], {"cse": True})
+            step = build_rk4_step_calls(field, scenario.dt, "fjrm_rk4_step_g")
             self.loop = CompiledLoop(scenario, controller, step, dt=scenario.dt, x0=x0, library=library + "_g",
                                      cache_dir=cache_dir, chunk_steps=chunk_steps, params=par.defaults_array())
             return
         if not uncertain:
             f = build_closed_loop(build_plant(scenario.actual), controller, build_disturbance(scenario.disturbance))
-            self.loop = CompiledLoop(scenario, controller, build_rk4_step(f, scenario.dt, monitor), dt=scenario.dt,
+            # a small field inlined into its RK4 step exactly as before; a large one called
+            step = (build_rk4_step(f, scenario.dt, monitor) if f.n_instructions() <= INLINE_MAX_INSTRUCTIONS
+                    else build_rk4_step_calls(field_with_monitor(f, monitor), scenario.dt, inline=False))
+            self.loop = CompiledLoop(scenario, controller, step, dt=scenario.dt,
                                      x0=x0, library=library, cache_dir=cache_dir, chunk_steps=chunk_steps)
             return
         ode = build_plant_ode_uncertain(scenario.actual)
@@ -110,13 +117,11 @@ class Simulator(LoopRunner):
         P = ca.SX.sym("theta", theta.size)
 
         plant = PlantOde(n=n, ode=lambda yy, tau, tau_d: ode(yy, tau, tau_d, P[:2 * n]))
-
-        def field(tt: ca.SX, xx: ca.SX) -> ca.SX:
-            return closed_loop_field(plant, controller, lambda t_: dist(t_, P[2 * n:]), tt, xx)
-
+        field = ca.Function("fjrm_closed_loop_u", [t, x, P],
+                            [closed_loop_field(plant, controller, lambda t_: dist(t_, P[2 * n:]), t, x), mon],
+                            ["t", "x", "theta"], ["dx", "mon"], {"cse": True})
         h = scenario.dt
-        step = ca.Function("fjrm_rk4_step_u", [x, t, P], [rk4(field, t, x, h), mon],
-                           ["x", "t", "theta"], ["x_next", "mon"], {"cse": True})
+        step = build_rk4_step_calls(field, h, "fjrm_rk4_step_u")
         self.loop = CompiledLoop(scenario, controller, step, dt=h, x0=x0, library=library + "_u",
                                  cache_dir=cache_dir, chunk_steps=chunk_steps, params=theta)
 

@@ -11,7 +11,7 @@ from .controller import Controller
 from .plant import PlantModel
 
 __all__ = ["rk4", "PlantOde", "closed_loop_symbols", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4",
-           "closed_loop_size"]
+           "closed_loop_size", "field_with_monitor", "build_rk4_step_calls", "INLINE_MAX_INSTRUCTIONS"]
 
 
 @dataclass(frozen=True)
@@ -85,6 +85,76 @@ def build_rk4_step(f: ca.Function, dt: float, monitor: ca.Function) -> ca.Functi
     x_next = rk4(f, t, x, dt)
     return ca.Function("fjrm_rk4_step", [x, t], [x_next, monitor(t, x)], ["x", "t"], ["x_next", "mon"],
                        {"cse": True})
+
+
+def field_with_monitor(f: ca.Function, monitor: ca.Function, name: str = "fjrm_closed_loop_mon") -> ca.Function:
+    """One SX Function ``(t, x, *p) -> (dx, mon)`` of a field ``f(t, x, *p)`` and a monitor
+    ``monitor(t, x, *p)``, both SX, inlined into it and CSE'd together.
+
+    The monitor of the closed loop ([e; de; tau]) is made of subexpressions of the field (the
+    reference, the controller's torque), so evaluating it with the field costs next to nothing;
+    a separate monitor Function would compute the controller's torque once more per step.
+    """
+    t = ca.SX.sym("t")
+    x = ca.SX.sym("x", f.size1_in(1))
+    extra = [ca.SX.sym(f.name_in(k), f.sparsity_in(k)) for k in range(2, f.n_in())]
+    return ca.Function(name, [t, x, *extra], [f(t, x, *extra), monitor(t, x, *extra)],
+                       ["t", "x", *(f.name_in(k) for k in range(2, f.n_in()))], ["dx", "mon"], {"cse": True})
+
+
+#: Fields of at most this many SX instructions are inlined into their RK4 step rather than
+#: called (:func:`build_rk4_step_calls`).  Measured on the Section 4 two-link loop (1,410
+#: instructions): inlined, the four stages share their time-only work (reference and
+#: disturbance at t + dt/2) and the 10 s run is 12 % faster (0.224 vs 0.255 s), for 1.4 instead
+#: of 0.9 s of generation and gcc; on the 7-joint Panda (12,303) the calls cut generation and gcc
+#: from 49 to 8 s at the same run time.
+INLINE_MAX_INSTRUCTIONS = 2000
+
+
+def build_rk4_step_calls(field: ca.Function, dt: float, name: str = "fjrm_rk4_step", *,
+                         inline: bool | None = None) -> ca.Function:
+    """One classical RK4 step over ``dt`` [s] as an MX Function that calls the SX field four times.
+
+    Parameters
+    ----------
+    field : casadi.Function
+        ``(t, x, *p) -> (dx, mon)`` (:func:`field_with_monitor`).
+    dt : float
+        The step [s].
+    name : str
+        The returned Function's name.
+    inline : bool, optional
+        Build the step as one SX Function with the four stages inlined and CSE'd instead
+        (:func:`build_rk4_step`'s structure); by default when the field has at most
+        :data:`INLINE_MAX_INSTRUCTIONS` instructions.
+
+    Returns
+    -------
+    Function ``name(x, t, *p) -> (x_next, mon)``; ``mon`` is the field's monitor at the start
+    of the step.  Unlike :func:`build_rk4_step`, whose four stages are one inlined SX graph,
+    the generated C holds the field once and calls it four times: for a 7-joint arm that is a
+    quarter of the code for gcc to compile, at the same arithmetic (the same operations, in
+    the same order, on the same values).
+    """
+    if inline is None:
+        inline = field.n_instructions() <= INLINE_MAX_INSTRUCTIONS
+    sym = ca.SX if inline else ca.MX
+    x = sym.sym("x", field.size1_in(1))
+    t = sym.sym("t")
+    extra = [sym.sym(field.name_in(k), field.sparsity_in(k)) for k in range(2, field.n_in())]
+    if inline:
+        return ca.Function(name, [x, t, *extra],
+                           [rk4(lambda tt, xx: field(tt, xx, *extra)[0], t, x, dt), field(t, x, *extra)[1]],
+                           ["x", "t", *(field.name_in(k) for k in range(2, field.n_in()))], ["x_next", "mon"],
+                           {"cse": True})
+    h = dt
+    k1, mon = field(t, x, *extra)
+    k2 = field(t + h / 2, x + h / 2 * k1, *extra)[0]
+    k3 = field(t + h / 2, x + h / 2 * k2, *extra)[0]
+    k4 = field(t + h, x + h * k3, *extra)[0]
+    x_next = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(name, [x, t, *extra], [x_next, mon],
+                       ["x", "t", *(field.name_in(k) for k in range(2, field.n_in()))], ["x_next", "mon"])
 
 
 def build_plant_rk4(plant: PlantModel, disturbance: ca.Function) -> ca.Function:
