@@ -8,7 +8,7 @@ from pathlib import Path
 import control
 import numpy as np
 
-from symbolic import DnismcoGains, ScenarioParams, build_plant
+from symbolic import ArmParams, DnismcoGains, ScenarioParams, build_plant
 from verification.linear import DISTURBANCE_FREQUENCY, filter_transfer_functions
 
 from .lyapunov_study import plot_lyapunov
@@ -68,11 +68,18 @@ def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
     M = build_plant(sc.actual).M
     n = sc.n
     ia = report.inertia_actual
-    q2 = np.linspace(-np.pi, np.pi, 721)
+    arm = isinstance(sc.actual, ArmParams)
+    if arm:     # an arm's extremes are full configurations inside the joint-limit box
+        lim = sc.actual.links().limits
+        q2 = np.linspace(max(lim.lower[1], -np.pi), min(lim.upper[1], np.pi), 721)
+    else:
+        q2 = np.linspace(-np.pi, np.pi, 721)
 
     def eig_along(at: tuple[float, ...]) -> np.ndarray:
-        # q2 swept, the other relative angles held where the extreme was found
-        return np.array([np.linalg.eigvalsh(np.asarray(M(np.array([0.0, v, *at[1:]])))) for v in q2])
+        # q2 swept, the other angles held where the extreme was found (a planar chain's
+        # extremes are its relative angles q2..qn, an arm's every joint)
+        full = (lambda v: np.array([*at[:1], v, *at[2:]])) if arm else (lambda v: np.array([0.0, v, *at[1:]]))
+        return np.array([np.linalg.eigvalsh(np.asarray(M(full(v)))) for v in q2])
     fig, ax = plt.subplots(figsize=(7.5, 4))
     if n >= 2:
         lo, hi = eig_along(ia.q_at_min), eig_along(ia.q_at_max)
@@ -80,7 +87,7 @@ def _plots(report: VerifyReport, gains: DnismcoGains, out: Path) -> list[Path]:
         ax.plot(q2, hi[:, -1], label="lambda_max(M)")
     ax.axhline(ia.lambda_min, color="C0", ls=":", lw=0.8)
     ax.axhline(ia.lambda_max, color="C1", ls=":", lw=0.8)
-    ax.set_xlabel("q2 [rad]" + (" (q3.. held at the angles of each extreme)" if n > 2 else ""))
+    ax.set_xlabel("q2 [rad]" + (" (the other joints held at each extreme's angles)" if n > 2 else ""))
     ax.set_ylabel("eigenvalue [kg m^2]")
     ax.set_title("Eigenvalues of the actual M(q); dotted: the global extremes" if n != 2 else
                  "Eigenvalues of the actual M(q) (depends on q2 only)")

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from symbolic import DnismcoGains, ScenarioParams
+from symbolic import ArmParams, DnismcoGains, ScenarioParams
 from verification.conditions import CONDITIONS
 from verification.linear import DISTURBANCE_FREQUENCY
 from verification.lyapunov_chain import TERM_NAMES, paper_vartheta
@@ -15,7 +15,13 @@ from .document import Bullets, Document, Heading, Paragraph, Preformatted, table
 from .render_json import jsonable
 from .verify import VerifyReport
 
-__all__ = ["verify_document", "verify_json", "format_value"]
+__all__ = ["verify_document", "verify_json", "format_value", "inertia_domain"]
+
+
+def inertia_domain(scenario: ScenarioParams) -> str:
+    """Where lambda(M) was bounded: over all q for a planar chain (its relative angles), over
+    the joint-limit box, by a search, for a URDF arm."""
+    return "over the joint-limit box (searched)" if isinstance(scenario.actual, ArmParams) else "over all q"
 
 
 def format_value(v: float | None) -> str:
@@ -27,8 +33,9 @@ def format_value(v: float | None) -> str:
     return f"{v:.3e}"
 
 
-def _angles(q: tuple[float, ...]) -> str:
-    return ", ".join(f"q{i + 2} = {v:.4g}" for i, v in enumerate(q)) or "any q"
+def _angles(q: tuple[float, ...], first: int = 2) -> str:
+    """The angles of an extreme: a planar chain's relative angles q2..qn, an arm's q1..qn."""
+    return ", ".join(f"q{i + first} = {v:.4g}" for i, v in enumerate(q)) or "any q"
 
 
 def _join(values, fmt: str = ".3e") -> str:
@@ -94,9 +101,10 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
     if "conditions" not in report.stages:
         return []
     ia = report.inertia_actual
+    first = 1 if isinstance(sc.actual, ArmParams) else 2
     out = [Heading(text="2. Gain conditions"),
-           Paragraph(text=f"lambda_min(M) = {ia.lambda_min:.6g} kg m^2 (at {_angles(ia.q_at_min)}), lambda_max(M) = "
-                          f"{ia.lambda_max:.6g} kg m^2 (at {_angles(ia.q_at_max)}) over all q, actual plant; "
+           Paragraph(text=f"lambda_min(M) = {ia.lambda_min:.6g} kg m^2 (at {_angles(ia.q_at_min, first)}), lambda_max(M) = "
+                          f"{ia.lambda_max:.6g} kg m^2 (at {_angles(ia.q_at_max, first)}) {inertia_domain(sc)}, actual plant; "
                           f"method: {ia.method} ({'grid excess' if sc.n <= 2 else 'refinement gain over the grid'} "
                           f"{ia.grid_check:.1e}). Nominal plant: {report.inertia_nominal.lambda_min:.6g}, "
                           f"{report.inertia_nominal.lambda_max:.6g}."),

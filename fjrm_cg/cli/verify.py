@@ -17,7 +17,7 @@ from ..render_md import to_markdown
 from ..sim_errors import divergence_hint
 from ..verify import STAGE_NAMES, DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
 from ..verify_plots import verify_plots
-from ..verify_report import verify_document, verify_json
+from ..verify_report import inertia_domain, verify_document, verify_json
 from .context import Context, add_scenario_options, load_scenario
 from .parser import add_out
 from .status import EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED
@@ -84,8 +84,8 @@ def _print_report(report: VerifyReport) -> None:
               f"(tol {r.tolerance:g})")
     ia = report.inertia_actual
     if ia is not None:
-        print(f"lambda(M) over all q, actual plant: min {ia.lambda_min:.6g}, max {ia.lambda_max:.6g} kg m^2 "
-              f"({ia.method})")
+        print(f"lambda(M) {inertia_domain(report.scenario)}, actual plant: min {ia.lambda_min:.6g}, max "
+              f"{ia.lambda_max:.6g} kg m^2 ({ia.method})")
     for name, rows in report.conditions.items():
         distinct = [r for r in rows if r.duplicate_of is None]     # the same inequality counted once
         bad = [r.key for r in distinct if r.passed is False]

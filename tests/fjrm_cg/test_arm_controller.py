@@ -96,3 +96,15 @@ def test_the_panda_tracks_with_the_output_constraint_held(cache_dir):
     m = Simulator(sc, build_controller("dnismco", sc), cache_dir=cache_dir).run().metrics
     assert m.constraint_held
     assert max(m.tail_max_abs_e) < 1e-4, m.tail_max_abs_e
+
+
+def test_verify_of_an_arm_scenario_says_its_lambda_of_m_was_searched(tmp_path, capsys):
+    from fjrm_cg.cli import EXIT_OK, main
+    out = tmp_path / "v"
+    assert main(["verify", "--scenario", str(Path(__file__).resolve().parents[2] / "examples" / "panda.toml"),
+                 "--only", "conditions", "--out", str(out), "--quiet"]) == EXIT_OK
+    printed = capsys.readouterr().out
+    assert "lambda(M) over the joint-limit box (searched), actual plant" in printed and "over all q" not in printed
+    md = (out / "report.md").read_text()
+    assert "(at q1 = " in md and "over the joint-limit box (searched)" in md
+    assert (out / "inertia_eigenvalues.png").stat().st_size > 1000
