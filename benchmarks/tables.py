@@ -227,6 +227,24 @@ def _rbd(meta: dict, lines: list[dict]) -> str:
               f"{'met' if goals[tol_key] else '**missed**'}). " + _provenance(meta))
 
 
+def _arm_loop(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "arm_loop")
+    lp, ns = r["loops"], r["step_prepared_ns"]
+    names = {"panda": "Franka Panda (URDF, 7 joints)", "planar7": "planar 7-link chain"}
+    rows = []
+    for key in ("panda", "planar7"):
+        x = lp[key]
+        compile_goal = _goal(x["compile_s"], r["compile_goal_s"], at_most=True, unit=" s") if key == "panda" else ""
+        run_goal = _goal(x["run_s"], r["run_goal_s"], at_most=True, unit=" s") if key == "panda" else ""
+        rows.append([names[key], f"{x['compile_s']:.1f}", compile_goal, f"{x['run_s']:.2f}", run_goal,
+                     f"{x['steps_per_s']:,.0f}", f"{ns[key]:,.0f}"])
+    return (_table(["closed loop", "generation + gcc [s]", "goal", f"{r['T']:g} s run [s]", "goal", "steps/s",
+                    "C step_prepared [ns]"], rows, ["---", "---:", "---", "---:", "---", "---:", "---:"])
+            + f"\n\nDNISMCO, dt = {r['dt']:g} s, a fresh compile cache; the run is the best of {r['repeats']}. The "
+              f"controller step of the Panda's module is {r['step_growth']:.2f}x the planar chain's (median over "
+              f"{r['batches']} batches of {r['iterations']:,} steps). " + _provenance(meta))
+
+
 #: Marker key -> renderer.  A key names its benchmark; ``.suffix`` keys are other views of it.
 RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "step_latency": Renderer("step_latency", _step_latency),
@@ -241,6 +259,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "executors": Renderer("executors", _executors),
     "startup": Renderer("startup", _startup),
     "rbd": Renderer("rbd", _rbd),
+    "arm_loop": Renderer("arm_loop", _arm_loop),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
 })
 
