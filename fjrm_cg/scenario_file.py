@@ -23,7 +23,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Callable, Mapping
 
-from symbolic import (CONTROLLER_NAMES, ArmParams, ParameterError, PlantParams, RecordKind, ScenarioParams,
+from symbolic import (CONTROLLER_NAMES, ArmParams, Param, ParameterError, PlantParams, RecordKind, ScenarioParams,
                       SinusoidTerm, UnknownControllerError, declarations, default_text, parameter_table,
                       record_from_mapping)
 
@@ -315,6 +315,19 @@ def _comment(p, runtime_note: bool, optional: bool = False) -> str:
 _SIMULATED_ONLY = ("actual",)
 
 
+def _term_units(terms: Param) -> str:
+    """The units of a sinusoid term's keys where the user edits them (issue 22: a frequency
+    meant in Hz was read as rad/s): the amplitude in the unit of the sum, the rest declared."""
+    parts = []
+    for name, p in declarations(SinusoidTerm):
+        unit = terms.unit if name == "amplitude" else p.unit
+        text = f"{name} [{unit}]" if unit else name
+        if p.alias is not None:
+            text += f" (or {p.alias.key} [{p.alias.unit}])"
+        parts.append(text)
+    return "{" + ", ".join(parts) + "}"
+
+
 def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note: bool = True,
            only: tuple[str, ...] | None = None, required: tuple[str, ...] = ()) -> list[str]:
     """The ``key = value  # comment`` lines of the declared fields of ``record`` (``only``
@@ -329,7 +342,7 @@ def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note:
         optional = name not in required and default_text(type(record), name) is not None
         comment = _comment(p, runtime_note, optional) + ((extra or {}).get(name, ""))
         if isinstance(v, list) and v and isinstance(v[0], list):      # per-joint sinusoid terms
-            out.append(f"# {name}: {comment}; one list per joint")
+            out.append(f"# {name}: {comment}; one list per joint, each term {_term_units(p)}")
             out.append(f"{name} = [")
             for i, terms in enumerate(v):
                 out.append(f"    {_value(terms)},   # joint {i + 1}")

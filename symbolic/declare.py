@@ -31,7 +31,7 @@ from typing import Any, Mapping, Sequence
 
 from .errors import ParameterError
 
-__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "NamesKind",
+__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "NamesKind", "Alias",
            "Param", "param", "declared", "declarations", "Record", "runtime_values",
            "record_from_mapping", "record_to_mapping", "parameter_table",
            "vector_doc", "RecordSymbols"]
@@ -440,6 +440,8 @@ class Param:
     c_name : str
         The suffix of its C macro (``FJRM_<NAME>_P_<c_name>``); "" for the upper-cased field
         name.  Set where two names differ only in case (K1 and k1), a trap for C users.
+    alias : Alias or None
+        Another key a file may give the value under, in another unit (``frequency_hz``).
     """
 
     kind: Kind
@@ -453,10 +455,21 @@ class Param:
     runtime: bool = False
     exact: bool = False
     c_name: str = ""
+    alias: "Alias | None" = None
 
     @property
     def bounds(self) -> str:
         return _bound_text(self)
+
+
+@dataclass(frozen=True)
+class Alias:
+    """A second key for a field in files: ``key`` in ``unit``, the field's value being the
+    file's times ``factor`` (``frequency_hz`` [Hz] for ``frequency`` [rad/s]: 2 pi)."""
+
+    key: str
+    unit: str
+    factor: float
 
 
 def param(kind: Kind, default: Any = dataclasses.MISSING, **meta: Any) -> Any:
@@ -525,6 +538,24 @@ def vector_doc(p: Param, *, plant: bool = False) -> str:
     return f"{text} [{p.unit}]" if p.unit else text
 
 
+def _resolve_aliases(decl: Mapping[str, Param], data: Mapping, where: str) -> Mapping:
+    """``data`` with every declared alias key replaced by its field (the value converted); both
+    keys given is an error naming them."""
+    out = dict(data)
+    for name, p in decl.items():
+        a = p.alias
+        if a is None or a.key not in out:
+            continue
+        sub = f"{where}.{a.key}" if where else a.key
+        if name in out:
+            raise ParameterError(f"{sub}: give {name} [{p.unit}] or {a.key} [{a.unit}], not both")
+        value = out.pop(a.key)
+        if not _number(value):
+            raise ParameterError(f"{sub}: expected a number [{a.unit}], got {_type_name(value)}")
+        out[name] = _as_float(sub, value) * a.factor
+    return out
+
+
 def record_from_mapping(cls: type, data: object, where: str, n: int | None) -> Any:
     """A record of type ``cls`` from a parsed TOML table, strictly.
 
@@ -536,6 +567,7 @@ def record_from_mapping(cls: type, data: object, where: str, n: int | None) -> A
     if not isinstance(data, Mapping):
         raise ParameterError(f"{where}: expected a table, got {_type_name(data)}")
     decl = dict(declarations(cls))
+    data = _resolve_aliases(decl, data, where)
     unknown = sorted(set(data) - set(decl))
     if unknown:
         raise ParameterError(f"{where}: unknown key(s) {', '.join(unknown)}; allowed: {', '.join(decl)}")

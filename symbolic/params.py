@@ -19,7 +19,7 @@ from types import MappingProxyType
 from typing import Sequence
 
 from .blocks import rbf_width_problem
-from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Kind, NamesKind, Record, RecordKind, TermsKind, VectorKind,
+from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Alias, Kind, NamesKind, Record, RecordKind, TermsKind, VectorKind,
                       declared, param)
 from .errors import ParameterError
 from .rigid_body import (STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, _OptionalName,
@@ -267,7 +267,8 @@ class SinusoidTerm(Record):
     """One term ``amplitude * sin(frequency * t + phase)``."""
 
     amplitude: float = param(REAL, doc="amplitude (rad for references, N m for disturbances)")
-    frequency: float = param(REAL, doc="angular frequency omega", unit="rad/s", lower=0.0, lower_strict=False)
+    frequency: float = param(REAL, doc="angular frequency omega", unit="rad/s", lower=0.0, lower_strict=False,
+                             alias=Alias(key="frequency_hz", unit="Hz", factor=2 * math.pi))
     phase: float = param(REAL, 0.0, doc="phase", unit="rad")
 
 

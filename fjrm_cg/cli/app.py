@@ -55,16 +55,18 @@ def run_command(args: argparse.Namespace, argv: Sequence[str]) -> int:
     returns the exit status."""
     argv = list(argv)
     _log_to_stderr()
-    module = importlib.import_module(command_entry(args.command).module)
+    entry = command_entry(args.command)
     reporter = make_reporter(args.quiet)
     run: RunFolder | None = None
     try:
-        if module.RUN_FOLDER:
+        # --out is checked (and locked) before the command's module loads its libraries: a bad
+        # folder is refused at once, with nothing computed
+        if entry.run_folder:
             run = RunFolder(out=args.out, command=args.command, argv=argv, scenario_text=_scenario_source(args))
             ctx = Context(out=run.open(), final_out=Path(args.out), reporter=reporter, argv=tuple(argv))
         else:
             ctx = Context(out=getattr(args, "out", None), final_out=None, reporter=reporter, argv=tuple(argv))
-        status = module.run(args, ctx)
+        status = importlib.import_module(entry.module).run(args, ctx)
         if run is not None:
             run.commit(status=STATUS_WORDS.get(status, str(status)))
             run = None

@@ -15,7 +15,6 @@ from .context import Context
 from .parser import add_out, positive_float
 from .status import EXIT_OK, EXIT_RUN_FAILED
 
-RUN_FOLDER = True
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

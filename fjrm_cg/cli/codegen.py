@@ -17,7 +17,6 @@ from ..controllers import build_controller
 from .context import Context, add_scenario_options, controller_name, load_scenario
 from .status import EXIT_FAILED, EXIT_OK
 
-RUN_FOLDER = False
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

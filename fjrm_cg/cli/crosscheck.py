@@ -23,7 +23,6 @@ from .context import Context, add_scenario_options, controller_name, load_scenar
 from .parser import add_out
 from .status import EXIT_FAILED, EXIT_OK
 
-RUN_FOLDER = True
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -12,7 +12,6 @@ from .context import Context, add_scenario_options, controller_name, load_scenar
 from .parser import add_out, positive_float
 from .status import EXIT_OK
 
-RUN_FOLDER = True
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -1,10 +1,11 @@
 """The one registry of ``fjrm-cg`` commands.
 
 A command is a module of this package named after it (``deploy-study`` ->
-``fjrm_cg/cli/deploy_study.py``) that defines ``RUN_FOLDER`` (whether its ``--out`` holds one
-whole run, docs/reliability.md "Faults tried"), ``add_arguments(parser)`` and
-``run(args, ctx) -> int``.  Its line here gives the one-line help of ``fjrm-cg --help``, so that
-listing the commands imports none of them (docs/performance.md "Startup").
+``fjrm_cg/cli/deploy_study.py``) that defines ``add_arguments(parser)`` and
+``run(args, ctx) -> int``.  Its line here gives the one-line help of ``fjrm-cg --help`` and
+whether its ``--out`` holds one whole run (docs/reliability.md "Faults tried"), so that
+listing the commands imports none of them (docs/performance.md "Startup") and a bad ``--out``
+is refused before the command's libraries load.
 """
 
 from __future__ import annotations
@@ -16,10 +17,12 @@ __all__ = ["CommandEntry", "COMMANDS", "command_entry"]
 
 @dataclass(frozen=True, kw_only=True)
 class CommandEntry:
-    """One command: its name on the command line and its one-line help."""
+    """One command: its name on the command line, its one-line help, and whether its ``--out``
+    is a run folder (written whole, by :class:`~fjrm_cg.rundir.RunFolder`)."""
 
     name: str
     help: str
+    run_folder: bool = True
 
     @property
     def module(self) -> str:
@@ -28,9 +31,10 @@ class CommandEntry:
 
 
 COMMANDS = (
-    CommandEntry(name="scenario", help="print a built-in scenario file, or check one"),
+    CommandEntry(name="scenario", help="print a built-in scenario file, or check one", run_folder=False),
     CommandEntry(name="simulate", help="simulate a scenario and write CSV, JSON, figures"),
-    CommandEntry(name="codegen", help="generate the C controller module (or check the committed one)"),
+    CommandEntry(name="codegen", help="generate the C controller module (or check the committed one)",
+                 run_folder=False),
     CommandEntry(name="crosscheck", help="cross-check the generated C against the CasADi Functions"),
     CommandEntry(name="fmu", help="export the controller and its plant as FMI 2.0 co-simulation FMUs, validate them "
                                   "with fmpy, replay the controller FMU against the C API and co-simulate the two"),

@@ -13,7 +13,6 @@ from .context import Context, executor
 from .parser import add_out, positive_float
 from .status import EXIT_FAILED, EXIT_OK
 
-RUN_FOLDER = True
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

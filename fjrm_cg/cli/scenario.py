@@ -11,7 +11,6 @@ from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario,
 from .context import Context
 from .status import EXIT_OK
 
-RUN_FOLDER = False
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

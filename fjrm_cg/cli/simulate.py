@@ -15,7 +15,6 @@ from .context import Context, add_scenario_options, controller_name, load_scenar
 from .parser import add_out
 from .status import EXIT_OK, EXIT_RUN_FAILED
 
-RUN_FOLDER = True
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

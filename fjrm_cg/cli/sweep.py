@@ -11,7 +11,6 @@ from .context import Context, add_scenario_options, executor, load_scenario
 from .parser import add_out
 from .status import EXIT_OK
 
-RUN_FOLDER = True
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

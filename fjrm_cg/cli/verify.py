@@ -22,7 +22,6 @@ from .context import Context, add_scenario_options, load_scenario
 from .parser import add_out
 from .status import EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED
 
-RUN_FOLDER = True
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

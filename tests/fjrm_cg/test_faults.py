@@ -77,12 +77,14 @@ def test_stale_tmp_files_are_removed(tmp_path):
                                      ["crosscheck", "--T", "0.01", "--count", "10"]])
 @pytest.mark.parametrize("kind", ["a file", "below a file"])
 def test_unusable_out_exits_2_at_once(command, kind, tmp_path, capsys):
+    """Refused before anything is computed (the handler never runs: its compile cache is not
+    even created), which no machine's speed changes."""
     blocker = tmp_path / "file"
     blocker.write_text("x")
     out = blocker if kind == "a file" else blocker / "out"
-    started = time.perf_counter()
-    assert main([*command, "--out", str(out)]) == EXIT_BAD_INPUT
-    assert time.perf_counter() - started < 1.0
+    cache = tmp_path / "cache"
+    assert main([*command, "--cache", str(cache), "--out", str(out)]) == EXIT_BAD_INPUT
+    assert not cache.exists()
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--out" in err and "Traceback" not in err, err
     assert blocker.read_text() == "x"

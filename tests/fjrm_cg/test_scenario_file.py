@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from pathlib import Path
 
@@ -213,3 +214,17 @@ def test_a_controller_alias_in_a_file_reads_as_its_registry_name(tmp_path):
     path = tmp_path / "s.toml"
     path.write_text(_edit(r"^controller = .*$", 'controller = "NN-TSMD"'))
     assert read_scenario(path).controller == "nn_tsmd"
+
+
+def test_a_frequency_may_be_given_in_hz_and_the_show_comments_say_so(tmp_path):
+    """issue 22: "0.5" meant as Hz was read as rad/s; frequency_hz is declared beside frequency."""
+    text = scenario_text(ScenarioParams.section4())
+    assert "each term {amplitude [rad], frequency [rad/s] (or frequency_hz [Hz]), phase [rad]}" in text
+    hz = text.replace("{ amplitude = 0.3, frequency = 2.0, phase = 0.0 }", "{ amplitude = 0.3, frequency_hz = 0.5 }")
+    path = tmp_path / "hz.toml"
+    path.write_text(hz)
+    term = read_scenario(path).reference.terms[0][0]
+    assert term.frequency == pytest.approx(math.pi, rel=1e-15) and term.phase == 0.0
+    path.write_text(text.replace("frequency = 2.0, phase = 0.0 }", "frequency = 2.0, frequency_hz = 0.3 }", 1))
+    with pytest.raises(ParameterError, match=r"frequency_hz: give frequency \[rad/s\] or frequency_hz \[Hz\], not both"):
+        read_scenario(path)
