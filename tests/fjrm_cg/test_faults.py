@@ -177,14 +177,19 @@ def _ours(marker: str) -> list[int]:
     return pids
 
 
-def _start_reproduce(tmp_path: Path, cache_dir: Path) -> tuple[subprocess.Popen, Path]:
-    out = tmp_path / "R"
-    proc = subprocess.Popen([sys.executable, "-m", "fjrm_cg.cli", "reproduce", "--T", "5", "--no-crosscheck", "--quiet",
-                             "--cache", str(cache_dir), "--out", str(out)],
+def _start(argv: list[str], out: Path) -> subprocess.Popen:
+    """``fjrm-cg argv --out out`` in the background, returned once its staging folder exists."""
+    proc = subprocess.Popen([sys.executable, "-m", "fjrm_cg.cli", *argv, "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
-    while time.time() < deadline and not list(tmp_path.glob(".R.partial-*")):
-        time.sleep(0.05)
+    while time.time() < deadline and not list(out.parent.glob(f".{out.name}.partial-*")):
+        time.sleep(0.02)
+    return proc
+
+
+def _start_reproduce(tmp_path: Path, cache_dir: Path) -> tuple[subprocess.Popen, Path]:
+    out = tmp_path / "R"
+    proc = _start(["reproduce", "--T", "5", "--no-crosscheck", "--quiet", "--cache", str(cache_dir)], out)
     time.sleep(1.0)             # the pool is up and the runs are going
     assert proc.poll() is None, proc.communicate()
     return proc, out
@@ -311,3 +316,63 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(delay, tmp_path):
         assert proc.returncode == EXIT_INTERRUPTED, (proc.returncode, err)
         assert err.count("\n") == 1 and "interrupted" in err, err
     assert not (tmp_path / "S").exists()
+
+
+@pytest.mark.slow
+def test_a_file_added_during_the_run_is_never_deleted(tmp_path, cache_dir):
+    """The commit checks the old folder again under the lock (issue 24 item 2: a user's
+    my_notes.txt created during `simulate --T 60` was deleted, exit 0): exit 2, one line naming
+    the file and the kept new run, both runs there."""
+    out = tmp_path / "sim"
+    assert main(["simulate", *SHORT, "--cache", str(cache_dir), "--out", str(out)]) == EXIT_OK
+    before = _consistent(out)
+    proc = _start(["simulate", "--T", "60", "--no-figures", "--quiet", "--cache", str(cache_dir)], out)
+    assert proc.poll() is None, proc.communicate()
+    (out / "my_notes.txt").write_text("keep")
+    _, err = proc.communicate(timeout=600)
+    assert proc.returncode == EXIT_BAD_INPUT, err
+    assert err.count("\n") == 1 and "my_notes.txt" in err and "nothing was deleted" in err, err
+    kept = [p for p in tmp_path.iterdir() if p.name.startswith("sim.new-")]
+    assert len(kept) == 1 and str(kept[0]) in err, err
+    assert (out / "my_notes.txt").read_text() == "keep"
+    assert json.loads((out / RUN_MANIFEST).read_text()) == before      # the old run, whole
+    assert _consistent(kept[0])["arguments"][:3] == ["simulate", "--T", "60"]
+    _no_leftovers(tmp_path)
+
+
+def test_leftover_names_are_matched_literally(tmp_path, capsys):
+    """`--out 'DIR/*'` deleted DIR/.other.partial-999999/ (the leftover pattern was a glob)."""
+    other = tmp_path / ".other.partial-999999"
+    other.mkdir()
+    (other / "f.txt").write_text("keep")
+    ours = tmp_path / ".*.partial-999999"          # a killed run into 'DIR/*' itself: removed
+    ours.mkdir()
+    assert main(["simulate", *SHORT, "--out", str(tmp_path / "*")]) == EXIT_OK
+    assert (other / "f.txt").read_text() == "keep"
+    assert not ours.exists()
+    _consistent(tmp_path / "*")
+
+
+def test_a_symlink_loop_as_out_is_one_line(tmp_path, capsys):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    assert main(["simulate", *SHORT, "--out", str(tmp_path / "a")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "symlink loop" in err and "Traceback" not in err, err
+
+
+def test_a_replaced_folder_keeps_its_mode_and_owner(tmp_path, capsys):
+    """An empty --out of another user with mode 1777 came back as root's with mode 755."""
+    out = tmp_path / "shared"
+    out.mkdir()
+    os.chmod(out, 0o1777)
+    root = os.geteuid() == 0
+    if root:
+        os.chown(out, 12345, 12345)
+    for _ in range(2):                  # an empty folder, then a previous run
+        assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_OK
+        st = out.stat()
+        assert st.st_mode & 0o7777 == 0o1777
+        if root:
+            assert (st.st_uid, st.st_gid) == (12345, 12345)
+    _consistent(out)
