@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import json
 import logging
 import os
 import re
 import shutil
+import stat
 import subprocess
 import tempfile
 import time
@@ -188,15 +190,25 @@ STALE_TMP_AGE = 86_400.0
 #: Where the cache reports a rebuild or a fallback (one line each; the CLI prints them).
 log = logging.getLogger("fjrm_cg.cache")
 
+#: The build's record of each library, one small JSON file per entry, kept apart from the libraries.
+INDEX_DIR = "index"
+
 _private_cache: Path | None = None
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with path.open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
+def _euid() -> int:
+    """The effective user id (a function, so tests can pose as another user)."""
+    return os.geteuid()
+
+
+@dataclass(frozen=True)
+class _Cache:
+    """A cache folder checked for use: ``writable`` is False for a shared cache used read-only;
+    ``owner`` is the uid every file in it must belong to."""
+
+    path: Path
+    writable: bool
+    owner: int
 
 
 def _private() -> Path:
@@ -208,38 +220,166 @@ def _private() -> Path:
     return _private_cache
 
 
-def _usable(cache: Path) -> Path:
-    """``cache``, created if needed, or (with one warning) a private temporary cache."""
+def _private_cache_entry() -> _Cache:
+    """The private cache, trusted for the files it holds (its folder's owner: this process)."""
+    path = _private()
+    return _Cache(path, True, os.stat(path).st_uid)
+
+
+def _unsafe(st: os.stat_result, owner: int) -> str | None:
+    """Why a file or folder with status ``st`` cannot be trusted in a cache owned by ``owner``."""
+    if st.st_uid != owner:
+        return f"owned by uid {st.st_uid}, not {owner}"
+    if st.st_mode & 0o022:
+        return f"writable by group or others, mode {stat.S_IMODE(st.st_mode):o}"
+    return None
+
+
+def _unsafe_folder(cache: Path) -> str | None:
+    """Why the folder ``cache`` (resolved) cannot be trusted, or None.  It must be owned by this
+    user or by root and writable by its owner only; every folder above it must be owned by root
+    or this user and not writable by others, unless sticky (as /tmp is)."""
+    uid = _euid()
+    st = os.stat(cache)
+    if not stat.S_ISDIR(st.st_mode):
+        return "not a folder"
+    if st.st_uid not in (uid, 0):
+        return f"owned by uid {st.st_uid}, neither you nor root"
+    if st.st_mode & 0o022:
+        return f"writable by group or others, mode {stat.S_IMODE(st.st_mode):o}"
+    for parent in cache.parents:
+        pst = os.stat(parent)
+        if pst.st_uid not in (uid, 0) or (pst.st_mode & 0o022 and not pst.st_mode & stat.S_ISVTX):
+            return f"its parent {parent} can be changed by another user"
+    return None
+
+
+def _checked(cache: Path) -> tuple[_Cache | None, str]:
+    """The cache folder checked for use, or ``(None, why not)``."""
+    cache.mkdir(mode=0o755, parents=True, exist_ok=True)
+    real = cache.resolve(strict=True)
+    why = _unsafe_folder(real)
+    if why is not None:
+        return None, why
+    owner = os.stat(real).st_uid
+    if owner != _euid():
+        return _Cache(real, False, owner), ""          # a shared cache, built by root: read-only
+    index = real / INDEX_DIR
+    index.mkdir(mode=0o755, exist_ok=True)
+    ist = os.lstat(index)
+    if not stat.S_ISDIR(ist.st_mode):
+        return None, f"its {INDEX_DIR} is not a folder"
+    why = _unsafe(ist, owner)
+    if why is not None:
+        return None, f"its {INDEX_DIR} folder is {why}"
+    probe = real / f".probe.{os.getpid()}.tmp"
+    probe.write_bytes(b"")
+    probe.unlink()
+    return _Cache(real, True, owner), ""
+
+
+def _usable(cache: Path) -> _Cache:
+    """``cache``, created if needed, or (with one warning) a private temporary cache.
+
+    Used read-write only when owned by this user and writable by its owner only; a folder owned
+    by root (and not by this user) that only root can write is a shared cache, used read-only.
+    Anything else falls back to the private cache."""
     try:
-        cache.mkdir(parents=True, exist_ok=True)
-        probe = cache / f".probe.{os.getpid()}.tmp"
-        probe.write_bytes(b"")
-        probe.unlink()
-        return cache
+        checked, why = _checked(cache)
+        if checked is not None:
+            return checked
+        text = "is not safe to load from"
     except OSError as exc:
-        private = _private()
-        log.warning("compile cache %s is unusable (%s); using a private temporary cache %s", cache,
-                    exc.strerror or exc, private)
-        return private
+        why, text = exc.strerror or str(exc), "is unusable"
+    private = _private_cache_entry()
+    log.warning("compile cache %s %s (%s); using a private temporary cache %s", cache, text, why, private.path)
+    return private
 
 
 def _remove_stale_tmp(cache: Path) -> None:
     now = time.time()
-    for entry in cache.glob(".*.tmp"):
-        try:
-            if now - entry.stat().st_mtime > STALE_TMP_AGE:
-                entry.unlink()
-        except OSError:
-            pass      # another process's file, gone or not ours: leave it
+    for folder in (cache, cache / INDEX_DIR):
+        for entry in folder.glob(".*.tmp"):
+            try:
+                if now - entry.lstat().st_mtime > STALE_TMP_AGE:
+                    entry.unlink()
+            except OSError:
+                pass      # another process's file, gone or not ours: leave it
 
 
-def _verified(lib: Path) -> bool:
-    """Whether ``lib`` is the library that was built: its SHA-256 against the one recorded."""
-    digest = lib.with_name(lib.name + ".sha256")
+def _read_trusted(path: Path, owner: int) -> tuple[bytes | None, str | None]:
+    """The bytes of ``path`` if it is a regular file (not a link, a FIFO, a device) owned by
+    ``owner`` and writable by it only, else ``(None, why)``.  Checked with lstat before it is
+    opened (non-blocking, without following links) and with fstat after: a FIFO is never read."""
     try:
-        return lib.is_file() and digest.read_text().strip() == _sha256(lib)
-    except OSError:
-        return False
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None, "missing"
+    except OSError as exc:
+        return None, exc.strerror or str(exc)
+    if not stat.S_ISREG(st.st_mode):
+        return None, "not a regular file"
+    why = _unsafe(st, owner)
+    if why is not None:
+        return None, why
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        return None, exc.strerror or str(exc)
+    with os.fdopen(fd, "rb") as fh:
+        fst = os.fstat(fh.fileno())
+        if (fst.st_dev, fst.st_ino) != (st.st_dev, st.st_ino) or not stat.S_ISREG(fst.st_mode):
+            return None, "replaced while it was read"
+        return fh.read(), None
+
+
+def _sha256(path: Path, owner: int | None = None) -> str:
+    """SHA-256 of ``path`` (a regular file; with ``owner``, trusted as :func:`_read_trusted` says)."""
+    if owner is None:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+    data, why = _read_trusted(path, owner)
+    if data is None:
+        raise OSError(why)
+    return hashlib.sha256(data).hexdigest()
+
+
+def _entry(cache: Path, lib: Path) -> Path:
+    return cache / INDEX_DIR / f"{lib.stem}.json"
+
+
+def _problem(cache: _Cache, lib: Path, name: str, key: str) -> str | None:
+    """Why ``lib`` must not be loaded, or None when its index entry vouches for it: the entry
+    is the one for this expression (``key``) and name, and records the library's SHA-256."""
+    raw, why = _read_trusted(_entry(cache.path, lib), cache.owner)
+    if raw is None:
+        return "has no index entry" if why == "missing" else f"has an index entry that is {why}"
+    try:
+        record = json.loads(raw)
+        if not isinstance(record, dict):
+            raise ValueError("not an object")
+    except ValueError:
+        return "has a damaged index entry"
+    if record.get("key") != key or record.get("name") != name or record.get("library") != lib.name:
+        return "was built for another expression (its index entry is another one's)"
+    data, why = _read_trusted(lib, cache.owner)
+    if data is None:
+        return f"is {why}"
+    if hashlib.sha256(data).hexdigest() != record.get("sha256"):
+        return "is damaged (its SHA-256 differs from the one recorded at build)"
+    return None
+
+
+def _write_atomic(path: Path, data: bytes, mode: int = 0o644) -> None:
+    """Write ``data`` to ``path`` through a fresh temporary file (O_EXCL, no links) and a rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, mode)
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name: str, *,
@@ -247,35 +387,50 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
     """Generate and build ``functions`` once per content: returns the library path.
 
     The library is keyed by a SHA-256 of the generated C and the flags, so an unchanged
-    model is not recompiled.  The library's own SHA-256 is recorded beside it when it is
-    built and checked before it is handed out: a damaged library (truncated, emptied,
-    overwritten) is rebuilt, with one warning on the module's ``log``.  An unusable cache folder
-    (read-only, a file in its place) falls back to a private temporary cache, with one
-    warning.  ``rebuild`` forces a new build (after a failed load).
+    model is not recompiled.  The build records each library in the cache's index
+    (``index/<library>.json``, written by rename: the key, the name, the compiler and flags,
+    the library's SHA-256), and a library is handed out only when its entry is this key's and
+    its SHA-256 matches: a damaged library, one without an entry or one built for another
+    expression is rebuilt, with one warning on the module's ``log``.  Nothing that is not a
+    regular file of the cache's owner is opened.  A cache folder that is unusable (read-only,
+    a file in its place) or not safe (not the user's, writable by group or others) falls back
+    to a private temporary cache, with one warning; a root-owned shared cache is used
+    read-only (a miss is built in the private cache).  ``rebuild`` forces a new build (after a
+    failed load).
     """
     cache = _usable(Path(cache_dir))
     with tempfile.TemporaryDirectory() as tmp:
         src = generate(functions, tmp, name, with_header=False)
         text = src.c_file.read_bytes()
-        key = hashlib.sha256(text + "\0".join(flags).encode()).hexdigest()[:16]
-        lib = cache / f"{name}_{key}.so"
-        if not rebuild and _verified(lib):
+    key = hashlib.sha256(text + "\0".join(flags).encode()).hexdigest()[:16]
+    lib = cache.path / f"{name}_{key}.so"
+    if not rebuild:
+        why = _problem(cache, lib, name, key)
+        if why is None:
             return lib
-        if lib.exists() and not rebuild:
-            recorded = lib.with_name(lib.name + ".sha256").is_file()
-            log.warning("cached library %s %s; rebuilding", lib,
-                        "is damaged (its SHA-256 differs from the one recorded at build)" if recorded
-                        else "has no recorded SHA-256 (from an older version, or the record was lost)")
-        _remove_stale_tmp(cache)
-        c_copy = cache / f"{name}_{key}.c"
-        tmp_c = c_copy.with_name(f".{c_copy.name}.{os.getpid()}.tmp")
-        tmp_c.write_bytes(text)
-        os.replace(tmp_c, c_copy)
+        present = os.path.lexists(lib) or os.path.lexists(_entry(cache.path, lib))
+        if not cache.writable:
+            shared, cache = cache, _private_cache_entry()
+            lib = cache.path / lib.name
+            if _problem(cache, lib, name, key) is None:
+                return lib                  # built here already by this process
+            log.warning("shared compile cache %s (read-only) %s %s; building it in a private temporary "
+                        "cache %s", shared.path, lib.name, why if present else "is not in it", cache.path)
+        elif present:
+            log.warning("cached library %s %s; rebuilding", lib, why)
+    elif not cache.writable:
+        cache = _private_cache_entry()
+        lib = cache.path / lib.name
+    (cache.path / INDEX_DIR).mkdir(mode=0o755, exist_ok=True)
+    _remove_stale_tmp(cache.path)
+    c_copy = cache.path / f"{name}_{key}.c"
+    _write_atomic(c_copy, text)
+    compiler = find_compiler()
     build(c_copy, lib, flags=flags)
-    digest = lib.with_name(lib.name + ".sha256")
-    tmp_d = digest.with_name(f".{digest.name}.{os.getpid()}.tmp")
-    tmp_d.write_text(_sha256(lib) + "\n")
-    os.replace(tmp_d, digest)
+    os.chmod(lib, 0o755)                 # whatever the umask: the index vouches only for owner-only files
+    record = {"key": key, "name": name, "library": lib.name, "functions": [f.name() for f in functions],
+              "compiler": compiler, "flags": list(flags), "sha256": _sha256(lib, cache.owner)}
+    _write_atomic(_entry(cache.path, lib), (json.dumps(record, indent=1) + "\n").encode())
     return lib
 
 
