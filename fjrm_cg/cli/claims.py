@@ -12,16 +12,21 @@ from ..claims import claims_document, claims_json, run_horizon_study
 from ..outputs import write_json_atomic, write_text_atomic
 from ..render_md import to_markdown
 from .context import Context
-from .parser import add_out, positive_float
+from .parser import add_out, bounded_int, positive_float
 from .status import EXIT_OK, EXIT_RUN_FAILED
 
+
+#: --plants at most: each plant runs every comparison's controllers over the long horizon
+#: (30 s by default, a few seconds of 2 cores each), so 10,000 is already a day's work.
+MAX_PLANTS = 10_000
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--T", type=positive_float, default=30.0, help="horizon of the long run [s] (default 30)")
     p.add_argument("--windows", default="5-10,10-15,15-30",
                    help="comma list of start-end windows of the long run [s] (default 5-10,10-15,15-30)")
-    p.add_argument("--plants", type=int, default=10, help="uncertain plants (the sweep's sampling; 0: none)")
+    p.add_argument("--plants", type=bounded_int(0, MAX_PLANTS), default=10,
+                   help=f"uncertain plants (the sweep's sampling; 0: none; at most {MAX_PLANTS:,})")
     p.add_argument("--seed", type=int, default=7, help="seed of the plants")
     add_out(p, "claims")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
@@ -42,8 +47,8 @@ def _windows(text: str) -> tuple[tuple[float, float], ...]:
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
     windows = _windows(args.windows)
-    if args.plants < 0 or args.seed < 0:
-        raise ParameterError(f"--plants {args.plants}, --seed {args.seed}: must be >= 0")
+    if args.seed < 0:
+        raise ParameterError(f"--seed {args.seed}: must be >= 0")
     study = run_horizon_study(T_long=args.T, windows=windows, plants=args.plants, seed=args.seed,
                               cache_dir=args.cache, reporter=ctx.reporter)
     md = write_text_atomic(ctx.out / "claims_windows.md", to_markdown(claims_document(study)))

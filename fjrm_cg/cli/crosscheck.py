@@ -20,15 +20,20 @@ from ..float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_STUDY_TS, F
 from ..outputs import write_json_atomic
 from ..progress import Stages
 from .context import Context, add_scenario_options, controller_name, load_scenario
-from .parser import add_out
+from .parser import add_out, bounded_int
 from .status import EXIT_FAILED, EXIT_OK
 
+
+#: --count at most: every point and its four results are held in memory at once (a few kB
+#: each; 1e9 grew by 22 MB/s, issue 24), so 100,000 (10x the default) stays well under 1 GB.
+MAX_COUNT = 100_000
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_scenario_options(p)
     add_out(p, "crosscheck")
-    p.add_argument("--count", type=int, default=10_000, help="random points of the pointwise check")
+    p.add_argument("--count", type=bounded_int(1, MAX_COUNT), default=10_000,
+                   help=f"random points of the pointwise check (1 to {MAX_COUNT:,})")
     p.add_argument("--module", type=Path, default=None,
                    help="the generated module you ship (a codegen --out folder): first checked byte for byte "
                         "against this scenario's generation, which the checks then run")
@@ -43,8 +48,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
-    if args.count < 1:
-        raise ParameterError(f"--count = {args.count}: must be >= 1")
     scenario = load_scenario(args)
     controller = build_controller(controller_name(args, scenario), scenario)
     module = _shipped_module(args, controller)

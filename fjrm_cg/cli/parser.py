@@ -15,7 +15,7 @@ from typing import Sequence
 from .registry import COMMANDS, command_entry
 from .status import EXIT_BAD_INPUT
 
-__all__ = ["Parser", "build_parser", "command_in", "positive_float", "add_common_options", "add_out"]
+__all__ = ["Parser", "build_parser", "command_in", "positive_float", "bounded_int", "add_common_options", "add_out"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -35,6 +35,20 @@ def positive_float(text: str) -> float:
     if not (math.isfinite(v) and v > 0):
         raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
     return v
+
+
+def bounded_int(low: int, high: int):
+    """An option's type: an integer in [low, high] (a count's upper bound keeps a typo such as
+    1000000000 from running for days or filling the memory; each command names its reason)."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer (allowed: {low} to {high:,})") from None
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"{v:,} is out of range: an integer from {low} to {high:,}")
+        return v
+    return parse
 
 
 def add_common_options(p: argparse.ArgumentParser) -> None:

@@ -8,9 +8,13 @@ from pathlib import Path
 from ..controllers import CONTROLLER_NAMES
 from ..sweep import run_sweep, write_sweep
 from .context import Context, add_scenario_options, executor, load_scenario
-from .parser import add_out
+from .parser import add_out, bounded_int
 from .status import EXIT_OK
 
+
+#: --n at most: a sweep runs about 10 plants per second on 2 cores at T = 10 s
+#: (docs/performance.md "sweep") and keeps one row per plant, so 100,000 is about 3 hours.
+MAX_PLANTS = 100_000
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -18,7 +22,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--controller", default=None,
                    help=f"controller name(s), comma-separated, or 'all' ({', '.join(CONTROLLER_NAMES)}; "
                         "default: the scenario's)")
-    p.add_argument("--n", type=int, required=True, help="number of uncertain plants (>= 1)")
+    p.add_argument("--n", type=bounded_int(1, MAX_PLANTS), required=True,
+                   help=f"number of uncertain plants (1 to {MAX_PLANTS:,})")
     p.add_argument("--seed", type=int, required=True, help="random seed (>= 0)")
     add_out(p, "sweep")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")

@@ -132,3 +132,23 @@ def test_a_bad_command_line_is_one_line_exit_2(argv, expected, tmp_path, capsys)
     assert status == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and expected in err and "usage:" not in err, err
+
+
+@pytest.mark.parametrize("argv, option", [
+    (["crosscheck", "--count", "1000000000"], "--count"),
+    (["sweep", "--n", "1000000000", "--seed", "0"], "--n"),
+    (["sweep", "--n", "1e9", "--seed", "0"], "--n"),
+    (["claims", "--plants", "1000000000"], "--plants"),
+    (["deploy-study", "--Ts", *["1e-4"] * 101], "--Ts"),
+])
+def test_a_count_beyond_its_bound_is_one_line_exit_2(argv, option, tmp_path, capsys):
+    """Every count has an upper bound from memory and time (issue 24 item 6: crosscheck
+    --count 1e9 grew by 22 MB/s; sweep --n 1e9 would run for days)."""
+    try:
+        rc = main([*argv, "--out", str(tmp_path / "o"), "--quiet"])
+    except SystemExit as exc:         # argparse's bound, before anything is opened
+        rc = exc.code
+    assert rc == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and option in err and ("100,000" in err or "10,000" in err or "at most 100" in err), err
+    assert not (tmp_path / "o").exists()
