@@ -9,7 +9,12 @@ from __future__ import annotations
 from .render import fragment, render
 from .spec import ModuleSpec, c_number
 
-__all__ = ["demo_text", "plant_step_function"]
+__all__ = ["demo_text", "plant_step_function", "DEMO_MAX_HORIZON", "DEMO_MAX_STEPS"]
+
+#: The demo's largest horizon T [s] and number of samples (within a 32-bit long: the sample
+#: counter); a larger, non-numeric or non-finite argument is one line on stderr, exit 2.
+DEMO_MAX_HORIZON = 1e6
+DEMO_MAX_STEPS = 2e9
 
 
 def plant_step_function(spec: ModuleSpec, nx: str) -> str:
@@ -49,4 +54,5 @@ def demo_text(spec: ModuleSpec) -> str:
     return render("demo.c.in", px=px, PX=P, R=R, nxp=len(d.x0), meas=meas, header=",".join(d.columns),
                   nrow=len(d.columns), x0=", ".join(c_number(v) for v in d.x0), horizon=c_number(d.horizon),
                   print_period=c_number(d.print_period), max_substep=c_number(d.max_substep),
+                  max_horizon=c_number(DEMO_MAX_HORIZON), max_steps=c_number(DEMO_MAX_STEPS),
                   plant_step=plant_step_function(spec, "NXP"), csv_row=csv_row, **runtime)

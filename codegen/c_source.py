@@ -29,6 +29,15 @@ def _param_problem(spec: ModuleSpec, npg: int) -> str:
                          npg=npg, npg1=max(npg, 1), table=table)
 
 
+def _finite(spec: ModuleSpec) -> str:
+    """``all_finite`` and ``is_finite``: the exponent bits of each value, tested as an unsigned
+    integer of its size (uint64_t for double, uint32_t for float), so that no compiler flag
+    removes the test (docs/c-module.md "Compiler flags")."""
+    wide = spec.rt.c_type == "double"
+    return fragment("module_finite.c.in", px=spec.prefix, R=spec.rt.c_type, U="uint64_t" if wide else "uint32_t",
+                    exp_mask="0x7FF0000000000000u" if wide else "0x7F800000u")
+
+
 def source_text(spec: ModuleSpec) -> str:
     """The text of ``<prefix>.c``: init, step (and prepare, step_prepared with runtime
     parameters), default parameters, parameter lookup and status strings around the kernels."""
@@ -79,7 +88,7 @@ def source_text(spec: ModuleSpec) -> str:
                     p_kernel="default_params" if spec.baked else "p")
     status_cases = "\n".join(f"    case {P}_{suffix}: return \"{meaning}\";" for suffix, _, meaning in spec.status_codes)
     return render("module.c.in", px=px, PX=P, R=R, title=spec.title, sz_arg=sz["arg"], sz_res=sz["res"],
-                  sz_iw=sz["iw"], sz_w=sz["w"], finite=fragment("module_finite.c.in", R=R), npg=npg,
+                  sz_iw=sz["iw"], sz_w=sz["w"], finite=_finite(spec), npg=npg,
                   npg1=max(npg, 1), kernel_work=kernel_work, k_pcheck=kernels[-1].name(), zero=zero,
                   param_index=_param_index(spec), param_problem="" if spec.baked else _param_problem(spec, npg),
                   status_cases=status_cases, init=init, steps=steps)

@@ -7,7 +7,11 @@
 - :func:`latency_harness_source`: times ``<prefix>_step`` over many iterations and prints
   the median nanoseconds per step over batches.
 
-The C is ``templates/fuzz*.c.in`` and ``templates/latency.c.in``.
+- :func:`nonfinite_probe_source`: NaN, +Inf and -Inf in each input of init, step (and prepare,
+  step_prepared), one at a time; each call must return the non-finite status and write nothing.
+  The special values come from bit patterns, so the probe can be compiled with ``-ffast-math``.
+
+The C is ``templates/fuzz*.c.in``, ``templates/probe*.c.in`` and ``templates/latency.c.in``.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from typing import Sequence
 from .render import fragment, render
 from .spec import ModuleSpec, c_number
 
-__all__ = ["fuzz_harness_source", "latency_harness_source"]
+__all__ = ["fuzz_harness_source", "latency_harness_source", "nonfinite_probe_source"]
 
 
 def _decl(spec: ModuleSpec) -> str:
@@ -73,16 +77,9 @@ def latency_harness_source(spec: ModuleSpec, y0: Sequence[float], *, iterations:
     prefix = spec.prefix
     P = prefix.upper()
     R = spec.rt.c_type
-    if len(y0) != spec.ny:
-        raise ValueError(f"latency harness: y0 has {len(y0)} entries, expected {spec.ny}")
     if prepared and spec.baked:
         raise ValueError("latency harness: a baked module has no prepared step")
-    inits = []
-    off = 0
-    for b in spec.measurements:
-        vals = ", ".join(c_number(v, spec.real) for v in y0[off:off + b.size])
-        inits.append(f"{R} {b.name}[{P}_N_{b.c_macro}] = {{ {vals} }};")
-        off += b.size
+    decl = _measurement_decls(spec, y0)
     meas = _meas_args(spec)
     if prepared:
         timed = {"prep_decl": f"  {R} prep[{max(spec.nprep, 1)}];",
@@ -90,5 +87,49 @@ def latency_harness_source(spec: ModuleSpec, y0: Sequence[float], *, iterations:
                  "step_call": f"{prefix}_step_prepared(t, {meas}, xi, prep, tau)"}
     else:
         timed = {"prep_decl": "", "prepare": "", "step_call": f"{prefix}_step(t, {meas}, xi P_ARG, tau)"}
-    return render("latency.c.in", prefix=prefix, PX=P, R=R, decl="\n  ".join(inits), meas=meas,
+    return render("latency.c.in", prefix=prefix, PX=P, R=R, decl=decl, meas=meas,
                   iterations=int(iterations), batches=int(batches), **timed)
+
+
+def _measurement_decls(spec: ModuleSpec, y0: Sequence[float]) -> str:
+    """The measurement arrays of a harness, initialised to ``y0`` (the blocks concatenated)."""
+    P = spec.prefix.upper()
+    if len(y0) != spec.ny:
+        raise ValueError(f"harness: y0 has {len(y0)} entries, expected {spec.ny}")
+    inits = []
+    off = 0
+    for b in spec.measurements:
+        vals = ", ".join(c_number(v, spec.real) for v in y0[off:off + b.size])
+        inits.append(f"{spec.rt.c_type} {b.name}[{P}_N_{b.c_macro}] = {{ {vals} }};")
+        off += b.size
+    return "\n  ".join(inits)
+
+
+def nonfinite_probe_source(spec: ModuleSpec, y0: Sequence[float]) -> str:
+    """A C program that puts NaN, +Inf and -Inf, one at a time, into the time, the first and last
+    entry of each measurement block (at ``y0``), the first and last entry of the state and
+    (runtime parameters) every parameter, and checks that init, step, prepare and step_prepared
+    each return ``<PREFIX>_ERR_NONFINITE_INPUT`` and write nothing; prints ``cases=N failures=F``
+    and exits 0 when there is no failure."""
+    prefix = spec.prefix
+    P = prefix.upper()
+    R = spec.rt.c_type
+    wide = R == "double"
+    slots = []
+    for b in spec.measurements:
+        n = len(slots) + 3
+        slots += [f"  slots[{n}] = &{b.name}[0];", f"  slots[{n + 1}] = &{b.name}[{P}_N_{b.c_macro} - 1];"]
+    p_first = len(slots) + 3
+    np_probe = 0 if spec.baked else len(spec.param_defaults)
+    if np_probe:
+        slots.append(f"  for (i = 0; i < {P}_NP; ++i) slots[{p_first} + i] = &p[i];")
+    nprep1 = max(spec.nprep, 1)
+    values = dict(prefix=prefix, PX=P, R=R, meas=_meas_args(spec))
+    return render("probe.c.in", **values, U="uint64_t" if wide else "uint32_t",
+                  nan_bits="0x7FF8000000000000u" if wide else "0x7FC00000u",
+                  inf_bits="0x7FF0000000000000u" if wide else "0x7F800000u",
+                  minf_bits="0xFFF0000000000000u" if wide else "0xFF800000u",
+                  p_note="" if spec.baked else " and each parameter",
+                  decl=_measurement_decls(spec, y0), slots="\n".join(slots), nwhere=p_first + np_probe,
+                  prep_decl="" if spec.baked else f"  {R} prep[{nprep1}], prep_copy[{nprep1}];\n",
+                  prepared_probe="" if spec.baked else fragment("probe_prepared.c.in", **values, p_first=p_first, nprep1=nprep1))

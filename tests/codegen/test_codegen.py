@@ -303,7 +303,7 @@ def test_renderer_fills_every_placeholder_and_refuses_a_mismatch():
     with pytest.raises(TemplateError, match="no value for R"):
         render("module_finite.c.in")
     with pytest.raises(TemplateError, match="text or an int"):
-        render("module_finite.c.in", R=1.5)
+        render("module_finite.c.in", R=1.5, U="uint64_t", exp_mask="0x7FF0000000000000u", px="m")
     with pytest.raises(TemplateError, match="no template"):
         render("missing.c.in")
 
@@ -327,3 +327,68 @@ def test_blocks_carry_their_units(dnismco, section4):
     for b in spec.params:           # the declared unit is the one the header's doc text shows
         assert b.doc.endswith(f"[{b.unit}]") if b.unit else not b.doc.endswith("]")
     assert {b.name: b.unit for b in spec.params}["Ts"] == "s"
+
+
+def _probe_build(dnismco, section4, tmp_path, *, baked, real, flags):
+    """The module (generated afresh into tmp_path) and the non-finite probe, compiled together
+    with the strict flags plus ``flags``; the completed process of gcc."""
+    from codegen.harness import nonfinite_probe_source
+    spec = controller_module_spec(dnismco, section4, baked=baked, real=real)
+    d = generate_controller_module(dnismco, section4, tmp_path / "module", baked=baked, real=real)
+    src = tmp_path / "probe.c"
+    src.write_text(nonfinite_probe_source(spec, section4.initial.vector))
+    cmd = ["gcc", *STRICT_FLAGS, *flags, "-I", str(d), str(src), str(d / f"{spec.prefix}.c"),
+           str(d / f"{spec.prefix}_kernels.c"), "-o", str(tmp_path / "probe"), "-lm"]
+    return spec, subprocess.run(cmd, capture_output=True, text=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("baked, real", [(False, "double"), (True, "double"), (False, "float"), (True, "float")])
+@pytest.mark.parametrize("flags", [("-O3", "-ffast-math"), ("-Ofast",), ("-O2",)])
+def test_nonfinite_checks_survive_fast_math(dnismco, section4, tmp_path, baked, real, flags):
+    """NaN, +Inf, -Inf in t, each measurement block (q, dq, qm, dqm), the state and each
+    parameter: every call returns ERR_NONFINITE_INPUT and writes nothing, also built with
+    -ffast-math or -Ofast (the checks test bit patterns; the build then needs the opt-out macro)."""
+    spec = controller_module_spec(dnismco, section4, baked=baked, real=real)
+    opt_out = (f"-D{spec.prefix.upper()}_ALLOW_FAST_MATH",) if flags != ("-O2",) else ()
+    spec, proc = _probe_build(dnismco, section4, tmp_path, baked=baked, real=real, flags=(*flags, *opt_out))
+    assert proc.returncode == 0, proc.stderr
+    run = subprocess.run([str(tmp_path / "probe")], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stdout + run.stderr
+    cases = int(re.search(r"cases=(\d+) failures=0", run.stdout).group(1))
+    r = 0 if baked else 1
+    inputs = 1 + 2 * len(spec.measurements)   # t, the first and last entry of each block: step, init (, step_prepared)
+    assert cases == 3 * (inputs * (2 + r) + 2 * (1 + r) + r * 3 * spec.np), run.stdout   # + xi[0], xi[NX-1]; p
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("flags", [("-O2", "-ffast-math"), ("-Ofast",)])
+def test_fast_math_without_the_opt_out_is_a_compile_error(dnismco, section4, tmp_path, flags):
+    spec, proc = _probe_build(dnismco, section4, tmp_path, baked=False, real="double", flags=flags)
+    assert proc.returncode != 0
+    assert "#error" in proc.stderr and f"define {spec.prefix.upper()}_ALLOW_FAST_MATH" in proc.stderr
+
+
+@pytest.mark.parametrize("args, message", [
+    (["nan"], "T [s] must be a number > 0 and <= 1e+06, not 'nan'"),
+    (["1e300"], "not '1e300'"),           # once a float-cast overflow (undefined behaviour)
+    (["abc"], "not 'abc'"),               # once ran T = 0
+    (["inf"], "not 'inf'"), (["-1"], "not '-1'"), (["0"], "not '0'"), ([""], "not ''"), (["1e-400"], "not '1e-400'"),
+    (["0.01x"], "not '0.01x'"),
+    (["1e6"], "T = 1e+06 s is more than 2e+09 samples of 0.0001 s"),
+    (["0.01", "0"], "EVERY must be a whole number > 0 and <= 2e+09, not '0'"), (["0.01", "1.5"], "not '1.5'"),
+    (["0.01", "2", "3"], "at most two arguments (T, EVERY), not 3"),
+])
+def test_the_demo_refuses_a_bad_argument(module_build, args, message):
+    proc = subprocess.run([str(module_build.make_dir / "fjrm_dnismco_demo"), *args], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.count("\n") == 1 and proc.stderr.startswith("fjrm_dnismco_demo: ") and message in proc.stderr
+
+
+def test_the_demo_runs_a_number_in_range(module_build):
+    proc = subprocess.run([str(module_build.make_dir / "fjrm_dnismco_demo"), "2.5e-3", "5"], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr
+    t = [float(line.split(",")[0]) for line in proc.stdout.splitlines()[1:]]
+    np.testing.assert_allclose(t, np.arange(6) * 5e-4, rtol=1e-12)

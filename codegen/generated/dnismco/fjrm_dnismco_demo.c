@@ -7,11 +7,16 @@
  * t = 0, 0.001, 2 x 0.001, ... s up to T, both included (the row at T
  * from one more step, its output printed and its state not used), with the columns
  *   t,q1,q2,q_d1,q_d2,e1,e2,dq1,dq2,dq_d1,dq_d2,qm1,qm2,dqm1,dqm2,tau1,tau2
- * Exit status: 0 on success, otherwise the controller's status code.
+ * T is a number with 0 < T <= 1000000.0 s and at most 2000000000.0 samples; EVERY a whole
+ * number >= 1. Exit status: 0 on success, 2 for a bad argument (one line on stderr),
+ * otherwise the controller's status code.
  */
+#include <errno.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 #include "fjrm_dnismco.h"
 #include "fjrm_dnismco_plant.h"
@@ -46,6 +51,25 @@ static void csv_row(double t, const double *x, const double *u, double *row) {
   fjrm_dnismco_row(arg, res, iw, w, 0);
 }
 
+/* text as a number v with 0 < v <= hi (whole: an integer): all of it (strtod, nothing after),
+ * no overflow or underflow, not NaN (by bit pattern, whatever the flags); else one line on
+ * stderr and 0. */
+static int parse_number(const char *text, const char *what, double hi, int whole, double *out) {
+  char *end;
+  double v;
+  uint64_t bits;
+  errno = 0;
+  v = strtod(text, &end);
+  memcpy(&bits, &v, sizeof bits);
+  if (end == text || *end != '\0' || errno == ERANGE || (bits & 0x7FF0000000000000u) == 0x7FF0000000000000u ||
+      !(v > 0.0 && v <= hi) || (whole && v != floor(v))) {
+    fprintf(stderr, "fjrm_dnismco_demo: %s must be a %snumber > 0 and <= %g, not '%s'\n", what, whole ? "whole " : "", hi, text);
+    return 0;
+  }
+  *out = v;
+  return 1;
+}
+
 int main(int argc, char **argv) {
   double x[NXP] = { 0.02, 0.02, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001 };
   double uw[FJRM_DNISMCO_NU];
@@ -59,11 +83,20 @@ int main(int argc, char **argv) {
   double Ts, h;
   long k, steps, every, sub, j;
   int status, i;
-  if (argc > 1) T = atof(argv[1]);
-  if (argc > 2) every = atol(argv[2]);   /* a row every so many samples (default: each print period) */
-  else every = 0;
+  double every_arg = 0.0;               /* a row every so many samples (default: each print period) */
+  if (argc > 3) {
+    fprintf(stderr, "fjrm_dnismco_demo: at most two arguments (T, EVERY), not %d\n", argc - 1);
+    return 2;
+  }
+  if (argc > 1 && !parse_number(argv[1], "T [s]", 1000000.0, 0, &T)) return 2;
+  if (argc > 2 && !parse_number(argv[2], "EVERY", 2000000000.0, 1, &every_arg)) return 2;
+  every = (long)every_arg;
   fjrm_dnismco_default_params(p);
   Ts = (double)p[FJRM_DNISMCO_P_TS];
+  if (T / Ts > 2000000000.0) {
+    fprintf(stderr, "fjrm_dnismco_demo: T = %g s is more than %g samples of %g s\n", T, 2000000000.0, Ts);
+    return 2;
+  }
   sub = (long)ceil(Ts / 0.0001 - 1e-9);
   if (sub < 1) sub = 1;
   h = Ts / (double)sub;
