@@ -333,10 +333,8 @@ def _read_trusted(path: Path, owner: int) -> tuple[bytes | None, str | None]:
         return fh.read(), None
 
 
-def _sha256(path: Path, owner: int | None = None) -> str:
-    """SHA-256 of ``path`` (a regular file; with ``owner``, trusted as :func:`_read_trusted` says)."""
-    if owner is None:
-        return hashlib.sha256(path.read_bytes()).hexdigest()
+def _sha256(path: Path, owner: int) -> str:
+    """SHA-256 of ``path``, a regular file trusted as :func:`_read_trusted` says (else OSError)."""
     data, why = _read_trusted(path, owner)
     if data is None:
         raise OSError(why)
