@@ -3,8 +3,10 @@ Makefile."""
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
+import tempfile
 from pathlib import Path
 from typing import Sequence
 
@@ -24,15 +26,35 @@ def build_module(src_dir: Path | str, out_file: Path | str, *, prefix: str,
 
 
 def build_with_make(src_dir: Path | str, build_dir: Path | str, *, make: str = "make") -> Path:
-    """Run the generated Makefile with ``BUILD=build_dir``; returns ``build_dir``."""
+    """Run the generated Makefile with its outputs in ``build_dir``; returns ``build_dir``.
+
+    make expands ``$`` in a variable given on its command line (``BUILD=$(shell ...)`` runs it)
+    and cannot quote a space in a target, so neither path reaches it: make runs in the sources'
+    folder (``cwd``, never expanded) with ``BUILD`` a link in a private temporary folder whose
+    name holds only letters, digits and ``/._-``."""
     exe = shutil.which(make)
     if exe is None:
         raise CodegenError(f"{make!r} not found on PATH")
     find_compiler()
     build = Path(build_dir).resolve()
     build.mkdir(parents=True, exist_ok=True)
-    proc = subprocess.run([exe, "-C", str(Path(src_dir)), f"BUILD={build}"], capture_output=True,
-                          text=True, check=False)
+    with tempfile.TemporaryDirectory(prefix="fjrm-make-", dir=_plain_tmp()) as tmp:
+        link = Path(tmp) / "build"
+        link.symlink_to(build, target_is_directory=True)
+        proc = subprocess.run([exe, f"BUILD={link}"], cwd=Path(src_dir), capture_output=True, text=True,
+                              check=False)
     if proc.returncode != 0:
         raise CompileError(f"make in {src_dir} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
     return build
+
+
+#: A path make takes as it is: no space, ``$``, ``%``, ``:``, ``#``, ``(``, quote or glob character.
+_PLAIN = re.compile(r"[A-Za-z0-9/._+-]+")
+
+
+def _plain_tmp() -> str:
+    """The system's temporary folder if its path is plain for make, else /tmp."""
+    for candidate in (tempfile.gettempdir(), "/tmp"):
+        if _PLAIN.fullmatch(candidate) and Path(candidate).is_dir():
+            return candidate
+    raise CodegenError(f"no temporary folder with a plain path for make ({tempfile.gettempdir()!r}); set TMPDIR")
