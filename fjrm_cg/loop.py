@@ -17,6 +17,7 @@ from codegen import OPT_FLAGS, STRICT_FLAGS, compile_and_load
 from symbolic import Controller, ParameterError, ScenarioParams, build_reference
 from symbolic.params import MAX_STEPS
 
+from .compile_time import warn_if_long_compile
 from .metrics import EnvelopeAccumulator, Metrics, MetricsAccumulator, SimulationResult
 from .sim_errors import ConstraintViolation, Divergence, SimulationError
 
@@ -129,6 +130,9 @@ class CompiledLoop:
                             block.mapaccum("fjrm_sim_acc", blocks)(xc, tc, pc), ["x0", "t", "p"],
                             ["x_rec", "mon"])
         started = time.perf_counter()
+        # announced before a long build; whether the library is cached is known only inside
+        # compile_and_load (after generation), so the line says the wait happens once
+        warn_if_long_compile(scenario.n)
         lib, loaded = compile_and_load([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
                                        library, flags=SIM_FLAGS)
         self.compile_s = time.perf_counter() - started

@@ -376,3 +376,33 @@ def test_a_replaced_folder_keeps_its_mode_and_owner(tmp_path, capsys):
         if root:
             assert (st.st_uid, st.st_gid) == (12345, 12345)
     _consistent(out)
+
+
+def test_a_long_compile_is_announced_first(monkeypatch, caplog):
+    """n = 12 simulated in 3 min, 166 s of it compiling, without a word (issue 24 item 9): the
+    recorded law predicts it and one warning comes before the compile (which is not run here)."""
+    import logging
+
+    import fjrm_cg.loop as loop
+    from fjrm_cg.compile_time import LONG_COMPILE_S, expected_compile_s, warn_if_long_compile
+    from fjrm_cg.controllers import build_controller
+    from fjrm_cg.simulate import Simulator
+    from symbolic import ScenarioParams
+    assert expected_compile_s(8) < LONG_COMPILE_S < expected_compile_s(12)
+    assert 60 < expected_compile_s(12) < 90 and expected_compile_s(2) < 1.5
+    with caplog.at_level(logging.WARNING, logger="fjrm_cg"):
+        warn_if_long_compile(2)
+        assert not caplog.records
+        warn_if_long_compile(12)
+    assert [r.getMessage()[:54] for r in caplog.records] == ["building the simulator for n = 12 links is expected to"]
+    order = []
+    monkeypatch.setattr(loop, "warn_if_long_compile", lambda n: order.append(("estimate", n)))
+
+    def no_compile(*args, **kwargs):
+        order.append(("compile",))
+        raise RuntimeError("not compiled in this test")
+    monkeypatch.setattr(loop, "compile_and_load", no_compile)
+    scenario = ScenarioParams.section4(links=3, T=0.01)
+    with pytest.raises(RuntimeError, match="not compiled"):
+        Simulator(scenario, build_controller("dnismco", scenario))
+    assert order == [("estimate", 3), ("compile",)]
