@@ -44,12 +44,16 @@ def test_names():
 @pytest.mark.parametrize("argv, message", [
     (["simulate", "--controller", "pd"], "controller 'pd' is unknown; allowed: dnismco, lss, dsc, nnc, nn_tsmd, snnc"),
     (["sweep", "--controller", "foo", "--n", "2", "--seed", "1"], "controller 'foo' is unknown"),
-    (["sweep", "--controller", "lss", "--n", "0", "--seed", "1"], "--n = 0: must be an integer >= 1"),
+    (["sweep", "--controller", "lss", "--n", "0", "--seed", "1"], "argument --n: 0 is out of range: an integer from 1"),
     (["sweep", "--controller", "lss", "--n", "2", "--seed", "-3"], "--seed = -3: must be an integer >= 0"),
     (["codegen", "--controller", "mpc", "--check"], "controller 'mpc' is unknown"),
 ])
 def test_bad_names_and_sweep_arguments(argv, message, capsys):
-    assert main(argv) == EXIT_BAD_INPUT
+    try:
+        status = main(argv)
+    except SystemExit as exc:       # argparse's own errors (an option's range) leave through parser.exit
+        status = exc.code
+    assert status == EXIT_BAD_INPUT
     assert message in capsys.readouterr().err
 
 

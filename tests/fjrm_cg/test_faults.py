@@ -378,7 +378,7 @@ def test_a_replaced_folder_keeps_its_mode_and_owner(tmp_path, capsys):
     _consistent(out)
 
 
-def test_a_long_compile_is_announced_first(monkeypatch, caplog):
+def test_a_long_compile_is_announced_first(monkeypatch):
     """n = 12 simulated in 3 min, 166 s of it compiling, without a word (issue 24 item 9): the
     recorded law predicts it and one warning comes before the compile (which is not run here)."""
     import logging
@@ -390,11 +390,21 @@ def test_a_long_compile_is_announced_first(monkeypatch, caplog):
     from symbolic import ScenarioParams
     assert expected_compile_s(8) < LONG_COMPILE_S < expected_compile_s(12)
     assert 60 < expected_compile_s(12) < 90 and expected_compile_s(2) < 1.5
-    with caplog.at_level(logging.WARNING, logger="fjrm_cg"):
+    seen: list[str] = []
+
+    class Keep(logging.Handler):        # the CLI stops propagation on the fjrm_cg logger: listen on it
+        def emit(self, record: logging.LogRecord) -> None:
+            seen.append(record.getMessage())
+    handler = Keep(level=logging.WARNING)
+    logger = logging.getLogger("fjrm_cg")
+    logger.addHandler(handler)
+    try:
         warn_if_long_compile(2)
-        assert not caplog.records
+        assert not seen
         warn_if_long_compile(12)
-    assert [r.getMessage()[:54] for r in caplog.records] == ["building the simulator for n = 12 links is expected to"]
+    finally:
+        logger.removeHandler(handler)
+    assert [m[:54] for m in seen] == ["building the simulator for n = 12 links is expected to"]
     order = []
     monkeypatch.setattr(loop, "warn_if_long_compile", lambda n: order.append(("estimate", n)))
 
