@@ -10,7 +10,14 @@ import json
 from .render import fragment, render
 from .spec import ModuleSpec
 
-__all__ = ["source_text"]
+__all__ = ["source_text", "param_bounds"]
+
+
+def param_bounds(spec: ModuleSpec) -> tuple[str, ...]:
+    """The bounds of the module's parameter check as ``<prefix>_param_problem`` words them
+    (``lengths[0] > 0``: entries counted from 0, as in C)."""
+    npg = spec.param_check.numel_out(0)
+    return spec.param_check_labels or tuple(f"parameter check {i} > 0" for i in range(npg))
 
 
 def _param_index(spec: ModuleSpec) -> str:
@@ -23,7 +30,7 @@ def _param_index(spec: ModuleSpec) -> str:
 def _param_problem(spec: ModuleSpec, npg: int) -> str:
     """``<prefix>_param_problem(p)``: the first bound p breaks, as text, or NULL (runtime
     modules; after a blank line of its own)."""
-    labels = spec.param_check_labels or tuple(f"parameter check {i} > 0" for i in range(npg))
+    labels = param_bounds(spec)
     table = ", ".join(json.dumps(text) for text in labels) if npg else '""'
     return "\n" + render("module_param_problem.c.in", px=spec.prefix, PX=spec.prefix.upper(), R=spec.rt.c_type,
                          npg=npg, npg1=max(npg, 1), table=table)

@@ -16,7 +16,9 @@ come from the :class:`~codegen.spec.ModuleSpec`.
 from __future__ import annotations
 
 import hashlib
+import json
 import os
+import re
 import tempfile
 import uuid
 import zipfile
@@ -26,6 +28,7 @@ from typing import Sequence
 from xml.sax.saxutils import quoteattr
 
 from .c_demo import plant_step_function
+from .c_source import param_bounds
 from .errors import CodegenError
 from .pipeline import build
 from .render import fragment, render
@@ -140,8 +143,26 @@ def _controller_model(spec: ModuleSpec, n_in: int, n_out: int) -> tuple[str, str
     ts_macro = next(b for b in spec.params if b.name == spec.sample_time_param).c_macro
     state = (f"double xi[{P}_NX]; double xi_next[{P}_NX]; double prep[{max(spec.nprep, 1)}]; "
              f"double u[{P}_NU]; int next_valid;")
+    module_bounds = param_bounds(spec)
+    fmu_bounds = [_fmi_bound(spec, text) for text in module_bounds]
     return state, fragment("fmu_controller.c.in", px=px, PX=P, p0=n_in + n_out, n_in=n_in, ts_macro=ts_macro,
-                           meas_args=", ".join(meas))
+                           meas_args=", ".join(meas), nbounds=max(len(module_bounds), 1),
+                           module_bounds=", ".join(map(json.dumps, module_bounds)) or '""',
+                           fmu_bounds=", ".join(map(json.dumps, fmu_bounds)) or '""')
+
+
+_ENTRY = re.compile(r"\b([A-Za-z_][A-Za-z0-9_]*)\[(\d+)\]")
+
+
+def _fmi_bound(spec: ModuleSpec, text: str) -> str:
+    """A bound of the module's parameter check (``lengths[0] > 0``, entries from 0 as in C) by
+    the FMU's variable names (``lengths[1] > 0``, or ``q0.joint1`` for a named entry)."""
+    blocks = {b.name: b for b in spec.params}
+
+    def fmi_name(m: re.Match) -> str:
+        b, k = blocks.get(m.group(1)), int(m.group(2))
+        return b.fmi_names()[k] if b is not None and k < b.size else m.group(0)
+    return _ENTRY.sub(fmi_name, text)
 
 
 def _zip(out: Path, files: dict[str, bytes]) -> Path:

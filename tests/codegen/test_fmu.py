@@ -64,12 +64,16 @@ def test_two_fmus_track_like_the_sampled_data_run(cosim):
         assert abs(a - b) <= COSIM_TAIL * b
 
 
-def test_bad_parameter_is_an_fmi_error_with_the_status_logged(fmus):
+@pytest.mark.parametrize("name", ["zeta1", "lengths[1]", "lengths[2]", "K1[1]"])
+def test_bad_parameter_is_an_fmi_error_with_the_status_logged(fmus, name):
+    """The bound is named as the FMU names its variables, entries from 1 (the FMU's lengths[1]
+    is the C module's lengths[0]: the message once said "lengths[0] > 0")."""
     f = FmuRunner(fmus.controller, "bad")
     try:
         with pytest.raises(Exception, match="fmi2ExitInitializationMode"):
-            f.start(0.0, {"zeta1": -1.0})
-        assert any("outside its declared bounds" in m and m.endswith(": zeta1 > 0") for m in f.log), f.log
+            f.start(0.0, {name: -1.0})
+        assert len(f.log) == 1 and "outside its declared bounds" in f.log[0], f.log
+        assert f.log[0].endswith(f": {name} > 0"), f.log
     finally:
         f.close()
 
@@ -100,3 +104,137 @@ def test_export_is_byte_identical(fmus, dnismco, section4, tmp_path):
     again = export_fmus(dnismco, section4, tmp_path)
     assert again.controller.read_bytes() == fmus.controller.read_bytes()
     assert again.plant.read_bytes() == fmus.plant.read_bytes()
+
+
+def _refused(f, call, function, text):
+    """``call()`` raises fmpy's FMICallException for ``function`` with status fmi2Error (3), and
+    the FMU logged one message holding ``text``."""
+    before = len(f.log)
+    with pytest.raises(fmpy.fmi1.FMICallException) as info:
+        call()
+    assert info.value.function == function and info.value.status == 3
+    new = f.log[before:]
+    assert len(new) == 1 and text in new[0], new
+    return new[0]
+
+
+def _discard(f):
+    """Close an instance whatever its state (fmi2Terminate is refused before initialisation and
+    after fmi2Terminate)."""
+    try:
+        f.close()
+    except fmpy.fmi1.FMICallException:
+        f.fmu.freeInstance()
+
+
+@pytest.mark.parametrize("h", [float("nan"), 0.0, -1e-4, float("inf"), -float("inf")])
+def test_a_bad_step_size_is_an_fmi_error_with_a_message(fmus, section4, h):
+    f = FmuRunner(fmus.controller, "h")
+    try:
+        f.start(0.0)
+        _refused(f, lambda: f.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=h), "fmi2DoStep",
+                 "communication step size")
+        f.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=section4.Ts)   # nothing changed
+    finally:
+        _discard(f)
+
+
+@pytest.mark.parametrize("points", [[5.0], [0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 3e-4], [float("nan")],
+                                    [0.0, float("inf")], [1e-4]])
+def test_a_communication_point_that_jumps_goes_back_or_is_nan_is_refused(fmus, section4, points):
+    """The points must be the start time, then each the previous one plus its step (1e-9 relative)."""
+    Ts = section4.Ts
+    f = FmuRunner(fmus.controller, "t")
+    try:
+        f.start(0.0)
+        for t in points[:-1]:
+            f.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=Ts)
+        message = _refused(f, lambda: f.fmu.doStep(currentCommunicationPoint=points[-1], communicationStepSize=Ts),
+                           "fmi2DoStep", "is not the previous one plus its step")
+        expected = points[-2] + Ts if len(points) > 1 else 0.0       # the start time first
+        assert float(message.rsplit(", ", 1)[1]) == expected, message
+    finally:
+        _discard(f)
+
+
+def test_accumulated_time_and_a_last_step_within_1e9_are_accepted(fmus, section4):
+    """A master that adds Ts up (its points drift by rounding) and a final step within 1e-9
+    relative of Ts, and one that starts at t0 = 0.01 s."""
+    Ts = section4.Ts
+    for t0 in (0.0, 0.01):
+        f = FmuRunner(fmus.controller, "acc")
+        try:
+            f.start(t0)
+            t = t0
+            for _ in range(1000):       # the inputs held: the guard stops the loop near 0.2 s
+                f.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=Ts)
+                t += Ts
+            f.fmu.doStep(currentCommunicationPoint=t * (1 + 5e-10), communicationStepSize=Ts * (1 + 5e-10))
+            assert f.log == []
+        finally:
+            f.close()
+
+
+def test_out_of_order_calls_are_fmi_errors_with_a_message(fmus):
+    """Each refused call says why in one logged line (12 of them once returned fmi2Error silently)."""
+    def fresh(stage):
+        f = FmuRunner(fmus.controller, stage)
+        if stage in ("init", "stepping", "terminated"):
+            f.fmu.setupExperiment(startTime=0.0)
+            f.fmu.enterInitializationMode()
+        if stage in ("stepping", "terminated"):
+            f.fmu.exitInitializationMode()
+        if stage == "terminated":
+            f.fmu.terminate()
+        return f
+
+    cases = [
+        ("instantiated", lambda f: f.fmu.doStep(0.0, 1e-4), "fmi2DoStep", "not allowed before fmi2EnterInitializationMode"),
+        ("instantiated", lambda f: f.fmu.exitInitializationMode(), "fmi2ExitInitializationMode", "not allowed before"),
+        ("instantiated", lambda f: f.fmu.getReal([0]), "fmi2GetReal", "not allowed before"),
+        ("instantiated", lambda f: f.fmu.terminate(), "fmi2Terminate", "not allowed before"),
+        ("init", lambda f: f.fmu.doStep(0.0, 1e-4), "fmi2DoStep", "not allowed in initialisation mode"),
+        ("init", lambda f: f.fmu.enterInitializationMode(), "fmi2EnterInitializationMode", "in initialisation mode"),
+        ("init", lambda f: f.fmu.setupExperiment(startTime=0.0), "fmi2SetupExperiment", "in initialisation mode"),
+        ("stepping", lambda f: f.fmu.exitInitializationMode(), "fmi2ExitInitializationMode", "while stepping"),
+        ("stepping", lambda f: f.fmu.enterInitializationMode(), "fmi2EnterInitializationMode", "while stepping"),
+        ("stepping", lambda f: f.fmu.setReal([f.vr["tau.joint1"]], [1.0]), "fmi2SetReal", "an output cannot be set"),
+        ("stepping", lambda f: f.fmu.getReal([10_000]), "fmi2GetReal", "value reference 10000 is not a variable"),
+        ("stepping", lambda f: f.fmu.setReal([10_000], [1.0]), "fmi2SetReal", "value reference 10000"),
+        ("stepping", lambda f: f.fmu.getFMUstate(), "fmi2GetFMUstate", "not supported"),
+        ("stepping", lambda f: f.fmu.getInteger([0]), "fmi2GetInteger", "not supported"),
+        ("terminated", lambda f: f.fmu.setReal([f.vr["q.joint1"]], [0.01]), "fmi2SetReal", "after fmi2Terminate"),
+        ("terminated", lambda f: f.fmu.doStep(0.0, 1e-4), "fmi2DoStep", "after fmi2Terminate"),
+        ("terminated", lambda f: f.fmu.terminate(), "fmi2Terminate", "after fmi2Terminate"),
+        ("terminated", lambda f: f.fmu.exitInitializationMode(), "fmi2ExitInitializationMode", "after fmi2Terminate"),
+    ]
+    for stage, call, function, text in cases:
+        f = fresh(stage)
+        try:
+            _refused(f, lambda: call(f), function, text)
+        finally:
+            _discard(f)
+    # after an error (a step other than Ts), only reset or free
+    f = fresh("stepping")
+    try:
+        with pytest.raises(fmpy.fmi1.FMICallException):
+            f.fmu.doStep(0.0, 3e-4)
+        _refused(f, lambda: f.fmu.doStep(0.0, 1e-4), "fmi2DoStep", "not allowed after an error")
+        _refused(f, lambda: f.fmu.getReal([0]), "fmi2GetReal", "not allowed after an error")
+        f.fmu.reset()                       # back to instantiated: a whole run again
+        f.start(0.0)
+        f.fmu.doStep(0.0, 1e-4)
+    finally:
+        _discard(f)
+
+
+def test_the_plant_fmu_refuses_a_bad_step_and_point_too(fmus, section4):
+    f = FmuRunner(fmus.plant, "plant")
+    try:
+        f.start(0.0)
+        _refused(f, lambda: f.fmu.doStep(0.0, float("nan")), "fmi2DoStep", "communication step size nan")
+        f.fmu.doStep(0.0, 2.5e-4)                                  # variable steps: any h > 0
+        _refused(f, lambda: f.fmu.doStep(2e-4, 1e-4), "fmi2DoStep", "is not the previous one plus its step")
+        f.fmu.doStep(2.5e-4, 1e-4)
+    finally:
+        f.close()
