@@ -3,7 +3,9 @@ package), and what it costs there: section sizes read from the objects' ELF head
 worst stack frame from clang's stack-usage file.
 
 The module's API and kernels include no C library header, so the same sources build for a
-Linux target and for a bare-metal Cortex-M4F (docs/deployment.md "Deployment").  Nothing here knows about
+Linux target and for bare-metal Cortex-M4F and M7 with their FPUs (docs/deployment.md
+"Deployment"); for Arm targets the float ABI, FPU and soft-float calls of the objects are read
+from their build attributes and symbol tables.  Nothing here knows about
 robots; nothing prints, changes directory or uses a shell.
 """
 
@@ -23,8 +25,8 @@ from typing import Sequence
 from .errors import CodegenError, CompileError
 from .spec import MODULE_FLAGS
 
-__all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "cross_compile", "elf_sizes", "stack_frames",
-           "worst_frame"]
+__all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "ArmFloat", "arm_float", "cross_compile", "elf_sizes",
+           "stack_frames", "worst_frame"]
 
 
 @dataclass(frozen=True)
@@ -40,12 +42,15 @@ class Target:
         return ["-target", self.triple] + ([f"-mcpu={self.cpu}"] if self.cpu else [])
 
 
-#: The targets issue 10 names, by name.
+#: The targets, by name.  The Cortex-M CPUs name their FPU feature: zig's plain ``cortex_m4``
+#: has none, and built soft-float calls into objects tagged for the VFP registers (issue 23).
 TARGETS = MappingProxyType({t.name: t for t in (
     Target("aarch64-linux-musl", "aarch64-linux-musl", doc="64-bit Arm Linux (Raspberry Pi 4/5, Jetson)"),
     Target("arm-linux-musleabihf", "arm-linux-musleabihf", doc="32-bit Arm Linux, hard float"),
-    Target("cortex-m4f", "thumb-freestanding-eabihf", cpu="cortex_m4",
-           doc="bare-metal Cortex-M4F (single-precision FPU), no C library"),
+    Target("cortex-m4f", "thumb-freestanding-eabihf", cpu="cortex_m4+vfp4d16sp",
+           doc="bare-metal Cortex-M4F, FPv4-SP-D16: single precision in hardware, double in software; no C library"),
+    Target("cortex-m7", "thumb-freestanding-eabihf", cpu="cortex_m7+fp_armv8d16",
+           doc="bare-metal Cortex-M7, FPv5-D16: single and double precision in hardware; no C library"),
 )})
 
 
@@ -73,10 +78,17 @@ class CrossBuild:
     data: int
     bss: int
     worst_frame: tuple[str, int]
+    float_abi: str = ""                  # Arm: "hard" (float arguments in VFP registers) or "soft"
+    fp_arch: int | None = None           # Arm: Tag_FP_arch of the objects (None: no FPU instructions)
+    soft_float_calls: tuple[str, ...] = ()   # the runtime's soft-float helpers the objects call
 
     def as_dict(self) -> dict:
-        return {"text": self.text, "data": self.data, "bss": self.bss,
-                "worst_frame": {"function": self.worst_frame[0], "bytes": self.worst_frame[1]}}
+        out = {"text": self.text, "data": self.data, "bss": self.bss,
+               "worst_frame": {"function": self.worst_frame[0], "bytes": self.worst_frame[1]}}
+        if self.float_abi:
+            out["float"] = {"abi": self.float_abi, "fp_arch": self.fp_arch,
+                            "soft_float_calls": list(self.soft_float_calls)}
+        return out
 
 
 def cross_compile(sources: Sequence[Path | str], target: Target, *, flags: Sequence[str] = MODULE_FLAGS,
@@ -88,6 +100,7 @@ def cross_compile(sources: Sequence[Path | str], target: Target, *, flags: Seque
         raise CodegenError("zig not found: install the ziglang package ('pip install .[cross]')")
     totals = {"text": 0, "data": 0, "bss": 0}
     frames: list[tuple[str, int]] = []
+    floats: list[ArmFloat] = []
     with tempfile.TemporaryDirectory() as tmp:
         for src in map(Path, sources):
             obj = Path(tmp) / (src.stem + ".o")
@@ -100,7 +113,51 @@ def cross_compile(sources: Sequence[Path | str], target: Target, *, flags: Seque
             for key, value in elf_sizes(obj).items():
                 totals[key] += value
             frames += stack_frames(su)
-    return CrossBuild(target=target.name, worst_frame=worst_frame(frames), **totals)
+            if target.triple.startswith(("thumb", "arm")):
+                floats.append(arm_float(obj))
+    extra = {}
+    if floats:
+        abis = {f.abi for f in floats}
+        arch = {f.fp_arch for f in floats if f.fp_arch is not None}
+        extra = {"float_abi": "/".join(sorted(abis)), "fp_arch": max(arch) if arch else None,
+                 "soft_float_calls": tuple(sorted({c for f in floats for c in f.soft_float_calls}))}
+    return CrossBuild(target=target.name, worst_frame=worst_frame(frames), **totals, **extra)
+
+
+@dataclass(frozen=True)
+class ArmFloat:
+    """How an Arm object does floating point: its float ABI from the build attributes
+    (Tag_ABI_VFP_args: "hard" passes floats in VFP registers), its FPU (Tag_FP_arch, None
+    without one), and the soft-float helpers (``__aeabi_f*``, ``__aeabi_d*``) it calls."""
+
+    abi: str
+    fp_arch: int | None
+    soft_float_calls: tuple[str, ...]
+
+
+def arm_float(path: Path | str) -> ArmFloat:
+    """The :class:`ArmFloat` of an Arm ELF object, read with pyelftools (the ``cross`` extra)."""
+    try:
+        # pyelftools is optional (the cross extra), as zig is: imported when an Arm object is read
+        from elftools.elf.elffile import ELFFile
+    except ImportError:
+        raise CodegenError("reading Arm build attributes needs pyelftools: pip install 'fjrm-cg[cross]'") from None
+    with open(path, "rb") as fh:
+        elf = ELFFile(fh)
+        tags: dict[str, object] = {}
+        attrs = elf.get_section_by_name(".ARM.attributes")
+        if attrs is not None:
+            for sub in attrs.iter_subsections():
+                for subsub in sub.iter_subsubsections():
+                    tags.update((a.tag, a.value) for a in subsub.iter_attributes())
+        symtab = elf.get_section_by_name(".symtab")
+        undefined = [s.name for s in (symtab.iter_symbols() if symtab is not None else ())
+                     if s["st_shndx"] == "SHN_UNDEF" and s.name]
+    calls = tuple(sorted(n for n in undefined if n.startswith(("__aeabi_f", "__aeabi_d", "__aeabi_i2f", "__aeabi_i2d",
+                                                               "__aeabi_ui2f", "__aeabi_ui2d", "__aeabi_l2f", "__aeabi_l2d"))))
+    arch = tags.get("TAG_FP_ARCH")
+    return ArmFloat(abi="hard" if tags.get("TAG_ABI_VFP_ARGS") == 1 else "soft",
+                    fp_arch=int(arch) if arch else None, soft_float_calls=calls)
 
 
 def worst_frame(frames: Sequence[tuple[str, int]]) -> tuple[str, int]:

@@ -31,6 +31,30 @@ def test_module_cross_compiles_with_strict_flags(fresh_modules, real, target):
     assert build.worst_frame[0].startswith(px) and 0 < build.worst_frame[1] < 4096
 
 
+#: The FPU each Cortex-M target must report (Tag_FP_arch): 6 VFPv4-D16 (M4F's FPv4-SP-D16), 8
+#: the ARMv8 FPU (M7's FPv5-D16).
+FP_ARCH = {"cortex-m4f": 6, "cortex-m7": 8}
+
+
+@pytest.mark.slow
+@needs_zig
+@pytest.mark.parametrize("target", list(FP_ARCH))
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_cortex_m_objects_use_the_fpu_their_flags_name(fresh_modules, real, target):
+    """issue 23: the "Cortex-M4F" target had no FPU (zig's plain cortex_m4), and its objects,
+    tagged for the VFP registers, made 1,132 soft-float calls.  Now the build attributes name
+    the FPU and the hard-float ABI, and no single-precision helper remains; a double module
+    on the M4F calls the double helpers (its FPU is single precision: docs/deployment.md)."""
+    src = fresh_modules[real]
+    px = "fjrm_dnismco" + ("_f32" if real == "float" else "")
+    build = cross_compile([src / f"{px}.c", src / f"{px}_kernels.c"], TARGETS[target])
+    assert build.float_abi == "hard" and build.fp_arch == FP_ARCH[target], build
+    single = [c for c in build.soft_float_calls if c.startswith(("__aeabi_f", "__aeabi_i2f", "__aeabi_ui2f"))]
+    assert single == [], single
+    double = [c for c in build.soft_float_calls if c.startswith(("__aeabi_d", "__aeabi_i2d", "__aeabi_ui2d"))]
+    assert bool(double) == (real == "double" and target == "cortex-m4f"), build.soft_float_calls
+
+
 @needs_zig
 def test_cross_compile_reports_the_compilers_refusal(tmp_path):
     bad = tmp_path / "bad.c"
