@@ -42,7 +42,8 @@ def _finite(spec: ModuleSpec) -> str:
     removes the test (docs/c-module.md "Compiler flags")."""
     wide = spec.rt.c_type == "double"
     return fragment("module_finite.c.in", px=spec.prefix, R=spec.rt.c_type, U="uint64_t" if wide else "uint32_t",
-                    exp_mask="0x7FF0000000000000u" if wide else "0x7F800000u")
+                    exp_mask="0x7FF0000000000000u" if wide else "0x7F800000u",
+                    exp_low="0x0010000000000000u" if wide else "0x00800000u", sign_shift=63 if wide else 31)
 
 
 def source_text(spec: ModuleSpec) -> str:

@@ -21,26 +21,30 @@
 
 static const float default_params[FJRM_DNISMCO_F32_NP] = FJRM_DNISMCO_F32_P_DEFAULTS;
 
-/* Finiteness by bit pattern: the value's bytes copied into an unsigned integer of its size (as
- * memcpy would; no C library header, no aliasing), finite unless all exponent bits are set. No
- * arithmetic on the value, so the test holds under any floating-point flags (-ffast-math
- * assumes no NaN or Inf and removes a test such as v != v or v * 0 == 0). */
-typedef char fjrm_dnismco_f32_bits_size_check[sizeof(uint32_t) == sizeof(float) ? 1 : -1];
+/* Finiteness by bit pattern: each value copied (memcpy: no aliasing, no undefined behaviour)
+ * into an unsigned integer of its size, finite unless all exponent bits are set. Adding the
+ * exponent's lowest bit to the masked exponent carries into the sign bit exactly when they are
+ * all set, so the loop is an and, an add and an or per value (vectorised like the arithmetic
+ * it replaces), and nothing in it is floating-point: no flag removes the test (-ffast-math
+ * assumes there is no NaN or Inf and once folded the check v * 0 to 0). */
+#if defined(__GNUC__) || defined(__clang__)
+#define BITS_COPY(dst, src) __builtin_memcpy(dst, src, sizeof *(dst))
+#else
+#include <string.h>
+#define BITS_COPY(dst, src) memcpy(dst, src, sizeof *(dst))
+#endif
 
-static uint32_t bits_of(float v) {
-  uint32_t b = 0;
-  const unsigned char *src = (const unsigned char *)&v;
-  unsigned char *dst = (unsigned char *)&b;
-  unsigned k;
-  for (k = 0; k < sizeof v; ++k) dst[k] = src[k];
-  return b;
-}
+typedef char fjrm_dnismco_f32_bits_size_check[sizeof(uint32_t) == sizeof(float) ? 1 : -1];
 
 static int all_finite(const float *v, int n) {
   uint32_t bad = 0;
   int i;
-  for (i = 0; i < n; ++i) bad |= (uint32_t)((bits_of(v[i]) & 0x7F800000u) == 0x7F800000u);
-  return bad == 0;
+  for (i = 0; i < n; ++i) {
+    uint32_t b;
+    BITS_COPY(&b, &v[i]);
+    bad |= (b & 0x7F800000u) + 0x00800000u;
+  }
+  return (bad >> 31) == 0;
 }
 
 static int is_finite(float v) {
