@@ -24,9 +24,9 @@ static const float default_params[FJRM_DNISMCO_F32_NP] = FJRM_DNISMCO_F32_P_DEFA
 /* Finiteness by bit pattern: each value copied (memcpy: no aliasing, no undefined behaviour)
  * into an unsigned integer of its size, finite unless all exponent bits are set. Adding the
  * exponent's lowest bit to the masked exponent carries into the sign bit exactly when they are
- * all set, so the loop is an and, an add and an or per value (vectorised like the arithmetic
- * it replaces), and nothing in it is floating-point: no flag removes the test (-ffast-math
- * assumes there is no NaN or Inf and once folded the check v * 0 to 0). */
+ * all set: an and, an add and an or per value, in four lanes like the arithmetic check it
+ * replaces (vectorised alike), and nothing floating-point, so no flag removes the test
+ * (-ffast-math assumes there is no NaN or Inf, and folded the old check v * 0 to 0). */
 #if defined(__GNUC__) || defined(__clang__)
 #define BITS_COPY(dst, src) __builtin_memcpy(dst, src, sizeof *(dst))
 #else
@@ -37,14 +37,20 @@ static const float default_params[FJRM_DNISMCO_F32_NP] = FJRM_DNISMCO_F32_P_DEFA
 typedef char fjrm_dnismco_f32_bits_size_check[sizeof(uint32_t) == sizeof(float) ? 1 : -1];
 
 static int all_finite(const float *v, int n) {
-  uint32_t bad = 0;
-  int i;
-  for (i = 0; i < n; ++i) {
-    uint32_t b;
-    BITS_COPY(&b, &v[i]);
-    bad |= (b & 0x7F800000u) + 0x00800000u;
+  uint32_t acc[4] = { 0, 0, 0, 0 };
+  uint32_t b;
+  int i, j;
+  for (i = 0; i + 4 <= n; i += 4) {
+    for (j = 0; j < 4; ++j) {
+      BITS_COPY(&b, &v[i + j]);
+      acc[j] |= (b & 0x7F800000u) + 0x00800000u;
+    }
   }
-  return (bad >> 31) == 0;
+  for (j = 0; i + j < n; ++j) {
+    BITS_COPY(&b, &v[i + j]);
+    acc[j] |= (b & 0x7F800000u) + 0x00800000u;
+  }
+  return (((acc[0] | acc[1]) | (acc[2] | acc[3])) >> 31) == 0;
 }
 
 static int is_finite(float v) {
