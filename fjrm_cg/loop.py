@@ -19,7 +19,7 @@ from symbolic.params import MAX_STEPS
 
 from .compile_time import warn_if_long_compile
 from .metrics import EnvelopeAccumulator, Metrics, MetricsAccumulator, SimulationResult
-from .sim_errors import ConstraintViolation, Divergence, SimulationError
+from .errors import ConstraintViolation, Divergence, SimulationError
 
 __all__ = ["CompiledLoop", "LoopRunner", "RECORD_PERIOD", "default_cache_dir"]
 

@@ -29,8 +29,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Sequence
 
-from symbolic import ParameterError
 
+from .errors import OutputError
 from .outputs import write_json_atomic
 
 __all__ = ["OutputError", "RunFolder", "RUN_MANIFEST", "file_hashes"]
@@ -51,8 +51,6 @@ _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
 
 
-class OutputError(ParameterError):
-    """``--out`` cannot hold a run (a file in its place, no permission): checked before computing."""
 
 
 def file_hashes(folder: Path) -> dict[str, str]:

@@ -28,15 +28,12 @@ from symbolic import (CONTROLLER_NAMES, ArmParams, Param, ParameterError, PlantP
                       record_from_mapping)
 
 from .controllers import known_controller
+from .errors import ScenarioFileError
 from .urdf import read_urdf
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
            "builtin_scenario", "load_toml", "scenario_parameter_table", "resolve_urdf", "scenario_summary",
            "ARM_ACTUAL_KEYS"]
-
-
-class ScenarioFileError(ParameterError):
-    """A scenario or parameter file cannot be read: names the file, the key and what was expected."""
 
 
 #: Scenarios ``fjrm-cg scenario --show`` knows by name.

@@ -25,7 +25,7 @@ from symbolic.closed_loop import INLINE_MAX_INSTRUCTIONS, PlantOde, build_rk4_st
 
 from .loop import RECORD_PERIOD, CompiledLoop, LoopRunner, default_cache_dir
 from .metrics import Metrics, SimulationResult
-from .sim_errors import ConstraintViolation, Divergence, SimulationError
+from .errors import ConstraintViolation, Divergence, SimulationError
 
 __all__ = [
     "SimulationError",

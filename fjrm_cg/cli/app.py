@@ -4,6 +4,7 @@ library's errors to one line and an exit status (docs/reliability.md "Exit codes
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import sys
@@ -16,7 +17,7 @@ from symbolic import ParameterError
 from ..controllers import UnknownControllerError
 from ..progress import make_reporter
 from ..rundir import RunFolder
-from ..sim_errors import divergence_hint
+from ..errors import divergence_hint
 from ..simulate import SimulationError
 from .context import Context
 from .registry import command_entry
@@ -32,11 +33,19 @@ class _StderrLines(logging.Handler):
         print(f"fjrm-cg: warning: {record.getMessage()}", file=sys.stderr)
 
 
-def _log_to_stderr() -> None:
+@contextlib.contextmanager
+def _log_to_stderr():
+    """The library's warnings as one stderr line each while the command runs; the logger is
+    left as it was found afterwards (a program or test that calls main() keeps its logging)."""
     logger = logging.getLogger("fjrm_cg")
-    if not any(isinstance(h, _StderrLines) for h in logger.handlers):
-        logger.addHandler(_StderrLines())
-        logger.propagate = False
+    handler, propagate = _StderrLines(), logger.propagate
+    logger.addHandler(handler)
+    logger.propagate = False
+    try:
+        yield
+    finally:
+        logger.removeHandler(handler)
+        logger.propagate = propagate
 
 
 def _scenario_source(args) -> str | None:
@@ -53,8 +62,11 @@ def _scenario_source(args) -> str | None:
 def run_command(args: argparse.Namespace, argv: Sequence[str]) -> int:
     """Run the command of ``args`` (parsed from ``argv`` by :func:`~fjrm_cg.cli.parser.build_parser`);
     returns the exit status."""
-    argv = list(argv)
-    _log_to_stderr()
+    with _log_to_stderr():
+        return _run(args, list(argv))
+
+
+def _run(args: argparse.Namespace, argv: list[str]) -> int:
     entry = command_entry(args.command)
     reporter = make_reporter(args.quiet)
     run: RunFolder | None = None

@@ -9,7 +9,7 @@ from pathlib import Path
 from ..controllers import build_controller, stops_at_constraint
 from ..figures import plot_paper_figures
 from ..outputs import write_failure_json, write_metrics_json, write_trajectory_csv
-from ..sim_errors import divergence_hint
+from ..errors import divergence_hint
 from ..simulate import SimulationError, Simulator
 from .context import Context, add_scenario_options, controller_name, load_scenario
 from .parser import add_out

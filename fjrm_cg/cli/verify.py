@@ -14,7 +14,7 @@ from ..outputs import write_json_atomic, write_text_atomic
 from ..render_html import to_html
 from ..render_json import jsonable
 from ..render_md import to_markdown
-from ..sim_errors import divergence_hint
+from ..errors import divergence_hint
 from ..verify import STAGE_NAMES, DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
 from ..verify_plots import verify_plots
 from ..verify_report import inertia_domain, verify_document, verify_json

@@ -1,8 +1,13 @@
-"""Why a run stopped before its horizon: the errors of the simulators."""
+"""The application's exception types, in one place: why a run stopped before its horizon
+(the simulators' errors), an unusable ``--out`` folder, a bad scenario file; and the hint a
+divergence message carries."""
 
 from __future__ import annotations
 
-__all__ = ["SimulationError", "ConstraintViolation", "Divergence", "divergence_hint"]
+from symbolic import ParameterError
+
+__all__ = ["SimulationError", "ConstraintViolation", "Divergence", "OutputError", "ScenarioFileError",
+           "divergence_hint"]
 
 
 class SimulationError(RuntimeError):
@@ -21,6 +26,14 @@ class ConstraintViolation(SimulationError):
 
 class Divergence(SimulationError):
     """The closed-loop state or the torque became non-finite."""
+
+
+class OutputError(ParameterError):
+    """``--out`` cannot hold a run (a file in its place, no permission): checked before computing."""
+
+
+class ScenarioFileError(ParameterError):
+    """A scenario or parameter file cannot be read: names the file, the key and what was expected."""
 
 
 #: What a user can try when a run diverges (the paper's gains do not fit every plant).
