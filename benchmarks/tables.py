@@ -190,6 +190,20 @@ def _startup(meta: dict, lines: list[dict]) -> str:
             + f"\n\nMedian of {r['repeat']} runs each, taken in turn; `--help` loaded {heavy}. " + _provenance(meta))
 
 
+def _suite(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "suite")
+    rows = [["`python -m pytest -n 0` (the peer: one process)", f"{r['serial_s']:.0f}", str(r["serial_passed"]), "1.00", ""],
+            ["`python -m pytest` (the README's command: every core)", f"{r['parallel_s']:.0f}", str(r["parallel_passed"]),
+             f"{r['ratio']:.2f}", _goal(r["ratio"], r["goal_ratio"], at_most=True, unit=" of serial")],
+            ["`python -m pytest -m \"not slow\"` (the fast subset, every core)", f"{r['fast_s']:.1f}",
+             str(r["fast_passed"]), f"{r['fast_s'] / r['serial_s']:.2f}",
+             _goal(r["fast_s"], r["goal_fast_s"], at_most=True, unit=" s")]]
+    passed = ("every test passed in all three runs" if r["all_passed"] else
+              "**not every test passed in this run** (the goals count only a green run: missed)")
+    return (_table(["run", "wall [s]", "passed", "of serial", "goal"], rows, ["---", "---:", "---:", "---:", "---"])
+            + f"\n\n{passed}. " + _provenance(meta))
+
+
 def _executors(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "executors")
     n = r["sweep_n"]
@@ -258,6 +272,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "targets": Renderer("targets", _targets),
     "executors": Renderer("executors", _executors),
     "startup": Renderer("startup", _startup),
+    "suite": Renderer("suite", _suite),
     "rbd": Renderer("rbd", _rbd),
     "arm_loop": Renderer("arm_loop", _arm_loop),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
