@@ -127,7 +127,6 @@ def _foreign_contents(out: Path) -> str | None:
     return None
 
 
-
 def _carry_mode_and_owner(old: Path, new: Path) -> None:
     """The replaced folder's permission bits (sticky and setgid too), and, when running as root,
     its owner and group, onto the new one: a replacement keeps who may write the folder."""
@@ -166,7 +165,7 @@ class RunFolder:
         if resolved == here or resolved in here.parents:
             raise OutputError(f"--out {out}: is the working folder or above it; a run replaces its --out folder "
                               "whole, so name a folder of its own")
-        parent = out.resolve().parent
+        parent = resolved.parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:

@@ -29,7 +29,7 @@ from .scenario_file import read_record_file
 from .simulate import SimulationError, Simulator
 
 __all__ = ["load_gains_toml", "MUTATIONS", "STAGES", "STAGE_NAMES", "VerifyStage", "StageFailure", "VerifyReport",
-           "Tracking", "DesignReport", "run_verify", "run_design"]
+           "Tracking", "RelaxedSet", "DesignReport", "run_verify", "run_design"]
 
 #: The deliberately wrong laws the report (and the tests) run every identity on.
 MUTATIONS = MappingProxyType({
@@ -82,7 +82,7 @@ class VerifyReport:
     feasibility: FeasibilityResult | None = None
     conflicts: dict[str, FeasibilityResult] = field(default_factory=dict)
     readings: list[ReadingSensitivity] = field(default_factory=list)  # the uncertain readings' effect
-    relaxed: dict | None = None
+    relaxed: "RelaxedSet | None" = None
     iss: list[IssAnalysis] = field(default_factory=list)
     filters: list[FilterAnalysis] = field(default_factory=list)
     linear: list[LinearisedPoint] = field(default_factory=list)
@@ -159,6 +159,18 @@ class DesignReport:
                 "tracking": {"start": self.start, "designed": self.designed}, "passed": self.passed}
 
 
+@dataclass(frozen=True, kw_only=True)
+class RelaxedSet:
+    """The nearest gain set meeting every evaluable condition (but ``dropped``), its log
+    distance to the first set, and both simulated on the scenario."""
+
+    dropped: tuple[str, ...]
+    gains: dict[str, float]
+    log_distance: float
+    tracking: Tracking
+    paper_tracking: Tracking
+
+
 def _track(scenario: ScenarioParams, gains: DnismcoGains, cache_dir: Path | None) -> Tracking:
     sc = dataclasses.replace(scenario, gains=gains)
     try:
@@ -215,10 +227,9 @@ def _stage_analysis(w: _Work, done: dict) -> dict:
         candidate = feas if feas.feasible else (min(fixes.values(), key=lambda r: r.log_distance) if fixes else None)
         if candidate is not None and candidate.gains is not None:
             g = gains_from_solution(first, candidate.gains)
-            relaxed = {"dropped": [] if feas.feasible else [k for k, r in fixes.items() if r is candidate],
-                       "gains": candidate.gains, "log_distance": candidate.log_distance,
-                       "tracking": dataclasses.asdict(_track(sc, g, w.cache_dir)),
-                       "paper_tracking": dataclasses.asdict(_track(sc, first, w.cache_dir))}
+            relaxed = RelaxedSet(dropped=() if feas.feasible else tuple(k for k, r in fixes.items() if r is candidate),
+                                 gains=candidate.gains, log_distance=candidate.log_distance,
+                                 tracking=_track(sc, g, w.cache_dir), paper_tracking=_track(sc, first, w.cache_dir))
     k_sets = sorted({(g.k1, g.k2) for g in w.gain_sets.values()}, reverse=True)
     sim = Simulator(sc, build_controller("dnismco", sc), cache_dir=w.cache_dir)
     res = sim.run(record_xi=True)       # a divergence here ends the stage: the report says so

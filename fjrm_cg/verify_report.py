@@ -168,16 +168,15 @@ def _feasibility(report: VerifyReport) -> list:
                                   if 2 * ia.lambda_min < ia.lambda_max else "."))]
     rl = report.relaxed
     if rl is not None:
-        tr, pt = rl["tracking"], rl["paper_tracking"]
+        tr, pt = rl.tracking, rl.paper_tracking
         out += [Paragraph(text="Nearest gain set found satisfying every evaluable condition"
-                               f"{' except ' + ', '.join(rl['dropped']) if rl['dropped'] else ''}: "
-                               + ", ".join(f"{k} = {v:.4g}" for k, v in rl["gains"].items())
-                               + f" (log distance {rl['log_distance']:.3g})."),
+                               f"{' except ' + ', '.join(rl.dropped) if rl.dropped else ''}: "
+                               + ", ".join(f"{k} = {v:.4g}" for k, v in rl.gains.items())
+                               + f" (log distance {rl.log_distance:.3g})."),
                 table(("gain set", "status", "tail max abs e [rad]", "max abs tau [N m]"),
-                      [("first set", pt["status"], _join(pt.get("tail_max_abs_e", [])),
-                        _join(pt.get("max_abs_tau", []))),
-                       ("relaxed feasible set", tr["status"],
-                        _join(tr.get("tail_max_abs_e", [])) or tr.get("error", ""), _join(tr.get("max_abs_tau", [])))])]
+                      [("first set", pt.status, _join(pt.tail_max_abs_e), _join(pt.max_abs_tau)),
+                       ("relaxed feasible set", tr.status, _join(tr.tail_max_abs_e) or tr.error,
+                        _join(tr.max_abs_tau))])]
     return out
 
 

@@ -240,10 +240,6 @@ class ArmParams(Record):
         """Return a copy with every link's mass and inertia multiplied (the "actual" plant)."""
         return _scaled(self, mass_factor, inertia_factor)
 
-    def without_friction(self) -> "ArmParams":
-        """Return a copy with F = 0."""
-        return replace(self, friction=(0.0,) * self.n)
-
 
 class PlantKind(RecordKind):
     """A plant: a :class:`PlantParams` (a planar chain, the TOML table of its fields) or an

@@ -12,7 +12,7 @@ import math
 from pathlib import Path
 from typing import Sequence
 
-from .registry import COMMANDS, command_entry
+from .registry import COMMANDS
 from .status import EXIT_BAD_INPUT
 
 __all__ = ["Parser", "build_parser", "command_in", "positive_float", "bounded_int", "add_common_options", "add_out"]
@@ -79,8 +79,3 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
             add_common_options(p)
             importlib.import_module(entry.module).add_arguments(p)
     return parser
-
-
-def known(command: str | None) -> bool:
-    """Whether ``command`` names a registered command."""
-    return command is not None and command_entry(command) is not None
