@@ -24,7 +24,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 import casadi as ca
 
@@ -381,7 +381,8 @@ def _write_atomic(path: Path, data: bytes, mode: int = 0o644) -> None:
 
 
 def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name: str, *,
-                   flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS, rebuild: bool = False) -> Path:
+                   flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS, rebuild: bool = False,
+                   on_build: Callable[[], None] | None = None) -> Path:
     """Generate and build ``functions`` once per content: returns the library path.
 
     The library is keyed by a SHA-256 of the generated C and the flags, so an unchanged
@@ -394,7 +395,8 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
     a file in its place) or not safe (not the user's, writable by group or others) falls back
     to a private temporary cache, with one warning; a root-owned shared cache is used
     read-only (a miss is built in the private cache).  ``rebuild`` forces a new build (after a
-    failed load).
+    failed load).  ``on_build`` is called just before a build, never on a cache hit (the
+    caller's notice of a long wait).
     """
     cache = _usable(Path(cache_dir))
     with tempfile.TemporaryDirectory() as tmp:
@@ -424,6 +426,8 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
     c_copy = cache.path / f"{name}_{key}.c"
     _write_atomic(c_copy, text)
     compiler = find_compiler()
+    if on_build is not None:
+        on_build()
     build(c_copy, lib, flags=flags)
     os.chmod(lib, 0o755)                 # whatever the umask: the index vouches only for owner-only files
     record = {"key": key, "name": name, "library": lib.name, "functions": [f.name() for f in functions],
@@ -433,13 +437,15 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
 
 
 def compile_and_load(functions: Sequence[ca.Function], cache_dir: Path | str, name: str, *,
-                     flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS) -> tuple[Path, dict[str, ca.Function]]:
+                     flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS,
+                     on_build: Callable[[], None] | None = None) -> tuple[Path, dict[str, ca.Function]]:
     """:func:`compile_cached`, then every function loaded by name; a load that fails is
-    followed by one rebuild (with a warning) and a second load."""
-    lib = compile_cached(functions, cache_dir, name, flags=flags)
+    followed by one rebuild (with a warning) and a second load.  ``on_build``: as for
+    :func:`compile_cached`."""
+    lib = compile_cached(functions, cache_dir, name, flags=flags, on_build=on_build)
     try:
         return lib, {f.name(): load(lib, f.name()) for f in functions}
     except CodegenError as exc:
         log.warning("cannot load %s (%s); rebuilding", lib, str(exc).splitlines()[0])
-        lib = compile_cached(functions, cache_dir, name, flags=flags, rebuild=True)
+        lib = compile_cached(functions, cache_dir, name, flags=flags, rebuild=True, on_build=on_build)
         return lib, {f.name(): load(lib, f.name()) for f in functions}

@@ -130,11 +130,9 @@ class CompiledLoop:
                             block.mapaccum("fjrm_sim_acc", blocks)(xc, tc, pc), ["x0", "t", "p"],
                             ["x_rec", "mon"])
         started = time.perf_counter()
-        # announced before a long build; whether the library is cached is known only inside
-        # compile_and_load (after generation), so the line says the wait happens once
-        warn_if_long_compile(scenario.n)
+        # a long build is announced just before it, never when the library is cached
         lib, loaded = compile_and_load([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
-                                       library, flags=SIM_FLAGS)
+                                       library, flags=SIM_FLAGS, on_build=lambda: warn_if_long_compile(scenario.n))
         self.compile_s = time.perf_counter() - started
         self._chunk = loaded["fjrm_sim_chunk"]
         self._step = loaded["fjrm_sim_step"]

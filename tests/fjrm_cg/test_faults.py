@@ -412,7 +412,9 @@ def test_a_long_compile_is_announced_first(monkeypatch):
     order = []
     monkeypatch.setattr(loop, "warn_if_long_compile", lambda n: order.append(("estimate", n)))
 
-    def no_compile(*args, **kwargs):
+    def no_compile(*args, on_build=None, **kwargs):
+        if on_build is not None:        # as the cache does on a miss: the notice, then the build
+            on_build()
         order.append(("compile",))
         raise RuntimeError("not compiled in this test")
     monkeypatch.setattr(loop, "compile_and_load", no_compile)
@@ -420,3 +422,16 @@ def test_a_long_compile_is_announced_first(monkeypatch):
     with pytest.raises(RuntimeError, match="not compiled"):
         Simulator(scenario, build_controller("dnismco", scenario))
     assert order == [("estimate", 3), ("compile",)]
+
+
+def test_the_cache_calls_back_before_a_build_and_never_on_a_hit(tmp_path):
+    """The long-compile notice comes from the cache, which alone knows a miss from a hit."""
+    import casadi as ca
+    from codegen.pipeline import compile_and_load
+    x = ca.SX.sym("x")
+    f = ca.Function("fjrm_notice_f", [x], [2 * x])
+    calls = []
+    compile_and_load([f], tmp_path / "cache", "fjrm_notice", on_build=lambda: calls.append("build"))
+    assert calls == ["build"]
+    _, loaded = compile_and_load([f], tmp_path / "cache", "fjrm_notice", on_build=lambda: calls.append("build"))
+    assert calls == ["build"] and float(loaded["fjrm_notice_f"](3)) == 6.0
