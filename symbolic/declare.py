@@ -31,7 +31,7 @@ from typing import Any, Mapping, Sequence
 
 from .errors import ParameterError
 
-__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "NamesKind", "Alias",
+__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "NamesKind", "OptionalNameKind", "Alias",
            "Param", "param", "declared", "declarations", "Record", "runtime_values",
            "record_from_mapping", "record_to_mapping", "parameter_table",
            "vector_doc", "RecordSymbols"]
@@ -301,6 +301,17 @@ class VectorKind(Kind):
 
     def entries(self, value):
         return [float(v) for v in value]  # type: ignore[union-attr]
+
+
+class OptionalNameKind(Kind):
+    """A name, or None."""
+
+    name = "a string or None"
+
+    def coerce(self, owner, name, value, p):
+        if value is not None and (not isinstance(value, str) or not value):
+            raise ParameterError(f"{owner}.{name} = {value!r}: must be a non-empty string or None")
+        return value
 
 
 class NamesKind(Kind):

@@ -19,11 +19,10 @@ from types import MappingProxyType
 from typing import Sequence
 
 from .blocks import rbf_width_problem
-from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Alias, Kind, NamesKind, Record, RecordKind, TermsKind, VectorKind,
-                      declared, param)
+from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Alias, Kind, NamesKind, OptionalNameKind, Record,
+                      RecordKind, TermsKind, VectorKind, declared, param)
 from .errors import ParameterError
-from .rigid_body import (STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, _OptionalName,
-                         merged_bodies)
+from .rigid_body import STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, merged_bodies
 
 __all__ = [
     "PlantParams",
@@ -123,7 +122,7 @@ class PlantParams(Record):
         return replace(self, friction=0.0)
 
 
-class _LinkName(_OptionalName):
+class _LinkName(OptionalNameKind):
     """A link's name, or None (the field's default), as a scenario file writes it."""
 
     name = "a link name"

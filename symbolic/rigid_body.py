@@ -30,7 +30,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .declare import COUNT, REAL, TEXT, Kind, Record, VectorKind, param
+from .declare import COUNT, REAL, TEXT, Kind, OptionalNameKind, Record, VectorKind, param
 from .errors import ParameterError
 
 __all__ = ["RigidBodyModel", "PlanarChain", "UrdfModel", "KinematicTree", "Body", "JointLimits",
@@ -301,17 +301,6 @@ class _Bound(Kind):
         return float(value)
 
 
-class _OptionalName(Kind):
-    """A name, or None."""
-
-    name = "a string or None"
-
-    def coerce(self, owner, name, value, p):
-        if value is not None and (not isinstance(value, str) or not value):
-            raise ParameterError(f"{owner}.{name} = {value!r}: must be a non-empty string or None")
-        return value
-
-
 class _Bodies(Kind):
     """The bodies of a tree, each a :class:`Body`."""
 
@@ -361,7 +350,7 @@ class Body(Record):
     upper: float = param(_Bound(), math.inf, doc="the upper position limit", unit="rad or m")
     velocity: float = param(_Bound(), math.inf, doc="the speed limit", unit="rad/s or m/s")
     effort: float = param(_Bound(), math.inf, doc="the torque or force limit", unit="N m or N")
-    mimic: str | None = param(_OptionalName(), None, doc="the joint this joint mimics (a URDF <mimic>), if any; "
+    mimic: str | None = param(OptionalNameKind(), None, doc="the joint this joint mimics (a URDF <mimic>), if any; "
                               "it may lie outside the tree (a sub-chain of a file)")
 
     def _check(self) -> None:
