@@ -120,7 +120,8 @@ def _reproduce(meta: dict, lines: list[dict]) -> str:
 def _reproduce_inline(meta: dict, lines: list[dict]) -> str:
     walls = [r["wall_s"] for r in lines]
     lo, hi = min(walls), max(walls)
-    return f"{lo:.1f} s" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f} s"
+    span = f"{lo:.1f} s" if f"{lo:.1f}" == f"{hi:.1f}" else f"{lo:.1f}-{hi:.1f} s"
+    return f"{span} ({meta['cpu']})"      # an absolute time names its CPU (AMD EPYC vs Intel Xeon: 2.5x apart)
 
 
 def _sweep(meta: dict, lines: list[dict]) -> str:
