@@ -145,8 +145,8 @@ def pointwise_checks(controller: Controller, scenario: ScenarioParams, build: Mo
     # CasADi's Function and the casadi.external kernel over all points in one call each (map):
     # the same evaluations as one call per point, without 10,000 Python round trips.
     cols = [np.array([np.atleast_1d(pt[k]) for pt in pts], dtype=float).T for k in range(4)]
-    ref_tau, ref_x, _ = (np.asarray(v).T for v in f.map(len(pts))(*cols))
-    e_tau, e_x, _ = (np.asarray(v).T for v in ext.map(len(pts))(*cols))
+    ref_tau, ref_x = (np.asarray(v).T for v in f.map(len(pts))(*cols)[:2])
+    e_tau, e_x = (np.asarray(v).T for v in ext.map(len(pts))(*cols)[:2])
     method = f"{count} seeded random (t, y, xs, p), seed {seed}, inside the operating region"
     return [
         _rowwise("pointwise torque: C API (ctypes) vs CasADi", method, np.array(c_tau), ref_tau),
@@ -222,7 +222,8 @@ def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: Modul
     x = ca.MX.sym("x", 4 * n + controller.sampled_state_size)
     t = ca.MX.sym("t")
     y, xs = x[:4 * n], x[4 * n:]
-    tau, xs_next, _ = step(t, y, xs, p)
+    out = step(t, y, xs, p)
+    tau, xs_next = out[0], out[1]
     y_next = y
     for j in range(sub):
         y_next = plant(y_next, tau, t + float(j) * h, h)

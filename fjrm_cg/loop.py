@@ -138,10 +138,12 @@ class CompiledLoop:
         self._step = loaded["fjrm_sim_step"]
         self.library = lib
 
-    def rebound(self, scenario: ScenarioParams, params: np.ndarray) -> "CompiledLoop":
+    def rebound(self, scenario: ScenarioParams, params: np.ndarray, *, x0: np.ndarray | None = None
+                ) -> "CompiledLoop":
         """The same compiled loop for another scenario that differs only in the runtime inputs
         ``params`` (same structure, T, dt, reference and initial state: checked), without
-        building or loading anything again (Monte Carlo batches)."""
+        building or loading anything again (Monte Carlo batches); ``x0`` replaces the initial
+        closed-loop state (its controller part depends on runtime gains)."""
         same = (scenario.T == self.scenario.T and scenario.dt == self.scenario.dt and scenario.n == self.scenario.n
                 and scenario.reference == self.scenario.reference and scenario.initial == self.scenario.initial)
         p = np.asarray(params, dtype=float)
@@ -150,6 +152,11 @@ class CompiledLoop:
         out = copy.copy(self)
         out.scenario = scenario
         out._p = p
+        if x0 is not None:
+            x0 = np.asarray(x0, dtype=float)
+            if x0.shape != self._x0.shape:
+                raise ValueError(f"rebound: x0 has shape {x0.shape}, expected {self._x0.shape}")
+            out._x0 = x0
         return out
 
     def _reference_rows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -249,7 +256,7 @@ class CompiledLoop:
         n = sc.n
         dt = self.dt
         steps = self.steps
-        acc = MetricsAccumulator(n, 0.5 * sc.T)
+        acc = MetricsAccumulator(n, 0.5 * sc.T, limit=sc.torque_limit, dt=dt)
         t_end = steps * dt
         env = EnvelopeAccumulator(n, 0.0, t_end)
         tail_env = EnvelopeAccumulator(n, 0.5 * sc.T, t_end)
@@ -323,7 +330,7 @@ class CompiledLoop:
             max_abs_tau=tuple(acc.max_tau.tolist()),
             tail_tv_tau_per_s=tuple((acc.tail_tv_tau / (0.5 * sc.T)).tolist()),
             tail_tv_de_per_s=tuple((acc.tail_tv_de / (0.5 * sc.T)).tolist()), constraint_held=bool(held), steps=steps,
-            dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s)
+            dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s, **acc.saturation())
         return SimulationResult(
             scenario=sc, controller=self.controller.name, t=rec_t, y=rec_y, qd=qd, dqd=dqd, tau=rec_tau,
             xi=rec_xi[:r] if rec_xi is not None else None, metrics=metrics, envelope=env.result(),

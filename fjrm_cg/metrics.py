@@ -14,6 +14,9 @@ __all__ = ["Metrics", "MetricsAccumulator", "SimulationResult", "Envelope", "Env
 
 #: |e_i| below this for the rest of the run counts as converged [rad].
 SETTLE_THRESHOLD = 1e-3
+#: |tau_i| within this relative distance of its limit counts as saturated (the saturation is
+#: min/max, exact in floating point: only the comparison's own rounding needs room).
+SATURATION_REL = 1e-12
 
 #: Columns of an envelope: about one per pixel of a figure's axes (docs/study.md "Figures").
 ENVELOPE_BINS = 1000
@@ -95,6 +98,9 @@ class Metrics:
     T: float                            # [s]
     wall_s: float                       # stepping wall time, compilation excluded [s]
     compile_s: float                    # code generation + compilation (0 when cached) [s]
+    max_rate_tau_per_s: tuple[float, ...] | None = None  # peak |dtau/dt| over the steps [N m/s]
+    saturated_s: tuple[float, ...] | None = None        # time at the torque limit [s]; None: no limit
+    tail_saturated_s: tuple[float, ...] | None = None   # of it, in the tail [s]
 
     def as_dict(self) -> dict:
         return {
@@ -112,6 +118,9 @@ class Metrics:
             "T": self.T,
             "wall_s": self.wall_s,
             "compile_s": self.compile_s,
+            "max_rate_tau_per_s": None if self.max_rate_tau_per_s is None else list(self.max_rate_tau_per_s),
+            "saturated_s": None if self.saturated_s is None else list(self.saturated_s),
+            "tail_saturated_s": None if self.tail_saturated_s is None else list(self.tail_saturated_s),
         }
 
 
@@ -156,10 +165,19 @@ class SimulationResult:
 
 
 class MetricsAccumulator:
-    """Running per-joint metrics over chunks of per-step samples."""
+    """Running per-joint metrics over chunks of per-step samples.
 
-    def __init__(self, n: int, t_tail: float) -> None:
+    ``limit`` (n,) [N m] are the torque limits in force (None: unlimited), ``dt`` [s] the step:
+    each step at a limit counts dt towards the time saturated."""
+
+    def __init__(self, n: int, t_tail: float, *, limit=None, dt: float = 0.0) -> None:
         self.t_tail = t_tail
+        self.limit = None if limit is None else np.asarray(limit, dtype=float)[:, None]
+        self.dt = dt
+        self.saturated_steps = np.zeros(n, dtype=np.int64)
+        self.tail_saturated_steps = np.zeros(n, dtype=np.int64)
+        self.max_rate = np.zeros(n)
+        self._prev_tau: np.ndarray | None = None       # tau of the last step added (n, 1)
         self.max_e = np.zeros(n)
         self.tail_max_e = np.zeros(n)
         self.tail_sq_e = np.zeros(n)
@@ -176,6 +194,14 @@ class MetricsAccumulator:
         self.max_e = np.maximum(self.max_e, ae.max(axis=1))
         self.max_tau = np.maximum(self.max_tau, np.abs(tau).max(axis=1))
         tail = t >= self.t_tail
+        with_prev = tau if self._prev_tau is None else np.concatenate([self._prev_tau, tau], axis=1)
+        if with_prev.shape[1] > 1 and self.dt > 0:
+            self.max_rate = np.maximum(self.max_rate, np.abs(np.diff(with_prev, axis=1)).max(axis=1) / self.dt)
+        self._prev_tau = tau[:, -1:]
+        if self.limit is not None:
+            at = np.abs(tau) >= self.limit * (1 - SATURATION_REL)
+            self.saturated_steps += at.sum(axis=1)
+            self.tail_saturated_steps += at[:, tail].sum(axis=1)
         if tail.any():
             self.tail_max_e = np.maximum(self.tail_max_e, ae[:, tail].max(axis=1))
             self.tail_sq_e += (e[:, tail] ** 2).sum(axis=1)
@@ -188,6 +214,13 @@ class MetricsAccumulator:
             self.tail_tv_tau += np.abs(np.diff(tt, axis=1)).sum(axis=1)
             self.tail_tv_de += np.abs(np.diff(dt_, axis=1)).sum(axis=1)
             self._last = (tau[:, tail][:, -1:], de[:, tail][:, -1:])
+
+    def saturation(self) -> dict:
+        """The Metrics fields of the torque rate and the time saturated."""
+        limited = self.limit is not None
+        return {"max_rate_tau_per_s": tuple(self.max_rate.tolist()),
+                "saturated_s": tuple((self.saturated_steps * self.dt).tolist()) if limited else None,
+                "tail_saturated_s": tuple((self.tail_saturated_steps * self.dt).tolist()) if limited else None}
 
 
 def settle_times(result: SimulationResult) -> list[float]:
@@ -215,4 +248,5 @@ def run_metrics(result: SimulationResult) -> dict:
             "tail_rms_de": list(m.tail_rms_de), "max_abs_tau": list(m.max_abs_tau),
             "tail_tv_tau_per_s": list(m.tail_tv_tau_per_s), "tail_tv_de_per_s": list(m.tail_tv_de_per_s),
             "settle_time": settle, "tail_zero_crossings": crossings, "tail_negative_share": negative,
-            "constraint_held": m.constraint_held}
+            "constraint_held": m.constraint_held, "saturated_s": m.saturated_s,
+            "max_rate_tau_per_s": m.max_rate_tau_per_s}

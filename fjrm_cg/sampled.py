@@ -47,9 +47,10 @@ def controller_params(controller: Controller, Ts: float) -> np.ndarray:
 
 def plant_sample_function(scenario: ScenarioParams, substeps: int) -> ca.Function:
     """``(y, tau, t, Ts) -> y_next``: the plant over one sample Ts [s] in ``substeps`` RK4 steps
-    with the torque held (zero-order hold)."""
+    with the torque held (zero-order hold), saturated at the scenario's torque limit."""
     n = scenario.n
-    rk4 = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance))
+    rk4 = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance),
+                          limit=scenario.torque_limit)
     y = ca.SX.sym("y", 4 * n)
     u = ca.SX.sym("u", n)
     t = ca.SX.sym("t")
@@ -85,7 +86,8 @@ class SampledDataSimulator(LoopRunner):
         nx = 4 * n + controller.sampled_state_size
         step = controller.step_function()
         substeps = plant_substeps(Ts)
-        plant_rk4 = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance))
+        plant_rk4 = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance),
+                                    limit=scenario.torque_limit)
         ty, yy = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
         errors = ca.Function("fjrm_errors", [ty, yy], [_errors(scenario, ty, yy)], {"cse": True})
         # MX over SX Functions: the generated C holds the controller step and one plant RK4 step
@@ -95,7 +97,8 @@ class SampledDataSimulator(LoopRunner):
         t = ca.MX.sym("t")
         P = ca.MX.sym("p", p.size)
         y, xs = x[:4 * n], x[4 * n:]
-        tau, xs_next, _ = step(t, y, xs, P)
+        out = step(t, y, xs, P)
+        tau, xs_next = out[0], out[1]
         h = P[controller.parametric.params.slice("Ts")] / substeps
         yk = y
         for j in range(substeps):

@@ -328,12 +328,14 @@ def _term_units(terms: Param) -> str:
 def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note: bool = True,
            only: tuple[str, ...] | None = None, required: tuple[str, ...] = ()) -> list[str]:
     """The ``key = value  # comment`` lines of the declared fields of ``record`` (``only``
-    those); a field left at None (an optional one whose default is "the URDF's") is not written."""
+    those); a field left at None (an optional one whose default is "the URDF's" or derived) is
+    written as a comment, so that the user sees where to give it."""
     out = []
     for name, p in declarations(record):
         if isinstance(p.kind, RecordKind) or (only is not None and name not in only):
             continue
         if getattr(record, name) is None:
+            out.append(f"# {name} = ...".ljust(34) + f"  # {_comment(p, runtime_note, True)}")
             continue
         v = p.kind.write(getattr(record, name))
         optional = name not in required and default_text(type(record), name) is not None

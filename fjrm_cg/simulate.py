@@ -21,7 +21,8 @@ import numpy as np
 
 from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance, build_disturbance_uncertain,
                       build_plant, build_plant_ode_uncertain, build_reference, build_rk4_step, disturbance_amplitudes)
-from symbolic.closed_loop import INLINE_MAX_INSTRUCTIONS, PlantOde, build_rk4_step_calls, closed_loop_field, closed_loop_symbols, field_with_monitor
+from symbolic.closed_loop import (INLINE_MAX_INSTRUCTIONS, PlantOde, applied_torque, build_rk4_step_calls,
+                                  closed_loop_field, closed_loop_symbols, field_with_monitor)
 
 from .loop import RECORD_PERIOD, CompiledLoop, LoopRunner, default_cache_dir
 from .metrics import Metrics, SimulationResult
@@ -68,8 +69,12 @@ class Simulator(LoopRunner):
     runtime_gains : bool
         Make the controller's runtime parameter vector (gains, Ts, nominal plant) a runtime
         input of the compiled code, so that runs of one controller structure with different
-        gains share one library (the Table 1 and 2 resettings).  The results agree with the
-        baked ones to rounding (constants are no longer folded into the expressions).
+        gains share one library (the Table 1 and 2 resettings, the tuner's candidates:
+        :meth:`with_gains`).  The results agree with the baked ones to rounding (constants
+        are no longer folded into the expressions).  With ``uncertain`` too, both are inputs.
+
+    The plant's input is the controller's torque saturated at the scenario's
+    :attr:`~symbolic.ScenarioParams.torque_limit` (when it has one), and so is the recorded tau.
     """
 
     def __init__(self, scenario: ScenarioParams, controller: Controller, *,
@@ -78,60 +83,81 @@ class Simulator(LoopRunner):
         if controller.n != scenario.n:
             raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
         n = scenario.n
+        limit = scenario.torque_limit
         reference = build_reference(scenario.reference)
         t, x, y, xi = closed_loop_symbols(controller)
-        tau = controller.output(t, y, xi)
         qd, dqd, _ = reference(t)
-        mon = ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, tau)
-        monitor = ca.Function("fjrm_monitor", [t, x], [mon], ["t", "x"], ["mon"])
         y0 = np.array(scenario.initial.vector)
+        self._y0 = y0
         x0 = np.concatenate([y0, np.array(controller.init(0.0, y0)).ravel()])
         library = f"fjrm_sim_{controller.name}"
-        if runtime_gains:
-            if uncertain or controller.parametric is None:
-                raise ValueError("runtime_gains: needs a parametric controller and a certain plant")
-            par = controller.parametric
-            P = ca.SX.sym("pc", par.params.size)
-            with_p = _WithParams(par, P)
-            mon = ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, par.output(t, y, xi, P))    # no baked gain in the code
-            plant_model = build_plant(scenario.actual)
-            disturbance = build_disturbance(scenario.disturbance)
-            field = ca.Function("fjrm_closed_loop_g", [t, x, P],
-                                [closed_loop_field(plant_model, with_p, disturbance, t, x), mon], ["t", "x", "p"],
-                                ["dx", "mon"], {"cse": True})
-            step = build_rk4_step_calls(field, scenario.dt, "fjrm_rk4_step_g")
-            self.loop = CompiledLoop(scenario, controller, step, dt=scenario.dt, x0=x0, library=library + "_g",
-                                     cache_dir=cache_dir, chunk_steps=chunk_steps, params=par.defaults_array())
-            return
-        if not uncertain:
-            f = build_closed_loop(build_plant(scenario.actual), controller, build_disturbance(scenario.disturbance))
+        if not (uncertain or runtime_gains):
+            # the monitor's torque is the plant's input: the controller's, saturated at the limits
+            mon = ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, applied_torque(controller.output(t, y, xi), limit))
+            monitor = ca.Function("fjrm_monitor", [t, x], [mon], ["t", "x"], ["mon"])
+            f = build_closed_loop(build_plant(scenario.actual), controller, build_disturbance(scenario.disturbance),
+                                  limit=limit)
             # a small field inlined into its RK4 step exactly as before; a large one called
             step = (build_rk4_step(f, scenario.dt, monitor) if f.n_instructions() <= INLINE_MAX_INSTRUCTIONS
                     else build_rk4_step_calls(field_with_monitor(f, monitor), scenario.dt, inline=False))
+            self._theta_size = 0
             self.loop = CompiledLoop(scenario, controller, step, dt=scenario.dt,
                                      x0=x0, library=library, cache_dir=cache_dir, chunk_steps=chunk_steps)
             return
-        ode = build_plant_ode_uncertain(scenario.actual)
-        dist = build_disturbance_uncertain(scenario.disturbance)
-        theta = _theta(scenario)
-        P = ca.SX.sym("theta", theta.size)
-
-        plant = PlantOde(n=n, ode=lambda yy, tau, tau_d: ode(yy, tau, tau_d, P[:2 * n]))
-        field = ca.Function("fjrm_closed_loop_u", [t, x, P],
-                            [closed_loop_field(plant, controller, lambda t_: dist(t_, P[2 * n:]), t, x), mon],
+        # Runtime inputs: theta (the uncertain plant's masses, inertias and disturbance
+        # amplitudes) and/or the controller's parameter vector p, in that order.
+        theta = _theta(scenario) if uncertain else np.zeros(0)
+        self._theta_size = theta.size
+        Theta = ca.SX.sym("theta", theta.size)
+        if uncertain:
+            ode = build_plant_ode_uncertain(scenario.actual)
+            dist = build_disturbance_uncertain(scenario.disturbance)
+            plant = PlantOde(n=n, ode=lambda yy, tau, tau_d: ode(yy, tau, tau_d, Theta[:2 * n]))
+            disturbance = lambda t_: dist(t_, Theta[2 * n:])      # noqa: E731
+        else:
+            plant, disturbance = build_plant(scenario.actual), build_disturbance(scenario.disturbance)
+        params = theta
+        law = controller
+        if runtime_gains:
+            if controller.parametric is None:
+                raise ValueError("runtime_gains: needs a parametric controller")
+            par = controller.parametric
+            Pc = ca.SX.sym("pc", par.params.size)
+            law = _WithParams(par, Pc)      # no baked gain in the code
+            params = np.concatenate([theta, par.defaults_array()])
+            Theta = ca.vertcat(Theta, Pc)
+        mon = ca.vertcat(x[:n] - qd, x[n:2 * n] - dqd, applied_torque(law.output(t, y, xi), limit))
+        suffix = ("_u" if uncertain else "") + ("_g" if runtime_gains else "")
+        field = ca.Function(f"fjrm_closed_loop{suffix}", [t, x, Theta],
+                            [closed_loop_field(plant, law, disturbance, t, x, limit=limit), mon],
                             ["t", "x", "theta"], ["dx", "mon"], {"cse": True})
-        h = scenario.dt
-        step = build_rk4_step_calls(field, h, "fjrm_rk4_step_u")
-        self.loop = CompiledLoop(scenario, controller, step, dt=h, x0=x0, library=library + "_u",
-                                 cache_dir=cache_dir, chunk_steps=chunk_steps, params=theta)
+        step = build_rk4_step_calls(field, scenario.dt, f"fjrm_rk4_step{suffix}")
+        self.loop = CompiledLoop(scenario, controller, step, dt=scenario.dt, x0=x0, library=library + suffix,
+                                 cache_dir=cache_dir, chunk_steps=chunk_steps, params=params)
 
     def for_plant(self, scenario: ScenarioParams) -> "Simulator":
         """This (``uncertain``) simulator for ``scenario``, which differs only in the simulated
         plant's masses and link inertias and the disturbance amplitudes: the compiled library
         is reused, nothing is built again (a Monte Carlo batch)."""
-        theta = _theta(scenario)
+        if not self._theta_size:
+            raise ValueError("for_plant: the simulator was not built with uncertain=True")
+        p = np.concatenate([_theta(scenario), self.loop._p[self._theta_size:]])
         out = copy.copy(self)
-        out.loop = self.loop.rebound(scenario, theta)
+        out.loop = self.loop.rebound(scenario, p)
+        return out
+
+    def with_gains(self, scenario: ScenarioParams, p: np.ndarray) -> "Simulator":
+        """This (``runtime_gains``) simulator with the controller's parameter vector ``p``
+        (gains, Ts, nominal plant, limits: :attr:`~symbolic.ParametricController.params`),
+        its initial controller state ``init(0, y0, p)``; ``scenario`` is recorded with the
+        results (its gains those of ``p``).  Nothing is built again (the tuner's candidates)."""
+        par = self.controller.require_parametric()
+        p = np.asarray(p, dtype=float)
+        if p.shape != (par.params.size,) or self.loop._p.size != self._theta_size + p.size:
+            raise ValueError("with_gains: the simulator was not built with runtime_gains=True for this controller")
+        x0 = np.concatenate([self._y0, np.asarray(par.init(0.0, self._y0, p)).ravel()])
+        out = copy.copy(self)
+        out.loop = self.loop.rebound(scenario, np.concatenate([self.loop._p[:self._theta_size], p]), x0=x0)
         return out
 
 

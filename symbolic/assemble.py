@@ -14,6 +14,7 @@ from typing import Callable, Mapping
 
 import casadi as ca
 
+from .actuators import ActuatorLimits, apply_limits
 from .controller import Controller, ParametricController, ParamVector, VectorLayout, rewrap
 from .declare import RecordSymbols, declarations
 
@@ -51,6 +52,11 @@ class LawExpressions:
     xs, xs_next : the sampled-data state [xi; history] and its value one sample Ts later.
     limits : (bound text, margin) of parameter limits the laws' formulation adds to the declared
         bounds (margin > 0 where allowed), e.g. the RBF recurrence's smallest width.
+    windup : (block of xi, gain) or None
+        The integral that winds up while the torque is limited, and d(integral)/d(tau)^-1 per
+        entry (the anti-windup's g, :mod:`symbolic.actuators`); None: the law has no integral.
+    tau_sample : the output of the sampled step (of xs), or None for tau on xs[:nx].
+    limited : how many output entries the sampled step limited (a scalar), or None for none.
     """
 
     t: ca.SX
@@ -64,6 +70,9 @@ class LawExpressions:
     xs: ca.SX
     xs_next: ca.SX
     limits: tuple[tuple[str, ca.SX], ...] = ()
+    windup: tuple[slice, ca.SX] | None = None
+    tau_sample: ca.SX | None = None
+    limited: ca.SX | None = None
 
 
 #: ``init(functions, t0, y0) -> (xi0, xs0)``: the initial states, given the parametric
@@ -73,15 +82,51 @@ InitBuilder = Callable[[Mapping[str, ca.Function], ca.SX, ca.SX], tuple[ca.SX, c
 
 def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: VectorLayout, pvec: ParamVector,
                         defaults: tuple[float, ...], hold: str, laws: LawExpressions, init: InitBuilder,
-                        prefix: str | None = None) -> Controller:
+                        prefix: str | None = None, limits: ActuatorLimits | None = None) -> Controller:
     """The controller ``name`` (Functions prefixed ``fjrm_<prefix or name>``) from its laws.
 
     ``defaults`` is the default parameter vector (baked into the plain Functions); ``hold``
-    names the input model of the sampled-data update.
+    names the input model of the sampled-data update; ``limits`` puts the actuator limits
+    on the laws (:func:`~symbolic.actuators.apply_limits`; their blocks end p).
     """
     px = f"fjrm_{prefix or name}"
+    # The initial state comes from the unlimited laws (the signals it evaluates at t0 do not
+    # depend on the limits) over the laws' own P, a leading part of the limited one.
+    base = _functions(px, laws, pvec)
+    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 4 * n)
+    xi0, xs0 = init(MappingProxyType(base), t0, y0)
+    if limits is not None:
+        laws, pvec, defaults, history = apply_limits(laws, limits, pvec, defaults, history, n)
+        if limits.torque_rate_limit is not None:
+            xs0 = ca.vertcat(xs0, ca.SX.zeros(n))      # the drive starts from no torque
+    f = _functions(px, laws, pvec) if limits is not None else base
+    f["init"] = ca.Function(f"{px}_init_p", [t0, y0, laws.P], [xi0], ["t0", "y0", "p"], ["xi0"], _OPTS)
+    f["init_sampled"] = ca.Function(f"{px}_init_sampled_p", [t0, y0, laws.P], [xs0], ["t0", "y0", "p"], ["xs0"],
+                                    _OPTS)
+    if limits is not None:
+        xs_args, xs_names = [laws.t, laws.y, laws.xs, laws.P], ["t", "y", "xs", "p"]
+        f["sample_output"] = ca.Function(f"{px}_sample_output_p", xs_args, [laws.tau_sample], xs_names, ["tau"],
+                                         _OPTS)
+        f["limited"] = ca.Function(f"{px}_limited_p", xs_args, [laws.limited], xs_names, ["limited"], _OPTS)
+    parametric = ParametricController(
+        params=pvec.layout, defaults=defaults, positive=pvec.positive, init=f["init"], output=f["output"],
+        dynamics=f["dynamics"], signals=f["signals"], guard=f["guard"], param_guard=f["param_guard"],
+        history=history, init_sampled=f["init_sampled"], update=f["update"], hold=hold, param_docs=pvec.docs,
+        bounds=pvec.bounds + tuple(text for text, _ in laws.limits), c_names=pvec.c_names,
+        guard_labels=pvec.guard_labels() + tuple(text for text, _ in laws.limits),
+        # unlimited: the step takes ``output`` on xs[:nx] itself, as it always did (the same C)
+        sample_output=f.get("sample_output"), limited=f.get("limited"))
+    p0 = ca.DM(defaults)
+    return Controller(name=name, n=n, layout=layout,
+                      **{role: rewrap(f[role], f"{px}_{role}", p0=p0) for role in ("init", "output", "dynamics",
+                                                                                  "signals")},
+                      parametric=parametric)
+
+
+def _functions(px: str, laws: LawExpressions, pvec: ParamVector) -> dict[str, ca.Function]:
+    """The parametric Functions of ``laws`` over their P (all but the initial states)."""
     args, names = [laws.t, laws.y, laws.xi, laws.P], ["t", "y", "xi", "p"]
-    f = {
+    return {
         "output": ca.Function(f"{px}_output_p", args, [laws.tau], names, ["tau"], _OPTS),
         "dynamics": ca.Function(f"{px}_dynamics_p", args, [laws.dxi], names, ["dxi"], _OPTS),
         "update": ca.Function(f"{px}_update_p", [laws.t, laws.y, laws.xs, laws.P], [laws.xs_next],
@@ -92,19 +137,4 @@ def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: Vec
         "param_guard": ca.Function(f"{px}_param_guard_p", [laws.P],
                                    [ca.vertcat(pvec.guard(laws.P), *(m for _, m in laws.limits))], ["p"], ["pg"]),
     }
-    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 4 * n)
-    xi0, xs0 = init(MappingProxyType(f), t0, y0)
-    f["init"] = ca.Function(f"{px}_init_p", [t0, y0, laws.P], [xi0], ["t0", "y0", "p"], ["xi0"], _OPTS)
-    f["init_sampled"] = ca.Function(f"{px}_init_sampled_p", [t0, y0, laws.P], [xs0], ["t0", "y0", "p"], ["xs0"],
-                                    _OPTS)
-    parametric = ParametricController(
-        params=pvec.layout, defaults=defaults, positive=pvec.positive, init=f["init"], output=f["output"],
-        dynamics=f["dynamics"], signals=f["signals"], guard=f["guard"], param_guard=f["param_guard"],
-        history=history, init_sampled=f["init_sampled"], update=f["update"], hold=hold, param_docs=pvec.docs,
-        bounds=pvec.bounds + tuple(text for text, _ in laws.limits), c_names=pvec.c_names,
-        guard_labels=pvec.guard_labels() + tuple(text for text, _ in laws.limits))
-    p0 = ca.DM(defaults)
-    return Controller(name=name, n=n, layout=layout,
-                      **{role: rewrap(f[role], f"{px}_{role}", p0=p0) for role in ("init", "output", "dynamics",
-                                                                                  "signals")},
-                      parametric=parametric)
+

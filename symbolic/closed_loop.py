@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import casadi as ca
 
+from .actuators import saturate
 from .controller import Controller
 from .plant import PlantModel
 
-__all__ = ["rk4", "PlantOde", "closed_loop_symbols", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4",
+__all__ = ["applied_torque", "rk4", "PlantOde", "closed_loop_symbols", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4",
            "closed_loop_size", "field_with_monitor", "build_rk4_step_calls", "INLINE_MAX_INSTRUCTIONS"]
 
 
@@ -37,30 +38,39 @@ def closed_loop_size(plant: PlantModel, controller: Controller) -> int:
     return 4 * plant.n + controller.nx
 
 
+def applied_torque(tau: ca.SX, limit: Sequence[float] | None) -> ca.SX:
+    """The torque the plant receives [N m]: ``tau`` saturated at the actuators' ``limit`` (n,)
+    [N m] (:func:`~symbolic.actuators.saturate`), or ``tau`` itself without one."""
+    return tau if limit is None else saturate(tau, ca.DM(list(limit)))
+
+
 def closed_loop_field(plant: PlantModel | PlantOde, controller: Controller,
                       disturbance: ca.Function | Callable[[ca.SX], ca.SX], t: ca.SX, x: ca.SX,
-                      w: ca.SX | None = None) -> ca.SX:
+                      w: ca.SX | None = None, limit: Sequence[float] | None = None) -> ca.SX:
     """dx/dt of x = [y; xi] as an expression: plant (1)-(2) under tau = controller.output, with
-    tau_d = disturbance(t) (+ w, an extra disturbance input, when given).  The one closed loop
-    of simulation, verification and linearisation."""
+    tau_d = disturbance(t) (+ w, an extra disturbance input, when given), the torque saturated
+    at the actuators' ``limit`` [N m] when given.  The one closed loop of simulation,
+    verification and linearisation."""
     n = plant.n
     y, xi = x[:4 * n], x[4 * n:]
     tau_d = disturbance(t) if w is None else disturbance(t) + w
-    return ca.vertcat(plant.ode(y, controller.output(t, y, xi), tau_d), controller.dynamics(t, y, xi))
+    tau = applied_torque(controller.output(t, y, xi), limit)
+    return ca.vertcat(plant.ode(y, tau, tau_d), controller.dynamics(t, y, xi))
 
 
-def build_closed_loop(plant: PlantModel, controller: Controller, disturbance: ca.Function) -> ca.Function:
+def build_closed_loop(plant: PlantModel, controller: Controller, disturbance: ca.Function, *,
+                      limit: Sequence[float] | None = None) -> ca.Function:
     """``fjrm_closed_loop(t, x) -> dx`` with x = [y; xi], y the plant state (4n,).
 
-    dy = plant ode (1)-(2) with tau = controller.output(t, y, xi) and tau_d = disturbance(t);
-    dxi = controller.dynamics(t, y, xi).
+    dy = plant ode (1)-(2) with tau = controller.output(t, y, xi) (saturated at ``limit`` [N m]
+    when given) and tau_d = disturbance(t); dxi = controller.dynamics(t, y, xi).
     """
     if plant.n != controller.n:
         raise ValueError(f"controller has {controller.n} joints, plant has {plant.n}")
     t = ca.SX.sym("t")
     x = ca.SX.sym("x", closed_loop_size(plant, controller))
-    return ca.Function("fjrm_closed_loop", [t, x], [closed_loop_field(plant, controller, disturbance, t, x)],
-                       ["t", "x"], ["dx"])
+    return ca.Function("fjrm_closed_loop", [t, x],
+                       [closed_loop_field(plant, controller, disturbance, t, x, limit=limit)], ["t", "x"], ["dx"])
 
 
 def rk4(f: Callable[[ca.SX, ca.SX], ca.SX], t: ca.SX, x: ca.SX, h: float | ca.SX) -> ca.SX:
@@ -157,17 +167,20 @@ def build_rk4_step_calls(field: ca.Function, dt: float, name: str = "fjrm_rk4_st
                        ["x", "t", *(field.name_in(k) for k in range(2, field.n_in()))], ["x_next", "mon"])
 
 
-def build_plant_rk4(plant: PlantModel, disturbance: ca.Function) -> ca.Function:
+def build_plant_rk4(plant: PlantModel, disturbance: ca.Function, *,
+                    limit: Sequence[float] | None = None) -> ca.Function:
     """``fjrm_plant_rk4(x, u, t, h) -> x_next``: one RK4 step h [s] of the plant (1)-(2) with
-    the torque u held and tau_d = disturbance(t); for sampled-data loops."""
+    the torque u held (saturated at ``limit`` [N m] when given) and tau_d = disturbance(t);
+    for sampled-data loops."""
     n = plant.n
     x = ca.SX.sym("x", 4 * n)
     u = ca.SX.sym("u", n)
     t = ca.SX.sym("t")
     h = ca.SX.sym("h")
+    applied = applied_torque(u, limit)
 
     def f(tt: ca.SX, xx: ca.SX) -> ca.SX:
-        return plant.ode(xx, u, disturbance(tt))
+        return plant.ode(xx, applied, disturbance(tt))
 
     return ca.Function("fjrm_plant_rk4", [x, u, t, h], [rk4(f, t, x, h)], ["x", "u", "t", "h"], ["x_next"],
                        {"cse": True})

@@ -185,6 +185,12 @@ class ParametricController:
         The C macro suffix of each block ("" for the upper-cased name).
     guard_labels : tuple of str
         The bound each entry of ``param_guard`` checks (``"K1[1] > 0"``), in its order.
+    sample_output : ``(t, y, xs, p) -> tau`` or None
+        The output of the sampled step: ``output`` on xs[:nx], then the slew limit of an
+        actuator rate limit (:mod:`symbolic.actuators`); None: ``output`` on xs[:nx].
+    limited : ``(t, y, xs, p) -> limited`` or None
+        How many entries of the sampled output an actuator limit changed (the C step's
+        LIMITED status bit); None for a controller built without limits.
     """
 
     params: VectorLayout
@@ -204,6 +210,8 @@ class ParametricController:
     bounds: tuple[str, ...] = ()
     c_names: tuple[str, ...] = ()
     guard_labels: tuple[str, ...] = ()
+    sample_output: ca.Function | None = None
+    limited: ca.Function | None = None
 
     def defaults_array(self) -> np.ndarray:
         return np.array(self.defaults, dtype=float)
@@ -259,12 +267,18 @@ class Controller:
         """Size of the sampled-data controller state xs = [xi; history]."""
         return self.nx + self.require_parametric().history.size
 
-    def step_function(self) -> ca.Function:
-        """``(t, y, xs, p) -> (tau, xs_next, guard)``: the controller's one-sample step, the
-        kernel of the generated C step and of the sampled-data simulator.
+    @property
+    def limited(self) -> bool:
+        """Whether the controller was built with actuator limits (its step has a ``limited`` output)."""
+        return self.parametric is not None and self.parametric.limited is not None
 
-        tau and the guard are the continuous laws at the sample (on xs[:nx]); xs_next is the
-        parametric form's sampled-data update.
+    def step_function(self) -> ca.Function:
+        """``(t, y, xs, p) -> (tau, xs_next, guard[, limited])``: the controller's one-sample
+        step, the kernel of the generated C step and of the sampled-data simulator.
+
+        tau and the guard are the continuous laws at the sample (on xs[:nx]; tau within the
+        actuator limits of a limited controller, whose step also gives ``limited``, the number
+        of entries a limit changed); xs_next is the parametric form's sampled-data update.
         """
         par = self.require_parametric()
         t = ca.SX.sym("t")
@@ -272,9 +286,12 @@ class Controller:
         xs = ca.SX.sym("xs", self.sampled_state_size)
         p = ca.SX.sym("p", par.params.size)
         xi = xs[:self.nx]
-        return ca.Function(f"fjrm_{self.name}_step_p", [t, y, xs, p],
-                           [par.output(t, y, xi, p), par.update(t, y, xs, p), par.guard(t, y, xi, p)],
-                           ["t", "y", "xs", "p"], ["tau", "xs_next", "guard"], {"cse": True})
+        tau = par.sample_output(t, y, xs, p) if par.sample_output is not None else par.output(t, y, xi, p)
+        outs, names = [tau, par.update(t, y, xs, p), par.guard(t, y, xi, p)], ["tau", "xs_next", "guard"]
+        if par.limited is not None:
+            outs, names = outs + [par.limited(t, y, xs, p)], names + ["limited"]
+        return ca.Function(f"fjrm_{self.name}_step_p", [t, y, xs, p], outs, ["t", "y", "xs", "p"], names,
+                           {"cse": True})
 
 
 def rewrap(f: ca.Function, name: str, *, p0: ca.DM | None = None, keep_p: bool = False) -> ca.Function:

@@ -31,7 +31,7 @@ from typing import Any, Mapping, Sequence
 
 from .errors import ParameterError
 
-__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "NamesKind", "OptionalNameKind", "Alias",
+__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "ChoiceKind", "OptionalRealKind", "NamesKind", "OptionalNameKind", "Alias",
            "Param", "param", "declared", "declarations", "Record", "runtime_values",
            "record_from_mapping", "record_to_mapping", "parameter_table",
            "vector_doc", "RecordSymbols"]
@@ -147,6 +147,20 @@ class _Real(Kind):
 
     def expected(self, p, n):
         return f"a number, {_bound_text(p)}"
+
+
+class OptionalRealKind(_Real):
+    """A number, or None (a default that the record derives from other fields)."""
+
+    name = "a number or None"
+
+    def coerce(self, owner, name, value, p):
+        return None if value is None else super().coerce(owner, name, value, p)
+
+    def entries(self, value):
+        if value is None:
+            raise ValueError("an unset optional number has no runtime entry (the record derives it)")
+        return [float(value)]
 
 
 class _PerJoint(Kind):
@@ -268,6 +282,28 @@ class _Text(Kind):
 
     def expected(self, p, n):
         return "a string"
+
+
+class ChoiceKind(_Text):
+    """One of a fixed set of names (a scheme of a registry)."""
+
+    def __init__(self, choices: Sequence[str]) -> None:
+        self.choices = tuple(choices)
+        self.name = "one of: " + ", ".join(self.choices)
+
+    def coerce(self, owner, name, value, p):
+        if value not in self.choices:
+            raise ParameterError(f"{owner}.{name} = {value!r}: must be {self.name}")
+        return value
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, str) or value not in self.choices:
+            got = repr(value) if isinstance(value, str) else _type_name(value)
+            raise ParameterError(f"{where}: expected {self.name}, got {got}")
+        return value
+
+    def expected(self, p, n):
+        return self.name
 
 
 class VectorKind(Kind):

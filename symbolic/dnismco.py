@@ -30,6 +30,7 @@ import casadi as ca
 
 from . import blocks as B
 from .approximators import APPROXIMATORS, Approximator
+from .actuators import ActuatorLimits
 from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller
 from .dnismco_laws import DNISMCO_SIGNALS, LawMutation, dnismco_laws
@@ -57,7 +58,8 @@ def _check_dims(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceP
 
 def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams, *,
                   Ts: float = DEFAULT_TS, hold: str = "foh", mutation: LawMutation | None = None,
-                  variant: Variant | None = None, observer_gains: object | None = None) -> Controller:
+                  variant: Variant | None = None, observer_gains: object | None = None,
+                  limits: ActuatorLimits | None = None) -> Controller:
     """Build DNISMCO: virtual control (49), torque (25), updates (41)-(42), DO (46)-(48),
     filters (33)-(36), behind the :class:`~symbolic.controller.Controller` interface.
 
@@ -80,6 +82,11 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     observer_gains : record, optional
         The parameters of the variant's observer when it has its own (NN-TSMD:
         :class:`~symbolic.params.TsmdoGains`, default its declared defaults).
+    limits : ActuatorLimits, optional
+        Actuator limits (:mod:`symbolic.actuators`): the torque (25) saturated, the sampled
+        step's slew limit, and back-calculation anti-windup of the motor-side ISS integral (6)
+        (int e_m enters (25) through -K2 k2, so its bleed gain is 1/(K2 k2)); default none,
+        the paper's laws.
 
     Returns
     -------
@@ -134,7 +141,9 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     expressions = LawExpressions(t=t, y=y, xi=xi, P=P, tau=laws.sig["tau"], dxi=laws.dxi, guard=laws.guard,
                                  signals={k: laws.sig[k] for k in DNISMCO_SIGNALS}, xs=xs, xs_next=xs_next,
                                  limits=(B.rbf_recurrence_limit(2 * n, gains.nodes, gains.centre_span, gains.b, g.b,
-                                                                type(gains).__name__),))
+                                                                type(gains).__name__),),
+                                 # (6)'s integral winds up under a torque limit; LSS has none
+                                 windup=(layout.slice("int_em"), 1 / (B.column(g.K2) * g.k2)) if v.integral else None)
     return assemble_controller(name=name, prefix=v.name, n=n, layout=layout, history=history, pvec=pvec,
                                defaults=dnismco_param_defaults(nominal, gains, Ts, observer_gains), hold=hold,
-                               laws=expressions, init=init)
+                               laws=expressions, init=init, limits=limits)

@@ -25,6 +25,7 @@ from typing import Mapping
 import casadi as ca
 
 from . import blocks as B
+from .actuators import ActuatorLimits
 from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller, ParamVector, VectorLayout
 from .family import DEFAULT_TS
@@ -105,10 +106,11 @@ def _dsc_laws(g, nominal, reference: ReferenceParams, t: ca.SX, y: ca.SX,
 
 
 def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams, *, ka: tuple[float, ...],
-              Ts: float = DEFAULT_TS) -> Controller:
+              Ts: float = DEFAULT_TS, limits: ActuatorLimits | None = None) -> Controller:
     """The DSC baseline behind the common interface (see the module docstring).
 
-    ``ka`` [rad] is only the output bound of the guard (the DSC law has no BLF).
+    ``ka`` [rad] is only the output bound of the guard (the DSC law has no BLF); ``limits``
+    saturates its torque (:mod:`symbolic.actuators`; DSC has no integral to wind up).
     """
     n = nominal.n
     if reference.n != n:
@@ -151,4 +153,4 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
                                                                 "DscGains"),))
     defaults = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
     return assemble_controller(name="dsc", n=n, layout=layout, history=history, pvec=pvec, defaults=defaults,
-                               hold="foh", laws=expressions, init=init)
+                               hold="foh", laws=expressions, init=init, limits=limits)

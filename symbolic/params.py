@@ -19,7 +19,8 @@ from types import MappingProxyType
 from typing import Sequence
 
 from .blocks import rbf_width_problem
-from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Alias, Kind, NamesKind, OptionalNameKind, Record,
+from .anti_windup import ANTI_WINDUP_NAMES
+from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Alias, ChoiceKind, Kind, NamesKind, OptionalRealKind, OptionalNameKind, Record,
                       RecordKind, TermsKind, VectorKind, declared, param)
 from .errors import ParameterError
 from .rigid_body import STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, merged_bodies
@@ -35,6 +36,7 @@ __all__ = [
     "DnismcoGains",
     "DscGains",
     "TsmdoGains",
+    "ActuatorParams",
     "ScenarioParams",
     "GainSet",
     "paper_gain_sets",
@@ -454,6 +456,40 @@ class DscGains(Record):
 
 
 @dataclass(frozen=True, kw_only=True)
+class ActuatorParams(Record):
+    """The motors' limits (docs/robot.md "Actuator limits"): what the simulated plant's input,
+    the controller's output, the generated C step and the FMU respect.
+
+    Without a ``torque_limit`` an arm's URDF effort limits apply (:attr:`ScenarioParams.torque_limit`);
+    a planar chain without one is unlimited, as in the paper.
+    """
+
+    torque_limit: tuple[float, ...] | None = param(
+        PER_JOINT, None, doc="|tau_i| <= torque_limit_i: the controller's output saturates there, and so does "
+        "the simulated plant's input (default: a URDF's effort limits, else none)", unit="N m", lower=0.0,
+        runtime=True, c_name="TAU_MAX")
+    torque_rate_limit: tuple[float, ...] | None = param(
+        PER_JOINT, None, doc="|tau_i(k) - tau_i(k-1)| <= torque_rate_limit_i Ts: the slew limit of the sampled "
+        "step (C, FMU, sampled-data runs; the continuous-time run reports the peak rate; default none)",
+        unit="N m/s", lower=0.0, runtime=True, c_name="TAU_RATE_MAX")
+    anti_windup: str = param(
+        ChoiceKind(ANTI_WINDUP_NAMES), "clamping", doc="how the motor-side ISS integral of (6) moves while "
+        "the torque is limited (docs/robot.md \"Actuator limits\")", eq="(6)")
+    aw_time: float | None = param(
+        OptionalRealKind(), None, doc="tracking time T_t of the back-calculation (default 1/sqrt(k2), "
+        "sqrt(T_i T_d) of the ISS surface (6): T_i = k1/k2, T_d = 1/k1)", unit="s", lower=0.0, runtime=True,
+        c_name="AW_TIME")
+
+    @property
+    def n(self) -> int | None:
+        """Joints of the limits given (None when neither is)."""
+        for value in (self.torque_limit, self.torque_rate_limit):
+            if value is not None:
+                return len(value)
+        return None
+
+
+@dataclass(frozen=True, kw_only=True)
 class ScenarioParams(Record):
     """One study: plants, reference, disturbance, initial state, controller and gains, horizon.
 
@@ -476,6 +512,8 @@ class ScenarioParams(Record):
     gains: DnismcoGains = param(RecordKind(DnismcoGains), doc="gains of the DNISMCO family (ka: output bound)")
     tsmdo: TsmdoGains = param(RecordKind(TsmdoGains), TsmdoGains(), doc="observer gains of NN-TSMD")
     dsc: DscGains = param(RecordKind(DscGains), DscGains(), doc="gains of the DSC baseline")
+    actuators: ActuatorParams = param(RecordKind(ActuatorParams), ActuatorParams(),
+                                      doc="actuator limits: torque, torque rate, anti-windup")
 
     def _check(self) -> None:
         owner = "ScenarioParams"
@@ -488,6 +526,12 @@ class ScenarioParams(Record):
             if got != n:
                 raise ParameterError(
                     f"{owner}.{name}: has {got} joints, expected {n} (the nominal plant's)")
+        got = self.actuators.n
+        if got is not None and got != n:
+            raise ParameterError(f"{owner}.actuators: has {got} joints, expected {n} (the nominal plant's)")
+        if self.actuators.torque_rate_limit is not None and self.torque_limit is None:
+            raise ParameterError(f"{owner}.actuators.torque_rate_limit: needs a torque limit as well "
+                                 "(actuators.torque_limit, or a URDF with effort limits)")
         if self.dt > self.T:
             raise ParameterError(f"{owner}.dt = {self.dt}: must be <= T = {self.T}")
         ratio = self.T / self.dt
@@ -512,6 +556,18 @@ class ScenarioParams(Record):
     @property
     def n(self) -> int:
         return self.nominal.n
+
+    @property
+    def torque_limit(self) -> tuple[float, ...] | None:
+        """The torque limits in force [N m] (n,): ``actuators.torque_limit``, else an arm's
+        URDF effort limits when every active joint has a finite one, else None (unlimited)."""
+        if self.actuators.torque_limit is not None:
+            return self.actuators.torque_limit
+        if isinstance(self.nominal, ArmParams):
+            effort = self.nominal.links().limits().effort
+            if all(math.isfinite(v) for v in effort):
+                return tuple(effort)
+        return None
 
     @property
     def steps(self) -> int:

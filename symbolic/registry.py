@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Callable
 
+from .actuators import ActuatorLimits
 from .controller import Controller
 from .declare import RecordKind, declarations
 from .dnismco import HOLDS, VARIANTS, build_dnismco
@@ -87,12 +88,12 @@ def _family(name: str) -> Callable[[ScenarioParams, str, float], Controller]:
     def build(sc: ScenarioParams, hold: str, Ts: float) -> Controller:
         observer_gains = getattr(sc, section) if section is not None else None
         return build_dnismco(sc.nominal, sc.gains, sc.reference, variant=variant, hold=hold, Ts=Ts,
-                             observer_gains=observer_gains)
+                             observer_gains=observer_gains, limits=ActuatorLimits.of(sc))
     return build
 
 
 def _dsc(sc: ScenarioParams, hold: str, Ts: float) -> Controller:
-    return build_dsc(sc.nominal, sc.dsc, sc.reference, ka=sc.gains.ka, Ts=Ts)
+    return build_dsc(sc.nominal, sc.dsc, sc.reference, ka=sc.gains.ka, Ts=Ts, limits=ActuatorLimits.of(sc))
 
 
 _FAMILY_HOLDS = tuple(HOLDS)

@@ -48,10 +48,13 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     print(f"simulate {controller.name}: {scenario.name}, {scenario.n} links, T = {m.T:g} s, dt = {m.dt:g} s, "
           f"{m.steps} steps in {m.wall_s:.3f} s ({m.steps / m.wall_s:,.0f} steps/s; "
           f"compile {m.compile_s:.2f} s)")
+    limit = scenario.torque_limit
     for i in range(scenario.n):
+        saturated = ("" if m.saturated_s is None else
+                     f" (limit {limit[i]:g} N m, at it {m.saturated_s[i]:.4g} s, {m.tail_saturated_s[i]:.4g} s in the tail)")
         print(f"  joint {i + 1}: max|e| = {m.max_abs_e[i]:.3e} rad, tail max|e| = "
               f"{m.tail_max_abs_e[i]:.3e} rad, tail rms e = {m.tail_rms_e[i]:.3e} rad, "
-              f"max|tau| = {m.max_abs_tau[i]:.3e} N m")
+              f"max|tau| = {m.max_abs_tau[i]:.3e} N m{saturated}")
     print(f"  constraint held: {m.constraint_held}; wrote {ctx.shown(out / 'trajectory.csv')}, "
           f"{ctx.shown(out / 'metrics.json')} and {len(figures)} figures")
     return EXIT_OK
