@@ -378,10 +378,12 @@ def declared_doc(name: str) -> str:
     return dict(declarations(ScenarioParams))[name].doc
 
 
-def scenario_text(scenario: ScenarioParams, *, title: str | None = None) -> str:
+def scenario_text(scenario: ScenarioParams, *, title: str | None = None, omit: tuple[str, ...] = ()) -> str:
     """The scenario as a TOML file with units, bounds and equation numbers as comments;
     :func:`read_scenario` of the text gives ``scenario`` back exactly (an arm's text names its
-    URDF as ``scenario.nominal.urdf`` does: a relative path reads back from the same folder)."""
+    URDF as ``scenario.nominal.urdf`` does: a relative path reads back from the same folder).
+    The sections ``omit`` names are left out, so that their defaults apply when it is read
+    (a scenario without ``[gains]`` has the paper's, and says so)."""
     lines = [f"# fjrm-cg scenario file: {title or _value(scenario.name)}",
              "# Check it with `fjrm-cg scenario --check FILE`; every command takes `--scenario FILE`.",
              "# SI units. Per-joint keys take a list with one number per joint (or one number for all).",
@@ -395,6 +397,9 @@ def scenario_text(scenario: ScenarioParams, *, title: str | None = None) -> str:
         if arm and name in ("nominal", "actual"):
             if name == "nominal":
                 lines += _arm_sections(scenario)
+            continue
+        if name in omit:
+            lines += ["", f"# [{name}] not given: {p.doc}"]
             continue
         lines += ["", f"[{name}]  # {p.doc} ({p.kind.cls.__name__})"]
         lines += _lines(getattr(scenario, name), runtime_note=name not in _SIMULATED_ONLY)

@@ -108,15 +108,16 @@ class Simulator(LoopRunner):
         # amplitudes) and/or the controller's parameter vector p, in that order.
         theta = _theta(scenario) if uncertain else np.zeros(0)
         self._theta_size = theta.size
-        Theta = ca.SX.sym("theta", theta.size)
+        th = ca.SX.sym("theta", theta.size)
         if uncertain:
             ode = build_plant_ode_uncertain(scenario.actual)
             dist = build_disturbance_uncertain(scenario.disturbance)
-            plant = PlantOde(n=n, ode=lambda yy, tau, tau_d: ode(yy, tau, tau_d, Theta[:2 * n]))
-            disturbance = lambda t_: dist(t_, Theta[2 * n:])      # noqa: E731
+            plant = PlantOde(n=n, ode=lambda yy, tau, tau_d: ode(yy, tau, tau_d, th[:2 * n]))
+            disturbance = lambda t_: dist(t_, th[2 * n:])      # noqa: E731
         else:
             plant, disturbance = build_plant(scenario.actual), build_disturbance(scenario.disturbance)
         params = theta
+        Theta = th
         law = controller
         if runtime_gains:
             if controller.parametric is None:

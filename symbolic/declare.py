@@ -436,10 +436,13 @@ class RecordKind(Kind):
 
     name = "a table"
 
-    def __init__(self, cls: type) -> None:
+    def __init__(self, cls: type, *, optional: bool = False) -> None:
         self.cls = cls
+        self.optional = optional      # None allowed: the owner fills in a default of its own
 
     def coerce(self, owner, name, value, p):
+        if value is None and self.optional:
+            return None
         if not isinstance(value, self.cls):
             raise ParameterError(f"{owner}.{name}: expected a {self.cls.__name__}, got {value!r}")
         return value
@@ -646,8 +649,10 @@ def record_from_mapping(cls: type, data: object, where: str, n: int | None) -> A
 
 
 def record_to_mapping(record: object) -> dict[str, object]:
-    """The inverse of :func:`record_from_mapping` (every declared field, optional ones included)."""
-    return {name: p.kind.write(getattr(record, name)) for name, p in declarations(record)}
+    """The inverse of :func:`record_from_mapping` (every declared field, optional ones included;
+    a field left at None, which a file leaves out, is not written)."""
+    return {name: p.kind.write(getattr(record, name)) for name, p in declarations(record)
+            if getattr(record, name) is not None}
 
 
 def _allowed(p: Param) -> str:

@@ -509,7 +509,9 @@ class ScenarioParams(Record):
     reference: ReferenceParams = param(RecordKind(ReferenceParams), doc="desired link trajectory q_d(t)")
     disturbance: DisturbanceParams = param(RecordKind(DisturbanceParams), doc="external disturbance tau_d(t)")
     initial: InitialState = param(RecordKind(InitialState), doc="initial plant state y0")
-    gains: DnismcoGains = param(RecordKind(DnismcoGains), doc="gains of the DNISMCO family (ka: output bound)")
+    gains: DnismcoGains = param(RecordKind(DnismcoGains, optional=True), None,
+                                doc="gains of the DNISMCO family (ka: output bound); default the paper's Section 4 "
+                                    "gains, for any number of joints (fjrm-cg tune finds gains for a plant)")
     tsmdo: TsmdoGains = param(RecordKind(TsmdoGains), TsmdoGains(), doc="observer gains of NN-TSMD")
     dsc: DscGains = param(RecordKind(DscGains), DscGains(), doc="gains of the DSC baseline")
     actuators: ActuatorParams = param(RecordKind(ActuatorParams), ActuatorParams(),
@@ -518,6 +520,8 @@ class ScenarioParams(Record):
     def _check(self) -> None:
         owner = "ScenarioParams"
         n = self.nominal.n
+        if self.gains is None:
+            object.__setattr__(self, "gains", DnismcoGains.section4(n))
         if type(self.actual) is not type(self.nominal):
             raise ParameterError(f"{owner}.actual: a {type(self.actual).__name__}, the nominal plant a "
                                  f"{type(self.nominal).__name__}: both planar chains or both URDF arms")

@@ -46,7 +46,8 @@ def test_examples_comments_are_the_declarations(path):
     sources of its stiffness and rotor inertia) is what `scenario --show` writes for its values:
     the comments (docs, units, bounds) cannot drift from the declarations."""
     text = path.read_text().splitlines(True)
-    written = scenario_text(read_scenario(path)).splitlines(True)[1:]
+    omit = tuple(section for section in ("gains",) if f"\n[{section}]" not in path.read_text())
+    written = scenario_text(read_scenario(path), omit=omit).splitlines(True)[1:]
     own = text.index(written[0])
     assert own >= 1 and all(line.startswith("#") for line in text[:own])
     assert text[own:] == written

@@ -1,0 +1,104 @@
+"""``fjrm-cg tune``: DNISMCO gains chosen by simulation for the scenario's plant, written as a
+scenario file with the condition report for them and figures (docs/robot.md "Tuning")."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from symbolic import ArmParams, ParameterError, ScenarioParams
+
+from ..figures import plot_paper_figures
+from ..outputs import write_json_atomic, write_text_atomic
+from ..render_json import jsonable
+from ..render_md import to_markdown
+from ..scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
+from ..tune import TuneResult, TuneSettings, tune, tuned_run
+from ..verify import run_verify
+from ..verify_report import verify_document
+from .context import Context
+from .parser import add_out, bounded_int
+from .status import EXIT_FAILED, EXIT_OK
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", type=Path, required=True,
+                   help="scenario TOML file: the plant, the run and the actuator limits ([actuators]); its [gains] "
+                        "give ka and what is not tuned (default the paper's)")
+    add_out(p, "tune")
+    p.add_argument("--plants", type=bounded_int(0, 64), default=TuneSettings().plants,
+                   help=f"uncertain plants besides the scenario's actual one (default {TuneSettings().plants}; "
+                        "the sweep's sampler)")
+    p.add_argument("--seed", type=bounded_int(0, 2**31 - 1), default=0, help="seed of the uncertain plants (default 0)")
+    p.add_argument("--evaluations", type=bounded_int(2, 100_000), default=TuneSettings().evaluations,
+                   help=f"candidate gain sets at most (default {TuneSettings().evaluations}; each runs every plant)")
+    p.add_argument("--workers", type=bounded_int(1, 256), default=None, help="worker processes (default one per core)")
+    p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+
+
+def _portable(scenario: ScenarioParams, folder: Path) -> ScenarioParams:
+    """``scenario`` with an arm's URDF path absolute (the tuned file is written elsewhere than
+    the scenario that named it relative to its own folder)."""
+    if not isinstance(scenario.nominal, ArmParams) or scenario.nominal.urdf.startswith(PACKAGE_PREFIX):
+        return scenario
+    changes = {}
+    for name in ("nominal", "actual"):
+        arm = getattr(scenario, name)
+        changes[name] = dataclasses.replace(arm, urdf=str((folder / arm.urdf).resolve()))
+    return dataclasses.replace(scenario, **changes)
+
+
+def _scores_table(result: TuneResult) -> str:
+    lines = ["| gains | plant | status | tail max abs e [rad] | max abs tau [N m] | at the limit [s] |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for label, scores in (("start", result.start_scores), ("tuned", result.scores)):
+        for s in scores:
+            fmt = lambda v, f: "-" if v is None else ", ".join(format(x, f) for x in v)  # noqa: E731
+            lines.append(f"| {label} | {s.plant} | {s.status} | {fmt(s.tail_max_abs_e, '.3e')} | "
+                         f"{fmt(s.max_abs_tau, '.3g')} | {fmt(s.saturated_s, '.4g')} |")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace, ctx: Context) -> int:
+    scenario = read_scenario(args.scenario)
+    if scenario.controller != "dnismco":
+        raise ParameterError(f"{args.scenario}: controller = {scenario.controller!r}: tune tunes dnismco's gains")
+    settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers)
+    result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter)
+    out = ctx.out
+    tuned = _portable(result.scenario, args.scenario.parent)
+    write_text_atomic(out / "tuned.toml", scenario_text(
+        dataclasses.replace(tuned, name=f"{scenario.name}-tuned"),
+        title=f"{scenario.name} with gains tuned by fjrm-cg tune ({result.evaluations} candidates, "
+              f"{len(result.scores)} plants)"))
+    label = f"tuned ({scenario.name})"
+    report = run_verify({label: result.gains}, scenario=result.scenario, cache_dir=args.cache,
+                        reporter=ctx.reporter, only=("conditions",))
+    doc = verify_document(report, {label: result.gains}, [])
+    text = ("# Tuned gains\n\n" + _scores_table(result) + "\n\n"
+            "The tuner minimises the tail error of every plant, the torque saturated at the limits; the "
+            "paper's sufficient conditions for these gains follow. A condition that does not hold means the "
+            "theorem's proof does not cover the gains, not that the runs above fail.\n\n" + to_markdown(doc))
+    write_text_atomic(out / "tune.md", text)
+    write_json_atomic(out / "tune.json", jsonable({
+        "scenario": scenario.name, "evaluations": result.evaluations, "wall_s": result.wall_s,
+        "passed": result.passed, "history": list(result.history),
+        "start": dataclasses.asdict(result.start), "gains": dataclasses.asdict(result.gains),
+        "start_scores": [dataclasses.asdict(s) for s in result.start_scores],
+        "scores": [dataclasses.asdict(s) for s in result.scores],
+        "conditions_passed": report.conditions_passed}))
+    figures = [] if args.no_figures else plot_paper_figures([tuned_run(result, cache_dir=args.cache)], out)
+    held = sum(r.passed is True for rows in report.conditions.values() for r in rows)
+    total = sum(r.passed is not None for rows in report.conditions.values() for r in rows)
+    print(f"tune: {scenario.name}: {result.evaluations} candidates over {len(result.scores)} plants in "
+          f"{result.wall_s:.1f} s")
+    for s in result.scores:
+        tail = "-" if s.tail_max_abs_e is None else ", ".join(f"{v:.3e}" for v in s.tail_max_abs_e)
+        print(f"  {s.plant}: {s.status}; tail max|e| {tail} rad{'' if s.message == '' else '; ' + s.message}")
+    print(f"  the paper's sufficient conditions for the tuned gains: {held} of {total} evaluable hold "
+          f"(tune.md lists them)")
+    print(f"  wrote {ctx.shown(out / 'tuned.toml')}, {ctx.shown(out / 'tune.md')}, "
+          f"{ctx.shown(out / 'tune.json')} and {len(figures)} figures")
+    return EXIT_OK if result.passed else EXIT_FAILED

@@ -1,0 +1,291 @@
+"""``fjrm-cg tune``: DNISMCO gains chosen by simulation for the user's plant (docs/robot.md
+"Tuning").
+
+The tuner minimises the tail error over the scenario's actual plant and a few uncertain ones
+(the sweep's sampler, :func:`~fjrm_cg.sweep.sample_scenarios`), subject to the output
+constraint |e_i| < ka_i held, no divergence and no torque at its limit in the tail, the
+torque saturated at the actuators' limits in every run (:mod:`symbolic.actuators`):
+
+- the search is Nelder-Mead (scipy, derivative-free) over the logarithms of a few gain
+  factors (:data:`TUNED`), from a start scaled to the plant (:func:`start_gains`);
+- every candidate runs in the compiled simulator with the gains as a runtime input
+  (:meth:`~fjrm_cg.simulate.Simulator.with_gains`): one library, no compilation per candidate;
+  the plants of a candidate run in parallel, one simulator per worker process.
+
+The objective of one run is the mean over the joints of log10(tail max |e_i| / ka_i); a run
+that breaks the constraint or diverges at t_f scores :data:`FAILED` + (T - t_f)/T (an earlier
+failure is worse), one with the torque at its limit in the tail :data:`TAIL_SATURATED` plus
+the fraction of the tail spent there; a candidate scores its worst plant.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import time
+from concurrent.futures import Executor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from symbolic import DnismcoGains, ParameterError, ScenarioParams
+from symbolic.declare import declarations
+
+from .controllers import build_controller
+from .errors import SimulationError
+from .pool import study_pool
+from .progress import SILENT, Reporter
+from .simulate import Simulator
+from .sweep import sample_scenarios
+
+__all__ = ["TunedGain", "TUNED", "TuneSettings", "PlantScore", "TuneResult", "start_gains", "tune", "tuned_run",
+           "FAILED", "TAIL_SATURATED"]
+
+#: Score of a run that broke the constraint or diverged (above any tail error's score: a
+#: tail max |e| of ka itself scores 0).
+FAILED = 10.0
+#: Score of a run whose torque sat at its limit in the tail (a controller that lives at the limit).
+TAIL_SATURATED = 5.0
+#: Factors of the start each tuned gain may take, at most and at least (the search box).
+SPAN = 100.0
+
+
+@dataclass(frozen=True)
+class TunedGain:
+    """One tuned quantity: the :class:`~symbolic.DnismcoGains` fields it scales together (a
+    per-joint field by one factor for every joint, so the start's joint ratios stay)."""
+
+    name: str
+    fields: tuple[str, ...]
+
+
+#: What the tuner varies, in the order of its search vector.
+TUNED = (TunedGain("K1", ("K1",)), TunedGain("K2", ("K2",)), TunedGain("k1", ("k1",)), TunedGain("k2", ("k2",)),
+         TunedGain("Lambda", ("Lambda",)), TunedGain("Ko", ("Ko",)), TunedGain("zeta", ("zeta1", "zeta2")),
+         TunedGain("gamma", ("gamma_C", "gamma_G")))
+
+
+def _mass_diagonal(scenario: ScenarioParams) -> np.ndarray:
+    """diag M(q(0)) of the nominal model [kg m^2]."""
+    q = ca.SX.sym("q", scenario.n)
+    model = scenario.nominal.links()
+    M = ca.Function("fjrm_tune_mass", [q], [model.mass_matrix(q)])
+    return np.diag(np.asarray(M(np.array(scenario.initial.q))))
+
+
+def start_gains(scenario: ScenarioParams) -> DnismcoGains:
+    """The tuner's start, scaled to the plant (docs/robot.md "Tuning"): K1_i = 50 M_ii(q(0)) and
+    K2_i = 500 Jm_i (Section 4's ratios: its K1 = K2 = 500 on M_ii = 10.4, 6.0 and Jm = 1),
+    gamma_C = gamma_G = 10 mean M_ii, zeta1 = zeta2 = 0.1 / max sqrt(K_i/Jm_i) (a tenth of the
+    fastest motor-link period), the rest (k1, k2, Lambda, Ko, eta, RBF) the scenario's."""
+    m = _mass_diagonal(scenario)
+    nom = scenario.nominal
+    omega = np.sqrt(np.array(nom.stiffness) / np.array(nom.motor_inertias))
+    zeta = float(0.1 / omega.max())
+    return dataclasses.replace(scenario.gains, K1=tuple(50.0 * m), K2=tuple(500.0 * np.array(nom.motor_inertias)),
+                               gamma_C=float(10 * m.mean()), gamma_G=float(10 * m.mean()), zeta1=zeta, zeta2=zeta)
+
+
+def _gains_at(start: DnismcoGains, z: np.ndarray) -> DnismcoGains:
+    """``start`` with each :data:`TUNED` quantity multiplied by exp(z_k), z clipped to the box."""
+    z = np.clip(z, -math.log(SPAN), math.log(SPAN))
+    changes = {}
+    for g, zk in zip(TUNED, z):
+        f = math.exp(float(zk))
+        for name in g.fields:
+            v = getattr(start, name)
+            changes[name] = tuple(x * f for x in v) if isinstance(v, tuple) else v * f
+    return dataclasses.replace(start, **changes)
+
+
+def _param_vector(defaults: np.ndarray, blocks, gains: DnismcoGains) -> np.ndarray:
+    """The controller's parameter vector with ``gains``'s runtime fields in their blocks."""
+    p = np.array(defaults, dtype=float)
+    for name, decl in declarations(gains):
+        if decl.runtime:
+            p[blocks.slice(name)] = decl.kind.entries(getattr(gains, name))
+    return p
+
+
+@dataclass(frozen=True, kw_only=True)
+class TuneSettings:
+    """How the tuner searches.
+
+    Attributes
+    ----------
+    plants : int
+        Uncertain plants besides the scenario's actual one (the sweep's sampler), >= 0.
+    seed : int
+        Seed of their draw.
+    evaluations : int
+        Candidates at most (each runs every plant).
+    workers : int or None
+        Worker processes (default one per core).
+    """
+
+    plants: int = 2
+    seed: int = 0
+    evaluations: int = 60
+    workers: int | None = None
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.plants, int) and 0 <= self.plants <= 64):
+            raise ParameterError(f"tune: --plants = {self.plants!r}: must be an integer in [0, 64]")
+        if not (isinstance(self.evaluations, int) and 2 <= self.evaluations <= 100_000):
+            raise ParameterError(f"tune: --evaluations = {self.evaluations!r}: must be an integer in [2, 100000]")
+
+
+@dataclass(frozen=True)
+class PlantScore:
+    """One plant's run at a gain set: its score and what it measured (None where it failed)."""
+
+    plant: str
+    score: float
+    status: str                                   # "ok", "constraint", "non-finite", "tail-saturated"
+    tail_max_abs_e: tuple[float, ...] | None      # [rad]
+    max_abs_tau: tuple[float, ...] | None         # [N m], applied (within the limits)
+    saturated_s: tuple[float, ...] | None         # time at the torque limit [s]
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The tuner's outcome: the start and tuned gains with every plant's run at each."""
+
+    scenario: ScenarioParams            # the scenario with the tuned gains
+    given: ScenarioParams               # the scenario as given (its simulator's structure)
+    start: DnismcoGains
+    start_scores: tuple[PlantScore, ...]
+    scores: tuple[PlantScore, ...]
+    evaluations: int
+    wall_s: float
+    history: tuple[float, ...]          # the best score after each candidate
+
+    @property
+    def gains(self) -> DnismcoGains:
+        return self.scenario.gains
+
+    @property
+    def passed(self) -> bool:
+        """Every plant ran through with the constraint held and no tail saturation."""
+        return all(s.status == "ok" for s in self.scores)
+
+
+def _score(sim: Simulator, plant: str) -> PlantScore:
+    """Run one plant and score it (module docstring)."""
+    sc = sim.loop.scenario
+    try:
+        m = sim.run().metrics
+    except SimulationError as exc:
+        t_f = exc.time if exc.time is not None else 0.0
+        return PlantScore(plant, FAILED + (sc.T - t_f) / sc.T, exc.kind, None, None, None, str(exc))
+    ka = np.array(sc.gains.ka)
+    score = float(np.mean(np.log10(np.maximum(np.array(m.tail_max_abs_e), 1e-300) / ka)))
+    status = "ok"
+    if m.tail_saturated_s is not None and max(m.tail_saturated_s) > 0:
+        status = "tail-saturated"
+        score = TAIL_SATURATED + max(m.tail_saturated_s) / (0.5 * sc.T)
+    return PlantScore(plant, score, status, m.tail_max_abs_e, m.max_abs_tau, m.saturated_s)
+
+
+@functools.lru_cache(maxsize=1)
+def _worker_simulator(scenario: ScenarioParams, cache_dir: str | None) -> Simulator:
+    """The simulator of a worker (built once per process and kept: one, memory bounded)."""
+    return Simulator(scenario, build_controller("dnismco", scenario), cache_dir=cache_dir, uncertain=True,
+                     runtime_gains=True)
+
+
+def _run_plant(base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, label: str,
+               cache_dir: str | None) -> PlantScore:
+    sim = _worker_simulator(base, cache_dir)
+    par = sim.controller.require_parametric()
+    p = _param_vector(par.defaults_array(), par.params, gains)
+    sc = dataclasses.replace(plant, gains=gains)
+    return _score(sim.for_plant(sc).with_gains(sc, p), label)
+
+
+def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, executor: Executor | None = None,
+         cache_dir: Path | str | None = None, reporter: Reporter = SILENT,
+         on_candidate: Callable[[int, float], None] | None = None) -> TuneResult:
+    """Tune DNISMCO's gains for ``scenario`` (module docstring).
+
+    Parameters
+    ----------
+    scenario : ScenarioParams
+        The plant, run and limits; its gains give what is not tuned (ka, eta, the RBF layout).
+    settings : TuneSettings
+    executor : Executor, optional
+        Where the plants run (default a process pool).
+    cache_dir : path, optional
+        The compile cache.
+    reporter : Reporter
+        Progress: one count per candidate.
+
+    Returns
+    -------
+    TuneResult
+    """
+    from scipy.optimize import minimize     # heavy: only the tuner needs it (scipy comes with control)
+    started = time.perf_counter()
+    base = dataclasses.replace(scenario, controller="dnismco")
+    plants = [("actual", base)] + [(f"sample {k + 1}", s) for k, s in
+                                   enumerate(sample_scenarios(settings.plants, settings.seed, base=base))
+                                   if settings.plants]
+    start = start_gains(base)
+    cache = None if cache_dir is None else str(cache_dir)
+    # the library once, here, before the workers load it (they then find it cached)
+    _worker_simulator(base, cache)
+    counter = reporter.runs("tune candidates", settings.evaluations)
+    best: list[float] = []
+    memo: dict[bytes, tuple[float, tuple[PlantScore, ...]]] = {}
+
+    with study_pool(executor, len(plants), settings.workers) as pool:
+        def evaluate(gains: DnismcoGains) -> tuple[PlantScore, ...]:
+            futures = [pool.submit(_run_plant, base, sc, gains, label, cache) for label, sc in plants]
+            return tuple(f.result() for f in futures)
+
+        def objective(z: np.ndarray) -> float:
+            key = np.clip(z, -math.log(SPAN), math.log(SPAN)).tobytes()
+            if key not in memo:
+                scores = evaluate(_gains_at(start, z))
+                memo[key] = (max(s.score for s in scores), scores)
+                best.append(min(best[-1], memo[key][0]) if best else memo[key][0])
+                counter.advance()
+                if on_candidate is not None:
+                    on_candidate(len(best), best[-1])
+            return memo[key][0]
+
+        try:
+            # a first simplex of factors 3 along each axis: the gains' scales are unknown to a
+            # factor of ten or so, not to a percent
+            z0 = np.zeros(len(TUNED))
+            simplex = np.vstack([z0] + [z0 + math.log(3.0) * np.eye(len(TUNED))[k] for k in range(len(TUNED))])
+            res = minimize(objective, z0, method="Nelder-Mead",
+                           options={"maxfev": settings.evaluations, "initial_simplex": simplex,
+                                    "xatol": 1e-3, "fatol": 1e-4})
+            z_best = np.asarray(res.x)
+        finally:
+            counter.close()
+        start_scores = memo[np.zeros(len(TUNED)).tobytes()][1]
+        tuned = _gains_at(start, z_best)
+        scores = memo.get(np.clip(z_best, -math.log(SPAN), math.log(SPAN)).tobytes(), (None, None))[1]
+        if scores is None:
+            scores = evaluate(tuned)
+    return TuneResult(scenario=dataclasses.replace(scenario, gains=tuned), given=scenario, start=start, start_scores=start_scores,
+                      scores=scores, evaluations=len(memo), wall_s=time.perf_counter() - started,
+                      history=tuple(best))
+
+
+def tuned_run(result: TuneResult, *, cache_dir: Path | str | None = None):
+    """The scenario's actual plant at the tuned gains, recorded (for the figures): the runtime-gains
+    simulator the tuner used, so nothing is compiled again."""
+    base = dataclasses.replace(result.given, controller="dnismco")
+    sim = _worker_simulator(base, None if cache_dir is None else str(cache_dir))
+    par = sim.controller.require_parametric()
+    p = _param_vector(par.defaults_array(), par.params, result.gains)
+    sc = dataclasses.replace(base, gains=result.gains)
+    return sim.for_plant(sc).with_gains(sc, p).run(stop_at_constraint=False)

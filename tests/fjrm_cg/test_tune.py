@@ -1,0 +1,74 @@
+"""``fjrm-cg tune`` (issue 22 item 3): gains for the Quanser-like arm of examples/, with its
+10 N m motors, at least as good as the hand-tuned ones of the issue."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from fjrm_cg.scenario_file import read_scenario
+from fjrm_cg.tune import TuneSettings, start_gains
+from symbolic import ParameterError, ScenarioParams
+
+REPO = Path(__file__).resolve().parents[2]
+QUANSER = REPO / "examples" / "quanser_like.toml"
+#: The issue's hand-tuned gains on this plant: tail max |e| per joint [rad] (measured there
+#: without a torque limit, with a peak of 48.6 N m).
+HAND_TUNED_TAIL = (1.76e-4, 8.97e-5)
+LIMIT = 10.0
+
+
+def test_start_is_scaled_to_the_plant():
+    """K2 = 500 Jm and K1 = 50 M_ii(q0): Section 4's own gains (K1 = K2 = 500) to within its
+    M_ii, and small ones for the light arm."""
+    s4 = start_gains(ScenarioParams.section4())
+    assert s4.K2 == (500.0, 500.0)
+    assert 250 < min(s4.K1) and max(s4.K1) < 600
+    light = start_gains(read_scenario(QUANSER))
+    assert light.K2 == pytest.approx((1.0, 0.4))
+    assert max(light.K1) < 10 and light.zeta1 == light.zeta2 > 1e-4
+
+
+def test_settings_are_bounded():
+    with pytest.raises(ParameterError, match="--plants = 65"):
+        TuneSettings(plants=65)
+    with pytest.raises(ParameterError, match="--evaluations = 1"):
+        TuneSettings(evaluations=1)
+
+
+@pytest.mark.slow
+def test_tune_beats_the_hand_tuned_gains_within_the_torque_limit(tmp_path, cache_dir):
+    out = tmp_path / "tune"
+    rc = main(["tune", "--scenario", str(QUANSER), "--evaluations", "14", "--plants", "1", "--out", str(out),
+               "--cache", str(cache_dir), "--no-figures", "--quiet"])
+    assert rc == EXIT_OK
+    record = json.loads((out / "tune.json").read_text())
+    assert record["passed"] and record["evaluations"] <= 14
+    history = record["history"]
+    assert all(b <= a for a, b in zip(history, history[1:]))       # the best so far never worsens
+    for s in record["scores"]:
+        assert s["status"] == "ok", s
+        assert all(e <= h for e, h in zip(s["tail_max_abs_e"], HAND_TUNED_TAIL)), s
+        assert max(s["max_abs_tau"]) <= LIMIT            # the applied torque: saturated, never above
+    # the written scenario is the tuned one, and a plain simulate of it reproduces the tuner's run
+    tuned = read_scenario(out / "tuned.toml")
+    assert tuned.torque_limit == (LIMIT, LIMIT)
+    sim_out = tmp_path / "sim"
+    assert main(["simulate", "--scenario", str(out / "tuned.toml"), "--out", str(sim_out), "--cache",
+                 str(cache_dir), "--no-figures", "--quiet"]) == EXIT_OK
+    metrics = json.loads((sim_out / "metrics.json").read_text())
+    actual = next(s for s in record["scores"] if s["plant"] == "actual")
+    # runtime gains and baked ones agree to rounding (constants folded differently)
+    np.testing.assert_allclose(metrics["tail_max_abs_e"], actual["tail_max_abs_e"], rtol=1e-6)
+    assert "Gain conditions" in (out / "tune.md").read_text()
+
+
+def test_tune_needs_a_scenario(tmp_path, capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["tune", "--out", str(tmp_path / "o")])
+    assert info.value.code == EXIT_BAD_INPUT
+    assert "--scenario" in capsys.readouterr().err
