@@ -11,6 +11,7 @@ from typing import Callable
 import numpy as np
 
 from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant
+from verification.certify import CERTIFY_TIME_CAP, CertifiedStudy, certify_study
 from verification.checks import CheckResult
 from verification.conditions import ConditionResult, InertiaExtremes, evaluate_conditions, inertia_extremes
 from verification.feasibility import (DesignResult, FeasibilityResult, design_gains, find_conflicts,
@@ -88,6 +89,7 @@ class VerifyReport:
     linear: list[LinearisedPoint] = field(default_factory=list)
     lyapunov: list[LyapunovRun] = field(default_factory=list)        # V3 along the family's runs
     assembled: CheckResult | None = None                              # (80)-(82) over the operating region
+    certified: CertifiedStudy | None = None                           # --certify: proven lambda(M) and margins
 
     @property
     def identities_passed(self) -> bool:
@@ -190,6 +192,8 @@ class _Work:
     gain_sets: dict[str, DnismcoGains]
     cache_dir: Path | None
     with_relaxed: bool
+    certify: bool = False
+    certify_time_cap: float = CERTIFY_TIME_CAP
 
     @property
     def first(self) -> DnismcoGains:
@@ -205,9 +209,12 @@ def _stage_identities(w: _Work, done: dict) -> dict:
 
 def _stage_conditions(w: _Work, done: dict) -> dict:
     ia = inertia_extremes(w.scenario.actual)
-    return {"inertia_actual": ia, "inertia_nominal": inertia_extremes(w.scenario.nominal),
-            "conditions": {name: evaluate_conditions(g, w.scenario.actual, name, extremes=ia)
-                           for name, g in w.gain_sets.items()}}
+    out = {"inertia_actual": ia, "inertia_nominal": inertia_extremes(w.scenario.nominal),
+           "conditions": {name: evaluate_conditions(g, w.scenario.actual, name, extremes=ia)
+                          for name, g in w.gain_sets.items()}}
+    if w.certify:
+        out["certified"] = certify_study(w.gain_sets, w.scenario.actual, time_cap=w.certify_time_cap)
+    return out
 
 
 def _stage_feasibility(w: _Work, done: dict) -> dict:
@@ -257,7 +264,7 @@ class VerifyStage:
 STAGES = (
     VerifyStage(name="identities", text="Lyapunov identities (CasADi Lie derivatives), and on the wrong laws",
                 run=_stage_identities),
-    VerifyStage(name="conditions", text="lambda(M) over all q and the gain conditions", run=_stage_conditions),
+    VerifyStage(name="conditions", text="lambda(M) (searched; certified with --certify) and the gain conditions", run=_stage_conditions),
     VerifyStage(name="feasibility", text="feasibility search (IPOPT), then one search without each condition",
                 run=_stage_feasibility, needs=("conditions",)),
     VerifyStage(name="analysis", text="simulation, linear analysis (python-control), V3 along the runs",
@@ -268,12 +275,16 @@ STAGE_NAMES = tuple(st.name for st in STAGES)
 
 def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams | None = None,
                cache_dir: Path | None = None, with_relaxed: bool = True, reporter: Reporter = SILENT,
-               only: tuple[str, ...] = STAGE_NAMES) -> VerifyReport:
+               only: tuple[str, ...] = STAGE_NAMES, certify: bool = False,
+               certify_time_cap: float = CERTIFY_TIME_CAP) -> VerifyReport:
     """Run the stages ``only`` names (default all, :data:`STAGES`) on ``scenario``'s plants
     (default Section 4): identities, feasibility and the analysis with the first gain set,
     conditions for every set on the actual plant.  A stage that fails (a run that diverges,
     a solver error) ends the study: the report holds every stage finished before it and says
-    which failed and why."""
+    which failed and why.  ``certify`` adds the certified lambda(M) intervals and margins
+    (python-flint; each box search capped at ``certify_time_cap`` seconds) to the conditions stage."""
+    if not certify_time_cap > 0:
+        raise ParameterError(f"--certify-time {certify_time_cap!r}: must be > 0 seconds")
     unknown = [s for s in only if s not in STAGE_NAMES]
     if unknown:
         raise ParameterError(f"--only {', '.join(unknown)}: not a stage; allowed: {', '.join(STAGE_NAMES)}")
@@ -282,7 +293,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
         if g.n != base.n:
             raise ParameterError(f"verify: gain set {name!r} has {g.n} joints, the scenario's plant {base.n}")
     work = _Work(scenario=dataclasses.replace(base, gains=next(iter(gain_sets.values()))), gain_sets=gain_sets,
-                 cache_dir=cache_dir, with_relaxed=with_relaxed)
+                 cache_dir=cache_dir, with_relaxed=with_relaxed, certify=certify, certify_time_cap=certify_time_cap)
     chosen = [st for st in STAGES if st.name in only or any(st.name in o.needs for o in STAGES if o.name in only)]
     progress = Stages(reporter, "verify stages", len(chosen))
     done: dict = {}

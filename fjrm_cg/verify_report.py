@@ -19,9 +19,14 @@ __all__ = ["verify_document", "verify_json", "format_value", "inertia_domain"]
 
 
 def inertia_domain(scenario: ScenarioParams) -> str:
-    """Where lambda(M) was bounded: over all q for a planar chain (its relative angles), over
-    the joint-limit box, by a search, for a URDF arm."""
-    return "over the joint-limit box (searched)" if isinstance(scenario.actual, ArmParams) else "over all q"
+    """Where and how the reported lambda(M) extremes were found: over all q for a planar chain,
+    by the argument for n = 2 (M affine in cos q2) and by a search for n >= 3; over the
+    joint-limit box, by a search, for a URDF arm (``--certify`` adds proven intervals)."""
+    if isinstance(scenario.actual, ArmParams):
+        return "over the joint-limit box (searched)"
+    if scenario.n <= 2:
+        return "over all q (n = 2: M affine in cos q2, extremes at q2 in {0, pi})"
+    return "over all q (searched)"
 
 
 def format_value(v: float | None) -> str:
@@ -97,6 +102,13 @@ def _lyapunov(report: VerifyReport, sc: ScenarioParams) -> list:
     return out
 
 
+def _proof(m) -> str:
+    """A certified margin as the report's proof cell."""
+    if m is None or m.lo is None:
+        return "-" if m is None else m.verdict
+    return f"{m.verdict}: [{format_value(m.lo)}, {format_value(m.hi)}]"
+
+
 def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
     if "conditions" not in report.stages:
         return []
@@ -110,12 +122,24 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
                           f"{report.inertia_nominal.lambda_max:.6g}."),
            Paragraph(text="Conditions as printed; `?` marks a reading the extraction leaves uncertain. "
                           "Margin = lhs - rhs (>= 0 holds, > 0 for strict conditions).")]
+    cert = report.certified
+    if cert is not None:
+        ci = cert.inertia
+        out.append(Paragraph(text=f"**Certified** (`--certify`, python-flint arb balls, {cert.seconds:.3g} s, each box "
+                                  f"search capped at {cert.time_cap:g} s): lambda_min(M) in [{ci.lambda_min.lo:.9g}, "
+                                  f"{ci.lambda_min.hi:.9g}] (relative width {ci.lambda_min.rel_width:.2g}; "
+                                  f"{ci.lambda_min.method}), lambda_max(M) in [{ci.lambda_max.lo:.9g}, "
+                                  f"{ci.lambda_max.hi:.9g}] (relative width {ci.lambda_max.rel_width:.2g}; "
+                                  f"{ci.lambda_max.method}) {ci.domain}. The proof column gives each margin as a "
+                                  "proven interval: it covers the expression graph with its double constants "
+                                  "(docs/verification.md \"Certified bounds\")."))
     for name, rows in report.conditions.items():
         copies: dict[str, list] = {}
         for r in rows:
             if r.duplicate_of is not None:
                 copies.setdefault(r.duplicate_of, []).append(r)
         cells = []
+        proofs = {m.key: m for m in cert.margins.get(name, [])} if cert is not None else {}
         for r in rows:
             if r.duplicate_of is not None:
                 continue        # the same inequality as an earlier row: reported once, there
@@ -124,10 +148,10 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
             key = r.key + (f" = {' = '.join(c.key for c in same)}" if same else "")
             cells.append((f"{key}{' ?' if r.uncertain else ''}", ", ".join([r.after] + [c.after for c in same]),
                           r.printed, format_value(r.lhs), format_value(r.rhs), format_value(r.margin), r.entry or "-",
-                          ", ".join(r.extremes) or "-", verdict))
+                          ", ".join(r.extremes) or "-", verdict) + ((_proof(proofs.get(r.key)),) if proofs else ()))
         out += [Heading(text=name, level=3),
-                table(("#", "after", "condition", "lhs", "rhs", "margin", "hardest joint", "lambda(M) used", "verdict"),
-                      cells)]
+                table(("#", "after", "condition", "lhs", "rhs", "margin", "hardest joint", "lambda(M) used", "verdict")
+                      + (("proof (certified margin)",) if proofs else ()), cells)]
     out += [Paragraph(text="Uncertain readings:"),
             Bullets(items=tuple(f"{c.key}: {c.uncertain}" for c in CONDITIONS if c.uncertain))]
     if report.readings:
@@ -236,4 +260,5 @@ def verify_json(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figure
                      "feasibility": report.feasibility, "conflicts": report.conflicts, "relaxed": report.relaxed,
                      "iss": report.iss, "filters": report.filters, "linear": report.linear, "figures": figures,
                      "printed_forms": report.printed_forms, "assembled": report.assembled,
-                     "readings": report.readings, "lyapunov": lyapunov, "gain_sets": gain_sets})
+                     "readings": report.readings, "lyapunov": lyapunov, "gain_sets": gain_sets,
+                     "certified": report.certified.as_dict() if report.certified is not None else None})

@@ -413,7 +413,7 @@ def certify_inertia(plant: PlantParams | ArmParams, *, time_cap: float = CERTIFY
     found = lambda_min_search(closed_form_mass_matrix(n), _plant_vectors(plant), lo, hi, rel_width=rel_width,
                               time_cap=time_cap, floor=floor, stop=stop_min,
                               candidates=[list(c) for c in itertools.product((0.0, math.pi), repeat=n - 1)],
-                              what=f" over the relative angles q2..q{n} (q2 in [0, pi] by symmetry), closed form")
+                              what=f" over the relative angle{'s q2..q' + str(n) if n > 2 else ' q2'} (q2 in [0, pi] by symmetry), closed form")
     method = found.method + f"; the Schur floor {floor:.6g} below" + (" (it sets the lower end)"
                                                                          if found.lo <= floor else "")
     lmin = CertifiedInterval(lo=max(found.lo, floor), hi=found.hi, method=method, boxes=found.boxes,

@@ -8,7 +8,9 @@ import sys
 from pathlib import Path
 
 from symbolic import ParameterError, paper_gain_sets
+from verification.certify import CERTIFY_TIME_CAP
 from verification.conditions import CONDITIONS
+from verification.interval import FlintMissing, require_flint
 
 from ..outputs import write_json_atomic, write_text_atomic
 from ..render_html import to_html
@@ -20,7 +22,7 @@ from ..verify_plots import verify_plots
 from ..verify_report import inertia_domain, verify_document, verify_json
 from .context import Context, add_scenario_options, load_scenario
 from .parser import add_out
-from .status import EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED
+from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED
 
 
 
@@ -37,6 +39,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "margin of the evaluable conditions, then simulate them (docs/verification.md)")
     p.add_argument("--drop", action="append", default=[], metavar="KEY",
                    help="with --design: leave condition KEY out (repeatable), e.g. --drop 71.1")
+    p.add_argument("--certify", action="store_true",
+                   help="also prove lambda(M) intervals and every condition's margin in ball arithmetic "
+                        "(python-flint, the certify extra; docs/verification.md \"Certified bounds\")")
+    p.add_argument("--certify-time", type=float, default=CERTIFY_TIME_CAP, metavar="SECONDS",
+                   help=f"with --certify: the time cap of each box search (> 0; default {CERTIFY_TIME_CAP:g} s)")
     p.add_argument("--only", default=None, metavar="STAGES",
                    help=f"run only these stages, a comma list of {', '.join(STAGE_NAMES)} (a stage another needs "
                         "runs too); e.g. --only conditions gives the condition table in seconds")
@@ -47,6 +54,14 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         return _design(args, ctx)
     if args.drop:
         raise ParameterError("--drop: only with --design")
+    if args.certify:
+        if not args.certify_time > 0:
+            raise ParameterError(f"--certify-time {args.certify_time!r}: must be > 0 seconds")
+        try:
+            require_flint()
+        except FlintMissing as exc:
+            print(f"fjrm-cg: error: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     only = STAGE_NAMES if args.only is None else tuple(v.strip() for v in args.only.split(",") if v.strip())
     scenario = load_scenario(args) if args.scenario is not None else None
     n = scenario.n if scenario is not None else 2
@@ -56,7 +71,8 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         gain_sets = {f"{scenario.name} ({args.scenario.name})": scenario.gains}
     else:
         gain_sets = {s.label: s.gains for s in paper_gain_sets()}
-    report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache, reporter=ctx.reporter, only=only)
+    report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache, reporter=ctx.reporter, only=only,
+                        certify=args.certify, certify_time_cap=args.certify_time)
     figures = verify_plots(report, next(iter(gain_sets.values())), ctx.out)
     names = [p.name for p in figures]
     doc = verify_document(report, gain_sets, names)
@@ -85,7 +101,14 @@ def _print_report(report: VerifyReport) -> None:
     if ia is not None:
         print(f"lambda(M) {inertia_domain(report.scenario)}, actual plant: min {ia.lambda_min:.6g}, max "
               f"{ia.lambda_max:.6g} kg m^2 ({ia.method})")
+    cert = report.certified
+    if cert is not None:
+        ci = cert.inertia
+        for label, c in (("min", ci.lambda_min), ("max", ci.lambda_max)):
+            print(f"lambda_{label}(M) {ci.domain}: [{c.lo:.9g}, {c.hi:.9g}] kg m^2, relative width {c.rel_width:.2g}"
+                  f" ({c.method})")
     for name, rows in report.conditions.items():
+        proofs = {m.key: m for m in cert.margins.get(name, [])} if cert is not None else {}
         distinct = [r for r in rows if r.duplicate_of is None]     # the same inequality counted once
         bad = [r.key for r in distinct if r.passed is False]
         print(f"conditions, {name}: {len(distinct)} distinct ({len(rows) - len(distinct)} repeat an earlier one): "
@@ -100,8 +123,16 @@ def _print_report(report: VerifyReport) -> None:
                 print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} the same inequality as {r.duplicate_of}")
                 continue
             where = f", joint {r.entry}" if r.entry else ""
-            used = f", uses {' and '.join(r.extremes)}" if r.extremes else ""
-            print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} margin {r.margin:.4g}{where}{used}")
+            used = f", uses {' and '.join(r.extremes)} ({'certified' if proofs else 'searched'})" if r.extremes else ""
+            m = proofs.get(r.key)
+            proof = f"; {m.verdict}, margin in [{m.lo:.6g}, {m.hi:.6g}]" if m is not None and m.lo is not None else ""
+            print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} margin {r.margin:.4g}{where}{used}{proof}")
+        if proofs:
+            kept = [proofs[r.key] for r in distinct if r.key in proofs]
+            undecided = [m.key for m in kept if m.verdict == "undecided"]
+            print(f"  certified, of the {len(distinct)} distinct: {sum(m.verdict == 'proven holds' for m in kept)} proven "
+                  f"to hold, {sum(m.verdict == 'proven violated' for m in kept)} proven violated, "
+                  f"{len(undecided)} undecided ({', '.join(undecided) or 'none'})")
     if report.feasibility is not None:
         print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
 
