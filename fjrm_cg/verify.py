@@ -21,6 +21,7 @@ from verification.linear import (FilterAnalysis, IssAnalysis, LinearisedPoint, f
                                  linearised_closed_loop)
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
 from verification.lyapunov_chain import check_do_energy, check_filter_errors, check_nn_update, sigma_modification_forms
+from verification.lyapunov_steps import chain_step_checks, check_do_steps
 from verification.readings import ReadingSensitivity, reading_sensitivity
 
 from .controllers import build_controller
@@ -40,6 +41,9 @@ MUTATIONS = MappingProxyType({
     "G_NN dropped from the DO (47)": LawMutation(drop_do_gnn=True),
     "NN learning signals of (41)-(42) with the wrong sign": LawMutation(nn_drive_scale=-1.0),
     "FOF1 (33) with 2 zeta1": LawMutation(zeta1_scale=2.0),
+    "C_NN transposed in (49) and the DO (45)": LawMutation(transpose_C_NN=True),
+    "NN learning signals of (41)-(42) at half strength": LawMutation(nn_drive_scale=0.5),
+    "FOF1 (33) with zeta1 1% too large": LawMutation(zeta1_scale=1.01),
 })
 
 #: Times along the Section 4 trajectory at which the closed loop is linearised [s].
@@ -105,7 +109,8 @@ def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference, mutation=mutation)
     return [check_dV1(scenario, c), check_ideal_law(scenario, mutation=mutation),
             check_do_error(scenario, c), check_full_law(scenario, c),
-            check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c)]
+            check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c),
+            *chain_step_checks(scenario, c)]
 
 
 def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
@@ -113,6 +118,7 @@ def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference)
     out = sigma_modification_forms()
     out.append(check_do_energy(scenario, c, printed_sign=True))
+    out += check_do_steps(scenario, c, printed_sign=True)
     if len(set(scenario.gains.Ko)) == 1:     # (77) needs Ko M_no = M_no Ko: show it with unequal Ko
         ko = scenario.gains.Ko[0]
         g = dataclasses.replace(scenario.gains, Ko=tuple(ko * (0.8 + 0.4 * i / max(scenario.n - 1, 1))

@@ -3,6 +3,7 @@ assembled over the runtime parameters for any variant of the family."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
@@ -34,6 +35,7 @@ class LawMutation:
     drop_do_gnn: bool = False         # leaves G_NN out of the DO (47)
     nn_drive_scale: float = 1.0       # scales the learning signals of (41)-(42) (-1: the wrong sign)
     zeta1_scale: float = 1.0          # FOF1 (33) with zeta1 scaled (2: the filter twice as slow)
+    transpose_C_NN: bool = False      # C_NN (38) transposed where (49) and the DO (45)-(47) use it
 
     @property
     def is_identity(self) -> bool:
@@ -77,6 +79,10 @@ def dnismco_laws(g, nominal, reference: ReferenceParams,
     r = B.nn_auxiliary_r(de, e, g.Lambda)                           # (43)
     dqr = B.nn_reference_velocity(dqd, e, g.Lambda)                 # (44)
     nn = v.approximator.terms(x, g, q, dq, dqd, e, k2_law, r, dqr)  # (38)-(42)
+    if mu.transpose_C_NN:   # a deliberately wrong assembly: C_NN^T in (49) and in the DO's (45)
+        C_T = nn.C_NN.T
+        nn = dataclasses.replace(nn, C_NN=C_T, model_term=ca.mtimes(C_T, dqd - g.k1 * e - k2_law * x["int_e"]) + nn.G_NN,
+                                 model_accel=ca.mtimes(C_T, dq) + nn.G_NN)
 
     nominal_accel = ca.solve(M_no, K * (qm - q) - nn.model_accel)   # (45)
     if mu.drop_do_gnn:      # a deliberately wrong observer: the G_NN term left out of (47)

@@ -309,7 +309,7 @@ def lambda_min_search(M: ca.Function, params: Sequence[Sequence[float]], lo: Seq
             heapq.heappush(heap, (L, tuple(nlo), tuple(nhi)))
     lowest = max(heap[0][0], floor)
     return CertifiedInterval(lo=min(lowest, best_upper), hi=best_upper,
-                             method=f"Taylor box search{what}: {boxes} boxes, mean-value form of M on each box, "
+                             method=f"Taylor box search{what}: boxes {boxes}, mean-value form of M on each box, "
                                     "Householder rotation to the centre's eigenvector and a Schur-complement "
                                     f"bound; the centre's Rayleigh quotient above; stopped by {reason}",
                              boxes=boxes, seconds=time.perf_counter() - t0, capped=capped)
