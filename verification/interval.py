@@ -43,7 +43,8 @@ class FlintMissing(RuntimeError):
 
 def require_flint():
     """The ``flint`` module, or :class:`FlintMissing` with the one line that says how to get it."""
-    try:     # optional dependency: the certify extra (pip install 'fjrm-cg[certify]')
+    try:
+        # optional dependency: the certify extra (pip install 'fjrm-cg[certify]')
         import flint
     except ImportError as exc:
         raise FlintMissing("--certify needs python-flint: pip install 'fjrm-cg[certify]' "

@@ -1,0 +1,235 @@
+"""The interval evaluator (verification/interval.py), the certified lambda(M) bounds and margins
+(verification/certify.py, ``verify --certify``), and the chain's steps as printed
+(verification/lyapunov_steps.py) with the C_NN-transposed mutation."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+flint = pytest.importorskip("flint")     # the certify extra
+
+from fjrm_cg.cli import EXIT_BAD_INPUT, main
+from fjrm_cg.verify import MUTATIONS
+from symbolic import ScenarioParams, build_dnismco, build_plant
+from verification.certify import (certify_conditions, certify_inertia, closed_form_mass_matrix, lower_float,
+                                  perron_lambda_max, schur_floor, upper_float)
+from verification.conditions import evaluate_conditions, inertia_extremes
+from verification.interval import (IntervalError, centred_form, compile_sx, evaluate, evaluate_dual,
+                                   interval_ball)
+from verification.lyapunov_steps import chain_step_checks
+
+#: Random boxes for the containment tests (the issue asks 30) and points sampled in each.
+BOXES, POINTS = 30, 40
+#: Analytic lemmas checked at random states: rounding only (entries of order 10).
+LEMMA_TOL = 1e-12
+#: A sample is CasADi's double evaluation, which rounds (a few ulp over the graph): it is
+#: "inside" a ball when within this relative distance of it.
+FLOAT_TOL = 1e-13
+
+
+def _test_function():
+    """A function with most of the operations the evaluator knows (no branch)."""
+    x = ca.SX.sym("x", 3)
+    out = ca.vertcat(ca.sin(x[0]) * x[1] + ca.exp(x[2]) / 3, ca.cos(x[0] + x[1]) ** 2 - ca.sqrt(1 + x[2] ** 2),
+                     ca.log(2 + x[0] * x[1]) * ca.tanh(x[2]), x[0] ** 3 - x[1] / (2 + x[2]), ca.atan(x[1] * x[2]))
+    return ca.Function("f", [x], [out]), x, out
+
+
+def _boxes(rng, dim, scale=1.0):
+    for _ in range(BOXES):
+        c = rng.uniform(-1, 1, dim)
+        w = scale * rng.uniform(1e-3, 0.5, dim)
+        yield c - w, c + w
+
+
+def _inside(ball, value) -> bool:
+    v = float(value)
+    return bool(ball.overlaps(flint.arb(v, FLOAT_TOL * max(abs(v), 1e-300))))
+
+
+def test_values_contain_samples_in_random_boxes():
+    f, _, _ = _test_function()
+    comp = compile_sx(f)
+    rng = np.random.default_rng(25)
+    for lo, hi in _boxes(rng, 3):
+        balls = evaluate(comp, [[interval_ball(a, b) for a, b in zip(lo, hi)]])[0]
+        for _ in range(POINTS):
+            v = np.asarray(f(rng.uniform(lo, hi))).ravel()
+            assert all(_inside(b, x) for b, x in zip(balls, v)), (lo, hi)
+
+
+def test_toolkit_inertia_contains_samples_in_random_boxes():
+    p = ScenarioParams.section4(links=3).actual
+    M = build_plant(p).M
+    rng = np.random.default_rng(26)
+    for lo, hi in _boxes(rng, 3, scale=2.0):
+        balls = evaluate(M, [[interval_ball(a, b) for a, b in zip(lo, hi)]])[0]
+        for _ in range(10):
+            v = np.asarray(M(rng.uniform(lo, hi))).ravel(order="F")
+            assert all(_inside(b, x) for b, x in zip(balls, v))
+
+
+def test_gradients_match_casadi_jacobian_and_contain_it_over_boxes():
+    f, x, out = _test_function()
+    J = ca.Function("J", [x], [ca.jacobian(out, x)])
+    rng = np.random.default_rng(27)
+    for lo, hi in _boxes(rng, 3):
+        c = 0.5 * (lo + hi)
+        _, g = evaluate_dual(f, [[flint.arb(float(v)) for v in c]], [(0, k) for k in range(3)])
+        Jc = np.asarray(J(c))
+        for i in range(5):
+            for k in range(3):
+                assert _inside(g[0][i][k], Jc[i, k]) and float(g[0][i][k].rad()) < 1e-12
+        _, gb = evaluate_dual(f, [[interval_ball(a, b) for a, b in zip(lo, hi)]], [(0, k) for k in range(3)])
+        for _ in range(10):
+            Jp = np.asarray(J(rng.uniform(lo, hi)))
+            assert all(_inside(gb[0][i][k], Jp[i, k]) for i in range(5) for k in range(3))
+
+
+def test_unknown_operation_is_refused():
+    x = ca.SX.sym("x")
+    with pytest.raises(IntervalError, match="OP_FLOOR"):
+        compile_sx(ca.Function("g", [x], [ca.floor(x) + x]))
+    with pytest.raises(IntervalError, match="SX Functions only"):
+        compile_sx(ca.Function("m", [ca.MX.sym("y")], [ca.MX.sym("y") * 0 + 1]))
+
+
+def test_a_branch_that_may_switch_poisons_the_derivative():
+    x = ca.SX.sym("x")
+    f = ca.Function("b", [x], [ca.vertcat(ca.if_else(x > 0, x ** 2, -x), ca.fabs(x), x * 3)])
+    vals, g = evaluate_dual(f, [[interval_ball(-0.1, 0.2)]], [(0, 0)])
+    assert g[0][0][0].is_nan() and g[0][1][0].is_nan() and not g[0][2][0].is_nan()
+    assert vals[0][0].contains(flint.arb(0.1)) and vals[0][0].contains(flint.arb(0.04))
+    _, g = evaluate_dual(f, [[interval_ball(0.1, 0.2)]], [(0, 0)])    # decided: a derivative
+    assert g[0][0][0].contains(flint.arb(0.3)) and not g[0][1][0].is_nan()
+
+
+def test_a_dropped_remainder_is_caught_by_the_containment_test():
+    """The mean-value form with the gradient over the box encloses; with the gradient at the
+    centre (the Taylor remainder dropped) a sample falls outside in some box."""
+    f, _, _ = _test_function()
+    rng = np.random.default_rng(28)
+    escaped = 0
+    for lo, hi in _boxes(rng, 3):
+        good = centred_form(f, lo, hi)
+        bad = centred_form(f, lo, hi, point_gradient=True)
+        for _ in range(POINTS):
+            v = np.asarray(f(rng.uniform(lo, hi))).ravel()
+            assert all(_inside(b, x) for b, x in zip(good, v))
+            escaped += not all(_inside(b, x) for b, x in zip(bad, v))
+    assert escaped > 0
+
+
+def test_float_ends_bound_the_ball():
+    b = flint.arb(1) / 3
+    lo, hi = lower_float(b), upper_float(b)
+    assert flint.arb(lo) <= b <= flint.arb(hi) and hi - lo < 1e-15
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_closed_form_is_the_toolkit_mass_matrix_and_depends_on_relative_angles(n):
+    """The hand lemmas' premises: the closed form equals the toolkit's M, M does not depend on
+    q1 and is even in the relative angles, and its entries are nonnegative at q = 0 and bound
+    |M(q)| there (Perron)."""
+    p = ScenarioParams.section4(links=n).actual if n <= 3 else ScenarioParams.section4(links=2).actual
+    if n == 4:
+        from symbolic import PlantParams
+        p = PlantParams(lengths=(1.0, 0.8, 0.6, 0.5), masses=(0.6, 1.8, 1.2, 0.96), link_inertias=(6.0,) * 4,
+                        stiffness=(400.0,) * 4, motor_inertias=(1.0,) * 4)
+    M = build_plant(p).M
+    cf = closed_form_mass_matrix(n)
+    args = (list(p.lengths), list(p.masses), list(p.link_inertias))
+    rng = np.random.default_rng(29)
+    M0 = np.asarray(cf(np.zeros(n - 1), *args))
+    assert np.all(M0 >= 0)
+    for _ in range(100):
+        q = rng.uniform(-np.pi, np.pi, n)
+        Mq = np.asarray(M(q))
+        np.testing.assert_allclose(Mq, np.asarray(cf(q[1:], *args)), atol=LEMMA_TOL * np.abs(M0).max())
+        np.testing.assert_allclose(Mq, np.asarray(M(np.concatenate([[0.0], q[1:]]))), atol=LEMMA_TOL * M0.max())
+        np.testing.assert_allclose(Mq, np.asarray(M(np.concatenate([[q[0]], -q[1:]]))), atol=LEMMA_TOL * M0.max())
+        assert np.all(np.abs(Mq) <= M0 + LEMMA_TOL * M0.max())
+        assert np.linalg.eigvalsh(Mq)[0] >= schur_floor(p) - LEMMA_TOL * M0.max() if _ < 3 else True
+
+
+@pytest.mark.parametrize("n", [2, 3])
+def test_certified_intervals_contain_the_search_and_are_narrow(n):
+    p = ScenarioParams.section4(links=n).actual
+    ci = certify_inertia(p, time_cap=60.0)
+    ext = inertia_extremes(p)
+    assert ci.lambda_min.lo <= ext.lambda_min <= ci.lambda_min.hi
+    assert ci.lambda_max.lo <= ext.lambda_max <= ci.lambda_max.hi
+    assert ci.lambda_min.rel_width <= 1e-3 and ci.lambda_max.rel_width <= 1e-12
+    assert not ci.lambda_min.capped
+    # no sampled q goes below the certified floor or above the certified ceiling
+    M = build_plant(p).M
+    rng = np.random.default_rng(30)
+    for _ in range(200):
+        w = np.linalg.eigvalsh(np.asarray(M(rng.uniform(-np.pi, np.pi, n))))
+        assert w[0] >= ci.lambda_min.lo and w[-1] <= ci.lambda_max.hi
+    assert perron_lambda_max(p).lo <= ext.lambda_max
+
+
+def test_certified_margins_agree_with_the_float_verdicts(section4):
+    ci = certify_inertia(section4.actual)
+    rows = {r.key: r for r in evaluate_conditions(section4.gains, section4.actual, "s4")}
+    for m in certify_conditions(section4.gains, section4.actual, "s4", ci):
+        r = rows[m.key]
+        if r.passed is None:
+            assert m.verdict == "not evaluable"
+            continue
+        assert m.verdict == ("proven holds" if r.passed else "proven violated"), m
+        assert m.lo <= r.margin <= m.hi or np.isclose(r.margin, m.lo, rtol=1e-9)
+
+
+def test_certify_needs_flint_in_one_line(monkeypatch, tmp_path, capsys):
+    import builtins
+    real = builtins.__import__
+
+    def no_flint(name, *a, **k):
+        if name == "flint" or name.startswith("flint."):
+            raise ImportError("no flint")
+        return real(name, *a, **k)
+    monkeypatch.setattr(builtins, "__import__", no_flint)
+    assert main(["verify", "--certify", "--only", "conditions", "--out", str(tmp_path / "v")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "python-flint" in err[0]
+
+
+def test_certify_time_must_be_positive(tmp_path, capsys):
+    assert main(["verify", "--certify", "--certify-time", "0", "--only", "conditions",
+                 "--out", str(tmp_path / "v")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--certify-time" in err[0] and "> 0" in err[0]
+
+
+# ---- the chain's steps as printed ------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def steps_dnismco():
+    sc = ScenarioParams.section4()
+    return chain_step_checks(sc, build_dnismco(sc.nominal, sc.gains, sc.reference), samples=40)
+
+
+@pytest.fixture(scope="module")
+def steps_transposed():
+    sc = ScenarioParams.section4()
+    c = build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=MUTATIONS["C_NN transposed in (49) and the DO (45)"])
+    return chain_step_checks(sc, c, samples=40)
+
+
+def test_chain_steps_hold_for_dnismco(steps_dnismco):
+    assert len(steps_dnismco) == 9
+    for r in steps_dnismco:
+        assert r.passed and r.residual < 1e-12, r
+
+
+def test_c_nn_transposed_fails_the_chain_steps(steps_transposed):
+    """The C_NN-transposed law passes every identity of verification/lyapunov*.py but fails (69),
+    (70), (64), (77) and (78) written with the paper's tau_D; (68) and the filter steps cannot see
+    it (they hold for any C_NN)."""
+    failed = {r.name.split(" as printed")[0].split(" of (78)")[0]: r for r in steps_transposed if not r.passed}
+    assert {"M dr/dt + C r", "dV_NN/dt", "dV2/dt", "d tau^_D/dt", "dV_D/dt"} <= set(failed), list(failed)
+    assert all(r.residual > 100 * r.tolerance for r in failed.values())
