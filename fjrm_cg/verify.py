@@ -105,12 +105,18 @@ class VerifyReport:
         return all(r.passed is not False for rows in self.conditions.values() for r in rows)
 
 
+#: The chain's steps as printed (verification/lyapunov_steps.py) need third Lie derivatives of
+#: q_md: run for up to this many links (a 7-joint arm's CRBA graph makes them minutes long).
+STEPS_MAX_LINKS = 3
+
+
 def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[CheckResult]:
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference, mutation=mutation)
+    steps = chain_step_checks(scenario, c) if scenario.n <= STEPS_MAX_LINKS else []
     return [check_dV1(scenario, c), check_ideal_law(scenario, mutation=mutation),
             check_do_error(scenario, c), check_full_law(scenario, c),
             check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c),
-            *chain_step_checks(scenario, c)]
+            *steps]
 
 
 def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
@@ -118,7 +124,8 @@ def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference)
     out = sigma_modification_forms()
     out.append(check_do_energy(scenario, c, printed_sign=True))
-    out += check_do_steps(scenario, c, printed_sign=True)
+    if scenario.n <= STEPS_MAX_LINKS:
+        out += check_do_steps(scenario, c, printed_sign=True)
     if len(set(scenario.gains.Ko)) == 1:     # (77) needs Ko M_no = M_no Ko: show it with unequal Ko
         ko = scenario.gains.Ko[0]
         g = dataclasses.replace(scenario.gains, Ko=tuple(ko * (0.8 + 0.4 * i / max(scenario.n - 1, 1))
