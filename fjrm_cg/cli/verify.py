@@ -120,7 +120,7 @@ def _print_report(report: VerifyReport) -> None:
                       + (f" ({r.uncertain})" if r.uncertain else " (a quantity in it has no value in the paper)"))
                 continue
             if r.duplicate_of is not None:
-                print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} the same inequality as {r.duplicate_of}")
+                print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} the same inequality as {r.duplicate_of} (equal at sampled points)")
                 continue
             where = f", joint {r.entry}" if r.entry else ""
             used = f", uses {' and '.join(r.extremes)} ({'certified' if proofs else 'searched'})" if r.extremes else ""
