@@ -11,6 +11,7 @@ from typing import Callable
 import numpy as np
 
 from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant
+from verification.certify import CERTIFY_TIME_CAP, CertifiedStudy, certify_study
 from verification.checks import CheckResult
 from verification.conditions import ConditionResult, InertiaExtremes, evaluate_conditions, inertia_extremes
 from verification.feasibility import (DesignResult, FeasibilityResult, design_gains, find_conflicts,
@@ -20,6 +21,7 @@ from verification.linear import (FilterAnalysis, IssAnalysis, LinearisedPoint, f
                                  linearised_closed_loop)
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
 from verification.lyapunov_chain import check_do_energy, check_filter_errors, check_nn_update, sigma_modification_forms
+from verification.lyapunov_steps import chain_step_checks, check_do_steps
 from verification.readings import ReadingSensitivity, reading_sensitivity
 
 from .controllers import build_controller
@@ -39,6 +41,9 @@ MUTATIONS = MappingProxyType({
     "G_NN dropped from the DO (47)": LawMutation(drop_do_gnn=True),
     "NN learning signals of (41)-(42) with the wrong sign": LawMutation(nn_drive_scale=-1.0),
     "FOF1 (33) with 2 zeta1": LawMutation(zeta1_scale=2.0),
+    "C_NN transposed in (49) and the DO (45)": LawMutation(transpose_C_NN=True),
+    "NN learning signals of (41)-(42) at half strength": LawMutation(nn_drive_scale=0.5),
+    "FOF1 (33) with zeta1 1% too large": LawMutation(zeta1_scale=1.01),
 })
 
 #: Times along the Section 4 trajectory at which the closed loop is linearised [s].
@@ -88,6 +93,7 @@ class VerifyReport:
     linear: list[LinearisedPoint] = field(default_factory=list)
     lyapunov: list[LyapunovRun] = field(default_factory=list)        # V3 along the family's runs
     assembled: CheckResult | None = None                              # (80)-(82) over the operating region
+    certified: CertifiedStudy | None = None                           # --certify: proven lambda(M) and margins
 
     @property
     def identities_passed(self) -> bool:
@@ -99,11 +105,18 @@ class VerifyReport:
         return all(r.passed is not False for rows in self.conditions.values() for r in rows)
 
 
+#: The chain's steps as printed (verification/lyapunov_steps.py) need third Lie derivatives of
+#: q_md: run for up to this many links (a 7-joint arm's CRBA graph makes them minutes long).
+STEPS_MAX_LINKS = 3
+
+
 def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[CheckResult]:
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference, mutation=mutation)
+    steps = chain_step_checks(scenario, c) if scenario.n <= STEPS_MAX_LINKS else []
     return [check_dV1(scenario, c), check_ideal_law(scenario, mutation=mutation),
             check_do_error(scenario, c), check_full_law(scenario, c),
-            check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c)]
+            check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c),
+            *steps]
 
 
 def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
@@ -111,6 +124,8 @@ def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference)
     out = sigma_modification_forms()
     out.append(check_do_energy(scenario, c, printed_sign=True))
+    if scenario.n <= STEPS_MAX_LINKS:
+        out += check_do_steps(scenario, c, printed_sign=True)
     if len(set(scenario.gains.Ko)) == 1:     # (77) needs Ko M_no = M_no Ko: show it with unequal Ko
         ko = scenario.gains.Ko[0]
         g = dataclasses.replace(scenario.gains, Ko=tuple(ko * (0.8 + 0.4 * i / max(scenario.n - 1, 1))
@@ -190,6 +205,8 @@ class _Work:
     gain_sets: dict[str, DnismcoGains]
     cache_dir: Path | None
     with_relaxed: bool
+    certify: bool = False
+    certify_time_cap: float = CERTIFY_TIME_CAP
 
     @property
     def first(self) -> DnismcoGains:
@@ -205,9 +222,12 @@ def _stage_identities(w: _Work, done: dict) -> dict:
 
 def _stage_conditions(w: _Work, done: dict) -> dict:
     ia = inertia_extremes(w.scenario.actual)
-    return {"inertia_actual": ia, "inertia_nominal": inertia_extremes(w.scenario.nominal),
-            "conditions": {name: evaluate_conditions(g, w.scenario.actual, name, extremes=ia)
-                           for name, g in w.gain_sets.items()}}
+    out = {"inertia_actual": ia, "inertia_nominal": inertia_extremes(w.scenario.nominal),
+           "conditions": {name: evaluate_conditions(g, w.scenario.actual, name, extremes=ia)
+                          for name, g in w.gain_sets.items()}}
+    if w.certify:
+        out["certified"] = certify_study(w.gain_sets, w.scenario.actual, time_cap=w.certify_time_cap)
+    return out
 
 
 def _stage_feasibility(w: _Work, done: dict) -> dict:
@@ -257,7 +277,7 @@ class VerifyStage:
 STAGES = (
     VerifyStage(name="identities", text="Lyapunov identities (CasADi Lie derivatives), and on the wrong laws",
                 run=_stage_identities),
-    VerifyStage(name="conditions", text="lambda(M) over all q and the gain conditions", run=_stage_conditions),
+    VerifyStage(name="conditions", text="lambda(M) (searched; certified with --certify) and the gain conditions", run=_stage_conditions),
     VerifyStage(name="feasibility", text="feasibility search (IPOPT), then one search without each condition",
                 run=_stage_feasibility, needs=("conditions",)),
     VerifyStage(name="analysis", text="simulation, linear analysis (python-control), V3 along the runs",
@@ -268,12 +288,16 @@ STAGE_NAMES = tuple(st.name for st in STAGES)
 
 def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams | None = None,
                cache_dir: Path | None = None, with_relaxed: bool = True, reporter: Reporter = SILENT,
-               only: tuple[str, ...] = STAGE_NAMES) -> VerifyReport:
+               only: tuple[str, ...] = STAGE_NAMES, certify: bool = False,
+               certify_time_cap: float = CERTIFY_TIME_CAP) -> VerifyReport:
     """Run the stages ``only`` names (default all, :data:`STAGES`) on ``scenario``'s plants
     (default Section 4): identities, feasibility and the analysis with the first gain set,
     conditions for every set on the actual plant.  A stage that fails (a run that diverges,
     a solver error) ends the study: the report holds every stage finished before it and says
-    which failed and why."""
+    which failed and why.  ``certify`` adds the certified lambda(M) intervals and margins
+    (python-flint; each box search capped at ``certify_time_cap`` seconds) to the conditions stage."""
+    if not certify_time_cap > 0:
+        raise ParameterError(f"--certify-time {certify_time_cap!r}: must be > 0 seconds")
     unknown = [s for s in only if s not in STAGE_NAMES]
     if unknown:
         raise ParameterError(f"--only {', '.join(unknown)}: not a stage; allowed: {', '.join(STAGE_NAMES)}")
@@ -282,7 +306,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
         if g.n != base.n:
             raise ParameterError(f"verify: gain set {name!r} has {g.n} joints, the scenario's plant {base.n}")
     work = _Work(scenario=dataclasses.replace(base, gains=next(iter(gain_sets.values()))), gain_sets=gain_sets,
-                 cache_dir=cache_dir, with_relaxed=with_relaxed)
+                 cache_dir=cache_dir, with_relaxed=with_relaxed, certify=certify, certify_time_cap=certify_time_cap)
     chosen = [st for st in STAGES if st.name in only or any(st.name in o.needs for o in STAGES if o.name in only)]
     progress = Stages(reporter, "verify stages", len(chosen))
     done: dict = {}
