@@ -88,7 +88,8 @@ def stack_bytes(spec: ModuleSpec) -> int:
 
     npg = spec.param_check.numel_out(0)
     prep = size * max(spec.nprep, 1)
-    step_prepared = work + size * (spec.ny + 2 * spec.state.size + spec.output.size + spec.guard.size) + 64 \
+    step_prepared = work + size * (spec.ny + 2 * spec.state.size + spec.output.size + spec.guard.size
+                                   + (1 if spec.limited else 0)) + 64 \
         + kernel(stepp_k)
     check = work + size * max(npg, 1) + 64 + kernel(pcheck_k)
     init = work + size * (spec.ny + spec.state.size) + 64 + max(kernel(init_k), 0 if spec.baked else check)

@@ -76,9 +76,15 @@ def source_text(spec: ModuleSpec) -> str:
         return fragment("module_step_checks.c.in", PX=P, xi=xi, u=u, null_meas=null_meas, finite_meas=finite_meas,
                         extra_null=extra_null, extra_finite=extra_finite)
 
+    # a limited step's fourth kernel output counts the entries a limit changed: the LIMITED flag
+    lim = {"lim_decl": f"  {R} lim[1];\n", "lim_res": "  res[3] = lim;\n",
+           "ok": f"lim[0] > {zero} ? {P}_LIMITED : {P}_OK"} if spec.limited else \
+        {"lim_decl": "", "lim_res": "", "ok": f"{P}_OK"}
+
     def step_body(last: str, step_checks: str) -> str:
         return fragment("module_step_body.c.in", PX=P, R=R, xi=xi, u=u, kernel_work=kernel_work, zero=zero,
-                        kernel=kernels[2].name(), last=last, checks=step_checks, copy_meas="\n".join(copy_meas))
+                        kernel=kernels[2].name(), last=last, checks=step_checks, copy_meas="\n".join(copy_meas),
+                        **lim)
 
     nprep1 = max(spec.nprep, 1)
     if spec.baked:

@@ -95,13 +95,19 @@ class CtypesModule:
         """(u, xi_next) of ``<prefix>_step_prepared`` without modifying ``xi``."""
         return self._stepped("step_prepared", xi, lambda xi_next, u: self.step_prepared_raw(t, y, xi_next, prep, u))
 
+    @property
+    def limited_flag(self) -> int:
+        """The status bit a step sets when a limit changed its output (0: the module has none)."""
+        return self.status_codes.get(f"{self.prefix.upper()}_LIMITED", 0)
+
     def _stepped(self, function: str, xi: np.ndarray, call) -> tuple[np.ndarray, np.ndarray]:
         """(u, xi_next) of ``call(xi_next, u)``, a raw step on a copy of ``xi``; raises
-        :class:`StepError` naming ``<prefix>_<function>`` on a non-zero status."""
+        :class:`StepError` naming ``<prefix>_<function>`` on an error status (the LIMITED flag
+        is none: the outputs were written)."""
         xi_next = np.array(xi, dtype=self.dtype, copy=True)
         u = np.zeros(self.nu, dtype=self.dtype)
         status = call(xi_next, u)
-        if status:
+        if status & ~self.limited_flag:
             raise StepError(f"{self.prefix}_{function}", status, self.status_string(status))
         return u, xi_next
 

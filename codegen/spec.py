@@ -14,7 +14,7 @@ from .hoist import split_parametric
 from .pipeline import STRICT_FLAGS
 from .precision import Real, real_type
 
-__all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "MODULE_FLAGS", "c_number", "kernel_names",
+__all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "LIMITED", "LIMITED_CODE", "MODULE_FLAGS", "c_number", "kernel_names",
            "prepared_kernel_names", "c_comment_problem", "c_comment_text", "entry_identifier", "fmi_entry_name",
            "EntryIndex"]
 
@@ -33,6 +33,14 @@ STATUS_CODES = (
     ("ERR_NONFINITE_OUTPUT", 5, "the computed output or next state is not finite; nothing was written"),
     ("ERR_KERNEL", 6, "the generated kernel reported an error; nothing was written"),
 )
+
+
+#: The status flag of a step whose output a limit changed (an output saturated or slew-limited):
+#: a bit above every code, so that ``status & ~LIMITED`` is the code (0: everything was written).
+LIMITED = 16
+#: (suffix, value, meaning) of the flag, in the header of a module whose step has a ``limited`` output.
+LIMITED_CODE = ("LIMITED", LIMITED, "success, and the output was limited (saturated or slew-limited); "
+                                    "everything was written; test status & ~LIMITED for an error")
 
 
 def kernel_names(prefix: str) -> tuple[str, str, str]:
@@ -204,7 +212,9 @@ class ModuleSpec:
         (what ``param_check`` enforces; documented in the header).
     sample_time_param : the parameter block that holds the sample time Ts [s].
     init : ``(t0, y, p) -> xi0``, named ``<prefix>_k_init``.
-    step : ``(t, y, xi, p) -> (u, xi_next, guard)``, named ``<prefix>_k_step``.
+    step : ``(t, y, xi, p) -> (u, xi_next, guard)``, named ``<prefix>_k_step``; with
+        ``limited`` a fourth output (1,): how many entries of u a limit changed, which sets the
+        :data:`LIMITED` flag of the step's status when > 0.
     param_check : ``(p) -> pg``, named ``<prefix>_k_pcheck``; every pg_i must be > 0.
     baked : parameters compiled in as constants (the API then takes no p): the same kernels,
         with the defaults and their prepared block (:attr:`prepared_defaults`) as constant
@@ -239,6 +249,7 @@ class ModuleSpec:
     real: str = "double"
     description: str = ""
     param_check_labels: tuple[str, ...] = ()
+    limited: bool = False
 
     def __post_init__(self) -> None:
         if not self.prefix.isidentifier():
@@ -251,7 +262,7 @@ class ModuleSpec:
         np_in = np_
         checks = [(self.init, (1, ny, np_in), (self.state.size,)),
                   (self.step, (1, ny, self.state.size, np_in),
-                   (self.output.size, self.state.size, self.guard.size)),
+                   (self.output.size, self.state.size, self.guard.size) + ((1,) if self.limited else ())),
                   (self.param_check, (np_in,), None)]
         for f, name in zip((self.init, self.step, self.param_check), kernel_names(self.prefix)):
             if f.name() != name:
@@ -401,8 +412,9 @@ class ModuleSpec:
     def status_codes(self) -> tuple[tuple[str, int, str], ...]:
         """:data:`STATUS_CODES` with this module's meaning of ERR_GUARD (from :attr:`guard_doc`):
         what the header's macros and ``<prefix>_status_string`` say."""
-        return tuple((suffix, value, f"{self.guard_doc}; nothing was written" if suffix == "ERR_GUARD" else meaning)
-                     for suffix, value, meaning in STATUS_CODES)
+        codes = tuple((suffix, value, f"{self.guard_doc}; nothing was written" if suffix == "ERR_GUARD" else meaning)
+                      for suffix, value, meaning in STATUS_CODES)
+        return codes + ((LIMITED_CODE,) if self.limited else ())
 
 
 def c_number(v: float, real: str = "double") -> str:

@@ -21,7 +21,7 @@ from .cross import TARGETS, Target, cross_compile
 from .errors import CodegenError
 from .makefile import makefile_text
 from .pipeline import generate
-from .spec import MODULE_FLAGS, STATUS_CODES, ModuleSpec
+from .spec import MODULE_FLAGS, ModuleSpec
 
 #: The manifest's ``generator``: how a folder is known to hold a module generated here.
 _GENERATOR = "fjrm-cg"
@@ -175,7 +175,7 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
             "entries": {"blocks": {b.name: list(b.entries) for b in (*spec.measurements, spec.state, spec.output,
                                                                      spec.guard, *spec.params) if b.entries},
                         "macros": {m: k for index in spec.entry_indices for k, m in enumerate(index.macros)}},
-            "status_codes": {f"{px.upper()}_{s}": v for s, v, _ in STATUS_CODES},
+            "status_codes": {f"{px.upper()}_{s}": v for s, v, _ in spec.status_codes},
             "kernels": [k.name() for k in kernels],
             "files": files,
         }

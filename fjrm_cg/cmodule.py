@@ -52,8 +52,8 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         raise CodegenError(f"{exc}: there is no C module to generate") from None
     n = controller.n
     px = module_prefix(controller, real)
-    plant_step = rewrap(build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance)),
-                        f"{px}_plant_step")
+    plant_step = rewrap(build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance),
+                                        limit=scenario.torque_limit), f"{px}_plant_step")
     k_init, k_step, k_pcheck = kernel_names(px)
     # Baked or not, the kernels take p: a baked module holds the defaults as constants.
     kernels = (rewrap(par.init_sampled, k_init), rewrap(controller.step_function(), k_step),
@@ -82,7 +82,8 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
                      in zip(par.params.blocks, par.param_docs, par.c_names or ("",) * len(par.params.blocks))),
         param_defaults=par.defaults, param_bounds=par.bounds, sample_time_param="Ts",
         init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real,
-        description=_description(controller, scenario, baked), param_check_labels=par.guard_labels)
+        description=_description(controller, scenario, baked), param_check_labels=par.guard_labels,
+        limited=controller.limited)
 
 
 def _declared_units(scenario: ScenarioParams) -> dict[str, str]:

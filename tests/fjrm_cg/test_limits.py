@@ -1,0 +1,100 @@
+"""Actuator limits through the simulators and the generated C (issue 22 item 1): the plant's
+input saturated, time saturated reported, the sampled step's slew limit, the C step's LIMITED
+status bit (its crosscheck at 0 ulp is tests/fjrm_cg/test_crosscheck.py's on a limited scenario)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from codegen.spec import LIMITED
+from fjrm_cg import Simulator, build_controller
+from fjrm_cg.cmodule import build_controller_module, generate_controller_module
+from fjrm_cg.sampled import SampledDataSimulator, controller_params
+from symbolic import ScenarioParams
+from symbolic.params import ActuatorParams
+
+#: Section 4's first torque is 9161 N m: these limits bind at the start, not in the tail.
+LIMIT = (3000.0, 2500.0)
+#: A slew limit that binds in the first samples [N m/s].
+RATE = (5e6, 5e6)
+#: Relative room for the rounding of the comparisons (min/max themselves are exact).
+ROUNDING = 1e-12
+
+
+def _limited(T: float = 0.5, **act) -> ScenarioParams:
+    return dataclasses.replace(ScenarioParams.section4(T=T), actuators=ActuatorParams(torque_limit=LIMIT, **act))
+
+
+@pytest.mark.parametrize("controller", ["dnismco", "dsc"])
+def test_the_plant_never_gets_more_than_the_limit(controller, cache_dir):
+    sc = _limited()
+    m = Simulator(sc, build_controller(controller, sc), cache_dir=cache_dir).run(
+        stop_at_constraint=False).metrics
+    assert all(t <= L for t, L in zip(m.max_abs_tau, LIMIT))
+    assert all(s > 0 for s in m.saturated_s)
+    if controller == "dnismco":       # DSC has no anti-windup and no limit in its design: it stays there
+        assert m.tail_saturated_s == (0.0, 0.0)
+    free = ScenarioParams.section4(T=0.5)
+    assert Simulator(free, build_controller(controller, free), cache_dir=cache_dir).run(
+        stop_at_constraint=False).metrics.saturated_s is None
+
+
+def test_sampled_step_keeps_to_the_slew_limit(cache_dir):
+    sc = _limited(T=0.05, torque_rate_limit=RATE)
+    c = build_controller("dnismco", sc)
+    trace = SampledDataSimulator(sc, c, sc.Ts, cache_dir=cache_dir).run()
+    rate = np.abs(np.diff(trace.tau, axis=0)).max(axis=0) / (trace.t[1] - trace.t[0])
+    # the recorded rows are 1 ms apart: 10 samples of at most R Ts each
+    assert np.all(rate <= np.array(RATE) * (1 + ROUNDING))
+    assert np.all(np.abs(trace.tau) <= np.array(LIMIT) * (1 + ROUNDING))
+    assert trace.metrics.max_rate_tau_per_s is not None
+
+
+@pytest.fixture(scope="module")
+def limited_module(tmp_path_factory):
+    sc = _limited(torque_rate_limit=RATE)
+    c = build_controller("dnismco", sc)
+    root = tmp_path_factory.mktemp("limited")
+    src = generate_controller_module(c, sc, root / "src")
+    built = build_controller_module(src, root / "build", prefix="fjrm_dnismco")
+    return sc, c, src, built.ctypes()
+
+
+def test_c_step_raises_the_limited_bit_and_saturates(limited_module):
+    sc, c, src, mod = limited_module
+    header = (src / "fjrm_dnismco.h").read_text()
+    assert f"#define FJRM_DNISMCO_LIMITED {LIMITED}" in header
+    assert "FJRM_DNISMCO_P_TAU_MAX" in header and "FJRM_DNISMCO_P_TAU_RATE_MAX" in header
+    p = controller_params(c, sc.Ts)
+    y = np.array(sc.initial.vector)
+    xs = mod.init(0.0, y, p)
+    u = np.zeros(2)
+    status = mod.step_raw(0.0, y, xs.copy(), p, u)
+    assert status == LIMITED, mod.status_string(status)
+    assert "limited" in mod.status_string(status)
+    # from no torque, the first sample may rise by R Ts at most
+    np.testing.assert_array_equal(np.abs(u), np.array(RATE) * sc.Ts)
+    u2, _ = mod.step(0.0, y, xs, p)     # the wrapper takes the flag for a success
+    np.testing.assert_array_equal(u2, u)
+
+
+def test_unlimited_module_has_no_limited_bit(tmp_path):
+    sc = ScenarioParams.section4()
+    src = generate_controller_module(build_controller("dnismco", sc), sc, tmp_path / "src")
+    assert "LIMITED" not in (src / "fjrm_dnismco.h").read_text()
+
+
+@pytest.mark.slow
+def test_limited_module_matches_casadi_at_0_ulp(tmp_path, cache_dir):
+    """The C step saturates and slew-limits as the CasADi step does: pointwise and in the closed
+    loop (C API and the demo).  (The sampled-vs-continuous record is a 10 s run's criterion; the
+    continuous-time run has no slew limit, so on this short, slew-limited start it differs.)"""
+    from fjrm_cg.crosscheck import run_crosscheck
+    sc = _limited(T=0.2, torque_rate_limit=RATE)
+    records = [r for r in run_crosscheck(build_controller("dnismco", sc), sc, work=tmp_path, count=500,
+                                         cache_dir=cache_dir, full_horizon=0.2) if "continuous" not in r.name]
+    assert len(records) == 11 and all(r.passed and r.max_ulp == 0 for r in records), \
+        [r.as_dict() for r in records if not r.passed]
