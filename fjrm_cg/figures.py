@@ -211,6 +211,20 @@ def _ka_bounds(ax, runs: list[StyledRun], spec: FigureSpec) -> None:
         ax.axhline(sign * ka, color="0.35", ls="--", lw=0.8, label="+-ka (output constraint)" if sign > 0 else None)
 
 
+def _torque_limit(ax, runs: list[StyledRun], spec: FigureSpec) -> None:
+    """+-torque_limit of the joint (the actuators' limit the plant's input saturates at), when
+    the scenario has one, and the time the first run spent there."""
+    r0 = runs[0].result
+    limit = r0.scenario.torque_limit
+    if limit is None:
+        return
+    L = limit[spec.joint - 1]
+    at = r0.metrics.saturated_s[spec.joint - 1] if r0.metrics.saturated_s is not None else 0.0
+    for sign in (-1, 1):
+        ax.axhline(sign * L, color="#CC79A7", ls=":", lw=1.0,
+                   label=f"+-torque limit {L:g} N m ({runs[0].label}: {at:.3g} s at it)" if sign > 0 else None)
+
+
 def _inset(ax, runs: list[StyledRun], spec: FigureSpec) -> None:
     """The second half enlarged, its range from the data it shows, axes labelled."""
     T = runs[0].result.metrics.T
@@ -278,6 +292,8 @@ def _errors_or_torque(spec: FigureSpec, runs: list[StyledRun], path: Path) -> Pa
         _draw(ax, group, spec, tail=False, lw=0.9, first_on_top=k > 0)
         if spec.quantity == "position_error":
             _ka_bounds(ax, group, spec)
+        if spec.quantity == "torque":
+            _torque_limit(ax, group, spec)
         if k == 0:
             # the main axes show the run; the t = 0 transient is clipped to the error bound
             # (or the second-largest peak for torques) so the rest of the run stays readable
