@@ -124,6 +124,19 @@ def _reproduce_inline(meta: dict, lines: list[dict]) -> str:
     return f"{span} ({meta['cpu']})"      # an absolute time names its CPU (AMD EPYC vs Intel Xeon: 2.5x apart)
 
 
+def _tune(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "tune")
+    rows = [[f"plant {k + 1}" if k else "actual", ", ".join(f"{v:.3e}" for v in t), f"{tau:.3g}"]
+            for k, (t, tau) in enumerate(zip(r["tails"], r["max_abs_tau"]))]
+    hand = ", ".join(f"{v:.3g}" for v in r["hand_tuned_tail"])
+    return (_table(["plant", "tail max abs e per joint [rad]", "max abs tau [N m]"], rows, ["---", "---:", "---:"])
+            + f"\n\n{r['evaluations']} candidates over {r['plants']} plants; `fjrm-cg tune` "
+              f"{_goal(r['wall_s'], r['target_s'], at_most=True, unit='s')} (the tuner itself {r['tuner_s']:.1f} s); "
+              f"one `simulate` of the same file in the same run {r['simulate_s']:.1f} s. Gains at least the "
+              f"hand-tuned ones ({hand} rad) within the limit on every plant: {'yes' if r['gains_good'] else 'NO'}. "
+            + _provenance(meta))
+
+
 def _sweep(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "sweep")
     rows = [["batched (the default: one simulator per batch, rebound per sample)", f"{r['batched_s']:.1f}",
@@ -267,6 +280,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "step_latency.prepared": Renderer("step_latency", _step_prepared_inline, inline=True),
     "reproduce": Renderer("reproduce", _reproduce),
     "reproduce.wall": Renderer("reproduce", _reproduce_inline, inline=True),
+    "tune": Renderer("tune", _tune),
     "sweep": Renderer("sweep", _sweep),
     "simulator": Renderer("simulator", _simulator),
     "scaling": Renderer("scaling", _scaling),

@@ -37,10 +37,12 @@ class ScenarioFileError(ParameterError):
 
 
 #: What a user can try when a run diverges (the paper's gains do not fit every plant).
-_DIVERGENCE_HINT = ("; the gains may not fit this plant: lower them (K1, K2, Ko, Gamma; docs/robot.md \"Gains for "
-                    "your arm\"), or let fjrm-cg verify --design search a set")
+_DIVERGENCE_HINT = ("; the gains may not fit this plant: let fjrm-cg tune --scenario FILE choose them by "
+                    "simulation, lower them (K1, K2, Ko, Gamma; docs/robot.md \"Gains for your arm\"), or let "
+                    "fjrm-cg verify --design search a set")
 
 
 def divergence_hint(kind: str) -> str:
-    """The hint appended to the message of a run that stopped with ``kind`` ("" but for a divergence)."""
-    return _DIVERGENCE_HINT if kind == "non-finite" else ""
+    """The hint appended to the message of a run that stopped with ``kind`` ("" but for a divergence
+    or a broken output constraint: both what gains that do not fit the plant do)."""
+    return _DIVERGENCE_HINT if kind in ("non-finite", "constraint") else ""

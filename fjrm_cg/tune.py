@@ -127,9 +127,13 @@ class TuneSettings:
         Worker processes (default one per core).
     """
 
-    plants: int = 2
+    # 3 uncertain plants and the actual one: 4 runs a candidate, 2 rounds on 2 cores (3 plants
+    # would take as long with a worker idle in the second round)
+    plants: int = 3
     seed: int = 0
-    evaluations: int = 60
+    # the best score on examples/quanser_like.toml: -2.96 at the start, -4.35 after 30 and 40
+    # candidates, -4.44 after 60 (benchmarks/bench_tune.py's tune.json history)
+    evaluations: int = 40
     workers: int | None = None
 
     def __post_init__(self) -> None:
