@@ -3,7 +3,9 @@ with direct feedthrough) and a plant stepper ``(x, u, t, h) -> x_next``.
 
 Semantics of the controller FMU (docs/deployment.md "FMU"): inputs set at t_k give the output at t_k
 (the output depends directly on the inputs); ``fmi2DoStep(t_k, Ts)`` then advances the
-internal state by one sample.  The communication step must equal the module's sample time.
+internal state by one sample.  A communication step must end at the next sample (1e-9
+relative), or within rounding at the current one (a summing master's last step: held).  Both
+FMUs compute their outputs in Initialization Mode from the start values (InitialUnknowns).
 A non-zero status of the module's step becomes ``fmi2Error``, with the module's status
 string logged.  The plant FMU holds its input over the step and integrates it by the plant
 kernel's RK4 sub-steps, exactly as the module's demo does.
@@ -82,7 +84,10 @@ def _model_description(*, identifier: str, description: str, variables: Sequence
     units = sorted({v.unit for v in variables if v.unit})
     inputs = [i + 1 for i, v in enumerate(variables) if v.causality == "input"]
     outputs = [i + 1 for i, v in enumerate(variables) if v.causality == "output"]
+    params = [i + 1 for i, v in enumerate(variables) if v.causality == "parameter"]
     deps = " ".join(map(str, inputs)) if feedthrough else ""
+    # at initialisation the outputs are computed from the parameters too (initial="exact")
+    init_deps = " ".join(map(str, (inputs if feedthrough else []) + params))
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
         f'<fmiModelDescription fmiVersion="2.0" modelName={quoteattr(identifier)} guid="@GUID@"',
@@ -114,7 +119,7 @@ def _model_description(*, identifier: str, description: str, variables: Sequence
     lines += ["  </ModelVariables>", "  <ModelStructure>", "    <Outputs>"]
     lines += [f'      <Unknown index="{i}" dependencies="{deps}"/>' for i in outputs]
     lines += ["    </Outputs>", "    <InitialUnknowns>"]
-    lines += [f'      <Unknown index="{i}" dependencies="{deps}"/>' for i in outputs]
+    lines += [f'      <Unknown index="{i}" dependencies="{init_deps}"/>' for i in outputs]
     lines += ["    </InitialUnknowns>", "  </ModelStructure>", "</fmiModelDescription>", ""]
     return "\n".join(lines)
 

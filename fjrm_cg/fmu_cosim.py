@@ -97,11 +97,15 @@ class FmuRunner:
     def refs(self, causality: str) -> list[int]:
         return [self.vr[n] for n, c in self.causality.items() if c == causality]
 
-    def start(self, t0: float = 0.0, parameters: dict[str, float] | None = None) -> None:
+    def enter(self, t0: float = 0.0, parameters: dict[str, float] | None = None) -> None:
+        """Set up the experiment at ``t0`` and enter Initialization Mode, ``parameters`` set there."""
         self.fmu.setupExperiment(startTime=t0)
         self.fmu.enterInitializationMode()
         if parameters:
             self.fmu.setReal([self.vr[k] for k in parameters], list(parameters.values()))
+
+    def start(self, t0: float = 0.0, parameters: dict[str, float] | None = None) -> None:
+        self.enter(t0, parameters)
         self.fmu.exitInitializationMode()
 
     def close(self) -> None:
@@ -143,38 +147,58 @@ def replay_against_c_api(files: FmuFiles, controller: Controller, scenario: Scen
 
 @dataclass(frozen=True)
 class CosimResult:
-    """The two-FMU loop: time (samples,), plant outputs (samples, 4n), torques (samples, n)."""
+    """The two-FMU loop: the master's time at each step (steps,), plant outputs (steps, 4n),
+    torques (steps, n); what the master read in Initialization Mode: the plant's outputs and the
+    torque they give (4n,), (n,); the steps' sizes (steps,)."""
 
     t: np.ndarray
     y: np.ndarray
     tau: np.ndarray
+    y_init: np.ndarray
+    tau_init: np.ndarray
+    h: np.ndarray
 
 
 def cosimulate(files: FmuFiles, T: float, Ts: float) -> CosimResult:
-    """A fixed-step fmpy master: at each t_k read the plant's outputs, give them to the
-    controller, read its torque (direct feedthrough), give it to the plant, step both by Ts."""
+    """An fmpy master run as OMSimulator runs one: in Initialization Mode it reads the plant's
+    outputs (its initial state), gives them to the controller and reads its torque (both FMUs
+    compute their outputs there, the InitialUnknowns); then at each communication point it
+    reads the plant's outputs, gives them to the controller, reads its torque (direct
+    feedthrough), gives it to the plant and steps both by Ts.  Its time is the sum of its
+    steps, and the last step is what is left to T (a step of rounding when the sum falls short:
+    the controller holds, docs/deployment.md "FMU")."""
     ctrl, plant = FmuRunner(files.controller, "controller"), FmuRunner(files.plant, "plant")
     try:
-        ctrl.start(0.0)
-        plant.start(0.0)
+        ctrl.enter(0.0)
+        plant.enter(0.0)
         c_in, c_out = ctrl.refs("input"), ctrl.refs("output")
         p_in, p_out = plant.refs("input"), plant.refs("output")
-        samples = int(round(T / Ts))
-        ys = np.empty((samples, len(p_out)))
-        taus = np.empty((samples, len(c_out)))
-        for k in range(samples):
-            t = k * Ts
+        y_init = np.array(plant.fmu.getReal(p_out))
+        ctrl.fmu.setReal(c_in, list(y_init))
+        tau_init = np.array(ctrl.fmu.getReal(c_out))
+        plant.fmu.setReal(p_in, list(tau_init))
+        ctrl.fmu.exitInitializationMode()
+        plant.fmu.exitInitializationMode()
+        ts, ys, taus, hs = [], [], [], []
+        t = 0.0
+        while t < T:
+            h = min(Ts, T - t)
             y = plant.fmu.getReal(p_out)
             ctrl.fmu.setReal(c_in, y)
             tau = ctrl.fmu.getReal(c_out)
             plant.fmu.setReal(p_in, tau)
-            ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=Ts)
-            plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=Ts)
-            ys[k], taus[k] = y, tau
+            ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            ts.append(t)
+            ys.append(y)
+            taus.append(tau)
+            hs.append(h)
+            t += h
     finally:
         ctrl.close()
         plant.close()
-    return CosimResult(t=np.arange(samples) * Ts, y=ys, tau=taus)
+    return CosimResult(t=np.array(ts), y=np.array(ys), tau=np.array(taus), y_init=y_init, tau_init=tau_init,
+                       h=np.array(hs))
 
 
 def cosim_against_sampled(files: FmuFiles, controller: Controller, scenario: ScenarioParams, *,

@@ -51,11 +51,14 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         shutil.rmtree(out / "build", ignore_errors=True)       # our own build folder inside the staging run
         identical = bool(np.array_equal(tau_f, tau_c))
         within = all(abs(a - b) <= COSIM_TAIL * b for a, b in zip(co_tail, ref_tail))
-        passed = not any(problems.values()) and identical and within
+        passed = not any(problems.values()) and identical and within and bool(np.array_equal(co.tau_init, co.tau[0]))
         report.update({"validation": problems, "replay_bit_identical": identical,
                        "replay_max_abs_difference": float(np.abs(tau_f - tau_c).max()),
                        "replay_samples": int(len(tau_f)), "cosim_tail_max_abs_e": list(co_tail),
-                       "sampled_tail_max_abs_e": list(ref_tail), "cosim_within": COSIM_TAIL})
+                       "sampled_tail_max_abs_e": list(ref_tail), "cosim_within": COSIM_TAIL,
+                       "init_mode_tau": list(map(float, co.tau_init)),
+                       "init_mode_tau_is_first_step": bool(np.array_equal(co.tau_init, co.tau[0])),
+                       "last_step": float(co.h[-1])})
     stages.close()
     report["passed"] = passed
     write_json_atomic(out / "fmu.json", report)
@@ -67,8 +70,12 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
                   + ("no problem" if not probs else "; ".join(probs)))
         print(f"{'PASS' if report['replay_bit_identical'] else 'FAIL'}  controller FMU vs C API on the recorded "
               f"{report['replay_samples']} measurements: max |tau difference| {report['replay_max_abs_difference']:g} N m")
+        init_ok = report["init_mode_tau_is_first_step"]
+        print(f"{'PASS' if init_ok else 'FAIL'}  torque read in Initialization Mode from the plant's outputs there: "
+              + ", ".join(f"{v:.6g}" for v in report["init_mode_tau"]) + " N m"
+              + (", the first step's" if init_ok else ", not the first step's"))
         tails = ", ".join(f"{a:.4e} vs {b:.4e}" for a, b in zip(co_tail, ref_tail))
         print(f"{'PASS' if within else 'FAIL'}  two FMUs co-simulated by fmpy: tail max|e| per joint {tails} rad "
-              f"(sampled-data run; within {COSIM_TAIL:.0%})")
+              f"(sampled-data run; within {COSIM_TAIL:.0%}; the master sums its time, last step {report['last_step']:.3g} s)")
     print(f"wrote {ctx.shown(out / 'fmu.json')}")
     return EXIT_OK if passed else EXIT_FAILED

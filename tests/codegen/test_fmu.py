@@ -10,8 +10,8 @@ import pytest
 
 fmpy = pytest.importorskip("fmpy", reason="the FMU host is fmpy (pip install 'fjrm-cg[fmu]')")
 
-from fjrm_cg.fmu_cosim import (COSIM_TAIL, FmuRunner, cosim_against_sampled, export_fmus,  # noqa: E402
-                               replay_against_c_api, validate)
+from fjrm_cg.fmu_cosim import (COSIM_TAIL, FmuRunner, cosim_against_sampled, cosimulate,  # noqa: E402
+                               export_fmus, replay_against_c_api, validate)
 
 
 @pytest.fixture(scope="session")
@@ -58,10 +58,13 @@ def test_controller_fmu_replays_measurements_bit_identically_to_the_c_api(fmus, 
 
 
 @pytest.mark.slow
-def test_two_fmus_track_like_the_sampled_data_run(cosim):
-    _, co_tail, ref_tail = cosim
+def test_two_fmus_track_like_the_sampled_data_run(cosim, section4):
+    """The doc's table, with the master that reads in Initialization Mode and sums its time
+    (its last step to T = 10 s is 1e-11 s of rounding, within the FMUs' 1e-9 relative of t)."""
+    co, co_tail, ref_tail = cosim
     for a, b in zip(co_tail, ref_tail):
         assert abs(a - b) <= COSIM_TAIL * b
+    assert np.array_equal(co.tau_init, co.tau[0]) and 0 < co.h[-1] < 1e-9 * section4.T
 
 
 @pytest.mark.parametrize("name", ["zeta1", "lengths[1]", "lengths[2]", "K1[1]"])
@@ -78,15 +81,96 @@ def test_bad_parameter_is_an_fmi_error_with_the_status_logged(fmus, name):
         f.close()
 
 
-def test_communication_step_other_than_ts_is_refused(fmus, section4):
+@pytest.mark.parametrize("factor", [2.0, 0.5, 1e-6, 1 + 1e-8])
+def test_communication_step_other_than_ts_is_refused(fmus, section4, factor):
+    """A step that ends neither at the next sample nor, within rounding, at the current one."""
     f = FmuRunner(fmus.controller, "step")
     try:
         f.start(0.0)
         with pytest.raises(Exception, match="fmi2DoStep"):
-            f.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=2 * section4.Ts)
+            f.fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=factor * section4.Ts)
         assert any("sample time" in m for m in f.log)
     finally:
-        f.close()
+        _discard(f)
+
+
+def test_outputs_are_computed_in_initialization_mode(fmus, dnismco, section4, tmp_path):
+    """issue 23: the plant FMU returned 0 for q, dq, qm, dqm in Initialization Mode, where the
+    modelDescription lists them as InitialUnknowns; a master that reads them there (OMSimulator
+    does) gave the controller zeros: tau(0) = 25,220 N m instead of 9,161.  Now both compute
+    their outputs there: the plant its initial-state parameters (a change there seen at once),
+    the controller the torque of those inputs, the same bits as after initialisation and as the
+    C API's first step."""
+    plant, ctrl = FmuRunner(fmus.plant, "plant"), FmuRunner(fmus.controller, "controller")
+    try:
+        plant.enter(0.0)
+        ctrl.enter(0.0)
+        x0 = [float(v.start) for v in plant.md.modelVariables if v.causality == "parameter"]
+        p_out, c_in, c_out = plant.refs("output"), ctrl.refs("input"), ctrl.refs("output")
+        assert plant.fmu.getReal(p_out) == x0 and any(x0)
+        first = plant.refs("parameter")[0]
+        plant.fmu.setReal([first], [x0[0] + 0.25])
+        assert plant.fmu.getReal(p_out) == [x0[0] + 0.25, *x0[1:]]
+        plant.fmu.setReal([first], [x0[0]])
+        y = plant.fmu.getReal(p_out)
+        ctrl.fmu.setReal(c_in, y)
+        tau_init = ctrl.fmu.getReal(c_out)
+        ctrl.fmu.exitInitializationMode()
+        plant.fmu.exitInitializationMode()
+        assert ctrl.fmu.getReal(c_out) == tau_init
+        assert plant.fmu.getReal(p_out) == x0
+    finally:
+        plant.close()
+        ctrl.close()
+    _, tau_c = replay_against_c_api(fmus, dnismco, section4, tmp_path, np.array([y]), section4.Ts)
+    assert tau_init == list(tau_c[0]) and any(tau_init)
+    md = fmpy.read_model_description(str(fmus.plant))
+    assert {v.name for v in md.initialUnknowns[0].dependencies} == {v.name for v in md.modelVariables
+                                                                   if v.causality == "parameter"}
+
+
+def test_a_last_step_of_rounding_holds_the_controller(fmus, section4):
+    """A master that sums its steps and ends with what is left to its stop time (100 steps of
+    Ts fall short of 100 Ts by 5e-18 s; OMSimulator's last step was 2e-13 s): the controller
+    accepts that step and holds (no sample taken), so its next full step gives the torque of an
+    instance stepped at the exact points."""
+    Ts, N = section4.Ts, 100
+    total = 0.0
+    for _ in range(N):
+        total += Ts
+    rest = N * Ts - total
+    assert 0 < rest < 1e-9 * Ts           # the case this test is about
+    summed, exact = FmuRunner(fmus.controller, "summed"), FmuRunner(fmus.controller, "exact")
+    try:
+        summed.start(0.0)
+        exact.start(0.0)
+        t = 0.0
+        for k in range(N):
+            summed.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=Ts)
+            exact.fmu.doStep(currentCommunicationPoint=k * Ts, communicationStepSize=Ts)
+            t += Ts
+        out = summed.refs("output")
+        before = summed.fmu.getReal(out)
+        summed.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=rest)
+        assert summed.fmu.getReal(out) == before == exact.fmu.getReal(out)
+        summed.fmu.doStep(currentCommunicationPoint=t + rest, communicationStepSize=Ts)
+        exact.fmu.doStep(currentCommunicationPoint=N * Ts, communicationStepSize=Ts)
+        assert summed.fmu.getReal(out) == exact.fmu.getReal(out)
+        assert summed.log == []
+    finally:
+        summed.close()
+        exact.close()
+
+
+def test_the_two_fmus_under_a_summing_master_that_reads_in_initialization_mode(fmus, section4):
+    """The co-simulation's master (fjrm_cg.fmu_cosim.cosimulate) as OMSimulator runs one, over
+    100 samples: the torque read in Initialization Mode is the first step's, from the plant's
+    initial state; the last step is rounding only, and accepted by both FMUs."""
+    Ts = section4.Ts
+    co = cosimulate(fmus, 100 * Ts, Ts)
+    assert len(co.t) == 101 and 0 < co.h[-1] < 1e-9 * Ts
+    assert np.array_equal(co.tau_init, co.tau[0]) and np.array_equal(co.y_init, co.y[0])
+    assert np.all(np.isfinite(co.tau))
 
 
 def test_fixed_parameters_cannot_change_while_stepping(fmus):
