@@ -11,17 +11,84 @@
   step_prepared), one at a time; each call must return the non-finite status and write nothing.
   The special values come from bit patterns, so the probe can be compiled with ``-ffast-math``.
 
-The C is ``templates/fuzz*.c.in``, ``templates/probe*.c.in`` and ``templates/latency.c.in``.
+- :func:`mathf_ulp_source`, :func:`mathf_ulp`: the error in ulp of the float module's own
+  ``sinf``, ``cosf``, ``expf``, ``expm1f`` (``templates/mathf.c.in``) over a range of floats,
+  every one of them or every n-th, against the C library's double functions.
+
+The C is ``templates/fuzz*.c.in``, ``templates/probe*.c.in``, ``templates/latency.c.in`` and
+``templates/mathf_ulp.c.in``.
 """
 
 from __future__ import annotations
 
+import struct
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
+import numpy as np
+
+from .errors import CodegenError
 from .render import fragment, render
+from .pipeline import STRICT_FLAGS
 from .spec import ModuleSpec, c_number
 
-__all__ = ["fuzz_harness_source", "latency_harness_source", "nonfinite_probe_source"]
+__all__ = ["fuzz_harness_source", "latency_harness_source", "nonfinite_probe_source", "MATHF_FUNCTIONS",
+           "MathfError", "mathf_ulp_source", "mathf_ulp"]
+
+#: The float module's own functions (``templates/mathf.c.in``) and the double function each is
+#: measured against.
+MATHF_FUNCTIONS = {"sin": "sin", "cos": "cos", "exp": "exp", "expm1": "expm1"}
+
+
+def _bits(x: float) -> int:
+    return struct.unpack("<I", struct.pack("<f", np.float32(x)))[0]
+
+
+def mathf_ulp_source(name: str, lo: float, hi: float, stride: int = 1) -> str:
+    """The C program measuring ``name`` (a key of :data:`MATHF_FUNCTIONS`) over the floats from
+    ``lo`` to ``hi`` of one sign (both >= 0, or both <= 0; by bit pattern), every ``stride``-th."""
+    if name not in MATHF_FUNCTIONS:
+        raise CodegenError(f"mathf_ulp: {name!r} is none of {', '.join(MATHF_FUNCTIONS)}")
+    if lo * hi < 0:
+        raise CodegenError(f"mathf_ulp: [{lo}, {hi}] spans both signs: measure each half")
+    a, b = sorted((_bits(abs(lo)), _bits(abs(hi))))
+    if lo < 0 or hi < 0:                    # the negative half: the same magnitudes, sign bit set
+        a, b = a | 0x8000_0000, b | 0x8000_0000
+    return render("mathf_ulp.c.in", fn=name, ref=MATHF_FUNCTIONS[name], lo=f"0x{a:08X}", hi=f"0x{b:08X}",
+                  stride=int(stride), mathf=fragment("mathf.c.in"))
+
+
+@dataclass(frozen=True)
+class MathfError:
+    """One function's measured error over a range of floats (``mathf_ulp``)."""
+
+    function: str
+    lo: float
+    hi: float
+    stride: int
+    count: int                 # floats evaluated
+    max_ulp: float             # the largest error [ulp of the exact result]
+    worst_x: float             # where
+    correctly_rounded: int     # results equal to the double reference rounded to float
+    wrong_class: int           # results NaN, infinite or finite where the reference's rounding is not
+
+
+def mathf_ulp(name: str, lo: float, hi: float, stride: int = 1, *, compiler: str = "gcc") -> MathfError:
+    """Compile :func:`mathf_ulp_source` (``-O2``, the strict flags, without ``-ffast-math``) and
+    run it: the error of ``name`` over [lo, hi] (one sign)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        src, exe = Path(tmp) / "ulp.c", Path(tmp) / "ulp"
+        src.write_text(mathf_ulp_source(name, lo, hi, stride))
+        proc = subprocess.run([compiler, *STRICT_FLAGS, "-O2", str(src), "-o", str(exe), "-lm"],
+                              capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise CodegenError(f"mathf_ulp: the harness did not compile:\n{proc.stderr}")
+        out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    return MathfError(function=name, lo=lo, hi=hi, stride=stride, count=int(out[0]), max_ulp=float(out[1]),
+                      worst_x=float.fromhex(out[2]), correctly_rounded=int(out[3]), wrong_class=int(out[4]))
 
 
 def _decl(spec: ModuleSpec) -> str:

@@ -29,7 +29,7 @@ from typing import Callable, Sequence
 import casadi as ca
 
 from .errors import CodegenError, CompileError, CompilerNotFoundError
-from .precision import convert_kernels, real_type
+from .precision import Real, convert_kernels, real_type
 
 __all__ = [
     "STRICT_FLAGS",
@@ -64,7 +64,7 @@ class GeneratedSources:
 
 
 def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *,
-             with_header: bool = True, real: str = "double", freestanding: bool = False) -> GeneratedSources:
+             with_header: bool = True, real: str | Real = "double", freestanding: bool = False) -> GeneratedSources:
     """Generate ``out_dir/name.c`` (and ``name.h``) for ``functions``.
 
     The output is a pure function of the Functions and the CasADi version: the same inputs
@@ -79,14 +79,14 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         Created if missing.
     name : str
         Base name of the generated files (a C identifier).
-    real : str
-        The floating-point type, a key of ``codegen.precision.REALS``; ``float`` converts
-        literals and libm calls too (``codegen.precision.convert_kernels``).
+    real : str or Real
+        The floating-point type, a key of ``codegen.precision.REALS`` (or a :class:`Real`);
+        ``float`` converts literals and libm calls too (``codegen.precision.convert_kernels``).
     freestanding : bool
         Generate with ``include_math=False`` and declare the libm functions the code calls, so
         that no C library header is needed (implied by ``real="float"``).
     """
-    rt = real_type(real)
+    rt = real if isinstance(real, Real) else real_type(real)
     freestanding = freestanding or rt.name != "double"
     if not name.isidentifier():
         raise CodegenError(f"generate: name {name!r} must be a C identifier")

@@ -17,6 +17,7 @@ from types import MappingProxyType
 import numpy as np
 
 from .errors import CodegenError
+from .render import render
 
 __all__ = ["Real", "REALS", "real_type", "LIBM_FUNCTIONS", "libm_calls", "libm_declarations",
            "convert_kernels"]
@@ -51,6 +52,9 @@ class Real:
     libm_suffix : suffix of the libm functions of this type (``f`` for ``expf``).
     dtype : the numpy dtype of the same type.
     prefix_suffix : appended to a module's prefix, so that modules of both types link into one program.
+    own_math : the libm functions (double names) the kernels of this type compute with the
+        generator's own code (``templates/mathf.c.in``: ``sin`` -> ``casadi_mathf_sin``) rather
+        than call from the target's C library.
     """
 
     name: str
@@ -59,6 +63,7 @@ class Real:
     literal_suffix: str
     dtype: type
     prefix_suffix: str
+    own_math: tuple[str, ...] = ()
 
     def literal(self, v: float) -> str:
         """A C literal of this type that round-trips ``v`` rounded to the type (shortest repr)."""
@@ -82,7 +87,7 @@ class Real:
 REALS = MappingProxyType({r.name: r for r in (
     Real(name="double", c_type="double", libm_suffix="", literal_suffix="", dtype=np.float64, prefix_suffix=""),
     Real(name="float", c_type="float", libm_suffix="f", literal_suffix="f", dtype=np.float32,
-         prefix_suffix="_f32"),
+         prefix_suffix="_f32", own_math=("cos", "exp", "expm1", "sin")),
 )})
 
 
@@ -107,15 +112,20 @@ def libm_declarations(names: tuple[str, ...], real: Real) -> str:
 
 def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
     """CasADi-generated kernel code (generated with ``include_math=False``) in ``real``'s type:
-    literals and libm calls converted, and the libm functions it calls declared after the
-    ``casadi_int`` definition.  Returns (text, the libm functions called, double names)."""
+    literals and libm calls converted, the functions of ``real.own_math`` computed by the
+    generator's own code (``templates/mathf.c.in``, inserted once), and the libm functions it
+    still calls declared after the ``casadi_int`` definition.  Returns (text, the libm functions
+    still called, double names)."""
     calls = libm_calls(text)
+    own = tuple(name for name in calls if name in real.own_math)
+    libm = tuple(name for name in calls if name not in own)
     # CasADi's if_else tests a real as a condition; say "!= 0" so that no real is converted to
     # a truth value (clang's -Wfloat-conversion); NaN is "true" either way, so nothing changes.
     text = _COND.sub(lambda m: f"({m.group(1)}!=0?", text)
     text = _NOT.sub(lambda m: f"({m.group(1)}==0)", text)
-    if real.libm_suffix:
-        text = _CALL.sub(lambda m: real.libm(m.group(1)) + "(", text)
+    if real.libm_suffix or own:
+        text = _CALL.sub(lambda m: (f"casadi_mathf_{m.group(1)}" if m.group(1) in own else real.libm(m.group(1)))
+                         + "(", text)
     if real.literal_suffix:
         text = _LITERAL.sub(lambda m: real.literal(float(m.group(1))), text)
         left = _ANY_DOUBLE.search(text)
@@ -126,5 +136,9 @@ def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
         raise CodegenError("convert_kernels: the casadi_int definition was not found in the generated code")
     decl = ("\n/* libm functions the kernels call, declared here so that no C library header is needed\n"
             " * (bare-metal targets); link with the target's libm (docs/deployment.md). */\n"
-            + libm_declarations(calls, real))
-    return text.replace(anchor, anchor + decl, 1), calls
+            + libm_declarations(libm, real))
+    if own:
+        if real.c_type != "float":
+            raise CodegenError(f"convert_kernels: the generator's own math is single precision, not {real.c_type}")
+        decl += render("mathf.c.in")
+    return text.replace(anchor, anchor + decl, 1), libm

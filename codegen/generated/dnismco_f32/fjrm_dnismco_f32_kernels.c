@@ -29,12 +29,210 @@ extern "C" {
 
 /* libm functions the kernels call, declared here so that no C library header is needed
  * (bare-metal targets); link with the target's libm (docs/deployment.md). */
-float cosf(float);
-float expf(float);
-float expm1f(float);
 float fabsf(float);
 float fmaxf(float, float);
-float sinf(float);
+
+/* Single-precision sinf, cosf, expf and expm1f of fjrm-cg (codegen/templates/mathf.c.in), for
+ * the float module: float arithmetic only (no double, so no soft-float helper on an FPU that has
+ * single precision only), one operation per statement (so that no compiler contracts a multiply
+ * and an add into an FMA: the same bits on every target), the argument reduction of sinf and
+ * cosf in integer arithmetic with 96 bits of 2/pi (exact to 2^-64 of a quadrant for every
+ * |x| < 2^24; NaN beyond, which the module reports as a non-finite output).  The polynomials are
+ * near-minimax (Chebyshev fits, mpmath) rounded to float.  Their error, measured over every
+ * float of the range: docs/deployment.md "Single-precision math". */
+#include <stdint.h>
+
+#define casadi_mathf_sin CASADI_PREFIX(mathf_sin)
+#define casadi_mathf_cos CASADI_PREFIX(mathf_cos)
+#define casadi_mathf_exp CASADI_PREFIX(mathf_exp)
+#define casadi_mathf_expm1 CASADI_PREFIX(mathf_expm1)
+#define casadi_mathf_bits CASADI_PREFIX(mathf_bits)
+#define casadi_mathf_float CASADI_PREFIX(mathf_float)
+#define casadi_mathf_reduce CASADI_PREFIX(mathf_reduce)
+#define casadi_mathf_sin_poly CASADI_PREFIX(mathf_sin_poly)
+#define casadi_mathf_cos_poly CASADI_PREFIX(mathf_cos_poly)
+#define casadi_mathf_exp_poly CASADI_PREFIX(mathf_exp_poly)
+
+static uint32_t casadi_mathf_bits(float x) {
+  union { float f; uint32_t u; } v;
+  v.f = x;
+  return v.u;
+}
+
+static float casadi_mathf_float(uint32_t u) {
+  union { float f; uint32_t u; } v;
+  v.u = u;
+  return v.f;
+}
+
+/* 2^k for -126 <= k <= 127 */
+#define CASADI_MATHF_POW2(k) casadi_mathf_float((uint32_t)((k) + 127) << 23)
+
+/* sin(r) for |r| <= pi/4: r + r^3 S(r^2) */
+static float casadi_mathf_sin_poly(float r) {
+  float z, s, p;
+  z = r * r;
+  s = 2.7249925551586784e-06f * z;
+  s = s + -1.9840087043121457e-04f;
+  s = s * z;
+  s = s + 8.3333319053053856e-03f;
+  s = s * z;
+  s = s + -1.6666667163372040e-01f;
+  p = z * r;
+  p = p * s;
+  return r + p;
+}
+
+/* cos(r) for |r| <= pi/4: 1 - r^2/2 + r^4 C(r^2) */
+static float casadi_mathf_cos_poly(float r) {
+  float z, c, h, p;
+  z = r * r;
+  c = -2.7300959004605830e-07f * z;
+  c = c + 2.4800599931040779e-05f;
+  c = c * z;
+  c = c + -1.3888888061046600e-03f;
+  c = c * z;
+  c = c + 4.1666667908430099e-02f;
+  p = z * z;
+  p = p * c;
+  h = 0.5f * z;
+  h = 1.0f - h;
+  return h + p;
+}
+
+/* |x| = (q + r / (pi/2)) pi/2 with the quadrant q (mod 4) and |r| <= pi/4 (plus 2^-30 relative),
+ * for a finite float 0.785398 < |x| < 2^24: x = m 2^(e-150) times 2/pi as 96 bits
+ * (0xA2F9836E 4E441529 FC2757D1), the 64 bits below the binary point rounded to the nearest
+ * quadrant, then times pi/2 in 32-bit fixed point.  Returns q; -1 for |x| >= 2^24. */
+static int casadi_mathf_reduce(float x, float *r) {
+  uint32_t u = casadi_mathf_bits(x), e = (u >> 23) & 0xFFu, m = (u & 0x7FFFFFu) | 0x800000u, hi32;
+  uint64_t lo, mid, hi, low64, frac, a;
+  int32_t t, q, k;
+  int negative;
+  if (e > 150u) return -1;
+  lo = (uint64_t)m * 0xFC2757D1u;
+  mid = (uint64_t)m * 0x4E441529u + (lo >> 32);
+  hi = (uint64_t)m * 0xA2F9836Eu + (mid >> 32);
+  low64 = (mid << 32) | (lo & 0xFFFFFFFFu);
+  t = 182 - (int32_t)e;                       /* the binary point of hi:low64 is 246 - e bits up */
+  q = (int32_t)(hi >> t);
+  frac = (hi << (64 - t)) | (low64 >> t);
+  negative = (frac >> 63) != 0;
+  if (negative) {                              /* past the middle: the next quadrant, r < 0 */
+    q += 1;
+    a = ~frac + 1u;
+  } else {
+    a = frac;
+  }
+  k = 0;
+  if (a == 0) {
+    *r = 0.0f;
+    return q & 3;
+  }
+  while ((a >> 63) == 0) {                     /* normalised: a / 2^64 = (a << k) / 2^(64 + k) */
+    a <<= 1;
+    k += 1;
+  }
+  hi32 = (uint32_t)(((a >> 32) * (uint64_t)0xC90FDAA2u) >> 32);   /* times pi/2 as 2^31 units */
+  *r = (float)hi32 * CASADI_MATHF_POW2(-31 - k);
+  if (negative) *r = -*r;
+  return q & 3;
+}
+
+float casadi_mathf_sin(float x) {
+  float ax, r, v;
+  int q;
+  uint32_t u = casadi_mathf_bits(x);
+  if (((u >> 23) & 0xFFu) == 0xFFu) return x - x;          /* NaN, +-Inf: NaN */
+  ax = casadi_mathf_float(u & 0x7FFFFFFFu);
+  if (ax <= 0.785398f) return casadi_mathf_sin_poly(x);
+  q = casadi_mathf_reduce(ax, &r);
+  if (q < 0) return casadi_mathf_float(0x7FC00000u);
+  v = (q & 1) ? casadi_mathf_cos_poly(r) : casadi_mathf_sin_poly(r);
+  if (q & 2) v = -v;
+  return (u >> 31) ? -v : v;
+}
+
+float casadi_mathf_cos(float x) {
+  float ax, r, v;
+  int q;
+  uint32_t u = casadi_mathf_bits(x);
+  if (((u >> 23) & 0xFFu) == 0xFFu) return x - x;
+  ax = casadi_mathf_float(u & 0x7FFFFFFFu);
+  if (ax <= 0.785398f) return casadi_mathf_cos_poly(ax);
+  q = casadi_mathf_reduce(ax, &r);
+  if (q < 0) return casadi_mathf_float(0x7FC00000u);
+  v = (q & 1) ? casadi_mathf_sin_poly(r) : casadi_mathf_cos_poly(r);
+  return ((q + 1) & 2) ? -v : v;
+}
+
+/* e^r - 1 for |r| <= ln(2)/2: r + r^2 Q(r) */
+static float casadi_mathf_exp_poly(float r) {
+  float q, p;
+  q = 1.3926175888627768e-03f * r;
+  q = q + 8.3631733432412148e-03f;
+  q = q * r;
+  q = q + 4.1666556149721146e-02f;
+  q = q * r;
+  q = q + 1.6666577756404877e-01f;
+  q = q * r;
+  q = q + 0.5f;
+  p = r * r;
+  p = p * q;
+  return r + p;
+}
+
+/* x = k ln(2) + r, |r| <= ln(2)/2 (ln 2 in two parts, k ln2_hi exact for |k| < 2^15) */
+#define CASADI_MATHF_EXP_REDUCE(x, k, r) do { \
+    float z_ = (x) * 1.4426950216293335e+00f, kf_, t_; \
+    z_ = z_ + (z_ >= 0.0f ? 0.5f : -0.5f); \
+    (k) = (int32_t)z_; \
+    kf_ = (float)(k); \
+    t_ = kf_ * 0.693359375f; \
+    (r) = (x) - t_; \
+    t_ = kf_ * -2.1219444170128554e-04f; \
+    (r) = (r) - t_; \
+  } while (0)
+
+float casadi_mathf_exp(float x) {
+  float r, p;
+  int32_t k;
+  if (!(x == x)) return x + x;
+  if (x > 88.72283935546875f) return casadi_mathf_float(0x7F800000u);
+  if (x < -103.972084045410156f) return 0.0f;
+  CASADI_MATHF_EXP_REDUCE(x, k, r);
+  p = casadi_mathf_exp_poly(r);
+  p = 1.0f + p;
+  if (k > 127) {
+    p = p * 2.0f;
+    k -= 1;
+  }
+  if (k < -126) {
+    p = p * CASADI_MATHF_POW2(k + 100);
+    return p * 7.88860905221011805e-31f;                    /* 2^-100: one rounding into the subnormals */
+  }
+  return p * CASADI_MATHF_POW2(k);
+}
+
+float casadi_mathf_expm1(float x) {
+  float r, p, t, y;
+  int32_t k;
+  if (!(x == x)) return x + x;
+  if (x > 88.72283935546875f) return casadi_mathf_float(0x7F800000u);
+  if (x < -17.4f) return -1.0f;                              /* e^x < 2^-25: -1 rounded */
+  if (x <= 0.34657359f && x >= -0.34657359f) return casadi_mathf_exp_poly(x);
+  CASADI_MATHF_EXP_REDUCE(x, k, r);
+  if (k > 24) return casadi_mathf_exp(x) - 1.0f;
+  p = casadi_mathf_exp_poly(r);
+  t = CASADI_MATHF_POW2(k);
+  y = t * p;
+  if (k >= -1) {
+    t = t - 1.0f;                                           /* exact for -1 <= k <= 24 */
+    return y + t;
+  }
+  y = y + t;                                                /* e^x < 1/2 */
+  return y - 1.0f;
+}
 
 /* Add prefix to internal symbols */
 #define casadi_expm1 CASADI_PREFIX(expm1)
@@ -84,9 +282,9 @@ casadi_real casadi_expm1(casadi_real x) {
   (void)x;
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
-  return expf(x)-1;
+  return casadi_mathf_exp(x)-1;
 #else
-  return expm1f(x);
+  return casadi_mathf_expm1(x);
 #endif
 }
 
@@ -207,11 +405,11 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a07=3.e-01f;
   a08=arg[0]? arg[0][0] : 0;
   a08=(2.e+00f*a08);
-  a09=sinf(a08);
+  a09=casadi_mathf_sin(a08);
   a07=(a07*a09);
   a10=arg[2]? arg[2][0] : 0;
   a11=6.e-01f;
-  a08=cosf(a08);
+  a08=casadi_mathf_cos(a08);
   a11=(a11*a08);
   a02=(a02-a11);
   a08=arg[2]? arg[2][4] : 0;
@@ -229,10 +427,10 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a14=arg[2]? arg[2][24] : 0;
   a15=arg[2]? arg[2][22] : 0;
   a16=arg[2]? arg[2][20] : 0;
-  a17=sinf(a12);
+  a17=casadi_mathf_sin(a12);
   a17=(a16*a17);
   a18=casadi_sq(a17);
-  a19=cosf(a12);
+  a19=casadi_mathf_cos(a12);
   a16=(a16*a19);
   a19=casadi_sq(a16);
   a18=(a18+a19);
@@ -242,11 +440,11 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a18=arg[2]? arg[2][21] : 0;
   a19=arg[1]? arg[1][1] : 0;
   a20=(a12+a19);
-  a21=sinf(a20);
+  a21=casadi_mathf_sin(a20);
   a21=(a18*a21);
   a17=(a17+a21);
   a22=casadi_sq(a17);
-  a20=cosf(a20);
+  a20=casadi_mathf_cos(a20);
   a18=(a18*a20);
   a16=(a16+a18);
   a20=casadi_sq(a16);
@@ -434,31 +632,31 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][0]=a00;
   a01=-1.44e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][1]=a01;
   a01=-4.32e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][2]=a01;
   a01=-7.2e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][3]=a01;
   a01=-1.008e-01f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][4]=a01;
   a01=-1.296e-01f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][5]=a01;
   a01=-1.008e-01f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][6]=a01;
   a01=-1.296e-01f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][7]=a01;
   a01=arg[0]? arg[0][4] : 0;
   if (res[0]!=0) res[0][8]=a01;
@@ -466,31 +664,31 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][9]=a01;
   a01=-7.2e-03f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][10]=a01;
   a01=-2.16e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][11]=a01;
   a01=-3.6e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][12]=a01;
   a01=-5.04e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][13]=a01;
   a01=-6.48e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][14]=a01;
   a01=-5.04e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][15]=a01;
   a01=-6.48e-02f;
   a01=(a01/a00);
-  a01=expf(a01);
+  a01=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][16]=a01;
   a01=arg[0]? arg[0][0] : 0;
   if (res[0]!=0) res[0][17]=a01;
@@ -541,7 +739,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=(a05*a06);
   a06=(a06*a04);
   a07=(-a06);
-  a08=expf(a07);
+  a08=casadi_mathf_exp(a07);
   if (res[0]!=0) res[0][38]=a08;
   a08=arg[0]? arg[0][13] : 0;
   if (res[0]!=0) res[0][39]=a08;
@@ -576,7 +774,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=(a11*a06);
   a06=(a06*a04);
   a07=(-a06);
-  a05=expf(a07);
+  a05=casadi_mathf_exp(a07);
   if (res[0]!=0) res[0][43]=a05;
   if (res[0]!=0) res[0][44]=a11;
   a11=casadi_fabs(a06);
@@ -599,7 +797,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][45]=a05;
   a01=(a01*a04);
   a05=(-a01);
-  a06=expf(a05);
+  a06=casadi_mathf_exp(a05);
   if (res[0]!=0) res[0][46]=a06;
   a06=casadi_fabs(a01);
   a07=(a06<a08);
@@ -642,7 +840,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][48]=a01;
   a00=(a00*a04);
   a01=(-a00);
-  a14=expf(a01);
+  a14=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][49]=a14;
   a14=casadi_fabs(a00);
   a05=(a14<a08);
@@ -682,11 +880,11 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][51]=a15;
   a15=(a04/a02);
   a15=(-a15);
-  a15=expf(a15);
+  a15=casadi_mathf_exp(a15);
   if (res[0]!=0) res[0][52]=a15;
   a07=(a04/a03);
   a01=(-a07);
-  a14=expf(a01);
+  a14=casadi_mathf_exp(a01);
   if (res[0]!=0) res[0][53]=a14;
   a16=casadi_fabs(a07);
   a16=(a16<a08);
@@ -844,7 +1042,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a008=arg[3]? arg[3][0] : 0;
   a006=(a006/a008);
   a006=(-a006);
-  a006=expf(a006);
+  a006=casadi_mathf_exp(a006);
   a009=arg[3]? arg[3][1] : 0;
   a010=1.2e-01f;
   a011=(a002+a004);
@@ -852,7 +1050,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a012=(a012+a007);
   a012=(a010*a012);
   a012=(a012/a008);
-  a012=expf(a012);
+  a012=casadi_mathf_exp(a012);
   a013=(a009/a012);
   a013=(a006*a013);
   a014=arg[3]? arg[3][2] : 0;
@@ -913,11 +1111,11 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a032=6.e-01f;
   a033=arg[0]? arg[0][0] : 0;
   a033=(2.e+00f*a033);
-  a034=cosf(a033);
+  a034=casadi_mathf_cos(a033);
   a032=(a032*a034);
   a034=arg[3]? arg[3][8] : 0;
   a035=3.e-01f;
-  a033=sinf(a033);
+  a033=casadi_mathf_sin(a033);
   a035=(a035*a033);
   a036=(a002-a035);
   a037=(a034*a036);
@@ -970,11 +1168,11 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a060=arg[2]? arg[2][48] : 0;
   a003=(a003/a008);
   a003=(-a003);
-  a003=expf(a003);
+  a003=casadi_mathf_exp(a003);
   a061=arg[3]? arg[3][10] : 0;
   a010=(a010*a011);
   a010=(a010/a008);
-  a010=expf(a010);
+  a010=casadi_mathf_exp(a010);
   a008=(a061/a010);
   a008=(a003*a008);
   a062=arg[3]? arg[3][11] : 0;
@@ -1046,10 +1244,10 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a041=arg[3]? arg[3][21] : 0;
   a082=arg[3]? arg[3][20] : 0;
   a083=arg[3]? arg[3][19] : 0;
-  a084=sinf(a002);
+  a084=casadi_mathf_sin(a002);
   a084=(a083*a084);
   a085=casadi_sq(a084);
-  a086=cosf(a002);
+  a086=casadi_mathf_cos(a002);
   a083=(a083*a086);
   a086=casadi_sq(a083);
   a085=(a085+a086);
@@ -1057,11 +1255,11 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a041=(a041+a082);
   a082=arg[3]? arg[3][23] : 0;
   a085=arg[3]? arg[3][22] : 0;
-  a086=sinf(a011);
+  a086=casadi_mathf_sin(a011);
   a086=(a085*a086);
   a084=(a084+a086);
   a087=casadi_sq(a084);
-  a011=cosf(a011);
+  a011=casadi_mathf_cos(a011);
   a085=(a085*a011);
   a083=(a083+a085);
   a011=casadi_sq(a083);
