@@ -177,6 +177,30 @@ def _m4f_float_inline(lines: list[dict]) -> str:
     return f"{r['text'] / 1000:.0f} kB"
 
 
+def _emulate(meta: dict, lines: list[dict]) -> str:
+    rows = []
+    for r in lines:
+        us = r["cycles"][0] / r["mhz"]
+        rows.append([r["real"], f"{r['target']}, {r['row']}", f"{r['instructions'][0]:,.0f} ({r['instructions'][1]:,})",
+                     f"{r['cycles'][0]:,.0f}" if r["cycles"][0] else "-",
+                     (f"{us:.1f} ({_goal(us, r['goal_us'], at_most=True, unit=' us')})" if r["real"] == "float"
+                      and r["math"] == "own" else f"{us:.1f}") if r["cycles"][0] else "-",
+                     f"{r['stack']:,} ({r['stack_bound']:,})",
+                     (f"0 ulp" if r["max_ulp"] == 0 else f"{r['max_ulp']:g} ulp, {r['max_rel']:.1e} normwise")
+                     + f", {r['steps'] - r['nonzero_steps']:,} of {r['steps']:,} steps OK"])
+    return (_table(["module", "target, math", "instructions / step, mean (max)", "cycles / step (model)",
+                    "us at 168 MHz", "stack [B] (bound)", "vs the host build"], rows,
+                   ["---", "---", "---:", "---:", "---", "---:", "---"]) + "\n\n" + _provenance(meta))
+
+
+def _mathf(meta: dict, lines: list[dict]) -> str:
+    rows = [[f"`{r['function']}f`", f"[{min(r['lo'], r['hi']):g}, {max(r['lo'], r['hi']):g}]",
+             f"{r['count']:,}" + ("" if r["stride"] == 1 else f" (every {r['stride']}th)"), f"{r['max_ulp']:.2f}",
+             f"{r['worst_x']:.9g}", f"{100 * r['correctly_rounded'] / r['count']:.2f}%"] for r in lines]
+    return (_table(["function", "range", "floats", "max error [ulp]", "at x", "correctly rounded"], rows,
+                   ["---", "---", "---:", "---:", "---:", "---:"]) + "\n\n" + _provenance(meta))
+
+
 def _startup(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "startup")
     base = r["python_pass_s"]
@@ -271,6 +295,8 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "simulator": Renderer("simulator", _simulator),
     "scaling": Renderer("scaling", _scaling),
     "targets": Renderer("targets", _targets),
+    "emulate": Renderer("emulate", _emulate),
+    "mathf": Renderer("mathf", _mathf),
     "executors": Renderer("executors", _executors),
     "startup": Renderer("startup", _startup),
     "suite": Renderer("suite", _suite),

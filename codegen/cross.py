@@ -23,10 +23,11 @@ from types import MappingProxyType
 from typing import Sequence
 
 from .errors import CodegenError, CompileError
+from .render import render
 from .spec import MODULE_FLAGS
 
 __all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "ArmFloat", "arm_float", "cross_compile", "elf_sizes",
-           "stack_frames", "worst_frame"]
+           "stack_frames", "worst_frame", "MemoryMap", "CORTEX_M_MEMORY", "link_firmware"]
 
 
 @dataclass(frozen=True)
@@ -158,6 +159,55 @@ def arm_float(path: Path | str) -> ArmFloat:
     arch = tags.get("TAG_FP_ARCH")
     return ArmFloat(abi="hard" if tags.get("TAG_ABI_VFP_ARGS") == 1 else "soft",
                     fp_arch=int(arch) if arch else None, soft_float_calls=calls)
+
+
+@dataclass(frozen=True)
+class MemoryMap:
+    """Where a bare-metal image lives: flash (code, constants) and RAM [addresses, bytes]."""
+
+    flash_origin: int
+    flash_length: int
+    ram_origin: int
+    ram_length: int
+
+
+#: An STM32F4-like Cortex-M4F: 1 MiB of flash at 0x08000000, 192 KiB of RAM at 0x20000000.
+CORTEX_M_MEMORY = MemoryMap(flash_origin=0x0800_0000, flash_length=1 << 20, ram_origin=0x2000_0000,
+                            ram_length=192 << 10)
+
+
+def link_firmware(sources: Sequence[Path | str], target: Target, out: Path | str, *, exports: Sequence[str],
+                  flags: Sequence[str] = MODULE_FLAGS, memory: MemoryMap = CORTEX_M_MEMORY,
+                  zig: Sequence[str] | None = None) -> Path:
+    """Compile and link ``sources`` for ``target`` into the executable ELF ``out``, at fixed
+    addresses and with no start-up code, keeping the functions ``exports`` (the first is the
+    entry): for a Cortex-M target the image of ``templates/firmware_cortex_m.ld.in`` in
+    ``memory``, with zig's compiler_rt (the soft-float helpers and its libm functions); for a
+    Linux target a static executable (its C library's libm).  :class:`CompileError` with the
+    compiler's messages when a source or the link fails."""
+    zig = list(zig) if zig is not None else zig_command()
+    if zig is None:
+        raise CodegenError("zig not found: install the ziglang package ('pip install .[cross]')")
+    if not exports:
+        raise CodegenError("link_firmware: name at least one function to keep (the entry)")
+    out = Path(out)
+    keep = [f"-Wl,--entry={exports[0]}", *(f"-Wl,-u,{name}" for name in exports)]
+    with tempfile.TemporaryDirectory() as tmp:
+        if target.triple.startswith("thumb"):
+            script = Path(tmp) / "firmware.ld"
+            script.write_text(render("firmware_cortex_m.ld.in", entry=exports[0],
+                                     flash_origin=f"0x{memory.flash_origin:08X}", flash_length=memory.flash_length,
+                                     ram_origin=f"0x{memory.ram_origin:08X}", ram_length=memory.ram_length))
+            layout = ["-T", str(script)]
+        else:
+            layout = ["-static"]
+        includes = sorted({str(Path(src).parent) for src in sources})
+        cmd = [*zig, "cc", *target.flags(), *flags, *(f"-I{d}" for d in includes), *layout, *keep,
+               *map(str, sources), "-o", str(out)]
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise CompileError(f"{target.name}: {' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
+    return out
 
 
 def worst_frame(frames: Sequence[tuple[str, int]]) -> tuple[str, int]:

@@ -15,7 +15,10 @@ def test_float_module_is_float_throughout(committed_module_dir):
     kernels = (folder / "fjrm_dnismco_f32_kernels.c").read_text()
     api = (folder / "fjrm_dnismco_f32.c").read_text() + (folder / "fjrm_dnismco_f32.h").read_text()
     assert "#define casadi_real float" in kernels and "double" not in api
-    assert re.search(r"\bexp\(", kernels) is None and "expf(" in kernels
+    # sin, cos, exp, expm1 are the module's own single-precision functions (templates/mathf.c.in),
+    # no libm call of them left (issue 23: compiler_rt computed them in soft double on the M4F)
+    assert re.search(r"\bexp\(", kernels) is None and "casadi_mathf_exp(" in kernels
+    assert not re.findall(r"\b(?:sinf|cosf|expf|expm1f)\(", kernels)
     # every real literal carries the f suffix
     assert not re.findall(r"(?<![\w.])\d+\.\d*(?:e[+-]\d+)?(?![\w.f])", kernels)
     assert "-Wdouble-promotion" in (folder / "Makefile").read_text()

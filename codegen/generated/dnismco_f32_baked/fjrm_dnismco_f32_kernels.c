@@ -37,7 +37,7 @@ float fmaxf(float, float);
  * single precision only), one operation per statement (so that no compiler contracts a multiply
  * and an add into an FMA: the same bits on every target), the argument reduction of sinf and
  * cosf in integer arithmetic with 96 bits of 2/pi (exact to 2^-64 of a quadrant for every
- * |x| < 2^24; NaN beyond, which the module reports as a non-finite output).  The polynomials are
+ * |x| below 2^24, NaN beyond: the module reports a non-finite output).  The polynomials are
  * near-minimax (Chebyshev fits, mpmath) rounded to float.  Their error, measured over every
  * float of the range: docs/deployment.md "Single-precision math". */
 #include <stdint.h>
@@ -101,9 +101,9 @@ static float casadi_mathf_cos_poly(float r) {
 }
 
 /* |x| = (q + r / (pi/2)) pi/2 with the quadrant q (mod 4) and |r| <= pi/4 (plus 2^-30 relative),
- * for a finite float 0.785398 < |x| < 2^24: x = m 2^(e-150) times 2/pi as 96 bits
+ * for a finite float with pi/4 < |x| < 2^24: x = m 2^(e-150) times 2/pi as 96 bits
  * (0xA2F9836E 4E441529 FC2757D1), the 64 bits below the binary point rounded to the nearest
- * quadrant, then times pi/2 in 32-bit fixed point.  Returns q; -1 for |x| >= 2^24. */
+ * quadrant, then times pi/2 in 32-bit fixed point.  Returns q; -1 for |x| from 2^24 on. */
 static int casadi_mathf_reduce(float x, float *r) {
   uint32_t u = casadi_mathf_bits(x), e = (u >> 23) & 0xFFu, m = (u & 0x7FFFFFu) | 0x800000u, hi32;
   uint64_t lo, mid, hi, low64, frac, a;

@@ -1,0 +1,116 @@
+"""The generated module on the target, in the unicorn emulator (issue 23 item 3): the Cortex-M4F
+float image matches the host float build bit for bit over 1,000 seeded steps and meets the
+step-time goal under the stated cycle model, the aarch64 double image matches the host double
+build within the bound its different libm allows, and the stack's high-water mark stays under
+the header's bound (skipped, with the reason, without zig, unicorn or pyelftools)."""
+
+from __future__ import annotations
+
+import pytest
+
+from codegen.cross import TARGETS, zig_command
+from codegen.emulate import CORTEX_M4_CYCLES, thumb_costs
+
+needs_emulator = pytest.mark.skipif(
+    zig_command() is None or any(__import__("importlib").util.find_spec(m) is None for m in ("unicorn", "elftools")),
+    reason="zig cc, unicorn or pyelftools not installed (pip install 'fjrm-cg[cross]')")
+
+#: Steps compared per image: issue 23's 1,000.
+STEPS = 1000
+#: The goal of issue 23: the 2-link float step at most 40 us at 168 MHz under the cycle model.
+GOAL_US, MHZ = 40.0, 168.0
+#: The aarch64 double image links musl's libm, the host glibc's: sin, cos, exp, expm1 differ in
+#: the last bit at some arguments (prepare differs by 1 ulp, the first step at the 501st), and
+#: the 1e-4 s differentiators amplify that; measured 6.2e-12 normwise over 1,000 steps.
+LIBM_REL = 1e-10
+#: The seeded runs start inside the operating region and move the positions at the measured
+#: velocities for 50 samples; a few steps leave it (the guard, 10 of 1,000): most must compute.
+NONZERO_SHARE = 0.05
+#: Instructions skipped in an IT block: counted by the block count (they take their cycle on
+#: the M4), not by unicorn's per-instruction hook; measured 1.1% of a step.
+IT_SKIPPED = 0.02
+
+
+def _halfwords(*hws: int) -> bytes:
+    return b"".join(h.to_bytes(2, "little") for h in hws)
+
+
+def test_thumb_cycle_model_classifies_instructions():
+    """Hand-encoded Thumb-2 instructions (ARMv7-M ARM encodings) and their cycles in the model."""
+    c = CORTEX_M4_CYCLES
+    cases = [
+        (_halfwords(0xB5F0), 1 + 5),                         # push {r4-r7, lr}
+        (_halfwords(0x6808), c["load_store"]),               # ldr r0, [r1]
+        (_halfwords(0x1840), c["default"]),                  # adds r0, r0, r1
+        (_halfwords(0xEE20, 0x0A01), c["default"]),          # vmul.f32 s0, s0, s2
+        (_halfwords(0xEE00, 0x0A01), c["fp_mac"]),           # vmla.f32 s0, s0, s2
+        (_halfwords(0xEE80, 0x0A01), c["fp_divide_sqrt"]),   # vdiv.f32 s0, s0, s2
+        (_halfwords(0xEEB1, 0x0AC0), c["fp_divide_sqrt"]),   # vsqrt.f32 s0, s0
+        (_halfwords(0xED91, 0x0A00), c["load_store"]),       # vldr s0, [r1]
+        (_halfwords(0xED2D, 0x8B04), 1 + 4),                 # vpush {d8, d9}
+        (_halfwords(0xFBB0, 0xF0F1), c["divide"]),           # udiv r0, r0, r1
+        (_halfwords(0xE8BD, 0x80F0), 1 + 5),                 # pop.w {r4-r7, pc}
+    ]
+    for code, cycles in cases:
+        assert thumb_costs(code) == (1, cycles), (code.hex(), thumb_costs(code))
+
+
+@pytest.fixture(scope="module")
+def m4f_float(dnismco, section4, tmp_path_factory):
+    from fjrm_cg.target_emulation import emulated_run
+    return emulated_run(dnismco, section4, TARGETS["cortex-m4f"], "float", tmp_path_factory.mktemp("m4f"),
+                        steps=STEPS)
+
+
+@pytest.mark.slow
+@needs_emulator
+def test_m4f_float_matches_the_host_float_build_bit_for_bit(m4f_float):
+    r = m4f_float
+    print(r)
+    assert r.steps == STEPS and r.statuses_equal and r.nonzero_steps <= NONZERO_SHARE * STEPS
+    assert r.max_ulp == 0 and r.max_ulp_setup == 0 and r.first_difference == -1
+
+
+@pytest.mark.slow
+@needs_emulator
+def test_m4f_float_step_meets_the_goal_and_its_stack_bound(m4f_float):
+    r = m4f_float
+    assert r.instructions[0] > 0 and r.cycles[0] >= r.instructions[0]
+    assert r.microseconds(MHZ) <= GOAL_US, r
+    assert 0 < r.stack <= r.stack_bound, r
+
+
+@pytest.mark.slow
+@needs_emulator
+def test_aarch64_double_matches_the_host_double_build_within_the_libm_bound(dnismco, section4, tmp_path):
+    from fjrm_cg.target_emulation import emulated_run
+    r = emulated_run(dnismco, section4, TARGETS["aarch64-linux-musl"], "double", tmp_path, steps=STEPS, count=False)
+    print(r)
+    assert r.steps == STEPS and r.statuses_equal and r.nonzero_steps <= NONZERO_SHARE * STEPS
+    assert r.max_ulp_setup <= 1 and r.max_rel <= LIBM_REL, r
+    assert 0 < r.stack <= r.stack_bound, r
+
+
+@pytest.mark.slow
+@needs_emulator
+def test_block_count_is_the_instruction_count_with_it_skips(dnismco, section4, tmp_path):
+    """The per-block count (fast) against unicorn's per-instruction hook on one step."""
+    import numpy as np
+    import unicorn
+    from codegen.emulate import EmulatedModule, Emulator
+    from codegen.writer import read_manifest
+    from fjrm_cg.target_emulation import firmware
+    src, elf = firmware(dnismco, section4, TARGETS["cortex-m4f"], "float", tmp_path)
+    em = Emulator(elf, "cortex-m4f", count=True)
+    hooked = [0]
+    em.uc.hook_add(unicorn.UC_HOOK_CODE, lambda uc, address, size, user: hooked.__setitem__(0, hooked[0] + 1))
+    from fjrm_cg.crosscheck import random_points
+    mod = EmulatedModule(em, read_manifest(src))
+    t0, y, xs, p = random_points(dnismco, section4, 1, seed=1)[0]
+    p, y = p.astype(np.float32), y.astype(np.float32)
+    prep = np.zeros(mod.nprep, np.float32)
+    assert mod.prepare_raw(p, prep)[0] == 0
+    hooked[0] = 0
+    status, cost = mod.step_prepared_raw(t0, y, xs.astype(np.float32), prep, np.zeros(mod.nu, np.float32))
+    assert status == 0
+    assert hooked[0] <= cost.instructions <= hooked[0] * (1 + IT_SKIPPED), (hooked[0], cost)

@@ -1,0 +1,80 @@
+"""The float module's own sinf, cosf, expf, expm1f (issue 23 item 2, templates/mathf.c.in): their
+error in ulp over every 4099th float of each range stays within the bound the exhaustive run
+states (docs/deployment.md "Single-precision math", python benchmarks/bench_mathf.py --record),
+the special values are right, and the float kernels call none of libm's versions."""
+
+from __future__ import annotations
+
+import pytest
+
+from codegen.harness import mathf_ulp
+
+#: The stated bounds [ulp]: the exhaustive maxima of benchmarks/results/mathf.jsonl rounded up
+#: to the next 0.1 (sinf 1.51, cosf 1.52, expf 1.01, expm1f 1.72).
+BOUND = {"sin": 1.6, "cos": 1.6, "exp": 1.1, "expm1": 1.8}
+#: The share of results equal to the exact one rounded: measured 95% (cosf) to 99.5% (expm1f).
+CORRECTLY_ROUNDED = 0.94
+#: Every n-th float (a prime, so that the sample does not follow the binades' structure).
+STRIDE = 4099
+RANGES = (("sin", 0.0, 16777215.0), ("sin", -0.0, -16777215.0), ("cos", 0.0, 16777215.0),
+          ("cos", -0.0, -16777215.0), ("exp", -0.0, -104.0), ("exp", 0.0, 89.0), ("expm1", -0.0, -18.0),
+          ("expm1", 0.0, 89.0))
+
+
+@pytest.mark.parametrize("name,lo,hi", RANGES)
+def test_error_within_the_stated_bound(name, lo, hi):
+    r = mathf_ulp(name, lo, hi, STRIDE)
+    print(r)
+    assert r.wrong_class == 0 and r.count > 10_000
+    assert r.max_ulp <= BOUND[name], r
+    assert r.correctly_rounded >= CORRECTLY_ROUNDED * r.count, r
+
+
+def test_special_values(tmp_path):
+    """NaN and infinities, the overflow and underflow edges, and NaN from |x| = 2^24 on for sinf,
+    cosf (the reduction's range): checked in C with the template itself."""
+    import subprocess
+    from codegen.pipeline import STRICT_FLAGS
+    from codegen.render import fragment
+    src = tmp_path / "special.c"
+    src.write_text("#define CASADI_PREFIX(ID) t_ ## ID\n" + fragment("mathf.c.in") + """
+#include <math.h>
+#include <stdio.h>
+int main(void) {
+  int bad = 0;
+  float inf = (float)INFINITY, nan = (float)NAN;
+  bad |= (!isnan(t_mathf_sin(nan)));
+  bad |= (!isnan(t_mathf_sin(inf)));
+  bad |= (!isnan(t_mathf_cos(-inf)));
+  bad |= (!isnan(t_mathf_sin(16777216.0f)));
+  bad |= (!isnan(t_mathf_cos(-3.0e38f)));
+  bad |= (!(fabsf(t_mathf_sin(16777215.0f)) <= 1.0f));
+  bad |= (t_mathf_exp(-inf) != 0.0f);
+  bad |= (t_mathf_exp(inf) != inf);
+  bad |= (!isnan(t_mathf_exp(nan)));
+  bad |= (t_mathf_exp(88.72283935546875f) != (float)exp(88.72283935546875));
+  bad |= (t_mathf_exp(nextafterf(88.72283935546875f, 100.0f)) != inf);
+  bad |= (t_mathf_exp(-104.0f) != 0.0f);
+  bad |= (!(t_mathf_exp(-103.0f) > 0.0f));
+  bad |= (t_mathf_expm1(-inf) != -1.0f);
+  bad |= (t_mathf_expm1(inf) != inf);
+  bad |= (!isnan(t_mathf_expm1(nan)));
+  bad |= (t_mathf_expm1(1e-30f) != 1e-30f);
+  bad |= (t_mathf_sin(-1e-30f) != -1e-30f);
+  bad |= (t_mathf_cos(0.0f) != 1.0f);
+  printf("%d\\n", bad);
+  return bad;
+}
+""")
+    subprocess.run(["gcc", *STRICT_FLAGS, "-O2", str(src), "-o", str(tmp_path / "special"), "-lm"], check=True)
+    assert subprocess.run([str(tmp_path / "special")], check=False).returncode == 0
+
+
+def test_float_objects_call_no_libm_sin_cos_exp(committed_module_dir):
+    """The float kernels compute sinf, cosf, expf, expm1f themselves; the manifest's libm names
+    only what is left (fabsf, fmaxf), the double module still calls libm's."""
+    import json
+    f32 = json.loads((committed_module_dir.parent / "dnismco_f32" / "manifest.json").read_text())
+    f64 = json.loads((committed_module_dir.parent / "dnismco" / "manifest.json").read_text())
+    assert not {"sinf", "cosf", "expf", "expm1f"} & set(f32["libm"])
+    assert {"sin", "cos", "exp"} <= set(f64["libm"])
