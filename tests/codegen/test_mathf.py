@@ -10,7 +10,7 @@ import pytest
 from codegen.harness import mathf_ulp
 
 #: The stated bounds [ulp]: the exhaustive maxima of benchmarks/results/mathf.jsonl rounded up
-#: to the next 0.1 (sinf 1.51, cosf 1.52, expf 1.01, expm1f 1.72).
+#: to the next 0.1 (sinf 1.57, cosf 1.58, expf 1.05, expm1f 1.76).
 BOUND = {"sin": 1.6, "cos": 1.6, "exp": 1.1, "expm1": 1.8}
 #: The share of results equal to the exact one rounded: measured 95% (cosf) to 99.5% (expm1f).
 CORRECTLY_ROUNDED = 0.94
