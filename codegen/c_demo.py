@@ -53,8 +53,19 @@ def demo_text(spec: ModuleSpec) -> str:
     row = d.row
     csv_row = fragment("demo_row.c.in", px=px, sz_arg=max(3, row.sz_arg()), sz_res=max(1, row.sz_res()),
                        iw=max(1, row.sz_iw()), w=max(1, row.sz_w()))
+    # a measurement beyond the plant state (a runtime reference): the demo computes it at each
+    # sample with its own kernel and passes it with the plant state
+    if d.inputs is not None:
+        f = d.inputs
+        inputs = {"inputs_function": "\n" + fragment("demo_inputs.c.in", px=px, R=R, sz_arg=max(1, f.sz_arg()),
+                                                     sz_res=max(1, f.sz_res()), iw=max(1, f.sz_iw()),
+                                                     w=max(1, f.sz_w()), n_inputs=f.numel_out(0)),
+                  "inputs_at0": "  demo_inputs(0.0, y);\n", "inputs_at_t": "    demo_inputs(t, y);\n",
+                  "ny": f"NXP + {f.numel_out(0)}"}
+    else:
+        inputs = {"inputs_function": "", "inputs_at0": "", "inputs_at_t": "", "ny": "NXP"}
     return render("demo.c.in", px=px, PX=P, R=R, nxp=len(d.x0), meas=meas, header=",".join(d.columns),
                   nrow=len(d.columns), x0=", ".join(c_number(v) for v in d.x0), horizon=c_number(d.horizon),
                   print_period=c_number(d.print_period), max_substep=c_number(d.max_substep),
                   max_horizon=c_number(DEMO_MAX_HORIZON), max_steps=c_number(DEMO_MAX_STEPS),
-                  plant_step=plant_step_function(spec, "NXP"), csv_row=csv_row, **runtime)
+                  plant_step=plant_step_function(spec, "NXP"), csv_row=csv_row, **runtime, **inputs)

@@ -29,8 +29,9 @@ import numpy as np
 
 from .cross import CORTEX_M_MEMORY, MemoryMap
 from .errors import CodegenError
+from .render import render
 
-__all__ = ["CORTEX_M4_CYCLES", "thumb_costs", "CallCost", "Emulator", "module_exports", "EmulatedModule"]
+__all__ = ["expm1f_stub_text", "CORTEX_M4_CYCLES", "thumb_costs", "CallCost", "Emulator", "module_exports", "EmulatedModule"]
 
 #: The cycle model of the Cortex-M4 (module docstring), by instruction class [cycles].
 CORTEX_M4_CYCLES = MappingProxyType({
@@ -348,3 +349,9 @@ class EmulatedModule:
         xi[:] = self.em.read(self._xi, self.dtype, self.nx)
         u[:] = self.em.read(self._u, self.dtype, self.nu)
         return status, cost
+
+
+def expm1f_stub_text() -> str:
+    """The C of an ``expm1f`` as e^x - 1 for a firmware linked against compiler_rt's math, which
+    has none (the "compiler_rt" rows of the emulated builds; only ``prepare`` calls it)."""
+    return render("expm1f_stub.c.in")

@@ -29,6 +29,8 @@ from pathlib import Path
 from typing import Sequence
 from xml.sax.saxutils import quoteattr
 
+import numpy as np
+
 from .c_demo import plant_step_function
 from .c_source import param_bounds
 from .errors import CodegenError
@@ -217,6 +219,8 @@ def controller_fmu(spec: ModuleSpec, module_dir: Path | str, out: Path | str, *,
         raise CodegenError("controller_fmu: needs a runtime-parameter double module (FMI 2.0 reals are double)")
     d = Path(module_dir)
     y0 = spec.demo.x0 if spec.demo is not None else (0.0,) * spec.ny
+    if spec.demo is not None and spec.demo.inputs is not None:      # a runtime reference: its value at t = 0
+        y0 = tuple(y0) + tuple(float(v) for v in np.asarray(spec.demo.inputs(0.0)).ravel())
     variables = (_blocks(spec.measurements, "input", start=y0) + _blocks([spec.output], "output")
                  + _blocks(spec.params, "parameter", start=spec.param_defaults))
     state, model = _controller_model(spec, spec.ny, spec.output.size)
@@ -239,9 +243,16 @@ def plant_fmu(spec: ModuleSpec, module_dir: Path | str, out: Path | str, *, stop
     px = spec.prefix
     ident = f"{px}_plant"
     nx = len(spec.demo.x0)
+    # the plant's outputs are the measurement blocks of its state (those after it, a runtime
+    # reference's, come from elsewhere)
+    state_blocks, size = [], 0
+    for b in spec.measurements:
+        if size < nx:
+            state_blocks.append(b)
+            size += b.size
     variables = (_blocks([spec.output], "input", start=(0.0,) * spec.output.size)
-                 + _blocks(spec.measurements, "output"))
-    x0_blocks = [replace(b, name=f"{b.name}_0", doc=f"initial {b.doc}") for b in spec.measurements]
+                 + _blocks(state_blocks, "output"))
+    x0_blocks = [replace(b, name=f"{b.name}_0", doc=f"initial {b.doc}") for b in state_blocks]
     variables += _blocks(x0_blocks, "parameter", start=spec.demo.x0)
     model = fragment("fmu_plant.c.in", nx=nx, nu=spec.output.size, p_x0=spec.output.size + nx,
                      max_substep=repr(spec.demo.max_substep), plant_step=plant_step_function(spec, str(nx)))

@@ -189,6 +189,9 @@ class DemoSpec:
     print_period: float       # one CSV row per this period [s]
     columns: tuple[str, ...]  # the CSV header: one C identifier per entry of row's output
     row: ca.Function          # (t, x, u) -> the CSV row at t, named <prefix>_row
+    # (t) -> the measurement entries after the plant state (a runtime reference), named
+    # <prefix>_demo_inputs; None when the measurement is the plant state alone
+    inputs: ca.Function | None = None
 
 
 @dataclass(frozen=True)

@@ -35,6 +35,8 @@ def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
     if spec.demo is not None:
         h.update(spec.demo.plant_step.serialize().encode())
         h.update(spec.demo.row.serialize().encode())
+        if spec.demo.inputs is not None:
+            h.update(spec.demo.inputs.serialize().encode())
     h.update(json.dumps([list(spec.param_defaults), spec.baked, spec.real]).encode())
     return h.hexdigest()
 
@@ -146,7 +148,8 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
         tmp = Path(tmp_s)
         gen = generate(kernels, tmp, f"{px}_kernels", real=spec.real, freestanding=True)
         if spec.demo is not None:     # the demo's plant is the (double, hosted) world around the controller
-            generate([spec.demo.plant_step, spec.demo.row], tmp, f"{px}_plant")
+            generate([spec.demo.plant_step, spec.demo.row]
+                     + ([spec.demo.inputs] if spec.demo.inputs is not None else []), tmp, f"{px}_plant")
         for artefact in _artefacts(spec):
             if artefact.text is not None:
                 (tmp / artefact.file_name(spec)).write_text(artefact.text(spec), encoding="utf-8")

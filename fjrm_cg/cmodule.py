@@ -59,9 +59,10 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
     kernels = (rewrap(par.init_sampled, k_init), rewrap(controller.step_function(), k_step),
                rewrap(par.param_guard, k_pcheck))
     # the demo prints simulate's trajectory.csv columns, at its rows' times
+    runtime_ref = controller.reference_inputs > 0
     demo = DemoSpec(plant_step=plant_step, x0=scenario.initial.vector, horizon=scenario.T,
                     max_substep=PLANT_MAX_SUBSTEP, print_period=RECORD_PERIOD, columns=tuple(trajectory_columns(n)),
-                    row=_row_kernel(scenario, px))
+                    row=_row_kernel(scenario, px), inputs=_reference_kernel(scenario, px) if runtime_ref else None)
     units = _declared_units(scenario)
     # the header's FJRM_..._JOINT_<NAME> indices and the FMUs' q.<name> variables, by the
     # nominal model's joint names (the URDF's, or joint1..jointn of a planar chain)
@@ -72,7 +73,8 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         measurements=(Block("q", n, "link angles [rad]", unit="rad", **by_joint),
                       Block("dq", n, "link velocities [rad/s]", unit="rad/s", **by_joint),
                       Block("qm", n, "motor angles [rad]", unit="rad", **by_joint),
-                      Block("dqm", n, "motor velocities [rad/s]", unit="rad/s", **by_joint)),
+                      Block("dqm", n, "motor velocities [rad/s]", unit="rad/s", **by_joint))
+                     + (_reference_blocks(n, by_joint) if runtime_ref else ()),
         state=Block("xi", controller.sampled_state_size,
                     "blocks " + ", ".join(f"{k}[{s}]" for k, s in controller.layout.blocks + par.history.blocks)),
         output=Block("tau", n, "motor torques [N m]", unit="N m", **by_joint),
@@ -84,6 +86,22 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real,
         description=_description(controller, scenario, baked), param_check_labels=par.guard_labels,
         limited=controller.limited)
+
+
+def _reference_blocks(n: int, by_joint: dict) -> tuple[Block, ...]:
+    """The measurement blocks of a runtime reference (:data:`~symbolic.signals.REFERENCE_SIGNALS`
+    order: the laws read y[4n:7n] as q_d, dq_d, ddq_d)."""
+    return (Block("q_d", n, "desired link angles q_d(t) [rad]", unit="rad", **by_joint),
+            Block("dq_d", n, "desired link velocities dq_d(t) [rad/s]", unit="rad/s", **by_joint),
+            Block("ddq_d", n, "desired link accelerations ddq_d(t) [rad/s^2]", unit="rad/s2", **by_joint))
+
+
+def _reference_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
+    """``(t) -> [q_d; dq_d; ddq_d]``: what the demo feeds a runtime-reference module each sample
+    (the scenario's reference; a user's program feeds its own)."""
+    t = ca.SX.sym("t")
+    qd, dqd, ddqd = build_reference(scenario.reference)(t)
+    return ca.Function(f"{px}_demo_inputs", [t], [ca.vertcat(qd, dqd, ddqd)], ["t"], ["r"])
 
 
 def _declared_units(scenario: ScenarioParams) -> dict[str, str]:
@@ -118,10 +136,18 @@ def _description(controller: Controller, scenario: ScenarioParams, baked: bool) 
     runtime = ("The gains, the sample time and the nominal plant are compiled in too (baked)." if baked else
                "The gains, the sample time Ts and the nominal plant are runtime parameters p.")
     # the scenario's name is the user's text: made safe for a C comment (no "*/", ASCII only)
-    text = (f"Made for scenario \"{c_comment_text(scenario.name)}\" ({scenario.n} links). Compiled in: the number of joints, "
-            "the RBF nodes and centres, and the reference trajectory q_d(t) of the scenario's [reference] "
-            f"section (the step takes t and the measurements, not q_d). {runtime} Another trajectory or robot "
-            "structure needs a regenerated module (fjrm-cg codegen --scenario).")
+    if controller.reference_inputs:
+        reference = ("Compiled in: the number of joints and the RBF nodes and centres. The reference q_d, dq_d, "
+                     "ddq_d is an input of every step, after the measurements (the demo feeds the scenario's "
+                     "[reference])")
+        again = "Another robot structure"
+    else:
+        reference = ("Compiled in: the number of joints, the RBF nodes and centres, and the reference trajectory "
+                     "q_d(t) of the scenario's [reference] section (the step takes t and the measurements, not "
+                     "q_d; fjrm-cg codegen --reference runtime makes q_d an input)")
+        again = "Another trajectory or robot structure"
+    text = (f"Made for scenario \"{c_comment_text(scenario.name)}\" ({scenario.n} links). {reference}. {runtime} "
+            f"{again} needs a regenerated module (fjrm-cg codegen --scenario).")
     return textwrap.fill(text, width=88)
 
 

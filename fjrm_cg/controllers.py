@@ -38,6 +38,7 @@ def stops_at_constraint(name: str) -> bool:
 
 
 def build_controller(name: str, scenario: ScenarioParams, *, hold: str = "foh",
-                     Ts: float | None = None) -> Controller:
-    """Build controller ``name`` for ``scenario`` (nominal plant, gains, reference, Ts)."""
-    return controller_entry(name).build(scenario, hold=hold, Ts=Ts)
+                     Ts: float | None = None, reference: str = "compiled") -> Controller:
+    """Build controller ``name`` for ``scenario`` (nominal plant, gains, reference, Ts); with
+    ``reference="runtime"`` it takes q_d, dq_d, ddq_d as measurement inputs (7n entries)."""
+    return controller_entry(name).build(scenario, hold=hold, Ts=Ts, reference=reference)

@@ -17,7 +17,7 @@ import numpy as np
 
 from codegen import CodegenError
 from codegen.fmu import controller_fmu, plant_fmu
-from symbolic import Controller, ScenarioParams, build_reference
+from symbolic import Controller, ScenarioParams, build_reference, close_reference
 
 from .cmodule import build_controller_module, controller_module_spec, generate_controller_module, module_prefix
 from .sampled import SampledDataSimulator
@@ -116,10 +116,21 @@ class FmuRunner:
             shutil.rmtree(self._dir, ignore_errors=True)
 
 
+def _with_reference(controller: Controller, scenario: ScenarioParams, t: float, y) -> list[float]:
+    """The controller's measurement at t: the plant's ``y``, then a runtime reference's q_d, dq_d,
+    ddq_d at t (the scenario's, as the master's reference source)."""
+    y = [float(v) for v in y]
+    if controller.reference_inputs:
+        y += [float(v) for part in build_reference(scenario.reference)(t) for v in np.asarray(part).ravel()]
+    return y
+
+
 def replay_against_c_api(files: FmuFiles, controller: Controller, scenario: ScenarioParams, work: Path,
                          ys: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
-    """The controller FMU driven by the recorded measurements ``ys`` (samples, 4n) at t_k = k Ts,
-    and the module's C API (ctypes) on the same sequence: (tau_fmu, tau_c), each (samples, n)."""
+    """The controller FMU driven by the recorded measurements ``ys`` (samples, 4n) at t_k = k Ts
+    (with a runtime reference's values at t_k after them), and the module's C API (ctypes) on the
+    same sequence: (tau_fmu, tau_c), each (samples, n)."""
+    ys = np.array([_with_reference(controller, scenario, k * Ts, y) for k, y in enumerate(ys)])
     m = build_controller_module(files.module_dir, work / "replay_lib", prefix=module_prefix(controller)).ctypes()
     p = m.default_params()
     prep = m.prepare(p)
@@ -159,14 +170,16 @@ class CosimResult:
     h: np.ndarray
 
 
-def cosimulate(files: FmuFiles, T: float, Ts: float) -> CosimResult:
+def cosimulate(files: FmuFiles, T: float, Ts: float, measured=None) -> CosimResult:
     """An fmpy master run as OMSimulator runs one: in Initialization Mode it reads the plant's
     outputs (its initial state), gives them to the controller and reads its torque (both FMUs
     compute their outputs there, the InitialUnknowns); then at each communication point it
     reads the plant's outputs, gives them to the controller, reads its torque (direct
     feedthrough), gives it to the plant and steps both by Ts.  Its time is the sum of its
     steps, and the last step is what is left to T (a step of rounding when the sum falls short:
-    the controller holds, docs/deployment.md "FMU")."""
+    the controller holds, docs/deployment.md "FMU").  ``measured(t, y)`` makes the controller's
+    input from the plant's outputs (default: them; a runtime reference appends q_d, dq_d, ddq_d)."""
+    measured = measured if measured is not None else (lambda t_, y_: list(y_))
     ctrl, plant = FmuRunner(files.controller, "controller"), FmuRunner(files.plant, "plant")
     try:
         ctrl.enter(0.0)
@@ -174,7 +187,7 @@ def cosimulate(files: FmuFiles, T: float, Ts: float) -> CosimResult:
         c_in, c_out = ctrl.refs("input"), ctrl.refs("output")
         p_in, p_out = plant.refs("input"), plant.refs("output")
         y_init = np.array(plant.fmu.getReal(p_out))
-        ctrl.fmu.setReal(c_in, list(y_init))
+        ctrl.fmu.setReal(c_in, measured(0.0, y_init))
         tau_init = np.array(ctrl.fmu.getReal(c_out))
         plant.fmu.setReal(p_in, list(tau_init))
         ctrl.fmu.exitInitializationMode()
@@ -184,7 +197,7 @@ def cosimulate(files: FmuFiles, T: float, Ts: float) -> CosimResult:
         while t < T:
             h = min(Ts, T - t)
             y = plant.fmu.getReal(p_out)
-            ctrl.fmu.setReal(c_in, y)
+            ctrl.fmu.setReal(c_in, measured(t, y))
             tau = ctrl.fmu.getReal(c_out)
             plant.fmu.setReal(p_in, tau)
             ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
@@ -206,8 +219,10 @@ def cosim_against_sampled(files: FmuFiles, controller: Controller, scenario: Sce
     """The two-FMU loop and the project's sampled-data simulator at the scenario's Ts:
     (co-simulation, its tail max |e| per joint, the simulator's) [rad]."""
     Ts = scenario.Ts
-    co = cosimulate(files, scenario.T, Ts)
-    ref = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    co = cosimulate(files, scenario.T, Ts, lambda t, y: _with_reference(controller, scenario, t, y))
+    closed = (close_reference(controller, build_reference(scenario.reference)) if controller.reference_inputs
+              else controller)
+    ref = SampledDataSimulator(scenario, closed, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
     n = scenario.n
     qd = np.asarray(build_reference(scenario.reference).map(len(co.t))(co.t[None, :])[0]).T
     e = co.y[:, :n] - qd

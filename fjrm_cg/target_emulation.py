@@ -15,10 +15,9 @@ from pathlib import Path
 import numpy as np
 
 from codegen.cross import TARGETS, Target, link_firmware
-from codegen.emulate import EmulatedModule, Emulator, module_exports
+from codegen.emulate import EmulatedModule, Emulator, expm1f_stub_text, module_exports
 from codegen.pipeline import generate
 from codegen.precision import REALS
-from codegen.render import render
 from codegen.writer import read_manifest
 from symbolic import Controller, ScenarioParams
 
@@ -114,7 +113,7 @@ def firmware(controller: Controller, scenario: ScenarioParams, target: Target, r
         generate(spec.kernels, src, f"{px}_kernels", real=replace(REALS[real], own_math=()), freestanding=True)
         if target.triple.startswith("thumb"):
             stub = src / "expm1f_stub.c"
-            stub.write_text(render("expm1f_stub.c.in"))
+            stub.write_text(expm1f_stub_text())
             sources.append(stub)
     elf = link_firmware(sources, target, src / f"{px}-{target.name}.elf", exports=module_exports(px))
     return src, elf

@@ -93,7 +93,7 @@ def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: Vec
     # The initial state comes from the unlimited laws (the signals it evaluates at t0 do not
     # depend on the limits) over the laws' own P, a leading part of the limited one.
     base = _functions(px, laws, pvec)
-    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", 4 * n)
+    t0, y0 = ca.SX.sym("t0"), ca.SX.sym("y0", laws.y.numel())      # 4n, or 7n with a runtime reference
     xi0, xs0 = init(MappingProxyType(base), t0, y0)
     if limits is not None:
         laws, pvec, defaults, history = apply_limits(laws, limits, pvec, defaults, history, n)
@@ -120,7 +120,7 @@ def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: Vec
     return Controller(name=name, n=n, layout=layout,
                       **{role: rewrap(f[role], f"{px}_{role}", p0=p0) for role in ("init", "output", "dynamics",
                                                                                   "signals")},
-                      parametric=parametric)
+                      parametric=parametric, reference_inputs=laws.y.numel() - 4 * n)
 
 
 def _functions(px: str, laws: LawExpressions, pvec: ParamVector) -> dict[str, ca.Function]:

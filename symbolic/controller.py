@@ -17,6 +17,7 @@ and which adds the discrete-time update used by the generated C step.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import casadi as ca
@@ -25,7 +26,7 @@ import numpy as np
 from .declare import Param, declarations, vector_doc
 
 __all__ = ["Controller", "ParametricController", "VectorLayout", "ParamVector", "build_zero_torque",
-           "rewrap"]
+           "rewrap", "close_reference"]
 
 
 @dataclass(frozen=True)
@@ -233,6 +234,10 @@ class Controller:
         See the module docstring.
     parametric : ParametricController or None
         The runtime-parameter form, for code generation.
+    reference_inputs : int
+        Measurement entries after the plant state y (4n): 3n for a controller that takes its
+        reference q_d, dq_d, ddq_d at run time (:class:`~symbolic.signals.RuntimeReference`),
+        0 when q_d(t) is compiled into its laws.
     """
 
     name: str
@@ -243,6 +248,12 @@ class Controller:
     dynamics: ca.Function
     signals: ca.Function
     parametric: ParametricController | None = None
+    reference_inputs: int = 0
+
+    @property
+    def ny(self) -> int:
+        """Size of the measurement its Functions take: y (4n), then a runtime reference's 3n."""
+        return 4 * self.n + self.reference_inputs
 
     @property
     def nx(self) -> int:
@@ -282,7 +293,7 @@ class Controller:
         """
         par = self.require_parametric()
         t = ca.SX.sym("t")
-        y = ca.SX.sym("y", 4 * self.n)
+        y = ca.SX.sym("y", self.ny)
         xs = ca.SX.sym("xs", self.sampled_state_size)
         p = ca.SX.sym("p", par.params.size)
         xi = xs[:self.nx]
@@ -323,3 +334,34 @@ def build_zero_torque(n: int) -> Controller:
                              ["dxi"]),
         signals=ca.Function("fjrm_zero_signals", [t, y, xi], [zero], ["t", "y", "xi"], ["tau"]),
     )
+
+
+def _closed(f: ca.Function, reference: ca.Function, n: int) -> ca.Function:
+    """``f(t, y, *rest)`` of a runtime-reference controller as ``(t, y4, *rest)``: y = [y4; r(t)],
+    r = [q_d; dq_d; ddq_d] = ``reference(t)``."""
+    sym = ca.MX if f.is_a("MXFunction") or not reference.is_a("SXFunction") else ca.SX
+    ins = [sym.sym(f.name_in(i), f.sparsity_in(i)) if i != 1 else sym.sym(f.name_in(1), 4 * n)
+           for i in range(f.n_in())]
+    r = ca.vertcat(*reference(ins[0]))
+    outs = f(ins[0], ca.vertcat(ins[1], r), *ins[2:])
+    outs = list(outs) if isinstance(outs, (list, tuple)) else [outs]
+    return ca.Function(f.name(), ins, outs, f.name_in(), f.name_out(), {"cse": True} if sym is ca.SX else {})
+
+
+def close_reference(controller: Controller, reference: ca.Function) -> Controller:
+    """A runtime-reference controller (:attr:`Controller.reference_inputs` = 3n) with its reference
+    supplied: every Function takes the plant state y (4n) and evaluates ``reference(t) -> (q_d,
+    dq_d, ddq_d)`` itself, as the compiled form does (the simulators run it; with the scenario's
+    own reference it computes what the compiled controller does, bit for bit)."""
+    if controller.reference_inputs != 3 * controller.n:
+        raise ValueError(f"close_reference: controller {controller.name!r} takes no runtime reference")
+    n = controller.n
+    par = controller.parametric
+    closed_par = None
+    if par is not None:
+        roles = ("init", "output", "dynamics", "signals", "guard", "init_sampled", "update", "sample_output", "limited")
+        closed_par = dataclasses.replace(par, **{role: _closed(getattr(par, role), reference, n) for role in roles
+                                                 if getattr(par, role) is not None})
+    return dataclasses.replace(controller, parametric=closed_par, reference_inputs=0,
+                               **{role: _closed(getattr(controller, role), reference, n)
+                                  for role in ("init", "output", "dynamics", "signals")})

@@ -42,6 +42,7 @@ from .params import DnismcoGains, PlantParams, ReferenceParams
 from .holds import HOLDS, Hold, hold_model
 from .plant import split_state
 from .sampled_update import sample_update
+from .signals import CompiledReference, ReferenceSource
 
 __all__ = ["build_dnismco", "dnismco_layout", "dnismco_history_layout", "dnismco_param_layout",
            "dnismco_param_vector", "dnismco_param_defaults", "DNISMCO_SIGNALS", "DEFAULT_TS", "LawMutation",
@@ -49,6 +50,7 @@ __all__ = ["build_dnismco", "dnismco_layout", "dnismco_history_layout", "dnismco
 
 
 def _check_dims(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams) -> None:
+    """The records have the plant's number of joints."""
     n = nominal.n
     if gains.n != n:
         raise ParameterError(f"DnismcoGains: has {gains.n} joints, expected {n} (the plant's)")
@@ -56,7 +58,7 @@ def _check_dims(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceP
         raise ParameterError(f"ReferenceParams: has {reference.n} joints, expected {n} (the plant's)")
 
 
-def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams, *,
+def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams | ReferenceSource, *,
                   Ts: float = DEFAULT_TS, hold: str = "foh", mutation: LawMutation | None = None,
                   variant: Variant | None = None, observer_gains: object | None = None,
                   limits: ActuatorLimits | None = None) -> Controller:
@@ -69,8 +71,10 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
         The model the controller knows: M_no, K and Jm are taken from it.
     gains : DnismcoGains
         Or a subclass: every runtime field it declares becomes a block of p.
-    reference : ReferenceParams
-        The desired trajectory q_d(t), known to the controller.
+    reference : ReferenceParams or ReferenceSource
+        The desired trajectory q_d(t), compiled into the laws; or a
+        :class:`~symbolic.signals.RuntimeReference`: q_d, dq_d, ddq_d are then measurement
+        entries y[4n:7n], given each sample (the measurement y has 7n entries).
     Ts : float
         Default sample time [s] of the discrete-time update (a runtime parameter).
     hold : {"foh", "zoh"}
@@ -95,7 +99,8 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
         substituted), and its ``parametric`` form with
         ``fjrm_<name>_{init,output,dynamics,signals,guard,param_guard,init_sampled,update}_p``.
     """
-    _check_dims(nominal, gains, reference)
+    reference = reference if isinstance(reference, ReferenceSource) else CompiledReference(reference)
+    _check_dims(nominal, gains, reference.params)
     v = variant if variant is not None else Variant()
     hold_impl = hold_model(hold)
     if not Ts > 0:
@@ -111,7 +116,7 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     layout = dnismco_layout(n, gains.nodes, v)
     history = dnismco_history_layout(n, v)
     pvec = dnismco_param_vector(n, v, type(gains), type(nominal))
-    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
+    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n + reference.extra(n))
     xi = ca.SX.sym("xi", layout.size)
     P = ca.SX.sym("p", pvec.layout.size)
     g, plant, Ts_sym = unpack_params(pvec, P, n, nominal, nodes=gains.nodes,

@@ -13,7 +13,7 @@ from .family import Variant, dnismco_layout
 from .observers import ObserverOutput
 from .params import ReferenceParams
 from .plant import split_state
-from .signals import build_reference
+from .signals import CompiledReference, ReferenceSource
 
 __all__ = ["DNISMCO_SIGNALS", "LawMutation", "DnismcoLaws", "dnismco_laws"]
 
@@ -53,7 +53,7 @@ class DnismcoLaws:
     observer: ObserverOutput
 
 
-def dnismco_laws(g, nominal, reference: ReferenceParams,
+def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
           t: ca.SX, y: ca.SX, xi: ca.SX, mutation: LawMutation | None = None) -> DnismcoLaws:
     """The continuous-time laws: errors (3)-(4), ISS (5)-(6), BLF (21), RBFNN (38)-(44),
     nominal acceleration (45), DO (46)-(48), virtual control (49), filters (33)-(36) and the
@@ -63,7 +63,8 @@ def dnismco_laws(g, nominal, reference: ReferenceParams,
     layout = dnismco_layout(n, g.nodes, v)
     x = layout.split(xi)
     q, dq, qm, dqm = split_state(y, n)
-    qd, dqd, ddqd = build_reference(reference)(t)
+    source = reference if isinstance(reference, ReferenceSource) else CompiledReference(reference)
+    qd, dqd, ddqd = source.at(t, y, n)
     M_no = nominal.link_model.mass_matrix(q)                        # (1), the nominal model
     K = nominal.stiffness
     Jm = nominal.motor_inertias

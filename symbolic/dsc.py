@@ -33,7 +33,7 @@ from .declare import declared, runtime_values
 from .errors import ParameterError
 from .params import SAMPLE_TIME, DnismcoGains, DscGains, PlantParams, ReferenceParams
 from .plant import split_state
-from .signals import build_reference
+from .signals import CompiledReference, ReferenceSource
 
 __all__ = ["build_dsc", "dsc_layout", "dsc_param_layout", "dsc_param_vector", "DSC_SIGNALS"]
 
@@ -72,12 +72,12 @@ class _DscLaws:
     w_input: ca.SX
 
 
-def _dsc_laws(g, nominal, reference: ReferenceParams, t: ca.SX, y: ca.SX,
+def _dsc_laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX,
               xi: ca.SX) -> _DscLaws:
     n = nominal.n
     x = dsc_layout(n, g.nodes).split(xi)
     q, dq, qm, dqm = split_state(y, n)
-    qd, dqd, _ = build_reference(reference)(t)
+    qd, dqd, _ = reference.at(t, y, n)
     K, Jm = nominal.stiffness, nominal.motor_inertias
     M_no = nominal.link_model.mass_matrix(q)
     h = B.rbf_basis_shared(ca.vertcat(q, dq), B.rbf_nodes(g.nodes, g.centre_span), g.b)
@@ -105,16 +105,18 @@ def _dsc_laws(g, nominal, reference: ReferenceParams, t: ca.SX, y: ca.SX,
                     alphas=(a1, a2, a3), w_decay=w_decay, w_input=w_input)
 
 
-def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams, *, ka: tuple[float, ...],
-              Ts: float = DEFAULT_TS, limits: ActuatorLimits | None = None) -> Controller:
+def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams | ReferenceSource, *,
+              ka: tuple[float, ...], Ts: float = DEFAULT_TS, limits: ActuatorLimits | None = None) -> Controller:
     """The DSC baseline behind the common interface (see the module docstring).
 
     ``ka`` [rad] is only the output bound of the guard (the DSC law has no BLF); ``limits``
-    saturates its torque (:mod:`symbolic.actuators`; DSC has no integral to wind up).
+    saturates its torque (:mod:`symbolic.actuators`; DSC has no integral to wind up); a
+    :class:`~symbolic.signals.RuntimeReference` makes q_d, dq_d, ddq_d measurement inputs.
     """
     n = nominal.n
-    if reference.n != n:
-        raise ParameterError(f"ReferenceParams: has {reference.n} joints, expected {n} (the plant's)")
+    reference = reference if isinstance(reference, ReferenceSource) else CompiledReference(reference)
+    if reference.params.n != n:
+        raise ParameterError(f"ReferenceParams: has {reference.params.n} joints, expected {n} (the plant's)")
     if len(ka) != n or not all(v > 0 for v in ka):
         raise ParameterError(f"build_dsc: ka = {ka}: must be {n} numbers > 0")
     if not Ts > 0:
@@ -122,7 +124,7 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams,
     layout = dsc_layout(n, gains.nodes)
     history = dsc_history_layout(n)
     pvec = dsc_param_vector(n, type(gains), type(nominal))
-    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
+    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n + reference.extra(n))
     xi = ca.SX.sym("xi", layout.size)
     P = ca.SX.sym("p", pvec.layout.size)
     g, plant, Ts_sym = unpack_params(pvec, P, n, nominal, nodes=gains.nodes,

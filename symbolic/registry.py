@@ -21,6 +21,7 @@ from .dnismco import HOLDS, VARIANTS, build_dnismco
 from .dsc import build_dsc
 from .errors import ParameterError, UnknownControllerError
 from .params import DnismcoGains, DscGains, ScenarioParams
+from .signals import REFERENCE_FORMS, ReferenceSource
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "UnknownControllerError",
            "canonical_name", "controller_entry"]
@@ -54,7 +55,7 @@ class ControllerEntry:
 
     name: str
     label: str
-    builder: Callable[[ScenarioParams, str, float], Controller]
+    builder: Callable[[ScenarioParams, str, float, ReferenceSource], Controller]
     stops_at_constraint: bool
     holds: tuple[str, ...]
     records: tuple[type, ...]
@@ -62,12 +63,18 @@ class ControllerEntry:
     baseline: bool = True
     color: str = "#000000"
 
-    def build(self, scenario: ScenarioParams, *, hold: str = "foh", Ts: float | None = None) -> Controller:
+    def build(self, scenario: ScenarioParams, *, hold: str = "foh", Ts: float | None = None,
+              reference: str = "compiled") -> Controller:
         """The controller for ``scenario`` (its nominal plant, gains and reference); ``Ts``
-        defaults to the scenario's sample time."""
+        defaults to the scenario's sample time; ``reference`` is the form of q_d
+        (:data:`~symbolic.signals.REFERENCE_FORMS`: compiled into the laws, or measurement
+        inputs at run time)."""
         if hold not in self.holds:
             raise ParameterError(f"{self.name}: hold = {hold!r}: must be one of {', '.join(self.holds)}")
-        return self.builder(scenario, hold, scenario.Ts if Ts is None else Ts)
+        if reference not in REFERENCE_FORMS:
+            raise ParameterError(f"{self.name}: reference = {reference!r}: must be one of {', '.join(REFERENCE_FORMS)}")
+        return self.builder(scenario, hold, scenario.Ts if Ts is None else Ts,
+                            REFERENCE_FORMS[reference](scenario.reference))
 
 
 _BLF_GUARD = "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined"
@@ -81,19 +88,19 @@ def _section_of(record_type: type) -> str:
     raise KeyError(f"ScenarioParams has no section of type {record_type.__name__}")
 
 
-def _family(name: str) -> Callable[[ScenarioParams, str, float], Controller]:
+def _family(name: str) -> Callable[[ScenarioParams, str, float, ReferenceSource], Controller]:
     variant = VARIANTS[name]
     section = _section_of(variant.observer.gains) if variant.observer.gains is not None else None
 
-    def build(sc: ScenarioParams, hold: str, Ts: float) -> Controller:
+    def build(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
         observer_gains = getattr(sc, section) if section is not None else None
-        return build_dnismco(sc.nominal, sc.gains, sc.reference, variant=variant, hold=hold, Ts=Ts,
+        return build_dnismco(sc.nominal, sc.gains, reference, variant=variant, hold=hold, Ts=Ts,
                              observer_gains=observer_gains, limits=ActuatorLimits.of(sc))
     return build
 
 
-def _dsc(sc: ScenarioParams, hold: str, Ts: float) -> Controller:
-    return build_dsc(sc.nominal, sc.dsc, sc.reference, ka=sc.gains.ka, Ts=Ts, limits=ActuatorLimits.of(sc))
+def _dsc(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
+    return build_dsc(sc.nominal, sc.dsc, reference, ka=sc.gains.ka, Ts=Ts, limits=ActuatorLimits.of(sc))
 
 
 _FAMILY_HOLDS = tuple(HOLDS)

@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+from types import MappingProxyType
+
 import casadi as ca
 
 from .params import DisturbanceParams, ReferenceParams, SinusoidTerm
 
-__all__ = ["build_reference", "build_disturbance", "build_disturbance_uncertain", "disturbance_amplitudes"]
+__all__ = ["build_reference", "build_disturbance", "build_disturbance_uncertain", "disturbance_amplitudes",
+           "ReferenceSource", "CompiledReference", "RuntimeReference", "REFERENCE_FORMS", "reference_source",
+           "REFERENCE_SIGNALS"]
+
+#: The reference signals a law reads, in the order of a runtime reference's inputs.
+REFERENCE_SIGNALS = ("q_d", "dq_d", "ddq_d")
 
 
 def _sum_of_sines(t: ca.SX, terms: tuple[SinusoidTerm, ...]) -> ca.SX:
@@ -53,3 +60,64 @@ def build_disturbance_uncertain(p: DisturbanceParams) -> ca.Function:
             k += 1
         rows.append(out)
     return ca.Function("fjrm_disturbance_u", [t, amps], [ca.vertcat(*rows)], ["t", "amps"], ["tau_d"])
+
+
+class ReferenceSource:
+    """Where a controller's laws read q_d, dq_d, ddq_d [rad, rad/s, rad/s^2] (n,) each: compiled
+    into them as functions of t, or given with the measurements at run time (issue 22: a real
+    controller receives its reference at run time).  ``params`` is the scenario's reference
+    (what a compiled one evaluates, and what a runtime one's demo and checks feed it)."""
+
+    #: The form's name (a key of ``REFERENCE_FORMS``).
+    name = "compiled"
+
+    def __init__(self, params: ReferenceParams) -> None:
+        self.params = params
+
+    def extra(self, n: int) -> int:
+        """Measurement entries after the plant state y (4n)."""
+        return 0
+
+    def at(self, t: ca.SX, y: ca.SX, n: int) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """(q_d, dq_d, ddq_d) at time t with the measurements y."""
+        raise NotImplementedError
+
+
+class CompiledReference(ReferenceSource):
+    """q_d(t) of a scenario's ``[reference]`` compiled into the laws (:func:`build_reference`)."""
+
+    name = "compiled"
+
+    def __init__(self, params: ReferenceParams) -> None:
+        super().__init__(params)
+        self._f = build_reference(params)
+
+    def at(self, t, y, n):
+        qd, dqd, ddqd = self._f(t)
+        return qd, dqd, ddqd
+
+
+class RuntimeReference(ReferenceSource):
+    """q_d, dq_d, ddq_d as measurement entries y[4n:7n], after the plant state: the controller
+    takes its reference each sample (the C module's and the FMU's inputs ``q_d``, ``dq_d``,
+    ``ddq_d``)."""
+
+    name = "runtime"
+
+    def extra(self, n):
+        return 3 * n
+
+    def at(self, t, y, n):
+        return y[4 * n:5 * n], y[5 * n:6 * n], y[6 * n:7 * n]
+
+
+#: The reference forms by name (``fjrm-cg codegen --reference``).
+REFERENCE_FORMS = MappingProxyType({c.name: c for c in (CompiledReference, RuntimeReference)})
+
+
+def reference_source(form: str, params: ReferenceParams) -> ReferenceSource:
+    """The :class:`ReferenceSource` of ``form`` (a :data:`REFERENCE_FORMS` name) for ``params``."""
+    try:
+        return REFERENCE_FORMS[form](params)
+    except KeyError:
+        raise ValueError(f"reference form {form!r}: must be one of {', '.join(REFERENCE_FORMS)}") from None

@@ -14,12 +14,13 @@ from symbolic import ParameterError
 
 from ..cmodule import check_controller_module, generate_controller_module, generated_root, module_prefix
 from ..controllers import build_controller
-from .context import Context, add_scenario_options, controller_name, load_scenario
+from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .status import EXIT_FAILED, EXIT_OK
 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_reference_option(p)
     add_scenario_options(p, horizon=False)
     p.add_argument("--out", type=Path, default=None,
                    help="output folder (default codegen/generated/<controller>[_baked]; with --scenario "
@@ -51,7 +52,7 @@ def _targets(text: str) -> tuple:
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = load_scenario(args)
-    controller = build_controller(controller_name(args, scenario), scenario)
+    controller = build_controller(controller_name(args, scenario), scenario, reference=args.reference)
     folder = module_prefix(controller, args.real).removeprefix("fjrm_") + ("_baked" if args.baked else "")
     flag = (" --baked" if args.baked else "") + ("" if args.real == "double" else f" --real {args.real}")
     # A user's scenario never overwrites the committed Section 4 module by default.

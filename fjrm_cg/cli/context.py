@@ -10,7 +10,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator
 
-from symbolic import ParameterError, ScenarioParams
+from symbolic import REFERENCE_FORMS, ParameterError, ScenarioParams
 
 from ..controllers import CONTROLLER_NAMES, UnknownControllerError, canonical_name
 from ..executors import dask_executor
@@ -18,7 +18,7 @@ from ..progress import Reporter
 from ..scenario_file import read_scenario
 from .parser import positive_float
 
-__all__ = ["Context", "add_scenario_options", "load_scenario", "controller_name", "executor"]
+__all__ = ["Context", "add_scenario_options", "add_reference_option", "load_scenario", "controller_name", "executor"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,6 +55,13 @@ def add_scenario_options(p: argparse.ArgumentParser, *, horizon: bool = True, dt
     if dt:
         p.add_argument("--dt", type=positive_float, default=None,
                        help="RK4 step [s] (default: the scenario's, 1e-4)")
+
+
+def add_reference_option(p: argparse.ArgumentParser) -> None:
+    """``--reference``: q_d compiled into the generated step, or its input each sample."""
+    p.add_argument("--reference", choices=tuple(REFERENCE_FORMS), default="compiled",
+                   help="compiled (default): the scenario's q_d(t) is compiled into the step; runtime: the step "
+                        "takes q_d, dq_d, ddq_d after the measurements each sample (docs/c-module.md)")
 
 
 def load_scenario(args: argparse.Namespace, *, overrides: bool = True) -> ScenarioParams:

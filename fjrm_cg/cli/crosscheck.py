@@ -19,7 +19,7 @@ from ..float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_STUDY_TS, F
                            float_pointwise, measurement_rounding)
 from ..outputs import write_json_atomic
 from ..progress import Stages
-from .context import Context, add_scenario_options, controller_name, load_scenario
+from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .parser import add_out, bounded_int
 from .status import EXIT_FAILED, EXIT_OK
 
@@ -30,6 +30,7 @@ MAX_COUNT = 100_000
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_reference_option(p)
     add_scenario_options(p)
     add_out(p, "crosscheck")
     p.add_argument("--count", type=bounded_int(1, MAX_COUNT), default=10_000,
@@ -49,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = load_scenario(args)
-    controller = build_controller(controller_name(args, scenario), scenario)
+    controller = build_controller(controller_name(args, scenario), scenario, reference=args.reference)
     module = _shipped_module(args, controller)
     if module is not None and not module["matches"]:
         write_json_atomic(ctx.out / "crosscheck.json", {"controller": controller.name, "scenario": scenario.name,

@@ -16,13 +16,14 @@ from ..controllers import build_controller
 from ..fmu_cosim import COSIM_TAIL, cosim_against_sampled, export_fmus, replay_against_c_api, validate
 from ..outputs import write_json_atomic
 from ..progress import Stages
-from .context import Context, add_scenario_options, controller_name, load_scenario
+from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .parser import add_out
 from .status import EXIT_FAILED, EXIT_OK
 
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_reference_option(p)
     add_scenario_options(p)
     add_out(p, "fmu")
     p.add_argument("--no-checks", action="store_true", help="only export (no validation, replay or co-simulation)")
@@ -31,7 +32,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = load_scenario(args)
-    controller = build_controller(controller_name(args, scenario), scenario)
+    controller = build_controller(controller_name(args, scenario), scenario, reference=args.reference)
     if scenario.Ts > scenario.T:
         raise ParameterError(f"fmu: Ts = {scenario.Ts:g} s: must be <= T = {scenario.T:g} s")
     out = ctx.out

@@ -163,7 +163,7 @@ def test_limit_overrides_replace_the_urdfs(tmp_path):
     path = tmp_path / "again.toml"
     path.write_text(scenario_text(sc))
     assert read_scenario(path) == sc and "position_upper = [0.5, 0.8]" in path.read_text()
-    assert "position_lower" not in path.read_text()          # left to the URDF's, and so written
+    assert "\nposition_lower =" not in path.read_text()      # left to the URDF's: a comment only
 
 
 def test_another_urdf_for_the_actual_plant(tmp_path):
