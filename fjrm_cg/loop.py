@@ -8,7 +8,7 @@ import math
 import os
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Protocol
 
 import casadi as ca
 import numpy as np
@@ -21,7 +21,7 @@ from .compile_time import warn_if_long_compile
 from .metrics import EnvelopeAccumulator, Metrics, MetricsAccumulator, SimulationResult
 from .errors import ConstraintViolation, Divergence, SimulationError
 
-__all__ = ["CompiledLoop", "LoopRunner", "RECORD_PERIOD", "default_cache_dir"]
+__all__ = ["CompiledLoop", "LoopRunner", "StepInputs", "RECORD_PERIOD", "default_cache_dir"]
 
 #: gcc flags of the simulator libraries: the strict warnings and -O3.  Measured on the 7-joint
 #: Panda's 10 s loop (field called four times per step): -O1 compiles in half the time of -O3
@@ -52,6 +52,16 @@ def default_cache_dir() -> Path:
     return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "fjrm-cg"
 
 
+class StepInputs(Protocol):
+    """A per-step input sequence of a compiled loop (the sampled-data loop's noise draws):
+    ``size`` entries per step, a pure function of the step index."""
+
+    size: int
+
+    def rows(self, k: int, m: int) -> np.ndarray:
+        """The inputs of steps k, ..., k + m - 1: an array (size, m)."""
+
+
 def _state_name(index: int, n: int, controller: Controller) -> tuple[str, int | None]:
     if index < 4 * n:
         return ("q", "dq", "qm", "dqm")[index // n], index % n + 1
@@ -74,9 +84,13 @@ class CompiledLoop:
 
     def __init__(self, scenario: ScenarioParams, controller: Controller, step: ca.Function, *,
                  dt: float, x0: np.ndarray, library: str, cache_dir: Path | str | None,
-                 chunk_steps: int, params: np.ndarray | None = None) -> None:
+                 chunk_steps: int, params: np.ndarray | None = None, inputs: StepInputs | None = None) -> None:
         """``step`` is ``(x, t) -> (x_next, mon)`` or, with ``params``, ``(x, t, p) -> ...``;
-        p is then a runtime input of the compiled code (one library serves every p)."""
+        p is then a runtime input of the compiled code (one library serves every p).  With
+        ``inputs`` (and ``params``) it is ``(x, t, w, p) -> ...``: w (``inputs.size``,) is the
+        step's entry of the sequence, passed to the compiled chunk column by column."""
+        if inputs is not None and params is None:
+            raise ValueError("a loop with per-step inputs needs params")
         if controller.n != scenario.n:
             raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
         if chunk_steps < 1:
@@ -107,28 +121,34 @@ class CompiledLoop:
         # Without parameters a 1-entry dummy keeps every signature the same (CasADi's code for
         # an empty input does not compile with -Werror).
         self._p = np.zeros(1) if params is None else np.asarray(params, dtype=float)
+        self._inputs = inputs
         # An MX step (one that calls an SX field: symbolic.closed_loop.build_rk4_step_calls) is
         # wrapped in MX, so that its calls stay calls; SX symbols would inline it whole.
         sym = ca.MX if step.is_a("MXFunction") else ca.SX
         x = sym.sym("x", self.nx)
         t = sym.sym("t")
         p = sym.sym("p", self._p.size)
-        x_next, mon = step(x, t) if params is None else step(x, t, p)
+        # the per-step inputs w sit between t and p (none: the signatures of before, unchanged)
+        nw = 0 if inputs is None else inputs.size
+        w = [sym.sym("w", nw)] if nw else []
+        x_next, mon = step(x, t) if params is None else step(x, t, *w, p)
         # A non-finite entry anywhere in x_next makes its sum non-finite.
-        full = ca.Function("fjrm_sim_step", [x, t, p], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
-                           ["x", "t", "p"], ["x_next", "mon"])
+        full = ca.Function("fjrm_sim_step", [x, t, *w, p], [x_next, ca.vertcat(mon, ca.sum1(x_next))],
+                           ["x", "t", *(["w"] if nw else []), "p"], ["x_next", "mon"])
         xb = ca.MX.sym("x", self.nx)
         tb = ca.MX.sym("t", 1, self.block)
+        wb = [ca.MX.sym("w", nw, self.block)] if nw else []
         pb = ca.MX.sym("p", self._p.size)
-        xs_b, mon_b = full.mapaccum("fjrm_sim_block_acc", self.block)(xb, tb, pb)
-        block = ca.Function("fjrm_sim_block", [xb, tb, pb], [xs_b[:, -1], mon_b], ["x", "t", "p"],
-                            ["x_end", "mon"])
+        xs_b, mon_b = full.mapaccum("fjrm_sim_block_acc", self.block)(xb, tb, *wb, pb)
+        block = ca.Function("fjrm_sim_block", [xb, tb, *wb, pb], [xs_b[:, -1], mon_b],
+                            ["x", "t", *(["w"] if nw else []), "p"], ["x_end", "mon"])
         xc = ca.MX.sym("x0", self.nx)
         tc = ca.MX.sym("t", 1, self.chunk_steps)
+        wc = [ca.MX.sym("w", nw, self.chunk_steps)] if nw else []
         pc = ca.MX.sym("p", self._p.size)
-        chunk = ca.Function("fjrm_sim_chunk", [xc, tc, pc],
-                            block.mapaccum("fjrm_sim_acc", blocks)(xc, tc, pc), ["x0", "t", "p"],
-                            ["x_rec", "mon"])
+        chunk = ca.Function("fjrm_sim_chunk", [xc, tc, *wc, pc],
+                            block.mapaccum("fjrm_sim_acc", blocks)(xc, tc, *wc, pc),
+                            ["x0", "t", *(["w"] if nw else []), "p"], ["x_rec", "mon"])
         started = time.perf_counter()
         # a long build is announced just before it, never when the library is cached
         lib, loaded = compile_and_load([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
@@ -138,12 +158,13 @@ class CompiledLoop:
         self._step = loaded["fjrm_sim_step"]
         self.library = lib
 
-    def rebound(self, scenario: ScenarioParams, params: np.ndarray, *, x0: np.ndarray | None = None
-                ) -> "CompiledLoop":
+    def rebound(self, scenario: ScenarioParams, params: np.ndarray, *, x0: np.ndarray | None = None,
+                inputs: StepInputs | None = None) -> "CompiledLoop":
         """The same compiled loop for another scenario that differs only in the runtime inputs
         ``params`` (same structure, T, dt, reference and initial state: checked), without
         building or loading anything again (Monte Carlo batches); ``x0`` replaces the initial
-        closed-loop state (its controller part depends on runtime gains)."""
+        closed-loop state (its controller part depends on runtime gains), ``inputs`` the
+        per-step input sequence (of the same size)."""
         same = (scenario.T == self.scenario.T and scenario.dt == self.scenario.dt and scenario.n == self.scenario.n
                 and scenario.reference == self.scenario.reference and scenario.initial == self.scenario.initial)
         p = np.asarray(params, dtype=float)
@@ -157,7 +178,24 @@ class CompiledLoop:
             if x0.shape != self._x0.shape:
                 raise ValueError(f"rebound: x0 has shape {x0.shape}, expected {self._x0.shape}")
             out._x0 = x0
+        if inputs is not None:
+            if self._inputs is None or inputs.size != self._inputs.size:
+                raise ValueError("rebound: the per-step inputs differ in size from the loop's")
+            out._inputs = inputs
         return out
+
+    def _w(self, k: int, m: int = 1) -> list[np.ndarray]:
+        """The per-step inputs of steps k .. k + m - 1 as the step's argument list ([] without)."""
+        if self._inputs is None:
+            return []
+        w = np.asarray(self._inputs.rows(k, m), dtype=float)
+        return [w[:, 0] if m == 1 else w]
+
+    def step_once(self, x: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """One compiled step from state ``x`` (nx,) at step k (t = k dt): (x_next (nx,), mon
+        [e; de; tau; sum(x_next)] (3n + 1,))."""
+        out = self._step(x, k * self.dt, *self._w(k), self._p)
+        return np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
 
     def _reference_rows(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """q_d and dq_d (rows, n) at the recorded times, evaluated in blocks (bounded memory)."""
@@ -181,7 +219,7 @@ class CompiledLoop:
         """Replay ``count`` steps from ``x_start`` and name the first non-finite state entry."""
         x = x_start
         for k in range(k_start, k_start + count):
-            x = np.asarray(self._step(x, k * self.dt, self._p)[0]).ravel()
+            x = np.asarray(self._step(x, k * self.dt, *self._w(k), self._p)[0]).ravel()
             bad = ~np.isfinite(x)
             if bad.any():
                 return _state_name(int(np.argmax(bad)), self.scenario.n, self.controller)
@@ -284,13 +322,13 @@ class CompiledLoop:
                 r += m
 
         started = time.perf_counter()
-        call = _ChunkCall(self._chunk, self._p)
+        call = _ChunkCall(self._chunk, self._p, inputs=self._inputs is not None)
         k = 0
         while k < steps:
             if steps - k >= self.chunk_steps:
                 m = self.chunk_steps
                 t = (k + np.arange(m)) * dt
-                x_rec, mon = call(x, t)
+                x_rec, mon = call(x, t, *self._w(k, m))
                 held &= self._check(t, mon, x, k, stop_at_constraint)
                 # the states that start each block: x, then every block's end but the last
                 starts = np.concatenate([x[:, None], x_rec[:, :-1]], axis=1)
@@ -300,7 +338,7 @@ class CompiledLoop:
             else:
                 m = 1
                 t = np.array([k * dt])
-                x_next, mon = self._step(x, t[0], self._p)
+                x_next, mon = self._step(x, t[0], *self._w(k), self._p)
                 x_next, mon = np.asarray(x_next).ravel(), np.asarray(mon)
                 held &= self._check(t, mon, x, k, stop_at_constraint)
                 record(np.array([k]), x[:, None], mon[2 * n:3 * n])
@@ -312,7 +350,7 @@ class CompiledLoop:
             if progress is not None and (m > 1 or k == steps):
                 progress(k * dt, sc.T)
         # Final sample at t = steps * dt.
-        mon_end = np.asarray(self._step(x, t_end, self._p)[1]).reshape(-1, 1)[:3 * n]
+        mon_end = np.asarray(self._step(x, t_end, *self._w(steps), self._p)[1]).reshape(-1, 1)[:3 * n]
         held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
         acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
         env.add(np.array([t_end]), mon_end)
@@ -346,24 +384,30 @@ class _ChunkCall:
     one loop (``rebound`` copies) in several threads do not share memory.
     """
 
-    def __init__(self, chunk: ca.Function, p: np.ndarray) -> None:
+    def __init__(self, chunk: ca.Function, p: np.ndarray, *, inputs: bool = False) -> None:
         self._buf, self._trigger = chunk.buffer()
         self._x = np.empty(chunk.nnz_in(0))
         self._t = np.empty(chunk.nnz_in(1))
+        # the per-step inputs (size, steps), column-major: held as their transpose (C order)
+        self._w = np.empty((chunk.size2_in(2), chunk.size1_in(2))) if inputs else None
         self._p = np.array(p, dtype=float).ravel()
         # column-major outputs, held as their transposes (C order)
         self._x_rec = np.empty((chunk.size2_out(0), chunk.size1_out(0)))
         self._mon = np.empty((chunk.size2_out(1), chunk.size1_out(1)))
-        for k, a in enumerate((self._x, self._t, self._p)):
+        args = (self._x, self._t, self._p) if self._w is None else (self._x, self._t, self._w, self._p)
+        for k, a in enumerate(args):
             self._buf.set_arg(k, memoryview(a))
         self._buf.set_res(0, memoryview(self._x_rec))
         self._buf.set_res(1, memoryview(self._mon))
 
-    def __call__(self, x: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(x_rec, mon) of the chunk from ``x`` at the times ``t``: x_rec a view overwritten by
-        the next call, mon a C-ordered copy (the layout the metrics were always summed in)."""
+    def __call__(self, x: np.ndarray, t: np.ndarray, w: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(x_rec, mon) of the chunk from ``x`` at the times ``t`` (with the per-step inputs
+        ``w`` (size, steps) of a loop that has them): x_rec a view overwritten by the next
+        call, mon a C-ordered copy (the layout the metrics were always summed in)."""
         self._x[:] = x
         self._t[:] = t
+        if self._w is not None:
+            self._w[:] = np.asarray(w).T
         self._trigger()
         return self._x_rec.T, np.ascontiguousarray(self._mon.T)
 

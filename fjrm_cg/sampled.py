@@ -2,12 +2,15 @@
 integrated between samples with the torque held (zero-order hold).
 
 :class:`SampledDataSimulator` compiles controller step and plant sub-steps together into
-C (fast; the deployment study).  :mod:`fjrm_cg.crosscheck` drives the same loop with the
+C (fast; the deployment study), with ideal sensors or the sensors of a
+:class:`~fjrm_cg.sensors.SensorModel` (quantisation, noise, delay, differenced velocities)
+inside the compiled step.  :mod:`fjrm_cg.crosscheck` drives the same loop with the
 generated C module through ctypes and with the CasADi step Function.
 """
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +22,7 @@ from symbolic import (Controller, ParameterError, ScenarioParams, build_disturba
                       build_plant_rk4, build_reference)
 
 from .loop import CompiledLoop, LoopRunner
+from .sensors import NoiseSequence, SensorModel, sensor_function, sensor_runtime_size
 
 __all__ = ["SampledDataSimulator", "SampledTrace", "plant_substeps", "plant_sample_function",
            "controller_params", "PLANT_MAX_SUBSTEP"]
@@ -64,7 +68,13 @@ def plant_sample_function(scenario: ScenarioParams, substeps: int) -> ca.Functio
 
 
 class SampledDataSimulator(LoopRunner):
-    """The sampled-data loop compiled to C: x = [y; xi], one step per controller sample.
+    """The sampled-data loop compiled to C: x = [y; xs], one step per controller sample.
+
+    With sensors that are not ideal the loop state is x = [y; xs; mem; tau_hold]: mem (2n)
+    the previous measured [q; qm] (differenced velocities only), tau_hold (n) the torque
+    computed at the previous sample (a one-sample delay only); the controller gets the
+    measurement of :func:`~fjrm_cg.sensors.sensor_function`, the errors and the metrics are
+    those of the true state, and the monitored torque is the applied one.
 
     Parameters
     ----------
@@ -76,13 +86,18 @@ class SampledDataSimulator(LoopRunner):
         Controller sample time [s].
     params : array, optional
         Parameter vector (default: the controller's defaults with Ts).
+    sensors : SensorModel, optional
+        The sensors (default, or an ideal model: exact measurements, no delay; the loop, its
+        library and its numbers are then those of before).  Counts and noise levels are
+        runtime inputs: :meth:`with_sensors` changes them without compiling again.
     """
 
     def __init__(self, scenario: ScenarioParams, controller: Controller, Ts: float, *,
                  params: np.ndarray | None = None, cache_dir: Path | str | None = None,
-                 chunk_steps: int = 1000) -> None:
+                 chunk_steps: int = 1000, sensors: SensorModel | None = None) -> None:
         p = controller_params(controller, Ts) if params is None else np.asarray(params, dtype=float)
         n = scenario.n
+        sensors = None if sensors is None or sensors.ideal else sensors
         nx = 4 * n + controller.sampled_state_size
         step = controller.step_function()
         substeps = plant_substeps(Ts)
@@ -90,30 +105,115 @@ class SampledDataSimulator(LoopRunner):
                                     limit=scenario.torque_limit)
         ty, yy = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
         errors = ca.Function("fjrm_errors", [ty, yy], [_errors(scenario, ty, yy)], {"cse": True})
-        # MX over SX Functions: the generated C holds the controller step and one plant RK4 step
-        # once each, and calls the plant step ``substeps`` times (plant_sample_function unrolls
-        # them into one SX graph: the same operations, but gcc compiles every copy).
-        x = ca.MX.sym("x", nx)
-        t = ca.MX.sym("t")
-        P = ca.MX.sym("p", p.size)
-        y, xs = x[:4 * n], x[4 * n:]
-        out = step(t, y, xs, P)
-        tau, xs_next = out[0], out[1]
-        h = P[controller.parametric.params.slice("Ts")] / substeps
-        yk = y
-        for j in range(substeps):
-            yk = plant_rk4(yk, tau, t + j * h if j else t, h)
-        sample = ca.Function("fjrm_sample_step", [x, t, P], [ca.vertcat(yk, xs_next),
-                                                             ca.vertcat(errors(t, y), tau)],
-                             ["x", "t", "p"], ["x_next", "mon"])
-        y0 = np.array(scenario.initial.vector)
-        x0 = np.concatenate([y0, np.array(controller.parametric.init_sampled(0.0, y0, p)).ravel()])
         self.params = p
         self.Ts = Ts
+        self.sensors = sensors
+        self._scenario = scenario
+        self._parametric = controller.parametric
+        library = f"fjrm_sampled_{controller.name}_{controller.parametric.hold}_m{plant_substeps(Ts)}"
+        y0 = np.array(scenario.initial.vector)
+        if sensors is None:
+            # MX over SX Functions: the generated C holds the controller step and one plant RK4 step
+            # once each, and calls the plant step ``substeps`` times (plant_sample_function unrolls
+            # them into one SX graph: the same operations, but gcc compiles every copy).
+            x = ca.MX.sym("x", nx)
+            t = ca.MX.sym("t")
+            P = ca.MX.sym("p", p.size)
+            y, xs = x[:4 * n], x[4 * n:]
+            out = step(t, y, xs, P)
+            tau, xs_next = out[0], out[1]
+            h = P[controller.parametric.params.slice("Ts")] / substeps
+            yk = y
+            for j in range(substeps):
+                yk = plant_rk4(yk, tau, t + j * h if j else t, h)
+            sample = ca.Function("fjrm_sample_step", [x, t, P], [ca.vertcat(yk, xs_next),
+                                                                 ca.vertcat(errors(t, y), tau)],
+                                 ["x", "t", "p"], ["x_next", "mon"])
+            x0 = np.concatenate([y0, np.array(controller.parametric.init_sampled(0.0, y0, p)).ravel()])
+            self.sample = sample
+            self.loop = CompiledLoop(
+                scenario, controller, sample, dt=Ts, x0=x0, library=library,
+                cache_dir=cache_dir, chunk_steps=chunk_steps, params=p)
+            return
+        delay, velocity = sensors.structure
+        differenced = velocity == "differenced"
+        measure = sensor_function(n, velocity)
+        nr = sensor_runtime_size(n)
+        nmem = 2 * n if differenced else 0
+        nhold = n if delay else 0
+        x = ca.MX.sym("x", nx + nmem + nhold)
+        t = ca.MX.sym("t")
+        w = ca.MX.sym("w", 4 * n)
+        P = ca.MX.sym("p", p.size + nr)
+        Pc, r = P[:p.size], P[p.size:]
+        y, xs = x[:4 * n], x[4 * n:nx]
+        Ts_sym = Pc[controller.parametric.params.slice("Ts")]
+        if differenced:
+            mem = x[nx:nx + nmem]
+            y_meas, mem_next = measure(y, w, r, mem, Ts_sym)
+        else:
+            y_meas, mem_next = measure(y, w, r), ca.MX(0, 1)
+        out = step(t, y_meas, xs, Pc)
+        tau, xs_next = out[0], out[1]
+        applied = x[nx + nmem:] if delay else tau
+        h = Ts_sym / substeps
+        yk = y
+        for j in range(substeps):
+            yk = plant_rk4(yk, applied, t + j * h if j else t, h)
+        held = tau if delay else ca.MX(0, 1)
+        sample = ca.Function("fjrm_sample_step", [x, t, w, P], [ca.vertcat(yk, xs_next, mem_next, held),
+                                                                ca.vertcat(errors(t, y), applied)],
+                             ["x", "t", "w", "p"], ["x_next", "mon"])
+        self.sample = sample
+        self._measure = measure
+        P0, x0 = self._sensor_start(sensors)
         self.loop = CompiledLoop(
-            scenario, controller, sample, dt=Ts, x0=x0,
-            library=f"fjrm_sampled_{controller.name}_{controller.parametric.hold}_m{plant_substeps(Ts)}",
-            cache_dir=cache_dir, chunk_steps=chunk_steps, params=p)
+            scenario, controller, sample, dt=Ts, x0=x0, library=f"{library}_s{delay}{velocity[0]}",
+            cache_dir=cache_dir, chunk_steps=chunk_steps, params=P0, inputs=NoiseSequence(sensors.seed, 4 * n))
+
+    def _sensor_start(self, sensors: SensorModel) -> tuple[np.ndarray, np.ndarray]:
+        """The loop's runtime vector [p; r] and initial state [y0; xs0; mem0; 0] for ``sensors``:
+        the controller starts from the noise-free measurement of y0, mem0 is the noise-free
+        reading of [q0 - Ts dq0; qm0 - Ts dqm0], and the held torque of a delayed loop is 0."""
+        sc = self._scenario
+        n = sc.n
+        p = self.params
+        r = sensors.runtime(n)
+        y0 = np.array(sc.initial.vector)
+        zero = np.zeros(4 * n)
+        parts = []
+        if sensors.velocity == "differenced":
+            back = y0 - self.Ts * np.concatenate([y0[n:2 * n], y0[n:2 * n], y0[3 * n:], y0[3 * n:]])
+            mem0 = np.asarray(self._measure(back, zero, r, np.zeros(2 * n), self.Ts)[1]).ravel()
+            y_meas0 = np.asarray(self._measure(y0, zero, r, mem0, self.Ts)[0]).ravel()
+            parts.append(mem0)
+        else:
+            y_meas0 = np.asarray(self._measure(y0, zero, r)).ravel()
+        if sensors.delay:
+            parts.append(np.zeros(n))
+        xs0 = np.array(self._parametric.init_sampled(0.0, y_meas0, p)).ravel()
+        return np.concatenate([p, r]), np.concatenate([y0, xs0, *parts])
+
+    def with_sensors(self, sensors: SensorModel) -> "SampledDataSimulator":
+        """This simulator with other counts, noise levels or seed (same delay and velocity
+        mode: the compiled library is reused, nothing is built or loaded again).
+
+        Raises
+        ------
+        ValueError
+            This simulator was built without sensors, or ``sensors`` has another delay or
+            velocity mode.
+        """
+        if self.sensors is None:
+            raise ValueError("with_sensors: this simulator was built with ideal sensors (build it with a SensorModel)")
+        if sensors.structure != self.sensors.structure:
+            raise ValueError(f"with_sensors: (delay, velocity) = {sensors.structure}, the compiled loop's is "
+                             f"{self.sensors.structure}")
+        P, x0 = self._sensor_start(sensors)
+        out = copy.copy(self)
+        out.sensors = sensors
+        out.loop = self.loop.rebound(self._scenario, P, x0=x0, inputs=NoiseSequence(sensors.seed, 4 * self._scenario.n))
+        return out
 
 
 def _errors(scenario: ScenarioParams, t: ca.SX, y: ca.SX) -> ca.SX:
