@@ -33,8 +33,9 @@ TAIL_BOUND = 1e-4
 
 
 #: Encoder counts per revolution of the sensor study, both sides and every joint: 2^24 (a
-#: 24-bit absolute encoder) down to 2^6 (a resolution of 0.098 rad, Section 4's ka), finest first.
-DEFAULT_COUNTS_GRID = tuple(2**b for b in range(24, 5, -2))
+#: 24-bit absolute encoder) down to 2^4 (a resolution of 0.39 rad, four times Section 4's ka),
+#: finest first.
+DEFAULT_COUNTS_GRID = tuple(2**b for b in range(24, 3, -2))
 #: Standard deviations of the position noise of the sensor study, on q and qm [rad], smallest
 #: first, up to Section 4's ka.
 DEFAULT_NOISE_GRID = (1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1)

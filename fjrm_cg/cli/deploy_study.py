@@ -36,7 +36,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--sensor-Ts", type=positive_float, default=None,
                    help="sample time of the sensor study [s] (default: the scenario's Ts)")
     g.add_argument("--counts", type=bounded_int(1, MAX_COUNTS), nargs="+", default=None,
-                   help=f"encoder counts per revolution, both sides (default 2^24 ... 2^8; at most "
+                   help=f"encoder counts per revolution, both sides (default 2^24 ... 2^4; at most "
                         f"{MAX_SENSOR_VALUES} of them)")
     g.add_argument("--noise", type=positive_float, nargs="+", default=None,
                    help=f"standard deviations of the noise on q and qm [rad] (default "
