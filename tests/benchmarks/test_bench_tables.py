@@ -38,6 +38,9 @@ def test_recorded_goals_are_met():
     _, (startup,) = read_results("startup")
     assert startup["goal_met"] and startup["help_heavy_modules"] == [], startup
     assert startup["help_s"] <= startup["goal_help_s"] and startup["scenario_check_s"] <= startup["goal_scenario_check_s"]
+    _, (tune,) = read_results("tune")
+    assert tune["target_met"] and tune["gains_good"] and tune["wall_s"] <= tune["target_s"], tune
+    assert all(e <= h for tails in tune["tails"] for e, h in zip(tails, tune["hand_tuned_tail"])), tune
     _, (rbd,) = read_results("rbd")
     assert rbd["goal_met"] and all(rbd["goals"].values()) and len(rbd["goals"]) == 5, rbd["goals"]
     ns = rbd["ns"]
