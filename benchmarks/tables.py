@@ -130,8 +130,8 @@ def _tune(meta: dict, lines: list[dict]) -> str:
             for k, (t, tau) in enumerate(zip(r["tails"], r["max_abs_tau"]))]
     hand = ", ".join(f"{v:.3g}" for v in r["hand_tuned_tail"])
     return (_table(["plant", "tail max abs e per joint [rad]", "max abs tau [N m]"], rows, ["---", "---:", "---:"])
-            + f"\n\n{r['evaluations']} candidates over {r['plants']} plants; `fjrm-cg tune` "
-              f"{_goal(r['wall_s'], r['target_s'], at_most=True, unit='s')} (the tuner itself {r['tuner_s']:.1f} s); "
+            + f"\n\n{r['evaluations']} candidates over {r['plants']} plants; `fjrm-cg tune` took {r['wall_s']:.1f} s "
+              f"(goal {_goal(r['wall_s'], r['target_s'], at_most=True, unit=' s')}; the tuner itself {r['tuner_s']:.1f} s); "
               f"one `simulate` of the same file in the same run {r['simulate_s']:.1f} s. Gains at least the "
               f"hand-tuned ones ({hand} rad) within the limit on every plant: {'yes' if r['gains_good'] else 'NO'}. "
             + _provenance(meta))
