@@ -99,7 +99,7 @@ def _reference_blocks(n: int, by_joint: dict) -> tuple[Block, ...]:
 def _reference_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
     """``(t) -> [q_d; dq_d; ddq_d]``: what the demo feeds a runtime-reference module each sample
     (the scenario's reference; a user's program feeds its own)."""
-    t = ca.SX.sym("t")
+    t = (ca.MX if scenario.reference.sampled else ca.SX).sym("t")      # a spline reference is MX
     qd, dqd, ddqd = build_reference(scenario.reference)(t)
     return ca.Function(f"{px}_demo_inputs", [t], [ca.vertcat(qd, dqd, ddqd)], ["t"], ["r"])
 
@@ -155,7 +155,8 @@ def _row_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
     """``(t, x, tau) -> row``: the demo's CSV row at t (:func:`~fjrm_cg.outputs.trajectory_values`)
     from the plant state x = [q; dq; qm; dqm], the torque and the scenario's reference."""
     n = scenario.n
-    t, x, tau = ca.SX.sym("t"), ca.SX.sym("x", 4 * n), ca.SX.sym("tau", n)
+    sym = ca.MX if scenario.reference.sampled else ca.SX      # a spline reference is MX
+    t, x, tau = sym.sym("t"), sym.sym("x", 4 * n), sym.sym("tau", n)
     qd, dqd = build_reference(scenario.reference)(t)[:2]
     row = ca.vertcat(*trajectory_values(t, x, qd, dqd, tau, n))
     return ca.Function(f"{px}_row", [t, x, tau], [row], ["t", "x", "tau"], ["row"])

@@ -38,7 +38,8 @@ def stops_at_constraint(name: str) -> bool:
 
 
 def build_controller(name: str, scenario: ScenarioParams, *, hold: str = "foh",
-                     Ts: float | None = None, reference: str = "compiled") -> Controller:
+                     Ts: float | None = None, reference: str | None = None) -> Controller:
     """Build controller ``name`` for ``scenario`` (nominal plant, gains, reference, Ts); with
-    ``reference="runtime"`` it takes q_d, dq_d, ddq_d as measurement inputs (7n entries)."""
+    ``reference="runtime"`` it takes q_d, dq_d, ddq_d as measurement inputs (7n entries; the
+    default for a sampled reference, else ``"compiled"``)."""
     return controller_entry(name).build(scenario, hold=hold, Ts=Ts, reference=reference)

@@ -121,8 +121,9 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
             raise ValueError(f"random_points: no valid parameter vector in {_PARAM_DRAWS} draws around the defaults")
         r = lows + (highs - lows) * rng.random(lows.size)
         t = float(r[0])
-        qd = np.array([ref.offsets[i] + sum(s.amplitude * np.sin(s.frequency * t + s.phase) for s in ref.terms[i])
-                       for i in range(n)])
+        qd = (np.array(ref.at(t)) if ref.sampled else
+              np.array([ref.offsets[i] + sum(s.amplitude * np.sin(s.frequency * t + s.phase) for s in ref.terms[i])
+                        for i in range(n)]))
         q = qd + r[1:1 + n] * p[ka]
         dq = r[1 + n:1 + 2 * n]
         qm = q + r[1 + 2 * n:1 + 3 * n]

@@ -18,7 +18,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from symbolic import (Controller, ParameterError, ScenarioParams, build_disturbance, build_plant,
+from symbolic import (Controller, ParameterError, ScenarioParams, close_reference, build_disturbance, build_plant,
                       build_plant_rk4, build_reference)
 
 from .loop import CompiledLoop, LoopRunner
@@ -97,14 +97,17 @@ class SampledDataSimulator(LoopRunner):
                  chunk_steps: int = 1000, sensors: SensorModel | None = None) -> None:
         p = controller_params(controller, Ts) if params is None else np.asarray(params, dtype=float)
         n = scenario.n
+        if controller.reference_inputs:     # a runtime reference: the scenario's, given back (MX for a spline)
+            controller = close_reference(controller, build_reference(scenario.reference))
         sensors = None if sensors is None or sensors.ideal else sensors
         nx = 4 * n + controller.sampled_state_size
         step = controller.step_function()
         substeps = plant_substeps(Ts)
         plant_rk4 = build_plant_rk4(build_plant(scenario.actual), build_disturbance(scenario.disturbance),
                                     limit=scenario.torque_limit)
-        ty, yy = ca.SX.sym("t"), ca.SX.sym("y", 4 * n)
-        errors = ca.Function("fjrm_errors", [ty, yy], [_errors(scenario, ty, yy)], {"cse": True})
+        sym = ca.MX if scenario.reference.sampled else ca.SX      # a spline reference is MX
+        ty, yy = sym.sym("t"), sym.sym("y", 4 * n)
+        errors = ca.Function("fjrm_errors", [ty, yy], [_errors(scenario, ty, yy)], {"cse": True} if sym is ca.SX else {})
         self.params = p
         self.Ts = Ts
         self.sensors = sensors

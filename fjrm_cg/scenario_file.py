@@ -26,6 +26,7 @@ from typing import Callable, Mapping
 from symbolic import (CONTROLLER_NAMES, ArmParams, Param, ParameterError, PlantParams, RecordKind, ScenarioParams,
                       SinusoidTerm, UnknownControllerError, declarations, default_text, parameter_table,
                       record_from_mapping)
+from symbolic.declare import TrajectoryKind
 
 from .controllers import known_controller
 from .errors import ScenarioFileError
@@ -112,6 +113,7 @@ def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioPa
     the link or joint."""
     data = load_toml(path, option)
     try:
+        data = _with_trajectory(data, Path(path).parent, str(path))
         if isinstance(data, Mapping) and "robot" in data:
             scenario = _arm_scenario(data, Path(path).parent)
         else:
@@ -122,6 +124,55 @@ def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioPa
         return known_controller(scenario)
     except UnknownControllerError as exc:
         raise ScenarioFileError(f"{path}: {exc}") from None
+
+
+#: Rows of a reference CSV at most (a 10 s trajectory at 1 ms is 10,001; memory and the spline's
+#: coefficients grow with it).
+MAX_TRAJECTORY_ROWS = 2_000_000
+
+
+def read_trajectory_csv(path: Path, where: str) -> list[list[float]]:
+    """The rows of a reference CSV: a header line (``t`` and one name per joint), then numbers,
+    comma-separated; a fault is one ParameterError naming the file and the row."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ParameterError(f"{where}: cannot read {path}: {exc.strerror if isinstance(exc, OSError) else exc}") \
+            from None
+    lines = [ln for ln in text.splitlines() if ln.strip()]
+    if not lines:
+        raise ParameterError(f"{where}: {path} is empty (expected a header line t,q1,...,qn and rows)")
+    header = [h.strip() for h in lines[0].split(",")]
+    if len(header) < 2 or header[0] != "t":
+        raise ParameterError(f"{where}: {path}: the header must be t, then one name per joint, got {lines[0]!r}")
+    if len(lines) - 1 > MAX_TRAJECTORY_ROWS:
+        raise ParameterError(f"{where}: {path}: {len(lines) - 1} rows, at most {MAX_TRAJECTORY_ROWS:,}")
+    rows = []
+    for k, line in enumerate(lines[1:], start=2):
+        cells = line.split(",")
+        if len(cells) != len(header):
+            raise ParameterError(f"{where}: {path} line {k}: {len(cells)} values, expected {len(header)} ({', '.join(header)})")
+        try:
+            rows.append([float(c) for c in cells])
+        except ValueError:
+            raise ParameterError(f"{where}: {path} line {k}: not numbers: {line!r}") from None
+    return rows
+
+
+def _with_trajectory(data: object, folder: Path, where: str) -> object:
+    """``data`` with a ``[reference]`` ``csv`` read into its ``samples`` (the file's rows)."""
+    if not isinstance(data, Mapping):
+        return data
+    ref = data.get("reference")
+    if not isinstance(ref, Mapping) or "csv" not in ref:
+        return data
+    if "samples" in ref:
+        raise ParameterError(f"{where}: reference: csv and samples both given (the csv's rows are the samples)")
+    name = ref["csv"]
+    if not isinstance(name, str) or not name:
+        raise ParameterError(f"{where}: reference.csv: expected a file name (a non-empty string), got {name!r}")
+    rows = read_trajectory_csv(folder / name, f"{where}: reference.csv")
+    return {**data, "reference": {**ref, "samples": rows}}
 
 
 # ---- URDF arms: [robot] and its [actual] ------------------------------------------------------
@@ -337,6 +388,8 @@ def _lines(record: object, extra: dict[str, str] | None = None, *, runtime_note:
         if getattr(record, name) is None:
             out.append(f"# {name} = ...".ljust(34) + f"  # {_comment(p, runtime_note, True)}")
             continue
+        if isinstance(p.kind, TrajectoryKind) and getattr(record, "csv", None) is not None:
+            continue                  # a CSV's rows: the file is named, not copied in
         v = p.kind.write(getattr(record, name))
         optional = name not in required and default_text(type(record), name) is not None
         comment = _comment(p, runtime_note, optional) + ((extra or {}).get(name, ""))

@@ -19,7 +19,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from symbolic import (Controller, ScenarioParams, build_closed_loop, build_disturbance, build_disturbance_uncertain,
+from symbolic import (Controller, ScenarioParams, build_closed_loop, close_reference, build_disturbance, build_disturbance_uncertain,
                       build_plant, build_plant_ode_uncertain, build_reference, build_rk4_step, disturbance_amplitudes)
 from symbolic.closed_loop import (INLINE_MAX_INSTRUCTIONS, PlantOde, applied_torque, build_rk4_step_calls,
                                   closed_loop_field, closed_loop_symbols, field_with_monitor)
@@ -82,6 +82,8 @@ class Simulator(LoopRunner):
                  runtime_gains: bool = False) -> None:
         if controller.n != scenario.n:
             raise ValueError(f"controller has {controller.n} joints, scenario has {scenario.n}")
+        if controller.reference_inputs:     # a runtime reference: the scenario's, given back (MX for a spline)
+            controller = close_reference(controller, build_reference(scenario.reference))
         n = scenario.n
         limit = scenario.torque_limit
         reference = build_reference(scenario.reference)
@@ -98,7 +100,8 @@ class Simulator(LoopRunner):
             f = build_closed_loop(build_plant(scenario.actual), controller, build_disturbance(scenario.disturbance),
                                   limit=limit)
             # a small field inlined into its RK4 step exactly as before; a large one called
-            step = (build_rk4_step(f, scenario.dt, monitor) if f.n_instructions() <= INLINE_MAX_INSTRUCTIONS
+            small = f.is_a("SXFunction") and f.n_instructions() <= INLINE_MAX_INSTRUCTIONS
+            step = (build_rk4_step(f, scenario.dt, monitor) if small
                     else build_rk4_step_calls(field_with_monitor(f, monitor), scenario.dt, inline=False))
             self._theta_size = 0
             self.loop = CompiledLoop(scenario, controller, step, dt=scenario.dt,

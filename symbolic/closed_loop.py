@@ -11,7 +11,7 @@ from .actuators import saturate
 from .controller import Controller
 from .plant import PlantModel
 
-__all__ = ["applied_torque", "rk4", "PlantOde", "closed_loop_symbols", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4",
+__all__ = ["applied_torque", "symbol_type", "rk4", "PlantOde", "closed_loop_symbols", "closed_loop_field", "build_closed_loop", "build_rk4_step", "build_plant_rk4",
            "closed_loop_size", "field_with_monitor", "build_rk4_step_calls", "INLINE_MAX_INSTRUCTIONS"]
 
 
@@ -24,12 +24,20 @@ class PlantOde:
     ode: Callable[[ca.SX, ca.SX, ca.SX], ca.SX]
 
 
+def symbol_type(*functions: ca.Function) -> type:
+    """ca.MX if any of ``functions`` is an MX Function (a sampled reference's B-spline: they
+    cannot be called on SX), else ca.SX."""
+    return ca.MX if any(f.is_a("MXFunction") for f in functions) else ca.SX
+
+
 def closed_loop_symbols(controller: Controller) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
     """(t, x, y, xi): time and the closed-loop state x = [y; xi] with its two parts, for
-    expressions along the closed loop (simulation, identities, linearisation)."""
+    expressions along the closed loop (simulation, identities, linearisation); MX symbols for a
+    controller whose Functions are MX (:func:`symbol_type`)."""
     n = controller.n
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", 4 * n + controller.nx)
+    sym = symbol_type(controller.output, controller.dynamics)
+    t = sym.sym("t")
+    x = sym.sym("x", 4 * n + controller.nx)
     return t, x, x[:4 * n], x[4 * n:]
 
 
@@ -67,8 +75,7 @@ def build_closed_loop(plant: PlantModel, controller: Controller, disturbance: ca
     """
     if plant.n != controller.n:
         raise ValueError(f"controller has {controller.n} joints, plant has {plant.n}")
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", closed_loop_size(plant, controller))
+    t, x, _, _ = closed_loop_symbols(controller)
     return ca.Function("fjrm_closed_loop", [t, x],
                        [closed_loop_field(plant, controller, disturbance, t, x, limit=limit)], ["t", "x"], ["dx"])
 
@@ -105,11 +112,13 @@ def field_with_monitor(f: ca.Function, monitor: ca.Function, name: str = "fjrm_c
     reference, the controller's torque), so evaluating it with the field costs next to nothing;
     a separate monitor Function would compute the controller's torque once more per step.
     """
-    t = ca.SX.sym("t")
-    x = ca.SX.sym("x", f.size1_in(1))
-    extra = [ca.SX.sym(f.name_in(k), f.sparsity_in(k)) for k in range(2, f.n_in())]
+    sym = symbol_type(f, monitor)
+    t = sym.sym("t")
+    x = sym.sym("x", f.size1_in(1))
+    extra = [sym.sym(f.name_in(k), f.sparsity_in(k)) for k in range(2, f.n_in())]
     return ca.Function(name, [t, x, *extra], [f(t, x, *extra), monitor(t, x, *extra)],
-                       ["t", "x", *(f.name_in(k) for k in range(2, f.n_in()))], ["dx", "mon"], {"cse": True})
+                       ["t", "x", *(f.name_in(k) for k in range(2, f.n_in()))], ["dx", "mon"],
+                       {"cse": True} if sym is ca.SX else {})
 
 
 #: Fields of at most this many SX instructions are inlined into their RK4 step rather than
@@ -147,7 +156,7 @@ def build_rk4_step_calls(field: ca.Function, dt: float, name: str = "fjrm_rk4_st
     the same order, on the same values).
     """
     if inline is None:
-        inline = field.n_instructions() <= INLINE_MAX_INSTRUCTIONS
+        inline = field.is_a("SXFunction") and field.n_instructions() <= INLINE_MAX_INSTRUCTIONS
     sym = ca.SX if inline else ca.MX
     x = sym.sym("x", field.size1_in(1))
     t = sym.sym("t")

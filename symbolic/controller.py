@@ -292,17 +292,19 @@ class Controller:
         of entries a limit changed); xs_next is the parametric form's sampled-data update.
         """
         par = self.require_parametric()
-        t = ca.SX.sym("t")
-        y = ca.SX.sym("y", self.ny)
-        xs = ca.SX.sym("xs", self.sampled_state_size)
-        p = ca.SX.sym("p", par.params.size)
+        # MX when the laws are (a runtime controller given a sampled reference: close_reference)
+        sym = ca.MX if par.update.is_a("MXFunction") else ca.SX
+        t = sym.sym("t")
+        y = sym.sym("y", self.ny)
+        xs = sym.sym("xs", self.sampled_state_size)
+        p = sym.sym("p", par.params.size)
         xi = xs[:self.nx]
         tau = par.sample_output(t, y, xs, p) if par.sample_output is not None else par.output(t, y, xi, p)
         outs, names = [tau, par.update(t, y, xs, p), par.guard(t, y, xi, p)], ["tau", "xs_next", "guard"]
         if par.limited is not None:
             outs, names = outs + [par.limited(t, y, xs, p)], names + ["limited"]
         return ca.Function(f"fjrm_{self.name}_step_p", [t, y, xs, p], outs, ["t", "y", "xs", "p"], names,
-                           {"cse": True})
+                           {"cse": True} if sym is ca.SX else {})
 
 
 def rewrap(f: ca.Function, name: str, *, p0: ca.DM | None = None, keep_p: bool = False) -> ca.Function:

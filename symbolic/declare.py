@@ -31,7 +31,7 @@ from typing import Any, Mapping, Sequence
 
 from .errors import ParameterError
 
-__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "ChoiceKind", "OptionalRealKind", "NamesKind", "OptionalNameKind", "Alias",
+__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "ChoiceKind", "TrajectoryKind", "OptionalRealKind", "NamesKind", "OptionalNameKind", "Alias",
            "Param", "param", "declared", "declarations", "Record", "runtime_values",
            "record_from_mapping", "record_to_mapping", "parameter_table",
            "vector_doc", "RecordSymbols"]
@@ -282,6 +282,49 @@ class _Text(Kind):
 
     def expected(self, p, n):
         return "a string"
+
+
+class TrajectoryKind(Kind):
+    """Rows [t, v_1, ..., v_n] of a sampled trajectory: at least four, t strictly increasing,
+    every entry finite (a CSV's, or a TOML list of lists)."""
+
+    name = "a list of rows [t, value per joint], t strictly increasing"
+
+    def coerce(self, owner, name, value, p):
+        if value is None:       # an optional trajectory not given
+            return None
+        rows = _sequence(f"{owner}.{name}", value, "a sequence of rows [t, value per joint]")
+        out = []
+        for k, row in enumerate(rows):
+            r = _sequence(f"{owner}.{name}[{k}]", row, "a row [t, value per joint]")
+            if any(isinstance(v, (bool, str)) for v in r):
+                raise ParameterError(f"{owner}.{name}[{k}]: expected numbers, got {list(r)!r}")
+            try:
+                fr = tuple(float(v) for v in r)
+            except (TypeError, ValueError):
+                raise ParameterError(f"{owner}.{name}[{k}]: expected numbers, got {list(r)!r}") from None
+            out.append(fr)
+        if len(out) < 4:
+            raise ParameterError(f"{owner}.{name}: has {len(out)} rows, at least 4 needed (a cubic spline)")
+        width = len(out[0])
+        for k, r in enumerate(out):
+            if len(r) != width or width < 2:
+                raise ParameterError(f"{owner}.{name}[{k}] (row {k + 1}): has {len(r)} entries, expected {max(width, 2)} "
+                                     "(t, then one value per joint)")
+            if not all(math.isfinite(v) for v in r):
+                raise ParameterError(f"{owner}.{name}[{k}] (row {k + 1}): {list(r)}: every entry must be finite")
+            if k and not r[0] > out[k - 1][0]:
+                raise ParameterError(f"{owner}.{name}[{k}] (row {k + 1}): t = {r[0]:g} s: must be greater than the "
+                                     f"previous row's {out[k - 1][0]:g} s")
+        return tuple(out)
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, list):
+            raise ParameterError(f"{where}: expected {self.name}, got {_type_name(value)}")
+        return self.coerce(where.rsplit(".", 1)[0], where.rsplit(".", 1)[-1], value, p)
+
+    def write(self, value):
+        return [list(r) for r in value]  # type: ignore[union-attr]
 
 
 class ChoiceKind(_Text):

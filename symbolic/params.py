@@ -20,7 +20,8 @@ from typing import Sequence
 
 from .blocks import rbf_width_problem
 from .anti_windup import ANTI_WINDUP_NAMES
-from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Alias, ChoiceKind, Kind, NamesKind, OptionalRealKind, OptionalNameKind, Record,
+from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Alias, ChoiceKind, Kind, NamesKind, OptionalRealKind,
+                      TrajectoryKind, OptionalNameKind, Record,
                       RecordKind, TermsKind, VectorKind, declared, param)
 from .errors import ParameterError
 from .rigid_body import STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, merged_bodies
@@ -136,6 +137,20 @@ class _LinkName(OptionalNameKind):
 
     def expected(self, p, n):
         return "a link's name (a string)"
+
+
+class _FileName(OptionalNameKind):
+    """A file's name as a scenario file writes it (relative to its folder), or None."""
+
+    name = "a file name"
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, str) or not value:
+            raise ParameterError(f"{where}: expected a file name (a non-empty string), got {value!r}")
+        return value
+
+    def expected(self, p, n):
+        return "a file name (a string)"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -275,23 +290,65 @@ TERMS: Kind = TermsKind(SinusoidTerm)
 
 @dataclass(frozen=True, kw_only=True)
 class ReferenceParams(Record):
-    """Desired link trajectory: q_d,i(t) = offset_i + sum of sinusoid terms (Assumption 1)."""
+    """Desired link trajectory (Assumption 1): q_d,i(t) = offset_i + sum of sinusoid terms, or a
+    sampled trajectory (``samples``, from a CSV file ``csv``) through which a cubic spline runs
+    (scipy's, not-a-knot; its derivatives are the spline's)."""
 
-    terms: tuple[tuple[SinusoidTerm, ...], ...] = param(
-        TERMS, doc="per joint, the sinusoid terms of q_d,i", unit="rad", eq="Assumption 1")
+    terms: tuple[tuple[SinusoidTerm, ...], ...] | None = param(
+        TERMS, None, doc="per joint, the sinusoid terms of q_d,i (or a csv)", unit="rad", eq="Assumption 1")
     offsets: tuple[float, ...] | None = param(PER_JOINT, None, doc="constant offsets of q_d (default 0)",
                                               unit="rad", eq="Assumption 1")
+    csv: str | None = param(_FileName(), None,
+                            doc="instead of terms: a CSV file of the trajectory, relative to the scenario file: a "
+                                "header line, then rows t [s], q_d per joint [rad] (read into samples)")
+    samples: tuple[tuple[float, ...], ...] | None = param(
+        TrajectoryKind(), None, doc="the trajectory's rows [t, q_d,1, ..., q_d,n] (from csv, or given here); a "
+        "cubic spline through them gives q_d, dq_d, ddq_d", unit="s, rad")
 
     def _check(self) -> None:
+        if (self.terms is None) == (self.samples is None):
+            raise ParameterError("ReferenceParams: give either terms (sinusoids) or a sampled trajectory (csv or "
+                                 "samples), not " + ("both" if self.terms is not None else "neither"))
+        if self.csv is not None and self.samples is None:
+            raise ParameterError(f"ReferenceParams.csv = {self.csv!r}: not read (the scenario reader reads it)")
+        n = len(self.terms) if self.terms is not None else len(self.samples[0]) - 1
         if self.offsets is None:
-            object.__setattr__(self, "offsets", tuple(0.0 for _ in self.terms))
-        if len(self.offsets) != len(self.terms):
+            object.__setattr__(self, "offsets", tuple(0.0 for _ in range(n)))
+        if len(self.offsets) != n:
             raise ParameterError(f"ReferenceParams.offsets: has {len(self.offsets)} entries, expected "
-                                 f"{len(self.terms)} (one per joint)")
+                                 f"{n} (one per joint)")
+        if self.samples is not None and any(self.offsets):
+            raise ParameterError("ReferenceParams.offsets: a sampled trajectory has none (put them in its rows)")
 
     @property
     def n(self) -> int:
-        return len(self.terms)
+        return len(self.terms) if self.terms is not None else len(self.samples[0]) - 1
+
+    @property
+    def sampled(self) -> bool:
+        """Whether q_d is a sampled trajectory (given to a controller at run time) rather than sinusoids."""
+        return self.samples is not None
+
+    @property
+    def span(self) -> tuple[float, float]:
+        """The times q_d is defined on [s]: all of them for sinusoids, the rows' for samples."""
+        if self.samples is None:
+            return (-math.inf, math.inf)
+        return (self.samples[0][0], self.samples[-1][0])
+
+    def spline(self):
+        """The cubic spline of a sampled trajectory (scipy ``make_interp_spline``, k = 3,
+        not-a-knot): a BSpline of t [s] -> q_d (n,) [rad]."""
+        from scipy.interpolate import make_interp_spline    # heavy: only a sampled reference needs it
+        rows = self.samples
+        return make_interp_spline([r[0] for r in rows], [r[1:] for r in rows], k=3)
+
+    def at(self, t: float) -> tuple[float, ...]:
+        """q_d(t) [rad] (n,), in floating point (for checks of initial states, test points)."""
+        if self.samples is not None:
+            return tuple(float(v) for v in self.spline()(t))
+        return tuple(self.offsets[i] + sum(s.amplitude * math.sin(s.frequency * t + s.phase) for s in self.terms[i])
+                     for i in range(self.n))
 
     @classmethod
     def section4(cls, n: int = 2) -> "ReferenceParams":
@@ -545,11 +602,14 @@ class ScenarioParams(Record):
         if abs(ratio - round(ratio)) > _STEP_ROUNDING * ratio:
             raise ParameterError(f"{owner}.T = {self.T}: must be a whole number of steps dt = {self.dt} "
                                  f"(T/dt = {ratio:.6g})")
+        lo, hi = self.reference.span
+        if not (lo <= 0.0 and self.T <= hi):
+            raise ParameterError(f"{owner}.reference: its samples span t = {lo:g} to {hi:g} s: they must cover 0 to "
+                                 f"T = {self.T:g} s")
         # The BLF law is only defined for |e_i| < ka_i: check e(0) = q(0) - q_d(0).
+        qd_start = self.reference.at(0.0)
         for i in range(n):
-            qd0 = self.reference.offsets[i] + sum(
-                t.amplitude * math.sin(t.phase) for t in self.reference.terms[i])
-            e0 = self.initial.q[i] - qd0
+            e0 = self.initial.q[i] - qd_start[i]
             if not abs(e0) < self.gains.ka[i]:
                 raise ParameterError(
                     f"{owner}.gains.ka[{i}] (joint {i + 1}) = {self.gains.ka[i]}: must be > |e_{i + 1}(0)| = {abs(e0)}, with "

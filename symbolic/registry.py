@@ -64,11 +64,13 @@ class ControllerEntry:
     color: str = "#000000"
 
     def build(self, scenario: ScenarioParams, *, hold: str = "foh", Ts: float | None = None,
-              reference: str = "compiled") -> Controller:
+              reference: str | None = None) -> Controller:
         """The controller for ``scenario`` (its nominal plant, gains and reference); ``Ts``
         defaults to the scenario's sample time; ``reference`` is the form of q_d
         (:data:`~symbolic.signals.REFERENCE_FORMS`: compiled into the laws, or measurement
-        inputs at run time)."""
+        inputs at run time; default compiled, runtime for a sampled reference)."""
+        if reference is None:
+            reference = "runtime" if scenario.reference.sampled else "compiled"
         if hold not in self.holds:
             raise ParameterError(f"{self.name}: hold = {hold!r}: must be one of {', '.join(self.holds)}")
         if reference not in REFERENCE_FORMS:

@@ -6,6 +6,7 @@ from types import MappingProxyType
 
 import casadi as ca
 
+from .errors import ParameterError
 from .params import DisturbanceParams, ReferenceParams, SinusoidTerm
 
 __all__ = ["build_reference", "build_disturbance", "build_disturbance_uncertain", "disturbance_amplitudes",
@@ -26,13 +27,32 @@ def _sum_of_sines(t: ca.SX, terms: tuple[SinusoidTerm, ...]) -> ca.SX:
 def build_reference(p: ReferenceParams) -> ca.Function:
     """``fjrm_reference(t) -> (qd, dqd, ddqd)``, each (n,) [rad, rad/s, rad/s^2].
 
-    The desired trajectory of Assumption 1; its derivatives are CasADi Jacobians in t.
+    The desired trajectory of Assumption 1; its derivatives are CasADi Jacobians in t.  A
+    sampled trajectory is scipy's cubic spline through the samples (:meth:`ReferenceParams.spline`)
+    and its derivative splines, evaluated by CasADi's B-spline node from their knots and
+    coefficients: an MX Function (CasADi evaluates B-splines in MX only), to be called with
+    numbers or MX, and generated as C like any other.
     """
+    if p.sampled:
+        return _spline_reference(p)
     t = ca.SX.sym("t")
     qd = ca.vertcat(*[p.offsets[i] + _sum_of_sines(t, p.terms[i]) for i in range(p.n)])
     dqd = ca.jacobian(qd, t)
     ddqd = ca.jacobian(dqd, t)
     return ca.Function("fjrm_reference", [t], [qd, dqd, ddqd], ["t"], ["qd", "dqd", "ddqd"])
+
+
+def _spline_reference(p: ReferenceParams) -> ca.Function:
+    """:func:`build_reference` of a sampled trajectory (MX)."""
+    spline = p.spline()
+    t = ca.MX.sym("t")
+    parts = []
+    for order in range(3):
+        s = spline if order == 0 else spline.derivative(order)
+        # scipy keeps a derivative's trailing coefficients: a B-spline has len(t) - k - 1
+        coeffs = ca.DM(s.c[:len(s.t) - s.k - 1]).T        # (n, coefficients): one row per joint
+        parts.append(ca.bspline(t, coeffs, [list(map(float, s.t))], [int(s.k)], p.n, {}))
+    return ca.Function("fjrm_reference", [t], parts, ["t"], ["qd", "dqd", "ddqd"])
 
 
 def build_disturbance(p: DisturbanceParams) -> ca.Function:
@@ -90,6 +110,9 @@ class CompiledReference(ReferenceSource):
 
     def __init__(self, params: ReferenceParams) -> None:
         super().__init__(params)
+        if params.sampled:
+            raise ParameterError("a sampled reference (csv, samples) is given to the controller at run time: build "
+                                 "it with reference='runtime' (codegen --reference runtime)")
         self._f = build_reference(params)
 
     def at(self, t, y, n):

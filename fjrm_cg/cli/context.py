@@ -59,9 +59,10 @@ def add_scenario_options(p: argparse.ArgumentParser, *, horizon: bool = True, dt
 
 def add_reference_option(p: argparse.ArgumentParser) -> None:
     """``--reference``: q_d compiled into the generated step, or its input each sample."""
-    p.add_argument("--reference", choices=tuple(REFERENCE_FORMS), default="compiled",
-                   help="compiled (default): the scenario's q_d(t) is compiled into the step; runtime: the step "
-                        "takes q_d, dq_d, ddq_d after the measurements each sample (docs/c-module.md)")
+    p.add_argument("--reference", choices=tuple(REFERENCE_FORMS), default=None,
+                   help="compiled (default for sinusoids): the scenario's q_d(t) is compiled into the step; runtime "
+                        "(default, and the only form, for a csv reference): the step takes q_d, dq_d, ddq_d after "
+                        "the measurements each sample (docs/c-module.md)")
 
 
 def load_scenario(args: argparse.Namespace, *, overrides: bool = True) -> ScenarioParams:

@@ -1,0 +1,99 @@
+"""A reference from a CSV trajectory (issue 22 item 2): scipy's cubic spline through the rows,
+its derivatives the spline's, given to the controller at run time; the same runs as the
+sinusoid it samples, and the C module at 0 ulp on it."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+
+from fjrm_cg import Simulator, build_controller
+from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
+from fjrm_cg.scenario_file import builtin_scenario, read_scenario, scenario_text
+from symbolic import ParameterError, build_reference
+
+#: The spline's interpolation error at 1 ms rows of 0.3 sin(2t) is about h^4 max|q''''| / 384 =
+#: 1e-14 rad; through the closed loop the tail error moves by less than this, relative.
+SPLINE_REL = 1e-6
+
+
+def _write_csv(path, t, columns, header="t,q1,q2"):
+    with open(path, "w") as f:
+        f.write(header + "\n")
+        for k, x in enumerate(t):
+            f.write(",".join(repr(float(v)) for v in [x, *(c[k] for c in columns)]) + "\n")
+
+
+@pytest.fixture
+def csv_scenario(tmp_path):
+    """Section 4 with its reference 0.3 sin(2t) given as rows every millisecond, T = 1 s."""
+    t = np.arange(0, 1.0005, 1e-3)
+    _write_csv(tmp_path / "traj.csv", t, [0.3 * np.sin(2 * t), 0.3 * np.sin(2 * t)])
+    text = scenario_text(dataclasses.replace(builtin_scenario("section4"), T=1.0))
+    text = re.sub(r"\[reference\].*?(?=\n\[disturbance\])", '[reference]\ncsv = "traj.csv"\n', text, flags=re.S)
+    (tmp_path / "s.toml").write_text(text)
+    return tmp_path / "s.toml"
+
+
+def test_csv_is_read_relative_to_the_scenario_and_written_back_by_name(csv_scenario, tmp_path):
+    sc = read_scenario(csv_scenario)
+    assert sc.reference.sampled and sc.reference.csv == "traj.csv" and len(sc.reference.samples) == 1001
+    text = scenario_text(sc)
+    assert 'csv = "traj.csv"' in text and "\nsamples =" not in text
+    (tmp_path / "again.toml").write_text(text)
+    assert read_scenario(tmp_path / "again.toml") == sc
+    # the spline and its derivatives against the sinusoid it samples, between rows
+    qd, dqd, ddqd = (np.asarray(v).ravel() for v in build_reference(sc.reference)(0.5005))
+    np.testing.assert_allclose(qd, 0.3 * np.sin(1.001), atol=1e-12)
+    np.testing.assert_allclose(dqd, 0.6 * np.cos(1.001), atol=1e-8)
+    np.testing.assert_allclose(ddqd, -1.2 * np.sin(1.001), atol=1e-4)
+
+
+def test_csv_run_is_the_sinusoids_run(csv_scenario, cache_dir):
+    sc = read_scenario(csv_scenario)
+    c = build_controller("dnismco", sc)
+    assert c.reference_inputs == 3 * sc.n           # a sampled reference is given at run time
+    tail = Simulator(sc, c, cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    s4 = dataclasses.replace(builtin_scenario("section4"), T=1.0)
+    ref = Simulator(s4, build_controller("dnismco", s4), cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    np.testing.assert_allclose(tail, ref, rtol=SPLINE_REL)
+
+
+def test_compiled_form_refuses_a_csv(csv_scenario):
+    with pytest.raises(ParameterError, match="reference='runtime'"):
+        build_controller("dnismco", read_scenario(csv_scenario), reference="compiled")
+
+
+@pytest.mark.parametrize("body, expected", [
+    ("t,q1,q2\n0,0,0\n1,0\n", "line 3: 2 values, expected 3"),
+    ("x,q1,q2\n", "the header must be t"),
+    ("t,q1,q2\n0,0,0\n0.5,a,0\n", "line 3: not numbers"),
+    ("t,q1,q2\n0,0,0\n0.5,0,0\n0.4,0,0\n1,0,0\n2,0,0\n", "t = 0.4 s: must be greater than the previous row's 0.5 s"),
+    ("t,q1,q2\n0,0,0\n0.5,0,0\n", "has 2 rows, at least 4 needed"),
+    ("t,q1,q2\n0,0,0\n0.1,0,0\n0.2,0,0\n0.3,0,0\n", "they must cover 0 to T = 1 s"),
+], ids=["columns", "header", "number", "order", "rows", "span"])
+def test_a_bad_csv_is_one_line_exit_2(body, expected, csv_scenario, tmp_path, capsys):
+    (tmp_path / "traj.csv").write_text(body)
+    assert main(["scenario", "--check", str(csv_scenario)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and expected in err and "reference" in err, err
+
+
+@pytest.mark.slow
+def test_runtime_module_on_a_csv_matches_casadi_at_0_ulp_and_saturates(csv_scenario, tmp_path, cache_dir):
+    """The C module with the runtime reference on the CSV trajectory, its torque limited: pointwise
+    and in the closed loop (C API, the demo feeding the spline from its own C) at 0 ulp."""
+    from fjrm_cg.crosscheck import run_crosscheck
+    from symbolic.params import ActuatorParams
+    sc = dataclasses.replace(read_scenario(csv_scenario), T=0.2,
+                             actuators=ActuatorParams(torque_limit=(3000.0, 2500.0)))
+    c = build_controller("dnismco", sc)
+    assert c.limited and c.reference_inputs
+    records = [r for r in run_crosscheck(c, sc, work=tmp_path / "x", count=300, cache_dir=cache_dir,
+                                         full_horizon=0.2) if "continuous" not in r.name]
+    assert len(records) == 11 and all(r.passed and r.max_ulp == 0 for r in records), \
+        [r.as_dict() for r in records if not r.passed]
+    assert main(["scenario", "--check", str(csv_scenario)]) == EXIT_OK
