@@ -628,7 +628,7 @@ class ScenarioParams(Record):
         if self.actuators.torque_limit is not None:
             return self.actuators.torque_limit
         if isinstance(self.nominal, ArmParams):
-            effort = self.nominal.links().limits().effort
+            effort = self.nominal.links().limits.effort
             if all(math.isfinite(v) for v in effort):
                 return tuple(effort)
         return None
