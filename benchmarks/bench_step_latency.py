@@ -47,17 +47,30 @@ RUNTIME_GOAL_NS = 250.0
 BAKED_GOAL_NS = 200.0
 
 
+#: The line of step_prepared that checks its block (issue 24 item 4), which the peer program
+#: ``prepared-unchecked`` leaves out: the check's cost is the difference of the two, in one run.
+PREP_CHECK = "return FJRM_DNISMCO_ERR_PREP;"
+
+
 def c_harness(mode: str, work: Path, iterations: int, batches: int) -> Path:
     """Build the timing program of one C step: ``mode`` is ``step`` (runtime p, checked every
-    call), ``prepared`` (step_prepared on a block prepared once) or ``baked``."""
+    call), ``prepared`` (step_prepared on a block prepared once), ``prepared-unchecked`` (the
+    same with the block's check removed: a measuring device, never a module) or ``baked``."""
     sc = ScenarioParams.section4()
     controller = build_controller("dnismco", sc)
     baked = mode == "baked"
     src = generate_controller_module(controller, sc, work / mode, baked=baked)
     spec = controller_module_spec(controller, sc, baked=baked)
+    if mode == "prepared-unchecked":
+        source = src / "fjrm_dnismco.c"
+        lines = source.read_text().splitlines(True)
+        kept = [ln for ln in lines if PREP_CHECK not in ln]
+        if len(lines) - len(kept) != 1:
+            raise RuntimeError(f"expected one line with {PREP_CHECK!r} in {source}")
+        source.write_text("".join(kept))
     harness = src / "latency.c"
     harness.write_text(latency_harness_source(spec, sc.initial.vector, iterations=iterations, batches=batches,
-                                              prepared=mode == "prepared"))
+                                              prepared=mode.startswith("prepared")))
     exe = src / "latency"
     subprocess.run(["gcc", *STRICT_FLAGS, *OPT_FLAGS, "-I", str(src), str(harness), str(src / "fjrm_dnismco.c"),
                     str(src / "fjrm_dnismco_kernels.c"), "-o", str(exe), "-lm"], check=True)
@@ -67,7 +80,8 @@ def c_harness(mode: str, work: Path, iterations: int, batches: int) -> Path:
 def c_latencies(work: Path, iterations: int, batches: int, rounds: int) -> dict[str, float]:
     """Median ns per step of each mode: the programs run in turn, ``rounds`` times, so that
     a slow spell of this shared machine falls on every mode alike; the median over rounds."""
-    exes = {mode: c_harness(mode, work, iterations, batches) for mode in ("step", "prepared", "baked")}
+    exes = {mode: c_harness(mode, work, iterations, batches)
+            for mode in ("step", "prepared", "prepared-unchecked", "baked")}
     runs: dict[str, list[float]] = {mode: [] for mode in exes}
     for _ in range(rounds):
         for mode, exe in exes.items():
@@ -110,7 +124,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--iterations", type=int, default=200_000)
     parser.add_argument("--batches", type=int, default=15)
-    parser.add_argument("--rounds", type=int, default=5, help="the three C programs run in turn this many times")
+    parser.add_argument("--rounds", type=int, default=5, help="the four C programs run in turn this many times")
     add_record_option(parser)
     args = parser.parse_args()
     rec = Recorder("step_latency", record=args.record)
@@ -137,10 +151,15 @@ def main() -> int:
     print(f"  generated C, step_prepared (runtime p), -O3: {runtime:10.1f} ns  (goal <= {RUNTIME_GOAL_NS:g})")
     print(f"  generated C, baked parameters,        -O3: {c_ns['baked']:10.1f} ns  (goal <= {BAKED_GOAL_NS:g})")
     print(f"  generated C, step with p checked,     -O3: {c_ns['step']:10.1f} ns")
+    check_ns = runtime - c_ns["prepared-unchecked"]
+    print(f"  of step_prepared, the prepared block's check (tag and finiteness): {check_ns:.1f} ns "
+          f"({100 * check_ns / c_ns['prepared-unchecked']:.1f} % of the step without it, "
+          f"{c_ns['prepared-unchecked']:.1f} ns, in the same run)")
     print(f"  CasADi Function called from Python       : {casadi_ns:10.1f} ns  ({casadi_ns / runtime:,.0f}x the C step)")
     print(f"  numpy oracle (Python)                    : {numpy_ns:10.1f} ns  ({numpy_ns / runtime:,.0f}x the C step)")
     ok = runtime <= RUNTIME_GOAL_NS and c_ns["baked"] <= BAKED_GOAL_NS
     rec.emit({"step_prepared_ns": runtime, "baked_ns": c_ns["baked"], "step_ns": c_ns["step"],
+              "step_prepared_unchecked_ns": c_ns["prepared-unchecked"], "prep_check_ns": check_ns,
               "casadi_python_ns": casadi_ns, "numpy_oracle_ns": numpy_ns,
               "runtime_goal_ns": RUNTIME_GOAL_NS, "baked_goal_ns": BAKED_GOAL_NS, "goals_met": ok,
               "iterations": args.iterations, "batches": args.batches, "rounds": args.rounds,

@@ -48,7 +48,7 @@ def header_text(spec: ModuleSpec) -> str:
     else:
         # each runtime piece carries the line break before it (a baked header has neither)
         init_args.append(fragment("header_init_p.h.in", PX=P))
-        runtime = {"np_note": "", "nprep": "\n" + fragment("header_nprep.h.in", PX=P, px=px, nprep=spec.nprep),
+        runtime = {"np_note": "", "nprep": "\n" + fragment("header_nprep.h.in", PX=P, px=px, nprep=spec.prep_size),
                    "p_arg": f", const {R} *p", "step_note": "\n" + fragment("header_step_note.h.in", px=px),
                    "prepare": "\n" + render("header_prepare.h.in", PX=P, px=px, R=R, meas_args=meas_args, xi=xi, u=u),
                    "param_problem": "\n" + render("header_param_problem.h.in", PX=P, px=px, R=R)}
@@ -87,7 +87,7 @@ def stack_bytes(spec: ModuleSpec) -> int:
         return size * k.sz_w() + 128
 
     npg = spec.param_check.numel_out(0)
-    prep = size * max(spec.nprep, 1)
+    prep = size * spec.prep_size
     step_prepared = work + size * (spec.ny + 2 * spec.state.size + spec.output.size + spec.guard.size
                                    + (1 if spec.limited else 0)) + 64 \
         + kernel(stepp_k)

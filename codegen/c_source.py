@@ -46,6 +46,16 @@ def _finite(spec: ModuleSpec) -> str:
                     exp_low="0x0010000000000000u" if wide else "0x00800000u", sign_shift=63 if wide else 31)
 
 
+def _prep_tag(spec: ModuleSpec) -> str:
+    """``prep_tag``: the checksum of a prepared block (templates/module_prep_tag.c.in)."""
+    wide = spec.rt.c_type == "double"
+    return fragment("module_prep_tag.c.in", px=spec.prefix, PX=spec.prefix.upper(), R=spec.rt.c_type,
+                    U="uint64_t" if wide else "uint32_t",
+                    fnv_offset="0xcbf29ce484222325u" if wide else "0x811c9dc5u",
+                    fnv_prime="0x100000001b3u" if wide else "0x01000193u",
+                    fold=12 if wide else 8, tag_bits=52 if wide else 24)
+
+
 def source_text(spec: ModuleSpec) -> str:
     """The text of ``<prefix>.c``: init, step (and prepare, step_prepared with runtime
     parameters), default parameters, parameter lookup and status strings around the kernels."""
@@ -87,13 +97,17 @@ def source_text(spec: ModuleSpec) -> str:
                         **lim)
 
     nprep1 = max(spec.nprep, 1)
+    # the runtime step_prepared checks its block first (after the NULL and input checks)
+    prep_check = (f"  if (!all_finite(prep, {P}_NPREP - 1) || !(prep[{P}_NPREP - 1] == prep_tag(prep))) "
+                  f"return {P}_ERR_PREP;")
     if spec.baked:
         steps = fragment("module_step_baked.c.in", **common, u=u, nprep1=nprep1,
                          prep=", ".join(spec.rt.literal(v) for v in spec.prepared_defaults),
                          body=step_body("prep_defaults", checks("", "")))
     else:
-        steps = fragment("module_step_runtime.c.in", **common, PX=P, u=u, nprep1=nprep1, kernel_work=kernel_work,
-                         k_prepare=kernels[1].name(), body=step_body("prep", checks(" || !prep", "")),
+        steps = fragment("module_step_runtime.c.in", **common, PX=P, u=u, kernel_work=kernel_work,
+                         k_prepare=kernels[1].name(),
+                         body=step_body("prep", checks(" || !prep", "") + "\n" + prep_check),
                          checks=checks(" || !p", p_finite), meas_names=", ".join(b.name for b in spec.measurements))
     init = fragment("module_init.c.in", **common, PX=P, kernel_work=kernel_work, k_init=kernels[0].name(),
                     p_arg="" if spec.baked else f", const {R} *p", p_null="" if spec.baked else " || !p",
@@ -102,7 +116,8 @@ def source_text(spec: ModuleSpec) -> str:
                     p_kernel="default_params" if spec.baked else "p")
     status_cases = "\n".join(f"    case {P}_{suffix}: return \"{meaning}\";" for suffix, _, meaning in spec.status_codes)
     return render("module.c.in", px=px, PX=P, R=R, title=spec.title, sz_arg=sz["arg"], sz_res=sz["res"],
-                  sz_iw=sz["iw"], sz_w=sz["w"], finite=_finite(spec), npg=npg,
+                  sz_iw=sz["iw"], sz_w=sz["w"], finite=_finite(spec) + ("" if spec.baked else "\n" + _prep_tag(spec)),
+                  npg=npg,
                   npg1=max(npg, 1), kernel_work=kernel_work, k_pcheck=kernels[-1].name(), zero=zero,
                   param_index=_param_index(spec), param_problem="" if spec.baked else _param_problem(spec, npg),
                   status_cases=status_cases, init=init, steps=steps)

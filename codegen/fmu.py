@@ -148,7 +148,7 @@ def _controller_model(spec: ModuleSpec, n_in: int, n_out: int) -> tuple[str, str
         meas.append(f"m->v + {off}")
         off += b.size
     ts_macro = next(b for b in spec.params if b.name == spec.sample_time_param).c_macro
-    state = (f"double xi[{P}_NX]; double xi_next[{P}_NX]; double prep[{max(spec.nprep, 1)}]; "
+    state = (f"double xi[{P}_NX]; double xi_next[{P}_NX]; double prep[{spec.prep_size}]; "
              f"double u[{P}_NU]; int next_valid;")
     module_bounds = param_bounds(spec)
     fmu_bounds = [_fmi_bound(spec, text) for text in module_bounds]

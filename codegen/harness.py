@@ -133,7 +133,7 @@ def _fuzz_prepared(spec: ModuleSpec) -> str:
     if spec.baked:
         return ""
     return fragment("fuzz_prepared.c.in", px=spec.prefix, PX=spec.prefix.upper(), meas=_meas_args(spec),
-                    nprep1=max(spec.nprep, 1))
+                    nprep1=spec.prep_size)
 
 
 def latency_harness_source(spec: ModuleSpec, y0: Sequence[float], *, iterations: int, batches: int,
@@ -149,7 +149,7 @@ def latency_harness_source(spec: ModuleSpec, y0: Sequence[float], *, iterations:
     decl = _measurement_decls(spec, y0)
     meas = _meas_args(spec)
     if prepared:
-        timed = {"prep_decl": f"  {R} prep[{max(spec.nprep, 1)}];",
+        timed = {"prep_decl": f"  {R} prep[{spec.prep_size}];",
                  "prepare": f"  status = {prefix}_prepare(p, prep);\n  if (status) return status;",
                  "step_call": f"{prefix}_step_prepared(t, {meas}, xi, prep, tau)"}
     else:
@@ -190,7 +190,7 @@ def nonfinite_probe_source(spec: ModuleSpec, y0: Sequence[float]) -> str:
     np_probe = 0 if spec.baked else len(spec.param_defaults)
     if np_probe:
         slots.append(f"  for (i = 0; i < {P}_NP; ++i) slots[{p_first} + i] = &p[i];")
-    nprep1 = max(spec.nprep, 1)
+    nprep1 = spec.prep_size
     values = dict(prefix=prefix, PX=P, R=R, meas=_meas_args(spec))
     return render("probe.c.in", **values, U="uint64_t" if wide else "uint32_t",
                   nan_bits="0x7FF8000000000000u" if wide else "0x7FC00000u",

@@ -32,6 +32,8 @@ STATUS_CODES = (
     ("ERR_GUARD", 4, "the guard was violated (see the guard description); nothing was written"),
     ("ERR_NONFINITE_OUTPUT", 5, "the computed output or next state is not finite; nothing was written"),
     ("ERR_KERNEL", 6, "the generated kernel reported an error; nothing was written"),
+    ("ERR_PREP", 7, "the prepared block is not one prepare wrote (its tag does not match its entries, or an entry "
+                    "is not finite); nothing was written"),
 )
 
 
@@ -379,8 +381,15 @@ class ModuleSpec:
 
     @property
     def nprep(self) -> int:
-        """Entries of the prepared parameter block."""
+        """Entries of the prepared parameter block the prepare kernel computes."""
         return self.prepared[0].numel_out(0)
+
+    @property
+    def prep_size(self) -> int:
+        """Entries of the block a caller holds (``<PREFIX>_NPREP``): the kernel's, then the tag
+        ``prepare`` writes and ``step_prepared`` checks; a baked module has no block (1: the
+        size of a placeholder array)."""
+        return 1 if self.baked else self.nprep + 1
 
     @cached_property
     def prepared_defaults(self) -> tuple[float, ...]:

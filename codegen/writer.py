@@ -167,7 +167,7 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
             "real": spec.real,
             "libm": [spec.rt.libm(name) for name in gen.libm],
             "sizes": {"ny": spec.ny, "nx": spec.state.size, "nu": spec.output.size,
-                      "ng": spec.guard.size, "np": spec.np, "nprep": spec.nprep,
+                      "ng": spec.guard.size, "np": spec.np, "nprep": spec.prep_size,
                       "measurements": [[b.name, b.size] for b in spec.measurements]},
             "parameters": {"blocks": [[b.name, b.size] for b in spec.params],
                            "macros": {b.name: f"{px.upper()}_P_{b.c_macro}" for b in spec.params},

@@ -144,7 +144,10 @@ def emulated_run(controller: Controller, scenario: ScenarioParams, target: Targe
         status_h = host.prepare_raw(p, prep_h)
         status_e, cost = emu.prepare_raw(p, prep_e)
         same &= status_h == status_e
-        worst_setup = max(worst_setup, _ulps(prep_h, prep_e))
+        # the entries only: the last is prepare's tag, a checksum of their bits, equal exactly when
+        # they are (a 1-ulp libm difference makes another tag; each block's own tag is checked
+        # by its step_prepared)
+        worst_setup = max(worst_setup, _ulps(prep_h[:-1], prep_e[:-1]))
         stack = max(stack, cost.stack)
         if k == 0:
             prep_n = cost.instructions

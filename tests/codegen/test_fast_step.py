@@ -164,3 +164,36 @@ def test_c_param_problem_names_the_broken_bound(module_build, dnismco):
     bad = p0.copy()
     bad[3] = np.nan
     assert m.param_problem(bad) == "a parameter is NaN or Inf"
+
+
+def _ulp_up(v: float) -> float:
+    return float(np.nextafter(v, np.inf))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("corrupt", [
+    lambda b: b.__setitem__(18, np.inf),                 # issue 24: 557,952 N m with status 0 before
+    lambda b: b.__setitem__(slice(0, -1), 12345.678),    # 2.3e21 N m with status 0 before
+    lambda b: b.__setitem__(slice(None), 0.0),           # ERR_GUARD before: a misleading message
+    lambda b: b.__setitem__(3, _ulp_up(b[3])),           # one entry one ulp off
+    lambda b: b.__setitem__(-1, b[-1] + 1.0),            # the tag itself
+], ids=["inf-entry", "constant-block", "zero-block", "one-ulp", "tag"])
+def test_step_prepared_refuses_a_block_prepare_did_not_write(corrupt, module_build, section4):
+    """issue 24 item 4: prepare writes a tag after the block's entries and step_prepared checks it
+    and their finiteness, with ERR_PREP; nothing is written."""
+    m = module_build.module
+    p = m.default_params()
+    prep = m.prepare(p)
+    assert prep.size == m.nprep
+    y = np.array(section4.initial.vector)
+    xi = m.init(0.0, y, p)
+    u = np.full(m.nu, -5.0)
+    assert m.step_prepared_raw(0.0, y, xi.copy(), prep, u) == 0 and np.all(u != -5.0)
+    bad = prep.copy()
+    corrupt(bad)
+    u = np.full(m.nu, -5.0)
+    xi_bad = xi.copy()
+    status = m.step_prepared_raw(0.0, y, xi_bad, bad, u)
+    assert status == m.status_codes["FJRM_DNISMCO_ERR_PREP"], m.status_string(status)
+    assert np.all(u == -5.0) and np.array_equal(xi_bad, xi)
+    assert "prepared block" in m.status_string(status)

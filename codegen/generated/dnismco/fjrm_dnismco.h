@@ -30,7 +30,7 @@ extern "C" {
 #define FJRM_DNISMCO_NU 2  /* output tau: motor torques [N m] */
 #define FJRM_DNISMCO_NG 2  /* guard: ka_i^2 - e_i^2, e = q - q_d(t) */
 #define FJRM_DNISMCO_NP 31  /* runtime parameters */
-#define FJRM_DNISMCO_NPREP 57  /* prepared parameters: every parameter-only subexpression of the step (fjrm_dnismco_prepare) */
+#define FJRM_DNISMCO_NPREP 58  /* prepared block: every parameter-only subexpression of the step, then its tag (fjrm_dnismco_prepare) */
 #define FJRM_DNISMCO_PARAMS_BAKED 0
 
 /* ---- entries by name: the index k of each in q, dq, qm, dqm, tau (e.g. q[FJRM_DNISMCO_JOINT_JOINT2]) ---- */
@@ -45,6 +45,7 @@ extern "C" {
 #define FJRM_DNISMCO_ERR_GUARD 4  /* a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined; nothing was written */
 #define FJRM_DNISMCO_ERR_NONFINITE_OUTPUT 5  /* the computed output or next state is not finite; nothing was written */
 #define FJRM_DNISMCO_ERR_KERNEL 6  /* the generated kernel reported an error; nothing was written */
+#define FJRM_DNISMCO_ERR_PREP 7  /* the prepared block is not one prepare wrote (its tag does not match its entries, or an entry is not finite); nothing was written */
 
 /* ---- parameter vector: offset of each block, and the defaults ---- */
 #define FJRM_DNISMCO_P_DIAG_K1 0  /* K1: link-subsystem gain diag(K1) in (49) [N m/(rad/s)] (2 entries) */
@@ -73,7 +74,7 @@ extern "C" {
 #define FJRM_DNISMCO_P_DEFAULTS { 500.0, 500.0, 500.0, 500.0, 35.0, 20.0, 0.1, 0.1, 10.0, 100.0, 100.0, 0.0001, 0.0001, 50.0, 50.0, 500.0, 500.0, 0.0001, 0.0001, 0.0001, 1.0, 0.8, 0.5, 1.5, 5.0, 5.0, 400.0, 400.0, 1.0, 1.0, 9.8 }
 
 /* Work memory each call puts on the stack, in bytes (upper bound). */
-#define FJRM_DNISMCO_STACK_BYTES 4384
+#define FJRM_DNISMCO_STACK_BYTES 4392
 
 /* Initial internal state from the first measurement.
  *   t0       time of the first sample [s]
@@ -96,13 +97,15 @@ int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double
 int fjrm_dnismco_step(double t, const double *q, const double *dq, const double *qm, const double *dqm, double *xi, const double *p, double *tau);
 
 /* Check p (finite, within the bounds above) and compute the prepared block once:
- *   prep     [FJRM_DNISMCO_NPREP] out: every subexpression of the step that depends on p alone
+ *   prep     [FJRM_DNISMCO_NPREP] out: every subexpression of the step that depends on p alone,
+ *                          then a tag (a checksum of those entries) that step_prepared checks
  * Returns FJRM_DNISMCO_OK, or an error code (then prep is not written). Call it again whenever p changes. */
 int fjrm_dnismco_prepare(const double *p, double *prep);
 
 /* fjrm_dnismco_step on a prepared block: bit for bit the same output and next state as
  * fjrm_dnismco_step with the p that prep was prepared from, without checking or recomputing
- * the parameter-only work. prep must come from fjrm_dnismco_prepare (it is not checked again). */
+ * the parameter-only work. prep must come from fjrm_dnismco_prepare: its entries' finiteness and its
+ * tag are checked (cheaply), and a block that is not one prepare wrote is FJRM_DNISMCO_ERR_PREP. */
 int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, const double *qm, const double *dqm, double *xi, const double *prep, double *tau);
 
 /* Copy the default parameters into p[FJRM_DNISMCO_NP]. */

@@ -56,6 +56,30 @@ static int all_finite(const float *v, int n) {
 static int is_finite(float v) {
   return all_finite(&v, 1);
 }
+/* The tag of a prepared block (docs/c-module.md "The prepared block"): fjrm_dnismco_f32_prepare writes it
+ * after the block's entries and fjrm_dnismco_f32_step_prepared checks it, so that a block that is not the
+ * one prepare wrote (overwritten, zeroed, from another parameter set and then edited) is
+ * FJRM_DNISMCO_F32_ERR_PREP, not a torque. FNV-1a over the entries' bit patterns in four lanes (like
+ * all_finite: vectorised, nothing floating-point), folded to an integer below 2^24,
+ * which float holds exactly. A checksum against accidents, not a signature. */
+static float prep_tag(const float *prep) {
+  uint32_t h[4] = { 0x811c9dc5u, 0x811c9dc5u, 0x811c9dc5u, 0x811c9dc5u };
+  uint32_t b, out;
+  int i, j;
+  for (i = 0; i + 4 <= FJRM_DNISMCO_F32_NPREP - 1; i += 4) {
+    for (j = 0; j < 4; ++j) {
+      BITS_COPY(&b, &prep[i + j]);
+      h[j] = (h[j] ^ b) * 0x01000193u;
+    }
+  }
+  for (j = 0; i + j < FJRM_DNISMCO_F32_NPREP - 1; ++j) {
+    BITS_COPY(&b, &prep[i + j]);
+    h[j] = (h[j] ^ b) * 0x01000193u;
+  }
+  out = 0x811c9dc5u;
+  for (j = 0; j < 4; ++j) out = (out ^ h[j]) * 0x01000193u;
+  return (float)(out >> 8);
+}
 
 /* The first i with pg_i not > 0 (also for NaN), -1 if there is none, 32 if the kernel failed. */
 static int first_bad_param(const float *p) {
@@ -119,6 +143,7 @@ const char *fjrm_dnismco_f32_status_string(int status) {
     case FJRM_DNISMCO_F32_ERR_GUARD: return "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined; nothing was written";
     case FJRM_DNISMCO_F32_ERR_NONFINITE_OUTPUT: return "the computed output or next state is not finite; nothing was written";
     case FJRM_DNISMCO_F32_ERR_KERNEL: return "the generated kernel reported an error; nothing was written";
+    case FJRM_DNISMCO_F32_ERR_PREP: return "the prepared block is not one prepare wrote (its tag does not match its entries, or an entry is not finite); nothing was written";
     default: return "unknown status code";
   }
 }
@@ -153,7 +178,7 @@ int fjrm_dnismco_f32_prepare(const float *p, float *prep) {
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
   casadi_real w[K_SZ_W];
-  float prep_new[57];
+  float prep_new[FJRM_DNISMCO_F32_NPREP];
   int i;
   if (!p || !prep) return FJRM_DNISMCO_F32_ERR_NULL;
   if (!all_finite(p, FJRM_DNISMCO_F32_NP)) return FJRM_DNISMCO_F32_ERR_NONFINITE_INPUT;
@@ -161,7 +186,8 @@ int fjrm_dnismco_f32_prepare(const float *p, float *prep) {
   arg[0] = p;
   res[0] = prep_new;
   if (fjrm_dnismco_f32_k_prepare(arg, res, iw, w, 0)) return FJRM_DNISMCO_F32_ERR_KERNEL;
-  if (!all_finite(prep_new, FJRM_DNISMCO_F32_NPREP)) return FJRM_DNISMCO_F32_ERR_NONFINITE_OUTPUT;
+  if (!all_finite(prep_new, FJRM_DNISMCO_F32_NPREP - 1)) return FJRM_DNISMCO_F32_ERR_NONFINITE_OUTPUT;
+  prep_new[FJRM_DNISMCO_F32_NPREP - 1] = prep_tag(prep_new);
   for (i = 0; i < FJRM_DNISMCO_F32_NPREP; ++i) prep[i] = prep_new[i];
   return FJRM_DNISMCO_F32_OK;
 }
@@ -180,6 +206,7 @@ int fjrm_dnismco_f32_step_prepared(float t, const float *q, const float *dq, con
   if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(xi, FJRM_DNISMCO_F32_NX)) {
     return FJRM_DNISMCO_F32_ERR_NONFINITE_INPUT;
   }
+  if (!all_finite(prep, FJRM_DNISMCO_F32_NPREP - 1) || !(prep[FJRM_DNISMCO_F32_NPREP - 1] == prep_tag(prep))) return FJRM_DNISMCO_F32_ERR_PREP;
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
@@ -204,7 +231,7 @@ int fjrm_dnismco_f32_step_prepared(float t, const float *q, const float *dq, con
 /* The checks of both halves first, so that the status of a call with several faults is the
  * same as before the split (NULL, then non-finite, then bad parameters). */
 int fjrm_dnismco_f32_step(float t, const float *q, const float *dq, const float *qm, const float *dqm, float *xi, const float *p, float *tau) {
-  float prep[57];
+  float prep[FJRM_DNISMCO_F32_NPREP];
   int status;
   if (!q || !dq || !qm || !dqm || !xi || !p || !tau) return FJRM_DNISMCO_F32_ERR_NULL;
   if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(xi, FJRM_DNISMCO_F32_NX) || !all_finite(p, FJRM_DNISMCO_F32_NP)) {

@@ -30,7 +30,7 @@ extern "C" {
 #define FJRM_DNISMCO_F32_NU 2  /* output tau: motor torques [N m] */
 #define FJRM_DNISMCO_F32_NG 2  /* guard: ka_i^2 - e_i^2, e = q - q_d(t) */
 #define FJRM_DNISMCO_F32_NP 31  /* runtime parameters */
-#define FJRM_DNISMCO_F32_NPREP 57  /* prepared parameters: every parameter-only subexpression of the step (fjrm_dnismco_f32_prepare) */
+#define FJRM_DNISMCO_F32_NPREP 58  /* prepared block: every parameter-only subexpression of the step, then its tag (fjrm_dnismco_f32_prepare) */
 #define FJRM_DNISMCO_F32_PARAMS_BAKED 0
 
 /* ---- entries by name: the index k of each in q, dq, qm, dqm, tau (e.g. q[FJRM_DNISMCO_F32_JOINT_JOINT2]) ---- */
@@ -45,6 +45,7 @@ extern "C" {
 #define FJRM_DNISMCO_F32_ERR_GUARD 4  /* a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined; nothing was written */
 #define FJRM_DNISMCO_F32_ERR_NONFINITE_OUTPUT 5  /* the computed output or next state is not finite; nothing was written */
 #define FJRM_DNISMCO_F32_ERR_KERNEL 6  /* the generated kernel reported an error; nothing was written */
+#define FJRM_DNISMCO_F32_ERR_PREP 7  /* the prepared block is not one prepare wrote (its tag does not match its entries, or an entry is not finite); nothing was written */
 
 /* ---- parameter vector: offset of each block, and the defaults ---- */
 #define FJRM_DNISMCO_F32_P_DIAG_K1 0  /* K1: link-subsystem gain diag(K1) in (49) [N m/(rad/s)] (2 entries) */
@@ -73,7 +74,7 @@ extern "C" {
 #define FJRM_DNISMCO_F32_P_DEFAULTS { 5.e+02f, 5.e+02f, 5.e+02f, 5.e+02f, 3.5e+01f, 2.e+01f, 1.e-01f, 1.e-01f, 1.e+01f, 1.e+02f, 1.e+02f, 1.e-04f, 1.e-04f, 5.e+01f, 5.e+01f, 5.e+02f, 5.e+02f, 1.e-04f, 1.e-04f, 1.e-04f, 1.e+00f, 8.e-01f, 5.e-01f, 1.5e+00f, 5.e+00f, 5.e+00f, 4.e+02f, 4.e+02f, 1.e+00f, 1.e+00f, 9.8e+00f }
 
 /* Work memory each call puts on the stack, in bytes (upper bound). */
-#define FJRM_DNISMCO_F32_STACK_BYTES 2348
+#define FJRM_DNISMCO_F32_STACK_BYTES 2352
 
 /* Initial internal state from the first measurement.
  *   t0       time of the first sample [s]
@@ -96,13 +97,15 @@ int fjrm_dnismco_f32_init(float t0, const float *q, const float *dq, const float
 int fjrm_dnismco_f32_step(float t, const float *q, const float *dq, const float *qm, const float *dqm, float *xi, const float *p, float *tau);
 
 /* Check p (finite, within the bounds above) and compute the prepared block once:
- *   prep     [FJRM_DNISMCO_F32_NPREP] out: every subexpression of the step that depends on p alone
+ *   prep     [FJRM_DNISMCO_F32_NPREP] out: every subexpression of the step that depends on p alone,
+ *                          then a tag (a checksum of those entries) that step_prepared checks
  * Returns FJRM_DNISMCO_F32_OK, or an error code (then prep is not written). Call it again whenever p changes. */
 int fjrm_dnismco_f32_prepare(const float *p, float *prep);
 
 /* fjrm_dnismco_f32_step on a prepared block: bit for bit the same output and next state as
  * fjrm_dnismco_f32_step with the p that prep was prepared from, without checking or recomputing
- * the parameter-only work. prep must come from fjrm_dnismco_f32_prepare (it is not checked again). */
+ * the parameter-only work. prep must come from fjrm_dnismco_f32_prepare: its entries' finiteness and its
+ * tag are checked (cheaply), and a block that is not one prepare wrote is FJRM_DNISMCO_F32_ERR_PREP. */
 int fjrm_dnismco_f32_step_prepared(float t, const float *q, const float *dq, const float *qm, const float *dqm, float *xi, const float *prep, float *tau);
 
 /* Copy the default parameters into p[FJRM_DNISMCO_F32_NP]. */

@@ -108,6 +108,7 @@ const char *fjrm_dnismco_f32_status_string(int status) {
     case FJRM_DNISMCO_F32_ERR_GUARD: return "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined; nothing was written";
     case FJRM_DNISMCO_F32_ERR_NONFINITE_OUTPUT: return "the computed output or next state is not finite; nothing was written";
     case FJRM_DNISMCO_F32_ERR_KERNEL: return "the generated kernel reported an error; nothing was written";
+    case FJRM_DNISMCO_F32_ERR_PREP: return "the prepared block is not one prepare wrote (its tag does not match its entries, or an entry is not finite); nothing was written";
     default: return "unknown status code";
   }
 }

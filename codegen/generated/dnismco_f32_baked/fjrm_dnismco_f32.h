@@ -44,6 +44,7 @@ extern "C" {
 #define FJRM_DNISMCO_F32_ERR_GUARD 4  /* a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined; nothing was written */
 #define FJRM_DNISMCO_F32_ERR_NONFINITE_OUTPUT 5  /* the computed output or next state is not finite; nothing was written */
 #define FJRM_DNISMCO_F32_ERR_KERNEL 6  /* the generated kernel reported an error; nothing was written */
+#define FJRM_DNISMCO_F32_ERR_PREP 7  /* the prepared block is not one prepare wrote (its tag does not match its entries, or an entry is not finite); nothing was written */
 
 /* ---- parameter vector: offset of each block, and the defaults ---- */
 #define FJRM_DNISMCO_F32_P_DIAG_K1 0  /* K1: link-subsystem gain diag(K1) in (49) [N m/(rad/s)] (2 entries) */
