@@ -305,6 +305,8 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "reproduce": Renderer("reproduce", _reproduce),
     "reproduce.wall": Renderer("reproduce", _reproduce_inline, inline=True),
     "tune": Renderer("tune", _tune),
+    "tune.wall": Renderer("tune", lambda meta, lines: f"{_only(lines, 'tune')['wall_s']:.1f} s ({meta['cpu']})",
+                          inline=True),
     "sweep": Renderer("sweep", _sweep),
     "simulator": Renderer("simulator", _simulator),
     "scaling": Renderer("scaling", _scaling),
