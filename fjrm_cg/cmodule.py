@@ -25,8 +25,14 @@ from .loop import RECORD_PERIOD
 from .outputs import trajectory_columns, trajectory_values
 from .sampled import PLANT_MAX_SUBSTEP
 
-__all__ = ["generated_root", "module_prefix", "controller_module_spec", "generate_controller_module",
+__all__ = ["SHIPPED_REFERENCE", "generated_root", "module_prefix", "controller_module_spec", "generate_controller_module",
            "check_controller_module", "BuiltModule", "build_controller_module"]
+
+#: The reference form ``fjrm-cg codegen`` generates by default, and the committed modules have:
+#: q_d, dq_d, ddq_d inputs of every step, as a real controller receives its reference (issue 22);
+#: ``--reference compiled`` compiles the scenario's q_d(t) in instead.
+SHIPPED_REFERENCE = "runtime"
+
 
 def generated_root() -> Path:
     """Where the committed generated modules live: ``codegen/generated`` of the checkout this
@@ -144,7 +150,7 @@ def _description(controller: Controller, scenario: ScenarioParams, baked: bool) 
     else:
         reference = ("Compiled in: the number of joints, the RBF nodes and centres, and the reference trajectory "
                      "q_d(t) of the scenario's [reference] section (the step takes t and the measurements, not "
-                     "q_d; fjrm-cg codegen --reference runtime makes q_d an input)")
+                     "q_d; made by fjrm-cg codegen --reference compiled)")
         again = "Another trajectory or robot structure"
     text = (f"Made for scenario \"{c_comment_text(scenario.name)}\" ({scenario.n} links). {reference}. {runtime} "
             f"{again} needs a regenerated module (fjrm-cg codegen --scenario).")

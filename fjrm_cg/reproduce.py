@@ -22,7 +22,7 @@ from typing import Sequence
 from codegen.module import compare_dirs, module_files
 from symbolic import DnismcoGains, ScenarioParams, paper_gain_sets
 
-from .cmodule import controller_module_spec, generated_root, generate_controller_module
+from .cmodule import SHIPPED_REFERENCE, controller_module_spec, generated_root, generate_controller_module
 from .controllers import BASELINES, CONTROLLERS, build_controller, stops_at_constraint
 from .crosscheck import run_crosscheck
 from .figures import draw_figures, reproduce_figure_jobs
@@ -91,7 +91,7 @@ def _run(spec: RunSpec, cache_dir: str | None) -> RunOutcome:
 def _crosscheck(out: str, cache_dir: str | None, T: float) -> dict:
     started = time.perf_counter()
     sc = ScenarioParams.section4(T=T)
-    controller = build_controller("dnismco", sc)
+    controller = build_controller("dnismco", sc, reference=SHIPPED_REFERENCE)     # as codegen ships it
     standard = ScenarioParams.section4()        # the committed module's demo runs the 10 s case
     fresh = generate_controller_module(controller, standard, Path(out) / "codegen" / "dnismco")
     committed = generated_root() / "dnismco"

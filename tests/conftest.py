@@ -60,6 +60,14 @@ def dnismco():
 
 
 @pytest.fixture(scope="session")
+def shipped_dnismco():
+    """DNISMCO in the form the committed modules have (``SHIPPED_REFERENCE``: the reference
+    at run time)."""
+    from fjrm_cg.cmodule import SHIPPED_REFERENCE
+    return build_controller("dnismco", ScenarioParams.section4(), reference=SHIPPED_REFERENCE)
+
+
+@pytest.fixture(scope="session")
 def committed_module_dir():
     return REPO / "codegen" / "generated" / "dnismco"
 

@@ -14,6 +14,7 @@ from symbolic import REFERENCE_FORMS, ParameterError, ScenarioParams
 
 from ..controllers import CONTROLLER_NAMES, UnknownControllerError, canonical_name
 from ..executors import dask_executor
+from ..cmodule import SHIPPED_REFERENCE
 from ..progress import Reporter
 from ..scenario_file import read_scenario
 from .parser import positive_float
@@ -59,10 +60,10 @@ def add_scenario_options(p: argparse.ArgumentParser, *, horizon: bool = True, dt
 
 def add_reference_option(p: argparse.ArgumentParser) -> None:
     """``--reference``: q_d compiled into the generated step, or its input each sample."""
-    p.add_argument("--reference", choices=tuple(REFERENCE_FORMS), default=None,
-                   help="compiled (default for sinusoids): the scenario's q_d(t) is compiled into the step; runtime "
-                        "(default, and the only form, for a csv reference): the step takes q_d, dq_d, ddq_d after "
-                        "the measurements each sample (docs/c-module.md)")
+    p.add_argument("--reference", choices=tuple(REFERENCE_FORMS), default=SHIPPED_REFERENCE,
+                   help=f"runtime (default): the step takes q_d, dq_d, ddq_d after the measurements each sample, as a "
+                        "real controller receives its reference; compiled: the scenario's sinusoid q_d(t) is compiled "
+                        "into the step instead (docs/c-module.md)")
 
 
 def load_scenario(args: argparse.Namespace, *, overrides: bool = True) -> ScenarioParams:

@@ -97,7 +97,8 @@ def _shipped_module(args: argparse.Namespace, controller) -> dict | None:
     # against the scenario as codegen generates it: --T of the cross-check sets the checks' horizon,
     # which is not part of the shipped module (it would change the demo's default horizon)
     as_generated = load_scenario(args, overrides=False)
-    differ = check_controller_module(build_controller(controller.name, as_generated), as_generated, folder,
+    differ = check_controller_module(build_controller(controller.name, as_generated, reference=args.reference),
+                                     as_generated, folder,
                                      baked=baked, real=real, target_sizes=False)
     digest = hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()
     if differ:

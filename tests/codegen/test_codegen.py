@@ -22,9 +22,9 @@ CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.
 
 @pytest.mark.slow
 @pytest.mark.parametrize("baked", [False, True], ids=["runtime", "baked"])
-def test_committed_module_matches_fresh_generation(dnismco, section4, committed_module_dir, baked):
+def test_committed_module_matches_fresh_generation(shipped_dnismco, section4, committed_module_dir, baked):
     folder = committed_module_dir.parent / ("dnismco_baked" if baked else "dnismco")
-    assert check_controller_module(dnismco, section4, folder, baked=baked) == []
+    assert check_controller_module(shipped_dnismco, section4, folder, baked=baked) == []
 
 
 def test_regeneration_is_byte_identical(dnismco, section4, tmp_path):
@@ -41,16 +41,16 @@ def test_check_detects_a_changed_file(dnismco, section4, tmp_path):
     assert check_controller_module(dnismco, section4, folder) == ["fjrm_dnismco.c"]
 
 
-def test_compare_without_target_sizes(dnismco, section4, committed_module_dir, tmp_path):
+def test_compare_without_target_sizes(shipped_dnismco, section4, committed_module_dir, tmp_path):
     """reproduce's check: the committed module (its manifest records cross targets) against a
     generation without targets matches with target_sizes=False, and any other manifest change
     is still found."""
     import json
 
     from codegen.module import compare_dirs
-    names = module_files(controller_module_spec(dnismco, section4))
+    names = module_files(controller_module_spec(shipped_dnismco, section4))
     assert "targets" in json.loads((committed_module_dir / "manifest.json").read_text())
-    fresh = generate_controller_module(dnismco, section4, tmp_path / "fresh")
+    fresh = generate_controller_module(shipped_dnismco, section4, tmp_path / "fresh")
     assert compare_dirs(committed_module_dir, fresh, names) == ["manifest.json"]
     assert compare_dirs(committed_module_dir, fresh, names, target_sizes=False) == []
     manifest = json.loads((fresh / "manifest.json").read_text())
@@ -223,12 +223,14 @@ def test_casadi_external_loads_the_kernels(module_build, dnismco, section4):
 
 
 @pytest.mark.slow
-def test_sanitizers_find_nothing_in_100000_random_inputs(committed_module_dir, dnismco, section4, tmp_path):
-    """AddressSanitizer + UndefinedBehaviorSanitizer over 100,000 seeded inputs (NaN, Inf, huge)."""
-    spec = controller_module_spec(dnismco, section4)
+def test_sanitizers_find_nothing_in_100000_random_inputs(committed_module_dir, shipped_dnismco, section4, tmp_path):
+    """AddressSanitizer + UndefinedBehaviorSanitizer over 100,000 seeded inputs (NaN, Inf, huge),
+    on the committed module (its reference at run time: q_d about the Section 4 start's)."""
+    spec = controller_module_spec(shipped_dnismco, section4)
     src = tmp_path / "fuzz.c"
     src.write_text(fuzz_harness_source(spec, iterations=100_000, seed=7, t_range=(0.0, 0.05),
-                                       ranges=[(-0.06, 0.06), (-1.0, 1.0), (-1.0, 1.0), (-5.0, 5.0)]))
+                                       ranges=[(-0.06, 0.06), (-1.0, 1.0), (-1.0, 1.0), (-5.0, 5.0),
+                                               (0.0, 0.03), (0.0, 0.6), (-0.1, 0.0)]))
     exe = tmp_path / "fuzz"
     d = committed_module_dir
     cmd = ["gcc", *STRICT_FLAGS, "-O1", "-g", "-fsanitize=address,undefined", "-fno-sanitize-recover=all",

@@ -148,7 +148,7 @@ const char *fjrm_dnismco_status_string(int status) {
   }
 }
 
-int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double *qm, const double *dqm, const double *p, double *xi) {
+int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double *qm, const double *dqm, const double *q_d, const double *dq_d, const double *ddq_d, const double *p, double *xi) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
@@ -156,13 +156,16 @@ int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double
   double y[FJRM_DNISMCO_NY];
   double xi_new[FJRM_DNISMCO_NX];
   int i;
-  if (!q || !dq || !qm || !dqm || !p || !xi) return FJRM_DNISMCO_ERR_NULL;
-  if (!is_finite(t0) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(p, FJRM_DNISMCO_NP)) return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
+  if (!q || !dq || !qm || !dqm || !q_d || !dq_d || !ddq_d || !p || !xi) return FJRM_DNISMCO_ERR_NULL;
+  if (!is_finite(t0) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(p, FJRM_DNISMCO_NP)) return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
   if (!params_ok(p)) return FJRM_DNISMCO_ERR_BAD_PARAM;
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
   for (i = 0; i < 2; ++i) y[6 + i] = dqm[i];
+  for (i = 0; i < 2; ++i) y[8 + i] = q_d[i];
+  for (i = 0; i < 2; ++i) y[10 + i] = dq_d[i];
+  for (i = 0; i < 2; ++i) y[12 + i] = ddq_d[i];
   arg[0] = &t0;
   arg[1] = y;
   arg[2] = p;
@@ -192,7 +195,7 @@ int fjrm_dnismco_prepare(const double *p, double *prep) {
   return FJRM_DNISMCO_OK;
 }
 
-int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, const double *qm, const double *dqm, double *xi, const double *prep, double *tau) {
+int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, const double *qm, const double *dqm, const double *q_d, const double *dq_d, const double *ddq_d, double *xi, const double *prep, double *tau) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
@@ -202,8 +205,8 @@ int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, cons
   double u_new[FJRM_DNISMCO_NU];
   double g[FJRM_DNISMCO_NG];
   int i;
-  if (!q || !dq || !qm || !dqm || !xi || !prep || !tau) return FJRM_DNISMCO_ERR_NULL;
-  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(xi, FJRM_DNISMCO_NX)) {
+  if (!q || !dq || !qm || !dqm || !q_d || !dq_d || !ddq_d || !xi || !prep || !tau) return FJRM_DNISMCO_ERR_NULL;
+  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(xi, FJRM_DNISMCO_NX)) {
     return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
   }
   if (!all_finite(prep, FJRM_DNISMCO_NPREP - 1) || !(prep[FJRM_DNISMCO_NPREP - 1] == prep_tag(prep))) return FJRM_DNISMCO_ERR_PREP;
@@ -211,6 +214,9 @@ int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, cons
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
   for (i = 0; i < 2; ++i) y[6 + i] = dqm[i];
+  for (i = 0; i < 2; ++i) y[8 + i] = q_d[i];
+  for (i = 0; i < 2; ++i) y[10 + i] = dq_d[i];
+  for (i = 0; i < 2; ++i) y[12 + i] = ddq_d[i];
   arg[0] = &t;
   arg[1] = y;
   arg[2] = xi;
@@ -230,14 +236,14 @@ int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, cons
 
 /* The checks of both halves first, so that the status of a call with several faults is the
  * same as before the split (NULL, then non-finite, then bad parameters). */
-int fjrm_dnismco_step(double t, const double *q, const double *dq, const double *qm, const double *dqm, double *xi, const double *p, double *tau) {
+int fjrm_dnismco_step(double t, const double *q, const double *dq, const double *qm, const double *dqm, const double *q_d, const double *dq_d, const double *ddq_d, double *xi, const double *p, double *tau) {
   double prep[FJRM_DNISMCO_NPREP];
   int status;
-  if (!q || !dq || !qm || !dqm || !xi || !p || !tau) return FJRM_DNISMCO_ERR_NULL;
-  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(xi, FJRM_DNISMCO_NX) || !all_finite(p, FJRM_DNISMCO_NP)) {
+  if (!q || !dq || !qm || !dqm || !q_d || !dq_d || !ddq_d || !xi || !p || !tau) return FJRM_DNISMCO_ERR_NULL;
+  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(xi, FJRM_DNISMCO_NX) || !all_finite(p, FJRM_DNISMCO_NP)) {
     return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
   }
   status = fjrm_dnismco_prepare(p, prep);
   if (status != FJRM_DNISMCO_OK) return status;
-  return fjrm_dnismco_step_prepared(t, q, dq, qm, dqm, xi, prep, tau);
+  return fjrm_dnismco_step_prepared(t, q, dq, qm, dqm, q_d, dq_d, ddq_d, xi, prep, tau);
 }

@@ -113,7 +113,7 @@ const char *fjrm_dnismco_status_string(int status) {
   }
 }
 
-int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double *qm, const double *dqm, double *xi) {
+int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double *qm, const double *dqm, const double *q_d, const double *dq_d, const double *ddq_d, double *xi) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
@@ -121,13 +121,16 @@ int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double
   double y[FJRM_DNISMCO_NY];
   double xi_new[FJRM_DNISMCO_NX];
   int i;
-  if (!q || !dq || !qm || !dqm || !xi) return FJRM_DNISMCO_ERR_NULL;
-  if (!is_finite(t0) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2)) return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
+  if (!q || !dq || !qm || !dqm || !q_d || !dq_d || !ddq_d || !xi) return FJRM_DNISMCO_ERR_NULL;
+  if (!is_finite(t0) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2)) return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
   (void)params_ok;
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
   for (i = 0; i < 2; ++i) y[6 + i] = dqm[i];
+  for (i = 0; i < 2; ++i) y[8 + i] = q_d[i];
+  for (i = 0; i < 2; ++i) y[10 + i] = dq_d[i];
+  for (i = 0; i < 2; ++i) y[12 + i] = ddq_d[i];
   arg[0] = &t0;
   arg[1] = y;
   arg[2] = default_params;
@@ -140,9 +143,9 @@ int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double
 
 /* The prepared block of the defaults, computed at generation (CasADi, double): the step is
  * the runtime module's step_prepared on it, bit for bit. */
-static const double prep_defaults[57] = { 200.0, 0.9999280025919378, 0.9997840233263204, 0.9996400647922247, 0.9994961269866653, 0.9993522099066577, 0.9994961269866653, 0.9993522099066577, 35.0, 20.0, 0.9999640006479922, 0.99989200583179, 0.999820016199028, 0.999748031749333, 0.9996760524823317, 0.999748031749333, 0.9996760524823317, 500.0, 0.010000000000000002, 1.0, 0.5, 5.0, 0.8, 1.5, 500.0, 500.0, 400.0, 0.0001, 0.0001, 1.0, 500.0, 500.0, 0.010000000000000002, 5.0, 400.0, 1.0, 500.0, 0.0001, 0.9999990000005, 50.0, 100.0, 9.999995000001668e-05, 50.0, 0.9999990000005, 100.0, 9.999995000001668e-05, 0.951229424500714, 9.754115099857198e-05, 4.917698002856046e-05, 0.951229424500714, 9.754115099857198e-05, 4.917698002856046e-05, 0.36787944117144233, 0.36787944117144233, 0.6321205588285577, 0.36787944117144233, 1.0 };
+static const double prep_defaults[57] = { 1.0, 0.5, 5.0, 0.8, 1.5, 35.0, 20.0, 500.0, 0.010000000000000002, 200.0, 0.9999280025919378, 0.9997840233263204, 0.9996400647922247, 0.9994961269866653, 0.9993522099066577, 0.9994961269866653, 0.9993522099066577, 0.9999640006479922, 0.99989200583179, 0.999820016199028, 0.999748031749333, 0.9996760524823317, 0.999748031749333, 0.9996760524823317, 500.0, 500.0, 400.0, 0.0001, 0.0001, 1.0, 500.0, 5.0, 500.0, 0.010000000000000002, 400.0, 1.0, 500.0, 0.0001, 0.9999990000005, 50.0, 100.0, 9.999995000001668e-05, 50.0, 0.9999990000005, 100.0, 9.999995000001668e-05, 0.951229424500714, 9.754115099857198e-05, 4.917698002856046e-05, 0.951229424500714, 9.754115099857198e-05, 4.917698002856046e-05, 0.36787944117144233, 0.36787944117144233, 0.6321205588285577, 0.36787944117144233, 1.0 };
 
-int fjrm_dnismco_step(double t, const double *q, const double *dq, const double *qm, const double *dqm, double *xi, double *tau) {
+int fjrm_dnismco_step(double t, const double *q, const double *dq, const double *qm, const double *dqm, const double *q_d, const double *dq_d, const double *ddq_d, double *xi, double *tau) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
@@ -152,14 +155,17 @@ int fjrm_dnismco_step(double t, const double *q, const double *dq, const double 
   double u_new[FJRM_DNISMCO_NU];
   double g[FJRM_DNISMCO_NG];
   int i;
-  if (!q || !dq || !qm || !dqm || !xi || !tau) return FJRM_DNISMCO_ERR_NULL;
-  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(xi, FJRM_DNISMCO_NX)) {
+  if (!q || !dq || !qm || !dqm || !q_d || !dq_d || !ddq_d || !xi || !tau) return FJRM_DNISMCO_ERR_NULL;
+  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(xi, FJRM_DNISMCO_NX)) {
     return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
   }
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
   for (i = 0; i < 2; ++i) y[6 + i] = dqm[i];
+  for (i = 0; i < 2; ++i) y[8 + i] = q_d[i];
+  for (i = 0; i < 2; ++i) y[10 + i] = dq_d[i];
+  for (i = 0; i < 2; ++i) y[12 + i] = ddq_d[i];
   arg[0] = &t;
   arg[1] = y;
   arg[2] = xi;

@@ -50,6 +50,20 @@ static void csv_row(double t, const double *x, const double *u, double *row) {
   res[0] = row;
   fjrm_dnismco_row(arg, res, iw, w, 0);
 }
+/* The measurement entries after the plant state at time t (the runtime reference the module
+ * takes with its measurements), from the demo's own kernel in double, rounded to the module's type. */
+static void demo_inputs(double t, double *y) {
+  const casadi_real *arg[1];
+  casadi_real *res[1];
+  casadi_int iw[1];
+  casadi_real w[4];
+  double v[6];
+  int i;
+  arg[0] = &t;
+  res[0] = v;
+  fjrm_dnismco_demo_inputs(arg, res, iw, w, 0);
+  for (i = 0; i < 6; ++i) y[NXP + i] = (double)v[i];
+}
 
 /* text as a number v with 0 < v <= hi (whole: an integer): all of it (strtod, nothing after),
  * no overflow or underflow, not NaN (by bit pattern, whatever the flags); else one line on
@@ -74,7 +88,7 @@ int main(int argc, char **argv) {
   double x[NXP] = { 0.02, 0.02, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001 };
   double uw[FJRM_DNISMCO_NU];
   double row[17];
-  double y[NXP];
+  double y[NXP + 6];
   double xi[FJRM_DNISMCO_NX];
   double u[FJRM_DNISMCO_NU];
   double T = 10.0;
@@ -101,7 +115,8 @@ int main(int argc, char **argv) {
   if (every < 1) every = (long)floor(0.001 / Ts + 0.5);
   if (every < 1) every = 1;
   for (i = 0; i < NXP; ++i) y[i] = (double)x[i];
-  status = fjrm_dnismco_init((double)0.0, y + 0, y + 2, y + 4, y + 6, xi);
+  demo_inputs(0.0, y);
+  status = fjrm_dnismco_init((double)0.0, y + 0, y + 2, y + 4, y + 6, y + 8, y + 10, y + 12, xi);
   if (status != FJRM_DNISMCO_OK) {
     fprintf(stderr, "init failed: %s\n", fjrm_dnismco_status_string(status));
     return status;
@@ -111,7 +126,8 @@ int main(int argc, char **argv) {
     double t = (double)k * Ts;
     double tk = (double)t;
     for (i = 0; i < NXP; ++i) y[i] = (double)x[i];
-    status = fjrm_dnismco_step(tk, y + 0, y + 2, y + 4, y + 6, xi, u);
+    demo_inputs(t, y);
+    status = fjrm_dnismco_step(tk, y + 0, y + 2, y + 4, y + 6, y + 8, y + 10, y + 12, xi, u);
     if (status != FJRM_DNISMCO_OK) {
       fprintf(stderr, "step failed at t = %.17g s: %s\n", t, fjrm_dnismco_status_string(status));
       return status;

@@ -31,10 +31,12 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_sign CASADI_PREFIX(sign)
 #define casadi_sq CASADI_PREFIX(sq)
 
@@ -71,6 +73,7 @@ static const casadi_int casadi_s0[3] = {8, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 1, 1};
 static const casadi_int casadi_s2[3] = {1, 1, 1};
 static const casadi_int casadi_s3[3] = {17, 1, 1};
+static const casadi_int casadi_s4[3] = {6, 1, 1};
 
 /* fjrm_dnismco_f32_plant_step:(x[8],u[2],t,h)->(x_next[8]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -1016,6 +1019,118 @@ CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_row_work(casadi_int *sz_arg, casadi_in
 CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_row_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* fjrm_dnismco_f32_demo_inputs:(t)->(r[6]) */
+static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3;
+  a0=2.9999999999999999e-01;
+  a1=arg[0]? arg[0][0] : 0;
+  a2=(2.*a1);
+  a3=sin(a2);
+  a3=(a0*a3);
+  if (res[0]!=0) res[0][0]=a3;
+  a1=(2.*a1);
+  a3=sin(a1);
+  a0=(a0*a3);
+  if (res[0]!=0) res[0][1]=a0;
+  a0=5.9999999999999998e-01;
+  a3=cos(a2);
+  a3=(a0*a3);
+  if (res[0]!=0) res[0][2]=a3;
+  a3=cos(a1);
+  a0=(a0*a3);
+  if (res[0]!=0) res[0][3]=a0;
+  a0=1.2000000000000000e+00;
+  a2=sin(a2);
+  a2=(a0*a2);
+  a2=(-a2);
+  if (res[0]!=0) res[0][4]=a2;
+  a1=sin(a1);
+  a0=(a0*a1);
+  a0=(-a0);
+  if (res[0]!=0) res[0][5]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_demo_inputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f2(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_demo_inputs_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_demo_inputs_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_demo_inputs_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void fjrm_dnismco_f32_demo_inputs_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int fjrm_dnismco_f32_demo_inputs_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int fjrm_dnismco_f32_demo_inputs_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real fjrm_dnismco_f32_demo_inputs_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* fjrm_dnismco_f32_demo_inputs_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "t";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* fjrm_dnismco_f32_demo_inputs_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "r";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_f32_demo_inputs_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* fjrm_dnismco_f32_demo_inputs_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s4;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_demo_inputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int fjrm_dnismco_f32_demo_inputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

@@ -113,7 +113,7 @@ const char *fjrm_dnismco_f32_status_string(int status) {
   }
 }
 
-int fjrm_dnismco_f32_init(float t0, const float *q, const float *dq, const float *qm, const float *dqm, float *xi) {
+int fjrm_dnismco_f32_init(float t0, const float *q, const float *dq, const float *qm, const float *dqm, const float *q_d, const float *dq_d, const float *ddq_d, float *xi) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
@@ -121,13 +121,16 @@ int fjrm_dnismco_f32_init(float t0, const float *q, const float *dq, const float
   float y[FJRM_DNISMCO_F32_NY];
   float xi_new[FJRM_DNISMCO_F32_NX];
   int i;
-  if (!q || !dq || !qm || !dqm || !xi) return FJRM_DNISMCO_F32_ERR_NULL;
-  if (!is_finite(t0) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2)) return FJRM_DNISMCO_F32_ERR_NONFINITE_INPUT;
+  if (!q || !dq || !qm || !dqm || !q_d || !dq_d || !ddq_d || !xi) return FJRM_DNISMCO_F32_ERR_NULL;
+  if (!is_finite(t0) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2)) return FJRM_DNISMCO_F32_ERR_NONFINITE_INPUT;
   (void)params_ok;
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
   for (i = 0; i < 2; ++i) y[6 + i] = dqm[i];
+  for (i = 0; i < 2; ++i) y[8 + i] = q_d[i];
+  for (i = 0; i < 2; ++i) y[10 + i] = dq_d[i];
+  for (i = 0; i < 2; ++i) y[12 + i] = ddq_d[i];
   arg[0] = &t0;
   arg[1] = y;
   arg[2] = default_params;
@@ -140,9 +143,9 @@ int fjrm_dnismco_f32_init(float t0, const float *q, const float *dq, const float
 
 /* The prepared block of the defaults, computed at generation (CasADi, double): the step is
  * the runtime module's step_prepared on it, bit for bit. */
-static const float prep_defaults[57] = { 2.e+02f, 9.99928e-01f, 9.9978405e-01f, 9.9964005e-01f, 9.994961e-01f, 9.993522e-01f, 9.994961e-01f, 9.993522e-01f, 3.5e+01f, 2.e+01f, 9.99964e-01f, 9.99892e-01f, 9.9982e-01f, 9.9974805e-01f, 9.9967605e-01f, 9.9974805e-01f, 9.9967605e-01f, 5.e+02f, 1.e-02f, 1.e+00f, 5.e-01f, 5.e+00f, 8.e-01f, 1.5e+00f, 5.e+02f, 5.e+02f, 4.e+02f, 1.e-04f, 1.e-04f, 1.e+00f, 5.e+02f, 5.e+02f, 1.e-02f, 5.e+00f, 4.e+02f, 1.e+00f, 5.e+02f, 1.e-04f, 9.99999e-01f, 5.e+01f, 1.e+02f, 9.999995e-05f, 5.e+01f, 9.99999e-01f, 1.e+02f, 9.999995e-05f, 9.5122945e-01f, 9.754115e-05f, 4.917698e-05f, 9.5122945e-01f, 9.754115e-05f, 4.917698e-05f, 3.6787945e-01f, 3.6787945e-01f, 6.3212055e-01f, 3.6787945e-01f, 1.e+00f };
+static const float prep_defaults[57] = { 1.e+00f, 5.e-01f, 5.e+00f, 8.e-01f, 1.5e+00f, 3.5e+01f, 2.e+01f, 5.e+02f, 1.e-02f, 2.e+02f, 9.99928e-01f, 9.9978405e-01f, 9.9964005e-01f, 9.994961e-01f, 9.993522e-01f, 9.994961e-01f, 9.993522e-01f, 9.99964e-01f, 9.99892e-01f, 9.9982e-01f, 9.9974805e-01f, 9.9967605e-01f, 9.9974805e-01f, 9.9967605e-01f, 5.e+02f, 5.e+02f, 4.e+02f, 1.e-04f, 1.e-04f, 1.e+00f, 5.e+02f, 5.e+00f, 5.e+02f, 1.e-02f, 4.e+02f, 1.e+00f, 5.e+02f, 1.e-04f, 9.99999e-01f, 5.e+01f, 1.e+02f, 9.999995e-05f, 5.e+01f, 9.99999e-01f, 1.e+02f, 9.999995e-05f, 9.5122945e-01f, 9.754115e-05f, 4.917698e-05f, 9.5122945e-01f, 9.754115e-05f, 4.917698e-05f, 3.6787945e-01f, 3.6787945e-01f, 6.3212055e-01f, 3.6787945e-01f, 1.e+00f };
 
-int fjrm_dnismco_f32_step(float t, const float *q, const float *dq, const float *qm, const float *dqm, float *xi, float *tau) {
+int fjrm_dnismco_f32_step(float t, const float *q, const float *dq, const float *qm, const float *dqm, const float *q_d, const float *dq_d, const float *ddq_d, float *xi, float *tau) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
   casadi_int iw[K_SZ_IW];
@@ -152,14 +155,17 @@ int fjrm_dnismco_f32_step(float t, const float *q, const float *dq, const float 
   float u_new[FJRM_DNISMCO_F32_NU];
   float g[FJRM_DNISMCO_F32_NG];
   int i;
-  if (!q || !dq || !qm || !dqm || !xi || !tau) return FJRM_DNISMCO_F32_ERR_NULL;
-  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(xi, FJRM_DNISMCO_F32_NX)) {
+  if (!q || !dq || !qm || !dqm || !q_d || !dq_d || !ddq_d || !xi || !tau) return FJRM_DNISMCO_F32_ERR_NULL;
+  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(xi, FJRM_DNISMCO_F32_NX)) {
     return FJRM_DNISMCO_F32_ERR_NONFINITE_INPUT;
   }
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
   for (i = 0; i < 2; ++i) y[6 + i] = dqm[i];
+  for (i = 0; i < 2; ++i) y[8 + i] = q_d[i];
+  for (i = 0; i < 2; ++i) y[10 + i] = dq_d[i];
+  for (i = 0; i < 2; ++i) y[12 + i] = ddq_d[i];
   arg[0] = &t;
   arg[1] = y;
   arg[2] = xi;

@@ -53,6 +53,24 @@ int fjrm_dnismco_f32_row_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define fjrm_dnismco_f32_row_SZ_RES 1
 #define fjrm_dnismco_f32_row_SZ_IW 0
 #define fjrm_dnismco_f32_row_SZ_W 0
+int fjrm_dnismco_f32_demo_inputs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int fjrm_dnismco_f32_demo_inputs_checkout(void);
+void fjrm_dnismco_f32_demo_inputs_release(int mem);
+void fjrm_dnismco_f32_demo_inputs_incref(void);
+void fjrm_dnismco_f32_demo_inputs_decref(void);
+casadi_int fjrm_dnismco_f32_demo_inputs_n_in(void);
+casadi_int fjrm_dnismco_f32_demo_inputs_n_out(void);
+casadi_real fjrm_dnismco_f32_demo_inputs_default_in(casadi_int i);
+const char* fjrm_dnismco_f32_demo_inputs_name_in(casadi_int i);
+const char* fjrm_dnismco_f32_demo_inputs_name_out(casadi_int i);
+const casadi_int* fjrm_dnismco_f32_demo_inputs_sparsity_in(casadi_int i);
+const casadi_int* fjrm_dnismco_f32_demo_inputs_sparsity_out(casadi_int i);
+int fjrm_dnismco_f32_demo_inputs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int fjrm_dnismco_f32_demo_inputs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define fjrm_dnismco_f32_demo_inputs_SZ_ARG 1
+#define fjrm_dnismco_f32_demo_inputs_SZ_RES 1
+#define fjrm_dnismco_f32_demo_inputs_SZ_IW 0
+#define fjrm_dnismco_f32_demo_inputs_SZ_W 0
 void fjrm_dnismco_f32_plant_casadi_version(int* major, int* minor, int* patch);
 int fjrm_dnismco_f32_plant_casadi_int_size(void);
 int fjrm_dnismco_f32_plant_casadi_real_size(void);
