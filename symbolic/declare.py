@@ -383,14 +383,25 @@ class VectorKind(Kind):
 
 
 class OptionalNameKind(Kind):
-    """A name, or None."""
+    """A name, or None; ``what`` says what it names where a file gives it (``"a link's name"``)."""
 
     name = "a string or None"
+
+    def __init__(self, what: str = "a name") -> None:
+        self.what = what
 
     def coerce(self, owner, name, value, p):
         if value is not None and (not isinstance(value, str) or not value):
             raise ParameterError(f"{owner}.{name} = {value!r}: must be a non-empty string or None")
         return value
+
+    def read(self, where, value, p, n):
+        if not isinstance(value, str) or not value:
+            raise ParameterError(f"{where}: expected {self.what} (a non-empty string), got {value!r}")
+        return value
+
+    def expected(self, p, n):
+        return f"{self.what} (a string)"
 
 
 class NamesKind(Kind):

@@ -125,34 +125,6 @@ class PlantParams(Record):
         return replace(self, friction=0.0)
 
 
-class _LinkName(OptionalNameKind):
-    """A link's name, or None (the field's default), as a scenario file writes it."""
-
-    name = "a link name"
-
-    def read(self, where, value, p, n):
-        if not isinstance(value, str) or not value:
-            raise ParameterError(f"{where}: expected a link's name (a non-empty string), got {value!r}")
-        return value
-
-    def expected(self, p, n):
-        return "a link's name (a string)"
-
-
-class _FileName(OptionalNameKind):
-    """A file's name as a scenario file writes it (relative to its folder), or None."""
-
-    name = "a file name"
-
-    def read(self, where, value, p, n):
-        if not isinstance(value, str) or not value:
-            raise ParameterError(f"{where}: expected a file name (a non-empty string), got {value!r}")
-        return value
-
-    def expected(self, p, n):
-        return "a file name (a string)"
-
-
 @dataclass(frozen=True, kw_only=True)
 class ArmParams(Record):
     """A spatial arm with flexible joints (Spong's model) of docs/robot.md "From a URDF to a
@@ -169,9 +141,9 @@ class ArmParams(Record):
     urdf: str = param(TEXT, "-", doc="the URDF file the tree was read from, as the scenario names it")
     joints: tuple[str, ...] = param(NamesKind(), doc="the active joints, in the order of q (the others locked at 0)",
                                     eq="(1)")
-    base_link: str | None = param(_LinkName(), None, doc="the link fixed to the world (default the URDF's root "
+    base_link: str | None = param(OptionalNameKind("a link's name"), None, doc="the link fixed to the world (default the URDF's root "
                                   "link; the tree was read below it)")
-    tip_link: str | None = param(_LinkName(), None, doc="the last link kept (default none: the whole tree below "
+    tip_link: str | None = param(OptionalNameKind("a link's name"), None, doc="the last link kept (default none: the whole tree below "
                                  "base_link)")
     stiffness: tuple[float, ...] = param(PER_JOINT, doc="joint stiffness diag(K)", unit="N m/rad",
                                          eq="(1), (2)", lower=0.0, runtime=True, exact=True)
@@ -298,7 +270,7 @@ class ReferenceParams(Record):
         TERMS, None, doc="per joint, the sinusoid terms of q_d,i (or a csv)", unit="rad", eq="Assumption 1")
     offsets: tuple[float, ...] | None = param(PER_JOINT, None, doc="constant offsets of q_d (default 0)",
                                               unit="rad", eq="Assumption 1")
-    csv: str | None = param(_FileName(), None,
+    csv: str | None = param(OptionalNameKind("a file name"), None,
                             doc="instead of terms: a CSV file of the trajectory, relative to the scenario file: a "
                                 "header line, then rows t [s], q_d per joint [rad] (read into samples)")
     samples: tuple[tuple[float, ...], ...] | None = param(
