@@ -126,7 +126,7 @@ def _reproduce_inline(meta: dict, lines: list[dict]) -> str:
 
 def _tune(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "tune")
-    rows = [[f"plant {k + 1}" if k else "actual", ", ".join(f"{v:.3e}" for v in t), f"{tau:.3g}"]
+    rows = [[f"sample {k}" if k else "actual", ", ".join(f"{v:.3e}" for v in t), f"{tau:.3g}"]
             for k, (t, tau) in enumerate(zip(r["tails"], r["max_abs_tau"]))]
     hand = ", ".join(f"{v:.3g}" for v in r["hand_tuned_tail"])
     return (_table(["plant", "tail max abs e per joint [rad]", "max abs tau [N m]"], rows, ["---", "---:", "---:"])

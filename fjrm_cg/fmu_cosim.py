@@ -139,8 +139,8 @@ def replay_against_c_api(files: FmuFiles, controller: Controller, scenario: Scen
     u = np.zeros(m.nu)
     for k, y in enumerate(ys):
         status = m.step_prepared_raw(k * Ts, y, xi, prep, u)
-        if status:
-            raise RuntimeError(f"C API step returned {status} at sample {k}")
+        if status & ~m.limited_flag:      # LIMITED (a limit changed the torque) is a success
+            raise RuntimeError(f"C API step returned {status} at sample {k}: {m.status_string(status)}")
         tau_c[k] = u
     f = FmuRunner(files.controller, "controller")
     try:

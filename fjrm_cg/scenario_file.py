@@ -113,7 +113,7 @@ def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioPa
     the link or joint."""
     data = load_toml(path, option)
     try:
-        data = _with_trajectory(data, Path(path).parent, str(path))
+        data = _with_trajectory(data, Path(path).parent)
         if isinstance(data, Mapping) and "robot" in data:
             scenario = _arm_scenario(data, Path(path).parent)
         else:
@@ -153,13 +153,19 @@ def read_trajectory_csv(path: Path, where: str) -> list[list[float]]:
         if len(cells) != len(header):
             raise ParameterError(f"{where}: {path} line {k}: {len(cells)} values, expected {len(header)} ({', '.join(header)})")
         try:
-            rows.append([float(c) for c in cells])
+            row = [float(c) for c in cells]
         except ValueError:
             raise ParameterError(f"{where}: {path} line {k}: not numbers: {line!r}") from None
+        if not all(math.isfinite(v) for v in row):
+            raise ParameterError(f"{where}: {path} line {k}: {line!r}: every value must be finite")
+        if rows and not row[0] > rows[-1][0]:
+            raise ParameterError(f"{where}: {path} line {k}: t = {row[0]:g} s: must be greater than the previous "
+                                 f"line's {rows[-1][0]:g} s")
+        rows.append(row)
     return rows
 
 
-def _with_trajectory(data: object, folder: Path, where: str) -> object:
+def _with_trajectory(data: object, folder: Path) -> object:
     """``data`` with a ``[reference]`` ``csv`` read into its ``samples`` (the file's rows)."""
     if not isinstance(data, Mapping):
         return data
@@ -167,11 +173,11 @@ def _with_trajectory(data: object, folder: Path, where: str) -> object:
     if not isinstance(ref, Mapping) or "csv" not in ref:
         return data
     if "samples" in ref:
-        raise ParameterError(f"{where}: reference: csv and samples both given (the csv's rows are the samples)")
+        raise ParameterError("reference.csv: and reference.samples both given (the csv's rows are the samples)")
     name = ref["csv"]
     if not isinstance(name, str) or not name:
-        raise ParameterError(f"{where}: reference.csv: expected a file name (a non-empty string), got {name!r}")
-    rows = read_trajectory_csv(folder / name, f"{where}: reference.csv")
+        raise ParameterError(f"reference.csv: expected a file name (a non-empty string), got {name!r}")
+    rows = read_trajectory_csv(folder / name, "reference.csv")
     return {**data, "reference": {**ref, "samples": rows}}
 
 

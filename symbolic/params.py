@@ -279,8 +279,8 @@ class ReferenceParams(Record):
 
     def _check(self) -> None:
         if (self.terms is None) == (self.samples is None):
-            raise ParameterError("ReferenceParams: give either terms (sinusoids) or a sampled trajectory (csv or "
-                                 "samples), not " + ("both" if self.terms is not None else "neither"))
+            raise ParameterError("ReferenceParams.terms: give either terms (sinusoids) or a sampled trajectory (csv "
+                                 "or samples), not " + ("both" if self.terms is not None else "neither"))
         if self.csv is not None and self.samples is None:
             raise ParameterError(f"ReferenceParams.csv = {self.csv!r}: not read (the scenario reader reads it)")
         n = len(self.terms) if self.terms is not None else len(self.samples[0]) - 1
@@ -576,7 +576,8 @@ class ScenarioParams(Record):
                                  f"(T/dt = {ratio:.6g})")
         lo, hi = self.reference.span
         if not (lo <= 0.0 and self.T <= hi):
-            raise ParameterError(f"{owner}.reference: its samples span t = {lo:g} to {hi:g} s: they must cover 0 to "
+            source = f"csv {self.reference.csv!r}" if self.reference.csv else "samples"
+            raise ParameterError(f"{owner}.reference: its {source} spans t = {lo:g} to {hi:g} s: it must cover 0 to "
                                  f"T = {self.T:g} s")
         # The BLF law is only defined for |e_i| < ka_i: check e(0) = q(0) - q_d(0).
         qd_start = self.reference.at(0.0)

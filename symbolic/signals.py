@@ -111,8 +111,8 @@ class CompiledReference(ReferenceSource):
     def __init__(self, params: ReferenceParams) -> None:
         super().__init__(params)
         if params.sampled:
-            raise ParameterError("a sampled reference (csv, samples) is given to the controller at run time: build "
-                                 "it with reference='runtime' (codegen --reference runtime)")
+            raise ParameterError("reference.csv: a sampled reference is given to the controller at run time: "
+                                 "--reference runtime (the default), not compiled")
         self._f = build_reference(params)
 
     def at(self, t, y, n):

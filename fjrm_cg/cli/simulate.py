@@ -55,6 +55,11 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         print(f"  joint {i + 1}: max|e| = {m.max_abs_e[i]:.3e} rad, tail max|e| = "
               f"{m.tail_max_abs_e[i]:.3e} rad, tail rms e = {m.tail_rms_e[i]:.3e} rad, "
               f"max|tau| = {m.max_abs_tau[i]:.3e} N m{saturated}")
+    rate = scenario.actuators.torque_rate_limit
+    if rate is not None:      # a continuous-time run has no previous sample to slew-limit from
+        print(f"  peak torque rate {', '.join(f'{v:.4g}' for v in m.max_rate_tau_per_s)} N m/s against the rate limit "
+              f"{', '.join(f'{v:g}' for v in rate)} N m/s (which the sampled step applies, not this continuous run: "
+              "deploy-study and crosscheck run it)")
     print(f"  constraint held: {m.constraint_held}; wrote {ctx.shown(out / 'trajectory.csv')}, "
           f"{ctx.shown(out / 'metrics.json')} and {len(figures)} figures")
     return EXIT_OK

@@ -63,7 +63,7 @@ def test_csv_run_is_the_sinusoids_run(csv_scenario, cache_dir):
 
 
 def test_compiled_form_refuses_a_csv(csv_scenario):
-    with pytest.raises(ParameterError, match="reference='runtime'"):
+    with pytest.raises(ParameterError, match="reference.csv: a sampled reference is given to the controller at run time: --reference runtime"):
         build_controller("dnismco", read_scenario(csv_scenario), reference="compiled")
 
 
@@ -71,15 +71,17 @@ def test_compiled_form_refuses_a_csv(csv_scenario):
     ("t,q1,q2\n0,0,0\n1,0\n", "line 3: 2 values, expected 3"),
     ("x,q1,q2\n", "the header must be t"),
     ("t,q1,q2\n0,0,0\n0.5,a,0\n", "line 3: not numbers"),
-    ("t,q1,q2\n0,0,0\n0.5,0,0\n0.4,0,0\n1,0,0\n2,0,0\n", "t = 0.4 s: must be greater than the previous row's 0.5 s"),
+    ("t,q1,q2\n0,0,0\n0.5,0,0\n0.4,0,0\n1,0,0\n2,0,0\n", "traj.csv line 4: t = 0.4 s: must be greater than the previous line's 0.5 s"),
     ("t,q1,q2\n0,0,0\n0.5,0,0\n", "has 2 rows, at least 4 needed"),
-    ("t,q1,q2\n0,0,0\n0.1,0,0\n0.2,0,0\n0.3,0,0\n", "they must cover 0 to T = 1 s"),
-], ids=["columns", "header", "number", "order", "rows", "span"])
+    ("t,q1,q2\n0,0,0\n0.5,nan,0\n1,0,0\n2,0,0\n", "traj.csv line 3: '0.5,nan,0': every value must be finite"),
+    ("t,q1,q2\n0,0,0\n0.1,0,0\n0.2,0,0\n0.3,0,0\n", "its csv 'traj.csv' spans t = 0 to 0.3 s: it must cover 0 to T = 1 s"),
+], ids=["columns", "header", "number", "order", "rows", "nan", "span"])
 def test_a_bad_csv_is_one_line_exit_2(body, expected, csv_scenario, tmp_path, capsys):
     (tmp_path / "traj.csv").write_text(body)
     assert main(["scenario", "--check", str(csv_scenario)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and expected in err and "reference" in err, err
+    assert err.count(str(csv_scenario)) == 1, err          # the scenario named once
 
 
 @pytest.mark.slow

@@ -98,3 +98,17 @@ def test_limited_module_matches_casadi_at_0_ulp(tmp_path, cache_dir):
                                          cache_dir=cache_dir, full_horizon=0.2) if "continuous" not in r.name]
     assert len(records) == 11 and all(r.passed and r.max_ulp == 0 for r in records), \
         [r.as_dict() for r in records if not r.passed]
+
+
+@pytest.mark.slow
+def test_limited_fmus_replay_and_co_simulate(tmp_path, capsys):
+    """The controller FMU of a limited controller: its LIMITED steps are successes in the replay
+    against the C API (which once raised on status 16 at sample 0) and in the two-FMU loop."""
+    pytest.importorskip("fmpy")
+    from fjrm_cg.cli import EXIT_OK, main
+    from fjrm_cg.scenario_file import scenario_text
+    path = tmp_path / "limited.toml"
+    path.write_text(scenario_text(_limited(T=0.2)))
+    assert main(["fmu", "--scenario", str(path), "--out", str(tmp_path / "f"), "--quiet"]) == EXIT_OK
+    out = capsys.readouterr().out
+    assert "controller FMU vs C API" in out and out.count("PASS") >= 5 and "FAIL" not in out
