@@ -79,8 +79,8 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         Created if missing.
     name : str
         Base name of the generated files (a C identifier).
-    real : str or Real
-        The floating-point type, a key of ``codegen.precision.REALS`` (or a :class:`Real`);
+    real : str
+        The floating-point type, a key of ``codegen.precision.REALS`` (or a ``codegen.precision.Real``);
         ``float`` converts literals and libm calls too (``codegen.precision.convert_kernels``).
     freestanding : bool
         Generate with ``include_math=False`` and declare the libm functions the code calls, so

@@ -152,7 +152,7 @@ class Simulator(LoopRunner):
 
     def with_gains(self, scenario: ScenarioParams, p: np.ndarray) -> "Simulator":
         """This (``runtime_gains``) simulator with the controller's parameter vector ``p``
-        (gains, Ts, nominal plant, limits: :attr:`~symbolic.ParametricController.params`),
+        (gains, Ts, nominal plant, limits: the parametric form's ``params``),
         its initial controller state ``init(0, y0, p)``; ``scenario`` is recorded with the
         results (its gains those of ``p``).  Nothing is built again (the tuner's candidates)."""
         par = self.controller.require_parametric()

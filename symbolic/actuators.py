@@ -4,7 +4,7 @@ limit, and back-calculation anti-windup of the integral the law names (docs/robo
 
 The paper's laws assume unlimited torque.  A motor has a limit, and a law with an integral
 (the ISS (6) of DNISMCO) winds up while the torque sits at it.  :func:`apply_limits` takes a
-controller's :class:`~symbolic.assemble.LawExpressions` and gives them back limited:
+controller's ``LawExpressions`` (symbolic.assemble) and gives them back limited:
 
 - the output is tau = sat(tau_cmd) = min(max(tau_cmd, -L), L), L the ``torque_limit`` block of p;
 - with a ``torque_rate_limit`` R, the sampled step's output is also kept within
@@ -73,14 +73,14 @@ class ActuatorLimits:
                    anti_windup=ANTI_WINDUP[act.anti_windup], aw_time=aw_time)
 
     def fields(self, windup: bool = True) -> tuple[str, ...]:
-        """The :class:`~symbolic.params.ActuatorParams` fields that become blocks of p, in order
+        """The ``ActuatorParams`` (symbolic.params) fields that become blocks of p, in order
         (``aw_time`` for a law with an integral (``windup``) under back-calculation)."""
         tracking = windup and self.anti_windup.name == "back-calculation"
         return (("torque_limit",) + (("torque_rate_limit",) if self.torque_rate_limit is not None else ())
                 + (("aw_time",) if tracking else ()))
 
     def vector(self, n: int, windup: bool = True) -> ParamVector:
-        """The runtime blocks of these limits (declared by :class:`~symbolic.params.ActuatorParams`)."""
+        """The runtime blocks of these limits (declared by ``ActuatorParams`` (symbolic.params))."""
         decl = dict(declarations(ActuatorParams))
         return ParamVector.of(n, *(((name, decl[name]), False) for name in self.fields(windup)))
 
@@ -110,7 +110,7 @@ def _count_changed(before: ca.SX, after: ca.SX) -> ca.SX:
 
 def apply_limits(laws, limits: ActuatorLimits, pvec: ParamVector, defaults: tuple[float, ...],
                  history: VectorLayout, n: int):
-    """``laws`` (a :class:`~symbolic.assemble.LawExpressions`) under ``limits``.
+    """``laws`` (a ``LawExpressions`` (symbolic.assemble)) under ``limits``.
 
     Returns
     -------

@@ -351,7 +351,7 @@ def _closed(f: ca.Function, reference: ca.Function, n: int) -> ca.Function:
 
 
 def close_reference(controller: Controller, reference: ca.Function) -> Controller:
-    """A runtime-reference controller (:attr:`Controller.reference_inputs` = 3n) with its reference
+    """A runtime-reference controller (``reference_inputs`` = 3n) with its reference
     supplied: every Function takes the plant state y (4n) and evaluates ``reference(t) -> (q_d,
     dq_d, ddq_d)`` itself, as the compiled form does (the simulators run it; with the scenario's
     own reference it computes what the compiled controller does, bit for bit)."""

@@ -67,7 +67,7 @@ class ControllerEntry:
               reference: str | None = None) -> Controller:
         """The controller for ``scenario`` (its nominal plant, gains and reference); ``Ts``
         defaults to the scenario's sample time; ``reference`` is the form of q_d
-        (:data:`~symbolic.signals.REFERENCE_FORMS`: compiled into the laws, or measurement
+        (``REFERENCE_FORMS``: compiled into the laws, or measurement
         inputs at run time; default compiled, runtime for a sampled reference)."""
         if reference is None:
             reference = "runtime" if scenario.reference.sampled else "compiled"

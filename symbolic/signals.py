@@ -139,7 +139,7 @@ REFERENCE_FORMS = MappingProxyType({c.name: c for c in (CompiledReference, Runti
 
 
 def reference_source(form: str, params: ReferenceParams) -> ReferenceSource:
-    """The :class:`ReferenceSource` of ``form`` (a :data:`REFERENCE_FORMS` name) for ``params``."""
+    """The :class:`ReferenceSource` of ``form`` (a ``REFERENCE_FORMS`` name) for ``params``."""
     try:
         return REFERENCE_FORMS[form](params)
     except KeyError:
