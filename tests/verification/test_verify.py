@@ -228,6 +228,19 @@ def test_design_with_71_1_dropped_meets_every_other_condition(tmp_path):
 
 
 @pytest.mark.slow
+def test_design_exits_1_when_its_gains_break_the_constraint(tmp_path):
+    """issue 22: on the light Quanser-like arm the designer's gains (71.1 dropped) meet the
+    conditions it imposes but break the output constraint in simulation: exit 1, not 0."""
+    from pathlib import Path
+    scenario = Path(__file__).resolve().parents[2] / "examples" / "quanser_like.toml"
+    rc = main(["verify", "--scenario", str(scenario), "--design", "--drop", "71.1", "--out", str(tmp_path / "d"),
+               "--quiet"])
+    assert rc == EXIT_FAILED
+    d = json.loads((tmp_path / "d" / "design.json").read_text())
+    assert d["tracking"]["designed"]["status"] == "constraint", d["tracking"]
+
+
+@pytest.mark.slow
 def test_design_says_when_no_set_exists(tmp_path, capsys):
     rc = main(["verify", "--design", "--out", str(tmp_path / "d"), "--quiet"])
     assert rc == EXIT_FAILED
