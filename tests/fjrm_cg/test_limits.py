@@ -102,7 +102,8 @@ def test_limited_module_matches_casadi_at_0_ulp(tmp_path, cache_dir):
 
 @pytest.mark.slow
 def test_limited_fmus_replay_and_co_simulate(tmp_path, capsys):
-    """The controller FMU of a limited controller: its LIMITED steps are successes in the replay
+    """The controller FMU of a limited controller, with the reference at run time (fmu's default:
+    q_d, dq_d, ddq_d inputs the master feeds): its LIMITED steps are successes in the replay
     against the C API (which once raised on status 16 at sample 0) and in the two-FMU loop."""
     pytest.importorskip("fmpy")
     from fjrm_cg.cli import EXIT_OK, main
@@ -112,3 +113,8 @@ def test_limited_fmus_replay_and_co_simulate(tmp_path, capsys):
     assert main(["fmu", "--scenario", str(path), "--out", str(tmp_path / "f"), "--quiet"]) == EXIT_OK
     out = capsys.readouterr().out
     assert "controller FMU vs C API" in out and out.count("PASS") >= 5 and "FAIL" not in out
+    import zipfile
+    with zipfile.ZipFile(tmp_path / "f" / "fjrm_dnismco.fmu") as z:
+        description = z.read("modelDescription.xml").decode()
+    for name in ("q_d.joint1", "dq_d.joint2", "ddq_d.joint1", "tau.joint2"):
+        assert f'name="{name}"' in description, name

@@ -61,14 +61,3 @@ def test_runtime_module_matches_casadi_at_0_ulp(tmp_path, cache_dir):
                if "continuous" not in r.name]
     assert len(records) == 11 and all(r.passed and r.max_ulp == 0 for r in records), \
         [r.as_dict() for r in records if not r.passed]
-
-
-@pytest.mark.slow
-def test_runtime_fmus_co_simulate(tmp_path, capsys):
-    """The controller FMU takes q_d, dq_d, ddq_d as inputs (the master feeds the scenario's):
-    validation, replay against the C API and the two-FMU loop pass."""
-    pytest.importorskip("fmpy")
-    from fjrm_cg.cli import EXIT_OK, main
-    assert main(["fmu", "--reference", "runtime", "--T", "0.2", "--out", str(tmp_path / "f"), "--quiet"]) == EXIT_OK
-    out = capsys.readouterr().out
-    assert out.count("PASS") >= 5 and "FAIL" not in out
