@@ -21,11 +21,11 @@ import numpy as np
 from codegen.ctypes_api import CtypesModule
 from codegen import build as build_library
 from codegen.module import MODULE_FLAGS, build_with_make
-from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams, build_reference, close_reference
+from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams, build_reference
 from verification.compare import Comparison, compare_arrays, ulp_distance
 
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
-from .sampled import (SampledDataSimulator, SampledTrace, controller_params, plant_substeps)
+from .sampled import (SampledDataSimulator, SampledTrace, controller_measurement, controller_params, plant_substeps)
 from .progress import SILENT, Reporter, Stages
 from .simulate import Simulator
 
@@ -106,7 +106,7 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
                            np.full(nxs, -1.0)])
     highs = np.concatenate([[scenario.T], np.full(n, 0.9), np.full(n, 1.0), np.full(n, 0.2), np.full(n, 1.0),
                             np.full(nxs, 1.0)])
-    reference = build_reference(ref)
+    measured = controller_measurement(controller, scenario)
     out = []
     for _ in range(count):
         for _attempt in range(_PARAM_DRAWS):
@@ -128,9 +128,7 @@ def random_points(controller: Controller, scenario: ScenarioParams, count: int, 
         dq = r[1 + n:1 + 2 * n]
         qm = q + r[1 + 2 * n:1 + 3 * n]
         dqm = dq + r[1 + 3 * n:1 + 4 * n]
-        y = np.concatenate([q, dq, qm, dqm])
-        if controller.reference_inputs:        # a runtime reference: the scenario's, after the plant state
-            y = np.concatenate([y, *(np.asarray(v).ravel() for v in reference(t))])
+        y = measured(t, np.concatenate([q, dq, qm, dqm]))
         out.append((t, y, r[1 + 4 * n:].copy(), p.copy()))
     return out
 
@@ -236,8 +234,7 @@ def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: Modul
         y_next = plant(y_next, tau, t + float(j) * h, h)
     sample = ca.Function("fjrm_sample_vm", [x, t], [ca.vertcat(y_next, xs_next), tau])
     y0 = np.array(scenario.initial.vector)
-    m0 = (np.concatenate([y0, *(np.asarray(v).ravel() for v in build_reference(scenario.reference)(0.0))])
-          if controller.reference_inputs else y0)
+    m0 = controller_measurement(controller, scenario)(0.0, y0)
     state = np.concatenate([y0, np.asarray(controller.parametric.init_sampled(0.0, m0, p)).ravel()])
     ts = np.arange(samples) * Ts
     ys, taus = np.empty((samples, 4 * n)), np.empty((samples, n))
@@ -322,10 +319,8 @@ def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: 
 
 def sampled_vs_continuous_check(controller: Controller, scenario: ScenarioParams, *, Ts: float = DEFAULT_TS,
                                 cache_dir: Path | None = None) -> Comparison:
-    """tail_max_abs_e of the sampled-data run at Ts against the continuous-time simulation (a
-    runtime-reference controller given the scenario's reference: :func:`~symbolic.close_reference`)."""
-    if controller.reference_inputs:
-        controller = close_reference(controller, build_reference(scenario.reference))
+    """tail_max_abs_e of the sampled-data run at Ts against the continuous-time simulation (both
+    simulators give a runtime-reference controller the scenario's reference)."""
     cont = Simulator(scenario, controller, cache_dir=cache_dir).run().metrics.tail_max_abs_e
     samp = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
     a, r = np.array(samp), np.array(cont)

@@ -17,10 +17,10 @@ import numpy as np
 
 from codegen import CodegenError
 from codegen.fmu import controller_fmu, plant_fmu
-from symbolic import Controller, ScenarioParams, build_reference, close_reference
+from symbolic import Controller, ScenarioParams, build_reference
 
 from .cmodule import build_controller_module, controller_module_spec, generate_controller_module, module_prefix
-from .sampled import SampledDataSimulator
+from .sampled import SampledDataSimulator, controller_measurement
 
 __all__ = ["COSIM_TAIL", "FmuFiles", "export_fmus", "validate", "FmuRunner", "replay_against_c_api",
            "cosimulate", "CosimResult", "cosim_against_sampled"]
@@ -116,21 +116,13 @@ class FmuRunner:
             shutil.rmtree(self._dir, ignore_errors=True)
 
 
-def _with_reference(controller: Controller, scenario: ScenarioParams, t: float, y) -> list[float]:
-    """The controller's measurement at t: the plant's ``y``, then a runtime reference's q_d, dq_d,
-    ddq_d at t (the scenario's, as the master's reference source)."""
-    y = [float(v) for v in y]
-    if controller.reference_inputs:
-        y += [float(v) for part in build_reference(scenario.reference)(t) for v in np.asarray(part).ravel()]
-    return y
-
-
 def replay_against_c_api(files: FmuFiles, controller: Controller, scenario: ScenarioParams, work: Path,
                          ys: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """The controller FMU driven by the recorded measurements ``ys`` (samples, 4n) at t_k = k Ts
     (with a runtime reference's values at t_k after them), and the module's C API (ctypes) on the
     same sequence: (tau_fmu, tau_c), each (samples, n)."""
-    ys = np.array([_with_reference(controller, scenario, k * Ts, y) for k, y in enumerate(ys)])
+    measured = controller_measurement(controller, scenario)
+    ys = np.array([measured(k * Ts, y) for k, y in enumerate(ys)])
     m = build_controller_module(files.module_dir, work / "replay_lib", prefix=module_prefix(controller)).ctypes()
     p = m.default_params()
     prep = m.prepare(p)
@@ -219,10 +211,9 @@ def cosim_against_sampled(files: FmuFiles, controller: Controller, scenario: Sce
     """The two-FMU loop and the project's sampled-data simulator at the scenario's Ts:
     (co-simulation, its tail max |e| per joint, the simulator's) [rad]."""
     Ts = scenario.Ts
-    co = cosimulate(files, scenario.T, Ts, lambda t, y: _with_reference(controller, scenario, t, y))
-    closed = (close_reference(controller, build_reference(scenario.reference)) if controller.reference_inputs
-              else controller)
-    ref = SampledDataSimulator(scenario, closed, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    measured = controller_measurement(controller, scenario)
+    co = cosimulate(files, scenario.T, Ts, lambda t, y: list(measured(t, y)))
+    ref = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
     n = scenario.n
     qd = np.asarray(build_reference(scenario.reference).map(len(co.t))(co.t[None, :])[0]).T
     e = co.y[:, :n] - qd

@@ -14,6 +14,7 @@ import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import casadi as ca
 import numpy as np
@@ -24,7 +25,7 @@ from symbolic import (Controller, ParameterError, ScenarioParams, close_referenc
 from .loop import CompiledLoop, LoopRunner
 from .sensors import NoiseSequence, SensorModel, sensor_function, sensor_runtime_size
 
-__all__ = ["SampledDataSimulator", "SampledTrace", "plant_substeps", "plant_sample_function",
+__all__ = ["controller_measurement", "SampledDataSimulator", "SampledTrace", "plant_substeps", "plant_sample_function",
            "controller_params", "PLANT_MAX_SUBSTEP"]
 
 #: Plant RK4 sub-step bound of the sampled-data loops and the C demo [s].
@@ -47,6 +48,17 @@ def controller_params(controller: Controller, Ts: float) -> np.ndarray:
     p = par.defaults_array()
     p[par.params.slice("Ts")] = Ts
     return p
+
+
+def controller_measurement(controller: Controller, scenario: ScenarioParams) -> Callable[[float, np.ndarray], np.ndarray]:
+    """``(t, y) -> m``: what ``controller`` measures at t [s] from the plant state y (4n,): y
+    itself, then for a runtime-reference controller the scenario's q_d, dq_d, ddq_d at t (7n,),
+    as the demo and the FMU master feed the generated step (the reference built once)."""
+    if not controller.reference_inputs:
+        return lambda t, y: np.asarray(y, dtype=float).ravel()
+    reference = build_reference(scenario.reference)
+    return lambda t, y: np.concatenate([np.asarray(y, dtype=float).ravel(),
+                                        *(np.asarray(v, dtype=float).ravel() for v in reference(t))])
 
 
 def plant_sample_function(scenario: ScenarioParams, substeps: int) -> ca.Function:

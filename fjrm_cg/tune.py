@@ -90,9 +90,14 @@ def start_gains(scenario: ScenarioParams) -> DnismcoGains:
                                gamma_C=float(10 * m.mean()), gamma_G=float(10 * m.mean()), zeta1=zeta, zeta2=zeta)
 
 
+def _box(z: np.ndarray) -> np.ndarray:
+    """The search vector ``z`` clipped to the box: each factor within :data:`SPAN` of the start."""
+    return np.clip(z, -math.log(SPAN), math.log(SPAN))
+
+
 def _gains_at(start: DnismcoGains, z: np.ndarray) -> DnismcoGains:
     """``start`` with each :data:`TUNED` quantity multiplied by exp(z_k), z clipped to the box."""
-    z = np.clip(z, -math.log(SPAN), math.log(SPAN))
+    z = _box(z)
     changes = {}
     for g, zk in zip(TUNED, z):
         f = math.exp(float(zk))
@@ -253,7 +258,7 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
             return tuple(f.result() for f in futures)
 
         def objective(z: np.ndarray) -> float:
-            key = np.clip(z, -math.log(SPAN), math.log(SPAN)).tobytes()
+            key = _box(z).tobytes()
             if key not in memo:
                 scores = evaluate(_gains_at(start, z))
                 memo[key] = (max(s.score for s in scores), scores)
@@ -276,7 +281,7 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
             counter.close()
         start_scores = memo[np.zeros(len(TUNED)).tobytes()][1]
         tuned = _gains_at(start, z_best)
-        scores = memo.get(np.clip(z_best, -math.log(SPAN), math.log(SPAN)).tobytes(), (None, None))[1]
+        scores = memo.get(_box(z_best).tobytes(), (None, None))[1]
         if scores is None:
             scores = evaluate(tuned)
     return TuneResult(scenario=dataclasses.replace(scenario, gains=tuned), given=scenario, start=start, start_scores=start_scores,

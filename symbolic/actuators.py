@@ -1,5 +1,5 @@
 """Actuator limits on top of any controller's laws: torque saturation, the sampled step's slew
-limit, and back-calculation anti-windup of the integral the law names (docs/robot.md
+limit, and anti-windup of the integral the law names (docs/robot.md
 "Actuator limits").
 
 The paper's laws assume unlimited torque.  A motor has a limit, and a law with an integral
@@ -12,9 +12,9 @@ controller's ``LawExpressions`` (symbolic.assemble) and gives them back limited:
   drive starts from no torque); the continuous-time laws have no previous sample, so there
   the rate is only reported (metrics);
 - the integral named by the laws' ``windup`` moves by the scenario's anti-windup scheme
-  (:mod:`symbolic.anti_windup`): back-calculation (default), d(int)/dt = e + g (tau_cmd - tau) / T_t
-  with g = 1/(K2 k2) for (6), so the excess decays with the tracking time T_t (``aw_time``);
-  clamping (the integral stops where it would push further past the limit); or none;
+  (:mod:`symbolic.anti_windup`): clamping (the default: the integral stops where it would push
+  further past the limit), back-calculation, d(int)/dt = e + g (tau_cmd - tau) / T_t with
+  g = 1/(K2 k2) for (6), so the excess decays with the tracking time T_t (``aw_time``); or none;
 - ``limited`` counts the entries the step limited (the C step's status bit).
 
 Without limits nothing is added: the Functions and the generated C are the paper's.
@@ -75,7 +75,7 @@ class ActuatorLimits:
     def fields(self, windup: bool = True) -> tuple[str, ...]:
         """The ``ActuatorParams`` (symbolic.params) fields that become blocks of p, in order
         (``aw_time`` for a law with an integral (``windup``) under back-calculation)."""
-        tracking = windup and self.anti_windup.name == "back-calculation"
+        tracking = windup and self.anti_windup.tracking
         return (("torque_limit",) + (("torque_rate_limit",) if self.torque_rate_limit is not None else ())
                 + (("aw_time",) if tracking else ()))
 

@@ -22,6 +22,8 @@ class AntiWindup:
 
     name: str = "none"
     doc: str = "none: the integral integrates on while the torque is limited"
+    #: Whether the scheme has a tracking time T_t (a runtime parameter ``aw_time``).
+    tracking: bool = False
 
     def drift(self, drift: ca.SX, excess: ca.SX, gain: ca.SX, Tt: ca.SX) -> ca.SX:
         """d(integral)/dt under the limit, from the law's ``drift``, the ``excess`` tau_cmd - tau
@@ -40,6 +42,7 @@ class BackCalculation(AntiWindup):
 
     name: str = "back-calculation"
     doc: str = "back-calculation: d(integral)/dt + g (tau_cmd - tau)/T_t"
+    tracking: bool = True
 
     def drift(self, drift, excess, gain, Tt):
         return drift + gain * excess / Tt
