@@ -48,8 +48,7 @@ def demo_text(spec: ModuleSpec) -> str:
                    "prepare": render("demo_prepare.c.in", px=px, PX=P), "default_params": f"  {px}_default_params(p);\n",
                    "p_init": ", p", "step_call": f"{px}_step_prepared(tk, {meas}, xi, prep, u)",
                    "step_name": "step_prepared", "ts_expr": f"(double)p[{P}_P_{ts_block.c_macro}]"}
-    # a limited step (the LIMITED flag, codegen.spec) is a success with its outputs written
-    runtime["step_failed"] = f"(status & ~{P}_LIMITED) != {P}_OK" if spec.limited else f"status != {P}_OK"
+    runtime["step_failed"] = spec.failed("status")
     row = d.row
     csv_row = fragment("demo_row.c.in", px=px, sz_arg=max(3, row.sz_arg()), sz_res=max(1, row.sz_res()),
                        iw=max(1, row.sz_iw()), w=max(1, row.sz_w()))

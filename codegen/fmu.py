@@ -152,8 +152,7 @@ def _controller_model(spec: ModuleSpec, n_in: int, n_out: int) -> tuple[str, str
              f"double u[{P}_NU]; int next_valid;")
     module_bounds = param_bounds(spec)
     fmu_bounds = [_fmi_bound(spec, text) for text in module_bounds]
-    # a limited output is a success (the LIMITED flag, codegen.spec), not an error of the FMU
-    failed = f"status & ~{P}_LIMITED" if spec.limited else "status"
+    failed = spec.failed("status")      # a limited output is a success, not an error of the FMU
     return state, fragment("fmu_controller.c.in", px=px, PX=P, p0=n_in + n_out, n_in=n_in, ts_macro=ts_macro,
                            meas_args=", ".join(meas), nbounds=max(len(module_bounds), 1), failed=failed,
                            module_bounds=", ".join(map(json.dumps, module_bounds)) or '""',

@@ -420,6 +420,12 @@ class ModuleSpec:
                 return off
         raise KeyError(name)
 
+    def failed(self, status: str) -> str:
+        """The C test that the status ``status`` (a C expression) is an error: not OK, the
+        LIMITED flag of a limited step being a success (its outputs written)."""
+        P = self.prefix.upper()
+        return f"({status} & ~{P}_LIMITED) != {P}_OK" if self.limited else f"{status} != {P}_OK"
+
     @property
     def status_codes(self) -> tuple[tuple[str, int, str], ...]:
         """:data:`STATUS_CODES` with this module's meaning of ERR_GUARD (from :attr:`guard_doc`):
