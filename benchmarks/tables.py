@@ -100,7 +100,7 @@ def _step_latency(meta: dict, lines: list[dict]) -> str:
 
 
 def _step_prepared_inline(meta: dict, lines: list[dict]) -> str:
-    return f"{_only(lines, 'step_latency')['step_prepared_ns']:.0f} ns"
+    return f"{_only(lines, 'step_latency')['step_prepared_ns']:.0f} ns ({meta['cpu']})"   # an absolute time names its CPU
 
 
 def _reproduce(meta: dict, lines: list[dict]) -> str:

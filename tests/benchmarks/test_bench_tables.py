@@ -68,7 +68,7 @@ def _doc(tmp_path, text):
 
 def test_a_typed_number_is_found_and_rewritten(tmp_path):
     rendered = render_text("x <!-- bench:step_latency.prepared --><!-- /bench:step_latency.prepared --> y")
-    typed = re.sub(r"-->[0-9]+ ns<!--", "-->1 ns<!--", rendered)
+    typed = re.sub(r"-->[0-9]+ ns", "-->1 ns", rendered)      # the figure typed over, its CPU kept
     assert typed != rendered
     root = _doc(tmp_path, typed)
     assert stale_blocks(root) == ["README.md: bench:step_latency.prepared"]
