@@ -9,7 +9,8 @@ unicorn from seeded states (fjrm_cg/target_emulation.py), compared with the host
 the same sources at every step: on the Cortex-M4 built without its FPU (soft float, the
 "cortex-m4f" target before issue 23), on the Cortex-M4F with compiler_rt's sinf, cosf, expf (the
 target's libm), on the Cortex-M4F with the float module's own single-precision functions, and
-the double module on aarch64 (musl's libm).  Prints instructions and estimated cycles per step
+the double module on aarch64 (musl's libm); in the committed modules' form (the reference at
+run time), and for comparison with the compiled reference and baked.  Prints instructions and estimated cycles per step
 (codegen/emulate.py's Cortex-M4 model), the time at 168 MHz, the stack's high-water mark and the
 bit comparison, one JSON line per row.
 """
@@ -26,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from codegen.cross import TARGETS, zig_command  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
+from fjrm_cg.cmodule import SHIPPED_REFERENCE  # noqa: E402
 from fjrm_cg.target_emulation import SOFT_FLOAT_M4, emulated_run  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
 
@@ -33,10 +35,16 @@ from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
 #: The clock the step's time is stated at [MHz] (an STM32F4's), and the goal of issue 23 [us].
 MHZ, GOAL_US = 168.0, 40.0
-ROWS = (("soft float (no FPU)", SOFT_FLOAT_M4, "float", "libm"),
-        ("FPU, compiler_rt math", TARGETS["cortex-m4f"], "float", "libm"),
-        ("FPU, own single-precision math", TARGETS["cortex-m4f"], "float", "own"),
-        ("double, musl libm", TARGETS["aarch64-linux-musl"], "double", "own"))
+#: (label, target, real, math, reference form, baked).  The committed modules' form is the
+#: reference at run time (SHIPPED_REFERENCE); one row keeps the compiled reference (the
+#: sinusoid evaluated in the step) for comparison.  The goal is the runtime-parameter float
+#: step with the own math in the shipped form.
+ROWS = (("soft float (no FPU)", SOFT_FLOAT_M4, "float", "libm", SHIPPED_REFERENCE, False),
+        ("FPU, compiler_rt math", TARGETS["cortex-m4f"], "float", "libm", SHIPPED_REFERENCE, False),
+        ("FPU, own single-precision math", TARGETS["cortex-m4f"], "float", "own", SHIPPED_REFERENCE, False),
+        ("FPU, own single-precision math", TARGETS["cortex-m4f"], "float", "own", "compiled", False),
+        ("FPU, own single-precision math", TARGETS["cortex-m4f"], "float", "own", SHIPPED_REFERENCE, True),
+        ("double, musl libm", TARGETS["aarch64-linux-musl"], "double", "own", SHIPPED_REFERENCE, False))
 
 
 def main() -> int:
@@ -49,19 +57,23 @@ def main() -> int:
         return 2
     rec = Recorder("emulate", record=args.record)
     sc = ScenarioParams.section4()
-    controller = build_controller("dnismco", sc)
+    controllers = {form: build_controller("dnismco", sc, reference=form) for form in {row[4] for row in ROWS}}
     with tempfile.TemporaryDirectory() as tmp:
-        runs = [(label, emulated_run(controller, sc, target, real, Path(tmp), math=math, steps=args.steps))
-                for label, target, real, math in ROWS]
+        runs = [(label, form, baked, emulated_run(controllers[form], sc, target, real, Path(tmp) / str(k), math=math,
+                                                  steps=args.steps, baked=baked))
+                for k, (label, target, real, math, form, baked) in enumerate(ROWS)]
     print("| module | target, math | instructions / step | cycles / step | us at 168 MHz | stack [B] (bound) "
           "| vs host |")
     print("| --- | --- | ---: | ---: | ---: | ---: | --- |")
-    for label, r in runs:
+    for label, form, baked, r in runs:
         us = f"{r.microseconds(MHZ):.1f}" if r.cycles[0] else "-"
-        print(f"| {r.real} | {r.target}: {label} | {r.instructions[0]:,.0f} | {r.cycles[0]:,.0f} | {us} | "
+        print(f"| {r.real}{', baked' if baked else ''} | {r.target}: {label}, {form} reference | "
+              f"{r.instructions[0]:,.0f} | {r.cycles[0]:,.0f} | {us} | "
               f"{r.stack:,} ({r.stack_bound:,}) | {r.max_ulp:g} ulp, rel. {r.max_rel:.1e} |")
-    for label, r in runs:
-        rec.emit({"row": label, "mhz": MHZ, "goal_us": GOAL_US, **asdict(r)})
+    for (label, form, baked, r), row in zip(runs, ROWS):
+        goal = row[2] == "float" and row[3] == "own" and form == SHIPPED_REFERENCE and not baked
+        rec.emit({"row": label, "reference": form, "baked": baked, "goal_row": goal, "mhz": MHZ, "goal_us": GOAL_US,
+                  **asdict(r)})
     rec.close()
     return 0
 

@@ -194,10 +194,13 @@ def _emulate(meta: dict, lines: list[dict]) -> str:
     rows = []
     for r in lines:
         us = r["cycles"][0] / r["mhz"]
-        rows.append([r["real"], f"{r['target']}, {r['row']}", f"{r['instructions'][0]:,.0f} ({r['instructions'][1]:,})",
+        goal = r.get("goal_row", r["real"] == "float" and r["math"] == "own")
+        form = f", {r['reference']} reference" if "reference" in r else ""
+        rows.append([r["real"] + (", baked" if r.get("baked") else ""), f"{r['target']}, {r['row']}{form}",
+                     f"{r['instructions'][0]:,.0f} ({r['instructions'][1]:,})",
                      f"{r['cycles'][0]:,.0f}" if r["cycles"][0] else "-",
-                     (f"{us:.1f} ({_goal(us, r['goal_us'], at_most=True, unit=' us')})" if r["real"] == "float"
-                      and r["math"] == "own" else f"{us:.1f}") if r["cycles"][0] else "-",
+                     (f"{us:.1f} ({_goal(us, r['goal_us'], at_most=True, unit=' us')})" if goal
+                      else f"{us:.1f}") if r["cycles"][0] else "-",
                      f"{r['stack']:,} ({r['stack_bound']:,})",
                      (f"0 ulp" if r["max_ulp"] == 0 else f"{r['max_ulp']:g} ulp, {r['max_rel']:.1e} normwise")
                      + f", {r['steps'] - r['nonzero_steps']:,} of {r['steps']:,} steps OK"])

@@ -70,13 +70,22 @@ def header_text(spec: ModuleSpec) -> str:
         param0=spec.params[0].name, **runtime)
 
 
+#: What one frame may hold besides its arrays and locals [bytes]: AArch64's callee-saved
+#: registers (x19-x28, the frame pointer and link register: 96; d8-d15: 64) and 16 of
+#: alignment, the most of the targets (a Cortex-M4F saves r4-r11, lr and s16-s31: 100).  With 64
+#: and 128 the bound was exceeded by the float baked module on aarch64 (2,148 of 2,080 B,
+#: measured in the emulator).
+SAVED_BYTES = 176
+
+
 def stack_bytes(spec: ModuleSpec) -> int:
     """An upper bound of the bytes one API call puts on the stack [bytes], over the call chains
     of the API (``step`` -> ``prepare`` -> parameter check -> kernel, ``step`` ->
     ``step_prepared`` -> kernel, ``init`` -> parameter check or kernel): each API frame's
-    arrays (the kernels' work arrays, buffers) plus 64 bytes, and each kernel's frame, whose
-    SX work variables are locals (one real each) plus 128 bytes.  tests/codegen/test_cross.py checks
-    it against the frames gcc reports (-fstack-usage)."""
+    arrays (the kernels' work arrays, buffers) plus :data:`SAVED_BYTES`, and each kernel's
+    frame, whose SX work variables are locals (one real each) plus :data:`SAVED_BYTES`.
+    tests/codegen/test_cross.py checks it against the frames gcc reports (-fstack-usage),
+    tests/codegen/test_emulate.py against the high-water mark measured on the emulated targets."""
     init_k, prepare_k, stepp_k, pcheck_k = spec.kernels
     size = spec.rt.dtype(0).itemsize
     work = (size * max(k.sz_w() for k in spec.kernels)
@@ -84,16 +93,16 @@ def stack_bytes(spec: ModuleSpec) -> int:
                    + max(k.sz_res() for k in spec.kernels)))
 
     def kernel(k) -> int:
-        return size * k.sz_w() + 128
+        return size * k.sz_w() + SAVED_BYTES
 
     npg = spec.param_check.numel_out(0)
     prep = size * spec.prep_size
     step_prepared = work + size * (spec.ny + 2 * spec.state.size + spec.output.size + spec.guard.size
-                                   + (1 if spec.limited else 0)) + 64 \
+                                   + (1 if spec.limited else 0)) + SAVED_BYTES \
         + kernel(stepp_k)
-    check = work + size * max(npg, 1) + 64 + kernel(pcheck_k)
-    init = work + size * (spec.ny + spec.state.size) + 64 + max(kernel(init_k), 0 if spec.baked else check)
+    check = work + size * max(npg, 1) + SAVED_BYTES + kernel(pcheck_k)
+    init = work + size * (spec.ny + spec.state.size) + SAVED_BYTES + max(kernel(init_k), 0 if spec.baked else check)
     if spec.baked:
         return max(step_prepared, init)
-    prepare = work + prep + 64 + max(check, kernel(prepare_k))
-    return max(prep + 64 + max(prepare, step_prepared), init)
+    prepare = work + prep + SAVED_BYTES + max(check, kernel(prepare_k))
+    return max(prep + SAVED_BYTES + max(prepare, step_prepared), init)

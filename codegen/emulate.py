@@ -290,16 +290,16 @@ def module_exports(prefix: str, baked: bool = False) -> list[str]:
 
 
 class EmulatedModule:
-    """A generated module's API (runtime parameters) in an :class:`Emulator`, called as
+    """A generated module's API in an :class:`Emulator`, called as
     :class:`codegen.ctypes_api.CtypesModule` calls it on the host: the same arguments, the
     caller's arrays copied into the image's RAM and back.  ``manifest`` is the module's
-    ``manifest.json`` (prefix, real type, sizes)."""
+    ``manifest.json`` (prefix, real type, sizes, baked).  A baked module has ``init`` and
+    ``step`` without parameters (``p`` is then ignored) and no prepared block."""
 
     def __init__(self, emulator: Emulator, manifest: dict) -> None:
-        if manifest.get("baked"):
-            raise CodegenError("EmulatedModule: a runtime-parameter module (this one is baked)")
         self.em = emulator
         self.prefix = manifest["prefix"]
+        self.baked = bool(manifest.get("baked"))
         self.dtype = np.float32 if manifest["real"] == "float" else np.float64
         sizes = manifest["sizes"]
         self.measurements = [size for _, size in sizes["measurements"]]
@@ -317,38 +317,60 @@ class EmulatedModule:
             self.em.write(addr, np.asarray(y[off:off + n], dtype=self.dtype))
             off += n
 
+    def _runtime(self, function: str) -> None:
+        if self.baked:
+            raise CodegenError(f"EmulatedModule: {self.prefix} is baked; it has no {function}")
+
     def default_params(self) -> np.ndarray:
+        self._runtime("default_params in the image")
         self.em.call(f"{self.prefix}_default_params", [self._p])
         return self.em.read(self._p, self.dtype, self.np)
 
     def prepare_raw(self, p: np.ndarray, prep: np.ndarray) -> tuple[int, CallCost]:
         """``<prefix>_prepare``: writes ``prep`` in place; (status, cost)."""
+        self._runtime("prepare")
         self.em.write(self._p, np.asarray(p, dtype=self.dtype))
         status, cost = self.em.call(f"{self.prefix}_prepare", [self._p, self._prep])
         prep[:] = self.em.read(self._prep, self.dtype, len(prep))
         return status, cost
 
-    def init_raw(self, t0: float, y0: np.ndarray, p: np.ndarray, xi: np.ndarray) -> tuple[int, CallCost]:
-        """``<prefix>_init``: writes ``xi`` in place; (status, cost)."""
+    def init_raw(self, t0: float, y0: np.ndarray, p: np.ndarray | None, xi: np.ndarray) -> tuple[int, CallCost]:
+        """``<prefix>_init``: writes ``xi`` in place; (status, cost).  ``p`` is ignored for a
+        baked module."""
         self._put_y(y0)
-        self.em.write(self._p, np.asarray(p, dtype=self.dtype))
         self.em.write(self._xi, np.asarray(xi, dtype=self.dtype))
-        status, cost = self.em.call(f"{self.prefix}_init", [self.dtype(t0), *self._y, self._p, self._xi])
+        args = [self.dtype(t0), *self._y]
+        if not self.baked:
+            self.em.write(self._p, np.asarray(p, dtype=self.dtype))
+            args.append(self._p)
+        status, cost = self.em.call(f"{self.prefix}_init", [*args, self._xi])
         xi[:] = self.em.read(self._xi, self.dtype, self.nx)
+        return status, cost
+
+    def _step(self, function: str, t: float, y: np.ndarray, xi: np.ndarray, block: list[int],
+              u: np.ndarray) -> tuple[int, CallCost]:
+        self._put_y(y)
+        self.em.write(self._xi, np.asarray(xi, dtype=self.dtype))
+        self.em.write(self._u, np.asarray(u, dtype=self.dtype))
+        status, cost = self.em.call(f"{self.prefix}_{function}", [self.dtype(t), *self._y, self._xi, *block,
+                                                                   self._u])
+        xi[:] = self.em.read(self._xi, self.dtype, self.nx)
+        u[:] = self.em.read(self._u, self.dtype, self.nu)
         return status, cost
 
     def step_prepared_raw(self, t: float, y: np.ndarray, xi: np.ndarray, prep: np.ndarray,
                           u: np.ndarray) -> tuple[int, CallCost]:
         """``<prefix>_step_prepared``: updates ``xi`` and writes ``u`` in place; (status, cost)."""
-        self._put_y(y)
-        self.em.write(self._xi, np.asarray(xi, dtype=self.dtype))
+        self._runtime("step_prepared")
         self.em.write(self._prep, np.asarray(prep, dtype=self.dtype))
-        self.em.write(self._u, np.asarray(u, dtype=self.dtype))
-        status, cost = self.em.call(f"{self.prefix}_step_prepared",
-                                    [self.dtype(t), *self._y, self._xi, self._prep, self._u])
-        xi[:] = self.em.read(self._xi, self.dtype, self.nx)
-        u[:] = self.em.read(self._u, self.dtype, self.nu)
-        return status, cost
+        return self._step("step_prepared", t, y, xi, [self._prep], u)
+
+    def step_raw(self, t: float, y: np.ndarray, xi: np.ndarray, u: np.ndarray) -> tuple[int, CallCost]:
+        """``<prefix>_step`` of a baked module: updates ``xi`` and writes ``u`` in place;
+        (status, cost)."""
+        if not self.baked:
+            raise CodegenError(f"EmulatedModule: {self.prefix} takes parameters; step it with step_prepared_raw")
+        return self._step("step", t, y, xi, [], u)
 
 
 def expm1f_stub_text() -> str:

@@ -10,7 +10,7 @@ import os
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Callable, Mapping, Sequence
 
 import casadi as ca
 
@@ -126,14 +126,19 @@ def module_folder_problem(out_dir: Path | str) -> str | None:
     return None
 
 
-def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[Target] = ()) -> Path:
+def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[Target] = (),
+                    measure: Callable[[Path, dict], Mapping[str, dict]] | None = None) -> Path:
     """Write the module's files into ``out_dir`` (created) and return ``out_dir``.
 
     Everything is generated in a temporary folder first and then moved into place, so a
     failure leaves no half-written module.  Files of earlier generations that this spec no
     longer produces are left alone.  With ``targets``, the API and kernels are also
     cross-compiled for each (:func:`codegen.cross.cross_compile`, the module's flags) and the
-    manifest records their section sizes and worst stack frame under ``targets``.
+    manifest records their section sizes and worst stack frame under ``targets``.  ``measure``
+    (with ``targets``), called with the staged folder (every source written) and the manifest,
+    returns entries recorded under ``targets[name]["emulated"]`` (the caller's measurement of
+    the module on a target, e.g. instructions per step in an emulator; scratch files go in a
+    folder it makes below the staged one, which is removed).
     """
     problem = module_folder_problem(out_dir)
     if problem is not None:
@@ -186,6 +191,9 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
             sources = [tmp / f"{px}.c", tmp / f"{px}_kernels.c"]
             manifest["targets"] = {t.name: {"triple": t.triple, "cpu": t.cpu, **cross_compile(sources, t).as_dict()}
                                    for t in targets}
+            if measure is not None:
+                for name, entry in measure(tmp, manifest).items():
+                    manifest["targets"][name]["emulated"] = dict(entry)
         (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
         for name in module_files(spec):
             os.replace(tmp / name, out / name)

@@ -7,6 +7,7 @@ import tempfile
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Mapping
 
 import casadi as ca
 
@@ -32,6 +33,9 @@ __all__ = ["SHIPPED_REFERENCE", "generated_root", "module_prefix", "controller_m
 #: q_d, dq_d, ddq_d inputs of every step, as a real controller receives its reference (issue 22);
 #: ``--reference compiled`` compiles the scenario's q_d(t) in instead.
 SHIPPED_REFERENCE = "runtime"
+#: A manifest measurement: (staged module folder, manifest) -> entries per target name
+#: (codegen.writer.generate_module's ``measure``).
+Measure = Callable[[Path, dict], Mapping[str, dict]]
 
 
 def generated_root() -> Path:
@@ -169,21 +173,26 @@ def _row_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
 
 
 def generate_controller_module(controller: Controller, scenario: ScenarioParams, out_dir: Path | str, *,
-                               baked: bool = False, real: str = "double", targets: tuple[Target, ...] = ()) -> Path:
+                               baked: bool = False, real: str = "double", targets: tuple[Target, ...] = (),
+                               measure: Measure | None = None) -> Path:
     """Generate the C module into ``out_dir`` and return it (cross-compiled for ``targets``,
-    their sizes in the manifest)."""
+    their sizes in the manifest, and what ``measure`` returns, e.g. the emulated cost per step
+    of :func:`fjrm_cg.target_emulation.manifest_measure`: :func:`codegen.writer.generate_module`)."""
     return generate_module(controller_module_spec(controller, scenario, baked=baked, real=real), out_dir,
-                           targets=targets)
+                           targets=targets, measure=measure if targets else None)
 
 
 def check_controller_module(controller: Controller, scenario: ScenarioParams, committed: Path | str, *,
-                            baked: bool = False, real: str = "double", target_sizes: bool = True) -> list[str]:
+                            baked: bool = False, real: str = "double", target_sizes: bool = True,
+                            measure: Measure | None = None) -> list[str]:
     """Regenerate into a temporary folder (for the cross targets the committed manifest
-    records, unless ``target_sizes`` is False: then the manifests are compared without them);
-    return the names of files that differ from ``committed``."""
+    records, with ``measure`` as :func:`generate_controller_module` takes it, unless
+    ``target_sizes`` is False: then the manifests are compared without them); return the names
+    of files that differ from ``committed``."""
     spec = controller_module_spec(controller, scenario, baked=baked, real=real)
+    targets = manifest_targets(committed) if target_sizes else ()
     with tempfile.TemporaryDirectory() as tmp:
-        generate_module(spec, tmp, targets=manifest_targets(committed) if target_sizes else ())
+        generate_module(spec, tmp, targets=targets, measure=measure if targets else None)
         return compare_dirs(committed, tmp, module_files(spec), target_sizes=target_sizes)
 
 

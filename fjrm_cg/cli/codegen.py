@@ -4,6 +4,7 @@ against a fresh generation (docs/c-module.md)."""
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import sys
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from symbolic import ParameterError
 
 from ..cmodule import check_controller_module, generate_controller_module, generated_root, module_prefix
 from ..controllers import build_controller
+from ..target_emulation import manifest_measure
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .status import EXIT_FAILED, EXIT_OK
 
@@ -31,7 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="do not write: exit 1 if the folder differs from a fresh generation")
     p.add_argument("--targets", default="",
                    help="also cross-compile with zig cc and record sizes and the worst stack frame in the "
-                        f"manifest: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross extra)")
+                        "manifest, and for cortex-m4f and aarch64-linux-musl the instructions per step run in "
+                        f"the unicorn emulator: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross "
+                        "extra)")
     p.add_argument("--real", choices=tuple(REALS), default="double",
                    help="floating-point type of storage and arithmetic (float: single precision, prefix "
                         "fjrm_<controller>_f32, folder <controller>_f32; docs/deployment.md)")
@@ -45,9 +49,18 @@ def _targets(text: str) -> tuple:
     unknown = [t for t in names if t not in TARGETS]
     if unknown:
         raise ParameterError(f"--targets: {', '.join(unknown)} unknown; allowed: all, {', '.join(TARGETS)}")
-    if zig_command() is None:
-        raise ParameterError("--targets: zig cc is not installed (pip install 'fjrm-cg[cross]', the ziglang package)")
+    _cross_tools("--targets")
     return tuple(TARGETS[t] for t in names)
+
+
+def _cross_tools(option: str) -> None:
+    """Exit 2 naming ``option`` unless the cross extra (zig cc, unicorn, pyelftools) is installed."""
+    if zig_command() is None:
+        raise ParameterError(f"{option}: zig cc is not installed (pip install 'fjrm-cg[cross]', the ziglang package)")
+    missing = [m for m in ("unicorn", "elftools") if importlib.util.find_spec(m) is None]
+    if missing:
+        raise ParameterError(f"{option}: {', '.join(missing)} not installed, needed to run the images in the "
+                             "emulator (pip install 'fjrm-cg[cross]')")
 
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
@@ -68,10 +81,9 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         recorded = manifest_targets(out)
         if recorded:
             flag += " --targets " + ",".join(t.name for t in recorded)
-            if zig_command() is None:
-                raise ParameterError(f"codegen --check: {out} records cross targets; checking them needs zig cc "
-                                     "(pip install 'fjrm-cg[cross]')")
-        differ = check_controller_module(controller, scenario, out, baked=args.baked, real=args.real)
+            _cross_tools(f"codegen --check: {out} records cross targets; checking them")
+        differ = check_controller_module(controller, scenario, out, baked=args.baked, real=args.real,
+                                         measure=manifest_measure(controller, scenario))
         if differ:
             print(f"fjrm-cg: codegen --check: {out} differs from a fresh generation in: "
                   f"{', '.join(differ)} (run 'fjrm-cg codegen{flag}')", file=sys.stderr)
@@ -79,7 +91,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         print(f"codegen --check: {out} matches a fresh generation byte for byte")
         return EXIT_OK
     generate_controller_module(controller, scenario, out, baked=args.baked, real=args.real,
-                               targets=_targets(args.targets))
+                               targets=_targets(args.targets), measure=manifest_measure(controller, scenario))
     print(f"codegen {controller.name}: {scenario.name}, {scenario.n} links; wrote {out} "
           f"({'baked' if args.baked else 'runtime'} parameters, {args.real}; build with 'make -C {out}')")
     return EXIT_OK

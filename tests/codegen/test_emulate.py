@@ -21,11 +21,16 @@ STEPS = 1000
 GOAL_US, MHZ = 40.0, 168.0
 #: The aarch64 double image links musl's libm, the host glibc's: sin, cos, exp, expm1 differ in
 #: the last bit at some arguments (prepare differs by 1 ulp, the first step at the 501st), and
-#: the 1e-4 s differentiators amplify that; measured 6.2e-12 normwise over 1,000 steps.
+#: the 1e-4 s differentiators amplify that; measured 2.0e-12 normwise over 1,000 steps (6.2e-12 in
+#: the compiled-reference form).
 LIBM_REL = 1e-10
 #: The seeded runs start inside the operating region and move the positions at the measured
 #: velocities for 50 samples; a few steps leave it (the guard, 10 of 1,000): most must compute.
 NONZERO_SHARE = 0.05
+#: The baked runs: the module's own constants (the points' parameters are not used), 10 steps
+#: from each of 20 points; with Ts = 1e-4 s and the default gains, 17 of the 200 steps leave
+#: the operating region (measured; the guard's status on both).
+BAKED_STEPS, BAKED_NONZERO_SHARE = 200, 0.15
 #: Instructions skipped in an IT block: counted by the block count (they take their cycle on
 #: the M4), not by unicorn's per-instruction hook; measured 1.1% of a step.
 IT_SKIPPED = 0.02
@@ -56,9 +61,10 @@ def test_thumb_cycle_model_classifies_instructions():
 
 
 @pytest.fixture(scope="module")
-def m4f_float(dnismco, section4, tmp_path_factory):
+def m4f_float(shipped_dnismco, section4, tmp_path_factory):
+    """The committed modules' form (the reference at run time) on the Cortex-M4F."""
     from fjrm_cg.target_emulation import emulated_run
-    return emulated_run(dnismco, section4, TARGETS["cortex-m4f"], "float", tmp_path_factory.mktemp("m4f"),
+    return emulated_run(shipped_dnismco, section4, TARGETS["cortex-m4f"], "float", tmp_path_factory.mktemp("m4f"),
                         steps=STEPS)
 
 
@@ -82,9 +88,47 @@ def test_m4f_float_step_meets_the_goal_and_its_stack_bound(m4f_float):
 
 @pytest.mark.slow
 @needs_emulator
-def test_aarch64_double_matches_the_host_double_build_within_the_libm_bound(dnismco, section4, tmp_path):
+@pytest.mark.parametrize("target, real", [("cortex-m4f", "float"), ("aarch64-linux-musl", "double")])
+def test_baked_module_runs_on_the_target_as_on_the_host(shipped_dnismco, section4, tmp_path, target, real):
+    """A baked module (init and step, no parameters) in the emulator: the same statuses, the
+    float image bit for bit, the double image within its libm bound."""
     from fjrm_cg.target_emulation import emulated_run
-    r = emulated_run(dnismco, section4, TARGETS["aarch64-linux-musl"], "double", tmp_path, steps=STEPS, count=False)
+    r = emulated_run(shipped_dnismco, section4, TARGETS[target], real, tmp_path, steps=BAKED_STEPS, baked=True,
+                     count=False)
+    assert r.steps == BAKED_STEPS and r.statuses_equal and r.nonzero_steps <= BAKED_NONZERO_SHARE * BAKED_STEPS, r
+    assert (r.max_ulp == 0 and r.max_ulp_setup == 0) if real == "float" else r.max_rel <= LIBM_REL, r
+    assert r.prepare_instructions == 0 and 0 < r.stack <= r.stack_bound, r
+
+
+@pytest.mark.parametrize("folder", ["dnismco", "dnismco_baked", "dnismco_f32", "dnismco_f32_baked"])
+def test_committed_manifests_record_the_emulated_step(folder):
+    """Each committed module's manifest has the emulated cost per step on the targets the
+    emulator runs (``codegen --check`` in CI regenerates and compares it): the Cortex-M4F for
+    the float modules, with model cycles under the issue's 40 us at 168 MHz, and aarch64."""
+    import re
+    from codegen.writer import read_manifest
+    from fjrm_cg.cmodule import generated_root
+    m = read_manifest(generated_root() / folder)
+    px = m["prefix"]
+    header = (generated_root() / folder / f"{px}.h").read_text()
+    expected = {"aarch64-linux-musl"} | ({"cortex-m4f"} if m["real"] == "float" else set())
+    emulated = {name for name, t in m["targets"].items() if "emulated" in t}
+    assert emulated == expected, emulated
+    for name in emulated:
+        e = m["targets"][name]["emulated"]
+        assert e["steps"] > 0 and 0 < e["instructions_per_step"]["mean"] <= e["instructions_per_step"]["max"]
+        assert ("prepare_instructions" in e) != m["baked"]
+        bound = int(re.search(rf"#define {px.upper()}_STACK_BYTES (\d+)", header).group(1))
+        assert 0 < e["stack_high_water"] <= bound, (e, bound)
+        if name == "cortex-m4f":
+            assert e["cycles_per_step"]["mean"] / MHZ <= GOAL_US, e
+
+
+@pytest.mark.slow
+@needs_emulator
+def test_aarch64_double_matches_the_host_double_build_within_the_libm_bound(shipped_dnismco, section4, tmp_path):
+    from fjrm_cg.target_emulation import emulated_run
+    r = emulated_run(shipped_dnismco, section4, TARGETS["aarch64-linux-musl"], "double", tmp_path, steps=STEPS, count=False)
     print(r)
     assert r.steps == STEPS and r.statuses_equal and r.nonzero_steps <= NONZERO_SHARE * STEPS
     assert r.max_ulp_setup <= 1 and r.max_rel <= LIBM_REL, r
