@@ -1,8 +1,11 @@
 """The theorem's conclusion along real trajectories (issue 11, docs/verification.md "Verification"): the terms
 of V3 (52) and its exact derivative along the Section 4 run of DNISMCO and of each baseline of
 its family, the frontier of (81) (for each vartheta the smallest N with dV3/dt <= -vartheta V3 + N
-over the run), the bound on |e| that it implies, against the measured tail error; and the
-assembled inequality (80)-(82) at seeded points of the operating region."""
+over the run and over its second half t >= T/2), and the bound on |e| that the second half's N
+implies, against the measured tail error.  There is no check of (81) at points of a box: on any
+compact box inside |e| < ka some finite N covers it, so such a check is decided by the choice of
+box and of N, not by the controller (docs/verification.md "The theorem's conclusion along real
+runs is vacuous")."""
 
 from __future__ import annotations
 
@@ -13,9 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from symbolic import Controller, ScenarioParams
-from verification.checks import CheckResult
-from verification.lyapunov import SEED, _controller_sampler
-from verification.lyapunov_chain import TERM_NAMES, least_squares_weights, lyapunov_terms, paper_vartheta
+from verification.lyapunov_chain import TERM_NAMES, least_squares_weights, lyapunov_terms
 
 from .controllers import build_controller
 from .outputs import save_figure
@@ -23,15 +24,13 @@ from .plotting import pyplot
 from .metrics import SimulationResult
 from .simulate import SimulationError, Simulator
 
-__all__ = ["FAMILY", "VARTHETAS", "LyapunovRun", "lyapunov_runs", "assembled_check", "plot_lyapunov",
+__all__ = ["FAMILY", "VARTHETAS", "LyapunovRun", "lyapunov_runs", "plot_lyapunov",
            "implied_bound"]
 
 #: The controllers of the study: DNISMCO and the baselines of its family.
 FAMILY = ("dnismco", "lss", "nnc", "nn_tsmd", "snnc")
 #: The vartheta of the frontier [1/s]; 1 is the paper's for Section 4 (min(2 k1 - k2, 1, ...)).
 VARTHETAS = (0.01, 0.1, 1.0, 10.0, 50.0)
-#: Points of the assembled check (80)-(82).
-ASSEMBLED_SAMPLES = 200
 
 
 def implied_bound(V3_0: float, N: float, vartheta: float, T_tail: float, ka: tuple[float, ...]) -> tuple[float, ...]:
@@ -127,33 +126,6 @@ def lyapunov_runs(scenario: ScenarioParams, *, names: tuple[str, ...] = FAMILY,
                                 measured_tail=tuple(float(v) for v in res.metrics.tail_max_abs_e),
                                 ls_residual=ls_residual, W_star=W_star, nonfinite=int(np.sum(~finite))))
     return runs
-
-
-def assembled_check(scenario: ScenarioParams, run: LyapunovRun, *, samples: int = ASSEMBLED_SAMPLES,
-                    seed: int = SEED) -> CheckResult:
-    """(80)-(82) at seeded points of the operating region: dV3/dt <= -vartheta V3 + N with the
-    paper's vartheta and N the smallest that holds over the DNISMCO run (the operational N:
-    the paper never gives N2, N_N, N_D); the fraction of points where it holds and the worst
-    margin (-vartheta V3 + N - dV3/dt)."""
-    controller = build_controller(run.controller, scenario)
-    F = lyapunov_terms(scenario, controller, run.W_star).function
-    th = paper_vartheta(scenario)
-    N = dict(run.frontier)[th] if th in dict(run.frontier) else float(np.max(run.dV3 + th * run.terms["V3"]))
-    sampler = _controller_sampler(scenario, controller)
-    rng = np.random.default_rng(seed + 80)
-    margins = []
-    for _ in range(samples):
-        t, x = sampler(rng)
-        out = [float(v) for v in F(t, x)]
-        margins.append(-th * out[5] + N - out[6])
-    margins = np.array(margins)
-    held = int(np.sum(margins >= 0))
-    return CheckResult(
-        name=f"dV3/dt <= -vartheta V3 + N at points of the operating region (vartheta = {th:g}, N = {N:.3e} "
-             f"from the {run.controller} run)", equation="(52), (80)-(82)",
-        method=f"{samples} seeded points (seed {seed + 80}) of the identity checks' box; holds at {held}/{samples}; "
-               "residual = worst margin -vartheta V3 + N - dV3/dt",
-        residual=float(margins.min()), tolerance=0.0, passed=bool(held == samples))
 
 
 def plot_lyapunov(runs: list[LyapunovRun], path: Path) -> Path:

@@ -25,7 +25,7 @@ from verification.lyapunov_steps import chain_step_checks, check_do_steps
 from verification.readings import ReadingSensitivity, reading_sensitivity
 
 from .controllers import build_controller
-from .lyapunov_study import LyapunovRun, assembled_check, lyapunov_runs
+from .lyapunov_study import LyapunovRun, lyapunov_runs
 from .progress import SILENT, Reporter, Stages
 from .scenario_file import read_record_file
 from .simulate import SimulationError, Simulator
@@ -92,7 +92,6 @@ class VerifyReport:
     filters: list[FilterAnalysis] = field(default_factory=list)
     linear: list[LinearisedPoint] = field(default_factory=list)
     lyapunov: list[LyapunovRun] = field(default_factory=list)        # V3 along the family's runs
-    assembled: CheckResult | None = None                              # (80)-(82) over the operating region
     certified: CertifiedStudy | None = None                           # --certify: proven lambda(M) and margins
 
     @property
@@ -260,7 +259,7 @@ def _stage_analysis(w: _Work, done: dict) -> dict:
     return {"relaxed": relaxed, "iss": [iss_analysis(k1, k2) for k1, k2 in k_sets],
             "filters": filter_analysis(first.zeta1, first.zeta2, min(first.Ko)),
             "linear": [p for p, _ in linearised_closed_loop(sc, sim.controller, res.t[idx], X[idx])],
-            "lyapunov": runs, "assembled": assembled_check(sc, runs[0]) if runs and runs[0].status == "ok" else None}
+            "lyapunov": runs}
 
 
 @dataclass(frozen=True, kw_only=True)

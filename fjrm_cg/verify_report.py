@@ -92,13 +92,11 @@ def _lyapunov(report: VerifyReport, sc: ScenarioParams) -> list:
                           f"{report.lyapunov[0].ls_residual:.2g}); for each vartheta the smallest N with "
                           "dV3/dt <= -vartheta V3 + N (the frontier of (81)) over the run and over its second half, "
                           "and the bound on |e| the second half's N implies (docs/verification.md, \"The theorem's "
-                          f"conclusion along real runs is vacuous\"). The paper's vartheta = {paper_vartheta(sc):g} 1/s."),
+                          f"conclusion along real runs is vacuous\"). The paper's vartheta = {paper_vartheta(sc):g} 1/s. "
+                          "(81) is not checked at points of a box: on any compact box inside abs e < ka some finite "
+                          "N covers it, so the choice of box, not the controller, would decide such a check."),
            table(("controller", "V3(T/2)", "V_NN(T/2)", "filters(T/2)", "vartheta", "N (whole run)", "N (t >= T/2)",
                   "implied tail bound on abs e [rad]", "measured tail max abs e [rad]"), rows)]
-    if report.assembled is not None:
-        a = report.assembled
-        out.append(Paragraph(text=f"Assembled inequality: {a.name}: {a.method}; worst margin {a.residual:.3e} "
-                                  f"({'holds' if a.passed else 'does NOT hold everywhere'})."))
     return out
 
 
@@ -259,6 +257,6 @@ def verify_json(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figure
                      "conditions": report.conditions, "conditions_passed": report.conditions_passed,
                      "feasibility": report.feasibility, "conflicts": report.conflicts, "relaxed": report.relaxed,
                      "iss": report.iss, "filters": report.filters, "linear": report.linear, "figures": figures,
-                     "printed_forms": report.printed_forms, "assembled": report.assembled,
+                     "printed_forms": report.printed_forms,
                      "readings": report.readings, "lyapunov": lyapunov, "gain_sets": gain_sets,
                      "certified": report.certified.as_dict() if report.certified is not None else None})

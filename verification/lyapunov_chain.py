@@ -1,7 +1,7 @@
 """The rest of the Lyapunov chain of Section 3.4, by machine (issue 11): the NN update laws
 with V_NN (41)-(42), (56), (67); the sigma-modification step of (70)-(71); the observer term
 V_D (57), (74)-(78); the filter errors (33), (35), (54) behind (59)-(61); and the total V3 (52)
-with its derivative, for the assembled inequality (80)-(82) and for the trajectories.
+with its derivative, for the trajectories.
 
 Each identity is a Lie derivative along the closed-loop vector field compared with terms
 written here from the paper's definitions (the basis by the plain formula (7)-(9), r and dq_r
