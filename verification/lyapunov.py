@@ -147,10 +147,11 @@ def check_dV1(scenario: ScenarioParams, controller: Controller, *, samples: int 
                      _controller_sampler(scenario, controller), samples=samples, seed=seed)
 
 
-def _rhs26(g: DnismcoGains, K: ca.DM, e, int_e, em, int_em, s, sm) -> list[ca.SX]:
-    """The terms of (26)."""
+def _rhs26(g: DnismcoGains, K: ca.DM, e, int_e, em, int_em, s, sm, *, inv_d=None) -> list[ca.SX]:
+    """The terms of (26); ``inv_d`` (n,) stands for the BLF factors 1/(ka^2 - e^2) when given
+    (the Young's step (28) treats them as free positive weights, verification/young.py)."""
     ka = ca.DM(g.ka)
-    d = ka ** 2 - e ** 2
+    d = ka ** 2 - e ** 2 if inv_d is None else 1 / inv_d
     u = e - em
     return [
         -ca.sum1(g.k1 * e ** 2 / d),
