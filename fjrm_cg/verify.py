@@ -10,7 +10,8 @@ from typing import Callable
 
 import numpy as np
 
-from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant
+from symbolic import (DnismcoGains, LawMutation, ParameterError, PlantParams, ScenarioParams, build_dnismco,
+                      build_plant)
 from verification.certify import CERTIFY_TIME_CAP, CertifiedStudy, certify_study
 from verification.checks import CheckResult
 from verification.conditions import ConditionResult, InertiaExtremes, evaluate_conditions, inertia_extremes
@@ -23,6 +24,7 @@ from verification.lyapunov import check_do_error, check_dV1, check_full_law, che
 from verification.lyapunov_chain import check_do_energy, check_filter_errors, check_nn_update, sigma_modification_forms
 from verification.lyapunov_steps import chain_step_checks, check_do_steps
 from verification.readings import ReadingSensitivity, reading_sensitivity
+from verification.young import young_checks
 
 from .controllers import build_controller
 from .lyapunov_study import LyapunovRun, lyapunov_runs
@@ -93,6 +95,7 @@ class VerifyReport:
     linear: list[LinearisedPoint] = field(default_factory=list)
     lyapunov: list[LyapunovRun] = field(default_factory=list)        # V3 along the family's runs
     certified: CertifiedStudy | None = None                           # --certify: proven lambda(M) and margins
+    young: list[CheckResult] = field(default_factory=list)           # Young's steps and the conditions' coefficients
 
     @property
     def identities_passed(self) -> bool:
@@ -219,11 +222,18 @@ def _stage_identities(w: _Work, done: dict) -> dict:
             "printed_forms": _printed_forms(sc)}
 
 
+#: The Young's steps (verification/young.py) for planar chains of up to this many links: (71)
+#: is decided at 17 values of M(q) for n >= 3, each an exact LDL^T of a (13 n + 4 l)-square matrix.
+YOUNG_MAX_LINKS = 3
+
+
 def _stage_conditions(w: _Work, done: dict) -> dict:
     ia = inertia_extremes(w.scenario.actual)
     out = {"inertia_actual": ia, "inertia_nominal": inertia_extremes(w.scenario.nominal),
            "conditions": {name: evaluate_conditions(g, w.scenario.actual, name, extremes=ia)
                           for name, g in w.gain_sets.items()}}
+    if isinstance(w.scenario.actual, PlantParams) and w.scenario.n <= YOUNG_MAX_LINKS:
+        out["young"] = young_checks(w.scenario, extremes=ia)
     if w.certify:
         out["certified"] = certify_study(w.gain_sets, w.scenario.actual, time_cap=w.certify_time_cap)
     return out

@@ -152,6 +152,17 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
                       + (("proof (certified margin)",) if proofs else ()), cells)]
     out += [Paragraph(text="Uncertain readings:"),
             Bullets(items=tuple(f"{c.key}: {c.uncertain}" for c in CONDITIONS if c.uncertain))]
+    if report.young:
+        out += [Heading(text="Young's-inequality steps (28), (65), (71), (79) and the coefficients of the conditions",
+                        level=3),
+                Paragraph(text="Each step's printed bound against its exact left side (decided exactly: the gap is a "
+                               "quadratic form whose Hessian is positive semidefinite by rational LDL^T), and each "
+                               "condition's sides derived from the printed bound's and the Lyapunov function's "
+                               "Hessians against conditions.py's. A NO is a finding: the step or the condition as "
+                               "printed (docs/verification.md \"The Young's-inequality steps\")."),
+                table(("check", "equation", "method", "residual or margin", "passed"),
+                      [(r.name, r.equation, r.method, f"{r.residual:.3g}", "yes" if r.passed else "NO")
+                       for r in report.young])]
     if report.readings:
         out += [Heading(text="Reading sensitivity", level=3),
                 Paragraph(text="Each uncertain condition under its alternative reading (the display's, or the plain "
@@ -257,6 +268,6 @@ def verify_json(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figure
                      "conditions": report.conditions, "conditions_passed": report.conditions_passed,
                      "feasibility": report.feasibility, "conflicts": report.conflicts, "relaxed": report.relaxed,
                      "iss": report.iss, "filters": report.filters, "linear": report.linear, "figures": figures,
-                     "printed_forms": report.printed_forms,
+                     "printed_forms": report.printed_forms, "young": report.young,
                      "readings": report.readings, "lyapunov": lyapunov, "gain_sets": gain_sets,
                      "certified": report.certified.as_dict() if report.certified is not None else None})

@@ -401,8 +401,9 @@ def check_step(step: YoungStep) -> CheckResult:
                 "(the graph's double constants exact) by LDL^T: "
                 + ("positive semidefinite, so the bound holds everywhere" if proven else
                    "NOT positive semidefinite, so the bound fails at some point")
-                + "; residual = smallest eigenvalue of the gap's quadratic form (doubles)"),
-        residual=worst, tolerance=0.0, passed=bool(proven))
+                + f"; residual = smallest eigenvalue of the gap's quadratic form (in doubles {worst:.2g}; "
+                  "where Young's inequality is tight it is 0, and a proven step reports max(it, 0))"),
+        residual=max(worst, 0.0) if proven else worst, tolerance=0.0, passed=bool(proven))
 
 
 def young_step_checks(scenario: ScenarioParams) -> list[CheckResult]:

@@ -133,6 +133,8 @@ def _print_report(report: VerifyReport) -> None:
             print(f"  certified, of the {len(distinct)} distinct: {sum(m.verdict == 'proven holds' for m in kept)} proven "
                   f"to hold, {sum(m.verdict == 'proven violated' for m in kept)} proven violated, "
                   f"{len(undecided)} undecided ({', '.join(undecided) or 'none'})")
+    for r in report.young:
+        print(f"{'holds   ' if r.passed else 'FINDING '} {r.name} {r.equation.split(',')[0]}: {r.residual:.3g}")
     if report.feasibility is not None:
         print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
 

@@ -285,8 +285,10 @@ def test_only_conditions_gives_the_table_alone(tmp_path, capsys):
     data = json.loads((out / "report.json").read_text())
     assert data["stages"] == ["conditions"] and data["failure"] is None and data["identities"] == []
     assert len(next(iter(data["conditions"].values()))) == 17
+    young = {r["name"]: r["passed"] for r in data["young"]}
+    assert young["(70) -> (71) by Young's inequality"] and not young["condition 71.1: the coefficients are the ones the step produces"]
     md = (out / "report.md").read_text()
-    assert "## 2. Gain conditions" in md and "## 1. Identities" not in md
+    assert "## 2. Gain conditions" in md and "## 1. Identities" not in md and "### Young's-inequality steps" in md
     assert main(["verify", "--only", "bogus", "--out", str(tmp_path / "w")]) == EXIT_BAD_INPUT
     assert "--only bogus: not a stage; allowed: identities, conditions, feasibility, analysis" in capsys.readouterr().err
 
