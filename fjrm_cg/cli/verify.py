@@ -134,7 +134,8 @@ def _print_report(report: VerifyReport) -> None:
                   f"to hold, {sum(m.verdict == 'proven violated' for m in kept)} proven violated, "
                   f"{len(undecided)} undecided ({', '.join(undecided) or 'none'})")
     for r in report.young:
-        print(f"{'holds   ' if r.passed else 'FINDING '} {r.name} {r.equation.split(',')[0]}: {r.residual:.3g}")
+        print(f"{'holds   ' if r.passed else 'FINDING '} {r.name}: {'margin' if r.tolerance == 0 else 'residual'} "
+              f"{r.residual:.3g}")
     if report.feasibility is not None:
         print(f"feasible gain set: {'yes' if report.feasibility.feasible else 'no'}")
 
