@@ -92,13 +92,11 @@ def _lyapunov(report: VerifyReport, sc: ScenarioParams) -> list:
                           f"{report.lyapunov[0].ls_residual:.2g}); for each vartheta the smallest N with "
                           "dV3/dt <= -vartheta V3 + N (the frontier of (81)) over the run and over its second half, "
                           "and the bound on |e| the second half's N implies (docs/verification.md, \"The theorem's "
-                          f"conclusion along real runs is vacuous\"). The paper's vartheta = {paper_vartheta(sc):g} 1/s."),
+                          f"conclusion along real runs is vacuous\"). The paper's vartheta = {paper_vartheta(sc):g} 1/s. "
+                          "(81) is not checked at points of a box: on any compact box inside abs e < ka some finite "
+                          "N covers it, so the choice of box, not the controller, would decide such a check."),
            table(("controller", "V3(T/2)", "V_NN(T/2)", "filters(T/2)", "vartheta", "N (whole run)", "N (t >= T/2)",
                   "implied tail bound on abs e [rad]", "measured tail max abs e [rad]"), rows)]
-    if report.assembled is not None:
-        a = report.assembled
-        out.append(Paragraph(text=f"Assembled inequality: {a.name}: {a.method}; worst margin {a.residual:.3e} "
-                                  f"({'holds' if a.passed else 'does NOT hold everywhere'})."))
     return out
 
 
@@ -154,6 +152,17 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
                       + (("proof (certified margin)",) if proofs else ()), cells)]
     out += [Paragraph(text="Uncertain readings:"),
             Bullets(items=tuple(f"{c.key}: {c.uncertain}" for c in CONDITIONS if c.uncertain))]
+    if report.young:
+        out += [Heading(text="Young's-inequality steps (28), (65), (71), (79) and the coefficients of the conditions",
+                        level=3),
+                Paragraph(text="Each step's printed bound against its exact left side (decided exactly: the gap is a "
+                               "quadratic form whose Hessian is positive semidefinite by rational LDL^T), and each "
+                               "condition's sides derived from the printed bound's and the Lyapunov function's "
+                               "Hessians against conditions.py's. A NO is a finding: the step or the condition as "
+                               "printed (docs/verification.md \"The Young's-inequality steps\")."),
+                table(("check", "equation", "method", "residual or margin", "passed"),
+                      [(r.name, r.equation, r.method, f"{r.residual:.3g}", "yes" if r.passed else "NO")
+                       for r in report.young])]
     if report.readings:
         out += [Heading(text="Reading sensitivity", level=3),
                 Paragraph(text="Each uncertain condition under its alternative reading (the display's, or the plain "
@@ -259,6 +268,6 @@ def verify_json(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figure
                      "conditions": report.conditions, "conditions_passed": report.conditions_passed,
                      "feasibility": report.feasibility, "conflicts": report.conflicts, "relaxed": report.relaxed,
                      "iss": report.iss, "filters": report.filters, "linear": report.linear, "figures": figures,
-                     "printed_forms": report.printed_forms, "assembled": report.assembled,
+                     "printed_forms": report.printed_forms, "young": report.young,
                      "readings": report.readings, "lyapunov": lyapunov, "gain_sets": gain_sets,
                      "certified": report.certified.as_dict() if report.certified is not None else None})
