@@ -17,6 +17,7 @@ from verification.conditions import ConditionResult, InertiaExtremes, evaluate_c
 from verification.feasibility import (DesignResult, FeasibilityResult, design_gains, find_conflicts,
                                       gains_from_solution, nearest_feasible)
 from verification.identities import skew_symmetry_check
+from verification.interval import FlintMissing, require_flint
 from verification.linear import (FilterAnalysis, IssAnalysis, LinearisedPoint, filter_analysis, iss_analysis,
                                  linearised_closed_loop)
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
@@ -79,6 +80,8 @@ class VerifyReport:
     stages: tuple[str, ...]                                           # the stages finished, in order
     failure: StageFailure | None = None                               # the stage that failed, if one did
     identities: list[CheckResult] = field(default_factory=list)
+    exact_identities: list[CheckResult] = field(default_factory=list)   # the identities in fmpq (python-flint)
+    exact_skipped: str | None = None                                  # why they were not evaluated
     mutation_table: dict[str, list[CheckResult]] = field(default_factory=dict)
     printed_forms: list[CheckResult] = field(default_factory=list)   # steps that fail as printed (findings)
     inertia_actual: InertiaExtremes | None = None
@@ -117,6 +120,18 @@ def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[
             check_do_error(scenario, c), check_full_law(scenario, c),
             check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c),
             *steps]
+
+
+def _exact_identities(scenario: ScenarioParams) -> list[CheckResult]:
+    """The identities of :func:`_identities` on DNISMCO (and skew symmetry) in exact rational
+    arithmetic (verification/exact.py): an exact record, or one saying why the graph is not
+    algebraic (the sampled record stands)."""
+    c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference)
+    steps = chain_step_checks(scenario, c, exact=True) if scenario.n <= STEPS_MAX_LINKS else []
+    return [skew_symmetry_check(build_plant(scenario.actual), exact=True), check_dV1(scenario, c, exact=True),
+            check_ideal_law(scenario, exact=True), check_do_error(scenario, c, exact=True),
+            check_full_law(scenario, c, exact=True), check_nn_update(scenario, c, exact=True),
+            check_do_energy(scenario, c, exact=True), *check_filter_errors(scenario, c, exact=True), *steps]
 
 
 def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
@@ -215,7 +230,13 @@ class _Work:
 
 def _stage_identities(w: _Work, done: dict) -> dict:
     sc = w.scenario
-    return {"identities": [skew_symmetry_check(build_plant(sc.actual))] + _identities(sc, None),
+    try:
+        require_flint()
+    except FlintMissing as exc:
+        exact: dict = {"exact_skipped": f"exact identities skipped: {exc}"}
+    else:
+        exact = {"exact_identities": _exact_identities(sc)}
+    return {**exact, "identities": [skew_symmetry_check(build_plant(sc.actual))] + _identities(sc, None),
             "mutation_table": {name: _identities(sc, m) for name, m in MUTATIONS.items()},
             "printed_forms": _printed_forms(sc)}
 

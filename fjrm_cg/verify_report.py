@@ -8,6 +8,7 @@ import numpy as np
 
 from symbolic import ArmParams, DnismcoGains, ScenarioParams
 from verification.conditions import CONDITIONS
+from verification.exact import is_refused
 from verification.linear import DISTURBANCE_FREQUENCY
 from verification.lyapunov_chain import TERM_NAMES, paper_vartheta
 
@@ -15,7 +16,7 @@ from .document import Bullets, Document, Heading, Paragraph, Preformatted, table
 from .render_json import jsonable
 from .verify import VerifyReport
 
-__all__ = ["verify_document", "verify_json", "format_value", "inertia_domain"]
+__all__ = ["verify_document", "verify_json", "format_value", "inertia_domain", "exact_status"]
 
 
 def inertia_domain(scenario: ScenarioParams) -> str:
@@ -65,12 +66,40 @@ def _identities(report: VerifyReport) -> list:
            table(("wrong law", *(r.name for r in report.identities[1:])),
                  [(name, *(f"{'fails' if not r.passed else 'holds'} ({r.residual:.1e})" for r in rows))
                   for name, rows in report.mutation_table.items()])]
+    out += _exact(report)
     if report.printed_forms:
         out += [Heading(text="Steps that fail as printed (findings; each beside its corrected form)", level=3),
                 table(("step", "equation", "method", "residual or margin", "passed"),
                       [(r.name, r.equation, r.method, f"{r.residual:.3g}", "yes" if r.passed else "NO")
                        for r in report.printed_forms])]
     return out
+
+
+def exact_status(r) -> str:
+    """An exact record's verdict in words: exactly zero, zero only with the constants read as
+    decimals, not zero, or not algebraic (the sampled check stands)."""
+    if is_refused(r):
+        return "not algebraic: sampled only"
+    if r.residual == 0.0:
+        return "exactly 0"
+    if r.passed:
+        return f"{r.residual:.1e} with the doubles; exactly 0 with the decimal constants"
+    return f"NOT 0 ({r.residual:.1e})"
+
+
+def _exact(report: VerifyReport) -> list:
+    if report.exact_skipped:
+        return [Paragraph(text=report.exact_skipped)]
+    if not report.exact_identities:
+        return []
+    return [Heading(text="The same identities in exact rational arithmetic (fmpq)", level=3),
+            Paragraph(text="Each identity's residual evaluated exactly at random rational points, sin and cos "
+                           "of the inputs on rational points of the circle (verification/exact.py); a zero there "
+                           "is a proof up to the Schwartz-Zippel bound stated. A graph with exp (the RBF "
+                           "network's Gaussians) or another transcendental operation is not algebraic: its "
+                           "sampled record above stands."),
+            table(("check", "equation", "exact", "method"),
+                  [(r.name, r.equation, exact_status(r), r.method) for r in report.exact_identities])]
 
 
 def _lyapunov(report: VerifyReport, sc: ScenarioParams) -> list:
@@ -254,7 +283,8 @@ def verify_json(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figure
                  if r.status == "ok" else {}} for r in report.lyapunov]
     return jsonable({"passed": report.identities_passed and report.failure is None, "stages": report.stages,
                      "failure": report.failure, "identities": report.identities,
-                     "identities_passed": report.identities_passed, "mutation_table": report.mutation_table,
+                     "identities_passed": report.identities_passed, "exact_identities": report.exact_identities,
+                     "exact_skipped": report.exact_skipped, "mutation_table": report.mutation_table,
                      "inertia_actual": report.inertia_actual, "inertia_nominal": report.inertia_nominal,
                      "conditions": report.conditions, "conditions_passed": report.conditions_passed,
                      "feasibility": report.feasibility, "conflicts": report.conflicts, "relaxed": report.relaxed,

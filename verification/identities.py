@@ -8,6 +8,7 @@ import numpy as np
 from symbolic import PlantModel
 
 from .checks import CheckResult
+from .exact import exact_check
 
 __all__ = ["SKEW_TOL", "skew_symmetry_check"]
 
@@ -17,12 +18,14 @@ SKEW_TOL = 1e-12
 
 
 def skew_symmetry_check(plant: PlantModel, *, samples: int = 200, seed: int = 0,
-                        box: float = np.pi) -> CheckResult:
+                        box: float = np.pi, exact: bool = False) -> CheckResult:
     """dM/dt - 2C(q, dq) is skew-symmetric (used in (19) and (58)).
 
     dM/dt = sum_i dM/dq_i dq_i is formed with a CasADi Jacobian of M(q).  The check first
     asks CasADi whether N + N^T, N = dM/dt - 2C, is structurally zero; if not, it evaluates
     max |N + N^T| / (|dM/dt| + 2|C|) at ``samples`` seeded random (q, dq) in [-box, box]^2n.
+    ``exact``: instead N + N^T in rational arithmetic at random rational points
+    (:func:`verification.exact.exact_check`, python-flint).
     """
     n = plant.n
     q = ca.SX.sym("q", n)
@@ -33,6 +36,9 @@ def skew_symmetry_check(plant: PlantModel, *, samples: int = 200, seed: int = 0,
     N = dMdt - 2 * C
     sym = ca.simplify(N + N.T)
     name = f"skew symmetry of dM/dt - 2C (n = {n})"
+    if exact:
+        return exact_check(name, "(19), (58)", ca.Function("fjrm_skew_exact", [q, dq], [N + N.T, dMdt, 2 * C]),
+                           residual_outputs=(0,), scale_outputs=(1, 2))
     if all(sym[i, j].is_zero() for i in range(n) for j in range(n)):
         return CheckResult(name=name, equation="(19), (58)", method="structural zero (CasADi)",
                            residual=0.0, tolerance=0.0, passed=True)

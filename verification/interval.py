@@ -29,8 +29,8 @@ from typing import Sequence
 
 import casadi as ca
 
-__all__ = ["IntervalError", "FlintMissing", "require_flint", "Compiled", "compile_sx", "ball", "interval_ball",
-           "evaluate", "evaluate_dual", "centred_form", "Dual"]
+__all__ = ["IntervalError", "FlintMissing", "require_flint", "Compiled", "compile_sx", "replay", "ball",
+           "interval_ball", "evaluate", "evaluate_dual", "centred_form", "Dual"]
 
 
 class IntervalError(ValueError):
@@ -245,7 +245,17 @@ def _binary(arb, name: str, a, b):
     raise IntervalError(f"no rule for OP_{name}")    # unreachable: _OPS lists the rules
 
 
-def _run(c: Compiled, args: Sequence[Sequence], unary, binary, const):
+def replay(c: Compiled, args: Sequence[Sequence], unary, binary, const) -> list[list]:
+    """Walk the instruction list of ``c`` once with values of any arithmetic: ``const(k)`` makes a
+    constant from the double ``k``, ``unary(name, a)`` and ``binary(name, a, b)`` apply operation
+    ``name`` (the names of ``_OPS``).  The one instruction walker of the ball evaluator here and
+    the exact rational one (:mod:`verification.exact`).
+
+    Returns
+    -------
+    list of lists
+        The nonzeros of each output, in order (``None`` for a nonzero no instruction wrote).
+    """
     if len(args) != len(c.in_nz):
         raise ValueError(f"{c.name}: {len(args)} inputs given, {len(c.in_nz)} expected")
     for i, (a, n) in enumerate(zip(args, c.in_numel)):
@@ -290,7 +300,7 @@ def evaluate(f, args: Sequence[Sequence]) -> list[list]:
     """
     c = _as_compiled(f)
     arb = require_flint().arb
-    outs = _run(c, args, lambda n, a: _unary(arb, n, a), lambda n, a, b: _binary(arb, n, a, b), lambda k: arb(k))
+    outs = replay(c, args, lambda n, a: _unary(arb, n, a), lambda n, a, b: _binary(arb, n, a, b), lambda k: arb(k))
     return _dense(c, outs, arb(0))
 
 
@@ -422,7 +432,7 @@ def evaluate_dual(f, args: Sequence[Sequence], seeds: Sequence[tuple[int, int]])
             k = where.get((i, j))
             row.append(Dual(x, None if k is None else tuple(arb(1) if kk == k else arb(0) for kk in range(m))))
         dargs.append(row)
-    outs = _run(c, dargs, lambda n, a: _dual_unary(arb, n, a), lambda n, a, b: _dual_binary(arb, n, a, b),
+    outs = replay(c, dargs, lambda n, a: _dual_unary(arb, n, a), lambda n, a, b: _dual_binary(arb, n, a, b),
                 lambda k: Dual(arb(k), None))
     zero = Dual(arb(0), None)
     dense = _dense(c, outs, zero)

@@ -8,6 +8,7 @@ reports the worst residual relative to the size of the terms.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -19,6 +20,7 @@ from symbolic.closed_loop import closed_loop_field, closed_loop_symbols
 from symbolic.ideal import build_ideal_closed_loop, lie_derivative
 
 from .checks import CheckResult
+from .exact import exact_check
 
 __all__ = ["IDENTITY_TOL", "SAMPLES", "SEED", "BOX", "check_dV1", "check_ideal_law", "check_do_error",
            "check_full_law", "full_law_error_terms"]
@@ -36,6 +38,13 @@ BOX = ("t in [0, 10] s; q = q_d(t) + U(-0.9, 0.9) ka; dq = dq_d(t) + U(-1, 1) ra
        "ddqmd_hat lie in U(-5, 5), U(-1, 1), U(-1, 1)")
 
 
+def worse(a: CheckResult, b: CheckResult) -> bool:
+    """``a`` is the record to keep over ``b`` among per-joint rows: a refused exact record
+    (NaN residual) first, then the larger residual."""
+    na, nb = math.isnan(a.residual), math.isnan(b.residual)
+    return (na and not nb) or (na == nb and not na and a.residual > b.residual)
+
+
 def _structural_zero(expr: ca.SX) -> bool:
     r = ca.simplify(expr)
     return all(r[i].is_zero() for i in range(r.numel()))
@@ -51,9 +60,17 @@ class _Identity:
     terms: list[ca.SX]
 
 
-def _evaluate(name: str, equation: str, ident: _Identity, sampler, *, samples: int, seed: int) -> CheckResult:
+def _evaluate(name: str, equation: str, ident: _Identity, sampler, *, samples: int, seed: int,
+              exact: bool = False) -> CheckResult:
+    """The record of one identity: a structural zero, else the worst relative residual at
+    ``samples`` seeded points of ``sampler``; ``exact``: instead the exact record of
+    :func:`verification.exact.exact_check` (fmpq at rational points, python-flint)."""
     rhs = sum(ident.terms)
     resid = ident.lhs - rhs
+    if exact:
+        f = ca.Function("fjrm_identity_exact", [ident.t, ident.x], [resid, ident.lhs, *ident.terms])
+        return exact_check(name, equation, f, residual_outputs=(0,),
+                           scale_outputs=tuple(range(1, 2 + len(ident.terms))))
     if _structural_zero(resid):
         return CheckResult(name=name, equation=equation, method="structural zero (CasADi simplify)",
                            residual=0.0, tolerance=0.0, passed=True)
@@ -134,7 +151,7 @@ def _closed_loop(scenario: ScenarioParams, controller: Controller) -> _Loop:
 
 
 def check_dV1(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-              seed: int = SEED) -> CheckResult:
+              seed: int = SEED, exact: bool = False) -> CheckResult:
     """(17): dV1/dt = sum_i e_i de_i / (ka_i^2 - e_i^2) = Psi^T de, Psi the controller's (21)."""
     L = _closed_loop(scenario, controller)
     n = scenario.n
@@ -144,7 +161,7 @@ def check_dV1(scenario: ScenarioParams, controller: Controller, *, samples: int 
     de = L.y[n:2 * n] - build_reference(scenario.reference)(L.t)[1]
     terms = [L.sig["Psi"][i] * de[i] for i in range(n)]
     return _evaluate("dV1/dt of the BLF", "(16), (17), (21)", _Identity(L.t, L.x, lhs, terms),
-                     _controller_sampler(scenario, controller), samples=samples, seed=seed)
+                     _controller_sampler(scenario, controller), samples=samples, seed=seed, exact=exact)
 
 
 def _rhs26(g: DnismcoGains, K: ca.DM, e, int_e, em, int_em, s, sm) -> list[ca.SX]:
@@ -177,7 +194,7 @@ def _ideal_sampler(scenario: ScenarioParams):
 
 
 def check_ideal_law(scenario: ScenarioParams, *, mutation: LawMutation | None = None,
-                    samples: int = SAMPLES, seed: int = SEED) -> CheckResult:
+                    samples: int = SAMPLES, seed: int = SEED, exact: bool = False) -> CheckResult:
     """With (23) and (25) built from the true M, C, G, F, tau_d and exact dqmd, ddqmd, the
     derivative of V2 (18) along the closed loop equals (26)."""
     p = scenario.actual
@@ -190,7 +207,8 @@ def check_ideal_law(scenario: ScenarioParams, *, mutation: LawMutation | None = 
     lhs = lie_derivative(V2, cl.x, cl.t, cl.f)
     terms = _rhs26(g, K, sg["e"], sg["int_e"], sg["em"], sg["int_em"], sg["s"], sg["sm"])
     return _evaluate("dV2/dt under the ideal laws equals (26)", "(18), (23), (25), (26)",
-                     _Identity(cl.t, cl.x, lhs, terms), _ideal_sampler(scenario), samples=samples, seed=seed)
+                     _Identity(cl.t, cl.x, lhs, terms), _ideal_sampler(scenario), samples=samples, seed=seed,
+                     exact=exact)
 
 
 def _nominal_accel(scenario: ScenarioParams, L: _Loop) -> ca.SX:
@@ -203,7 +221,7 @@ def _nominal_accel(scenario: ScenarioParams, L: _Loop) -> ca.SX:
 
 
 def check_do_error(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                   seed: int = SEED) -> CheckResult:
+                   seed: int = SEED, exact: bool = False) -> CheckResult:
     """The DO error dynamics: d(Delta_hat)/dt = Ko (Delta - Delta_hat) along the closed loop,
     Delta = ddq - M_no^-1 (K (qm - q) - C_NN dq - G_NN) (from (45)-(47))."""
     L = _closed_loop(scenario, controller)
@@ -217,8 +235,8 @@ def check_do_error(scenario: ScenarioParams, controller: Controller, *, samples:
     for i in range(n):       # one scalar identity per joint; the record keeps the worst
         r = _evaluate(f"DO error dynamics, joint {i + 1}", "(45)-(48), (76)-(77)",
                       _Identity(L.t, L.x, lhs[i], [Ko[i] * Delta[i], -Ko[i] * Delta_hat[i]]),
-                      _controller_sampler(scenario, controller), samples=samples, seed=seed)
-        if worst is None or r.residual > worst.residual:
+                      _controller_sampler(scenario, controller), samples=samples, seed=seed, exact=exact)
+        if worst is None or worse(r, worst):
             worst = r
     assert worst is not None
     return CheckResult(name="DO error dynamics d(Delta_hat)/dt = Ko (Delta - Delta_hat)",
@@ -262,7 +280,7 @@ def full_law_error_terms(scenario: ScenarioParams, L: _Loop, dqmd: ca.SX, ddqmd:
 
 
 def check_full_law(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                   seed: int = SEED) -> CheckResult:
+                   seed: int = SEED, exact: bool = False) -> CheckResult:
     """DNISMCO (49) with (25): dV2/dt = (26) + s^T dA + s_m^T dB (see :func:`full_law_error_terms`).
 
     V2 (18) is built with the true M and with s_m from the exact derivative of e_m along the
@@ -289,4 +307,4 @@ def check_full_law(scenario: ScenarioParams, controller: Controller, *, samples:
     terms = _rhs26(g, K, e, int_e, em, int_em, s, sm) + [ca.dot(s, err.dA), ca.dot(sm, err.dB)]
     return _evaluate("dV2/dt under DNISMCO equals (26) + s^T dA + sm^T dB", "(18), (25), (26), (49), (62)-(64)",
                      _Identity(L.t, L.x, lhs, terms), _controller_sampler(scenario, controller),
-                     samples=samples, seed=seed)
+                     samples=samples, seed=seed, exact=exact)

@@ -75,7 +75,7 @@ def _v_nn(scenario: ScenarioParams, controller: Controller, L: _Loop, Wc_star, W
 
 
 def check_nn_update(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                    seed: int = SEED) -> CheckResult:
+                    seed: int = SEED, exact: bool = False) -> CheckResult:
     """(41)-(42) in (67): dV_NN/dt = r^T (M dr/dt + C r) + sum_ij W~_Cij^T (h_C dq_rj r_i - eta_C W_Cij)
     + sum_i W~_Gi^T (h_G r_i - eta_G W_Gi), for constant ideal weights W* (drawn at random)."""
     L = _closed_loop(scenario, controller)
@@ -100,7 +100,7 @@ def check_nn_update(scenario: ScenarioParams, controller: Controller, *, samples
         terms.append(ca.dot(Wt_G[i * l:(i + 1) * l], h_G * r[i] - g.eta_G * W_G[i * l:(i + 1) * l]))
     return _evaluate("dV_NN/dt along the update laws", "(41)-(44), (56), (67)",
                      _Identity(L.t, L.x, lhs, terms), _controller_sampler(scenario, controller),
-                     samples=samples, seed=seed)
+                     samples=samples, seed=seed, exact=exact)
 
 
 def sigma_modification_forms(*, samples: int = 10_000, seed: int = SEED, size: int = 11) -> list[CheckResult]:
@@ -149,7 +149,7 @@ def _observer(scenario: ScenarioParams, controller: Controller, L: _Loop):
 
 
 def check_do_energy(scenario: ScenarioParams, controller: Controller, *, printed_sign: bool = False,
-                    samples: int = SAMPLES, seed: int = SEED) -> CheckResult:
+                    samples: int = SAMPLES, seed: int = SEED, exact: bool = False) -> CheckResult:
     """(74)-(78): with tau~ = tau^_D - tau_D, dV_D/dt = -tau~^T Ko tau~ + tau~^T dM_no/dt Delta_hat
     - tau~^T dtau_D/dt, where (75)-(77) give d tau^_D/dt = dM_no/dt Delta_hat - Ko tau~ + dtau_D/dt...
     (the -Ko tau~ step needs Ko M_no = M_no Ko, i.e. Ko = ko I).  ``printed_sign`` uses (78)'s
@@ -166,7 +166,7 @@ def check_do_energy(scenario: ScenarioParams, controller: Controller, *, printed
     terms = [sign * ca.dot(tt, Ko * tt), ca.dot(tt, ca.mtimes(dMno, Delta_hat)), -ca.dot(tt, dtau_D)]
     name = "dV_D/dt of the observer error" + (" (the sign of (78) as printed)" if printed_sign else "")
     return _evaluate(name, "(46)-(48), (57), (74)-(78)", _Identity(L.t, L.x, lhs, terms),
-                     _controller_sampler(scenario, controller), samples=samples, seed=seed)
+                     _controller_sampler(scenario, controller), samples=samples, seed=seed, exact=exact)
 
 
 def _filters(scenario: ScenarioParams, controller: Controller, L: _Loop):
@@ -177,7 +177,7 @@ def _filters(scenario: ScenarioParams, controller: Controller, L: _Loop):
 
 
 def check_filter_errors(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                        seed: int = SEED) -> list[CheckResult]:
+                        seed: int = SEED, exact: bool = False) -> list[CheckResult]:
     """The filter-error dynamics behind (59)-(61), from the filter states and (33), (35) alone:
     with q~ = a - q_md, d(|q~|^2/2)/dt = -|q~|^2/zeta1 - q~^T dq_md/dt (FOF1); with
     w = (q_md - a)/zeta1 (the estimate (33) defines) and b~ = b - w,
@@ -196,7 +196,7 @@ def check_filter_errors(scenario: ScenarioParams, controller: Controller, *, sam
              lie_derivative(w, L.x, L.t, L.f))):
         lhs = lie_derivative(0.5 * ca.dot(err, err), L.x, L.t, L.f)
         out.append(_evaluate(name, eq, _Identity(L.t, L.x, lhs, [-ca.dot(err, err) / tau, -ca.dot(err, drive)]),
-                             _controller_sampler(scenario, controller), samples=samples, seed=seed))
+                             _controller_sampler(scenario, controller), samples=samples, seed=seed, exact=exact))
     return out
 
 

@@ -26,7 +26,7 @@ from symbolic import Controller, ScenarioParams, build_disturbance, build_plant,
 from symbolic.ideal import lie_derivative
 
 from .checks import CheckResult
-from .lyapunov import SAMPLES, SEED, _closed_loop, _controller_sampler, _evaluate, _Identity, _Loop, _rhs26, _V2
+from .lyapunov import SAMPLES, SEED, _closed_loop, _controller_sampler, _evaluate, _Identity, _Loop, _rhs26, _V2, worse
 from .lyapunov_chain import _bases, _weights
 
 __all__ = ["check_plant_in_r", "check_r_dynamics", "check_v_nn_expanded", "check_filter_steps",
@@ -111,13 +111,14 @@ def _r(scenario: ScenarioParams, P: _Paper):
     return Lam, r, dqr
 
 
-def _run(name: str, eq: str, P: _Paper, lhs, terms, scenario, controller, samples, seed) -> CheckResult:
+def _run(name: str, eq: str, P: _Paper, lhs, terms, scenario, controller, samples, seed,
+         exact: bool = False) -> CheckResult:
     return _evaluate(name, eq, _Identity(P.L.t, P.L.x, lhs, terms), _controller_sampler(scenario, controller),
-                     samples=samples, seed=seed)
+                     samples=samples, seed=seed, exact=exact)
 
 
 def check_plant_in_r(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                     seed: int = SEED) -> CheckResult:
+                     seed: int = SEED, exact: bool = False) -> CheckResult:
     """(68): M (ddq_r - dr/dt) + C (dq_r - r) + G + F = K (q_md + e_m - q_d - e) + tau_d, the plant
     (1) in r and dq_r.  A plant identity: it holds for any law (no mutation can fail it)."""
     P = _paper(scenario, controller, seed)
@@ -131,11 +132,14 @@ def check_plant_in_r(scenario: ScenarioParams, controller: Controller, *, sample
     lhs = ca.mtimes(P.M, ddqr - dr) + ca.mtimes(P.C, dqr - r) + P.G + P.F
     rhs = K * (qmd + em - P.qd - P.e) + P.tau_d
     return _worst_joint([_run(f"(68), joint {i + 1}", "(43), (44), (68)", P, lhs[i], [rhs[i]], scenario, controller,
-                              samples, seed) for i in range(n)], "the plant (1) in r, dq_r as printed in (68)")
+                              samples, seed, exact) for i in range(n)], "the plant (1) in r, dq_r as printed in (68)")
 
 
 def _worst_joint(rows: list[CheckResult], name: str) -> CheckResult:
-    w = max(rows, key=lambda r: r.residual)
+    w = rows[0]
+    for r in rows[1:]:
+        if worse(r, w):
+            w = r
     return CheckResult(name=name, equation=w.equation, method=w.method + "; worst joint", residual=w.residual,
                        tolerance=w.tolerance, passed=all(r.passed for r in rows))
 
@@ -158,7 +162,7 @@ def _r_dynamics_terms(scenario: ScenarioParams, P: _Paper) -> list[ca.SX]:
 
 
 def check_r_dynamics(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                     seed: int = SEED) -> CheckResult:
+                     seed: int = SEED, exact: bool = False) -> CheckResult:
     """(69) as printed, with tau_D of (37): M dr/dt + C r = -dM dde - dM Lambda de - eps_C de
     - eps_C Lambda e + K1 s + Psi - W~_C (x) h_C dq_r - W~_G (x) h_G - M_no (Lambda de - k1 de
     - k2 e) - C_NN (Lambda e - k1 e - k2 int e) - K (e_m - e) + tau~_D (the law (49) in (68))."""
@@ -168,12 +172,12 @@ def check_r_dynamics(scenario: ScenarioParams, controller: Controller, *, sample
     lhs = ca.mtimes(P.M, dr) + ca.mtimes(P.C, r)
     terms = _r_dynamics_terms(scenario, P)
     rows = [_run(f"(69), joint {i + 1}", "(49), (68), (69)", P, lhs[i], [t[i] for t in terms], scenario, controller,
-                 samples, seed) for i in range(scenario.n)]
+                 samples, seed, exact) for i in range(scenario.n)]
     return _worst_joint(rows, "M dr/dt + C r as printed in (69), tau_D of (37)")
 
 
 def check_v_nn_expanded(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                        seed: int = SEED) -> CheckResult:
+                        seed: int = SEED, exact: bool = False) -> CheckResult:
     """(70) as printed: dV_NN/dt along the closed loop (V_NN of (56), the update laws (41)-(42)
     in the state) equals -r^T M (k1 I - Lambda) r - r^T M k1 Lambda e + r^T (M Lambda^2 + k2 M) e
     + r^T dM (Lambda de - k1 de - k2 e) - r^T K (e_m - e) + r^T K1 s - r^T dM dde
@@ -206,7 +210,7 @@ def check_v_nn_expanded(scenario: ScenarioParams, controller: Controller, *, sam
              -ca.dot(r, ca.mtimes(P.C - sigma_C, v)), -ca.dot(r, ca.mtimes(P.eps_C, Lam * P.e)), ca.dot(r, Psi),
              ca.dot(r, tt), -g.eta_C * ca.dot(W_C - Wc_star, W_C), -g.eta_G * ca.dot(W_G - Wg_star, W_G)]
     return _run("dV_NN/dt as printed in (70), tau_D of (37)", "(41)-(44), (56), (67)-(70)", P, lhs, terms,
-                scenario, controller, samples, seed)
+                scenario, controller, samples, seed, exact)
 
 
 def _filter_errors(scenario: ScenarioParams, P: _Paper, depth: int):
@@ -227,7 +231,7 @@ def _slice(P: _Paper, name: str):
 
 
 def check_filter_steps(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                       seed: int = SEED) -> list[CheckResult]:
+                       seed: int = SEED, exact: bool = False) -> list[CheckResult]:
     """(59)-(61) as printed, with the hats the extraction lost restored (docs/verification.md):
     (59) q~^T d(q~)/dt = -|q~|^2/zeta1 - q~^T dq_md;
     (60) ddq~^T d(ddq~)/dt = -|ddq~|^2/zeta2 + ddq~^T q~/(zeta1^2 zeta2) + ddq~^T dq_md/(zeta1 zeta2)
@@ -247,12 +251,12 @@ def check_filter_steps(scenario: ScenarioParams, controller: Controller, *, samp
              [-ca.dot(ddqt, ddqt) / z2, ca.dot(ddqt, qt) / (z1 ** 2 * z2), ca.dot(ddqt, d1) / (z1 * z2),
               -ca.dot(ddqt, d2) / z2, -ca.dot(ddqt, d3)])):
         lhs = ca.dot(err, lie_derivative(err, x, t, f))
-        rows.append(_run(name, eq, P, lhs, terms, scenario, controller, samples, seed))
+        rows.append(_run(name, eq, P, lhs, terms, scenario, controller, samples, seed, exact))
     return rows
 
 
 def check_v2_expanded(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                      seed: int = SEED) -> CheckResult:
+                      seed: int = SEED, exact: bool = False) -> CheckResult:
     """The V2 (18) part of (62)-(64) as printed, with tau_D of (37): dV2/dt = (26)
     + s^T dM (dde + k1 de + k2 e) + s^T sigma_C (de + k1 e + k2 int e) + s^T W~_C (x) h_C dq
     + s^T W~_G (x) h_G - s^T tau~_D + s_m^T ((K2 + Jm k1) dq~ + Jm ddq~), sigma_C = C - C_NN
@@ -278,11 +282,11 @@ def check_v2_expanded(scenario: ScenarioParams, controller: Controller, *, sampl
         ca.dot(s, ca.mtimes(P.Wt_C_h, P.dq)), ca.dot(s, P.Wt_G_h), -ca.dot(s, tt),
         ca.dot(sm, (ca.DM(g.K2) + Jm * g.k1) * dqt + Jm * ddqt)]
     return _run("dV2/dt as printed in (62)-(64), tau_D of (37)", "(18), (49), (62)-(64)", P, lhs, terms, scenario,
-                controller, samples, seed)
+                controller, samples, seed, exact)
 
 
 def check_do_steps(scenario: ScenarioParams, controller: Controller, *, printed_sign: bool = False,
-                   samples: int = SAMPLES, seed: int = SEED) -> list[CheckResult]:
+                   samples: int = SAMPLES, seed: int = SEED, exact: bool = False) -> list[CheckResult]:
     """(77) and (78) with tau_D of (37): d tau^_D/dt = dM_no/dt Delta^ - Ko tau~_D + Ko W~_C (x) h_C dq
     + Ko W~_G (x) h_G (needs Ko M_no = M_no Ko), and dV_D/dt = -+tau~^T Ko tau~ + tau~^T dM_no/dt Delta^
     + tau~^T Ko W~_C (x) h_C dq + tau~^T Ko W~_G (x) h_G - tau~^T dtau_D/dt (``printed_sign``: the
@@ -299,7 +303,7 @@ def check_do_steps(scenario: ScenarioParams, controller: Controller, *, printed_
         dtau_hat = lie_derivative(P.tau_hat, x, t, f)
         terms = [ca.mtimes(dMno, P.Delta_hat), -Ko * tt, Ko * W]
         rows = [_run(f"(77), joint {i + 1}", "(46)-(48), (75)-(77)", P, dtau_hat[i], [v[i] for v in terms],
-                     scenario, controller, samples, seed) for i in range(n)]
+                     scenario, controller, samples, seed, exact) for i in range(n)]
         out.append(_worst_joint(rows, "d tau^_D/dt as printed in (77), tau_D of (37)"))
     sign = 1.0 if printed_sign else -1.0
     lhs = lie_derivative(0.5 * ca.dot(tt, tt), x, t, f)                            # (57), (74)
@@ -308,17 +312,17 @@ def check_do_steps(scenario: ScenarioParams, controller: Controller, *, printed_
              -ca.dot(tt, dtau_D)]
     out.append(_run("dV_D/dt of (78), tau_D of (37)" + (", with its printed +tau~^T Ko tau~" if printed_sign
                                                         else ", corrected sign"),
-                    "(74)-(78)", P, lhs, terms, scenario, controller, samples, seed))
+                    "(74)-(78)", P, lhs, terms, scenario, controller, samples, seed, exact))
     return out
 
 
 def chain_step_checks(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                      seed: int = SEED) -> list[CheckResult]:
+                      seed: int = SEED, exact: bool = False) -> list[CheckResult]:
     """Every step of this module on ``controller``, in the paper's order (the identities stage
     runs them on DNISMCO and on each wrong law)."""
-    return [check_plant_in_r(scenario, controller, samples=samples, seed=seed),
-            check_r_dynamics(scenario, controller, samples=samples, seed=seed),
-            check_v_nn_expanded(scenario, controller, samples=samples, seed=seed),
-            *check_filter_steps(scenario, controller, samples=samples, seed=seed),
-            check_v2_expanded(scenario, controller, samples=samples, seed=seed),
-            *check_do_steps(scenario, controller, samples=samples, seed=seed)]
+    return [check_plant_in_r(scenario, controller, samples=samples, seed=seed, exact=exact),
+            check_r_dynamics(scenario, controller, samples=samples, seed=seed, exact=exact),
+            check_v_nn_expanded(scenario, controller, samples=samples, seed=seed, exact=exact),
+            *check_filter_steps(scenario, controller, samples=samples, seed=seed, exact=exact),
+            check_v2_expanded(scenario, controller, samples=samples, seed=seed, exact=exact),
+            *check_do_steps(scenario, controller, samples=samples, seed=seed, exact=exact)]

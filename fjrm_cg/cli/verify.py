@@ -10,6 +10,7 @@ from pathlib import Path
 from symbolic import ParameterError, paper_gain_sets
 from verification.certify import CERTIFY_TIME_CAP
 from verification.conditions import CONDITIONS
+from verification.exact import is_refused
 from verification.interval import FlintMissing, require_flint
 
 from ..outputs import write_json_atomic, write_text_atomic
@@ -19,7 +20,7 @@ from ..render_md import to_markdown
 from ..errors import divergence_hint
 from ..verify import STAGE_NAMES, DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
 from ..verify_plots import verify_plots
-from ..verify_report import inertia_domain, verify_document, verify_json
+from ..verify_report import exact_status, inertia_domain, verify_document, verify_json
 from .context import Context, add_scenario_options, load_scenario
 from .parser import add_out
 from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED
@@ -97,6 +98,12 @@ def _print_report(report: VerifyReport) -> None:
     for r in report.identities:
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name} {r.equation}: residual {r.residual:.2e} "
               f"(tol {r.tolerance:g})")
+    if report.exact_skipped:
+        print(report.exact_skipped)
+    for r in report.exact_identities:
+        status = r.method.split("; ")[0] + ", sampled only" if is_refused(r) else exact_status(r)
+        label = "n/a  " if is_refused(r) else ("EXACT" if r.passed else "FAIL ")
+        print(f"{label} {r.name} {r.equation}: {status}")
     ia = report.inertia_actual
     if ia is not None:
         print(f"lambda(M) {inertia_domain(report.scenario)}, actual plant: min {ia.lambda_min:.6g}, max "
