@@ -2,7 +2,9 @@
 
 Each condition is transcribed as printed (after (28), after (65), after (71), and
 (80)-(82)); readings that the garbled extraction leaves uncertain are marked.  lambda_min
-and lambda_max of M(q) are over all q (:func:`inertia_extremes`).
+and lambda_max of M(q) are taken over all q (:func:`inertia_extremes`: exact for n <= 2 by the
+affine argument, searched for n >= 3 and over the joint-limit box of a URDF arm; proven by
+``verify --certify``, verification/certify.py).
 """
 
 from __future__ import annotations
@@ -149,7 +151,8 @@ def _arm_extremes(plant: ArmParams) -> InertiaExtremes:
 
 
 def inertia_extremes(plant: PlantParams | ArmParams, *, grid: int = 7201) -> InertiaExtremes:
-    """lambda_min, lambda_max of M(q) over all q, for any number of links.
+    """lambda_min, lambda_max of M(q) over all q, for any number of links (a search for n >= 3:
+    "searched" wherever it is reported; ``verify --certify`` proves intervals).
 
     - n = 1: M is constant.
     - n = 2: M depends on q only through c = cos q2 and is affine in c: M = A + c B.
