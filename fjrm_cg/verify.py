@@ -10,7 +10,7 @@ from typing import Callable
 
 import numpy as np
 
-from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant
+from symbolic import ArmParams, DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco, build_plant
 from verification.certify import CERTIFY_TIME_CAP, CertifiedStudy, certify_study
 from verification.checks import CheckResult
 from verification.conditions import ConditionResult, InertiaExtremes, evaluate_conditions, inertia_extremes
@@ -120,6 +120,11 @@ def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[
             check_do_error(scenario, c), check_full_law(scenario, c),
             check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c),
             *steps]
+
+
+#: The exact (fmpq) identity records are evaluated for up to this many links: n = 2 takes about
+#: 20 s (the ideal law's graph, 8 points); a larger graph's exact replay has not been timed.
+EXACT_MAX_LINKS = 2
 
 
 def _exact_identities(scenario: ScenarioParams) -> list[CheckResult]:
@@ -235,7 +240,9 @@ def _stage_identities(w: _Work, done: dict) -> dict:
     except FlintMissing as exc:
         exact: dict = {"exact_skipped": f"exact identities skipped: {exc}"}
     else:
-        exact = {"exact_identities": _exact_identities(sc)}
+        exact = ({"exact_identities": _exact_identities(sc)} if sc.n <= EXACT_MAX_LINKS and not isinstance(sc.actual, ArmParams) else
+                 {"exact_skipped": f"exact identities skipped: evaluated for planar chains of n <= {EXACT_MAX_LINKS} "
+                                   f"links (this scenario: n = {sc.n})"})
     return {**exact, "identities": [skew_symmetry_check(build_plant(sc.actual))] + _identities(sc, None),
             "mutation_table": {name: _identities(sc, m) for name, m in MUTATIONS.items()},
             "printed_forms": _printed_forms(sc)}

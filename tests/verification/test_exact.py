@@ -139,3 +139,19 @@ def test_ideal_law_exact_and_mutations_nonzero(mutation):
         assert r.passed and "differently rounded" in r.method
     else:
         assert not r.passed and r.residual > 1e-9
+
+
+@pytest.mark.slow
+def test_verify_reports_the_exact_records(tmp_path, capsys):
+    import json
+
+    from fjrm_cg.cli import main
+    out = tmp_path / "ident"
+    assert main(["verify", "--only", "identities", "--out", str(out)]) == 0
+    data = json.loads((out / "report.json").read_text())
+    rows = {r["name"]: r for r in data["exact_identities"]}
+    assert rows["skew symmetry of dM/dt - 2C (n = 2)"]["residual"] == 0.0
+    assert rows["dV1/dt of the BLF"]["residual"] == 0.0
+    assert rows["dV_NN/dt along the update laws"]["method"].startswith("not algebraic: OP_EXP")
+    assert "The same identities in exact rational arithmetic" in (out / "report.md").read_text()
+    assert "EXACT skew symmetry of dM/dt - 2C (n = 2)" in capsys.readouterr().out
