@@ -3,7 +3,7 @@ the planar n = 7 chain, in one run.
 
 Usage::
 
-    python benchmarks/bench_arm_loop.py [--T 10] [--repeats 3] [--iterations 20000] [--record]
+    python benchmarks/bench_arm_loop.py [--T 10] [--repeats 5] [--iterations 20000] [--record]
 
 For each of the Panda (the scenario of tests/fjrm_cg/test_arm_controller.py) and the planar
 7-link chain (benchmarks/bench_scaling.py's ``arm(7)``): the simulator's symbolic build, its
@@ -55,7 +55,8 @@ def loop(sc, cache: Path, repeats: int) -> dict:
     build_s = time.perf_counter() - t0
     runs = [sim.run().metrics for _ in range(repeats)]
     wall = min(m.wall_s for m in runs)
-    return {"build_s": build_s, "compile_s": sim.compile_s, "run_s": wall, "steps": runs[0].steps,
+    return {"build_s": build_s, "compile_s": sim.compile_s, "run_s": wall,
+            "run_slowest_s": max(m.wall_s for m in runs), "steps": runs[0].steps,
             "steps_per_s": runs[0].steps / wall, "constraint_held": runs[0].constraint_held,
             "tail_max_abs_e": max(runs[0].tail_max_abs_e)}
 
@@ -78,7 +79,9 @@ def step_ns(sc, work: Path, iterations: int, batches: int) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--T", type=float, default=10.0, help="horizon of both loops [s]")
-    parser.add_argument("--repeats", type=int, default=3, help="runs of each loop; the best counts")
+    # the best of 5: on this shared 2-core host the same library's 10 s run took 1.8 to 2.5 s
+    # within minutes of one session (2026-12-17, AMD EPYC); the spread is recorded too
+    parser.add_argument("--repeats", type=int, default=5, help="runs of each loop; the best counts")
     parser.add_argument("--iterations", type=int, default=20_000, help="C steps per latency batch")
     parser.add_argument("--batches", type=int, default=15)
     add_record_option(parser)
