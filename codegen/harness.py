@@ -107,7 +107,9 @@ def fuzz_harness_source(spec: ModuleSpec, *, iterations: int, seed: int,
 
     Time from U(t_range), each measurement block from U(ranges[k]) (default (-1, 1)), the
     state from U(-1, 1), parameters from their defaults times U(0.5, 2); a share of all
-    values is replaced by NaN, +-Inf, +-1e308, 1e200, a denormal or 0.
+    values is replaced by NaN, +-Inf, +-1e308, 1e200, a denormal or 0.  A limited module's
+    LIMITED flag with OK is a success (everything written); the histogram counts the status
+    without it and ``limited=`` the calls that carried it.
     """
     prefix = spec.prefix
     P = prefix.upper()
@@ -122,6 +124,7 @@ def fuzz_harness_source(spec: ModuleSpec, *, iterations: int, seed: int,
     null_first = meas.replace(first, "NULL", 1)
     null_last = ", ".join([b.name for b in spec.measurements[:-1]] + ["NULL"])
     return render("fuzz.c.in", prefix=prefix, PX=P, decl=_decl(spec), seed=int(seed), iterations=int(iterations),
+                  limited=int(spec.limited),
                   t_lo=c_number(t_range[0]), t_hi=c_number(t_range[1]), fill=fill, meas=meas,
                   prepared=_fuzz_prepared(spec), null_first=null_first, null_last=null_last)
 

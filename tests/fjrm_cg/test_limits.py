@@ -118,3 +118,28 @@ def test_limited_fmus_replay_and_co_simulate(tmp_path, capsys):
         description = z.read("modelDescription.xml").decode()
     for name in ("q_d.joint1", "dq_d.joint2", "ddq_d.joint1", "tau.joint2"):
         assert f'name="{name}"' in description, name
+
+
+def test_fuzz_harness_takes_the_limited_flag_for_a_success(limited_module, tmp_path):
+    """The seeded fuzz harness (codegen.harness, NaN/Inf/huge inputs) on a limited module: no
+    failure, LIMITED carried by successful calls (outputs written and finite), every error status
+    with nothing written, and step_prepared equal to step, the flag included."""
+    import subprocess
+
+    from codegen import OPT_FLAGS, STRICT_FLAGS
+    from codegen.harness import fuzz_harness_source
+    from fjrm_cg.cmodule import controller_module_spec
+    sc, c, src, _ = limited_module
+    spec = controller_module_spec(c, sc)
+    harness = tmp_path / "fuzz.c"
+    harness.write_text(fuzz_harness_source(spec, iterations=20_000, seed=11, t_range=(0.0, 0.05),
+                                           ranges=[(-0.06, 0.06), (-1.0, 1.0), (-1.0, 1.0), (-5.0, 5.0)]))
+    exe = tmp_path / "fuzz"
+    subprocess.run(["gcc", *STRICT_FLAGS, *OPT_FLAGS, "-I", str(src), str(harness), str(src / "fjrm_dnismco.c"),
+                    str(src / "fjrm_dnismco_kernels.c"), "-o", str(exe), "-lm"], check=True, capture_output=True)
+    proc = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120)
+    counts = dict(kv.split("=") for kv in proc.stdout.split() if "=" in kv)
+    assert proc.returncode == 0 and counts["failures"] == "0", proc.stdout
+    # the flag only with OK (the harness fails a LIMITED error); here the slew limit from
+    # random previous torques binds in nearly every success (13,398 of 13,398 measured)
+    assert 100 < int(counts["limited"]) <= int(counts["status0"]), counts
