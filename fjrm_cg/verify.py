@@ -314,7 +314,7 @@ class VerifyStage:
 STAGES = (
     VerifyStage(name="identities", text="Lyapunov identities (CasADi Lie derivatives), and on the wrong laws",
                 run=_stage_identities),
-    VerifyStage(name="conditions", text="lambda(M) (searched; certified with --certify) and the gain conditions", run=_stage_conditions),
+    VerifyStage(name="conditions", text="lambda(M) (exact for n <= 2, searched otherwise; certified with --certify) and the gain conditions", run=_stage_conditions),
     VerifyStage(name="feasibility", text="feasibility search (IPOPT), then one search without each condition",
                 run=_stage_feasibility, needs=("conditions",)),
     VerifyStage(name="analysis", text="simulation, linear analysis (python-control), V3 along the runs",

@@ -16,18 +16,32 @@ from .document import Bullets, Document, Heading, Paragraph, Preformatted, table
 from .render_json import jsonable
 from .verify import VerifyReport
 
-__all__ = ["verify_document", "verify_json", "format_value", "inertia_domain", "exact_status"]
+__all__ = ["verify_document", "verify_json", "format_value", "inertia_domain", "inertia_basis", "exact_status"]
 
 
-def inertia_domain(scenario: ScenarioParams) -> str:
-    """Where and how the reported lambda(M) extremes were found: over all q for a planar chain,
-    by the argument for n = 2 (M affine in cos q2) and by a search for n >= 3; over the
-    joint-limit box, by a search, for a URDF arm (``--certify`` adds proven intervals)."""
+def inertia_domain(scenario: ScenarioParams, certified: bool = False) -> str:
+    """Where and how the reported lambda(M) extremes were found: over all q for a planar chain of
+    n <= 2 (M affine in cos q2), searched over the relative angles for n >= 3 and over the
+    joint-limit box for a URDF arm; "over all q" or "over the box" is proven only by
+    ``--certify`` (``certified``), whose intervals the report gives beside them."""
+    after = "; certified intervals below" if certified else "; proven only by --certify"
     if isinstance(scenario.actual, ArmParams):
-        return "over the joint-limit box (searched)"
-    if scenario.n <= 2:
+        return f"over the joint-limit box (searched{after})"
+    if scenario.n == 1:
+        return "over all q (one link: M is constant)"
+    if scenario.n == 2:
         return "over all q (n = 2: M affine in cos q2, extremes at q2 in {0, pi})"
-    return "over all q (searched)"
+    return f"over the relative angles q2..q{scenario.n} (searched{after})"
+
+
+def inertia_basis(scenario: ScenarioParams, certified: bool = False) -> str:
+    """One word for what the lambda(M) a condition uses rests on: ``certified`` (``--certify``),
+    ``n = 2 exact`` (the affine argument; n = 1: M constant) or ``searched``."""
+    if certified:
+        return "certified"
+    if not isinstance(scenario.actual, ArmParams) and scenario.n <= 2:
+        return f"n = {scenario.n} exact"
+    return "searched"
 
 
 def format_value(v: float | None) -> str:
@@ -143,7 +157,8 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
     first = 1 if isinstance(sc.actual, ArmParams) else 2
     out = [Heading(text="2. Gain conditions"),
            Paragraph(text=f"lambda_min(M) = {ia.lambda_min:.6g} kg m^2 (at {_angles(ia.q_at_min, first)}), lambda_max(M) = "
-                          f"{ia.lambda_max:.6g} kg m^2 (at {_angles(ia.q_at_max, first)}) {inertia_domain(sc)}, actual plant; "
+                          f"{ia.lambda_max:.6g} kg m^2 (at {_angles(ia.q_at_max, first)}) "
+                          f"{inertia_domain(sc, report.certified is not None)}, actual plant; "
                           f"method: {ia.method} ({'grid excess' if sc.n <= 2 else 'refinement gain over the grid'} "
                           f"{ia.grid_check:.1e}). Nominal plant: {report.inertia_nominal.lambda_min:.6g}, "
                           f"{report.inertia_nominal.lambda_max:.6g}."),
@@ -179,6 +194,12 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
         out += [Heading(text=name, level=3),
                 table(("#", "after", "condition", "lhs", "rhs", "margin", "hardest joint", "lambda(M) used", "verdict")
                       + (("proof (certified margin)",) if proofs else ()), cells)]
+    same = {r.key: r for rows in report.conditions.values() for r in rows if r.duplicate_of is not None}
+    if same:
+        out += [Paragraph(text="Repeated conditions (listed once above, at the first; how the margins were shown "
+                               "proportional, margin = c x margin of the first, docs/verification.md \"Duplicate "
+                               "conditions\"):"),
+                Bullets(items=tuple(f"{r.key} = {r.duplicate_of}: {r.duplicate_how}" for r in same.values()))]
     out += [Paragraph(text="Uncertain readings:"),
             Bullets(items=tuple(f"{c.key}: {c.uncertain}" for c in CONDITIONS if c.uncertain))]
     if report.young:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import functools
 import itertools
 from dataclasses import asdict, dataclass
+from fractions import Fraction
 from typing import Callable
 
 import casadi as ca
@@ -19,9 +20,13 @@ import numpy as np
 
 from symbolic import ArmParams, DnismcoGains, PlantParams, build_plant, declarations
 
+from .exact import NotAlgebraic, exact_residual
+from .interval import FlintMissing
+
 __all__ = ["InertiaExtremes", "inertia_extremes", "Condition", "ConditionResult", "CONDITIONS",
            "condition_inputs", "plant_symbols", "plant_quantities", "evaluate_conditions",
-           "INERTIA_GRID_POINTS", "PLANT_SYMBOLS", "duplicate_of", "ALTERNATIVE_READINGS", "with_reading"]
+           "INERTIA_GRID_POINTS", "PLANT_SYMBOLS", "duplicate_of", "duplicates", "find_duplicates", "Duplicate",
+           "SAME_EXPRESSION", "SAME_EXACT", "SAME_SAMPLED", "ALTERNATIVE_READINGS", "with_reading"]
 
 #: Grid points over the relative angles q2..qn for n >= 3 (about; the per-angle count is
 #: the (n-1)-th root): dense enough that the local refinement starts in the right basin.
@@ -284,7 +289,8 @@ CONDITIONS: tuple[Condition, ...] = (
     Condition("71.1", "(71)", "lambda_min(M (k1 I - Lambda - k1 Lambda/2 - (Lambda^2 + k2 I)/2) - 4 I - K/2 "
               "- K1/2) >= lambda_max(M)",
               "M times a diagonal matrix is symmetric only for a scalar Lambda (Section 4): read with the "
-              "hardest entries of Lambda, K and K1; lambda_min is taken over all q", True,
+              "hardest entries of Lambda, K and K1; lambda_min is taken over q as lambda(M) is (exact for n = 2, "
+              "searched for n >= 3, certified by --certify)", True,
               lambda g, pl: (_c71_lhs(g, pl), pl["lmax"])),
     Condition("71.2", "(71)", "eta_C/2 >= lambda_max(Gamma_C^-1)", "", True,
               lambda g, pl: (g["eta_C"] / 2, 1 / g["gamma_C"])),
@@ -340,6 +346,7 @@ class ConditionResult:
     entry: int | None = None
     extremes: tuple[str, ...] = ()
     duplicate_of: str | None = None     # the first condition that is the same inequality
+    duplicate_how: str | None = None    # how that was shown (:meth:`Duplicate.text`)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -354,25 +361,125 @@ def plant_quantities(plant: PlantParams, extremes: "InertiaExtremes | None" = No
 
 #: Seeded points (gains and plant quantities, log-uniform) at which conditions are compared.
 _SAME_POINTS, _SAME_SEED = 200, 20261214
+#: Sampled margin ratios this close (relative) are taken as one constant factor (doubles' rounding).
+_SAME_RTOL = 1e-9
+#: The factor c of proportional margins is read as the fraction of denominator at most this
+#: (2 for 2 k1 - k2 = 2 (k1 - k2/2)); a factor no such fraction matches is "sampled" only.
+_SAME_DENOMINATOR = 1000
+#: How the equality of a duplicate pair was shown (:class:`Duplicate`, the report's words).
+#: Graph depth up to which two margins are compared node by node (``casadi.is_equal``).
+_SAME_DEPTH = 64
+SAME_EXPRESSION = "the same expression"
+SAME_EXACT = "equal exactly in rationals"
+SAME_SAMPLED = "equal at sampled points"
 
 
-@functools.lru_cache(maxsize=None)
-def duplicate_of(gains_type: type = DnismcoGains, n: int = 2) -> dict[str, str]:
-    """Conditions that are the same inequality as an earlier one, by key: the same strictness
-    and margins positively proportional at seeded points (28.1, 65.4 and 82.1 are all
-    k1 > k2/2; 80 and 82.2 are both Ko > 2)."""
+@dataclass(frozen=True)
+class Duplicate:
+    """A condition that is the same inequality as an earlier one: margin = factor * margin of ``of``.
+
+    Attributes
+    ----------
+    key, of : str
+        The condition and the earlier one it repeats.
+    factor : float
+        The positive constant c of margin_key = c margin_of (entrywise).
+    how : str
+        :data:`SAME_EXPRESSION` (q margin_key and p margin_of, c = p/q, are the same
+        expression graph, node by node: ``casadi.is_equal``), :data:`SAME_EXACT` (0 exactly in rationals at random points,
+        verification/exact.py) or :data:`SAME_SAMPLED` (neither applies: equal only at the
+        :data:`_SAME_POINTS` seeded points).
+    detail : str
+        What was shown: the Schwartz-Zippel bound, or why only the samples stand.
+    """
+
+    key: str
+    of: str
+    factor: float
+    how: str
+    detail: str
+
+    @property
+    def proven(self) -> bool:
+        """The equality is proven (the same expression or exact), not only sampled."""
+        return self.how != SAME_SAMPLED
+
+    def text(self) -> str:
+        """``how`` with its detail, as the report and the console print it."""
+        return f"{self.how}: {self.detail}" if self.detail else self.how
+
+    def as_dict(self) -> dict:
+        return {**asdict(self), "proven": self.proven}
+
+
+def _entrywise_margin(c: Condition, sym: dict, psym: dict) -> ca.SX:
+    """lhs - rhs of ``c`` entry by entry (a scalar side broadcast), before the min over joints."""
+    lhs, rhs = (ca.SX(v) for v in c.build(sym, psym))
+    if lhs.numel() != rhs.numel():
+        lhs, rhs = (ca.repmat(v, max(lhs.numel(), rhs.numel()), 1) if v.numel() == 1 else v for v in (lhs, rhs))
+    return ca.vec(lhs - rhs)
+
+
+def _prove_same(ma: ca.SX, mb: ca.SX, ratio: float, ins: list) -> tuple[str, str] | None:
+    """Show mb = c ma with c = ``ratio`` read as a short fraction p/q: (how, detail), or None when
+    the residual q mb - p ma is exactly nonzero (not the same inequality after all)."""
+    if ma.numel() != mb.numel():
+        if ma.numel() != 1 and mb.numel() != 1:
+            return SAME_SAMPLED, f"margins of {ma.numel()} and {mb.numel()} entries"
+        size = max(ma.numel(), mb.numel())
+        ma, mb = (ca.repmat(v, size, 1) if v.numel() == 1 else v for v in (ma, mb))
+    fr = Fraction(ratio).limit_denominator(_SAME_DENOMINATOR)
+    if fr <= 0 or abs(float(fr) - ratio) > _SAME_RTOL * abs(ratio):
+        return SAME_SAMPLED, f"the factor {ratio:.6g} is not a fraction of denominator <= {_SAME_DENOMINATOR}"
+    p, q = fr.numerator, fr.denominator
+    sb, sa = (mb, ma) if p == q else (q * mb, p * ma)
+    # node by node, no arithmetic: casadi.simplify would merge coefficients in doubles
+    # ((k1 + 1e-30 k1 - k2/2) - (k1 - k2/2) simplifies to 0), which is no proof
+    if all(ca.is_equal(sb[i], sa[i], _SAME_DEPTH) for i in range(sa.numel())):
+        return SAME_EXPRESSION, f"casadi.is_equal, depth {_SAME_DEPTH}"
+    res = sb - sa                                         # integer factors: exact in the graph
+    f = ca.Function("fjrm_same_residual", ins, [res])
+    try:
+        o = exact_residual(f)
+    except FlintMissing:
+        return SAME_SAMPLED, "python-flint not installed: not evaluated exactly"
+    except NotAlgebraic as exc:
+        return SAME_SAMPLED, f"not evaluated exactly: {exc}"
+    if not o.zero:
+        d = exact_residual(f, constants="decimal")
+        if not d.zero:
+            return None
+        return SAME_EXACT, (f"with the constants read as the decimals they round; Schwartz-Zippel <= {d.bound:.1e}, "
+                            f"{d.points} points, numerator degree <= {d.degree}")
+    return SAME_EXACT, f"Schwartz-Zippel <= {o.bound:.1e}, {o.points} points, numerator degree <= {o.degree}"
+
+
+def find_duplicates(conditions: tuple[Condition, ...] = CONDITIONS, gains_type: type = DnismcoGains,
+                    n: int = 2) -> dict[str, Duplicate]:
+    """Conditions that are the same inequality as an earlier one, by key.
+
+    Candidates are found at seeded points (the same strictness, margins positively proportional
+    at :data:`_SAME_POINTS` log-uniform points, seed :data:`_SAME_SEED`); each is then proven
+    entrywise (:func:`_prove_same`): q margin_b and p margin_a (c = p/q) are the same expression
+    graph (``casadi.is_equal``), or margin_b - c margin_a is exactly 0 in rationals at random
+    points with the Schwartz-Zippel bound on a false pass (verification/exact.py; the margins
+    are rational functions of the gains and plant symbols).  A candidate whose residual is
+    exactly nonzero is not a duplicate; one that can be neither matched as an expression nor
+    evaluated exactly (a branch such as min, no python-flint) is kept as :data:`SAME_SAMPLED`.
+    """
     sym, psym = condition_inputs(gains_type, n), plant_symbols(n)
     ins = list(sym.values()) + list(psym.values())
     rng = np.random.default_rng(_SAME_SEED)
     points = [[np.exp(rng.uniform(-5, 5, v.numel())) for v in ins] for _ in range(_SAME_POINTS)]
-    margins = {}
-    for c in CONDITIONS:
+    margins, entrywise = {}, {}
+    for c in conditions:
         if not c.evaluable or c.build is None:
             continue
         lhs, rhs = (ca.SX(v) for v in c.build(sym, psym))
         f = ca.Function("fjrm_same", ins, [ca.mmin(lhs - rhs)])
         margins[c.key] = (c.strict, np.array([float(f(*pt)) for pt in points]))
-    out: dict[str, str] = {}
+        entrywise[c.key] = _entrywise_margin(c, sym, psym)
+    out: dict[str, Duplicate] = {}
     keys = list(margins)
     for i, a in enumerate(keys):
         if a in out:
@@ -383,9 +490,23 @@ def duplicate_of(gains_type: type = DnismcoGains, n: int = 2) -> dict[str, str]:
             if b in out or sa != sb or not np.all(np.sign(ma) == np.sign(mb)):
                 continue
             ratio = mb / np.where(ma == 0, np.nan, ma)
-            if np.all(np.isfinite(ratio)) and np.allclose(ratio, ratio[0], rtol=1e-9) and ratio[0] > 0:
-                out[b] = a
+            if np.all(np.isfinite(ratio)) and np.allclose(ratio, ratio[0], rtol=_SAME_RTOL) and ratio[0] > 0:
+                shown = _prove_same(entrywise[a], entrywise[b], float(ratio[0]), ins)
+                if shown is not None:
+                    out[b] = Duplicate(key=b, of=a, factor=float(ratio[0]), how=shown[0], detail=shown[1])
     return out
+
+
+@functools.lru_cache(maxsize=None)
+def duplicates(gains_type: type = DnismcoGains, n: int = 2) -> dict[str, Duplicate]:
+    """:func:`find_duplicates` of :data:`CONDITIONS` (cached: the same for every gain set)."""
+    return find_duplicates(CONDITIONS, gains_type, n)
+
+
+def duplicate_of(gains_type: type = DnismcoGains, n: int = 2) -> dict[str, str]:
+    """Conditions that are the same inequality as an earlier one, by key (28.1, 65.4 and 82.1 are
+    all k1 > k2/2; 80 and 82.2 are both Ko > 2): :func:`duplicates`, the earlier key only."""
+    return {k: d.of for k, d in duplicates(gains_type, n).items()}
 
 
 def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, *,
@@ -397,7 +518,7 @@ def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, 
     sym = condition_inputs(type(gains), n)
     psym = plant_symbols(n)
     pl = plant_quantities(plant, extremes)
-    same = duplicate_of(type(gains), n)
+    same = duplicates(type(gains), n)
     ins = list(sym.values()) + list(psym.values())
     num = [np.array(getattr(gains, k), dtype=float) for k in sym] + [np.asarray(pl[k], dtype=float) for k in psym]
     out = []
@@ -417,5 +538,6 @@ def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, 
         out.append(ConditionResult(key=c.key, after=c.after, printed=c.printed, uncertain=c.uncertain,
                                    gain_set=gain_set, lhs=float(lv[i]), rhs=float(rv[i]), margin=float(margins[i]),
                                    passed=bool(passed), entry=i + 1 if margins.size > 1 else None, extremes=used,
-                                   duplicate_of=same.get(c.key)))
+                                   duplicate_of=same[c.key].of if c.key in same else None,
+                                   duplicate_how=same[c.key].text() if c.key in same else None))
     return out

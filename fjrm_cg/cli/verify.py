@@ -20,7 +20,7 @@ from ..render_md import to_markdown
 from ..errors import divergence_hint
 from ..verify import STAGE_NAMES, DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
 from ..verify_plots import verify_plots
-from ..verify_report import exact_status, inertia_domain, verify_document, verify_json
+from ..verify_report import exact_status, inertia_basis, inertia_domain, verify_document, verify_json
 from .context import Context, add_scenario_options, load_scenario
 from .parser import add_out
 from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED
@@ -106,7 +106,7 @@ def _print_report(report: VerifyReport) -> None:
         print(f"{label} {r.name} {r.equation}: {status}")
     ia = report.inertia_actual
     if ia is not None:
-        print(f"lambda(M) {inertia_domain(report.scenario)}, actual plant: min {ia.lambda_min:.6g}, max "
+        print(f"lambda(M) {inertia_domain(report.scenario, report.certified is not None)}, actual plant: min {ia.lambda_min:.6g}, max "
               f"{ia.lambda_max:.6g} kg m^2 ({ia.method})")
     cert = report.certified
     if cert is not None:
@@ -127,10 +127,10 @@ def _print_report(report: VerifyReport) -> None:
                       + (f" ({r.uncertain})" if r.uncertain else " (a quantity in it has no value in the paper)"))
                 continue
             if r.duplicate_of is not None:
-                print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} the same inequality as {r.duplicate_of} (equal at sampled points)")
+                print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} the same inequality as {r.duplicate_of} ({r.duplicate_how})")
                 continue
             where = f", joint {r.entry}" if r.entry else ""
-            used = f", uses {' and '.join(r.extremes)} ({'certified' if proofs else 'searched'})" if r.extremes else ""
+            used = f", uses {' and '.join(r.extremes)} ({inertia_basis(report.scenario, bool(proofs))})" if r.extremes else ""
             m = proofs.get(r.key)
             proof = f"; {m.verdict}, margin in [{m.lo:.6g}, {m.hi:.6g}]" if m is not None and m.lo is not None else ""
             print(f"  {'holds   ' if r.passed else 'VIOLATED'} {r.key:5s} margin {r.margin:.4g}{where}{used}{proof}")

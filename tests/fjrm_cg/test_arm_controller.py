@@ -104,7 +104,8 @@ def test_verify_of_an_arm_scenario_says_its_lambda_of_m_was_searched(tmp_path, c
     assert main(["verify", "--scenario", str(Path(__file__).resolve().parents[2] / "examples" / "panda.toml"),
                  "--only", "conditions", "--out", str(out), "--quiet"]) == EXIT_OK
     printed = capsys.readouterr().out
-    assert "lambda(M) over the joint-limit box (searched), actual plant" in printed and "over all q" not in printed
+    assert "lambda(M) over the joint-limit box (searched; proven only by --certify), actual plant" in printed
+    assert "over all q" not in printed
     md = (out / "report.md").read_text()
-    assert "(at q1 = " in md and "over the joint-limit box (searched)" in md
+    assert "(at q1 = " in md and "over the joint-limit box (searched; proven only by --certify)" in md
     assert (out / "inertia_eigenvalues.png").stat().st_size > 1000

@@ -213,6 +213,7 @@ def test_duplicate_conditions_are_found_and_reported_once(section4, tmp_path, ca
     assert duplicate_of() == {"65.4": "28.1", "82.1": "28.1", "82.2": "80"}
     rows = {r.key: r for r in evaluate_conditions(DnismcoGains.section4(), section4.actual, "s4")}
     assert rows["82.1"].duplicate_of == "28.1" and rows["28.1"].duplicate_of is None
+    assert rows["65.4"].duplicate_how.startswith("the same expression") and rows["28.1"].duplicate_how is None
 
 
 @pytest.mark.slow
