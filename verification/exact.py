@@ -38,6 +38,8 @@ residual also covers the graph with its double constants: an identity whose side
 differently rounded constants is nonzero exactly, and reported so.
 
 python-flint is optional (the ``certify`` extra): :func:`~verification.interval.require_flint`.
+:func:`rational_eval` replays a graph of field operations in :class:`fractions.Fraction` with the
+same walker and needs no python-flint (verification/young.py's exact LDL^T).
 """
 
 from __future__ import annotations
@@ -53,7 +55,7 @@ import numpy as np
 from .checks import CheckResult
 from .interval import IntervalError, compile_sx, replay, require_flint
 
-__all__ = ["NotAlgebraic", "ExactOutcome", "exact_residual", "exact_check", "exact_method", "is_refused",
+__all__ = ["NotAlgebraic", "ExactOutcome", "exact_residual", "exact_check", "rational_eval", "exact_method", "is_refused",
            "SAMPLE_BITS", "EXACT_POINTS", "EXACT_SEED", "MAX_SIGN_INPUTS", "REFUSED", "DECIMAL_DENOMINATOR",
            "DECIMAL_ULPS"]
 
@@ -463,6 +465,59 @@ def exact_residual(f: ca.Function, *, residual_outputs: Sequence[int] = (0,), sc
     per_point = degree / (2 * bound + 1)
     return ExactOutcome(zero=zero, relative=worst, degree=degree, points=npts, patterns=len(patterns),
                         per_point=per_point, bound=per_point ** points, free_symbols=nfree, redrawn=redrawn)
+
+
+_FIELD_UNARY = {"ASSIGN": lambda a: a, "NEG": lambda a: -a, "SQ": lambda a: a * a, "TWICE": lambda a: 2 * a,
+                "INV": lambda a: 1 / a}
+_FIELD_BINARY = {"ADD": lambda a, b: a + b, "SUB": lambda a, b: a - b, "MUL": lambda a, b: a * b,
+                 "DIV": lambda a, b: a / b}
+
+
+def _field_unary(name: str, a: Fraction) -> Fraction:
+    if name not in _FIELD_UNARY:
+        raise NotAlgebraic(name, "not a field operation")
+    return _FIELD_UNARY[name](a)
+
+
+def _field_binary(name: str, a: Fraction, b: Fraction) -> Fraction:
+    if name in _FIELD_BINARY:
+        return _FIELD_BINARY[name](a, b)
+    if name in ("POW", "CONSTPOW") and b.denominator == 1:
+        return a ** int(b)
+    raise NotAlgebraic(name, "not a field operation (or a power with a non-integer exponent)")
+
+
+def rational_eval(f: ca.Function, args: Sequence[Sequence[Fraction]]) -> list[list[Fraction]]:
+    """Every output of the SX Function ``f`` (dense, column-major) in exact rational arithmetic
+    with :class:`fractions.Fraction` (no python-flint): the walker
+    :func:`~verification.interval.replay`, the graph's double constants taken exactly, the field
+    operations and integer powers only.
+
+    Parameters
+    ----------
+    f : casadi.Function
+        An SX Function.
+    args : sequence of sequences of Fraction
+        Each input, dense (column-major).
+
+    Raises
+    ------
+    NotAlgebraic
+        Any other operation (a ValueError), or an MX Function.
+    """
+    try:
+        c = compile_sx(f)
+    except IntervalError as exc:
+        raise NotAlgebraic("CALL", str(exc)) from exc
+    outs = replay(c, args, _field_unary, _field_binary, Fraction)
+    dense = []
+    for nz, n, vals in zip(c.out_nz, c.out_numel, outs):
+        full = [Fraction(0)] * n
+        for j, v in zip(nz, vals):
+            if v is not None:
+                full[j] = v
+        dense.append(full)
+    return dense
 
 
 def exact_method(o: ExactOutcome, *, points: int = EXACT_POINTS, seed: int = EXACT_SEED) -> str:

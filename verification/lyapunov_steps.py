@@ -176,6 +176,19 @@ def check_r_dynamics(scenario: ScenarioParams, controller: Controller, *, sample
     return _worst_joint(rows, "M dr/dt + C r as printed in (69), tau_D of (37)")
 
 
+def _v_nn_terms(g, M, r, e, Lam, K, w, s, *, dM_mixed, dM_dde, dM_eps_de, C_sigma_v, eps_lam_e, psi, tt, Wt_C, W_C,
+                Wt_G, W_G) -> list[ca.SX]:
+    """The terms of (70), given its vector factors (:func:`check_v_nn_expanded` along the loop;
+    verification/young.py's step (70) -> (71) with them free): w = e_m - e, dM_mixed =
+    Delta M (Lambda de - k1 de - k2 e), dM_dde = Delta M dde, dM_eps_de = (Delta M Lambda + eps_C) de,
+    C_sigma_v = (C - sigma_C) v, eps_lam_e = eps_C Lambda e, W^ = W~ + W*."""
+    return [-ca.dot(r, ca.mtimes(M, (g.k1 - Lam) * r)), -ca.dot(r, ca.mtimes(M, g.k1 * Lam * e)),
+            ca.dot(r, ca.mtimes(M, Lam ** 2 * e) + g.k2 * ca.mtimes(M, e)), ca.dot(r, dM_mixed), -ca.dot(r, K * w),
+            ca.dot(r, ca.DM(g.K1) * s), -ca.dot(r, dM_dde), -ca.dot(r, dM_eps_de), -ca.dot(r, C_sigma_v),
+            -ca.dot(r, eps_lam_e), ca.dot(r, psi), ca.dot(r, tt), -g.eta_C * ca.dot(Wt_C, W_C),
+            -g.eta_G * ca.dot(Wt_G, W_G)]
+
+
 def check_v_nn_expanded(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
                         seed: int = SEED, exact: bool = False) -> CheckResult:
     """(70) as printed: dV_NN/dt along the closed loop (V_NN of (56), the update laws (41)-(42)
@@ -202,13 +215,10 @@ def check_v_nn_expanded(scenario: ScenarioParams, controller: Controller, *, sam
     sigma_C = P.C - P.C_NN
     tt = P.tau_hat - P.tau_D
     v = Lam * P.e - g.k1 * P.e - g.k2 * P.int_e
-    terms = [-ca.dot(r, ca.mtimes(P.M, (g.k1 - Lam) * r)), -ca.dot(r, ca.mtimes(P.M, g.k1 * Lam * P.e)),
-             ca.dot(r, ca.mtimes(P.M, Lam ** 2 * P.e) + g.k2 * ca.mtimes(P.M, P.e)),
-             ca.dot(r, ca.mtimes(dM, Lam * P.de - g.k1 * P.de - g.k2 * P.e)), -ca.dot(r, K * (em - P.e)),
-             ca.dot(r, ca.DM(g.K1) * s), -ca.dot(r, ca.mtimes(dM, P.dde)),
-             -ca.dot(r, ca.mtimes(dM, Lam * P.de) + ca.mtimes(P.eps_C, P.de)),
-             -ca.dot(r, ca.mtimes(P.C - sigma_C, v)), -ca.dot(r, ca.mtimes(P.eps_C, Lam * P.e)), ca.dot(r, Psi),
-             ca.dot(r, tt), -g.eta_C * ca.dot(W_C - Wc_star, W_C), -g.eta_G * ca.dot(W_G - Wg_star, W_G)]
+    terms = _v_nn_terms(g, P.M, r, P.e, Lam, K, em - P.e, s, dM_mixed=ca.mtimes(dM, Lam * P.de - g.k1 * P.de - g.k2 * P.e),
+                        dM_dde=ca.mtimes(dM, P.dde), dM_eps_de=ca.mtimes(dM, Lam * P.de) + ca.mtimes(P.eps_C, P.de),
+                        C_sigma_v=ca.mtimes(P.C - sigma_C, v), eps_lam_e=ca.mtimes(P.eps_C, Lam * P.e), psi=Psi,
+                        tt=tt, Wt_C=W_C - Wc_star, W_C=W_C, Wt_G=W_G - Wg_star, W_G=W_G)
     return _run("dV_NN/dt as printed in (70), tau_D of (37)", "(41)-(44), (56), (67)-(70)", P, lhs, terms,
                 scenario, controller, samples, seed, exact)
 
@@ -255,6 +265,15 @@ def check_filter_steps(scenario: ScenarioParams, controller: Controller, *, samp
     return rows
 
 
+def _v2_terms(g, K, Jm, e, int_e, em, int_em, s, sm, dqt, ddqt, *, b, tt, inv_d=None) -> list[ca.SX]:
+    """The terms of the V2 part of (62)-(64), given its vector factors (:func:`check_v2_expanded`
+    along the loop; verification/young.py's step (64) -> (65) with them free): b = (Delta M
+    (dde + k1 de + k2 e), sigma_C (de + k1 e + k2 int e), W~_C (x) h_C dq, W~_G (x) h_G); ``inv_d``
+    the BLF factors as in :func:`~verification.lyapunov._rhs26`."""
+    return _rhs26(g, K, e, int_e, em, int_em, s, sm, inv_d=inv_d) + [ca.dot(s, bk) for bk in b] + [
+        -ca.dot(s, tt), ca.dot(sm, (ca.DM(g.K2) + Jm * g.k1) * dqt + Jm * ddqt)]
+
+
 def check_v2_expanded(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
                       seed: int = SEED, exact: bool = False) -> CheckResult:
     """The V2 (18) part of (62)-(64) as printed, with tau_D of (37): dV2/dt = (26)
@@ -277,12 +296,18 @@ def check_v2_expanded(scenario: ScenarioParams, controller: Controller, *, sampl
     dM = P.M - P.M_no
     sigma_C = P.C - P.C_NN
     tt = P.tau_hat - P.tau_D
-    terms = _rhs26(g, K, P.e, P.int_e, em, int_em, s, sm) + [
-        ca.dot(s, ca.mtimes(dM, P.dde + g.k1 * P.de + g.k2 * P.e)), ca.dot(s, ca.mtimes(sigma_C, s)),
-        ca.dot(s, ca.mtimes(P.Wt_C_h, P.dq)), ca.dot(s, P.Wt_G_h), -ca.dot(s, tt),
-        ca.dot(sm, (ca.DM(g.K2) + Jm * g.k1) * dqt + Jm * ddqt)]
+    terms = _v2_terms(g, K, Jm, P.e, P.int_e, em, int_em, s, sm, dqt, ddqt,
+                      b=(ca.mtimes(dM, P.dde + g.k1 * P.de + g.k2 * P.e), ca.mtimes(sigma_C, s),
+                         ca.mtimes(P.Wt_C_h, P.dq), P.Wt_G_h), tt=tt)
     return _run("dV2/dt as printed in (62)-(64), tau_D of (37)", "(18), (49), (62)-(64)", P, lhs, terms, scenario,
                 controller, samples, seed, exact)
+
+
+def _vd_terms(Ko, tt, dMno_Delta, W, dtau_D, sign: float) -> list[ca.SX]:
+    """The terms of (78), given its vector factors (:func:`check_do_steps` along the loop;
+    verification/young.py's step (78) -> (79) with them free): W = W~_C (x) h_C dq + W~_G (x) h_G,
+    ``sign`` -1 as derived, +1 as printed."""
+    return [sign * ca.dot(tt, Ko * tt), ca.dot(tt, dMno_Delta), ca.dot(tt, Ko * W), -ca.dot(tt, dtau_D)]
 
 
 def check_do_steps(scenario: ScenarioParams, controller: Controller, *, printed_sign: bool = False,
@@ -308,8 +333,7 @@ def check_do_steps(scenario: ScenarioParams, controller: Controller, *, printed_
     sign = 1.0 if printed_sign else -1.0
     lhs = lie_derivative(0.5 * ca.dot(tt, tt), x, t, f)                            # (57), (74)
     dtau_D = lie_derivative(P.tau_D, x, t, f)
-    terms = [sign * ca.dot(tt, Ko * tt), ca.dot(tt, ca.mtimes(dMno, P.Delta_hat)), ca.dot(tt, Ko * W),
-             -ca.dot(tt, dtau_D)]
+    terms = _vd_terms(Ko, tt, ca.mtimes(dMno, P.Delta_hat), W, dtau_D, sign)
     out.append(_run("dV_D/dt of (78), tau_D of (37)" + (", with its printed +tau~^T Ko tau~" if printed_sign
                                                         else ", corrected sign"),
                     "(74)-(78)", P, lhs, terms, scenario, controller, samples, seed, exact))

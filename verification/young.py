@@ -7,13 +7,15 @@ the kept variables (s, s_m, the filter errors, r, tau~_D, ...) collect a quadrat
 coefficients become the conditions, and the rest is the paper's bounded remainder (B_2, B_N,
 B_D, Q), which the paper never writes out: here it is the sum of the Young's remainders |b|^2/2.
 The free vectors b (e.g. Delta M (dde + k1 de + k2 e) in (64)) are independent symbols: the
-step uses nothing else about them, and verification/lyapunov_steps.py checks the left sides
-(64), (70), (78) along the closed loop.
+step uses nothing else about them.  The left sides (64), (70), (78) are the term lists of
+verification/lyapunov_steps.py (``_v2_terms``, ``_v_nn_terms``, ``_vd_terms``), which checks them
+along the closed loop with the vectors as the loop forms them: one transcription of each.
 
 **The check** (:func:`check_step`, exact).  gap = bound - left side must be >= 0 for every value
 of the free variables z.  It is a quadratic form in z (its Hessian H does not depend on z,
 structurally; its value and gradient at z = 0 are exactly zero), so gap >= 0 everywhere iff H
-is positive semidefinite.  H is replayed in rational arithmetic (``fractions.Fraction``; the
+is positive semidefinite.  H is replayed in rational arithmetic (``fractions.Fraction``, no
+python-flint: :func:`~verification.exact.rational_eval`, the shared instruction walker; the
 graph's double constants taken exactly, docs/verification.md "Certified bounds") and its
 semidefiniteness decided by an exact LDL^T.  Two kinds of parameters:
 
@@ -38,7 +40,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Callable, Mapping
+from typing import Mapping
 
 import casadi as ca
 import numpy as np
@@ -48,8 +50,9 @@ from symbolic import DnismcoGains, PlantParams, ScenarioParams, build_plant
 from .checks import CheckResult
 from .conditions import (ALTERNATIVE_READINGS, CONDITIONS, Condition, InertiaExtremes, condition_inputs,
                          plant_quantities, plant_symbols)
-from .interval import compile_sx
+from .exact import rational_eval
 from .lyapunov import _rhs26, _V2
+from .lyapunov_steps import _v2_terms, _v_nn_terms, _vd_terms
 
 __all__ = ["YoungStep", "step_28", "step_65", "step_71", "step_79", "check_step", "young_step_checks",
            "derived_conditions", "coefficient_checks", "young_checks", "COEFF_TOL", "COEFF_POINTS",
@@ -178,8 +181,8 @@ def step_65(g: DnismcoGains, plant: PlantParams, *, ddq_reading: str = "display"
     K, Jm = ca.DM(plant.stiffness), ca.DM(plant.motor_inertias)
     K1, K2 = ca.DM(g.K1), ca.DM(g.K2)
     z1, z2 = g.zeta1, g.zeta2
-    exact = (sum(_rhs26(g, K, e, ie, em, iem, s, sm, inv_d=v)) + ca.dot(s, b[0] + b[1] + b[2] + b[3] - tt)
-             + ca.dot(sm, (K2 + Jm * g.k1) * dqt + Jm * ddqt) + _filter_terms(g, qt, dqt, ddqt, d1, d2, d3))
+    exact = (sum(_v2_terms(g, K, Jm, e, ie, em, iem, s, sm, dqt, ddqt, b=b, tt=tt, inv_d=v))
+             + _filter_terms(g, qt, dqt, ddqt, d1, d2, d3))
     a = g.k1 - g.k2 / 2
     u, iu = e - em, ie - iem
     c = {"display": 1 / (2 * z2), "condition": 1 / (2 * z1)}[ddq_reading]
@@ -251,10 +254,8 @@ def step_71(g: DnismcoGains, plant: PlantParams, *, seed: int = COEFF_SEED) -> Y
     WtC, WsC, WtG, WsG = (V(nm, l) for nm in ("Wt_C", "Ws_C", "Wt_G", "Ws_G"))
     M, p = _sym_matrix(n)
     Lam, K, K1 = ca.DM(g.Lambda), ca.DM(plant.stiffness), ca.DM(g.K1)
-    exact = (-ca.dot(r, ca.mtimes(M, (g.k1 - Lam) * r)) - ca.dot(r, ca.mtimes(M, g.k1 * Lam * e))
-             + ca.dot(r, ca.mtimes(M, Lam ** 2 * e) + g.k2 * ca.mtimes(M, e)) + ca.dot(r, b1) - ca.dot(r, K * w)
-             + ca.dot(r, K1 * s) - ca.dot(r, b2) - ca.dot(r, b3) - ca.dot(r, cv) + ca.dot(r, sv) - ca.dot(r, b6)
-             + ca.dot(r, psi) + ca.dot(r, tt) - g.eta_C * ca.dot(WtC, WtC + WsC) - g.eta_G * ca.dot(WtG, WtG + WsG))
+    exact = sum(_v_nn_terms(g, M, r, e, Lam, K, w, s, dM_mixed=b1, dM_dde=b2, dM_eps_de=b3, C_sigma_v=cv - sv,
+                            eps_lam_e=b6, psi=psi, tt=tt, Wt_C=WtC, W_C=WtC + WsC, Wt_G=WtG, W_G=WtG + WsG))
     c = g.k1 - Lam - g.k1 * Lam / 2 - (Lam ** 2 + g.k2) / 2
     E = 4 + K / 2 + K1 / 2
     half = 0.5
@@ -280,7 +281,7 @@ def step_79(g: DnismcoGains, plant: PlantParams, *, printed_sign: bool = False) 
     tt, b1, b2, b3, b4 = (V(nm, n) for nm in ("tau_tilde", "dMno_Delta_hat", "Wt_C_h_dq", "Wt_G_h", "dtau_D"))
     Ko = ca.DM(g.Ko)
     sign = 1.0 if printed_sign else -1.0
-    exact = (sign * ca.dot(tt, Ko * tt) + ca.dot(tt, b1) + ca.dot(tt, Ko * b2) + ca.dot(tt, Ko * b3) - ca.dot(tt, b4))
+    exact = sum(_vd_terms(Ko, tt, b1, b2 + b3, b4, sign))
     pieces = {"tau~": -ca.dot(tt, (Ko / 2 - 1) * tt),
               "B_D": 0.5 * (ca.dot(b1, b1) + ca.sumsqr(Ko * b2) + ca.sumsqr(Ko * b3) + ca.dot(b4, b4))}
     return YoungStep(name="(78) -> (79) by Young's inequality" + (", (78) with its printed +tau~^T Ko tau~"
@@ -290,34 +291,6 @@ def step_79(g: DnismcoGains, plant: PlantParams, *, printed_sign: bool = False) 
 
 
 # ---- exact rational replay and semidefiniteness ----------------------------------------------
-
-def _exact_eval(f: ca.Function, args: list[list[Fraction]]) -> list[list[Fraction]]:
-    """Every output of the SX Function ``f`` (dense, column-major) in exact rational arithmetic,
-    its double constants taken exactly; an operation other than the field operations is an error."""
-    c = compile_sx(f)
-    w: list = [None] * c.n_work
-    outs = [[Fraction(0)] * n for n in c.out_numel]
-    unary: dict[str, Callable] = {"NEG": lambda a: -a, "SQ": lambda a: a * a, "TWICE": lambda a: 2 * a,
-                                  "INV": lambda a: 1 / a, "ASSIGN": lambda a: a}
-    binary: dict[str, Callable] = {"ADD": lambda a, b: a + b, "SUB": lambda a, b: a - b, "MUL": lambda a, b: a * b,
-                                   "DIV": lambda a, b: a / b}
-    for name, ins, o, k in c.program:
-        if name == "CONST":
-            w[o[0]] = Fraction(k)
-        elif name == "INPUT":
-            w[o[0]] = args[ins[0]][c.in_nz[ins[0]][ins[1]]]
-        elif name == "OUTPUT":
-            outs[o[0]][c.out_nz[o[0]][o[1]]] = w[ins[0]]
-        elif name in unary:
-            w[o[0]] = unary[name](w[ins[0]])
-        elif name in binary:
-            w[o[0]] = binary[name](w[ins[0]], w[ins[1]])
-        elif name in ("CONSTPOW", "POW") and w[ins[1]].denominator == 1:
-            w[o[0]] = w[ins[0]] ** int(w[ins[1]])
-        else:
-            raise ValueError(f"{f.name()}: OP_{name} is not a field operation: no exact replay")
-    return outs
-
 
 def _psd_exact(A: list[list[Fraction]]) -> bool:
     """Whether the symmetric rational matrix ``A`` is positive semidefinite (exact LDL^T: a
@@ -382,10 +355,10 @@ def check_step(step: YoungStep) -> CheckResult:
     for vert in step.vertices:
         pv = [Fraction(float(x)) for x in vert]
         for cp in cone_points:
-            vals = _exact_eval(f, [cp, pv])
+            vals = rational_eval(f, [cp, pv])
             if any(x != 0 for x in vals[0]):
                 raise ValueError(f"{step.name}: the gap has a constant or linear part")
-        vals = _exact_eval(f, [cone_points[0], pv])
+        vals = rational_eval(f, [cone_points[0], pv])
         for flat in vals[1:]:
             A = _matrix(flat, m)
             proven &= _psd_exact(A)

@@ -12,8 +12,9 @@ import pytest
 
 from symbolic import ScenarioParams
 from verification.conditions import CONDITIONS, Condition
-from verification.young import (_exact_eval, _psd_exact, check_step, coefficient_checks, step_28, step_65, step_71,
-                                step_79)
+from verification.exact import rational_eval
+from verification.interval import FlintMissing
+from verification.young import _psd_exact, check_step, coefficient_checks, step_28, step_65, step_71, step_79
 
 STEPS = {"28": step_28, "65": step_65, "71": step_71, "79": step_79}
 #: The conditions whose coefficients are the ones the steps produce (Section 4, issue 25), and those
@@ -78,15 +79,18 @@ def test_a_perturbed_condition_coefficient_is_a_mismatch(section4, key, scale):
     assert not rows[f"condition {key}"].passed and rows[f"condition {key}"].residual > 1e-3
 
 
-def test_exact_psd_and_replay():
+def test_exact_psd_and_replay(monkeypatch):
+    def missing():
+        raise FlintMissing("python-flint not installed (test)")
+    monkeypatch.setattr("verification.exact.require_flint", missing)     # the Fraction replay needs none
     F = Fraction
     assert _psd_exact([[F(1), F(1)], [F(1), F(1)]])                # singular: Young's inequality is tight
     assert not _psd_exact([[F(1), F(2)], [F(2), F(1)]])
     assert not _psd_exact([[F(0), F(1)], [F(1), F(0)]])
     x = ca.SX.sym("x")
-    assert _exact_eval(ca.Function("f", [x], [x / 3 + 0.1]), [[F(1)]])[0][0] == F(1, 3) + F(0.1)
+    assert rational_eval(ca.Function("f", [x], [x / 3 + 0.1]), [[F(1)]])[0][0] == F(1, 3) + F(0.1)
     with pytest.raises(ValueError, match="OP_SIN"):
-        _exact_eval(ca.Function("g", [x], [ca.sin(x)]), [[F(1)]])
+        rational_eval(ca.Function("g", [x], [ca.sin(x)]), [[F(1)]])
 
 
 def test_a_gap_that_is_not_quadratic_is_refused(section4):
