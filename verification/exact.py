@@ -5,7 +5,7 @@ The Function's instruction list is replayed (:func:`verification.interval.replay
 the ball evaluator uses) with every value an exact rational:
 
 - every input entry x_j is a random dyadic rational of the sample set S = {m / B : m = -B, ..., B},
-  B = 2^62 (:data:`SAMPLE_BITS`: values in [-1, 1], so that a relative residual reads as in
+  B = 2^32 (:data:`SAMPLE_BITS`: values in [-1, 1], so that a relative residual reads as in
   doubles), and gets its own rational point on the circle,
   cos = (1 - u_j^2)/(1 + u_j^2), sin = 2 u_j/(1 + u_j^2), u_j another draw from S.  sin and cos
   of an integer combination sum_j k_j x_j (q2, q1 + q2, 2 t, 200 t) are formed exactly from
@@ -59,10 +59,12 @@ __all__ = ["NotAlgebraic", "ExactOutcome", "exact_residual", "exact_check", "rat
            "SAMPLE_BITS", "EXACT_POINTS", "EXACT_SEED", "MAX_SIGN_INPUTS", "REFUSED", "DECIMAL_DENOMINATOR",
            "DECIMAL_ULPS"]
 
-#: The sample set S = {m / 2^62 : |m| <= 2^62} for every drawn variable: |S| = 2^63 + 1, so even
-#: a numerator of degree 10^6 is missed with probability below 1e-13 at one point.
-SAMPLE_BITS = 62
-#: Points per sign pattern: with d/|S| <= 1e-13 two points bound a false pass by 1e-26.
+#: The sample set S = {m / 2^32 : |m| <= 2^32} for every drawn variable: |S| = 2^33 + 1, so a
+#: numerator of degree 1,111 (the largest of the identities, (26)) vanishes at a point by chance
+#: with probability below 1.3e-7.  62 bits gave 1e-16 per point but tripled the replay's time
+#: (the rationals' size): 11.6 s against 3.6 s for (26) at 30 bits.
+SAMPLE_BITS = 32
+#: Points per sign pattern: two bound a false pass of (26) by 1.7e-14.
 EXACT_POINTS = 2
 #: ``constants="decimal"``: a double is read as the fraction of denominator at most this ...
 DECIMAL_DENOMINATOR = 10 ** 6

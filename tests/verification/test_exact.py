@@ -12,7 +12,7 @@ import pytest
 flint = pytest.importorskip("flint")     # the certify extra
 
 from symbolic import LawMutation, ScenarioParams, build_dnismco, build_plant
-from verification.exact import NotAlgebraic, exact_check, exact_residual, is_refused
+from verification.exact import EXACT_POINTS, SAMPLE_BITS, NotAlgebraic, exact_check, exact_residual, is_refused
 from verification.identities import skew_symmetry_check
 from verification.interval import compile_sx, replay
 from verification.lyapunov import check_dV1, check_ideal_law
@@ -60,7 +60,8 @@ def test_angle_addition_identities_are_exactly_zero(k1, k2):
     lhs = ca.cos(th) ** 2 + ca.sin(th) ** 2 - 1
     add = ca.cos(q[0] + q[1]) - (ca.cos(q[0]) * ca.cos(q[1]) - ca.sin(q[0]) * ca.sin(q[1]))
     o = exact_residual(ca.Function("f", [q], [ca.vertcat(lhs, add)]))
-    assert o.zero and o.bound < 1e-20
+    # Schwartz-Zippel at |S| = 2^(SAMPLE_BITS + 1) + 1 per point, EXACT_POINTS points
+    assert o.zero and 0 < o.bound <= (o.degree / 2 ** (SAMPLE_BITS + 1)) ** EXACT_POINTS < 1e-15
 
 
 def test_a_wrong_trig_identity_is_nonzero():

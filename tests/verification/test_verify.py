@@ -282,10 +282,16 @@ def _light_arm(path):
 @pytest.mark.slow
 def test_only_conditions_gives_the_table_alone(tmp_path, capsys):
     out = tmp_path / "v"
-    assert main(["verify", "--only", "conditions", "--out", str(out), "--quiet"]) == EXIT_OK
+    assert main(["verify", "--only", "conditions", "--out", str(out)]) == EXIT_OK
+    console = capsys.readouterr().out
     data = json.loads((out / "report.json").read_text())
     assert data["stages"] == ["conditions"] and data["failure"] is None and data["identities"] == []
     assert len(next(iter(data["conditions"].values()))) == 17
+    # each repeated condition says how it was shown the same: report.json, report.md, console
+    how = {r["key"]: r["duplicate_how"] for r in next(iter(data["conditions"].values())) if r.get("duplicate_of")}
+    assert set(how) == {"65.4", "82.1", "82.2"} and how["82.1"].startswith("equal exactly in rationals"), how
+    assert f"82.1 = 28.1: {how['82.1']}" in (out / "report.md").read_text()
+    assert f"the same inequality as 28.1 ({how['82.1']})" in console
     young = {r["name"]: r["passed"] for r in data["young"]}
     assert young["(70) -> (71) by Young's inequality"] and not young["condition 71.1: the coefficients are the ones the step produces"]
     md = (out / "report.md").read_text()
