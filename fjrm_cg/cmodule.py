@@ -186,9 +186,10 @@ def check_controller_module(controller: Controller, scenario: ScenarioParams, co
                             baked: bool = False, real: str = "double", target_sizes: bool = True,
                             measure: Measure | None = None) -> list[str]:
     """Regenerate into a temporary folder (for the cross targets the committed manifest
-    records, with ``measure`` as :func:`generate_controller_module` takes it, unless
-    ``target_sizes`` is False: then the manifests are compared without them); return the names
-    of files that differ from ``committed``."""
+    records, with ``measure`` as :func:`generate_controller_module` takes it: without it, a
+    manifest that records emulated costs differs; unless ``target_sizes`` is False: then the
+    manifests are compared without them); return the names of files that differ from
+    ``committed``."""
     spec = controller_module_spec(controller, scenario, baked=baked, real=real)
     targets = manifest_targets(committed) if target_sizes else ()
     with tempfile.TemporaryDirectory() as tmp:

@@ -15,6 +15,7 @@ from codegen.harness import fuzz_harness_source
 from codegen.module import build_module, module_files
 from fjrm_cg.cmodule import check_controller_module, controller_module_spec, generate_controller_module
 from fjrm_cg.sampled import controller_params
+from fjrm_cg.target_emulation import manifest_measure
 from symbolic import ParameterError
 
 CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.h", "fjrm_dnismco_kernels.h")
@@ -23,8 +24,11 @@ CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.
 @pytest.mark.slow
 @pytest.mark.parametrize("baked", [False, True], ids=["runtime", "baked"])
 def test_committed_module_matches_fresh_generation(shipped_dnismco, section4, committed_module_dir, baked):
+    """The committed module, its manifest's cross-target sizes and emulated costs included (as
+    codegen --check in .ci/run)."""
     folder = committed_module_dir.parent / ("dnismco_baked" if baked else "dnismco")
-    assert check_controller_module(shipped_dnismco, section4, folder, baked=baked) == []
+    assert check_controller_module(shipped_dnismco, section4, folder, baked=baked,
+                                   measure=manifest_measure(shipped_dnismco, section4)) == []
 
 
 def test_regeneration_is_byte_identical(dnismco, section4, tmp_path):
