@@ -137,6 +137,33 @@ def _tune(meta: dict, lines: list[dict]) -> str:
             + _provenance(meta))
 
 
+def _certify(meta: dict, lines: list[dict]) -> str:
+    label = {"section4": "Section 4", "panda": "`examples/panda.toml` (URDF, joint-limit box)"}
+
+    def interval(r: dict, which: str) -> list[str]:
+        ci = r[which]
+        return [f"[{ci['lo']:.9g}, {ci['hi']:.9g}]" + (" (time cap)" if ci["capped"] else ""), f"{ci['rel_width']:.1e}"]
+
+    rows = []
+    for r in lines:
+        v = r["verdicts"]
+        width_goal = "" if r["n"] > 3 else _goal(max(r["lambda_min"]["rel_width"], r["lambda_max"]["rel_width"]),
+                                                   1e-3, at_most=True, unit="")
+        rows.append([label.get(r["scenario"], f"`examples/{r['scenario']}.toml`") + f", n = {r['n']}",
+                     *interval(r, "lambda_min"), *interval(r, "lambda_max"), width_goal,
+                     f"{v['proven holds']} / {v['proven violated']} / {v['undecided']}"
+                     + (f" ({r['gain_sets']} gain sets)" if r["gain_sets"] > 1 else ""),
+                     "yes" if r["lambda_min"]["inside"] and r["lambda_max"]["inside"] else "NO",
+                     f"{r['certify_s']:.1f} ({r['search_s']:.1f})"])
+    cap = lines[0]["time_cap_s"] if lines else 0
+    return (_table(["scenario", "lambda_min(M) certified", "width", "lambda_max(M) certified", "width",
+                    "goal (n <= 3)", "proven holds / violated / undecided", "searched inside", "wall [s] (searched)"],
+                   rows, ["---", "---", "---:", "---", "---:", "---", "---", "---", "---:"])
+            + f"\n\nEach `fjrm-cg verify --only conditions --certify [--scenario FILE]` (time cap {cap:g} s per "
+              "extreme), beside the same command without `--certify` (the searched lambda(M)) in the same run; "
+              "verdicts over the evaluable conditions of every gain set. " + _provenance(meta))
+
+
 def _sweep(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "sweep")
     rows = [["batched (the default: one simulator per batch, rebound per sample)", f"{r['batched_s']:.1f}",
@@ -311,6 +338,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "tune.wall": Renderer("tune", lambda meta, lines: f"{_only(lines, 'tune')['wall_s']:.1f} s ({meta['cpu']})",
                           inline=True),
     "sweep": Renderer("sweep", _sweep),
+    "certify": Renderer("certify", _certify),
     "simulator": Renderer("simulator", _simulator),
     "scaling": Renderer("scaling", _scaling),
     "targets": Renderer("targets", _targets),

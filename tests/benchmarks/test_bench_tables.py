@@ -47,6 +47,19 @@ def test_recorded_goals_are_met():
     assert ns["ours_M"] <= ns["pin_crba"] and ns["ours_h"] <= ns["pin_nle"] and ns["ours_fd"] <= ns["pin_aba"], ns
     assert ns["ours_mhg"] <= ns["pin_crba"] + ns["pin_nle"] + ns["pin_gravity"], ns
     assert max(rbd["agreement"].values()) <= 1e-12, rbd["agreement"]
+    _, (arm,) = read_results("arm_loop")
+    assert arm["goal_met"] and arm["loops"]["panda"]["run_s"] <= arm["run_goal_s"], arm["loops"]["panda"]
+    _, rows = read_results("certify")
+    assert {r["scenario"] for r in rows} >= {"section4", "three_link", "four_link", "six_link", "panda"}, rows
+    for r in rows:      # every verdict proven (none undecided), the searched values inside the intervals
+        assert r["goal_met"] and r["verdicts"]["undecided"] == 0 and r["exit"] == [0, 0], r
+        assert r["lambda_min"]["inside"] and r["lambda_max"]["inside"], r
+        if r["n"] <= 3:
+            assert max(r["lambda_min"]["rel_width"], r["lambda_max"]["rel_width"]) <= 1e-3, r
+    _, emulated = read_results("emulate")
+    goal = [r for r in emulated if r.get("goal_row")]
+    assert len(goal) == 1 and goal[0]["cycles"][0] / goal[0]["mhz"] <= goal[0]["goal_us"], goal
+    assert goal[0]["max_ulp"] == 0 and goal[0]["statuses_equal"], goal
 
 
 def test_recorded_scaling_supports_the_prose():
