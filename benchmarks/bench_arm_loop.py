@@ -79,8 +79,8 @@ def step_ns(sc, work: Path, iterations: int, batches: int) -> float:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--T", type=float, default=10.0, help="horizon of both loops [s]")
-    # the best of 5: on this shared 2-core host the same library's 10 s run took 1.8 to 2.5 s
-    # within minutes of one session (2026-12-17, AMD EPYC); the spread is recorded too
+    # the best of 5: on this shared 2-core host the same library's 10 s run took 1.69 to 3.11 s
+    # in two runs of this benchmark within minutes (2026-12-17, AMD EPYC); the spread is recorded too
     parser.add_argument("--repeats", type=int, default=5, help="runs of each loop; the best counts")
     parser.add_argument("--iterations", type=int, default=20_000, help="C steps per latency batch")
     parser.add_argument("--batches", type=int, default=15)

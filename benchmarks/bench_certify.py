@@ -10,9 +10,9 @@ For each scenario: the wall time of both commands, the certified lambda_min and 
 intervals of M (actual plant) with their relative widths, the searched values (which must lie
 inside), whether a search stopped at its time cap, and the verdicts of the evaluable conditions
 over every gain set (proven holds / proven violated / undecided; a repeated condition counted
-once).  Goals (issue 25): for n <= 3
-both intervals at most 1e-3 relative wide; every verdict proven or marked undecided (the width
-is stated for larger n).  Exit status 1 when a goal is missed.
+once).  Goals (issue 25): for n <= 3 both intervals at most 1e-3 relative wide (the width is
+stated for larger n); every verdict proven (none undecided), both commands exit 0 and the
+searched values inside the intervals.  Exit status 1 when a goal is missed.
 """
 
 from __future__ import annotations
@@ -71,9 +71,11 @@ def measure(name: str, scenario: Path | None, work: Path) -> dict:
         row[which] = {"lo": ci["lo"], "hi": ci["hi"], "rel_width": ci["rel_width"], "method": ci["method"],
                       "boxes": ci["boxes"], "capped": ci["capped"], "searched": found,
                       "inside": ci["lo"] <= found <= ci["hi"]}
-    row["goal_met"] = (all(row[w]["inside"] for w in ("lambda_min", "lambda_max"))
-                       and (n > WIDTH_GOAL_LINKS or all(row[w]["rel_width"] <= WIDTH_GOAL
-                                                        for w in ("lambda_min", "lambda_max"))))
+    row["width_goal"] = WIDTH_GOAL if n <= WIDTH_GOAL_LINKS else None
+    row["goal_met"] = (row["exit"] == [0, 0] and verdicts["undecided"] == 0
+                       and all(row[w]["inside"] for w in ("lambda_min", "lambda_max"))
+                       and (row["width_goal"] is None or all(row[w]["rel_width"] <= row["width_goal"]
+                                                             for w in ("lambda_min", "lambda_max"))))
     return row
 
 

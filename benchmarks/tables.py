@@ -147,8 +147,8 @@ def _certify(meta: dict, lines: list[dict]) -> str:
     rows = []
     for r in lines:
         v = r["verdicts"]
-        width_goal = "" if r["n"] > 3 else _goal(max(r["lambda_min"]["rel_width"], r["lambda_max"]["rel_width"]),
-                                                   1e-3, at_most=True, unit="")
+        width_goal = "" if r["width_goal"] is None else _goal(
+            max(r["lambda_min"]["rel_width"], r["lambda_max"]["rel_width"]), r["width_goal"], at_most=True, unit="")
         rows.append([label.get(r["scenario"], f"`examples/{r['scenario']}.toml`") + f", n = {r['n']}",
                      *interval(r, "lambda_min"), *interval(r, "lambda_max"), width_goal,
                      f"{v['proven holds']} / {v['proven violated']} / {v['undecided']}"
@@ -157,7 +157,7 @@ def _certify(meta: dict, lines: list[dict]) -> str:
                      f"{r['certify_s']:.1f} ({r['search_s']:.1f})"])
     cap = lines[0]["time_cap_s"] if lines else 0
     return (_table(["scenario", "lambda_min(M) certified", "width", "lambda_max(M) certified", "width",
-                    "goal (n <= 3)", "proven holds / violated / undecided", "searched inside", "wall [s] (searched)"],
+                    "width goal", "proven holds / violated / undecided", "searched inside", "wall [s] (searched)"],
                    rows, ["---", "---", "---:", "---", "---:", "---", "---", "---", "---:"])
             + f"\n\nEach `fjrm-cg verify --only conditions --certify [--scenario FILE]` (time cap {cap:g} s per "
               "extreme), beside the same command without `--certify` (the searched lambda(M)) in the same run; "

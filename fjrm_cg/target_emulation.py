@@ -18,6 +18,7 @@ from codegen.cross import TARGETS, Target, link_firmware
 from codegen.emulate import EmulatedModule, Emulator, expm1f_stub_text, module_exports
 from codegen.pipeline import generate
 from codegen.precision import REALS
+from codegen.spec import LIMITED
 from codegen.writer import read_manifest
 from symbolic import Controller, ScenarioParams
 
@@ -63,8 +64,9 @@ class EmulatedRun:
         (||emulated - host|| / ||host||, max norm).
     statuses_equal : every call returned the same status on both; nonzero_steps, the steps whose
         status was not OK (the guard, a non-finite value: the state and torque not written).
-    instructions, cycles : per step, (mean, max); cycles from the Cortex-M4 model
-        (codegen.emulate.CORTEX_M4_CYCLES), 0 on other machines.
+    instructions, cycles : per step, (mean, max) over the steps that computed (an error status
+        returns early); cycles from the Cortex-M4 model (codegen.emulate.CORTEX_M4_CYCLES), 0 on
+        other machines.
     stack : the largest stack high-water mark of any call [bytes]; stack_bound the header's
         ``<PREFIX>_STACK_BYTES``.
     prepare_instructions, init_instructions : one call each (the first point's).
@@ -179,7 +181,7 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
     host's; the comparison and the costs."""
     dt = emu.dtype
     worst, worst_setup, first, rel, same, failed = 0.0, 0.0, -1, 0.0, True, 0
-    instr, cycles, stack = [], [], 0
+    instr, cycles, computed, stack = [], [], [], 0
     prep_n = init_n = 0
     for k, (t0, y, xs, p, samples) in enumerate(trajectories):
         p = p.astype(dt)
@@ -214,14 +216,15 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                 status_e, cost = emu.step_prepared_raw(t, yk, xi_e, prep_h, u_e)
             instr.append(cost.instructions)
             cycles.append(cost.cycles)
+            computed.append(not _error(status_e))
             stack = max(stack, cost.stack)
             if host is None:
-                failed += status_e != 0
+                failed += _error(status_e)
                 continue
             status_h = (host.step_raw(t, yk, xi_h, None, u_h) if emu.baked
                         else host.step_prepared_raw(t, yk, xi_h, prep_h, u_h))
             same &= status_h == status_e
-            failed += status_h != 0
+            failed += _error(status_h)
             d = max(_ulps(u_h, u_e), _ulps(xi_h, xi_e))
             if d and first < 0:
                 first = len(instr) - 1
@@ -232,11 +235,20 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                     rel = max(rel, float(np.max(np.abs(a.astype(np.float64) - b))) / scale)
     px = emu.prefix
     bound = int(re.search(rf"#define {px.upper()}_STACK_BYTES (\d+)", header.read_text()).group(1))
+    # the cost of a step is that of the steps that computed: an error status returns early
+    ok = np.asarray(computed) if any(computed) else np.ones(len(instr), bool)
+    instr_ok, cycles_ok = np.asarray(instr)[ok], np.asarray(cycles)[ok]
     return EmulatedRun(target=target.name, real=real, math=math, steps=len(instr), max_ulp=worst,
                        max_ulp_setup=worst_setup, first_difference=first, max_rel=rel, statuses_equal=bool(same),
-                       nonzero_steps=int(failed), instructions=(float(np.mean(instr)), int(np.max(instr))),
-                       cycles=(float(np.mean(cycles)), int(np.max(cycles))), stack=stack, stack_bound=bound,
+                       nonzero_steps=int(failed), instructions=(float(np.mean(instr_ok)), int(np.max(instr_ok))),
+                       cycles=(float(np.mean(cycles_ok)), int(np.max(cycles_ok))), stack=stack, stack_bound=bound,
                        prepare_instructions=prep_n, init_instructions=init_n)
+
+
+def _error(status: int) -> bool:
+    """A step's status is an error (nothing written): not OK, a limited step's LIMITED flag with
+    OK being a success (codegen.spec.LIMITED)."""
+    return (int(status) & ~LIMITED) != 0
 
 
 def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: ScenarioParams, work: Path, *,
@@ -258,7 +270,7 @@ def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: S
         emu = EmulatedModule(Emulator(elf, machine, count=True), manifest)
         r = _drive(emu, None, _trajectories(controller, scenario, manifest, points, steps, seed), target,
                    manifest["real"], "own", folder / f"{manifest['prefix']}.h")
-        entry = {"steps": r.steps, "seed": seed, "points": points,
+        entry = {"steps": r.steps, "seed": seed, "points": points, "error_steps": r.nonzero_steps,
                  "instructions_per_step": {"mean": round(r.instructions[0], 1), "max": r.instructions[1]},
                  "stack_high_water": r.stack, "init_instructions": r.init_instructions}
         if not emu.baked:

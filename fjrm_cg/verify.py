@@ -102,8 +102,9 @@ class VerifyReport:
 
     @property
     def identities_passed(self) -> bool:
-        """Every identity holds (True when the identities stage was not run)."""
-        return all(r.passed for r in self.identities)
+        """Every identity holds, sampled and exact (True when the identities stage was not run;
+        an exact record refused as not algebraic passes: its sampled record stands)."""
+        return all(r.passed for r in self.identities) and all(r.passed for r in self.exact_identities)
 
     @property
     def conditions_passed(self) -> bool:
@@ -124,8 +125,9 @@ def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[
             *steps]
 
 
-#: The exact (fmpq) identity records are evaluated for up to this many links: n = 2 takes about
-#: 20 s (the ideal law's graph, 8 points); a larger graph's exact replay has not been timed.
+#: The exact (fmpq) identity records are evaluated for up to this many links: for n = 2 the ideal
+#: law's graph (8 points) takes about 4 s of the stage's 35 s; a larger graph's exact replay has
+#: not been timed.
 EXACT_MAX_LINKS = 2
 
 

@@ -366,9 +366,9 @@ _SAME_RTOL = 1e-9
 #: The factor c of proportional margins is read as the fraction of denominator at most this
 #: (2 for 2 k1 - k2 = 2 (k1 - k2/2)); a factor no such fraction matches is "sampled" only.
 _SAME_DENOMINATOR = 1000
-#: How the equality of a duplicate pair was shown (:class:`Duplicate`, the report's words).
 #: Graph depth up to which two margins are compared node by node (``casadi.is_equal``).
 _SAME_DEPTH = 64
+#: How the equality of a duplicate pair was shown (:class:`Duplicate`, the report's words).
 SAME_EXPRESSION = "the same expression"
 SAME_EXACT = "equal exactly in rationals"
 SAME_SAMPLED = "equal at sampled points"

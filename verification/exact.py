@@ -62,7 +62,8 @@ __all__ = ["NotAlgebraic", "ExactOutcome", "exact_residual", "exact_check", "rat
 #: The sample set S = {m / 2^32 : |m| <= 2^32} for every drawn variable: |S| = 2^33 + 1, so a
 #: numerator of degree 1,111 (the largest of the identities, (26)) vanishes at a point by chance
 #: with probability below 1.3e-7.  62 bits gave 1e-16 per point but tripled the replay's time
-#: (the rationals' size): 11.6 s against 3.6 s for (26) at 30 bits.
+#: (the rationals' size): 11.6 s against 3.6 s for (26) at 30 bits (measured; 32 bits takes about
+#: as long).
 SAMPLE_BITS = 32
 #: Points per sign pattern: two bound a false pass of (26) by 1.7e-14.
 EXACT_POINTS = 2
@@ -436,7 +437,9 @@ def exact_residual(f: ca.Function, *, residual_outputs: Sequence[int] = (0,), sc
             xs = [fq(int(v), bound) for v in rng.integers(-bound, bound, size=m, endpoint=True)]
             us = [fq(int(v), bound) for v in rng.integers(-bound, bound, size=m, endpoint=True)]
             for j, sgn in zip(signed, pattern):
-                mag = fq(int(rng.integers(1, bound, endpoint=True)), bound)
+                # on its orthant a signed input's magnitude is in {k / 2B : 1 <= k <= 2B}: a set of
+                # 2B values (S has 2B + 1), so the bound below uses the smaller size
+                mag = fq(int(rng.integers(1, 2 * bound, endpoint=True)), 2 * bound)
                 xs[j] = mag if sgn == 0 else -mag
             R = _Replay(fq, xs, us, rng, bound, free, constants)
             args, pos = [], 0
@@ -464,7 +467,7 @@ def exact_residual(f: ca.Function, *, residual_outputs: Sequence[int] = (0,), sc
                     zero = False
                     rel = abs(v.v) / scale if scale != 0 else abs(v.v)
                     worst = max(worst, float(rel))
-    per_point = degree / (2 * bound + 1)
+    per_point = degree / (2 * bound if signed else 2 * bound + 1)      # Schwartz-Zippel: the smallest set
     return ExactOutcome(zero=zero, relative=worst, degree=degree, points=npts, patterns=len(patterns),
                         per_point=per_point, bound=per_point ** points, free_symbols=nfree, redrawn=redrawn)
 
@@ -527,9 +530,11 @@ def exact_method(o: ExactOutcome, *, points: int = EXACT_POINTS, seed: int = EXA
     free = (f"; {o.free_symbols} transcendental nodes drawn as free rationals (a zero holds for any values "
             "of them)" if o.free_symbols else "")
     signs = f" in each of {o.patterns} sign patterns" if o.patterns > 1 else ""
+    signed = (f", a signed input's magnitude in {{k/2^{SAMPLE_BITS + 1}: 1 <= k <= 2^{SAMPLE_BITS + 1}}}, "
+              "|S| the smaller set" if o.patterns > 1 else "")
     return (f"exact (fmpq) at {points} rational points{signs} ({o.points} in all, seed {seed}; every input and "
             f"circle parameter u (cos = (1-u^2)/(1+u^2), sin = 2u/(1+u^2)) in S = {{m/2^{SAMPLE_BITS}: "
-            f"|m| <= 2^{SAMPLE_BITS}}}){free}; Schwartz-Zippel false-pass bound: numerator degree d <= {o.degree}, "
+            f"|m| <= 2^{SAMPLE_BITS}}}{signed}){free}; Schwartz-Zippel false-pass bound: numerator degree d <= {o.degree}, "
             f"d/|S| = {o.per_point:.1e} per point, (d/|S|)^{points} = {o.bound:.1e}")
 
 

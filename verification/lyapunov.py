@@ -232,17 +232,18 @@ def check_do_error(scenario: ScenarioParams, controller: Controller, *, samples:
     ddq = L.f[n:2 * n]
     Delta = ddq - _nominal_accel(scenario, L)
     Ko = ca.DM(scenario.gains.Ko)
-    worst = None
+    worst, passed = None, True
     for i in range(n):       # one scalar identity per joint; the record keeps the worst
         r = _evaluate(f"DO error dynamics, joint {i + 1}", "(45)-(48), (76)-(77)",
                       _Identity(L.t, L.x, lhs[i], [Ko[i] * Delta[i], -Ko[i] * Delta_hat[i]]),
                       _controller_sampler(scenario, controller), samples=samples, seed=seed, exact=exact)
+        passed &= r.passed       # the worst shown need not be the failing one (a refused exact record)
         if worst is None or worse(r, worst):
             worst = r
     assert worst is not None
     return CheckResult(name="DO error dynamics d(Delta_hat)/dt = Ko (Delta - Delta_hat)",
                        equation=worst.equation, method=worst.method + "; worst joint",
-                       residual=worst.residual, tolerance=worst.tolerance, passed=worst.passed)
+                       residual=worst.residual, tolerance=worst.tolerance, passed=bool(passed))
 
 
 @dataclass(frozen=True)

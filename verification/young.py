@@ -59,8 +59,9 @@ __all__ = ["YoungStep", "step_28", "step_65", "step_71", "step_79", "check_step"
            "COEFF_SEED", "VERTEX_SAMPLES"]
 
 #: Derived and coded coefficients are the same real numbers computed along different double
-#: paths (a few operations each): equal to this relative distance, while a wrong coefficient
-#: (a 1% change, a missing 1/2) is off by 1e-2 or more.
+#: paths (a few operations each): equal to this relative distance; a wrong coefficient is off by
+#: far more (a 1% change by 1e-2; 65.5's 1/(2 zeta1) for 1/(2 zeta2), small beside its
+#: 1/(2 zeta1^2 zeta2) term, by 1.2e-8 measured).
 COEFF_TOL = 1e-12
 #: Seeded perturbations of the gain set at which the coefficients are compared besides the set
 #: itself (a coincidence at one set, such as zeta1 = zeta2 in Section 4, must not pass).
@@ -222,7 +223,8 @@ def _m_vertices(plant: PlantParams, seed: int) -> tuple[tuple[np.ndarray, ...], 
     Mf = build_plant(plant).M
     if n == 2:
         qs = [np.array([0.0, 0.0]), np.array([0.0, np.pi])]
-        over = "M(q) for every q (M affine in cos q2: its values at q2 = 0, pi span them)"
+        over = ("M(q) for every q (M affine in cos q2: its values at q2 = 0, pi span them; those two evaluated in "
+                "doubles, as a certificate covers the graph with its double constants)")
     else:
         rng = np.random.default_rng(seed)
         qs = [np.zeros(n)] + [np.concatenate([[0.0], rng.uniform(-np.pi, np.pi, n - 1)]) for _ in range(VERTEX_SAMPLES)]

@@ -15,7 +15,7 @@ from symbolic import ParameterError
 
 from ..cmodule import check_controller_module, generate_controller_module, generated_root, module_prefix
 from ..controllers import build_controller
-from ..target_emulation import manifest_measure
+from ..target_emulation import EMULATED_TARGETS, manifest_measure
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .status import EXIT_FAILED, EXIT_OK
 
@@ -33,8 +33,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="do not write: exit 1 if the folder differs from a fresh generation")
     p.add_argument("--targets", default="",
                    help="also cross-compile with zig cc and record sizes and the worst stack frame in the "
-                        "manifest, and for cortex-m4f and aarch64-linux-musl the instructions per step run in "
-                        f"the unicorn emulator: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross "
+                        "manifest, and for cortex-m4f (a float module) and aarch64-linux-musl the instructions "
+                        f"per step run in the unicorn emulator: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross "
                         "extra)")
     p.add_argument("--real", choices=tuple(REALS), default="double",
                    help="floating-point type of storage and arithmetic (float: single precision, prefix "
@@ -49,14 +49,18 @@ def _targets(text: str) -> tuple:
     unknown = [t for t in names if t not in TARGETS]
     if unknown:
         raise ParameterError(f"--targets: {', '.join(unknown)} unknown; allowed: all, {', '.join(TARGETS)}")
-    _cross_tools("--targets")
-    return tuple(TARGETS[t] for t in names)
+    targets = tuple(TARGETS[t] for t in names)
+    _cross_tools("--targets", targets)
+    return targets
 
 
-def _cross_tools(option: str) -> None:
-    """Exit 2 naming ``option`` unless the cross extra (zig cc, unicorn, pyelftools) is installed."""
+def _cross_tools(option: str, targets) -> None:
+    """Exit 2 naming ``option`` unless zig cc is installed, and for a target the emulator runs
+    (:data:`~fjrm_cg.target_emulation.EMULATED_TARGETS`) unicorn and pyelftools (the cross extra)."""
     if zig_command() is None:
         raise ParameterError(f"{option}: zig cc is not installed (pip install 'fjrm-cg[cross]', the ziglang package)")
+    if not any(t.name in EMULATED_TARGETS for t in targets):
+        return
     missing = [m for m in ("unicorn", "elftools") if importlib.util.find_spec(m) is None]
     if missing:
         raise ParameterError(f"{option}: {', '.join(missing)} not installed, needed to run the images in the "
@@ -81,7 +85,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         recorded = manifest_targets(out)
         if recorded:
             flag += " --targets " + ",".join(t.name for t in recorded)
-            _cross_tools(f"codegen --check: {out} records cross targets; checking them")
+            _cross_tools(f"codegen --check: {out} records cross targets; checking them", recorded)
         differ = check_controller_module(controller, scenario, out, baked=args.baked, real=args.real,
                                          measure=manifest_measure(controller, scenario))
         if differ:

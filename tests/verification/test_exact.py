@@ -60,8 +60,9 @@ def test_angle_addition_identities_are_exactly_zero(k1, k2):
     lhs = ca.cos(th) ** 2 + ca.sin(th) ** 2 - 1
     add = ca.cos(q[0] + q[1]) - (ca.cos(q[0]) * ca.cos(q[1]) - ca.sin(q[0]) * ca.sin(q[1]))
     o = exact_residual(ca.Function("f", [q], [ca.vertcat(lhs, add)]))
-    # Schwartz-Zippel at |S| = 2^(SAMPLE_BITS + 1) + 1 per point, EXACT_POINTS points
-    assert o.zero and 0 < o.bound <= (o.degree / 2 ** (SAMPLE_BITS + 1)) ** EXACT_POINTS < 1e-15
+    # Schwartz-Zippel: every draw from S = {m / 2^B : |m| <= 2^B}, 2^(B+1) + 1 values
+    assert o.zero and o.per_point == o.degree / (2 ** (SAMPLE_BITS + 1) + 1) and o.degree >= 1
+    assert o.bound == o.per_point ** EXACT_POINTS < 1e-15
 
 
 def test_a_wrong_trig_identity_is_nonzero():
@@ -101,6 +102,8 @@ def test_sign_of_an_input_is_covered_orthant_by_orthant():
     x = ca.SX.sym("x", 2)
     o = exact_residual(ca.Function("f", [x], [ca.sign(x[0]) * x[0] - ca.fabs(x[0])]))
     assert o.zero and o.patterns == 2
+    # a signed input's magnitude takes one of 2^(B+1) values on its orthant: the smaller set counts
+    assert o.per_point == o.degree / 2 ** (SAMPLE_BITS + 1) and o.bound == o.per_point ** EXACT_POINTS
 
 
 def test_differently_rounded_constants_are_told_apart():
