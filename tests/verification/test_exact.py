@@ -159,3 +159,16 @@ def test_verify_reports_the_exact_records(tmp_path, capsys):
     assert rows["dV_NN/dt along the update laws"]["method"].startswith("not algebraic: OP_EXP")
     assert "The same identities in exact rational arithmetic" in (out / "report.md").read_text()
     assert "EXACT skew symmetry of dM/dt - 2C (n = 2)" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("exact_passed", [True, False])
+def test_a_failing_exact_identity_fails_verify(exact_passed):
+    """verify's exit status (``identities_passed``) reads the exact records too."""
+    from verification.checks import CheckResult
+    from fjrm_cg.verify import VerifyReport
+    ok = CheckResult(name="a", equation="(1)", method="sampled", residual=0.0, tolerance=1e-9, passed=True)
+    exact = CheckResult(name="a", equation="(1)", method="exact", residual=0.0 if exact_passed else 1e-3,
+                        tolerance=0.0, passed=exact_passed)
+    report = VerifyReport(scenario=ScenarioParams.section4(), stages=("identities",), identities=[ok],
+                          exact_identities=[exact])
+    assert report.identities_passed is exact_passed
