@@ -15,11 +15,13 @@ from pathlib import Path
 import numpy as np
 
 from codegen.module import build_with_make
-from symbolic import Controller, ScenarioParams, build_disturbance, build_plant, build_plant_rk4
+from codegen.spec import LIMITED, STATUS_CODES
+from symbolic import Controller, ParameterError, ScenarioParams, build_disturbance, build_plant, build_plant_rk4
 
 from .cmodule import build_controller_module, generate_controller_module, module_prefix
 from .controllers import build_controller
 from .crosscheck import POINTWISE_SEED, demo_table, random_points
+from .errors import ConstraintViolation, Divergence
 from .sampled import plant_substeps
 
 __all__ = ["FLOAT_TAU_BOUND", "FLOAT_STATE_BOUND", "FLOAT_LOOP_TAIL", "FLOAT_STUDY_TS", "FloatPointwise", "FloatLoop", "RoundingShare", "float_pointwise", "measurement_rounding",
@@ -41,6 +43,9 @@ FLOAT_LOOP_TAIL = 0.01
 #: "Sampled-data deployment").
 FLOAT_STUDY_TS = (1e-4, 3e-4)
 
+
+#: The C step's status when the guard (the output constraint) is violated.
+_ERR_GUARD = next(v for name, v, _ in STATUS_CODES if name == "ERR_GUARD")
 
 @dataclass(frozen=True)
 class FloatPointwise:
@@ -106,10 +111,13 @@ def float_pointwise(controller: Controller, scenario: ScenarioParams, work: Path
         if sd != sf:
             differ += 1
             continue
-        if sd:
+        if sd & ~LIMITED:       # an error: nothing written (a limited step's LIMITED flag is a success)
             continue
         rel_tau.append(np.abs(uf - ud).max() / max(np.abs(ud).max(), 1e-300))
         rel_x.append(np.abs(xf - xd).max() / max(np.abs(xd).max(), 1e-300))
+    if not rel_tau:
+        raise ParameterError(f"float study: none of the {count} seeded points computed (every step returned an "
+                             "error status or the two builds' statuses differ); check the scenario's operating region")
     return FloatPointwise(count=count, seed=seed, tau_max=float(np.max(rel_tau)),
                           tau_median=float(np.median(rel_tau)), state_max=float(np.max(rel_x)),
                           state_median=float(np.median(rel_x)), statuses_differ=differ)
@@ -132,7 +140,12 @@ def float_closed_loop(name: str, scenario: ScenarioParams, Ts: float, work: Path
         src = generate_controller_module(controller, sc, work / f"loop_{Ts:g}" / real / "src", real=real)
         tables[real], status[real] = _demo_table(src, work / f"loop_{Ts:g}" / real / "make", px, sc.T)
     if status["double"] != 0:
-        raise RuntimeError(f"the double demo failed at Ts = {Ts:g} s (status {status['double']})")
+        # the double controller itself fails on this scenario: a run error, not a float effect
+        t_end = float(tables["double"]["t"][-1]) if len(tables["double"]["t"]) else 0.0
+        cls, kind = (ConstraintViolation, "constraint") if status["double"] == _ERR_GUARD else (Divergence, "non-finite")
+        raise cls(f"the double controller's demo stopped at t = {t_end:.6g} s with Ts = {Ts:g} s (status "
+                  f"{status['double']}: {'the output constraint' if kind == 'constraint' else 'a non-finite value'})",
+                  time=t_end, joint=None, kind=kind)
     k = min(len(tables["double"]["t"]), len(tables["float"]["t"]))
 
     def tail(table):
@@ -185,8 +198,9 @@ def measurement_rounding(controller: Controller, scenario: ScenarioParams, work:
             t = k * Ts
             y = x.astype(np.float32).astype(float) if rounded else x
             status = m.step_prepared_raw(t, y, xi, prep, u)
-            if status:
-                raise RuntimeError(f"measurement_rounding: step returned {status} at t = {t:g} s")
+            if status & ~LIMITED:     # an error (the LIMITED flag with OK is a success)
+                raise Divergence(f"measurement rounding: the step returned status {status} at t = {t:g} s",
+                                 time=t, joint=None, kind="non-finite")
             taus[k] = u
             for j in range(sub):
                 x = np.asarray(plant(x, u, t + j * h, h)).ravel()

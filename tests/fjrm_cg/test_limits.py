@@ -143,3 +143,22 @@ def test_fuzz_harness_takes_the_limited_flag_for_a_success(limited_module, tmp_p
     # the flag only with OK (the harness fails a LIMITED error); here the slew limit from
     # random previous torques binds in nearly every success (13,398 of 13,398 measured)
     assert 100 < int(counts["limited"]) <= int(counts["status0"]), counts
+
+
+@pytest.mark.slow
+def test_float_study_of_a_limited_controller(tmp_path, capsys):
+    """The float cross-check on a limited controller: the LIMITED flag with OK counts as a
+    computed point (it crashed with no point left), and a scenario whose double controller
+    itself breaks the constraint exits 3 with one line, not a traceback."""
+    from pathlib import Path
+
+    from fjrm_cg.cli import main
+    from fjrm_cg.float_study import float_pointwise
+    sc = _limited(torque_rate_limit=RATE)
+    r = float_pointwise(build_controller("dnismco", sc), sc, tmp_path / "fp", count=200)
+    assert r.count == 200 and np.isfinite(r.tau_max) and r.statuses_differ <= 2, r
+    quanser = Path(__file__).resolve().parents[2] / "examples" / "quanser_like.toml"    # the paper's gains fail on it
+    rc = main(["crosscheck", "--scenario", str(quanser), "--real", "float", "--count", "50", "--float-ts", "1e-4",
+               "--T", "0.2", "--out", str(tmp_path / "x"), "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 3 and "the double controller's demo stopped" in err and "Traceback" not in err, err
