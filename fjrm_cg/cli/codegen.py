@@ -10,7 +10,7 @@ from pathlib import Path
 
 from codegen.cross import TARGETS, zig_command
 from codegen.precision import REALS
-from codegen.writer import manifest_targets, module_folder_problem
+from codegen.writer import manifest_targets, module_folder_problem, read_manifest
 from symbolic import ParameterError
 
 from ..cmodule import check_controller_module, generate_controller_module, generated_root, module_prefix
@@ -36,9 +36,22 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "manifest, and for cortex-m4f (a float module) and aarch64-linux-musl the instructions "
                         f"per step run in the unicorn emulator: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross "
                         "extra)")
+    p.add_argument("--clock-mhz", type=_positive_mhz, default=168.0,
+                   help="the target's clock for the step's time from the emulated cycles (default 168, an "
+                        "STM32F4's)")
     p.add_argument("--real", choices=tuple(REALS), default="double",
                    help="floating-point type of storage and arithmetic (float: single precision, prefix "
                         "fjrm_<controller>_f32, folder <controller>_f32; docs/deployment.md)")
+
+
+def _positive_mhz(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r}: a clock in MHz, > 0")
+    return value
 
 
 def _targets(text: str) -> tuple:
@@ -98,4 +111,25 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
                                targets=_targets(args.targets), measure=manifest_measure(controller, scenario))
     print(f"codegen {controller.name}: {scenario.name}, {scenario.n} links; wrote {out} "
           f"({'baked' if args.baked else 'runtime'} parameters, {args.real}; build with 'make -C {out}')")
+    for line in _step_budget(read_manifest(out) or {}, args.clock_mhz, scenario.Ts):
+        print(line)
     return EXIT_OK
+
+
+def _step_budget(manifest: dict, mhz: float, Ts: float) -> list[str]:
+    """A line per emulated target: the step's cost and, under the Cortex-M4 cycle model, its time
+    at ``mhz`` against the sample time ``Ts`` [s] (docs/deployment.md "On the target, emulated")."""
+    lines = []
+    for name, target in manifest.get("targets", {}).items():
+        e = target.get("emulated")
+        if not e:
+            continue
+        text = f"  {name}: {e['instructions_per_step']['mean']:,.0f} instructions per step (emulated)"
+        cycles = e.get("cycles_per_step")
+        if cycles:
+            us = cycles["mean"] / mhz
+            verdict = ("fits" if us * 1e-6 <= Ts else "MORE than") + f" Ts = {Ts * 1e6:g} us"
+            text += (f", {cycles['mean']:,.0f} cycles (Cortex-M4 model, zero-wait memory) = {us:.1f} us at "
+                     f"{mhz:g} MHz: {verdict}")
+        lines.append(text)
+    return lines

@@ -158,3 +158,16 @@ def test_block_count_is_the_instruction_count_with_it_skips(dnismco, section4, t
     status, cost = mod.step_prepared_raw(t0, y, xs.astype(np.float32), prep, np.zeros(mod.nu, np.float32))
     assert status == 0
     assert hooked[0] <= cost.instructions <= hooked[0] * (1 + IT_SKIPPED), (hooked[0], cost)
+
+
+@pytest.mark.parametrize("mhz, fits", [(168.0, True), (40.0, False)])
+def test_codegen_states_the_step_time_against_the_sample_time(mhz, fits):
+    """codegen's console line from a manifest's emulated cycles: the time at the clock, and
+    whether it fits in Ts (the committed float module: 5,527 model cycles, 32.9 us at 168 MHz)."""
+    from codegen.writer import read_manifest
+    from fjrm_cg.cli.codegen import _step_budget
+    from fjrm_cg.cmodule import generated_root
+    m = read_manifest(generated_root() / "dnismco_f32")
+    line = next(text for text in _step_budget(m, mhz, 1e-4) if "cortex-m4f" in text)
+    us = m["targets"]["cortex-m4f"]["emulated"]["cycles_per_step"]["mean"] / mhz
+    assert f"{us:.1f} us at {mhz:g} MHz" in line and (("fits Ts = 100 us" in line) is fits), line
