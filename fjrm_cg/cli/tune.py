@@ -90,14 +90,16 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         "scores": [dataclasses.asdict(s) for s in result.scores],
         "conditions_passed": report.conditions_passed}))
     figures = [] if args.no_figures else plot_paper_figures([tuned_run(result, cache_dir=args.cache)], out)
-    held = sum(r.passed is True for rows in report.conditions.values() for r in rows)
-    total = sum(r.passed is not None for rows in report.conditions.values() for r in rows)
+    # the distinct conditions, as verify counts them: a repeated one (82.1 is 28.1) once
+    distinct = [r for rows in report.conditions.values() for r in rows if r.duplicate_of is None]
+    held = sum(r.passed is True for r in distinct)
+    total = sum(r.passed is not None for r in distinct)
     print(f"tune: {scenario.name}: {result.evaluations} candidates over {len(result.scores)} plants in "
           f"{result.wall_s:.1f} s")
     for s in result.scores:
         tail = "-" if s.tail_max_abs_e is None else ", ".join(f"{v:.3e}" for v in s.tail_max_abs_e)
         print(f"  {s.plant}: {s.status}; tail max|e| {tail} rad{'' if s.message == '' else '; ' + s.message}")
-    print(f"  the paper's sufficient conditions for the tuned gains: {held} of {total} evaluable hold "
+    print(f"  the paper's sufficient conditions for the tuned gains: {held} of {total} distinct evaluable hold "
           f"(tune.md lists them)")
     print(f"  wrote {ctx.shown(out / 'tuned.toml')}, {ctx.shown(out / 'tune.md')}, "
           f"{ctx.shown(out / 'tune.json')} and {len(figures)} figures")
