@@ -23,9 +23,11 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Callable, Mapping
 
+import numpy as np
+
 from symbolic import (CONTROLLER_NAMES, ArmParams, Param, ParameterError, PlantParams, RecordKind, ScenarioParams,
                       SinusoidTerm, UnknownControllerError, declarations, default_text, parameter_table,
-                      record_from_mapping)
+                      build_reference, record_from_mapping)
 from symbolic.declare import TrajectoryKind
 
 from .controllers import known_controller
@@ -34,7 +36,7 @@ from .urdf import read_urdf
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
            "builtin_scenario", "load_toml", "scenario_parameter_table", "resolve_urdf", "scenario_summary",
-           "ARM_ACTUAL_KEYS"]
+           "reference_limit_problems", "ARM_ACTUAL_KEYS"]
 
 
 #: Scenarios ``fjrm-cg scenario --show`` knows by name.
@@ -327,6 +329,32 @@ def scenario_summary(scenario: ScenarioParams) -> str:
     return (f"{arm.n} joints of {arm.tree.name} ({arm.urdf}): "
             + ", ".join(f"{j} -> {link}" for j, link in zip(links.joint_names, links.link_names))
             + f"; base link {arm.tree.root}")
+
+
+#: Samples per second of the reference for :func:`reference_limit_problems` (q_d of a few Hz).
+_REFERENCE_CHECK_RATE = 1000.0
+
+
+def reference_limit_problems(scenario: ScenarioParams) -> list[str]:
+    """Where the scenario's reference q_d(t), sampled on [0, T] at 1 kHz, leaves the arm's
+    position limits (the URDF's, or the scenario's overrides): one line per joint that does,
+    naming the joint, its limits, and the first time and value outside; empty for a planar
+    chain (no limits) or a reference within them."""
+    arm = scenario.nominal
+    if not isinstance(arm, ArmParams):
+        return []
+    links = arm.links()
+    lower, upper = np.asarray(links.limits.lower, float), np.asarray(links.limits.upper, float)
+    t = np.linspace(0.0, scenario.T, int(scenario.T * _REFERENCE_CHECK_RATE) + 1)
+    qd = np.asarray(build_reference(scenario.reference).map(t.size)(t)[0], dtype=float)     # (n, K)
+    out = []
+    for j, name in enumerate(links.joint_names):
+        bad = np.flatnonzero((qd[j] < lower[j]) | (qd[j] > upper[j]))
+        if bad.size:
+            k = int(bad[0])
+            out.append(f"the reference leaves joint {j + 1} ({name})'s position limits [{lower[j]:g}, {upper[j]:g}] "
+                       f"rad: q_d = {qd[j, k]:.6g} at t = {t[k]:.6g} s ({bad.size / t.size:.0%} of [0, T])")
+    return out
 
 
 # ---- writing ----------------------------------------------------------------------------------

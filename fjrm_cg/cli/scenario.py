@@ -6,8 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_parameter_table,
-                             scenario_summary, scenario_text)
+from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, reference_limit_problems,
+                             scenario_parameter_table, scenario_summary, scenario_text)
 from .context import Context
 from .status import EXIT_OK
 
@@ -31,4 +31,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     sc = read_scenario(args.check, option="--check")
     print(f"{args.check}: valid scenario \"{sc.name}\": {scenario_summary(sc)}, controller {sc.controller}, "
           f"T = {sc.T:g} s, dt = {sc.dt:g} s, Ts = {sc.Ts:g} s")
+    # valid, but a real arm cannot follow it there (docs/robot.md "From a URDF ..."): a warning, exit 0
+    for problem in reference_limit_problems(sc):
+        print(f"fjrm-cg: warning: {args.check}: {problem}", file=sys.stderr)
     return EXIT_OK

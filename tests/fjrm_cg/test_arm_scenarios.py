@@ -112,7 +112,22 @@ def test_check_names_the_joints_and_links(capsys):
     assert "panda_joint1 -> panda_link1" in text and "panda_joint7 -> panda_link7" in text
     assert "base link panda_link0" in text
     assert main(["scenario", "--check", str(REPO / "examples" / "panda.toml")]) == EXIT_OK
-    assert "valid scenario" in capsys.readouterr().out
+    out = capsys.readouterr()
+    assert "valid scenario" in out.out and "warning" not in out.err      # its reference is within the limits
+
+
+def test_check_warns_of_a_reference_outside_the_position_limits(tmp_path, capsys):
+    """Valid (exit 0), but a real arm cannot follow q_d there: panda_joint4 is limited to
+    [-3.0718, -0.0698] rad, and 0.2 sin t about -0.1 rad rises above it (the start moved along)."""
+    text = (REPO / "examples" / "panda.toml").read_text()
+    path = tmp_path / "outside.toml"
+    path.write_text(text.replace("offsets = [0.0, -0.785, 0.0, -2.356,", "offsets = [0.0, -0.785, 0.0, -0.1,")
+                    .replace("0.01, -2.346, 0.01, 1.581", "0.01, -0.09, 0.01, 1.581"))
+    (tmp_path / "robots").symlink_to(REPO / "examples" / "robots")
+    assert main(["scenario", "--check", str(path)]) == EXIT_OK
+    err = capsys.readouterr().err
+    assert "warning" in err and "joint 4 (panda_joint4)'s position limits [-3.0718, -0.0698] rad" in err, err
+    assert "joint 1 " not in err and err.count("\n") == 1, err
 
 
 def test_package_paths_resolve_in_the_installed_wheel():
