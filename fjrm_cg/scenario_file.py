@@ -27,7 +27,7 @@ import numpy as np
 
 from symbolic import (CONTROLLER_NAMES, ArmParams, Param, ParameterError, PlantParams, RecordKind, ScenarioParams,
                       SinusoidTerm, UnknownControllerError, declarations, default_text, parameter_table,
-                      build_reference, record_from_mapping)
+                      build_plant, build_reference, record_from_mapping)
 from symbolic.declare import TrajectoryKind
 
 from .controllers import known_controller
@@ -36,7 +36,7 @@ from .urdf import read_urdf
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
            "builtin_scenario", "load_toml", "scenario_parameter_table", "resolve_urdf", "scenario_summary",
-           "reference_limit_problems", "ARM_ACTUAL_KEYS"]
+           "reference_limit_problems", "start_inertias", "ARM_ACTUAL_KEYS"]
 
 
 #: Scenarios ``fjrm-cg scenario --show`` knows by name.
@@ -329,6 +329,15 @@ def scenario_summary(scenario: ScenarioParams) -> str:
     return (f"{arm.n} joints of {arm.tree.name} ({arm.urdf}): "
             + ", ".join(f"{j} -> {link}" for j, link in zip(links.joint_names, links.link_names))
             + f"; base link {arm.tree.root}")
+
+
+def start_inertias(scenario: ScenarioParams) -> str:
+    """The nominal M_ii at q_d(0) [kg m^2 or kg] and the rotor inertias Jm [kg m^2], as the gain
+    recipe of docs/robot.md "Gains for your arm" scales K1 and K2 with them."""
+    qd0 = np.asarray(build_reference(scenario.reference)(0.0)[0], dtype=float).ravel()
+    d = np.diag(np.asarray(build_plant(scenario.nominal).M(qd0), dtype=float))
+    fmt = lambda v: ", ".join(f"{x:.4g}" for x in v)      # noqa: E731
+    return f"M_ii at q_d(0): {fmt(d)} kg m^2; Jm: {fmt(scenario.nominal.motor_inertias)} kg m^2"
 
 
 #: Samples per second of the reference for :func:`reference_limit_problems` (q_d of a few Hz).

@@ -7,7 +7,8 @@ import sys
 from pathlib import Path
 
 from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, reference_limit_problems,
-                             scenario_parameter_table, scenario_summary, scenario_text)
+                             scenario_parameter_table, scenario_summary, scenario_text,
+                             start_inertias)
 from .context import Context
 from .status import EXIT_OK
 
@@ -31,6 +32,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     sc = read_scenario(args.check, option="--check")
     print(f"{args.check}: valid scenario \"{sc.name}\": {scenario_summary(sc)}, controller {sc.controller}, "
           f"T = {sc.T:g} s, dt = {sc.dt:g} s, Ts = {sc.Ts:g} s")
+    print(f"  {start_inertias(sc)} (the scale of K1 and K2: docs/robot.md \"Gains for your arm\")")
     # valid, but a real arm cannot follow it there (docs/robot.md "From a URDF ..."): a warning, exit 0
     for problem in reference_limit_problems(sc):
         print(f"fjrm-cg: warning: {args.check}: {problem}", file=sys.stderr)

@@ -114,6 +114,7 @@ def test_check_names_the_joints_and_links(capsys):
     assert main(["scenario", "--check", str(REPO / "examples" / "panda.toml")]) == EXIT_OK
     out = capsys.readouterr()
     assert "valid scenario" in out.out and "warning" not in out.err      # its reference is within the limits
+    assert "M_ii at q_d(0): 0.5302, 1.554," in out.out and "Jm: 0.5, 0.5, 0.5, 0.5, 0.1, 0.1, 0.05 kg m^2" in out.out
 
 
 def test_check_warns_of_a_reference_outside_the_position_limits(tmp_path, capsys):
