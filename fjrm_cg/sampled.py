@@ -209,6 +209,33 @@ class SampledDataSimulator(LoopRunner):
         xs0 = np.array(self._parametric.init_sampled(0.0, y_meas0, p)).ravel()
         return np.concatenate([p, r]), np.concatenate([y0, xs0, *parts])
 
+    def with_params(self, scenario: ScenarioParams, params: np.ndarray) -> "SampledDataSimulator":
+        """This simulator with the controller's parameter vector ``params`` (gains, Ts, nominal
+        plant, limits: the parametric form's ``params``) and its initial controller state;
+        ``scenario`` is recorded with the results (its gains those of ``params``).  Nothing is
+        built or loaded again (the tuner's candidates, ``tune --sampled``).
+
+        Raises
+        ------
+        ValueError
+            ``params`` has another size than the controller's parameter vector.
+        """
+        p = np.asarray(params, dtype=float)
+        if p.shape != self.params.shape:
+            raise ValueError(f"with_params: {p.shape[0] if p.ndim else 0} parameters, the controller has "
+                             f"{self.params.size}")
+        out = copy.copy(self)
+        out.params = p
+        if self.sensors is None:
+            y0 = np.array(self._scenario.initial.vector)
+            x0 = np.concatenate([y0, np.array(self._parametric.init_sampled(0.0, y0, p)).ravel()])
+            out.loop = self.loop.rebound(scenario, p, x0=x0)
+        else:
+            P, x0 = out._sensor_start(self.sensors)
+            out.loop = self.loop.rebound(scenario, P, x0=x0,
+                                         inputs=NoiseSequence(self.sensors.seed, 4 * self._scenario.n))
+        return out
+
     def with_sensors(self, sensors: SensorModel) -> "SampledDataSimulator":
         """This simulator with other counts, noise levels or seed (same delay and velocity
         mode: the compiled library is reused, nothing is built or loaded again).

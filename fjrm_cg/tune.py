@@ -39,11 +39,13 @@ from .controllers import build_controller
 from .errors import SimulationError
 from .pool import study_pool
 from .progress import SILENT, Reporter
+from .sampled import SampledDataSimulator, controller_params
+from .sensors import SensorModel
 from .simulate import Simulator
 from .sweep import sample_scenarios
 
 __all__ = ["TunedGain", "TUNED", "TuneSettings", "PlantScore", "TuneResult", "start_gains", "tune", "tuned_run",
-           "FAILED", "TAIL_SATURATED"]
+           "FAILED", "TAIL_SATURATED", "ContinuousScoring", "SampledScoring", "SCORINGS"]
 
 #: Score of a run that broke the constraint or diverged (above any tail error's score: a
 #: tail max |e| of ka itself scores 0).
@@ -130,6 +132,8 @@ class TuneSettings:
         Candidates at most (each runs every plant).
     workers : int or None
         Worker processes (default one per core).
+    scoring : ContinuousScoring or SampledScoring
+        The loop each candidate runs in (default the continuous one).
     """
 
     # 3 uncertain plants and the actual one: 4 runs a candidate, 2 rounds on 2 cores (3 plants
@@ -140,8 +144,14 @@ class TuneSettings:
     # candidates, -4.44 after 60 (benchmarks/bench_tune.py's tune.json history)
     evaluations: int = 40
     workers: int | None = None
+    #: Where a candidate runs (:data:`SCORINGS`): the continuous closed loop (the paper's
+    #: analysis), or the sampled-data loop at the scenario's Ts, as the C module runs, with
+    #: ``sensors`` as the target has them.
+    scoring: "ContinuousScoring | SampledScoring" = None     # default ContinuousScoring()
 
     def __post_init__(self) -> None:
+        if self.scoring is None:
+            object.__setattr__(self, "scoring", ContinuousScoring())
         if not (isinstance(self.plants, int) and 0 <= self.plants <= 64):
             raise ParameterError(f"tune: --plants = {self.plants!r}: must be an integer in [0, 64]")
         if not (isinstance(self.evaluations, int) and 2 <= self.evaluations <= 100_000):
@@ -173,6 +183,7 @@ class TuneResult:
     evaluations: int
     wall_s: float
     history: tuple[float, ...]          # the best score after each candidate
+    scoring: "ContinuousScoring | SampledScoring" = None    # where the candidates ran (default continuous)
 
     @property
     def gains(self) -> DnismcoGains:
@@ -208,13 +219,80 @@ def _worker_simulator(scenario: ScenarioParams, cache_dir: str | None) -> Simula
                      runtime_gains=True)
 
 
+@dataclass(frozen=True)
+class ContinuousScoring:
+    """Candidates in the continuous closed loop (the compiled simulator, the plants and the
+    gains runtime inputs of one library)."""
+
+    name = "continuous"
+
+    def describe(self, scenario: ScenarioParams) -> str:
+        return f"the continuous closed loop (RK4 at dt = {scenario.dt:g} s)"
+
+    def prepare(self, base: ScenarioParams, plants: list[ScenarioParams], cache_dir: str | None) -> None:
+        """The library once, before the workers load it (they then find it cached)."""
+        _worker_simulator(base, cache_dir)
+
+    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, cache_dir: str | None):
+        sim = _worker_simulator(base, cache_dir)
+        par = sim.controller.require_parametric()
+        sc = dataclasses.replace(plant, gains=gains)
+        return sim.for_plant(sc).with_gains(sc, _param_vector(par.defaults_array(), par.params, gains))
+
+
+#: Sampled-data simulators a worker keeps (the plant is compiled into each: one per plant, up
+#: to this many, the least recently used dropped and loaded again from the cache).
+_SAMPLED_KEPT = 8
+
+
+@functools.lru_cache(maxsize=_SAMPLED_KEPT)
+def _worker_sampled(plant: ScenarioParams, sensors: SensorModel | None, cache_dir: str | None):
+    """A worker's sampled-data simulator of one plant (its gains the scenario's: candidates
+    come in as runtime parameters)."""
+    return SampledDataSimulator(plant, build_controller("dnismco", plant), plant.Ts, cache_dir=cache_dir,
+                                sensors=sensors)
+
+
+@dataclass(frozen=True)
+class SampledScoring:
+    """Candidates in the sampled-data loop at the scenario's Ts (the controller's discrete-time
+    update, as the generated C runs it; the plant between samples by RK4), with ``sensors``
+    (None: exact measurements, no delay)."""
+
+    sensors: SensorModel | None = None
+    name = "sampled"
+
+    def describe(self, scenario: ScenarioParams) -> str:
+        if self.sensors is None or self.sensors.ideal:
+            how = "exact measurements"
+        else:
+            sm = self.sensors
+            counts = "exact positions" if sm.counts_q is None else f"{sm.counts_q[0]:,} counts/rev"
+            how = (f"{counts}, noise {sm.noise_q:g} rad, {sm.velocity} velocities, delay {sm.delay} sample, "
+                   f"noise seed {sm.seed}")
+        return f"the sampled-data loop at Ts = {scenario.Ts:g} s ({how})"
+
+    def _key(self, base: ScenarioParams, plant: ScenarioParams) -> ScenarioParams:
+        return dataclasses.replace(plant, gains=base.gains)
+
+    def prepare(self, base: ScenarioParams, plants: list[ScenarioParams], cache_dir: str | None) -> None:
+        for plant in plants:        # each plant's library once, before the workers load them
+            _worker_sampled(self._key(base, plant), self.sensors, cache_dir)
+
+    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, cache_dir: str | None):
+        sim = _worker_sampled(self._key(base, plant), self.sensors, cache_dir)
+        par = sim.controller.require_parametric()
+        p = _param_vector(controller_params(sim.controller, plant.Ts), par.params, gains)
+        return sim.with_params(dataclasses.replace(plant, gains=gains), p)
+
+
+#: The scoring loops by name (``tune --sampled``).
+SCORINGS = {"continuous": ContinuousScoring, "sampled": SampledScoring}
+
+
 def _run_plant(base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, label: str,
-               cache_dir: str | None) -> PlantScore:
-    sim = _worker_simulator(base, cache_dir)
-    par = sim.controller.require_parametric()
-    p = _param_vector(par.defaults_array(), par.params, gains)
-    sc = dataclasses.replace(plant, gains=gains)
-    return _score(sim.for_plant(sc).with_gains(sc, p), label)
+               cache_dir: str | None, scoring: ContinuousScoring | SampledScoring) -> PlantScore:
+    return _score(scoring.simulator(base, plant, gains, cache_dir), label)
 
 
 def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, executor: Executor | None = None,
@@ -241,20 +319,20 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
     from scipy.optimize import minimize     # heavy: only the tuner needs it (scipy comes with control)
     started = time.perf_counter()
     base = dataclasses.replace(scenario, controller="dnismco")
-    plants = [("actual", base)] + [(f"sample {k + 1}", s) for k, s in
-                                   enumerate(sample_scenarios(settings.plants, settings.seed, base=base))
-                                   if settings.plants]
+    plants = [("actual", base)] + ([(f"sample {k + 1}", s) for k, s in
+                                    enumerate(sample_scenarios(settings.plants, settings.seed, base=base))]
+                                   if settings.plants else [])      # --plants 0: the actual plant alone
     start = start_gains(base)
     cache = None if cache_dir is None else str(cache_dir)
-    # the library once, here, before the workers load it (they then find it cached)
-    _worker_simulator(base, cache)
+    scoring = settings.scoring
+    scoring.prepare(base, [sc for _, sc in plants], cache)
     counter = reporter.runs("tune candidates", settings.evaluations)
     best: list[float] = []
     memo: dict[bytes, tuple[float, tuple[PlantScore, ...]]] = {}
 
     with study_pool(executor, len(plants), settings.workers) as pool:
         def evaluate(gains: DnismcoGains) -> tuple[PlantScore, ...]:
-            futures = [pool.submit(_run_plant, base, sc, gains, label, cache) for label, sc in plants]
+            futures = [pool.submit(_run_plant, base, sc, gains, label, cache, scoring) for label, sc in plants]
             return tuple(f.result() for f in futures)
 
         def objective(z: np.ndarray) -> float:
@@ -286,15 +364,13 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
             scores = evaluate(tuned)
     return TuneResult(scenario=dataclasses.replace(scenario, gains=tuned), given=scenario, start=start, start_scores=start_scores,
                       scores=scores, evaluations=len(memo), wall_s=time.perf_counter() - started,
-                      history=tuple(best))
+                      history=tuple(best), scoring=scoring)
 
 
 def tuned_run(result: TuneResult, *, cache_dir: Path | str | None = None):
-    """The scenario's actual plant at the tuned gains, recorded (for the figures): the runtime-gains
-    simulator the tuner used, so nothing is compiled again."""
+    """The scenario's actual plant at the tuned gains, recorded (for the figures), in the loop the
+    candidates ran in: the simulator the tuner used, so nothing is compiled again."""
     base = dataclasses.replace(result.given, controller="dnismco")
-    sim = _worker_simulator(base, None if cache_dir is None else str(cache_dir))
-    par = sim.controller.require_parametric()
-    p = _param_vector(par.defaults_array(), par.params, result.gains)
-    sc = dataclasses.replace(base, gains=result.gains)
-    return sim.for_plant(sc).with_gains(sc, p).run(stop_at_constraint=False)
+    scoring = result.scoring or ContinuousScoring()
+    return scoring.simulator(base, base, result.gains, None if cache_dir is None else str(cache_dir)).run(
+        stop_at_constraint=False)

@@ -14,11 +14,12 @@ from ..outputs import write_json_atomic, write_text_atomic
 from ..render_json import jsonable
 from ..render_md import to_markdown
 from ..scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
-from ..tune import TuneResult, TuneSettings, tune, tuned_run
+from ..sensors import MAX_COUNTS, MAX_SEED, SENSOR_VELOCITIES, SensorModel
+from ..tune import ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
 from ..verify import run_verify
 from ..verify_report import verify_document
 from .context import Context
-from .parser import add_out, bounded_int
+from .parser import add_out, bounded_int, positive_float
 from .status import EXIT_FAILED, EXIT_OK
 
 
@@ -36,6 +37,37 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=bounded_int(1, 256), default=None, help="worker processes (default one per core)")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    g = p.add_argument_group("the loop the candidates run in (docs/robot.md \"Tuning\")")
+    g.add_argument("--sampled", action="store_true",
+                   help="run every candidate in the sampled-data loop at the scenario's Ts, as the generated C "
+                        "runs (default the continuous closed loop)")
+    g.add_argument("--counts", type=bounded_int(1, MAX_COUNTS), default=None,
+                   help="with --sampled: encoder counts per revolution, link and motor side, every joint")
+    g.add_argument("--noise", type=positive_float, default=None,
+                   help="with --sampled: white position noise, standard deviation [rad], both sides")
+    g.add_argument("--delay", type=int, choices=[0, 1], default=0,
+                   help="with --sampled: computation delay in samples (default 0)")
+    g.add_argument("--velocity", choices=list(SENSOR_VELOCITIES), default="measured",
+                   help="with --sampled: the velocities the controller gets, measured or differenced from the "
+                        "positions (default measured)")
+    g.add_argument("--sensor-seed", type=bounded_int(0, MAX_SEED), default=0,
+                   help="with --sampled: seed of the noise (default 0)")
+
+
+def _scoring(args: argparse.Namespace, n: int):
+    """The loop of ``--sampled`` and the sensor options (exit 2 for a sensor option without it)."""
+    given = [f"--{name}" for name, value, default in (("counts", args.counts, None), ("noise", args.noise, None),
+                                                      ("delay", args.delay, 0), ("velocity", args.velocity, "measured"),
+                                                      ("sensor-seed", args.sensor_seed, 0)) if value != default]
+    if not args.sampled:
+        if given:
+            raise ParameterError(f"tune: {', '.join(given)} describe the sensors of the sampled-data loop; add --sampled")
+        return ContinuousScoring()
+    sensors = SensorModel(counts_q=None if args.counts is None else (args.counts,) * n,
+                          counts_qm=None if args.counts is None else (args.counts,) * n,
+                          noise_q=args.noise or 0.0, noise_qm=args.noise or 0.0, delay=args.delay,
+                          velocity=args.velocity, seed=args.sensor_seed)
+    return SampledScoring(sensors=None if sensors.ideal else sensors)
 
 
 def _portable(scenario: ScenarioParams, folder: Path) -> ScenarioParams:
@@ -65,7 +97,8 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = read_scenario(args.scenario)
     if scenario.controller != "dnismco":
         raise ParameterError(f"{args.scenario}: controller = {scenario.controller!r}: tune tunes dnismco's gains")
-    settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers)
+    settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers,
+                            scoring=_scoring(args, scenario.n))
     result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter)
     out = ctx.out
     tuned = _portable(result.scenario, args.scenario.parent)
@@ -77,13 +110,15 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     report = run_verify({label: result.gains}, scenario=result.scenario, cache_dir=args.cache,
                         reporter=ctx.reporter, only=("conditions",))
     doc = verify_document(report, {label: result.gains}, [])
-    text = ("# Tuned gains\n\n" + _scores_table(result) + "\n\n"
+    text = ("# Tuned gains\n\n" + f"Every candidate ran in {settings.scoring.describe(scenario)}.\n\n"
+            + _scores_table(result) + "\n\n"
             "The tuner minimises the tail error of every plant, the torque saturated at the limits; the "
             "paper's sufficient conditions for these gains follow. A condition that does not hold means the "
             "theorem's proof does not cover the gains, not that the runs above fail.\n\n" + to_markdown(doc))
     write_text_atomic(out / "tune.md", text)
     write_json_atomic(out / "tune.json", jsonable({
         "scenario": scenario.name, "evaluations": result.evaluations, "wall_s": result.wall_s,
+        "loop": settings.scoring.name, "loop_described": settings.scoring.describe(scenario),
         "passed": result.passed, "history": list(result.history),
         "start": dataclasses.asdict(result.start), "gains": dataclasses.asdict(result.gains),
         "start_scores": [dataclasses.asdict(s) for s in result.start_scores],
@@ -95,7 +130,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     held = sum(r.passed is True for r in distinct)
     total = sum(r.passed is not None for r in distinct)
     print(f"tune: {scenario.name}: {result.evaluations} candidates over {len(result.scores)} plants in "
-          f"{result.wall_s:.1f} s")
+          f"{result.wall_s:.1f} s, in {settings.scoring.describe(scenario)}")
     for s in result.scores:
         tail = "-" if s.tail_max_abs_e is None else ", ".join(f"{v:.3e}" for v in s.tail_max_abs_e)
         print(f"  {s.plant}: {s.status}; tail max|e| {tail} rad{'' if s.message == '' else '; ' + s.message}")

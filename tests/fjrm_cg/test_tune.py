@@ -72,3 +72,33 @@ def test_tune_needs_a_scenario(tmp_path, capsys):
         main(["tune", "--out", str(tmp_path / "o")])
     assert info.value.code == EXIT_BAD_INPUT
     assert "--scenario" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_sampled_tune_scores_the_loop_the_c_module_runs(tmp_path, cache_dir):
+    """``tune --sampled``: every candidate in the sampled-data loop at Ts; the tuned plant's
+    score is what the sampled-data simulator gives at the tuned gains (to rounding: runtime
+    against baked parameters), and sensors change the scores (their own libraries)."""
+    from fjrm_cg.sampled import SampledDataSimulator, controller_params
+    from fjrm_cg.sensors import SensorModel
+    from fjrm_cg.tune import SampledScoring, tune, tuned_run
+    from fjrm_cg import build_controller
+    sc = read_scenario(QUANSER)
+    exact = tune(sc, TuneSettings(plants=0, evaluations=4, workers=1, scoring=SampledScoring()), cache_dir=cache_dir)
+    (score,) = exact.scores
+    assert score.status == "ok" and isinstance(exact.scoring, SampledScoring), score
+    tuned = exact.scenario
+    c = build_controller("dnismco", tuned)
+    direct = SampledDataSimulator(tuned, c, tuned.Ts, params=controller_params(c, tuned.Ts),
+                                  cache_dir=cache_dir).run().metrics
+    np.testing.assert_allclose(direct.tail_max_abs_e, score.tail_max_abs_e, rtol=1e-6)
+    recorded = tuned_run(exact, cache_dir=cache_dir)            # the figures' run: the same loop
+    np.testing.assert_allclose(recorded.metrics.tail_max_abs_e, score.tail_max_abs_e, rtol=1e-12)
+    coarse = SampledScoring(sensors=SensorModel(counts_q=(4096, 4096), counts_qm=(4096, 4096)))
+    quantised = tune(sc, TuneSettings(plants=0, evaluations=2, workers=1, scoring=coarse), cache_dir=cache_dir)
+    assert quantised.start_scores[0].score != exact.start_scores[0].score     # 4,096 counts/rev is seen
+
+
+def test_sensor_options_need_sampled(tmp_path, capsys):
+    assert main(["tune", "--scenario", str(QUANSER), "--counts", "4096", "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
+    assert "--counts describe the sensors of the sampled-data loop; add --sampled" in capsys.readouterr().err
