@@ -325,13 +325,17 @@ def sampled_vs_continuous_check(controller: Controller, scenario: ScenarioParams
     samp = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
     a, r = np.array(samp), np.array(cont)
     rel = float(np.max(np.abs(a - r) / r))
+    passed = rel <= SAMPLED_VS_CONTINUOUS
+    method = (f"T = {scenario.T:g} s, continuous RK4 dt = {scenario.dt:g} s; per joint |sampled - continuous|"
+              f" / continuous; sampled {', '.join(f'{v:.4e}' for v in a)} rad, continuous "
+              f"{', '.join(f'{v:.4e}' for v in r)} rad")
+    if not passed:      # not a code fault: the gains behave otherwise at this Ts (a new user's tuned arm)
+        method += ("; the controller at this Ts is not the continuous one its gains were chosen in: "
+                   "'fjrm-cg tune --sampled' tunes them in the sampled-data loop (docs/robot.md \"Tuning\")")
     return Comparison(
-        name=f"sampled-data (Ts = {Ts:g} s) vs continuous tail_max_abs_e",
-        method=(f"T = {scenario.T:g} s, continuous RK4 dt = {scenario.dt:g} s; per joint |sampled - continuous|"
-                f" / continuous; sampled {', '.join(f'{v:.4e}' for v in a)} rad, continuous "
-                f"{', '.join(f'{v:.4e}' for v in r)} rad"),
+        name=f"sampled-data (Ts = {Ts:g} s) vs continuous tail_max_abs_e", method=method,
         max_abs=float(np.max(np.abs(a - r))), max_rel=rel, max_ulp=float("nan"),
-        tolerance=SAMPLED_VS_CONTINUOUS, passed=rel <= SAMPLED_VS_CONTINUOUS)
+        tolerance=SAMPLED_VS_CONTINUOUS, passed=passed)
 
 
 def run_crosscheck(controller: Controller, scenario: ScenarioParams, *, work: Path | None = None,

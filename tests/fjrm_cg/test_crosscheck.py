@@ -232,3 +232,16 @@ def test_simulate_and_the_demo_write_one_csv_format(module_build, cache_dir, tmp
     sim_rows = np.array([[float(v) for v in r] for r in sim[1:]])
     ref = [k for k, name in enumerate(header) if name.startswith(("q_d", "dq_d"))]
     assert len(ref) == 4 and np.allclose(sim_rows[:, ref], rows[:, ref], rtol=1e-11, atol=1e-14)
+
+
+@pytest.mark.parametrize("Ts, passed", [(1e-4, True), (2e-4, False)])
+def test_sampled_vs_continuous_says_what_to_do_when_it_fails(Ts, passed, cache_dir):
+    """Section 4 over 1 s: at Ts = 2e-4 s the sampled tail error is 12% off the continuous one
+    (measured), past the 10%; the record then points to tune --sampled, not to the code."""
+    from fjrm_cg import build_controller
+    from fjrm_cg.crosscheck import SAMPLED_VS_CONTINUOUS
+    from symbolic import ScenarioParams
+    sc = ScenarioParams.section4(T=1.0)
+    r = sampled_vs_continuous_check(build_controller("dnismco", sc, Ts=Ts), sc, Ts=Ts, cache_dir=cache_dir)
+    assert r.passed is passed and (r.max_rel <= SAMPLED_VS_CONTINUOUS) is passed, r
+    assert ("tune --sampled" in r.method) is not passed, r.method
