@@ -6,10 +6,13 @@ of a baked module's header."""
 
 from __future__ import annotations
 
+import re
+
+from .errors import CodegenError
 from .render import fragment, render
 from .spec import ModuleSpec
 
-__all__ = ["header_text", "doc_lines", "stack_bytes"]
+__all__ = ["header_text", "doc_lines", "stack_bytes", "header_stack_bytes"]
 
 def doc_lines(text: str, indent: str = " * ") -> str:
     """``text`` as the lines of a C block comment, each after ``indent``."""
@@ -106,3 +109,12 @@ def stack_bytes(spec: ModuleSpec) -> int:
         return max(step_prepared, init)
     prepare = work + prep + SAVED_BYTES + max(check, kernel(prepare_k))
     return max(prep + SAVED_BYTES + max(prepare, step_prepared), init)
+
+
+def header_stack_bytes(header: str, prefix: str) -> int:
+    """The stack bound a generated header states, ``<PREFIX>_STACK_BYTES`` [bytes], from its
+    text (``templates/header.h.in``)."""
+    found = re.search(rf"#define {prefix.upper()}_STACK_BYTES (\d+)", header)
+    if found is None:
+        raise CodegenError(f"{prefix}.h: no {prefix.upper()}_STACK_BYTES (not a header fjrm-cg generated)")
+    return int(found.group(1))

@@ -14,7 +14,7 @@ from .hoist import split_parametric
 from .pipeline import STRICT_FLAGS
 from .precision import Real, real_type
 
-__all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "LIMITED", "LIMITED_CODE", "MODULE_FLAGS", "c_number", "kernel_names",
+__all__ = ["Block", "DemoSpec", "ModuleSpec", "STATUS_CODES", "LIMITED", "LIMITED_CODE", "step_failed", "MODULE_FLAGS", "c_number", "kernel_names",
            "prepared_kernel_names", "c_comment_problem", "c_comment_text", "entry_identifier", "fmi_entry_name",
            "EntryIndex"]
 
@@ -43,6 +43,12 @@ LIMITED = 16
 #: (suffix, value, meaning) of the flag, in the header of a module whose step has a ``limited`` output.
 LIMITED_CODE = ("LIMITED", LIMITED, "success, and the output was limited (saturated or slew-limited); "
                                     "everything was written; test status & ~LIMITED for an error")
+
+
+def step_failed(status: int) -> bool:
+    """A step's status is an error (nothing written): not OK, the :data:`LIMITED` flag with OK
+    being a success (the Python twin of :meth:`ModuleSpec.failed`'s C test)."""
+    return (int(status) & ~LIMITED) != 0
 
 
 def kernel_names(prefix: str) -> tuple[str, str, str]:

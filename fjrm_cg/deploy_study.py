@@ -66,14 +66,20 @@ def _run_one(name: str, scenario: ScenarioParams, Ts: float, hold: str, cache_di
     entry = controller_entry(name)
     controller = entry.build(scenario, hold=hold)
     sim = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir)
+    outcome, wall_s = _run_outcome(sim, entry.stops_at_constraint)
+    return DeployRow(Ts=Ts, hold=hold, **outcome, wall_s=wall_s)
+
+
+def _run_outcome(sim: SampledDataSimulator, stop_at_constraint: bool) -> tuple[dict, float]:
+    """What a study row records of one run (status, tail and peak, where it failed, the
+    message: the fields :class:`DeployRow` and :class:`SensorRow` share) and its wall time [s]."""
     try:
-        m = sim.run(stop_at_constraint=entry.stops_at_constraint).metrics
+        m = sim.run(stop_at_constraint=stop_at_constraint).metrics
     except SimulationError as exc:
-        return DeployRow(Ts=Ts, hold=hold, status=exc.kind, tail_max_abs_e=None, max_abs_tau=None,
-                         failed_at=exc.time, failed_joint=exc.joint, message=str(exc), wall_s=0.0)
-    return DeployRow(Ts=Ts, hold=hold, status="ok", tail_max_abs_e=m.tail_max_abs_e,
-                     max_abs_tau=m.max_abs_tau, failed_at=None, failed_joint=None, message="",
-                     wall_s=m.wall_s)
+        return dict(status=exc.kind, tail_max_abs_e=None, max_abs_tau=None, failed_at=exc.time,
+                    failed_joint=exc.joint, message=str(exc)), 0.0
+    return dict(status="ok", tail_max_abs_e=m.tail_max_abs_e, max_abs_tau=m.max_abs_tau, failed_at=None,
+                failed_joint=None, message=""), m.wall_s
 
 
 def run_deploy_study(scenario: ScenarioParams, *, Ts_grid: Sequence[float] = DEFAULT_TS_GRID,
@@ -223,16 +229,8 @@ def _run_sensors(name: str, scenario: ScenarioParams, Ts: float, hold: str, dela
     for model in models:
         run = sim.with_sensors(model) if sim.sensors is not None else sim
         counts = None if model.counts_q is None else model.counts_q[0]
-        try:
-            m = run.run(stop_at_constraint=entry.stops_at_constraint).metrics
-        except SimulationError as exc:
-            rows.append(SensorRow(delay=delay, velocity=velocity, counts=counts, noise=model.noise_q, status=exc.kind,
-                                  tail_max_abs_e=None, max_abs_tau=None, failed_at=exc.time, failed_joint=exc.joint,
-                                  message=str(exc)))
-            continue
-        rows.append(SensorRow(delay=delay, velocity=velocity, counts=counts, noise=model.noise_q, status="ok",
-                              tail_max_abs_e=m.tail_max_abs_e, max_abs_tau=m.max_abs_tau, failed_at=None,
-                              failed_joint=None, message=""))
+        outcome, _ = _run_outcome(run, entry.stops_at_constraint)
+        rows.append(SensorRow(delay=delay, velocity=velocity, counts=counts, noise=model.noise_q, **outcome))
     return rows
 
 

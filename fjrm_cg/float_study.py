@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from codegen.module import build_with_make
-from codegen.spec import LIMITED, STATUS_CODES
+from codegen.spec import STATUS_CODES, step_failed
 from symbolic import Controller, ParameterError, ScenarioParams, build_disturbance, build_plant, build_plant_rk4
 
 from .cmodule import build_controller_module, generate_controller_module, module_prefix
@@ -111,7 +111,7 @@ def float_pointwise(controller: Controller, scenario: ScenarioParams, work: Path
         if sd != sf:
             differ += 1
             continue
-        if sd & ~LIMITED:       # an error: nothing written (a limited step's LIMITED flag is a success)
+        if step_failed(sd):     # nothing written (a limited step's LIMITED flag is a success)
             continue
         rel_tau.append(np.abs(uf - ud).max() / max(np.abs(ud).max(), 1e-300))
         rel_x.append(np.abs(xf - xd).max() / max(np.abs(xd).max(), 1e-300))
@@ -198,7 +198,7 @@ def measurement_rounding(controller: Controller, scenario: ScenarioParams, work:
             t = k * Ts
             y = x.astype(np.float32).astype(float) if rounded else x
             status = m.step_prepared_raw(t, y, xi, prep, u)
-            if status & ~LIMITED:     # an error (the LIMITED flag with OK is a success)
+            if step_failed(status):     # the LIMITED flag with OK is a success
                 raise Divergence(f"measurement rounding: the step returned status {status} at t = {t:g} s",
                                  time=t, joint=None, kind="non-finite")
             taus[k] = u

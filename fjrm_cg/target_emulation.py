@@ -8,17 +8,17 @@ unicorn, pyelftools and zig (the ``cross`` extra) are needed to run, not to impo
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from codegen.c_header import header_stack_bytes
 from codegen.cross import TARGETS, Target, link_firmware
 from codegen.emulate import EmulatedModule, Emulator, expm1f_stub_text, module_exports
 from codegen.pipeline import generate
 from codegen.precision import REALS
-from codegen.spec import LIMITED
+from codegen.spec import step_failed
 from codegen.writer import read_manifest
 from symbolic import Controller, ScenarioParams
 
@@ -216,15 +216,15 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                 status_e, cost = emu.step_prepared_raw(t, yk, xi_e, prep_h, u_e)
             instr.append(cost.instructions)
             cycles.append(cost.cycles)
-            computed.append(not _error(status_e))
+            computed.append(not step_failed(status_e))
             stack = max(stack, cost.stack)
             if host is None:
-                failed += _error(status_e)
+                failed += step_failed(status_e)
                 continue
             status_h = (host.step_raw(t, yk, xi_h, None, u_h) if emu.baked
                         else host.step_prepared_raw(t, yk, xi_h, prep_h, u_h))
             same &= status_h == status_e
-            failed += _error(status_h)
+            failed += step_failed(status_h)
             d = max(_ulps(u_h, u_e), _ulps(xi_h, xi_e))
             if d and first < 0:
                 first = len(instr) - 1
@@ -233,8 +233,7 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                 scale = float(np.max(np.abs(b.astype(np.float64))))
                 if scale > 0:
                     rel = max(rel, float(np.max(np.abs(a.astype(np.float64) - b))) / scale)
-    px = emu.prefix
-    bound = int(re.search(rf"#define {px.upper()}_STACK_BYTES (\d+)", header.read_text()).group(1))
+    bound = header_stack_bytes(header.read_text(), emu.prefix)
     # the cost of a step is that of the steps that computed: an error status returns early
     ok = np.asarray(computed) if any(computed) else np.ones(len(instr), bool)
     instr_ok, cycles_ok = np.asarray(instr)[ok], np.asarray(cycles)[ok]
@@ -245,18 +244,13 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                        prepare_instructions=prep_n, init_instructions=init_n)
 
 
-def _error(status: int) -> bool:
-    """A step's status is an error (nothing written): not OK, a limited step's LIMITED flag with
-    OK being a success (codegen.spec.LIMITED)."""
-    return (int(status) & ~LIMITED) != 0
-
-
 def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: ScenarioParams, work: Path, *,
                points: int = MANIFEST_POINTS, steps: int = MANIFEST_STEPS,
                seed: int = EMULATION_SEED) -> dict[str, dict]:
-    """The emulated cost of the module in ``folder`` on each target of its manifest the emulator runs
-    (:data:`EMULATED_TARGETS`; the Cortex-M4F for a float module only), for its manifest (issue 23 item 3): instructions and model
-    cycles per step (mean, max) over the seeded steps of :func:`_trajectories`, instructions of
+    """The emulated cost of the module in ``folder`` on each target of its manifest the emulator
+    runs (:data:`EMULATED_TARGETS`; the Cortex-M4F for a float module only), for its manifest
+    (issue 23 item 3): instructions and model cycles per step (mean, max) over the seeded steps
+    of :func:`_trajectories`, instructions of
     prepare and init, the stack's high-water mark, and how they were measured.  Deterministic:
     the image, the points and the count are."""
     out = {}

@@ -45,7 +45,7 @@ from .simulate import Simulator
 from .sweep import sample_scenarios
 
 __all__ = ["TunedGain", "TUNED", "TuneSettings", "PlantScore", "TuneResult", "start_gains", "tune", "tuned_run",
-           "FAILED", "TAIL_SATURATED", "ContinuousScoring", "SampledScoring", "SCORINGS"]
+           "FAILED", "TAIL_SATURATED", "ContinuousScoring", "SampledScoring"]
 
 #: Score of a run that broke the constraint or diverged (above any tail error's score: a
 #: tail max |e| of ka itself scores 0).
@@ -144,14 +144,11 @@ class TuneSettings:
     # candidates, -4.44 after 60 (benchmarks/bench_tune.py's tune.json history)
     evaluations: int = 40
     workers: int | None = None
-    #: Where a candidate runs (:data:`SCORINGS`): the continuous closed loop (the paper's
-    #: analysis), or the sampled-data loop at the scenario's Ts, as the C module runs, with
-    #: ``sensors`` as the target has them.
-    scoring: "ContinuousScoring | SampledScoring" = None     # default ContinuousScoring()
+    #: Where a candidate runs: the continuous closed loop (the paper's analysis), or the
+    #: sampled-data loop at the scenario's Ts, as the C module runs, with the target's sensors.
+    scoring: "ContinuousScoring | SampledScoring" = dataclasses.field(default_factory=lambda: ContinuousScoring())
 
     def __post_init__(self) -> None:
-        if self.scoring is None:
-            object.__setattr__(self, "scoring", ContinuousScoring())
         if not (isinstance(self.plants, int) and 0 <= self.plants <= 64):
             raise ParameterError(f"tune: --plants = {self.plants!r}: must be an integer in [0, 64]")
         if not (isinstance(self.evaluations, int) and 2 <= self.evaluations <= 100_000):
@@ -183,7 +180,8 @@ class TuneResult:
     evaluations: int
     wall_s: float
     history: tuple[float, ...]          # the best score after each candidate
-    scoring: "ContinuousScoring | SampledScoring" = None    # where the candidates ran (default continuous)
+    scoring: "ContinuousScoring | SampledScoring" = dataclasses.field(
+        default_factory=lambda: ContinuousScoring())    # where the candidates ran
 
     @property
     def gains(self) -> DnismcoGains:
@@ -286,10 +284,6 @@ class SampledScoring:
         return sim.with_params(dataclasses.replace(plant, gains=gains), p)
 
 
-#: The scoring loops by name (``tune --sampled``).
-SCORINGS = {"continuous": ContinuousScoring, "sampled": SampledScoring}
-
-
 def _run_plant(base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, label: str,
                cache_dir: str | None, scoring: ContinuousScoring | SampledScoring) -> PlantScore:
     return _score(scoring.simulator(base, plant, gains, cache_dir), label)
@@ -371,6 +365,5 @@ def tuned_run(result: TuneResult, *, cache_dir: Path | str | None = None):
     """The scenario's actual plant at the tuned gains, recorded (for the figures), in the loop the
     candidates ran in: the simulator the tuner used, so nothing is compiled again."""
     base = dataclasses.replace(result.given, controller="dnismco")
-    scoring = result.scoring or ContinuousScoring()
-    return scoring.simulator(base, base, result.gains, None if cache_dir is None else str(cache_dir)).run(
+    return result.scoring.simulator(base, base, result.gains, None if cache_dir is None else str(cache_dir)).run(
         stop_at_constraint=False)

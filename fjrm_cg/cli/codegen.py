@@ -17,8 +17,8 @@ from ..cmodule import check_controller_module, generate_controller_module, gener
 from ..controllers import build_controller
 from ..target_emulation import EMULATED_TARGETS, manifest_measure
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
+from .parser import positive_float
 from .status import EXIT_FAILED, EXIT_OK
-
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -36,22 +36,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "manifest, and for cortex-m4f (a float module) and aarch64-linux-musl the instructions "
                         f"per step run in the unicorn emulator: 'all' or a comma list of {', '.join(TARGETS)} (needs the cross "
                         "extra)")
-    p.add_argument("--clock-mhz", type=_positive_mhz, default=168.0,
+    p.add_argument("--clock-mhz", type=positive_float, default=168.0,
                    help="the target's clock for the step's time from the emulated cycles (default 168, an "
                         "STM32F4's)")
     p.add_argument("--real", choices=tuple(REALS), default="double",
                    help="floating-point type of storage and arithmetic (float: single precision, prefix "
                         "fjrm_<controller>_f32, folder <controller>_f32; docs/deployment.md)")
-
-
-def _positive_mhz(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (value > 0 and value < float("inf")):
-        raise argparse.ArgumentTypeError(f"{text!r}: a clock in MHz, > 0")
-    return value
 
 
 def _targets(text: str) -> tuple:

@@ -83,8 +83,8 @@ def test_committed_manifests_record_every_target(committed_module_dir):
 @pytest.mark.parametrize("baked", [False, True], ids=["runtime", "baked"])
 def test_header_stack_bound_covers_the_frames_gcc_reports(dnismco, section4, tmp_path, real, baked):
     """FJRM_..._STACK_BYTES >= the deepest API call chain, from gcc's -fstack-usage frames."""
-    import re
     import subprocess
+    from codegen.c_header import header_stack_bytes
     from codegen.spec import MODULE_FLAGS
     from fjrm_cg.cmodule import generate_controller_module
     px = "fjrm_dnismco" + ("_f32" if real == "float" else "")
@@ -104,6 +104,6 @@ def test_header_stack_bound_covers_the_frames_gcc_reports(dnismco, section4, tmp
         prepare = frames[f"{px}_prepare"] + max(check, kernel("prepare"))
         chains.append(frames[f"{px}_step"] + max(prepare, frames[f"{px}_step_prepared"] + kernel("stepp")))
     header = (src / f"{px}.h").read_text()
-    bound = int(re.search(rf"#define {px.upper()}_STACK_BYTES (\d+)", header).group(1))
+    bound = header_stack_bytes(header, px)
     print(f"{px} baked={baked}: bound {bound} B, deepest chain gcc reports {max(chains)} B")
     assert bound >= max(chains), (bound, max(chains), frames)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import pytest
 
+from codegen.c_header import header_stack_bytes
 from codegen.cross import TARGETS, zig_command
 from codegen.emulate import CORTEX_M4_CYCLES, thumb_costs
 
@@ -105,7 +106,6 @@ def test_committed_manifests_record_the_emulated_step(folder):
     """Each committed module's manifest has the emulated cost per step on the targets the
     emulator runs (``codegen --check`` in CI regenerates and compares it): the Cortex-M4F for
     the float modules, with model cycles under the issue's 40 us at 168 MHz, and aarch64."""
-    import re
     from codegen.writer import read_manifest
     from fjrm_cg.cmodule import generated_root
     m = read_manifest(generated_root() / folder)
@@ -118,7 +118,7 @@ def test_committed_manifests_record_the_emulated_step(folder):
         e = m["targets"][name]["emulated"]
         assert e["steps"] > 0 and 0 < e["instructions_per_step"]["mean"] <= e["instructions_per_step"]["max"]
         assert ("prepare_instructions" in e) != m["baked"]
-        bound = int(re.search(rf"#define {px.upper()}_STACK_BYTES (\d+)", header).group(1))
+        bound = header_stack_bytes(header, px)
         assert 0 < e["stack_high_water"] <= bound, (e, bound)
         if name == "cortex-m4f":
             assert e["cycles_per_step"]["mean"] / MHZ <= GOAL_US, e
