@@ -299,7 +299,8 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(delay, tmp_path):
     """SIGINT while the interpreter, the libraries or the run load, or while it runs: one
     line and exit 130, never a traceback (issue 20).  A signal before the interpreter has
     installed its own handler ends the process by SIGINT, silently, which a shell also reports
-    as 130; one in the milliseconds while the entry point imports ``fjrm_cg.cli`` itself
+    as 130 (or, while CPython sets up its own streams, its own "Fatal Python error", exit 1);
+    one in the milliseconds while the entry point imports ``fjrm_cg.cli`` itself
     (sys and the exit codes, before ``main`` runs) is Python's own traceback: nothing of a
     command has run then (docs/reliability.md)."""
     proc = subprocess.Popen([sys.executable, "-c", _ENTRY, "simulate", "--T", "2", "--no-figures",
@@ -314,6 +315,9 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(delay, tmp_path):
         assert err == "", err
     elif "Traceback" in err and "<frozen site>" in err and not any(f"/{pkg}/" in err for pkg in _OURS):
         pass        # the interpreter's own startup (site-packages' .pth files), before any code of ours
+    elif err.startswith("Fatal Python error: init_") and not any(f"/{pkg}/" in err for pkg in _OURS):
+        pass        # earlier still: CPython setting up its own streams (init_sys_streams, <frozen codecs>;
+                    # seen once on a loaded machine at 0.02 s), exit 1, before site or any code of ours
     elif "Traceback" in err and ", in main" not in err and ", in <module>" in err:
         pass        # the entry point's own import of fjrm_cg.cli (sys and the status codes), before main
     else:
