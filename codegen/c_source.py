@@ -98,8 +98,7 @@ def source_text(spec: ModuleSpec) -> str:
 
     nprep1 = max(spec.nprep, 1)
     # the runtime step_prepared checks its block first (after the NULL and input checks)
-    prep_check = (f"  if (!all_finite(prep, {P}_NPREP - 1) || !(prep[{P}_NPREP - 1] == prep_tag(prep))) "
-                  f"return {P}_ERR_PREP;")
+    prep_check = f"  if (!all_finite(prep, {P}_NPREP - 1) || !prep_tag_ok(prep)) return {P}_ERR_PREP;"
     if spec.baked:
         steps = fragment("module_step_baked.c.in", **common, u=u, nprep1=nprep1,
                          prep=", ".join(spec.rt.literal(v) for v in spec.prepared_defaults),

@@ -102,14 +102,18 @@ def _meas_args(spec: ModuleSpec) -> str:
 
 def fuzz_harness_source(spec: ModuleSpec, *, iterations: int, seed: int,
                         t_range: tuple[float, float] = (0.0, 10.0),
-                        ranges: Sequence[tuple[float, float]] | None = None) -> str:
+                        ranges: Sequence[tuple[float, float]] | None = None,
+                        wide_state: float = 1.0) -> str:
     """A C program that exits 0 when every call behaved; prints a status histogram.
 
     Time from U(t_range), each measurement block from U(ranges[k]) (default (-1, 1)), the
-    state from U(-1, 1), parameters from their defaults times U(0.5, 2); a share of all
-    values is replaced by NaN, +-Inf, +-1e308, 1e200, a denormal or 0.  A limited module's
-    LIMITED flag with OK is a success (everything written); the histogram counts the status
-    without it and ``limited=`` the calls that carried it.
+    state from U(-1, 1) (times ``wide_state`` in one call of eight: a history out of its
+    range), parameters from their defaults times U(0.5, 2), so that every call has other
+    limits; a share of all values is replaced by NaN, +-Inf, +-1e308, 1e200, a denormal or 0.
+    A limited module's LIMITED flag with OK is a success (everything written); the histogram
+    counts the status without it and ``limited=`` the calls that carried it.  With an
+    :attr:`~codegen.spec.ModuleSpec.output_bound` every success is checked against it
+    (``bounded=`` such calls, ``over_bound=`` the outputs past it, each a failure).
     """
     prefix = spec.prefix
     P = prefix.upper()
@@ -124,9 +128,18 @@ def fuzz_harness_source(spec: ModuleSpec, *, iterations: int, seed: int,
     null_first = meas.replace(first, "NULL", 1)
     null_last = ", ".join([b.name for b in spec.measurements[:-1]] + ["NULL"])
     return render("fuzz.c.in", prefix=prefix, PX=P, decl=_decl(spec), seed=int(seed), iterations=int(iterations),
-                  limited=int(spec.limited),
+                  limited=int(spec.limited), wide_state=c_number(float(wide_state)), bound=_fuzz_bound(spec),
                   t_lo=c_number(t_range[0]), t_hi=c_number(t_range[1]), fill=fill, meas=meas,
                   prepared=_fuzz_prepared(spec), null_first=null_first, null_last=null_last)
+
+
+def _fuzz_bound(spec: ModuleSpec) -> str:
+    """The check of a success against the output bound, |u_i| <= the bound block of the call's
+    p (the defaults in a baked module); nothing without a bound."""
+    if spec.output_bound is None:
+        return ""
+    return fragment("fuzz_bound.c.in", PX=spec.prefix.upper(), p="p0" if spec.baked else "p",
+                    off=spec.param_offset(spec.output_bound))
 
 
 def _fuzz_prepared(spec: ModuleSpec) -> str:

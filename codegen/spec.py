@@ -226,6 +226,9 @@ class ModuleSpec:
     step : ``(t, y, xi, p) -> (u, xi_next, guard)``, named ``<prefix>_k_step``; with
         ``limited`` a fourth output (1,): how many entries of u a limit changed, which sets the
         :data:`LIMITED` flag of the step's status when > 0.
+    output_bound : the parameter block (of the output's size) that bounds the output of a
+        ``limited`` step, |u_i| <= p[block]_i on every success, or None; the fuzz harness
+        (:func:`codegen.harness.fuzz_harness_source`) asserts it on every call.
     param_check : ``(p) -> pg``, named ``<prefix>_k_pcheck``; every pg_i must be > 0.
     baked : parameters compiled in as constants (the API then takes no p): the same kernels,
         with the defaults and their prepared block (:attr:`prepared_defaults`) as constant
@@ -261,6 +264,7 @@ class ModuleSpec:
     description: str = ""
     param_check_labels: tuple[str, ...] = ()
     limited: bool = False
+    output_bound: str | None = None
 
     def __post_init__(self) -> None:
         if not self.prefix.isidentifier():
@@ -293,6 +297,11 @@ class ModuleSpec:
         if self.sample_time_param not in {b.name for b in self.params}:
             raise CodegenError(f"ModuleSpec.sample_time_param = {self.sample_time_param!r}: "
                                "not a parameter block")
+        if self.output_bound is not None:
+            sizes = {b.name: b.size for b in self.params}
+            if not self.limited or sizes.get(self.output_bound) != self.output.size:
+                raise CodegenError(f"ModuleSpec.output_bound = {self.output_bound!r}: must name a parameter block of "
+                                   f"{self.output.size} entries (the output's) of a limited step")
         real_type(self.real)
         for field_name in ("title", "description"):
             problem = c_comment_problem(getattr(self, field_name))

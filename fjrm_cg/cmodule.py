@@ -95,7 +95,7 @@ def controller_module_spec(controller: Controller, scenario: ScenarioParams, *,
         param_defaults=par.defaults, param_bounds=par.bounds, sample_time_param="Ts",
         init=kernels[0], step=kernels[1], param_check=kernels[2], baked=baked, demo=demo, real=real,
         description=_description(controller, scenario, baked), param_check_labels=par.guard_labels,
-        limited=controller.limited)
+        limited=controller.limited, output_bound="torque_limit" if controller.limited else None)
 
 
 def _reference_blocks(n: int, by_joint: dict) -> tuple[Block, ...]:

@@ -6,11 +6,18 @@ The paper's laws assume unlimited torque.  A motor has a limit, and a law with a
 (the ISS (6) of DNISMCO) winds up while the torque sits at it.  :func:`apply_limits` takes a
 controller's ``LawExpressions`` (symbolic.assemble) and gives them back limited:
 
-- the output is tau = sat(tau_cmd) = min(max(tau_cmd, -L), L), L the ``torque_limit`` block of p;
+- the output is tau = sat(tau_cmd), clipped to [-L, L], L the ``torque_limit`` block of p; a
+  NaN command stays NaN (the step's output check refuses it) instead of becoming a full torque
+  as C's fmin/fmax would make it;
 - with a ``torque_rate_limit`` R, the sampled step's output is also kept within
   tau(k-1) +- R Ts (the previous output is a history block ``tau_prev``, 0 at the start: the
   drive starts from no torque); the continuous-time laws have no previous sample, so there
   the rate is only reported (metrics);
+- |tau_i| <= L_i holds for every output of the sampled step, whatever its history (docs/reliability.md
+  "The torque limit is an invariant"): the previous output is first clipped into the limit in
+  force (a ``tau_prev`` out of range, written by a caller or left by a limit lowered at run
+  time, moves the window, never the bound), and the saturation is the step's last operation;
+  both are min/max of finite values, exact under any compiler flag;
 - the integral named by the laws' ``windup`` moves by the scenario's anti-windup scheme
   (:mod:`symbolic.anti_windup`): clamping (the default: the integral stops where it would push
   further past the limit), back-calculation, d(int)/dt = e + g (tau_cmd - tau) / T_t with
@@ -94,13 +101,22 @@ class ActuatorLimits:
 
 
 def saturate(tau: ca.SX, limit: ca.SX) -> ca.SX:
-    """min(max(tau, -L), L), entrywise [N m]."""
-    return ca.fmin(ca.fmax(tau, -limit), limit)
+    """tau clipped to [-L, L], entrywise [N m]; NaN stays NaN.
+
+    As comparisons (``tau > L``: L, ``tau < -L``: -L, else tau), not C99's fmin/fmax, which
+    return the other operand for a NaN: a NaN command would leave the step as a full torque,
+    past the output's finiteness check."""
+    return _clip(tau, -limit, limit)
 
 
 def slew(tau: ca.SX, previous: ca.SX, rate: ca.SX, Ts: ca.SX) -> ca.SX:
-    """tau kept within previous +- rate Ts, entrywise [N m]."""
-    return ca.fmin(ca.fmax(tau, previous - rate * Ts), previous + rate * Ts)
+    """tau kept within previous +- rate Ts, entrywise [N m]; NaN stays NaN (as :func:`saturate`)."""
+    return _clip(tau, previous - rate * Ts, previous + rate * Ts)
+
+
+def _clip(x: ca.SX, lo: ca.SX, hi: ca.SX) -> ca.SX:
+    """x clipped to [lo, hi] by comparisons, so that a NaN x stays NaN (lo <= hi)."""
+    return ca.if_else(x > hi, hi, ca.if_else(x < lo, lo, x))
 
 
 def _count_changed(before: ca.SX, after: ca.SX) -> ca.SX:
@@ -145,7 +161,9 @@ def apply_limits(laws, limits: ActuatorLimits, pvec: ParamVector, defaults: tupl
     if limits.torque_rate_limit is not None:
         prev = ca.SX.sym("tau_prev", n)
         xs = ca.vertcat(xs, prev)
-        tau_s = slew(tau_s, prev, blocks["torque_rate_limit"], Ts)
+        # the window from the previous output as the drive could have given it; the last
+        # saturation makes the bound the step's final operation (module docstring)
+        tau_s = saturate(slew(tau_s, saturate(prev, L), blocks["torque_rate_limit"], Ts), L)
         history = VectorLayout(blocks=history.blocks + (("tau_prev", n),))
     if windup:
         block, gain = laws.windup

@@ -399,3 +399,63 @@ def test_the_demo_runs_a_number_in_range(module_build):
     assert proc.returncode == 0, proc.stderr
     t = [float(line.split(",")[0]) for line in proc.stdout.splitlines()[1:]]
     np.testing.assert_allclose(t, np.arange(6) * 5e-4, rtol=1e-12)
+
+
+#: The value-changing flags of issue 32 item 2, each with the macro it defines that the module's
+#: #error refuses (without the opt-out); -O2 beside those that set no level.
+VALUE_FLAGS = {
+    "finite-math-only": ("-O2", "-ffinite-math-only"),
+    "fast-math-opt-out": ("-O3", "-ffast-math"),
+    "Ofast": ("-Ofast",),
+    "no-signed-zeros": ("-O2", "-fno-signed-zeros"),
+    "reciprocal-math": ("-O2", "-freciprocal-math"),
+}
+
+
+def _garbage_blocks(prep: np.ndarray) -> dict[str, np.ndarray]:
+    """Prepared blocks that prepare did not write, by name: a NaN tag on the right entries, a
+    garbage block with a NaN tag (2.3e21 N m with status 0 under -ffinite-math-only before),
+    and the same with an Inf tag."""
+    nan_tag, garbage, inf_tag = prep.copy(), np.full_like(prep, 12345.678), prep.copy()
+    nan_tag[-1] = garbage[-1] = np.nan
+    inf_tag[-1] = np.inf
+    return {"nan-tag": nan_tag, "garbage-nan-tag": garbage, "inf-tag": inf_tag}
+
+
+@pytest.mark.parametrize("real", ["double", pytest.param("float", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("flags", [pytest.param(v, id=k, marks=() if k == "finite-math-only" else pytest.mark.slow)
+                                   for k, v in VALUE_FLAGS.items()])
+def test_prepared_block_checks_survive_value_changing_flags(dnismco, section4, tmp_path, flags, real):
+    """issue 32 item 2: built under each value-changing flag (with the opt-out macro), a NaN or
+    Inf tag and a garbage block are ERR_PREP with nothing written, and the block prepare wrote
+    still steps (the tag is compared as bits, not as floats)."""
+    from codegen.ctypes_api import load_ctypes
+    spec = controller_module_spec(dnismco, section4, real=real)
+    d = generate_controller_module(dnismco, section4, tmp_path / "module", real=real)
+    lib = build_module(d, tmp_path / "lib.so", prefix=spec.prefix,
+                       flags=(*STRICT_FLAGS, *flags, f"-D{spec.prefix.upper()}_ALLOW_FAST_MATH"))
+    m = load_ctypes(lib, d / "manifest.json")
+    p = m.default_params()
+    prep = m.prepare(p)
+    y = np.array(section4.initial.vector, dtype=m.dtype)
+    xi = m.init(0.0, y, p)
+    u = np.zeros(m.nu, dtype=m.dtype)
+    assert m.step_prepared_raw(0.0, y, xi.copy(), prep, u) == 0
+    for name, bad in _garbage_blocks(prep).items():
+        u = np.full(m.nu, -5.0, dtype=m.dtype)
+        xi_bad = xi.copy()
+        status = m.step_prepared_raw(0.0, y, xi_bad, bad, u)
+        assert status == m.status_codes[f"{spec.prefix.upper()}_ERR_PREP"], (name, m.status_string(status), u)
+        assert np.all(u == -5.0) and np.array_equal(xi_bad, xi), name
+
+
+@pytest.mark.parametrize("flags", list(VALUE_FLAGS.values()), ids=list(VALUE_FLAGS))
+def test_value_changing_flags_without_the_opt_out_are_a_compile_error(dnismco, section4, tmp_path, flags):
+    """Each flag of VALUE_FLAGS, without the opt-out macro: the module's #error names the flags
+    and the macro (only the API file is compiled: the #error is there)."""
+    spec = controller_module_spec(dnismco, section4)
+    d = generate_controller_module(dnismco, section4, tmp_path / "module")
+    proc = subprocess.run(["gcc", *STRICT_FLAGS, *flags, "-fsyntax-only", str(d / f"{spec.prefix}.c")],
+                          capture_output=True, text=True)
+    assert proc.returncode != 0 and "#error" in proc.stderr and "-ffinite-math-only" in proc.stderr
+    assert f"define {spec.prefix.upper()}_ALLOW_FAST_MATH" in proc.stderr

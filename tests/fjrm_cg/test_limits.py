@@ -81,6 +81,24 @@ def test_c_step_raises_the_limited_bit_and_saturates(limited_module):
     np.testing.assert_array_equal(u2, u)
 
 
+def test_a_limit_lowered_at_run_time_holds_from_the_next_call(limited_module):
+    """issue 32 item 1: the C step at its limits for 50 samples, then the limit cut to a tenth
+    (p is the caller's at every call): the next output is within the new limit, although the
+    previous torque, which the slew window starts from, is far outside it."""
+    sc, c, _, mod = limited_module
+    p = controller_params(c, sc.Ts)
+    y = np.array(sc.initial.vector)
+    xs = mod.init(0.0, y, p)
+    for k in range(50):
+        u, xs = mod.step(k * sc.Ts, y, xs, p)
+    assert np.all(np.abs(u) > np.array(LIMIT) / 10)
+    low = p.copy()
+    off = mod.param_index("torque_limit")
+    low[off:off + 2] = np.array(LIMIT) / 10
+    u, _ = mod.step(50 * sc.Ts, y, xs, low)
+    assert np.all(np.abs(u) <= np.array(LIMIT) / 10), u
+
+
 def test_unlimited_module_has_no_limited_bit(tmp_path):
     sc = ScenarioParams.section4()
     src = generate_controller_module(build_controller("dnismco", sc), sc, tmp_path / "src")
@@ -120,29 +138,116 @@ def test_limited_fmus_replay_and_co_simulate(tmp_path, capsys):
         assert f'name="{name}"' in description, name
 
 
-def test_fuzz_harness_takes_the_limited_flag_for_a_success(limited_module, tmp_path):
-    """The seeded fuzz harness (codegen.harness, NaN/Inf/huge inputs) on a limited module: no
-    failure, LIMITED carried by successful calls (outputs written and finite), every error status
-    with nothing written, and step_prepared equal to step, the flag included."""
+#: The fuzz harness's calls on the limited module (issue 32: at least 1e6, about 2 s here).
+FUZZ_CALLS = 1_000_000
+#: The factor one random state in four is scaled by: histories (tau_prev) far past the limits.
+WIDE_STATE = 1e4
+
+
+def _fuzz(spec, src, tmp_path, iterations: int) -> tuple[int, dict[str, str], str]:
+    """The seeded fuzz harness (codegen.harness) on ``spec``'s module in ``src``: (exit code,
+    the printed counts, stdout)."""
     import subprocess
 
     from codegen import OPT_FLAGS, STRICT_FLAGS
     from codegen.harness import fuzz_harness_source
-    from fjrm_cg.cmodule import controller_module_spec
-    sc, c, src, _ = limited_module
-    spec = controller_module_spec(c, sc)
     harness = tmp_path / "fuzz.c"
-    harness.write_text(fuzz_harness_source(spec, iterations=20_000, seed=11, t_range=(0.0, 0.05),
-                                           ranges=[(-0.06, 0.06), (-1.0, 1.0), (-1.0, 1.0), (-5.0, 5.0)]))
+    harness.write_text(fuzz_harness_source(spec, iterations=iterations, seed=11, t_range=(0.0, 0.05),
+                                           ranges=[(-0.06, 0.06), (-1.0, 1.0), (-1.0, 1.0), (-5.0, 5.0)],
+                                           wide_state=WIDE_STATE))
     exe = tmp_path / "fuzz"
     subprocess.run(["gcc", *STRICT_FLAGS, *OPT_FLAGS, "-I", str(src), str(harness), str(src / "fjrm_dnismco.c"),
                     str(src / "fjrm_dnismco_kernels.c"), "-o", str(exe), "-lm"], check=True, capture_output=True)
-    proc = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120)
-    counts = dict(kv.split("=") for kv in proc.stdout.split() if "=" in kv)
-    assert proc.returncode == 0 and counts["failures"] == "0", proc.stdout
-    # the flag only with OK (the harness fails a LIMITED error); here the slew limit from
-    # random previous torques binds in nearly every success (13,398 of 13,398 measured)
+    proc = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
+    return proc.returncode, dict(kv.split("=") for kv in proc.stdout.split() if "=" in kv), proc.stdout
+
+
+def test_fuzz_harness_never_sees_a_torque_over_the_limit(limited_module, tmp_path):
+    """issue 32 item 1: 1e6 seeded calls (NaN/Inf/huge inputs, every call's limits other, one
+    random state in eight with its history scaled by 1e4: previous torques far past the limit)
+    on a slew- and torque-limited module: no success returns |tau_i| > torque_limit_i (the
+    harness checks every one against the call's p; 25,332 of 200,000 were over it before the
+    fix), the LIMITED flag only with OK, every error with nothing written, and step_prepared
+    equal to step, the flag included."""
+    from fjrm_cg.cmodule import controller_module_spec
+    sc, c, src, _ = limited_module
+    spec = controller_module_spec(c, sc)
+    assert spec.output_bound == "torque_limit"
+    code, counts, out = _fuzz(spec, src, tmp_path, FUZZ_CALLS)
+    assert code == 0 and counts["failures"] == "0" and counts["over_bound"] == "0", out
+    # every success was checked; the slew limit from random previous torques binds in nearly all
+    assert int(counts["bounded"]) == int(counts["status0"]) > FUZZ_CALLS // 2, counts
     assert 100 < int(counts["limited"]) <= int(counts["status0"]), counts
+
+
+def test_fuzz_harness_catches_an_output_over_its_bound(limited_module, tmp_path):
+    """The harness's bound check can fail: named against a bound the torques exceed (ka, 0.1 rad)."""
+    from fjrm_cg.cmodule import controller_module_spec
+    sc, c, src, _ = limited_module
+    spec = dataclasses.replace(controller_module_spec(c, sc), output_bound="ka")
+    code, counts, out = _fuzz(spec, src, tmp_path, 2_000)
+    assert code == 1 and int(counts["over_bound"]) > 0 and "over its bound" in out, out
+
+
+#: Histories, limits and rates of the property test (seeded): a tenth of the previous torques
+#: in range, the rest up to 1e6 times the limit or +-1e308.
+PROPERTY_POINTS = 20_000
+PROPERTY_SEED = 3201
+
+
+def test_limited_step_keeps_every_output_within_the_limit_in_force(limit_property):
+    """issue 32 item 1, the property over limits, rates and histories (the CasADi step the C is
+    generated from, at 0 ulp): |tau_i| <= L_i for every point; the step moves at most R Ts from
+    the previous torque clipped into the limit; a previous torque in range and a command in its
+    window pass unchanged."""
+    tau, prev, L, R, Ts, unlimited, passed = limit_property
+    assert np.all(np.abs(tau) <= L), np.max(np.abs(tau) / L)
+    window = np.clip(prev, -L, L)
+    # the window's ends prev +- R Ts are rounded on the grid of numbers up to L: an ulp of L each,
+    # and one more for the difference taken here
+    assert np.all(np.abs(tau - window) <= R * Ts + 2 * np.spacing(L))
+    np.testing.assert_array_equal(passed, unlimited)
+
+
+@pytest.fixture(scope="module")
+def limit_property():
+    """The limited step at PROPERTY_POINTS seeded points: (tau, tau_prev, L, R, Ts, the command
+    of the same step with limits so wide that they never bind, the output of the same step with
+    L over the command and tau_prev within 0.9 R Ts of it), each (n, points)."""
+    sc = _limited(torque_rate_limit=RATE)
+    c = build_controller("dnismco", sc)
+    par = c.require_parametric()
+    p0 = np.array(controller_params(c, sc.Ts))
+    names = [name for name, _ in par.params.blocks]
+    sizes = dict(par.params.blocks)
+    off = {name: sum(sizes[k] for k in names[:names.index(name)]) for name in names}
+    n, rng = sc.n, np.random.default_rng(PROPERTY_SEED)
+    y = np.array(sc.initial.vector)
+    xs0 = np.array(par.init_sampled(0.0, y, p0)).ravel()
+    P = np.repeat(p0[:, None], PROPERTY_POINTS, axis=1)
+    L = rng.uniform(1.0, 5000.0, (n, PROPERTY_POINTS))
+    R = 10.0 ** rng.uniform(2, 8, (n, PROPERTY_POINTS))
+    P[off["torque_limit"]:off["torque_limit"] + n] = L
+    P[off["torque_rate_limit"]:off["torque_rate_limit"] + n] = R
+    X = np.repeat(xs0[:, None], PROPERTY_POINTS, axis=1)
+    X[:-n] += rng.uniform(-0.05, 0.05, X[:-n].shape)
+    prev = L * np.where(rng.uniform(size=L.shape) < 0.1, rng.uniform(-1, 1, L.shape),
+                        rng.choice([-1, 1], L.shape) * 10.0 ** rng.uniform(0, 6, L.shape))
+    prev[:, ::97] = -1e308
+    prev[:, 1::97] = 1e308
+    X[-n:] = prev
+    Y = np.repeat(y[:, None], PROPERTY_POINTS, axis=1) + rng.uniform(-0.05, 0.05, (y.size, PROPERTY_POINTS))
+    fm = c.step_function().map(PROPERTY_POINTS)
+    tau = np.array(fm(0.0, Y, X, P)[0])
+    wide = P.copy()
+    wide[off["torque_limit"]:off["torque_limit"] + n] = 1e300
+    wide[off["torque_rate_limit"]:off["torque_rate_limit"] + n] = 1e300
+    unlimited = np.array(fm(0.0, Y, X, wide)[0])
+    fits = P.copy()
+    fits[off["torque_limit"]:off["torque_limit"] + n] = 2 * np.abs(unlimited) + 1
+    X[-n:] = unlimited + R * sc.Ts * rng.uniform(-0.9, 0.9, L.shape)
+    passed = np.array(fm(0.0, Y, X, fits)[0])
+    return tau, prev, L, R, sc.Ts, unlimited, passed
 
 
 @pytest.mark.slow

@@ -7,11 +7,15 @@
 #include "fjrm_dnismco.h"
 #include "fjrm_dnismco_kernels.h"
 
-/* The input and output checks test bit patterns and survive any flags, but the rest of the
- * arithmetic under -ffast-math (or -Ofast) is not what the cross-checks verified: refused
- * unless FJRM_DNISMCO_ALLOW_FAST_MATH is defined (docs/c-module.md "Compiler flags"). */
-#if defined(__FAST_MATH__) && !defined(FJRM_DNISMCO_ALLOW_FAST_MATH)
-#error "fjrm_dnismco.c: built with -ffast-math or -Ofast, whose arithmetic is not what the cross-checks verified; drop the flag, or define FJRM_DNISMCO_ALLOW_FAST_MATH to build anyway"
+/* The input, output, guard and prepared-block checks test bit patterns and survive any flags,
+ * but the rest of the arithmetic under a value-changing flag (-ffast-math, -Ofast,
+ * -ffinite-math-only, -fno-signed-zeros, -fassociative-math, -freciprocal-math,
+ * -funsafe-math-optimizations: each defines one of these macros) is not what the cross-checks
+ * verified: refused unless FJRM_DNISMCO_ALLOW_FAST_MATH is defined (docs/c-module.md "Compiler flags"). */
+#if (defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || \
+     defined(__NO_SIGNED_ZEROS__) || defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__)) && \
+    !defined(FJRM_DNISMCO_ALLOW_FAST_MATH)
+#error "fjrm_dnismco.c: built with a value-changing floating-point flag (-ffast-math, -Ofast, -ffinite-math-only, -fno-signed-zeros, -freciprocal-math, ...), whose arithmetic is not what the cross-checks verified; drop the flag, or define FJRM_DNISMCO_ALLOW_FAST_MATH to build anyway"
 #endif
 
 #define K_SZ_ARG 4
@@ -81,7 +85,20 @@ static double prep_tag(const double *prep) {
   return (double)(out >> 12);
 }
 
-/* The first i with pg_i not > 0 (also for NaN), -1 if there is none, 32 if the kernel failed. */
+/* The stored tag against the entries' tag, compared as bit patterns: a float compare of a NaN
+ * tag is true under -ffinite-math-only (the compiler drops the unordered case), so a garbage
+ * block with a NaN tag passed it (docs/c-module.md "Compiler flags"). */
+static int prep_tag_ok(const double *prep) {
+  double tag = prep_tag(prep);
+  uint64_t stored, computed;
+  BITS_COPY(&stored, &prep[FJRM_DNISMCO_NPREP - 1]);
+  BITS_COPY(&computed, &tag);
+  return stored == computed;
+}
+
+/* The first i with pg_i not finite or not > 0, -1 if there is none, 32 if the kernel failed
+ * (finite by bits first: under -ffinite-math-only "!(pg > 0)" is false for a NaN, and an
+ * overflowed +Inf is > 0). */
 static int first_bad_param(const double *p) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
@@ -93,7 +110,7 @@ static int first_bad_param(const double *p) {
   res[0] = pg;
   if (fjrm_dnismco_k_pcheck(arg, res, iw, w, 0)) return 32;
   for (i = 0; i < 32; ++i) {
-    if (!(pg[i] > 0.0)) return i;
+    if (!is_finite(pg[i]) || !(pg[i] > 0.0)) return i;
   }
   return -1;
 }
@@ -209,7 +226,7 @@ int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, cons
   if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(xi, FJRM_DNISMCO_NX)) {
     return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
   }
-  if (!all_finite(prep, FJRM_DNISMCO_NPREP - 1) || !(prep[FJRM_DNISMCO_NPREP - 1] == prep_tag(prep))) return FJRM_DNISMCO_ERR_PREP;
+  if (!all_finite(prep, FJRM_DNISMCO_NPREP - 1) || !prep_tag_ok(prep)) return FJRM_DNISMCO_ERR_PREP;
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
@@ -225,6 +242,8 @@ int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, cons
   res[1] = xi_new;
   res[2] = g;
   if (fjrm_dnismco_k_stepp(arg, res, iw, w, 0)) return FJRM_DNISMCO_ERR_KERNEL;
+  /* finite first, by bits: under -ffinite-math-only "!(g > 0)" is false for a NaN */
+  if (!all_finite(g, FJRM_DNISMCO_NG)) return FJRM_DNISMCO_ERR_GUARD;
   for (i = 0; i < FJRM_DNISMCO_NG; ++i) {
     if (!(g[i] > 0.0)) return FJRM_DNISMCO_ERR_GUARD;
   }

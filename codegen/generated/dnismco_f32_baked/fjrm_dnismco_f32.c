@@ -7,11 +7,15 @@
 #include "fjrm_dnismco_f32.h"
 #include "fjrm_dnismco_f32_kernels.h"
 
-/* The input and output checks test bit patterns and survive any flags, but the rest of the
- * arithmetic under -ffast-math (or -Ofast) is not what the cross-checks verified: refused
- * unless FJRM_DNISMCO_F32_ALLOW_FAST_MATH is defined (docs/c-module.md "Compiler flags"). */
-#if defined(__FAST_MATH__) && !defined(FJRM_DNISMCO_F32_ALLOW_FAST_MATH)
-#error "fjrm_dnismco_f32.c: built with -ffast-math or -Ofast, whose arithmetic is not what the cross-checks verified; drop the flag, or define FJRM_DNISMCO_F32_ALLOW_FAST_MATH to build anyway"
+/* The input, output, guard and prepared-block checks test bit patterns and survive any flags,
+ * but the rest of the arithmetic under a value-changing flag (-ffast-math, -Ofast,
+ * -ffinite-math-only, -fno-signed-zeros, -fassociative-math, -freciprocal-math,
+ * -funsafe-math-optimizations: each defines one of these macros) is not what the cross-checks
+ * verified: refused unless FJRM_DNISMCO_F32_ALLOW_FAST_MATH is defined (docs/c-module.md "Compiler flags"). */
+#if (defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || \
+     defined(__NO_SIGNED_ZEROS__) || defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__)) && \
+    !defined(FJRM_DNISMCO_F32_ALLOW_FAST_MATH)
+#error "fjrm_dnismco_f32.c: built with a value-changing floating-point flag (-ffast-math, -Ofast, -ffinite-math-only, -fno-signed-zeros, -freciprocal-math, ...), whose arithmetic is not what the cross-checks verified; drop the flag, or define FJRM_DNISMCO_F32_ALLOW_FAST_MATH to build anyway"
 #endif
 
 #define K_SZ_ARG 4
@@ -57,7 +61,9 @@ static int is_finite(float v) {
   return all_finite(&v, 1);
 }
 
-/* The first i with pg_i not > 0 (also for NaN), -1 if there is none, 32 if the kernel failed. */
+/* The first i with pg_i not finite or not > 0, -1 if there is none, 32 if the kernel failed
+ * (finite by bits first: under -ffinite-math-only "!(pg > 0)" is false for a NaN, and an
+ * overflowed +Inf is > 0). */
 static int first_bad_param(const float *p) {
   const casadi_real *arg[K_SZ_ARG];
   casadi_real *res[K_SZ_RES];
@@ -69,7 +75,7 @@ static int first_bad_param(const float *p) {
   res[0] = pg;
   if (fjrm_dnismco_f32_k_pcheck(arg, res, iw, w, 0)) return 32;
   for (i = 0; i < 32; ++i) {
-    if (!(pg[i] > 0.e+00f)) return i;
+    if (!is_finite(pg[i]) || !(pg[i] > 0.e+00f)) return i;
   }
   return -1;
 }
@@ -174,6 +180,8 @@ int fjrm_dnismco_f32_step(float t, const float *q, const float *dq, const float 
   res[1] = xi_new;
   res[2] = g;
   if (fjrm_dnismco_f32_k_stepp(arg, res, iw, w, 0)) return FJRM_DNISMCO_F32_ERR_KERNEL;
+  /* finite first, by bits: under -ffinite-math-only "!(g > 0)" is false for a NaN */
+  if (!all_finite(g, FJRM_DNISMCO_F32_NG)) return FJRM_DNISMCO_F32_ERR_GUARD;
   for (i = 0; i < FJRM_DNISMCO_F32_NG; ++i) {
     if (!(g[i] > 0.e+00f)) return FJRM_DNISMCO_F32_ERR_GUARD;
   }
