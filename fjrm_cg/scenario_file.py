@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import importlib.metadata
 import json
+import logging
 import math
 import tomllib
 from pathlib import Path
@@ -32,6 +33,7 @@ from symbolic.declare import TrajectoryKind
 
 from .controllers import known_controller
 from .errors import ScenarioFileError
+from .input_file import UTF8_BOM, read_input_file
 from .urdf import read_urdf
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
@@ -62,20 +64,11 @@ MAX_FILE_BYTES = 1 << 20
 def load_toml(path: Path | str, option: str = "--scenario") -> dict:
     """The parsed TOML of ``path``; any reason it cannot be read is a :class:`ScenarioFileError`."""
     p = Path(path)
-    if p.is_dir():
-        raise ScenarioFileError(f"{option} {p}: is a directory, expected a TOML file")
-    if not p.exists():
-        raise ScenarioFileError(f"{option} {p}: file does not exist")
-    if not p.is_file():
-        raise ScenarioFileError(f"{option} {p}: not a regular file (a device or a pipe?), expected a TOML file")
     try:
-        with p.open("rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except OSError as exc:
-        raise ScenarioFileError(f"{option} {p}: cannot be read ({exc.strerror})") from None
-    if len(raw) > MAX_FILE_BYTES:
-        raise ScenarioFileError(f"{option} {p}: larger than {MAX_FILE_BYTES} bytes, expected a TOML file")
-    raw = raw.removeprefix(b"\xef\xbb\xbf")     # a UTF-8 byte order mark, as some editors write
+        raw = read_input_file(p, what="a TOML file", max_bytes=MAX_FILE_BYTES, where=f"{option} {p}")
+    except ParameterError as exc:
+        raise ScenarioFileError(str(exc)) from None
+    raw = raw.removeprefix(UTF8_BOM)     # a UTF-8 byte order mark, as some editors write
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -128,41 +121,71 @@ def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioPa
         raise ScenarioFileError(f"{path}: {exc}") from None
 
 
-#: Rows of a reference CSV at most (a 10 s trajectory at 1 ms is 10,001; memory and the spline's
-#: coefficients grow with it).
-MAX_TRAJECTORY_ROWS = 2_000_000
+#: Rows of a reference CSV at most: the spline through them is compiled into the simulator's C
+#: (measured: 1e6 rows made 221 MB of C, 2.26 GB and 140 s before this cap), so 200,000 rows
+#: (200 s at 1 ms) is the most a run takes.
+MAX_TRAJECTORY_ROWS = 200_000
+#: Bytes of a reference CSV at most, checked before it is read: 200,000 rows of 8 joints written
+#: with 17 digits are about 30 MB.
+MAX_TRAJECTORY_BYTES = 48 << 20
+#: Rows above which reading the CSV says once that a large spline will be compiled.
+LARGE_TRAJECTORY_ROWS = 20_000
+#: The smallest time step between two rows [s]: a spline through 1 us steps of a robot's
+#: trajectory is noise, and scipy's spline fails (a traceback) on steps near 5e-324.
+MIN_TRAJECTORY_SPACING = 1e-6
+
+log = logging.getLogger("fjrm_cg.scenario")
 
 
 def read_trajectory_csv(path: Path, where: str) -> list[list[float]]:
     """The rows of a reference CSV: a header line (``t`` and one name per joint), then numbers,
-    comma-separated; a fault is one ParameterError naming the file and the row."""
+    comma-separated; a UTF-8 byte order mark (a spreadsheet's export) is dropped.
+
+    A fault is one ParameterError naming the file and the line, never quoting the file's
+    content: not a regular file, over :data:`MAX_TRAJECTORY_BYTES` or
+    :data:`MAX_TRAJECTORY_ROWS`, not UTF-8, a bad header, a row of another length, a value that
+    is not a finite number, or t not increasing by at least :data:`MIN_TRAJECTORY_SPACING`.
+    More than :data:`LARGE_TRAJECTORY_ROWS` rows are read with one warning."""
+    raw = read_input_file(path, what="a CSV file (t, q_d per joint)", max_bytes=MAX_TRAJECTORY_BYTES,
+                          where=f"{where}: {path}")
     try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"{where}: cannot read {path}: {exc.strerror if isinstance(exc, OSError) else exc}") \
+        text = raw.removeprefix(UTF8_BOM).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{where}: {path}: not UTF-8 text (at byte offset {exc.start}); expected a CSV file") \
             from None
-    lines = [ln for ln in text.splitlines() if ln.strip()]
+    lines = [(k, ln) for k, ln in enumerate(text.splitlines(), start=1) if ln.strip()]
     if not lines:
         raise ParameterError(f"{where}: {path} is empty (expected a header line t,q1,...,qn and rows)")
-    header = [h.strip() for h in lines[0].split(",")]
+    first, header_line = lines[0]
+    header = [h.strip() for h in header_line.split(",")]
     if len(header) < 2 or header[0] != "t":
-        raise ParameterError(f"{where}: {path}: the header must be t, then one name per joint, got {lines[0]!r}")
+        raise ParameterError(f"{where}: {path} line {first}: the header must be t, then one name per joint "
+                             f"(it has {len(header)} field(s), the first " + ("is not 't')" if header[0] != "t" else "alone)"))
     if len(lines) - 1 > MAX_TRAJECTORY_ROWS:
-        raise ParameterError(f"{where}: {path}: {len(lines) - 1} rows, at most {MAX_TRAJECTORY_ROWS:,}")
-    rows = []
-    for k, line in enumerate(lines[1:], start=2):
+        raise ParameterError(f"{where}: {path}: {len(lines) - 1:,} rows, at most {MAX_TRAJECTORY_ROWS:,}")
+    if len(lines) - 1 > LARGE_TRAJECTORY_ROWS:
+        log.warning("%s: %s: %d rows: the spline through them is compiled into the simulator's C, about %.0f MB "
+                    "of C and %.0f s of gcc (measured 221 MB and 140 s for 1e6 rows); resample the trajectory "
+                    "coarser to build faster", where, path, len(lines) - 1, 221e-6 * (len(lines) - 1),
+                    140e-6 * (len(lines) - 1))
+    rows: list[list[float]] = []
+    for k, line in lines[1:]:
         cells = line.split(",")
         if len(cells) != len(header):
-            raise ParameterError(f"{where}: {path} line {k}: {len(cells)} values, expected {len(header)} ({', '.join(header)})")
-        try:
-            row = [float(c) for c in cells]
-        except ValueError:
-            raise ParameterError(f"{where}: {path} line {k}: not numbers: {line!r}") from None
-        if not all(math.isfinite(v) for v in row):
-            raise ParameterError(f"{where}: {path} line {k}: {line!r}: every value must be finite")
-        if rows and not row[0] > rows[-1][0]:
-            raise ParameterError(f"{where}: {path} line {k}: t = {row[0]:g} s: must be greater than the previous "
-                                 f"line's {rows[-1][0]:g} s")
+            raise ParameterError(f"{where}: {path} line {k}: {len(cells)} values, expected {len(header)} "
+                                 f"(t and {len(header) - 1} joint(s))")
+        row = []
+        for j, cell in enumerate(cells, start=1):
+            try:
+                value = float(cell)
+            except ValueError:
+                raise ParameterError(f"{where}: {path} line {k}, column {j}: not a number") from None
+            if not math.isfinite(value):
+                raise ParameterError(f"{where}: {path} line {k}, column {j}: every value must be finite")
+            row.append(value)
+        if rows and not row[0] - rows[-1][0] >= MIN_TRAJECTORY_SPACING:
+            raise ParameterError(f"{where}: {path} line {k}: t = {row[0]:.17g} s: must exceed the previous line's "
+                                 f"{rows[-1][0]:.17g} s by at least {MIN_TRAJECTORY_SPACING:g} s")
         rows.append(row)
     return rows
 

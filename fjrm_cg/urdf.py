@@ -30,6 +30,8 @@ from typing import Sequence
 from symbolic import Body, KinematicTree, ParameterError, UrdfModel
 from symbolic.rigid_body import STANDARD_GRAVITY, merged_bodies
 
+from .input_file import read_input_file
+
 __all__ = ["read_urdf", "urdf_model", "SUPPORTED_JOINTS"]
 
 #: The URDF joint types the rigid-body model takes (floating and planar joints are not).
@@ -101,17 +103,27 @@ def _inertial(where: str, link: ET.Element) -> dict:
     return {"mass": m, "com": com, "inertial_rpy": rpy, "inertia": six}
 
 
+#: A URDF file is at most this large [bytes], checked before it is read: the largest of
+#: example-robot-data's 70 files is about 1 MB (meshes are separate files, never read).
+MAX_URDF_BYTES = 32 << 20
+#: Links of a URDF at most: reading costs about 130 us per link (1e5 fixed links took 13 s);
+#: a humanoid with its hands has a few hundred.
+MAX_URDF_LINKS = 10_000
+
+
 def _parse(path: Path) -> tuple[str, dict[str, ET.Element], list[_Joint]]:
+    if not path.exists() and not path.is_symlink():
+        raise ParameterError(f"{path}: no such URDF file")
+    raw = read_input_file(path, what="a URDF file", max_bytes=MAX_URDF_BYTES)
     try:
-        root = ET.parse(path).getroot()
-    except FileNotFoundError:
-        raise ParameterError(f"{path}: no such URDF file") from None
+        root = ET.fromstring(raw)
     except ET.ParseError as exc:
         raise ParameterError(f"{path}: not a URDF file, the XML does not parse ({exc})") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ParameterError(f"{path}: cannot be read ({exc})") from None
     if root.tag != "robot":
         raise ParameterError(f"{path}: not a URDF file (its root element is <{root.tag}>, not <robot>)")
+    count = sum(1 for _ in root.iterfind("link"))
+    if count > MAX_URDF_LINKS:
+        raise ParameterError(f"{path}: {count:,} links, at most {MAX_URDF_LINKS:,} are read")
     links: dict[str, ET.Element] = {}
     for link in root.findall("link"):
         name = link.get("name")

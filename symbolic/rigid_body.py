@@ -46,6 +46,11 @@ STANDARD_GRAVITY = (0.0, 0.0, -9.81)
 #: rpy of 1.5707963267948966 leaves cos = 6e-17, a rounding of pi/2, not a geometry; snapping
 #: changes M by ~1e-16 relative and drops the multiplications by it from the generated C.
 ROTATION_SNAP = 1e-14
+#: Room for the rounding of a URDF's printed inertias in the physical checks of a link's
+#: inertia (:class:`Body`): relative to its trace, so that principal moments written to six
+#: digits (a thin rod's 0 as -2e-22, Ixx + Iyy = Izz of a flat plate) pass, while the
+#: inconsistent inertias of real files (the Allegro hand's -11%, a negative moment) do not.
+INERTIA_RTOL = 1e-5
 
 
 # ---- the planar chain's formulas (eq. (1) for PlantParams), used by symbolic.plant ------------
@@ -363,11 +368,30 @@ class Body(Record):
         ixx, ixy, ixz, iyy, iyz, izz = self.inertia
         if min(ixx, iyy, izz) < 0:
             raise ParameterError(f"{where}: the inertia's diagonal ({ixx}, {iyy}, {izz}) must be >= 0")
+        if self.mass > 0:
+            self._check_inertia(where)
         if not self.lower <= self.upper:
             raise ParameterError(f"{where}: lower limit {self.lower} > upper limit {self.upper}")
         for name in ("velocity", "effort"):
             if not getattr(self, name) > 0:
                 raise ParameterError(f"{where}: {name} limit {getattr(self, name)} must be > 0")
+
+    def _check_inertia(self, where: str) -> None:
+        """A massive link's inertia is one a body can have: its principal moments (the
+        eigenvalues of the tensor about the centre of mass) are >= 0 (positive semidefinite: a
+        point mass and a thin rod are the limits) and each is at most the sum of the other two
+        (the triangle inequality: I_k = integral of the squared distance from axis k), within
+        :data:`INERTIA_RTOL` of the trace."""
+        ixx, ixy, ixz, iyy, iyz, izz = self.inertia
+        moments = np.linalg.eigvalsh(np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]))
+        room = INERTIA_RTOL * float(moments.sum())
+        shown = ", ".join(f"{v:.6g}" for v in moments)
+        if moments[0] < -room:
+            raise ParameterError(f"{where}: the inertia (ixx, ixy, ixz, iyy, iyz, izz) = {self.inertia} is not "
+                                 f"positive semidefinite (principal moments {shown} kg m^2): no body has it")
+        if moments[0] + moments[1] < moments[2] - room:
+            raise ParameterError(f"{where}: the inertia's principal moments {shown} kg m^2 break the triangle "
+                                 f"inequality ({moments[0]:.6g} + {moments[1]:.6g} < {moments[2]:.6g}): no body has it")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -384,7 +408,7 @@ class KinematicTree(Record):
     bodies: tuple[Body, ...] = param(_Bodies(), doc="every link but the root, parents first")
 
     def _check(self) -> None:
-        links = [self.root]
+        links = {self.root}          # sets: a list made 1e5 fixed links quadratic (199 s)
         joints: set[str] = set()
         for i, b in enumerate(self.bodies):
             if b.name in links:
@@ -394,7 +418,7 @@ class KinematicTree(Record):
             if not b.parent < i:
                 raise ParameterError(f"KinematicTree '{self.name}': link '{b.name}' (bodies[{i}]) has parent "
                                      f"index {b.parent}; parents must come first")
-            links.append(b.name)
+            links.add(b.name)
             joints.add(b.joint)
 
     @property

@@ -77,3 +77,30 @@ def module_build(dnismco, section4, tmp_path_factory):
     """The module freshly generated, compiled (shared library) and built with its Makefile."""
     from fjrm_cg.crosscheck import prepare_module
     return prepare_module(dnismco, section4, tmp_path_factory.mktemp("module"))
+
+
+#: The smallest scenario of a two-joint URDF arm with joints j1, j2 ({urdf}: the URDF's path,
+#: relative to the scenario's folder).
+ARM_SCENARIO = """name = "arm"
+[robot]
+urdf = "{urdf}"
+joints = ["j1", "j2"]
+stiffness = [100.0, 100.0]
+motor_inertias = [0.1, 0.1]
+[actual]
+[reference]
+terms = [[{{ amplitude = 0.1, frequency = 1.0, phase = 0.0 }}], [{{ amplitude = 0.1, frequency = 1.0, phase = 0.0 }}]]
+[disturbance]
+terms = [[], []]
+[initial]
+q = [0.0, 0.0]
+dq = [0.1, 0.1]
+qm = [0.0, 0.0]
+dqm = [0.1, 0.1]
+"""
+
+
+@pytest.fixture(scope="session")
+def arm_scenario_text():
+    """:data:`ARM_SCENARIO`, to ``.format(urdf=...)``."""
+    return ARM_SCENARIO

@@ -69,19 +69,72 @@ def test_compiled_form_refuses_a_csv(csv_scenario):
 
 @pytest.mark.parametrize("body, expected", [
     ("t,q1,q2\n0,0,0\n1,0\n", "line 3: 2 values, expected 3"),
-    ("x,q1,q2\n", "the header must be t"),
-    ("t,q1,q2\n0,0,0\n0.5,a,0\n", "line 3: not numbers"),
-    ("t,q1,q2\n0,0,0\n0.5,0,0\n0.4,0,0\n1,0,0\n2,0,0\n", "traj.csv line 4: t = 0.4 s: must be greater than the previous line's 0.5 s"),
+    ("x,q1,q2\n", "line 1: the header must be t"),
+    ("t,q1,q2\n0,0,0\n0.5,a,0\n", "line 3, column 2: not a number"),
+    ("t,q1,q2\n0,0,0\n0.5,0,0\n0.4,0,0\n1,0,0\n2,0,0\n",
+     "traj.csv line 4: t = 0.40000000000000002 s: must exceed the previous line's 0.5 s by at least 1e-06 s"),
+    ("t,q1,q2\n0,0,0\n5e-324,0,0\n1,0,0\n2,0,0\n", "line 3: t = 4.9406564584124654e-324 s: must exceed"),
     ("t,q1,q2\n0,0,0\n0.5,0,0\n", "has 2 rows, at least 4 needed"),
-    ("t,q1,q2\n0,0,0\n0.5,nan,0\n1,0,0\n2,0,0\n", "traj.csv line 3: '0.5,nan,0': every value must be finite"),
+    ("t,q1,q2\n0,0,0\n0.5,nan,0\n1,0,0\n2,0,0\n", "traj.csv line 3, column 2: every value must be finite"),
     ("t,q1,q2\n0,0,0\n0.1,0,0\n0.2,0,0\n0.3,0,0\n", "its csv 'traj.csv' spans t = 0 to 0.3 s: it must cover 0 to T = 1 s"),
-], ids=["columns", "header", "number", "order", "rows", "nan", "span"])
+    ("password=hunter2\n", "line 1: the header must be t"),
+], ids=["columns", "header", "number", "order", "spacing", "rows", "nan", "span", "secret"])
 def test_a_bad_csv_is_one_line_exit_2(body, expected, csv_scenario, tmp_path, capsys):
     (tmp_path / "traj.csv").write_text(body)
     assert main(["scenario", "--check", str(csv_scenario)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and expected in err and "reference" in err, err
     assert err.count(str(csv_scenario)) == 1, err          # the scenario named once
+    assert "hunter2" not in err and "0.5,a,0" not in err   # the file's content never echoed (issue 32 item 4)
+
+
+def test_a_csv_with_a_byte_order_mark_reads_as_without(csv_scenario, tmp_path):
+    """issue 36 item 4: a spreadsheet's UTF-8 BOM is dropped as the TOML reader drops it."""
+    plain = read_scenario(csv_scenario)
+    path = tmp_path / "traj.csv"
+    path.write_bytes(b"\xef\xbb\xbf" + path.read_bytes())
+    assert read_scenario(csv_scenario) == plain
+
+
+def _special(kind: str, path):
+    """Put a FIFO, a directory or a link to /dev/zero at ``path``."""
+    import os
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "directory":
+        path.mkdir()
+    else:
+        path.symlink_to("/dev/zero")
+
+
+@pytest.mark.parametrize("kind, words", [("fifo", "is a FIFO (named pipe), not a regular file"),
+                                         ("directory", "is a directory"),
+                                         ("dev-zero", "is a character device, not a regular file")])
+@pytest.mark.parametrize("role", ["csv", "urdf"])
+def test_a_special_file_as_csv_or_urdf_is_one_line_within_a_second(kind, words, role, csv_scenario, tmp_path,
+                                                                  arm_scenario_text):
+    """issue 32 item 4: a FIFO (it hung the run), /dev/zero (it read until a MemoryError) and a
+    directory, given as the reference CSV or the URDF: exit 2 with one line naming the file, in
+    a subprocess that must end within a second of its own start-up."""
+    import subprocess
+    import sys
+    import time
+    if role == "csv":
+        (tmp_path / "traj.csv").unlink()
+        _special(kind, tmp_path / "traj.csv")
+        scenario = csv_scenario
+    else:
+        _special(kind, tmp_path / "robot.urdf")
+        scenario = tmp_path / "arm.toml"
+        scenario.write_text(arm_scenario_text.format(urdf="robot.urdf"))
+    code = (f"import time, sys; from fjrm_cg.cli import main; t = time.perf_counter(); "
+            f"rc = main(['scenario', '--check', {str(scenario)!r}]); "
+            f"print(f'{{time.perf_counter() - t:.3f}}', file=sys.stdout); sys.exit(rc)")
+    start = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == EXIT_BAD_INPUT and proc.stderr.count("\n") == 1, proc.stderr
+    assert words in proc.stderr and role in proc.stderr.lower(), proc.stderr
+    assert float(proc.stdout) < 1.0, (proc.stdout, time.monotonic() - start)
 
 
 @pytest.mark.slow

@@ -88,6 +88,13 @@ BAD = {
     "unknown base_link": (_robot(*ARM), None, {"base_link": "nowhere"}, ["base_link 'nowhere'"]),
     "tip not below base": (_robot(*ARM), None, {"base_link": "l2", "tip_link": "l1"}, ["tip_link 'l1'"]),
     "joint off the chain": (_robot(*ARM), ["j1", "j2"], {"tip_link": "l1"}, ["joint 'j2' is not on the chain"]),
+    # issue 32 item 5: an inertia no body has (the run then failed with exit 3, blaming the gains)
+    "inertia not positive semidefinite": (_robot(_link("base"), _link("l1", _INERTIAL.replace('ixy="0"', 'ixy="0.02"')),
+                                                 _joint("j1", "base", "l1")), ["j1"], {},
+                                          ["link 'l1'", "not positive semidefinite", "-0.01"]),
+    "inertia breaks the triangle inequality": (
+        _robot(_link("base"), _link("l1", _INERTIAL.replace('izz="0.01"', 'izz="0.05"')), _joint("j1", "base", "l1")),
+        ["j1"], {}, ["link 'l1'", "triangle inequality", "0.01 + 0.01 < 0.05"]),
     "missing inertia": (_robot(_link("base"), _link("l1", '<inertial><mass value="1"/></inertial>'),
                                _joint("j1", "base", "l1")), None, {}, ["link 'l1'", "no <inertia>"]),
 }
@@ -128,3 +135,27 @@ def test_transmissions_are_not_joints():
     """A <transmission>'s <joint> elements (the UR5 file has six) are not read as joints."""
     ur5 = PANDA.parents[2] / "ur_description/urdf/ur5_robot.urdf"
     assert len(read_urdf(ur5).movable_joints) == 6
+
+
+def test_inertias_within_rounding_of_the_physical_limits_are_read(tmp_path):
+    """A point mass, a thin rod along the x = y diagonal whose zero moment the printed products
+    of inertia make -1e-10, and a flat plate with Ixx + Iyy = Izz to six printed digits are
+    bodies (symbolic.rigid_body.INERTIA_RTOL)."""
+    for inertia in ('ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"',
+                    'ixx="0.005" ixy="0.0050000001" ixz="0" iyy="0.005" iyz="0" izz="0.01"',
+                    'ixx="0.004" ixy="0" ixz="0" iyy="0.006" iyz="0" izz="0.0100001"'):
+        text = _robot(_link("base"), _link("l1", f'<inertial><mass value="1"/><inertia {inertia}/></inertial>'),
+                      _joint("j1", "base", "l1"))
+        assert read_urdf(_write(tmp_path, text), ["j1"]).bodies[0].mass == 1.0
+
+
+def test_scenario_check_refuses_a_link_no_body_has(tmp_path, capsys, arm_scenario_text):
+    """issue 32 item 5 through the command: exit 2, one line naming the file and the link."""
+    from fjrm_cg.cli import EXIT_BAD_INPUT, main
+    urdf = _write(tmp_path, _robot(_link("base"), _link("l1"), _link("l2", _INERTIAL.replace('ixy="0"', 'ixy="0.02"')),
+                                   _joint("j1", "base", "l1"), _joint("j2", "l1", "l2")))
+    scenario = tmp_path / "arm.toml"
+    scenario.write_text(arm_scenario_text.format(urdf=urdf.name))
+    assert main(["scenario", "--check", str(scenario)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(urdf) in err and "link 'l2'" in err and "positive semidefinite" in err, err
