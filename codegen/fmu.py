@@ -43,6 +43,14 @@ __all__ = ["FmuVariable", "fmi_headers", "controller_fmu", "plant_fmu", "FMU_PLA
 #: The FMI platform folder of the binaries this machine builds.
 FMU_PLATFORM = "linux64"
 
+#: The most samples of the DefaultExperiment (its stopTime at most this many stepSize): fmpy's
+#: ``simulate_fmu`` without an output interval takes the stepSize as its communication step
+#: and doubles it until the horizon holds at most 1,000 of them, so with the scenario's
+#: T = 10 s at Ts = 1e-4 s it stepped by 128 Ts = 0.0128 s, which the controller FMU refuses
+#: (it accepts steps of Ts only).  1,000 samples also end short of the BLF guard with the
+#: inputs held at their start values (a run alone trips it near 0.2 s at Section 4).
+DEFAULT_EXPERIMENT_SAMPLES = 1000
+
 
 @dataclass(frozen=True)
 class FmuVariable:
@@ -81,6 +89,29 @@ def _blocks(blocks: Sequence[Block], causality: str, start: Sequence[float] | No
     return out
 
 
+def _default_stop(stop: float, step: float) -> float:
+    """The DefaultExperiment's stopTime: ``stop``, or, if shorter, the longest horizon of at most
+    :data:`DEFAULT_EXPERIMENT_SAMPLES` steps of ``step`` as fmpy counts them (its test is
+    ``stop / step > 1000`` in floating point, so the product is moved down while it fails).
+
+    Parameters
+    ----------
+    stop : float
+        The horizon asked for (the scenario's T), > 0.
+    step : float
+        The DefaultExperiment's stepSize (the sample time Ts), > 0.
+
+    Returns
+    -------
+    float
+        The stopTime to write.
+    """
+    horizon = min(float(stop), DEFAULT_EXPERIMENT_SAMPLES * step)
+    while horizon / step > DEFAULT_EXPERIMENT_SAMPLES:
+        horizon = float(np.nextafter(horizon, 0.0))
+    return horizon
+
+
 def _model_description(*, identifier: str, description: str, variables: Sequence[FmuVariable], step: float,
                        stop: float, variable_step: bool, sources: Sequence[str], feedthrough: bool) -> str:
     units = sorted({v.unit for v in variables if v.unit})
@@ -105,7 +136,10 @@ def _model_description(*, identifier: str, description: str, variables: Sequence
     ]
     if units:
         lines += ["  <UnitDefinitions>", *[f"    <Unit name={quoteattr(u)}/>" for u in units], "  </UnitDefinitions>"]
-    lines += [f'  <DefaultExperiment startTime="0" stopTime="{stop!r}" stepSize="{step!r}"/>', "  <ModelVariables>"]
+    # after UnitDefinitions, before ModelVariables (the FMI 2.0 schema's order); both FMUs get
+    # the same experiment, so a master taking either's defaults runs both the same
+    lines += [f'  <DefaultExperiment startTime="0" stopTime="{_default_stop(stop, step)!r}" stepSize="{step!r}"/>',
+              "  <ModelVariables>"]
     for vr, v in enumerate(variables):
         attrs = f'name={quoteattr(v.name)} valueReference="{vr}" description={quoteattr(v.description)}'
         unit = f" unit={quoteattr(v.unit)}" if v.unit else ""
@@ -213,7 +247,9 @@ def controller_fmu(spec: ModuleSpec, module_dir: Path | str, out: Path | str, *,
     """The FMI 2.0 co-simulation FMU ``out`` (``<prefix>.fmu``) of a generated runtime-parameter
     double module in ``module_dir``: inputs the measurement blocks, outputs the output block,
     every runtime parameter entry a fixed parameter by name (its default the start value),
-    the sample time the default and only communication step; units from the blocks' ``unit``."""
+    the sample time the default and only communication step; units from the blocks' ``unit``.
+    The DefaultExperiment steps by Ts to ``stop``, or to :data:`DEFAULT_EXPERIMENT_SAMPLES`
+    samples if that is shorter (so fmpy's ``simulate_fmu`` runs it with its defaults)."""
     if spec.baked or spec.real != "double":
         raise CodegenError("controller_fmu: needs a runtime-parameter double module (FMI 2.0 reals are double)")
     d = Path(module_dir)
@@ -235,7 +271,9 @@ def plant_fmu(spec: ModuleSpec, module_dir: Path | str, out: Path | str, *, stop
     """The FMI 2.0 co-simulation FMU ``out`` of the module's demo plant (``<prefix>_plant``):
     input the module's output block (held over each step), outputs the plant state (the
     module's measurement blocks), the initial state as parameters; each communication step is
-    integrated by ceil(h / max_substep) RK4 sub-steps of the plant kernel, as in the demo."""
+    integrated by ceil(h / max_substep) RK4 sub-steps of the plant kernel, as in the demo.
+    Any step h > 0 is accepted; the DefaultExperiment is the controller FMU's (steps of the
+    module's Ts to ``stop``, at most :data:`DEFAULT_EXPERIMENT_SAMPLES` of them)."""
     if spec.demo is None:
         raise CodegenError("plant_fmu: the module has no demo plant")
     d = Path(module_dir)

@@ -13,7 +13,8 @@
 
 - :func:`mathf_ulp_source`, :func:`mathf_ulp`: the error in ulp of the float module's own
   ``sinf``, ``cosf``, ``expf``, ``expm1f`` (``templates/mathf.c.in``) over a range of floats,
-  every one of them or every n-th, against the C library's double functions.
+  every one of them or every n-th, against the C library's double functions; a zero result is
+  compared by its sign bit too.
 
 The C is ``templates/fuzz*.c.in``, ``templates/probe*.c.in``, ``templates/latency.c.in`` and
 ``templates/mathf_ulp.c.in``.
@@ -21,6 +22,7 @@ The C is ``templates/fuzz*.c.in``, ``templates/probe*.c.in``, ``templates/latenc
 
 from __future__ import annotations
 
+import math
 import struct
 import subprocess
 import tempfile
@@ -49,13 +51,16 @@ def _bits(x: float) -> int:
 
 def mathf_ulp_source(name: str, lo: float, hi: float, stride: int = 1) -> str:
     """The C program measuring ``name`` (a key of :data:`MATHF_FUNCTIONS`) over the floats from
-    ``lo`` to ``hi`` of one sign (both >= 0, or both <= 0; by bit pattern), every ``stride``-th."""
+    ``lo`` to ``hi`` of one sign (both >= 0, or both <= 0; by bit pattern), every ``stride``-th;
+    ``lo = hi = -0.0`` measures -0 alone (the sign bit of a zero decides only there)."""
     if name not in MATHF_FUNCTIONS:
         raise CodegenError(f"mathf_ulp: {name!r} is none of {', '.join(MATHF_FUNCTIONS)}")
     if lo * hi < 0:
         raise CodegenError(f"mathf_ulp: [{lo}, {hi}] spans both signs: measure each half")
     a, b = sorted((_bits(abs(lo)), _bits(abs(hi))))
-    if lo < 0 or hi < 0:                    # the negative half: the same magnitudes, sign bit set
+    # -0.0 < 0 is false: a range of -0 alone is told by its sign bit, or it would measure +0
+    if lo < 0 or hi < 0 or (lo == hi == 0.0 and math.copysign(1.0, lo) < 0):
+        # the negative half: the same magnitudes, sign bit set
         a, b = a | 0x8000_0000, b | 0x8000_0000
     return render("mathf_ulp.c.in", fn=name, ref=MATHF_FUNCTIONS[name], lo=f"0x{a:08X}", hi=f"0x{b:08X}",
                   stride=int(stride), mathf=fragment("mathf.c.in"))
@@ -72,8 +77,9 @@ class MathfError:
     count: int                 # floats evaluated
     max_ulp: float             # the largest error [ulp of the exact result]
     worst_x: float             # where
-    correctly_rounded: int     # results equal to the double reference rounded to float
+    correctly_rounded: int     # results equal to the double reference rounded to float (a zero's sign too)
     wrong_class: int           # results NaN, infinite or finite where the reference's rounding is not
+    wrong_zero_sign: int       # zeros of the other sign than the reference's rounding (+0 for -0, or the reverse)
 
 
 def mathf_ulp(name: str, lo: float, hi: float, stride: int = 1, *, compiler: str = "gcc") -> MathfError:
@@ -88,7 +94,8 @@ def mathf_ulp(name: str, lo: float, hi: float, stride: int = 1, *, compiler: str
             raise CodegenError(f"mathf_ulp: the harness did not compile:\n{proc.stderr}")
         out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
     return MathfError(function=name, lo=lo, hi=hi, stride=stride, count=int(out[0]), max_ulp=float(out[1]),
-                      worst_x=float.fromhex(out[2]), correctly_rounded=int(out[3]), wrong_class=int(out[4]))
+                      worst_x=float.fromhex(out[2]), correctly_rounded=int(out[3]), wrong_class=int(out[4]),
+                      wrong_zero_sign=int(out[5]))
 
 
 def _decl(spec: ModuleSpec) -> str:

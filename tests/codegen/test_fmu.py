@@ -10,6 +10,7 @@ import pytest
 
 fmpy = pytest.importorskip("fmpy", reason="the FMU host is fmpy (pip install 'fjrm-cg[fmu]')")
 
+from codegen.fmu import DEFAULT_EXPERIMENT_SAMPLES  # noqa: E402
 from fjrm_cg.fmu_cosim import (COSIM_TAIL, FmuRunner, cosim_against_sampled, cosimulate,  # noqa: E402
                                export_fmus, replay_against_c_api, validate)
 
@@ -47,6 +48,24 @@ def test_model_description_names_every_parameter_with_unit_and_default(fmus, dni
     # the per-joint variables by the joints' names (the planar model's joint1, joint2)
     assert [v.name for v in md.modelVariables if v.causality == "output"] == ["tau.joint1", "tau.joint2"]
     assert {v.name for v in md.outputs[0].dependencies} >= {"q.joint1", "dqm.joint2"}   # direct feedthrough
+
+
+def test_fmpy_simulate_fmu_runs_both_fmus_with_its_defaults(fmus, section4):
+    """fmpy's ``simulate_fmu`` with no step size, output interval or stop time takes the
+    DefaultExperiment's stepSize as its communication step and doubles it while the stopTime
+    holds more than 1,000 of them: the stopTime was T = 10 s, so it stepped by 128 Ts = 0.0128 s
+    and the controller refused its first step (fmi2DoStep: fmi2Error).  Now both FMUs run by
+    Ts for 1,000 samples, their inputs unconnected (held at their start values)."""
+    Ts = section4.Ts
+    for path in (fmus.controller, fmus.plant):
+        md = fmpy.read_model_description(str(path), validate=True)
+        assert float(md.defaultExperiment.stepSize) == Ts
+        result = fmpy.simulate_fmu(str(path))
+        assert float(md.defaultExperiment.stopTime) / Ts <= DEFAULT_EXPERIMENT_SAMPLES   # fmpy's doubling test
+        # fmpy's points are start + k * stepSize, the same product as here
+        assert np.array_equal(result["time"], np.arange(DEFAULT_EXPERIMENT_SAMPLES + 1) * Ts), path.name
+        outputs = np.array([result[v.name] for v in md.modelVariables if v.causality == "output"])
+        assert np.all(np.isfinite(outputs)) and np.any(outputs), path.name
 
 
 @pytest.mark.slow

@@ -25,9 +25,19 @@ RANGES = (("sin", 0.0, 16777215.0), ("sin", -0.0, -16777215.0), ("cos", 0.0, 167
 def test_error_within_the_stated_bound(name, lo, hi):
     r = mathf_ulp(name, lo, hi, STRIDE)
     print(r)
-    assert r.wrong_class == 0 and r.count > 10_000
+    assert r.wrong_class == 0 and r.wrong_zero_sign == 0 and r.count > 10_000
     assert r.max_ulp <= BOUND[name], r
     assert r.correctly_rounded >= CORRECTLY_ROUNDED * r.count, r
+
+
+@pytest.mark.parametrize("zero", [0.0, -0.0])
+@pytest.mark.parametrize("name", ["sin", "cos", "exp", "expm1"])
+def test_a_zero_argument_gives_the_c_librarys_result_sign_included(name, zero):
+    """sinf(-0) and expm1f(-0) are -0 in C (odd, and e^x - 1 ~ x); the module's gave +0 (the
+    polynomials' r + r^3 S(r^2) is -0 + +0), which == could not tell from -0, so the ulp suite
+    counted it correctly rounded.  cosf and expf give 1 for either zero."""
+    r = mathf_ulp(name, zero, zero)
+    assert r.count == 1 and r.wrong_zero_sign == 0 and r.correctly_rounded == 1, r
 
 
 def test_special_values(tmp_path):

@@ -145,6 +145,9 @@ float casadi_mathf_sin(float x) {
   uint32_t u = casadi_mathf_bits(x);
   if (((u >> 23) & 0xFFu) == 0xFFu) return x - x;          /* NaN, +-Inf: NaN */
   ax = casadi_mathf_float(u & 0x7FFFFFFFu);
+  /* sin x rounds to x below 2^-12 (x^2/6 < 2^-25, under half an ulp), and x keeps the sign of a
+   * zero, which the polynomial loses (-0 + +0 = +0); the polynomial gave x for every other such x */
+  if (ax < 2.44140625e-04f) return x;
   if (ax <= 0.785398f) return casadi_mathf_sin_poly(x);
   q = casadi_mathf_reduce(ax, &r);
   if (q < 0) return casadi_mathf_float(0x7FC00000u);
@@ -220,6 +223,9 @@ float casadi_mathf_expm1(float x) {
   if (!(x == x)) return x + x;
   if (x > 88.72283935546875f) return casadi_mathf_float(0x7F800000u);
   if (x < -17.4f) return -1.0f;                              /* e^x < 2^-25: -1 rounded */
+  /* e^x - 1 rounds to x below 2^-25 (x/2 < 2^-26, under half an ulp), and x keeps the sign of a
+   * zero, which the polynomial loses (-0 + +0 = +0); the polynomial gave x for every other such x */
+  if (x < 2.98023223876953125e-08f && x > -2.98023223876953125e-08f) return x;
   if (x <= 0.34657359f && x >= -0.34657359f) return casadi_mathf_exp_poly(x);
   CASADI_MATHF_EXP_REDUCE(x, k, r);
   if (k > 24) return casadi_mathf_exp(x) - 1.0f;
