@@ -367,6 +367,18 @@ def start_inertias(scenario: ScenarioParams) -> str:
 _REFERENCE_CHECK_RATE = 1000.0
 
 
+def torque_limit_source(scenario: ScenarioParams) -> str:
+    """The torque limits in force and where they come from, in words (``scenario --check``): the
+    URDF's effort limits become them when ``[actuators]`` gives none, which once went unsaid."""
+    limit = scenario.torque_limit
+    if limit is None:
+        return "none (unlimited, as in the paper; give [actuators] torque_limit for a real drive)"
+    shown = ", ".join(f"{v:.4g}" for v in limit)
+    if scenario.actuators.torque_limit is not None:
+        return f"{shown} N m ([actuators] torque_limit)"
+    return f"{shown} N m (the URDF's effort limits; [actuators] torque_limit replaces them)"
+
+
 def reference_limit_problems(scenario: ScenarioParams) -> list[str]:
     """Where the scenario's reference q_d(t), sampled on [0, T] at 1 kHz, leaves the arm's
     position limits (the URDF's, or the scenario's overrides): one line per joint that does,

@@ -46,6 +46,17 @@ __all__ = [
 
 #: RBF nodes per network at most: the controller state grows as n^2 l and its C code with it.
 MAX_NODES = 1000
+#: Joints of a scenario at most: the simulator's build grows as n^2.6 (fjrm_cg/compile_time.py's
+#: law gives 4.5 min at n = 20 and 50 min at n = 50, where gcc also took over 1.86 GB); a
+#: dual-arm robot has 14.
+MAX_JOINTS = 20
+
+
+def _check_joint_count(where: str, n: int) -> None:
+    """At most :data:`MAX_JOINTS` joints, refused with the count and the reason."""
+    if n > MAX_JOINTS:
+        raise ParameterError(f"{where}: {n} joints, at most {MAX_JOINTS} (the simulator's C build grows as n^2.6: "
+                             "docs/performance.md \"Scaling with the number of links\")")
 #: Integration steps of one run at most (T/dt): beyond this a run is a mistake, not a study.
 MAX_STEPS = 10**9
 #: T/dt within this relative distance of a whole number counts as a whole number of steps.
@@ -93,6 +104,9 @@ class PlantParams(Record):
 
     #: The fields a sweep draws and a simulator takes as its runtime plant input theta.
     UNCERTAIN = ("masses", "link_inertias")
+
+    def _check(self) -> None:
+        _check_joint_count("PlantParams.lengths", self.n)
 
     @property
     def n(self) -> int:
@@ -177,6 +191,7 @@ class ArmParams(Record):
 
     def _check(self) -> None:
         n = len(self.joints)
+        _check_joint_count("ArmParams.joints", n)
         for name, default in (("friction", 0.0), ("mass_factors", 1.0), ("inertia_factors", 1.0)):
             if getattr(self, name) is None:
                 object.__setattr__(self, name, (default,) * n)

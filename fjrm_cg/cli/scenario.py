@@ -6,9 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from ..compile_time import COMPILE_LAW, expected_compile_s
 from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, reference_limit_problems,
                              scenario_parameter_table, scenario_summary, scenario_text,
-                             start_inertias)
+                             start_inertias, torque_limit_source)
 from .context import Context
 from .status import EXIT_OK
 
@@ -33,6 +34,10 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     print(f"{args.check}: valid scenario \"{sc.name}\": {scenario_summary(sc)}, controller {sc.controller}, "
           f"T = {sc.T:g} s, dt = {sc.dt:g} s, Ts = {sc.Ts:g} s")
     print(f"  {start_inertias(sc)} (the scale of K1 and K2: docs/robot.md \"Gains for your arm\")")
+    print(f"  torque limits: {torque_limit_source(sc)}")
+    # before a long build, not after it (docs/reliability.md): the recorded law, a floor
+    print(f"  the simulator's first build (generation + gcc): about {expected_compile_s(sc.n):.0f} s for n = {sc.n} "
+          f"(recorded law {COMPILE_LAW[0]:.3g} n^{COMPILE_LAW[1]:.2f} s, a floor), cached afterwards")
     # valid, but a real arm cannot follow it there (docs/robot.md "From a URDF ..."): a warning, exit 0
     for problem in reference_limit_problems(sc):
         print(f"fjrm-cg: warning: {args.check}: {problem}", file=sys.stderr)

@@ -159,3 +159,30 @@ def test_scenario_check_refuses_a_link_no_body_has(tmp_path, capsys, arm_scenari
     assert main(["scenario", "--check", str(scenario)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(urdf) in err and "link 'l2'" in err and "positive semidefinite" in err, err
+
+
+def test_a_50_joint_chain_is_refused_at_the_check_and_the_build_time_shown(tmp_path, capsys, arm_scenario_text):
+    """issue 32 item 5: a 50-joint chain passed --check in 34 s, then gcc took 600 s and 1.86 GB:
+    now exit 2 naming the count and the cap (symbolic.params.MAX_JOINTS), at once; a valid
+    arm's check prints the expected first build and where its torque limits come from."""
+    import time
+
+    from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
+    names = [f"j{k}" for k in range(1, 51)]
+    parts = [_link("base")] + [_link(f"l{k}") for k in range(1, 51)]
+    parts += [_joint(name, "base" if k == 1 else f"l{k - 1}", f"l{k}") for k, name in enumerate(names, start=1)]
+    _write(tmp_path, _robot(*parts))
+    scenario = tmp_path / "long.toml"
+    scenario.write_text(arm_scenario_text.format(urdf="robot.urdf").replace('joints = ["j1", "j2"]', f"joints = {names!r}")
+                        .replace("[100.0, 100.0]", "100.0").replace("[0.1, 0.1]", "0.1"))
+    start = time.perf_counter()
+    assert main(["scenario", "--check", str(scenario)]) == EXIT_BAD_INPUT
+    assert time.perf_counter() - start < 10.0        # it took 34 s; a loose bound: no timing in tests
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "50 joints, at most 20" in err, err
+    _write(tmp_path, _robot(*ARM))
+    two = tmp_path / "two.toml"
+    two.write_text(arm_scenario_text.format(urdf="robot.urdf"))
+    assert main(["scenario", "--check", str(two)]) == EXIT_OK
+    out = capsys.readouterr().out
+    assert "torque limits: 10, 10 N m (the URDF's effort limits" in out and "first build" in out, out
