@@ -26,6 +26,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 
+from codegen.spec import c_comment_problem, entry_identifier
 from symbolic import (CONTROLLER_NAMES, ArmParams, Param, ParameterError, PlantParams, RecordKind, ScenarioParams,
                       SinusoidTerm, UnknownControllerError, declarations, default_text, parameter_table,
                       build_plant, build_reference, record_from_mapping)
@@ -320,11 +321,53 @@ def _arm_scenario(data: Mapping, folder: Path) -> ScenarioParams:
     if missing:
         raise ParameterError(f"robot: missing key(s) {', '.join(missing)}")
     tree, n = _tree("robot", robot, folder)
+    check_joint_names(robot["joints"])
     nominal = _read_table(ArmParams, robot, "robot", n, {"tree": tree}, keys)
     actual = _arm_actual(data["actual"], nominal, folder)
     rest = {k: v for k, v in data.items() if k not in ("robot", "actual")}
     return _read_table(ScenarioParams, rest, "", nominal.n, {"nominal": nominal, "actual": actual},
                        tuple(k for k in names if k not in ("robot", "actual")))
+
+
+#: Characters no joint name may hold: a name becomes a C macro suffix (codegen.spec.entry_identifier),
+#: an FMI variable name (``q.<name>``, quoted when it is no identifier), a CSV column of the
+#: trajectory and a word of the C header's comments, and these break one of them.
+JOINT_NAME_FORBIDDEN = "'\"\\,"
+
+
+def joint_name_problem(name: object) -> str | None:
+    """Why ``name`` cannot be a joint's name in the generated C, FMUs and CSV files, or None:
+    printable ASCII without spaces, quotes, backslashes or commas, and without ``*/``, ``/*``
+    or ``??`` (docs/reliability.md "Faults tried")."""
+    if not isinstance(name, str) or not name:
+        return "must be a non-empty string"
+    if any(not 33 <= ord(c) < 127 for c in name):
+        return "holds a character outside printable ASCII, or a space"
+    bad = sorted({c for c in name if c in JOINT_NAME_FORBIDDEN})
+    if bad:
+        return f"holds {' and '.join(repr(c) for c in bad)}"
+    return c_comment_problem(name)
+
+
+def check_joint_names(names: object) -> None:
+    """Refuse, as one ParameterError naming the joint, the active joint names the C, FMU and CSV
+    writers cannot carry (:func:`joint_name_problem`), or two whose C macros would be one
+    (``arm-1`` and ``arm_1`` both ``ARM_1``): checked once, when the scenario is read, so that
+    ``codegen`` never fails on them."""
+    if not isinstance(names, (list, tuple)):
+        return                    # the record's own check names the type
+    seen: dict[str, str] = {}
+    for k, name in enumerate(names):
+        problem = joint_name_problem(name)
+        if problem:
+            shown = name.encode("ascii", "backslashreplace").decode() if isinstance(name, str) else name
+            raise ParameterError(f"robot.joints[{k}] = {shown!r}: {problem}; a joint name becomes a C macro, an FMI "
+                                 "variable and a CSV column (rename the joint in the URDF)")
+        macro = entry_identifier(name)
+        if macro in seen:
+            raise ParameterError(f"robot.joints[{k}] = {name!r}: its C macro suffix {macro} is that of joint "
+                                 f"{seen[macro]!r} too (rename one in the URDF)")
+        seen[macro] = name
 
 
 def _arm_actual(table: object, nominal: ArmParams, folder: Path) -> ArmParams:

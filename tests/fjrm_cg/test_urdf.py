@@ -4,6 +4,7 @@ naming the file and the link or joint for each kind of bad input."""
 from __future__ import annotations
 
 import importlib.metadata
+import json
 from pathlib import Path
 
 import pytest
@@ -186,3 +187,24 @@ def test_a_50_joint_chain_is_refused_at_the_check_and_the_build_time_shown(tmp_p
     assert main(["scenario", "--check", str(two)]) == EXIT_OK
     out = capsys.readouterr().out
     assert "torque limits: 10, 10 N m (the URDF's effort limits" in out and "first build" in out, out
+
+
+@pytest.mark.parametrize("first, second, words", [
+    ("j'1", "j2", "holds \"'\""), ("j*/1", "j2", "holds '*/'"), ("j\u00e91", "j2", "outside printable ASCII"),
+    ("j,1", "j2", "holds ','"), ("j 1", "j2", "or a space"), ("arm-1", "arm_1", "C macro suffix ARM_1"),
+], ids=["quote", "comment-end", "non-ascii", "comma", "space", "macro-clash"])
+def test_joint_names_the_writers_cannot_carry_are_refused_at_the_check(first, second, words, tmp_path, capsys,
+                                                                         arm_scenario_text):
+    """issue 32 item 6: joint names scenario --check accepted made codegen exit 1 ("code generation
+    failed"); now the check refuses them, exit 2, one line naming the joint."""
+    from fjrm_cg.cli import EXIT_BAD_INPUT, main
+    text = _robot(_link("base"), _link("l1"), _link("l2"), _joint("A", "base", "l1"), _joint("B", "l1", "l2"))
+    text = text.replace('name="A"', f'name="{first.replace(chr(39), "&apos;")}"').replace('name="B"', f'name="{second}"')
+    _write(tmp_path, text)
+    scenario = tmp_path / "arm.toml"
+    # JSON strings are TOML basic strings (\u escapes included)
+    scenario.write_text(arm_scenario_text.format(urdf="robot.urdf").replace('joints = ["j1", "j2"]',
+                                                                           f"joints = {json.dumps([first, second])}"))
+    assert main(["scenario", "--check", str(scenario)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "robot.joints[" in err and words in err, err
