@@ -46,6 +46,10 @@ class CtypesModule:
         return np.ascontiguousarray(v, dtype=self.dtype)
 
     def _split(self, y: np.ndarray) -> list[np.ndarray]:
+        total = sum(size for _, size in self.measurements)
+        if np.size(y) != total:     # a short y gave the C step empty buffers to read past (garbage torques)
+            raise CodegenError(f"{self.prefix}: the measurement has {np.size(y)} entries, expected {total} "
+                               f"({', '.join(f'{name}[{size}]' for name, size in self.measurements)})")
         out, off = [], 0
         for _, size in self.measurements:
             out.append(self._arr(y[off:off + size]))

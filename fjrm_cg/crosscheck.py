@@ -6,14 +6,12 @@ sample counts are fixed and stated in the records' ``method``.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import math
-import io
-import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import casadi as ca
 import numpy as np
@@ -22,8 +20,9 @@ from codegen.ctypes_api import CtypesModule
 from codegen import build as build_library
 from codegen.module import MODULE_FLAGS, build_with_make
 from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams, build_reference
-from verification.compare import Comparison, compare_arrays, ulp_distance
+from verification.compare import Comparison, RunningComparison, compare_arrays, ulp_distance
 
+from .demo_run import DemoRun, read_demo_csv
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
 from .sampled import (SampledDataSimulator, SampledTrace, controller_measurement, controller_params, plant_substeps)
 from .progress import SILENT, Reporter, Stages
@@ -181,25 +180,13 @@ def _rowwise(name: str, method: str, actual: np.ndarray, reference: np.ndarray) 
 _VM_BLOCK = 10_000
 
 
-def _run_demo(build: ModuleBuild, controller: Controller, T: float, every: int | None = None
-              ) -> dict[str, np.ndarray]:
-    """The module's own closed-loop program (plant and C step, all in compiled C): its CSV
-    columns by name (:func:`~fjrm_cg.outputs.trajectory_columns`), a row every ``every``
-    samples (default: every millisecond), t = 0 and T included."""
-    px = module_prefix(controller)
-    table, status, stderr = demo_table(build.make_dir / f"{px}_demo", T, every)
-    if status != 0:
-        raise RuntimeError(f"{px}_demo failed ({status}): {stderr}")
-    return table
-
-
 def demo_table(exe: Path, T: float, every: int | None = None) -> tuple[dict[str, np.ndarray], int, str]:
     """Run a module's demo program ``exe`` over ``T`` [s] (a row every ``every`` samples):
-    (its CSV columns by name, as far as it got; its exit status; its stderr)."""
-    cmd = [str(exe), repr(T)] + ([str(every)] if every is not None else [])
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    header, rows = read_demo_csv(proc.stdout)
-    return {name: rows[:, k] for k, name in enumerate(header)}, proc.returncode, proc.stderr
+    (its CSV columns by name, as far as it got; its exit status; its stderr).  Every row at
+    once: for short runs (the checks below stream them through :class:`DemoRun`)."""
+    with DemoRun(exe, T, every) as run:
+        table = run.table()
+    return table, int(run.status), run.stderr
 
 
 def _demo_signals(table: dict[str, np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -208,11 +195,12 @@ def _demo_signals(table: dict[str, np.ndarray], n: int) -> tuple[np.ndarray, np.
     return y, np.column_stack([table[f"tau{i + 1}"] for i in range(n)])
 
 
-def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float,
-                  samples: int) -> SampledTrace:
-    """The same loop in CasADi's virtual machine: the controller step (its SX Function, no
-    generated code) and the demo's own compiled plant kernel (``casadi.external``, so that
-    both loops integrate the plant with the same arithmetic), chained by ``mapaccum``."""
+def _casadi_blocks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float,
+                   samples: int) -> Iterator[SampledTrace]:
+    """The same loop in CasADi's virtual machine, :data:`_VM_BLOCK` samples at a time: the
+    controller step (its SX Function, no generated code) and the demo's own compiled plant
+    kernel (``casadi.external``, so that both loops integrate the plant with the same
+    arithmetic), chained by ``mapaccum``; t = 0, Ts, ..., (samples - 1) Ts."""
     n = scenario.n
     px = module_prefix(controller)
     src = build.built.source_dir
@@ -236,85 +224,104 @@ def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: Modul
     y0 = np.array(scenario.initial.vector)
     m0 = controller_measurement(controller, scenario)(0.0, y0)
     state = np.concatenate([y0, np.asarray(controller.parametric.init_sampled(0.0, m0, p)).ravel()])
-    ts = np.arange(samples) * Ts
-    ys, taus = np.empty((samples, 4 * n)), np.empty((samples, n))
     chained: dict[int, ca.Function] = {}
     for a in range(0, samples, _VM_BLOCK):
         m = min(_VM_BLOCK, samples - a)
         if m not in chained:      # built once per block length (0.6 s each: not inside the loop);
             # the one sample at T after whole blocks is the sample Function itself
             chained[m] = sample if m == 1 else sample.mapaccum("fjrm_sample_vm_acc", m)
-        f = chained[m]
-        xs_out, tau_out = (np.asarray(v) for v in f(state, ts[None, a:a + m]))
-        ys[a:a + m] = np.concatenate([state[:4 * n, None], xs_out[:4 * n, :-1]], axis=1).T
-        taus[a:a + m] = tau_out.T
+        ts = np.arange(a, a + m) * Ts
+        xs_out, tau_out = (np.asarray(v) for v in chained[m](state, ts[None, :]))
+        ys = np.concatenate([state[:4 * n, None], xs_out[:4 * n, :-1]], axis=1).T
         state = xs_out[:, -1]
-    return SampledTrace(t=ts, y=ys, tau=taus)
+        yield SampledTrace(t=ts, y=ys, tau=tau_out.T)
 
 
-def closed_loop_traces(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float
-                       ) -> tuple[SampledTrace, SampledTrace]:
-    """The sampled-data loop over the scenario horizon, every sample, t = 0 to T: driven in compiled C
-    (the module's demo program: plant RK4 sub-steps and the C API step) and in CasADi's
-    virtual machine (``mapaccum`` of the CasADi step and the demo's plant kernel)."""
-    par = controller.parametric
-    if par.defaults[par.params.slice("Ts").start] != Ts:
-        raise ValueError(f"closed_loop_traces: the module's default Ts is not {Ts} (the demo runs its defaults)")
-    samples = int(round(scenario.T / Ts))
-    n = scenario.n
-    table = _run_demo(build, controller, scenario.T, every=1)
-    y, tau = _demo_signals(table, n)
-    c_tr = SampledTrace(t=table["t"], y=y, tau=tau)
-    if c_tr.t.size != samples + 1:          # t = 0, Ts, ..., T: the demo steps once more at T
-        raise RuntimeError(f"demo printed {c_tr.t.size} samples, expected {samples + 1}")
-    return c_tr, _casadi_trace(controller, scenario, build, Ts, samples + 1)
+def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float,
+                  samples: int) -> SampledTrace:
+    """:func:`_casadi_blocks` stacked (short runs and tests)."""
+    parts = list(_casadi_blocks(controller, scenario, build, Ts, samples))
+    return SampledTrace(t=np.concatenate([b.t for b in parts]), y=np.concatenate([b.y for b in parts]),
+                        tau=np.concatenate([b.tau for b in parts]))
 
 
-def read_demo_csv(text: str) -> tuple[list[str], np.ndarray]:
-    """(header, rows (k, columns)) of a demo's CSV: numpy's C reader, correctly rounded like
-    ``float`` (0.4 s for the 100,000 rows of a closed loop instead of 0.6 s with the csv module)."""
-    head, _, body = text.partition("\n")
-    header = next(csv.reader([head]))
-    if not body.strip():
-        return header, np.zeros((0, len(header)))
-    return header, np.loadtxt(io.StringIO(body), delimiter=",", dtype=float, ndmin=2)
+def _demo_failed(px: str, run: DemoRun) -> RuntimeError:
+    return RuntimeError(f"{px}_demo failed ({run.status}): {run.stderr}")
 
 
 def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,
                        Ts: float = DEFAULT_TS) -> list[Comparison]:
-    """C-driven vs CasADi-driven sampled-data loop, and the standalone C demo's CSV."""
+    """C-driven vs CasADi-driven sampled-data loop, and the standalone C demo's CSV.
+
+    The loop over the scenario horizon, every sample, t = 0 to T: driven in compiled C (the
+    module's demo program at every sample: plant RK4 sub-steps and the C API step) and in
+    CasADi's virtual machine (:func:`_casadi_blocks`); and the demo as a user runs it (a row
+    per millisecond) against the same CasADi rows.  The three streams are read in step, a block
+    at a time, and compared by :class:`~verification.compare.RunningComparison`: memory does not
+    grow with T (docs/reliability.md)."""
+    par = controller.parametric
+    if par.defaults[par.params.slice("Ts").start] != Ts:
+        raise ValueError(f"closed_loop_checks: the module's default Ts is not {Ts} (the demo runs its defaults)")
     n = scenario.n
-    c_tr, ref_tr = closed_loop_traces(controller, scenario, build, Ts)
+    px = module_prefix(controller)
+    samples = int(round(scenario.T / Ts)) + 1           # t = 0, Ts, ..., T: the demo steps once more at T
+    every = max(1, math.floor(1e-3 / Ts + 0.5))         # as the demo computes it
     method = (f"sampled-data loop, Ts = {Ts:g} s, T = {scenario.T:g} s, plant RK4 between samples, every sample: "
               "the C API step driven in compiled C (the module's demo) against the CasADi step in CasADi's "
               "virtual machine (mapaccum, with the demo's plant kernel); relative to each signal's largest magnitude")
-    out = []
-    for label, sl in (("q", slice(0, n)), ("qm", slice(2 * n, 3 * n))):
-        out.append(compare_arrays(f"closed loop {label}: C API vs CasADi step", method,
-                                  c_tr.y[:, sl], ref_tr.y[:, sl], rtol=LOOP_RTOL))
-    out.append(compare_arrays("closed loop tau: C API vs CasADi step", method, c_tr.tau, ref_tr.tau,
-                              rtol=LOOP_RTOL))
-    # The standalone demo as a user runs it (built by the generated Makefile): a row per millisecond.
-    table = _run_demo(build, controller, scenario.T)
-    data_y, data_tau = _demo_signals(table, n)
-    every = max(1, math.floor(1e-3 / Ts + 0.5))      # as the demo computes it
-    ref_rows = ref_tr.y[::every]
-    ref_tau = ref_tr.tau[::every]
-    k = min(len(data_y), len(ref_rows))     # equal (checked below): t = 0, 1 ms, ..., T
-    demo_method = method + f"; demo CSV rows every {every} samples ({k} rows)"
-    out.append(compare_arrays("demo CSV q: C demo vs CasADi step", demo_method, data_y[:k, :n],
-                              ref_rows[:k, :n], rtol=LOOP_RTOL))
-    out.append(compare_arrays("demo CSV qm: C demo vs CasADi step", demo_method, data_y[:k, 2 * n:3 * n],
-                              ref_rows[:k, 2 * n:3 * n], rtol=LOOP_RTOL))
-    out.append(compare_arrays("demo CSV tau: C demo vs CasADi step", demo_method, data_tau[:k],
-                              ref_tau[:k], rtol=LOOP_RTOL))
-    qd = np.asarray(build_reference(scenario.reference).map(k)(table["t"][None, :k])[0]).T
-    e = np.column_stack([table[f"e{i + 1}"] for i in range(n)])[:k]
-    out.append(compare_arrays("demo CSV e: C demo vs q - q_d(t) of the CasADi loop", demo_method, e,
-                              ref_rows[:k, :n] - qd, rtol=LOOP_RTOL))
-    if len(data_y) != int(round(scenario.T / Ts)) // every + 1:       # t = 0, 1 ms, ..., T
-        raise RuntimeError(f"demo printed {len(data_y)} rows, expected {int(round(scenario.T / Ts)) // every + 1}")
-    return out
+    demo_method = method + f"; demo CSV rows every {every} samples ({(samples - 1) // every + 1} rows)"
+    loop = [RunningComparison(f"closed loop {label}: C API vs CasADi step", method, rtol=LOOP_RTOL)
+            for label in ("q", "qm", "tau")]
+    demo = [RunningComparison(f"demo CSV {label}: C demo vs CasADi step", demo_method, rtol=LOOP_RTOL)
+            for label in ("q", "qm", "tau")]
+    demo_e = RunningComparison("demo CSV e: C demo vs q - q_d(t) of the CasADi loop", demo_method, rtol=LOOP_RTOL)
+    reference = build_reference(scenario.reference)
+    exe = build.make_dir / f"{px}_demo"
+    seen = rows = extra = extra_rows = 0
+    with DemoRun(exe, scenario.T, every=1) as c_run, DemoRun(exe, scenario.T) as d_run:
+        c_blocks, d_blocks = c_run.blocks(_VM_BLOCK), d_run.blocks(_VM_BLOCK)
+        pending: dict[str, np.ndarray] | None = None
+        for ref in _casadi_blocks(controller, scenario, build, Ts, samples):
+            block = next(c_blocks, None)
+            if block is None or len(block["t"]) != len(ref.t):
+                break
+            y, tau = _demo_signals(block, n)
+            for rec, a, r in zip(loop, (y[:, :n], y[:, 2 * n:3 * n], tau),
+                                 (ref.y[:, :n], ref.y[:, 2 * n:3 * n], ref.tau)):
+                rec.update(a, r)
+            # the demo's rows are the samples k = 0, every, 2 every, ...: those in this block
+            picked = np.arange(-seen % every, len(ref.t), every)
+            seen += len(ref.t)
+            ref_y, ref_tau, ref_t = ref.y[picked], ref.tau[picked], ref.t[picked]
+            while len(ref_t):
+                if pending is None or not len(pending["t"]):
+                    pending = next(d_blocks, None)
+                    if pending is None:
+                        break
+                k = min(len(ref_t), len(pending["t"]))
+                part = {name: v[:k] for name, v in pending.items()}
+                pending = {name: v[k:] for name, v in pending.items()}
+                dy, dtau = _demo_signals(part, n)
+                for rec, a, r in zip(demo, (dy[:, :n], dy[:, 2 * n:3 * n], dtau),
+                                     (ref_y[:k, :n], ref_y[:k, 2 * n:3 * n], ref_tau[:k])):
+                    rec.update(a, r)
+                qd = np.asarray(reference.map(k)(part["t"][None, :])[0]).T
+                demo_e.update(np.column_stack([part[f"e{i + 1}"] for i in range(n)]), ref_y[:k, :n] - qd)
+                rows += k
+                ref_y, ref_tau, ref_t = ref_y[k:], ref_tau[k:], ref_t[k:]
+        # the demos to their end (their statuses), counting what they printed past the CasADi loop
+        extra = sum(len(b["t"]) for b in c_blocks)
+        extra_rows = sum(len(b["t"]) for b in d_blocks) + (len(pending["t"]) if pending is not None else 0)
+    if c_run.status != 0:
+        raise _demo_failed(px, c_run)
+    if d_run.status != 0:
+        raise _demo_failed(px, d_run)
+    if loop[0].count != samples or extra:
+        raise RuntimeError(f"demo printed {loop[0].count + extra} samples, expected {samples}")
+    expected_rows = (samples - 1) // every + 1          # t = 0, 1 ms, ..., T
+    if rows + extra_rows != expected_rows:
+        raise RuntimeError(f"demo printed {rows + extra_rows} rows, expected {expected_rows}")
+    return [r.result() for r in loop] + [r.result() for r in demo] + [demo_e.result()]
 
 
 def sampled_vs_continuous_check(controller: Controller, scenario: ScenarioParams, *, Ts: float = DEFAULT_TS,

@@ -20,11 +20,12 @@ from symbolic import Controller, ParameterError, ScenarioParams, build_disturban
 
 from .cmodule import build_controller_module, generate_controller_module, module_prefix
 from .controllers import build_controller
-from .crosscheck import POINTWISE_SEED, demo_table, random_points
+from .crosscheck import POINTWISE_SEED, random_points
+from .demo_run import DemoRun
 from .errors import ConstraintViolation, Divergence
-from .sampled import plant_substeps
+from .sampled import controller_measurement, plant_substeps
 
-__all__ = ["FLOAT_TAU_BOUND", "FLOAT_STATE_BOUND", "FLOAT_LOOP_TAIL", "FLOAT_STUDY_TS", "FloatPointwise", "FloatLoop", "RoundingShare", "float_pointwise", "measurement_rounding",
+__all__ = ["FLOAT_TAU_BOUND", "FLOAT_STATE_BOUND", "FLOAT_LOOP_TAIL", "FloatPointwise", "FloatLoop", "RoundingShare", "float_pointwise", "measurement_rounding",
            "float_closed_loop"]
 
 #: Stated bound of the worst pointwise relative error (normwise per point) of the float torque
@@ -38,10 +39,6 @@ FLOAT_STATE_BOUND = 1e-5
 #: fraction of the double controller's (the deployment study's 10% criterion, tightened: the
 #: plant's flexible joints low-pass the float torque noise).
 FLOAT_LOOP_TAIL = 0.01
-#: Sample times of the study's closed loops [s]: Section 4's, and the largest Ts at which the
-#: paper's gains keep tail max |e| <= 1e-4 rad (measured by 'fjrm-cg deploy-study', README
-#: "Sampled-data deployment").
-FLOAT_STUDY_TS = (1e-4, 3e-4)
 
 
 #: The C step's status when the guard (the output constraint) is violated.
@@ -123,46 +120,67 @@ def float_pointwise(controller: Controller, scenario: ScenarioParams, work: Path
                           state_median=float(np.median(rel_x)), statuses_differ=differ)
 
 
-def _demo_table(src: Path, build: Path, prefix: str, T: float) -> tuple[dict[str, np.ndarray], int]:
-    table, status, _ = demo_table(build_with_make(src, build) / f"{prefix}_demo", T, every=1)
-    return table, status
-
-
 def float_closed_loop(name: str, scenario: ScenarioParams, Ts: float, work: Path) -> FloatLoop:
     """The scenario's closed loop (the modules' demos) at sample time ``Ts`` with the double
-    and the float controller."""
+    and the float controller, their CSVs read in step a block at a time (memory does not grow
+    with T: docs/reliability.md)."""
     sc = dataclasses.replace(scenario, Ts=Ts)
     controller = build_controller(name, sc, Ts=Ts)
     n = sc.n
-    tables, status = {}, {}
+    exes = {}
     for real in ("double", "float"):
         px = module_prefix(controller, real)
         src = generate_controller_module(controller, sc, work / f"loop_{Ts:g}" / real / "src", real=real)
-        tables[real], status[real] = _demo_table(src, work / f"loop_{Ts:g}" / real / "make", px, sc.T)
-    if status["double"] != 0:
+        exes[real] = build_with_make(src, work / f"loop_{Ts:g}" / real / "make") / f"{px}_demo"
+    zeros = np.zeros(n)
+    tail_e = {"double": zeros.copy(), "float": zeros.copy()}
+    seen_tail = {"double": False, "float": False}
+    peak = {"double": 0.0, "float": 0.0}
+    peak_diff = tail_tau = tail_diff = 0.0
+    with DemoRun(exes["double"], sc.T, every=1) as d_run, DemoRun(exes["float"], sc.T, every=1) as f_run:
+        runs = {"double": d_run, "float": f_run}
+        streams = {real: run.blocks() for real, run in runs.items()}
+        while True:
+            blocks = {real: next(stream, None) for real, stream in streams.items()}
+            for real, b in blocks.items():
+                if b is None:
+                    continue
+                late = b["t"] >= sc.T / 2
+                e = np.column_stack([b[f"e{i + 1}"] for i in range(n)])
+                if late.any():
+                    seen_tail[real] = True
+                    tail_e[real] = np.maximum(tail_e[real], np.abs(e[late]).max(axis=0))
+                peak[real] = max(peak[real], float(np.abs(_tau(b, n)).max(initial=0.0)))
+            if blocks["double"] is None or blocks["float"] is None:
+                for stream in streams.values():     # to the end: the statuses and the rest of the peaks
+                    for b in stream:
+                        pass
+                break
+            k = min(len(blocks["double"]["t"]), len(blocks["float"]["t"]))
+            tau_d, tau_f = _tau(blocks["double"], n)[:k], _tau(blocks["float"], n)[:k]
+            late = blocks["double"]["t"][:k] >= sc.T / 2
+            diff = np.abs(tau_f - tau_d)
+            peak_diff = max(peak_diff, float(diff.max(initial=0.0)))
+            if late.any():
+                tail_tau = max(tail_tau, float(np.abs(tau_d[late]).max()))
+                tail_diff = max(tail_diff, float(diff[late].max()))
+    if d_run.status != 0:
         # the double controller itself fails on this scenario: a run error, not a float effect
-        t_end = float(tables["double"]["t"][-1]) if len(tables["double"]["t"]) else 0.0
-        cls, kind = (ConstraintViolation, "constraint") if status["double"] == _ERR_GUARD else (Divergence, "non-finite")
+        t_end = d_run.t_end if np.isfinite(d_run.t_end) else 0.0
+        cls, kind = (ConstraintViolation, "constraint") if d_run.status == _ERR_GUARD else (Divergence, "non-finite")
         raise cls(f"the double controller's demo stopped at t = {t_end:.6g} s with Ts = {Ts:g} s (status "
-                  f"{status['double']}: {'the output constraint' if kind == 'constraint' else 'a non-finite value'})",
+                  f"{d_run.status}: {'the output constraint' if kind == 'constraint' else 'a non-finite value'})",
                   time=t_end, joint=None, kind=kind)
-    k = min(len(tables["double"]["t"]), len(tables["float"]["t"]))
+    tails = {real: tuple(float(v) if seen_tail[real] else float("nan") for v in tail_e[real]) for real in tail_e}
+    return FloatLoop(tail_tau_double=tail_tau, tail_tau_difference=tail_diff, Ts=Ts, T=sc.T,
+                     tail_max_e_double=tails["double"], tail_max_e_float=tails["float"],
+                     peak_tau_double=peak["double"], peak_tau_float=peak["float"], peak_tau_difference=peak_diff,
+                     float_status=int(f_run.status))
 
-    def tail(table):
-        t = table["t"]
-        keep = t >= sc.T / 2
-        return tuple(float(np.abs(table[f"e{i + 1}"][keep]).max()) if keep.any() else float("nan")
-                     for i in range(n))
 
-    tau = {real: np.column_stack([tables[real][f"tau{i + 1}"] for i in range(n)]) for real in tables}
-    late = tables["double"]["t"][:k] >= sc.T / 2
-    diff = np.abs(tau["float"][:k] - tau["double"][:k])
-    return FloatLoop(tail_tau_double=float(np.abs(tau["double"][:k][late]).max()),
-                     tail_tau_difference=float(diff[late].max()),Ts=Ts, T=sc.T, tail_max_e_double=tail(tables["double"]), tail_max_e_float=tail(tables["float"]),
-                     peak_tau_double=float(np.abs(tau["double"]).max()),
-                     peak_tau_float=float(np.abs(tau["float"]).max()),
-                     peak_tau_difference=float(np.abs(tau["float"][:k] - tau["double"][:k]).max()),
-                     float_status=status["float"])
+def _tau(block: dict[str, np.ndarray], n: int) -> np.ndarray:
+    """The torque columns of a demo block (rows, n)."""
+    return np.column_stack([block[f"tau{i + 1}"] for i in range(n)])
 
 
 @dataclass(frozen=True)
@@ -187,26 +205,25 @@ def measurement_rounding(controller: Controller, scenario: ScenarioParams, work:
     h = Ts / sub
     samples = int(round(scenario.T / Ts))
 
-    def run(rounded: bool) -> np.ndarray:
-        p = m.default_params()
-        prep = m.prepare(p)
-        x = np.array(scenario.initial.vector)
-        xi = m.init(0.0, x.astype(np.float32).astype(float) if rounded else x, p)
-        taus = np.empty((samples, scenario.n))
-        u = np.zeros(scenario.n)
-        for k in range(samples):
-            t = k * Ts
-            y = x.astype(np.float32).astype(float) if rounded else x
-            status = m.step_prepared_raw(t, y, xi, prep, u)
+    # both loops in step, keeping the tail maxima only (memory does not grow with T)
+    p = m.default_params()
+    prep = m.prepare(p)
+    x = {False: np.array(scenario.initial.vector), True: np.array(scenario.initial.vector)}
+    measured = controller_measurement(controller, scenario)     # a runtime reference appended
+    xi = {r: m.init(0.0, measured(0.0, x[r].astype(np.float32).astype(float) if r else x[r]), p) for r in (False, True)}
+    u = {False: np.zeros(scenario.n), True: np.zeros(scenario.n)}
+    tail_tau = tail_diff = 0.0
+    for k in range(samples):
+        t = k * Ts
+        for rounded in (False, True):
+            y = measured(t, x[rounded].astype(np.float32).astype(float) if rounded else x[rounded])
+            status = m.step_prepared_raw(t, y, xi[rounded], prep, u[rounded])
             if step_failed(status):     # the LIMITED flag with OK is a success
                 raise Divergence(f"measurement rounding: the step returned status {status} at t = {t:g} s",
                                  time=t, joint=None, kind="non-finite")
-            taus[k] = u
             for j in range(sub):
-                x = np.asarray(plant(x, u, t + j * h, h)).ravel()
-        return taus
-
-    exact, rounded = run(False), run(True)
-    late = np.arange(samples) * Ts >= scenario.T / 2
-    return RoundingShare(Ts=Ts, tail_tau=float(np.abs(exact[late]).max()),
-                         tail_tau_difference=float(np.abs(rounded[late] - exact[late]).max()))
+                x[rounded] = np.asarray(plant(x[rounded], u[rounded], t + j * h, h)).ravel()
+        if t >= scenario.T / 2:
+            tail_tau = max(tail_tau, float(np.abs(u[False]).max()))
+            tail_diff = max(tail_diff, float(np.abs(u[True] - u[False]).max()))
+    return RoundingShare(Ts=Ts, tail_tau=tail_tau, tail_tau_difference=tail_diff)

@@ -23,7 +23,7 @@ from .cmodule import build_controller_module, controller_module_spec, generate_c
 from .sampled import SampledDataSimulator, controller_measurement
 
 __all__ = ["COSIM_TAIL", "FmuFiles", "export_fmus", "validate", "FmuRunner", "replay_against_c_api",
-           "cosimulate", "CosimResult", "cosim_against_sampled"]
+           "cosimulate", "CosimResult", "cosim_against_sampled", "CosimCheck", "cosim_check"]
 
 #: The two-FMU loop's tail max |e| must be within 10% of the project's sampled-data run at the
 #: same Ts (issue 10; the deployment study's criterion).
@@ -162,7 +162,8 @@ class CosimResult:
     h: np.ndarray
 
 
-def cosimulate(files: FmuFiles, T: float, Ts: float, measured=None) -> CosimResult:
+def cosimulate(files: FmuFiles, T: float, Ts: float, measured=None, *, observer=None, record: bool = True
+               ) -> CosimResult:
     """An fmpy master run as OMSimulator runs one: in Initialization Mode it reads the plant's
     outputs (its initial state), gives them to the controller and reads its torque (both FMUs
     compute their outputs there, the InitialUnknowns); then at each communication point it
@@ -170,7 +171,11 @@ def cosimulate(files: FmuFiles, T: float, Ts: float, measured=None) -> CosimResu
     feedthrough), gives it to the plant and steps both by Ts.  Its time is the sum of its
     steps, and the last step is what is left to T (a step of rounding when the sum falls short:
     the controller holds, docs/deployment.md "FMU").  ``measured(t, y)`` makes the controller's
-    input from the plant's outputs (default: them; a runtime reference appends q_d, dq_d, ddq_d)."""
+    input from the plant's outputs (default: them; a runtime reference appends q_d, dq_d, ddq_d).
+
+    ``observer(t, y, u, tau)``, if given, sees every step as it happens (the plant's outputs, the
+    controller's input and output); with ``record`` False the result keeps no step (its arrays
+    hold the first and the last), so that memory does not grow with T (docs/reliability.md)."""
     measured = measured if measured is not None else (lambda t_, y_: list(y_))
     ctrl, plant = FmuRunner(files.controller, "controller"), FmuRunner(files.plant, "plant")
     try:
@@ -189,15 +194,21 @@ def cosimulate(files: FmuFiles, T: float, Ts: float, measured=None) -> CosimResu
         while t < T:
             h = min(Ts, T - t)
             y = plant.fmu.getReal(p_out)
-            ctrl.fmu.setReal(c_in, measured(t, y))
+            u = measured(t, y)
+            ctrl.fmu.setReal(c_in, u)
             tau = ctrl.fmu.getReal(c_out)
             plant.fmu.setReal(p_in, tau)
             ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             plant.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-            ts.append(t)
-            ys.append(y)
-            taus.append(tau)
-            hs.append(h)
+            if observer is not None:
+                observer(t, y, u, tau)
+            if record or not ts:
+                ts.append(t)
+                ys.append(y)
+                taus.append(tau)
+                hs.append(h)
+            else:                   # the first step and the latest only
+                ts[1:], ys[1:], taus[1:], hs[1:] = [t], [y], [tau], [h]
             t += h
     finally:
         ctrl.close()
@@ -220,3 +231,78 @@ def cosim_against_sampled(files: FmuFiles, controller: Controller, scenario: Sce
     late = co.t >= scenario.T / 2
     co_tail = tuple(float(np.abs(e[late, i]).max()) for i in range(n))
     return co, co_tail, tuple(float(v) for v in ref)
+
+
+@dataclass(frozen=True)
+class CosimCheck:
+    """What ``fjrm-cg fmu`` reports of the two-FMU loop, computed as it runs (nothing kept per
+    step): the loop's and the sampled-data simulator's tail max |e| per joint [rad], the
+    controller FMU's torque against the C API's on the same measurements at every step (bit
+    for bit, the largest difference [N m], the steps), the torque read in Initialization Mode
+    [N m] and whether it is the first step's, and the last step's size [s]."""
+
+    cosim_tail: tuple[float, ...]
+    sampled_tail: tuple[float, ...]
+    replay_identical: bool
+    replay_max_abs_difference: float
+    replay_samples: int
+    tau_init: tuple[float, ...]
+    init_is_first_step: bool
+    last_step: float
+
+
+#: Tail samples buffered before q_d is evaluated for them (one CasADi map call per block).
+_TAIL_BLOCK = 10_000
+
+
+def cosim_check(files: FmuFiles, controller: Controller, scenario: ScenarioParams, work: Path, *,
+                cache_dir: Path | None = None) -> CosimCheck:
+    """The two-FMU loop at the scenario's Ts with, at every step, the module's C API (ctypes)
+    stepped on the controller FMU's own input (the replay of :func:`replay_against_c_api`,
+    done in the loop) and the tail error accumulated: memory bounded whatever T
+    (``fmu --T 1000`` grew past 1.6 GB holding every step)."""
+    Ts = scenario.Ts
+    n = scenario.n
+    measured = controller_measurement(controller, scenario)
+    m = build_controller_module(files.module_dir, work / "replay_lib", prefix=module_prefix(controller)).ctypes()
+    p = m.default_params()
+    prep = m.prepare(p)
+    reference = build_reference(scenario.reference)
+    state = {"xi": None, "diff": 0.0, "same": True, "k": 0, "tail": np.zeros(n)}
+    u_c = np.zeros(m.nu)
+
+    def observe(t: float, y, u, tau) -> None:
+        u = np.asarray(u, dtype=float)
+        if state["xi"] is None:
+            state["xi"] = m.init(0.0, u, p)
+        # at the FMU's own sample time k Ts (the master's summed t differs from it by rounding)
+        status = m.step_prepared_raw(state["k"] * Ts, u, state["xi"], prep, u_c)
+        if status & ~m.limited_flag:      # LIMITED (a limit changed the torque) is a success
+            raise RuntimeError(f"C API step returned {status} at sample {state['k']}: {m.status_string(status)}")
+        tau = np.asarray(tau, dtype=float)
+        state["same"] = state["same"] and bool(np.array_equal(tau, u_c))
+        state["diff"] = max(state["diff"], float(np.abs(tau - u_c).max()))
+        state["k"] += 1
+        if t >= scenario.T / 2:
+            tail_t.append(t)
+            tail_q.append(y[:n])
+            if len(tail_t) == _TAIL_BLOCK:
+                flush()
+
+    def flush() -> None:
+        """The buffered tail samples' |q - q_d(t)| into the running maximum (q_d in one map call)."""
+        if tail_t:
+            qd = np.asarray(reference.map(len(tail_t))(np.array(tail_t)[None, :])[0]).T
+            state["tail"] = np.maximum(state["tail"], np.abs(np.array(tail_q) - qd).max(axis=0))
+            tail_t.clear()
+            tail_q.clear()
+
+    tail_t: list[float] = []
+    tail_q: list = []
+    co = cosimulate(files, scenario.T, Ts, lambda t, y: list(measured(t, y)), observer=observe, record=False)
+    flush()
+    ref = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    return CosimCheck(cosim_tail=tuple(float(v) for v in state["tail"]), sampled_tail=tuple(float(v) for v in ref),
+                      replay_identical=state["same"], replay_max_abs_difference=state["diff"],
+                      replay_samples=state["k"], tau_init=tuple(float(v) for v in co.tau_init),
+                      init_is_first_step=bool(np.array_equal(co.tau_init, co.tau[0])), last_step=float(co.h[-1]))

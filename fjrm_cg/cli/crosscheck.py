@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import hashlib
+import math
 from pathlib import Path
 
 from codegen.precision import REALS
@@ -15,7 +16,7 @@ from symbolic import ParameterError, ScenarioParams
 from ..cmodule import check_controller_module, module_prefix
 from ..controllers import build_controller
 from ..crosscheck import run_crosscheck
-from ..float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_STUDY_TS, FLOAT_TAU_BOUND, float_closed_loop,
+from ..float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_TAU_BOUND, float_closed_loop,
                            float_pointwise, measurement_rounding)
 from ..outputs import write_json_atomic
 from ..progress import Stages
@@ -27,6 +28,37 @@ from .status import EXIT_FAILED, EXIT_OK
 #: --count at most: every point and its four results are held in memory at once (a few kB
 #: each; 1e9 grew by 22 MB/s, issue 24), so 100,000 (10x the default) stays well under 1 GB.
 MAX_COUNT = 100_000
+#: Sample times of ``--float-ts`` at most: each is a closed loop of both modules (1,000 values ran
+#: for over 120 s before this bound).
+MAX_FLOAT_TS = 8
+#: Samples of one float closed loop at most, T / Ts (1e7: 1000 s at 1e-4 s; Ts = 1e-7 grew 81 MB/s
+#: before the loops were streamed, and 1e-300 ended in a traceback).
+MAX_FLOAT_LOOP_SAMPLES = 10_000_000
+
+
+def float_ts_list(text: str | None, scenario) -> list[float]:
+    """The sample times of ``--float-ts`` (default: the scenario's Ts and 3 Ts, capped at T),
+    each a number with T / Ts <= MAX_FLOAT_LOOP_SAMPLES and Ts <= T, at most MAX_FLOAT_TS;
+    else one ParameterError naming the option and the range."""
+    if text is None:
+        # 3 Ts as a person writes it (3e-4, not 3.0000000000000003e-4: the docs' recorded loop)
+        return sorted({scenario.Ts, min(float(f"{3 * scenario.Ts:.12g}"), scenario.T)})
+    lo = scenario.T / MAX_FLOAT_LOOP_SAMPLES
+    rule = (f"a comma list of at most {MAX_FLOAT_TS} sample times in [{lo:g}, {scenario.T:g}] s (T / Ts at most "
+            f"{MAX_FLOAT_LOOP_SAMPLES:,} samples)")
+    parts = [v.strip() for v in text.split(",") if v.strip()]
+    if not parts or len(parts) > MAX_FLOAT_TS:
+        raise ParameterError(f"--float-ts: {len(parts)} values; expected {rule}")
+    out = []
+    for v in parts:
+        try:
+            ts = float(v)
+        except ValueError:
+            raise ParameterError(f"--float-ts {v!r}: not a number; expected {rule}") from None
+        if not (math.isfinite(ts) and lo <= ts <= scenario.T):
+            raise ParameterError(f"--float-ts {v!r}: expected {rule}")
+        out.append(ts)
+    return out
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,9 +74,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="float: the single-precision module against the double one instead (pointwise drift, "
                         "closed loops at each --float-ts, the share of the measurement's rounding; "
                         "docs/deployment.md \"float32\")")
-    p.add_argument("--float-ts", default=f"{FLOAT_STUDY_TS[0]:g},{FLOAT_STUDY_TS[1]:g}",
-                   help="with --real float: comma list of sample times of the closed loops [s] (default: the "
-                        "scenario's Ts and the deployment study's largest, 3e-4 s)")
+    p.add_argument("--float-ts", default=None,
+                   help=f"with --real float: comma list of at most {MAX_FLOAT_TS} sample times of the closed loops "
+                        f"[s], each giving at most {MAX_FLOAT_LOOP_SAMPLES:,} samples over T (default: the scenario's "
+                        "Ts and 3 Ts, Section 4's 1e-4 and 3e-4 s, the largest at which the paper's gains hold)")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
 
 
@@ -115,12 +148,7 @@ def _shipped_module(args: argparse.Namespace, controller) -> dict | None:
 
 
 def _float_crosscheck(args: argparse.Namespace, ctx: Context, scenario: ScenarioParams, controller) -> int:
-    try:
-        ts_list = [float(v) for v in args.float_ts.split(",") if v.strip()]
-    except ValueError:
-        raise ParameterError(f"--float-ts {args.float_ts!r}: expected a comma list of sample times in seconds") from None
-    if not ts_list or not all(0 < v <= scenario.T for v in ts_list):
-        raise ParameterError(f"--float-ts {args.float_ts!r}: each sample time must be in (0, T = {scenario.T:g}] s")
+    ts_list = float_ts_list(args.float_ts, scenario)
     work = ctx.out / "build"
     stages = Stages(ctx.reporter, "float crosscheck stages", 2 + len(ts_list))
     stages.begin(f"{args.count} seeded points, float module against double")

@@ -7,13 +7,12 @@ import argparse
 import shutil
 from pathlib import Path
 
-import numpy as np
 
 from codegen.fmu import FMU_PLATFORM
 from symbolic import ParameterError
 
 from ..controllers import build_controller
-from ..fmu_cosim import COSIM_TAIL, cosim_against_sampled, export_fmus, replay_against_c_api, validate
+from ..fmu_cosim import COSIM_TAIL, cosim_check, export_fmus, validate
 from ..outputs import write_json_atomic
 from ..progress import Stages
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
@@ -36,7 +35,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     if scenario.Ts > scenario.T:
         raise ParameterError(f"fmu: Ts = {scenario.Ts:g} s: must be <= T = {scenario.T:g} s")
     out = ctx.out
-    stages = Stages(ctx.reporter, "fmu stages", 1 if args.no_checks else 4)
+    stages = Stages(ctx.reporter, "fmu stages", 1 if args.no_checks else 3)
     stages.begin("generating the module and building the two FMUs")
     files = export_fmus(controller, scenario, out)
     report: dict = {"controller": controller.name, "scenario": scenario.name, "Ts": scenario.Ts, "T": scenario.T,
@@ -45,21 +44,20 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     if not args.no_checks:
         stages.begin("fmpy validation of both FMUs")
         problems = {f.name: validate(f) for f in (files.controller, files.plant)}
-        stages.begin(f"co-simulating the two FMUs over {scenario.T:g} s, and the sampled-data reference")
-        co, co_tail, ref_tail = cosim_against_sampled(files, controller, scenario, cache_dir=args.cache)
-        stages.begin("replaying the co-simulation's measurements into the controller FMU and the C API")
-        tau_f, tau_c = replay_against_c_api(files, controller, scenario, out / "build", co.y, scenario.Ts)
+        stages.begin(f"co-simulating the two FMUs over {scenario.T:g} s, the controller FMU against the C API at "
+                     "every step, and the sampled-data reference")
+        chk = cosim_check(files, controller, scenario, out / "build", cache_dir=args.cache)
         shutil.rmtree(out / "build", ignore_errors=True)       # our own build folder inside the staging run
-        identical = bool(np.array_equal(tau_f, tau_c))
+        co_tail, ref_tail = chk.cosim_tail, chk.sampled_tail
         within = all(abs(a - b) <= COSIM_TAIL * b for a, b in zip(co_tail, ref_tail))
-        passed = not any(problems.values()) and identical and within and bool(np.array_equal(co.tau_init, co.tau[0]))
-        report.update({"validation": problems, "replay_bit_identical": identical,
-                       "replay_max_abs_difference": float(np.abs(tau_f - tau_c).max()),
-                       "replay_samples": int(len(tau_f)), "cosim_tail_max_abs_e": list(co_tail),
+        passed = not any(problems.values()) and chk.replay_identical and within and chk.init_is_first_step
+        report.update({"validation": problems, "replay_bit_identical": chk.replay_identical,
+                       "replay_max_abs_difference": chk.replay_max_abs_difference,
+                       "replay_samples": chk.replay_samples, "cosim_tail_max_abs_e": list(co_tail),
                        "sampled_tail_max_abs_e": list(ref_tail), "cosim_within": COSIM_TAIL,
-                       "init_mode_tau": list(map(float, co.tau_init)),
-                       "init_mode_tau_is_first_step": bool(np.array_equal(co.tau_init, co.tau[0])),
-                       "last_step": float(co.h[-1])})
+                       "init_mode_tau": list(chk.tau_init),
+                       "init_mode_tau_is_first_step": chk.init_is_first_step,
+                       "last_step": chk.last_step})
     stages.close()
     report["passed"] = passed
     write_json_atomic(out / "fmu.json", report)

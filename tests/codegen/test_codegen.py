@@ -459,3 +459,15 @@ def test_value_changing_flags_without_the_opt_out_are_a_compile_error(dnismco, s
                           capture_output=True, text=True)
     assert proc.returncode != 0 and "#error" in proc.stderr and "-ffinite-math-only" in proc.stderr
     assert f"define {spec.prefix.upper()}_ALLOW_FAST_MATH" in proc.stderr
+
+
+def test_a_measurement_of_the_wrong_length_is_refused_by_the_ctypes_wrapper(module_build, section4):
+    """A y without the runtime reference's entries gave the C step empty buffers to read past
+    (the float study's rounding record read 5.7e8 N m of garbage torques): now a CodegenError."""
+    from codegen.errors import CodegenError
+    m = module_build.module
+    y = np.array(section4.initial.vector)
+    p = m.default_params()
+    xi = m.init(0.0, y, p)
+    with pytest.raises(CodegenError, match=r"the measurement has 7 entries, expected 8 \(q\[2\], dq\[2\]"):
+        m.step(0.0, y[:7], xi, p)

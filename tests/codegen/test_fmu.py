@@ -11,7 +11,7 @@ import pytest
 fmpy = pytest.importorskip("fmpy", reason="the FMU host is fmpy (pip install 'fjrm-cg[fmu]')")
 
 from codegen.fmu import DEFAULT_EXPERIMENT_SAMPLES  # noqa: E402
-from fjrm_cg.fmu_cosim import (COSIM_TAIL, FmuRunner, cosim_against_sampled, cosimulate,  # noqa: E402
+from fjrm_cg.fmu_cosim import (COSIM_TAIL, FmuRunner, cosim_against_sampled, cosim_check, cosimulate,  # noqa: E402
                                export_fmus, replay_against_c_api, validate)
 
 
@@ -84,6 +84,29 @@ def test_two_fmus_track_like_the_sampled_data_run(cosim, section4):
     for a, b in zip(co_tail, ref_tail):
         assert abs(a - b) <= COSIM_TAIL * b
     assert np.array_equal(co.tau_init, co.tau[0]) and 0 < co.h[-1] < 1e-9 * section4.T
+
+
+def test_the_unrecorded_loop_keeps_two_steps_and_sees_every_one(fmus, section4):
+    """issue 32 item 3: ``record=False`` keeps the first and the latest step only (memory does not
+    grow with T), while the observer sees every step, the same ones a recorded loop keeps."""
+    Ts = section4.Ts
+    full = cosimulate(fmus, 200 * Ts, Ts)
+    seen = []
+    lean = cosimulate(fmus, 200 * Ts, Ts, observer=lambda t, y, u, tau: seen.append((t, list(tau))), record=False)
+    assert len(lean.t) == 2 and lean.t[0] == 0.0 and lean.t[-1] == full.t[-1]
+    assert [t for t, _ in seen] == list(full.t) and np.array_equal(np.array([v for _, v in seen]), full.tau)
+    assert np.array_equal(lean.tau_init, full.tau_init) and lean.h[-1] == full.h[-1]
+
+
+@pytest.mark.slow
+def test_the_streamed_check_is_the_recorded_one(fmus, cosim, dnismco, section4, tmp_path, cache_dir):
+    """``fjrm-cg fmu``'s check (fjrm_cg.fmu_cosim.cosim_check: the C API stepped in the loop, the
+    tail accumulated) gives the recorded path's numbers over Section 4's 10 s."""
+    co, co_tail, ref_tail = cosim
+    chk = cosim_check(fmus, dnismco, section4, tmp_path, cache_dir=cache_dir)
+    assert chk.cosim_tail == co_tail and chk.sampled_tail == ref_tail
+    assert chk.replay_identical and chk.replay_max_abs_difference == 0.0 and chk.replay_samples == len(co.t)
+    assert chk.init_is_first_step and chk.last_step == co.h[-1] and chk.tau_init == tuple(co.tau_init)
 
 
 @pytest.mark.parametrize("name", ["zeta1", "lengths[1]", "lengths[2]", "K1[1]"])

@@ -152,3 +152,31 @@ def test_a_count_beyond_its_bound_is_one_line_exit_2(argv, option, tmp_path, cap
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and option in err and ("100,000" in err or "10,000" in err or "at most 100" in err), err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("value, words", [
+    ("1e-300", "expected a comma list of at most 8 sample times in [1e-06, 10] s"),     # a traceback once
+    (",".join(["1e-4"] * 1000), "1000 values"),                                         # ran for over 120 s
+    ("1e-7", "T / Ts at most 10,000,000 samples"),                                      # grew 81 MB/s
+    ("abc", "'abc': not a number"), ("inf", "'inf'"), ("11", "'11'"),
+])
+def test_float_ts_is_bounded_and_checked_first(value, words, tmp_path, capsys):
+    """issue 32 item 3: crosscheck --real float --float-ts refuses, before building anything, a
+    list longer than MAX_FLOAT_TS and a sample time giving more than MAX_FLOAT_LOOP_SAMPLES."""
+    rc = main(["crosscheck", "--real", "float", "--float-ts", value, "--out", str(tmp_path / "o"), "--quiet"])
+    assert rc == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--float-ts" in err and words in err, err
+    assert not (tmp_path / "o" / "build").exists()
+
+
+def test_float_ts_defaults_to_the_scenarios_ts_and_three_times_it():
+    """issue 30 item 6: the float loops ran at a hard-coded 1e-4 / 3e-4 s whatever the scenario's Ts."""
+    import dataclasses
+
+    from fjrm_cg.cli.crosscheck import float_ts_list
+    from symbolic import ScenarioParams
+    sc = dataclasses.replace(ScenarioParams.section4(), Ts=1e-3)
+    assert float_ts_list(None, sc) == [1e-3, 3e-3]
+    assert float_ts_list(None, ScenarioParams.section4()) == [1e-4, 3e-4]
+    assert float_ts_list("2e-4, 5e-4", sc) == [2e-4, 5e-4]
