@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import re
 import shutil
-import subprocess
 import tempfile
 from pathlib import Path
 from typing import Sequence
 
 from .errors import CodegenError, CompileError
-from .pipeline import build, find_compiler
+from .pipeline import build, find_compiler, run_guarded
 from .spec import MODULE_FLAGS
 
 __all__ = ["build_module", "build_with_make"]
@@ -41,8 +40,7 @@ def build_with_make(src_dir: Path | str, build_dir: Path | str, *, make: str = "
     with tempfile.TemporaryDirectory(prefix="fjrm-make-", dir=_plain_tmp()) as tmp:
         link = Path(tmp) / "build"
         link.symlink_to(build, target_is_directory=True)
-        proc = subprocess.run([exe, f"BUILD={link}"], cwd=Path(src_dir), capture_output=True, text=True,
-                              check=False)
+        proc = run_guarded([exe, f"BUILD={link}"], cwd=Path(src_dir))
     if proc.returncode != 0:
         raise CompileError(f"make in {src_dir} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
     return build

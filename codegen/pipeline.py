@@ -20,6 +20,7 @@ import re
 import shutil
 import stat
 import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import dataclass
@@ -165,12 +166,43 @@ def build(c_file: Path | str | Sequence[Path | str], out_file: Path | str, *,
     out_file.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_file.with_name(f".{out_file.name}.{os.getpid()}.tmp")
     cmd = [cc, *flags, "-fPIC", "-shared", *map(str, sources), "-o", str(tmp), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    try:
+        proc = run_guarded(cmd)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     if proc.returncode != 0:
         tmp.unlink(missing_ok=True)
         raise CompileError(f"{' '.join(cmd)} failed ({proc.returncode}):\n{proc.stderr}")
     os.replace(tmp, out_file)
     return out_file
+
+
+#: The guard a compiler runs under (run by path: codegen/compile_guard.py).
+_GUARD = Path(__file__).with_name("compile_guard.py")
+
+
+def run_guarded(cmd: Sequence[str], *, cwd: Path | str | None = None) -> subprocess.CompletedProcess:
+    """Run ``cmd`` (a compiler, make) to its end, its output captured, so that it cannot
+    outlive this process: under :mod:`codegen.compile_guard`, in a process group of its own
+    that the guard kills when this process dies (any signal, SIGKILL included) or when this
+    call is interrupted (KeyboardInterrupt, or the exception a SIGTERM handler raises: the guard
+    is stopped, and waited for, before the exception goes on).
+
+    Returns
+    -------
+    subprocess.CompletedProcess
+        The command's exit status (128 + the signal if it was stopped), stdout and stderr as text.
+    """
+    argv = [sys.executable, "-I", "-S", str(_GUARD), str(os.getpid()), "--", *map(str, cmd)]
+    proc = subprocess.Popen(argv, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        out, err = proc.communicate()
+    except BaseException:
+        proc.terminate()              # the guard kills the command's whole group
+        proc.wait()
+        raise
+    return subprocess.CompletedProcess(argv[6:], proc.returncode, out, err)
 
 
 def load(library: Path | str, function_name: str) -> ca.Function:
@@ -296,12 +328,37 @@ def _usable(cache: Path) -> _Cache:
     return private
 
 
+#: A cache's temporary file: ``.<name>.<pid>.tmp`` (a library being built) or
+#: ``.<name>.<pid>.<random>.tmp`` (an index entry being written), the pid its writer's.
+_TMP_NAME = re.compile(r"^\..+\.(?P<pid>[0-9]+)(?:\.[A-Za-z0-9_]+)?\.tmp$")
+
+
+def _writer_gone(name: str) -> bool:
+    """Whether the process that writes the temporary file ``name`` has ended (a killed build:
+    its file is never completed, and no name of a library is ever a temporary one's)."""
+    m = _TMP_NAME.match(name)
+    if m is None:
+        return False
+    pid = int(m["pid"])
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except (PermissionError, OverflowError):
+        return False
+    return False
+
+
 def _remove_stale_tmp(cache: Path) -> None:
+    """Remove the temporary files of builds whose process has ended (at once: a killed build
+    left a 7 MB library behind), and any older than :data:`STALE_TMP_AGE` (a pid reused)."""
     now = time.time()
     for folder in (cache, cache / INDEX_DIR):
         for entry in folder.glob(".*.tmp"):
             try:
-                if now - entry.lstat().st_mtime > STALE_TMP_AGE:
+                if _writer_gone(entry.name) or now - entry.lstat().st_mtime > STALE_TMP_AGE:
                     entry.unlink()
             except OSError:
                 pass      # another process's file, gone or not ours: leave it
@@ -369,7 +426,7 @@ def _problem(cache: _Cache, lib: Path, name: str, key: str) -> str | None:
 
 def _write_atomic(path: Path, data: bytes, mode: int = 0o644) -> None:
     """Write ``data`` to ``path`` through a fresh temporary file (O_EXCL, no links) and a rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
     try:
         os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as fh:

@@ -9,7 +9,7 @@ import importlib
 import logging
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import Callable, Sequence
 
 from codegen import CodegenError
 from symbolic import ParameterError
@@ -59,14 +59,17 @@ def _scenario_source(args) -> str | None:
         return None
 
 
-def run_command(args: argparse.Namespace, argv: Sequence[str]) -> int:
+def run_command(args: argparse.Namespace, argv: Sequence[str], check_signals: Callable[[], None] = lambda: None
+                ) -> int:
     """Run the command of ``args`` (parsed from ``argv`` by :func:`~fjrm_cg.cli.parser.build_parser`);
-    returns the exit status."""
+    returns the exit status.  ``check_signals`` raises a SIGINT or SIGTERM that came during the
+    command, also one Python swallowed (:class:`fjrm_cg.cli.Signals`): called before the run
+    folder is committed and before the status is returned."""
     with _log_to_stderr():
-        return _run(args, list(argv))
+        return _run(args, list(argv), check_signals)
 
 
-def _run(args: argparse.Namespace, argv: list[str]) -> int:
+def _run(args: argparse.Namespace, argv: list[str], check_signals: Callable[[], None]) -> int:
     entry = command_entry(args.command)
     reporter = make_reporter(args.quiet)
     run: RunFolder | None = None
@@ -79,6 +82,7 @@ def _run(args: argparse.Namespace, argv: list[str]) -> int:
         else:
             ctx = Context(out=getattr(args, "out", None), final_out=None, reporter=reporter, argv=tuple(argv))
         status = importlib.import_module(entry.module).run(args, ctx)
+        check_signals()             # an interrupt Python swallowed is one all the same: nothing committed
         if run is not None:
             run.commit(status=STATUS_WORDS.get(status, str(status)))
             run = None

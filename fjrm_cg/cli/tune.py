@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
 from symbolic import ArmParams, ParameterError, ScenarioParams
 
+from ..errors import SimulationError
 from ..figures import plot_paper_figures
 from ..outputs import write_json_atomic, write_text_atomic
 from ..render_json import jsonable
@@ -93,6 +95,19 @@ def _scores_table(result: TuneResult) -> str:
     return "\n".join(lines)
 
 
+def _figures(result: TuneResult, out: Path, cache: Path | None) -> list[Path]:
+    """The paper's figures of the tuned gains' run on the scenario's plant; none, with one
+    warning line, when that run stops (every candidate diverged): the record above is written
+    whatever the figures do (issue 36 item 1: a failed tune exited 3 and wrote nothing)."""
+    try:
+        run = tuned_run(result, cache_dir=cache)
+    except SimulationError as exc:
+        print(f"fjrm-cg: warning: tune: no figures: the tuned gains' run on the scenario's plant stopped ({exc})",
+              file=sys.stderr)
+        return []
+    return plot_paper_figures([run], out)
+
+
 def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = read_scenario(args.scenario)
     if scenario.controller != "dnismco":
@@ -124,7 +139,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         "start_scores": [dataclasses.asdict(s) for s in result.start_scores],
         "scores": [dataclasses.asdict(s) for s in result.scores],
         "conditions_passed": report.conditions_passed}))
-    figures = [] if args.no_figures else plot_paper_figures([tuned_run(result, cache_dir=args.cache)], out)
+    figures = [] if args.no_figures else _figures(result, out, args.cache)
     # the distinct conditions, as verify counts them: a repeated one (82.1 is 28.1) once
     distinct = [r for rows in report.conditions.values() for r in rows if r.duplicate_of is None]
     held = sum(r.passed is True for r in distinct)

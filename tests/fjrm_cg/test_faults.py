@@ -20,6 +20,7 @@ from symbolic import DnismcoGains, ParameterError, PlantParams
 
 # --quiet: the tests count stderr lines, and a progress line (printed once a run passes 2 s, as on
 # a loaded machine) is not one of the faults they look for; warnings still print.
+REPO = Path(__file__).resolve().parents[2]
 SHORT = ["--T", "0.05", "--no-figures", "--quiet"]
 
 
@@ -439,3 +440,94 @@ def test_the_cache_calls_back_before_a_build_and_never_on_a_hit(tmp_path):
     assert calls == ["build"]
     _, loaded = compile_and_load([f], tmp_path / "cache", "fjrm_notice", on_build=lambda: calls.append("build"))
     assert calls == ["build"] and float(loaded["fjrm_notice_f"](3)) == 6.0
+
+
+def _compilers_below(marker: str) -> list[int]:
+    """PIDs of live compiler processes (gcc's driver, cc1, as, ld) whose command line names
+    ``marker`` (a test's own cache folder)."""
+    out = []
+    for pid in _ours(marker):
+        try:
+            exe = (Path("/proc") / str(pid) / "cmdline").read_bytes().split(b"\0")[0].decode(errors="replace")
+        except OSError:
+            continue
+        if Path(exe).name.startswith(("gcc", "cc1", "as", "ld", "collect2", "cc")):
+            out.append(pid)
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_killed_compile_leaves_no_compiler_and_no_tmp_library(sig, tmp_path):
+    """issue 36 item 2: SIGTERM or SIGKILL to a command while gcc builds its simulator (the Panda's,
+    a few seconds): no compiler process left 2 s later (it ran on as an orphan, up to 50 minutes
+    for a 50-joint module), SIGTERM is exit 143 with one line, and the next run removes a
+    temporary library a killed build left (its writer's pid gone) and loads only what it builds."""
+    cache = tmp_path / "killcache"
+    cache.mkdir(mode=0o700)
+    argv = [sys.executable, "-m", "fjrm_cg.cli", "simulate", "--scenario", str(REPO / "examples" / "panda.toml"),
+            "--T", "0.001", "--no-figures", "--quiet", "--cache", str(cache), "--out", str(tmp_path / "out")]
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not _compilers_below(str(cache)) and proc.poll() is None:
+        time.sleep(0.01)
+    assert _compilers_below(str(cache)), "the compiler was never seen running: " + proc.communicate()[1]
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 143 and err.count("\n") == 1 and "terminated" in err, (proc.returncode, err)
+    else:
+        assert proc.returncode == -signal.SIGKILL
+    time.sleep(2.0)
+    assert _compilers_below(str(cache)) == []
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    left = cache / f".fjrm_sim_dnismco_0123456789abcdef.so.{dead.pid}.tmp"
+    left.write_bytes(b"\x7fELF half a library")
+    assert main([*argv[3:-2], "--out", str(tmp_path / "again")]) == EXIT_OK
+    assert list(cache.glob(".*.tmp")) == [] and list((cache / "index").glob(".*.tmp")) == []
+
+
+def test_a_guarded_command_dies_with_its_caller(tmp_path):
+    """codegen.pipeline.run_guarded: the command (here a shell and its child sleeps, one process
+    group) ends within 2 s of its caller's SIGKILL, which no handler can catch."""
+    marker = f"{time.time_ns() % 10**9}.25"
+    code = ("import sys; sys.path.insert(0, %r); from codegen.pipeline import run_guarded; "
+            "run_guarded(['sh', '-c', 'sleep %s & sleep %s; wait'])" % (str(REPO), marker, marker))
+    caller = subprocess.Popen([sys.executable, "-c", code])
+    deadline = time.time() + 60
+    while time.time() < deadline and len(_ours(f"sleep {marker}")) < 3:
+        time.sleep(0.01)
+    assert len(_ours(f"sleep {marker}")) >= 2          # the shell and its sleeps
+    caller.kill()
+    caller.wait()
+    time.sleep(2.0)
+    assert _ours(f"sleep {marker}") == []
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, EXIT_INTERRUPTED), (signal.SIGTERM, 143)])
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_signal_python_swallows_still_stops_the_command(sig, code, tmp_path, monkeypatch, capsys):
+    """issue 36 item 3: a signal whose exception is raised inside a ``__del__`` (a finalizer: CPython
+    prints "Exception ignored" and goes on) gave exit 0 and a whole run; the command now checks
+    for it before committing: the signal's exit status, and no run folder."""
+    import importlib
+
+    module = importlib.import_module("fjrm_cg.cli.simulate")
+    real = module.run
+
+    class Swallowed:
+        def __del__(self):
+            os.kill(os.getpid(), sig)
+
+    def run(args, ctx):
+        Swallowed()         # collected at once: the handler runs inside __del__
+        return real(args, ctx)
+
+    monkeypatch.setattr(module, "run", run)
+    out = tmp_path / "out"
+    assert main(["simulate", *SHORT, "--out", str(out)]) == code
+    assert not out.exists()
+    captured = capsys.readouterr()
+    assert "wrote" in captured.out                      # swallowed: the run went on to its end ...
+    assert captured.err.count("\n") == 1                # ... and was stopped before its commit

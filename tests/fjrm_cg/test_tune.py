@@ -102,3 +102,25 @@ def test_sampled_tune_scores_the_loop_the_c_module_runs(tmp_path, cache_dir):
 def test_sensor_options_need_sampled(tmp_path, capsys):
     assert main(["tune", "--scenario", str(QUANSER), "--counts", "4096", "--out", str(tmp_path / "o")]) == EXIT_BAD_INPUT
     assert "--counts describe the sensors of the sampled-data loop; add --sampled" in capsys.readouterr().err
+
+
+def test_a_tune_where_every_candidate_fails_keeps_its_record(tmp_path, cache_dir, capsys):
+    """issue 36 item 1: Section 4 at dt = Ts = 0.02 s diverges for every candidate; with the
+    figures on, tune exited 3 and wrote nothing. Now: exit 1, tune.md, tune.json and tuned.toml
+    with each plant's failure, and one warning line for the figures it could not draw."""
+    import dataclasses
+
+    from fjrm_cg.cli import EXIT_FAILED
+    from fjrm_cg.scenario_file import builtin_scenario, scenario_text
+    path = tmp_path / "diverging.toml"
+    path.write_text(scenario_text(dataclasses.replace(builtin_scenario("section4"), T=0.5, dt=0.02, Ts=0.02)))
+    out = tmp_path / "t"
+    rc = main(["tune", "--scenario", str(path), "--evaluations", "2", "--plants", "0", "--out", str(out), "--quiet",
+               "--cache", str(cache_dir)])
+    assert rc == EXIT_FAILED
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no figures" in err, err
+    record = json.loads((out / "tune.json").read_text())
+    assert record["passed"] is False and all(s["status"] != "ok" for s in record["scores"])
+    assert all(s["message"] for s in record["scores"])      # why each plant failed
+    assert (out / "tune.md").is_file() and (out / "tuned.toml").is_file()
