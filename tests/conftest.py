@@ -1,4 +1,6 @@
-"""Session fixtures: compiled simulators are built once per test session."""
+"""Session fixtures: compiled simulators are built once per test session; and the suite's
+parallel default (every core, work stealing) when pytest-xdist is there and no ``-n`` is given,
+so that ``python -m pytest -p no:xdist`` (a packager's or a debugger's serial run) works too."""
 
 from __future__ import annotations
 
@@ -9,6 +11,19 @@ import pytest
 
 from fjrm_cg import Simulator, build_controller
 from symbolic import ScenarioParams
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_cmdline_main(config):
+    """``-n auto --dist worksteal`` unless ``-n``/``--dist`` were given, xdist is disabled or
+    absent, or this is a worker (docs/verification.md "Verification in the test suite")."""
+    option = config.option
+    if os.environ.get("PYTEST_XDIST_WORKER") is not None or not hasattr(option, "numprocesses"):
+        return None
+    if option.numprocesses is None and getattr(option, "dist", "no") == "no":
+        option.numprocesses = "auto"
+        option.dist = "worksteal"
+    return None
 
 
 @pytest.fixture(scope="session")
