@@ -327,6 +327,21 @@ def _arm_loop(meta: dict, lines: list[dict]) -> str:
               f"{r['batches']} batches of {r['iterations']:,} steps). " + _provenance(meta))
 
 
+def _memory(meta: dict, lines: list[dict]) -> str:
+    rows = []
+    for r in lines:
+        opts = " ".join(r["options"])
+        rows.append([f"`{r['command']}{' ' + opts if opts else ''}`", f"{r['peer_peak_mb']:.0f}",
+                     f"{r['peak_mb']:.0f}", f"{r['peak_mb'] / r['peer_peak_mb']:.2f}x", f"{r['wall_s']:.0f}",
+                     str(r["exit"]), _goal(r["peak_mb"], r["goal_mb"], at_most=True, unit=" MB")])
+    T, peer = lines[0]["T"], lines[0]["peer_T"]
+    return (_table(["command (Section 4)", f"peak RSS at T = {peer:g} s [MB]", f"peak RSS at T = {T:g} s [MB]",
+                    "growth", f"wall at T = {T:g} s [s]", "exit", "goal"], rows,
+                   ["---", "---:", "---:", "---:", "---:", "---:", "---"])
+            + "\n\nThe largest resident set of the process and the descendants it waited for (`os.wait4`). "
+            + _provenance(meta))
+
+
 #: Marker key -> renderer.  A key names its benchmark; ``.suffix`` keys are other views of it.
 RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "step_latency": Renderer("step_latency", _step_latency),
@@ -349,6 +364,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "suite": Renderer("suite", _suite),
     "rbd": Renderer("rbd", _rbd),
     "arm_loop": Renderer("arm_loop", _arm_loop),
+    "memory": Renderer("memory", _memory),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
 })
 
