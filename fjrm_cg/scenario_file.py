@@ -410,6 +410,22 @@ def start_inertias(scenario: ScenarioParams) -> str:
 _REFERENCE_CHECK_RATE = 1000.0
 
 
+def task_lines(needs) -> list[str]:
+    """One line per joint of a task's needs (a :class:`verification.task_needs.TaskNeeds`), as
+    ``scenario --check`` and ``tune`` print them (docs/robot.md "Does your arm fit?")."""
+    out = []
+    for j in needs.joints:
+        limit = ("no limit" if j.limit is None else
+                 f"of its limit {j.limit:.4g} N m ({100 * j.margin:.0f}% margin)")
+        budget = "" if j.motor_acc_budget is None else f" of the limit's {j.motor_acc_budget:.4g}"
+        start = ("the start on the reference" if j.start_velocity_gap == 0 else
+                 f"the start {j.start_velocity_gap:.4g} rad/s off the reference, forcing about {j.forced_error:.3g} rad "
+                 f"of error (ka {j.ka:g})")
+        out.append(f"{j.joint}: the task needs {j.tau_peak:.4g} N m at t = {j.tau_peak_t:.4g} s (RMS {j.tau_rms:.3g}) "
+                   f"{limit}; motor acceleration {j.motor_acc_peak:.4g}{budget} rad/s^2; {start}")
+    return out
+
+
 def torque_limit_source(scenario: ScenarioParams) -> str:
     """The torque limits in force and where they come from, in words (``scenario --check``): the
     URDF's effort limits become them when ``[actuators]`` gives none, which once went unsaid."""

@@ -6,10 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
+from symbolic import ParameterError
+from verification.task_needs import task_needs
+
 from ..compile_time import COMPILE_LAW, expected_compile_s
 from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, reference_limit_problems,
                              scenario_parameter_table, scenario_summary, scenario_text,
-                             start_inertias, torque_limit_source)
+                             start_inertias, task_lines, torque_limit_source)
 from .context import Context
 from .status import EXIT_OK
 
@@ -41,4 +44,17 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     # valid, but a real arm cannot follow it there (docs/robot.md "From a URDF ..."): a warning, exit 0
     for problem in reference_limit_problems(sc):
         print(f"fjrm-cg: warning: {args.check}: {problem}", file=sys.stderr)
+    check_task(sc, str(args.check))
     return EXIT_OK
+
+
+def check_task(sc, where: str) -> None:
+    """Print the task's needs, one line per joint (docs/robot.md "Does your arm fit?"); raise a
+    ParameterError naming every joint that does not fit (exit 2)."""
+    needs = task_needs(sc)
+    print("  what the task asks (the simulated plant along q_d, through its springs; docs/robot.md \"Does your arm "
+          "fit?\"):")
+    for line in task_lines(needs):
+        print(f"    {line}")
+    if not needs.fits:
+        raise ParameterError(f"{where}: the task does not fit the arm: " + "; ".join(needs.problems))

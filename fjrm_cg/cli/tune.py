@@ -21,6 +21,7 @@ from ..tune import ContinuousScoring, SampledScoring, TuneResult, TuneSettings, 
 from ..verify import run_verify
 from ..verify_report import verify_document
 from .context import Context
+from .scenario import check_task
 from .parser import add_out, bounded_int, positive_float
 from .status import EXIT_FAILED, EXIT_OK
 
@@ -114,6 +115,8 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         raise ParameterError(f"{args.scenario}: controller = {scenario.controller!r}: tune tunes dnismco's gains")
     settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers,
                             scoring=_scoring(args, scenario.n))
+    # no gains can make a task fit that the arm cannot give (exit 2 before the budget is spent)
+    check_task(scenario, str(args.scenario))
     result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter)
     out = ctx.out
     tuned = _portable(result.scenario, args.scenario.parent)

@@ -34,10 +34,20 @@ def test_show_section4_is_the_papers_scenario(tmp_path, capsys):
     assert read_scenario(tmp_path / "s4.toml") == ScenarioParams.section4()
 
 
+#: Examples of a task the arm cannot do: scenario --check refuses them (issue 30 item 1).
+REFUSED = {"vertical_2link_full_speed.toml": "joint1: at t = 0 the reference runs 1.571 rad/s faster than the arm"}
+
+
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
 def test_examples_are_valid(path, capsys):
-    assert main(["scenario", "--check", str(path)]) == EXIT_OK
-    assert "valid scenario" in capsys.readouterr().out
+    """Every example reads; those of :data:`REFUSED` are refused by the task check, exit 2 with
+    the joint, the time and the numbers after the per-joint lines, the others pass."""
+    expected = EXIT_BAD_INPUT if path.name in REFUSED else EXIT_OK
+    assert main(["scenario", "--check", str(path)]) == expected
+    out, err = capsys.readouterr()
+    assert "valid scenario" in out and out.count("the task needs") == read_scenario(path).n
+    if path.name in REFUSED:
+        assert err.count("\n") == 1 and REFUSED[path.name] in err and "the task does not fit" in err, err
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
