@@ -26,16 +26,13 @@ import casadi as ca
 import numpy as np
 
 from symbolic import ParameterError
-from symbolic.declare import COUNT, REAL, ChoiceKind, Kind, Record, param
+from symbolic.declare import COUNT, COUNTS, MAX_COUNTS, REAL, ChoiceKind, Record, param
 
 __all__ = ["SensorModel", "SENSOR_VELOCITIES", "MAX_COUNTS", "MAX_SEED", "NOISE_BLOCK", "NoiseSequence",
            "sensor_function", "sensor_runtime_size"]
 
 #: How the controller's velocities are obtained: the plant's (plus noise), or differenced positions.
 SENSOR_VELOCITIES = ("measured", "differenced")
-#: Encoder counts per revolution at most: 2^40 gives a resolution of 5.7e-12 rad, still 1,000
-#: times the spacing of doubles near 2 pi (8.9e-16), so the rounding stays exact.
-MAX_COUNTS = 2**40
 #: Largest noise seed (numpy's SeedSequence takes any integer >= 0; the bound keeps it a C long).
 MAX_SEED = 2**63 - 1
 #: Steps of noise drawn per generator: block b of the sequence comes from default_rng([seed, b]),
@@ -43,32 +40,6 @@ MAX_SEED = 2**63 - 1
 NOISE_BLOCK = 4096
 
 
-class _CountsKind(Kind):
-    """Encoder counts per revolution, one integer per joint, or None (no encoder: exact)."""
-
-    name = "a list of integers, one per joint"
-    per_joint = True
-
-    def coerce(self, owner, name, value, p):
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
-            raise ParameterError(f"{owner}.{name}: expected a sequence of integers, one per joint, got {value!r}")
-        out = tuple(value)
-        if not out:
-            raise ParameterError(f"{owner}.{name}: need at least 1 joint, got 0")
-        for i, v in enumerate(out):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= MAX_COUNTS:
-                raise ParameterError(f"{owner}.{name}[{i}] (joint {i + 1}) = {v!r}: must be an integer from 1 to "
-                                     f"{MAX_COUNTS:,} (counts per revolution)")
-        return tuple(int(v) for v in out)
-
-    def joints(self, value):
-        return len(value)  # type: ignore[arg-type]
-
-    def expected(self, p, n):
-        return f"a list of integers from 1 to {MAX_COUNTS:,}, one per joint"
-
-
-COUNTS: Kind = _CountsKind()
 
 
 @dataclass(frozen=True, kw_only=True)

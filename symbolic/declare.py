@@ -31,7 +31,7 @@ from typing import Any, Mapping, Sequence
 
 from .errors import ParameterError
 
-__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "ChoiceKind", "TrajectoryKind", "OptionalRealKind", "NamesKind", "OptionalNameKind", "Alias",
+__all__ = ["Kind", "REAL", "PER_JOINT", "COUNT", "COUNTS", "MAX_COUNTS", "SPAN", "TermsKind", "TEXT", "RecordKind", "VectorKind", "ChoiceKind", "TrajectoryKind", "OptionalRealKind", "NamesKind", "OptionalNameKind", "Alias",
            "Param", "param", "declared", "declarations", "Record", "runtime_values",
            "record_from_mapping", "record_to_mapping", "parameter_table",
            "vector_doc", "RecordSymbols"]
@@ -774,3 +774,51 @@ class RecordSymbols:
             return self._values[name]
         except KeyError:
             raise AttributeError(f"no parameter {name!r} (have: {', '.join(self._values)})") from None
+
+
+#: Encoder counts per revolution at most: 2^40 gives a resolution of 5.7e-12 rad, still 1,000
+#: times the spacing of doubles near 2 pi (8.9e-16), so the rounding stays exact.
+MAX_COUNTS = 2**40
+
+
+class _CountsKind(Kind):
+    """Encoder counts per revolution, one integer per joint, or None (no encoder: exact)."""
+
+    name = "a list of integers, one per joint"
+    per_joint = True
+
+    def coerce(self, owner, name, value, p):
+        if isinstance(value, (str, bytes)) or not hasattr(value, "__len__"):
+            raise ParameterError(f"{owner}.{name}: expected a sequence of integers, one per joint, got {value!r}")
+        out = tuple(value)
+        if not out:
+            raise ParameterError(f"{owner}.{name}: need at least 1 joint, got 0")
+        for i, v in enumerate(out):
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or not 1 <= v <= MAX_COUNTS:
+                raise ParameterError(f"{owner}.{name}[{i}] (joint {i + 1}) = {v!r}: must be an integer from 1 to "
+                                     f"{MAX_COUNTS:,} (counts per revolution)")
+        return tuple(int(v) for v in out)
+
+    def joints(self, value):
+        return len(value)  # type: ignore[arg-type]
+
+    def read(self, where, value, p, n):
+        """A TOML list of integers (or one integer for every joint); None is the absent key."""
+        if isinstance(value, int) and not isinstance(value, bool):     # one count for every joint
+            if n is None:
+                raise ParameterError(f"{where}: expected a list of integers, one per joint, got one integer")
+            value = [value] * n
+        if not isinstance(value, list):
+            raise ParameterError(f"{where}: expected {self.expected(p, n)}, got {_type_name(value)}")
+        if n is not None and len(value) != n:
+            raise ParameterError(f"{where}: expected {self.expected(p, n)}, got a list of {len(value)}")
+        return self.coerce(where.rpartition(".")[0] or where, where.rpartition(".")[2], value, p)
+
+    def write(self, value):
+        return list(value)  # type: ignore[call-overload]
+
+    def expected(self, p, n):
+        return f"a list of integers from 1 to {MAX_COUNTS:,}, one per joint"
+
+
+COUNTS: Kind = _CountsKind()

@@ -20,7 +20,7 @@ from typing import Sequence
 
 from .blocks import rbf_width_problem
 from .anti_windup import ANTI_WINDUP_NAMES
-from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Alias, ChoiceKind, Kind, NamesKind, OptionalRealKind,
+from .declare import (COUNT, COUNTS, PER_JOINT, REAL, SPAN, TEXT, Alias, ChoiceKind, Kind, NamesKind, OptionalRealKind,
                       TrajectoryKind, OptionalNameKind, Record,
                       RecordKind, TermsKind, VectorKind, declared, param)
 from .errors import ParameterError
@@ -38,6 +38,8 @@ __all__ = [
     "DscGains",
     "TsmdoGains",
     "ActuatorParams",
+    "SensorParams",
+    "SENSED_SIGNALS",
     "ScenarioParams",
     "GainSet",
     "paper_gain_sets",
@@ -533,6 +535,53 @@ class ActuatorParams(Record):
         return None
 
 
+#: How a position is sensed: an encoder, or not at all.
+POSITION_SENSING = ("encoder", "none")
+#: How the velocities are obtained: measured (a tachometer, a drive's estimate) or differenced positions.
+VELOCITY_SENSING = ("measured", "differenced")
+#: What a drive takes: a torque command (what every controller here gives), or a position set-point only.
+DRIVES = ("torque", "position")
+#: The signals a controller may need, by the measurement blocks that carry them.
+SENSED_SIGNALS = ("q", "dq", "qm", "dqm")
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorParams(Record):
+    """What the arm senses and what its drives take (docs/robot.md "Does your arm fit?"):
+    checked against what the controller needs before any run (``scenario --check``).  The
+    defaults are the paper's: both sides' positions and velocities, a torque-commanded drive.
+    Simulation does not read it (``deploy-study`` and ``tune --sampled`` model the sensors by
+    their own options)."""
+
+    link_position: str = param(ChoiceKind(POSITION_SENSING), "encoder",
+                               doc="the link-side position q (after the spring): an encoder, or none")
+    motor_position: str = param(ChoiceKind(POSITION_SENSING), "encoder",
+                                doc="the motor-side position qm (before the spring, on the link's scale): an encoder, "
+                                    "or none")
+    velocity: str = param(ChoiceKind(VELOCITY_SENSING), "measured",
+                          doc="the velocities dq, dqm: measured, or differenced from the positions")
+    counts_link: tuple[int, ...] | None = param(COUNTS, None, doc="link-side encoder counts per revolution (default: "
+                                                "not stated)", unit="1/rev")
+    counts_motor: tuple[int, ...] | None = param(COUNTS, None, doc="motor-side encoder counts per revolution, on the "
+                                                 "link's scale (default: not stated)", unit="1/rev")
+    drive: str = param(ChoiceKind(DRIVES), "torque",
+                       doc="what the drive takes: a torque command, or a position set-point only (a hobby servo)")
+
+    @property
+    def n(self) -> int | None:
+        """Joints of the counts given (None when neither is)."""
+        for value in (self.counts_link, self.counts_motor):
+            if value is not None:
+                return len(value)
+        return None
+
+    def has(self, signal: str) -> bool:
+        """Whether the arm gives ``signal`` (one of :data:`SENSED_SIGNALS`): a velocity is there
+        when its position is (measured or differenced)."""
+        side = self.link_position if signal in ("q", "dq") else self.motor_position
+        return side == "encoder"
+
+
 @dataclass(frozen=True, kw_only=True)
 class ScenarioParams(Record):
     """One study: plants, reference, disturbance, initial state, controller and gains, horizon.
@@ -560,6 +609,8 @@ class ScenarioParams(Record):
     dsc: DscGains = param(RecordKind(DscGains), DscGains(), doc="gains of the DSC baseline")
     actuators: ActuatorParams = param(RecordKind(ActuatorParams), ActuatorParams(),
                                       doc="actuator limits: torque, torque rate, anti-windup")
+    sensors: SensorParams = param(RecordKind(SensorParams), SensorParams(),
+                                  doc="what the arm senses and what its drives take (checked against the controller)")
 
     def _check(self) -> None:
         owner = "ScenarioParams"
@@ -577,6 +628,9 @@ class ScenarioParams(Record):
         got = self.actuators.n
         if got is not None and got != n:
             raise ParameterError(f"{owner}.actuators: has {got} joints, expected {n} (the nominal plant's)")
+        got = self.sensors.n
+        if got is not None and got != n:
+            raise ParameterError(f"{owner}.sensors: has {got} joints, expected {n} (the nominal plant's)")
         if self.actuators.torque_rate_limit is not None and self.torque_limit is None:
             raise ParameterError(f"{owner}.actuators.torque_rate_limit: needs a torque limit as well "
                                  "(actuators.torque_limit, or a URDF with effort limits)")

@@ -20,7 +20,7 @@ from .declare import RecordKind, declarations
 from .dnismco import HOLDS, VARIANTS, build_dnismco
 from .dsc import build_dsc
 from .errors import ParameterError, UnknownControllerError
-from .params import DnismcoGains, DscGains, ScenarioParams
+from .params import SENSED_SIGNALS, DnismcoGains, DscGains, ScenarioParams
 from .signals import REFERENCE_FORMS, ReferenceSource
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "UnknownControllerError",
@@ -51,6 +51,9 @@ class ControllerEntry:
         A baseline of the paper's comparison (not the paper's controller).
     color : str
         Its colour in every figure (Okabe-Ito, colour-blind safe).
+    senses : tuple of str
+        The measured signals its laws read (of ``SENSED_SIGNALS``: q, dq, qm, dqm), checked
+        against the scenario's ``[sensors]``; it commands torque.
     """
 
     name: str
@@ -62,6 +65,7 @@ class ControllerEntry:
     guard_doc: str
     baseline: bool = True
     color: str = "#000000"
+    senses: tuple[str, ...] = SENSED_SIGNALS
 
     def build(self, scenario: ScenarioParams, *, hold: str = "foh", Ts: float | None = None,
               reference: str | None = None) -> Controller:

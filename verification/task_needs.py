@@ -31,9 +31,17 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from symbolic import (ScenarioParams, build_disturbance, build_plant, build_reference)
+from symbolic import ScenarioParams, build_disturbance, build_plant, build_reference, controller_entry
 
-__all__ = ["TASK_RATE", "JointNeed", "TaskNeeds", "task_needs"]
+__all__ = ["TASK_RATE", "TAIL_TARGET", "JointNeed", "TaskNeeds", "task_needs", "JointSensing", "Sensing", "sensing"]
+
+#: The tail error a deployment is judged by [rad] (the deployment study's bound, README
+#: "Sampled-data deployment"): an encoder count larger than it cannot show the tail.
+TAIL_TARGET = 1e-4
+#: Signal -> the [sensors] key that provides it and what it is, for the messages.
+_SIGNAL_SOURCE = {"q": ("link_position", "the link-side position q"), "dq": ("link_position", "the link velocity dq"),
+                  "qm": ("motor_position", "the motor-side position qm"),
+                  "dqm": ("motor_position", "the motor velocity dqm")}
 
 #: A start velocity gap below this is the reference's rounding, not a gap [rad/s] (cos(pi/2)
 #: is 6e-17, not 0).
@@ -196,3 +204,84 @@ def task_needs(scenario: ScenarioParams, *, rate: float = TASK_RATE) -> TaskNeed
               f"{samples} samples at {rate:g}/s; the start's forced error a rigid-arm estimate with the springs' "
               "settling time (verification/task_needs.py)")
     return TaskNeeds(joints=tuple(joints), samples=samples, rate=rate, method=method)
+
+
+@dataclass(frozen=True)
+class JointSensing:
+    """One joint's encoders against what the controller must resolve (None: counts not stated).
+
+    Attributes
+    ----------
+    joint : str
+    link_step, motor_step : float or None
+        2 pi / counts [rad], the scenario's ``[sensors]`` counts.
+    ka : float
+        The output bound [rad].
+    """
+
+    joint: str
+    link_step: float | None
+    motor_step: float | None
+    ka: float
+
+    def line(self) -> str:
+        def side(name: str, step: float | None) -> str:
+            if step is None:
+                return f"{name} encoder counts not stated"
+            return (f"{name} encoder {2 * math.pi / step:,.0f} counts ({step:.3g} rad: ka is {self.ka / step:.3g} counts, "
+                    f"the tail target {TAIL_TARGET:g} rad is {TAIL_TARGET / step:.3g} of a count)")
+        return f"{self.joint}: {side('link', self.link_step)}; {side('motor', self.motor_step)}"
+
+
+@dataclass(frozen=True)
+class Sensing:
+    """What the controller needs to sense against what the scenario's ``[sensors]`` declares:
+    the joints' encoders (:class:`JointSensing`), what refuses the task (a signal the controller
+    reads that the arm does not give, a position-only drive, a link count as coarse as ka) and
+    what is only said (a count coarser than the tail target, differenced velocities)."""
+
+    controller: str
+    joints: tuple[JointSensing, ...]
+    problems: tuple[str, ...]
+    notes: tuple[str, ...]
+
+    @property
+    def fits(self) -> bool:
+        return not self.problems
+
+
+def sensing(scenario: ScenarioParams, controller: str | None = None) -> Sensing:
+    """The sensing check of ``scenario`` for ``controller`` (default the scenario's): every
+    signal of the registry entry's ``senses`` must be declared, the drive must take torque."""
+    name = controller or scenario.controller
+    entry = controller_entry(name)
+    s = scenario.sensors
+    problems, notes = [], []
+    missing = [sig for sig in entry.senses if not s.has(sig)]
+    if missing:
+        keys = sorted({_SIGNAL_SOURCE[sig][0] for sig in missing})
+        problems.append(f"{name} reads {', '.join(_SIGNAL_SOURCE[sig][1] for sig in missing)}, which [sensors] "
+                        f"{' and '.join(keys)} = \"none\" says this arm does not measure (it needs both sides of each "
+                        "spring: an encoder on the motor and one on the link)")
+    if s.drive != "torque":
+        problems.append(f"{name} commands motor torque, and [sensors] drive = \"{s.drive}\" says the drives take a "
+                        "position set-point only (a hobby servo's own position loop): no torque controller fits them")
+    names = scenario.nominal.links().joint_names
+    steps = {side: None if counts is None else tuple(2 * math.pi / c for c in counts)
+             for side, counts in (("link", s.counts_link), ("motor", s.counts_motor))}
+    joints = []
+    for i, joint in enumerate(names):
+        link = None if steps["link"] is None else steps["link"][i]
+        motor = None if steps["motor"] is None else steps["motor"][i]
+        ka = float(scenario.gains.ka[i])
+        joints.append(JointSensing(joint=joint, link_step=link, motor_step=motor, ka=ka))
+        if link is not None and link >= ka:
+            problems.append(f"{joint}: the link encoder's count of {link:.3g} rad is as coarse as ka = {ka:g} rad: "
+                            "the output bound cannot be seen")
+        elif link is not None and link > TAIL_TARGET:
+            notes.append(f"{joint}: a link count of {link:.3g} rad is coarser than the tail target {TAIL_TARGET:g} rad: "
+                         "the tail cannot be measured below about one count")
+    if s.velocity == "differenced":
+        notes.append("the velocities are differenced positions: each count becomes a velocity step of 2 pi / "
+                     "(counts Ts); fjrm-cg deploy-study and tune --sampled --velocity differenced measure what it costs")
+    return Sensing(controller=name, joints=tuple(joints), problems=tuple(problems), notes=tuple(notes))

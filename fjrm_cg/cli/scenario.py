@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from symbolic import ParameterError
-from verification.task_needs import task_needs
+from verification.task_needs import sensing, task_needs
 
 from ..compile_time import COMPILE_LAW, expected_compile_s
 from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, reference_limit_problems,
@@ -49,12 +49,20 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
 
 
 def check_task(sc, where: str) -> None:
-    """Print the task's needs, one line per joint (docs/robot.md "Does your arm fit?"); raise a
-    ParameterError naming every joint that does not fit (exit 2)."""
+    """Print the task's needs and the sensing it takes, one line per joint (docs/robot.md "Does
+    your arm fit?"); the notes as warnings; raise a ParameterError naming every joint or signal
+    that does not fit (exit 2)."""
     needs = task_needs(sc)
     print("  what the task asks (the simulated plant along q_d, through its springs; docs/robot.md \"Does your arm "
           "fit?\"):")
     for line in task_lines(needs):
         print(f"    {line}")
-    if not needs.fits:
-        raise ParameterError(f"{where}: the task does not fit the arm: " + "; ".join(needs.problems))
+    sensed = sensing(sc)
+    print(f"  what {sensed.controller} must sense ([sensors]):")
+    for j in sensed.joints:
+        print(f"    {j.line()}")
+    for note in sensed.notes:
+        print(f"fjrm-cg: warning: {where}: {note}", file=sys.stderr)
+    problems = needs.problems + sensed.problems
+    if problems:
+        raise ParameterError(f"{where}: the task does not fit the arm: " + "; ".join(problems))

@@ -35,7 +35,9 @@ def test_show_section4_is_the_papers_scenario(tmp_path, capsys):
 
 
 #: Examples of a task the arm cannot do: scenario --check refuses them (issue 30 item 1).
-REFUSED = {"vertical_2link_full_speed.toml": "joint1: at t = 0 the reference runs 1.571 rad/s faster than the arm"}
+REFUSED = {"vertical_2link_full_speed.toml": "joint1: at t = 0 the reference runs 1.571 rad/s faster than the arm",
+           "so101.toml": "dnismco reads the motor-side position qm, the motor velocity dqm, which [sensors] "
+                         "motor_position = \"none\""}
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
@@ -47,7 +49,9 @@ def test_examples_are_valid(path, capsys):
     out, err = capsys.readouterr()
     assert "valid scenario" in out and out.count("the task needs") == read_scenario(path).n
     if path.name in REFUSED:
-        assert err.count("\n") == 1 and REFUSED[path.name] in err and "the task does not fit" in err, err
+        error = err.rstrip("\n").splitlines()[-1]       # after the warnings, one line
+        assert err.count("fjrm-cg: error:") == 1 and error.startswith("fjrm-cg: error:"), err
+        assert REFUSED[path.name] in error and "the task does not fit" in error, err
 
 
 @pytest.mark.parametrize("path", EXAMPLES, ids=[p.name for p in EXAMPLES])
