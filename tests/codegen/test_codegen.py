@@ -412,14 +412,32 @@ VALUE_FLAGS = {
 }
 
 
-def _garbage_blocks(prep: np.ndarray) -> dict[str, np.ndarray]:
-    """Prepared blocks that prepare did not write, by name: a NaN tag on the right entries, a
-    garbage block with a NaN tag (2.3e21 N m with status 0 under -ffinite-math-only before),
-    and the same with an Inf tag."""
-    nan_tag, garbage, inf_tag = prep.copy(), np.full_like(prep, 12345.678), prep.copy()
-    nan_tag[-1] = garbage[-1] = np.nan
-    inf_tag[-1] = np.inf
-    return {"nan-tag": nan_tag, "garbage-nan-tag": garbage, "inf-tag": inf_tag}
+#: The probe of a module built under a value-changing flag, run in its own process: gcc links
+#: crtfastmath.o into a library built with -ffast-math or -Ofast, whose loading sets the CPU's
+#: flush-to-zero and denormals-are-zero modes for the whole process (a later test in the same
+#: worker then read 5e-324 as 0). Prints one JSON line: the statuses and what was written.
+_FLAG_PROBE = """
+import json, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from codegen.ctypes_api import load_ctypes
+m = load_ctypes(sys.argv[2], sys.argv[3])
+y = np.array(json.loads(sys.argv[4]), dtype=m.dtype)
+p = m.default_params()
+prep = m.prepare(p)
+xi = m.init(0.0, y, p)
+u = np.zeros(m.nu, dtype=m.dtype)
+out = {"good": m.step_prepared_raw(0.0, y, xi.copy(), prep, u)}
+nan_tag, garbage, inf_tag = prep.copy(), np.full_like(prep, 12345.678), prep.copy()
+nan_tag[-1] = garbage[-1] = np.nan
+inf_tag[-1] = np.inf
+for name, bad in {"nan-tag": nan_tag, "garbage-nan-tag": garbage, "inf-tag": inf_tag}.items():
+    u = np.full(m.nu, -5.0, dtype=m.dtype)
+    xi_bad = xi.copy()
+    status = m.step_prepared_raw(0.0, y, xi_bad, bad, u)
+    out[name] = [status, bool(np.all(u == -5.0) and np.array_equal(xi_bad, xi))]
+print(json.dumps(out))
+"""
 
 
 @pytest.mark.parametrize("real", ["double", pytest.param("float", marks=pytest.mark.slow)])
@@ -427,26 +445,24 @@ def _garbage_blocks(prep: np.ndarray) -> dict[str, np.ndarray]:
                                    for k, v in VALUE_FLAGS.items()])
 def test_prepared_block_checks_survive_value_changing_flags(dnismco, section4, tmp_path, flags, real):
     """issue 32 item 2: built under each value-changing flag (with the opt-out macro), a NaN or
-    Inf tag and a garbage block are ERR_PREP with nothing written, and the block prepare wrote
-    still steps (the tag is compared as bits, not as floats)."""
-    from codegen.ctypes_api import load_ctypes
+    Inf tag and a garbage block with a NaN tag (2.3e21 N m with status 0 under
+    -ffinite-math-only before) are ERR_PREP with nothing written, and the block prepare wrote
+    still steps (the tag is compared as bits, not as floats); probed in a process of its own."""
+    import json
+    import sys
+    from pathlib import Path
     spec = controller_module_spec(dnismco, section4, real=real)
     d = generate_controller_module(dnismco, section4, tmp_path / "module", real=real)
     lib = build_module(d, tmp_path / "lib.so", prefix=spec.prefix,
                        flags=(*STRICT_FLAGS, *flags, f"-D{spec.prefix.upper()}_ALLOW_FAST_MATH"))
-    m = load_ctypes(lib, d / "manifest.json")
-    p = m.default_params()
-    prep = m.prepare(p)
-    y = np.array(section4.initial.vector, dtype=m.dtype)
-    xi = m.init(0.0, y, p)
-    u = np.zeros(m.nu, dtype=m.dtype)
-    assert m.step_prepared_raw(0.0, y, xi.copy(), prep, u) == 0
-    for name, bad in _garbage_blocks(prep).items():
-        u = np.full(m.nu, -5.0, dtype=m.dtype)
-        xi_bad = xi.copy()
-        status = m.step_prepared_raw(0.0, y, xi_bad, bad, u)
-        assert status == m.status_codes[f"{spec.prefix.upper()}_ERR_PREP"], (name, m.status_string(status), u)
-        assert np.all(u == -5.0) and np.array_equal(xi_bad, xi), name
+    repo = str(Path(__file__).resolve().parents[2])
+    proc = subprocess.run([sys.executable, "-c", _FLAG_PROBE, repo, str(lib), str(d / "manifest.json"),
+                           json.dumps(list(section4.initial.vector))], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout)
+    assert out.pop("good") == 0
+    err_prep = {suffix: value for suffix, value, _ in spec.status_codes}["ERR_PREP"]
+    assert out == {name: [err_prep, True] for name in ("nan-tag", "garbage-nan-tag", "inf-tag")}, out
 
 
 @pytest.mark.parametrize("flags", list(VALUE_FLAGS.values()), ids=list(VALUE_FLAGS))
