@@ -26,6 +26,8 @@ from .demo_run import DemoRun, read_demo_csv
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
 from .sampled import (SampledDataSimulator, SampledTrace, controller_measurement, controller_params, plant_substeps)
 from .progress import SILENT, Reporter, Stages
+from .controllers import stops_at_constraint
+from .errors import SimulationError
 from .simulate import Simulator
 
 __all__ = ["POINTWISE_RTOL", "LOOP_RTOL", "SAMPLED_VS_CONTINUOUS", "POINTWISE_SEED", "random_points",
@@ -245,8 +247,12 @@ def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: Modul
                         tau=np.concatenate([b.tau for b in parts]))
 
 
-def _demo_failed(px: str, run: DemoRun) -> RuntimeError:
-    return RuntimeError(f"{px}_demo failed ({run.status}): {run.stderr}")
+def _stopped(px: str, run: DemoRun) -> Comparison:
+    """The failed record of a demo that stopped before T: where and why (its stderr line)."""
+    why = run.stderr.strip().splitlines()[-1] if run.stderr.strip() else f"exit status {run.status}"
+    return Comparison(name="closed loop: the C demo ran to T", method=f"{px}_demo stopped (exit {run.status}) after "
+                      f"t = {run.t_end:.6g} s: {why}; the records above compare the part that ran",
+                      max_abs=float("nan"), max_rel=float("nan"), max_ulp=float("nan"), tolerance=0.0, passed=False)
 
 
 def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, *,
@@ -283,8 +289,10 @@ def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: 
         pending: dict[str, np.ndarray] | None = None
         for ref in _casadi_blocks(controller, scenario, build, Ts, samples):
             block = next(c_blocks, None)
-            if block is None or len(block["t"]) != len(ref.t):
+            if block is None:
                 break
+            if len(block["t"]) < len(ref.t):          # the C demo stopped in this block: its part only
+                ref = SampledTrace(t=ref.t[:len(block["t"])], y=ref.y[:len(block["t"])], tau=ref.tau[:len(block["t"])])
             y, tau = _demo_signals(block, n)
             for rec, a, r in zip(loop, (y[:, :n], y[:, 2 * n:3 * n], tau),
                                  (ref.y[:, :n], ref.y[:, 2 * n:3 * n], ref.tau)):
@@ -312,10 +320,11 @@ def closed_loop_checks(controller: Controller, scenario: ScenarioParams, build: 
         # the demos to their end (their statuses), counting what they printed past the CasADi loop
         extra = sum(len(b["t"]) for b in c_blocks)
         extra_rows = sum(len(b["t"]) for b in d_blocks) + (len(pending["t"]) if pending is not None else 0)
-    if c_run.status != 0:
-        raise _demo_failed(px, c_run)
-    if d_run.status != 0:
-        raise _demo_failed(px, d_run)
+    for run in (c_run, d_run):
+        if run.status != 0:
+            # the controller's own loop stopped (its guard: the constraint; a non-finite value):
+            # the comparisons hold for the part that ran, and one failed record says where it stopped
+            return [r.result() for r in loop] + [r.result() for r in demo] + [demo_e.result(), _stopped(px, run)]
     if loop[0].count != samples or extra:
         raise RuntimeError(f"demo printed {loop[0].count + extra} samples, expected {samples}")
     expected_rows = (samples - 1) // every + 1          # t = 0, 1 ms, ..., T
@@ -328,8 +337,10 @@ def sampled_vs_continuous_check(controller: Controller, scenario: ScenarioParams
                                 cache_dir: Path | None = None) -> Comparison:
     """tail_max_abs_e of the sampled-data run at Ts against the continuous-time simulation (both
     simulators give a runtime-reference controller the scenario's reference)."""
-    cont = Simulator(scenario, controller, cache_dir=cache_dir).run().metrics.tail_max_abs_e
-    samp = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run().metrics.tail_max_abs_e
+    stop = stops_at_constraint(controller.name.removesuffix("_mutant"))     # a baseline without a barrier runs on past ka
+    cont = Simulator(scenario, controller, cache_dir=cache_dir).run(stop_at_constraint=stop).metrics.tail_max_abs_e
+    samp = SampledDataSimulator(scenario, controller, Ts, cache_dir=cache_dir).run(
+        stop_at_constraint=stop).metrics.tail_max_abs_e
     a, r = np.array(samp), np.array(cont)
     rel = float(np.max(np.abs(a - r) / r))
     passed = rel <= SAMPLED_VS_CONTINUOUS
@@ -364,6 +375,12 @@ def run_crosscheck(controller: Controller, scenario: ScenarioParams, *, work: Pa
         # the Section 4 horizon), whatever horizon the loop checks use.
         stages.begin(f"sampled-data against continuous, T = {full_horizon:g} s")
         full = dataclasses.replace(scenario, T=full_horizon)
-        records.append(sampled_vs_continuous_check(controller, full, Ts=scenario.Ts, cache_dir=cache_dir))
+        try:
+            records.append(sampled_vs_continuous_check(controller, full, Ts=scenario.Ts, cache_dir=cache_dir))
+        except SimulationError as exc:      # a run that stops is a failed check, not a lost record
+            records.append(Comparison(name=f"sampled-data (Ts = {scenario.Ts:g} s) vs continuous tail_max_abs_e",
+                                      method=f"not compared: a run stopped: {exc}", max_abs=float("nan"),
+                                      max_rel=float("nan"), max_ulp=float("nan"), tolerance=SAMPLED_VS_CONTINUOUS,
+                                      passed=False))
         stages.close()
     return records

@@ -38,6 +38,7 @@ __all__ = [
     "DscGains",
     "TsmdoGains",
     "ActuatorParams",
+    "MotorPdGains",
     "SensorParams",
     "SENSED_SIGNALS",
     "ScenarioParams",
@@ -502,6 +503,20 @@ class DscGains(Record):
 
 
 @dataclass(frozen=True, kw_only=True)
+class MotorPdGains(Record):
+    """Gains of the motor-side PD with gravity compensation (Tomei, IEEE TAC 36(10), 1991), the
+    controller a real-arm user would pick instead (docs/robot.md "What you would pick instead"),
+    scaled by each joint's rotor: kp_i = Jm_i wn^2, kd_i = 2 zeta Jm_i wn, and an optional
+    integral at the rate wi (ki = kp wi; 0: Tomei's PD)."""
+
+    wn: float = param(REAL, 50.0, doc="motor-side closed-loop natural frequency wn (kp = Jm wn^2)", unit="rad/s",
+                      lower=0.0, runtime=True)
+    zeta: float = param(REAL, 1.0, doc="motor-side damping ratio (kd = 2 zeta Jm wn)", lower=0.0, runtime=True)
+    wi: float = param(REAL, 0.0, doc="integral rate (ki = kp wi; 0: Tomei's PD)", unit="1/s", lower=0.0,
+                      lower_strict=False, runtime=True)
+
+
+@dataclass(frozen=True, kw_only=True)
 class ActuatorParams(Record):
     """The motors' limits (docs/robot.md "Actuator limits"): what the simulated plant's input,
     the controller's output, the generated C step and the FMU respect.
@@ -607,6 +622,8 @@ class ScenarioParams(Record):
                                     "gains, for any number of joints (fjrm-cg tune finds gains for a plant)")
     tsmdo: TsmdoGains = param(RecordKind(TsmdoGains), TsmdoGains(), doc="observer gains of NN-TSMD")
     dsc: DscGains = param(RecordKind(DscGains), DscGains(), doc="gains of the DSC baseline")
+    motor_pd: MotorPdGains = param(RecordKind(MotorPdGains), MotorPdGains(),
+                                   doc="gains of the motor-side PD with gravity compensation (a real arm's baseline)")
     actuators: ActuatorParams = param(RecordKind(ActuatorParams), ActuatorParams(),
                                       doc="actuator limits: torque, torque rate, anti-windup")
     sensors: SensorParams = param(RecordKind(SensorParams), SensorParams(),

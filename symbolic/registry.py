@@ -20,10 +20,11 @@ from .declare import RecordKind, declarations
 from .dnismco import HOLDS, VARIANTS, build_dnismco
 from .dsc import build_dsc
 from .errors import ParameterError, UnknownControllerError
-from .params import SENSED_SIGNALS, DnismcoGains, DscGains, ScenarioParams
+from .motor_pd import build_motor_pd
+from .params import SENSED_SIGNALS, DnismcoGains, DscGains, MotorPdGains, ScenarioParams
 from .signals import REFERENCE_FORMS, ReferenceSource
 
-__all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "UnknownControllerError",
+__all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "REAL_ARM_BASELINES", "UnknownControllerError",
            "canonical_name", "controller_entry"]
 
 
@@ -54,6 +55,9 @@ class ControllerEntry:
     senses : tuple of str
         The measured signals its laws read (of ``SENSED_SIGNALS``: q, dq, qm, dqm), checked
         against the scenario's ``[sensors]``; it commands torque.
+    paper : bool
+        Of the paper's study (DNISMCO and the baselines of Section 4); False for the controllers
+        a real-arm user would pick instead, which the reproduction leaves out.
     """
 
     name: str
@@ -66,6 +70,7 @@ class ControllerEntry:
     baseline: bool = True
     color: str = "#000000"
     senses: tuple[str, ...] = SENSED_SIGNALS
+    paper: bool = True
 
     def build(self, scenario: ScenarioParams, *, hold: str = "foh", Ts: float | None = None,
               reference: str | None = None) -> Controller:
@@ -105,6 +110,10 @@ def _family(name: str) -> Callable[[ScenarioParams, str, float, ReferenceSource]
     return build
 
 
+def _motor_pd(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
+    return build_motor_pd(sc.nominal, sc.motor_pd, reference, ka=sc.gains.ka, Ts=Ts, limits=ActuatorLimits.of(sc))
+
+
 def _dsc(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
     return build_dsc(sc.nominal, sc.dsc, reference, ka=sc.gains.ka, Ts=Ts, limits=ActuatorLimits.of(sc))
 
@@ -125,12 +134,19 @@ CONTROLLERS = MappingProxyType({e.name: e for e in (
                     (DnismcoGains, VARIANTS["nn_tsmd"].observer.gains), _BLF_GUARD, color="#CC79A7"),
     ControllerEntry("snnc", "SNNC [14]", _family("snnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD,
                     color="#000000"),
+    # what a real-arm user would pick instead (docs/robot.md "What you would pick instead"): its
+    # motor side is fed back, the link side enters through q_d only
+    ControllerEntry("motor_pd", "motor PD + gravity [Tomei]", _motor_pd, False, ("foh",), (MotorPdGains,),
+                    "a link error reached its output bound, |e_i| >= ka_i", color="#56B4E9", paper=False,
+                    senses=("qm", "dqm")),
 )})
 
 #: Names accepted by ``--controller``.
 CONTROLLER_NAMES: tuple[str, ...] = tuple(CONTROLLERS)
 #: The baselines of Section 4, in the paper's order of comparisons I-IV.
-BASELINES: tuple[str, ...] = tuple(k for k, e in CONTROLLERS.items() if e.baseline)
+BASELINES: tuple[str, ...] = tuple(k for k, e in CONTROLLERS.items() if e.baseline and e.paper)
+#: The controllers a real-arm user would pick instead (not of the paper's study).
+REAL_ARM_BASELINES: tuple[str, ...] = tuple(k for k, e in CONTROLLERS.items() if not e.paper)
 def canonical_name(name: str, *, owner: str = "controller") -> str:
     """``nn-tsmd`` -> ``nn_tsmd``; raises :class:`UnknownControllerError` for unknown names."""
     key = str(name).strip().lower().replace("-", "_")

@@ -7,8 +7,8 @@ The motor torque of the flexible-joint model (1)-(2) along the reference, for th
 is simulated (the scenario's ``actual``, its friction and the disturbance tau_d(t) included):
 the link side asks K (qm_d - q_d) = M(q_d) ddq_d + C(q_d, dq_d) dq_d + G(q_d) + F(dq_d) - tau_d(t)
 =: tau_link, so qm_d = q_d + K^-1 tau_link, and the motor side tau_ff = Jm ddqm_d + tau_link
-(De Luca and Spong's feedforward; ddqm_d by CasADi's derivatives in t, which for a spline
-reference see its piecewise third derivative only: a cubic's fourth is 0).  Any controller
+(De Luca and Spong's feedforward; ddqm_d by the chain rule along q_d and its first four
+derivatives: CasADi's of sinusoids, scipy's of a spline reference, whose fourth is 0).  Any controller
 that tracks the reference gives the plant about this torque; more than the limit and the task
 does not fit, whatever the gains.
 
@@ -134,6 +134,22 @@ class TaskNeeds:
         return not self.problems
 
 
+def _reference_jet(scenario: ScenarioParams, ts: np.ndarray) -> list[np.ndarray]:
+    """q_d and its first four time derivatives at ``ts``, each (n, len(ts)): CasADi's SX
+    derivatives of the sinusoids, or scipy's of the cubic spline (the fourth is 0)."""
+    ref = scenario.reference
+    if ref.sampled:
+        spline = ref.spline()
+        return [np.asarray(spline(ts, nu), dtype=float).T for nu in range(4)] + [np.zeros((ref.n, ts.size))]
+    t = ca.SX.sym("t")
+    q = build_reference(ref)(t)[0]
+    out = [q]
+    for _ in range(4):
+        out.append(ca.jacobian(out[-1], t))
+    f = ca.Function("fjrm_reference_jet", [t], out)
+    return [np.asarray(v, dtype=float) for v in f.map(ts.size)(ts[None, :])]
+
+
 def _rest_acceleration(scenario: ScenarioParams) -> np.ndarray:
     """The link acceleration ddq(0) (n,) of the simulated plant at its initial state, the motor
     torque at 0 (the link side does not see the motor torque directly)."""
@@ -154,19 +170,31 @@ def task_needs(scenario: ScenarioParams, *, rate: float = TASK_RATE) -> TaskNeed
     K = np.asarray(arm.stiffness, dtype=float)
     Jm = np.asarray(arm.motor_inertias, dtype=float)
     reference = build_reference(scenario.reference)
-    sym = ca.MX if scenario.reference.sampled else ca.SX
-    t = sym.sym("t")
-    qd, dqd, ddqd = reference(t)
-    tau_d = build_disturbance(scenario.disturbance)(t)
-    tau_link = (ca.mtimes(plant.M(qd), ddqd) + ca.mtimes(plant.C(qd, dqd), dqd) + plant.G(qd)
-                + plant.F(dqd) - tau_d)                                       # (1) along q_d
-    qmd = qd + tau_link / ca.DM(K)
-    ddqmd = ca.jacobian(ca.jacobian(qmd, t), t)
-    tau_ff = ca.DM(Jm) * ddqmd + tau_link                                     # (2) along qm_d
-    f = ca.Function("fjrm_task_needs", [t], [tau_ff, tau_link, ddqmd])
     samples = int(math.floor(scenario.T * rate + 1e-9)) + 1
     ts = np.linspace(0.0, (samples - 1) / rate, samples)
-    ff, link, acc = (np.asarray(v, dtype=float) for v in f.map(samples)(ts[None, :]))
+    jet = _reference_jet(scenario, ts)                                        # (5, n, samples)
+    # tau_link along the reference's jet Q0..Q4 (q_d and its four derivatives), and its second
+    # time derivative by the chain rule, all in SX (no MX derivative of a spline: CasADi
+    # aborted the process on the double Jacobian of its B-spline node)
+    Q = [ca.SX.sym(f"Q{k}", n) for k in range(5)]
+    t = ca.SX.sym("t")
+    tau_d = build_disturbance(scenario.disturbance)(t)
+    links = arm.links()          # M by CRBA and h = C dq + G by RNEA on a URDF arm (cheaper to differentiate)
+    tau_link = (ca.mtimes(links.mass_matrix(Q[0]), Q[2]) + links.bias(Q[0], Q[1]) + plant.F(Q[1])
+                - tau_d)                                                      # (1) along q_d
+
+    wrt = ca.vertcat(t, *Q[:4])
+    along = ca.vertcat(ca.SX(1), *Q[1:])
+
+    def d_dt(expr: ca.SX) -> ca.SX:
+        """The total time derivative of ``expr`` along the jet (Q_k' = Q_{k+1}, Q4 held): one
+        forward-mode directional derivative (jtimes), not n-column Jacobians."""
+        return ca.jtimes(expr, wrt, along)
+
+    ddqmd = Q[2] + d_dt(d_dt(tau_link)) / ca.DM(K)
+    tau_ff = ca.DM(Jm) * ddqmd + tau_link                                     # (2) along qm_d
+    f = ca.Function("fjrm_task_needs", [t, *Q], [tau_ff, tau_link, ddqmd])
+    ff, link, acc = (np.asarray(v, dtype=float) for v in f.map(samples)(ts[None, :], *jet))
     limit = scenario.torque_limit
     # the start (module docstring)
     q0 = np.array(scenario.initial.q)

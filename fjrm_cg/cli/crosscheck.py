@@ -100,6 +100,9 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
                                                     "passed": all(r.passed for r in records), "module": module,
                                                     "checks": [r.as_dict() for r in records]})
     for r in records:
+        if math.isnan(r.max_abs) and not r.passed:      # not compared: the record says why
+            print(f"FAIL  {r.name}: {r.method}")
+            continue
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name}: max abs {r.max_abs:.3e}, max rel {r.max_rel:.3e}"
               f" (tol {r.tolerance:g}), max ulp {r.max_ulp:g}")
     print(f"wrote {ctx.shown(ctx.out / 'crosscheck.json')}")

@@ -78,3 +78,52 @@ def test_sweep_cli_short(tmp_path, cache_dir):
     text = (out / "sweep.md").read_text()
     assert "| dnismco | 2/2 | 2/2 |" in text and "| dsc | 2/2 |" in text
     assert (out / "sweep.png").stat().st_size > 10_000
+
+
+def test_the_paper_baselines_leave_the_real_arm_ones_out():
+    """issue 30 item 4: the motor-side PD is a controller of the registry (every command takes it)
+    but not one of the paper's baselines, so the reproduction of Section 4 is unchanged."""
+    from symbolic import REAL_ARM_BASELINES, controller_entry
+    assert BASELINES == ("lss", "dsc", "nnc", "nn_tsmd", "snnc") and REAL_ARM_BASELINES == ("motor_pd",)
+    assert controller_entry("motor_pd").senses == ("qm", "dqm")
+
+
+def test_motor_pd_is_tomei_at_the_equilibrium(section4):
+    """At rest on a constant reference with the springs deflected by K^-1 G(q_d), the torque is
+    G(q_d) (the gravity compensation) and the integral does not move: Tomei's equilibrium."""
+    import dataclasses
+
+    from symbolic import InitialState, MotorPdGains, ReferenceParams, build_plant
+    from symbolic.params import SinusoidTerm
+    qd = np.array([0.3, -0.2])
+    sc = dataclasses.replace(section4, motor_pd=MotorPdGains(wn=40.0, zeta=0.8, wi=2.0), reference=ReferenceParams(
+        terms=((SinusoidTerm(amplitude=0.0, frequency=1.0, phase=0.0),),) * 2, offsets=tuple(qd)),
+        initial=InitialState(q=tuple(qd), dq=(0.0, 0.0), qm=tuple(qd), dqm=(0.0, 0.0)))
+    c = build_controller("motor_pd", sc)
+    G = np.asarray(build_plant(sc.nominal).G(qd), dtype=float).ravel()
+    qm = qd + G / np.array(sc.nominal.stiffness)
+    y = np.concatenate([qd, np.zeros(2), qm, np.zeros(2)])
+    tau = np.asarray(c.output(0.0, y, np.zeros(2)), dtype=float).ravel()
+    np.testing.assert_allclose(tau, G, rtol=1e-12)
+    assert np.allclose(np.asarray(c.dynamics(0.0, y, np.zeros(2)), dtype=float), 0.0, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_motor_pd_cross_checks_at_0_ulp_and_a_stopped_demo_keeps_the_records(section4, tmp_path, cache_dir):
+    """The motor-side PD's C module at 0 ulp against CasADi, pointwise and in the closed loop,
+    over the 0.15 s it holds Section 4's constraint; over 1 s its demo stops at the guard
+    (t = 0.18 s): issue 30 item 6, a traceback that lost the pointwise records before, now a
+    failed record saying where, the records of the part that ran kept."""
+    import dataclasses
+
+    from fjrm_cg.crosscheck import run_crosscheck
+    c = build_controller("motor_pd", section4)
+    short = dataclasses.replace(section4, T=0.15)
+    records = run_crosscheck(c, short, work=tmp_path / "a", count=300, cache_dir=cache_dir, full_horizon=0.15)
+    loop = [r for r in records if "continuous" not in r.name]
+    assert len(loop) == 11 and all(r.passed and r.max_ulp == 0 for r in loop), [r.as_dict() for r in loop]
+    records = run_crosscheck(c, dataclasses.replace(section4, T=1.0), work=tmp_path / "b", count=50,
+                             cache_dir=cache_dir, full_horizon=1.0)
+    stopped = [r for r in records if r.name == "closed loop: the C demo ran to T"]
+    assert len(stopped) == 1 and not stopped[0].passed and "after t = 0.18" in stopped[0].method
+    assert all(r.passed and r.max_ulp == 0 for r in records if r.name.startswith(("pointwise", "closed loop q")))

@@ -73,3 +73,19 @@ def test_the_examples_fit_or_not(name, fits):
     if not fits:
         assert [p.split(":")[0] for p in needs.problems] == ["joint1"]
         assert needs.joints[0].forced_error > needs.joints[0].ka > needs.joints[1].forced_error
+
+
+def test_a_sampled_reference_gives_the_sinusoids_needs():
+    """A CSV-like trajectory (Section 4's q_d every millisecond, a cubic spline through it) is
+    evaluated without CasADi's MX derivatives of the B-spline (whose double Jacobian aborted the
+    process): the peaks within 0.2% of the sinusoid's, at the same times (the spline's fourth
+    derivative is 0, the sinusoid's is not: measured 0.14%)."""
+    from symbolic import build_reference
+    from symbolic.params import ReferenceParams
+    sc = ScenarioParams.section4(T=2.0)
+    ts = np.arange(0, 2.0005, 1e-3)
+    qd = np.asarray(build_reference(sc.reference).map(ts.size)(ts[None, :])[0]).T
+    sampled = dataclasses.replace(sc, reference=ReferenceParams(
+        samples=tuple((float(t), *map(float, q)) for t, q in zip(ts, qd))))
+    for a, b in zip(task_needs(sc).joints, task_needs(sampled).joints):
+        assert b.tau_peak == pytest.approx(a.tau_peak, rel=2e-3) and b.tau_peak_t == a.tau_peak_t
