@@ -116,6 +116,10 @@ def read_scenario(path: Path | str, *, option: str = "--scenario") -> ScenarioPa
             scenario = record_from_mapping(ScenarioParams, data, "", None)
     except ParameterError as exc:
         raise _in_file(str(path), exc) from None
+    if isinstance(data, Mapping) and "gains" not in data:
+        # the default is the paper's Section 4 gains, tuned for its plant alone (issue 30 item 6: silent)
+        log.warning("%s: no [gains]: the paper's Section 4 gains apply, chosen for its plant; fjrm-cg tune "
+                    "--scenario %s chooses gains for this one (docs/robot.md \"Tuning\")", path, path)
     try:
         return known_controller(scenario)
     except UnknownControllerError as exc:

@@ -213,7 +213,9 @@ class RelaxedSet:
 def _track(scenario: ScenarioParams, gains: DnismcoGains, cache_dir: Path | None) -> Tracking:
     sc = dataclasses.replace(scenario, gains=gains)
     try:
-        m = Simulator(sc, build_dnismco(sc.nominal, gains, sc.reference), cache_dir=cache_dir).run().metrics
+        # the scenario's controller as every command builds it: its torque limits and anti-windup
+        # in (issue 30 item 6: the design's tracking ran without them)
+        m = Simulator(sc, build_controller("dnismco", sc), cache_dir=cache_dir).run().metrics
     except SimulationError as exc:
         return Tracking(status=exc.kind, error=str(exc))
     return Tracking(status="ok", tail_max_abs_e=tuple(m.tail_max_abs_e), tail_rms_e=tuple(m.tail_rms_e),

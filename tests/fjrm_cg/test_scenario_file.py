@@ -243,3 +243,14 @@ def test_a_frequency_may_be_given_in_hz_and_the_show_comments_say_so(tmp_path):
     path.write_text(text.replace("frequency = 2.0, phase = 0.0 }", "frequency = 2.0, frequency_hz = 0.3 }", 1))
     with pytest.raises(ParameterError, match=r"frequency_hz: give frequency \[rad/s\] or frequency_hz \[Hz\], not both"):
         read_scenario(path)
+
+
+def test_a_scenario_without_gains_says_the_papers_apply(capsys):
+    """issue 30 item 6: a scenario without [gains] used the paper's Section 4 gains silently."""
+    from pathlib import Path
+    path = Path(__file__).resolve().parents[2] / "examples" / "quanser_like.toml"
+    assert main(["scenario", "--check", str(path)]) == EXIT_OK
+    err = capsys.readouterr().err
+    assert "no [gains]: the paper's Section 4 gains apply" in err and "fjrm-cg tune --scenario" in err, err
+    assert main(["scenario", "--check", str(path.parent / "section4.toml")]) == EXIT_OK
+    assert "no [gains]" not in capsys.readouterr().err

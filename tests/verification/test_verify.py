@@ -315,3 +315,18 @@ def test_a_failing_stage_keeps_the_stages_finished_before_it(tmp_path, cache_dir
     assert "**The analysis stage failed** (non-finite)" in (out / "report.md").read_text()
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "the gains may not fit this plant" in err, err
+
+
+def test_the_designs_tracking_runs_within_the_torque_limits(cache_dir):
+    """issue 30 item 6: verify --design simulated its gains without the scenario's torque limits
+    (Section 4's first torque is 9161 N m); the tracking now runs the controller every command
+    builds, saturated at [actuators] torque_limit."""
+    import dataclasses
+
+    from fjrm_cg.verify import _track
+    from symbolic import ScenarioParams
+    from symbolic.params import ActuatorParams
+    limit = (3000.0, 2500.0)
+    sc = dataclasses.replace(ScenarioParams.section4(T=0.2), actuators=ActuatorParams(torque_limit=limit))
+    tracking = _track(sc, sc.gains, cache_dir)
+    assert tracking.status == "ok" and all(t <= L for t, L in zip(tracking.max_abs_tau, limit)), tracking
