@@ -18,7 +18,7 @@ from symbolic import Controller, ParameterError, ScenarioParams, build_reference
 from symbolic.params import MAX_STEPS
 
 from .compile_time import warn_if_long_compile
-from .metrics import EnvelopeAccumulator, Metrics, MetricsAccumulator, SimulationResult
+from .metrics import EnvelopeAccumulator, Metrics, MetricsAccumulator, PartialRun, SimulationResult
 from .errors import ConstraintViolation, Divergence, SimulationError
 
 __all__ = ["CompiledLoop", "LoopRunner", "StepInputs", "RECORD_PERIOD", "default_cache_dir"]
@@ -324,38 +324,50 @@ class CompiledLoop:
         started = time.perf_counter()
         call = _ChunkCall(self._chunk, self._p, inputs=self._inputs is not None)
         k = 0
-        while k < steps:
-            if steps - k >= self.chunk_steps:
-                m = self.chunk_steps
-                t = (k + np.arange(m)) * dt
-                x_rec, mon = call(x, t, *self._w(k, m))
-                held &= self._check(t, mon, x, k, stop_at_constraint)
-                # the states that start each block: x, then every block's end but the last
-                starts = np.concatenate([x[:, None], x_rec[:, :-1]], axis=1)
-                offsets = np.arange(starts.shape[1]) * self.block
-                record(k + offsets, starts, mon[2 * n:3 * n, offsets])
-                x_next = x_rec[:, -1].copy()      # x_rec is overwritten by the next call
-            else:
-                m = 1
-                t = np.array([k * dt])
-                x_next, mon = self._step(x, t[0], *self._w(k), self._p)
-                x_next, mon = np.asarray(x_next).ravel(), np.asarray(mon)
-                held &= self._check(t, mon, x, k, stop_at_constraint)
-                record(np.array([k]), x[:, None], mon[2 * n:3 * n])
-            acc.add(t, mon[:n], mon[n:2 * n], mon[2 * n:3 * n])
-            env.add(t, mon[:3 * n])
-            tail_env.add(t, mon[:3 * n])
-            x = x_next
-            k += m
-            if progress is not None and (m > 1 or k == steps):
-                progress(k * dt, sc.T)
-        # Final sample at t = steps * dt.
-        mon_end = np.asarray(self._step(x, t_end, *self._w(steps), self._p)[1]).reshape(-1, 1)[:3 * n]
-        held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
-        acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
-        env.add(np.array([t_end]), mon_end)
-        tail_env.add(np.array([t_end]), mon_end)
-        record(np.array([steps]), x[:, None], mon_end[2 * n:])
+        try:
+            while k < steps:
+                if steps - k >= self.chunk_steps:
+                    m = self.chunk_steps
+                    t = (k + np.arange(m)) * dt
+                    x_rec, mon = call(x, t, *self._w(k, m))
+                    # the states that start each block: x, then every block's end but the last;
+                    # recorded before the check, so that a failed run keeps its rows up to the failure
+                    starts = np.concatenate([x[:, None], x_rec[:, :-1]], axis=1)
+                    offsets = np.arange(starts.shape[1]) * self.block
+                    record(k + offsets, starts, mon[2 * n:3 * n, offsets])
+                    held &= self._check(t, mon, x, k, stop_at_constraint)
+                    x_next = x_rec[:, -1].copy()      # x_rec is overwritten by the next call
+                else:
+                    m = 1
+                    t = np.array([k * dt])
+                    x_next, mon = self._step(x, t[0], *self._w(k), self._p)
+                    x_next, mon = np.asarray(x_next).ravel(), np.asarray(mon)
+                    record(np.array([k]), x[:, None], mon[2 * n:3 * n])
+                    held &= self._check(t, mon, x, k, stop_at_constraint)
+                acc.add(t, mon[:n], mon[n:2 * n], mon[2 * n:3 * n])
+                env.add(t, mon[:3 * n])
+                tail_env.add(t, mon[:3 * n])
+                x = x_next
+                k += m
+                if progress is not None and (m > 1 or k == steps):
+                    progress(k * dt, sc.T)
+            # Final sample at t = steps * dt.
+            mon_end = np.asarray(self._step(x, t_end, *self._w(steps), self._p)[1]).reshape(-1, 1)[:3 * n]
+            record(np.array([steps]), x[:, None], mon_end[2 * n:])
+            held &= self._check(np.array([t_end]), mon_end, x, steps, stop_at_constraint)
+            acc.add(np.array([t_end]), mon_end[:n], mon_end[n:2 * n], mon_end[2 * n:])
+            env.add(np.array([t_end]), mon_end)
+            tail_env.add(np.array([t_end]), mon_end)
+        except SimulationError as exc:
+            # the rows up to the failure, for the user to see it (issue 30 item 6: a failed
+            # simulate wrote nothing to diagnose)
+            keep = rec_t[:r] <= exc.time
+            t_rows = rec_t[:r][keep]
+            qd, dqd = self._reference_rows(t_rows)
+            exc.partial = PartialRun(scenario=sc, controller=self.controller.name, t=t_rows, y=rec_y[:r][keep],
+                                     qd=qd, dqd=dqd, tau=rec_tau[:r][keep],
+                                     xi=rec_xi[:r][keep] if rec_xi is not None else None)
+            raise
         wall = time.perf_counter() - started
 
         rec_t, rec_y, rec_tau = rec_t[:r], rec_y[:r], rec_tau[:r]

@@ -9,7 +9,7 @@ import numpy as np
 
 from symbolic import ScenarioParams
 
-__all__ = ["Metrics", "MetricsAccumulator", "SimulationResult", "Envelope", "EnvelopeAccumulator",
+__all__ = ["Metrics", "MetricsAccumulator", "SimulationResult", "PartialRun", "Envelope", "EnvelopeAccumulator",
            "ENVELOPE_BINS", "ENVELOPE_SIGNALS", "SETTLE_THRESHOLD", "run_metrics", "settle_times"]
 
 #: |e_i| below this for the rest of the run counts as converged [rad].
@@ -122,6 +122,30 @@ class Metrics:
             "saturated_s": None if self.saturated_s is None else list(self.saturated_s),
             "tail_saturated_s": None if self.tail_saturated_s is None else list(self.tail_saturated_s),
         }
+
+
+@dataclass(frozen=True)
+class PartialRun:
+    """The rows a run recorded before it stopped (a failed run's ``SimulationError.partial``):
+    the same fields as :class:`SimulationResult` but the metrics and envelopes, up to the
+    failure's time."""
+
+    scenario: ScenarioParams
+    controller: str
+    t: np.ndarray
+    y: np.ndarray
+    qd: np.ndarray
+    dqd: np.ndarray
+    tau: np.ndarray
+    xi: np.ndarray | None
+
+    @property
+    def n(self) -> int:
+        return self.scenario.n
+
+    @property
+    def e(self) -> np.ndarray:
+        return self.y[:, :self.n] - self.qd
 
 
 @dataclass(frozen=True)

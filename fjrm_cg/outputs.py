@@ -111,20 +111,23 @@ def _run_info(result_or_scenario_name: str, controller: str, links: int) -> dict
     return {"controller": controller, "scenario": result_or_scenario_name, "links": links}
 
 
-def write_metrics_json(result: SimulationResult, path: Path) -> Path:
-    """``metrics.json``: per-joint lists of the metrics plus run information."""
+def write_metrics_json(result: SimulationResult, path: Path, *, extra: dict | None = None) -> Path:
+    """``metrics.json``: per-joint lists of the metrics plus run information (and ``extra``
+    keys: the torque split of ``simulate``)."""
     data = _run_info(result.scenario.name, result.controller, result.n)
     data.update(result.metrics.as_dict())
+    data.update(extra or {})
     data["passed"] = bool(result.metrics.constraint_held)     # the run ended, |e_i| < ka_i throughout
     return write_json_atomic(path, data)
 
 
 def write_failure_json(error: SimulationError, *, scenario_name: str, controller: str, links: int,
                        path: Path, T: float | None = None, dt: float | None = None,
-                       command: str | None = None) -> Path:
+                       command: str | None = None, extra: dict | None = None) -> Path:
     """A ``metrics.json`` that records a failed run (what was run, where it stopped) and
     claims no metrics."""
     data = _run_info(scenario_name, controller, links)
     data.update({"status": "failed", "passed": False, "command": command, "T": T, "dt": dt, "error": str(error),
                  "kind": error.kind, "time": error.time, "joint": error.joint})
+    data.update(extra or {})
     return write_json_atomic(path, data)

@@ -18,8 +18,11 @@ _PR_SET_PDEATHSIG = 1
 
 def _die_with_parent(parent: int) -> None:
     """Pool initializer: ask the kernel to kill this worker when the parent process dies, and
-    leave SIGINT to the parent (which stops the pool; a worker would print a traceback)."""
+    leave SIGINT to the parent (which stops the pool; a worker would print a traceback); SIGTERM,
+    which the pool sends its workers to stop them, ends a worker silently (the command's own
+    handler, inherited by the fork, raised in the idle worker: a 25-line traceback)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0)

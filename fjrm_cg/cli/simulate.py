@@ -9,6 +9,8 @@ from pathlib import Path
 from ..controllers import build_controller, stops_at_constraint
 from ..figures import plot_paper_figures
 from ..outputs import write_failure_json, write_metrics_json, write_trajectory_csv
+from ..simulate import RECORD_PERIOD
+from ..torque_split import SPLIT_MAX_VALUES, split_figure, stopped_run_figure, torque_split
 from ..errors import divergence_hint
 from ..simulate import SimulationError, Simulator
 from .context import Context, add_scenario_options, controller_name, load_scenario
@@ -27,23 +29,48 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-figures", action="store_true", help="skip the figures (PNG and SVG)")
 
 
+def _write_stopped(exc: SimulationError, controller, scenario, out, *, figures: bool, with_split: bool) -> dict:
+    """What a stopped run leaves to diagnose it (issue 30 item 6: nothing before): its rows up
+    to the stop (trajectory.csv), the torque's terms there and the figures of both."""
+    partial = getattr(exc, "partial", None)
+    if partial is None or partial.t.size == 0:
+        return {"files": [], "extra": None}
+    files = [write_trajectory_csv(partial, out / "trajectory.csv")]
+    split = torque_split(controller, partial) if with_split and partial.xi is not None else None
+    if figures:
+        files.append(stopped_run_figure(partial, scenario.gains.ka, scenario.torque_limit, str(exc),
+                                        out / "stopped_run.png"))
+        if split is not None:
+            files.append(split_figure(split, scenario.torque_limit, out / "torque_split.png"))
+    return {"files": files, "extra": {"torque_split": split.as_dict()} if split is not None else None}
+
+
 def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = load_scenario(args)
     controller = build_controller(controller_name(args, scenario), scenario)
     sim = Simulator(scenario, controller, cache_dir=args.cache)
     out = ctx.out
+    # the law's torque terms need the controller state of every recorded row (bounded: SPLIT_MAX_VALUES)
+    rows = int(round(scenario.T / RECORD_PERIOD)) + 1
+    with_split = controller.torque_split is not None and rows * controller.nx <= SPLIT_MAX_VALUES
     try:
         result = sim.run(progress=ctx.reporter.clock(f"simulate {controller.name}"),
-                         stop_at_constraint=stops_at_constraint(controller.name))
+                         stop_at_constraint=stops_at_constraint(controller.name), record_xi=with_split)
     except SimulationError as exc:
+        written = _write_stopped(exc, controller, scenario, out, figures=not args.no_figures, with_split=with_split)
         write_failure_json(exc, scenario_name=scenario.name, controller=controller.name, links=scenario.n,
-                           path=out / "metrics.json", T=scenario.T, dt=scenario.dt, command="simulate")
-        print(f"fjrm-cg: run failed: {exc}{divergence_hint(exc.kind)} (recorded in {ctx.shown(out / 'metrics.json')})",
-              file=sys.stderr)
+                           path=out / "metrics.json", T=scenario.T, dt=scenario.dt, command="simulate",
+                           extra=written["extra"])
+        files = ", ".join(str(ctx.shown(p)) for p in [out / "metrics.json", *written["files"]])
+        print(f"fjrm-cg: run failed: {exc}{divergence_hint(exc.kind)} (recorded in {files})", file=sys.stderr)
         return EXIT_RUN_FAILED
     write_trajectory_csv(result, out / "trajectory.csv")
-    write_metrics_json(result, out / "metrics.json")
+    split = torque_split(controller, result) if with_split else None
+    write_metrics_json(result, out / "metrics.json",
+                       extra={"torque_split": split.as_dict()} if split is not None else None)
     figures = [] if args.no_figures else plot_paper_figures([result], out)
+    if split is not None and not args.no_figures:
+        figures.append(split_figure(split, scenario.torque_limit, out / "torque_split.png"))
     m = result.metrics
     print(f"simulate {controller.name}: {scenario.name}, {scenario.n} links, T = {m.T:g} s, dt = {m.dt:g} s, "
           f"{m.steps} steps in {m.wall_s:.3f} s ({m.steps / m.wall_s:,.0f} steps/s; "
@@ -60,6 +87,14 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         print(f"  peak torque rate {', '.join(f'{v:.4g}' for v in m.max_rate_tau_per_s)} N m/s against the rate limit "
               f"{', '.join(f'{v:g}' for v in rate)} N m/s (which the sampled step applies, not this continuous run: "
               "deploy-study and crosscheck run it)")
+    if split is not None:        # the term that asks for the most, per joint (docs/robot.md "Where the torque goes")
+        peaks = split.peak()
+        for i in range(scenario.n):
+            top = sorted(split.terms, key=lambda k: -peaks[k][i])[:3]
+            print(f"  joint {i + 1} torque terms, peak: " + ", ".join(f"{k} {peaks[k][i]:.4g}" for k in top) + " N m")
+    elif controller.torque_split is not None:
+        print(f"  torque terms not split: {rows:,} rows of {controller.nx} states are more than the "
+              f"{SPLIT_MAX_VALUES:,} values kept for it")
     print(f"  constraint held: {m.constraint_held}; wrote {ctx.shown(out / 'trajectory.csv')}, "
           f"{ctx.shown(out / 'metrics.json')} and {len(figures)} figures")
     return EXIT_OK

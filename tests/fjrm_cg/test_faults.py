@@ -98,9 +98,16 @@ def test_failed_run_folder_holds_only_the_failure(tmp_path, capsys, cache_dir):
     assert (out / "trajectory.csv").is_file() and (out / "fig05.png").is_file()
     # dt = 2e-3 s is outside RK4's stability region for zeta = 1e-4 s: the run diverges
     assert main(["simulate", "--T", "0.1", "--dt", "2e-3", "--cache", str(cache_dir), "--out", str(out)]) == 3
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", RUN_MANIFEST]
+    # the failure record, and what the run left to diagnose it (issue 30 item 6): its rows up to
+    # the stop, the torque's terms there and their figures; nothing of the previous run
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", RUN_MANIFEST, "stopped_run.png",
+                                                     "torque_split.png", "trajectory.csv"]
     record = json.loads((out / "metrics.json").read_text())
     assert record["status"] == "failed" and record["command"] == "simulate"
+    rows = (out / "trajectory.csv").read_text().splitlines()
+    assert len(rows) >= 2 and float(rows[-1].split(",")[0]) <= record["time"]
+    assert set(record["torque_split"]["terms"]) == {"feedback", "integral", "barrier", "feedforward", "nn", "do",
+                                                    "filters"}
     assert record["T"] == 0.1 and record["dt"] == 2e-3 and record["controller"] == "dnismco"
     assert _consistent(out)["status"] == "run failed"
 
