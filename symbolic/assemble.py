@@ -8,7 +8,7 @@ baked ``fjrm_<name>_{init,output,dynamics,signals}`` of :class:`~symbolic.contro
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Callable, Mapping
 
@@ -57,6 +57,9 @@ class LawExpressions:
         entry (the anti-windup's g, :mod:`symbolic.actuators`); None: the law has no integral.
     tau_sample : the output of the sampled step (of xs), or None for tau on xs[:nx].
     limited : how many output entries the sampled step limited (a scalar), or None for none.
+    split : the commanded torque's additive terms by name (each (n,), summing to ``tau``), or
+        empty: :attr:`~symbolic.controller.Controller.torque_split` (docs/robot.md "Where the
+        torque goes").
     """
 
     t: ca.SX
@@ -73,6 +76,7 @@ class LawExpressions:
     windup: tuple[slice, ca.SX] | None = None
     tau_sample: ca.SX | None = None
     limited: ca.SX | None = None
+    split: Mapping[str, ca.SX] = field(default_factory=dict)
 
 
 #: ``init(functions, t0, y0) -> (xi0, xs0)``: the initial states, given the parametric
@@ -117,10 +121,15 @@ def assemble_controller(*, name: str, n: int, layout: VectorLayout, history: Vec
         # unlimited: the step takes ``output`` on xs[:nx] itself, as it always did (the same C)
         sample_output=f.get("sample_output"), limited=f.get("limited"))
     p0 = ca.DM(defaults)
+    split = None
+    if laws.split:      # of the law's own P: the terms before any limit (their sum is tau_cmd)
+        args, names = [laws.t, laws.y, laws.xi, laws.P], ["t", "y", "xi", "p"]
+        split_p = ca.Function(f"{px}_torque_split_p", args, list(laws.split.values()), names, list(laws.split), _OPTS)
+        split = rewrap(split_p, f"{px}_torque_split", p0=p0)
     return Controller(name=name, n=n, layout=layout,
                       **{role: rewrap(f[role], f"{px}_{role}", p0=p0) for role in ("init", "output", "dynamics",
                                                                                   "signals")},
-                      parametric=parametric, reference_inputs=laws.y.numel() - 4 * n)
+                      parametric=parametric, reference_inputs=laws.y.numel() - 4 * n, torque_split=split)
 
 
 def _functions(px: str, laws: LawExpressions, pvec: ParamVector) -> dict[str, ca.Function]:

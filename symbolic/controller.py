@@ -238,6 +238,9 @@ class Controller:
         Measurement entries after the plant state y (4n): 3n for a controller that takes its
         reference q_d, dq_d, ddq_d at run time (:class:`~symbolic.signals.RuntimeReference`),
         0 when q_d(t) is compiled into its laws.
+    torque_split : casadi.Function or None
+        ``(t, y, xi) -> (term, ...)``, each (n,) [N m]: the commanded torque's additive terms
+        by name, summing to it before a limit (None: the law names none).
     """
 
     name: str
@@ -249,6 +252,7 @@ class Controller:
     signals: ca.Function
     parametric: ParametricController | None = None
     reference_inputs: int = 0
+    torque_split: ca.Function | None = None
 
     @property
     def ny(self) -> int:

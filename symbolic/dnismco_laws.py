@@ -17,6 +17,14 @@ from .signals import CompiledReference, ReferenceSource
 
 __all__ = ["DNISMCO_SIGNALS", "LawMutation", "DnismcoLaws", "dnismco_laws"]
 
+#: The additive terms of the commanded torque (25) with q_md of (49) in it, in order: their sum
+#: is tau (before a torque limit), so a user sees which term asks for the excess
+#: (docs/robot.md "Where the torque goes").  feedback: the PD parts of both ISS surfaces and
+#: of (49)'s M_no (k1 de + k2 e) and (25)'s Jm (k1 de_m + k2 e_m) and e_m; integral: their k2
+#: integral parts; barrier: -Psi of (21); feedforward: M_no ddq_d; nn: the RBFNN model term;
+#: do: -tauD_hat of (48); filters: Jm ddqmd_hat of (35).
+TORQUE_TERMS = ("feedback", "integral", "barrier", "feedforward", "nn", "do", "filters")
+
 #: Names of the outputs of ``fjrm_dnismco_signals``, in order.
 DNISMCO_SIGNALS = ("qd", "dqd", "ddqd", "e", "de", "s", "Psi", "qmd", "dqmd_hat", "ddqmd_hat",
                    "em", "dem", "sm", "Delta_hat", "tauD_hat", "C_NN", "G_NN", "r", "dqr", "tau")
@@ -51,6 +59,7 @@ class DnismcoLaws:
     guard: ca.SX
     drives: tuple             # (block, decay rate, input) of each weight update, (41)-(42)
     observer: ObserverOutput
+    split: dict[str, ca.SX] = dataclasses.field(default_factory=dict)   # tau's terms, TORQUE_TERMS
 
 
 def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
@@ -101,6 +110,13 @@ def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
     dem = dqm - dqmd_hat
     sm = B.iss_surface(dem, em, x["int_em"], g.k1, k2)              # (6)
     tau = B.motor_torque(g.K2, sm, em, Jm, ddqmd_hat, dem, g.k1, k2, K, qmd, qd)   # (25)
+    # (25) with (49) in it, term by term (TORQUE_TERMS): K (q_md - q_d) is (49)'s bracket
+    K1, K2 = B.column(g.K1), B.column(g.K2)
+    split = dict(
+        feedback=(-K1 * (de + g.k1 * e) - ca.mtimes(M_no, g.k1 * de + k2_law * e) - K2 * (dem + g.k1 * em) - em
+                  - Jm * (g.k1 * dem + k2 * em)),
+        integral=-K1 * (k2 * x["int_e"]) - K2 * (k2 * x["int_em"]),
+        barrier=-Psi, feedforward=ca.mtimes(M_no, ddqd), nn=nn.model_term, do=-tauD_hat, filters=Jm * ddqmd_hat)
 
     dW = [mu.nn_drive_scale * drive - lam * x[name] for name, lam, drive in nn.drives]
     sig = dict(qd=qd, dqd=dqd, ddqd=ddqd, e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat,
@@ -108,4 +124,4 @@ def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
                C_NN=ca.reshape(nn.C_NN.T, n * n, 1), G_NN=nn.G_NN, r=r, dqr=dqr, tau=tau)
     dxi = ca.vertcat(e, em, *dW, *obs.dxi, dqmd_hat, ddqmd_hat)
     ka = B.column(g.ka)
-    return DnismcoLaws(sig=sig, dxi=dxi, guard=ka ** 2 - e ** 2, drives=nn.drives, observer=obs)
+    return DnismcoLaws(sig=sig, dxi=dxi, guard=ka ** 2 - e ** 2, drives=nn.drives, observer=obs, split=split)
