@@ -83,6 +83,14 @@ class SensorModel(Record):
     velocity: str = param(ChoiceKind(SENSOR_VELOCITIES), "measured",
                           doc="velocities: the plant's (measured) or differenced measured positions")
 
+    def describe(self) -> str:
+        """The sensors in words (the run's console line, tune's report)."""
+        if self.ideal:
+            return "exact measurements"
+        counts = "exact positions" if self.counts_q is None else f"{self.counts_q[0]:,} counts/rev"
+        return (f"{counts}, noise {self.noise_q:g} rad, {self.velocity} velocities, delay {self.delay} sample, "
+                f"noise seed {self.seed}")
+
     def _check(self) -> None:
         if self.velocity == "differenced":
             for name in ("noise_dq", "noise_dqm"):

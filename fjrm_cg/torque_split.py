@@ -66,7 +66,8 @@ def torque_split(controller: Controller, result: SimulationResult | PartialRun) 
     if controller.reference_inputs:        # a runtime reference: q_d, dq_d, ddq_d after the plant state
         ref = build_reference(result.scenario.reference).map(rows)(result.t[None, :])
         y = np.vstack([y, *(np.asarray(v, dtype=float) for v in ref)])
-    out = f.map(rows)(result.t[None, :], y, result.xi.T)
+    # the sampled-data loop records xs = [xi; history; sensor memory]: xi leads
+    out = f.map(rows)(result.t[None, :], y, result.xi[:, :controller.nx].T)
     out = out if isinstance(out, (list, tuple)) else [out]
     values = np.stack([np.asarray(v, dtype=float).T for v in out])
     return TorqueSplit(terms=tuple(f.name_out()), t=result.t, values=values)

@@ -261,13 +261,7 @@ class SampledScoring:
     name = "sampled"
 
     def describe(self, scenario: ScenarioParams) -> str:
-        if self.sensors is None or self.sensors.ideal:
-            how = "exact measurements"
-        else:
-            sm = self.sensors
-            counts = "exact positions" if sm.counts_q is None else f"{sm.counts_q[0]:,} counts/rev"
-            how = (f"{counts}, noise {sm.noise_q:g} rad, {sm.velocity} velocities, delay {sm.delay} sample, "
-                   f"noise seed {sm.seed}")
+        how = "exact measurements" if self.sensors is None else self.sensors.describe()
         return f"the sampled-data loop at Ts = {scenario.Ts:g} s ({how})"
 
     def _key(self, base: ScenarioParams, plant: ScenarioParams) -> ScenarioParams:

@@ -10,7 +10,9 @@ from ..controllers import build_controller, stops_at_constraint
 from ..figures import plot_paper_figures
 from ..outputs import write_failure_json, write_metrics_json, write_trajectory_csv
 from ..simulate import RECORD_PERIOD
+from ..sampled import SampledDataSimulator
 from ..torque_split import SPLIT_MAX_VALUES, split_figure, stopped_run_figure, torque_split
+from .sensor_options import add_sensor_options, sampled_loop, sensor_model
 from ..errors import divergence_hint
 from ..simulate import SimulationError, Simulator
 from .context import Context, add_scenario_options, controller_name, load_scenario
@@ -27,6 +29,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache", type=Path, default=None,
                    help="directory for compiled simulators (default $FJRM_CG_CACHE or ~/.cache/fjrm-cg)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures (PNG and SVG)")
+    add_sensor_options(p, default="the continuous closed loop")
 
 
 def _write_stopped(exc: SimulationError, controller, scenario, out, *, figures: bool, with_split: bool) -> dict:
@@ -48,7 +51,12 @@ def _write_stopped(exc: SimulationError, controller, scenario, out, *, figures: 
 def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = load_scenario(args)
     controller = build_controller(controller_name(args, scenario), scenario)
-    sim = Simulator(scenario, controller, cache_dir=args.cache)
+    # the sampled-data loop with its sensors as a trajectory and figures (issue 30 item 6: no
+    # command gave it), or the continuous one
+    sampled = sampled_loop(args, default=False)
+    sensors = sensor_model(args, scenario.n, "simulate", sampled=sampled)
+    sim = (SampledDataSimulator(scenario, controller, scenario.Ts, cache_dir=args.cache, sensors=sensors) if sampled
+           else Simulator(scenario, controller, cache_dir=args.cache))
     out = ctx.out
     # the law's torque terms need the controller state of every recorded row (bounded: SPLIT_MAX_VALUES)
     rows = int(round(scenario.T / RECORD_PERIOD)) + 1
@@ -72,7 +80,9 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     if split is not None and not args.no_figures:
         figures.append(split_figure(split, scenario.torque_limit, out / "torque_split.png"))
     m = result.metrics
-    print(f"simulate {controller.name}: {scenario.name}, {scenario.n} links, T = {m.T:g} s, dt = {m.dt:g} s, "
+    loop = "" if not sampled else (f", the sampled-data loop at Ts = {scenario.Ts:g} s"
+                                   + ("" if sensors is None else f" with {sensors.describe()}"))
+    print(f"simulate {controller.name}: {scenario.name}, {scenario.n} links{loop}, T = {m.T:g} s, dt = {m.dt:g} s, "
           f"{m.steps} steps in {m.wall_s:.3f} s ({m.steps / m.wall_s:,.0f} steps/s; "
           f"compile {m.compile_s:.2f} s)")
     limit = scenario.torque_limit

@@ -16,13 +16,13 @@ from ..outputs import write_json_atomic, write_text_atomic
 from ..render_json import jsonable
 from ..render_md import to_markdown
 from ..scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
-from ..sensors import MAX_COUNTS, MAX_SEED, SENSOR_VELOCITIES, SensorModel
 from ..tune import ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
 from ..verify import run_verify
 from ..verify_report import verify_document
 from .context import Context
 from .scenario import check_task
-from .parser import add_out, bounded_int, positive_float
+from .sensor_options import add_sensor_options, sampled_loop, sensor_model
+from .parser import add_out, bounded_int
 from .status import EXIT_FAILED, EXIT_OK
 
 
@@ -40,37 +40,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=bounded_int(1, 256), default=None, help="worker processes (default one per core)")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
-    g = p.add_argument_group("the loop the candidates run in (docs/robot.md \"Tuning\")")
-    g.add_argument("--sampled", action="store_true",
-                   help="run every candidate in the sampled-data loop at the scenario's Ts, as the generated C "
-                        "runs (default the continuous closed loop)")
-    g.add_argument("--counts", type=bounded_int(1, MAX_COUNTS), default=None,
-                   help="with --sampled: encoder counts per revolution, link and motor side, every joint")
-    g.add_argument("--noise", type=positive_float, default=None,
-                   help="with --sampled: white position noise, standard deviation [rad], both sides")
-    g.add_argument("--delay", type=int, choices=[0, 1], default=0,
-                   help="with --sampled: computation delay in samples (default 0)")
-    g.add_argument("--velocity", choices=list(SENSOR_VELOCITIES), default="measured",
-                   help="with --sampled: the velocities the controller gets, measured or differenced from the "
-                        "positions (default measured)")
-    g.add_argument("--sensor-seed", type=bounded_int(0, MAX_SEED), default=0,
-                   help="with --sampled: seed of the noise (default 0)")
+    add_sensor_options(p, default="the sampled-data loop when the scenario's Ts is coarser than its dt, else the "
+                                  "continuous one")
 
 
-def _scoring(args: argparse.Namespace, n: int):
-    """The loop of ``--sampled`` and the sensor options (exit 2 for a sensor option without it)."""
-    given = [f"--{name}" for name, value, default in (("counts", args.counts, None), ("noise", args.noise, None),
-                                                      ("delay", args.delay, 0), ("velocity", args.velocity, "measured"),
-                                                      ("sensor-seed", args.sensor_seed, 0)) if value != default]
-    if not args.sampled:
-        if given:
-            raise ParameterError(f"tune: {', '.join(given)} describe the sensors of the sampled-data loop; add --sampled")
-        return ContinuousScoring()
-    sensors = SensorModel(counts_q=None if args.counts is None else (args.counts,) * n,
-                          counts_qm=None if args.counts is None else (args.counts,) * n,
-                          noise_q=args.noise or 0.0, noise_qm=args.noise or 0.0, delay=args.delay,
-                          velocity=args.velocity, seed=args.sensor_seed)
-    return SampledScoring(sensors=None if sensors.ideal else sensors)
+def _scoring(args: argparse.Namespace, scenario: ScenarioParams):
+    """The loop the candidates run in: ``--sampled`` or ``--continuous``, by default the sampled
+    one when the scenario's controller samples slower than the simulation steps (issue 30 item
+    3: gains tuned in the continuous loop failed the sampled one), with the sensor options."""
+    sampled = sampled_loop(args, default=scenario.Ts > scenario.dt)
+    sensors = sensor_model(args, scenario.n, "tune", sampled=sampled)
+    return SampledScoring(sensors=sensors) if sampled else ContinuousScoring()
 
 
 def _portable(scenario: ScenarioParams, folder: Path) -> ScenarioParams:
@@ -114,7 +94,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     if scenario.controller != "dnismco":
         raise ParameterError(f"{args.scenario}: controller = {scenario.controller!r}: tune tunes dnismco's gains")
     settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers,
-                            scoring=_scoring(args, scenario.n))
+                            scoring=_scoring(args, scenario))
     # no gains can make a task fit that the arm cannot give (exit 2 before the budget is spent)
     check_task(scenario, str(args.scenario))
     result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter)

@@ -275,3 +275,39 @@ def test_bad_sensor_options_are_one_line_exit_2(argv, expected, tmp_path, capsys
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and expected in err and "Traceback" not in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_simulate_runs_the_sampled_loop_with_its_sensors(tmp_path, cache_dir, capsys):
+    """issue 30 item 6: no command gave the sampled-data loop with sensors as a trajectory and
+    figures; simulate --sampled does, with the torque's terms (the filters' second derivative
+    of differenced 14-bit counts is what asks for the torque)."""
+    import json
+
+    from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
+    out = tmp_path / "s"
+    assert main(["simulate", "--sampled", "--counts", "16384", "--velocity", "differenced", "--T", "0.2",
+                 "--cache", str(cache_dir), "--out", str(out), "--quiet", "--no-figures"]) == EXIT_OK
+    printed = capsys.readouterr().out
+    assert "the sampled-data loop at Ts = 0.0001 s with 16,384 counts/rev" in printed and "differenced" in printed
+    record = json.loads((out / "metrics.json").read_text())
+    assert record["passed"] and (out / "trajectory.csv").is_file() and "torque_split" in record
+    assert main(["simulate", "--noise", "1e-5", "--T", "0.2", "--out", str(tmp_path / "x"), "--quiet"]) == EXIT_BAD_INPUT
+    assert "--noise describe the sensors of the sampled-data loop; add --sampled" in capsys.readouterr().err
+
+
+def test_tune_runs_the_sampled_loop_when_ts_is_coarser_than_dt():
+    """issue 30 item 3: tune --sampled is the default whenever the scenario's Ts is coarser than
+    its simulation step; --continuous and --sampled choose either."""
+    import argparse
+    import dataclasses
+
+    from fjrm_cg.cli.tune import _scoring
+    from fjrm_cg.tune import ContinuousScoring, SampledScoring
+    from symbolic import ScenarioParams
+    args = dict(counts=None, noise=None, delay=0, velocity="measured", sensor_seed=0)
+    s4 = ScenarioParams.section4()
+    coarse = dataclasses.replace(s4, Ts=1e-3)
+    assert isinstance(_scoring(argparse.Namespace(sampled=None, **args), coarse), SampledScoring)
+    assert isinstance(_scoring(argparse.Namespace(sampled=None, **args), s4), ContinuousScoring)
+    assert isinstance(_scoring(argparse.Namespace(sampled=False, **args), coarse), ContinuousScoring)
+    assert isinstance(_scoring(argparse.Namespace(sampled=True, **args), s4), SampledScoring)
