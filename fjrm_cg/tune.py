@@ -27,6 +27,7 @@ import time
 from concurrent.futures import Executor
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Callable
 
 import casadi as ca
@@ -45,7 +46,7 @@ from .simulate import Simulator
 from .sweep import sample_scenarios
 
 __all__ = ["TunedGain", "TUNED", "TuneSettings", "PlantScore", "TuneResult", "start_gains", "tune", "tuned_run",
-           "FAILED", "TAIL_SATURATED", "ContinuousScoring", "SampledScoring"]
+           "FAILED", "TAIL_SATURATED", "ContinuousScoring", "SampledScoring", "Search", "SEARCHES"]
 
 #: Score of a run that broke the constraint or diverged (above any tail error's score: a
 #: tail max |e| of ka itself scores 0).
@@ -118,6 +119,91 @@ def _param_vector(defaults: np.ndarray, blocks, gains: DnismcoGains) -> np.ndarr
     return p
 
 
+class _Exhausted(Exception):
+    """The search's budget of objective calls is spent."""
+
+
+class _Budget:
+    """``objective`` counted: at most ``budget`` calls (then :class:`_Exhausted`), the best
+    point kept, so that every search gets exactly its budget (scipy's maxfev and cma's
+    maxfevals are checked between iterations and overshoot by up to a population)."""
+
+    def __init__(self, objective: Callable[[np.ndarray], float], budget: int) -> None:
+        self.objective, self.budget, self.calls = objective, budget, 0
+        self.best: tuple[float, np.ndarray] | None = None
+
+    def __call__(self, z: np.ndarray) -> float:
+        if self.calls >= self.budget:
+            raise _Exhausted
+        self.calls += 1
+        value = self.objective(np.asarray(z, dtype=float))
+        if self.best is None or value < self.best[0]:
+            self.best = (value, np.array(z, dtype=float))
+        return value
+
+
+class Search:
+    """How the tuner searches the box of log-factors z (each within ln SPAN of the start): a
+    registry object (:data:`SEARCHES`, ``tune --search``)."""
+
+    name = "search"
+    doc = ""
+
+    def minimize(self, objective: Callable[[np.ndarray], float], dim: int, budget: int, seed: int) -> np.ndarray:
+        """The best z of exactly ``budget`` calls of ``objective`` (or fewer, if the search
+        converges first), (dim,)."""
+        counted = _Budget(objective, budget)
+        try:
+            self._search(counted, dim, seed)
+        except _Exhausted:
+            pass
+        return counted.best[1] if counted.best is not None else np.zeros(dim)
+
+    def _search(self, objective: Callable[[np.ndarray], float], dim: int, seed: int) -> None:
+        raise NotImplementedError
+
+
+class NelderMead(Search):
+    """scipy's Nelder-Mead from z = 0, a first simplex of factors 3 along each axis (the gains'
+    scales are unknown to a factor of ten or so, not to a percent)."""
+
+    name = "nelder-mead"
+    doc = "scipy's Nelder-Mead simplex from the start, first steps of a factor 3"
+
+    def _search(self, objective, dim, seed):
+        from scipy.optimize import minimize     # heavy: only the tuner needs it (scipy comes with control)
+        z0 = np.zeros(dim)
+        simplex = np.vstack([z0] + [z0 + math.log(3.0) * np.eye(dim)[k] for k in range(dim)])
+        minimize(objective, z0, method="Nelder-Mead", options={"initial_simplex": simplex, "xatol": 1e-3, "fatol": 1e-4,
+                                                               "maxfev": 10**9})
+
+
+class CmaEs(Search):
+    """CMA-ES (Hansen's ``cma`` package, the ``tune`` extra) from z = 0 with sigma0 = ln 3, in
+    the box, seeded, its default population; z = 0 is evaluated first, so that the start's
+    scores are the run's too."""
+
+    name = "cma-es"
+    doc = "CMA-ES (the cma package), sigma0 = ln 3 in the box, seeded"
+
+    def _search(self, objective, dim, seed):
+        try:
+            import cma      # optional (the tune extra): imported when this search is chosen
+        except ImportError:
+            raise ParameterError("tune: --search cma-es needs the cma package: pip install 'fjrm-cg[tune]'") from None
+        objective(np.zeros(dim))
+        lim = math.log(SPAN)
+        es = cma.CMAEvolutionStrategy(np.zeros(dim), math.log(3.0), {
+            "bounds": [-lim, lim], "seed": seed + 1, "verbose": -9})     # cma's seed 0 means "from the clock"
+        while not es.stop():
+            zs = es.ask()
+            es.tell(zs, [objective(np.asarray(z)) for z in zs])
+
+
+#: The tuner's searches by name (``tune --search``), the default first.
+SEARCHES: MappingProxyType = MappingProxyType({s.name: s for s in (NelderMead(), CmaEs())})
+
+
 @dataclass(frozen=True, kw_only=True)
 class TuneSettings:
     """How the tuner searches.
@@ -134,6 +220,8 @@ class TuneSettings:
         Worker processes (default one per core).
     scoring : ContinuousScoring or SampledScoring
         The loop each candidate runs in (default the continuous one).
+    search : str
+        A key of :data:`SEARCHES` (default Nelder-Mead); ``seed`` seeds it too.
     """
 
     # 3 uncertain plants and the actual one: 4 runs a candidate, 2 rounds on 2 cores (3 plants
@@ -147,8 +235,11 @@ class TuneSettings:
     #: Where a candidate runs: the continuous closed loop (the paper's analysis), or the
     #: sampled-data loop at the scenario's Ts, as the C module runs, with the target's sensors.
     scoring: "ContinuousScoring | SampledScoring" = dataclasses.field(default_factory=lambda: ContinuousScoring())
+    search: str = "nelder-mead"
 
     def __post_init__(self) -> None:
+        if self.search not in SEARCHES:
+            raise ParameterError(f"tune: --search = {self.search!r}: must be one of {', '.join(SEARCHES)}")
         if not (isinstance(self.plants, int) and 0 <= self.plants <= 64):
             raise ParameterError(f"tune: --plants = {self.plants!r}: must be an integer in [0, 64]")
         if not (isinstance(self.evaluations, int) and 2 <= self.evaluations <= 100_000):
@@ -304,7 +395,6 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
     -------
     TuneResult
     """
-    from scipy.optimize import minimize     # heavy: only the tuner needs it (scipy comes with control)
     started = time.perf_counter()
     base = dataclasses.replace(scenario, controller="dnismco")
     plants = [("actual", base)] + ([(f"sample {k + 1}", s) for k, s in
@@ -335,14 +425,7 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
             return memo[key][0]
 
         try:
-            # a first simplex of factors 3 along each axis: the gains' scales are unknown to a
-            # factor of ten or so, not to a percent
-            z0 = np.zeros(len(TUNED))
-            simplex = np.vstack([z0] + [z0 + math.log(3.0) * np.eye(len(TUNED))[k] for k in range(len(TUNED))])
-            res = minimize(objective, z0, method="Nelder-Mead",
-                           options={"maxfev": settings.evaluations, "initial_simplex": simplex,
-                                    "xatol": 1e-3, "fatol": 1e-4})
-            z_best = np.asarray(res.x)
+            z_best = SEARCHES[settings.search].minimize(objective, len(TUNED), settings.evaluations, settings.seed)
         finally:
             counter.close()
         start_scores = memo[np.zeros(len(TUNED)).tobytes()][1]

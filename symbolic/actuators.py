@@ -13,7 +13,7 @@ controller's ``LawExpressions`` (symbolic.assemble) and gives them back limited:
   tau(k-1) +- R Ts (the previous output is a history block ``tau_prev``, 0 at the start: the
   drive starts from no torque); the continuous-time laws have no previous sample, so there
   the rate is only reported (metrics);
-- |tau_i| <= L_i holds for every output of the sampled step, whatever its history (docs/reliability.md
+- abs(tau_i) <= L_i holds for every output of the sampled step, whatever its history (docs/reliability.md
   "The torque limit is an invariant"): the previous output is first clipped into the limit in
   force (a ``tau_prev`` out of range, written by a caller or left by a limit lowered at run
   time, moves the window, never the bound), and the saturation is the step's last operation;

@@ -591,7 +591,7 @@ class SensorParams(Record):
         return None
 
     def has(self, signal: str) -> bool:
-        """Whether the arm gives ``signal`` (one of :data:`SENSED_SIGNALS`): a velocity is there
+        """Whether the arm gives ``signal`` (one of ``SENSED_SIGNALS``): a velocity is there
         when its position is (measured or differenced)."""
         side = self.link_position if signal in ("q", "dq") else self.motor_position
         return side == "encoder"

@@ -16,7 +16,7 @@ from ..outputs import write_json_atomic, write_text_atomic
 from ..render_json import jsonable
 from ..render_md import to_markdown
 from ..scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
-from ..tune import ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
+from ..tune import SEARCHES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
 from ..verify import run_verify
 from ..verify_report import verify_document
 from .context import Context
@@ -38,6 +38,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--evaluations", type=bounded_int(2, 100_000), default=TuneSettings().evaluations,
                    help=f"candidate gain sets at most (default {TuneSettings().evaluations}; each runs every plant)")
     p.add_argument("--workers", type=bounded_int(1, 256), default=None, help="worker processes (default one per core)")
+    p.add_argument("--search", choices=list(SEARCHES), default=TuneSettings().search,
+                   help="how the gains are searched: " + "; ".join(f"{k}: {v.doc}" for k, v in SEARCHES.items())
+                        + f" (default {TuneSettings().search}; docs/robot.md \"Tuning\" compares them)")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     add_sensor_options(p, default="the sampled-data loop when the scenario's Ts is coarser than its dt, else the "
@@ -94,7 +97,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     if scenario.controller != "dnismco":
         raise ParameterError(f"{args.scenario}: controller = {scenario.controller!r}: tune tunes dnismco's gains")
     settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers,
-                            scoring=_scoring(args, scenario))
+                            scoring=_scoring(args, scenario), search=args.search)
     # no gains can make a task fit that the arm cannot give (exit 2 before the budget is spent)
     check_task(scenario, str(args.scenario))
     result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter)

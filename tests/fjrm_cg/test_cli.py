@@ -34,7 +34,7 @@ def test_simulate_writes_all_outputs(tmp_path, cache_dir, links):
         assert len(metrics[key]) == links
     assert metrics["steps"] == 5000 and metrics["dt"] == 1e-4 and metrics["wall_s"] > 0
     figures = sorted(p.name for p in out.glob("*.png"))
-    expected = [f"fig{k:02d}.png" for k in range(3, 11)]
+    expected = [f"fig{k:02d}.png" for k in range(3, 11)] + ["torque_split.png"]    # where the torque goes
     if links == 3:
         expected += [f"fig{k:02d}_joint3.png" for k in (3, 5, 7, 9)]     # the quantities' joint-1 figures
     assert figures == sorted(expected)
@@ -50,7 +50,9 @@ def test_failed_run_writes_no_success(tmp_path, cache_dir, capsys):
     assert metrics["status"] == "failed"
     assert metrics["kind"] == "constraint" and metrics["joint"] in (1, 2) and metrics["time"] > 0
     assert "tail_max_abs_e" not in metrics and "constraint_held" not in metrics
-    assert not (out / "trajectory.csv").exists()
+    # the rows up to the stop, to diagnose it (issue 30 item 6), and no claim of a whole run
+    rows = (out / "trajectory.csv").read_text().splitlines()
+    assert float(rows[-1].split(",")[0]) <= metrics["time"] < 1.0
     assert "run failed" in capsys.readouterr().err
 
 
