@@ -124,3 +124,27 @@ def test_a_tune_where_every_candidate_fails_keeps_its_record(tmp_path, cache_dir
     assert record["passed"] is False and all(s["status"] != "ok" for s in record["scores"])
     assert all(s["message"] for s in record["scores"])      # why each plant failed
     assert (out / "tune.md").is_file() and (out / "tuned.toml").is_file()
+
+
+@pytest.mark.parametrize("name", ["nelder-mead", "cma-es"])
+def test_each_search_gets_exactly_its_budget_and_is_seeded(name):
+    """issue 30 item 3: the searches compared at equal budgets (scipy's maxfev and cma's
+    maxfevals overshoot by up to a population: 21 candidates for 12 before the count), the
+    same seed giving the same points, on a quadratic bowl of the tuner's 8 log-factors."""
+    from fjrm_cg.tune import SEARCHES, TUNED
+    target = np.linspace(-1.0, 1.0, len(TUNED))
+
+    def run(seed):
+        calls = []
+
+        def objective(z):
+            calls.append(np.array(z))
+            return float(np.sum((np.asarray(z) - target) ** 2))
+        best = SEARCHES[name].minimize(objective, len(TUNED), 30, seed)
+        return best, calls
+
+    best, calls = run(0)
+    assert len(calls) == 30 and np.allclose(calls[0], 0.0)        # the start first
+    assert np.sum((best - target) ** 2) < np.sum(target ** 2)     # better than the start
+    again, calls_again = run(0)
+    assert np.array_equal(best, again) and all(np.array_equal(a, b) for a, b in zip(calls, calls_again))
