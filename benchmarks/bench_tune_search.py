@@ -9,7 +9,7 @@ Usage::
 For each arm (examples/quanser_like.toml, examples/vertical_2link.toml) and each search, runs
 ``fjrm-cg tune --search S --evaluations E`` (3 uncertain plants, seed 0: the defaults) with one
 compile cache per arm, so that both searches pay the same compile, and records the best score
-(the worst plant's log10 tail error, the tuner's objective), the actual plant's tail errors,
+(the tuner's objective: the worst plant's mean over joints of log10(tail max |e| / ka)), the actual plant's tail errors,
 the candidates run and the wall time.  The peer of each search is the other, in the same run.
 Prints a JSON line per run.
 """

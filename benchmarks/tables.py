@@ -342,6 +342,17 @@ def _memory(meta: dict, lines: list[dict]) -> str:
             + _provenance(meta))
 
 
+def _tune_search(meta: dict, lines: list[dict]) -> str:
+    rows = [[f"`examples/{r['arm']}`", f"`{r['search']}`", str(r["candidates"]), f"{r['start_score']:.3f}",
+             f"{r['best_score']:.3f}", ", ".join(f"{v:.2e}" for v in r["actual_tail_max_abs_e"]), f"{r['wall_s']:.1f}",
+             "yes" if r["passed"] else "no"] for r in lines]
+    return (_table(["arm", "search", "candidates", "start score", "best score", "actual plant's tail max abs e [rad]",
+                    "wall [s]", "every plant held"], rows, ["---", "---", "---:", "---:", "---:", "---", "---:", "---"])
+            + "\n\nThe score is the tuner's objective, the worst plant's mean over joints of log10(tail max abs e / "
+              "ka) (lower is better); 3 uncertain plants and the actual one, seed 0, one compile cache per arm. "
+            + _provenance(meta))
+
+
 #: Marker key -> renderer.  A key names its benchmark; ``.suffix`` keys are other views of it.
 RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "step_latency": Renderer("step_latency", _step_latency),
@@ -365,6 +376,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "rbd": Renderer("rbd", _rbd),
     "arm_loop": Renderer("arm_loop", _arm_loop),
     "memory": Renderer("memory", _memory),
+    "tune_search": Renderer("tune_search", _tune_search),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
 })
 
