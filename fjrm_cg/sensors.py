@@ -19,6 +19,7 @@ The measurement of sample k, per joint (res = 2 pi / counts, sd per signal, w st
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -28,7 +29,7 @@ import numpy as np
 from symbolic import ParameterError
 from symbolic.declare import COUNT, COUNTS, MAX_COUNTS, REAL, ChoiceKind, Record, param
 
-__all__ = ["SensorModel", "SENSOR_VELOCITIES", "MAX_COUNTS", "MAX_SEED", "NOISE_BLOCK", "NoiseSequence",
+__all__ = ["SensorModel", "sensor_variants", "SENSOR_VELOCITIES", "MAX_COUNTS", "MAX_SEED", "NOISE_BLOCK", "NoiseSequence",
            "sensor_function", "sensor_runtime_size"]
 
 #: How the controller's velocities are obtained: the plant's (plus noise), or differenced positions.
@@ -238,3 +239,21 @@ class NoiseSequence:
             out[j:j + take] = self._block(b)[offset:offset + take]
             j += take
         return out.T
+
+
+def sensor_variants(sensors: SensorModel | None) -> tuple[SensorModel | None, ...]:
+    """The sensor models a robust tune runs beside ``sensors`` (None: ideal), one factor changed
+    at a time (issue 30 item 3): the encoder 2 bits coarser and 2 bits finer (when counts are
+    given), the other delay, the other velocity mode, and no noise (when noise is given)."""
+    base = sensors if sensors is not None else SensorModel()
+    out: list[SensorModel] = []
+    if base.counts_q is not None:
+        for factor in (0.25, 4.0):
+            scale = lambda c: None if c is None else tuple(max(1, min(MAX_COUNTS, int(round(v * factor))))  # noqa: E731
+                                                            for v in c)
+            out.append(dataclasses.replace(base, counts_q=scale(base.counts_q), counts_qm=scale(base.counts_qm)))
+    out.append(dataclasses.replace(base, delay=1 - base.delay))
+    out.append(dataclasses.replace(base, velocity="differenced" if base.velocity == "measured" else "measured"))
+    if base.noisy:
+        out.append(dataclasses.replace(base, noise_q=0.0, noise_dq=0.0, noise_qm=0.0, noise_dqm=0.0))
+    return tuple(None if v.ideal else v for v in out)

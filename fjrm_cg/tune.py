@@ -56,6 +56,10 @@ TAIL_SATURATED = 5.0
 #: Factors of the start each tuned gain may take, at most and at least (the search box).
 SPAN = 100.0
 
+#: "The scoring's own sensors" as a simulator's argument (a string: it crosses to the workers
+#: pickled, which an object() sentinel would not survive).
+OWN_SENSORS = "own"
+
 
 @dataclass(frozen=True)
 class TunedGain:
@@ -322,7 +326,12 @@ class ContinuousScoring:
         """The library once, before the workers load it (they then find it cached)."""
         _worker_simulator(base, cache_dir)
 
-    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, cache_dir: str | None):
+    def runs(self) -> tuple[tuple[str, None], ...]:
+        """One run of each plant (the continuous loop has no sensors)."""
+        return (("", None),)
+
+    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, cache_dir: str | None,
+                  sensors: None | str = OWN_SENSORS):
         sim = _worker_simulator(base, cache_dir)
         par = sim.controller.require_parametric()
         sc = dataclasses.replace(plant, gains=gains)
@@ -349,29 +358,42 @@ class SampledScoring:
     (None: exact measurements, no delay)."""
 
     sensors: SensorModel | None = None
+    #: More sensor models every candidate runs each plant with (issue 30 item 3: gains tuned with
+    #: one encoder broke the constraint with another); the score is the worst of all the runs.
+    variants: tuple[SensorModel | None, ...] = ()
     name = "sampled"
 
     def describe(self, scenario: ScenarioParams) -> str:
         how = "exact measurements" if self.sensors is None else self.sensors.describe()
-        return f"the sampled-data loop at Ts = {scenario.Ts:g} s ({how})"
+        more = "" if not self.variants else f"; and {len(self.variants)} sensor variants"
+        return f"the sampled-data loop at Ts = {scenario.Ts:g} s ({how}{more})"
+
+    def runs(self) -> tuple[tuple[str, SensorModel | None], ...]:
+        """(label, sensors) of each run of a plant: the sensors, then the variants."""
+        return (("", self.sensors),) + tuple((f" / {v.describe() if v is not None else 'exact measurements'}", v)
+                                              for v in self.variants)
 
     def _key(self, base: ScenarioParams, plant: ScenarioParams) -> ScenarioParams:
         return dataclasses.replace(plant, gains=base.gains)
 
     def prepare(self, base: ScenarioParams, plants: list[ScenarioParams], cache_dir: str | None) -> None:
         for plant in plants:        # each plant's library once, before the workers load them
-            _worker_sampled(self._key(base, plant), self.sensors, cache_dir)
+            for _, sensors in self.runs():
+                _worker_sampled(self._key(base, plant), sensors, cache_dir)
 
-    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, cache_dir: str | None):
-        sim = _worker_sampled(self._key(base, plant), self.sensors, cache_dir)
+    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, cache_dir: str | None,
+                  sensors: SensorModel | None | str = OWN_SENSORS):
+        sensors = self.sensors if sensors == OWN_SENSORS else sensors
+        sim = _worker_sampled(self._key(base, plant), sensors, cache_dir)
         par = sim.controller.require_parametric()
         p = _param_vector(controller_params(sim.controller, plant.Ts), par.params, gains)
         return sim.with_params(dataclasses.replace(plant, gains=gains), p)
 
 
 def _run_plant(base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, label: str,
-               cache_dir: str | None, scoring: ContinuousScoring | SampledScoring) -> PlantScore:
-    return _score(scoring.simulator(base, plant, gains, cache_dir), label)
+               cache_dir: str | None, scoring: ContinuousScoring | SampledScoring,
+               sensors: SensorModel | None | str = OWN_SENSORS) -> PlantScore:
+    return _score(scoring.simulator(base, plant, gains, cache_dir, sensors), label)
 
 
 def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, executor: Executor | None = None,
@@ -408,9 +430,12 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
     best: list[float] = []
     memo: dict[bytes, tuple[float, tuple[PlantScore, ...]]] = {}
 
-    with study_pool(executor, len(plants), settings.workers) as pool:
+    # every plant under every sensor model of the scoring (one, without variants)
+    runs = [(label + suffix, sc, sensors) for label, sc in plants for suffix, sensors in scoring.runs()]
+    with study_pool(executor, len(runs), settings.workers) as pool:
         def evaluate(gains: DnismcoGains) -> tuple[PlantScore, ...]:
-            futures = [pool.submit(_run_plant, base, sc, gains, label, cache, scoring) for label, sc in plants]
+            futures = [pool.submit(_run_plant, base, sc, gains, label, cache, scoring, sensors)
+                       for label, sc, sensors in runs]
             return tuple(f.result() for f in futures)
 
         def objective(z: np.ndarray) -> float:

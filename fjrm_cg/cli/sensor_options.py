@@ -14,9 +14,9 @@ from .parser import bounded_int, positive_float
 __all__ = ["add_sensor_options", "sampled_loop", "sensor_model"]
 
 
-def add_sensor_options(p: argparse.ArgumentParser, *, default: str) -> None:
+def add_sensor_options(p: argparse.ArgumentParser, *, default: str, variants: bool = False) -> None:
     """The group of the loop a run happens in; ``default`` says in the help which loop runs
-    without ``--sampled``/``--continuous``."""
+    without ``--sampled``/``--continuous``; ``variants`` adds ``--sensor-variants`` (tune)."""
     g = p.add_argument_group("the loop and its sensors (docs/deployment.md \"Sensors and timing\")")
     loop = g.add_mutually_exclusive_group()
     loop.add_argument("--sampled", dest="sampled", action="store_const", const=True, default=None,
@@ -35,6 +35,11 @@ def add_sensor_options(p: argparse.ArgumentParser, *, default: str) -> None:
                         "positions (default measured)")
     g.add_argument("--sensor-seed", type=bounded_int(0, MAX_SEED), default=0,
                    help="with --sampled: seed of the noise (default 0)")
+    if variants:
+        g.add_argument("--sensor-variants", action="store_true",
+                       help="with --sampled: also run every candidate with the sensors changed one at a time "
+                            "(counts 2 bits coarser and finer, the other delay, the other velocity mode, no "
+                            "noise); the score is the worst run")
 
 
 def sampled_loop(args: argparse.Namespace, default: bool) -> bool:

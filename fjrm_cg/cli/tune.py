@@ -16,6 +16,7 @@ from ..outputs import write_json_atomic, write_text_atomic
 from ..render_json import jsonable
 from ..render_md import to_markdown
 from ..scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
+from ..sensors import sensor_variants
 from ..tune import SEARCHES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
 from ..verify import run_verify
 from ..verify_report import verify_document
@@ -44,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     add_sensor_options(p, default="the sampled-data loop when the scenario's Ts is coarser than its dt, else the "
-                                  "continuous one")
+                                  "continuous one", variants=True)
 
 
 def _scoring(args: argparse.Namespace, scenario: ScenarioParams):
@@ -53,7 +54,12 @@ def _scoring(args: argparse.Namespace, scenario: ScenarioParams):
     3: gains tuned in the continuous loop failed the sampled one), with the sensor options."""
     sampled = sampled_loop(args, default=scenario.Ts > scenario.dt)
     sensors = sensor_model(args, scenario.n, "tune", sampled=sampled)
-    return SampledScoring(sensors=sensors) if sampled else ContinuousScoring()
+    variants = getattr(args, "sensor_variants", False)
+    if variants and not sampled:
+        raise ParameterError("tune: --sensor-variants describe the sensors of the sampled-data loop; add --sampled")
+    if not sampled:
+        return ContinuousScoring()
+    return SampledScoring(sensors=sensors, variants=sensor_variants(sensors) if variants else ())
 
 
 def _portable(scenario: ScenarioParams, folder: Path) -> ScenarioParams:

@@ -311,3 +311,37 @@ def test_tune_runs_the_sampled_loop_when_ts_is_coarser_than_dt():
     assert isinstance(_scoring(argparse.Namespace(sampled=None, **args), s4), ContinuousScoring)
     assert isinstance(_scoring(argparse.Namespace(sampled=False, **args), coarse), ContinuousScoring)
     assert isinstance(_scoring(argparse.Namespace(sampled=True, **args), s4), SampledScoring)
+
+
+def test_sensor_variants_change_one_factor_at_a_time():
+    """issue 30 item 3: the variants a robust tune runs beside the declared sensors."""
+    from fjrm_cg.sensors import SensorModel, sensor_variants
+    base = SensorModel(counts_q=(16384,) * 2, counts_qm=(16384,) * 2, noise_q=1e-5, noise_qm=1e-5)
+    variants = sensor_variants(base)
+    assert [v.counts_q[0] for v in variants] == [4096, 65536, 16384, 16384, 16384]
+    assert [(v.delay, v.velocity) for v in variants[2:4]] == [(1, "measured"), (0, "differenced")]
+    assert not variants[4].noisy
+    ideal = sensor_variants(None)
+    assert [(v.delay, v.velocity) for v in ideal] == [(1, "measured"), (0, "differenced")]
+
+
+@pytest.mark.slow
+def test_gains_tuned_over_sensor_variants_hold_the_constraint_under_each(tmp_path, cache_dir):
+    """issue 30 item 3, the test on one arm: Section 4 (2 s) tuned in the sampled-data loop with
+    16-bit encoders and every variant (14 and 18 bits, a one-sample delay, differenced
+    velocities): the tuned gains hold the constraint under all five."""
+    import dataclasses
+    import json
+
+    from fjrm_cg.cli import EXIT_OK, main
+    from fjrm_cg.scenario_file import builtin_scenario, scenario_text
+    path = tmp_path / "s4.toml"
+    path.write_text(scenario_text(dataclasses.replace(builtin_scenario("section4"), T=2.0)))
+    out = tmp_path / "t"
+    assert main(["tune", "--scenario", str(path), "--sampled", "--counts", "65536", "--sensor-variants",
+                 "--plants", "0", "--evaluations", "4", "--no-figures", "--quiet", "--cache", str(cache_dir),
+                 "--out", str(out)]) == EXIT_OK
+    record = json.loads((out / "tune.json").read_text())
+    assert record["passed"] and len(record["scores"]) == 5
+    assert all(s["status"] == "ok" for s in record["scores"]), record["scores"]
+    assert "4,096" not in record["scores"][1]["plant"] and "16,384 counts/rev" in record["scores"][1]["plant"]
