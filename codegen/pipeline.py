@@ -164,7 +164,7 @@ def build(c_file: Path | str | Sequence[Path | str], out_file: Path | str, *,
     sources = [c_file] if isinstance(c_file, (str, Path)) else list(c_file)
     out_file = Path(out_file)
     out_file.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out_file.with_name(f".{out_file.name}.{os.getpid()}.tmp")
+    tmp = out_file.with_name(f".{out_file.name}.pid{os.getpid()}.tmp")
     cmd = [cc, *flags, "-fPIC", "-shared", *map(str, sources), "-o", str(tmp), "-lm"]
     try:
         proc = run_guarded(cmd)
@@ -328,15 +328,16 @@ def _usable(cache: Path) -> _Cache:
     return private
 
 
-#: A cache's temporary file: ``.<name>.<pid>.tmp`` (a library being built) or
-#: ``.<name>.<pid>.<random>.tmp`` (an index entry being written), the pid its writer's.
-_TMP_NAME = re.compile(r"^\..+\.(?P<pid>[0-9]+)(?:\.[A-Za-z0-9_]+)?\.tmp$")
+#: A cache's temporary file: ``.<name>.pid<pid>.tmp`` (a library being built) or
+#: ``.<name>.pid<pid>.<random>.tmp`` (an index entry being written), the pid its writer's
+#: (behind a marker: a random part of digits is no pid).
+_TMP_NAME = re.compile(r"\.pid(?P<pid>[0-9]+)\.(?:[A-Za-z0-9_]+\.)?tmp$")
 
 
 def _writer_gone(name: str) -> bool:
     """Whether the process that writes the temporary file ``name`` has ended (a killed build:
     its file is never completed, and no name of a library is ever a temporary one's)."""
-    m = _TMP_NAME.match(name)
+    m = _TMP_NAME.search(name)
     if m is None:
         return False
     pid = int(m["pid"])
@@ -426,7 +427,7 @@ def _problem(cache: _Cache, lib: Path, name: str, key: str) -> str | None:
 
 def _write_atomic(path: Path, data: bytes, mode: int = 0o644) -> None:
     """Write ``data`` to ``path`` through a fresh temporary file (O_EXCL, no links) and a rename."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.pid{os.getpid()}.", suffix=".tmp")
     try:
         os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as fh:

@@ -140,21 +140,24 @@ def float_closed_loop(name: str, scenario: ScenarioParams, Ts: float, work: Path
     with DemoRun(exes["double"], sc.T, every=1) as d_run, DemoRun(exes["float"], sc.T, every=1) as f_run:
         runs = {"double": d_run, "float": f_run}
         streams = {real: run.blocks() for real, run in runs.items()}
+        def own(real: str, b: dict[str, np.ndarray]) -> None:
+            """One demo's own tail error and peak torque from block ``b``."""
+            late = b["t"] >= sc.T / 2
+            e = np.column_stack([b[f"e{i + 1}"] for i in range(n)])
+            if late.any():
+                seen_tail[real] = True
+                tail_e[real] = np.maximum(tail_e[real], np.abs(e[late]).max(axis=0))
+            peak[real] = max(peak[real], float(np.abs(_tau(b, n)).max(initial=0.0)))
+
         while True:
             blocks = {real: next(stream, None) for real, stream in streams.items()}
             for real, b in blocks.items():
-                if b is None:
-                    continue
-                late = b["t"] >= sc.T / 2
-                e = np.column_stack([b[f"e{i + 1}"] for i in range(n)])
-                if late.any():
-                    seen_tail[real] = True
-                    tail_e[real] = np.maximum(tail_e[real], np.abs(e[late]).max(axis=0))
-                peak[real] = max(peak[real], float(np.abs(_tau(b, n)).max(initial=0.0)))
+                if b is not None:
+                    own(real, b)
             if blocks["double"] is None or blocks["float"] is None:
-                for stream in streams.values():     # to the end: the statuses and the rest of the peaks
+                for real, stream in streams.items():     # to the end: the statuses and the rest of the peaks
                     for b in stream:
-                        pass
+                        own(real, b)
                 break
             k = min(len(blocks["double"]["t"]), len(blocks["float"]["t"]))
             tau_d, tau_f = _tau(blocks["double"], n)[:k], _tau(blocks["float"], n)[:k]

@@ -253,7 +253,9 @@ def sensor_variants(sensors: SensorModel | None) -> tuple[SensorModel | None, ..
                                                             for v in c)
             out.append(dataclasses.replace(base, counts_q=scale(base.counts_q), counts_qm=scale(base.counts_qm)))
     out.append(dataclasses.replace(base, delay=1 - base.delay))
-    out.append(dataclasses.replace(base, velocity="differenced" if base.velocity == "measured" else "measured"))
+    # differenced velocities have no velocity noise of their own (their positions' is theirs)
+    out.append(dataclasses.replace(base, velocity="differenced", noise_dq=0.0, noise_dqm=0.0)
+               if base.velocity == "measured" else dataclasses.replace(base, velocity="measured"))
     if base.noisy:
         out.append(dataclasses.replace(base, noise_q=0.0, noise_dq=0.0, noise_qm=0.0, noise_dqm=0.0))
     return tuple(None if v.ideal else v for v in out)

@@ -20,9 +20,10 @@ from .plotting import pyplot
 
 __all__ = ["SPLIT_MAX_VALUES", "TorqueSplit", "torque_split", "split_figure", "stopped_run_figure"]
 
-#: The most controller-state values a run records for the split (rows x nx; 5e6 doubles are
-#: 40 MB: a 7-joint DNISMCO over 10 s at 1 ms); a longer run skips the split, saying so.
-SPLIT_MAX_VALUES = 5_000_000
+#: The most controller-state values a run records for the split (rows x nx; 8e6 doubles are
+#: 64 MB: a 7-joint DNISMCO, nx = 651, over 10 s at 1 ms is 6.5e6); a longer run skips the
+#: split, saying so.
+SPLIT_MAX_VALUES = 8_000_000
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ its C guard error.  ``dnismco`` is the paper's controller; ``lss``, ``dsc``, ``n
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Callable
@@ -111,7 +112,11 @@ def _family(name: str) -> Callable[[ScenarioParams, str, float, ReferenceSource]
 
 
 def _motor_pd(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
-    return build_motor_pd(sc.nominal, sc.motor_pd, reference, ka=sc.gains.ka, Ts=Ts, limits=ActuatorLimits.of(sc))
+    limits = ActuatorLimits.of(sc)
+    if limits is not None and sc.actuators.aw_time is None:
+        # its own back-calculation time, 1/wn of its motor loop (the default 1/sqrt(k2) is DNISMCO's)
+        limits = dataclasses.replace(limits, aw_time=1.0 / sc.motor_pd.wn)
+    return build_motor_pd(sc.nominal, sc.motor_pd, reference, ka=sc.gains.ka, Ts=Ts, limits=limits)
 
 
 def _dsc(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
@@ -135,10 +140,10 @@ CONTROLLERS = MappingProxyType({e.name: e for e in (
     ControllerEntry("snnc", "SNNC [14]", _family("snnc"), True, _FAMILY_HOLDS, (DnismcoGains,), _BLF_GUARD,
                     color="#000000"),
     # what a real-arm user would pick instead (docs/robot.md "What you would pick instead"): its
-    # motor side is fed back, the link side enters through q_d only
+    # motor side is fed back, the link side enters through q_d; its guard reads q (|e_i| < ka_i)
     ControllerEntry("motor_pd", "motor PD + gravity [Tomei]", _motor_pd, False, ("foh",), (MotorPdGains,),
                     "a link error reached its output bound, |e_i| >= ka_i", color="#56B4E9", paper=False,
-                    senses=("qm", "dqm")),
+                    senses=("q", "qm", "dqm")),
 )})
 
 #: Names accepted by ``--controller``.

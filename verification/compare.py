@@ -83,9 +83,10 @@ class RunningComparison:
         if not a.size:
             return
         self.finite = self.finite and bool(np.all(np.isfinite(a)) and np.all(np.isfinite(r)))
-        self.max_abs = max(self.max_abs, float(np.abs(a - r).max()))
-        self.scale = max(self.scale, float(np.abs(r).max()))
-        self.max_ulp = max(self.max_ulp, float(ulp_distance(a, r).max()))
+        # np.maximum keeps a NaN (Python's max drops it when it comes second), as compare_arrays does
+        self.max_abs = float(np.maximum(self.max_abs, np.abs(a - r).max()))
+        self.scale = float(np.maximum(self.scale, np.abs(r).max()))
+        self.max_ulp = float(np.maximum(self.max_ulp, ulp_distance(a, r).max()))
         self.count += a.shape[0] if a.ndim else 1
 
     def result(self, method: str | None = None) -> Comparison:

@@ -7,7 +7,9 @@ import argparse
 import contextlib
 import importlib
 import logging
+import signal
 import sys
+import threading
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -21,7 +23,8 @@ from ..errors import divergence_hint
 from ..simulate import SimulationError
 from .context import Context
 from .registry import command_entry
-from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_RUN_FAILED, STATUS_WORDS
+from . import Terminated
+from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_RUN_FAILED, EXIT_TERMINATED, STATUS_WORDS
 
 __all__ = ["run_command"]
 
@@ -59,6 +62,32 @@ def _scenario_source(args) -> str | None:
         return None
 
 
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM deferred while the block runs: a run folder's commit swaps --out in
+    steps, and a signal between them left --out missing while the message said the previous run
+    was untouched.  The handlers only note a signal meanwhile (a thread mask would not do: the
+    kernel gives a process's signal to any thread that does not block it), and the one noted is
+    raised by the handler in force once the block ends, the commit done."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    noted: list[int] = []
+    held = (signal.SIGINT, signal.SIGTERM)
+    previous = {sig: signal.signal(sig, lambda signum, frame: noted.append(signum)) for sig in held}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if noted:
+            handler = previous[noted[0]]
+            if callable(handler):
+                handler(noted[0], None)         # raises (the command's handlers, or Python's)
+            elif handler == signal.SIG_DFL:
+                signal.raise_signal(noted[0])
+
+
 def run_command(args: argparse.Namespace, argv: Sequence[str], check_signals: Callable[[], None] = lambda: None
                 ) -> int:
     """Run the command of ``args`` (parsed from ``argv`` by :func:`~fjrm_cg.cli.parser.build_parser`);
@@ -84,8 +113,16 @@ def _run(args: argparse.Namespace, argv: list[str], check_signals: Callable[[], 
         status = importlib.import_module(entry.module).run(args, ctx)
         check_signals()             # an interrupt Python swallowed is one all the same: nothing committed
         if run is not None:
-            run.commit(status=STATUS_WORDS.get(status, str(status)))
-            run = None
+            committed = False
+            try:
+                with _signals_held():   # the swap of --out is not cut in two by a signal
+                    run.commit(status=STATUS_WORDS.get(status, str(status)))
+                    run, committed = None, True
+            except KeyboardInterrupt as exc:     # delivered once the commit was done: the run is whole
+                if not committed:
+                    raise
+                print("fjrm-cg: interrupted just after the run was written whole to --out", file=sys.stderr)
+                return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
         return status
     except (ParameterError, UnknownControllerError) as exc:
         print(f"fjrm-cg: error: {exc}", file=sys.stderr)

@@ -40,10 +40,15 @@ def float_ts_list(text: str | None, scenario) -> list[float]:
     """The sample times of ``--float-ts`` (default: the scenario's Ts and 3 Ts, capped at T),
     each a number with T / Ts <= MAX_FLOAT_LOOP_SAMPLES and Ts <= T, at most MAX_FLOAT_TS;
     else one ParameterError naming the option and the range."""
+    lo = scenario.T / MAX_FLOAT_LOOP_SAMPLES
     if text is None:
         # 3 Ts as a person writes it (3e-4, not 3.0000000000000003e-4: the docs' recorded loop)
-        return sorted({scenario.Ts, min(float(f"{3 * scenario.Ts:.12g}"), scenario.T)})
-    lo = scenario.T / MAX_FLOAT_LOOP_SAMPLES
+        default = sorted({scenario.Ts, min(float(f"{3 * scenario.Ts:.12g}"), scenario.T)})
+        if default[0] < lo:         # the default is held to the bound too
+            raise ParameterError(f"--float-ts: the default, the scenario's Ts = {scenario.Ts:g} s, gives more than "
+                                 f"{MAX_FLOAT_LOOP_SAMPLES:,} samples over T = {scenario.T:g} s; give sample times "
+                                 f">= {lo:g} s, or a shorter --T")
+        return default
     rule = (f"a comma list of at most {MAX_FLOAT_TS} sample times in [{lo:g}, {scenario.T:g}] s (T / Ts at most "
             f"{MAX_FLOAT_LOOP_SAMPLES:,} samples)")
     parts = [v.strip() for v in text.split(",") if v.strip()]

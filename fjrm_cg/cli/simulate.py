@@ -60,7 +60,9 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     out = ctx.out
     # the law's torque terms need the controller state of every recorded row (bounded: SPLIT_MAX_VALUES)
     rows = int(round(scenario.T / RECORD_PERIOD)) + 1
-    with_split = controller.torque_split is not None and rows * controller.nx <= SPLIT_MAX_VALUES
+    # (with sensors the controller saw measured values, not the recorded plant state: no split)
+    with_split = (controller.torque_split is not None and rows * controller.nx <= SPLIT_MAX_VALUES
+                  and not (sampled and sensors is not None))
     try:
         result = sim.run(progress=ctx.reporter.clock(f"simulate {controller.name}"),
                          stop_at_constraint=stops_at_constraint(controller.name), record_xi=with_split)
@@ -103,8 +105,9 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
             top = sorted(split.terms, key=lambda k: -peaks[k][i])[:3]
             print(f"  joint {i + 1} torque terms, peak: " + ", ".join(f"{k} {peaks[k][i]:.4g}" for k in top) + " N m")
     elif controller.torque_split is not None:
-        print(f"  torque terms not split: {rows:,} rows of {controller.nx} states are more than the "
-              f"{SPLIT_MAX_VALUES:,} values kept for it")
+        why = ("the controller saw the sensors' measurements, not the recorded plant state" if sampled and sensors
+               else f"{rows:,} rows of {controller.nx} states are more than the {SPLIT_MAX_VALUES:,} values kept for it")
+        print(f"  torque terms not split: {why}")
     print(f"  constraint held: {m.constraint_held}; wrote {ctx.shown(out / 'trajectory.csv')}, "
           f"{ctx.shown(out / 'metrics.json')} and {len(figures)} figures")
     return EXIT_OK

@@ -85,7 +85,7 @@ def test_the_paper_baselines_leave_the_real_arm_ones_out():
     but not one of the paper's baselines, so the reproduction of Section 4 is unchanged."""
     from symbolic import REAL_ARM_BASELINES, controller_entry
     assert BASELINES == ("lss", "dsc", "nnc", "nn_tsmd", "snnc") and REAL_ARM_BASELINES == ("motor_pd",)
-    assert controller_entry("motor_pd").senses == ("qm", "dqm")
+    assert controller_entry("motor_pd").senses == ("q", "qm", "dqm")      # its guard reads q
 
 
 def test_motor_pd_is_tomei_at_the_equilibrium(section4):

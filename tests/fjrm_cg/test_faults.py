@@ -489,7 +489,7 @@ def test_a_killed_compile_leaves_no_compiler_and_no_tmp_library(sig, tmp_path):
     assert _compilers_below(str(cache)) == []
     dead = subprocess.Popen(["true"])
     dead.wait()
-    left = cache / f".fjrm_sim_dnismco_0123456789abcdef.so.{dead.pid}.tmp"
+    left = cache / f".fjrm_sim_dnismco_0123456789abcdef.so.pid{dead.pid}.tmp"
     left.write_bytes(b"\x7fELF half a library")
     assert main([*argv[3:-2], "--out", str(tmp_path / "again")]) == EXIT_OK
     assert list(cache.glob(".*.tmp")) == [] and list((cache / "index").glob(".*.tmp")) == []
@@ -538,3 +538,22 @@ def test_a_signal_python_swallows_still_stops_the_command(sig, code, tmp_path, m
     captured = capsys.readouterr()
     assert "wrote" in captured.out                      # swallowed: the run went on to its end ...
     assert captured.err.count("\n") == 1                # ... and was stopped before its commit
+
+
+def test_a_signal_during_the_commit_waits_for_it(tmp_path, monkeypatch, capsys):
+    """Review of issue 36: a SIGINT between the commit's renames left --out missing while the
+    message said the previous run was untouched; the commit now holds SIGINT and SIGTERM, so a
+    signal sent during it ends the command after it, the new run whole in --out."""
+    from fjrm_cg import rundir
+    out = tmp_path / "out"
+    assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_OK
+    real = rundir.RunFolder.commit
+
+    def commit(self, **kw):
+        os.kill(os.getpid(), signal.SIGINT)       # held: delivered when the commit returns
+        return real(self, **kw)
+
+    monkeypatch.setattr(rundir.RunFolder, "commit", commit)
+    assert main(["simulate", *SHORT, "--T", "0.07", "--out", str(out)]) == EXIT_INTERRUPTED
+    assert "interrupted just after the run was written whole" in capsys.readouterr().err
+    assert json.loads((out / "metrics.json").read_text())["T"] == pytest.approx(0.07)

@@ -279,8 +279,7 @@ def test_bad_sensor_options_are_one_line_exit_2(argv, expected, tmp_path, capsys
 
 def test_simulate_runs_the_sampled_loop_with_its_sensors(tmp_path, cache_dir, capsys):
     """issue 30 item 6: no command gave the sampled-data loop with sensors as a trajectory and
-    figures; simulate --sampled does, with the torque's terms (the filters' second derivative
-    of differenced 14-bit counts is what asks for the torque)."""
+    figures; simulate --sampled does."""
     import json
 
     from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
@@ -289,8 +288,10 @@ def test_simulate_runs_the_sampled_loop_with_its_sensors(tmp_path, cache_dir, ca
                  "--cache", str(cache_dir), "--out", str(out), "--quiet", "--no-figures"]) == EXIT_OK
     printed = capsys.readouterr().out
     assert "the sampled-data loop at Ts = 0.0001 s with 16,384 counts/rev" in printed and "differenced" in printed
+    # no split: the controller saw the measurements, the terms of the recorded state would not sum to its torque
+    assert "torque terms not split: the controller saw the sensors' measurements" in printed
     record = json.loads((out / "metrics.json").read_text())
-    assert record["passed"] and (out / "trajectory.csv").is_file() and "torque_split" in record
+    assert record["passed"] and (out / "trajectory.csv").is_file() and "torque_split" not in record
     assert main(["simulate", "--noise", "1e-5", "--T", "0.2", "--out", str(tmp_path / "x"), "--quiet"]) == EXIT_BAD_INPUT
     assert "--noise describe the sensors of the sampled-data loop; add --sampled" in capsys.readouterr().err
 
