@@ -126,9 +126,9 @@ class Metrics:
 
 @dataclass(frozen=True)
 class PartialRun:
-    """The rows a run recorded before it stopped (a failed run's ``SimulationError.partial``):
-    the same fields as :class:`SimulationResult` but the metrics and envelopes, up to the
-    failure's time."""
+    """A run's recorded rows; alone, those a run recorded before it stopped (a failed run's
+    ``SimulationError.partial``, up to the failure's time), and the base of
+    :class:`SimulationResult`, which adds the metrics and envelopes of a whole run."""
 
     scenario: ScenarioParams
     controller: str
@@ -147,9 +147,13 @@ class PartialRun:
     def e(self) -> np.ndarray:
         return self.y[:, :self.n] - self.qd
 
+    @property
+    def de(self) -> np.ndarray:
+        return self.y[:, self.n:2 * self.n] - self.dqd
+
 
 @dataclass(frozen=True)
-class SimulationResult:
+class SimulationResult(PartialRun):
     """A finished run: trajectory rows every ``RECORD_PERIOD`` and the metrics.
 
     Attributes
@@ -163,29 +167,9 @@ class SimulationResult:
         run and of its second half (the figures draw these).
     """
 
-    scenario: ScenarioParams
-    controller: str
-    t: np.ndarray
-    y: np.ndarray
-    qd: np.ndarray
-    dqd: np.ndarray
-    tau: np.ndarray
-    xi: np.ndarray | None
     metrics: Metrics
     envelope: Envelope | None = None
     tail_envelope: Envelope | None = None
-
-    @property
-    def n(self) -> int:
-        return self.scenario.n
-
-    @property
-    def e(self) -> np.ndarray:
-        return self.y[:, :self.n] - self.qd
-
-    @property
-    def de(self) -> np.ndarray:
-        return self.y[:, self.n:2 * self.n] - self.dqd
 
 
 class MetricsAccumulator:

@@ -17,11 +17,27 @@ import casadi as ca
 from .actuators import ActuatorLimits, apply_limits
 from .controller import Controller, ParametricController, ParamVector, VectorLayout, rewrap
 from .declare import RecordSymbols, declarations
+from .errors import ParameterError
+from .signals import CompiledReference, ReferenceSource
 
-__all__ = ["LawExpressions", "assemble_controller", "unpack_params"]
+__all__ = ["LawExpressions", "assemble_controller", "unpack_params", "checked_inputs"]
 
 #: Options of every controller Function: common subexpressions eliminated.
 _OPTS = {"cse": True}
+
+
+def checked_inputs(owner: str, n: int, reference, ka: tuple[float, ...], Ts: float):
+    """The reference as a :class:`~symbolic.signals.ReferenceSource` (a ReferenceParams is
+    compiled in) after the checks every baseline builder makes: the reference's joints, ka
+    (n numbers > 0, the guard's bound) and Ts > 0; ParameterError naming ``owner`` otherwise."""
+    reference = reference if isinstance(reference, ReferenceSource) else CompiledReference(reference)
+    if reference.params.n != n:
+        raise ParameterError(f"ReferenceParams: has {reference.params.n} joints, expected {n} (the plant's)")
+    if len(ka) != n or not all(v > 0 for v in ka):
+        raise ParameterError(f"{owner}: ka = {ka}: must be {n} numbers > 0")
+    if not Ts > 0:
+        raise ParameterError(f"{owner}: Ts = {Ts}: must be > 0")
+    return reference
 
 
 def unpack_params(pvec: ParamVector, P: ca.SX, n: int, nominal: object, **structural: object

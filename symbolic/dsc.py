@@ -26,14 +26,13 @@ import casadi as ca
 
 from . import blocks as B
 from .actuators import ActuatorLimits
-from .assemble import LawExpressions, assemble_controller, unpack_params
+from .assemble import LawExpressions, assemble_controller, checked_inputs, unpack_params
 from .controller import Controller, ParamVector, VectorLayout
 from .family import DEFAULT_TS
 from .declare import declared, runtime_values
-from .errors import ParameterError
 from .params import SAMPLE_TIME, DnismcoGains, DscGains, PlantParams, ReferenceParams
 from .plant import split_state
-from .signals import CompiledReference, ReferenceSource
+from .signals import ReferenceSource
 
 __all__ = ["build_dsc", "dsc_layout", "dsc_param_layout", "dsc_param_vector", "DSC_SIGNALS"]
 
@@ -114,13 +113,7 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams 
     :class:`~symbolic.signals.RuntimeReference` makes q_d, dq_d, ddq_d measurement inputs.
     """
     n = nominal.n
-    reference = reference if isinstance(reference, ReferenceSource) else CompiledReference(reference)
-    if reference.params.n != n:
-        raise ParameterError(f"ReferenceParams: has {reference.params.n} joints, expected {n} (the plant's)")
-    if len(ka) != n or not all(v > 0 for v in ka):
-        raise ParameterError(f"build_dsc: ka = {ka}: must be {n} numbers > 0")
-    if not Ts > 0:
-        raise ParameterError(f"build_dsc: Ts = {Ts}: must be > 0")
+    reference = checked_inputs("build_dsc", n, reference, ka, Ts)
     layout = dsc_layout(n, gains.nodes)
     history = dsc_history_layout(n)
     pvec = dsc_param_vector(n, type(gains), type(nominal))

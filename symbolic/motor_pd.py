@@ -27,14 +27,13 @@ import casadi as ca
 
 from . import blocks as B
 from .actuators import ActuatorLimits
-from .assemble import LawExpressions, assemble_controller, unpack_params
+from .assemble import LawExpressions, assemble_controller, checked_inputs, unpack_params
 from .controller import Controller, ParamVector, VectorLayout
 from .declare import declared, runtime_values
-from .errors import ParameterError
 from .family import DEFAULT_TS
 from .params import SAMPLE_TIME, DnismcoGains, MotorPdGains, PlantParams, ReferenceParams
 from .plant import split_state
-from .signals import CompiledReference, ReferenceSource
+from .signals import ReferenceSource
 
 __all__ = ["build_motor_pd", "motor_pd_layout", "motor_pd_param_vector", "MOTOR_PD_SIGNALS"]
 
@@ -88,13 +87,7 @@ def build_motor_pd(nominal: PlantParams, gains: MotorPdGains, reference: Referen
     saturates its torque with the anti-windup of z; a :class:`~symbolic.signals.RuntimeReference`
     makes q_d, dq_d, ddq_d measurement inputs."""
     n = nominal.n
-    reference = reference if isinstance(reference, ReferenceSource) else CompiledReference(reference)
-    if reference.params.n != n:
-        raise ParameterError(f"ReferenceParams: has {reference.params.n} joints, expected {n} (the plant's)")
-    if len(ka) != n or not all(v > 0 for v in ka):
-        raise ParameterError(f"build_motor_pd: ka = {ka}: must be {n} numbers > 0")
-    if not Ts > 0:
-        raise ParameterError(f"build_motor_pd: Ts = {Ts}: must be > 0")
+    reference = checked_inputs("build_motor_pd", n, reference, ka, Ts)
     layout, history = motor_pd_layout(n), motor_pd_history_layout(n)
     pvec = motor_pd_param_vector(n, type(nominal))
     t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n + reference.extra(n))
