@@ -20,10 +20,10 @@ from codegen.ctypes_api import CtypesModule
 from codegen import build as build_library
 from codegen.module import MODULE_FLAGS, build_with_make
 from symbolic import DEFAULT_TS, Controller, ParameterError, ScenarioParams, build_reference
-from verification.compare import Comparison, RunningComparison, compare_arrays, ulp_distance
+from verification.compare import Comparison, RunningComparison, ulp_distance
 
-from .demo_run import DemoRun, read_demo_csv
 from .cmodule import BuiltModule, build_controller_module, generate_controller_module, module_prefix
+from .demo_run import DemoRun
 from .sampled import (SampledDataSimulator, SampledTrace, controller_measurement, controller_params, plant_substeps)
 from .progress import SILENT, Reporter, Stages
 from .controllers import stops_at_constraint
@@ -32,7 +32,7 @@ from .simulate import Simulator
 
 __all__ = ["POINTWISE_RTOL", "LOOP_RTOL", "SAMPLED_VS_CONTINUOUS", "POINTWISE_SEED", "random_points",
            "pointwise_checks", "closed_loop_checks", "sampled_vs_continuous_check", "run_crosscheck",
-           "ModuleBuild", "prepare_module", "demo_table"]
+           "ModuleBuild", "prepare_module"]
 
 #: Compiled C and CasADi's virtual machine evaluate the same expression graph in IEEE
 #: double; differences come from operation order and libm only (a few ulp): 1e-12 relative
@@ -182,15 +182,6 @@ def _rowwise(name: str, method: str, actual: np.ndarray, reference: np.ndarray) 
 _VM_BLOCK = 10_000
 
 
-def demo_table(exe: Path, T: float, every: int | None = None) -> tuple[dict[str, np.ndarray], int, str]:
-    """Run a module's demo program ``exe`` over ``T`` [s] (a row every ``every`` samples):
-    (its CSV columns by name, as far as it got; its exit status; its stderr).  Every row at
-    once: for short runs (the checks below stream them through :class:`DemoRun`)."""
-    with DemoRun(exe, T, every) as run:
-        table = run.table()
-    return table, int(run.status), run.stderr
-
-
 def _demo_signals(table: dict[str, np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
     """(y (rows, 4n), tau (rows, n)) of a demo table."""
     y = np.column_stack([table[f"{s}{i + 1}"] for s in ("q", "dq", "qm", "dqm") for i in range(n)])
@@ -237,14 +228,6 @@ def _casadi_blocks(controller: Controller, scenario: ScenarioParams, build: Modu
         ys = np.concatenate([state[:4 * n, None], xs_out[:4 * n, :-1]], axis=1).T
         state = xs_out[:, -1]
         yield SampledTrace(t=ts, y=ys, tau=tau_out.T)
-
-
-def _casadi_trace(controller: Controller, scenario: ScenarioParams, build: ModuleBuild, Ts: float,
-                  samples: int) -> SampledTrace:
-    """:func:`_casadi_blocks` stacked (short runs and tests)."""
-    parts = list(_casadi_blocks(controller, scenario, build, Ts, samples))
-    return SampledTrace(t=np.concatenate([b.t for b in parts]), y=np.concatenate([b.y for b in parts]),
-                        tau=np.concatenate([b.tau for b in parts]))
 
 
 def _stopped(px: str, run: DemoRun) -> Comparison:

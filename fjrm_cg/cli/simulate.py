@@ -9,13 +9,12 @@ from pathlib import Path
 from ..controllers import build_controller, stops_at_constraint
 from ..figures import plot_paper_figures
 from ..outputs import write_failure_json, write_metrics_json, write_trajectory_csv
-from ..simulate import RECORD_PERIOD
-from ..sampled import SampledDataSimulator
-from ..torque_split import SPLIT_MAX_VALUES, split_figure, stopped_run_figure, torque_split
-from .sensor_options import add_sensor_options, sampled_loop, sensor_model
 from ..errors import divergence_hint
-from ..simulate import SimulationError, Simulator
+from ..sampled import SampledDataSimulator
+from ..simulate import RECORD_PERIOD, SimulationError, Simulator
+from ..torque_split import SPLIT_MAX_VALUES, split_figure, stopped_run_figure, torque_split
 from .context import Context, add_scenario_options, controller_name, load_scenario
+from .sensor_options import add_sensor_options, sampled_loop, sensor_model
 from .parser import add_out
 from .status import EXIT_OK, EXIT_RUN_FAILED
 
@@ -32,6 +31,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_sensor_options(p, default="the continuous closed loop")
 
 
+def _split(controller, run, scenario, out, *, figures: bool, with_split: bool):
+    """The torque's terms of a whole or a stopped run (None without them), and their figure's
+    path in a list (empty without figures)."""
+    split = torque_split(controller, run) if with_split and run.xi is not None else None
+    drawn = [split_figure(split, scenario.torque_limit, out / "torque_split.png")] if figures and split else []
+    return split, drawn
+
+
+def _extra(split) -> dict | None:
+    """metrics.json's torque split (None without one)."""
+    return {"torque_split": split.as_dict()} if split is not None else None
+
+
 def _write_stopped(exc: SimulationError, controller, scenario, out, *, figures: bool, with_split: bool) -> dict:
     """What a stopped run leaves to diagnose it (issue 30 item 6: nothing before): its rows up
     to the stop (trajectory.csv), the torque's terms there and the figures of both."""
@@ -39,13 +51,11 @@ def _write_stopped(exc: SimulationError, controller, scenario, out, *, figures: 
     if partial is None or partial.t.size == 0:
         return {"files": [], "extra": None}
     files = [write_trajectory_csv(partial, out / "trajectory.csv")]
-    split = torque_split(controller, partial) if with_split and partial.xi is not None else None
     if figures:
         files.append(stopped_run_figure(partial, scenario.gains.ka, scenario.torque_limit, str(exc),
                                         out / "stopped_run.png"))
-        if split is not None:
-            files.append(split_figure(split, scenario.torque_limit, out / "torque_split.png"))
-    return {"files": files, "extra": {"torque_split": split.as_dict()} if split is not None else None}
+    split, drawn = _split(controller, partial, scenario, out, figures=figures, with_split=with_split)
+    return {"files": files + drawn, "extra": _extra(split)}
 
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
@@ -75,12 +85,9 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         print(f"fjrm-cg: run failed: {exc}{divergence_hint(exc.kind)} (recorded in {files})", file=sys.stderr)
         return EXIT_RUN_FAILED
     write_trajectory_csv(result, out / "trajectory.csv")
-    split = torque_split(controller, result) if with_split else None
-    write_metrics_json(result, out / "metrics.json",
-                       extra={"torque_split": split.as_dict()} if split is not None else None)
-    figures = [] if args.no_figures else plot_paper_figures([result], out)
-    if split is not None and not args.no_figures:
-        figures.append(split_figure(split, scenario.torque_limit, out / "torque_split.png"))
+    split, drawn = _split(controller, result, scenario, out, figures=not args.no_figures, with_split=with_split)
+    write_metrics_json(result, out / "metrics.json", extra=_extra(split))
+    figures = ([] if args.no_figures else plot_paper_figures([result], out)) + drawn
     m = result.metrics
     loop = "" if not sampled else (f", the sampled-data loop at Ts = {scenario.Ts:g} s"
                                    + ("" if sensors is None else f" with {sensors.describe()}"))

@@ -11,7 +11,8 @@ import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
 from fjrm_cg.crosscheck import (LOOP_RTOL, POINTWISE_RTOL, closed_loop_checks, pointwise_checks,
-                                random_points, read_demo_csv, sampled_vs_continuous_check)
+                                random_points, sampled_vs_continuous_check)
+from fjrm_cg.demo_run import read_demo_csv
 from fjrm_cg.outputs import trajectory_columns
 from verification.compare import compare_arrays, ulp_distance
 
