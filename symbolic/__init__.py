@@ -14,7 +14,7 @@ from .dnismco import (APPROXIMATORS, DEFAULT_TS, DNISMCO_SIGNALS, HOLDS, OBSERVE
                       dnismco_param_layout, dnismco_param_vector)
 from .dsc import DSC_SIGNALS, build_dsc, dsc_param_vector
 from .errors import ParameterError, UnknownControllerError
-from .params import (SAMPLE_TIME, SENSED_SIGNALS, TERMS, ActuatorParams, MotorPdGains, SensorParams, ArmParams, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
+from .params import (SAMPLE_TIME, SENSED_SIGNALS, TERMS, ActuatorParams, MotorPdGains, StateFeedbackGains, SensorParams, ArmParams, DisturbanceParams, DnismcoGains, DscGains, GainSet, InitialState, PlantParams,
                      ReferenceParams, ScenarioParams, SinusoidTerm, TsmdoGains, paper_gain_sets)
 from .plant import PlantModel, build_plant, build_plant_ode_uncertain, split_state
 from .rigid_body import (JOINT_TYPES, STANDARD_GRAVITY, Body, JointLimits, KinematicTree, PlanarChain, RigidBodyModel,
@@ -33,7 +33,7 @@ __all__ = [
     "dnismco_param_vector", "DEFAULT_TS", "LawMutation", "TsmdoGains", "Variant", "VARIANTS", "Observer",
     "OBSERVERS", "Approximator", "APPROXIMATORS", "Hold", "HOLDS",
     "DSC_SIGNALS", "build_dsc", "dsc_param_vector", "DscGains", "SAMPLE_TIME",
-    "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams", "ArmParams", "ActuatorParams", "MotorPdGains", "SensorParams", "SENSED_SIGNALS",
+    "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams", "ArmParams", "ActuatorParams", "MotorPdGains", "StateFeedbackGains", "SensorParams", "SENSED_SIGNALS",
     "ReferenceParams", "ScenarioParams", "SinusoidTerm", "GainSet", "paper_gain_sets", "PlantModel", "build_plant",
     "split_state", "build_disturbance", "build_reference", "REFERENCE_FORMS", "REFERENCE_SIGNALS",
     "CompiledReference", "ReferenceSource", "RuntimeReference", "reference_source", "build_plant_ode_uncertain",

@@ -76,7 +76,8 @@ def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX)
     e_qm = qmd - qm
     tau = G_d + kp * e_qm + kd * (dqmd - dqm) + z
     return {"qd": qd, "dqd": dqd, "e": q - qd, "de": dq - dqd, "qmd": qmd, "dqmd": dqmd, "e_qm": e_qm, "z": z,
-            "tau": tau, "dz": kp * g.wi * e_qm, "ki": kp * g.wi}
+            "tau": tau, "dz": kp * g.wi * e_qm, "ki": kp * g.wi,
+            "split": {"feedforward": G_d, "feedback": kp * e_qm + kd * (dqmd - dqm), "integral": z}}
 
 
 def build_motor_pd(nominal: PlantParams, gains: MotorPdGains, reference: ReferenceParams | ReferenceSource, *,
@@ -111,7 +112,7 @@ def build_motor_pd(nominal: PlantParams, gains: MotorPdGains, reference: Referen
     ka_col = B.column(g.ka)
     expressions = LawExpressions(t=t, y=y, xi=xi, P=P, tau=sig["tau"], dxi=sig["dz"], guard=ka_col ** 2 - sig["e"] ** 2,
                                  signals={k: sig[k] for k in MOTOR_PD_SIGNALS}, xs=xs, xs_next=xs_next,
-                                 windup=(layout.slice("z"), ca.SX(-1)))
+                                 windup=(layout.slice("z"), ca.SX(-1)), split=sig["split"])
     defaults = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
     return assemble_controller(name="motor_pd", n=n, layout=layout, history=history, pvec=pvec, defaults=defaults,
                                hold="foh", laws=expressions, init=init, limits=limits)

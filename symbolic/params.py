@@ -39,6 +39,7 @@ __all__ = [
     "TsmdoGains",
     "ActuatorParams",
     "MotorPdGains",
+    "StateFeedbackGains",
     "SensorParams",
     "SENSED_SIGNALS",
     "ScenarioParams",
@@ -517,6 +518,21 @@ class MotorPdGains(Record):
 
 
 @dataclass(frozen=True, kw_only=True)
+class StateFeedbackGains(Record):
+    """Gains of the full-state feedback around the inverse-dynamics feedforward (De Luca and
+    Spong's flexible-joint tracking: docs/robot.md "What you would pick instead"), the second
+    controller a real-arm user would pick instead: each joint's four error gains place the poles
+    of its linearised two-mass loop (link inertia M_ii(q_d), K, Jm) at the roots of
+    (s^2 + 2 zeta wn s + wn^2)^2, and an optional integral of the link error at the rate wi."""
+
+    wn: float = param(REAL, 20.0, doc="closed-loop natural frequency wn of each joint's two-mass loop", unit="rad/s",
+                      lower=0.0, runtime=True)
+    zeta: float = param(REAL, 1.0, doc="closed-loop damping ratio (both pole pairs)", lower=0.0, runtime=True)
+    wi: float = param(REAL, 0.0, doc="integral rate of the link error (its gain wi times the loop's static gain; "
+                      "0: none)", unit="1/s", lower=0.0, lower_strict=False, runtime=True)
+
+
+@dataclass(frozen=True, kw_only=True)
 class ActuatorParams(Record):
     """The motors' limits (docs/robot.md "Actuator limits"): what the simulated plant's input,
     the controller's output, the generated C step and the FMU respect.
@@ -624,6 +640,9 @@ class ScenarioParams(Record):
     dsc: DscGains = param(RecordKind(DscGains), DscGains(), doc="gains of the DSC baseline")
     motor_pd: MotorPdGains = param(RecordKind(MotorPdGains), MotorPdGains(),
                                    doc="gains of the motor-side PD with gravity compensation (a real arm's baseline)")
+    fsf: StateFeedbackGains = param(RecordKind(StateFeedbackGains), StateFeedbackGains(),
+                                    doc="gains of the full-state feedback around the inverse-dynamics feedforward "
+                                        "(a real arm's baseline)")
     actuators: ActuatorParams = param(RecordKind(ActuatorParams), ActuatorParams(),
                                       doc="actuator limits: torque, torque rate, anti-windup")
     sensors: SensorParams = param(RecordKind(SensorParams), SensorParams(),

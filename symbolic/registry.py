@@ -22,8 +22,9 @@ from .dnismco import HOLDS, VARIANTS, build_dnismco
 from .dsc import build_dsc
 from .errors import ParameterError, UnknownControllerError
 from .motor_pd import build_motor_pd
-from .params import SENSED_SIGNALS, DnismcoGains, DscGains, MotorPdGains, ScenarioParams
+from .params import SENSED_SIGNALS, DnismcoGains, DscGains, MotorPdGains, ScenarioParams, StateFeedbackGains
 from .signals import REFERENCE_FORMS, ReferenceSource
+from .state_feedback import build_state_feedback
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "REAL_ARM_BASELINES", "UnknownControllerError",
            "canonical_name", "controller_entry"]
@@ -119,6 +120,14 @@ def _motor_pd(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSour
     return build_motor_pd(sc.nominal, sc.motor_pd, reference, ka=sc.gains.ka, Ts=Ts, limits=limits)
 
 
+def _fsf(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
+    limits = ActuatorLimits.of(sc)
+    if limits is not None and sc.actuators.aw_time is None:
+        # its own back-calculation time, 1/wn of its loop (the default 1/sqrt(k2) is DNISMCO's)
+        limits = dataclasses.replace(limits, aw_time=1.0 / sc.fsf.wn)
+    return build_state_feedback(sc.nominal, sc.fsf, reference, ka=sc.gains.ka, Ts=Ts, limits=limits)
+
+
 def _dsc(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
     return build_dsc(sc.nominal, sc.dsc, reference, ka=sc.gains.ka, Ts=Ts, limits=ActuatorLimits.of(sc))
 
@@ -144,6 +153,10 @@ CONTROLLERS = MappingProxyType({e.name: e for e in (
     ControllerEntry("motor_pd", "motor PD + gravity [Tomei]", _motor_pd, False, ("foh",), (MotorPdGains,),
                     "a link error reached its output bound, |e_i| >= ka_i", color="#56B4E9", paper=False,
                     senses=("q", "qm", "dqm")),
+    # De Luca and Spong's tracking: the task's own feedforward (docs/robot.md "Does your arm
+    # fit?") and a pole-placed feedback of both sides' positions and velocities
+    ControllerEntry("fsf", "state feedback + feedforward [De Luca]", _fsf, False, ("foh",), (StateFeedbackGains,),
+                    "a link error reached its output bound, |e_i| >= ka_i", color="#F0E442", paper=False),
 )})
 
 #: Names accepted by ``--controller``.

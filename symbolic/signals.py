@@ -11,7 +11,7 @@ from .params import DisturbanceParams, ReferenceParams, SinusoidTerm
 
 __all__ = ["build_reference", "build_disturbance", "build_disturbance_uncertain", "disturbance_amplitudes",
            "ReferenceSource", "CompiledReference", "RuntimeReference", "REFERENCE_FORMS", "reference_source",
-           "REFERENCE_SIGNALS"]
+           "REFERENCE_SIGNALS", "JET_ORDER", "build_reference_jet"]
 
 #: The reference signals a law reads, in the order of a runtime reference's inputs.
 REFERENCE_SIGNALS = ("q_d", "dq_d", "ddq_d")
@@ -40,6 +40,24 @@ def build_reference(p: ReferenceParams) -> ca.Function:
     dqd = ca.jacobian(qd, t)
     ddqd = ca.jacobian(dqd, t)
     return ca.Function("fjrm_reference", [t], [qd, dqd, ddqd], ["t"], ["qd", "dqd", "ddqd"])
+
+
+#: The highest time derivative of q_d a jet carries (the inverse-dynamics feedforward of a
+#: flexible joint needs the fourth: :func:`build_reference_jet`).
+JET_ORDER = 4
+
+
+def build_reference_jet(p: ReferenceParams) -> ca.Function:
+    """``fjrm_reference_jet(t) -> (q0, ..., q4)``: q_d and its first four time derivatives, each
+    (n,) [rad/s^k], CasADi's derivatives of the sum of sines (a sampled reference has none
+    here: the controllers read it at run time, the task check by scipy's spline)."""
+    if p.sampled:
+        raise ParameterError("reference.csv: a sampled reference has no compiled jet (it is read at run time)")
+    t = ca.SX.sym("t")
+    out = [build_reference(p)(t)[0]]
+    for _ in range(JET_ORDER):
+        out.append(ca.jacobian(out[-1], t))
+    return ca.Function("fjrm_reference_jet", [t], out, ["t"], [f"q{k}" for k in range(JET_ORDER + 1)])
 
 
 def _spline_reference(p: ReferenceParams) -> ca.Function:
@@ -102,6 +120,12 @@ class ReferenceSource:
         """(q_d, dq_d, ddq_d) at time t with the measurements y."""
         raise NotImplementedError
 
+    def jet(self, t: ca.SX, y: ca.SX, n: int) -> tuple[ca.SX, ...]:
+        """q_d and its first four time derivatives (:data:`JET_ORDER` + 1 entries, (n,) each):
+        those the form does not carry are 0 (a runtime reference gives three)."""
+        known = self.at(t, y, n)
+        return tuple(known) + tuple(ca.SX.zeros(n) for _ in range(JET_ORDER + 1 - len(known)))
+
 
 class CompiledReference(ReferenceSource):
     """q_d(t) of a scenario's ``[reference]`` compiled into the laws (:func:`build_reference`)."""
@@ -114,10 +138,14 @@ class CompiledReference(ReferenceSource):
             raise ParameterError("reference.csv: a sampled reference is given to the controller at run time: "
                                  "--reference runtime (the default), not compiled")
         self._f = build_reference(params)
+        self._jet = build_reference_jet(params)
 
     def at(self, t, y, n):
         qd, dqd, ddqd = self._f(t)
         return qd, dqd, ddqd
+
+    def jet(self, t, y, n):
+        return tuple(self._jet(t))
 
 
 class RuntimeReference(ReferenceSource):

@@ -32,6 +32,7 @@ import casadi as ca
 import numpy as np
 
 from symbolic import ScenarioParams, build_disturbance, build_plant, build_reference, controller_entry
+from symbolic.signals import build_reference_jet
 
 __all__ = ["TASK_RATE", "TAIL_TARGET", "JointNeed", "TaskNeeds", "task_needs", "JointSensing", "Sensing", "sensing"]
 
@@ -141,12 +142,7 @@ def _reference_jet(scenario: ScenarioParams, ts: np.ndarray) -> list[np.ndarray]
     if ref.sampled:
         spline = ref.spline()
         return [np.asarray(spline(ts, nu), dtype=float).T for nu in range(4)] + [np.zeros((ref.n, ts.size))]
-    t = ca.SX.sym("t")
-    q = build_reference(ref)(t)[0]
-    out = [q]
-    for _ in range(4):
-        out.append(ca.jacobian(out[-1], t))
-    f = ca.Function("fjrm_reference_jet", [t], out)
+    f = build_reference_jet(ref)
     return [np.asarray(v, dtype=float) for v in f.map(ts.size)(ts[None, :])]
 
 

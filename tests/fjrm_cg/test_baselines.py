@@ -12,7 +12,7 @@ from fjrm_cg.controllers import BASELINES, build_controller, canonical_name, sto
 from fjrm_cg.crosscheck import ModuleBuild, pointwise_checks
 from fjrm_cg.cmodule import build_controller_module
 from fjrm_cg.sweep import sample_scenarios
-from symbolic import ParameterError, ScenarioParams
+from symbolic import REAL_ARM_BASELINES, ParameterError, ScenarioParams
 
 
 @pytest.mark.slow
@@ -84,8 +84,9 @@ def test_the_paper_baselines_leave_the_real_arm_ones_out():
     """issue 30 item 4: the motor-side PD is a controller of the registry (every command takes it)
     but not one of the paper's baselines, so the reproduction of Section 4 is unchanged."""
     from symbolic import REAL_ARM_BASELINES, controller_entry
-    assert BASELINES == ("lss", "dsc", "nnc", "nn_tsmd", "snnc") and REAL_ARM_BASELINES == ("motor_pd",)
+    assert BASELINES == ("lss", "dsc", "nnc", "nn_tsmd", "snnc") and REAL_ARM_BASELINES == ("motor_pd", "fsf")
     assert controller_entry("motor_pd").senses == ("q", "qm", "dqm")      # its guard reads q
+    assert controller_entry("fsf").senses == ("q", "dq", "qm", "dqm")     # the full state
 
 
 def test_motor_pd_is_tomei_at_the_equilibrium(section4):
@@ -108,20 +109,70 @@ def test_motor_pd_is_tomei_at_the_equilibrium(section4):
     assert np.allclose(np.asarray(c.dynamics(0.0, y, np.zeros(2)), dtype=float), 0.0, atol=1e-12)
 
 
+def test_fsf_gains_place_the_two_mass_poles():
+    """The four gains of symbolic/state_feedback.py put the linearised two-mass loop's poles at
+    the roots of (s^2 + 2 zeta wn s + wn^2)^2: the closed loop's characteristic polynomial."""
+    from symbolic.state_feedback import pole_placement_gains
+    for wn, zeta, Ml, K, Jm in [(20.0, 1.0, 10.4, 5000.0, 1.0), (80.0, 0.7, 0.3, 1e4, 0.05), (5.0, 0.5, 2.0, 50.0, 0.5)]:
+        k1, k2, k3, k4 = pole_placement_gains(wn, zeta, Ml, K, Jm)
+        # x = [e, de, em, dem]: Ml dde = K (em - e), Jm ddem = -K (em - e) - k.x
+        A = np.array([[0, 1, 0, 0], [-K / Ml, 0, K / Ml, 0], [0, 0, 0, 1],
+                      [(K - k1) / Jm, -k2 / Jm, -(K + k3) / Jm, -k4 / Jm]])
+        want = np.polymul([1, 2 * zeta * wn, wn ** 2], [1, 2 * zeta * wn, wn ** 2])
+        np.testing.assert_allclose(np.poly(A), want, rtol=1e-9)
+
+
+def test_fsf_feedforward_is_the_inverse_dynamics(section4):
+    """On the nominal plant, started on the reference's motor trajectory, the torque is the
+    feedforward alone (every error 0), and the plant then stays on the reference: the torque of
+    the task check (docs/robot.md "Does your arm fit?"), tracked to 1e-6 rad."""
+    import dataclasses
+
+    from symbolic import DisturbanceParams, InitialState, build_plant
+    from symbolic.signals import build_reference_jet
+    nominal = section4.nominal
+    jet = [np.asarray(v, dtype=float).ravel() for v in build_reference_jet(section4.reference)(0.0)]
+    plant = build_plant(nominal)
+    tau_link = (np.asarray(plant.M(jet[0]), dtype=float) @ jet[2] + np.asarray(plant.C(jet[0], jet[1]), dtype=float) @ jet[1]
+                + np.asarray(plant.G(jet[0]), dtype=float).ravel())
+    K = np.array(nominal.stiffness)
+    sc = dataclasses.replace(section4, actual=nominal.without_friction(), disturbance=DisturbanceParams.zero(2), T=1.0)
+    c = build_controller("fsf", sc)
+    sig = dict(zip(c.signals.name_out(), c.signals(0.0, np.concatenate([jet[0], jet[1], jet[0], jet[1]]), np.zeros(2))))
+    qmd, dqmd = (np.asarray(sig[k], dtype=float).ravel() for k in ("qmd", "dqmd"))
+    np.testing.assert_allclose(qmd, jet[0] + tau_link / K, rtol=1e-12)
+    y0 = np.concatenate([jet[0], jet[1], qmd, dqmd])
+    tau = np.asarray(c.output(0.0, y0, np.zeros(2)), dtype=float).ravel()
+    np.testing.assert_allclose(tau, np.asarray(sig["tau_ff"], dtype=float).ravel(), rtol=1e-12)
+    sc = dataclasses.replace(sc, initial=InitialState(q=tuple(jet[0]), dq=tuple(jet[1]), qm=tuple(qmd), dqm=tuple(dqmd)))
+    m = Simulator(sc, build_controller("fsf", sc)).run().metrics
+    assert max(m.max_abs_e) < 1e-6, m.max_abs_e
+
+
 @pytest.mark.slow
-def test_motor_pd_cross_checks_at_0_ulp_and_a_stopped_demo_keeps_the_records(section4, tmp_path, cache_dir):
-    """The motor-side PD's C module at 0 ulp against CasADi, pointwise and in the closed loop,
-    over the 0.15 s it holds Section 4's constraint; over 1 s its demo stops at the guard
-    (t = 0.18 s): issue 30 item 6, a traceback that lost the pointwise records before, now a
-    failed record saying where, the records of the part that ran kept."""
+@pytest.mark.parametrize("name", REAL_ARM_BASELINES)
+def test_real_arm_baseline_cross_checks_at_0_ulp(name, section4, tmp_path, cache_dir):
+    """Each real-arm baseline's C module at 0 ulp against CasADi, pointwise and in the closed
+    loop, over the 0.15 s the motor PD holds Section 4's constraint (issue 30 item 4)."""
     import dataclasses
 
     from fjrm_cg.crosscheck import run_crosscheck
-    c = build_controller("motor_pd", section4)
+    c = build_controller(name, section4)
     short = dataclasses.replace(section4, T=0.15)
     records = run_crosscheck(c, short, work=tmp_path / "a", count=300, cache_dir=cache_dir, full_horizon=0.15)
     loop = [r for r in records if "continuous" not in r.name]
     assert len(loop) == 11 and all(r.passed and r.max_ulp == 0 for r in loop), [r.as_dict() for r in loop]
+
+
+@pytest.mark.slow
+def test_a_stopped_demo_keeps_the_records(section4, tmp_path, cache_dir):
+    """Over 1 s the motor PD's demo stops at the guard (t = 0.18 s): issue 30 item 6, a
+    traceback that lost the pointwise records before, now a failed record saying where, the
+    records of the part that ran kept."""
+    import dataclasses
+
+    from fjrm_cg.crosscheck import run_crosscheck
+    c = build_controller("motor_pd", section4)
     records = run_crosscheck(c, dataclasses.replace(section4, T=1.0), work=tmp_path / "b", count=50,
                              cache_dir=cache_dir, full_horizon=1.0)
     stopped = [r for r in records if r.name == "closed loop: the C demo ran to T"]

@@ -1,0 +1,159 @@
+"""Full-state feedback around the inverse-dynamics feedforward (De Luca, "Feedforward/feedback
+laws for the control of flexible robots", ICRA 2000; Spong, "Modeling and control of elastic
+joint robots", 1987): the tracking controller a real-arm user would pick instead of DNISMCO
+(docs/robot.md "What you would pick instead"), not one of the paper's baselines.
+
+The feedforward is the reference's exact motor torque through the nominal flexible-joint model
+(1)-(2), the one the task check states (docs/robot.md "Does your arm fit?"):
+
+    tau_link = M_no(q_d) ddq_d + C_no(q_d, dq_d) dq_d + G_no(q_d)     (1) along q_d
+    qm_d     = q_d + K^-1 tau_link,     dqm_d, ddqm_d its time derivatives (chain rule)
+    tau_ff   = Jm ddqm_d + tau_link                                    (2) along qm_d
+
+and the feedback, per joint, is linear in the four errors e = q - q_d, de, em = qm - qm_d, dem,
+with gains that place the poles of the joint's linearised two-mass loop (link inertia
+Ml = M_no,ii(q_d), K, Jm; M_ii scheduled along the reference) at the roots of
+(s^2 + 2 zeta wn s + wn^2)^2 = s^4 + c3 s^3 + c2 s^2 + c1 s + c0:
+
+    k4 = Jm c3,   k3 = Jm c2 - K (Jm + Ml)/Ml,   k2 = c1 Jm Ml/K - k4,   k1 = c0 Jm Ml/K - k3
+    tau = tau_ff - k1 e - k2 de - k3 em - k4 dem + z,      dz/dt = -wi k0 e,   k0 = k1 + k3
+
+(the loop's characteristic polynomial is Jm Ml/K s^4 + k4 Ml/K s^3 + (Jm + Ml + k3 Ml/K) s^2
++ (k2 + k4) s + k1 + k3; k0 is its static gain from e, so wi [1/s] is the integral's rate;
+:class:`~symbolic.params.StateFeedbackGains`).  The feedforward needs q_d's first four
+derivatives: a compiled reference has them (CasADi's derivatives of its sines), a runtime one
+gives three (the C module's inputs q_d, dq_d, ddq_d) and its jerk and snap are taken as 0, which
+the feedback then corrects (docs/robot.md).  The integral torque z [N m] is the state, held by
+the anti-windup of :mod:`symbolic.actuators` under a torque limit (d tau / d z = 1); its
+sampled-data update is the second-order Adams-Bashforth rule of the first-order-held error, as
+in :mod:`symbolic.motor_pd`.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import casadi as ca
+
+from . import blocks as B
+from .actuators import ActuatorLimits
+from .assemble import LawExpressions, assemble_controller, checked_inputs, unpack_params
+from .controller import Controller, ParamVector, VectorLayout
+from .declare import declared, runtime_values
+from .family import DEFAULT_TS
+from .params import SAMPLE_TIME, DnismcoGains, PlantParams, ReferenceParams, StateFeedbackGains
+from .plant import split_state
+from .signals import JET_ORDER, ReferenceSource
+
+__all__ = ["build_state_feedback", "state_feedback_layout", "state_feedback_param_vector", "FSF_SIGNALS",
+           "FSF_TORQUE_TERMS", "pole_placement_gains"]
+
+FSF_SIGNALS = ("qd", "dqd", "e", "de", "qmd", "dqmd", "em", "dem", "tau_ff", "z", "tau")
+#: The commanded torque's terms (Controller.torque_split): feedforward, feedback, integral.
+FSF_TORQUE_TERMS = ("feedforward", "feedback", "integral")
+
+
+def state_feedback_layout(n: int) -> VectorLayout:
+    """The state: the integral torque z (n) [N m]."""
+    return VectorLayout(blocks=(("z", n),))
+
+
+def state_feedback_history_layout(n: int) -> VectorLayout:
+    """The sampled-data history: the link error of the previous sample (n) [rad]."""
+    return VectorLayout(blocks=(("e_prev", n),))
+
+
+def state_feedback_param_vector(n: int, plant_type: type = PlantParams) -> ParamVector:
+    """Runtime parameters: the gains (StateFeedbackGains), the output bound ka (the guard's,
+    declared with the DNISMCO gains), Ts and the nominal plant's runtime fields."""
+    return ParamVector.of(n, (StateFeedbackGains, False), (("ka", declared(DnismcoGains, "ka")), False),
+                          (("Ts", SAMPLE_TIME), False), (plant_type, True))
+
+
+def pole_placement_gains(wn, zeta, Ml, K, Jm):
+    """(k1, k2, k3, k4) of the module docstring: the two-mass loop's poles at the roots of
+    (s^2 + 2 zeta wn s + wn^2)^2, for link inertia ``Ml`` [kg m^2], stiffness ``K`` [N m/rad]
+    and rotor inertia ``Jm`` [kg m^2] (numbers or CasADi expressions, elementwise)."""
+    c3 = 4 * zeta * wn
+    c2 = 2 * wn ** 2 + 4 * zeta ** 2 * wn ** 2
+    c1 = 4 * zeta * wn ** 3
+    c0 = wn ** 4
+    k4 = Jm * c3
+    k3 = Jm * c2 - K * (Jm + Ml) / Ml
+    k2 = c1 * Jm * Ml / K - k4
+    k1 = c0 * Jm * Ml / K - k3
+    return k1, k2, k3, k4
+
+
+def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX) -> dict[str, ca.SX]:
+    """The law of the module docstring on the symbols (its signals by name, dz/dt, the split)."""
+    n = nominal.n
+    q, dq, qm, dqm = split_state(y, n)
+    K, Jm = nominal.stiffness, nominal.motor_inertias
+    links = nominal.link_model
+    # tau_link on jet symbols, differentiated along the jet (Q_k' = Q_{k+1}), then the reference's jet
+    Q = [ca.SX.sym(f"Q{k}", n) for k in range(JET_ORDER + 1)]
+    M = links.mass_matrix(Q[0])
+    tau_link = ca.mtimes(M, Q[2]) + links.bias(Q[0], Q[1])                    # (1) along q_d
+    wrt, along = ca.vertcat(*Q[:-1]), ca.vertcat(*Q[1:])
+    d_tau = ca.jtimes(tau_link, wrt, along)
+    dd_tau = ca.jtimes(d_tau, wrt, along)
+    Ml = ca.diag(M)
+    jet_exprs = ca.vertcat(tau_link, d_tau, dd_tau, Ml)
+    jet = reference.jet(t, y, n)
+    tau_l, dtau_l, ddtau_l, Ml = ca.vertsplit(ca.substitute(jet_exprs, ca.vertcat(*Q), ca.vertcat(*jet)), n)
+    qd, dqd, ddqd = jet[0], jet[1], jet[2]
+    qmd = qd + tau_l / K
+    dqmd = dqd + dtau_l / K
+    ddqmd = ddqd + ddtau_l / K
+    tau_ff = Jm * ddqmd + tau_l                                                # (2) along qm_d
+    k1, k2, k3, k4 = pole_placement_gains(g.wn, g.zeta, Ml, K, Jm)
+    e, de, em, dem = q - qd, dq - dqd, qm - qmd, dqm - dqmd
+    feedback = -(k1 * e + k2 * de + k3 * em + k4 * dem)
+    z = state_feedback_layout(n).split(xi)["z"]
+    ki = g.wi * (k1 + k3)
+    return {"qd": qd, "dqd": dqd, "e": e, "de": de, "qmd": qmd, "dqmd": dqmd, "em": em, "dem": dem,
+            "tau_ff": tau_ff, "z": z, "tau": tau_ff + feedback + z, "dz": -ki * e, "ki": ki,
+            "split": {"feedforward": tau_ff, "feedback": feedback, "integral": z}}
+
+
+def build_state_feedback(nominal: PlantParams, gains: StateFeedbackGains, reference: ReferenceParams | ReferenceSource,
+                         *, ka: tuple[float, ...], Ts: float = DEFAULT_TS,
+                         limits: ActuatorLimits | None = None) -> Controller:
+    """The full-state feedback around the inverse-dynamics feedforward behind the common
+    interface (module docstring).
+
+    ``ka`` [rad] is the output bound of the guard only (the law has no barrier); ``limits``
+    saturates its torque with the anti-windup of z; a :class:`~symbolic.signals.RuntimeReference`
+    makes q_d, dq_d, ddq_d measurement inputs (jerk and snap then 0)."""
+    n = nominal.n
+    reference = checked_inputs("build_state_feedback", n, reference, ka, Ts)
+    layout, history = state_feedback_layout(n), state_feedback_history_layout(n)
+    pvec = state_feedback_param_vector(n, type(nominal))
+    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n + reference.extra(n))
+    xi = ca.SX.sym("xi", layout.size)
+    P = ca.SX.sym("p", pvec.layout.size)
+    g, plant, Ts_sym = unpack_params(pvec, P, n, nominal)
+    sig = _laws(g, plant, reference, t, y, xi)
+
+    xs = ca.SX.sym("xs", layout.size + history.size)
+    ls = _laws(g, plant, reference, t, y, xs[:layout.size])
+    e_prev = history.split(xs[layout.size:])["e_prev"]
+    # z one sample later: Adams-Bashforth 2 of dz/dt = -ki e, e first-order held
+    z_next = ls["z"] - Ts_sym * ls["ki"] * (1.5 * ls["e"] - 0.5 * e_prev)
+    xs_next = ca.vertcat(z_next, ls["e"])
+
+    def init(f: Mapping[str, ca.Function], t0: ca.SX, y0: ca.SX) -> tuple[ca.SX, ca.SX]:
+        # z(0) = 0; the previous error is the first one (the hold starts flat)
+        xi0 = ca.SX.zeros(layout.size)
+        q0 = split_state(y0, n)[0]
+        qd0 = reference.at(t0, y0, n)[0]
+        return xi0, ca.vertcat(xi0, q0 - qd0)
+
+    ka_col = B.column(g.ka)
+    expressions = LawExpressions(t=t, y=y, xi=xi, P=P, tau=sig["tau"], dxi=sig["dz"], guard=ka_col ** 2 - sig["e"] ** 2,
+                                 signals={k: sig[k] for k in FSF_SIGNALS}, xs=xs, xs_next=xs_next,
+                                 windup=(layout.slice("z"), ca.SX(-1)), split=sig["split"])
+    defaults = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
+    return assemble_controller(name="fsf", n=n, layout=layout, history=history, pvec=pvec, defaults=defaults,
+                               hold="foh", laws=expressions, init=init, limits=limits)
