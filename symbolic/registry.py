@@ -60,6 +60,10 @@ class ControllerEntry:
     paper : bool
         Of the paper's study (DNISMCO and the baselines of Section 4); False for the controllers
         a real-arm user would pick instead, which the reproduction leaves out.
+    jet_order : int
+        The highest time derivative of q_d its laws read: 2 (ddq_d) for most, all a runtime
+        reference carries; 4 for the inverse-dynamics feedforward, whose jerk and snap terms a
+        runtime reference leaves out (:mod:`symbolic.state_feedback`).
     """
 
     name: str
@@ -73,6 +77,7 @@ class ControllerEntry:
     color: str = "#000000"
     senses: tuple[str, ...] = SENSED_SIGNALS
     paper: bool = True
+    jet_order: int = 2
 
     def build(self, scenario: ScenarioParams, *, hold: str = "foh", Ts: float | None = None,
               reference: str | None = None) -> Controller:
@@ -156,7 +161,8 @@ CONTROLLERS = MappingProxyType({e.name: e for e in (
     # De Luca and Spong's tracking: the task's own feedforward (docs/robot.md "Does your arm
     # fit?") and a pole-placed feedback of both sides' positions and velocities
     ControllerEntry("fsf", "state feedback + feedforward [De Luca]", _fsf, False, ("foh",), (StateFeedbackGains,),
-                    "a link error reached its output bound, |e_i| >= ka_i", color="#F0E442", paper=False),
+                    "a link error reached its output bound, |e_i| >= ka_i", color="#F0E442", paper=False,
+                    jet_order=4),
 )})
 
 #: Names accepted by ``--controller``.

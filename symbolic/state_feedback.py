@@ -100,7 +100,7 @@ def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX)
     dd_tau = ca.jtimes(d_tau, wrt, along)
     Ml = ca.diag(M)
     jet_exprs = ca.vertcat(tau_link, d_tau, dd_tau, Ml)
-    jet = reference.jet(t, y, n)
+    jet = [ca.densify(v) for v in reference.jet(t, y, n)]     # a constant q_d's derivatives are structural zeros
     tau_l, dtau_l, ddtau_l, Ml = ca.vertsplit(ca.substitute(jet_exprs, ca.vertcat(*Q), ca.vertcat(*jet)), n)
     qd, dqd, ddqd = jet[0], jet[1], jet[2]
     qmd = qd + tau_l / K

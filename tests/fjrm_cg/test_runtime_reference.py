@@ -9,12 +9,30 @@ import pytest
 
 from fjrm_cg import build_controller
 from fjrm_cg.cmodule import generate_controller_module
-from symbolic import CONTROLLER_NAMES, ScenarioParams, build_reference, close_reference
+from symbolic import CONTROLLER_NAMES, ScenarioParams, build_reference, close_reference, controller_entry
 
 
-@pytest.mark.parametrize("name", CONTROLLER_NAMES)
-def test_runtime_step_equals_the_compiled_one_bit_for_bit(name):
+def _constant_reference(sc):
+    """``sc`` with q_d held at its offsets (every derivative 0)."""
+    import dataclasses
+
+    from symbolic import ReferenceParams
+    return dataclasses.replace(sc, reference=ReferenceParams(terms=tuple(() for _ in range(sc.n)),
+                                                             offsets=sc.reference.offsets))
+
+
+#: The controllers whose laws read q_d up to ddq_d (all a runtime reference carries) on
+#: Section 4's reference; those reading its jerk and snap (the inverse-dynamics feedforward,
+#: ControllerEntry.jet_order 4) equal their compiled form where those are 0, a constant q_d.
+CASES = [(name, "section4") for name in CONTROLLER_NAMES if controller_entry(name).jet_order <= 2] + [
+    (name, "constant") for name in CONTROLLER_NAMES if controller_entry(name).jet_order > 2]
+
+
+@pytest.mark.parametrize("name, reference", CASES)
+def test_runtime_step_equals_the_compiled_one_bit_for_bit(name, reference):
     sc = ScenarioParams.section4()
+    if reference == "constant":
+        sc = _constant_reference(sc)
     c = build_controller(name, sc)
     r = build_controller(name, sc, reference="runtime")
     assert r.ny == 7 * sc.n and c.ny == 4 * sc.n
