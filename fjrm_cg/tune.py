@@ -1,5 +1,5 @@
-"""``fjrm-cg tune``: DNISMCO gains chosen by simulation for the user's plant (docs/robot.md
-"Tuning").
+"""``fjrm-cg tune``: a controller's gains chosen by simulation for the user's plant (docs/robot.md
+"Tuning"): DNISMCO's, or a real-arm baseline's (:data:`TUNE_SPACES`, ``tune --controller``).
 
 The tuner minimises the tail error over the scenario's actual plant and a few uncertain ones
 (the sweep's sampler, :func:`~fjrm_cg.sweep.sample_scenarios`), subject to the output
@@ -12,10 +12,14 @@ torque saturated at the actuators' limits in every run (:mod:`symbolic.actuators
   (:meth:`~fjrm_cg.simulate.Simulator.with_gains`): one library, no compilation per candidate;
   the plants of a candidate run in parallel, one simulator per worker process.
 
-The objective of one run is the mean over the joints of log10(tail max |e_i| / ka_i); a run
-that breaks the constraint or diverges at t_f scores :data:`FAILED` + (T - t_f)/T (an earlier
-failure is worse), one with the torque at its limit in the tail :data:`TAIL_SATURATED` plus
-the fraction of the tail spent there; a candidate scores its worst plant.
+The objective of one run is the mean over the joints of log10(tail max |e_i| / ka_i), plus the
+torque's cost (issue 30 item 3): :data:`USE_WEIGHT` times the mean fraction of the run a joint's
+torque spends at its limit, and the chatter, the mean over the joints of
+log10(1 + c_i / :data:`CHATTER_REF`) with c_i the tail total variation of tau_i per second over
+the joint's limit (its peak |tau_i| without one) [1/s].  A run that breaks the constraint or
+diverges at t_f scores :data:`FAILED` + (T - t_f)/T (an earlier failure is worse), one with the
+torque at its limit in the tail :data:`TAIL_SATURATED` plus the fraction of the tail spent there;
+a candidate scores its worst plant and sensor variant.
 """
 
 from __future__ import annotations
@@ -33,8 +37,8 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from symbolic import DnismcoGains, ParameterError, ScenarioParams
-from symbolic.declare import declarations
+from symbolic import DnismcoGains, MotorPdGains, ParameterError, ScenarioParams, StateFeedbackGains
+from symbolic.declare import RecordKind, declarations
 
 from .controllers import build_controller
 from .errors import SimulationError
@@ -46,13 +50,21 @@ from .simulate import Simulator
 from .sweep import sample_scenarios
 
 __all__ = ["TunedGain", "TUNED", "TuneSettings", "PlantScore", "TuneResult", "start_gains", "tune", "tuned_run",
-           "FAILED", "TAIL_SATURATED", "ContinuousScoring", "SampledScoring", "Search", "SEARCHES"]
+           "FAILED", "TAIL_SATURATED", "USE_WEIGHT", "CHATTER_REF", "ContinuousScoring", "SampledScoring", "Search",
+           "SEARCHES", "TuneSpace", "TUNE_SPACES", "tune_space"]
 
 #: Score of a run that broke the constraint or diverged (above any tail error's score: a
 #: tail max |e| of ka itself scores 0).
 FAILED = 10.0
 #: Score of a run whose torque sat at its limit in the tail (a controller that lives at the limit).
 TAIL_SATURATED = 5.0
+#: Score per unit of the mean fraction of the run spent at the torque limit: a whole run at the
+#: limit costs as much as a tenfold tail error.
+USE_WEIGHT = 1.0
+#: Tail torque variation per second, over the limit, that doubles the chatter's cost (10 full
+#: swings of the limit per second: a smooth torque at 1 Hz has 4 amplitudes a second and costs
+#: log10(1.4) = 0.15 at most; a bang-bang between the limits at 1 kHz costs log10(201) = 2.3).
+CHATTER_REF = 10.0   # [1/s]
 #: Factors of the start each tuned gain may take, at most and at least (the search box).
 SPAN = 100.0
 
@@ -63,14 +75,14 @@ OWN_SENSORS = "own"
 
 @dataclass(frozen=True)
 class TunedGain:
-    """One tuned quantity: the :class:`~symbolic.DnismcoGains` fields it scales together (a
-    per-joint field by one factor for every joint, so the start's joint ratios stay)."""
+    """One tuned quantity: the gain record's fields it scales together (a per-joint field by one
+    factor for every joint, so the start's joint ratios stay)."""
 
     name: str
     fields: tuple[str, ...]
 
 
-#: What the tuner varies, in the order of its search vector.
+#: What the tuner varies of DNISMCO's gains, in the order of its search vector.
 TUNED = (TunedGain("K1", ("K1",)), TunedGain("K2", ("K2",)), TunedGain("k1", ("k1",)), TunedGain("k2", ("k2",)),
          TunedGain("Lambda", ("Lambda",)), TunedGain("Ko", ("Ko",)), TunedGain("zeta", ("zeta1", "zeta2")),
          TunedGain("gamma", ("gamma_C", "gamma_G")))
@@ -102,11 +114,64 @@ def _box(z: np.ndarray) -> np.ndarray:
     return np.clip(z, -math.log(SPAN), math.log(SPAN))
 
 
-def _gains_at(start: DnismcoGains, z: np.ndarray) -> DnismcoGains:
-    """``start`` with each :data:`TUNED` quantity multiplied by exp(z_k), z clipped to the box."""
+def motor_pd_start(scenario: ScenarioParams) -> MotorPdGains:
+    """The motor PD's start: the scenario's ``[motor_pd]``, its integral rate wn/10 where it is 0
+    (a factor cannot move a 0)."""
+    g = scenario.motor_pd
+    return dataclasses.replace(g, wi=g.wi if g.wi > 0 else g.wn / 10)
+
+
+def fsf_start(scenario: ScenarioParams) -> StateFeedbackGains:
+    """The state feedback's start: the scenario's ``[fsf]``, its integral rate wn/10 where it is 0."""
+    g = scenario.fsf
+    return dataclasses.replace(g, wi=g.wi if g.wi > 0 else g.wn / 10)
+
+
+@dataclass(frozen=True)
+class TuneSpace:
+    """What ``tune`` varies for one controller: the scenario section of its gains, the quantities
+    of its search vector and the start, scaled to the plant (a registry object:
+    :data:`TUNE_SPACES`)."""
+
+    controller: str
+    section: str
+    quantities: tuple[TunedGain, ...]
+    start: Callable[[ScenarioParams], object]
+
+
+#: The tunable controllers by name (``tune --controller``): DNISMCO and the real-arm baselines
+#: (issue 30 item 4); the paper's baselines keep their papers' gains.
+TUNE_SPACES = MappingProxyType({s.controller: s for s in (
+    TuneSpace("dnismco", "gains", TUNED, lambda sc: start_gains(sc)),
+    TuneSpace("motor_pd", "motor_pd", (TunedGain("wn", ("wn",)), TunedGain("zeta", ("zeta",)),
+                                       TunedGain("wi", ("wi",))), motor_pd_start),
+    TuneSpace("fsf", "fsf", (TunedGain("wn", ("wn",)), TunedGain("zeta", ("zeta",)), TunedGain("wi", ("wi",))),
+              fsf_start),
+)})
+
+
+def tune_space(controller: str) -> TuneSpace:
+    """The :class:`TuneSpace` of ``controller``; ParameterError naming the tunable ones otherwise."""
+    try:
+        return TUNE_SPACES[controller]
+    except KeyError:
+        raise ParameterError(f"tune: --controller = {controller!r}: tune chooses the gains of "
+                             f"{', '.join(TUNE_SPACES)}") from None
+
+
+def _with_gains(scenario: ScenarioParams, gains) -> ScenarioParams:
+    """``scenario`` with ``gains`` in the section of their record type."""
+    for name, decl in declarations(ScenarioParams):
+        if isinstance(decl.kind, RecordKind) and decl.kind.cls is type(gains):
+            return dataclasses.replace(scenario, **{name: gains})
+    raise TypeError(f"ScenarioParams has no section of type {type(gains).__name__}")
+
+
+def _gains_at(start, z: np.ndarray, quantities: tuple[TunedGain, ...] = TUNED):
+    """``start`` with each quantity multiplied by exp(z_k), z clipped to the box."""
     z = _box(z)
     changes = {}
-    for g, zk in zip(TUNED, z):
+    for g, zk in zip(quantities, z):
         f = math.exp(float(zk))
         for name in g.fields:
             v = getattr(start, name)
@@ -114,7 +179,7 @@ def _gains_at(start: DnismcoGains, z: np.ndarray) -> DnismcoGains:
     return dataclasses.replace(start, **changes)
 
 
-def _param_vector(defaults: np.ndarray, blocks, gains: DnismcoGains) -> np.ndarray:
+def _param_vector(defaults: np.ndarray, blocks, gains) -> np.ndarray:
     """The controller's parameter vector with ``gains``'s runtime fields in their blocks."""
     p = np.array(defaults, dtype=float)
     for name, decl in declarations(gains):
@@ -261,6 +326,10 @@ class PlantScore:
     max_abs_tau: tuple[float, ...] | None         # [N m], applied (within the limits)
     saturated_s: tuple[float, ...] | None         # time at the torque limit [s]
     message: str = ""
+    tail_tv_tau_per_s: tuple[float, ...] | None = None   # tail torque variation per second [N m/s]
+    tracking: float | None = None                 # the score's tracking part (module docstring)
+    torque_use: float | None = None               # its time at the limit part
+    chatter: float | None = None                  # its chatter part
 
 
 @dataclass(frozen=True)
@@ -269,7 +338,7 @@ class TuneResult:
 
     scenario: ScenarioParams            # the scenario with the tuned gains
     given: ScenarioParams               # the scenario as given (its simulator's structure)
-    start: DnismcoGains
+    start: object                       # the start gains (the tuned controller's record)
     start_scores: tuple[PlantScore, ...]
     scores: tuple[PlantScore, ...]
     evaluations: int
@@ -277,10 +346,16 @@ class TuneResult:
     history: tuple[float, ...]          # the best score after each candidate
     scoring: "ContinuousScoring | SampledScoring" = dataclasses.field(
         default_factory=lambda: ContinuousScoring())    # where the candidates ran
+    controller: str = "dnismco"         # the tuned controller (a key of TUNE_SPACES)
 
     @property
-    def gains(self) -> DnismcoGains:
-        return self.scenario.gains
+    def space(self) -> TuneSpace:
+        return TUNE_SPACES[self.controller]
+
+    @property
+    def gains(self):
+        """The tuned gains (the record of the controller's section)."""
+        return getattr(self.scenario, self.space.section)
 
     @property
     def passed(self) -> bool:
@@ -297,18 +372,23 @@ def _score(sim: Simulator, plant: str) -> PlantScore:
         t_f = exc.time if exc.time is not None else 0.0
         return PlantScore(plant, FAILED + (sc.T - t_f) / sc.T, exc.kind, None, None, None, str(exc))
     ka = np.array(sc.gains.ka)
-    score = float(np.mean(np.log10(np.maximum(np.array(m.tail_max_abs_e), 1e-300) / ka)))
-    status = "ok"
+    tracking = float(np.mean(np.log10(np.maximum(np.array(m.tail_max_abs_e), 1e-300) / ka)))
+    limit = sc.torque_limit
+    scale = np.array(limit, dtype=float) if limit is not None else np.maximum(np.array(m.max_abs_tau), 1e-300)
+    use = 0.0 if m.saturated_s is None else USE_WEIGHT * float(np.mean(np.array(m.saturated_s))) / sc.T
+    chatter = float(np.mean(np.log10(1.0 + np.array(m.tail_tv_tau_per_s) / scale / CHATTER_REF)))
+    score, status = tracking + use + chatter, "ok"
     if m.tail_saturated_s is not None and max(m.tail_saturated_s) > 0:
         status = "tail-saturated"
         score = TAIL_SATURATED + max(m.tail_saturated_s) / (0.5 * sc.T)
-    return PlantScore(plant, score, status, m.tail_max_abs_e, m.max_abs_tau, m.saturated_s)
+    return PlantScore(plant, score, status, m.tail_max_abs_e, m.max_abs_tau, m.saturated_s,
+                      tail_tv_tau_per_s=m.tail_tv_tau_per_s, tracking=tracking, torque_use=use, chatter=chatter)
 
 
 @functools.lru_cache(maxsize=1)
 def _worker_simulator(scenario: ScenarioParams, cache_dir: str | None) -> Simulator:
     """The simulator of a worker (built once per process and kept: one, memory bounded)."""
-    return Simulator(scenario, build_controller("dnismco", scenario), cache_dir=cache_dir, uncertain=True,
+    return Simulator(scenario, build_controller(scenario.controller, scenario), cache_dir=cache_dir, uncertain=True,
                      runtime_gains=True)
 
 
@@ -330,11 +410,11 @@ class ContinuousScoring:
         """One run of each plant (the continuous loop has no sensors)."""
         return (("", None),)
 
-    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, cache_dir: str | None,
+    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains, cache_dir: str | None,
                   sensors: None | str = OWN_SENSORS):
         sim = _worker_simulator(base, cache_dir)
         par = sim.controller.require_parametric()
-        sc = dataclasses.replace(plant, gains=gains)
+        sc = _with_gains(plant, gains)
         return sim.for_plant(sc).with_gains(sc, _param_vector(par.defaults_array(), par.params, gains))
 
 
@@ -347,7 +427,7 @@ _SAMPLED_KEPT = 8
 def _worker_sampled(plant: ScenarioParams, sensors: SensorModel | None, cache_dir: str | None):
     """A worker's sampled-data simulator of one plant (its gains the scenario's: candidates
     come in as runtime parameters)."""
-    return SampledDataSimulator(plant, build_controller("dnismco", plant), plant.Ts, cache_dir=cache_dir,
+    return SampledDataSimulator(plant, build_controller(plant.controller, plant), plant.Ts, cache_dir=cache_dir,
                                 sensors=sensors)
 
 
@@ -374,23 +454,24 @@ class SampledScoring:
                                               for v in self.variants)
 
     def _key(self, base: ScenarioParams, plant: ScenarioParams) -> ScenarioParams:
-        return dataclasses.replace(plant, gains=base.gains)
+        space = TUNE_SPACES[base.controller]
+        return dataclasses.replace(plant, **{space.section: getattr(base, space.section)})
 
     def prepare(self, base: ScenarioParams, plants: list[ScenarioParams], cache_dir: str | None) -> None:
         for plant in plants:        # each plant's library once, before the workers load them
             for _, sensors in self.runs():
                 _worker_sampled(self._key(base, plant), sensors, cache_dir)
 
-    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, cache_dir: str | None,
+    def simulator(self, base: ScenarioParams, plant: ScenarioParams, gains, cache_dir: str | None,
                   sensors: SensorModel | None | str = OWN_SENSORS):
         sensors = self.sensors if sensors == OWN_SENSORS else sensors
         sim = _worker_sampled(self._key(base, plant), sensors, cache_dir)
         par = sim.controller.require_parametric()
         p = _param_vector(controller_params(sim.controller, plant.Ts), par.params, gains)
-        return sim.with_params(dataclasses.replace(plant, gains=gains), p)
+        return sim.with_params(_with_gains(plant, gains), p)
 
 
-def _run_plant(base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains, label: str,
+def _run_plant(base: ScenarioParams, plant: ScenarioParams, gains, label: str,
                cache_dir: str | None, scoring: ContinuousScoring | SampledScoring,
                sensors: SensorModel | None | str = OWN_SENSORS) -> PlantScore:
     return _score(scoring.simulator(base, plant, gains, cache_dir, sensors), label)
@@ -398,8 +479,8 @@ def _run_plant(base: ScenarioParams, plant: ScenarioParams, gains: DnismcoGains,
 
 def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, executor: Executor | None = None,
          cache_dir: Path | str | None = None, reporter: Reporter = SILENT,
-         on_candidate: Callable[[int, float], None] | None = None) -> TuneResult:
-    """Tune DNISMCO's gains for ``scenario`` (module docstring).
+         on_candidate: Callable[[int, float], None] | None = None, controller: str = "dnismco") -> TuneResult:
+    """Tune ``controller``'s gains for ``scenario`` (module docstring; a key of :data:`TUNE_SPACES`).
 
     Parameters
     ----------
@@ -418,11 +499,12 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
     TuneResult
     """
     started = time.perf_counter()
-    base = dataclasses.replace(scenario, controller="dnismco")
+    space = tune_space(controller)
+    base = dataclasses.replace(scenario, controller=controller)
     plants = [("actual", base)] + ([(f"sample {k + 1}", s) for k, s in
                                     enumerate(sample_scenarios(settings.plants, settings.seed, base=base))]
                                    if settings.plants else [])      # --plants 0: the actual plant alone
-    start = start_gains(base)
+    start = space.start(base)
     cache = None if cache_dir is None else str(cache_dir)
     scoring = settings.scoring
     scoring.prepare(base, [sc for _, sc in plants], cache)
@@ -433,7 +515,7 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
     # every plant under every sensor model of the scoring (one, without variants)
     runs = [(label + suffix, sc, sensors) for label, sc in plants for suffix, sensors in scoring.runs()]
     with study_pool(executor, len(runs), settings.workers) as pool:
-        def evaluate(gains: DnismcoGains) -> tuple[PlantScore, ...]:
+        def evaluate(gains) -> tuple[PlantScore, ...]:
             futures = [pool.submit(_run_plant, base, sc, gains, label, cache, scoring, sensors)
                        for label, sc, sensors in runs]
             return tuple(f.result() for f in futures)
@@ -441,7 +523,7 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
         def objective(z: np.ndarray) -> float:
             key = _box(z).tobytes()
             if key not in memo:
-                scores = evaluate(_gains_at(start, z))
+                scores = evaluate(_gains_at(start, z, space.quantities))
                 memo[key] = (max(s.score for s in scores), scores)
                 best.append(min(best[-1], memo[key][0]) if best else memo[key][0])
                 counter.advance()
@@ -450,22 +532,23 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
             return memo[key][0]
 
         try:
-            z_best = SEARCHES[settings.search].minimize(objective, len(TUNED), settings.evaluations, settings.seed)
+            dim = len(space.quantities)
+            z_best = SEARCHES[settings.search].minimize(objective, dim, settings.evaluations, settings.seed)
         finally:
             counter.close()
-        start_scores = memo[np.zeros(len(TUNED)).tobytes()][1]
-        tuned = _gains_at(start, z_best)
+        start_scores = memo[np.zeros(dim).tobytes()][1]
+        tuned = _gains_at(start, z_best, space.quantities)
         scores = memo.get(_box(z_best).tobytes(), (None, None))[1]
         if scores is None:
             scores = evaluate(tuned)
-    return TuneResult(scenario=dataclasses.replace(scenario, gains=tuned), given=scenario, start=start, start_scores=start_scores,
+    return TuneResult(scenario=_with_gains(scenario, tuned), given=scenario, start=start, start_scores=start_scores,
                       scores=scores, evaluations=len(memo), wall_s=time.perf_counter() - started,
-                      history=tuple(best), scoring=scoring)
+                      history=tuple(best), scoring=scoring, controller=controller)
 
 
 def tuned_run(result: TuneResult, *, cache_dir: Path | str | None = None):
     """The scenario's actual plant at the tuned gains, recorded (for the figures), in the loop the
     candidates ran in: the simulator the tuner used, so nothing is compiled again."""
-    base = dataclasses.replace(result.given, controller="dnismco")
+    base = dataclasses.replace(result.given, controller=result.controller)
     return result.scoring.simulator(base, base, result.gains, None if cache_dir is None else str(cache_dir)).run(
         stop_at_constraint=False)

@@ -48,16 +48,16 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     return EXIT_OK
 
 
-def check_task(sc, where: str) -> None:
-    """Print the task's needs and the sensing it takes, one line per joint (docs/robot.md "Does
-    your arm fit?"); the notes as warnings; raise a ParameterError naming every joint or signal
-    that does not fit (exit 2)."""
+def check_task(sc, where: str, controller: str | None = None) -> None:
+    """Print the task's needs and the sensing ``controller`` (default the scenario's) takes, one
+    line per joint (docs/robot.md "Does your arm fit?"); the notes as warnings; raise a
+    ParameterError naming every joint or signal that does not fit (exit 2)."""
     needs = task_needs(sc)
     print("  what the task asks (the simulated plant along q_d, through its springs; docs/robot.md \"Does your arm "
           "fit?\"):")
     for line in task_lines(needs):
         print(f"    {line}")
-    sensed = sensing(sc)
+    sensed = sensing(sc, controller)
     print(f"  what {sensed.controller} must sense ([sensors]):")
     for j in sensed.joints:
         print(f"    {j.line()}")

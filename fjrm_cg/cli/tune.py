@@ -1,5 +1,6 @@
-"""``fjrm-cg tune``: DNISMCO gains chosen by simulation for the scenario's plant, written as a
-scenario file with the condition report for them and figures (docs/robot.md "Tuning")."""
+"""``fjrm-cg tune``: a controller's gains chosen by simulation for the scenario's plant (DNISMCO's,
+or a real-arm baseline's: ``--controller``), written as a scenario file with, for DNISMCO, the
+condition report for them, and figures (docs/robot.md "Tuning")."""
 
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ from ..render_json import jsonable
 from ..render_md import to_markdown
 from ..scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
 from ..sensors import sensor_variants
-from ..tune import SEARCHES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
+from ..tune import SEARCHES, TUNE_SPACES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
+from ..controllers import canonical_name
 from ..verify import run_verify
 from ..verify_report import verify_document
 from .context import Context
@@ -32,6 +34,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="scenario TOML file: the plant, the run and the actuator limits ([actuators]); its [gains] "
                         "give ka and what is not tuned (default the paper's)")
     add_out(p, "tune")
+    p.add_argument("--controller", default=None,
+                   help=f"whose gains: {', '.join(TUNE_SPACES)} (default the scenario's controller; the paper's "
+                        "baselines keep their papers' gains)")
     p.add_argument("--plants", type=bounded_int(0, 64), default=TuneSettings().plants,
                    help=f"uncertain plants besides the scenario's actual one (default {TuneSettings().plants}; "
                         "the sweep's sampler)")
@@ -75,13 +80,14 @@ def _portable(scenario: ScenarioParams, folder: Path) -> ScenarioParams:
 
 
 def _scores_table(result: TuneResult) -> str:
-    lines = ["| gains | plant | status | tail max abs e [rad] | max abs tau [N m] | at the limit [s] |",
-             "| --- | --- | --- | --- | --- | --- |"]
+    lines = ["| gains | plant | status | score | tail max abs e [rad] | max abs tau [N m] | at the limit [s] | "
+             "tail tau variation [N m/s] |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for label, scores in (("start", result.start_scores), ("tuned", result.scores)):
         for s in scores:
             fmt = lambda v, f: "-" if v is None else ", ".join(format(x, f) for x in v)  # noqa: E731
-            lines.append(f"| {label} | {s.plant} | {s.status} | {fmt(s.tail_max_abs_e, '.3e')} | "
-                         f"{fmt(s.max_abs_tau, '.3g')} | {fmt(s.saturated_s, '.4g')} |")
+            lines.append(f"| {label} | {s.plant} | {s.status} | {s.score:.3f} | {fmt(s.tail_max_abs_e, '.3e')} | "
+                         f"{fmt(s.max_abs_tau, '.3g')} | {fmt(s.saturated_s, '.4g')} | "
+                         f"{fmt(s.tail_tv_tau_per_s, '.3g')} |")
     return "\n".join(lines)
 
 
@@ -100,49 +106,60 @@ def _figures(result: TuneResult, out: Path, cache: Path | None) -> list[Path]:
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = read_scenario(args.scenario)
-    if scenario.controller != "dnismco":
-        raise ParameterError(f"{args.scenario}: controller = {scenario.controller!r}: tune tunes dnismco's gains")
+    controller = canonical_name(args.controller if args.controller is not None else scenario.controller,
+                                owner="tune: --controller")
+    if controller not in TUNE_SPACES:
+        where = "--controller" if args.controller is not None else f"{args.scenario}: controller"
+        raise ParameterError(f"{where} = {controller!r}: tune chooses the gains of {', '.join(TUNE_SPACES)} "
+                             "(the paper's baselines keep their papers' gains)")
     settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers,
                             scoring=_scoring(args, scenario), search=args.search)
     # no gains can make a task fit that the arm cannot give (exit 2 before the budget is spent)
-    check_task(scenario, str(args.scenario))
-    result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter)
+    check_task(scenario, str(args.scenario), controller)
+    result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter, controller=controller)
     out = ctx.out
     tuned = _portable(result.scenario, args.scenario.parent)
     write_text_atomic(out / "tuned.toml", scenario_text(
-        dataclasses.replace(tuned, name=f"{scenario.name}-tuned"),
-        title=f"{scenario.name} with gains tuned by fjrm-cg tune ({result.evaluations} candidates, "
+        dataclasses.replace(tuned, name=f"{scenario.name}-tuned", controller=controller),
+        title=f"{scenario.name} with {controller}'s gains tuned by fjrm-cg tune ({result.evaluations} candidates, "
               f"{len(result.scores)} plants)"))
-    label = f"tuned ({scenario.name})"
-    report = run_verify({label: result.gains}, scenario=result.scenario, cache_dir=args.cache,
-                        reporter=ctx.reporter, only=("conditions",))
-    doc = verify_document(report, {label: result.gains}, [])
-    text = ("# Tuned gains\n\n" + f"Every candidate ran in {settings.scoring.describe(scenario)}.\n\n"
-            + _scores_table(result) + "\n\n"
-            "The tuner minimises the tail error of every plant, the torque saturated at the limits; the "
-            "paper's sufficient conditions for these gains follow. A condition that does not hold means the "
-            "theorem's proof does not cover the gains, not that the runs above fail.\n\n" + to_markdown(doc))
+    text = ("# Tuned gains\n\n" + f"The gains of {controller} ([{result.space.section}]). Every candidate ran in "
+            f"{settings.scoring.describe(scenario)}.\n\n" + _scores_table(result) + "\n\n"
+            "The tuner minimises the tail error of every plant with the torque's time at the limit and its chatter "
+            "(docs/robot.md \"Tuning\"), the torque saturated at the limits")
+    report = None
+    if controller == "dnismco":
+        label = f"tuned ({scenario.name})"
+        report = run_verify({label: result.gains}, scenario=result.scenario, cache_dir=args.cache,
+                            reporter=ctx.reporter, only=("conditions",))
+        doc = verify_document(report, {label: result.gains}, [])
+        text += ("; the paper's sufficient conditions for these gains follow. A condition that does not hold means "
+                 "the theorem's proof does not cover the gains, not that the runs above fail.\n\n" + to_markdown(doc))
+    else:
+        text += (f". The paper's gain conditions are DNISMCO's: they do not apply to {controller} "
+                 "(docs/robot.md \"What you would pick instead\").\n")
     write_text_atomic(out / "tune.md", text)
     write_json_atomic(out / "tune.json", jsonable({
-        "scenario": scenario.name, "evaluations": result.evaluations, "wall_s": result.wall_s,
+        "scenario": scenario.name, "controller": controller, "evaluations": result.evaluations, "wall_s": result.wall_s,
         "loop": settings.scoring.name, "loop_described": settings.scoring.describe(scenario),
         "passed": result.passed, "history": list(result.history),
         "start": dataclasses.asdict(result.start), "gains": dataclasses.asdict(result.gains),
         "start_scores": [dataclasses.asdict(s) for s in result.start_scores],
         "scores": [dataclasses.asdict(s) for s in result.scores],
-        "conditions_passed": report.conditions_passed}))
+        "conditions_passed": None if report is None else report.conditions_passed}))
     figures = [] if args.no_figures else _figures(result, out, args.cache)
-    # the distinct conditions, as verify counts them: a repeated one (82.1 is 28.1) once
-    distinct = [r for rows in report.conditions.values() for r in rows if r.duplicate_of is None]
-    held = sum(r.passed is True for r in distinct)
-    total = sum(r.passed is not None for r in distinct)
-    print(f"tune: {scenario.name}: {result.evaluations} candidates over {len(result.scores)} plants in "
+    print(f"tune: {scenario.name} ({controller}): {result.evaluations} candidates over {len(result.scores)} plants in "
           f"{result.wall_s:.1f} s, in {settings.scoring.describe(scenario)}")
     for s in result.scores:
         tail = "-" if s.tail_max_abs_e is None else ", ".join(f"{v:.3e}" for v in s.tail_max_abs_e)
         print(f"  {s.plant}: {s.status}; tail max|e| {tail} rad{'' if s.message == '' else '; ' + s.message}")
-    print(f"  the paper's sufficient conditions for the tuned gains: {held} of {total} distinct evaluable hold "
-          f"(tune.md lists them)")
+    if report is not None:
+        # the distinct conditions, as verify counts them: a repeated one (82.1 is 28.1) once
+        distinct = [r for rows in report.conditions.values() for r in rows if r.duplicate_of is None]
+        held = sum(r.passed is True for r in distinct)
+        total = sum(r.passed is not None for r in distinct)
+        print(f"  the paper's sufficient conditions for the tuned gains: {held} of {total} distinct evaluable hold "
+              f"(tune.md lists them)")
     print(f"  wrote {ctx.shown(out / 'tuned.toml')}, {ctx.shown(out / 'tune.md')}, "
           f"{ctx.shown(out / 'tune.json')} and {len(figures)} figures")
     return EXIT_OK if result.passed else EXIT_FAILED

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -148,3 +149,35 @@ def test_each_search_gets_exactly_its_budget_and_is_seeded(name):
     assert np.sum((best - target) ** 2) < np.sum(target ** 2)     # better than the start
     again, calls_again = run(0)
     assert np.array_equal(best, again) and all(np.array_equal(a, b) for a, b in zip(calls, calls_again))
+
+
+VERTICAL = REPO / "examples" / "vertical_2link.toml"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller", ["fsf", "motor_pd"])
+def test_tune_chooses_a_real_arm_baselines_gains(controller, tmp_path, cache_dir):
+    """issue 30 item 4: the real-arm baselines go through the same tuner: their section of the
+    tuned scenario is what the search chose, the score is tracking + time at the limit +
+    chatter (docs/robot.md "Tuning"), and the paper's conditions are not run for them."""
+    out = tmp_path / "t"
+    rc = main(["tune", "--scenario", str(VERTICAL), "--controller", controller, "--evaluations", "8", "--plants", "1",
+               "--out", str(out), "--cache", str(cache_dir), "--no-figures", "--quiet"])
+    record = json.loads((out / "tune.json").read_text())
+    assert rc == (EXIT_OK if record["passed"] else 1)
+    assert record["controller"] == controller and record["conditions_passed"] is None
+    tuned = read_scenario(out / "tuned.toml")
+    assert tuned.controller == controller
+    assert dataclasses.asdict(getattr(tuned, controller)) == record["gains"] != record["start"]
+    for s in record["scores"] + record["start_scores"]:
+        if s["status"] == "ok":
+            assert s["score"] == pytest.approx(s["tracking"] + s["torque_use"] + s["chatter"], abs=1e-12)
+            assert s["chatter"] > 0 and s["torque_use"] >= 0
+    assert "do not apply to " + controller in (out / "tune.md").read_text()
+
+
+def test_tune_refuses_a_paper_baseline(tmp_path, capsys):
+    assert main(["tune", "--scenario", str(VERTICAL), "--controller", "lss", "--out", str(tmp_path / "o")]) \
+        == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "tune chooses the gains of dnismco, motor_pd, fsf" in err, err
