@@ -62,6 +62,12 @@ def add_out(p: argparse.ArgumentParser, command: str) -> None:
                    help=f"output folder (default out/{command})")
 
 
+def add_scheduler(p: argparse.ArgumentParser) -> None:
+    """``--scheduler``: a study's runs on a Dask scheduler (README "Executors")."""
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on a Dask scheduler (tcp://host:port) instead of a local process pool")
+
+
 def command_in(argv: Sequence[str]) -> str | None:
     """The command an argument list names (its first word that is not an option)."""
     return next((a for a in argv if not a.startswith("-")), None)

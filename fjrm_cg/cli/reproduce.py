@@ -10,7 +10,7 @@ from symbolic import ParameterError
 
 from ..reproduce import run_reproduce
 from .context import Context, executor
-from .parser import add_out, positive_float
+from .parser import add_out, add_scheduler, positive_float
 from .status import EXIT_FAILED, EXIT_OK
 
 
@@ -21,8 +21,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--workers", type=int, default=None, help="processes (default: one per core)")
     p.add_argument("--no-crosscheck", action="store_true", help="skip regenerating and cross-checking the C")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on a Dask scheduler (tcp://host:port) instead of a local process pool")
+    add_scheduler(p)
 
 
 def run(args: argparse.Namespace, ctx: Context) -> int:

@@ -8,7 +8,7 @@ from pathlib import Path
 from ..controllers import CONTROLLER_NAMES
 from ..sweep import run_sweep, write_sweep
 from .context import Context, add_scenario_options, executor, load_scenario
-from .parser import add_out, bounded_int
+from .parser import add_out, add_scheduler, bounded_int
 from .status import EXIT_OK
 
 
@@ -27,8 +27,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, required=True, help="random seed (>= 0)")
     add_out(p, "sweep")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run on a Dask scheduler (tcp://host:port) instead of a local process pool")
+    add_scheduler(p)
 
 
 def run(args: argparse.Namespace, ctx: Context) -> int:

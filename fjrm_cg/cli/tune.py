@@ -22,10 +22,10 @@ from ..tune import SEARCHES, TUNE_SPACES, ContinuousScoring, SampledScoring, Tun
 from ..controllers import canonical_name
 from ..verify import run_verify
 from ..verify_report import verify_document
-from .context import Context
+from .context import Context, executor
 from .scenario import check_task
 from .sensor_options import add_sensor_options, sampled_loop, sensor_model
-from .parser import add_out, bounded_int
+from .parser import add_out, add_scheduler, bounded_int
 from .status import EXIT_FAILED, EXIT_OK
 
 
@@ -48,6 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="how the gains are searched: " + "; ".join(f"{k}: {v.doc}" for k, v in SEARCHES.items())
                         + f" (default {TuneSettings().search}; docs/robot.md \"Tuning\" compares them)")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
+    add_scheduler(p)
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     add_sensor_options(p, default="the sampled-data loop when the scenario's Ts is coarser than its dt, else the "
                                   "continuous one", variants=True)
@@ -116,7 +117,9 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
                             scoring=_scoring(args, scenario), search=args.search)
     # no gains can make a task fit that the arm cannot give (exit 2 before the budget is spent)
     check_task(scenario, str(args.scenario), controller)
-    result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter, controller=controller)
+    with executor(args) as ex:
+        result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter, controller=controller,
+                      executor=ex)
     out = ctx.out
     tuned = _portable(result.scenario, args.scenario.parent)
     write_text_atomic(out / "tuned.toml", scenario_text(

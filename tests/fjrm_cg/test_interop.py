@@ -90,3 +90,19 @@ def test_scheduler_that_does_not_answer_is_exit_2(tmp_path, capsys, monkeypatch)
     assert main(["sweep", "--n", "1", "--seed", "0", "--T", "0.05", "--scheduler", "tcp://127.0.0.1:9",
                  "--out", str(tmp_path / "s")]) == 2
     assert "no Dask scheduler answers" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_tune_on_a_dask_cluster_equals_the_default_pool(dask_client, cache_dir, tmp_path):
+    """issue 30 item 3: a tune's candidates leave the machine on a Dask scheduler, with the
+    same search history and gains as the local process pool (the runs are deterministic)."""
+    from pathlib import Path
+    example = Path(__file__).resolve().parents[2] / "examples" / "vertical_2link.toml"
+    records = []
+    for name, extra in (("pool", []), ("dask", ["--scheduler", dask_client.scheduler.address])):
+        out = tmp_path / name
+        main(["tune", "--scenario", str(example), "--controller", "fsf", "--evaluations", "6", "--plants", "1",
+              "--out", str(out), "--cache", str(cache_dir), "--no-figures", "--quiet", *extra])
+        records.append(json.loads((out / "tune.json").read_text()))
+    a, b = records
+    assert a["history"] == b["history"] and a["gains"] == b["gains"] and a["scores"] == b["scores"]
