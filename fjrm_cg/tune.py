@@ -122,9 +122,12 @@ def motor_pd_start(scenario: ScenarioParams) -> MotorPdGains:
 
 
 def fsf_start(scenario: ScenarioParams) -> StateFeedbackGains:
-    """The state feedback's start: the scenario's ``[fsf]``, its integral rate wn/10 where it is 0."""
+    """The state feedback's start: the scenario's ``[fsf]``, its integral rate a tenth of the
+    slowest joint's wn at q(0) where it is 0 (a factor cannot move a 0)."""
+    from symbolic.state_feedback import resonances
     g = scenario.fsf
-    return dataclasses.replace(g, wi=g.wi if g.wi > 0 else g.wn / 10)
+    slowest = g.wn_ratio * min(resonances(scenario.nominal, scenario.initial.q))
+    return dataclasses.replace(g, wi=g.wi if g.wi > 0 else slowest / 10)
 
 
 @dataclass(frozen=True)
@@ -145,7 +148,8 @@ TUNE_SPACES = MappingProxyType({s.controller: s for s in (
     TuneSpace("dnismco", "gains", TUNED, lambda sc: start_gains(sc)),
     TuneSpace("motor_pd", "motor_pd", (TunedGain("wn", ("wn",)), TunedGain("zeta", ("zeta",)),
                                        TunedGain("wi", ("wi",))), motor_pd_start),
-    TuneSpace("fsf", "fsf", (TunedGain("wn", ("wn",)), TunedGain("zeta", ("zeta",)), TunedGain("wi", ("wi",))),
+    TuneSpace("fsf", "fsf", (TunedGain("wn_ratio", ("wn_ratio",)), TunedGain("zeta", ("zeta",)),
+                             TunedGain("wi", ("wi",))),
               fsf_start),
 )})
 

@@ -523,10 +523,13 @@ class StateFeedbackGains(Record):
     Spong's flexible-joint tracking: docs/robot.md "What you would pick instead"), the second
     controller a real-arm user would pick instead: each joint's four error gains place the poles
     of its linearised two-mass loop (link inertia M_ii(q_d), K, Jm) at the roots of
-    (s^2 + 2 zeta wn s + wn^2)^2, and an optional integral of the link error at the rate wi."""
+    (s^2 + 2 zeta wn_i s + wn_i^2)^2, wn_i = wn_ratio Omega_i, with Omega_i = sqrt(K_i (1/Jm_i +
+    1/M_ii)) the joint's own resonance (one ratio fits every joint of an arm whose resonances
+    differ tenfold), and an optional integral of the link error at the rate wi."""
 
-    wn: float = param(REAL, 20.0, doc="closed-loop natural frequency wn of each joint's two-mass loop", unit="rad/s",
-                      lower=0.0, runtime=True)
+    wn_ratio: float = param(REAL, 0.5, doc="each joint's closed-loop natural frequency over its two-mass resonance "
+                            "sqrt(K (1/Jm + 1/M_ii)) (1/sqrt(2 + 4 zeta^2): no motor position gain)",
+                            lower=0.0, runtime=True)
     zeta: float = param(REAL, 1.0, doc="closed-loop damping ratio (both pole pairs)", lower=0.0, runtime=True)
     wi: float = param(REAL, 0.0, doc="integral rate of the link error (its gain wi times the loop's static gain; "
                       "0: none)", unit="1/s", lower=0.0, lower_strict=False, runtime=True)

@@ -24,7 +24,7 @@ from .errors import ParameterError, UnknownControllerError
 from .motor_pd import build_motor_pd
 from .params import SENSED_SIGNALS, DnismcoGains, DscGains, MotorPdGains, ScenarioParams, StateFeedbackGains
 from .signals import REFERENCE_FORMS, ReferenceSource
-from .state_feedback import build_state_feedback
+from .state_feedback import build_state_feedback, resonances
 
 __all__ = ["ControllerEntry", "CONTROLLERS", "CONTROLLER_NAMES", "BASELINES", "REAL_ARM_BASELINES", "UnknownControllerError",
            "canonical_name", "controller_entry"]
@@ -128,8 +128,9 @@ def _motor_pd(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSour
 def _fsf(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
     limits = ActuatorLimits.of(sc)
     if limits is not None and sc.actuators.aw_time is None:
-        # its own back-calculation time, 1/wn of its loop (the default 1/sqrt(k2) is DNISMCO's)
-        limits = dataclasses.replace(limits, aw_time=1.0 / sc.fsf.wn)
+        # its own back-calculation time, 1/wn of its slowest joint at rest at q(0) (the default
+        # 1/sqrt(k2) is DNISMCO's)
+        limits = dataclasses.replace(limits, aw_time=1.0 / (sc.fsf.wn_ratio * min(resonances(sc.nominal, sc.initial.q))))
     return build_state_feedback(sc.nominal, sc.fsf, reference, ka=sc.gains.ka, Ts=Ts, limits=limits)
 
 

@@ -13,7 +13,10 @@ The feedforward is the reference's exact motor torque through the nominal flexib
 and the feedback, per joint, is linear in the four errors e = q - q_d, de, em = qm - qm_d, dem,
 with gains that place the poles of the joint's linearised two-mass loop (link inertia
 Ml = M_no,ii(q_d), K, Jm; M_ii scheduled along the reference) at the roots of
-(s^2 + 2 zeta wn s + wn^2)^2 = s^4 + c3 s^3 + c2 s^2 + c1 s + c0:
+(s^2 + 2 zeta wn s + wn^2)^2 = s^4 + c3 s^3 + c2 s^2 + c1 s + c0, wn = wn_ratio Omega with
+Omega = sqrt(K (1/Jm + 1/Ml)) the joint's own resonance (so that one ratio serves an arm whose
+joints' resonances differ tenfold: a common wn far below a joint's resonance asks a large
+negative motor gain k3 of it, which the torque limit then cannot give):
 
     k4 = Jm c3,   k3 = Jm c2 - K (Jm + Ml)/Ml,   k2 = c1 Jm Ml/K - k4,   k1 = c0 Jm Ml/K - k3
     tau = tau_ff - k1 e - k2 de - k3 em - k4 dem + z,      dz/dt = -wi k0 e,   k0 = k1 + k3
@@ -34,6 +37,7 @@ from __future__ import annotations
 from typing import Mapping
 
 import casadi as ca
+import numpy as np
 
 from . import blocks as B
 from .actuators import ActuatorLimits
@@ -46,7 +50,7 @@ from .plant import split_state
 from .signals import JET_ORDER, ReferenceSource
 
 __all__ = ["build_state_feedback", "state_feedback_layout", "state_feedback_param_vector", "FSF_SIGNALS",
-           "FSF_TORQUE_TERMS", "pole_placement_gains"]
+           "FSF_TORQUE_TERMS", "pole_placement_gains", "resonances"]
 
 FSF_SIGNALS = ("qd", "dqd", "e", "de", "qmd", "dqmd", "em", "dem", "tau_ff", "z", "tau")
 #: The commanded torque's terms (Controller.torque_split): feedforward, feedback, integral.
@@ -85,6 +89,16 @@ def pole_placement_gains(wn, zeta, Ml, K, Jm):
     return k1, k2, k3, k4
 
 
+def resonances(nominal, q) -> tuple[float, ...]:
+    """Each joint's two-mass resonance Omega_i = sqrt(K_i (1/Jm_i + 1/M_ii(q))) [rad/s] of the
+    nominal plant at ``q`` (n,) [rad]."""
+    qs = ca.SX.sym("q", nominal.n)
+    M = ca.Function("fjrm_fsf_mass", [qs], [nominal.links().mass_matrix(qs)])
+    Ml = np.diag(np.asarray(M(np.asarray(q, dtype=float)), dtype=float))
+    K, Jm = np.asarray(nominal.stiffness, dtype=float), np.asarray(nominal.motor_inertias, dtype=float)
+    return tuple(float(w) for w in np.sqrt(K * (1 / Jm + 1 / Ml)))
+
+
 def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX) -> dict[str, ca.SX]:
     """The law of the module docstring on the symbols (its signals by name, dz/dt, the split)."""
     n = nominal.n
@@ -107,7 +121,8 @@ def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX)
     dqmd = dqd + dtau_l / K
     ddqmd = ddqd + ddtau_l / K
     tau_ff = Jm * ddqmd + tau_l                                                # (2) along qm_d
-    k1, k2, k3, k4 = pole_placement_gains(g.wn, g.zeta, Ml, K, Jm)
+    wn = g.wn_ratio * ca.sqrt(K * (1 / Jm + 1 / Ml))
+    k1, k2, k3, k4 = pole_placement_gains(wn, g.zeta, Ml, K, Jm)
     e, de, em, dem = q - qd, dq - dqd, qm - qmd, dqm - dqmd
     feedback = -(k1 * e + k2 * de + k3 * em + k4 * dem)
     z = state_feedback_layout(n).split(xi)["z"]
