@@ -39,6 +39,7 @@ import numpy as np
 
 from symbolic import DnismcoGains, MotorPdGains, ParameterError, ScenarioParams, StateFeedbackGains
 from symbolic.declare import RecordKind, declarations
+from symbolic.state_feedback import resonances
 
 from .controllers import build_controller
 from .errors import SimulationError
@@ -124,7 +125,6 @@ def motor_pd_start(scenario: ScenarioParams) -> MotorPdGains:
 def fsf_start(scenario: ScenarioParams) -> StateFeedbackGains:
     """The state feedback's start: the scenario's ``[fsf]``, its integral rate a tenth of the
     slowest joint's wn at q(0) where it is 0 (a factor cannot move a 0)."""
-    from symbolic.state_feedback import resonances
     g = scenario.fsf
     slowest = g.wn_ratio * min(resonances(scenario.nominal, scenario.initial.q))
     return dataclasses.replace(g, wi=g.wi if g.wi > 0 else slowest / 10)
