@@ -100,12 +100,16 @@ def _mass_diagonal(scenario: ScenarioParams) -> np.ndarray:
 def start_gains(scenario: ScenarioParams) -> DnismcoGains:
     """The tuner's start, scaled to the plant (docs/robot.md "Tuning"): K1_i = 50 M_ii(q(0)) and
     K2_i = 500 Jm_i (Section 4's ratios: its K1 = K2 = 500 on M_ii = 10.4, 6.0 and Jm = 1),
-    gamma_C = gamma_G = 10 mean M_ii, zeta1 = zeta2 = 0.1 / max sqrt(K_i/Jm_i) (a tenth of the
-    fastest motor-link period), the rest (k1, k2, Lambda, Ko, eta, RBF) the scenario's."""
+    gamma_C = gamma_G = 10 mean M_ii, zeta1 = zeta2 = 0.1 / max Omega_i, a tenth of the fastest
+    joint's two-mass period (Omega_i = sqrt(K_i (1/Jm_i + 1/M_ii)), the resonance the filters
+    must not lag at: the xArm7's joint 7, M_77 = 1.4e-4 kg m^2, rings at 3.8e3 rad/s, 19 times its
+    motor-side sqrt(K/Jm), and filters set by the latter made that mode unstable), but at least
+    dt/2 (RK4's stability bound for the filter's pole is 2.78/dt), the rest (k1, k2, Lambda, Ko,
+    eta, RBF) the scenario's."""
     m = _mass_diagonal(scenario)
     nom = scenario.nominal
-    omega = np.sqrt(np.array(nom.stiffness) / np.array(nom.motor_inertias))
-    zeta = float(0.1 / omega.max())
+    omega = np.array(resonances(nom, scenario.initial.q))
+    zeta = float(max(0.1 / omega.max(), scenario.dt / 2))
     return dataclasses.replace(scenario.gains, K1=tuple(50.0 * m), K2=tuple(500.0 * np.array(nom.motor_inertias)),
                                gamma_C=float(10 * m.mean()), gamma_G=float(10 * m.mean()), zeta1=zeta, zeta2=zeta)
 

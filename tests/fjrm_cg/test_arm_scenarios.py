@@ -280,3 +280,62 @@ def test_the_panda_example_tracks(tmp_path, cache_dir):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["status"] == "ok" and metrics["constraint_held"] and metrics["links"] == 7
     assert max(metrics["tail_max_abs_e"]) < 5e-5, metrics["tail_max_abs_e"]     # measured 2.1e-5 rad
+
+
+@pytest.mark.slow
+def test_the_xarm7_example_tracks_within_its_limits(tmp_path, cache_dir):
+    """issue 30: the new user's xArm7 with the gains `tune` chose for it (examples/xarm7.toml):
+    the constraint held, tail max |e| <= 1e-4 rad, no time at the limit in the tail, the applied
+    torque within the URDF's limits (it meets them only in the first 20 ms: the start's 0.01 rad
+    and 0.2 rad/s off the reference)."""
+    out = tmp_path / "xarm7"
+    assert main(["simulate", "--scenario", str(REPO / "examples" / "xarm7.toml"), "--out", str(out),
+                 "--no-figures", "--cache", str(cache_dir)]) == EXIT_OK
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "ok" and m["constraint_held"] and m["links"] == 7
+    assert max(m["tail_max_abs_e"]) <= 1e-4, m["tail_max_abs_e"]       # measured 3.4e-6 to 7.5e-6 rad
+    assert max(m["tail_saturated_s"]) == 0 and max(m["saturated_s"]) < 0.05, m["saturated_s"]
+    limits = (50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0)
+    assert all(t <= lim for t, lim in zip(m["max_abs_tau"], limits)), m["max_abs_tau"]
+
+
+@pytest.mark.slow
+def test_the_xarm7_start_was_unstable_at_its_last_joints_resonance():
+    """The cause of the xArm7's divergence (docs/robot.md "Where the torque goes"): with filters
+    set by the motor side (zeta = 0.1 / max sqrt(K/Jm), the tuner's earlier start) the closed loop
+    linearised on the reference has an unstable pair at joint 7's two-mass resonance
+    sqrt(K (1/Jm + 1/M_77)) = 3.8e3 rad/s, with no torque limit in it; with the start of
+    fjrm_cg.tune.start_gains (a tenth of that resonance's period) every fast pole is stable; the
+    slowest (0.014 1/s at 2.9 rad/s, the actual links' 10% excess against the model) is left
+    to the tuner, whose gains track (the test above)."""
+    import numpy as np
+
+    from fjrm_cg.controllers import build_controller
+    from fjrm_cg.tune import start_gains
+    from symbolic.state_feedback import resonances
+    from verification.linear import linearised_closed_loop
+    from symbolic import InitialState
+    from symbolic.signals import build_reference_jet
+    sc = read_scenario(REPO / "examples" / "xarm7.toml")
+    # on the reference, the springs wound as the task needs (the feedforward's qm_d), no limit
+    jet = [np.asarray(v, dtype=float).ravel() for v in build_reference_jet(sc.reference)(0.0)]
+    on_ref = np.concatenate([jet[0], jet[1], jet[0], jet[1]])
+    sig = dict(zip(*(lambda f: (f.name_out(), f(0.0, on_ref, np.zeros(sc.n))))(build_controller("fsf", sc).signals)))
+    sc = dataclasses.replace(sc, actuators=dataclasses.replace(sc.actuators, torque_limit=None), initial=InitialState(
+        q=tuple(jet[0]), dq=tuple(jet[1]), qm=tuple(np.asarray(sig["qmd"]).ravel()), dqm=tuple(np.asarray(sig["dqmd"]).ravel())))
+    omega = resonances(sc.nominal, sc.initial.q)
+    assert 3.5e3 < omega[6] == max(omega) and omega[6] > 15 * (sc.nominal.stiffness[6] / sc.nominal.motor_inertias[6]) ** 0.5
+    new = start_gains(sc)
+    old_zeta = 0.1 / max((k / j) ** 0.5 for k, j in zip(sc.nominal.stiffness, sc.nominal.motor_inertias))
+    old = dataclasses.replace(new, zeta1=old_zeta, zeta2=old_zeta)
+    worst = {}
+    for label, gains in (("old", old), ("new", new)):
+        s = dataclasses.replace(sc, gains=gains)
+        c = build_controller("dnismco", s)
+        y0 = np.array(s.initial.vector)
+        x0 = np.concatenate([y0, np.asarray(c.init(0.0, y0)).ravel()])
+        ((point, _),) = linearised_closed_loop(s, c, np.array([0.0]), x0[None, :])
+        fast = [p for p in point.poles if abs(p) > 100.0]
+        worst[label] = (max(fast, key=lambda p: p.real), max(point.poles, key=lambda p: p.real))
+    assert worst["old"][0].real > 10 and abs(abs(worst["old"][0].imag) - omega[6]) < 0.1 * omega[6], worst
+    assert worst["new"][0].real < 0 and worst["new"][1].real < 0.1, worst
