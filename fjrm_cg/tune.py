@@ -52,7 +52,7 @@ from .sweep import sample_scenarios
 
 __all__ = ["TunedGain", "TUNED", "TuneSettings", "PlantScore", "TuneResult", "start_gains", "tune", "tuned_run",
            "FAILED", "TAIL_SATURATED", "USE_WEIGHT", "CHATTER_REF", "ContinuousScoring", "SampledScoring", "Search",
-           "SEARCHES", "TuneSpace", "TUNE_SPACES", "tune_space"]
+           "SEARCHES", "TuneSpace", "TUNE_SPACES", "tune_space", "Objective", "OBJECTIVES"]
 
 #: Score of a run that broke the constraint or diverged (above any tail error's score: a
 #: tail max |e| of ka itself scores 0).
@@ -299,6 +299,8 @@ class TuneSettings:
         The loop each candidate runs in (default the continuous one).
     search : str
         A key of :data:`SEARCHES` (default Nelder-Mead); ``seed`` seeds it too.
+    objective : str
+        A key of :data:`OBJECTIVES` (default the tracking with the torque's cost).
     """
 
     # 3 uncertain plants and the actual one: 4 runs a candidate, 2 rounds on 2 cores (3 plants
@@ -313,8 +315,11 @@ class TuneSettings:
     #: sampled-data loop at the scenario's Ts, as the C module runs, with the target's sensors.
     scoring: "ContinuousScoring | SampledScoring" = dataclasses.field(default_factory=lambda: ContinuousScoring())
     search: str = "nelder-mead"
+    objective: str = "tracking-torque"
 
     def __post_init__(self) -> None:
+        if self.objective not in OBJECTIVES:
+            raise ParameterError(f"tune: --objective = {self.objective!r}: must be one of {', '.join(OBJECTIVES)}")
         if self.search not in SEARCHES:
             raise ParameterError(f"tune: --search = {self.search!r}: must be one of {', '.join(SEARCHES)}")
         if not (isinstance(self.plants, int) and 0 <= self.plants <= 64):
@@ -371,8 +376,26 @@ class TuneResult:
         return all(s.status == "ok" for s in self.scores)
 
 
-def _score(sim: Simulator, plant: str) -> PlantScore:
-    """Run one plant and score it (module docstring)."""
+@dataclass(frozen=True)
+class Objective:
+    """What a run's score counts (module docstring; ``tune --objective``): the tracking alone,
+    or with the torque's time at the limit and its chatter (a registry object: :data:`OBJECTIVES`)."""
+
+    name: str
+    doc: str
+    torque: bool
+
+
+#: The tuner's objectives by name, the default first; "tracking" is the tuner before issue 30
+#: item 3 (the peer of benchmarks/bench_arms.py).
+OBJECTIVES = MappingProxyType({o.name: o for o in (
+    Objective("tracking-torque", "the tail error, the torque's time at the limit and its tail chatter", True),
+    Objective("tracking", "the tail error alone (the earlier tuner)", False),
+)})
+
+
+def _score(sim: Simulator, plant: str, objective: str = "tracking-torque") -> PlantScore:
+    """Run one plant and score it by the objective named ``objective`` (module docstring)."""
     sc = sim.loop.scenario
     try:
         m = sim.run().metrics
@@ -385,7 +408,8 @@ def _score(sim: Simulator, plant: str) -> PlantScore:
     scale = np.array(limit, dtype=float) if limit is not None else np.maximum(np.array(m.max_abs_tau), 1e-300)
     use = 0.0 if m.saturated_s is None else USE_WEIGHT * float(np.mean(np.array(m.saturated_s))) / sc.T
     chatter = float(np.mean(np.log10(1.0 + np.array(m.tail_tv_tau_per_s) / scale / CHATTER_REF)))
-    score, status = tracking + use + chatter, "ok"
+    score = tracking + use + chatter if OBJECTIVES[objective].torque else tracking
+    status = "ok"
     if m.tail_saturated_s is not None and max(m.tail_saturated_s) > 0:
         status = "tail-saturated"
         score = TAIL_SATURATED + max(m.tail_saturated_s) / (0.5 * sc.T)
@@ -481,8 +505,8 @@ class SampledScoring:
 
 def _run_plant(base: ScenarioParams, plant: ScenarioParams, gains, label: str,
                cache_dir: str | None, scoring: ContinuousScoring | SampledScoring,
-               sensors: SensorModel | None | str = OWN_SENSORS) -> PlantScore:
-    return _score(scoring.simulator(base, plant, gains, cache_dir, sensors), label)
+               sensors: SensorModel | None | str = OWN_SENSORS, objective: str = "tracking-torque") -> PlantScore:
+    return _score(scoring.simulator(base, plant, gains, cache_dir, sensors), label, objective)
 
 
 def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, executor: Executor | None = None,
@@ -524,7 +548,7 @@ def tune(scenario: ScenarioParams, settings: TuneSettings = TuneSettings(), *, e
     runs = [(label + suffix, sc, sensors) for label, sc in plants for suffix, sensors in scoring.runs()]
     with study_pool(executor, len(runs), settings.workers) as pool:
         def evaluate(gains) -> tuple[PlantScore, ...]:
-            futures = [pool.submit(_run_plant, base, sc, gains, label, cache, scoring, sensors)
+            futures = [pool.submit(_run_plant, base, sc, gains, label, cache, scoring, sensors, settings.objective)
                        for label, sc, sensors in runs]
             return tuple(f.result() for f in futures)
 

@@ -18,7 +18,7 @@ from ..render_json import jsonable
 from ..render_md import to_markdown
 from ..scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
 from ..sensors import sensor_variants
-from ..tune import SEARCHES, TUNE_SPACES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
+from ..tune import OBJECTIVES, SEARCHES, TUNE_SPACES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
 from ..controllers import canonical_name
 from ..verify import run_verify
 from ..verify_report import verify_document
@@ -47,6 +47,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--search", choices=list(SEARCHES), default=TuneSettings().search,
                    help="how the gains are searched: " + "; ".join(f"{k}: {v.doc}" for k, v in SEARCHES.items())
                         + f" (default {TuneSettings().search}; docs/robot.md \"Tuning\" compares them)")
+    p.add_argument("--objective", choices=list(OBJECTIVES), default=TuneSettings().objective,
+                   help="what a run's score counts: " + "; ".join(f"{k}: {v.doc}" for k, v in OBJECTIVES.items())
+                        + f" (default {TuneSettings().objective})")
     p.add_argument("--cache", type=Path, default=None, help="compile cache folder")
     add_scheduler(p)
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
@@ -114,7 +117,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         raise ParameterError(f"{where} = {controller!r}: tune chooses the gains of {', '.join(TUNE_SPACES)} "
                              "(the paper's baselines keep their papers' gains)")
     settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers,
-                            scoring=_scoring(args, scenario), search=args.search)
+                            scoring=_scoring(args, scenario), search=args.search, objective=args.objective)
     # no gains can make a task fit that the arm cannot give (exit 2 before the budget is spent)
     check_task(scenario, str(args.scenario), controller)
     with executor(args) as ex:
@@ -128,8 +131,8 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
               f"{len(result.scores)} plants)"))
     text = ("# Tuned gains\n\n" + f"The gains of {controller} ([{result.space.section}]). Every candidate ran in "
             f"{settings.scoring.describe(scenario)}.\n\n" + _scores_table(result) + "\n\n"
-            "The tuner minimises the tail error of every plant with the torque's time at the limit and its chatter "
-            "(docs/robot.md \"Tuning\"), the torque saturated at the limits")
+            f"The tuner minimises, over every plant, {OBJECTIVES[settings.objective].doc} (docs/robot.md "
+            "\"Tuning\"), the torque saturated at the limits")
     report = None
     if controller == "dnismco":
         label = f"tuned ({scenario.name})"
@@ -144,7 +147,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     write_text_atomic(out / "tune.md", text)
     write_json_atomic(out / "tune.json", jsonable({
         "scenario": scenario.name, "controller": controller, "evaluations": result.evaluations, "wall_s": result.wall_s,
-        "loop": settings.scoring.name, "loop_described": settings.scoring.describe(scenario),
+        "loop": settings.scoring.name, "objective": settings.objective, "search": settings.search, "loop_described": settings.scoring.describe(scenario),
         "passed": result.passed, "history": list(result.history),
         "start": dataclasses.asdict(result.start), "gains": dataclasses.asdict(result.gains),
         "start_scores": [dataclasses.asdict(s) for s in result.start_scores],

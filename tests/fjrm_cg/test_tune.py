@@ -155,23 +155,26 @@ VERTICAL = REPO / "examples" / "vertical_2link.toml"
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("controller", ["fsf", "motor_pd"])
-def test_tune_chooses_a_real_arm_baselines_gains(controller, tmp_path, cache_dir):
+@pytest.mark.parametrize("controller, objective", [("fsf", "tracking-torque"), ("motor_pd", "tracking-torque"),
+                                                   ("fsf", "tracking")])
+def test_tune_chooses_a_real_arm_baselines_gains(controller, objective, tmp_path, cache_dir):
     """issue 30 item 4: the real-arm baselines go through the same tuner: their section of the
     tuned scenario is what the search chose, the score is tracking + time at the limit +
     chatter (docs/robot.md "Tuning"), and the paper's conditions are not run for them."""
     out = tmp_path / "t"
     rc = main(["tune", "--scenario", str(VERTICAL), "--controller", controller, "--evaluations", "8", "--plants", "1",
-               "--out", str(out), "--cache", str(cache_dir), "--no-figures", "--quiet"])
+               "--objective", objective, "--out", str(out), "--cache", str(cache_dir), "--no-figures", "--quiet"])
     record = json.loads((out / "tune.json").read_text())
     assert rc == (EXIT_OK if record["passed"] else 1)
     assert record["controller"] == controller and record["conditions_passed"] is None
     tuned = read_scenario(out / "tuned.toml")
     assert tuned.controller == controller
     assert dataclasses.asdict(getattr(tuned, controller)) == record["gains"] != record["start"]
+    assert record["objective"] == objective
     for s in record["scores"] + record["start_scores"]:
         if s["status"] == "ok":
-            assert s["score"] == pytest.approx(s["tracking"] + s["torque_use"] + s["chatter"], abs=1e-12)
+            torque = s["torque_use"] + s["chatter"] if objective == "tracking-torque" else 0.0
+            assert s["score"] == pytest.approx(s["tracking"] + torque, abs=1e-12)
             assert s["chatter"] > 0 and s["torque_use"] >= 0
     assert "do not apply to " + controller in (out / "tune.md").read_text()
 
