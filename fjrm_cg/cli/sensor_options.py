@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import argparse
 
-from symbolic import ParameterError
+from symbolic import ParameterError, SensorParams
 
 from ..sensors import MAX_COUNTS, MAX_SEED, SENSOR_VELOCITIES, SensorModel
 from .parser import bounded_int, positive_float
@@ -25,14 +25,15 @@ def add_sensor_options(p: argparse.ArgumentParser, *, default: str, variants: bo
     loop.add_argument("--continuous", dest="sampled", action="store_const", const=False,
                       help="the continuous closed loop (RK4 at dt)")
     g.add_argument("--counts", type=bounded_int(1, MAX_COUNTS), default=None,
-                   help="with --sampled: encoder counts per revolution, link and motor side, every joint")
+                   help="with --sampled: encoder counts per revolution, link and motor side, every joint (default "
+                        "the scenario's [sensors] counts_link, counts_motor)")
     g.add_argument("--noise", type=positive_float, default=None,
                    help="with --sampled: white position noise, standard deviation [rad], both sides")
     g.add_argument("--delay", type=int, choices=[0, 1], default=0,
                    help="with --sampled: computation delay in samples (default 0)")
-    g.add_argument("--velocity", choices=list(SENSOR_VELOCITIES), default="measured",
+    g.add_argument("--velocity", choices=list(SENSOR_VELOCITIES), default=None,
                    help="with --sampled: the velocities the controller gets, measured or differenced from the "
-                        "positions (default measured)")
+                        "positions (default the scenario's [sensors] velocity, measured unless it says otherwise)")
     g.add_argument("--sensor-seed", type=bounded_int(0, MAX_SEED), default=0,
                    help="with --sampled: seed of the noise (default 0)")
     if variants:
@@ -47,19 +48,23 @@ def sampled_loop(args: argparse.Namespace, default: bool) -> bool:
     return default if args.sampled is None else bool(args.sampled)
 
 
-def sensor_model(args: argparse.Namespace, n: int, command: str, *, sampled: bool) -> SensorModel | None:
-    """The sensors of the options (None: ideal); a sensor option without the sampled loop is
-    one ParameterError naming it (exit 2)."""
+def sensor_model(args: argparse.Namespace, n: int, command: str, *, sampled: bool,
+                 declared: SensorParams | None = None) -> SensorModel | None:
+    """The sensors of the options (None: ideal), where an option is not given those the
+    scenario's ``[sensors]`` (``declared``) states: its encoder counts and velocity mode; a
+    sensor option without the sampled loop is one ParameterError naming it (exit 2)."""
     given = [f"--{name}" for name, value, default in (("counts", args.counts, None), ("noise", args.noise, None),
-                                                      ("delay", args.delay, 0), ("velocity", args.velocity, "measured"),
+                                                      ("delay", args.delay, 0), ("velocity", args.velocity, None),
                                                       ("sensor-seed", args.sensor_seed, 0)) if value != default]
     if not sampled:
         if given:
             raise ParameterError(f"{command}: {', '.join(given)} describe the sensors of the sampled-data loop; add "
                                  "--sampled")
         return None
-    sensors = SensorModel(counts_q=None if args.counts is None else (args.counts,) * n,
-                          counts_qm=None if args.counts is None else (args.counts,) * n,
-                          noise_q=args.noise or 0.0, noise_qm=args.noise or 0.0, delay=args.delay,
-                          velocity=args.velocity, seed=args.sensor_seed)
+    declared = declared if declared is not None else SensorParams()
+    counts_q = (args.counts,) * n if args.counts is not None else declared.counts_link
+    counts_qm = (args.counts,) * n if args.counts is not None else declared.counts_motor
+    velocity = args.velocity if args.velocity is not None else declared.velocity
+    sensors = SensorModel(counts_q=counts_q, counts_qm=counts_qm, noise_q=args.noise or 0.0,
+                          noise_qm=args.noise or 0.0, delay=args.delay, velocity=velocity, seed=args.sensor_seed)
     return None if sensors.ideal else sensors

@@ -64,7 +64,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     # the sampled-data loop with its sensors as a trajectory and figures (issue 30 item 6: no
     # command gave it), or the continuous one
     sampled = sampled_loop(args, default=False)
-    sensors = sensor_model(args, scenario.n, "simulate", sampled=sampled)
+    sensors = sensor_model(args, scenario.n, "simulate", sampled=sampled, declared=scenario.sensors)
     sim = (SampledDataSimulator(scenario, controller, scenario.Ts, cache_dir=args.cache, sensors=sensors) if sampled
            else Simulator(scenario, controller, cache_dir=args.cache))
     out = ctx.out

@@ -62,7 +62,7 @@ def _scoring(args: argparse.Namespace, scenario: ScenarioParams):
     one when the scenario's controller samples slower than the simulation steps (issue 30 item
     3: gains tuned in the continuous loop failed the sampled one), with the sensor options."""
     sampled = sampled_loop(args, default=scenario.Ts > scenario.dt)
-    sensors = sensor_model(args, scenario.n, "tune", sampled=sampled)
+    sensors = sensor_model(args, scenario.n, "tune", sampled=sampled, declared=scenario.sensors)
     variants = getattr(args, "sensor_variants", False)
     if variants and not sampled:
         raise ParameterError("tune: --sensor-variants describe the sensors of the sampled-data loop; add --sampled")

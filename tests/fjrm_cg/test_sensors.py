@@ -305,13 +305,32 @@ def test_tune_runs_the_sampled_loop_when_ts_is_coarser_than_dt():
     from fjrm_cg.cli.tune import _scoring
     from fjrm_cg.tune import ContinuousScoring, SampledScoring
     from symbolic import ScenarioParams
-    args = dict(counts=None, noise=None, delay=0, velocity="measured", sensor_seed=0)
+    args = dict(counts=None, noise=None, delay=0, velocity=None, sensor_seed=0)
     s4 = ScenarioParams.section4()
     coarse = dataclasses.replace(s4, Ts=1e-3)
     assert isinstance(_scoring(argparse.Namespace(sampled=None, **args), coarse), SampledScoring)
     assert isinstance(_scoring(argparse.Namespace(sampled=None, **args), s4), ContinuousScoring)
     assert isinstance(_scoring(argparse.Namespace(sampled=False, **args), coarse), ContinuousScoring)
     assert isinstance(_scoring(argparse.Namespace(sampled=True, **args), s4), SampledScoring)
+
+
+@pytest.mark.parametrize("options, counts_q, counts_qm, velocity", [
+    ({}, (4096,) * 2, None, "differenced"),                                 # the declaration
+    ({"counts": 65536}, (65536,) * 2, (65536,) * 2, "differenced"),         # an option replaces its part
+    ({"velocity": "measured"}, (4096,) * 2, None, "measured"),
+])
+def test_the_declared_sensors_are_the_sampled_loops_default(options, counts_q, counts_qm, velocity):
+    """The scenario's [sensors] (its encoders' counts, its velocity mode) are the sensors of the
+    sampled-data loop of simulate and tune unless an option says otherwise: an SO-101's 12-bit
+    encoders were ignored without --counts."""
+    import argparse
+
+    from fjrm_cg.cli.sensor_options import sensor_model
+    from symbolic import SensorParams
+    args = argparse.Namespace(**{**dict(counts=None, noise=None, delay=0, velocity=None, sensor_seed=0), **options})
+    declared = SensorParams(counts_link=(4096, 4096), velocity="differenced")
+    m = sensor_model(args, 2, "tune", sampled=True, declared=declared)
+    assert (m.counts_q, m.counts_qm, m.velocity) == (counts_q, counts_qm, velocity)
 
 
 def test_sensor_variants_change_one_factor_at_a_time():
