@@ -353,6 +353,36 @@ def _tune_search(meta: dict, lines: list[dict]) -> str:
             + _provenance(meta))
 
 
+def _arms(meta: dict, lines: list[dict]) -> str:
+    def g(v, f=".2e"):
+        return "-" if v is None else format(v, f)
+    rows = []
+    for r in lines:
+        what = f"`{r['controller']}`" + (" (tracking only)" if r["objective"] == "tracking" else "")
+        if "refused" in r:
+            reason = r["refused"].split("the task does not fit the arm: ", 1)[-1]
+            rows.append([f"`{r['example']}`" + (f" ({r['note']})" if r["note"] else ""), what,
+                         f"refused (exit {r['exit']}): {reason}", "", "", "", "", "", f"{r['wall_s']:.1f}"])
+            continue
+        status = "held" if r["passed"] else f"exit {r['exit']}: {r['status']}"
+        worst = r["worst_run"] + ("" if r["worst_status"] == "ok" else f" ({r['worst_status']})")
+        rows.append([f"`{r['example']}`" + (f" ({r['note']})" if r["note"] else ""), what, status,
+                     g(r.get("tail_max_abs_e")), g(r.get("peak_over_limit"), ".2f"),
+                     g(r.get("tail_tv_over_limit_per_s"), ".3g"), g(r.get("at_limit_s"), ".3g"), worst,
+                     f"{r['wall_s']:.1f}"])
+    first = lines[0]
+    return (_table(["arm", "controller", "every run", "tail max abs e [rad]", "peak abs tau / limit",
+                    "tail tau variation / limit [1/s]", "at the limit [s]", "worst run", "tune wall [s]"], rows,
+                   ["---", "---", "---", "---:", "---:", "---:", "---:", "---", "---:"])
+            + f"\n\nEach row is one `fjrm-cg tune --controller C` at {first['evaluations']} candidates over the actual "
+              f"plant and {first['plants']} uncertain ones (seed 0, Nelder-Mead), its wall time with its compiles; "
+              "the measures are the actual plant's run at the tuned gains, each the largest joint's; \"every run\" "
+              "says whether every plant (and sensor variant) held the constraint with no tail time at the limit; "
+              "\"worst run\" is the plant and sensor variant of the tuned gains' highest score. The SO-101 rows run "
+              "the sampled-data loop at Ts = 1 ms with its declared sensors and `--sensor-variants`; the others the "
+              "continuous loop. " + _provenance(meta))
+
+
 #: Marker key -> renderer.  A key names its benchmark; ``.suffix`` keys are other views of it.
 RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "step_latency": Renderer("step_latency", _step_latency),
@@ -377,6 +407,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "arm_loop": Renderer("arm_loop", _arm_loop),
     "memory": Renderer("memory", _memory),
     "tune_search": Renderer("tune_search", _tune_search),
+    "arms": Renderer("arms", _arms),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
 })
 

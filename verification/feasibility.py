@@ -34,7 +34,8 @@ def free_gains(gains_type: type, n: int, conditions: Sequence[Condition] = CONDI
 
 @dataclass(frozen=True)
 class FeasibilityResult:
-    """Outcome of the search over uniform diagonal gains, nearest to g0 in log distance."""
+    """Outcome of the search over one factor per gain (the joint ratios of g0 kept), nearest to g0
+    in log distance; ``gains`` holds each gain's geometric mean over the joints."""
 
     feasible: bool
     conditions: tuple[str, ...]          # the condition keys imposed
@@ -61,8 +62,16 @@ def _distinct_entries(z: ca.SX, margin: ca.SX) -> list[int]:
     return keep
 
 
+def _ratios(g0: DnismcoGains, name: str, n: int) -> np.ndarray:
+    """Each joint's value of gain ``name`` in ``g0`` over their geometric mean (all 1 for a
+    uniform or scalar gain), (size,)."""
+    v = np.atleast_1d(np.asarray(getattr(g0, name), dtype=float))
+    v = v if v.size == declared(type(g0), name).kind.size(n) else np.full(declared(type(g0), name).kind.size(n), v[0])
+    return v / np.exp(np.mean(np.log(v)))
+
+
 def _start(g0: DnismcoGains, names: tuple[str, ...]) -> dict[str, float]:
-    """The uniform starting value of each free gain: its geometric mean over the joints."""
+    """The starting value of each free gain: its geometric mean over the joints."""
     return {k: float(np.exp(np.mean(np.log(np.atleast_1d(getattr(g0, k)))))) for k in names}
 
 
@@ -109,9 +118,10 @@ class _Problem:
         pl = plant_quantities(plant, extremes)
         self.free = free_gains(type(g0), n, conditions)
         self.z = ca.SX.sym("z", len(self.free))
-        # Uniform diagonal gains: one scalar per gain, the same on every joint.
-        sym = {k: ca.repmat(ca.exp(self.z[i]), declared(type(g0), k).kind.size(n), 1)
-               for i, k in enumerate(self.free)}
+        # One factor per gain: z_i the log of its geometric mean over the joints, each joint's
+        # value that times its ratio in g0 (the start's joint ratios kept: a per-joint K1 scaled
+        # to each link's inertia stays so; uniform gains stay uniform)
+        sym = {k: ca.DM(_ratios(g0, k, n)) * ca.exp(self.z[i]) for i, k in enumerate(self.free)}
         self.start0 = _start(g0, self.free)
         self.z0 = np.log([self.start0[k] for k in self.free])
         keys, g_list, margins, lbg, rel, entry_keys = [], [], [], [], [], []
@@ -170,16 +180,18 @@ def find_conflicts(plant: PlantParams, g0: DnismcoGains, *,
 
 
 def gains_from_solution(g0: DnismcoGains, solution: dict[str, float]) -> DnismcoGains:
-    """``g0`` with the uniform gains of ``solution`` (per-joint fields get the value on every
-    joint; other fields from g0)."""
+    """``g0`` with the gains of ``solution`` (each a geometric mean over the joints: a per-joint
+    field gets it times each joint's ratio in g0; other fields from g0)."""
     n = g0.n
-    change = {k: (float(v),) * n if declared(type(g0), k).kind.per_joint else float(v) for k, v in solution.items()}
+    change = {k: tuple(float(v) * _ratios(g0, k, n)) if declared(type(g0), k).kind.per_joint else float(v)
+              for k, v in solution.items()}
     return replace(g0, **change)
 
 
 @dataclass(frozen=True)
 class DesignResult:
-    """The gain designer's outcome: uniform gains maximising the smallest normalised margin
+    """The gain designer's outcome: gains (one factor each on the start's per-joint values, the
+    geometric means in ``gains``) maximising the smallest normalised margin
     (lhs - rhs)/(1 + |lhs| + |rhs|) over the imposed conditions."""
 
     conditions: tuple[str, ...]          # the condition keys imposed
@@ -211,7 +223,7 @@ DESIGN_PULL = 1e-4
 def design_gains(plant: PlantParams, g0: DnismcoGains, *, drop: tuple[str, ...] = (),
                  extremes: InertiaExtremes | None = None, span: float = DESIGN_SPAN,
                  conditions: Sequence[Condition] = CONDITIONS) -> DesignResult:
-    """Uniform diagonal gains that maximise the smallest normalised margin
+    """Gains (one factor each on ``g0``'s per-joint values, their joint ratios kept) that maximise the smallest normalised margin
     t = min_i (lhs_i - rhs_i)/(1 + |lhs_i| + |rhs_i|) over the evaluable conditions not in
     ``drop`` (every distinct per-joint entry), each gain within a factor ``span`` of ``g0``'s.
 

@@ -330,3 +330,24 @@ def test_the_designs_tracking_runs_within_the_torque_limits(cache_dir):
     sc = dataclasses.replace(ScenarioParams.section4(T=0.2), actuators=ActuatorParams(torque_limit=limit))
     tracking = _track(sc, sc.gains, cache_dir)
     assert tracking.status == "ok" and all(t <= L for t, L in zip(tracking.max_abs_tau, limit)), tracking
+
+
+def test_the_design_keeps_each_joints_gains_in_proportion():
+    """issue 30 item 6: verify --design collapsed a per-joint K1 (a tuned one, scaled to each
+    link's inertia) into one value for every joint; it now varies one factor per gain on the
+    start's per-joint values, so the designed K1 keeps the start's joint ratios (and uniform
+    gains stay uniform)."""
+    import dataclasses
+
+    import numpy as np
+
+    from symbolic import ScenarioParams
+    from verification.feasibility import design_gains, gains_from_solution
+    sc = ScenarioParams.section4()
+    g0 = dataclasses.replace(sc.gains, K1=(100.0, 400.0), K2=(50.0, 200.0))
+    r = design_gains(sc.nominal, g0, drop=("71.1",))
+    designed = gains_from_solution(g0, r.gains)
+    assert designed.K1[1] / designed.K1[0] == pytest.approx(4.0, rel=1e-12)
+    assert designed.K2[1] / designed.K2[0] == pytest.approx(4.0, rel=1e-12)
+    assert np.sqrt(designed.K1[0] * designed.K1[1]) == pytest.approx(r.gains["K1"], rel=1e-12)
+    assert len(set(gains_from_solution(sc.gains, r.gains).Lambda)) == 1      # the paper's uniform ones stay so
