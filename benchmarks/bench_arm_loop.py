@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from codegen import OPT_FLAGS, STRICT_FLAGS  # noqa: E402
 from codegen.harness import latency_harness_source  # noqa: E402
 from fjrm_cg import Simulator, build_controller  # noqa: E402
-from fjrm_cg.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
+from fjrm_cg.studies.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
 
 from benchmarks.bench_scaling import arm  # noqa: E402
 from benchmarks.record import Recorder, add_record_option  # noqa: E402

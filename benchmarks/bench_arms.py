@@ -35,8 +35,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fjrm_cg.cli import main as fjrm_cg  # noqa: E402
-from fjrm_cg.scenario_file import read_scenario, scenario_text  # noqa: E402
-from fjrm_cg.tune import TUNE_SPACES  # noqa: E402
+from fjrm_cg.io.scenario_file import read_scenario, scenario_text  # noqa: E402
+from fjrm_cg.studies.tune import TUNE_SPACES  # noqa: E402
 from symbolic import SensorParams  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402

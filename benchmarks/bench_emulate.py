@@ -5,7 +5,7 @@ Usage::
     python benchmarks/bench_emulate.py [--record] [--steps 1000]
 
 The Section 4 DNISMCO module's ``step_prepared`` linked at fixed addresses (zig cc) and run in
-unicorn from seeded states (fjrm_cg/target_emulation.py), compared with the host build (gcc) of
+unicorn from seeded states (fjrm_cg/studies/target_emulation.py), compared with the host build (gcc) of
 the same sources at every step: on the Cortex-M4 built without its FPU (soft float, the
 "cortex-m4f" target before issue 23), on the Cortex-M4F with compiler_rt's sinf, cosf, expf (the
 target's libm), on the Cortex-M4F with the float module's own single-precision functions, and
@@ -27,8 +27,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from codegen.cross import TARGETS, zig_command  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
-from fjrm_cg.cmodule import SHIPPED_REFERENCE  # noqa: E402
-from fjrm_cg.target_emulation import SOFT_FLOAT_M4, emulated_run  # noqa: E402
+from fjrm_cg.studies.cmodule import SHIPPED_REFERENCE  # noqa: E402
+from fjrm_cg.studies.target_emulation import SOFT_FLOAT_M4, emulated_run  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402

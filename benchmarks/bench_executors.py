@@ -23,9 +23,9 @@ import control  # noqa: E402
 import numpy as np  # noqa: E402
 
 from fjrm_cg import build_controller  # noqa: E402
-from fjrm_cg.interop import closed_loop_nlsys  # noqa: E402
-from fjrm_cg.sampled import SampledDataSimulator  # noqa: E402
-from fjrm_cg.sweep import run_sweep  # noqa: E402
+from fjrm_cg.run.interop import closed_loop_nlsys  # noqa: E402
+from fjrm_cg.run.sampled import SampledDataSimulator  # noqa: E402
+from fjrm_cg.studies.sweep import run_sweep  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402

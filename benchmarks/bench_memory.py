@@ -44,7 +44,7 @@ def _scenario(T: float, folder: Path) -> Path:
     """Section 4's scenario file with horizon ``T``."""
     import dataclasses
 
-    from fjrm_cg.scenario_file import builtin_scenario, scenario_text
+    from fjrm_cg.io.scenario_file import builtin_scenario, scenario_text
     path = folder / f"section4-T{T:g}.toml"
     path.write_text(scenario_text(dataclasses.replace(builtin_scenario("section4"), T=T)))
     return path

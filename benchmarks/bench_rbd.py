@@ -43,7 +43,7 @@ import pinocchio as pin  # noqa: E402
 
 from codegen import OPT_FLAGS, STRICT_FLAGS  # noqa: E402
 from codegen.pipeline import generate  # noqa: E402
-from fjrm_cg.urdf import urdf_model  # noqa: E402
+from fjrm_cg.io.urdf import urdf_model  # noqa: E402
 from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
 #: The draws of the states, as in tests/symbolic/test_rigid_body.py.

@@ -20,7 +20,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fjrm_cg.reproduce import run_reproduce  # noqa: E402
+from fjrm_cg.studies.reproduce import run_reproduce  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402
 

@@ -29,8 +29,8 @@ import numpy as np  # noqa: E402
 from codegen import OPT_FLAGS, STRICT_FLAGS  # noqa: E402
 from codegen.harness import latency_harness_source  # noqa: E402
 from fjrm_cg import Simulator, build_controller  # noqa: E402
-from fjrm_cg.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
-from fjrm_cg.plotting import pyplot  # noqa: E402
+from fjrm_cg.studies.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
+from fjrm_cg.report.plotting import pyplot  # noqa: E402
 from symbolic import (DisturbanceParams, DnismcoGains, InitialState, PlantParams, ReferenceParams,  # noqa: E402
                       ScenarioParams, build_closed_loop, build_disturbance, build_plant, build_rk4_step)
 from symbolic.closed_loop import closed_loop_symbols  # noqa: E402

@@ -33,8 +33,8 @@ from codegen import OPT_FLAGS, STRICT_FLAGS  # noqa: E402
 from codegen.harness import latency_harness_source  # noqa: E402
 from codegen.hoist import count_operations, split_parametric  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
-from fjrm_cg.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
-from fjrm_cg.sampled import controller_params  # noqa: E402
+from fjrm_cg.studies.cmodule import controller_module_spec, generate_controller_module  # noqa: E402
+from fjrm_cg.run.sampled import controller_params  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
 from symbolic import blocks as B  # noqa: E402
 from verification.numpy_oracle import FamilyOracle  # noqa: E402

@@ -22,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from fjrm_cg.sweep import run_sweep  # noqa: E402
+from fjrm_cg.studies.sweep import run_sweep  # noqa: E402
 from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
 

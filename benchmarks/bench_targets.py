@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from codegen.cross import TARGETS, cross_compile, elf_sizes, stack_frames, worst_frame, zig_command  # noqa: E402
 from codegen.spec import MODULE_FLAGS  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
-from fjrm_cg.cmodule import SHIPPED_REFERENCE, generate_controller_module, module_prefix  # noqa: E402
+from fjrm_cg.studies.cmodule import SHIPPED_REFERENCE, generate_controller_module, module_prefix  # noqa: E402
 from symbolic import ScenarioParams  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402

@@ -28,7 +28,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fjrm_cg.cli import main as fjrm_cg  # noqa: E402
-from fjrm_cg.tune import SEARCHES  # noqa: E402
+from fjrm_cg.studies.tune import SEARCHES  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402
 

@@ -20,7 +20,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from fjrm_cg.outputs import write_text_atomic
+from fjrm_cg.io.outputs import write_text_atomic
 
 __all__ = ["RESULTS_DIR", "Recorder", "add_record_option", "read_results"]
 

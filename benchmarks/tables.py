@@ -26,7 +26,7 @@ if not __package__:      # run as a script (python benchmarks/tables.py): the re
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.record import RESULTS_DIR, read_results  # noqa: E402
-from fjrm_cg.outputs import write_text_atomic  # noqa: E402
+from fjrm_cg.io.outputs import write_text_atomic  # noqa: E402
 
 __all__ = ["RENDERERS", "TablesError", "doc_files", "render_text", "stale_blocks", "update_docs"]
 

@@ -12,9 +12,9 @@ import importlib
 #: Each public name and the module that defines it.
 _PUBLIC = {
     "CONTROLLER_NAMES": "controllers", "UnknownControllerError": "controllers", "build_controller": "controllers",
-    "RECORD_PERIOD": "simulate", "ConstraintViolation": "simulate", "Divergence": "simulate", "Metrics": "simulate",
-    "SimulationError": "simulate", "SimulationResult": "simulate", "Simulator": "simulate",
-    "default_cache_dir": "simulate", "steps_per_second": "simulate",
+    "RECORD_PERIOD": "run.simulate", "ConstraintViolation": "run.simulate", "Divergence": "run.simulate", "Metrics": "run.simulate",
+    "SimulationError": "run.simulate", "SimulationResult": "run.simulate", "Simulator": "run.simulate",
+    "default_cache_dir": "run.simulate", "steps_per_second": "run.simulate",
 }
 
 __all__ = list(_PUBLIC)

@@ -50,7 +50,7 @@ __all__ = [
 
 #: RBF nodes per network at most: the controller state grows as n^2 l and its C code with it.
 MAX_NODES = 1000
-#: Joints of a scenario at most: the simulator's build grows as n^2.6 (fjrm_cg/compile_time.py's
+#: Joints of a scenario at most: the simulator's build grows as n^2.6 (fjrm_cg/run/compile_time.py's
 #: law gives 4.5 min at n = 20 and 50 min at n = 50, where gcc also took over 1.86 GB); a
 #: dual-arm robot has 14.
 MAX_JOINTS = 20

@@ -12,7 +12,7 @@ Two implementations:
   and :func:`~symbolic.rigid_body.potential_expr` live here and are what ``symbolic.plant`` uses,
   expression for expression;
 - :class:`UrdfModel`: a spatial arm or tree from a :class:`KinematicTree` record (what
-  ``fjrm_cg.urdf`` reads from a URDF file): CRBA for M, RNEA for h and G, with revolute,
+  ``fjrm_cg.io.urdf`` reads from a URDF file): CRBA for M, RNEA for h and G, with revolute,
   continuous and prismatic joints, fixed joints (and joints not listed as active, locked at 0)
   merged into their parent body, per-body mass and inertia factors that may be symbols.
 

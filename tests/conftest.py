@@ -78,7 +78,7 @@ def dnismco():
 def shipped_dnismco():
     """DNISMCO in the form the committed modules have (``SHIPPED_REFERENCE``: the reference
     at run time)."""
-    from fjrm_cg.cmodule import SHIPPED_REFERENCE
+    from fjrm_cg.studies.cmodule import SHIPPED_REFERENCE
     return build_controller("dnismco", ScenarioParams.section4(), reference=SHIPPED_REFERENCE)
 
 
@@ -90,7 +90,7 @@ def committed_module_dir():
 @pytest.fixture(scope="session")
 def module_build(dnismco, section4, tmp_path_factory):
     """The module freshly generated, compiled (shared library) and built with its Makefile."""
-    from fjrm_cg.crosscheck import prepare_module
+    from fjrm_cg.studies.crosscheck import prepare_module
     return prepare_module(dnismco, section4, tmp_path_factory.mktemp("module"))
 
 

@@ -39,7 +39,7 @@ def test_readme_opens_with_the_two_commands():
 def test_manual_parameter_table_is_the_declarations():
     """The manual's table of scenario keys is `fjrm-cg scenario --parameters`, derived from
     the parameter declarations; a new or changed field must be copied in."""
-    from fjrm_cg.scenario_file import scenario_parameter_table
+    from fjrm_cg.io.scenario_file import scenario_parameter_table
     text = (DOCS / "robot.md").read_text()
     block = text.split("<!-- parameters:start -->\n", 1)[1].split("<!-- parameters:end -->", 1)[0]
     assert block.strip() == scenario_parameter_table().strip()

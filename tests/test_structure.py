@@ -227,6 +227,46 @@ def _circles(package: str) -> list[list[str]]:
     return out
 
 
+#: fjrm_cg's rooms, in order (docs/layout.md "Layout"): a module imports only its own room and
+#: those before it; the top-level modules (errors.py, controllers.py) are the floor beneath them all.
+FJRM_ROOMS = ("run", "io", "report", "studies", "cli")
+
+
+def _room(module: str) -> int:
+    """The position of ``module``'s room (-1: the floor, a top-level module of fjrm_cg)."""
+    parts = module.split(".")
+    return FJRM_ROOMS.index(parts[1]) if len(parts) >= 2 and parts[1] in FJRM_ROOMS else -1
+
+
+def _room_violations(edges) -> list[str]:
+    """The imports of ``edges`` (importer, imported, line, nested) that climb to a later room."""
+    return [f"{a} ({FJRM_ROOMS[_room(a)] if _room(a) >= 0 else 'floor'}) -> {b} ({FJRM_ROOMS[_room(b)]}), line {line}"
+            for a, b, line, _ in edges if _room(b) > _room(a) and b != "fjrm_cg"]
+
+
+def test_fjrm_cg_sub_packages_import_down_only():
+    """issue 31 item 1: the application's rooms import down only, as the packages do."""
+    assert set(FJRM_ROOMS) == {p.name for p in (REPO / "fjrm_cg").iterdir() if (p / "__init__.py").is_file()}
+    assert not _room_violations(_edges("fjrm_cg")), _room_violations(_edges("fjrm_cg"))
+
+
+@pytest.mark.parametrize("importer, source", [
+    ("fjrm_cg.run.loop", "from ..studies.tune import tune\n"),             # a room below importing a later one
+    ("fjrm_cg.io.outputs", "def f():\n    from ..report.figures import plot_paper_figures\n"),  # inside a function too
+    ("fjrm_cg.errors", "from .run.metrics import Metrics\n"),              # the floor importing a room
+])
+def test_the_room_check_fails_on_a_planted_upward_import(importer, source):
+    """The check above is not vacuous: an import planted against the rooms' order is caught."""
+    modules = _package_modules("fjrm_cg")
+    tree = ast.parse(source)
+    nested = _inside_function(tree)
+    edges = [(importer, _resolve(d, modules), node.lineno, id(node) in nested)
+             for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+             for d in _targets(node, importer, False)]
+    assert all(b is not None for _, b, _, _ in edges)
+    assert len(_room_violations(edges)) == 1, edges
+
+
 @pytest.mark.parametrize("package", PACKAGES)
 def test_no_import_circle_inside_a_package(package):
     problems = []

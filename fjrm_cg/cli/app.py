@@ -17,10 +17,10 @@ from codegen import CodegenError
 from symbolic import ParameterError
 
 from ..controllers import UnknownControllerError
-from ..progress import make_reporter
-from ..rundir import RunFolder
+from ..run.progress import make_reporter
+from ..io.rundir import RunFolder
 from ..errors import divergence_hint
-from ..simulate import SimulationError
+from ..run.simulate import SimulationError
 from .context import Context
 from .registry import command_entry
 from . import Terminated

@@ -8,9 +8,9 @@ from pathlib import Path
 
 from symbolic import ParameterError
 
-from ..claims import claims_document, claims_json, run_horizon_study
-from ..outputs import write_json_atomic, write_text_atomic
-from ..render_md import to_markdown
+from ..studies.claims import claims_document, claims_json, run_horizon_study
+from ..io.outputs import write_json_atomic, write_text_atomic
+from ..report.render_md import to_markdown
 from .context import Context
 from .parser import add_out, bounded_int, positive_float
 from .status import EXIT_OK, EXIT_RUN_FAILED

@@ -13,9 +13,9 @@ from codegen.precision import REALS
 from codegen.writer import manifest_targets, module_folder_problem, read_manifest
 from symbolic import ParameterError
 
-from ..cmodule import check_controller_module, generate_controller_module, generated_root, module_prefix
+from ..studies.cmodule import check_controller_module, generate_controller_module, generated_root, module_prefix
 from ..controllers import build_controller
-from ..target_emulation import EMULATED_TARGETS, manifest_measure
+from ..studies.target_emulation import EMULATED_TARGETS, manifest_measure
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .parser import positive_float
 from .status import EXIT_FAILED, EXIT_OK
@@ -59,7 +59,7 @@ def _targets(text: str) -> tuple:
 
 def _cross_tools(option: str, targets) -> None:
     """Exit 2 naming ``option`` unless zig cc is installed, and for a target the emulator runs
-    (:data:`~fjrm_cg.target_emulation.EMULATED_TARGETS`) unicorn and pyelftools (the cross extra)."""
+    (:data:`~fjrm_cg.studies.target_emulation.EMULATED_TARGETS`) unicorn and pyelftools (the cross extra)."""
     if zig_command() is None:
         raise ParameterError(f"{option}: zig cc is not installed (pip install 'fjrm-cg[cross]', the ziglang package)")
     if not any(t.name in EMULATED_TARGETS for t in targets):

@@ -13,10 +13,10 @@ from typing import Iterator
 from symbolic import REFERENCE_FORMS, ParameterError, ScenarioParams
 
 from ..controllers import CONTROLLER_NAMES, UnknownControllerError, canonical_name
-from ..executors import dask_executor
-from ..cmodule import SHIPPED_REFERENCE
-from ..progress import Reporter
-from ..scenario_file import read_scenario
+from ..run.executors import dask_executor
+from ..studies.cmodule import SHIPPED_REFERENCE
+from ..run.progress import Reporter
+from ..io.scenario_file import read_scenario
 from .parser import positive_float
 
 __all__ = ["Context", "add_scenario_options", "add_reference_option", "load_scenario", "controller_name", "executor"]

@@ -13,13 +13,13 @@ from codegen.precision import REALS
 from codegen.writer import read_manifest
 from symbolic import ParameterError, ScenarioParams
 
-from ..cmodule import check_controller_module, module_prefix
+from ..studies.cmodule import check_controller_module, module_prefix
 from ..controllers import build_controller
-from ..crosscheck import run_crosscheck
-from ..float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_TAU_BOUND, float_closed_loop,
+from ..studies.crosscheck import run_crosscheck
+from ..studies.float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_TAU_BOUND, float_closed_loop,
                            float_pointwise, measurement_rounding)
-from ..outputs import write_json_atomic
-from ..progress import Stages
+from ..io.outputs import write_json_atomic
+from ..run.progress import Stages
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .parser import add_out, bounded_int
 from .status import EXIT_FAILED, EXIT_OK

@@ -8,9 +8,9 @@ from pathlib import Path
 from symbolic import HOLDS, ParameterError
 from symbolic.params import MAX_STEPS
 
-from ..deploy_study import (DEFAULT_COUNTS_GRID, DEFAULT_NOISE_GRID, DEFAULT_SENSOR_SEED, DEFAULT_TS_GRID,
+from ..studies.deploy_study import (DEFAULT_COUNTS_GRID, DEFAULT_NOISE_GRID, DEFAULT_SENSOR_SEED, DEFAULT_TS_GRID,
                             TAIL_BOUND, largest_ts_within, run_deploy_study, run_sensor_study, write_deploy_study)
-from ..sensors import MAX_COUNTS, MAX_SEED, SENSOR_VELOCITIES
+from ..run.sensors import MAX_COUNTS, MAX_SEED, SENSOR_VELOCITIES
 from .context import Context, add_scenario_options, controller_name, load_scenario
 from .parser import add_out, bounded_int, positive_float
 from .status import EXIT_OK

@@ -12,9 +12,9 @@ from codegen.fmu import FMU_PLATFORM
 from symbolic import ParameterError
 
 from ..controllers import build_controller
-from ..fmu_cosim import COSIM_TAIL, cosim_check, export_fmus, validate
-from ..outputs import write_json_atomic
-from ..progress import Stages
+from ..studies.fmu_cosim import COSIM_TAIL, cosim_check, export_fmus, validate
+from ..io.outputs import write_json_atomic
+from ..run.progress import Stages
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .parser import add_out
 from .status import EXIT_FAILED, EXIT_OK

@@ -18,7 +18,7 @@ __all__ = ["CommandEntry", "COMMANDS", "command_entry"]
 @dataclass(frozen=True, kw_only=True)
 class CommandEntry:
     """One command: its name on the command line, its one-line help, and whether its ``--out``
-    is a run folder (written whole, by :class:`~fjrm_cg.rundir.RunFolder`)."""
+    is a run folder (written whole, by :class:`~fjrm_cg.io.rundir.RunFolder`)."""
 
     name: str
     help: str

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from symbolic import ParameterError
 
-from ..reproduce import run_reproduce
+from ..studies.reproduce import run_reproduce
 from .context import Context, executor
 from .parser import add_out, add_scheduler, positive_float
 from .status import EXIT_FAILED, EXIT_OK

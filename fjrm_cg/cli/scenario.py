@@ -9,8 +9,8 @@ from pathlib import Path
 from symbolic import ParameterError
 from verification.task_needs import sensing, task_needs
 
-from ..compile_time import COMPILE_LAW, expected_compile_s
-from ..scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, reference_limit_problems,
+from ..run.compile_time import COMPILE_LAW, expected_compile_s
+from ..io.scenario_file import (BUILTIN_SCENARIOS, builtin_scenario, read_scenario, reference_limit_problems,
                              scenario_parameter_table, scenario_summary, scenario_text,
                              start_inertias, task_lines, torque_limit_source)
 from .context import Context

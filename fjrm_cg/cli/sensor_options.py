@@ -8,7 +8,7 @@ import argparse
 
 from symbolic import ParameterError, SensorParams
 
-from ..sensors import MAX_COUNTS, MAX_SEED, SENSOR_VELOCITIES, SensorModel
+from ..run.sensors import MAX_COUNTS, MAX_SEED, SENSOR_VELOCITIES, SensorModel
 from .parser import bounded_int, positive_float
 
 __all__ = ["add_sensor_options", "sampled_loop", "sensor_model"]

@@ -7,12 +7,12 @@ import sys
 from pathlib import Path
 
 from ..controllers import build_controller, stops_at_constraint
-from ..figures import plot_paper_figures
-from ..outputs import write_failure_json, write_metrics_json, write_trajectory_csv
+from ..report.figures import plot_paper_figures
+from ..io.outputs import write_failure_json, write_metrics_json, write_trajectory_csv
 from ..errors import divergence_hint
-from ..sampled import SampledDataSimulator
-from ..simulate import RECORD_PERIOD, SimulationError, Simulator
-from ..torque_split import SPLIT_MAX_VALUES, split_figure, stopped_run_figure, torque_split
+from ..run.sampled import SampledDataSimulator
+from ..run.simulate import RECORD_PERIOD, SimulationError, Simulator
+from ..report.torque_split import SPLIT_MAX_VALUES, split_figure, stopped_run_figure, torque_split
 from .context import Context, add_scenario_options, controller_name, load_scenario
 from .sensor_options import add_sensor_options, sampled_loop, sensor_model
 from .parser import add_out

@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from ..controllers import CONTROLLER_NAMES
-from ..sweep import run_sweep, write_sweep
+from ..studies.sweep import run_sweep, write_sweep
 from .context import Context, add_scenario_options, executor, load_scenario
 from .parser import add_out, add_scheduler, bounded_int
 from .status import EXIT_OK

@@ -12,16 +12,16 @@ from pathlib import Path
 from symbolic import ArmParams, ParameterError, ScenarioParams
 
 from ..errors import SimulationError
-from ..figures import plot_paper_figures
-from ..outputs import write_json_atomic, write_text_atomic
-from ..render_json import jsonable
-from ..render_md import to_markdown
-from ..scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
-from ..sensors import sensor_variants
-from ..tune import OBJECTIVES, SEARCHES, TUNE_SPACES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
+from ..report.figures import plot_paper_figures
+from ..io.outputs import write_json_atomic, write_text_atomic
+from ..report.render_json import jsonable
+from ..report.render_md import to_markdown
+from ..io.scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
+from ..run.sensors import sensor_variants
+from ..studies.tune import OBJECTIVES, SEARCHES, TUNE_SPACES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
 from ..controllers import canonical_name
-from ..verify import run_verify
-from ..verify_report import verify_document
+from ..studies.verify import run_verify
+from ..studies.verify_report import verify_document
 from .context import Context, executor
 from .scenario import check_task
 from .sensor_options import add_sensor_options, sampled_loop, sensor_model

@@ -13,14 +13,14 @@ from verification.conditions import CONDITIONS
 from verification.exact import is_refused
 from verification.interval import FlintMissing, require_flint
 
-from ..outputs import write_json_atomic, write_text_atomic
-from ..render_html import to_html
-from ..render_json import jsonable
-from ..render_md import to_markdown
+from ..io.outputs import write_json_atomic, write_text_atomic
+from ..report.render_html import to_html
+from ..report.render_json import jsonable
+from ..report.render_md import to_markdown
 from ..errors import divergence_hint
-from ..verify import STAGE_NAMES, DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
-from ..verify_plots import verify_plots
-from ..verify_report import exact_status, inertia_basis, inertia_domain, verify_document, verify_json
+from ..studies.verify import STAGE_NAMES, DesignReport, Tracking, VerifyReport, load_gains_toml, run_design, run_verify
+from ..studies.verify_plots import verify_plots
+from ..studies.verify_report import exact_status, inertia_basis, inertia_domain, verify_document, verify_json
 from .context import Context, add_scenario_options, load_scenario
 from .parser import add_out
 from .status import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED

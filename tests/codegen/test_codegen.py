@@ -13,9 +13,9 @@ import pytest
 from codegen import STRICT_FLAGS
 from codegen.harness import fuzz_harness_source
 from codegen.module import build_module, module_files
-from fjrm_cg.cmodule import check_controller_module, controller_module_spec, generate_controller_module
-from fjrm_cg.sampled import controller_params
-from fjrm_cg.target_emulation import manifest_measure
+from fjrm_cg.studies.cmodule import check_controller_module, controller_module_spec, generate_controller_module
+from fjrm_cg.run.sampled import controller_params
+from fjrm_cg.studies.target_emulation import manifest_measure
 from symbolic import ParameterError
 
 CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.h", "fjrm_dnismco_kernels.h")
@@ -280,7 +280,7 @@ def test_a_scenario_name_cannot_break_the_c_comment(tmp_path, capsys):
     import dataclasses as dc
 
     from fjrm_cg.cli import EXIT_OK, main
-    from fjrm_cg.scenario_file import scenario_text
+    from fjrm_cg.io.scenario_file import scenario_text
     from symbolic import ScenarioParams
     sc = dc.replace(ScenarioParams.section4(), name="evil */ #error injected /* x ??= \u00e9")
     path = tmp_path / "evil.toml"

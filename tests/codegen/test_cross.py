@@ -14,7 +14,7 @@ needs_zig = pytest.mark.skipif(ZIG is None, reason="zig cc not installed (pip in
 
 @pytest.fixture(scope="session")
 def fresh_modules(dnismco, section4, tmp_path_factory):
-    from fjrm_cg.cmodule import generate_controller_module
+    from fjrm_cg.studies.cmodule import generate_controller_module
     root = tmp_path_factory.mktemp("cross")
     return {real: generate_controller_module(dnismco, section4, root / real, real=real) for real in ("double", "float")}
 
@@ -86,7 +86,7 @@ def test_header_stack_bound_covers_the_frames_gcc_reports(dnismco, section4, tmp
     import subprocess
     from codegen.c_header import header_stack_bytes
     from codegen.spec import MODULE_FLAGS
-    from fjrm_cg.cmodule import generate_controller_module
+    from fjrm_cg.studies.cmodule import generate_controller_module
     px = "fjrm_dnismco" + ("_f32" if real == "float" else "")
     src = generate_controller_module(dnismco, section4, tmp_path / "m", baked=baked, real=real)
     frames = {}

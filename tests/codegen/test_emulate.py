@@ -64,7 +64,7 @@ def test_thumb_cycle_model_classifies_instructions():
 @pytest.fixture(scope="module")
 def m4f_float(shipped_dnismco, section4, tmp_path_factory):
     """The committed modules' form (the reference at run time) on the Cortex-M4F."""
-    from fjrm_cg.target_emulation import emulated_run
+    from fjrm_cg.studies.target_emulation import emulated_run
     return emulated_run(shipped_dnismco, section4, TARGETS["cortex-m4f"], "float", tmp_path_factory.mktemp("m4f"),
                         steps=STEPS)
 
@@ -93,7 +93,7 @@ def test_m4f_float_step_meets_the_goal_and_its_stack_bound(m4f_float):
 def test_baked_module_runs_on_the_target_as_on_the_host(shipped_dnismco, section4, tmp_path, target, real):
     """A baked module (init and step, no parameters) in the emulator: the same statuses, the
     float image bit for bit, the double image within its libm bound."""
-    from fjrm_cg.target_emulation import emulated_run
+    from fjrm_cg.studies.target_emulation import emulated_run
     r = emulated_run(shipped_dnismco, section4, TARGETS[target], real, tmp_path, steps=BAKED_STEPS, baked=True,
                      count=False)
     assert r.steps == BAKED_STEPS and r.statuses_equal and r.nonzero_steps <= BAKED_NONZERO_SHARE * BAKED_STEPS, r
@@ -107,7 +107,7 @@ def test_committed_manifests_record_the_emulated_step(folder):
     emulator runs (``codegen --check`` in CI regenerates and compares it): the Cortex-M4F for
     the float modules, with model cycles under the issue's 40 us at 168 MHz, and aarch64."""
     from codegen.writer import read_manifest
-    from fjrm_cg.cmodule import generated_root
+    from fjrm_cg.studies.cmodule import generated_root
     m = read_manifest(generated_root() / folder)
     px = m["prefix"]
     header = (generated_root() / folder / f"{px}.h").read_text()
@@ -127,7 +127,7 @@ def test_committed_manifests_record_the_emulated_step(folder):
 @pytest.mark.slow
 @needs_emulator
 def test_aarch64_double_matches_the_host_double_build_within_the_libm_bound(shipped_dnismco, section4, tmp_path):
-    from fjrm_cg.target_emulation import emulated_run
+    from fjrm_cg.studies.target_emulation import emulated_run
     r = emulated_run(shipped_dnismco, section4, TARGETS["aarch64-linux-musl"], "double", tmp_path, steps=STEPS, count=False)
     print(r)
     assert r.steps == STEPS and r.statuses_equal and r.nonzero_steps <= NONZERO_SHARE * STEPS
@@ -143,12 +143,12 @@ def test_block_count_is_the_instruction_count_with_it_skips(dnismco, section4, t
     import unicorn
     from codegen.emulate import EmulatedModule, Emulator
     from codegen.writer import read_manifest
-    from fjrm_cg.target_emulation import firmware
+    from fjrm_cg.studies.target_emulation import firmware
     src, elf = firmware(dnismco, section4, TARGETS["cortex-m4f"], "float", tmp_path)
     em = Emulator(elf, "cortex-m4f", count=True)
     hooked = [0]
     em.uc.hook_add(unicorn.UC_HOOK_CODE, lambda uc, address, size, user: hooked.__setitem__(0, hooked[0] + 1))
-    from fjrm_cg.crosscheck import random_points
+    from fjrm_cg.studies.crosscheck import random_points
     mod = EmulatedModule(em, read_manifest(src))
     t0, y, xs, p = random_points(dnismco, section4, 1, seed=1)[0]
     p, y = p.astype(np.float32), y.astype(np.float32)
@@ -166,7 +166,7 @@ def test_codegen_states_the_step_time_against_the_sample_time(mhz, fits):
     whether it fits in Ts (the committed float module: 5,527 model cycles, 32.9 us at 168 MHz)."""
     from codegen.writer import read_manifest
     from fjrm_cg.cli.codegen import _step_budget
-    from fjrm_cg.cmodule import generated_root
+    from fjrm_cg.studies.cmodule import generated_root
     m = read_manifest(generated_root() / "dnismco_f32")
     line = next(text for text in _step_budget(m, mhz, 1e-4) if "cortex-m4f" in text)
     us = m["targets"]["cortex-m4f"]["emulated"]["cycles_per_step"]["mean"] / mhz

@@ -17,8 +17,8 @@ import pytest
 from codegen import CodegenError, STRICT_FLAGS
 from codegen.spec import Block, entry_identifier, fmi_entry_name
 from fjrm_cg import build_controller
-from fjrm_cg.cmodule import controller_module_spec, generate_controller_module
-from fjrm_cg.urdf import read_urdf
+from fjrm_cg.studies.cmodule import controller_module_spec, generate_controller_module
+from fjrm_cg.io.urdf import read_urdf
 from symbolic import (ArmParams, DisturbanceParams, DnismcoGains, InitialState, ReferenceParams,
                       ScenarioParams)
 
@@ -49,7 +49,7 @@ def panda():
 @pytest.fixture(scope="module")
 def panda_fmus(panda, tmp_path_factory):
     pytest.importorskip("fmpy", reason="the FMU host is fmpy (pip install 'fjrm-cg[fmu]')")
-    from fjrm_cg.fmu_cosim import export_fmus
+    from fjrm_cg.studies.fmu_cosim import export_fmus
     return export_fmus(build_controller("dnismco", panda), panda, tmp_path_factory.mktemp("panda_fmu"))
 
 
@@ -100,7 +100,7 @@ def test_header_macros_index_the_joints_of_the_panda(panda, panda_fmus, tmp_path
 def test_the_fmus_name_the_pandas_joints_and_validate(panda_fmus):
     import fmpy
 
-    from fjrm_cg.fmu_cosim import validate
+    from fjrm_cg.studies.fmu_cosim import validate
     assert validate(panda_fmus.controller) == [] and validate(panda_fmus.plant) == []
     md = fmpy.read_model_description(str(panda_fmus.controller))
     assert md.variableNamingConvention == "structured"

@@ -57,7 +57,7 @@ def test_width_below_the_recurrence_limit_is_refused():
 
 
 def test_prepare_split_is_bit_identical_in_casadi(dnismco, section4):
-    from fjrm_cg.crosscheck import random_points
+    from fjrm_cg.studies.crosscheck import random_points
     f = dnismco.step_function()
     prepare, fast = split_parametric(f, "p", prepare_name="prep", fast_name="fast")
     for t, y, xs, p in random_points(dnismco, section4, 300, seed=SEED):
@@ -69,7 +69,7 @@ def test_prepare_split_is_bit_identical_in_casadi(dnismco, section4):
 
 @pytest.mark.slow
 def test_c_prepared_step_and_step_agree_bit_for_bit(module_build, dnismco, section4):
-    from fjrm_cg.crosscheck import random_points
+    from fjrm_cg.studies.crosscheck import random_points
     m = module_build.module
     for t, y, xs, p in random_points(dnismco, section4, 300, seed=SEED):
         u1, x1 = m.step(t, y, xs, p)
@@ -104,8 +104,8 @@ def test_param_index_finds_every_block_and_only_those(module_build, dnismco):
 
 @pytest.mark.slow
 def test_baked_module_equals_runtime_module_at_defaults(dnismco, section4, module_build, tmp_path):
-    from fjrm_cg.cmodule import build_controller_module, generate_controller_module
-    from fjrm_cg.crosscheck import random_points
+    from fjrm_cg.studies.cmodule import build_controller_module, generate_controller_module
+    from fjrm_cg.studies.crosscheck import random_points
     src = generate_controller_module(dnismco, section4, tmp_path / "baked", baked=True)
     baked = build_controller_module(src, tmp_path / "lib", prefix="fjrm_dnismco").ctypes()
     rt = module_build.module

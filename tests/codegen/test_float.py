@@ -1,5 +1,5 @@
 """The single-precision module (issue 10): compiled with no promotion to double, and its drift
-against the double module within the stated bounds (fjrm_cg.float_study)."""
+against the double module within the stated bounds (fjrm_cg.studies.float_study)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import re
 
 import pytest
 
-from fjrm_cg.float_study import FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_TAU_BOUND, float_closed_loop, float_pointwise
+from fjrm_cg.studies.float_study import FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_TAU_BOUND, float_closed_loop, float_pointwise
 
 
 def test_float_module_is_float_throughout(committed_module_dir):
@@ -28,7 +28,7 @@ def test_float_module_is_float_throughout(committed_module_dir):
 def test_float_and_double_modules_link_into_one_program(dnismco, section4, tmp_path):
     import subprocess
     from codegen.spec import MODULE_FLAGS
-    from fjrm_cg.cmodule import generate_controller_module
+    from fjrm_cg.studies.cmodule import generate_controller_module
     d = generate_controller_module(dnismco, section4, tmp_path / "d")
     f = generate_controller_module(dnismco, section4, tmp_path / "f", real="float")
     main = tmp_path / "main.c"

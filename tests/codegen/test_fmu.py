@@ -11,7 +11,7 @@ import pytest
 fmpy = pytest.importorskip("fmpy", reason="the FMU host is fmpy (pip install 'fjrm-cg[fmu]')")
 
 from codegen.fmu import DEFAULT_EXPERIMENT_SAMPLES  # noqa: E402
-from fjrm_cg.fmu_cosim import (COSIM_TAIL, FmuRunner, cosim_against_sampled, cosim_check, cosimulate,  # noqa: E402
+from fjrm_cg.studies.fmu_cosim import (COSIM_TAIL, FmuRunner, cosim_against_sampled, cosim_check, cosimulate,  # noqa: E402
                                export_fmus, replay_against_c_api, validate)
 
 
@@ -100,7 +100,7 @@ def test_the_unrecorded_loop_keeps_two_steps_and_sees_every_one(fmus, section4):
 
 @pytest.mark.slow
 def test_the_streamed_check_is_the_recorded_one(fmus, cosim, dnismco, section4, tmp_path, cache_dir):
-    """``fjrm-cg fmu``'s check (fjrm_cg.fmu_cosim.cosim_check: the C API stepped in the loop, the
+    """``fjrm-cg fmu``'s check (fjrm_cg.studies.fmu_cosim.cosim_check: the C API stepped in the loop, the
     tail accumulated) gives the recorded path's numbers over Section 4's 10 s."""
     co, co_tail, ref_tail = cosim
     chk = cosim_check(fmus, dnismco, section4, tmp_path, cache_dir=cache_dir)
@@ -205,7 +205,7 @@ def test_a_last_step_of_rounding_holds_the_controller(fmus, section4):
 
 
 def test_the_two_fmus_under_a_summing_master_that_reads_in_initialization_mode(fmus, section4):
-    """The co-simulation's master (fjrm_cg.fmu_cosim.cosimulate) as OMSimulator runs one, over
+    """The co-simulation's master (fjrm_cg.studies.fmu_cosim.cosimulate) as OMSimulator runs one, over
     100 samples: the torque read in Initialization Mode is the first step's, from the plant's
     initial state; the last step is rounding only, and accepted by both FMUs."""
     Ts = section4.Ts

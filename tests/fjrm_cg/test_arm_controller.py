@@ -11,8 +11,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fjrm_cg.urdf import read_urdf
-from fjrm_cg.sweep import MASS_SPREAD, sample_scenarios
+from fjrm_cg.io.urdf import read_urdf
+from fjrm_cg.studies.sweep import MASS_SPREAD, sample_scenarios
 from symbolic import ArmParams, DisturbanceParams, DnismcoGains, InitialState, ReferenceParams, ScenarioParams, build_plant
 from symbolic.params import SinusoidTerm
 from verification.conditions import inertia_extremes
@@ -73,7 +73,7 @@ def test_the_sweep_draws_per_link_mass_and_inertia_factors(panda):
 
 @pytest.mark.slow
 def test_lyapunov_identities_hold_on_a_7_joint_arm(panda):
-    from fjrm_cg.verify import run_verify
+    from fjrm_cg.studies.verify import run_verify
     report = run_verify({"panda": panda.gains}, scenario=panda, only=("identities",))
     assert report.failure is None and len(report.identities) == 9      # skew symmetry and the chain's eight
     assert all(r.passed for r in report.identities), [(r.name, r.residual) for r in report.identities if not r.passed]
@@ -82,7 +82,7 @@ def test_lyapunov_identities_hold_on_a_7_joint_arm(panda):
 @pytest.mark.slow
 def test_the_7_joint_c_module_equals_casadi_bit_for_bit(panda, tmp_path, cache_dir):
     from fjrm_cg import build_controller
-    from fjrm_cg.crosscheck import run_crosscheck
+    from fjrm_cg.studies.crosscheck import run_crosscheck
     records = run_crosscheck(build_controller("dnismco", panda), panda, work=tmp_path, count=200,
                              cache_dir=cache_dir, full_horizon=0.2)
     exact = [r for r in records if not r.name.startswith("sampled")]

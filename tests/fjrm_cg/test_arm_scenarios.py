@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from fjrm_cg import scenario_file
+from fjrm_cg.io import scenario_file
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
-from fjrm_cg.scenario_file import (read_scenario, resolve_urdf, scenario_parameter_table, scenario_summary,
+from fjrm_cg.io.scenario_file import (read_scenario, resolve_urdf, scenario_parameter_table, scenario_summary,
                                    scenario_text)
 from symbolic import ArmParams, ParameterError, declarations
 
@@ -305,13 +305,13 @@ def test_the_xarm7_start_was_unstable_at_its_last_joints_resonance():
     set by the motor side (zeta = 0.1 / max sqrt(K/Jm), the tuner's earlier start) the closed loop
     linearised on the reference has an unstable pair at joint 7's two-mass resonance
     sqrt(K (1/Jm + 1/M_77)) = 3.8e3 rad/s, with no torque limit in it; with the start of
-    fjrm_cg.tune.start_gains (a tenth of that resonance's period) every fast pole is stable; the
+    fjrm_cg.studies.tune.start_gains (a tenth of that resonance's period) every fast pole is stable; the
     slowest (0.014 1/s at 2.9 rad/s, the actual links' 10% excess against the model) is left
     to the tuner, whose gains track (the test above)."""
     import numpy as np
 
     from fjrm_cg.controllers import build_controller
-    from fjrm_cg.tune import start_gains
+    from fjrm_cg.studies.tune import start_gains
     from symbolic.state_feedback import resonances
     from verification.linear import linearised_closed_loop
     from symbolic import InitialState

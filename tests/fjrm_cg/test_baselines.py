@@ -7,11 +7,11 @@ import pytest
 
 from fjrm_cg import Simulator
 from fjrm_cg.cli import EXIT_BAD_INPUT, main
-from fjrm_cg.cmodule import generate_controller_module, module_prefix
+from fjrm_cg.studies.cmodule import generate_controller_module, module_prefix
 from fjrm_cg.controllers import BASELINES, build_controller, canonical_name, stops_at_constraint
-from fjrm_cg.crosscheck import ModuleBuild, pointwise_checks
-from fjrm_cg.cmodule import build_controller_module
-from fjrm_cg.sweep import sample_scenarios
+from fjrm_cg.studies.crosscheck import ModuleBuild, pointwise_checks
+from fjrm_cg.studies.cmodule import build_controller_module
+from fjrm_cg.studies.sweep import sample_scenarios
 from symbolic import REAL_ARM_BASELINES, ParameterError, ScenarioParams
 
 
@@ -156,7 +156,7 @@ def test_real_arm_baseline_cross_checks_at_0_ulp(name, section4, tmp_path, cache
     loop, over the 0.15 s the motor PD holds Section 4's constraint (issue 30 item 4)."""
     import dataclasses
 
-    from fjrm_cg.crosscheck import run_crosscheck
+    from fjrm_cg.studies.crosscheck import run_crosscheck
     c = build_controller(name, section4)
     short = dataclasses.replace(section4, T=0.15)
     records = run_crosscheck(c, short, work=tmp_path / "a", count=300, cache_dir=cache_dir, full_horizon=0.15)
@@ -171,7 +171,7 @@ def test_a_stopped_demo_keeps_the_records(section4, tmp_path, cache_dir):
     records of the part that ran kept."""
     import dataclasses
 
-    from fjrm_cg.crosscheck import run_crosscheck
+    from fjrm_cg.studies.crosscheck import run_crosscheck
     c = build_controller("motor_pd", section4)
     records = run_crosscheck(c, dataclasses.replace(section4, T=1.0), work=tmp_path / "b", count=50,
                              cache_dir=cache_dir, full_horizon=1.0)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, main
-from fjrm_cg.claims import window_metrics
+from fjrm_cg.studies.claims import window_metrics
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +40,7 @@ def test_the_iss_headline_depends_on_the_window(study):
 
 @pytest.mark.slow
 def test_window_metrics_of_the_paper_window_match_the_run_metrics(section4_run):
-    from fjrm_cg.metrics import run_metrics
+    from fjrm_cg.run.metrics import run_metrics
     w = window_metrics(section4_run, 5.0, 10.0)
     r = run_metrics(section4_run)
     np.testing.assert_allclose(w["tail_rms_e"], r["tail_rms_e"], rtol=0.05)     # 1 ms rows vs every step

@@ -75,7 +75,7 @@ def test_non_positive_times_rejected(flag, capsys):
 
 def test_progress_prints_only_for_long_runs(capsys, monkeypatch):
     import sys
-    from fjrm_cg import progress
+    from fjrm_cg.run import progress
     clock = iter([0.0, 0.5, 3.0, 3.2, 4.5])
     monkeypatch.setattr(progress.time, "perf_counter", lambda: next(clock))
     p = progress.LineReporter(sys.stderr).clock("simulate x")          # start at 0.0
@@ -89,7 +89,7 @@ def test_progress_prints_only_for_long_runs(capsys, monkeypatch):
 
 
 def test_json_outputs_are_strict(tmp_path):
-    from fjrm_cg.outputs import write_json_atomic
+    from fjrm_cg.io.outputs import write_json_atomic
     path = write_json_atomic(tmp_path / "x.json", {"a": float("nan"), "b": [1.0, float("inf")], "c": (2,)})
     assert json.loads(path.read_text(), parse_constant=lambda c: pytest.fail(f"non-strict {c}")) == \
         {"a": None, "b": [1.0, None], "c": [2]}

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, main
-from fjrm_cg.crosscheck import (LOOP_RTOL, POINTWISE_RTOL, closed_loop_checks, pointwise_checks,
+from fjrm_cg.studies.crosscheck import (LOOP_RTOL, POINTWISE_RTOL, closed_loop_checks, pointwise_checks,
                                 random_points, sampled_vs_continuous_check)
-from fjrm_cg.demo_run import read_demo_csv
-from fjrm_cg.outputs import trajectory_columns
+from fjrm_cg.run.demo_run import read_demo_csv
+from fjrm_cg.io.outputs import trajectory_columns
 from verification.compare import compare_arrays, ulp_distance
 
 
@@ -240,7 +240,7 @@ def test_sampled_vs_continuous_says_what_to_do_when_it_fails(Ts, passed, cache_d
     """Section 4 over 1 s: at Ts = 2e-4 s the sampled tail error is 12% off the continuous one
     (measured), past the 10%; the record then points to tune --sampled, not to the code."""
     from fjrm_cg import build_controller
-    from fjrm_cg.crosscheck import SAMPLED_VS_CONTINUOUS
+    from fjrm_cg.studies.crosscheck import SAMPLED_VS_CONTINUOUS
     from symbolic import ScenarioParams
     sc = ScenarioParams.section4(T=1.0)
     r = sampled_vs_continuous_check(build_controller("dnismco", sc, Ts=Ts), sc, Ts=Ts, cache_dir=cache_dir)

@@ -12,7 +12,7 @@ import pytest
 
 from fjrm_cg import Simulator, build_controller
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
-from fjrm_cg.scenario_file import builtin_scenario, read_scenario, scenario_text
+from fjrm_cg.io.scenario_file import builtin_scenario, read_scenario, scenario_text
 from symbolic import ParameterError, build_reference
 
 #: The spline's interpolation error at 1 ms rows of 0.3 sin(2t) is about h^4 max|q''''| / 384 =
@@ -141,7 +141,7 @@ def test_a_special_file_as_csv_or_urdf_is_one_line_within_a_second(kind, words, 
 def test_runtime_module_on_a_csv_matches_casadi_at_0_ulp_and_saturates(csv_scenario, tmp_path, cache_dir):
     """The C module with the runtime reference on the CSV trajectory, its torque limited: pointwise
     and in the closed loop (C API, the demo feeding the spline from its own C) at 0 ulp."""
-    from fjrm_cg.crosscheck import run_crosscheck
+    from fjrm_cg.studies.crosscheck import run_crosscheck
     from symbolic.params import ActuatorParams
     sc = dataclasses.replace(read_scenario(csv_scenario), T=0.2,
                              actuators=ActuatorParams(torque_limit=(3000.0, 2500.0)))

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, main
-from fjrm_cg.rundir import RUN_MANIFEST, file_hashes
+from fjrm_cg.io.rundir import RUN_MANIFEST, file_hashes
 from symbolic import DnismcoGains, ParameterError, PlantParams
 
 # --quiet: the tests count stderr lines, and a progress line (printed once a run passes 2 s, as on
@@ -221,7 +221,7 @@ def test_reproduce_interrupted_leaves_no_orphan_and_no_partial_folder(sig, tmp_p
 
 
 def test_pool_never_has_more_workers_than_tasks():
-    from fjrm_cg.pool import worker_count
+    from fjrm_cg.run.pool import worker_count
     assert worker_count(11, 1500) == 11 and worker_count(3) <= 3 and worker_count(0) == 1
 
 
@@ -399,10 +399,10 @@ def test_a_long_compile_is_announced_first(monkeypatch):
     recorded law predicts it and one warning comes before the compile (which is not run here)."""
     import logging
 
-    import fjrm_cg.loop as loop
-    from fjrm_cg.compile_time import LONG_COMPILE_S, expected_compile_s, warn_if_long_compile
+    import fjrm_cg.run.loop as loop
+    from fjrm_cg.run.compile_time import LONG_COMPILE_S, expected_compile_s, warn_if_long_compile
     from fjrm_cg.controllers import build_controller
-    from fjrm_cg.simulate import Simulator
+    from fjrm_cg.run.simulate import Simulator
     from symbolic import ScenarioParams
     assert expected_compile_s(8) < LONG_COMPILE_S < expected_compile_s(12)
     assert 60 < expected_compile_s(12) < 90 and expected_compile_s(2) < 1.5
@@ -544,7 +544,7 @@ def test_a_signal_during_the_commit_waits_for_it(tmp_path, monkeypatch, capsys):
     """Review of issue 36: a SIGINT between the commit's renames left --out missing while the
     message said the previous run was untouched; the commit now holds SIGINT and SIGTERM, so a
     signal sent during it ends the command after it, the new run whole in --out."""
-    from fjrm_cg import rundir
+    from fjrm_cg.io import rundir
     out = tmp_path / "out"
     assert main(["simulate", *SHORT, "--out", str(out)]) == EXIT_OK
     real = rundir.RunFolder.commit

@@ -10,10 +10,10 @@ import pytest
 
 from fjrm_cg import build_controller
 from fjrm_cg.cli import EXIT_OK, main
-from fjrm_cg.interop import closed_loop_nlsys
-from fjrm_cg.reproduce import run_reproduce
-from fjrm_cg.sampled import SampledDataSimulator
-from fjrm_cg.sweep import run_sweep
+from fjrm_cg.run.interop import closed_loop_nlsys
+from fjrm_cg.studies.reproduce import run_reproduce
+from fjrm_cg.run.sampled import SampledDataSimulator
+from fjrm_cg.studies.sweep import run_sweep
 from symbolic import ScenarioParams
 
 #: The nlsys loop and the compiled loop evaluate the same CasADi expressions in the same
@@ -74,7 +74,7 @@ def test_sweep_cli_takes_a_scheduler_address(dask_client, cache_dir, tmp_path):
 
 def test_ray_executor_runs_a_sweep(cache_dir):
     pytest.importorskip("ray", reason="ray is an optional extra (pip install 'fjrm-cg[ray]')")
-    from fjrm_cg.executors import RayExecutor
+    from fjrm_cg.run.executors import RayExecutor
     ex = RayExecutor(num_cpus=2, include_dashboard=False)
     try:
         rows = run_sweep(["dnismco"], 1, 3, T=0.05, cache_dir=cache_dir, executor=ex)
@@ -86,7 +86,7 @@ def test_ray_executor_runs_a_sweep(cache_dir):
 @pytest.mark.slow
 def test_scheduler_that_does_not_answer_is_exit_2(tmp_path, capsys, monkeypatch):
     pytest.importorskip("distributed")
-    monkeypatch.setattr("fjrm_cg.executors.DASK_CONNECT_TIMEOUT", 1.0)
+    monkeypatch.setattr("fjrm_cg.run.executors.DASK_CONNECT_TIMEOUT", 1.0)
     assert main(["sweep", "--n", "1", "--seed", "0", "--T", "0.05", "--scheduler", "tcp://127.0.0.1:9",
                  "--out", str(tmp_path / "s")]) == 2
     assert "no Dask scheduler answers" in capsys.readouterr().err

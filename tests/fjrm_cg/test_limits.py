@@ -11,8 +11,8 @@ import pytest
 
 from codegen.spec import LIMITED
 from fjrm_cg import Simulator, build_controller
-from fjrm_cg.cmodule import build_controller_module, generate_controller_module
-from fjrm_cg.sampled import SampledDataSimulator, controller_params
+from fjrm_cg.studies.cmodule import build_controller_module, generate_controller_module
+from fjrm_cg.run.sampled import SampledDataSimulator, controller_params
 from symbolic import ScenarioParams
 from symbolic.params import ActuatorParams
 
@@ -110,7 +110,7 @@ def test_limited_module_matches_casadi_at_0_ulp(tmp_path, cache_dir):
     """The C step saturates and slew-limits as the CasADi step does: pointwise and in the closed
     loop (C API and the demo).  (The sampled-vs-continuous record is a 10 s run's criterion; the
     continuous-time run has no slew limit, so on this short, slew-limited start it differs.)"""
-    from fjrm_cg.crosscheck import run_crosscheck
+    from fjrm_cg.studies.crosscheck import run_crosscheck
     sc = _limited(T=0.2, torque_rate_limit=RATE)
     records = [r for r in run_crosscheck(build_controller("dnismco", sc), sc, work=tmp_path, count=500,
                                          cache_dir=cache_dir, full_horizon=0.2) if "continuous" not in r.name]
@@ -125,7 +125,7 @@ def test_limited_fmus_replay_and_co_simulate(tmp_path, capsys):
     against the C API (which once raised on status 16 at sample 0) and in the two-FMU loop."""
     pytest.importorskip("fmpy")
     from fjrm_cg.cli import EXIT_OK, main
-    from fjrm_cg.scenario_file import scenario_text
+    from fjrm_cg.io.scenario_file import scenario_text
     path = tmp_path / "limited.toml"
     path.write_text(scenario_text(_limited(T=0.2)))
     assert main(["fmu", "--scenario", str(path), "--out", str(tmp_path / "f"), "--quiet"]) == EXIT_OK
@@ -169,7 +169,7 @@ def test_fuzz_harness_never_sees_a_torque_over_the_limit(limited_module, tmp_pat
     harness checks every one against the call's p; 25,332 of 200,000 were over it before the
     fix), the LIMITED flag only with OK, every error with nothing written, and step_prepared
     equal to step, the flag included."""
-    from fjrm_cg.cmodule import controller_module_spec
+    from fjrm_cg.studies.cmodule import controller_module_spec
     sc, c, src, _ = limited_module
     spec = controller_module_spec(c, sc)
     assert spec.output_bound == "torque_limit"
@@ -182,7 +182,7 @@ def test_fuzz_harness_never_sees_a_torque_over_the_limit(limited_module, tmp_pat
 
 def test_fuzz_harness_catches_an_output_over_its_bound(limited_module, tmp_path):
     """The harness's bound check can fail: named against a bound the torques exceed (ka, 0.1 rad)."""
-    from fjrm_cg.cmodule import controller_module_spec
+    from fjrm_cg.studies.cmodule import controller_module_spec
     sc, c, src, _ = limited_module
     spec = dataclasses.replace(controller_module_spec(c, sc), output_bound="ka")
     code, counts, out = _fuzz(spec, src, tmp_path, 2_000)
@@ -258,7 +258,7 @@ def test_float_study_of_a_limited_controller(tmp_path, capsys):
     from pathlib import Path
 
     from fjrm_cg.cli import main
-    from fjrm_cg.float_study import float_pointwise
+    from fjrm_cg.studies.float_study import float_pointwise
     sc = _limited(torque_rate_limit=RATE)
     r = float_pointwise(build_controller("dnismco", sc), sc, tmp_path / "fp", count=200)
     assert r.count == 200 and np.isfinite(r.tau_max) and r.statuses_differ <= 2, r

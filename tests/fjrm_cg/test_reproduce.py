@@ -8,7 +8,7 @@ from concurrent.futures import ProcessPoolExecutor
 import pytest
 
 from fjrm_cg.cli import EXIT_OK, main
-from fjrm_cg.reproduce import reproduce_specs, run_reproduce
+from fjrm_cg.studies.reproduce import reproduce_specs, run_reproduce
 
 
 @pytest.mark.slow
@@ -35,7 +35,7 @@ def _check_report_html(out):
     """report.html parsed by a real HTML parser: every figure embedded, every table row there."""
     from html.parser import HTMLParser
 
-    from fjrm_cg.report_html import markdown_tables
+    from fjrm_cg.report.report_html import markdown_tables
 
     class Page(HTMLParser):
         def __init__(self):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fjrm_cg import build_controller
-from fjrm_cg.cmodule import generate_controller_module
+from fjrm_cg.studies.cmodule import generate_controller_module
 from symbolic import CONTROLLER_NAMES, ScenarioParams, build_reference, close_reference, controller_entry
 
 
@@ -72,7 +72,7 @@ def test_unknown_form_is_refused():
 def test_runtime_module_matches_casadi_at_0_ulp(tmp_path, cache_dir):
     """Pointwise, in the closed loop through the C API, and the demo (which feeds the scenario's
     reference each sample) at 0 ulp."""
-    from fjrm_cg.crosscheck import run_crosscheck
+    from fjrm_cg.studies.crosscheck import run_crosscheck
     sc = ScenarioParams.section4(T=0.2)
     records = [r for r in run_crosscheck(build_controller("dnismco", sc, reference="runtime"), sc, work=tmp_path,
                                          count=500, cache_dir=cache_dir, full_horizon=0.2)

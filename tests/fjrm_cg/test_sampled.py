@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 
-from fjrm_cg.deploy_study import DeployRow, largest_ts_within, run_deploy_study, write_deploy_study
-from fjrm_cg.sampled import SampledDataSimulator, controller_params
+from fjrm_cg.studies.deploy_study import DeployRow, largest_ts_within, run_deploy_study, write_deploy_study
+from fjrm_cg.run.sampled import SampledDataSimulator, controller_params
 from symbolic import ParameterError, ScenarioParams, build_dnismco
 
 #: The update's spectral radius must not exceed 1 (the ISS integrals sit exactly at 1).

@@ -11,7 +11,7 @@ import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
 from fjrm_cg.controllers import known_controller
-from fjrm_cg.scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_text
+from fjrm_cg.io.scenario_file import BUILTIN_SCENARIOS, builtin_scenario, read_scenario, scenario_text
 from symbolic import ParameterError, ScenarioParams, UnknownControllerError
 
 REPO = Path(__file__).resolve().parents[2]

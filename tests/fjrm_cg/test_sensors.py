@@ -14,9 +14,9 @@ import pytest
 
 from fjrm_cg.cli import main
 from fjrm_cg.cli.status import EXIT_BAD_INPUT
-from fjrm_cg.deploy_study import (DeployRow, SensorRow, coarsest_counts, largest_noise, run_sensor_study, write_deploy_study)
-from fjrm_cg.sampled import SampledDataSimulator, controller_params, plant_sample_function, plant_substeps
-from fjrm_cg.sensors import NOISE_BLOCK, NoiseSequence, SensorModel, sensor_function, sensor_runtime_size
+from fjrm_cg.studies.deploy_study import (DeployRow, SensorRow, coarsest_counts, largest_noise, run_sensor_study, write_deploy_study)
+from fjrm_cg.run.sampled import SampledDataSimulator, controller_params, plant_sample_function, plant_substeps
+from fjrm_cg.run.sensors import NOISE_BLOCK, NoiseSequence, SensorModel, sensor_function, sensor_runtime_size
 from symbolic import ParameterError, ScenarioParams
 
 #: A quantised value divided by its resolution is a whole number up to the division's rounding
@@ -303,7 +303,7 @@ def test_tune_runs_the_sampled_loop_when_ts_is_coarser_than_dt():
     import dataclasses
 
     from fjrm_cg.cli.tune import _scoring
-    from fjrm_cg.tune import ContinuousScoring, SampledScoring
+    from fjrm_cg.studies.tune import ContinuousScoring, SampledScoring
     from symbolic import ScenarioParams
     args = dict(counts=None, noise=None, delay=0, velocity=None, sensor_seed=0)
     s4 = ScenarioParams.section4()
@@ -335,7 +335,7 @@ def test_the_declared_sensors_are_the_sampled_loops_default(options, counts_q, c
 
 def test_sensor_variants_change_one_factor_at_a_time():
     """issue 30 item 3: the variants a robust tune runs beside the declared sensors."""
-    from fjrm_cg.sensors import SensorModel, sensor_variants
+    from fjrm_cg.run.sensors import SensorModel, sensor_variants
     base = SensorModel(counts_q=(16384,) * 2, counts_qm=(16384,) * 2, noise_q=1e-5, noise_qm=1e-5)
     variants = sensor_variants(base)
     assert [v.counts_q[0] for v in variants] == [4096, 65536, 16384, 16384, 16384]
@@ -354,7 +354,7 @@ def test_gains_tuned_over_sensor_variants_hold_the_constraint_under_each(tmp_pat
     import json
 
     from fjrm_cg.cli import EXIT_OK, main
-    from fjrm_cg.scenario_file import builtin_scenario, scenario_text
+    from fjrm_cg.io.scenario_file import builtin_scenario, scenario_text
     path = tmp_path / "s4.toml"
     path.write_text(scenario_text(dataclasses.replace(builtin_scenario("section4"), T=2.0)))
     out = tmp_path / "t"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fjrm_cg import ConstraintViolation, Divergence, Simulator, build_controller
-from fjrm_cg.figures import figure_filename, figure_specs
+from fjrm_cg.report.figures import figure_filename, figure_specs
 from symbolic import ScenarioParams
 
 #: The paper's Fig 12 reports steady errors of order 1e-4 rad; the test asks at most this (README "Findings at a glance").
@@ -78,7 +78,7 @@ def test_unstable_run_stops_with_time_and_joint(cache_dir, stop_at_constraint, e
 @pytest.mark.slow
 def test_uncertain_simulator_matches_compiled_in_plant(cache_dir):
     """Runtime plant and disturbance parameters give the same run as constants compiled in."""
-    from fjrm_cg.sweep import sample_scenarios
+    from fjrm_cg.studies.sweep import sample_scenarios
     sc = dataclasses.replace(sample_scenarios(1, seed=11)[0], T=1.0)
     ctrl = build_controller("dnismco", sc)
     a = Simulator(sc, ctrl, cache_dir=cache_dir).run()
@@ -98,7 +98,7 @@ def test_uncertain_simulator_matches_compiled_in_plant(cache_dir):
 def test_batched_sweep_equals_the_per_run_path(cache_dir):
     """A batch rebinds one simulator to each sample's plant (issue 13): the same rows as a
     simulator built for every sample."""
-    from fjrm_cg.sweep import run_sweep
+    from fjrm_cg.studies.sweep import run_sweep
     batched = run_sweep(["dnismco"], 4, 3, T=0.3, cache_dir=cache_dir, batch_size=4)
     single = run_sweep(["dnismco"], 4, 3, T=0.3, cache_dir=cache_dir, batch_size=1)
     assert batched == single and len({r.masses for r in batched}) == 4
@@ -106,7 +106,7 @@ def test_batched_sweep_equals_the_per_run_path(cache_dir):
 
 def test_rebinding_refuses_a_different_structure(cache_dir):
     import dataclasses
-    from fjrm_cg.sweep import sample_scenarios
+    from fjrm_cg.studies.sweep import sample_scenarios
     sc = sample_scenarios(1, 0, T=0.2)[0]
     sim = Simulator(sc, build_controller("dnismco", sc), cache_dir=cache_dir, uncertain=True)
     with pytest.raises(ValueError, match="more than the loop's runtime inputs"):

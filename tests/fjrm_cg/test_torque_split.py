@@ -1,4 +1,4 @@
-"""Where the torque goes (fjrm_cg/torque_split.py, issue 30 item 2): DNISMCO's torque (25) split
+"""Where the torque goes (fjrm_cg/report/torque_split.py, issue 30 item 2): DNISMCO's torque (25) split
 into its law's terms, which sum to it; metrics.json and the figure of simulate."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 
 from fjrm_cg import build_controller
 from fjrm_cg.cli import EXIT_OK, main
-from fjrm_cg.crosscheck import random_points
+from fjrm_cg.studies.crosscheck import random_points
 from symbolic import ScenarioParams
 
 #: The terms are the same products summed in another order than (25): a few ulp of the

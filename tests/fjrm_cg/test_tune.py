@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_OK, main
-from fjrm_cg.scenario_file import read_scenario
-from fjrm_cg.tune import TuneSettings, start_gains
+from fjrm_cg.io.scenario_file import read_scenario
+from fjrm_cg.studies.tune import TuneSettings, start_gains
 from symbolic import ParameterError, ScenarioParams
 
 REPO = Path(__file__).resolve().parents[2]
@@ -80,9 +80,9 @@ def test_sampled_tune_scores_the_loop_the_c_module_runs(tmp_path, cache_dir):
     """``tune --sampled``: every candidate in the sampled-data loop at Ts; the tuned plant's
     score is what the sampled-data simulator gives at the tuned gains (to rounding: runtime
     against baked parameters), and sensors change the scores (their own libraries)."""
-    from fjrm_cg.sampled import SampledDataSimulator, controller_params
-    from fjrm_cg.sensors import SensorModel
-    from fjrm_cg.tune import SampledScoring, tune, tuned_run
+    from fjrm_cg.run.sampled import SampledDataSimulator, controller_params
+    from fjrm_cg.run.sensors import SensorModel
+    from fjrm_cg.studies.tune import SampledScoring, tune, tuned_run
     from fjrm_cg import build_controller
     sc = read_scenario(QUANSER)
     exact = tune(sc, TuneSettings(plants=0, evaluations=4, workers=1, scoring=SampledScoring()), cache_dir=cache_dir)
@@ -112,7 +112,7 @@ def test_a_tune_where_every_candidate_fails_keeps_its_record(tmp_path, cache_dir
     import dataclasses
 
     from fjrm_cg.cli import EXIT_FAILED
-    from fjrm_cg.scenario_file import builtin_scenario, scenario_text
+    from fjrm_cg.io.scenario_file import builtin_scenario, scenario_text
     path = tmp_path / "diverging.toml"
     path.write_text(scenario_text(dataclasses.replace(builtin_scenario("section4"), T=0.5, dt=0.02, Ts=0.02)))
     out = tmp_path / "t"
@@ -132,7 +132,7 @@ def test_each_search_gets_exactly_its_budget_and_is_seeded(name):
     """issue 30 item 3: the searches compared at equal budgets (scipy's maxfev and cma's
     maxfevals overshoot by up to a population: 21 candidates for 12 before the count), the
     same seed giving the same points, on a quadratic bowl of the tuner's 8 log-factors."""
-    from fjrm_cg.tune import SEARCHES, TUNED
+    from fjrm_cg.studies.tune import SEARCHES, TUNED
     target = np.linspace(-1.0, 1.0, len(TUNED))
 
     def run(seed):

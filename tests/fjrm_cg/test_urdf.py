@@ -1,4 +1,4 @@
-"""Reading URDF files (fjrm_cg/urdf.py): the tree record, the chosen sub-chain, and one line
+"""Reading URDF files (fjrm_cg/io/urdf.py): the tree record, the chosen sub-chain, and one line
 naming the file and the link or joint for each kind of bad input."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from fjrm_cg.urdf import read_urdf, urdf_model
+from fjrm_cg.io.urdf import read_urdf, urdf_model
 from symbolic import ParameterError
 
 PANDA = Path(importlib.metadata.distribution("example-robot-data").locate_file(

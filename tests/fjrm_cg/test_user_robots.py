@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from fjrm_cg.cli import EXIT_OK, main
-from fjrm_cg.scenario_file import read_scenario
+from fjrm_cg.io.scenario_file import read_scenario
 
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLES = REPO / "examples"

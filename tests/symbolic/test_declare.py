@@ -7,8 +7,8 @@ import json
 
 import pytest
 
-from fjrm_cg.cmodule import generate_controller_module
-from fjrm_cg.scenario_file import read_record_file
+from fjrm_cg.studies.cmodule import generate_controller_module
+from fjrm_cg.io.scenario_file import read_record_file
 from symbolic import (CONTROLLERS, HOLDS, OBSERVERS, REAL, DnismcoGains, ParameterError, ScenarioParams, Variant,
                       build_dnismco, controller_entry, declarations, dnismco_param_vector, param)
 from verification.conditions import condition_inputs, evaluate_conditions

@@ -23,7 +23,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from fjrm_cg.urdf import read_urdf, urdf_model
+from fjrm_cg.io.urdf import read_urdf, urdf_model
 from symbolic import (Body, KinematicTree, ParameterError, PlanarChain, PlantParams, UrdfModel, build_plant,
                       solve_spd)
 

@@ -11,7 +11,7 @@ import pytest
 flint = pytest.importorskip("flint")     # the certify extra
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, main
-from fjrm_cg.verify import MUTATIONS
+from fjrm_cg.studies.verify import MUTATIONS
 from symbolic import ScenarioParams, build_dnismco, build_plant
 from verification.certify import (certify_conditions, certify_inertia, closed_form_mass_matrix, lower_float,
                                   perron_lambda_max, schur_floor, upper_float)

@@ -165,7 +165,7 @@ def test_verify_reports_the_exact_records(tmp_path, capsys):
 def test_a_failing_exact_identity_fails_verify(exact_passed):
     """verify's exit status (``identities_passed``) reads the exact records too."""
     from verification.checks import CheckResult
-    from fjrm_cg.verify import VerifyReport
+    from fjrm_cg.studies.verify import VerifyReport
     ok = CheckResult(name="a", equation="(1)", method="sampled", residual=0.0, tolerance=1e-9, passed=True)
     exact = CheckResult(name="a", equation="(1)", method="exact", residual=0.0 if exact_passed else 1e-3,
                         tolerance=0.0, passed=exact_passed)

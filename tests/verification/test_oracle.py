@@ -95,7 +95,7 @@ def test_oracle_comparison_can_fail():
 def test_sampled_update_matches_oracle(links):
     """The CasADi sampled-data step (torque and next state) equals the numpy one."""
 
-    from fjrm_cg.sampled import controller_params
+    from fjrm_cg.run.sampled import controller_params
     sc = ScenarioParams.section4(links=links)
     ctrl = build_dnismco(sc.nominal, sc.gains, sc.reference)
     oracle = FamilyOracle(nominal=sc.nominal, gains=sc.gains, ref=sc.reference)

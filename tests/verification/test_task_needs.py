@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fjrm_cg.scenario_file import read_scenario
+from fjrm_cg.io.scenario_file import read_scenario
 from symbolic import ScenarioParams
 from symbolic.params import ActuatorParams
 from verification import numpy_oracle as ref

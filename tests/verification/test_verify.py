@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, EXIT_RUN_FAILED, main
-from fjrm_cg.verify import MUTATIONS, load_gains_toml
+from fjrm_cg.studies.verify import MUTATIONS, load_gains_toml
 from symbolic import DnismcoGains, LawMutation, ParameterError, ScenarioParams, build_dnismco
 from symbolic import paper_gain_sets
 from verification.conditions import CONDITIONS, evaluate_conditions, inertia_extremes
@@ -67,7 +67,7 @@ def test_printed_steps_fail_and_corrected_forms_hold(section4):
 
 @pytest.mark.slow
 def test_lyapunov_frontier_and_bound(section4, cache_dir):
-    from fjrm_cg.lyapunov_study import implied_bound, lyapunov_runs
+    from fjrm_cg.studies.lyapunov_study import implied_bound, lyapunov_runs
     run, = lyapunov_runs(section4, names=("dnismco",), cache_dir=cache_dir)
     V3, dV3 = run.terms["V3"], run.dV3
     for th, N in run.frontier:          # N is the smallest constant that covers the run
@@ -264,7 +264,7 @@ def test_reading_sensitivity_names_what_the_display_reading_changes(section4):
 def _light_arm(path):
     """The issue-22 user's light 2-DOF arm with the paper's gains, which diverge on it at t = 0.2 ms."""
     import math
-    from fjrm_cg.scenario_file import scenario_text
+    from fjrm_cg.io.scenario_file import scenario_text
     from symbolic import DisturbanceParams, InitialState, PlantParams, ReferenceParams
     from symbolic.params import SinusoidTerm
     nom = PlantParams(lengths=(0.343, 0.267), masses=(0.4, 0.15), link_inertias=(0.01, 0.004), stiffness=(9.0, 4.0),
@@ -323,7 +323,7 @@ def test_the_designs_tracking_runs_within_the_torque_limits(cache_dir):
     builds, saturated at [actuators] torque_limit."""
     import dataclasses
 
-    from fjrm_cg.verify import _track
+    from fjrm_cg.studies.verify import _track
     from symbolic import ScenarioParams
     from symbolic.params import ActuatorParams
     limit = (3000.0, 2500.0)
