@@ -27,44 +27,31 @@ negative motor gain k3 of it, which the torque limit then cannot give):
 derivatives: a compiled reference has them (CasADi's derivatives of its sines), a runtime one
 gives three (the C module's inputs q_d, dq_d, ddq_d) and its jerk and snap are taken as 0, which
 the feedback then corrects (docs/robot.md).  The integral torque z [N m] is the state, held by
-the anti-windup of :mod:`symbolic.actuators` under a torque limit (d tau / d z = 1); its
-sampled-data update is the second-order Adams-Bashforth rule of the first-order-held error, as
-in :mod:`symbolic.motor_pd`.
+the anti-windup of :mod:`symbolic.actuators` under a torque limit (d tau / d z = 1); the
+assembly and the sampled-data update (Adams-Bashforth 2 of the first-order-held e) are
+:mod:`symbolic.integral_law`'s, shared with the motor PD.
 """
 
 from __future__ import annotations
 
-from typing import Mapping
-
 import casadi as ca
 import numpy as np
 
-from . import blocks as B
 from .actuators import ActuatorLimits
-from .assemble import LawExpressions, assemble_controller, checked_inputs, unpack_params
-from .controller import Controller, ParamVector, VectorLayout
-from .declare import declared, runtime_values
+from .controller import Controller, ParamVector
+from .declare import declared
 from .family import DEFAULT_TS
+from .integral_law import build_integral_law
 from .params import SAMPLE_TIME, DnismcoGains, PlantParams, ReferenceParams, StateFeedbackGains
 from .plant import split_state
 from .signals import JET_ORDER, ReferenceSource
 
-__all__ = ["build_state_feedback", "state_feedback_layout", "state_feedback_param_vector", "FSF_SIGNALS",
+__all__ = ["build_state_feedback", "state_feedback_param_vector", "FSF_SIGNALS",
            "FSF_TORQUE_TERMS", "pole_placement_gains", "resonances"]
 
 FSF_SIGNALS = ("qd", "dqd", "e", "de", "qmd", "dqmd", "em", "dem", "tau_ff", "z", "tau")
 #: The commanded torque's terms (Controller.torque_split): feedforward, feedback, integral.
 FSF_TORQUE_TERMS = ("feedforward", "feedback", "integral")
-
-
-def state_feedback_layout(n: int) -> VectorLayout:
-    """The state: the integral torque z (n) [N m]."""
-    return VectorLayout(blocks=(("z", n),))
-
-
-def state_feedback_history_layout(n: int) -> VectorLayout:
-    """The sampled-data history: the link error of the previous sample (n) [rad]."""
-    return VectorLayout(blocks=(("e_prev", n),))
 
 
 def state_feedback_param_vector(n: int, plant_type: type = PlantParams) -> ParamVector:
@@ -125,10 +112,10 @@ def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX)
     k1, k2, k3, k4 = pole_placement_gains(wn, g.zeta, Ml, K, Jm)
     e, de, em, dem = q - qd, dq - dqd, qm - qmd, dqm - dqmd
     feedback = -(k1 * e + k2 * de + k3 * em + k4 * dem)
-    z = state_feedback_layout(n).split(xi)["z"]
+    z = xi
     ki = g.wi * (k1 + k3)
     return {"qd": qd, "dqd": dqd, "e": e, "de": de, "qmd": qmd, "dqmd": dqmd, "em": em, "dem": dem,
-            "tau_ff": tau_ff, "z": z, "tau": tau_ff + feedback + z, "dz": -ki * e, "ki": ki,
+            "tau_ff": tau_ff, "z": z, "tau": tau_ff + feedback + z, "ki": -ki,
             "split": {"feedforward": tau_ff, "feedback": feedback, "integral": z}}
 
 
@@ -141,34 +128,6 @@ def build_state_feedback(nominal: PlantParams, gains: StateFeedbackGains, refere
     ``ka`` [rad] is the output bound of the guard only (the law has no barrier); ``limits``
     saturates its torque with the anti-windup of z; a :class:`~symbolic.signals.RuntimeReference`
     makes q_d, dq_d, ddq_d measurement inputs (jerk and snap then 0)."""
-    n = nominal.n
-    reference = checked_inputs("build_state_feedback", n, reference, ka, Ts)
-    layout, history = state_feedback_layout(n), state_feedback_history_layout(n)
-    pvec = state_feedback_param_vector(n, type(nominal))
-    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n + reference.extra(n))
-    xi = ca.SX.sym("xi", layout.size)
-    P = ca.SX.sym("p", pvec.layout.size)
-    g, plant, Ts_sym = unpack_params(pvec, P, n, nominal)
-    sig = _laws(g, plant, reference, t, y, xi)
-
-    xs = ca.SX.sym("xs", layout.size + history.size)
-    ls = _laws(g, plant, reference, t, y, xs[:layout.size])
-    e_prev = history.split(xs[layout.size:])["e_prev"]
-    # z one sample later: Adams-Bashforth 2 of dz/dt = -ki e, e first-order held
-    z_next = ls["z"] - Ts_sym * ls["ki"] * (1.5 * ls["e"] - 0.5 * e_prev)
-    xs_next = ca.vertcat(z_next, ls["e"])
-
-    def init(f: Mapping[str, ca.Function], t0: ca.SX, y0: ca.SX) -> tuple[ca.SX, ca.SX]:
-        # z(0) = 0; the previous error is the first one (the hold starts flat)
-        xi0 = ca.SX.zeros(layout.size)
-        q0 = split_state(y0, n)[0]
-        qd0 = reference.at(t0, y0, n)[0]
-        return xi0, ca.vertcat(xi0, q0 - qd0)
-
-    ka_col = B.column(g.ka)
-    expressions = LawExpressions(t=t, y=y, xi=xi, P=P, tau=sig["tau"], dxi=sig["dz"], guard=ka_col ** 2 - sig["e"] ** 2,
-                                 signals={k: sig[k] for k in FSF_SIGNALS}, xs=xs, xs_next=xs_next,
-                                 windup=(layout.slice("z"), ca.SX(-1)), split=sig["split"])
-    defaults = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
-    return assemble_controller(name="fsf", n=n, layout=layout, history=history, pvec=pvec, defaults=defaults,
-                               hold="foh", laws=expressions, init=init, limits=limits)
+    return build_integral_law("fsf", _laws, held="e", signals=FSF_SIGNALS, nominal=nominal, gains=gains,
+                              reference=reference, ka=ka, Ts=Ts,
+                              pvec=state_feedback_param_vector(nominal.n, type(nominal)), limits=limits)
