@@ -32,12 +32,7 @@ def demo_text(spec: ModuleSpec) -> str:
     P = spec.prefix.upper()
     px = spec.prefix
     R = spec.rt.c_type
-    meas_ptrs = []
-    off = 0
-    for b in spec.measurements:
-        meas_ptrs.append(f"y + {off}")
-        off += b.size
-    meas = ", ".join(meas_ptrs)
+    meas = ", ".join(f"y + {off}" for _, off in spec.measurement_offsets())
     ts_block = next(b for b in spec.params if b.name == spec.sample_time_param)
     if spec.baked:
         runtime = {"decl_prep": "", "prepare": "", "default_params": "", "p_init": "",

@@ -70,11 +70,7 @@ def source_text(spec: ModuleSpec) -> str:
     kernel_work = fragment("module_kernel_work.c.in")
     xi = spec.state.name
     u = spec.output.name
-    copy_meas = []
-    off = 0
-    for b in spec.measurements:
-        copy_meas.append(f"  for (i = 0; i < {b.size}; ++i) y[{off} + i] = {b.name}[i];")
-        off += b.size
+    copy_meas = [f"  for (i = 0; i < {b.size}; ++i) y[{off} + i] = {b.name}[i];" for b, off in spec.measurement_offsets()]
     common = {"px": px, "R": R, "meas_args": ", ".join(f"const {R} *{b.name}" for b in spec.measurements),
               "xi": xi}
     null_meas = " || ".join(f"!{b.name}" for b in spec.measurements)

@@ -416,6 +416,14 @@ class ModuleSpec:
     def ny(self) -> int:
         return sum(b.size for b in self.measurements)
 
+    def measurement_offsets(self) -> tuple[tuple[Block, int], ...]:
+        """Each measurement block with its offset in y (the blocks concatenated in order)."""
+        out, off = [], 0
+        for b in self.measurements:
+            out.append((b, off))
+            off += b.size
+        return tuple(out)
+
     @property
     def np(self) -> int:
         return sum(b.size for b in self.params)

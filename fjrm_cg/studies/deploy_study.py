@@ -43,23 +43,36 @@ DEFAULT_NOISE_GRID = (1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 3e-3, 1e-2, 3e-2, 1e-1)
 DEFAULT_SENSOR_SEED = 1
 
 
-@dataclass(frozen=True)
-class DeployRow:
-    """One sampled-data run."""
+@dataclass(frozen=True, kw_only=True)
+class RunOutcome:
+    """What a study row records of one sampled-data run (the fields :class:`DeployRow` and
+    :class:`SensorRow` share)."""
 
-    Ts: float                                   # [s]
-    hold: str                                   # update input model, "foh" or "zoh"
     status: str                                 # "ok", "constraint" or "non-finite"
     tail_max_abs_e: tuple[float, ...] | None    # [rad], per joint
     max_abs_tau: tuple[float, ...] | None       # [N m], per joint
     failed_at: float | None                     # [s]
     failed_joint: int | None
     message: str
-    wall_s: float
+
+    @property
+    def held(self) -> bool:
+        """The run reached T with |e_i| < ka_i throughout (the tail error below the output constraint)."""
+        return self.status == "ok"
 
     @property
     def within_bound(self) -> bool:
-        return self.status == "ok" and max(self.tail_max_abs_e or (float("inf"),)) <= TAIL_BOUND
+        """Held, and tail max |e_i| <= :data:`TAIL_BOUND`."""
+        return self.held and max(self.tail_max_abs_e or (float("inf"),)) <= TAIL_BOUND
+
+
+@dataclass(frozen=True, kw_only=True)
+class DeployRow(RunOutcome):
+    """One sampled-data run."""
+
+    Ts: float                                   # [s]
+    hold: str                                   # update input model, "foh" or "zoh"
+    wall_s: float
 
 
 def _run_one(name: str, scenario: ScenarioParams, Ts: float, hold: str, cache_dir: str | None) -> DeployRow:
@@ -72,7 +85,7 @@ def _run_one(name: str, scenario: ScenarioParams, Ts: float, hold: str, cache_di
 
 def _run_outcome(sim: SampledDataSimulator, stop_at_constraint: bool) -> tuple[dict, float]:
     """What a study row records of one run (status, tail and peak, where it failed, the
-    message: the fields :class:`DeployRow` and :class:`SensorRow` share) and its wall time [s]."""
+    message: the fields of :class:`RunOutcome`) and its wall time [s]."""
     try:
         m = sim.run(stop_at_constraint=stop_at_constraint).metrics
     except SimulationError as exc:
@@ -122,8 +135,8 @@ def largest_ts_within(rows: Sequence[DeployRow], hold: str = "foh") -> float | N
     return best
 
 
-@dataclass(frozen=True)
-class SensorRow:
+@dataclass(frozen=True, kw_only=True)
+class SensorRow(RunOutcome):
     """One sampled-data run of the sensor study.
 
     ``counts`` is the encoder of both sides of every joint (None: exact), ``noise`` the
@@ -135,22 +148,6 @@ class SensorRow:
     velocity: str                               # "measured" or "differenced"
     counts: int | None                          # counts per revolution, both sides
     noise: float                                # [rad]
-    status: str                                 # "ok", "constraint" or "non-finite"
-    tail_max_abs_e: tuple[float, ...] | None    # [rad], per joint
-    max_abs_tau: tuple[float, ...] | None       # [N m], per joint
-    failed_at: float | None                     # [s]
-    failed_joint: int | None
-    message: str
-
-    @property
-    def held(self) -> bool:
-        """The run reached T with |e_i| < ka_i throughout (the tail error below the output constraint)."""
-        return self.status == "ok"
-
-    @property
-    def within_bound(self) -> bool:
-        """Held, and tail max |e_i| <= :data:`TAIL_BOUND`."""
-        return self.held and max(self.tail_max_abs_e or (float("inf"),)) <= TAIL_BOUND
 
 
 @dataclass(frozen=True)
