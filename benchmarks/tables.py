@@ -356,18 +356,26 @@ def _tune_search(meta: dict, lines: list[dict]) -> str:
 def _arms(meta: dict, lines: list[dict]) -> str:
     def g(v, f=".2e"):
         return "-" if v is None else format(v, f)
-    rows = []
+
+    def short(label: str) -> str:       # a sensor variant's description, its zero parts left out
+        return label.replace(", noise 0 rad", "").replace(", noise seed 0", "").replace(", delay 0 sample", "")
+
+    rows, refused_shown = [], set()
     for r in lines:
-        what = f"`{r['controller']}`" + (" (tracking only)" if r["objective"] == "tracking" else "")
+        arm = f"`{r['example']}`" + (f" ({r['note']})" if r["note"] else "")
         if "refused" in r:
-            reason = r["refused"].split("the task does not fit the arm: ", 1)[-1]
-            rows.append([f"`{r['example']}`" + (f" ({r['note']})" if r["note"] else ""), what,
-                         f"refused (exit {r['exit']}): {reason}", "", "", "", "", "", f"{r['wall_s']:.1f}"])
+            # an arm the task check refuses is refused for every controller: one row, the reason once
+            if arm in refused_shown:
+                continue
+            refused_shown.add(arm)
+            reason = r["refused"].split("the task does not fit the arm: ", 1)[-1].replace(r["controller"], "it")
+            rows.append([arm, "every one", f"refused (exit {r['exit']}): {reason}", "", "", "", "", "",
+                         f"{r['wall_s']:.1f}"])
             continue
+        what = f"`{r['controller']}`" + (" (tracking only)" if r["objective"] == "tracking" else "")
         status = "held" if r["passed"] else f"exit {r['exit']}: {r['status']}"
-        worst = r["worst_run"] + ("" if r["worst_status"] == "ok" else f" ({r['worst_status']})")
-        rows.append([f"`{r['example']}`" + (f" ({r['note']})" if r["note"] else ""), what, status,
-                     g(r.get("tail_max_abs_e")), g(r.get("peak_over_limit"), ".2f"),
+        worst = short(r["worst_run"]) + ("" if r["worst_status"] == "ok" else f" ({r['worst_status']})")
+        rows.append([arm, what, status, g(r.get("tail_max_abs_e")), g(r.get("peak_over_limit"), ".2f"),
                      g(r.get("tail_tv_over_limit_per_s"), ".3g"), g(r.get("at_limit_s"), ".3g"), worst,
                      f"{r['wall_s']:.1f}"])
     first = lines[0]
@@ -379,8 +387,8 @@ def _arms(meta: dict, lines: list[dict]) -> str:
               "the measures are the actual plant's run at the tuned gains, each the largest joint's; \"every run\" "
               "says whether every plant (and sensor variant) held the constraint with no tail time at the limit; "
               "\"worst run\" is the plant and sensor variant of the tuned gains' highest score. The SO-101 rows run "
-              "the sampled-data loop at Ts = 1 ms with its declared sensors and `--sensor-variants`; the others the "
-              "continuous loop. " + _provenance(meta))
+              "the sampled-data loop at Ts = 1 ms with its declared sensors and `--sensor-variants` (five runs per "
+              "plant); the others the continuous loop. " + _provenance(meta))
 
 
 #: Marker key -> renderer.  A key names its benchmark; ``.suffix`` keys are other views of it.
