@@ -6,10 +6,10 @@ Usage::
 
     python benchmarks/bench_tune_search.py [--evaluations 40] [--record]
 
-For each arm (examples/quanser_like.toml, examples/vertical_2link.toml) and each search, runs
+For each arm (examples/quanser_like.toml, vertical_2link.toml, xarm7.toml and iiwa14.toml) and each search, runs
 ``fjrm-cg tune --search S --evaluations E`` (3 uncertain plants, seed 0: the defaults) with one
 compile cache per arm, so that both searches pay the same compile, and records the best score
-(the tuner's objective: the worst plant's mean over joints of log10(tail max |e| / ka)), the actual plant's tail errors,
+(the tuner's objective: the worst plant's tail error with the torque's cost, docs/robot.md "Tuning"), the actual plant's tail errors,
 the candidates run and the wall time.  The peer of each search is the other, in the same run.
 Prints a JSON line per run.
 """
@@ -33,7 +33,7 @@ from fjrm_cg.studies.tune import SEARCHES  # noqa: E402
 from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
 _EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
-ARMS = ("quanser_like.toml", "vertical_2link.toml")
+ARMS = ("quanser_like.toml", "vertical_2link.toml", "xarm7.toml", "iiwa14.toml")
 
 
 def main() -> int:
@@ -60,6 +60,7 @@ def main() -> int:
                 record = json.loads((out / "tune.json").read_text())
                 actual = record["scores"][0]
                 line = {"arm": arm, "search": search, "evaluations": args.evaluations, "exit": rc,
+                        "objective": record.get("objective", "tracking"),
                         "candidates": record["evaluations"], "best_score": min(record["history"]),
                         "start_score": record["history"][0], "passed": record["passed"],
                         "actual_tail_max_abs_e": actual["tail_max_abs_e"], "wall_s": wall}

@@ -343,13 +343,16 @@ def _memory(meta: dict, lines: list[dict]) -> str:
 
 
 def _tune_search(meta: dict, lines: list[dict]) -> str:
-    rows = [[f"`examples/{r['arm']}`", f"`{r['search']}`", str(r["candidates"]), f"{r['start_score']:.3f}",
-             f"{r['best_score']:.3f}", ", ".join(f"{v:.2e}" for v in r["actual_tail_max_abs_e"]), f"{r['wall_s']:.1f}",
-             "yes" if r["passed"] else "no"] for r in lines]
-    return (_table(["arm", "search", "candidates", "start score", "best score", "actual plant's tail max abs e [rad]",
-                    "wall [s]", "every plant held"], rows, ["---", "---", "---:", "---:", "---:", "---", "---:", "---"])
-            + "\n\nThe score is the tuner's objective, the worst plant's mean over joints of log10(tail max abs e / "
-              "ka) (lower is better); 3 uncertain plants and the actual one, seed 0, one compile cache per arm. "
+    rows = [[f"`examples/{r['arm']}`", f"`{r['search']}`", f"`{r.get('objective', 'tracking')}`", str(r["candidates"]),
+             f"{r['start_score']:.3f}", f"{r['best_score']:.3f}",
+             "-" if r["actual_tail_max_abs_e"] is None else f"{max(r['actual_tail_max_abs_e']):.2e}",
+             f"{r['wall_s']:.1f}", "yes" if r["passed"] else "no"] for r in lines]
+    return (_table(["arm", "search", "objective", "candidates", "start score", "best score",
+                    "actual plant's tail max abs e, largest joint [rad]", "wall [s]", "every plant held"], rows,
+                   ["---", "---", "---", "---:", "---:", "---:", "---:", "---:", "---"])
+            + "\n\nThe score is the tuner's objective (lower is better): the worst plant's mean over joints of "
+              "log10(tail max abs e / ka), with the torque's cost where the record says so (`objective`); 3 uncertain "
+              "plants and the actual one, seed 0, one compile cache per arm. "
             + _provenance(meta))
 
 

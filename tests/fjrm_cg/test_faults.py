@@ -319,14 +319,20 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(delay, tmp_path):
     _, err = proc.communicate(timeout=120)
     if proc.returncode == EXIT_OK:      # the run ended before the signal (a fast machine)
         return
+    entry_import = ("Traceback" in err and ", in <module>" in err and ", in main" not in err
+                    and not any(f"/{pkg}/" in err for pkg in _OURS))
     if proc.returncode == -signal.SIGINT:
-        assert err == "", err
+        # killed by the signal: silently before the interpreter's handler, or after Python's own
+        # KeyboardInterrupt traceback of the entry point's import of fjrm_cg.cli (3.11 re-raises
+        # SIGINT on an unhandled KeyboardInterrupt, so that window ends here too; seen at 0.05 s
+        # on a loaded machine), with no frame of ours
+        assert err == "" or entry_import, err
     elif "Traceback" in err and "<frozen site>" in err and not any(f"/{pkg}/" in err for pkg in _OURS):
         pass        # the interpreter's own startup (site-packages' .pth files), before any code of ours
     elif err.startswith("Fatal Python error: init_") and not any(f"/{pkg}/" in err for pkg in _OURS):
         pass        # earlier still: CPython setting up its own streams (init_sys_streams, <frozen codecs>;
                     # seen once on a loaded machine at 0.02 s), exit 1, before site or any code of ours
-    elif "Traceback" in err and ", in main" not in err and ", in <module>" in err:
+    elif entry_import:
         pass        # the entry point's own import of fjrm_cg.cli (sys and the status codes), before main
     else:
         assert proc.returncode == EXIT_INTERRUPTED, (proc.returncode, err)
