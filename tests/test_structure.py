@@ -244,6 +244,17 @@ def _room_violations(edges) -> list[str]:
             for a, b, line, _ in edges if _room(b) > _room(a) and b != "fjrm_cg"]
 
 
+def test_every_package_is_installed():
+    """Each folder with an ``__init__.py`` of our packages is in pyproject.toml's package list: a
+    room left out passed every test run from the checkout, while the installed ``fjrm-cg`` could
+    not import it (CI's `fjrm-cg codegen --check` caught it)."""
+    import tomllib
+    listed = set(tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(REPO).parts) for layer in PACKAGES for p in (REPO / layer).rglob("__init__.py")
+             if "__pycache__" not in p.parts}
+    assert found == listed, (sorted(found - listed), sorted(listed - found))
+
+
 def test_fjrm_cg_sub_packages_import_down_only():
     """issue 31 item 1: the application's rooms import down only, as the packages do."""
     assert set(FJRM_ROOMS) == {p.name for p in (REPO / "fjrm_cg").iterdir() if (p / "__init__.py").is_file()}
