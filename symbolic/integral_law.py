@@ -4,7 +4,7 @@ x an error it holds first-order between samples: the real-arm baselines' (the mo
 
 Its sampled-data update integrates z by the second-order Adams-Bashforth rule from x at this
 sample and the previous one (kept as the history ``<held>_prev``); z starts at 0 and the
-previous x is the first one (the hold starts flat).  Its guard is the output bound |e_i| < ka_i
+previous x is the first one (the hold starts flat).  Its guard is the output bound ``|e_i| < ka_i``
 (the laws have no barrier), and a torque limit holds z by the anti-windup of
 :mod:`symbolic.actuators` (d tau / d z = 1).
 """

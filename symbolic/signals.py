@@ -121,7 +121,7 @@ class ReferenceSource:
         raise NotImplementedError
 
     def jet(self, t: ca.SX, y: ca.SX, n: int) -> tuple[ca.SX, ...]:
-        """q_d and its first four time derivatives (:data:`JET_ORDER` + 1 entries, (n,) each):
+        """q_d and its first four time derivatives (:data:`~symbolic.signals.JET_ORDER` + 1 entries, (n,) each):
         those the form does not carry are 0 (a runtime reference gives three)."""
         known = self.at(t, y, n)
         return tuple(known) + tuple(ca.SX.zeros(n) for _ in range(JET_ORDER + 1 - len(known)))
