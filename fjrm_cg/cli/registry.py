@@ -39,7 +39,7 @@ COMMANDS = (
     CommandEntry(name="fmu", help="export the controller and its plant as FMI 2.0 co-simulation FMUs, validate them "
                                   "with fmpy, replay the controller FMU against the C API and co-simulate the two"),
     CommandEntry(name="deploy-study", help="sampled-data runs over controller sample times Ts"),
-    CommandEntry(name="tune", help="DNISMCO gains chosen by simulation for the scenario's plant and actuator limits"),
+    CommandEntry(name="tune", help="a controller's gains (DNISMCO's or a real-arm baseline's) chosen by simulation for the scenario's plant and actuator limits"),
     CommandEntry(name="verify", help="Lyapunov identities, gain conditions, feasibility, linear analysis"),
     CommandEntry(name="sweep", help="Monte Carlo over plant uncertainty (masses, inertias, disturbance)"),
     CommandEntry(name="claims", help="every claim of comparisons I-VI on the paper's window, on later windows of a "
