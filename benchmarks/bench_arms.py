@@ -35,7 +35,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from fjrm_cg.cli import main as fjrm_cg  # noqa: E402
-from fjrm_cg.io.scenario_file import read_scenario, scenario_text  # noqa: E402
+from fjrm_cg.io.scenario_file import portable, read_scenario, scenario_text  # noqa: E402
 from fjrm_cg.studies.tune import TUNE_SPACES  # noqa: E402
 from symbolic import SensorParams  # noqa: E402
 
@@ -78,11 +78,7 @@ def _scenario_file(arm: Arm, folder: Path) -> Path:
     path = _EXAMPLES / arm.example
     if arm.sensors is None:
         return path
-    sc = read_scenario(path)
-    if not sc.nominal.urdf.startswith("package://"):
-        sc = dataclasses.replace(sc, nominal=dataclasses.replace(sc.nominal, urdf=str((path.parent / sc.nominal.urdf)
-                                                                                      .resolve())))
-    sc = dataclasses.replace(sc, sensors=arm.sensors, name=arm.name)
+    sc = dataclasses.replace(portable(read_scenario(path), path.parent), sensors=arm.sensors, name=arm.name)
     out = folder / f"{arm.name}.toml"
     out.write_text(scenario_text(sc, title=f"{arm.example} with {arm.note}"))
     return out

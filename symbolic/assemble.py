@@ -16,14 +16,30 @@ import casadi as ca
 
 from .actuators import ActuatorLimits, apply_limits
 from .controller import Controller, ParametricController, ParamVector, VectorLayout, rewrap
-from .declare import RecordSymbols, declarations
+from .declare import RecordSymbols, declarations, declared, runtime_values
 from .errors import ParameterError
+from .params import SAMPLE_TIME, DnismcoGains, PlantParams
 from .signals import CompiledReference, ReferenceSource
 
-__all__ = ["LawExpressions", "assemble_controller", "unpack_params", "checked_inputs"]
+__all__ = ["LawExpressions", "assemble_controller", "unpack_params", "checked_inputs", "baseline_param_vector",
+           "baseline_defaults"]
 
 #: Options of every controller Function: common subexpressions eliminated.
 _OPTS = {"cse": True}
+
+
+def baseline_param_vector(n: int, gains_type: type, plant_type: type = PlantParams) -> ParamVector:
+    """A baseline's runtime parameters: the runtime fields of ``gains_type``, the output bound ka
+    (declared with the DNISMCO gains, shared by every controller of a scenario), Ts, and the
+    nominal plant's runtime fields (``plant_type``: PlantParams or ArmParams)."""
+    return ParamVector.of(n, (gains_type, False), (("ka", declared(DnismcoGains, "ka")), False),
+                          (("Ts", SAMPLE_TIME), False), (plant_type, True))
+
+
+def baseline_defaults(gains, ka: tuple[float, ...], Ts: float, nominal) -> tuple[float, ...]:
+    """The default values of :func:`baseline_param_vector`: ``gains``'s runtime fields, ``ka``
+    [rad], ``Ts`` [s] and the nominal plant's runtime fields, in its order."""
+    return tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
 
 
 def checked_inputs(owner: str, n: int, reference, ka: tuple[float, ...], Ts: float):

@@ -26,11 +26,11 @@ import casadi as ca
 
 from . import blocks as B
 from .actuators import ActuatorLimits
-from .assemble import LawExpressions, assemble_controller, checked_inputs, unpack_params
+from .assemble import (LawExpressions, assemble_controller, baseline_defaults, baseline_param_vector, checked_inputs,
+                       unpack_params)
 from .controller import Controller, ParamVector, VectorLayout
 from .family import DEFAULT_TS
-from .declare import declared, runtime_values
-from .params import SAMPLE_TIME, DnismcoGains, DscGains, PlantParams, ReferenceParams
+from .params import DscGains, PlantParams, ReferenceParams
 from .plant import split_state
 from .signals import ReferenceSource
 
@@ -49,11 +49,8 @@ def dsc_history_layout(n: int) -> VectorLayout:
 
 
 def dsc_param_vector(n: int, gains_type: type = DscGains, plant_type: type = PlantParams) -> ParamVector:
-    """Runtime parameters: the runtime fields of ``gains_type``, the output bound ka (declared
-    with the DNISMCO gains, shared by every controller of a scenario), Ts, the nominal plant's
-    runtime fields (``plant_type``: PlantParams or ArmParams)."""
-    return ParamVector.of(n, (gains_type, False), (("ka", declared(DnismcoGains, "ka")), False),
-                          (("Ts", SAMPLE_TIME), False), (plant_type, True))
+    """Runtime parameters: :func:`~symbolic.assemble.baseline_param_vector` of ``gains_type``."""
+    return baseline_param_vector(n, gains_type, plant_type)
 
 
 def dsc_param_layout(n: int, gains_type: type = DscGains, plant_type: type = PlantParams) -> VectorLayout:
@@ -146,6 +143,6 @@ def build_dsc(nominal: PlantParams, gains: DscGains, reference: ReferenceParams 
                                  signals={k: laws.sig[k] for k in DSC_SIGNALS}, xs=xs, xs_next=xs_next,
                                  limits=(B.rbf_recurrence_limit(2 * n, gains.nodes, gains.centre_span, gains.b, g.b,
                                                                 "DscGains"),))
-    defaults = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
+    defaults = baseline_defaults(gains, ka, Ts, nominal)
     return assemble_controller(name="dsc", n=n, layout=layout, history=history, pvec=pvec, defaults=defaults,
                                hold="foh", laws=expressions, init=init, limits=limits)

@@ -17,9 +17,9 @@ import casadi as ca
 
 from . import blocks as B
 from .actuators import ActuatorLimits
-from .assemble import LawExpressions, assemble_controller, checked_inputs, unpack_params
-from .controller import Controller, ParamVector, VectorLayout
-from .declare import runtime_values
+from .assemble import (LawExpressions, assemble_controller, baseline_defaults, baseline_param_vector, checked_inputs,
+                       unpack_params)
+from .controller import Controller, VectorLayout
 from .signals import ReferenceSource
 
 __all__ = ["IntegralLaw", "build_integral_law"]
@@ -31,15 +31,15 @@ IntegralLaw = Callable[..., dict]
 
 
 def build_integral_law(name: str, laws: IntegralLaw, *, held: str, signals: tuple[str, ...], nominal, gains,
-                       reference, ka: tuple[float, ...], Ts: float, pvec: ParamVector,
-                       limits: ActuatorLimits | None) -> Controller:
+                       reference, ka: tuple[float, ...], Ts: float, limits: ActuatorLimits | None) -> Controller:
     """The controller ``name`` (C prefix ``fjrm_<name>``) of ``laws`` behind the common interface
-    (module docstring); ``pvec`` is its runtime parameter vector (gains, ka, Ts, the nominal
-    plant's fields, in that order), ``gains`` and ``nominal`` give its defaults."""
+    (module docstring); its runtime parameters are :func:`~symbolic.assemble.baseline_param_vector`
+    of ``gains``'s type, ``gains`` and ``nominal`` give their defaults."""
     n = nominal.n
     reference: ReferenceSource = checked_inputs(f"build_{name}", n, reference, ka, Ts)
     layout = VectorLayout(blocks=(("z", n),))
     history = VectorLayout(blocks=((f"{held}_prev", n),))
+    pvec = baseline_param_vector(n, type(gains), type(nominal))
     t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n + reference.extra(n))
     xi = ca.SX.sym("xi", layout.size)
     P = ca.SX.sym("p", pvec.layout.size)
@@ -60,6 +60,6 @@ def build_integral_law(name: str, laws: IntegralLaw, *, held: str, signals: tupl
     expressions = LawExpressions(t=t, y=y, xi=xi, P=P, tau=sig["tau"], dxi=sig["ki"] * sig[held],
                                  guard=B.column(g.ka) ** 2 - sig["e"] ** 2, signals={k: sig[k] for k in signals},
                                  xs=xs, xs_next=xs_next, windup=(layout.slice("z"), ca.SX(-1)), split=sig["split"])
-    defaults = tuple(float(v) for v in runtime_values(gains) + list(ka) + [Ts] + runtime_values(nominal))
-    return assemble_controller(name=name, n=n, layout=layout, history=history, pvec=pvec, defaults=defaults,
+    return assemble_controller(name=name, n=n, layout=layout, history=history, pvec=pvec,
+                               defaults=baseline_defaults(gains, ka, Ts, nominal),
                                hold="foh", laws=expressions, init=init, limits=limits)

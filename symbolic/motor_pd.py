@@ -24,28 +24,21 @@ from __future__ import annotations
 import casadi as ca
 
 from .actuators import ActuatorLimits
-from .controller import Controller, ParamVector
-from .declare import declared
+from .controller import Controller
 from .family import DEFAULT_TS
 from .integral_law import build_integral_law
-from .params import SAMPLE_TIME, DnismcoGains, MotorPdGains, PlantParams, ReferenceParams
+from .params import MotorPdGains, PlantParams, ReferenceParams
 from .plant import split_state
 from .signals import ReferenceSource
 
-__all__ = ["build_motor_pd", "motor_pd_param_vector", "MOTOR_PD_SIGNALS"]
+__all__ = ["build_motor_pd", "MOTOR_PD_SIGNALS"]
 
 MOTOR_PD_SIGNALS = ("qd", "dqd", "e", "de", "qmd", "dqmd", "e_qm", "z", "tau")
 
 
-def motor_pd_param_vector(n: int, plant_type: type = PlantParams) -> ParamVector:
-    """Runtime parameters: the gains (MotorPdGains), the output bound ka (the guard's, declared
-    with the DNISMCO gains), Ts and the nominal plant's runtime fields."""
-    return ParamVector.of(n, (MotorPdGains, False), (("ka", declared(DnismcoGains, "ka")), False),
-                          (("Ts", SAMPLE_TIME), False), (plant_type, True))
-
-
 def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX) -> dict[str, ca.SX]:
-    """The law of the module docstring on the symbols (its signals by name, and dz/dt)."""
+    """The law of the module docstring on the symbols: its signals by name, the integral's rate
+    ``ki`` on the held e_qm, the torque's terms (``split``)."""
     n = nominal.n
     q, dq, qm, dqm = split_state(y, n)
     qd, dqd, _ = reference.at(t, y, n)
@@ -75,5 +68,4 @@ def build_motor_pd(nominal: PlantParams, gains: MotorPdGains, reference: Referen
     saturates its torque with the anti-windup of z; a :class:`~symbolic.signals.RuntimeReference`
     makes q_d, dq_d, ddq_d measurement inputs."""
     return build_integral_law("motor_pd", _laws, held="e_qm", signals=MOTOR_PD_SIGNALS, nominal=nominal, gains=gains,
-                              reference=reference, ka=ka, Ts=Ts, pvec=motor_pd_param_vector(nominal.n, type(nominal)),
-                              limits=limits)
+                              reference=reference, ka=ka, Ts=Ts, limits=limits)

@@ -22,7 +22,7 @@ from .blocks import rbf_width_problem
 from .anti_windup import ANTI_WINDUP_NAMES
 from .declare import (COUNT, COUNTS, PER_JOINT, REAL, SPAN, TEXT, Alias, ChoiceKind, Kind, NamesKind, OptionalRealKind,
                       TrajectoryKind, OptionalNameKind, Record,
-                      RecordKind, TermsKind, VectorKind, declared, param)
+                      RecordKind, TermsKind, VectorKind, declarations, declared, param)
 from .errors import ParameterError
 from .rigid_body import STANDARD_GRAVITY, KinematicTree, PlanarChain, RigidBodyModel, UrdfModel, merged_bodies
 
@@ -650,6 +650,15 @@ class ScenarioParams(Record):
                                       doc="actuator limits: torque, torque rate, anti-windup")
     sensors: SensorParams = param(RecordKind(SensorParams), SensorParams(),
                                   doc="what the arm senses and what its drives take (checked against the controller)")
+
+    @classmethod
+    def section_of(cls, record_type: type) -> str:
+        """The scenario field that holds a record of ``record_type`` (e.g. ``fsf`` for
+        StateFeedbackGains, ``tsmdo`` for NN-TSMD's observer gains); KeyError for none."""
+        for name, p in declarations(cls):
+            if isinstance(p.kind, RecordKind) and p.kind.cls is record_type:
+                return name
+        raise KeyError(f"ScenarioParams has no section of type {record_type.__name__}")
 
     def _check(self) -> None:
         owner = "ScenarioParams"

@@ -17,7 +17,6 @@ from typing import Callable
 
 from .actuators import ActuatorLimits
 from .controller import Controller
-from .declare import RecordKind, declarations
 from .dnismco import HOLDS, VARIANTS, build_dnismco
 from .dsc import build_dsc
 from .errors import ParameterError, UnknownControllerError
@@ -98,17 +97,9 @@ class ControllerEntry:
 _BLF_GUARD = "a link error reached its bound, |e_i| >= ka_i: the BLF law (21) is undefined"
 
 
-def _section_of(record_type: type) -> str:
-    """The scenario field that holds a record of ``record_type`` (e.g. NN-TSMD's observer gains)."""
-    for name, p in declarations(ScenarioParams):
-        if isinstance(p.kind, RecordKind) and p.kind.cls is record_type:
-            return name
-    raise KeyError(f"ScenarioParams has no section of type {record_type.__name__}")
-
-
 def _family(name: str) -> Callable[[ScenarioParams, str, float, ReferenceSource], Controller]:
     variant = VARIANTS[name]
-    section = _section_of(variant.observer.gains) if variant.observer.gains is not None else None
+    section = ScenarioParams.section_of(variant.observer.gains) if variant.observer.gains is not None else None
 
     def build(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
         observer_gains = getattr(sc, section) if section is not None else None
@@ -117,21 +108,25 @@ def _family(name: str) -> Callable[[ScenarioParams, str, float, ReferenceSource]
     return build
 
 
-def _motor_pd(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
+def _limits_at_rate(sc: ScenarioParams, rate: Callable[[], float]) -> ActuatorLimits | None:
+    """The scenario's limits, a real-arm baseline's back-calculation time 1/rate() [s] (its own
+    loop's, where [actuators] gives none: the default 1/sqrt(k2) is DNISMCO's)."""
     limits = ActuatorLimits.of(sc)
     if limits is not None and sc.actuators.aw_time is None:
-        # its own back-calculation time, 1/wn of its motor loop (the default 1/sqrt(k2) is DNISMCO's)
-        limits = dataclasses.replace(limits, aw_time=1.0 / sc.motor_pd.wn)
-    return build_motor_pd(sc.nominal, sc.motor_pd, reference, ka=sc.gains.ka, Ts=Ts, limits=limits)
+        limits = dataclasses.replace(limits, aw_time=1.0 / rate())
+    return limits
+
+
+def _motor_pd(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
+    # its motor loop's wn
+    return build_motor_pd(sc.nominal, sc.motor_pd, reference, ka=sc.gains.ka, Ts=Ts,
+                          limits=_limits_at_rate(sc, lambda: sc.motor_pd.wn))
 
 
 def _fsf(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:
-    limits = ActuatorLimits.of(sc)
-    if limits is not None and sc.actuators.aw_time is None:
-        # its own back-calculation time, 1/wn of its slowest joint at rest at q(0) (the default
-        # 1/sqrt(k2) is DNISMCO's)
-        limits = dataclasses.replace(limits, aw_time=1.0 / (sc.fsf.wn_ratio * min(resonances(sc.nominal, sc.initial.q))))
-    return build_state_feedback(sc.nominal, sc.fsf, reference, ka=sc.gains.ka, Ts=Ts, limits=limits)
+    # the wn of its slowest joint at rest at q(0)
+    return build_state_feedback(sc.nominal, sc.fsf, reference, ka=sc.gains.ka, Ts=Ts, limits=_limits_at_rate(
+        sc, lambda: sc.fsf.wn_ratio * min(resonances(sc.nominal, sc.initial.q))))
 
 
 def _dsc(sc: ScenarioParams, hold: str, Ts: float, reference: ReferenceSource) -> Controller:

@@ -38,27 +38,16 @@ import casadi as ca
 import numpy as np
 
 from .actuators import ActuatorLimits
-from .controller import Controller, ParamVector
-from .declare import declared
+from .controller import Controller
 from .family import DEFAULT_TS
 from .integral_law import build_integral_law
-from .params import SAMPLE_TIME, DnismcoGains, PlantParams, ReferenceParams, StateFeedbackGains
+from .params import PlantParams, ReferenceParams, StateFeedbackGains
 from .plant import split_state
 from .signals import JET_ORDER, ReferenceSource
 
-__all__ = ["build_state_feedback", "state_feedback_param_vector", "FSF_SIGNALS",
-           "FSF_TORQUE_TERMS", "pole_placement_gains", "resonances"]
+__all__ = ["build_state_feedback", "FSF_SIGNALS", "pole_placement_gains", "mass_diagonal", "resonances"]
 
 FSF_SIGNALS = ("qd", "dqd", "e", "de", "qmd", "dqmd", "em", "dem", "tau_ff", "z", "tau")
-#: The commanded torque's terms (Controller.torque_split): feedforward, feedback, integral.
-FSF_TORQUE_TERMS = ("feedforward", "feedback", "integral")
-
-
-def state_feedback_param_vector(n: int, plant_type: type = PlantParams) -> ParamVector:
-    """Runtime parameters: the gains (StateFeedbackGains), the output bound ka (the guard's,
-    declared with the DNISMCO gains), Ts and the nominal plant's runtime fields."""
-    return ParamVector.of(n, (StateFeedbackGains, False), (("ka", declared(DnismcoGains, "ka")), False),
-                          (("Ts", SAMPLE_TIME), False), (plant_type, True))
 
 
 def pole_placement_gains(wn, zeta, Ml, K, Jm):
@@ -76,18 +65,25 @@ def pole_placement_gains(wn, zeta, Ml, K, Jm):
     return k1, k2, k3, k4
 
 
+def mass_diagonal(nominal, q) -> np.ndarray:
+    """diag M(q) of the plant record ``nominal``'s link model at ``q`` (n,) [rad]: each link's
+    own inertia M_ii [kg m^2 or kg], (n,)."""
+    qs = ca.SX.sym("q", nominal.n)
+    M = ca.Function("fjrm_mass_matrix", [qs], [nominal.links().mass_matrix(qs)])
+    return np.diag(np.asarray(M(np.asarray(q, dtype=float)), dtype=float))
+
+
 def resonances(nominal, q) -> tuple[float, ...]:
     """Each joint's two-mass resonance Omega_i = sqrt(K_i (1/Jm_i + 1/M_ii(q))) [rad/s] of the
     nominal plant at ``q`` (n,) [rad]."""
-    qs = ca.SX.sym("q", nominal.n)
-    M = ca.Function("fjrm_fsf_mass", [qs], [nominal.links().mass_matrix(qs)])
-    Ml = np.diag(np.asarray(M(np.asarray(q, dtype=float)), dtype=float))
+    Ml = mass_diagonal(nominal, q)
     K, Jm = np.asarray(nominal.stiffness, dtype=float), np.asarray(nominal.motor_inertias, dtype=float)
     return tuple(float(w) for w in np.sqrt(K * (1 / Jm + 1 / Ml)))
 
 
 def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX) -> dict[str, ca.SX]:
-    """The law of the module docstring on the symbols (its signals by name, dz/dt, the split)."""
+    """The law of the module docstring on the symbols: its signals by name, the integral's rate
+    ``ki`` on the held e, the torque's terms (``split``)."""
     n = nominal.n
     q, dq, qm, dqm = split_state(y, n)
     K, Jm = nominal.stiffness, nominal.motor_inertias
@@ -113,9 +109,8 @@ def _laws(g, nominal, reference: ReferenceSource, t: ca.SX, y: ca.SX, xi: ca.SX)
     e, de, em, dem = q - qd, dq - dqd, qm - qmd, dqm - dqmd
     feedback = -(k1 * e + k2 * de + k3 * em + k4 * dem)
     z = xi
-    ki = g.wi * (k1 + k3)
     return {"qd": qd, "dqd": dqd, "e": e, "de": de, "qmd": qmd, "dqmd": dqmd, "em": em, "dem": dem,
-            "tau_ff": tau_ff, "z": z, "tau": tau_ff + feedback + z, "ki": -ki,
+            "tau_ff": tau_ff, "z": z, "tau": tau_ff + feedback + z, "ki": -g.wi * (k1 + k3),    # dz/dt = -wi k0 e
             "split": {"feedforward": tau_ff, "feedback": feedback, "integral": z}}
 
 
@@ -129,5 +124,4 @@ def build_state_feedback(nominal: PlantParams, gains: StateFeedbackGains, refere
     saturates its torque with the anti-windup of z; a :class:`~symbolic.signals.RuntimeReference`
     makes q_d, dq_d, ddq_d measurement inputs (jerk and snap then 0)."""
     return build_integral_law("fsf", _laws, held="e", signals=FSF_SIGNALS, nominal=nominal, gains=gains,
-                              reference=reference, ka=ka, Ts=Ts,
-                              pvec=state_feedback_param_vector(nominal.n, type(nominal)), limits=limits)
+                              reference=reference, ka=ka, Ts=Ts, limits=limits)

@@ -9,16 +9,17 @@ import dataclasses
 import sys
 from pathlib import Path
 
-from symbolic import ArmParams, ParameterError, ScenarioParams
+from symbolic import ParameterError, ScenarioParams
 
 from ..errors import SimulationError
 from ..report.figures import plot_paper_figures
 from ..io.outputs import write_json_atomic, write_text_atomic
 from ..report.render_json import jsonable
 from ..report.render_md import to_markdown
-from ..io.scenario_file import PACKAGE_PREFIX, read_scenario, scenario_text
+from ..io.scenario_file import portable, read_scenario, scenario_text
 from ..run.sensors import sensor_variants
-from ..studies.tune import OBJECTIVES, SEARCHES, TUNE_SPACES, ContinuousScoring, SampledScoring, TuneResult, TuneSettings, tune, tuned_run
+from ..studies.tune import (OBJECTIVES, SEARCHES, TUNE_SPACES, ContinuousScoring, SampledScoring, TuneResult,
+                            TuneSettings, tune, tune_space, tuned_run)
 from ..controllers import canonical_name
 from ..studies.verify import run_verify
 from ..studies.verify_report import verify_document
@@ -71,18 +72,6 @@ def _scoring(args: argparse.Namespace, scenario: ScenarioParams):
     return SampledScoring(sensors=sensors, variants=sensor_variants(sensors) if variants else ())
 
 
-def _portable(scenario: ScenarioParams, folder: Path) -> ScenarioParams:
-    """``scenario`` with an arm's URDF path absolute (the tuned file is written elsewhere than
-    the scenario that named it relative to its own folder)."""
-    if not isinstance(scenario.nominal, ArmParams) or scenario.nominal.urdf.startswith(PACKAGE_PREFIX):
-        return scenario
-    changes = {}
-    for name in ("nominal", "actual"):
-        arm = getattr(scenario, name)
-        changes[name] = dataclasses.replace(arm, urdf=str((folder / arm.urdf).resolve()))
-    return dataclasses.replace(scenario, **changes)
-
-
 def _scores_table(result: TuneResult) -> str:
     lines = ["| gains | plant | status | score | tail max abs e [rad] | max abs tau [N m] | at the limit [s] | "
              "tail tau variation [N m/s] |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -112,10 +101,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     scenario = read_scenario(args.scenario)
     controller = canonical_name(args.controller if args.controller is not None else scenario.controller,
                                 owner="tune: --controller")
-    if controller not in TUNE_SPACES:
-        where = "--controller" if args.controller is not None else f"{args.scenario}: controller"
-        raise ParameterError(f"{where} = {controller!r}: tune chooses the gains of {', '.join(TUNE_SPACES)} "
-                             "(the paper's baselines keep their papers' gains)")
+    space = tune_space(controller, "--controller" if args.controller is not None else f"{args.scenario}: controller")
     settings = TuneSettings(plants=args.plants, seed=args.seed, evaluations=args.evaluations, workers=args.workers,
                             scoring=_scoring(args, scenario), search=args.search, objective=args.objective)
     # no gains can make a task fit that the arm cannot give (exit 2 before the budget is spent)
@@ -124,7 +110,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         result = tune(scenario, settings, cache_dir=args.cache, reporter=ctx.reporter, controller=controller,
                       executor=ex)
     out = ctx.out
-    tuned = _portable(result.scenario, args.scenario.parent)
+    tuned = portable(result.scenario, args.scenario.parent)
     write_text_atomic(out / "tuned.toml", scenario_text(
         dataclasses.replace(tuned, name=f"{scenario.name}-tuned", controller=controller),
         title=f"{scenario.name} with {controller}'s gains tuned by fjrm-cg tune ({result.evaluations} candidates, "
@@ -134,7 +120,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
             f"The tuner minimises, over every plant, {OBJECTIVES[settings.objective].doc} (docs/robot.md "
             "\"Tuning\"), the torque saturated at the limits")
     report = None
-    if controller == "dnismco":
+    if space.paper_conditions:
         label = f"tuned ({scenario.name})"
         report = run_verify({label: result.gains}, scenario=result.scenario, cache_dir=args.cache,
                             reporter=ctx.reporter, only=("conditions",))
@@ -147,7 +133,8 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     write_text_atomic(out / "tune.md", text)
     write_json_atomic(out / "tune.json", jsonable({
         "scenario": scenario.name, "controller": controller, "evaluations": result.evaluations, "wall_s": result.wall_s,
-        "loop": settings.scoring.name, "objective": settings.objective, "search": settings.search, "loop_described": settings.scoring.describe(scenario),
+        "loop": settings.scoring.name, "objective": settings.objective, "search": settings.search,
+        "loop_described": settings.scoring.describe(scenario),
         "passed": result.passed, "history": list(result.history),
         "start": dataclasses.asdict(result.start), "gains": dataclasses.asdict(result.gains),
         "start_scores": [dataclasses.asdict(s) for s in result.start_scores],

@@ -39,7 +39,7 @@ from .urdf import read_urdf
 
 __all__ = ["BUILTIN_SCENARIOS", "ScenarioFileError", "read_scenario", "read_record_file", "scenario_text",
            "builtin_scenario", "load_toml", "scenario_parameter_table", "resolve_urdf", "scenario_summary",
-           "reference_limit_problems", "start_inertias", "ARM_ACTUAL_KEYS"]
+           "reference_limit_problems", "start_inertias", "ARM_ACTUAL_KEYS", "portable"]
 
 
 #: Scenarios ``fjrm-cg scenario --show`` knows by name.
@@ -221,6 +221,19 @@ _ROBOTS_FOLDER = "share/example-robot-data/robots/"
 ARM_ACTUAL_KEYS = ("urdf", "mass_factors", "inertia_factors")
 #: The ArmParams fields that are no key: the tree is read from the URDF.
 _NOT_KEYS = ("tree",)
+
+
+def portable(scenario: ScenarioParams, folder: Path) -> ScenarioParams:
+    """``scenario`` with an arm's URDF path made absolute against ``folder``, the folder of the
+    file that named it (a scenario written elsewhere, as ``tune`` writes its tuned.toml, still
+    finds it); a package:// path and a planar chain unchanged."""
+    if not isinstance(scenario.nominal, ArmParams) or scenario.nominal.urdf.startswith(PACKAGE_PREFIX):
+        return scenario
+    changes = {}
+    for name in ("nominal", "actual"):
+        arm = getattr(scenario, name)
+        changes[name] = dataclasses.replace(arm, urdf=str((folder / arm.urdf).resolve()))
+    return dataclasses.replace(scenario, **changes)
 
 
 def resolve_urdf(name: str, folder: Path, where: str = "robot.urdf") -> Path:

@@ -34,12 +34,11 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Callable
 
-import casadi as ca
 import numpy as np
 
 from symbolic import DnismcoGains, MotorPdGains, ParameterError, ScenarioParams, StateFeedbackGains
-from symbolic.declare import RecordKind, declarations
-from symbolic.state_feedback import resonances
+from symbolic.declare import declarations
+from symbolic.state_feedback import mass_diagonal, resonances
 
 from ..controllers import build_controller
 from ..errors import SimulationError
@@ -89,14 +88,6 @@ TUNED = (TunedGain("K1", ("K1",)), TunedGain("K2", ("K2",)), TunedGain("k1", ("k
          TunedGain("gamma", ("gamma_C", "gamma_G")))
 
 
-def _mass_diagonal(scenario: ScenarioParams) -> np.ndarray:
-    """diag M(q(0)) of the nominal model [kg m^2]."""
-    q = ca.SX.sym("q", scenario.n)
-    model = scenario.nominal.links()
-    M = ca.Function("fjrm_tune_mass", [q], [model.mass_matrix(q)])
-    return np.diag(np.asarray(M(np.array(scenario.initial.q))))
-
-
 def start_gains(scenario: ScenarioParams) -> DnismcoGains:
     """The tuner's start, scaled to the plant (docs/robot.md "Tuning"): K1_i = 50 M_ii(q(0)) and
     K2_i = 500 Jm_i (Section 4's ratios: its K1 = K2 = 500 on M_ii = 10.4, 6.0 and Jm = 1),
@@ -106,7 +97,7 @@ def start_gains(scenario: ScenarioParams) -> DnismcoGains:
     motor-side sqrt(K/Jm), and filters set by the latter made that mode unstable), but at least
     dt/2 (RK4's stability bound for the filter's pole is 2.78/dt), the rest (k1, k2, Lambda, Ko,
     eta, RBF) the scenario's."""
-    m = _mass_diagonal(scenario)
+    m = mass_diagonal(scenario.nominal, scenario.initial.q)
     nom = scenario.nominal
     omega = np.array(resonances(nom, scenario.initial.q))
     zeta = float(max(0.1 / omega.max(), scenario.dt / 2))
@@ -119,19 +110,22 @@ def _box(z: np.ndarray) -> np.ndarray:
     return np.clip(z, -math.log(SPAN), math.log(SPAN))
 
 
+def _with_integral(gains, rate: float):
+    """A real-arm baseline's ``gains`` with its integral rate wi a tenth of its loop's ``rate``
+    [rad/s] where it is 0 (a factor cannot move a 0)."""
+    return gains if gains.wi > 0 else dataclasses.replace(gains, wi=rate / 10)
+
+
 def motor_pd_start(scenario: ScenarioParams) -> MotorPdGains:
-    """The motor PD's start: the scenario's ``[motor_pd]``, its integral rate wn/10 where it is 0
-    (a factor cannot move a 0)."""
-    g = scenario.motor_pd
-    return dataclasses.replace(g, wi=g.wi if g.wi > 0 else g.wn / 10)
+    """The motor PD's start: the scenario's ``[motor_pd]``, wi from its wn where it is 0."""
+    return _with_integral(scenario.motor_pd, scenario.motor_pd.wn)
 
 
 def fsf_start(scenario: ScenarioParams) -> StateFeedbackGains:
-    """The state feedback's start: the scenario's ``[fsf]``, its integral rate a tenth of the
-    slowest joint's wn at q(0) where it is 0 (a factor cannot move a 0)."""
+    """The state feedback's start: the scenario's ``[fsf]``, wi from the slowest joint's wn at
+    q(0) where it is 0."""
     g = scenario.fsf
-    slowest = g.wn_ratio * min(resonances(scenario.nominal, scenario.initial.q))
-    return dataclasses.replace(g, wi=g.wi if g.wi > 0 else slowest / 10)
+    return _with_integral(g, g.wn_ratio * min(resonances(scenario.nominal, scenario.initial.q)))
 
 
 @dataclass(frozen=True)
@@ -144,12 +138,14 @@ class TuneSpace:
     section: str
     quantities: tuple[TunedGain, ...]
     start: Callable[[ScenarioParams], object]
+    #: Whether the paper's gain conditions are about these gains (DNISMCO's only).
+    paper_conditions: bool = False
 
 
 #: The tunable controllers by name (``tune --controller``): DNISMCO and the real-arm baselines
 #: (issue 30 item 4); the paper's baselines keep their papers' gains.
 TUNE_SPACES = MappingProxyType({s.controller: s for s in (
-    TuneSpace("dnismco", "gains", TUNED, lambda sc: start_gains(sc)),
+    TuneSpace("dnismco", "gains", TUNED, start_gains, paper_conditions=True),
     TuneSpace("motor_pd", "motor_pd", (TunedGain("wn", ("wn",)), TunedGain("zeta", ("zeta",)),
                                        TunedGain("wi", ("wi",))), motor_pd_start),
     TuneSpace("fsf", "fsf", (TunedGain("wn_ratio", ("wn_ratio",)), TunedGain("zeta", ("zeta",)),
@@ -158,21 +154,19 @@ TUNE_SPACES = MappingProxyType({s.controller: s for s in (
 )})
 
 
-def tune_space(controller: str) -> TuneSpace:
-    """The :class:`TuneSpace` of ``controller``; ParameterError naming the tunable ones otherwise."""
+def tune_space(controller: str, owner: str = "tune: --controller") -> TuneSpace:
+    """The :class:`TuneSpace` of ``controller``; ParameterError naming ``owner`` (where the name
+    came from) and the tunable ones otherwise."""
     try:
         return TUNE_SPACES[controller]
     except KeyError:
-        raise ParameterError(f"tune: --controller = {controller!r}: tune chooses the gains of "
-                             f"{', '.join(TUNE_SPACES)}") from None
+        raise ParameterError(f"{owner} = {controller!r}: tune chooses the gains of {', '.join(TUNE_SPACES)} "
+                             "(the paper's baselines keep their papers' gains)") from None
 
 
 def _with_gains(scenario: ScenarioParams, gains) -> ScenarioParams:
     """``scenario`` with ``gains`` in the section of their record type."""
-    for name, decl in declarations(ScenarioParams):
-        if isinstance(decl.kind, RecordKind) and decl.kind.cls is type(gains):
-            return dataclasses.replace(scenario, **{name: gains})
-    raise TypeError(f"ScenarioParams has no section of type {type(gains).__name__}")
+    return dataclasses.replace(scenario, **{ScenarioParams.section_of(type(gains)): gains})
 
 
 def _gains_at(start, z: np.ndarray, quantities: tuple[TunedGain, ...] = TUNED):
