@@ -49,7 +49,9 @@ def dsc_history_layout(n: int) -> VectorLayout:
 
 
 def dsc_param_vector(n: int, gains_type: type = DscGains, plant_type: type = PlantParams) -> ParamVector:
-    """Runtime parameters: :func:`~symbolic.assemble.baseline_param_vector` of ``gains_type``."""
+    """Runtime parameters: the runtime fields of ``gains_type``, the output bound ka (declared
+    with the DNISMCO gains, shared by every controller of a scenario), Ts, the nominal plant's
+    runtime fields (``plant_type``: PlantParams or ArmParams): ``symbolic.assemble.baseline_param_vector``."""
     return baseline_param_vector(n, gains_type, plant_type)
 
 

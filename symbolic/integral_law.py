@@ -33,7 +33,7 @@ IntegralLaw = Callable[..., dict]
 def build_integral_law(name: str, laws: IntegralLaw, *, held: str, signals: tuple[str, ...], nominal, gains,
                        reference, ka: tuple[float, ...], Ts: float, limits: ActuatorLimits | None) -> Controller:
     """The controller ``name`` (C prefix ``fjrm_<name>``) of ``laws`` behind the common interface
-    (module docstring); its runtime parameters are :func:`~symbolic.assemble.baseline_param_vector`
+    (module docstring); its runtime parameters are ``symbolic.assemble.baseline_param_vector``
     of ``gains``'s type, ``gains`` and ``nominal`` give their defaults."""
     n = nominal.n
     reference: ReferenceSource = checked_inputs(f"build_{name}", n, reference, ka, Ts)
