@@ -25,7 +25,7 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Sequence
 
 import casadi as ca
 
@@ -440,7 +440,7 @@ def _write_atomic(path: Path, data: bytes, mode: int = 0o644) -> None:
 
 def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name: str, *,
                    flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS, rebuild: bool = False,
-                   on_build: Callable[[], None] | None = None) -> Path:
+                   notice: str | None = None) -> Path:
     """Generate and build ``functions`` once per content: returns the library path.
 
     The library is keyed by a SHA-256 of the generated C and the flags, so an unchanged
@@ -453,8 +453,9 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
     a file in its place) or not safe (not the user's, writable by group or others) falls back
     to a private temporary cache, with one warning; a root-owned shared cache is used
     read-only (a miss is built in the private cache).  ``rebuild`` forces a new build (after a
-    failed load).  ``on_build`` is called just before a build, never on a cache hit (the
-    caller's notice of a long wait).
+    failed load).  ``notice``, the caller's word of a long wait, is logged as a warning just
+    before a build, never on a cache hit (data, not a callback: the builder calls nothing of
+    its caller's; docs/layout.md "The walk of a controller").
     """
     cache = _usable(Path(cache_dir))
     with tempfile.TemporaryDirectory() as tmp:
@@ -484,8 +485,8 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
     c_copy = cache.path / f"{name}_{key}.c"
     _write_atomic(c_copy, text)
     compiler = find_compiler()
-    if on_build is not None:
-        on_build()
+    if notice:
+        log.warning("%s", notice)
     build(c_copy, lib, flags=flags)
     os.chmod(lib, 0o755)                 # whatever the umask: the index vouches only for owner-only files
     record = {"key": key, "name": name, "library": lib.name, "functions": [f.name() for f in functions],
@@ -496,14 +497,14 @@ def compile_cached(functions: Sequence[ca.Function], cache_dir: Path | str, name
 
 def compile_and_load(functions: Sequence[ca.Function], cache_dir: Path | str, name: str, *,
                      flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS,
-                     on_build: Callable[[], None] | None = None) -> tuple[Path, dict[str, ca.Function]]:
+                     notice: str | None = None) -> tuple[Path, dict[str, ca.Function]]:
     """:func:`compile_cached`, then every function loaded by name; a load that fails is
-    followed by one rebuild (with a warning) and a second load.  ``on_build``: as for
+    followed by one rebuild (with a warning) and a second load.  ``notice``: as for
     :func:`compile_cached`."""
-    lib = compile_cached(functions, cache_dir, name, flags=flags, on_build=on_build)
+    lib = compile_cached(functions, cache_dir, name, flags=flags, notice=notice)
     try:
         return lib, {f.name(): load(lib, f.name()) for f in functions}
     except CodegenError as exc:
         log.warning("cannot load %s (%s); rebuilding", lib, str(exc).splitlines()[0])
-        lib = compile_cached(functions, cache_dir, name, flags=flags, rebuild=True, on_build=on_build)
+        lib = compile_cached(functions, cache_dir, name, flags=flags, rebuild=True, notice=notice)
         return lib, {f.name(): load(lib, f.name()) for f in functions}

@@ -26,7 +26,8 @@ from .spec import MODULE_FLAGS, ModuleSpec
 #: The manifest's ``generator``: how a folder is known to hold a module generated here.
 _GENERATOR = "fjrm-cg"
 
-__all__ = ["Artefact", "ARTEFACTS", "read_manifest", "module_folder_problem", "generate_module", "module_files", "compare_dirs", "manifest_targets"]
+__all__ = ["Artefact", "ARTEFACTS", "read_manifest", "module_folder_problem", "generate_module", "module_files",
+           "record_target_entries", "install_module", "compare_dirs", "manifest_targets"]
 
 def _expression_hash(spec: ModuleSpec, kernels: Sequence[ca.Function]) -> str:
     h = hashlib.sha256()
@@ -126,19 +127,18 @@ def module_folder_problem(out_dir: Path | str) -> str | None:
     return None
 
 
-def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[Target] = (),
-                    measure: Callable[[Path, dict], Mapping[str, dict]] | None = None) -> Path:
+def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[Target] = ()) -> Path:
     """Write the module's files into ``out_dir`` (created) and return ``out_dir``.
 
     Everything is generated in a temporary folder first and then moved into place, so a
     failure leaves no half-written module.  Files of earlier generations that this spec no
     longer produces are left alone.  With ``targets``, the API and kernels are also
     cross-compiled for each (:func:`codegen.cross.cross_compile`, the module's flags) and the
-    manifest records their section sizes and worst stack frame under ``targets``.  ``measure``
-    (with ``targets``), called with the staged folder (every source written) and the manifest,
-    returns entries recorded under ``targets[name]["emulated"]`` (the caller's measurement of
-    the module on a target, e.g. instructions per step in an emulator; scratch files go in a
-    folder it makes below the staged one, which is removed).
+    manifest records their section sizes and worst stack frame under ``targets``.  A caller
+    that measures the module on its targets (an emulator's cost per step) generates into a
+    staging folder, records what it measured with :func:`record_target_entries` and moves
+    the module into place with :func:`install_module`: the generator calls nothing of its
+    caller's (docs/layout.md "The walk of a controller").
     """
     problem = module_folder_problem(out_dir)
     if problem is not None:
@@ -191,12 +191,68 @@ def generate_module(spec: ModuleSpec, out_dir: Path | str, *, targets: Sequence[
             sources = [tmp / f"{px}.c", tmp / f"{px}_kernels.c"]
             manifest["targets"] = {t.name: {"triple": t.triple, "cpu": t.cpu, **cross_compile(sources, t).as_dict()}
                                    for t in targets}
-            if measure is not None:
-                for name, entry in measure(tmp, manifest).items():
-                    manifest["targets"][name]["emulated"] = dict(entry)
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        _write_manifest(tmp, manifest)
         for name in module_files(spec):
             os.replace(tmp / name, out / name)
+    return out
+
+
+def _write_manifest(folder: Path, manifest: dict) -> None:
+    """``folder/manifest.json`` in its one format (sorted keys, two-space indent: byte-identical
+    for the same entries), replaced whole (written beside it, then renamed; created as
+    ``write_text`` creates files, so with the user's umask)."""
+    tmp = folder / ".manifest.json.part"
+    try:
+        tmp.write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        os.replace(tmp, folder / "manifest.json")
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def record_target_entries(folder: Path | str, key: str, entries: Mapping[str, Mapping]) -> None:
+    """Record ``entries[target]`` under ``targets[target][key]`` of the manifest in ``folder``.
+
+    Parameters
+    ----------
+    folder : a module folder :func:`generate_module` wrote with targets (a staging folder,
+        before :func:`install_module`).
+    key : the entry's name in each target's record (``"emulated"``: the cost per step an
+        emulator measured).
+    entries : per target name, a JSON-ready mapping; every name must be one of the targets
+        the manifest records.
+    """
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    if manifest is None or manifest.get("generator") != _GENERATOR:
+        raise CodegenError(f"{folder}: holds no generated module (no fjrm-cg manifest.json) to record in")
+    recorded = manifest.get("targets", {})
+    unknown = sorted(set(entries) - set(recorded))
+    if unknown:
+        raise CodegenError(f"{folder}: manifest.json records no target {', '.join(unknown)} (it has "
+                           f"{', '.join(recorded) or 'none'})")
+    for name, entry in entries.items():
+        recorded[name][key] = dict(entry)
+    _write_manifest(folder, manifest)
+
+
+def install_module(staged: Path | str, out_dir: Path | str) -> Path:
+    """Move the module :func:`generate_module` wrote into ``staged`` (every file its manifest
+    lists, the manifest last) into ``out_dir`` (created), and return ``out_dir``.
+
+    ``staged`` must be on the file system of ``out_dir`` (a folder beside it), so that each
+    move is a rename; ``out_dir`` must be one :func:`module_folder_problem` accepts.  Files of
+    ``out_dir`` that the module does not have are left alone.
+    """
+    staged, out = Path(staged), Path(out_dir)
+    manifest = read_manifest(staged)
+    if manifest is None or manifest.get("generator") != _GENERATOR:
+        raise CodegenError(f"{staged}: holds no generated module (no fjrm-cg manifest.json) to install")
+    problem = module_folder_problem(out)
+    if problem is not None:
+        raise CodegenError(problem)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in [*sorted(manifest["files"]), "manifest.json"]:
+        os.replace(staged / name, out / name)
     return out
 
 

@@ -14,6 +14,7 @@ outside ours, with a comment saying why (an optional dependency or a deliberatel
 from __future__ import annotations
 
 import ast
+import functools
 import re
 import subprocess
 import sys
@@ -357,3 +358,148 @@ def test_the_command_line_imports_no_heavy_package():
     run = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, run.stderr
     assert run.stdout.strip() == "[]", run.stdout.strip()[:400]
+
+
+# --- The walk of a controller (docs/layout.md "The walk of a controller", issue 31 item 2) ---
+
+#: The packages the walk's stages are made of: the generator, builders and loaders (codegen)
+#: and the comparisons (verification).  symbolic's records and builders are the values handed
+#: down (the scenario, the controller): reading them is no stage of the walk.
+WALK_MACHINERY = ("codegen", "verification")
+_BELOW_THE_APPLICATION = ("symbolic", "codegen", "verification")
+#: The walk climbs back up at most this often (issue 31 item 2).
+WALK_MAX_CLIMBS = 2
+
+
+@functools.lru_cache(maxsize=None)
+def _walk_floor(filename: str) -> str | None:
+    """The floor of a code object's file: a package below the application, ``fjrm_cg`` (its
+    floor modules) or ``fjrm_cg.<room>``; None outside our packages (casadi, the stdlib).
+    Cached: the emulator's hooks are called once per instruction."""
+    try:
+        parts = Path(filename).resolve().relative_to(REPO).parts
+    except ValueError:
+        return None
+    if parts[0] in _BELOW_THE_APPLICATION:
+        return parts[0]
+    if parts[0] != "fjrm_cg":
+        return None
+    return f"fjrm_cg.{parts[1]}" if len(parts) > 2 and parts[1] in FJRM_ROOMS else "fjrm_cg"
+
+
+def _walk_rank(floor: str) -> int:
+    return -1 if floor in _BELOW_THE_APPLICATION else 1 + _room(floor)
+
+
+class _WalkTrace:
+    """A ``sys.setprofile`` hook that keeps, in time order, the application floor of each call
+    into :data:`WALK_MACHINERY` (one entry per run of calls from one floor) and every call from
+    below the application into it (a callback).  Module bodies (imports) are not the walk."""
+
+    def __init__(self):
+        self.events: list[tuple[str, str, str]] = []        # (kind, floor, where)
+
+    def start(self, label: str) -> None:
+        self.events.append(("start", "", label))
+
+    def __call__(self, frame, event, arg) -> None:
+        if event != "call" or frame.f_code.co_name == "<module>":
+            return
+        callee = _walk_floor(frame.f_code.co_filename)
+        if callee is None:
+            return
+        back = frame.f_back
+        while back is not None and _walk_floor(back.f_code.co_filename) is None:
+            back = back.f_back                  # through casadi, numpy, the stdlib to our caller
+        if back is None:
+            return
+        caller = _walk_floor(back.f_code.co_filename)
+        where = (f"{Path(back.f_code.co_filename).name}:{back.f_code.co_name} -> "
+                 f"{Path(frame.f_code.co_filename).name}:{frame.f_code.co_name}")
+        if caller in _BELOW_THE_APPLICATION:
+            if callee not in _BELOW_THE_APPLICATION:
+                self.events.append(("callback", caller, where))
+        elif callee in WALK_MACHINERY and (not self.events or self.events[-1][:2] != ("call", caller)):
+            self.events.append(("call", caller, where))
+
+    def climbs(self) -> list[str]:
+        """Each callback, and each time the floor calling the machinery is higher than the one
+        before it within one command (a command starts at the top)."""
+        out, previous = [], None
+        for kind, floor, where in self.events:
+            if kind == "start":
+                previous = None
+            elif kind == "callback":
+                out.append(f"callback from {floor}: {where}")
+            else:
+                if previous is not None and _walk_rank(floor) > _walk_rank(previous):
+                    out.append(f"back up from {previous} to {floor}: {where}")
+                previous = floor
+        return out
+
+
+def _traced_walk(commands) -> _WalkTrace:
+    """Run ``fjrm-cg`` ``commands`` (argv lists) in this process under a :class:`_WalkTrace`."""
+    from fjrm_cg.cli import main
+    trace = _WalkTrace()
+    previous = sys.getprofile()
+    for argv in commands:
+        trace.start(argv[0])
+        sys.setprofile(trace)
+        try:
+            status = main(argv)
+        finally:
+            sys.setprofile(previous)
+        assert status == 0, (argv, status)
+    return trace
+
+
+def test_the_walk_climbs_back_up_on_a_planted_callback_and_a_command_that_orchestrates():
+    """The trace is not vacuous: code planted on the floors (files named as ours) that calls
+    back from codegen, and a command that calls codegen itself after its study did, are two
+    climbs."""
+    def planted(floor: str, source: str, names: dict) -> dict:
+        scope = dict(names)
+        exec(compile(source, str(REPO / floor / "planted_walk.py"), "exec"), scope)
+        return scope
+    lower = planted("codegen", "def generate(then):\n    return then()\n\ndef read():\n    return 1\n", {})
+    study = planted("fjrm_cg/studies", "def measure():\n    return 2\n\ndef write():\n    return generate(measure)\n",
+                    {"generate": lower["generate"]})
+    command = planted("fjrm_cg/cli", "def run():\n    return write() + read()\n",
+                      {"write": study["write"], "read": lower["read"]})
+    trace = _WalkTrace()
+    trace.start("planted")
+    previous = sys.getprofile()
+    sys.setprofile(trace)
+    try:
+        assert command["run"]() == 3
+    finally:
+        sys.setprofile(previous)
+    climbs = trace.climbs()
+    assert len(climbs) == 2, climbs
+    assert climbs[0].startswith("callback from codegen") and climbs[1].startswith("back up from fjrm_cg.studies "
+                                                                                   "to fjrm_cg.cli"), climbs
+
+
+def test_generating_and_checking_a_module_never_climbs_back_up(tmp_path):
+    """The fast representative of the walk below: ``codegen`` then ``codegen --check``, with
+    the study (fjrm_cg/studies/codegen_study.py) the one floor that calls the generator."""
+    out = str(tmp_path / "module")
+    trace = _traced_walk([["codegen", "--out", out], ["codegen", "--check", "--out", out]])
+    assert trace.climbs() == []
+
+
+@pytest.mark.slow
+def test_the_walk_of_a_controller_climbs_back_up_at_most_twice(tmp_path):
+    """issue 31 item 2: generate (cross-compiled for the aarch64 target, its cost per step
+    emulated), build and check (``crosscheck --module``, a fresh compile cache: every build
+    runs), then the byte check, climb back up at most :data:`WALK_MAX_CLIMBS` times
+    (docs/layout.md "The walk of a controller" names the one that is left)."""
+    out = str(tmp_path / "module")
+    trace = _traced_walk([
+        ["codegen", "--out", out, "--targets", "aarch64-linux-musl"],
+        ["crosscheck", "--module", out, "--out", str(tmp_path / "cc"), "--T", "0.05", "--count", "20",
+         "--cache", str(tmp_path / "cache"), "--quiet"],
+        ["codegen", "--check", "--out", out]])
+    climbs = trace.climbs()
+    assert len(climbs) <= WALK_MAX_CLIMBS, climbs

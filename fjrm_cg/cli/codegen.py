@@ -4,18 +4,16 @@ against a fresh generation (docs/c-module.md)."""
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 from pathlib import Path
 
-from codegen.cross import TARGETS, zig_command
+from codegen.cross import TARGETS
 from codegen.precision import REALS
-from codegen.writer import manifest_targets, module_folder_problem, read_manifest
 from symbolic import ParameterError
 
-from ..studies.cmodule import check_controller_module, generate_controller_module, generated_root, module_prefix
+from ..studies.cmodule import generated_root, module_prefix
+from ..studies.codegen_study import check_module, write_module
 from ..controllers import build_controller
-from ..studies.target_emulation import EMULATED_TARGETS, manifest_measure
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .parser import positive_float
 from .status import EXIT_FAILED, EXIT_OK
@@ -52,22 +50,7 @@ def _targets(text: str) -> tuple:
     unknown = [t for t in names if t not in TARGETS]
     if unknown:
         raise ParameterError(f"--targets: {', '.join(unknown)} unknown; allowed: all, {', '.join(TARGETS)}")
-    targets = tuple(TARGETS[t] for t in names)
-    _cross_tools("--targets", targets)
-    return targets
-
-
-def _cross_tools(option: str, targets) -> None:
-    """Exit 2 naming ``option`` unless zig cc is installed, and for a target the emulator runs
-    (:data:`~fjrm_cg.studies.target_emulation.EMULATED_TARGETS`) unicorn and pyelftools (the cross extra)."""
-    if zig_command() is None:
-        raise ParameterError(f"{option}: zig cc is not installed (pip install 'fjrm-cg[cross]', the ziglang package)")
-    if not any(t.name in EMULATED_TARGETS for t in targets):
-        return
-    missing = [m for m in ("unicorn", "elftools") if importlib.util.find_spec(m) is None]
-    if missing:
-        raise ParameterError(f"{option}: {', '.join(missing)} not installed, needed to run the images in the "
-                             "emulator (pip install 'fjrm-cg[cross]')")
+    return tuple(TARGETS[t] for t in names)
 
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
@@ -78,30 +61,20 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     # A user's scenario never overwrites the committed Section 4 module by default.
     default_root = generated_root() if args.scenario is None else Path("out") / "codegen"
     out = args.out if args.out is not None else default_root / folder
-    if args.check and not (out / "manifest.json").is_file():
-        raise ParameterError(f"codegen --check: {out.resolve()} holds no generated module (looked for its "
-                             "manifest.json; name the folder with --out)")
-    problem = module_folder_problem(out)
-    if problem is not None:
-        raise ParameterError(f"--out {problem}")
     if args.check:
-        recorded = manifest_targets(out)
-        if recorded:
-            flag += " --targets " + ",".join(t.name for t in recorded)
-            _cross_tools(f"codegen --check: {out} records cross targets; checking them", recorded)
-        differ = check_controller_module(controller, scenario, out, baked=args.baked, real=args.real,
-                                         measure=manifest_measure(controller, scenario))
-        if differ:
+        check = check_module(controller, scenario, out, baked=args.baked, real=args.real)
+        if check.targets:
+            flag += " --targets " + ",".join(check.targets)
+        if not check.passed:
             print(f"fjrm-cg: codegen --check: {out} differs from a fresh generation in: "
-                  f"{', '.join(differ)} (run 'fjrm-cg codegen{flag}')", file=sys.stderr)
+                  f"{', '.join(check.differ)} (run 'fjrm-cg codegen{flag}')", file=sys.stderr)
             return EXIT_FAILED
         print(f"codegen --check: {out} matches a fresh generation byte for byte")
         return EXIT_OK
-    generate_controller_module(controller, scenario, out, baked=args.baked, real=args.real,
-                               targets=_targets(args.targets), measure=manifest_measure(controller, scenario))
+    module = write_module(controller, scenario, out, baked=args.baked, real=args.real, targets=_targets(args.targets))
     print(f"codegen {controller.name}: {scenario.name}, {scenario.n} links; wrote {out} "
           f"({'baked' if args.baked else 'runtime'} parameters, {args.real}; build with 'make -C {out}')")
-    for line in _step_budget(read_manifest(out) or {}, args.clock_mhz, scenario.Ts):
+    for line in _step_budget(module.manifest, args.clock_mhz, scenario.Ts):
         print(line)
     return EXIT_OK
 

@@ -5,16 +5,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import hashlib
 import math
 from pathlib import Path
 
 from codegen.precision import REALS
-from codegen.writer import read_manifest
 from symbolic import ParameterError, ScenarioParams
 
-from ..studies.cmodule import check_controller_module, module_prefix
 from ..controllers import build_controller
+from ..studies.codegen_study import shipped_module
 from ..studies.crosscheck import run_crosscheck
 from ..studies.float_study import (FLOAT_LOOP_TAIL, FLOAT_STATE_BOUND, FLOAT_TAU_BOUND, float_closed_loop,
                            float_pointwise, measurement_rounding)
@@ -116,43 +114,30 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
 
 def _shipped_module(args: argparse.Namespace, controller) -> dict | None:
     """``--module DIR``: the module a user ships, compared byte for byte (the manifest without
-    its cross-target sizes) with what this scenario generates; the checks then run that
+    its cross-target sizes) with what this scenario generates
+    (:func:`~fjrm_cg.studies.codegen_study.shipped_module`); the checks then run that
     generation, so they hold for DIR.  None without ``--module``."""
     if args.module is None:
         return None
     folder = args.module
-    manifest = read_manifest(folder) or {}
-    try:
-        baked, real = bool(manifest["baked"]), str(manifest["real"])
-    except KeyError:
-        raise ParameterError(f"--module {folder}: holds no generated module (no readable manifest.json with "
-                             "'baked' and 'real'; name a codegen --out folder)") from None
-    if real not in REALS:
-        raise ParameterError(f"--module {folder}: manifest.json has real = {real!r}, not one of {', '.join(REALS)}")
-    if real != args.real:
-        raise ParameterError(f"--module {folder}: a {real} module; cross-check it with --real {real}")
-    expected = module_prefix(controller, real)
-    if manifest.get("prefix") != expected:
-        raise ParameterError(f"--module {folder}: a module with prefix {manifest.get('prefix')!r}, not {expected!r}; "
-                             "name its controller with --controller")
     # against the scenario as codegen generates it: --T of the cross-check sets the checks' horizon,
     # which is not part of the shipped module (it would change the demo's default horizon)
     as_generated = load_scenario(args, overrides=False)
-    differ = check_controller_module(build_controller(controller.name, as_generated, reference=args.reference),
-                                     as_generated, folder,
-                                     baked=baked, real=real, target_sizes=False)
-    digest = hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()
-    if differ:
-        print(f"FAIL  --module {folder}: differs from this scenario's generation in {', '.join(differ)} (regenerate "
-              f"it with fjrm-cg codegen{' --scenario ' + str(args.scenario) if args.scenario else ''}"
+    shipped = shipped_module(build_controller(controller.name, as_generated, reference=args.reference), as_generated,
+                             folder, real=args.real)
+    if not shipped.matches:
+        print(f"FAIL  --module {folder}: differs from this scenario's generation in {', '.join(shipped.differ)} "
+              f"(regenerate it with fjrm-cg codegen{' --scenario ' + str(args.scenario) if args.scenario else ''}"
               f"{' --controller ' + controller.name if args.controller else ''}"
-              f"{' --baked' if baked else ''}{'' if real == 'double' else ' --real ' + real} --out {folder})")
+              f"{' --baked' if shipped.baked else ''}{'' if shipped.real == 'double' else ' --real ' + shipped.real}"
+              f" --out {folder})")
     else:
-        print(f"PASS  --module {folder}: byte-identical to this scenario's generation ({'baked' if baked else 'runtime'} "
-              f"parameters, {real}; manifest.json sha256 {digest[:16]}), which the checks below run"
-              + ("; the baked step equals the runtime step at the defaults bit for bit (tests)" if baked else ""))
-    return {"path": str(folder.resolve()), "baked": baked, "real": real, "manifest_sha256": digest,
-            "matches": not differ, "differs": differ}
+        print(f"PASS  --module {folder}: byte-identical to this scenario's generation "
+              f"({'baked' if shipped.baked else 'runtime'} parameters, {shipped.real}; manifest.json sha256 "
+              f"{shipped.manifest_sha256[:16]}), which the checks below run"
+              + ("; the baked step equals the runtime step at the defaults bit for bit (tests)" if shipped.baked
+                 else ""))
+    return shipped.as_dict()
 
 
 def _float_crosscheck(args: argparse.Namespace, ctx: Context, scenario: ScenarioParams, controller) -> int:

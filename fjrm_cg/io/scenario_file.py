@@ -27,7 +27,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from codegen.spec import c_comment_problem, entry_identifier
-from symbolic import (CONTROLLER_NAMES, ArmParams, Param, ParameterError, PlantParams, RecordKind, ScenarioParams,
+from symbolic import (CONTROLLER_NAMES, ArmParams, Param, ParameterError, RecordKind, ScenarioParams,
                       SinusoidTerm, UnknownControllerError, declarations, default_text, parameter_table,
                       build_plant, build_reference, record_from_mapping)
 from symbolic.declare import TrajectoryKind

@@ -1,11 +1,9 @@
 """How long the simulator's generation + gcc is expected to take for n links, and the one
-warning before a long one (docs/performance.md "Scaling with the number of links")."""
+warning the cache logs before a long one (docs/performance.md "Scaling with the number of links")."""
 
 from __future__ import annotations
 
-import logging
-
-__all__ = ["COMPILE_LAW", "LONG_COMPILE_S", "expected_compile_s", "warn_if_long_compile"]
+__all__ = ["COMPILE_LAW", "LONG_COMPILE_S", "expected_compile_s", "long_compile_notice"]
 
 #: t = C * n^k seconds of generation + gcc of the simulator library: least squares on log-log of
 #: benchmarks/results/scaling.jsonl (bench_scaling.py --links 2 3 4 6 8, 2026-12-15 at 75346c3,
@@ -15,8 +13,6 @@ COMPILE_LAW = (0.10328897095033643, 2.6282970807253205)
 #: A compile expected to take longer than this [s] is announced on stderr first.
 LONG_COMPILE_S = 30.0
 
-log = logging.getLogger("fjrm_cg.compile")
-
 
 def expected_compile_s(n: int) -> float:
     """Expected generation + gcc time of the simulator for ``n`` links [s] (the recorded law)."""
@@ -24,12 +20,13 @@ def expected_compile_s(n: int) -> float:
     return c * float(n) ** k
 
 
-def warn_if_long_compile(n: int) -> float:
-    """One warning when the simulator for ``n`` links is expected to take more than
-    :data:`LONG_COMPILE_S` to build; returns the estimate."""
+def long_compile_notice(n: int) -> str | None:
+    """The warning that the simulator for ``n`` links is expected to take more than
+    :data:`LONG_COMPILE_S` to build, or None: the ``notice`` the compile cache
+    (:func:`codegen.pipeline.compile_cached`) logs just before a build, never on a hit."""
     t = expected_compile_s(n)
-    if t > LONG_COMPILE_S:
-        log.warning("building the simulator for n = %d links is expected to take about %.0f s (generation + gcc, "
-                    "recorded law %.3g * n^%.2f s; docs/performance.md \"Scaling\"), once: it is cached afterwards",
-                    n, t, *COMPILE_LAW)
-    return t
+    if t <= LONG_COMPILE_S:
+        return None
+    c, k = COMPILE_LAW
+    return (f"building the simulator for n = {n} links is expected to take about {t:.0f} s (generation + gcc, "
+            f"recorded law {c:.3g} * n^{k:.2f} s; docs/performance.md \"Scaling\"), once: it is cached afterwards")

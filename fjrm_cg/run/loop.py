@@ -17,7 +17,7 @@ from codegen import OPT_FLAGS, STRICT_FLAGS, compile_and_load
 from symbolic import Controller, ParameterError, ScenarioParams, build_reference
 from symbolic.params import MAX_STEPS
 
-from .compile_time import warn_if_long_compile
+from .compile_time import long_compile_notice
 from .metrics import EnvelopeAccumulator, Metrics, MetricsAccumulator, PartialRun, SimulationResult
 from ..errors import ConstraintViolation, Divergence, SimulationError
 
@@ -152,7 +152,7 @@ class CompiledLoop:
         started = time.perf_counter()
         # a long build is announced just before it, never when the library is cached
         lib, loaded = compile_and_load([chunk, full], cache_dir if cache_dir is not None else default_cache_dir(),
-                                       library, flags=SIM_FLAGS, on_build=lambda: warn_if_long_compile(scenario.n))
+                                       library, flags=SIM_FLAGS, notice=long_compile_notice(scenario.n))
         self.compile_s = time.perf_counter() - started
         self._chunk = loaded["fjrm_sim_chunk"]
         self._step = loaded["fjrm_sim_step"]

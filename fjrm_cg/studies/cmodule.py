@@ -7,7 +7,6 @@ import tempfile
 import textwrap
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Mapping
 
 import casadi as ca
 
@@ -18,7 +17,6 @@ from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_mod
 from codegen.cross import Target
 from codegen.precision import real_type
 from codegen.spec import c_comment_text
-from codegen.writer import manifest_targets
 from symbolic import (Controller, RecordKind, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
                       build_reference, controller_entry, declarations, rewrap)
 
@@ -33,9 +31,6 @@ __all__ = ["SHIPPED_REFERENCE", "generated_root", "module_prefix", "controller_m
 #: q_d, dq_d, ddq_d inputs of every step, as a real controller receives its reference (issue 22);
 #: ``--reference compiled`` compiles the scenario's q_d(t) in instead.
 SHIPPED_REFERENCE = "runtime"
-#: A manifest measurement: (staged module folder, manifest) -> entries per target name
-#: (codegen.writer.generate_module's ``measure``).
-Measure = Callable[[Path, dict], Mapping[str, dict]]
 
 
 def generated_root() -> Path:
@@ -173,28 +168,24 @@ def _row_kernel(scenario: ScenarioParams, px: str) -> ca.Function:
 
 
 def generate_controller_module(controller: Controller, scenario: ScenarioParams, out_dir: Path | str, *,
-                               baked: bool = False, real: str = "double", targets: tuple[Target, ...] = (),
-                               measure: Measure | None = None) -> Path:
+                               baked: bool = False, real: str = "double", targets: tuple[Target, ...] = ()) -> Path:
     """Generate the C module into ``out_dir`` and return it (cross-compiled for ``targets``,
-    their sizes in the manifest, and what ``measure`` returns, e.g. the emulated cost per step
-    of :func:`fjrm_cg.studies.target_emulation.manifest_measure`: :func:`codegen.writer.generate_module`)."""
+    their sizes in the manifest: :func:`codegen.writer.generate_module`; the ``codegen``
+    command's study, :mod:`fjrm_cg.studies.codegen_study`, adds the emulated cost per step)."""
     return generate_module(controller_module_spec(controller, scenario, baked=baked, real=real), out_dir,
-                           targets=targets, measure=measure if targets else None)
+                           targets=targets)
 
 
 def check_controller_module(controller: Controller, scenario: ScenarioParams, committed: Path | str, *,
-                            baked: bool = False, real: str = "double", target_sizes: bool = True,
-                            measure: Measure | None = None) -> list[str]:
-    """Regenerate into a temporary folder (for the cross targets the committed manifest
-    records, with ``measure`` as :func:`generate_controller_module` takes it: without it, a
-    manifest that records emulated costs differs; unless ``target_sizes`` is False: then the
-    manifests are compared without them); return the names of files that differ from
-    ``committed``."""
+                            baked: bool = False, real: str = "double") -> list[str]:
+    """Regenerate into a temporary folder, without cross targets, and return the names of
+    files that differ from ``committed`` (its manifest compared without the cross targets'
+    entries, measurements of the sources rather than generated text; the ``codegen``
+    command's check, :func:`fjrm_cg.studies.codegen_study.check_module`, compares those too)."""
     spec = controller_module_spec(controller, scenario, baked=baked, real=real)
-    targets = manifest_targets(committed) if target_sizes else ()
     with tempfile.TemporaryDirectory() as tmp:
-        generate_module(spec, tmp, targets=targets, measure=measure if targets else None)
-        return compare_dirs(committed, tmp, module_files(spec), target_sizes=target_sizes)
+        generate_module(spec, tmp)
+        return compare_dirs(committed, tmp, module_files(spec), target_sizes=False)
 
 
 @dataclass(frozen=True)

@@ -22,12 +22,12 @@ from codegen.spec import step_failed
 from codegen.writer import read_manifest
 from symbolic import Controller, ScenarioParams
 
-from .cmodule import build_controller_module, controller_module_spec, generate_controller_module, module_prefix
+from .cmodule import build_controller_module, controller_module_spec, generate_controller_module
 from .crosscheck import random_points
 from ..run.sampled import controller_measurement
 
 __all__ = ["EMULATION_SEED", "EMULATED_TARGETS", "MATH_VARIANTS", "SOFT_FLOAT_M4", "EmulatedRun", "firmware",
-           "link_module", "emulated_run", "step_costs", "manifest_measure"]
+           "link_module", "emulated_run", "step_costs"]
 
 #: The seed of the emulated runs' starting points (crosscheck.random_points).
 EMULATION_SEED = 23
@@ -274,12 +274,6 @@ def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: S
                                         "model": "codegen.emulate.CORTEX_M4_CYCLES"}
         out[target.name] = entry
     return out
-
-
-def manifest_measure(controller: Controller, scenario: ScenarioParams):
-    """The ``measure`` of :func:`fjrm_cg.studies.cmodule.generate_controller_module` that records
-    :func:`step_costs` in the manifest (scratch images in the staged folder's ``emulate``)."""
-    return lambda folder, manifest: step_costs(folder, manifest, controller, scenario, Path(folder) / "emulate")
 
 
 def _ts_index(manifest: dict) -> int:

@@ -15,7 +15,7 @@ from codegen.harness import fuzz_harness_source
 from codegen.module import build_module, module_files
 from fjrm_cg.studies.cmodule import check_controller_module, controller_module_spec, generate_controller_module
 from fjrm_cg.run.sampled import controller_params
-from fjrm_cg.studies.target_emulation import manifest_measure
+from fjrm_cg.studies.codegen_study import check_module
 from symbolic import ParameterError
 
 CONTROLLER_SOURCES = ("fjrm_dnismco.c", "fjrm_dnismco_kernels.c", "fjrm_dnismco.h", "fjrm_dnismco_kernels.h")
@@ -27,8 +27,8 @@ def test_committed_module_matches_fresh_generation(shipped_dnismco, section4, co
     """The committed module, its manifest's cross-target sizes and emulated costs included (as
     codegen --check in .ci/run)."""
     folder = committed_module_dir.parent / ("dnismco_baked" if baked else "dnismco")
-    assert check_controller_module(shipped_dnismco, section4, folder, baked=baked,
-                                   measure=manifest_measure(shipped_dnismco, section4)) == []
+    check = check_module(shipped_dnismco, section4, folder, baked=baked)
+    assert check.targets and check.passed, check
 
 
 def test_regeneration_is_byte_identical(dnismco, section4, tmp_path):

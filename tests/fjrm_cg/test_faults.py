@@ -402,57 +402,54 @@ def test_a_replaced_folder_keeps_its_mode_and_owner(tmp_path, capsys):
 
 def test_a_long_compile_is_announced_first(monkeypatch):
     """n = 12 simulated in 3 min, 166 s of it compiling, without a word (issue 24 item 9): the
-    recorded law predicts it and one warning comes before the compile (which is not run here)."""
-    import logging
-
+    recorded law predicts it and the simulator hands the cache its notice (the compile is not
+    run here)."""
     import fjrm_cg.run.loop as loop
-    from fjrm_cg.run.compile_time import LONG_COMPILE_S, expected_compile_s, warn_if_long_compile
+    from fjrm_cg.run.compile_time import LONG_COMPILE_S, expected_compile_s, long_compile_notice
     from fjrm_cg.controllers import build_controller
     from fjrm_cg.run.simulate import Simulator
     from symbolic import ScenarioParams
     assert expected_compile_s(8) < LONG_COMPILE_S < expected_compile_s(12)
     assert 60 < expected_compile_s(12) < 90 and expected_compile_s(2) < 1.5
+    assert long_compile_notice(2) is None
+    assert long_compile_notice(12).startswith("building the simulator for n = 12 links is expected to")
+    notices = []
+
+    def no_compile(*args, notice=None, **kwargs):
+        notices.append(notice)
+        raise RuntimeError("not compiled in this test")
+    monkeypatch.setattr(loop, "compile_and_load", no_compile)
+    monkeypatch.setattr(loop, "long_compile_notice", lambda n: f"notice for n = {n}")
+    scenario = ScenarioParams.section4(links=3, T=0.01)
+    with pytest.raises(RuntimeError, match="not compiled"):
+        Simulator(scenario, build_controller("dnismco", scenario))
+    assert notices == ["notice for n = 3"]
+
+
+def test_the_cache_logs_the_notice_before_a_build_and_never_on_a_hit(tmp_path):
+    """The long-compile notice comes from the cache, which alone knows a miss from a hit: on
+    the fjrm_cg logger the CLI prints (it stops propagation there, so the test listens on it)."""
+    import logging
+
+    import casadi as ca
+    from codegen.pipeline import compile_and_load
     seen: list[str] = []
 
-    class Keep(logging.Handler):        # the CLI stops propagation on the fjrm_cg logger: listen on it
+    class Keep(logging.Handler):
         def emit(self, record: logging.LogRecord) -> None:
             seen.append(record.getMessage())
+    x = ca.SX.sym("x")
+    f = ca.Function("fjrm_notice_f", [x], [2 * x])
     handler = Keep(level=logging.WARNING)
     logger = logging.getLogger("fjrm_cg")
     logger.addHandler(handler)
     try:
-        warn_if_long_compile(2)
-        assert not seen
-        warn_if_long_compile(12)
+        compile_and_load([f], tmp_path / "cache", "fjrm_notice", notice="a long wait")
+        assert seen == ["a long wait"]
+        _, loaded = compile_and_load([f], tmp_path / "cache", "fjrm_notice", notice="a long wait")
     finally:
         logger.removeHandler(handler)
-    assert [m[:54] for m in seen] == ["building the simulator for n = 12 links is expected to"]
-    order = []
-    monkeypatch.setattr(loop, "warn_if_long_compile", lambda n: order.append(("estimate", n)))
-
-    def no_compile(*args, on_build=None, **kwargs):
-        if on_build is not None:        # as the cache does on a miss: the notice, then the build
-            on_build()
-        order.append(("compile",))
-        raise RuntimeError("not compiled in this test")
-    monkeypatch.setattr(loop, "compile_and_load", no_compile)
-    scenario = ScenarioParams.section4(links=3, T=0.01)
-    with pytest.raises(RuntimeError, match="not compiled"):
-        Simulator(scenario, build_controller("dnismco", scenario))
-    assert order == [("estimate", 3), ("compile",)]
-
-
-def test_the_cache_calls_back_before_a_build_and_never_on_a_hit(tmp_path):
-    """The long-compile notice comes from the cache, which alone knows a miss from a hit."""
-    import casadi as ca
-    from codegen.pipeline import compile_and_load
-    x = ca.SX.sym("x")
-    f = ca.Function("fjrm_notice_f", [x], [2 * x])
-    calls = []
-    compile_and_load([f], tmp_path / "cache", "fjrm_notice", on_build=lambda: calls.append("build"))
-    assert calls == ["build"]
-    _, loaded = compile_and_load([f], tmp_path / "cache", "fjrm_notice", on_build=lambda: calls.append("build"))
-    assert calls == ["build"] and float(loaded["fjrm_notice_f"](3)) == 6.0
+    assert seen == ["a long wait"] and float(loaded["fjrm_notice_f"](3)) == 6.0
 
 
 def _compilers_below(marker: str) -> list[int]:
