@@ -487,3 +487,71 @@ def test_a_measurement_of_the_wrong_length_is_refused_by_the_ctypes_wrapper(modu
     xi = m.init(0.0, y, p)
     with pytest.raises(CodegenError, match=r"the measurement has 7 entries, expected 8 \(q\[2\], dq\[2\]"):
         m.step(0.0, y[:7], xi, p)
+
+
+def test_recording_target_entries_names_what_it_cannot_record(dnismco, section4, tmp_path):
+    """record_target_entries, the measuring caller's half of the walk (docs/layout.md "The walk
+    of a controller"): it adds an entry under a target the manifest records, refuses one it
+    does not record and a folder that holds no module, and leaves the rest byte-identical."""
+    import json
+
+    from codegen import CodegenError
+    from codegen.module import record_target_entries
+    folder = generate_controller_module(dnismco, section4, tmp_path / "m")
+    before = (folder / "manifest.json").read_bytes()
+    with pytest.raises(CodegenError, match="records no target aarch64-linux-musl"):
+        record_target_entries(folder, "emulated", {"aarch64-linux-musl": {"steps": 1}})
+    assert (folder / "manifest.json").read_bytes() == before
+    manifest = json.loads(before)
+    manifest["targets"] = {"aarch64-linux-musl": {"triple": "aarch64-linux-musl"}}
+    (folder / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n")
+    record_target_entries(folder, "emulated", {"aarch64-linux-musl": {"steps": 1}})
+    manifest["targets"]["aarch64-linux-musl"]["emulated"] = {"steps": 1}
+    assert (folder / "manifest.json").read_text() == json.dumps(manifest, indent=2, sort_keys=True) + "\n"
+    assert sorted(p.name for p in folder.iterdir() if p.name.startswith(".")) == []
+    (tmp_path / "mine").mkdir()
+    with pytest.raises(CodegenError, match="holds no generated module"):
+        record_target_entries(tmp_path / "mine", "emulated", {})
+
+
+def test_installing_a_module_never_mixes_with_a_users_files(dnismco, section4, tmp_path):
+    """install_module moves a staged module in whole, and refuses a folder of the user's own
+    (leaving both as they were)."""
+    from codegen import CodegenError
+    from codegen.module import install_module
+    staged = generate_controller_module(dnismco, section4, tmp_path / "stage" / "m")
+    names = sorted(p.name for p in staged.iterdir())
+    mine = tmp_path / "firmware"
+    mine.mkdir()
+    (mine / "Makefile").write_text("all:\n")
+    with pytest.raises(CodegenError, match="no fjrm-cg manifest.json"):
+        install_module(staged, mine)
+    assert [p.name for p in mine.iterdir()] == ["Makefile"] and sorted(p.name for p in staged.iterdir()) == names
+    out = install_module(staged, tmp_path / "out")
+    assert sorted(p.name for p in out.iterdir()) == names and not any(staged.iterdir())
+
+
+def test_a_failed_measurement_leaves_the_module_folder_as_it_was(dnismco, section4, tmp_path, monkeypatch):
+    """codegen --targets measures in a staging folder beside --out: a measurement that fails
+    leaves the earlier module whole and no staging folder behind."""
+    import fjrm_cg.studies.codegen_study as study
+    from codegen.cross import TARGETS
+    folder = generate_controller_module(dnismco, section4, tmp_path / "m")
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+
+    def fails(*args, **kwargs):
+        raise RuntimeError("the emulator stopped")
+    monkeypatch.setattr(study, "step_costs", fails)
+    monkeypatch.setattr(study, "require_cross_tools", lambda option, targets: None)
+    monkeypatch.setattr(study, "generate_module", lambda spec, out, targets=(): _generate_without_targets(spec, out))
+    with pytest.raises(RuntimeError, match="emulator stopped"):
+        study.write_module(dnismco, section4, folder, targets=(TARGETS["aarch64-linux-musl"],))
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m"]
+
+
+def _generate_without_targets(spec, out):
+    """The generator without the cross compilers (the test above needs no zig): the staged
+    module a measurement would run on."""
+    from codegen.module import generate_module
+    return generate_module(spec, out)
