@@ -5,8 +5,8 @@ Usage::
 
     python benchmarks/bench_suite.py [--record]
 
-Runs, one after the other on this machine, ``python -m pytest -n 0`` (the peer: every test in
-one process), ``python -m pytest`` (the suite as the README's command runs it: pytest-xdist,
+Runs, one after the other on this machine, ``python -m pytest -p no:xdist`` (the peer: every
+test in one process, pytest-xdist not even loaded, as a packager's or a debugger's run), ``python -m pytest`` (the suite as the README's command runs it: pytest-xdist,
 one worker per core, work stealing) and ``python -m pytest -m "not slow"`` (the fast subset,
 in parallel), each with a fresh compile cache (the suite makes its own per session).  Goals:
 the parallel suite in at most 0.6 of the serial time, measured in this one run, and the
@@ -50,7 +50,7 @@ def main() -> int:
     add_record_option(parser)
     args = parser.parse_args()
     rec = Recorder("suite", record=args.record)
-    serial_s, serial_n, serial_ok = _run(["-n", "0"])
+    serial_s, serial_n, serial_ok = _run(["-p", "no:xdist"])
     parallel_s, parallel_n, parallel_ok = _run([])
     fast_s, fast_n, fast_ok = _run(["-m", "not slow"])
     ratio = parallel_s / serial_s
