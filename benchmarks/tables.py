@@ -260,7 +260,7 @@ def _startup(meta: dict, lines: list[dict]) -> str:
 
 def _suite(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "suite")
-    rows = [["`python -m pytest -n 0` (the peer: one process)", f"{r['serial_s']:.0f}", str(r["serial_passed"]), "1.00", ""],
+    rows = [["`python -m pytest -p no:xdist` (the peer: one process, no xdist)", f"{r['serial_s']:.0f}", str(r["serial_passed"]), "1.00", ""],
             ["`python -m pytest` (the README's command: every core)", f"{r['parallel_s']:.0f}", str(r["parallel_passed"]),
              f"{r['ratio']:.2f}", _goal(r["ratio"], r["goal_ratio"], at_most=True, unit=" of serial")],
             ["`python -m pytest -m \"not slow\"` (the fast subset, every core)", f"{r['fast_s']:.1f}",
