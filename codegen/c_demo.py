@@ -6,15 +6,44 @@ horizon, its columns and values the spec's (``DemoSpec.columns``, ``DemoSpec.row
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from .render import fragment, render
 from .spec import ModuleSpec, c_number
 
-__all__ = ["demo_text", "plant_step_function", "DEMO_MAX_HORIZON", "DEMO_MAX_STEPS"]
+__all__ = ["DemoPlant", "demo_text", "plant_step_function", "DEMO_MAX_HORIZON", "DEMO_MAX_STEPS"]
 
 #: The demo's largest horizon T [s] and number of samples (within a 32-bit long: the sample
 #: counter); a larger, non-numeric or non-finite argument is one line on stderr, exit 2.
 DEMO_MAX_HORIZON = 1e6
 DEMO_MAX_STEPS = 2e9
+
+
+@dataclass(frozen=True)
+class DemoPlant:
+    """The world a demo program closes the loop through, when it is not the demo's plant
+    kernel: the program's name, a phrase for its header comment, the C it includes, its
+    ``plant_step(x, u, t, h)`` and the statement that opens it before the first row (the
+    MuJoCo loop of :mod:`codegen.c_mujoco`).
+
+    Attributes
+    ----------
+    program : the program's name, ``{prefix}`` standing for the module's prefix.
+    what : what the program is, for the first line of its comment.
+    doc : how the plant is integrated between samples (one sentence, no final period).
+    includes : C lines after the module's includes, each ending in a newline.
+    step : the C of ``static void plant_step(double *x, const double *u, double t, double h)``
+        and what it needs; x is the plant state, ``NXP`` entries.
+    open : C statements run once before the CSV header (x holds the initial state), each
+        ending in a newline; they may ``return`` a non-zero status.
+    """
+
+    program: str
+    what: str
+    doc: str
+    includes: str
+    step: str
+    open: str
 
 
 def plant_step_function(spec: ModuleSpec, nx: str) -> str:
@@ -25,8 +54,10 @@ def plant_step_function(spec: ModuleSpec, nx: str) -> str:
     return fragment("plant_step.c.in", px=spec.prefix, nx=nx, iw=max(1, k.sz_iw()), w=max(1, k.sz_w()))
 
 
-def demo_text(spec: ModuleSpec) -> str:
-    """The text of ``<prefix>_demo.c``, the closed-loop demo of ``spec.demo``."""
+def demo_text(spec: ModuleSpec, plant: DemoPlant | None = None) -> str:
+    """The text of ``<prefix>_demo.c``, the closed-loop demo of ``spec.demo``; with ``plant``,
+    the same program closing the loop through that plant instead of the demo's plant kernel
+    (the kernels for its rows and runtime inputs still the demo's)."""
     assert spec.demo is not None
     d = spec.demo
     P = spec.prefix.upper()
@@ -58,8 +89,15 @@ def demo_text(spec: ModuleSpec) -> str:
                   "ny": f"NXP + {f.numel_out(0)}"}
     else:
         inputs = {"inputs_function": "", "inputs_at0": "", "inputs_at_t": "", "ny": "NXP"}
+    if plant is None:
+        world = {"program": f"{px}_demo", "what": "closed-loop demo",
+                 "plant_doc": "Integrates the plant by RK4 between controller samples (output held, in double)",
+                 "plant_includes": "", "plant_step": plant_step_function(spec, "NXP"), "plant_open": ""}
+    else:
+        world = {"program": plant.program.format(prefix=px), "what": plant.what, "plant_doc": plant.doc,
+                 "plant_includes": plant.includes, "plant_step": plant.step, "plant_open": plant.open}
     return render("demo.c.in", px=px, PX=P, R=R, nxp=len(d.x0), meas=meas, header=",".join(d.columns),
                   nrow=len(d.columns), x0=", ".join(c_number(v) for v in d.x0), horizon=c_number(d.horizon),
                   print_period=c_number(d.print_period), max_substep=c_number(d.max_substep),
                   max_horizon=c_number(DEMO_MAX_HORIZON), max_steps=c_number(DEMO_MAX_STEPS),
-                  plant_step=plant_step_function(spec, "NXP"), csv_row=csv_row, **runtime, **inputs)
+                  csv_row=csv_row, **world, **runtime, **inputs)

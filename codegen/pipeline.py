@@ -153,11 +153,18 @@ def find_compiler(compiler: str = "gcc") -> str:
 
 
 def build(c_file: Path | str | Sequence[Path | str], out_file: Path | str, *,
-          flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS, compiler: str = "gcc") -> Path:
-    """Compile ``c_file`` (one C file or several) into the shared library ``out_file``.
+          flags: Sequence[str] = STRICT_FLAGS + OPT_FLAGS, compiler: str = "gcc", program: bool = False,
+          includes: Sequence[Path | str] = (), system_includes: Sequence[Path | str] = (),
+          libraries: Sequence[Path | str] = ()) -> Path:
+    """Compile ``c_file`` (one C file or several) into the shared library ``out_file``, or with
+    ``program`` into the program ``out_file``.
 
+    ``includes`` are folders of our headers (``-I``); ``system_includes`` folders of headers
+    that are not ours (``-isystem``: another library's headers need not be ISO C99 clean under
+    ``flags``, MuJoCo's use unnamed unions, while every file of ours still compiles under them);
+    ``libraries`` shared libraries linked by path, their folders the output's run path.
     Raises :class:`CompilerNotFoundError` without a compiler and :class:`CompileError`
-    (with the compiler's messages) when compilation fails.  The library is written under a
+    (with the compiler's messages) when compilation fails.  The output is written under a
     temporary name and renamed on success.
     """
     cc = find_compiler(compiler)
@@ -165,7 +172,9 @@ def build(c_file: Path | str | Sequence[Path | str], out_file: Path | str, *,
     out_file = Path(out_file)
     out_file.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_file.with_name(f".{out_file.name}.pid{os.getpid()}.tmp")
-    cmd = [cc, *flags, "-fPIC", "-shared", *map(str, sources), "-o", str(tmp), "-lm"]
+    cmd = [cc, *flags, *([] if program else ["-fPIC", "-shared"]), *[f"-I{p}" for p in includes],
+           *[a for p in system_includes for a in ("-isystem", str(p))], *map(str, sources), "-o", str(tmp),
+           *map(str, libraries), *[f"-Wl,-rpath,{Path(lib).resolve().parent}" for lib in libraries], "-lm"]
     try:
         proc = run_guarded(cmd)
     except BaseException:

@@ -15,7 +15,7 @@ from typing import Sequence
 from .registry import COMMANDS
 from .status import EXIT_BAD_INPUT
 
-__all__ = ["Parser", "build_parser", "command_in", "positive_float", "bounded_int", "add_common_options", "add_out"]
+__all__ = ["Parser", "build_parser", "command_in", "positive_float", "nonnegative_float", "bounded_int", "add_common_options", "add_out"]
 
 
 class Parser(argparse.ArgumentParser):
@@ -26,15 +26,25 @@ class Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} ('{self.prog} --help' lists the options)\n")
 
 
-def positive_float(text: str) -> float:
-    """An option's value: a finite number > 0."""
+def _finite(text: str, *, zero: bool) -> float:
+    """``text`` as a finite number > 0 (>= 0 with ``zero``), else argparse's one-line error."""
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    if not (math.isfinite(v) and (v >= 0 if zero else v > 0)):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number {'>=' if zero else '>'} 0")
     return v
+
+
+def positive_float(text: str) -> float:
+    """An option's value: a finite number > 0."""
+    return _finite(text, zero=False)
+
+
+def nonnegative_float(text: str) -> float:
+    """An option's value: a finite number >= 0 (0: the option's effect left out)."""
+    return _finite(text, zero=True)
 
 
 def bounded_int(low: int, high: int):

@@ -38,6 +38,8 @@ COMMANDS = (
     CommandEntry(name="crosscheck", help="cross-check the generated C against the CasADi Functions"),
     CommandEntry(name="fmu", help="export the controller and its plant as FMI 2.0 co-simulation FMUs, validate them "
                                   "with fmpy, replay the controller FMU against the C API and co-simulate the two"),
+    CommandEntry(name="mujoco", help="the generated C controller on a MuJoCo model of the scenario's plant, checked "
+                                     "against the project's model and sampled-data loop (the mujoco extra)"),
     CommandEntry(name="deploy-study", help="sampled-data runs over controller sample times Ts"),
     CommandEntry(name="tune", help="a controller's gains (DNISMCO's or a real-arm baseline's) chosen by simulation for the scenario's plant and actuator limits"),
     CommandEntry(name="verify", help="Lyapunov identities, gain conditions, feasibility, linear analysis"),

@@ -36,18 +36,19 @@ def _rows(body: str, columns: int) -> np.ndarray:
 
 
 class DemoRun:
-    """``exe T [EVERY]`` running, its rows read by :meth:`blocks`; a context manager that ends
-    the program if the reader stops early.
+    """``exe T [EVERY]`` running (in ``cwd``, default this process's folder), its rows read by
+    :meth:`blocks`; a context manager that ends the program if the reader stops early.
 
     After the rows are exhausted, :attr:`status` is its exit status, :attr:`stderr` what it
     wrote there (kept in a temporary file, so that a full pipe cannot stall it) and
     :attr:`t_end` the last row's time (nan without a row).
     """
 
-    def __init__(self, exe: Path | str, T: float, every: int | None = None) -> None:
-        cmd = [str(exe), repr(float(T))] + ([str(int(every))] if every is not None else [])
+    def __init__(self, exe: Path | str, T: float, every: int | None = None, *, cwd: Path | str | None = None) -> None:
+        cmd = [str(Path(exe).resolve()), repr(float(T))] + ([str(int(every))] if every is not None else [])
         self._err = tempfile.TemporaryFile(mode="w+")
-        self._proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, text=True)
+        # cwd: where the program finds its files (the MuJoCo loop's model.xml); ours stays put
+        self._proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=self._err, text=True, cwd=cwd)
         self.header = next(csv.reader([self._proc.stdout.readline()]), [])
         self.status: int | None = None
         self.stderr = ""

@@ -18,7 +18,7 @@ from symbolic import Controller, ParameterError, ScenarioParams, build_reference
 from symbolic.params import MAX_STEPS
 
 from .compile_time import long_compile_notice
-from .metrics import EnvelopeAccumulator, Metrics, MetricsAccumulator, PartialRun, SimulationResult
+from .metrics import EnvelopeAccumulator, MetricsAccumulator, PartialRun, SimulationResult
 from ..errors import ConstraintViolation, Divergence, SimulationError
 
 __all__ = ["CompiledLoop", "LoopRunner", "StepInputs", "RECORD_PERIOD", "default_cache_dir"]
@@ -372,15 +372,7 @@ class CompiledLoop:
 
         rec_t, rec_y, rec_tau = rec_t[:r], rec_y[:r], rec_tau[:r]
         qd, dqd = self._reference_rows(rec_t)
-        count = max(acc.tail_count, 1)
-        metrics = Metrics(
-            max_abs_e=tuple(acc.max_e.tolist()), tail_max_abs_e=tuple(acc.tail_max_e.tolist()),
-            tail_rms_e=tuple(np.sqrt(acc.tail_sq_e / count).tolist()),
-            tail_rms_de=tuple(np.sqrt(acc.tail_sq_de / count).tolist()),
-            max_abs_tau=tuple(acc.max_tau.tolist()),
-            tail_tv_tau_per_s=tuple((acc.tail_tv_tau / (0.5 * sc.T)).tolist()),
-            tail_tv_de_per_s=tuple((acc.tail_tv_de / (0.5 * sc.T)).tolist()), constraint_held=bool(held), steps=steps,
-            dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s, **acc.saturation())
+        metrics = acc.metrics(constraint_held=held, steps=steps, dt=dt, T=sc.T, wall_s=wall, compile_s=self.compile_s)
         return SimulationResult(
             scenario=sc, controller=self.controller.name, t=rec_t, y=rec_y, qd=qd, dqd=dqd, tau=rec_tau,
             xi=rec_xi[:r] if rec_xi is not None else None, metrics=metrics, envelope=env.result(),

@@ -10,6 +10,7 @@ import numpy as np
 from symbolic import ScenarioParams
 
 __all__ = ["Metrics", "MetricsAccumulator", "SimulationResult", "PartialRun", "Envelope", "EnvelopeAccumulator",
+           "result_from_rows",
            "ENVELOPE_BINS", "ENVELOPE_SIGNALS", "SETTLE_THRESHOLD", "run_metrics", "settle_times"]
 
 #: |e_i| below this for the rest of the run counts as converged [rad].
@@ -223,6 +224,19 @@ class MetricsAccumulator:
             self.tail_tv_de += np.abs(np.diff(dt_, axis=1)).sum(axis=1)
             self._last = (tau[:, tail][:, -1:], de[:, tail][:, -1:])
 
+    def metrics(self, *, constraint_held: bool, steps: int, dt: float, T: float, wall_s: float,
+                compile_s: float) -> Metrics:
+        """The :class:`Metrics` of the steps added (the tail's totals per second of the tail, T / 2)."""
+        count = max(self.tail_count, 1)
+        return Metrics(
+            max_abs_e=tuple(self.max_e.tolist()), tail_max_abs_e=tuple(self.tail_max_e.tolist()),
+            tail_rms_e=tuple(np.sqrt(self.tail_sq_e / count).tolist()),
+            tail_rms_de=tuple(np.sqrt(self.tail_sq_de / count).tolist()),
+            max_abs_tau=tuple(self.max_tau.tolist()),
+            tail_tv_tau_per_s=tuple((self.tail_tv_tau / (0.5 * T)).tolist()),
+            tail_tv_de_per_s=tuple((self.tail_tv_de / (0.5 * T)).tolist()), constraint_held=bool(constraint_held),
+            steps=steps, dt=dt, T=T, wall_s=wall_s, compile_s=compile_s, **self.saturation())
+
     def saturation(self) -> dict:
         """The Metrics fields of the torque rate and the time saturated."""
         limited = self.limit is not None
@@ -258,3 +272,30 @@ def run_metrics(result: SimulationResult) -> dict:
             "settle_time": settle, "tail_zero_crossings": crossings, "tail_negative_share": negative,
             "constraint_held": m.constraint_held, "saturated_s": m.saturated_s,
             "max_rate_tau_per_s": m.max_rate_tau_per_s}
+
+
+def result_from_rows(scenario: ScenarioParams, controller: str, t: np.ndarray, y: np.ndarray, qd: np.ndarray,
+                     dqd: np.ndarray, tau: np.ndarray, *, wall_s: float, compile_s: float) -> SimulationResult:
+    """A run recorded as rows only (another engine's, a program's CSV), as a
+    :class:`SimulationResult`: its metrics and envelopes over the rows, ``dt`` their spacing.
+
+    Parameters
+    ----------
+    t : (rows,) [s], evenly spaced from 0 to the horizon.
+    y : (rows, 4n) plant state [q, dq, qm, dqm]; qd, dqd : (rows, n) reference; tau : (rows, n) [N m].
+    """
+    n = scenario.n
+    dt = float(t[1] - t[0]) if t.size > 1 else scenario.dt
+    e, de = (y[:, :n] - qd).T, (y[:, n:2 * n] - dqd).T
+    acc = MetricsAccumulator(n, 0.5 * scenario.T, limit=scenario.torque_limit, dt=dt)
+    acc.add(t, e, de, tau.T)
+    t_end = float(t[-1]) if t.size else scenario.T
+    env, tail_env = EnvelopeAccumulator(n, 0.0, t_end), EnvelopeAccumulator(n, 0.5 * scenario.T, t_end)
+    values = np.concatenate([e, de, tau.T], axis=0)
+    env.add(t, values)
+    tail_env.add(t, values)
+    held = bool(np.all(np.abs(e) < np.asarray(scenario.gains.ka, dtype=float)[:, None]))
+    metrics = acc.metrics(constraint_held=held, steps=int(t.size) - 1, dt=dt, T=scenario.T, wall_s=wall_s,
+                          compile_s=compile_s)
+    return SimulationResult(scenario=scenario, controller=controller, t=t, y=y, qd=qd, dqd=dqd, tau=tau, xi=None,
+                            metrics=metrics, envelope=env.result(), tail_envelope=tail_env.result())
