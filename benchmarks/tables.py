@@ -356,6 +356,17 @@ def _tune_search(meta: dict, lines: list[dict]) -> str:
             + _provenance(meta))
 
 
+def _mujoco(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "mujoco")
+    rows = [[a["arm"], str(a["n"]), f"{a['samples']:,}", f"{a['mujoco_s']:.3f}", f"{a['project_s']:.3f}",
+             f"{a['mujoco_samples_per_s']:,}", f"{a['project_samples_per_s']:,}", f"{a['ratio']:.2f}"] for a in r["arms"]]
+    return (_table(["arm", "joints", "samples", "MuJoCo loop [s]", "project's loop [s]", "MuJoCo samples/s",
+                    "project's samples/s", "MuJoCo / project's"], rows,
+                   ["---", "---:", "---:", "---:", "---:", "---:", "---:", "---:"])
+            + f"\n\nT = {r['T']:g} s, the best of {r['repeats']} runs of each program (its build excluded). "
+            + _provenance(meta))
+
+
 def _arms(meta: dict, lines: list[dict]) -> str:
     def g(v, f=".2e"):
         return "-" if v is None else format(v, f)
@@ -419,6 +430,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "memory": Renderer("memory", _memory),
     "tune_search": Renderer("tune_search", _tune_search),
     "arms": Renderer("arms", _arms),
+    "mujoco": Renderer("mujoco", _mujoco),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
 })
 

@@ -61,6 +61,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
             else:
                 print(f"  {why}")
     written.append(write_json_atomic(out / "mujoco.json", report.as_dict()))
+    grid = None
     if args.robustness:
         urdf = arm_urdf_text(scenario, folder)
         rows = robustness(controller, scenario, out / "robustness", urdf_text=urdf, reporter=ctx.reporter)
@@ -68,7 +69,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         written += [write_text_atomic(out / "robustness.md", to_markdown(doc)),
                     write_json_atomic(out / "robustness.json", {"scenario": scenario.name, "controller": controller.name,
                                                                 "T": scenario.T, "rows": [r.as_dict() for r in rows]})]
-        print(to_markdown(doc).rstrip())
+        grid = to_markdown(doc).rstrip()
     print(f"mujoco {controller.name}: {scenario.name}, {scenario.n} links, T = {scenario.T:g} s, the controller at "
           f"Ts = {scenario.Ts:g} s in C; MuJoCo loop {report.mujoco_wall_s:.2f} s, the project's sampled-data loop "
           f"{report.project_wall_s:.2f} s (wall)")
@@ -87,5 +88,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
               f"(tol {c.tolerance:g})")
     if report.failure:
         print(f"FAIL  {report.failure}")
+    if grid is not None:
+        print(grid)
     print(f"wrote {', '.join(str(ctx.shown(p)) for p in written[:4])}" + (f" and {len(written) - 4} more" if len(written) > 4 else ""))
     return EXIT_OK if report.passed else EXIT_FAILED

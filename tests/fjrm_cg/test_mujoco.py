@@ -115,6 +115,8 @@ def test_a_wrong_joint_order_in_the_loop_fails_the_agreement(mujoco_arms, tmp_pa
     (["--T", "-1"], "--T"),
     (["--scenario", "no-such-file.toml"], "no-such-file.toml"),
     (["--controller", "nope"], "--controller"),
+    (["--damping", "-1"], "--damping"),
+    (["--backlash", "nan"], "--backlash"),
 ])
 def test_bad_options_exit_2_in_one_line(tmp_path, capsys, argv, names):
     pytest.importorskip("mujoco", reason=f"the mujoco extra is not installed: {MUJOCO_EXTRA}")
@@ -151,3 +153,48 @@ def test_the_skeleton_is_mujocos_forward_kinematics(mujoco_arms, tmp_path):
     # either MuJoCo rendered (an OpenGL context on this machine) or it says in one line why not
     assert (rendered is not None and rendered.is_file() and why == "") or (rendered is None and "\n" not in why
                                                                             and "unavailable" in why)
+
+
+@pytest.mark.parametrize("effect, value", [("damping", 0.3), ("frictionloss", 0.2), ("armature", 0.05),
+                                           ("payload", 1.5), ("backlash", 2e-3)])
+def test_each_unmodelled_effect_is_in_the_model_and_only_there(mujoco_arms, effect, value):
+    """issue 34 item 3: the option changes what MuJoCo compiles, by the amount given, and the
+    model without it is the project's plant."""
+    import mujoco
+    import numpy as np
+
+    from fjrm_cg.run.mujoco_model import MujocoEffects
+    scenario, base = mujoco_arms["panda.toml"]
+    model = mujoco_model(scenario, arm_urdf_text(scenario, EXAMPLES), effects=MujocoEffects(**{effect: value}))
+    m0, m = (mujoco.MjModel.from_xml_string(x.xml) for x in (base, model))
+    dofs = [int(m.jnt_dofadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]) for j in model.links]
+    got = {"damping": m.dof_damping[dofs], "frictionloss": m.dof_frictionloss[dofs],
+           "armature": m.dof_armature[dofs] - m0.dof_armature[dofs],
+           "payload": np.array([m.body_mass.sum() - m0.body_mass.sum()]),
+           "backlash": m.tendon_lengthspring[:, 1] - m.tendon_lengthspring[:, 0]}[effect]
+    assert np.allclose(got, value, rtol=1e-15, atol=0), got
+    assert model.effects.describe()[0].startswith(f"{effect} {value:g}")
+    assert base.effects.any is False and model.effects.any
+
+
+def test_an_effect_below_zero_is_refused():
+    from fjrm_cg.run.mujoco_model import MujocoEffects
+    from symbolic import ParameterError
+    with pytest.raises(ParameterError, match="MujocoEffects.payload"):
+        MujocoEffects(payload=-1.0)
+
+
+@pytest.mark.slow
+def test_a_run_with_an_effect_names_it_and_compares_tails_not_trajectories(tmp_path, capsys):
+    pytest.importorskip("mujoco", reason=f"the mujoco extra is not installed: {MUJOCO_EXTRA}")
+    out = tmp_path / "run"
+    assert main(["mujoco", "--scenario", str(EXAMPLES / "section4.toml"), "--T", "1", "--frictionloss", "0.2",
+                 "--out", str(out), "--no-figures", "--quiet"]) == EXIT_OK, capsys.readouterr()
+    report = json.loads((out / "mujoco.json").read_text())
+    assert report["effects"]["frictionloss"] == 0.2 and report["passed"]
+    assert [c["name"].split(":")[0] for c in report["checks"]] == [
+        "model M(q), eq. (1)", "model C(q, dq) dq + G(q), eq. (1)", "model rotor inertias diag(Jm), eq. (2)",
+        "model spring forces K (qm - q), eq. (1)-(2)"]
+    mj, ours = report["tail_max_abs_e"]["mujoco"], report["tail_max_abs_e"]["project"]
+    assert len(mj) == len(ours) == 2 and mj != ours
+    assert 'frictionloss="0.2"' in (out / "model.xml").read_text()
