@@ -12,10 +12,12 @@ from ..controllers import build_controller
 from ..io.outputs import write_json_atomic, write_metrics_json, write_text_atomic, write_trajectory_csv
 from ..report.figures import plot_paper_figures
 from ..report.mujoco_pictures import render_frames, skeleton_strip, skeletons
+from ..report.render_html import to_html
 from ..report.render_md import to_markdown
 from ..run.mujoco_model import MujocoEffects, require_mujoco
 from ..studies.cmodule import SHIPPED_REFERENCE
-from ..studies.mujoco_study import ROBUSTNESS_GRID, arm_urdf_text, mujoco_study, robustness, robustness_document
+from ..studies.mujoco_study import (ROBUSTNESS_GRID, arm_urdf_text, mujoco_document, mujoco_study, robustness,
+                                    robustness_document)
 from .context import Context, add_scenario_options, controller_name, load_scenario
 from .parser import add_out, nonnegative_float
 from .status import EXIT_FAILED, EXIT_OK
@@ -45,6 +47,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
                           reporter=ctx.reporter)
     out = ctx.out
     written = [out / "model.xml"]
+    pictures = []
     if report.result is not None:
         written += [write_trajectory_csv(report.result, out / "trajectory.csv"),
                     write_metrics_json(report.result, out / "metrics.json")]
@@ -53,13 +56,17 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
             r = report.result
             q = r.y[:, :scenario.n]
             times, points = skeletons(report.model_xml, report.links, r.t, q)
-            written.append(skeleton_strip(times, points, out / "arm_motion.png",
-                                          f"{scenario.name}: the arm in the MuJoCo run (link frames' origins)"))
+            pictures.append(skeleton_strip(times, points, out / "arm_motion.png",
+                                           f"{scenario.name}: the arm in the MuJoCo run (link frames' origins)"))
             rendered, why = render_frames(report.model_xml, report.links, r.t, q, out / "mujoco_frames.png")
             if rendered is not None:
-                written.append(rendered)
+                pictures.append(rendered)
             else:
                 print(f"  {why}")
+            written += pictures
+    # the page of the run: its checks, then the pictures and the joint-1 figures (Figs 3-10)
+    figures = pictures + sorted(p for p in written if p.suffix == ".png" and p.name.startswith("fig") and "_joint" not in p.name)
+    written.append(write_text_atomic(out / "report.html", to_html(mujoco_document(report), figures)))
     written.append(write_json_atomic(out / "mujoco.json", report.as_dict()))
     grid = None
     if args.robustness:

@@ -37,12 +37,12 @@ from ..io.urdf import MAX_URDF_BYTES
 from ..run.demo_run import DemoRun
 from ..run.metrics import SimulationResult, result_from_rows
 from ..run.mujoco_model import MujocoEffects, MujocoModel, mujoco_model
-from ..report.document import Document, Paragraph, table
+from ..report.document import Bullets, Document, Heading, Paragraph, table
 from ..run.progress import SILENT, Reporter, Stages
 
 __all__ = ["TRAJECTORY_RAD", "TAIL_REL", "MODEL_RTOL", "MODEL_SEED", "MODEL_POINTS", "MujocoRun", "MujocoReport",
            "model_checks", "LoopPrograms", "build_loops", "run_loops", "rows_result", "agreement_checks", "arm_urdf_text",
-           "mujoco_study", "ROBUSTNESS_GRID", "RobustnessRow", "robustness", "robustness_document"]
+           "mujoco_study", "mujoco_document", "ROBUSTNESS_GRID", "RobustnessRow", "robustness", "robustness_document"]
 
 #: The agreement of issue 34 item 2: the MuJoCo loop's link angles within 1e-9 rad of the
 #: project's sampled-data loop at every row (the two integrate the same RK4 steps; what is left
@@ -426,3 +426,31 @@ def robustness_document(scenario: ScenarioParams, controller: str, rows: list[Ro
                        f"T = {scenario.T:g} s, Ts = {scenario.Ts:g} s; each effect alone (docs/mujoco.md "
                        "\"Unmodelled physics\"). Tail: t >= T/2, the worst joint."),
         table(("effect", "tail max|e| [rad]", "x the plant without it", "run completed"), body)))
+
+
+def mujoco_document(report: MujocoReport) -> Document:
+    """The run as a report (``report.html`` of the run folder): the checks with their verdicts,
+    the importer's changes undone, the effects added and the tails beside the project's."""
+    rows = [("PASS" if c.passed else "FAIL", c.name, "not compared" if np.isnan(c.max_abs) else f"{c.max_abs:.3e}",
+             "-" if np.isnan(c.max_rel) else f"{c.max_rel:.3e}", f"{c.tolerance:g}", c.method) for c in report.checks]
+    blocks: list = [
+        Paragraph(text=f"The generated C controller ({report.controller}) of scenario `{report.scenario}` at "
+                       f"Ts = {report.Ts:g} s on the MuJoCo model `{report.model_file.name}` of its actual plant, "
+                       f"T = {report.T:g} s, against the project's model and sampled-data loop (docs/mujoco.md). "
+                       + ("Every check passed." if report.passed else "**Not every check passed.**")),
+        Heading(text="Checks"),
+        table(("verdict", "check", "max abs", "max rel", "tolerance", "how"), rows)]
+    if report.failure:
+        blocks.append(Paragraph(text=f"**{report.failure}**"))
+    if report.undone:
+        blocks += [Heading(text="What MuJoCo's URDF importer changed, undone"), Bullets(items=report.undone)]
+    if report.effects.any:
+        blocks += [Heading(text="Added to the MuJoCo model (not in the project's plant)"),
+                   Bullets(items=tuple(report.effects.describe()))]
+    if report.tails:
+        blocks += [Heading(text="Tail max|e| per joint (t >= T/2)"),
+                   table(("joint", "MuJoCo loop [rad]", "project's loop [rad]"),
+                         [(str(i + 1), f"{a:.4e}", f"{b:.4e}") for i, (a, b) in enumerate(report.tails)])]
+    blocks.append(Paragraph(text=f"Wall time over T: the MuJoCo loop {report.mujoco_wall_s:.2f} s, the project's "
+                                 f"{report.project_wall_s:.2f} s (their builds excluded)."))
+    return Document(title=f"MuJoCo run: {report.scenario}, {report.controller}", blocks=tuple(blocks))

@@ -87,8 +87,9 @@ def test_mujoco_agrees_with_the_sampled_data_loop(mujoco_arms, arm, tmp_path, ca
     assert report["passed"] and len(report["checks"]) == 7, report
     trajectory = next(c for c in report["checks"] if c["name"].startswith("trajectory link angles"))
     assert trajectory["max_abs"] <= TRAJECTORY_RAD
-    for name in ("model.xml", "trajectory.csv", "metrics.json"):
+    for name in ("model.xml", "trajectory.csv", "metrics.json", "report.html"):
         assert (out / name).is_file(), name
+    assert "Every check passed." in (out / "report.html").read_text()
     assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
 
 
