@@ -367,6 +367,18 @@ def _mujoco(meta: dict, lines: list[dict]) -> str:
             + _provenance(meta))
 
 
+def _stepper(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "stepper")
+    rows = [[a["arm"], str(a["n"]), f"{a['c_step_ns']:.0f} ns", f"{a['stepper_us']:.2f} us",
+             f"{a['stepper_with_y_us']:.2f} us", f"{a['overhead_us']:.2f} us",
+             _goal(a["overhead_us"], r["goal_overhead_us"], at_most=True, unit=" us"), f"{a['wrapper_us']:.1f} us"]
+            for a in r["arms"]]
+    return (_table(["arm", "joints", "C step (bare loop)", "stepper.step", "with the y write", "overhead",
+                    "goal", "per-call wrapper"], rows, ["---", "---:", "---:", "---:", "---:", "---:", "---", "---:"])
+            + f"\n\nMedians over {r['batches']} batches of {r['calls']:,} calls (the wrapper: a twentieth of them); "
+            "the module built -O3 for both. " + _provenance(meta))
+
+
 def _arms(meta: dict, lines: list[dict]) -> str:
     def g(v, f=".2e"):
         return "-" if v is None else format(v, f)
@@ -431,6 +443,7 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "tune_search": Renderer("tune_search", _tune_search),
     "arms": Renderer("arms", _arms),
     "mujoco": Renderer("mujoco", _mujoco),
+    "stepper": Renderer("stepper", _stepper),
     "targets.m4f_float": Renderer("targets", lambda meta, lines: _m4f_float_inline(lines), inline=True),
 })
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import CodegenError, StepError
 
-__all__ = ["CtypesModule", "load_ctypes", "StepError"]
+__all__ = ["CtypesModule", "Stepper", "load_ctypes", "StepError"]
 
 _PTR = {"double": np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS"),
         "float": np.ctypeslib.ndpointer(dtype=np.float32, flags="C_CONTIGUOUS")}
@@ -145,6 +145,61 @@ class CtypesModule:
              ) -> tuple[np.ndarray, np.ndarray]:
         """(u, xi_next) without modifying ``xi``; raises :class:`StepError` on error."""
         return self._stepped("step", xi, lambda xi_next, u: self.step_raw(t, y, xi_next, p, u))
+
+    def stepper(self, xi0: np.ndarray, p: np.ndarray | None = None) -> "Stepper":
+        """A :class:`Stepper` from the state ``xi0`` (NX,): the step of a control loop with its
+        buffers and C call bound once; ``p`` (NP,) is prepared once (a runtime-parameter
+        module's ``step_prepared``; a baked module takes none)."""
+        return Stepper(self, xi0, p)
+
+
+class Stepper:
+    """A module's step bound once, for a control loop called from Python (docs/c-module.md
+    "From Python"): the measurement buffer :attr:`y`, the state :attr:`xi` and the output
+    :attr:`u` are allocated here, their addresses bound into a private C function object
+    (argtypes of plain pointers: no per-call lookups, no ndpointer checks, no allocation), and
+    :meth:`step` calls ``<prefix>_step_prepared`` (``<prefix>_step`` of a baked module) on them.
+
+    The caller writes the measurement into :attr:`y` in place (``stepper.y[:] = ...``, in the
+    manifest's order), calls ``status = stepper.step(t)`` and reads :attr:`u`; :attr:`xi` is
+    advanced in place.  Keep the stepper (and so its module) alive while calling it.  A status
+    with any bit but the LIMITED flag set means nothing was written (the generated C's contract):
+    ``u`` and ``xi`` keep their previous values.
+    """
+
+    def __init__(self, module: CtypesModule, xi0: np.ndarray, p: np.ndarray | None = None) -> None:
+        self.module = module
+        dt = module.dtype
+        self.y = np.zeros(sum(size for _, size in module.measurements), dtype=dt)
+        self.xi = np.array(xi0, dtype=dt, copy=True).reshape(-1)
+        if self.xi.size != module.nx:
+            raise CodegenError(f"{module.prefix}: xi0 has {self.xi.size} entries, expected {module.nx}")
+        self.u = np.zeros(module.nu, dtype=dt)
+        size = np.dtype(dt).itemsize
+        blocks, off = [], 0
+        for _, n in module.measurements:
+            blocks.append(self.y.ctypes.data + off * size)
+            off += n
+        scalar, vp = _SCALAR[module.real], ctypes.c_void_p
+        if module.baked:
+            if p is not None:
+                raise CodegenError(f"{module.prefix}: a baked module takes no parameters")
+            self.prep = None
+            name, tail = "step", (self.xi.ctypes.data, self.u.ctypes.data)
+        else:
+            self.prep = module.prepare(module.default_params() if p is None else p)
+            name, tail = "step_prepared", (self.xi.ctypes.data, self.prep.ctypes.data, self.u.ctypes.data)
+        args = (*blocks, *tail)
+        # a function object of its own (the module's declared one keeps its ndpointer argtypes)
+        prototype = ctypes.CFUNCTYPE(ctypes.c_int, scalar, *([vp] * len(args)))
+        self._call = prototype((f"{module.prefix}_{name}", module.lib))
+        self._args = tuple(vp(a) for a in args)
+        self.name = f"{module.prefix}_{name}"
+
+    def step(self, t: float) -> int:
+        """One step at time ``t`` [s] on :attr:`y`: writes :attr:`u`, advances :attr:`xi`;
+        returns the C status (0, or the LIMITED flag when a limit changed the output)."""
+        return self._call(t, *self._args)
 
 
 def load_ctypes(library: Path | str, manifest: Path | str) -> CtypesModule:

@@ -555,3 +555,58 @@ def _generate_without_targets(spec, out):
     module a measurement would run on."""
     from codegen.module import generate_module
     return generate_module(spec, out)
+
+
+def test_the_stepper_steps_as_the_wrapper_does_bit_for_bit(dnismco, section4, module_build):
+    """issue 35 item 5: the bound stepper over a 200-sample closed loop (the demo's plant
+    kernel between samples) gives the wrapper's torques and states bit for bit, and leaves
+    u and xi untouched on an error status."""
+    from symbolic import build_disturbance, build_plant, build_plant_rk4
+    mod = module_build.module
+    p = mod.default_params()
+    prep = mod.prepare(p)
+    y = np.asarray(section4.initial.vector, dtype=float)
+    xi = mod.init(0.0, y, p)
+    stepper = mod.stepper(xi, p)
+    plant = build_plant_rk4(build_plant(section4.actual), build_disturbance(section4.disturbance))
+    Ts = float(p[mod.param_index("Ts")])
+    x = y.copy()
+    for k in range(200):
+        t = k * Ts
+        u_ref, xi = mod.step_prepared(t, x, xi, prep)
+        stepper.y[:] = x
+        assert stepper.step(t) == 0
+        assert np.array_equal(stepper.u, u_ref) and np.array_equal(stepper.xi, xi), k
+        x = np.asarray(plant(x, u_ref, t, Ts)).ravel()
+    u_before, xi_before = stepper.u.copy(), stepper.xi.copy()
+    stepper.y[0] = np.nan
+    status = stepper.step(200 * Ts)
+    assert status == mod.status_codes["FJRM_DNISMCO_ERR_NONFINITE_INPUT"], status
+    assert np.array_equal(stepper.u, u_before) and np.array_equal(stepper.xi, xi_before)
+
+
+def test_a_stepper_refuses_a_state_of_the_wrong_size(module_build):
+    from codegen import CodegenError
+    with pytest.raises(CodegenError, match="xi0 has 3 entries"):
+        module_build.module.stepper(np.zeros(3))
+
+
+def test_a_baked_stepper_steps_as_the_wrapper_does(shipped_dnismco, section4, committed_module_dir, tmp_path):
+    """The baked module's stepper calls ``<prefix>_step`` (no parameters) on its bound buffers."""
+    from codegen import CodegenError
+    from fjrm_cg.studies.cmodule import build_controller_module
+    folder = committed_module_dir.parent / "dnismco_baked"
+    mod = build_controller_module(folder, tmp_path, prefix="fjrm_dnismco").ctypes()
+    assert mod.baked
+    n = section4.n
+    y = np.concatenate([section4.initial.vector, np.zeros(3 * n)])      # with q_d = dq_d = ddq_d = 0
+    xi = mod.init(0.0, y, None)
+    stepper = mod.stepper(xi)
+    assert stepper.name == "fjrm_dnismco_step"
+    for k in range(20):
+        u_ref, xi = mod.step(k * 1e-4, y, xi)
+        stepper.y[:] = y
+        assert stepper.step(k * 1e-4) == 0
+        assert np.array_equal(stepper.u, u_ref) and np.array_equal(stepper.xi, xi), k
+    with pytest.raises(CodegenError, match="takes no parameters"):
+        mod.stepper(xi, np.zeros(3))
