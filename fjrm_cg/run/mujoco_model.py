@@ -147,12 +147,70 @@ def _stripped_urdf(urdf_text: str, where: str) -> str:
     return ET.tostring(root, encoding="unicode")
 
 
+def _body(spec, name: str, what: str, where: str):
+    body = next((b for b in spec.bodies if b.name == name), None)
+    if body is None:
+        raise ParameterError(f"{where}: MuJoCo's import of the URDF has no link {name} ({what})")
+    return body
+
+
+def _sub_chain(spec, arm: ArmParams, where: str) -> list[str]:
+    """The links eq. (1) leaves out with ``tip_link`` removed from ``spec`` (those off the chain
+    from base_link to tip_link, and those below the tip), as the project's URDF reader does;
+    the links above ``base_link`` stay, welded to the world by the inactive joints' deletion
+    (they move nothing); what was done, one line each."""
+    out = []
+    if arm.base_link is not None:
+        _body(spec, arm.base_link, "base_link", where)
+        out.append(f"links above base_link {arm.base_link} welded to the world at q = 0 (eq. (1) leaves them out; "
+                   "fixed, they move nothing)")
+    if arm.tip_link is None:
+        return out
+    base = arm.base_link or spec.worldbody.first_body().name
+    chain, body = set(), _body(spec, arm.tip_link, "tip_link", where)
+    while body.name != base:
+        chain.add(body.name)
+        body = body.parent
+        if body.name == "world":
+            raise ParameterError(f"{where}: tip_link {arm.tip_link} is not below base_link {base} in MuJoCo's import")
+    removed = []
+    for name in [base, *chain]:
+        for child in list(_body(spec, name, "the chain", where).bodies):
+            if child.name not in chain:
+                removed.append(child.name)
+                spec.delete(child)
+    if removed:
+        out.append(f"links off the chain from {base} to tip_link {arm.tip_link} removed (eq. (1) has only the chain): "
+                   f"{', '.join(removed)} and what is below them")
+    return out
+
+
+def _base_gravity(spec, arm: ArmParams, where: str) -> list[float]:
+    """The scenario's gravity (in base_link's frame) in MuJoCo's world, the URDF root's frame:
+    rotated by base_link's orientation at q = 0, the product of the body quaternions from the
+    world down to it (the spec's, before any fusing: the compiler would fuse base_link away)."""
+    if arm.base_link is None:
+        return [float(g) for g in arm.gravity]
+    import mujoco  # the optional mujoco extra
+    import numpy as np
+    chain, body = [], _body(spec, arm.base_link, "base_link", where)
+    while body.name != "world":
+        chain.append(body)
+        body = body.parent
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    for b in reversed(chain):
+        out = np.zeros(4)
+        quat = np.asarray(b.quat, dtype=float)
+        mujoco.mju_mulQuat(out, q, quat / np.linalg.norm(quat))
+        q = out
+    R = np.zeros(9)
+    mujoco.mju_quat2Mat(R, q)
+    return [float(v) for v in R.reshape(3, 3) @ np.asarray(arm.gravity, dtype=float)]
+
+
 def _arm_spec(arm: ArmParams, urdf_text: str, where: str):
     """The MjSpec of a URDF arm after MuJoCo's importer, its changes undone; (spec, undone)."""
     import mujoco  # the optional mujoco extra
-    if arm.base_link is not None or arm.tip_link is not None:
-        raise ParameterError(f"{where}: base_link and tip_link are not handled by the MuJoCo model yet (the whole "
-                             "URDF from its root is imported); name the arm's URDF without them")
     try:
         spec = mujoco.MjSpec.from_string(_stripped_urdf(urdf_text, where))
     except ValueError as exc:
@@ -166,12 +224,14 @@ def _arm_spec(arm: ArmParams, urdf_text: str, where: str):
     missing = [j for j in arm.joints if j not in names]
     if missing:
         raise ParameterError(f"{where}: MuJoCo's import of the URDF has no joint {', '.join(missing)}")
+    undone += _sub_chain(spec, arm, where)
     inactive = [j for j in list(spec.joints) if j.name not in arm.joints]
     if inactive:
         undone.append(f"joints not in [robot] joints locked at 0 (deleted, their links welded): "
                       f"{', '.join(j.name for j in inactive)}")
         for j in inactive:
             spec.delete(j)
+    gravity = _base_gravity(spec, arm, where)
     spec.fuse_static()
     damped = [j.name for j in spec.joints if any(float(v) != 0.0 for v in j.damping)]
     limited = [j.name for j in spec.joints if j.limited != mujoco.mjtLimited.mjLIMITED_FALSE
@@ -202,7 +262,10 @@ def _arm_spec(arm: ArmParams, urdf_text: str, where: str):
             body.inertia = [float(v) * arm.inertia_factors[k] for v in body.inertia]
         else:
             body.fullinertia = [float(v) * arm.inertia_factors[k] for v in body.fullinertia]
-    spec.option.gravity = list(arm.gravity)
+    spec.option.gravity = gravity
+    if arm.base_link is not None:
+        undone.append(f"gravity {list(arm.gravity)} of base_link {arm.base_link}'s frame given in the URDF root's "
+                      f"frame, MuJoCo's world: {[float(f'{g:.12g}') for g in gravity]} m/s^2")
     return spec, tuple(undone)
 
 

@@ -199,3 +199,42 @@ def test_a_run_with_an_effect_names_it_and_compares_tails_not_trajectories(tmp_p
     mj, ours = report["tail_max_abs_e"]["mujoco"], report["tail_max_abs_e"]["project"]
     assert len(mj) == len(ours) == 2 and mj != ours
     assert 'frictionloss="0.2"' in (out / "model.xml").read_text()
+
+
+#: A sub-chain of the Panda: base_link above the root's orientation, tip_link before the hand.
+PANDA_PART = """name = "panda-part"
+[robot]
+urdf = "package://example-robot-data/panda_description/urdf/panda.urdf"
+joints = ["panda_joint3", "panda_joint4", "panda_joint5"]
+base_link = "panda_link2"
+tip_link = "panda_link5"
+stiffness = [10000.0, 10000.0, 3000.0]
+motor_inertias = [0.5, 0.5, 0.1]
+[actual]
+mass_factors = [1.1, 1.2, 0.9]
+inertia_factors = [1.1, 0.8, 1.3]
+[reference]
+terms = [[{ amplitude = 0.1, frequency = 1.0, phase = 0.0 }], [{ amplitude = 0.1, frequency = 1.0, phase = 0.0 }],
+         [{ amplitude = 0.1, frequency = 1.0, phase = 0.0 }]]
+[disturbance]
+terms = [[], [], []]
+[initial]
+q = [0.0, 0.0, 0.0]
+dq = [0.1, 0.1, 0.1]
+qm = [0.0, 0.0, 0.0]
+dqm = [0.1, 0.1, 0.1]
+"""
+
+
+def test_a_sub_chain_between_base_link_and_tip_link_is_the_projects_plant(mujoco_arms, tmp_path):
+    """base_link panda_link2 (rotated -pi/2 about x from the root: the gravity of its frame is
+    turned into MuJoCo's world) and tip_link panda_link5 (links 6, 7 and the hand removed, as
+    the project's reader removes them), with per-link factors: the model check holds."""
+    (tmp_path / "part.toml").write_text(PANDA_PART)
+    scenario = read_scenario(tmp_path / "part.toml")
+    model = mujoco_model(scenario, arm_urdf_text(scenario, tmp_path))
+    checks = model_checks(scenario, model)
+    assert all(c.passed for c in checks), [c for c in checks if not c.passed]
+    text = "\n".join(model.undone)
+    assert "panda_link6" in text and "base_link panda_link2" in text and "-9.81" in text
+    assert model.links == ("panda_joint3", "panda_joint4", "panda_joint5")
