@@ -11,7 +11,7 @@ from pathlib import Path
 from ..controllers import build_controller
 from ..io.outputs import write_json_atomic, write_metrics_json, write_text_atomic, write_trajectory_csv
 from ..report.figures import plot_paper_figures
-from ..report.mujoco_pictures import render_frames, skeleton_strip, skeletons
+from ..report.mujoco_pictures import choose_gl_backend, render_frames, skeleton_strip, skeletons
 from ..report.render_html import to_html
 from ..report.render_md import to_markdown
 from ..run.mujoco_model import MujocoEffects, require_mujoco
@@ -38,6 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace, ctx: Context) -> int:
+    choose_gl_backend()         # before mujoco is imported: it fixes its OpenGL platform then
     require_mujoco()
     scenario = load_scenario(args)
     controller = build_controller(controller_name(args, scenario), scenario, reference=SHIPPED_REFERENCE)

@@ -8,6 +8,7 @@ mujoco is the optional ``mujoco`` extra, imported by the functions that need it.
 
 from __future__ import annotations
 
+import ctypes.util
 import gc
 import os
 import sys
@@ -19,10 +20,17 @@ import numpy as np
 from ..io.outputs import save_figure
 from .plotting import pyplot
 
-__all__ = ["STRIP_FRAMES", "skeletons", "skeleton_strip", "render_frames"]
+__all__ = ["STRIP_FRAMES", "choose_gl_backend", "skeletons", "skeleton_strip", "render_frames"]
 
 #: The instants of the strip and of the rendered frames: this many, evenly over the run.
 STRIP_FRAMES = 6
+
+
+def choose_gl_backend() -> str:
+    """``MUJOCO_GL`` for this process unless the user set it: osmesa where libOSMesa is
+    installed (it needs no device), else egl.  It takes effect only before mujoco and PyOpenGL
+    are first imported (they fix their platform then): ``fjrm-cg mujoco`` calls it first."""
+    return os.environ.setdefault("MUJOCO_GL", "osmesa" if ctypes.util.find_library("OSMesa") else "egl")
 
 
 def _link_bodies(m, links: tuple[str, ...]) -> list[int]:
@@ -78,9 +86,9 @@ def skeleton_strip(times: np.ndarray, points: np.ndarray, path: Path, title: str
 def render_frames(model_xml: str, links: tuple[str, ...], t: np.ndarray, q: np.ndarray, path: Path,
                   count: int = STRIP_FRAMES) -> tuple[Path | None, str]:
     """MuJoCo's offscreen rendering of ``count`` instants side by side in one PNG at ``path``:
-    (the file, "") where an OpenGL context can be made (``MUJOCO_GL`` egl or osmesa, egl by
-    default), else (None, the one-line reason)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")       # before mujoco loads its GL backend
+    (the file, "") where an OpenGL context can be made (``MUJOCO_GL`` egl or osmesa; by default
+    osmesa where libOSMesa is installed, else egl), else (None, the one-line reason)."""
+    choose_gl_backend()
     import mujoco  # the optional mujoco extra
     m = mujoco.MjModel.from_xml_string(model_xml)
     # a renderer that cannot get a context leaves objects whose finalizers fail again: their
@@ -100,12 +108,18 @@ def render_frames(model_xml: str, links: tuple[str, ...], t: np.ndarray, q: np.n
     try:
         d = mujoco.MjData(m)
         adr = [int(m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)]) for name in links]
+        _, points = skeletons(model_xml, links, t, q, count)
+        camera = mujoco.MjvCamera()         # the arm's span in view, seen from the side
+        lo, hi = points.reshape(-1, 3).min(axis=0), points.reshape(-1, 3).max(axis=0)
+        camera.lookat[:] = (lo + hi) / 2
+        camera.distance = 2.0 * max(float(np.max(hi - lo)), 1e-3)
+        camera.azimuth, camera.elevation = 90.0, -15.0
         images = []
         for r in np.unique(np.linspace(0, len(t) - 1, count).round().astype(int)):
             d.qpos[:] = 0.0
             d.qpos[adr] = q[r]
             mujoco.mj_forward(m, d)
-            renderer.update_scene(d)
+            renderer.update_scene(d, camera=camera)
             images.append(renderer.render())
     finally:
         renderer.close()

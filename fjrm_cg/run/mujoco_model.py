@@ -22,6 +22,8 @@ import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field, fields
 
+import numpy as np
+
 from symbolic import ArmParams, ParameterError, PlantParams, ScenarioParams
 
 __all__ = ["MUJOCO_EXTRA", "POINT_MASS_INERTIA", "PAYLOAD_INERTIA", "MujocoEffects", "MujocoModel", "require_mujoco",
@@ -192,7 +194,6 @@ def _base_gravity(spec, arm: ArmParams, where: str) -> list[float]:
     if arm.base_link is None:
         return [float(g) for g in arm.gravity]
     import mujoco  # the optional mujoco extra
-    import numpy as np
     chain, body = [], _body(spec, arm.base_link, "base_link", where)
     while body.name != "world":
         chain.append(body)
@@ -287,12 +288,24 @@ def _planar_spec(p: PlantParams):
     return spec
 
 
-def _bodies_text(m) -> list[str]:
-    """The MJCF body tree of the compiled model ``m`` (its bodies and hinge or slide joints)."""
+#: The look of the links in a viewer (docs/mujoco.md "Your own MuJoCo setup"): a capsule from
+#: each link's frame to each child's, and a sphere at a tip, radius this fraction of the
+#: arm's longest link; geoms with no mass and no contacts, so the plant is the inertials alone.
+VISUAL_RADIUS = 0.08
+_VISUAL = 'contype="0" conaffinity="0" group="1" mass="0" rgba="0.55 0.62 0.72 1"'
+
+
+def _bodies_text(m, rotors: set[int]) -> list[str]:
+    """The MJCF body tree of the compiled model ``m`` (its bodies and hinge or slide joints;
+    visual geoms on the links, none on the ``rotors``' bodies)."""
     import mujoco  # the optional mujoco extra
     children: dict[int, list[int]] = {}
     for b in range(1, m.nbody):
         children.setdefault(int(m.body_parentid[b]), []).append(b)
+    longest = max([float(np.linalg.norm(m.body_pos[c])) for c in range(1, m.nbody) if c not in rotors
+                   and int(m.body_parentid[c]) != 0] + [float(np.linalg.norm(m.body_ipos[c])) for c in range(1, m.nbody)
+                                                          if c not in rotors] + [1e-3])
+    radius = _f(VISUAL_RADIUS * longest)
     kinds = {int(mujoco.mjtJoint.mjJNT_HINGE): "hinge", int(mujoco.mjtJoint.mjJNT_SLIDE): "slide"}
     lines: list[str] = []
 
@@ -314,11 +327,24 @@ def _bodies_text(m) -> list[str]:
                          f'damping="{_f(m.dof_damping[m.jnt_dofadr[j]])}" '
                          f'frictionloss="{_f(m.dof_frictionloss[m.jnt_dofadr[j]])}" '
                          'limited="false" actuatorfrclimited="false"/>')
+        if b not in rotors:
+            kids = [c for c in children.get(b, []) if c not in rotors]
+            for c in kids:
+                if float(np.linalg.norm(m.body_pos[c])) > 0:
+                    lines.append(f'{indent}  <geom type="capsule" fromto="0 0 0 {_v(m.body_pos[c])}" size="{radius}" '
+                                 f'{_VISUAL}/>')
+            if not kids:        # a tip: to its centre of mass (the planar chain's point mass)
+                if float(np.linalg.norm(m.body_ipos[b])) > 0:
+                    lines.append(f'{indent}  <geom type="capsule" fromto="0 0 0 {_v(m.body_ipos[b])}" size="{radius}" '
+                                 f'{_VISUAL}/>')
+                lines.append(f'{indent}  <geom type="sphere" pos="{_v(m.body_ipos[b])}" size="{radius}" {_VISUAL}/>')
         for c in children.get(b, []):
             body(c, indent + "  ")
         lines.append(f"{indent}</body>")
 
     for c in children.get(0, []):
+        if c not in rotors and float(np.linalg.norm(m.body_pos[c])) > 0:     # the base, to the first link
+            lines.append(f'    <geom type="capsule" fromto="0 0 0 {_v(m.body_pos[c])}" size="{radius}" {_VISUAL}/>')
         body(c, "    ")
     return lines
 
@@ -391,10 +417,11 @@ def mujoco_model(scenario: ScenarioParams, urdf_text: str | None = None, *, wher
         f'    <motor name="{_name(motor)}" joint="{_name(motor)}" gear="1" '
         + (f'ctrllimited="true" ctrlrange="{_f(-limit[k])} {_f(limit[k])}"/>' if limit is not None
            else 'ctrllimited="false"/>') for k, motor in enumerate(motors))
-    body_lines = "\n".join(_bodies_text(compiled))
+    rotor_ids = {mujoco.mj_name2id(compiled, mujoco.mjtObj.mjOBJ_BODY, f"{link}_rotor") for link in links}
+    body_lines = "\n".join(_bodies_text(compiled, rotor_ids))
     xml = (f'<mujoco model="{_name(scenario.name)}">\n'
            '  <!-- written by fjrm-cg mujoco: the scenario\'s actual plant, eq. (1)-(2); docs/mujoco.md -->\n'
-           '  <compiler angle="radian" autolimits="false"/>\n'
+           '  <compiler angle="radian" autolimits="false" inertiafromgeom="false"/>\n'
            f'  <option gravity="{_v(compiled.opt.gravity)}" integrator="RK4" timestep="{_f(scenario.dt)}">\n'
            '    <flag contact="disable"/>\n  </option>\n'
            f'  <worldbody>\n{body_lines}\n  </worldbody>\n'
