@@ -239,21 +239,28 @@ def rows_result(scenario: ScenarioParams, controller: str, table: dict[str, np.n
 
 
 def agreement_checks(scenario: ScenarioParams, mujoco: SimulationResult, project: SimulationResult) -> list[Comparison]:
-    """The trajectory (link angles at every row, absolute, :data:`TRAJECTORY_RAD`) and each
-    joint's tail max|e| (relative, :data:`TAIL_REL`) of the MuJoCo loop against the project's."""
+    """The trajectory (link and motor angles at every row, absolute, :data:`TRAJECTORY_RAD`)
+    and each joint's tail max|e| (relative, :data:`TAIL_REL`) of the MuJoCo loop against the
+    project's.  Over the rows both loops ran: a loop that stopped before the other (at the
+    constraint) fails the trajectory checks, its rows still compared."""
     out = []
-    same_rows = mujoco.t.shape == project.t.shape and bool(np.array_equal(mujoco.t, project.t))
-    method = (f"{project.t.size} rows every {project.metrics.dt:g} s over T = {scenario.T:g} s, the controller at "
+    rows = min(mujoco.t.size, project.t.size)
+    same_times = rows > 0 and bool(np.array_equal(mujoco.t[:rows], project.t[:rows]))
+    method = (f"{rows} rows every {project.metrics.dt:g} s over T = {scenario.T:g} s, the controller at "
               f"Ts = {scenario.Ts:g} s; the project's loop is the module's demo (RK4 between samples)")
-    for label, a, r in (("link angles q", mujoco.y[:, :scenario.n], project.y[:, :scenario.n]),
-                        ("motor angles qm", mujoco.y[:, 2 * scenario.n:3 * scenario.n],
-                         project.y[:, 2 * scenario.n:3 * scenario.n])):
-        diff = float(np.max(np.abs(a - r))) if same_rows and a.size else float("nan")
+    if mujoco.t.size != project.t.size:
+        method += (f"; the loops ran {mujoco.t.size} and {project.t.size} rows (MuJoCo's, the project's): the rows "
+                   "both ran are compared, and a loop that stopped before the other fails")
+    n = scenario.n
+    for label, cols in (("link angles q", slice(0, n)), ("motor angles qm", slice(2 * n, 3 * n))):
+        a, r = mujoco.y[:rows, cols], project.y[:rows, cols]
+        diff = float(np.max(np.abs(a - r))) if same_times else float("nan")
         out.append(Comparison(name=f"trajectory {label}: MuJoCo loop vs the project's sampled-data loop",
-                              method=method if same_rows else "not compared: the loops' rows differ in time",
-                              max_abs=diff, max_rel=diff / max(float(np.max(np.abs(r))), 1e-300) if a.size else diff,
+                              method=method if same_times else "not compared: the loops' rows differ in time",
+                              max_abs=diff, max_rel=diff / max(float(np.max(np.abs(r))), 1e-300) if same_times else diff,
                               max_ulp=float("nan"), tolerance=TRAJECTORY_RAD,
-                              passed=bool(same_rows and np.isfinite(diff) and diff <= TRAJECTORY_RAD)))
+                              passed=bool(same_times and mujoco.t.size == project.t.size and np.isfinite(diff)
+                                          and diff <= TRAJECTORY_RAD)))
     a, r = np.asarray(mujoco.metrics.tail_max_abs_e), np.asarray(project.metrics.tail_max_abs_e)
     rel = float(np.max(np.abs(a - r) / np.maximum(np.abs(r), 1e-300)))
     out.append(Comparison(name="tail max|e| per joint: MuJoCo loop vs the project's sampled-data loop",
@@ -324,6 +331,26 @@ def arm_urdf_text(scenario: ScenarioParams, folder: Path) -> str | None:
         raise ParameterError(f"{path}: not UTF-8 text; expected a URDF file") from None
 
 
+def _last_line(err: str, status: int) -> str:
+    return (err.strip().splitlines() or [f"status {status}"])[-1]
+
+
+def _failure(runs: MujocoRun) -> str:
+    """Why the run is not whole ("" when both loops ran to T): a loop that stopped, or both (the
+    controller then does not hold the arm in either engine, which is no disagreement of theirs)."""
+    mj, pr = runs.mujoco_status != 0, runs.project_status != 0
+    if mj and pr:
+        return (f"both loops stopped, MuJoCo's with status {runs.mujoco_status} ({_last_line(runs.mujoco_stderr, runs.mujoco_status)}), "
+                f"the project's with {runs.project_status} ({_last_line(runs.project_stderr, runs.project_status)}): "
+                "the controller does not hold this arm in either engine")
+    if mj:
+        return f"the MuJoCo loop stopped with status {runs.mujoco_status}: {_last_line(runs.mujoco_stderr, runs.mujoco_status)}"
+    if pr:
+        return (f"the project's loop stopped with status {runs.project_status}: "
+                f"{_last_line(runs.project_stderr, runs.project_status)}")
+    return ""
+
+
 def mujoco_study(controller: Controller, scenario: ScenarioParams, out: Path, *, urdf_text: str | None,
                  effects: MujocoEffects = MujocoEffects(), reporter: Reporter = SILENT) -> MujocoReport:
     """The model check, the two loops and their agreement; ``model.xml`` (the model the loop
@@ -337,11 +364,7 @@ def mujoco_study(controller: Controller, scenario: ScenarioParams, out: Path, *,
     stages.begin(f"the C controller on the MuJoCo model and on the project's plant, T = {scenario.T:g} s")
     runs = run_loops(controller, scenario, model, model_file, out / "build")
     stages.close()
-    failure = ""
-    for who, status, err in (("MuJoCo loop", runs.mujoco_status, runs.mujoco_stderr),
-                             ("project's loop", runs.project_status, runs.project_stderr)):
-        if status != 0 and not failure:
-            failure = f"the {who} stopped with status {status}: {err.strip().splitlines()[-1] if err.strip() else ''}"
+    failure = _failure(runs)
     result = rows_result(scenario, controller.name, runs.mujoco, runs.mujoco_wall_s) if runs.mujoco["t"].size else None
     tails: tuple[tuple[float, float], ...] = ()
     if result is not None and runs.project["t"].size:
