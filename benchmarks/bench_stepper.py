@@ -10,7 +10,8 @@ For Section 4 and the Panda (examples/), the module generated with the compiled 
 and built: the C harness's median ns per ``step_prepared`` (codegen.harness, as
 bench_step_latency.py), then from Python the median per call over ``--batches`` of ``--calls``
 of ``stepper.step(t)``, of the same with the measurement written into ``stepper.y`` first
-(what a loop does), and of the wrapper's ``step_prepared`` (copies, checks, lookups).  Goal
+(what a loop does), of the wrapper's ``step_prepared`` (copies, checks, lookups), and per
+row of one ``replay`` call over ``--calls`` recorded rows (codegen/replay.py: k steps in C).  Goal
 (issue 35): the stepper with its measurement write at most 5 us above the C step.  Prints one
 JSON line (``--record`` keeps it for ``benchmarks/tables.py``); exit status 1 when the goal is
 missed.
@@ -67,7 +68,8 @@ def measure(name: str, work: Path, calls: int, batches: int) -> dict:
     c_ns = float(subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
                  .split("median_ns_per_step=")[1].split()[0])
     # the same -O3 build as the harness, as a shared library for ctypes
-    mod = build_controller_module(src, work / "lib", prefix=spec.prefix, flags=STRICT_FLAGS + OPT_FLAGS).ctypes()
+    mod = build_controller_module(src, work / "lib", prefix=spec.prefix, flags=STRICT_FLAGS + OPT_FLAGS,
+                                  replay=True).ctypes()
     p = mod.default_params()
     xi0 = mod.init(0.0, y, p)
     stepper = mod.stepper(xi0, p)
@@ -90,11 +92,20 @@ def measure(name: str, work: Path, calls: int, batches: int) -> dict:
         for i in range(k):
             mod.step_prepared(i * Ts, y, xi0, prep)
 
+    rows_t, rows_y = np.arange(calls) * Ts, np.tile(y, (calls, 1))
+
+    def replay(k: int) -> None:
+        done = mod.replay(rows_t[:k], rows_y[:k], xi0, p).steps
+        if done != k:
+            raise RuntimeError(f"{name}: the replay stopped at row {done}")
+
     bound_us = _median_us(bound, calls, batches)
+    replay_us = _median_us(replay, calls, batches)
     write_us = _median_us(bound_with_write, calls, batches)
     wrapper_us = _median_us(wrapper, max(calls // 20, 100), batches)
     return {"arm": name.removesuffix(".toml"), "n": sc.n, "c_step_ns": round(c_ns, 1), "stepper_us": round(bound_us, 3),
             "stepper_with_y_us": round(write_us, 3), "wrapper_us": round(wrapper_us, 2),
+            "replay_us_per_step": round(replay_us, 3),
             "overhead_us": round(write_us - c_ns / 1000, 3)}
 
 
@@ -113,7 +124,8 @@ def main() -> int:
     rec.close()
     for a in arms:
         print(f"{a['arm']}: C step {a['c_step_ns']:.0f} ns; stepper {a['stepper_us']:.2f} us, with the y write "
-              f"{a['stepper_with_y_us']:.2f} us (overhead {a['overhead_us']:.2f} us); wrapper {a['wrapper_us']:.1f} us",
+              f"{a['stepper_with_y_us']:.2f} us (overhead {a['overhead_us']:.2f} us); wrapper {a['wrapper_us']:.1f} us; "
+              f"replay {a['replay_us_per_step']:.3f} us per row",
               file=sys.stderr)
     print(f"goal: overhead <= {OVERHEAD_GOAL_US:g} us: {'met' if ok else 'MISSED'}", file=sys.stderr)
     return 0 if ok else 1

@@ -371,10 +371,11 @@ def _stepper(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "stepper")
     rows = [[a["arm"], str(a["n"]), f"{a['c_step_ns']:.0f} ns", f"{a['stepper_us']:.2f} us",
              f"{a['stepper_with_y_us']:.2f} us", f"{a['overhead_us']:.2f} us",
-             _goal(a["overhead_us"], r["goal_overhead_us"], at_most=True, unit=" us"), f"{a['wrapper_us']:.1f} us"]
-            for a in r["arms"]]
+             _goal(a["overhead_us"], r["goal_overhead_us"], at_most=True, unit=" us"), f"{a['wrapper_us']:.1f} us",
+             f"{a['replay_us_per_step']:.3f} us"] for a in r["arms"]]
     return (_table(["arm", "joints", "C step (bare loop)", "stepper.step", "with the y write", "overhead",
-                    "goal", "per-call wrapper"], rows, ["---", "---:", "---:", "---:", "---:", "---:", "---", "---:"])
+                    "goal", "per-call wrapper", "replay, per row"], rows,
+                   ["---", "---:", "---:", "---:", "---:", "---:", "---", "---:", "---:"])
             + f"\n\nMedians over {r['batches']} batches of {r['calls']:,} calls (the wrapper: a twentieth of them); "
             "the module built -O3 for both. " + _provenance(meta))
 

@@ -18,10 +18,11 @@ __all__ = ["build_module", "build_with_make"]
 def build_module(src_dir: Path | str, out_file: Path | str, *, prefix: str,
                  flags: Sequence[str] = MODULE_FLAGS, extra_sources: Sequence[str] = (),
                  compiler: str = "gcc") -> Path:
-    """Compile the module's API and kernels (and ``extra_sources``) into a shared library."""
+    """Compile the module's API and kernels (and ``extra_sources``, which find its headers: a
+    helper written beside the build, :mod:`codegen.replay`) into a shared library."""
     src = Path(src_dir)
     sources = [src / f"{prefix}.c", src / f"{prefix}_kernels.c", *[src / s for s in extra_sources]]
-    return build(sources, out_file, flags=flags, compiler=compiler)
+    return build(sources, out_file, flags=flags, compiler=compiler, includes=(src,))
 
 
 def build_with_make(src_dir: Path | str, build_dir: Path | str, *, make: str = "make") -> Path:

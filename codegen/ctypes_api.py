@@ -15,7 +15,7 @@ import numpy as np
 
 from .errors import CodegenError, StepError
 
-__all__ = ["CtypesModule", "Stepper", "load_ctypes", "StepError"]
+__all__ = ["CtypesModule", "Stepper", "Replay", "load_ctypes", "StepError"]
 
 _PTR = {"double": np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS"),
         "float": np.ctypeslib.ndpointer(dtype=np.float32, flags="C_CONTIGUOUS")}
@@ -36,6 +36,7 @@ class CtypesModule:
     status_codes: dict[str, int]
     real: str = "double"
     nprep: int = 0
+    replay_linked: bool = False
 
     @property
     def dtype(self) -> type:
@@ -146,11 +147,51 @@ class CtypesModule:
         """(u, xi_next) without modifying ``xi``; raises :class:`StepError` on error."""
         return self._stepped("step", xi, lambda xi_next, u: self.step_raw(t, y, xi_next, p, u))
 
+    def replay(self, t: np.ndarray, y: np.ndarray, xi0: np.ndarray, p: np.ndarray | None = None) -> "Replay":
+        """k steps in one C call (``<prefix>_replay``, :mod:`codegen.replay`): the rows ``y``
+        (k, NY) at the times ``t`` (k,) [s] from the state ``xi0``; ``p`` prepared once (a baked
+        module takes none).  The library must be built with the helper
+        (``build_controller_module(..., replay=True)``)."""
+        fn = getattr(self.lib, f"{self.prefix}_replay", None) if self.replay_linked else None
+        if fn is None:
+            raise CodegenError(f"{self.prefix}: the library was built without {self.prefix}_replay "
+                               "(build_controller_module(..., replay=True))")
+        dt = self.dtype
+        ny = sum(size for _, size in self.measurements)
+        t = np.ascontiguousarray(t, dtype=dt).reshape(-1)
+        y = np.ascontiguousarray(y, dtype=dt)
+        if y.shape != (t.size, ny):
+            raise CodegenError(f"{self.prefix}_replay: y has shape {y.shape}, expected ({t.size}, {ny}) for {t.size} times")
+        xi = np.array(xi0, dtype=dt, copy=True).reshape(-1)
+        if xi.size != self.nx:
+            raise CodegenError(f"{self.prefix}: xi0 has {xi.size} entries, expected {self.nx}")
+        u = np.zeros((t.size, self.nu), dtype=dt)
+        status = np.zeros(t.size, dtype=np.intc)
+        if self.baked:
+            if p is not None:
+                raise CodegenError(f"{self.prefix}: a baked module takes no parameters")
+            done = fn(t.size, t, y, xi, u, status)
+        else:
+            done = fn(t.size, t, y, xi, self.prepare(self.default_params() if p is None else p), u, status)
+        return Replay(u=u[:done], status=status[:done + (done < t.size)], xi=xi, steps=int(done))
+
     def stepper(self, xi0: np.ndarray, p: np.ndarray | None = None) -> "Stepper":
         """A :class:`Stepper` from the state ``xi0`` (NX,): the step of a control loop with its
         buffers and C call bound once; ``p`` (NP,) is prepared once (a runtime-parameter
         module's ``step_prepared``; a baked module takes none)."""
         return Stepper(self, xi0, p)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """What :meth:`CtypesModule.replay` did: the outputs of the rows stepped (steps, NU), their
+    statuses (and the failing row's, when one stopped it), the state after the last row
+    stepped, and how many rows that was."""
+
+    u: np.ndarray
+    status: np.ndarray
+    xi: np.ndarray
+    steps: int
 
 
 class Stepper:
@@ -231,7 +272,11 @@ def load_ctypes(library: Path | str, manifest: Path | str) -> CtypesModule:
         declare("param_problem", ctypes.c_char_p, [ptr])
         declare("prepare", ctypes.c_int, [ptr, ptr])
         declare("step_prepared", ctypes.c_int, common + [ptr, ptr, ptr])
+    replay = hasattr(lib, f"{px}_replay")
+    if replay:      # built with codegen.replay's helper: long <px>_replay(k, t, y, xi, [prep,] u, status)
+        int_ptr = np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")
+        declare("replay", ctypes.c_long, [ctypes.c_long, ptr, ptr, ptr] + ([] if baked else [ptr]) + [ptr, int_ptr])
     sizes = info["sizes"]
     return CtypesModule(lib=lib, prefix=px, measurements=meas, nx=int(sizes["nx"]), nu=int(sizes["nu"]),
                         np=int(sizes["np"]), baked=baked, status_codes=dict(info["status_codes"]), real=real,
-                        nprep=int(sizes.get("nprep", 0)))
+                        nprep=int(sizes.get("nprep", 0)), replay_linked=replay)

@@ -13,9 +13,10 @@ import casadi as ca
 from codegen import CodegenError
 from codegen.ctypes_api import CtypesModule, load_ctypes
 from codegen.module import (MODULE_FLAGS, Block, DemoSpec, ModuleSpec, build_module, compare_dirs, generate_module,
-                            kernel_names, module_files, prepared_kernel_names)
+                            kernel_names, module_files, prepared_kernel_names, read_manifest)
 from codegen.cross import Target
 from codegen.precision import real_type
+from codegen.replay import write_replay
 from codegen.spec import c_comment_text
 from symbolic import (Controller, RecordKind, ScenarioParams, build_disturbance, build_plant, build_plant_rk4,
                       build_reference, controller_entry, declarations, rewrap)
@@ -218,8 +219,10 @@ class BuiltModule:
 
 
 def build_controller_module(source_dir: Path | str, build_dir: Path | str, *, prefix: str,
-                            flags: tuple[str, ...] = MODULE_FLAGS) -> BuiltModule:
-    """Compile a generated module (API + kernels) into ``build_dir/lib<prefix>.so``."""
+                            flags: tuple[str, ...] = MODULE_FLAGS, replay: bool = False) -> BuiltModule:
+    """Compile a generated module (API + kernels) into ``build_dir/lib<prefix>.so``; with
+    ``replay``, the replay helper of :mod:`codegen.replay` too (written into ``build_dir``)."""
     src = Path(source_dir)
-    lib = build_module(src, Path(build_dir) / f"lib{prefix}.so", prefix=prefix, flags=flags)
+    extra = [str(write_replay(read_manifest(src) or {}, build_dir).resolve())] if replay else []
+    lib = build_module(src, Path(build_dir) / f"lib{prefix}.so", prefix=prefix, flags=flags, extra_sources=extra)
     return BuiltModule(source_dir=src, library=lib, prefix=prefix)

@@ -610,3 +610,40 @@ def test_a_baked_stepper_steps_as_the_wrapper_does(shipped_dnismco, section4, co
         assert np.array_equal(stepper.u, u_ref) and np.array_equal(stepper.xi, xi), k
     with pytest.raises(CodegenError, match="takes no parameters"):
         mod.stepper(xi, np.zeros(3))
+
+
+@pytest.mark.parametrize("baked", [False, True], ids=["runtime", "baked"])
+def test_replay_runs_k_steps_in_one_call_as_the_stepper_does(shipped_dnismco, section4, committed_module_dir,
+                                                              tmp_path, baked):
+    """issue 35 item 5: ``<prefix>_replay`` (codegen/replay.py, built beside the module) over 300
+    recorded rows gives the stepper's torques, statuses and final state bit for bit, and stops
+    at the first row whose step fails (its status kept)."""
+    from fjrm_cg.studies.cmodule import build_controller_module
+    folder = committed_module_dir.parent / ("dnismco_baked" if baked else "dnismco")
+    mod = build_controller_module(folder, tmp_path, prefix="fjrm_dnismco", replay=True).ctypes()
+    n = section4.n
+    rng = np.random.default_rng(35)
+    k = 300
+    t = np.arange(k) * 1e-4
+    y = np.tile(np.concatenate([section4.initial.vector, np.zeros(3 * n)]), (k, 1))
+    y[:, :n] += rng.uniform(-1e-3, 1e-3, (k, n))          # recorded link angles, inside the bound
+    p = None if baked else mod.default_params()
+    xi0 = mod.init(0.0, y[0], p)
+    out = mod.replay(t, y, xi0, p)
+    stepper = mod.stepper(xi0, p)
+    us = []
+    for i in range(k):
+        stepper.y[:] = y[i]
+        assert stepper.step(t[i]) == out.status[i] == 0
+        us.append(stepper.u.copy())
+    assert out.steps == k and np.array_equal(out.u, np.array(us)) and np.array_equal(out.xi, stepper.xi)
+    y[120, 0] = np.nan
+    stopped = mod.replay(t, y, xi0, p)
+    assert stopped.steps == 120 and stopped.status[-1] == mod.status_codes["FJRM_DNISMCO_ERR_NONFINITE_INPUT"]
+    assert np.array_equal(stopped.u, out.u[:120])
+
+
+def test_replay_needs_its_helper_in_the_library(module_build):
+    from codegen import CodegenError
+    with pytest.raises(CodegenError, match="built without fjrm_dnismco_replay"):
+        module_build.module.replay(np.zeros(2), np.zeros((2, 8)), np.zeros(module_build.module.nx))
