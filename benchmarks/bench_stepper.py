@@ -9,7 +9,8 @@ Usage::
 For Section 4 and the Panda (examples/), the module generated with the compiled reference
 and built: the C harness's median ns per ``step_prepared`` (codegen.harness, as
 bench_step_latency.py), then from Python the median per call over ``--batches`` of ``--calls``
-of ``stepper.step(t)``, of the same with the measurement written into ``stepper.y`` first
+of ``stepper.step(0)`` (every call at t = 0 and the initial measurement, as the C harness's),
+of the same with the measurement written into ``stepper.y`` first
 (what a loop does), of the wrapper's ``step_prepared`` (copies, checks, lookups), and per
 row of one ``replay`` call over ``--calls`` recorded rows (codegen/replay.py: k steps in C).  Goal
 (issue 35): the stepper with its measurement write at most 5 us above the C step.  Prints one
@@ -74,25 +75,27 @@ def measure(name: str, work: Path, calls: int, batches: int) -> dict:
     xi0 = mod.init(0.0, y, p)
     stepper = mod.stepper(xi0, p)
     stepper.y[:] = y
-    Ts = float(p[mod.param_index("Ts")])
-    step, buffer = stepper.step, stepper.y
+    # every call at t = 0 and the initial measurement (a moving reference would carry the error
+    # past its bound within a few thousand steps, and a failed step returns early: cheaper)
+    step, buffer, errors = stepper.step, stepper.y, ~mod.limited_flag
 
     def bound(k: int) -> None:
-        for i in range(k):
-            step(i * Ts)
+        bad = sum(bool(step(0.0) & errors) for _ in range(k))
+        if bad:
+            raise RuntimeError(f"{name}: {bad} of {k} stepper calls failed")
 
     def bound_with_write(k: int) -> None:
-        for i in range(k):
+        for _ in range(k):
             buffer[:] = y
-            step(i * Ts)
+            step(0.0)
 
     prep = mod.prepare(p)
 
     def wrapper(k: int) -> None:
-        for i in range(k):
-            mod.step_prepared(i * Ts, y, xi0, prep)
+        for _ in range(k):
+            mod.step_prepared(0.0, y, xi0, prep)
 
-    rows_t, rows_y = np.arange(calls) * Ts, np.tile(y, (calls, 1))
+    rows_t, rows_y = np.zeros(calls), np.tile(y, (calls, 1))
 
     def replay(k: int) -> None:
         done = mod.replay(rows_t[:k], rows_y[:k], xi0, p).steps
