@@ -53,7 +53,10 @@ def _prep_tag(spec: ModuleSpec) -> str:
                     U="uint64_t" if wide else "uint32_t",
                     fnv_offset="0xcbf29ce484222325u" if wide else "0x811c9dc5u",
                     fnv_prime="0x100000001b3u" if wide else "0x01000193u",
-                    fold=12 if wide else 8, tag_bits=52 if wide else 24)
+                    fold=12 if wide else 8, tag_bits=52 if wide else 24,
+                    # a 64-bit tag (< 2^52) on a 32-bit target: hi 2^32 + lo, each exact, no helper
+                    to_real=fragment("module_prep_tag_wide.c.in" if wide else "module_prep_tag_narrow.c.in",
+                                     R=spec.rt.c_type))
 
 
 def source_text(spec: ModuleSpec) -> str:

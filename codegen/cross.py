@@ -12,6 +12,7 @@ robots; nothing prints, changes directory or uses a shell.
 from __future__ import annotations
 
 import importlib.util
+import re
 import shutil
 import struct
 import subprocess
@@ -26,7 +27,7 @@ from .errors import CodegenError, CompileError
 from .render import render
 from .spec import MODULE_FLAGS
 
-__all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "ArmFloat", "arm_float", "cross_compile", "elf_sizes",
+__all__ = ["Target", "TARGETS", "zig_command", "CrossBuild", "ArmFloat", "arm_float", "is_soft_float_helper", "cross_compile", "elf_sizes",
            "stack_frames", "worst_frame", "MemoryMap", "CORTEX_M_MEMORY", "link_firmware"]
 
 
@@ -136,6 +137,18 @@ class ArmFloat:
     soft_float_calls: tuple[str, ...]
 
 
+#: The run-time ABI's floating-point helpers (the Arm RTABI's ``__aeabi_d*``, ``__aeabi_f*``,
+#: ``__aeabi_cd*``, ``__aeabi_cf*`` and every conversion to a real, ``__aeabi_ul2d`` included) and
+#: compiler-rt's generic ones (``__adddf3``, ``__floatundidf``, ``__fixdfdi``, ``__extendsfdf2``...);
+#: the integer helpers (``__aeabi_idiv``, ``__aeabi_lmul``, ``__aeabi_memcpy``) are not.
+_SOFT_FLOAT = re.compile(r"__aeabi_(?:[dfh]|c[df])\w*|__aeabi_\w+2[dfh]|__(?:float|fix|extend|trunc)\w+|__\w+[sdt]f[23]")
+
+
+def is_soft_float_helper(name: str) -> bool:
+    """Whether the undefined symbol ``name`` is a soft-float helper (:data:`_SOFT_FLOAT`)."""
+    return _SOFT_FLOAT.fullmatch(name) is not None
+
+
 def arm_float(path: Path | str) -> ArmFloat:
     """The :class:`ArmFloat` of an Arm ELF object, read with pyelftools (the ``cross`` extra)."""
     try:
@@ -154,8 +167,7 @@ def arm_float(path: Path | str) -> ArmFloat:
         symtab = elf.get_section_by_name(".symtab")
         undefined = [s.name for s in (symtab.iter_symbols() if symtab is not None else ())
                      if s["st_shndx"] == "SHN_UNDEF" and s.name]
-    calls = tuple(sorted(n for n in undefined if n.startswith(("__aeabi_f", "__aeabi_d", "__aeabi_i2f", "__aeabi_i2d",
-                                                               "__aeabi_ui2f", "__aeabi_ui2d", "__aeabi_l2f", "__aeabi_l2d"))))
+    calls = tuple(sorted(n for n in undefined if is_soft_float_helper(n)))
     arch = tags.get("TAG_FP_ARCH")
     return ArmFloat(abi="hard" if tags.get("TAG_ABI_VFP_ARGS") == 1 else "soft",
                     fp_arch=int(arch) if arch else None, soft_float_calls=calls)

@@ -56,6 +56,27 @@ def test_cortex_m_objects_use_the_fpu_their_flags_name(fresh_modules, real, targ
 
 
 @needs_zig
+@pytest.mark.parametrize("target", ["cortex-m7", "arm-linux-musleabihf"])
+def test_a_double_module_calls_no_helper_where_the_fpu_has_double(fresh_modules, target):
+    """issue 35 item 6: the prepared block's tag converted a 64-bit integer to double, one
+    __aeabi_ul2d call per step on the M7 and armhf, which the manifests' filter missed; the tag
+    is converted 32 bits at a time now, and the filter names every float helper."""
+    src = fresh_modules["double"]
+    build = cross_compile([src / "fjrm_dnismco.c", src / "fjrm_dnismco_kernels.c"], TARGETS[target])
+    assert build.soft_float_calls == (), build.soft_float_calls
+
+
+@pytest.mark.parametrize("name, soft", [
+    ("__aeabi_ul2d", True), ("__aeabi_dadd", True), ("__aeabi_f2iz", True), ("__aeabi_cdcmple", True),
+    ("__aeabi_i2f", True), ("__floatundidf", True), ("__adddf3", True), ("__eqsf2", True), ("__fixdfdi", True),
+    ("__aeabi_idiv", False), ("__aeabi_uldivmod", False), ("__aeabi_lmul", False), ("__aeabi_memcpy", False),
+    ("__aeabi_llsl", False), ("memcpy", False), ("sinf", False)])
+def test_the_soft_float_filter_names_float_helpers_only(name, soft):
+    from codegen.cross import is_soft_float_helper
+    assert is_soft_float_helper(name) is soft
+
+
+@needs_zig
 def test_cross_compile_reports_the_compilers_refusal(tmp_path):
     bad = tmp_path / "bad.c"
     bad.write_text("int f(int x) { int unused; return x; }\n")     # -Wunused-variable, an error with -Werror

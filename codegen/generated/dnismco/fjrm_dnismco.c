@@ -65,10 +65,12 @@ static int is_finite(double v) {
  * one prepare wrote (overwritten, zeroed, from another parameter set and then edited) is
  * FJRM_DNISMCO_ERR_PREP, not a torque. FNV-1a over the entries' bit patterns in four lanes (like
  * all_finite: vectorised, nothing floating-point), folded to an integer below 2^52,
- * which double holds exactly. A checksum against accidents, not a signature. */
+ * which double holds exactly; on a 32-bit target converted 32 bits at a time (a 64-bit integer to
+ * a real is a runtime helper there, __aeabi_ul2d on Arm; a 32-bit one is an FPU instruction
+ * where the FPU has double). A checksum against accidents, not a signature. */
 static double prep_tag(const double *prep) {
   uint64_t h[4] = { 0xcbf29ce484222325u, 0xcbf29ce484222325u, 0xcbf29ce484222325u, 0xcbf29ce484222325u };
-  uint64_t b, out;
+  uint64_t b, out, v;
   int i, j;
   for (i = 0; i + 4 <= FJRM_DNISMCO_NPREP - 1; i += 4) {
     for (j = 0; j < 4; ++j) {
@@ -82,7 +84,12 @@ static double prep_tag(const double *prep) {
   }
   out = 0xcbf29ce484222325u;
   for (j = 0; j < 4; ++j) out = (out ^ h[j]) * 0x100000001b3u;
-  return (double)(out >> 12);
+  v = out >> 12;
+#if UINTPTR_MAX <= 0xFFFFFFFFu
+  return (double)(uint32_t)(v >> 32) * 4294967296.0 + (double)(uint32_t)v;
+#else
+  return (double)v;
+#endif
 }
 
 /* The stored tag against the entries' tag, compared as bit patterns: a float compare of a NaN

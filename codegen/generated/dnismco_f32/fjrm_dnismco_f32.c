@@ -65,10 +65,12 @@ static int is_finite(float v) {
  * one prepare wrote (overwritten, zeroed, from another parameter set and then edited) is
  * FJRM_DNISMCO_F32_ERR_PREP, not a torque. FNV-1a over the entries' bit patterns in four lanes (like
  * all_finite: vectorised, nothing floating-point), folded to an integer below 2^24,
- * which float holds exactly. A checksum against accidents, not a signature. */
+ * which float holds exactly; on a 32-bit target converted 32 bits at a time (a 64-bit integer to
+ * a real is a runtime helper there, __aeabi_ul2d on Arm; a 32-bit one is an FPU instruction
+ * where the FPU has float). A checksum against accidents, not a signature. */
 static float prep_tag(const float *prep) {
   uint32_t h[4] = { 0x811c9dc5u, 0x811c9dc5u, 0x811c9dc5u, 0x811c9dc5u };
-  uint32_t b, out;
+  uint32_t b, out, v;
   int i, j;
   for (i = 0; i + 4 <= FJRM_DNISMCO_F32_NPREP - 1; i += 4) {
     for (j = 0; j < 4; ++j) {
@@ -82,7 +84,8 @@ static float prep_tag(const float *prep) {
   }
   out = 0x811c9dc5u;
   for (j = 0; j < 4; ++j) out = (out ^ h[j]) * 0x01000193u;
-  return (float)(out >> 8);
+  v = out >> 8;
+  return (float)v;
 }
 
 /* The stored tag against the entries' tag, compared as bit patterns: a float compare of a NaN
