@@ -284,19 +284,22 @@ def test_the_panda_example_tracks(tmp_path, cache_dir):
 
 @pytest.mark.slow
 def test_the_xarm7_example_tracks_within_its_limits(tmp_path, cache_dir):
-    """issue 30: the new user's xArm7 with the gains `tune` chose for it (examples/xarm7.toml):
+    """issue 30: the new user's xArm7 with the gains `tune --sampled` chose for it (examples/xarm7.toml),
+    in the continuous loop and in the sampled-data loop the generated C runs (the first tune's
+    continuous gains broke the constraint there at 0.593 s, which `fjrm-cg mujoco` showed):
     the constraint held, tail max |e| <= 1e-4 rad, no time at the limit in the tail, the applied
     torque within the URDF's limits (it meets them only in the first 20 ms: the start's 0.01 rad
     and 0.2 rad/s off the reference)."""
-    out = tmp_path / "xarm7"
-    assert main(["simulate", "--scenario", str(REPO / "examples" / "xarm7.toml"), "--out", str(out),
-                 "--no-figures", "--cache", str(cache_dir)]) == EXIT_OK
-    m = json.loads((out / "metrics.json").read_text())
-    assert m["status"] == "ok" and m["constraint_held"] and m["links"] == 7
-    assert max(m["tail_max_abs_e"]) <= 1e-4, m["tail_max_abs_e"]       # measured 3.4e-6 to 7.5e-6 rad
-    assert max(m["tail_saturated_s"]) == 0 and max(m["saturated_s"]) < 0.05, m["saturated_s"]
-    limits = (50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0)
-    assert all(t <= lim for t, lim in zip(m["max_abs_tau"], limits)), m["max_abs_tau"]
+    for loop in ([], ["--sampled"]):        # the continuous loop, and the C controller's at Ts = 1e-4 s
+        out = tmp_path / ("xarm7" + "".join(loop))
+        assert main(["simulate", "--scenario", str(REPO / "examples" / "xarm7.toml"), "--out", str(out),
+                     "--no-figures", "--cache", str(cache_dir), *loop]) == EXIT_OK, loop
+        m = json.loads((out / "metrics.json").read_text())
+        assert m["status"] == "ok" and m["constraint_held"] and m["links"] == 7
+        assert max(m["tail_max_abs_e"]) <= 1e-5, m["tail_max_abs_e"]       # measured 1.8e-7 to 4.4e-7 rad
+        assert max(m["tail_saturated_s"]) == 0 and max(m["saturated_s"]) < 0.05, m["saturated_s"]
+        limits = (50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0)
+        assert all(t <= lim for t, lim in zip(m["max_abs_tau"], limits)), m["max_abs_tau"]
 
 
 @pytest.mark.slow
