@@ -46,8 +46,29 @@ class CtypesModule:
     def _arr(self, v) -> np.ndarray:
         return np.ascontiguousarray(v, dtype=self.dtype)
 
+    @property
+    def ny(self) -> int:
+        """The measurement's size, every block's entries."""
+        return sum(size for _, size in self.measurements)
+
+    def _state(self, xi0: np.ndarray) -> np.ndarray:
+        """A copy of the state ``xi0`` in the module's type, its size checked."""
+        xi = np.array(xi0, dtype=self.dtype, copy=True).reshape(-1)
+        if xi.size != self.nx:
+            raise CodegenError(f"{self.prefix}: xi0 has {xi.size} entries, expected {self.nx}")
+        return xi
+
+    def _prepared_once(self, p: np.ndarray | None) -> np.ndarray | None:
+        """The block a bound call steps on: ``p`` (default the defaults) prepared, or None for
+        a baked module, which takes no ``p``."""
+        if self.baked:
+            if p is not None:
+                raise CodegenError(f"{self.prefix}: a baked module takes no parameters")
+            return None
+        return self.prepare(self.default_params() if p is None else p)
+
     def _split(self, y: np.ndarray) -> list[np.ndarray]:
-        total = sum(size for _, size in self.measurements)
+        total = self.ny
         if np.size(y) != total:     # a short y gave the C step empty buffers to read past (garbage torques)
             raise CodegenError(f"{self.prefix}: the measurement has {np.size(y)} entries, expected {total} "
                                f"({', '.join(f'{name}[{size}]' for name, size in self.measurements)})")
@@ -157,22 +178,16 @@ class CtypesModule:
             raise CodegenError(f"{self.prefix}: the library was built without {self.prefix}_replay "
                                "(build_controller_module(..., replay=True))")
         dt = self.dtype
-        ny = sum(size for _, size in self.measurements)
         t = np.ascontiguousarray(t, dtype=dt).reshape(-1)
         y = np.ascontiguousarray(y, dtype=dt)
-        if y.shape != (t.size, ny):
-            raise CodegenError(f"{self.prefix}_replay: y has shape {y.shape}, expected ({t.size}, {ny}) for {t.size} times")
-        xi = np.array(xi0, dtype=dt, copy=True).reshape(-1)
-        if xi.size != self.nx:
-            raise CodegenError(f"{self.prefix}: xi0 has {xi.size} entries, expected {self.nx}")
+        if y.shape != (t.size, self.ny):
+            raise CodegenError(f"{self.prefix}_replay: y has shape {y.shape}, expected ({t.size}, {self.ny}) for "
+                               f"{t.size} times")
+        xi = self._state(xi0)
+        prep = self._prepared_once(p)
         u = np.zeros((t.size, self.nu), dtype=dt)
         status = np.zeros(t.size, dtype=np.intc)
-        if self.baked:
-            if p is not None:
-                raise CodegenError(f"{self.prefix}: a baked module takes no parameters")
-            done = fn(t.size, t, y, xi, u, status)
-        else:
-            done = fn(t.size, t, y, xi, self.prepare(self.default_params() if p is None else p), u, status)
+        done = fn(t.size, t, y, xi, *(() if prep is None else (prep,)), u, status)
         return Replay(u=u[:done], status=status[:done + (done < t.size)], xi=xi, steps=int(done))
 
     def stepper(self, xi0: np.ndarray, p: np.ndarray | None = None) -> "Stepper":
@@ -211,10 +226,9 @@ class Stepper:
     def __init__(self, module: CtypesModule, xi0: np.ndarray, p: np.ndarray | None = None) -> None:
         self.module = module
         dt = module.dtype
-        self.y = np.zeros(sum(size for _, size in module.measurements), dtype=dt)
-        self.xi = np.array(xi0, dtype=dt, copy=True).reshape(-1)
-        if self.xi.size != module.nx:
-            raise CodegenError(f"{module.prefix}: xi0 has {self.xi.size} entries, expected {module.nx}")
+        self.y = np.zeros(module.ny, dtype=dt)
+        self.xi = module._state(xi0)
+        self.prep = module._prepared_once(p)
         self.u = np.zeros(module.nu, dtype=dt)
         size = np.dtype(dt).itemsize
         blocks, off = [], 0
@@ -222,13 +236,9 @@ class Stepper:
             blocks.append(self.y.ctypes.data + off * size)
             off += n
         scalar, vp = _SCALAR[module.real], ctypes.c_void_p
-        if module.baked:
-            if p is not None:
-                raise CodegenError(f"{module.prefix}: a baked module takes no parameters")
-            self.prep = None
+        if self.prep is None:
             name, tail = "step", (self.xi.ctypes.data, self.u.ctypes.data)
         else:
-            self.prep = module.prepare(module.default_params() if p is None else p)
             name, tail = "step_prepared", (self.xi.ctypes.data, self.prep.ctypes.data, self.u.ctypes.data)
         args = (*blocks, *tail)
         # a function object of its own (the module's declared one keeps its ndpointer argtypes)

@@ -44,7 +44,8 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     controller = build_controller(controller_name(args, scenario), scenario, reference=SHIPPED_REFERENCE)
     folder = Path(args.scenario).resolve().parent if args.scenario is not None else Path.cwd()
     effects = MujocoEffects(**{f.name: getattr(args, f.name) for f in dataclasses.fields(MujocoEffects)})
-    report = mujoco_study(controller, scenario, ctx.out, urdf_text=arm_urdf_text(scenario, folder), effects=effects,
+    urdf = arm_urdf_text(scenario, folder)
+    report = mujoco_study(controller, scenario, ctx.out, urdf_text=urdf, effects=effects,
                           reporter=ctx.reporter)
     out = ctx.out
     written = [out / "model.xml"]
@@ -71,7 +72,6 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     written.append(write_json_atomic(out / "mujoco.json", report.as_dict()))
     grid = None
     if args.robustness:
-        urdf = arm_urdf_text(scenario, folder)
         rows = robustness(controller, scenario, out / "robustness", urdf_text=urdf, reporter=ctx.reporter)
         doc = robustness_document(scenario, controller.name, rows)
         written += [write_text_atomic(out / "robustness.md", to_markdown(doc)),
