@@ -10,7 +10,7 @@ from .declare import (COUNT, PER_JOINT, REAL, SPAN, TEXT, Kind, Param, Record, R
                       declarations, declared, default_text, param, parameter_table, record_from_mapping, record_to_mapping,
                       runtime_values)
 from .dnismco import (APPROXIMATORS, DEFAULT_TS, DNISMCO_SIGNALS, HOLDS, OBSERVERS, VARIANTS, Approximator,
-                      Hold, LawMutation, Observer, Variant, build_dnismco, dnismco_layout, dnismco_param_defaults,
+                      Hold, LawMutation, Observer, PsiClip, PsiDeadband, PsiGuard, Variant, build_dnismco, dnismco_layout, dnismco_param_defaults,
                       dnismco_param_layout, dnismco_param_vector)
 from .dsc import DSC_SIGNALS, build_dsc, dsc_param_vector
 from .errors import ParameterError, UnknownControllerError
@@ -30,7 +30,7 @@ __all__ = [
     "declarations", "declared", "default_text", "param", "parameter_table", "record_from_mapping", "record_to_mapping",
     "runtime_values",
     "DNISMCO_SIGNALS", "build_dnismco", "dnismco_layout", "dnismco_param_defaults", "dnismco_param_layout",
-    "dnismco_param_vector", "DEFAULT_TS", "LawMutation", "TsmdoGains", "Variant", "VARIANTS", "Observer",
+    "dnismco_param_vector", "DEFAULT_TS", "LawMutation", "PsiGuard", "PsiClip", "PsiDeadband", "TsmdoGains", "Variant", "VARIANTS", "Observer",
     "OBSERVERS", "Approximator", "APPROXIMATORS", "Hold", "HOLDS",
     "DSC_SIGNALS", "build_dsc", "dsc_param_vector", "DscGains", "SAMPLE_TIME",
     "DisturbanceParams", "DnismcoGains", "InitialState", "ParameterError", "PlantParams", "ArmParams", "ActuatorParams", "MotorPdGains", "StateFeedbackGains", "SensorParams", "SENSED_SIGNALS",

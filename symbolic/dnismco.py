@@ -33,7 +33,7 @@ from .approximators import APPROXIMATORS, Approximator
 from .actuators import ActuatorLimits
 from .assemble import LawExpressions, assemble_controller, unpack_params
 from .controller import Controller
-from .dnismco_laws import DNISMCO_SIGNALS, LawMutation, dnismco_laws
+from .dnismco_laws import DNISMCO_SIGNALS, LawMutation, PsiClip, PsiDeadband, PsiGuard, dnismco_laws
 from .errors import ParameterError
 from .family import (DEFAULT_TS, VARIANTS, Variant, dnismco_history_layout, dnismco_layout, dnismco_param_defaults,
                      dnismco_param_layout, dnismco_param_vector)
@@ -45,7 +45,7 @@ from .sampled_update import sample_update
 from .signals import CompiledReference, ReferenceSource
 
 __all__ = ["build_dnismco", "dnismco_layout", "dnismco_history_layout", "dnismco_param_layout",
-           "dnismco_param_vector", "dnismco_param_defaults", "DNISMCO_SIGNALS", "DEFAULT_TS", "LawMutation",
+           "dnismco_param_vector", "dnismco_param_defaults", "DNISMCO_SIGNALS", "DEFAULT_TS", "LawMutation", "PsiGuard", "PsiClip", "PsiDeadband",
            "Variant", "VARIANTS", "Observer", "OBSERVERS", "Approximator", "APPROXIMATORS", "Hold", "HOLDS"]
 
 

@@ -15,7 +15,7 @@ from .params import ReferenceParams
 from .plant import split_state
 from .signals import CompiledReference, ReferenceSource
 
-__all__ = ["DNISMCO_SIGNALS", "LawMutation", "DnismcoLaws", "dnismco_laws"]
+__all__ = ["DNISMCO_SIGNALS", "LawMutation", "PsiGuard", "PsiClip", "PsiDeadband", "DnismcoLaws", "dnismco_laws"]
 
 #: The additive terms of the commanded torque (25) with q_md of (49) in it, in order: their sum
 #: is tau (before a torque limit), so a user sees which term asks for the excess
@@ -28,6 +28,43 @@ TORQUE_TERMS = ("feedback", "integral", "barrier", "feedforward", "nn", "do", "f
 #: Names of the outputs of ``fjrm_dnismco_signals``, in order.
 DNISMCO_SIGNALS = ("qd", "dqd", "ddqd", "e", "de", "s", "Psi", "qmd", "dqmd_hat", "ddqmd_hat",
                    "em", "dem", "sm", "Delta_hat", "tauD_hat", "C_NN", "G_NN", "r", "dqr", "tau")
+
+
+@dataclass(frozen=True)
+class PsiGuard:
+    """A wrong (21): Psi_i = e_i / max(ka_i^2 - e_i^2, (1 - f^2) ka_i^2), the barrier removed
+    above |e_i| = f ka_i (a guard an implementation adds against the singularity)."""
+
+    fraction: float = 0.95
+
+    def psi(self, e: ca.SX, ka) -> ca.SX:
+        ka = B.column(ka)
+        return e / ca.fmax(ka ** 2 - e ** 2, (1.0 - self.fraction ** 2) * ka ** 2)
+
+
+@dataclass(frozen=True)
+class PsiClip:
+    """A wrong (21): Psi clipped to its value at |e_i| = f ka_i (a saturated barrier term)."""
+
+    fraction: float = 0.95
+
+    def psi(self, e: ca.SX, ka) -> ca.SX:
+        ka = B.column(ka)
+        cap = self.fraction * ka / ((1.0 - self.fraction ** 2) * ka ** 2)
+        return ca.fmin(ca.fmax(B.blf_psi(e, ka), -cap), cap)
+
+
+@dataclass(frozen=True)
+class PsiDeadband:
+    """A wrong (21): the error in a deadband of half-width w ka_i counts as zero in Psi's
+    numerator, e_i - clip(e_i, -w ka_i, w ka_i)."""
+
+    width: float = 0.01
+
+    def psi(self, e: ca.SX, ka) -> ca.SX:
+        ka = B.column(ka)
+        band = self.width * ka
+        return (e - ca.fmin(ca.fmax(e, -band), band)) / (ka ** 2 - e ** 2)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -44,6 +81,10 @@ class LawMutation:
     nn_drive_scale: float = 1.0       # scales the learning signals of (41)-(42) (-1: the wrong sign)
     zeta1_scale: float = 1.0          # FOF1 (33) with zeta1 scaled (2: the filter twice as slow)
     transpose_C_NN: bool = False      # C_NN (38) transposed where (49) and the DO (45)-(47) use it
+    transpose_C_NN_law: bool = False  # C_NN (38) transposed in (49) only (the DO's (45) right)
+    transpose_C_drive: bool = False   # the learning signal of (41) assembled transposed: W_Cij driven by h_C dq_ri r_j
+    drop_do_M_no: bool = False        # tau^_D = Delta^ instead of M_no Delta^ in (48)
+    psi_form: PsiGuard | PsiClip | PsiDeadband | None = None   # a guarded, clipped or deadbanded Psi (21)
 
     @property
     def is_identity(self) -> bool:
@@ -60,6 +101,12 @@ class DnismcoLaws:
     drives: tuple             # (block, decay rate, input) of each weight update, (41)-(42)
     observer: ObserverOutput
     split: dict[str, ca.SX] = dataclasses.field(default_factory=dict)   # tau's terms, TORQUE_TERMS
+
+
+def _transposed_blocks(v: ca.SX, n: int) -> ca.SX:
+    """A vector stacked like W_C (block (i, j) at (i n + j) l) with its blocks (i, j) and (j, i) swapped."""
+    l = v.numel() // (n * n)
+    return ca.vertcat(*[v[(j * n + i) * l:(j * n + i + 1) * l] for i in range(n) for j in range(n)])
 
 
 def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
@@ -83,7 +130,7 @@ def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
     de = dq - dqd
     s = B.iss_surface(de, e, x["int_e"], g.k1, k2)                  # (5)
     mu = mutation if mutation is not None else LawMutation()
-    Psi = mu.psi_scale * B.blf_psi(e, g.ka)                         # (21)
+    Psi = mu.psi_scale * (B.blf_psi(e, g.ka) if mu.psi_form is None else mu.psi_form.psi(e, g.ka))   # (21)
     k2_law = mu.integral_gain_scale * k2
 
     r = B.nn_auxiliary_r(de, e, g.Lambda)                           # (43)
@@ -94,11 +141,16 @@ def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
         nn = dataclasses.replace(nn, C_NN=C_T, model_term=ca.mtimes(C_T, dqd - g.k1 * e - k2_law * x["int_e"]) + nn.G_NN,
                                  model_accel=ca.mtimes(C_T, dq) + nn.G_NN)
 
+    if mu.transpose_C_NN_law:   # a deliberately wrong (49): C_NN^T there, the DO's (45) right
+        nn = dataclasses.replace(nn, model_term=ca.mtimes(nn.C_NN.T, dqd - g.k1 * e - k2_law * x["int_e"]) + nn.G_NN)
+    if mu.transpose_C_drive:    # a deliberately wrong (41): block (i, j) learns from the signal of (j, i)
+        nn = dataclasses.replace(nn, drives=tuple((name, lam, _transposed_blocks(drive, n) if name == "W_C" else drive)
+                                                  for name, lam, drive in nn.drives))
     nominal_accel = ca.solve(M_no, K * (qm - q) - nn.model_accel)   # (45)
     if mu.drop_do_gnn:      # a deliberately wrong observer: the G_NN term left out of (47)
         nominal_accel = nominal_accel + ca.solve(M_no, nn.G_NN)
     obs = v.observer.estimate(x, dq, g, nominal_accel)             # (46)-(47) or a baseline's
-    tauD_hat = B.do_torque(M_no, obs.Delta_hat)                     # (48)
+    tauD_hat = obs.Delta_hat if mu.drop_do_M_no else B.do_torque(M_no, obs.Delta_hat)   # (48)
 
     qmd = B.virtual_control(mu.K1_sign * B.diag_times(g.K1, -s), Psi, M_no, ddqd, de, e, g.k1, k2_law,  # (49)
                             nn.model_term, tauD_hat, K, qd)

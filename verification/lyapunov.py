@@ -31,8 +31,16 @@ __all__ = ["IDENTITY_TOL", "SAMPLES", "SEED", "BOX", "check_dV1", "check_ideal_l
 IDENTITY_TOL = 1e-9
 SAMPLES = 200
 SEED = 1729
+#: The share of the sampled points drawn next to the barrier (issue 33): there every joint's
+#: |e_i| / ka_i is 1 - 10^U(-6, -1), in (0.9, 1 - 1e-6), with a random sign, so that a law that
+#: guards, clips or flattens Psi (21) near |e| = ka (above 0.95 ka, say) fails a check; the rest
+#: fill the interior.
+NEAR_BARRIER_SHARE = 0.25
+#: The distance to the barrier 1 - |e|/ka of a near-barrier point is 10^U(-NEAR_BARRIER_DECADES[0], ...).
+NEAR_BARRIER_DECADES = (6.0, 1.0)
 #: The sampling box, stated in every record.
-BOX = ("t in [0, 10] s; q = q_d(t) + U(-0.9, 0.9) ka; dq = dq_d(t) + U(-1, 1) rad/s; "
+BOX = ("t in [0, 10] s; q = q_d(t) + e with e = U(-0.9, 0.9) ka at 3/4 of the points and "
+       "|e| = (1 - 10^U(-6, -1)) ka on every joint (random sign) at 1/4, up to the barrier; dq = dq_d(t) + U(-1, 1) rad/s; "
        "qm = q + U(-0.2, 0.2) rad; dqm in U(-1, 1) rad/s; ISS integrals in U(-0.05, 0.05); "
        "RBFNN weights in U(-1, 1); DO and filter states set so that Delta_hat, dqmd_hat and "
        "ddqmd_hat lie in U(-5, 5), U(-1, 1), U(-1, 1)")
@@ -88,6 +96,17 @@ def _evaluate(name: str, equation: str, ident: _Identity, sampler, *, samples: i
                        residual=worst, tolerance=IDENTITY_TOL, passed=bool(worst <= IDENTITY_TOL))
 
 
+def _tracking_error(rng: np.random.Generator, ka: np.ndarray) -> np.ndarray:
+    """e = q - q_d of one sampled point (:data:`BOX`): interior, or next to the barrier on every
+    joint (:data:`NEAR_BARRIER_SHARE`)."""
+    n = ka.size
+    if rng.random() >= NEAR_BARRIER_SHARE:
+        return rng.uniform(-0.9, 0.9, n) * ka
+    hi, lo = NEAR_BARRIER_DECADES
+    gap = 10.0 ** rng.uniform(-hi, -lo, n)
+    return rng.choice((-1.0, 1.0), n) * (1.0 - gap) * ka
+
+
 def _plant_sampler(scenario: ScenarioParams, extra: int, extra_fill):
     ka = np.array(scenario.gains.ka)
     n = scenario.n
@@ -96,7 +115,7 @@ def _plant_sampler(scenario: ScenarioParams, extra: int, extra_fill):
     def sample(rng: np.random.Generator) -> tuple[float, np.ndarray]:
         t = rng.uniform(0.0, 10.0)
         qd, dqd, _ = ref(t)
-        q = np.asarray(qd).ravel() + rng.uniform(-0.9, 0.9, n) * ka
+        q = np.asarray(qd).ravel() + _tracking_error(rng, ka)
         dq = np.asarray(dqd).ravel() + rng.uniform(-1, 1, n)
         qm = q + rng.uniform(-0.2, 0.2, n)
         dqm = rng.uniform(-1, 1, n)

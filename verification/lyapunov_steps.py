@@ -25,12 +25,13 @@ import numpy as np
 from symbolic import Controller, ScenarioParams, build_disturbance, build_plant, build_reference
 from symbolic.ideal import lie_derivative
 
-from .checks import CheckResult
+from .checks import CheckResult, not_checked
 from .lyapunov import SAMPLES, SEED, _closed_loop, _controller_sampler, _evaluate, _Identity, _Loop, _rhs26, _V2, worse
 from .lyapunov_chain import _bases, _weights
 
 __all__ = ["check_plant_in_r", "check_r_dynamics", "check_v_nn_expanded", "check_filter_steps",
-           "check_v2_expanded", "check_do_steps", "chain_step_checks"]
+           "check_v2_expanded", "check_do_steps", "chain_step_checks", "CHAIN_STEPS", "STEP_ERRORS",
+           "guarded"]
 
 
 @dataclass(frozen=True)
@@ -340,13 +341,33 @@ def check_do_steps(scenario: ScenarioParams, controller: Controller, *, printed_
     return out
 
 
+#: The steps of this module in the paper's order, each with the equations it covers (the
+#: record of a step that cannot run names them).
+CHAIN_STEPS = ((check_plant_in_r, "(68)"), (check_r_dynamics, "(69)"), (check_v_nn_expanded, "(70)"),
+               (check_filter_steps, "(59)-(61)"), (check_v2_expanded, "(62)-(64)"), (check_do_steps, "(77)-(78)"))
+
+#: The errors a step's CasADi construction or evaluation can raise on a model it cannot handle
+#: (an operation without a derivative, a graph too large for memory): the step is then "not
+#: checked", never silently dropped.
+STEP_ERRORS = (RuntimeError, NotImplementedError, MemoryError)
+
+
+def guarded(check, name: str, equation: str, *args, **kwargs) -> list[CheckResult]:
+    """``check(*args, **kwargs)`` as a list of records, or one :func:`~verification.checks.not_checked`
+    record saying why it could not run."""
+    try:
+        out = check(*args, **kwargs)
+    except STEP_ERRORS as exc:
+        return [not_checked(name, equation, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}")]
+    return out if isinstance(out, list) else [out]
+
+
 def chain_step_checks(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
                       seed: int = SEED, exact: bool = False) -> list[CheckResult]:
-    """Every step of this module on ``controller``, in the paper's order (the identities stage
-    runs them on DNISMCO and on each wrong law)."""
-    return [check_plant_in_r(scenario, controller, samples=samples, seed=seed, exact=exact),
-            check_r_dynamics(scenario, controller, samples=samples, seed=seed, exact=exact),
-            check_v_nn_expanded(scenario, controller, samples=samples, seed=seed, exact=exact),
-            *check_filter_steps(scenario, controller, samples=samples, seed=seed, exact=exact),
-            check_v2_expanded(scenario, controller, samples=samples, seed=seed, exact=exact),
-            *check_do_steps(scenario, controller, samples=samples, seed=seed, exact=exact)]
+    """Every step of this module on ``controller``, in the paper's order, for any number of
+    joints (the identities stage runs them on DNISMCO and on each wrong law); a step that
+    cannot run gives a "not checked" record (:func:`guarded`)."""
+    out: list[CheckResult] = []
+    for check, eq in CHAIN_STEPS:
+        out += guarded(check, f"the chain step {eq}", eq, scenario, controller, samples=samples, seed=seed, exact=exact)
+    return out

@@ -10,6 +10,7 @@ from pathlib import Path
 from symbolic import ParameterError, paper_gain_sets
 from verification.certify import CERTIFY_TIME_CAP
 from verification.conditions import CONDITIONS
+from verification.checks import is_not_checked
 from verification.exact import is_refused
 from verification.interval import FlintMissing, require_flint
 
@@ -87,7 +88,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         print(f"fjrm-cg: verify: the {f.stage} stage failed: {f.message}{divergence_hint(f.kind)}; the report holds "
               f"the stages finished before it ({', '.join(report.stages) or 'none'})", file=sys.stderr)
         return EXIT_RUN_FAILED
-    if not report.identities_passed:
+    if not report.identities_passed or report.uncaught_mutations:
         return EXIT_FAILED
     if args.strict and not report.conditions_passed:
         return EXIT_FAILED
@@ -96,10 +97,18 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
 
 def _print_report(report: VerifyReport) -> None:
     for r in report.identities:
+        if is_not_checked(r):
+            print(f"not checked  {r.name} {r.equation}: {r.method}")
+            continue
         print(f"{'PASS' if r.passed else 'FAIL'}  {r.name} {r.equation}: residual {r.residual:.2e} "
               f"(tol {r.tolerance:g})")
-    if report.exact_skipped:
-        print(report.exact_skipped)
+    for name, rows in report.mutation_table.items():
+        ran = [r for r in rows if not is_not_checked(r)]
+        caught = [r.equation for r in ran if not r.passed]
+        print(f"{'caught' if caught else 'MISSED'}  wrong law \"{name}\": fails {len(caught)} of the {len(ran)} checks "
+              f"that ran" + (f" ({'; '.join(dict.fromkeys(caught))})" if caught else ": verify exits 1"))
+    for key, why in report.not_checked.items():
+        print(f"not checked  {key}: {why}")
     for r in report.exact_identities:
         status = r.method.split("; ")[0] + ", sampled only" if is_refused(r) else exact_status(r)
         label = "n/a  " if is_refused(r) else ("EXACT" if r.passed else "FAIL ")

@@ -10,10 +10,10 @@ from typing import Callable
 
 import numpy as np
 
-from symbolic import (ArmParams, DnismcoGains, LawMutation, ParameterError, PlantParams, ScenarioParams, build_dnismco,
+from symbolic import (ArmParams, DnismcoGains, LawMutation, ParameterError, PlantParams, PsiClip, PsiDeadband, PsiGuard, ScenarioParams, build_dnismco,
                       build_plant)
 from verification.certify import CERTIFY_TIME_CAP, CertifiedStudy, certify_study
-from verification.checks import CheckResult
+from verification.checks import CheckResult, is_not_checked
 from verification.conditions import ConditionResult, InertiaExtremes, evaluate_conditions, inertia_extremes
 from verification.feasibility import (DesignResult, FeasibilityResult, design_gains, find_conflicts,
                                       gains_from_solution, nearest_feasible)
@@ -23,7 +23,7 @@ from verification.linear import (FilterAnalysis, IssAnalysis, LinearisedPoint, f
                                  linearised_closed_loop)
 from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
 from verification.lyapunov_chain import check_do_energy, check_filter_errors, check_nn_update, sigma_modification_forms
-from verification.lyapunov_steps import chain_step_checks, check_do_steps
+from verification.lyapunov_steps import chain_step_checks, check_do_steps, guarded
 from verification.readings import ReadingSensitivity, reading_sensitivity
 from verification.young import young_checks
 
@@ -47,6 +47,12 @@ MUTATIONS = MappingProxyType({
     "C_NN transposed in (49) and the DO (45)": LawMutation(transpose_C_NN=True),
     "NN learning signals of (41)-(42) at half strength": LawMutation(nn_drive_scale=0.5),
     "FOF1 (33) with zeta1 1% too large": LawMutation(zeta1_scale=1.01),
+    "C_NN transposed in (49) only": LawMutation(transpose_C_NN_law=True),
+    "C_NN's learning signal (41) assembled transposed": LawMutation(transpose_C_drive=True),
+    "tau^_D without M_no in (48)": LawMutation(drop_do_M_no=True),
+    "Psi (21) guarded above 0.95 ka": LawMutation(psi_form=PsiGuard(0.95)),
+    "Psi (21) clipped at its 0.95 ka value": LawMutation(psi_form=PsiClip(0.95)),
+    "Psi (21) with a deadband of 0.01 ka": LawMutation(psi_form=PsiDeadband(0.01)),
 })
 
 #: Times along the Section 4 trajectory at which the closed loop is linearised [s].
@@ -83,7 +89,7 @@ class VerifyReport:
     failure: StageFailure | None = None                               # the stage that failed, if one did
     identities: list[CheckResult] = field(default_factory=list)
     exact_identities: list[CheckResult] = field(default_factory=list)   # the identities in fmpq (python-flint)
-    exact_skipped: str | None = None                                  # why they were not evaluated
+    not_checked: dict[str, str] = field(default_factory=dict)         # a check not run on this scenario: why
     mutation_table: dict[str, list[CheckResult]] = field(default_factory=dict)
     printed_forms: list[CheckResult] = field(default_factory=list)   # steps that fail as printed (findings)
     inertia_actual: InertiaExtremes | None = None
@@ -107,22 +113,33 @@ class VerifyReport:
         return all(r.passed for r in self.identities) and all(r.passed for r in self.exact_identities)
 
     @property
+    def uncaught_mutations(self) -> tuple[str, ...]:
+        """The wrong laws of the mutation table that pass every identity that ran on them (each
+        must fail one: ``verify`` exits 1 otherwise)."""
+        return tuple(name for name, rows in self.mutation_table.items()
+                     if all(r.passed for r in rows if not is_not_checked(r)))
+
+    @property
     def conditions_passed(self) -> bool:
         return all(r.passed is not False for rows in self.conditions.values() for r in rows)
 
 
-#: The chain's steps as printed (verification/lyapunov_steps.py) need third Lie derivatives of
-#: q_md: run for up to this many links (a 7-joint arm's CRBA graph makes them minutes long).
-STEPS_MAX_LINKS = 3
+#: The identities before the chain's steps, each with its equations (a "not checked" record
+#: names them when it cannot run); the ideal law's check takes the mutation, the others the controller.
+_IDENTITIES = ((check_dV1, "(17)"), (check_ideal_law, "(26)"), (check_do_error, "(45)-(48)"), (check_full_law, "(62)-(64)"),
+               (check_nn_update, "(67)"), (check_do_energy, "(74)-(78)"), (check_filter_errors, "(59)-(61)"))
 
 
 def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[CheckResult]:
+    """Every sampled identity on DNISMCO (or the wrong law ``mutation``), for any number of
+    joints: the identities of :mod:`verification.lyapunov` and the chain's steps."""
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference, mutation=mutation)
-    steps = chain_step_checks(scenario, c) if scenario.n <= STEPS_MAX_LINKS else []
-    return [check_dV1(scenario, c), check_ideal_law(scenario, mutation=mutation),
-            check_do_error(scenario, c), check_full_law(scenario, c),
-            check_nn_update(scenario, c), check_do_energy(scenario, c), *check_filter_errors(scenario, c),
-            *steps]
+    out: list[CheckResult] = []
+    for check, eq in _IDENTITIES:
+        args = (scenario,) if check is check_ideal_law else (scenario, c)
+        kwargs = {"mutation": mutation} if check is check_ideal_law else {}
+        out += guarded(check, f"the identity {eq}", eq, *args, **kwargs)
+    return out + chain_step_checks(scenario, c)
 
 
 #: The exact (fmpq) identity records are evaluated for up to this many links: for n = 2 the ideal
@@ -136,7 +153,7 @@ def _exact_identities(scenario: ScenarioParams) -> list[CheckResult]:
     arithmetic (verification/exact.py): an exact record, or one saying why the graph is not
     algebraic (the sampled record stands)."""
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference)
-    steps = chain_step_checks(scenario, c, exact=True) if scenario.n <= STEPS_MAX_LINKS else []
+    steps = chain_step_checks(scenario, c, exact=True)
     return [skew_symmetry_check(build_plant(scenario.actual), exact=True), check_dV1(scenario, c, exact=True),
             check_ideal_law(scenario, exact=True), check_do_error(scenario, c, exact=True),
             check_full_law(scenario, c, exact=True), check_nn_update(scenario, c, exact=True),
@@ -148,8 +165,7 @@ def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference)
     out = sigma_modification_forms()
     out.append(check_do_energy(scenario, c, printed_sign=True))
-    if scenario.n <= STEPS_MAX_LINKS:
-        out += check_do_steps(scenario, c, printed_sign=True)
+    out += check_do_steps(scenario, c, printed_sign=True)
     if len(set(scenario.gains.Ko)) == 1:     # (77) needs Ko M_no = M_no Ko: show it with unequal Ko
         ko = scenario.gains.Ko[0]
         g = dataclasses.replace(scenario.gains, Ko=tuple(ko * (0.8 + 0.4 * i / max(scenario.n - 1, 1))
@@ -244,15 +260,20 @@ def _stage_identities(w: _Work, done: dict) -> dict:
     try:
         require_flint()
     except FlintMissing as exc:
-        exact: dict = {"exact_skipped": f"exact identities skipped: {exc}"}
+        exact: dict = {"not_checked": {EXACT_KEY: str(exc)}}
     else:
         exact = ({"exact_identities": _exact_identities(sc)} if sc.n <= EXACT_MAX_LINKS and not isinstance(sc.actual, ArmParams) else
-                 {"exact_skipped": f"exact identities skipped: evaluated for planar chains of n <= {EXACT_MAX_LINKS} "
-                                   f"links (this scenario: n = {sc.n})"})
+                 {"not_checked": {EXACT_KEY: f"evaluated for planar chains of n <= {EXACT_MAX_LINKS} links (this "
+                                             f"scenario: n = {sc.n}{', a URDF arm' if isinstance(sc.actual, ArmParams) else ''}); "
+                                             "the sampled records stand"}})
     return {**exact, "identities": [skew_symmetry_check(build_plant(sc.actual))] + _identities(sc, None),
             "mutation_table": {name: _identities(sc, m) for name, m in MUTATIONS.items()},
             "printed_forms": _printed_forms(sc)}
 
+
+#: The keys of :attr:`VerifyReport.not_checked`.
+EXACT_KEY = "exact identities (python-flint)"
+YOUNG_KEY = "Young's-inequality steps (28), (65), (71), (79)"
 
 #: The Young's steps (verification/young.py) for planar chains of up to this many links: (71)
 #: is decided at 17 values of M(q) for n >= 3, each an exact LDL^T of a (13 n + 4 l)-square matrix.
@@ -266,6 +287,10 @@ def _stage_conditions(w: _Work, done: dict) -> dict:
                           for name, g in w.gain_sets.items()}}
     if isinstance(w.scenario.actual, PlantParams) and w.scenario.n <= YOUNG_MAX_LINKS:
         out["young"] = young_checks(w.scenario, extremes=ia)
+    else:
+        out["not_checked"] = {**done.get("not_checked", {}), YOUNG_KEY: (
+            f"decided for planar chains of n <= {YOUNG_MAX_LINKS} links (this scenario: n = {w.scenario.n}"
+            f"{', a URDF arm' if isinstance(w.scenario.actual, ArmParams) else ''})")}
     if w.certify:
         out["certified"] = certify_study(w.gain_sets, w.scenario.actual, time_cap=w.certify_time_cap)
     return out

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from symbolic import ArmParams, DnismcoGains, ScenarioParams
+from verification.checks import is_not_checked
 from verification.conditions import CONDITIONS
 from verification.exact import is_refused
 from verification.linear import DISTURBANCE_FREQUENCY
@@ -77,10 +78,13 @@ def _identities(report: VerifyReport) -> list:
                "dB = (B) + K2 s_m = (K2 + Jm k1)(dqmd_hat - dqmd) + Jm (ddqmd_hat - ddqmd)")),
            Paragraph(text="with (A), (B) as in (20); dV2/dt = (26) + s^T dA + s_m^T dB."),
            Heading(text="The same checks on deliberately wrong laws (each must fail somewhere)", level=3),
-           table(("wrong law", *(r.name for r in report.identities[1:])),
-                 [(name, *(f"{'fails' if not r.passed else 'holds'} ({r.residual:.1e})" for r in rows))
+           Paragraph(text=_mutation_verdict(report)),
+           table(("wrong law", *(r.name for r in report.identities[1:]), "caught"),
+                 [(name, *(_mutation_cell(rows, r.name) for r in report.identities[1:]),
+                   "NO: passes every check that ran" if name in report.uncaught_mutations else "yes")
                   for name, rows in report.mutation_table.items()])]
     out += _exact(report)
+    out += _not_checked(report)
     if report.printed_forms:
         out += [Heading(text="Steps that fail as printed (findings; each beside its corrected form)", level=3),
                 table(("step", "equation", "method", "residual or margin", "passed"),
@@ -101,9 +105,33 @@ def exact_status(r) -> str:
     return f"NOT 0 ({r.residual:.1e})"
 
 
+def _mutation_cell(rows, name: str) -> str:
+    """A wrong law's record of the identity ``name`` (by name: a step that could not run on one
+    law is "not checked" there, never a shifted column)."""
+    r = next((r for r in rows if r.name == name), None)
+    if r is None or is_not_checked(r):
+        return "not checked"
+    return f"{'fails' if not r.passed else 'holds'} ({r.residual:.1e})"
+
+
+def _mutation_verdict(report: VerifyReport) -> str:
+    bad = report.uncaught_mutations
+    if bad:
+        return (f"{len(bad)} of {len(report.mutation_table)} wrong laws pass every check that ran "
+                f"({'; '.join(bad)}): the checks cannot tell them from DNISMCO on this scenario, and verify exits 1.")
+    return f"Each of the {len(report.mutation_table)} wrong laws fails at least one check that ran."
+
+
+def _not_checked(report: VerifyReport) -> list:
+    """Every check not run on this scenario, with why (issue 33: never a silent gap)."""
+    rows = [(k, v) for k, v in report.not_checked.items()]
+    rows += [(r.name, r.method) for r in report.identities if is_not_checked(r)]
+    if not rows:
+        return []
+    return [Heading(text="Not checked on this scenario", level=3), table(("check", "why"), rows)]
+
+
 def _exact(report: VerifyReport) -> list:
-    if report.exact_skipped:
-        return [Paragraph(text=report.exact_skipped)]
     if not report.exact_identities:
         return []
     return [Heading(text="The same identities in exact rational arithmetic (fmpq)", level=3),
@@ -311,10 +339,11 @@ def verify_json(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figure
                  "nonfinite_samples": r.nonfinite,
                  "at_half": {n: float(r.terms[n][int(np.argmax(r.t >= r.t[-1] / 2))]) for n in TERM_NAMES}
                  if r.status == "ok" else {}} for r in report.lyapunov]
-    return jsonable({"passed": report.identities_passed and report.failure is None, "stages": report.stages,
+    return jsonable({"passed": report.identities_passed and not report.uncaught_mutations and report.failure is None, "stages": report.stages,
                      "failure": report.failure, "identities": report.identities,
                      "identities_passed": report.identities_passed, "exact_identities": report.exact_identities,
-                     "exact_skipped": report.exact_skipped, "mutation_table": report.mutation_table,
+                     "not_checked": report.not_checked, "mutation_table": report.mutation_table,
+                     "uncaught_mutations": report.uncaught_mutations,
                      "inertia_actual": report.inertia_actual, "inertia_nominal": report.inertia_nominal,
                      "conditions": report.conditions, "conditions_passed": report.conditions_passed,
                      "feasibility": report.feasibility, "conflicts": report.conflicts, "relaxed": report.relaxed,
