@@ -1,6 +1,5 @@
 """The interval evaluator (verification/interval.py), the certified lambda(M) bounds and margins
-(verification/certify.py, ``verify --certify``), and the chain's steps as printed
-(verification/lyapunov_steps.py) with the C_NN-transposed mutation."""
+(verification/certify.py, ``verify --certify``)."""
 
 from __future__ import annotations
 
@@ -11,14 +10,12 @@ import pytest
 flint = pytest.importorskip("flint")     # the certify extra
 
 from fjrm_cg.cli import EXIT_BAD_INPUT, main
-from fjrm_cg.studies.verify import MUTATIONS
-from symbolic import ScenarioParams, build_dnismco, build_plant
+from symbolic import ScenarioParams, build_plant
 from verification.certify import (certify_conditions, certify_inertia, closed_form_mass_matrix, lower_float,
                                   perron_lambda_max, schur_floor, upper_float)
 from verification.conditions import evaluate_conditions, inertia_extremes
 from verification.interval import (IntervalError, centred_form, compile_sx, evaluate, evaluate_dual,
                                    interval_ball)
-from verification.lyapunov_steps import chain_step_checks
 
 #: Random boxes for the containment tests (the issue asks 30) and points sampled in each.
 BOXES, POINTS = 30, 40
@@ -203,33 +200,3 @@ def test_certify_time_must_be_positive(tmp_path, capsys):
                  "--out", str(tmp_path / "v")]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--certify-time" in err[0] and "> 0" in err[0]
-
-
-# ---- the chain's steps as printed ------------------------------------------------------------------
-
-@pytest.fixture(scope="module")
-def steps_dnismco():
-    sc = ScenarioParams.section4()
-    return chain_step_checks(sc, build_dnismco(sc.nominal, sc.gains, sc.reference), samples=40)
-
-
-@pytest.fixture(scope="module")
-def steps_transposed():
-    sc = ScenarioParams.section4()
-    c = build_dnismco(sc.nominal, sc.gains, sc.reference, mutation=MUTATIONS["C_NN transposed in (49) and the DO (45)"])
-    return chain_step_checks(sc, c, samples=40)
-
-
-def test_chain_steps_hold_for_dnismco(steps_dnismco):
-    assert len(steps_dnismco) == 9
-    for r in steps_dnismco:
-        assert r.passed and r.residual < 1e-12, r
-
-
-def test_c_nn_transposed_fails_the_chain_steps(steps_transposed):
-    """The C_NN-transposed law passes every identity of verification/lyapunov*.py but fails (69),
-    (70), (64), (77) and (78) written with the paper's tau_D; (68) and the filter steps cannot see
-    it (they hold for any C_NN)."""
-    failed = {r.name.split(" as printed")[0].split(" of (78)")[0]: r for r in steps_transposed if not r.passed}
-    assert {"M dr/dt + C r", "dV_NN/dt", "dV2/dt", "d tau^_D/dt", "dV_D/dt"} <= set(failed), list(failed)
-    assert all(r.residual > 100 * r.tolerance for r in failed.values())

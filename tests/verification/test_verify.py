@@ -16,7 +16,8 @@ from symbolic import paper_gain_sets
 from verification.conditions import CONDITIONS, evaluate_conditions, inertia_extremes
 from verification.feasibility import gains_from_solution, nearest_feasible
 from verification.linear import filter_analysis, iss_analysis, linearised_closed_loop
-from verification.lyapunov import check_do_error, check_dV1, check_full_law, check_ideal_law
+from verification import lyapunov
+from verification.lyapunov import IDENTITY_TOL, check_do_error, check_dV1, check_full_law, check_ideal_law
 from verification.lyapunov_chain import (check_do_energy, check_filter_errors, check_nn_update,
                                          sigma_modification_forms)
 from verification.numpy_oracle import section4_M
@@ -79,10 +80,16 @@ def test_lyapunov_frontier_and_bound(section4, cache_dir):
 
 
 @pytest.mark.parametrize("check", sorted(CHECKS))
-def test_identity_holds_for_dnismco(section4, check):
+def test_identity_holds_for_dnismco(section4, check, monkeypatch):
+    """Rounding only: below 1e-12 in the interior (|e| <= 0.9 ka); with the points next to the
+    barrier the terms of (23) and its derivatives grow as powers of 1/(1 - |e|/ka) <= 1e6 and
+    cancel in (26) (the ideal law: 1.3e-12 at these 60 points, 4e-12 at the command's 200), so
+    there the bound is IDENTITY_TOL / 100."""
     r = CHECKS[check](section4, None)
     assert r.passed, r
-    assert r.residual < 1e-12
+    assert r.residual < IDENTITY_TOL / 100
+    monkeypatch.setattr(lyapunov, "NEAR_BARRIER_SHARE", 0.0)
+    assert CHECKS[check](section4, None).residual < 1e-12
 
 
 @pytest.mark.parametrize("check, wrong", [(c, w) for c, ws in MUST_FAIL.items() for w in ws])
