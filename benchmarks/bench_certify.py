@@ -64,7 +64,8 @@ def measure(name: str, scenario: Path | None, work: Path) -> dict:
             if m["verdict"] in verdicts and m["key"] not in repeated:
                 verdicts[m["verdict"]] += 1
     row = {"scenario": name, "n": n, "gain_sets": len(cert["margins"]), "certify_s": cert_s, "search_s": search_s,
-           "exit": [search_rc, cert_rc], "time_cap_s": cert["time_cap"], "verdicts": verdicts}
+           "exit": [search_rc, cert_rc], "time_cap_s": cert["time_cap"], "max_boxes": cert.get("max_boxes"),
+           "verdicts": verdicts}
     for which in ("lambda_min", "lambda_max"):
         ci = cert["inertia"][which]
         found = searched["inertia_actual"][which]

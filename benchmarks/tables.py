@@ -155,12 +155,13 @@ def _certify(meta: dict, lines: list[dict]) -> str:
                      + (f" ({r['gain_sets']} gain sets)" if r["gain_sets"] > 1 else ""),
                      "yes" if r["lambda_min"]["inside"] and r["lambda_max"]["inside"] else "NO",
                      f"{r['certify_s']:.1f} ({r['search_s']:.1f})"])
-    cap = lines[0]["time_cap_s"] if lines else 0
+    first = lines[0] if lines else {}
+    cap = (f"box budget {first['max_boxes']} per extreme" if first.get("max_boxes") is not None
+           else f"time cap {first.get('time_cap_s') or 0:g} s per extreme")
     return (_table(["scenario", "lambda_min(M) certified", "width", "lambda_max(M) certified", "width",
                     "width goal", "proven holds / violated / undecided", "searched inside", "wall [s] (searched)"],
                    rows, ["---", "---", "---:", "---", "---:", "---", "---", "---", "---:"])
-            + f"\n\nEach `fjrm-cg verify --only conditions --certify [--scenario FILE]` (time cap {cap:g} s per "
-              "extreme), beside the same command without `--certify` (the searched lambda(M)) in the same run; "
+            + f"\n\nEach `fjrm-cg verify --only conditions --certify [--scenario FILE]` ({cap}), beside the same command without `--certify` (the searched lambda(M)) in the same run; "
               "verdicts over the evaluable conditions of every gain set. " + _provenance(meta))
 
 

@@ -32,6 +32,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import math
+import sys
 import time
 from dataclasses import asdict, dataclass
 from typing import Callable, Sequence
@@ -44,32 +45,50 @@ from symbolic import ArmParams, DnismcoGains, PlantParams, build_plant
 from .conditions import CONDITIONS, Condition, condition_inputs, plant_symbols
 from .interval import compile_sx, evaluate, evaluate_dual, interval_ball, require_flint
 
-__all__ = ["CERTIFY_REL_WIDTH", "CERTIFY_TIME_CAP", "CertifiedInterval", "CertifiedInertia",
+__all__ = ["CERTIFY_REL_WIDTH", "CERTIFY_TIME_CAP", "CERTIFY_BOX_BUDGET", "CertifiedInterval", "CertifiedInertia",
            "closed_form_mass_matrix", "schur_floor", "perron_lambda_max", "box_lower_bound", "lambda_min_search",
            "point_upper_bound", "certify_inertia", "CertifiedMargin", "certify_conditions", "lower_float", "upper_float",
            "CERTIFY_DECIDED_WIDTH", "CertifiedStudy", "certify_study"]
 
 #: The search stops when (hi - lo) <= this fraction of |hi|: the issue asks 1e-3 for n <= 3.
 CERTIFY_REL_WIDTH = 1e-4
-#: Seconds each extreme's box search may take before it stops with the interval reached (stated
-#: in the record; n = 3 needs about a second, n >= 4 is stopped by it).
-CERTIFY_TIME_CAP = 60.0
-#: Boxes evaluated at most per extreme (a second cap, for the tests).
-CERTIFY_MAX_BOXES = 2_000_000
+#: Boxes each extreme's search evaluates at most (issue 33: a budget, not wall time, so that a run
+#: gives the same interval on any machine and load).  n <= 3 needs a few hundred; the Panda's two
+#: searches take about 2 x 55 s on 2 cores at this budget (docs/verification.md "Certified bounds").
+CERTIFY_BOX_BUDGET = 10_000
+#: No wall-time cap by default: ``--certify-time`` adds one (its result then depends on the machine).
+CERTIFY_TIME_CAP = None
 #: The caller's stop test is asked once per this many boxes (it evaluates every condition).
 STOP_EVERY = 200
 
 
+#: :func:`lower_float` steps down at most this many times (each step doubles): a bound in a
+#: bounded number of steps, never a loop on a ball beyond the double range (issue 33).
+LOWER_FLOAT_STEPS = 64
+
+
 def lower_float(x) -> float:
-    """A double below every point of the arb ball ``x`` (a certified lower bound; -inf for a
-    ball that is not finite)."""
+    """A double below every point of the arb ball ``x`` (a certified lower bound): -inf for a
+    ball that is not finite or reaches below the doubles, the largest double for one wholly
+    above them."""
     arb = require_flint().arb
     if not x.is_finite():
         return -math.inf
-    f = float(x.mid()) - float(x.rad())
-    while not arb(f) <= x:          # arb's <= is certain: f is below every point of x
-        f = f - max(abs(f) * 2.0 ** -50, 2.0 ** -1070)
-    return f
+    big = sys.float_info.max
+    if arb(big) <= x:               # every point above the largest double: it is a lower bound
+        return big
+    f = float(x.mid()) - float(x.rad())     # may round to -inf or +-big: checked below
+    if not math.isfinite(f):
+        return -math.inf
+    step = max(abs(f) * 2.0 ** -50, 2.0 ** -1070)
+    for _ in range(LOWER_FLOAT_STEPS):
+        if arb(f) <= x:             # arb's <= is certain: f is below every point of x
+            return f
+        f -= step
+        step *= 2.0
+        if not math.isfinite(f):
+            break
+    return -math.inf
 
 
 def upper_float(x) -> float:
@@ -236,17 +255,23 @@ def box_lower_bound(comp, params: list, lo: Sequence[float], hi: Sequence[float]
     vals_b, grads = evaluate_dual(comp, [box, *params], [(0, i) for i in range(k)])
     s = arb(sign)
     Nc = H * _ball_matrix([s * v for v in vals_c], n) * H
-    poisoned = any(g.is_nan() for row in grads[0] for g in row)
+    plain = H * _ball_matrix([s * v for v in vals_b[0]], n) * H
+    poisoned = any(not g.is_finite() for row in grads[0] for g in row)
     if poisoned:          # a branch inside the box: the plain enclosure
-        N = H * _ball_matrix([s * v for v in vals_b[0]], n) * H
+        N, score = plain, [b - a for a, b in zip(lo, hi)]
     else:
         N = Nc
         for i in range(k):
             d = _ball_matrix([s * g[i] for g in grads[0]], n)
             N = N + (H * d * H) * (box[i] - arb(centre[i]))
-        # Intersecting with the plain enclosure cannot hurt (both contain the range).
+        # Both contain the range of H M H over the box: their intersection does too, and on a
+        # large box (sin, cos over a wide angle) the plain one is the tighter in places.
+        N = require_flint().arb_mat([[N[i, j].intersection(plain[i, j]) for j in range(n)] for i in range(n)])
+        # What each side adds to the enclosure's width: the largest |dM/dx_k| over the box times
+        # its width (the search splits the side that adds the most, not the widest).
+        score = [max(float(abs(g[i]).upper()) for g in grads[0]) * (b - a) for i, (a, b) in enumerate(zip(lo, hi))]
     low = _ball_lambda_min_lower(N, rotate=False)
-    return lower_float(low), upper_float(Nc[0, 0])
+    return lower_float(low), upper_float(Nc[0, 0]), score
 
 
 def point_upper_bound(comp, params: list, x: Sequence[float], M_num: Callable, sign: float = 1.0) -> float:
@@ -262,14 +287,16 @@ def point_upper_bound(comp, params: list, x: Sequence[float], M_num: Callable, s
 
 
 def lambda_min_search(M: ca.Function, params: Sequence[Sequence[float]], lo: Sequence[float], hi: Sequence[float],
-                      *, sign: float = 1.0, rel_width: float = CERTIFY_REL_WIDTH, time_cap: float = CERTIFY_TIME_CAP,
-                      max_boxes: int = CERTIFY_MAX_BOXES, floor: float = -math.inf,
+                      *, sign: float = 1.0, rel_width: float = CERTIFY_REL_WIDTH, time_cap: float | None = CERTIFY_TIME_CAP,
+                      max_boxes: int = CERTIFY_BOX_BUDGET, floor: float = -math.inf,
                       stop: Callable[[float, float], bool] | None = None, what: str = "",
                       candidates: Sequence[Sequence[float]] = ()) -> CertifiedInterval:
     """Certified min over the box [lo, hi] of lambda_min(sign M(x, *params)) by branch and
-    bound on :func:`box_lower_bound`: the box of lowest bound is split in two along its widest
-    side until the lowest bound is within ``rel_width`` of the best centre value, or ``stop(lo,
-    hi)`` says the interval is enough, or ``time_cap`` seconds or ``max_boxes`` boxes pass.
+    bound on :func:`box_lower_bound`: the box of lowest bound is split in two along the side that
+    adds the most to its enclosure (largest |dM/dx_k| over the box times the width: a side M does
+    not depend on is never split) until the lowest bound is within ``rel_width`` of the best
+    centre value, or ``stop(lo, hi)`` says the interval is enough, or ``max_boxes`` boxes (the
+    deterministic budget) or the optional ``time_cap`` seconds pass.
     ``floor`` is a lower bound known otherwise (the Schur floor), used when it is higher;
     ``candidates`` are points whose certified Rayleigh quotients start the upper bound (the
     box's corners are natural ones).  ``stop`` is asked every :data:`STOP_EVERY` boxes."""
@@ -277,8 +304,8 @@ def lambda_min_search(M: ca.Function, params: Sequence[Sequence[float]], lo: Seq
     pballs = [_exact_balls(p) for p in params]
     M_num = lambda x: M(x, *params)      # noqa: E731
     t0 = time.perf_counter()
-    L, U = box_lower_bound(comp, pballs, lo, hi, M_num, sign)
-    heap = [(L, tuple(lo), tuple(hi))]
+    L, U, score = box_lower_bound(comp, pballs, lo, hi, M_num, sign)
+    heap = [(L, tuple(lo), tuple(hi), tuple(score))]
     best_upper = U
     for x in candidates:
         best_upper = min(best_upper, point_upper_bound(comp, pballs, x, M_num, sign))
@@ -293,20 +320,22 @@ def lambda_min_search(M: ca.Function, params: Sequence[Sequence[float]], lo: Seq
         if stop is not None and boxes % STOP_EVERY < 2 and stop(max(lowest, floor), best_upper):
             reason = "every verdict that uses it decided"
             break
-        if time.perf_counter() - t0 > time_cap or boxes >= max_boxes:
-            capped = True
-            reason = f"the {time_cap:g} s cap" if boxes < max_boxes else f"the {max_boxes} box cap"
+        if boxes >= max_boxes:
+            capped, reason = True, f"the budget of {max_boxes} boxes"
             break
-        _, blo, bhi = heapq.heappop(heap)
-        d = int(np.argmax(np.subtract(bhi, blo)))
+        if time_cap is not None and time.perf_counter() - t0 > time_cap:
+            capped, reason = True, f"the {time_cap:g} s cap (machine-dependent)"
+            break
+        _, blo, bhi, bscore = heapq.heappop(heap)
+        d = int(np.argmax(bscore))
         mid = 0.5 * (blo[d] + bhi[d])
         for a, b in ((blo[d], mid), (mid, bhi[d])):
             nlo, nhi = list(blo), list(bhi)
             nlo[d], nhi[d] = a, b
-            L, U = box_lower_bound(comp, pballs, nlo, nhi, M_num, sign)
+            L, U, score = box_lower_bound(comp, pballs, nlo, nhi, M_num, sign)
             boxes += 1
             best_upper = min(best_upper, U)
-            heapq.heappush(heap, (L, tuple(nlo), tuple(nhi)))
+            heapq.heappush(heap, (L, tuple(nlo), tuple(nhi), tuple(score)))
     lowest = max(heap[0][0], floor)
     return CertifiedInterval(lo=min(lowest, best_upper), hi=best_upper,
                              method=f"Taylor box search{what}: boxes {boxes}, mean-value form of M on each box, "
@@ -370,8 +399,8 @@ def _arm_box(plant: ArmParams) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
-def certify_inertia(plant: PlantParams | ArmParams, *, time_cap: float = CERTIFY_TIME_CAP,
-                    rel_width: float = CERTIFY_REL_WIDTH,
+def certify_inertia(plant: PlantParams | ArmParams, *, time_cap: float | None = CERTIFY_TIME_CAP,
+                    max_boxes: int = CERTIFY_BOX_BUDGET, rel_width: float = CERTIFY_REL_WIDTH,
                     stop_min: Callable[[float, float], bool] | None = None,
                     stop_max: Callable[[float, float], bool] | None = None,
                     on_extreme: Callable[[str, CertifiedInterval], None] | None = None) -> CertifiedInertia:
@@ -379,9 +408,10 @@ def certify_inertia(plant: PlantParams | ArmParams, *, time_cap: float = CERTIFY
     :func:`perron_lambda_max`, lambda_min by :func:`lambda_min_search` over the relative angles,
     phi_2 in [0, pi] by M(-phi) = M(phi), floored by :func:`schur_floor`), over the joint-limit
     box for a URDF arm (both by the box search on its CRBA graph; a continuous joint over one
-    turn).  ``stop_min``/``stop_max`` end a search early when its interval decides what the
-    caller needs; ``on_extreme("lmin" | "lmax", interval)`` is told each extreme once it is
-    known (so that the other search's stop test can use it)."""
+    turn; lambda_max first, so that the lambda_min search's stop test knows it).  Each search
+    evaluates at most ``max_boxes`` boxes.  ``stop_min``/``stop_max`` end a search early when
+    its interval decides what the caller needs; ``on_extreme("lmin" | "lmax", interval)`` is
+    told each extreme once it is known (so that the other search's stop test can use it)."""
     tell = on_extreme if on_extreme is not None else (lambda which, ci: None)
     n = plant.n
     if isinstance(plant, ArmParams):
@@ -389,15 +419,16 @@ def certify_inertia(plant: PlantParams | ArmParams, *, time_cap: float = CERTIFY
         M = ca.Function("fjrm_arm_M", [q], [build_plant(plant).M(q)])
         lo, hi = _arm_box(plant)
         corners = [list(c) for c in itertools.product(*zip(lo, hi))] if n <= 10 else []
-        lmin = lambda_min_search(M, [], lo, hi, rel_width=rel_width, time_cap=time_cap, stop=stop_min,
-                                 candidates=corners,
-                                 what=f" over the joint-limit box ({n} joints, CRBA graph)")
-        tell("lmin", lmin)
-        neg = lambda_min_search(M, [], lo, hi, sign=-1.0, rel_width=rel_width, time_cap=time_cap, candidates=corners,
-                                stop=None if stop_max is None else (lambda a, b: stop_max(-b, -a)),
+        neg = lambda_min_search(M, [], lo, hi, sign=-1.0, rel_width=rel_width, time_cap=time_cap, max_boxes=max_boxes,
+                                candidates=corners, stop=None if stop_max is None else (lambda a, b: stop_max(-b, -a)),
                                 what=f" of -M over the joint-limit box ({n} joints, CRBA graph)")
         lmax = CertifiedInterval(lo=-neg.hi, hi=-neg.lo, method=neg.method, boxes=neg.boxes, seconds=neg.seconds,
                                  capped=neg.capped)
+        tell("lmax", lmax)
+        lmin = lambda_min_search(M, [], lo, hi, rel_width=rel_width, time_cap=time_cap, max_boxes=max_boxes,
+                                 stop=stop_min, candidates=corners,
+                                 what=f" over the joint-limit box ({n} joints, CRBA graph)")
+        tell("lmin", lmin)
         return CertifiedInertia(lambda_min=lmin, lambda_max=lmax, domain="over the joint-limit box (certified)")
     if n == 1:
         v = plant.link_inertias[0] + plant.masses[0] * plant.lengths[0] ** 2
@@ -411,7 +442,7 @@ def certify_inertia(plant: PlantParams | ArmParams, *, time_cap: float = CERTIFY
     lo = [0.0] + [-math.pi] * (n - 2)
     hi = [math.pi] * (n - 1)
     found = lambda_min_search(closed_form_mass_matrix(n), _plant_vectors(plant), lo, hi, rel_width=rel_width,
-                              time_cap=time_cap, floor=floor, stop=stop_min,
+                              time_cap=time_cap, max_boxes=max_boxes, floor=floor, stop=stop_min,
                               candidates=[list(c) for c in itertools.product((0.0, math.pi), repeat=n - 1)],
                               what=f" over the relative angle{'s q2..q' + str(n) if n > 2 else ' q2'} (q2 in [0, pi] by symmetry), closed form")
     method = found.method + f"; the Schur floor {floor:.6g} below" + (" (it sets the lower end)"
@@ -435,6 +466,7 @@ class CertifiedMargin:
     hi: float | None
     verdict: str
     entry: int | None = None
+    note: str = ""              # why an end is infinite (a ball beyond the double range)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -485,8 +517,13 @@ def certify_conditions(gains: DnismcoGains, plant: PlantParams | ArmParams, gain
         else:
             i = verdicts.index("undecided")
             v = "undecided"
-        out.append(CertifiedMargin(key=c.key, gain_set=gain_set, lo=ends[i][0], hi=ends[i][1], verdict=v,
-                                   entry=i + 1 if m > 1 else None))
+        lo_i, hi_i = ends[i]
+        note = ("" if math.isfinite(lo_i) and math.isfinite(hi_i) and abs(lo_i) < sys.float_info.max
+                and abs(hi_i) < sys.float_info.max else
+                "the margin's ball reaches beyond the double range: its ends are the nearest certified doubles "
+                "(-inf/+inf, or +-1.8e308 for a ball wholly beyond them)")
+        out.append(CertifiedMargin(key=c.key, gain_set=gain_set, lo=lo_i, hi=hi_i, verdict=v,
+                                   entry=i + 1 if m > 1 else None, note=note))
     return out
 
 
@@ -503,7 +540,8 @@ class CertifiedStudy:
     inertia: CertifiedInertia
     margins: dict[str, list[CertifiedMargin]]
     seconds: float
-    time_cap: float
+    time_cap: float | None
+    max_boxes: int = CERTIFY_BOX_BUDGET
 
     @property
     def undecided(self) -> list[tuple[str, str]]:
@@ -512,7 +550,7 @@ class CertifiedStudy:
 
     def as_dict(self) -> dict:
         return {"inertia": self.inertia.as_dict(), "margins": self.margins, "seconds": self.seconds,
-                "time_cap": self.time_cap, "undecided": self.undecided}
+                "time_cap": self.time_cap, "max_boxes": self.max_boxes, "undecided": self.undecided}
 
 
 def _uses(which: str, conditions: tuple[Condition, ...], gains_type: type, n: int) -> tuple[Condition, ...]:
@@ -522,12 +560,13 @@ def _uses(which: str, conditions: tuple[Condition, ...], gains_type: type, n: in
 
 
 def certify_study(gain_sets: dict[str, DnismcoGains], plant: PlantParams | ArmParams, *,
-                  time_cap: float = CERTIFY_TIME_CAP, conditions: tuple[Condition, ...] = CONDITIONS
-                  ) -> CertifiedStudy:
+                  time_cap: float | None = CERTIFY_TIME_CAP, max_boxes: int = CERTIFY_BOX_BUDGET,
+                  conditions: tuple[Condition, ...] = CONDITIONS) -> CertifiedStudy:
     """Certified lambda_min, lambda_max of M (:func:`certify_inertia`) and every gain set's
     certified margins (:func:`certify_conditions`).  Each box search stops once every condition
     that uses its extreme is decided for every gain set (and, for n <= 3, its interval is within
-    :data:`CERTIFY_DECIDED_WIDTH` relative), at its target width, or at ``time_cap`` seconds."""
+    :data:`CERTIFY_DECIDED_WIDTH` relative), at its target width, after ``max_boxes`` boxes, or
+    at the optional ``time_cap`` seconds."""
     t0 = time.perf_counter()
     n = plant.n
     gtype = type(next(iter(gain_sets.values())))
@@ -547,7 +586,8 @@ def certify_study(gain_sets: dict[str, DnismcoGains], plant: PlantParams | ArmPa
                        for m in certify_conditions(g, plant, name, inertia, conditions=users))
         return stop
 
-    inertia = certify_inertia(plant, time_cap=time_cap, stop_min=decider("lmin"), stop_max=decider("lmax"),
-                              on_extreme=known.__setitem__)
+    inertia = certify_inertia(plant, time_cap=time_cap, max_boxes=max_boxes, stop_min=decider("lmin"),
+                              stop_max=decider("lmax"), on_extreme=known.__setitem__)
     margins = {name: certify_conditions(g, plant, name, inertia, conditions=conditions) for name, g in gain_sets.items()}
-    return CertifiedStudy(inertia=inertia, margins=margins, seconds=time.perf_counter() - t0, time_cap=time_cap)
+    return CertifiedStudy(inertia=inertia, margins=margins, seconds=time.perf_counter() - t0, time_cap=time_cap,
+                          max_boxes=max_boxes)

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import functools
 import itertools
+import math
+import sys
 from dataclasses import asdict, dataclass
 from fractions import Fraction
 from typing import Callable
@@ -18,12 +20,12 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 
-from symbolic import ArmParams, DnismcoGains, PlantParams, build_plant, declarations
+from symbolic import ArmParams, DnismcoGains, ParameterError, PlantParams, build_plant, declarations
 
 from .exact import NotAlgebraic, exact_residual
 from .interval import FlintMissing
 
-__all__ = ["InertiaExtremes", "inertia_extremes", "Condition", "ConditionResult", "CONDITIONS",
+__all__ = ["InertiaExtremes", "inertia_extremes", "check_conditions_finite", "Condition", "ConditionResult", "CONDITIONS",
            "condition_inputs", "plant_symbols", "plant_quantities", "evaluate_conditions",
            "INERTIA_GRID_POINTS", "PLANT_SYMBOLS", "duplicate_of", "duplicates", "find_duplicates", "Duplicate",
            "SAME_EXPRESSION", "SAME_EXACT", "SAME_SAMPLED", "ALTERNATIVE_READINGS", "with_reading"]
@@ -509,6 +511,28 @@ def duplicate_of(gains_type: type = DnismcoGains, n: int = 2) -> dict[str, str]:
     return {k: d.of for k, d in duplicates(gains_type, n).items()}
 
 
+def _not_finite(c: "Condition", gains, sym: dict[str, ca.SX], expr: ca.SX, gain_set: str) -> ParameterError:
+    """The one-line refusal of gains under which condition ``c`` is not a finite double (a
+    filter constant of 1e-160 squares past the double range): it names the gains the condition
+    uses, the most extreme first, and the allowed range."""
+    used = [k for k, v in sym.items() if ca.depends_on(expr, v)]
+    scale = {k: max(abs(math.log10(abs(x))) if x != 0 else 0.0 for x in np.atleast_1d(getattr(gains, k))) for k in used}
+    names = sorted(used, key=lambda k: -scale[k])
+    shown = ", ".join(f"{k} = {getattr(gains, k)}" for k in names[:3])
+    return ParameterError(f"gain set {gain_set!r}: condition {c.key} is not a finite number with {shown}; allowed: "
+                          f"gains for which every term of the conditions is a finite double (|x| < {sys.float_info.max:.3g})")
+
+
+def check_conditions_finite(gains: DnismcoGains, plant: PlantParams, gain_set: str) -> None:
+    """Refuse (:class:`~symbolic.ParameterError`) gains that make a condition's terms overflow,
+    before any stage runs: the conditions evaluated with lambda(M) of M(0) in place of its
+    extremes (finite and positive; the overflow comes from the gains)."""
+    M0 = np.linalg.eigvalsh(np.asarray(build_plant(plant).M(ca.DM.zeros(plant.n)), dtype=float))
+    ext = InertiaExtremes(lambda_min=float(M0[0]), lambda_max=float(M0[-1]), q_at_min=(), q_at_max=(),
+                          method="M(0), for the finiteness check", grid_check=0.0)
+    evaluate_conditions(gains, plant, gain_set, extremes=ext)
+
+
 def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, *,
                         extremes: "InertiaExtremes | None" = None,
                         conditions: tuple[Condition, ...] | None = None) -> list[ConditionResult]:
@@ -531,6 +555,8 @@ def evaluate_conditions(gains: DnismcoGains, plant: PlantParams, gain_set: str, 
         f = ca.Function("fjrm_condition", ins, [lhs, rhs])
         lv, rv = (np.asarray(v, dtype=float).ravel() for v in f(*num))
         lv, rv = np.broadcast_arrays(lv, rv)
+        if not (np.all(np.isfinite(lv)) and np.all(np.isfinite(rv)) and np.all(np.isfinite(lv - rv))):
+            raise _not_finite(c, gains, sym, ca.vertcat(lhs, rhs), gain_set)
         margins = lv - rv
         i = int(np.argmin(margins))
         passed = margins[i] > 0 if c.strict else margins[i] >= 0

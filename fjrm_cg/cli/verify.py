@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from symbolic import ParameterError, paper_gain_sets
-from verification.certify import CERTIFY_TIME_CAP
+from verification.certify import CERTIFY_BOX_BUDGET, CERTIFY_TIME_CAP
 from verification.conditions import CONDITIONS
 from verification.checks import is_not_checked
 from verification.exact import is_refused
@@ -44,8 +44,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--certify", action="store_true",
                    help="also prove lambda(M) intervals and every condition's margin in ball arithmetic "
                         "(python-flint, the certify extra; docs/verification.md \"Certified bounds\")")
+    p.add_argument("--certify-boxes", type=int, default=CERTIFY_BOX_BUDGET, metavar="N",
+                   help=f"with --certify: the box budget of each lambda(M) search (>= 1; default {CERTIFY_BOX_BUDGET}); "
+                        "the interval it reaches is the same on any machine")
     p.add_argument("--certify-time", type=float, default=CERTIFY_TIME_CAP, metavar="SECONDS",
-                   help=f"with --certify: the time cap of each box search (> 0; default {CERTIFY_TIME_CAP:g} s)")
+                   help="with --certify: also stop each box search after SECONDS (> 0; default: no time cap; "
+                        "a time cap makes the interval depend on the machine's speed)")
     p.add_argument("--only", default=None, metavar="STAGES",
                    help=f"run only these stages, a comma list of {', '.join(STAGE_NAMES)} (a stage another needs "
                         "runs too); e.g. --only conditions gives the condition table in seconds")
@@ -57,8 +61,6 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     if args.drop:
         raise ParameterError("--drop: only with --design")
     if args.certify:
-        if not args.certify_time > 0:
-            raise ParameterError(f"--certify-time {args.certify_time!r}: must be > 0 seconds")
         try:
             require_flint()
         except FlintMissing as exc:
@@ -74,7 +76,8 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
     else:
         gain_sets = {s.label: s.gains for s in paper_gain_sets()}
     report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache, reporter=ctx.reporter, only=only,
-                        certify=args.certify, certify_time_cap=args.certify_time)
+                        certify=args.certify, certify_time_cap=args.certify_time,
+                        certify_boxes=args.certify_boxes)
     figures = verify_plots(report, next(iter(gain_sets.values())), ctx.out)
     names = [p.name for p in figures]
     doc = verify_document(report, gain_sets, names)

@@ -12,9 +12,10 @@ import numpy as np
 
 from symbolic import (ArmParams, DnismcoGains, LawMutation, ParameterError, PlantParams, PsiClip, PsiDeadband, PsiGuard, ScenarioParams, build_dnismco,
                       build_plant)
-from verification.certify import CERTIFY_TIME_CAP, CertifiedStudy, certify_study
+from verification.certify import CERTIFY_BOX_BUDGET, CERTIFY_TIME_CAP, CertifiedStudy, certify_study
 from verification.checks import CheckResult, is_not_checked
-from verification.conditions import ConditionResult, InertiaExtremes, evaluate_conditions, inertia_extremes
+from verification.conditions import (ConditionResult, InertiaExtremes, check_conditions_finite, evaluate_conditions,
+                                     inertia_extremes)
 from verification.feasibility import (DesignResult, FeasibilityResult, design_gains, find_conflicts,
                                       gains_from_solution, nearest_feasible)
 from verification.identities import skew_symmetry_check
@@ -248,7 +249,8 @@ class _Work:
     cache_dir: Path | None
     with_relaxed: bool
     certify: bool = False
-    certify_time_cap: float = CERTIFY_TIME_CAP
+    certify_time_cap: float | None = CERTIFY_TIME_CAP
+    certify_boxes: int = CERTIFY_BOX_BUDGET
 
     @property
     def first(self) -> DnismcoGains:
@@ -292,7 +294,8 @@ def _stage_conditions(w: _Work, done: dict) -> dict:
             f"decided for planar chains of n <= {YOUNG_MAX_LINKS} links (this scenario: n = {w.scenario.n}"
             f"{', a URDF arm' if isinstance(w.scenario.actual, ArmParams) else ''})")}
     if w.certify:
-        out["certified"] = certify_study(w.gain_sets, w.scenario.actual, time_cap=w.certify_time_cap)
+        out["certified"] = certify_study(w.gain_sets, w.scenario.actual, time_cap=w.certify_time_cap,
+                                          max_boxes=w.certify_boxes)
     return out
 
 
@@ -355,15 +358,18 @@ STAGE_NAMES = tuple(st.name for st in STAGES)
 def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams | None = None,
                cache_dir: Path | None = None, with_relaxed: bool = True, reporter: Reporter = SILENT,
                only: tuple[str, ...] = STAGE_NAMES, certify: bool = False,
-               certify_time_cap: float = CERTIFY_TIME_CAP) -> VerifyReport:
+               certify_time_cap: float | None = CERTIFY_TIME_CAP, certify_boxes: int = CERTIFY_BOX_BUDGET) -> VerifyReport:
     """Run the stages ``only`` names (default all, :data:`STAGES`) on ``scenario``'s plants
     (default Section 4): identities, feasibility and the analysis with the first gain set,
     conditions for every set on the actual plant.  A stage that fails (a run that diverges,
     a solver error) ends the study: the report holds every stage finished before it and says
     which failed and why.  ``certify`` adds the certified lambda(M) intervals and margins
-    (python-flint; each box search capped at ``certify_time_cap`` seconds) to the conditions stage."""
-    if not certify_time_cap > 0:
+    (python-flint; each box search within ``certify_boxes`` boxes and, if given,
+    ``certify_time_cap`` seconds) to the conditions stage."""
+    if certify_time_cap is not None and not certify_time_cap > 0:
         raise ParameterError(f"--certify-time {certify_time_cap!r}: must be > 0 seconds")
+    if not (isinstance(certify_boxes, int) and certify_boxes >= 1):
+        raise ParameterError(f"--certify-boxes {certify_boxes!r}: must be an integer >= 1")
     unknown = [s for s in only if s not in STAGE_NAMES]
     if unknown:
         raise ParameterError(f"--only {', '.join(unknown)}: not a stage; allowed: {', '.join(STAGE_NAMES)}")
@@ -371,8 +377,10 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
     for name, g in gain_sets.items():
         if g.n != base.n:
             raise ParameterError(f"verify: gain set {name!r} has {g.n} joints, the scenario's plant {base.n}")
+        check_conditions_finite(g, base.actual, name)      # before any stage: gains that overflow a condition
     work = _Work(scenario=dataclasses.replace(base, gains=next(iter(gain_sets.values()))), gain_sets=gain_sets,
-                 cache_dir=cache_dir, with_relaxed=with_relaxed, certify=certify, certify_time_cap=certify_time_cap)
+                 cache_dir=cache_dir, with_relaxed=with_relaxed, certify=certify, certify_time_cap=certify_time_cap,
+                 certify_boxes=certify_boxes)
     chosen = [st for st in STAGES if st.name in only or any(st.name in o.needs for o in STAGES if o.name in only)]
     progress = Stages(reporter, "verify stages", len(chosen))
     done: dict = {}

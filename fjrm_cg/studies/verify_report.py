@@ -196,7 +196,9 @@ def _conditions(report: VerifyReport, sc: ScenarioParams) -> list:
     if cert is not None:
         ci = cert.inertia
         out.append(Paragraph(text=f"**Certified** (`--certify`, python-flint arb balls, {cert.seconds:.3g} s, each box "
-                                  f"search capped at {cert.time_cap:g} s): lambda_min(M) in [{ci.lambda_min.lo:.9g}, "
+                                  f"search within {cert.max_boxes} boxes"
+                                  + (f" and {cert.time_cap:g} s" if cert.time_cap is not None else "")
+                                  + f"): lambda_min(M) in [{ci.lambda_min.lo:.9g}, "
                                   f"{ci.lambda_min.hi:.9g}] (relative width {ci.lambda_min.rel_width:.2g}; "
                                   f"{ci.lambda_min.method}), lambda_max(M) in [{ci.lambda_max.lo:.9g}, "
                                   f"{ci.lambda_max.hi:.9g}] (relative width {ci.lambda_max.rel_width:.2g}; "

@@ -3,6 +3,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
+import sys
+from pathlib import Path
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -12,7 +17,7 @@ flint = pytest.importorskip("flint")     # the certify extra
 from fjrm_cg.cli import EXIT_BAD_INPUT, main
 from symbolic import ScenarioParams, build_plant
 from verification.certify import (certify_conditions, certify_inertia, closed_form_mass_matrix, lower_float,
-                                  perron_lambda_max, schur_floor, upper_float)
+                                  lambda_min_search, perron_lambda_max, schur_floor, upper_float)
 from verification.conditions import evaluate_conditions, inertia_extremes
 from verification.interval import (IntervalError, centred_form, compile_sx, evaluate, evaluate_dual,
                                    interval_ball)
@@ -200,3 +205,66 @@ def test_certify_time_must_be_positive(tmp_path, capsys):
                  "--out", str(tmp_path / "v")]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--certify-time" in err[0] and "> 0" in err[0]
+
+
+# ---- robust certify (issue 33) -----------------------------------------------------------------
+
+@pytest.mark.parametrize("ball, lo, hi", [
+    (("1e400", 0), sys.float_info.max, math.inf),          # wholly above the doubles
+    (("-1e400", 0), -math.inf, -sys.float_info.max),       # wholly below
+    (("0", "1e400"), -math.inf, math.inf),                 # across the whole range
+    (("1.5", 0), 1.5, 1.5),
+])
+def test_float_ends_of_a_ball_beyond_the_double_range_return_at_once(ball, lo, hi):
+    """No loop without a bound: at most LOWER_FLOAT_STEPS steps (not a timed test: the old
+    loop on such a ball never returned)."""
+    x = flint.arb(*ball) if ball[1] != 0 else flint.arb(ball[0])
+    assert (lower_float(x), upper_float(x)) == (lo, hi)
+
+
+@pytest.mark.parametrize("zeta1", [1e-110, 1e-160, 1e-300])
+def test_certify_conditions_with_extreme_gains_returns(zeta1):
+    """The hang of issue 33 (certify.lower_float looped on a ball beyond the double range):
+    a record, and a note where the ball leaves the doubles."""
+    sc = ScenarioParams.section4()
+    ci = certify_inertia(sc.actual)
+    rows = {m.key: m for m in certify_conditions(dataclasses.replace(sc.gains, zeta1=zeta1), sc.actual, "x", ci)}
+    m = rows["65.3"]                     # its margin falls as -1/zeta1^2
+    assert m.verdict == "proven violated"
+    assert bool(m.note) is (zeta1 < 1e-155), m     # beyond the doubles: said so
+
+
+def test_gains_that_overflow_a_condition_are_refused(tmp_path, capsys):
+    src = (Path(__file__).resolve().parents[2] / "examples" / "section4.toml").read_text()
+    bad = tmp_path / "s.toml"
+    bad.write_text("\n".join("zeta1 = 1e-160" if line.startswith("zeta1 ") else line for line in src.splitlines()))
+    assert main(["verify", "--only", "conditions", "--scenario", str(bad), "--out", str(tmp_path / "v")]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "zeta1 = 1e-160" in err[0] and "finite double" in err[0], err
+
+
+@pytest.fixture(scope="module")
+def panda_M():
+    from fjrm_cg.io.scenario_file import read_scenario
+    p = read_scenario(Path(__file__).resolve().parents[2] / "examples" / "panda.toml").actual
+    q = ca.SX.sym("q", p.n)
+    return p, ca.Function("fjrm_arm_M", [q], [build_plant(p).M(q)])
+
+
+def test_the_arm_search_is_deterministic_and_never_splits_a_joint_m_ignores(panda_M):
+    p, M = panda_M
+    from verification.certify import _arm_box, box_lower_bound
+    lo, hi = _arm_box(p)
+    runs = [lambda_min_search(M, [], lo, hi, max_boxes=150) for _ in range(2)]
+    assert (runs[0].lo, runs[0].hi, runs[0].boxes) == (runs[1].lo, runs[1].hi, runs[1].boxes)
+    assert runs[0].capped and "budget of 150 boxes" in runs[0].method
+    _, _, score = box_lower_bound(compile_sx(M), [], lo, hi, lambda x: M(x), 1.0)
+    assert score[0] == 0.0 and min(score[1:]) > 0      # M does not depend on q1: never split there
+
+
+def test_the_arm_search_finds_lambda_max_first(panda_M):
+    p, _ = panda_M
+    order = []
+    ci = certify_inertia(p, max_boxes=20, on_extreme=lambda which, c: order.append(which))
+    assert order == ["lmax", "lmin"]
+    assert ci.lambda_min.lo <= ci.lambda_min.hi and ci.lambda_max.lo <= ci.lambda_max.hi
