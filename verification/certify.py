@@ -43,7 +43,7 @@ import numpy as np
 from symbolic import ArmParams, DnismcoGains, PlantParams, build_plant
 
 from .conditions import CONDITIONS, Condition, condition_inputs, plant_symbols
-from .interval import compile_sx, evaluate, evaluate_dual, interval_ball, require_flint
+from .interval import compile_sx, evaluate, evaluate_dual, interval_ball, require_flint, switches
 
 __all__ = ["CERTIFY_REL_WIDTH", "CERTIFY_TIME_CAP", "CERTIFY_BOX_BUDGET", "CertifiedInterval", "CertifiedInertia",
            "closed_form_mass_matrix", "schur_floor", "perron_lambda_max", "box_lower_bound", "lambda_min_search",
@@ -301,6 +301,9 @@ def lambda_min_search(M: ca.Function, params: Sequence[Sequence[float]], lo: Seq
     ``candidates`` are points whose certified Rayleigh quotients start the upper bound (the
     box's corners are natural ones).  ``stop`` is asked every :data:`STOP_EVERY` boxes."""
     comp = compile_sx(M)
+    sw = switches(comp)
+    if sw:      # poisoned derivatives there (verification/interval.py): the plain enclosure on those boxes
+        what += f"; the graph has switches ({', '.join(sw)}): a box across one takes the plain enclosure"
     pballs = [_exact_balls(p) for p in params]
     M_num = lambda x: M(x, *params)      # noqa: E731
     t0 = time.perf_counter()

@@ -13,10 +13,19 @@ chosen inputs.  Rules:
 
 - an operation the evaluator does not know (``OP_CALL``, ``OP_FMOD``, ...) is an error
   (:class:`IntervalError`), never a guess;
-- a comparison that may go either way inside the box gives the ball [0, 1]; a branch
-  (``if_else``), ``fabs``, ``sign``, ``fmin`` or ``fmax`` whose choice may switch inside the
-  box takes the union of both choices for the value and **poisons** the derivative (NaN),
-  since the function need not be differentiable there.
+- a comparison or a logical operation that may go either way inside the box gives the ball
+  [0, 1]; a branch (``if_else``), ``fabs``, ``sign``, ``fmin``, ``fmax``, ``copysign``,
+  ``floor`` or ``ceil`` whose choice may switch inside the box takes the union of both choices
+  for the value;
+- the derivative of every such switch is **poisoned** (NaN) when the switch may flip inside the
+  box and its inputs depend on a seeded variable: the function need not be continuous there,
+  so no derivative ball encloses its difference quotients (the mean-value form must not be
+  used).  A switch decided over the whole box is locally constant: derivative 0 (or the chosen
+  branch's).  A switch whose inputs depend on no seeded variable is constant along the seeded
+  directions: an undecided ``if_else`` then takes the union of its branch's derivative and 0;
+- ``atan2(y, x)`` jumps by 2 pi across its cut {x <= 0, y = 0}: its derivative is poisoned on
+  a box that may meet the cut (the value ball is arb's, which covers both sides);
+- every rule is fuzzed against mpmath at high precision (tests/verification/test_interval_fuzz.py).
 
 python-flint is an optional dependency (the ``certify`` extra): it is imported inside the
 functions that need it, and :func:`require_flint` says so in one line when it is missing.
@@ -30,7 +39,7 @@ from typing import Sequence
 import casadi as ca
 
 __all__ = ["IntervalError", "FlintMissing", "require_flint", "Compiled", "compile_sx", "replay", "ball",
-           "interval_ball", "evaluate", "evaluate_dual", "centred_form", "Dual"]
+           "interval_ball", "evaluate", "evaluate_dual", "centred_form", "Dual", "SWITCHES", "switches"]
 
 
 class IntervalError(ValueError):
@@ -68,7 +77,11 @@ def interval_ball(lo: float, hi: float):
 
 # The operation codes, by name (CasADi's casadi.OP_*).
 _UNARY = ("NEG", "EXP", "LOG", "SQRT", "SQ", "TWICE", "SIN", "COS", "TAN", "ASIN", "ACOS", "ATAN", "SINH",
-          "COSH", "TANH", "ASINH", "ACOSH", "ATANH", "INV", "FABS", "SIGN", "NOT", "EXPM1", "LOG1P", "ASSIGN")
+          "COSH", "TANH", "ASINH", "ACOSH", "ATANH", "INV", "FABS", "SIGN", "NOT", "EXPM1", "LOG1P", "ASSIGN",
+          "FLOOR", "CEIL")
+#: The operations that can switch (jump or kink) inside a box: their derivative is poisoned there.
+SWITCHES = ("FABS", "SIGN", "NOT", "FLOOR", "CEIL", "FMIN", "FMAX", "LT", "LE", "EQ", "NE", "AND", "OR",
+            "IF_ELSE_ZERO", "COPYSIGN", "ATAN2")
 _BINARY = ("ADD", "SUB", "MUL", "DIV", "POW", "CONSTPOW", "FMIN", "FMAX", "LT", "LE", "EQ", "NE", "AND", "OR",
            "IF_ELSE_ZERO", "ATAN2", "HYPOT", "COPYSIGN")
 _OPS = {getattr(ca, f"OP_{name}"): name for name in _UNARY + _BINARY + ("CONST", "INPUT", "OUTPUT")}
@@ -115,6 +128,12 @@ def compile_sx(f: ca.Function) -> Compiled:
     return Compiled(name=f.name(), program=tuple(prog), n_work=n_work, in_nz=in_nz,
                     in_numel=tuple(f.numel_in(i) for i in range(f.n_in())), out_nz=out_nz,
                     out_numel=tuple(f.numel_out(i) for i in range(f.n_out())))
+
+
+def switches(f) -> tuple[str, ...]:
+    """The switching operations (:data:`SWITCHES`) in the graph of ``f``, in order of first use."""
+    c = _as_compiled(f)
+    return tuple(dict.fromkeys(name for name, *_ in c.program if name in SWITCHES))
 
 
 def _as_compiled(f) -> Compiled:
@@ -176,11 +195,22 @@ def _unary(arb, name: str, a):
     if name == "NOT":
         d = _decided(arb, a)
         return arb(0).union(arb(1)) if d is None else arb(1 - d)
+    if name in ("FLOOR", "CEIL"):
+        if not a.is_finite():
+            return arb("nan")
+        lo, hi = _ends(arb, a)
+        f = (lambda v: v.floor()) if name == "FLOOR" else (lambda v: v.ceil())
+        return f(lo).union(f(hi))
     if name == "EXPM1":
         return a.expm1()
     if name == "LOG1P":
         return a.log1p()
     return getattr(a, name.lower())()
+
+
+def _ends(arb, a):
+    """The exact end points of the ball a, as exact arb values."""
+    return a.lower(), a.upper()
 
 
 def _square(arb, a):
@@ -335,10 +365,14 @@ def _lin(da, ca_, db=None, cb=None):
 def _dual_unary(arb, name: str, a: Dual) -> Dual:
     v = _unary(arb, name, a.v)
     x = a.v
-    if name in ("NOT", "SIGN"):
-        if name == "SIGN" and (x.contains(0) and not x.is_zero()):
-            return Dual(v, _poison(arb, a))
-        return Dual(v, None)
+    if name in ("NOT", "SIGN", "FLOOR", "CEIL"):     # piecewise constant: 0 where decided, else a jump
+        if name == "NOT":
+            flips = _decided(arb, x) is None
+        elif name == "SIGN":
+            flips = x.contains(0) and not x.is_zero()
+        else:
+            flips = not (v.is_exact() and v.is_finite())   # one integer over the whole box
+        return Dual(v, _poison(arb, a) if flips else None)
     if a.d is None:
         return Dual(v, None)
     if name == "NEG":
@@ -366,8 +400,8 @@ def _dual_unary(arb, name: str, a: Dual) -> Dual:
 def _dual_binary(arb, name: str, a: Dual, b: Dual) -> Dual:
     v = _binary(arb, name, a.v, b.v)
     x, y = a.v, b.v
-    if name in ("LT", "LE", "EQ", "NE", "AND", "OR"):
-        return Dual(v, None)
+    if name in ("LT", "LE", "EQ", "NE", "AND", "OR"):   # 0/1: constant where decided, a jump where not
+        return Dual(v, None if _decided(arb, v) is not None else _poison(arb, a, b))
     if name == "ADD":
         return Dual(v, _lin(a.d, arb(1), b.d, arb(1)))
     if name == "SUB":
@@ -397,8 +431,13 @@ def _dual_binary(arb, name: str, a: Dual, b: Dual) -> Dual:
             return Dual(v, b.d)
         if d == 0:
             return Dual(v, None)
-        return Dual(v, _poison(arb, b, a))
-    if name == "ATAN2":       # atan2(x, y): d = (y dx - x dy)/(x^2 + y^2)
+        if a.d is not None:       # the condition moves with a seeded variable: a jump inside the box
+            return Dual(v, _poison(arb, a, b))
+        # the condition is constant along the seeded directions: either branch's derivative
+        return Dual(v, None if b.d is None else tuple(g.union(arb(0)) for g in b.d))
+    if name == "ATAN2":       # atan2(a, b): d = (b da - a db)/(a^2 + b^2); here x = a, y = b
+        if x.contains(0) and not y > 0:
+            return Dual(v, _poison(arb, a, b))      # the box may meet the cut {second <= 0, first = 0}
         r = x * x + y * y
         return Dual(v, _lin(a.d, y / r, b.d, -x / r))
     if name == "HYPOT":

@@ -91,9 +91,9 @@ def test_gradients_match_casadi_jacobian_and_contain_it_over_boxes():
 
 
 def test_unknown_operation_is_refused():
-    x = ca.SX.sym("x")
-    with pytest.raises(IntervalError, match="OP_FLOOR"):
-        compile_sx(ca.Function("g", [x], [ca.floor(x) + x]))
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    with pytest.raises(IntervalError, match="OP_FMOD"):        # fmod: no rule (floor and ceil have one)
+        compile_sx(ca.Function("g", [x, y], [ca.fmod(x, y) + x]))
     with pytest.raises(IntervalError, match="SX Functions only"):
         compile_sx(ca.Function("m", [ca.MX.sym("y")], [ca.MX.sym("y") * 0 + 1]))
 
