@@ -23,7 +23,8 @@ the ball evaluator uses) with every value an exact rational:
   independent random rational (sin/cos of a non-input argument: a random circle point, so
   sin^2 + cos^2 = 1 is kept). Comparisons and branches are refused in both modes.
 
-Why a zero at random points is a proof (Schwartz-Zippel).  The residual is a rational function
+What a zero at random points shows: a randomized identity test (Schwartz-Zippel), not a proof.
+The residual is a rational function
 R = P/Q of the drawn variables (the x_j, the u_j and any free symbols; t, q_j and e^{i q_j} are
 algebraically independent functions, so the identity holds for all real states iff R = 0 as a
 rational function).  Evaluating the instruction list at a point where no division is by zero
@@ -36,6 +37,12 @@ mode a zero shows the identity for every value of the free symbols, hence for th
 nonzero residual there may only mean that the identity uses a relation between them.  A zero
 residual also covers the graph with its double constants: an identity whose sides use
 differently rounded constants is nonzero exactly, and reported so.
+
+The points are drawn from a seed (:class:`ExactDraw`): ``verify`` draws a fresh one per run,
+records it, and replays it with ``--seed``; k independent points multiply the per-point bound
+(``--exact-points``).  A polynomial built to vanish at one seed's points passes that seed only.
+Where the residual is small enough (:data:`PROOF_MAX_DEGREE`), :func:`exact_check` also reduces
+it symbolically (:mod:`verification.polynomial`): a zero there is a proof.
 
 python-flint is optional (the ``certify`` extra): :func:`~verification.interval.require_flint`.
 :func:`rational_eval` replays a graph of field operations in :class:`fractions.Fraction` with the
@@ -55,7 +62,8 @@ import numpy as np
 from .checks import CheckResult
 from .interval import IntervalError, compile_sx, replay, require_flint
 
-__all__ = ["NotAlgebraic", "ExactOutcome", "exact_residual", "exact_check", "rational_eval", "exact_method", "is_refused",
+__all__ = ["NotAlgebraic", "ExactOutcome", "ExactDraw", "exact_residual", "exact_check", "rational_eval", "exact_method",
+           "is_refused", "is_proven", "PROOF_MAX_DEGREE", "PROVEN",
            "SAMPLE_BITS", "EXACT_POINTS", "EXACT_SEED", "MAX_SIGN_INPUTS", "REFUSED", "DECIMAL_DENOMINATOR",
            "DECIMAL_ULPS"]
 
@@ -72,6 +80,10 @@ DECIMAL_DENOMINATOR = 10 ** 6
 #: ... nearest to it, when within this many ulp of it (a few roundings of a decimal gain).
 DECIMAL_ULPS = 4
 EXACT_SEED = 2025
+#: An identity whose residual numerator has a degree bound up to this is also reduced
+#: symbolically (verification/polynomial.py): (68)'s 444 takes about 8 s a joint; the ideal law's
+#: 1,111 grows past polynomial.MAX_TERMS, so above this the randomized test alone stands.
+PROOF_MAX_DEGREE = 500
 #: sign/fabs of at most this many input entries (2^6 = 64 orthants of points).
 MAX_SIGN_INPUTS = 6
 #: The method prefix of a record whose identity could not be evaluated exactly.
@@ -80,6 +92,20 @@ REFUSED = "not algebraic"
 _TRANSCENDENTAL = ("EXP", "LOG", "SQRT", "TAN", "ASIN", "ACOS", "ATAN", "SINH", "COSH", "TANH", "ASINH",
                    "ACOSH", "ATANH", "EXPM1", "LOG1P", "ATAN2", "HYPOT")
 _BRANCHES = ("FMIN", "FMAX", "LT", "LE", "EQ", "NE", "AND", "OR", "NOT", "IF_ELSE_ZERO", "COPYSIGN")
+
+
+@dataclass(frozen=True)
+class ExactDraw:
+    """The draws of the randomized identity test: the seed of its points and k, points per
+    sign pattern (the false-pass bound is (d/|S|)^k); ``prove``: also try the symbolic proof."""
+
+    seed: int = EXACT_SEED
+    points: int = EXACT_POINTS
+    prove: bool = True
+
+
+#: The method prefix of an exact record whose identity was proven by the symbolic reduction.
+PROVEN = "proof"
 
 
 class NotAlgebraic(ValueError):
@@ -532,15 +558,15 @@ def exact_method(o: ExactOutcome, *, points: int = EXACT_POINTS, seed: int = EXA
     signs = f" in each of {o.patterns} sign patterns" if o.patterns > 1 else ""
     signed = (f", a signed input's magnitude in {{k/2^{SAMPLE_BITS + 1}: 1 <= k <= 2^{SAMPLE_BITS + 1}}}, "
               "|S| the smaller set" if o.patterns > 1 else "")
-    return (f"exact (fmpq) at {points} rational points{signs} ({o.points} in all, seed {seed}; every input and "
+    return (f"randomized identity test, exact (fmpq) at {points} rational points{signs} ({o.points} in all, seed {seed}; every input and "
             f"circle parameter u (cos = (1-u^2)/(1+u^2), sin = 2u/(1+u^2)) in S = {{m/2^{SAMPLE_BITS}: "
             f"|m| <= 2^{SAMPLE_BITS}}}{signed}){free}; Schwartz-Zippel false-pass bound: numerator degree d <= {o.degree}, "
             f"d/|S| = {o.per_point:.1e} per point, (d/|S|)^{points} = {o.bound:.1e}")
 
 
 def exact_check(name: str, equation: str, f: ca.Function, *, residual_outputs: Sequence[int] = (0,),
-                scale_outputs: Sequence[int] = (), points: int = EXACT_POINTS, seed: int = EXACT_SEED
-                ) -> CheckResult:
+                scale_outputs: Sequence[int] = (), points: int = EXACT_POINTS, seed: int = EXACT_SEED,
+                prove: bool = True) -> CheckResult:
     """The exact record of an identity whose residual is output ``residual_outputs`` of ``f``.
 
     ``residual`` is the worst exact relative residual with the doubles as they are (0.0: exactly
@@ -549,7 +575,9 @@ def exact_check(name: str, equation: str, f: ca.Function, *, residual_outputs: S
     differently rounded constants: the record passes, the residual stays the finding) or not
     (the record fails).  A :class:`NotAlgebraic` graph gives a record whose
     method starts with :data:`REFUSED` and names the operation (residual NaN; the sampled check
-    stands)."""
+    stands).  With ``prove``, a residual of degree bound up to :data:`PROOF_MAX_DEGREE` is also
+    reduced symbolically: the method then starts with :data:`PROVEN` and says with which
+    constants the residual is the zero rational function, or why the reduction did not finish."""
     kw = dict(residual_outputs=residual_outputs, scale_outputs=scale_outputs, points=points, seed=seed)
     try:
         o = exact_residual(f, **kw)
@@ -563,8 +591,44 @@ def exact_check(name: str, equation: str, f: ca.Function, *, residual_outputs: S
         method += ("; NOT zero with the doubles as they are; exactly zero with the constants read as the decimals "
                    "they round (so: differently rounded constants)" if d.zero else
                    f"; NOT zero, also with the constants read as decimals (relative {d.relative:.1e})")
+    refuted = False
+    if prove:
+        text, refuted = _proof(f, residual_outputs, o, d)
+        method = text + method
     return CheckResult(name=name, equation=equation, method=method, residual=o.relative, tolerance=0.0,
-                       passed=o.zero or d.zero)
+                       passed=(o.zero or d.zero) and not refuted)
+
+
+def _proof(f: ca.Function, residual_outputs: Sequence[int], o: ExactOutcome, d: ExactOutcome) -> tuple[str, bool]:
+    """The symbolic reduction's verdict, as the method's first words, and whether it refutes
+    a randomized zero (the points then fell on the residual's zeros by chance)."""
+    if not (o.zero or d.zero):
+        return "", False
+    if o.degree > PROOF_MAX_DEGREE:
+        return (f"randomized only (degree bound {o.degree} > {PROOF_MAX_DEGREE}: too large for the symbolic "
+                "reduction); "), False
+    # verification/polynomial.py replays with this module's rules: imported here, not at the top
+    from .polynomial import TooLarge, symbolic_residual
+    try:
+        for constants, zero in (("double", o.zero), ("decimal", d.zero)):
+            if not zero:
+                continue
+            r = symbolic_residual(f, residual_outputs=residual_outputs, constants=constants)
+            if r.zero:
+                how = "with the doubles as they are" if constants == "double" else "with the constants read as decimals"
+                return (f"{PROVEN}: the residual is the zero rational function {how} (symbolic reduction in "
+                        f"Q(x, u), {r.patterns} sign pattern{'s' if r.patterns > 1 else ''}, largest polynomial "
+                        f"{r.max_terms} terms); "), False
+            return (f"REFUTED: NOT the zero rational function {('with the doubles' if constants == 'double' else 'with the decimals')} "
+                    "(symbolic reduction), though zero at the random points; "), True
+    except TooLarge as exc:
+        return f"randomized only ({exc}: too large for the symbolic reduction); ", False
+    return "", False
+
+
+def is_proven(r: CheckResult) -> bool:
+    """An exact record whose identity the symbolic reduction proved."""
+    return r.method.startswith(PROVEN)
 
 
 def is_refused(r: CheckResult) -> bool:

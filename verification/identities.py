@@ -8,7 +8,7 @@ import numpy as np
 from symbolic import PlantModel
 
 from .checks import CheckResult
-from .exact import exact_check
+from .exact import ExactDraw, exact_check
 
 __all__ = ["SKEW_TOL", "skew_symmetry_check"]
 
@@ -18,7 +18,7 @@ SKEW_TOL = 1e-12
 
 
 def skew_symmetry_check(plant: PlantModel, *, samples: int = 200, seed: int = 0,
-                        box: float = np.pi, exact: bool = False) -> CheckResult:
+                        box: float = np.pi, exact: "bool | ExactDraw" = False) -> CheckResult:
     """dM/dt - 2C(q, dq) is skew-symmetric (used in (19) and (58)).
 
     dM/dt = sum_i dM/dq_i dq_i is formed with a CasADi Jacobian of M(q).  The check first
@@ -37,8 +37,10 @@ def skew_symmetry_check(plant: PlantModel, *, samples: int = 200, seed: int = 0,
     sym = ca.simplify(N + N.T)
     name = f"skew symmetry of dM/dt - 2C (n = {n})"
     if exact:
+        draw = exact if isinstance(exact, ExactDraw) else ExactDraw()
         return exact_check(name, "(19), (58)", ca.Function("fjrm_skew_exact", [q, dq], [N + N.T, dMdt, 2 * C]),
-                           residual_outputs=(0,), scale_outputs=(1, 2))
+                           residual_outputs=(0,), scale_outputs=(1, 2), seed=draw.seed, points=draw.points,
+                           prove=draw.prove)
     if all(sym[i, j].is_zero() for i in range(n) for j in range(n)):
         return CheckResult(name=name, equation="(19), (58)", method="structural zero (CasADi)",
                            residual=0.0, tolerance=0.0, passed=True)

@@ -20,7 +20,7 @@ from symbolic.closed_loop import closed_loop_field, closed_loop_symbols
 from symbolic.ideal import build_ideal_closed_loop, lie_derivative
 
 from .checks import CheckResult
-from .exact import exact_check
+from .exact import ExactDraw, exact_check
 
 __all__ = ["IDENTITY_TOL", "SAMPLES", "SEED", "BOX", "check_dV1", "check_ideal_law", "check_do_error",
            "check_full_law", "full_law_error_terms"]
@@ -69,16 +69,19 @@ class _Identity:
 
 
 def _evaluate(name: str, equation: str, ident: _Identity, sampler, *, samples: int, seed: int,
-              exact: bool = False) -> CheckResult:
+              exact: "bool | ExactDraw" = False) -> CheckResult:
     """The record of one identity: a structural zero, else the worst relative residual at
-    ``samples`` seeded points of ``sampler``; ``exact``: instead the exact record of
-    :func:`verification.exact.exact_check` (fmpq at rational points, python-flint)."""
+    ``samples`` seeded points of ``sampler``; ``exact`` (True, or the :class:`ExactDraw` of the
+    run): instead the exact record of :func:`verification.exact.exact_check` (the randomized
+    identity test in fmpq, and the symbolic proof where it is small enough; python-flint)."""
     rhs = sum(ident.terms)
     resid = ident.lhs - rhs
     if exact:
+        draw = exact if isinstance(exact, ExactDraw) else ExactDraw()
         f = ca.Function("fjrm_identity_exact", [ident.t, ident.x], [resid, ident.lhs, *ident.terms])
         return exact_check(name, equation, f, residual_outputs=(0,),
-                           scale_outputs=tuple(range(1, 2 + len(ident.terms))))
+                           scale_outputs=tuple(range(1, 2 + len(ident.terms))), seed=draw.seed, points=draw.points,
+                           prove=draw.prove)
     if _structural_zero(resid):
         return CheckResult(name=name, equation=equation, method="structural zero (CasADi simplify)",
                            residual=0.0, tolerance=0.0, passed=True)
@@ -170,7 +173,7 @@ def _closed_loop(scenario: ScenarioParams, controller: Controller) -> _Loop:
 
 
 def check_dV1(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-              seed: int = SEED, exact: bool = False) -> CheckResult:
+              seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """(17): dV1/dt = sum_i e_i de_i / (ka_i^2 - e_i^2) = Psi^T de, Psi the controller's (21)."""
     L = _closed_loop(scenario, controller)
     n = scenario.n
@@ -214,7 +217,7 @@ def _ideal_sampler(scenario: ScenarioParams):
 
 
 def check_ideal_law(scenario: ScenarioParams, *, mutation: LawMutation | None = None,
-                    samples: int = SAMPLES, seed: int = SEED, exact: bool = False) -> CheckResult:
+                    samples: int = SAMPLES, seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """With (23) and (25) built from the true M, C, G, F, tau_d and exact dqmd, ddqmd, the
     derivative of V2 (18) along the closed loop equals (26)."""
     p = scenario.actual
@@ -241,7 +244,7 @@ def _nominal_accel(scenario: ScenarioParams, L: _Loop) -> ca.SX:
 
 
 def check_do_error(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                   seed: int = SEED, exact: bool = False) -> CheckResult:
+                   seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """The DO error dynamics: d(Delta_hat)/dt = Ko (Delta - Delta_hat) along the closed loop,
     Delta = ddq - M_no^-1 (K (qm - q) - C_NN dq - G_NN) (from (45)-(47))."""
     L = _closed_loop(scenario, controller)
@@ -301,7 +304,7 @@ def full_law_error_terms(scenario: ScenarioParams, L: _Loop, dqmd: ca.SX, ddqmd:
 
 
 def check_full_law(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                   seed: int = SEED, exact: bool = False) -> CheckResult:
+                   seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """DNISMCO (49) with (25): dV2/dt = (26) + s^T dA + s_m^T dB (see :func:`full_law_error_terms`).
 
     V2 (18) is built with the true M and with s_m from the exact derivative of e_m along the

@@ -32,6 +32,7 @@ from symbolic import Controller, ScenarioParams, build_plant, build_reference
 from symbolic import blocks as B
 from symbolic.ideal import lie_derivative
 
+from .exact import ExactDraw  # noqa: F401  (the type of ``exact``)
 from .checks import CheckResult
 from .lyapunov import SAMPLES, SEED, _closed_loop, _controller_sampler, _evaluate, _Identity, _Loop, _nominal_accel
 
@@ -75,7 +76,7 @@ def _v_nn(scenario: ScenarioParams, controller: Controller, L: _Loop, Wc_star, W
 
 
 def check_nn_update(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                    seed: int = SEED, exact: bool = False) -> CheckResult:
+                    seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """(41)-(42) in (67): dV_NN/dt = r^T (M dr/dt + C r) + sum_ij W~_Cij^T (h_C dq_rj r_i - eta_C W_Cij)
     + sum_i W~_Gi^T (h_G r_i - eta_G W_Gi), for constant ideal weights W* (drawn at random)."""
     L = _closed_loop(scenario, controller)
@@ -149,7 +150,7 @@ def _observer(scenario: ScenarioParams, controller: Controller, L: _Loop):
 
 
 def check_do_energy(scenario: ScenarioParams, controller: Controller, *, printed_sign: bool = False,
-                    samples: int = SAMPLES, seed: int = SEED, exact: bool = False) -> CheckResult:
+                    samples: int = SAMPLES, seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """(74)-(78): with tau~ = tau^_D - tau_D, dV_D/dt = -tau~^T Ko tau~ + tau~^T dM_no/dt Delta_hat
     - tau~^T dtau_D/dt, where (75)-(77) give d tau^_D/dt = dM_no/dt Delta_hat - Ko tau~ + dtau_D/dt...
     (the -Ko tau~ step needs Ko M_no = M_no Ko, i.e. Ko = ko I).  ``printed_sign`` uses (78)'s
@@ -177,7 +178,7 @@ def _filters(scenario: ScenarioParams, controller: Controller, L: _Loop):
 
 
 def check_filter_errors(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                        seed: int = SEED, exact: bool = False) -> list[CheckResult]:
+                        seed: int = SEED, exact: "bool | ExactDraw" = False) -> list[CheckResult]:
     """The filter-error dynamics behind (59)-(61), from the filter states and (33), (35) alone:
     with q~ = a - q_md, d(|q~|^2/2)/dt = -|q~|^2/zeta1 - q~^T dq_md/dt (FOF1); with
     w = (q_md - a)/zeta1 (the estimate (33) defines) and b~ = b - w,

@@ -25,6 +25,7 @@ import numpy as np
 from symbolic import Controller, ScenarioParams, build_disturbance, build_plant, build_reference
 from symbolic.ideal import lie_derivative
 
+from .exact import ExactDraw  # noqa: F401  (the type of ``exact``)
 from .checks import CheckResult, not_checked
 from .lyapunov import SAMPLES, SEED, _closed_loop, _controller_sampler, _evaluate, _Identity, _Loop, _rhs26, _V2, worse
 from .lyapunov_chain import _bases, _weights
@@ -113,13 +114,13 @@ def _r(scenario: ScenarioParams, P: _Paper):
 
 
 def _run(name: str, eq: str, P: _Paper, lhs, terms, scenario, controller, samples, seed,
-         exact: bool = False) -> CheckResult:
+         exact: "bool | ExactDraw" = False) -> CheckResult:
     return _evaluate(name, eq, _Identity(P.L.t, P.L.x, lhs, terms), _controller_sampler(scenario, controller),
                      samples=samples, seed=seed, exact=exact)
 
 
 def check_plant_in_r(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                     seed: int = SEED, exact: bool = False) -> CheckResult:
+                     seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """(68): M (ddq_r - dr/dt) + C (dq_r - r) + G + F = K (q_md + e_m - q_d - e) + tau_d, the plant
     (1) in r and dq_r.  A plant identity: it holds for any law (no mutation can fail it)."""
     P = _paper(scenario, controller, seed)
@@ -163,7 +164,7 @@ def _r_dynamics_terms(scenario: ScenarioParams, P: _Paper) -> list[ca.SX]:
 
 
 def check_r_dynamics(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                     seed: int = SEED, exact: bool = False) -> CheckResult:
+                     seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """(69) as printed, with tau_D of (37): M dr/dt + C r = -dM dde - dM Lambda de - eps_C de
     - eps_C Lambda e + K1 s + Psi - W~_C (x) h_C dq_r - W~_G (x) h_G - M_no (Lambda de - k1 de
     - k2 e) - C_NN (Lambda e - k1 e - k2 int e) - K (e_m - e) + tau~_D (the law (49) in (68))."""
@@ -191,7 +192,7 @@ def _v_nn_terms(g, M, r, e, Lam, K, w, s, *, dM_mixed, dM_dde, dM_eps_de, C_sigm
 
 
 def check_v_nn_expanded(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                        seed: int = SEED, exact: bool = False) -> CheckResult:
+                        seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """(70) as printed: dV_NN/dt along the closed loop (V_NN of (56), the update laws (41)-(42)
     in the state) equals -r^T M (k1 I - Lambda) r - r^T M k1 Lambda e + r^T (M Lambda^2 + k2 M) e
     + r^T dM (Lambda de - k1 de - k2 e) - r^T K (e_m - e) + r^T K1 s - r^T dM dde
@@ -242,7 +243,7 @@ def _slice(P: _Paper, name: str):
 
 
 def check_filter_steps(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                       seed: int = SEED, exact: bool = False) -> list[CheckResult]:
+                       seed: int = SEED, exact: "bool | ExactDraw" = False) -> list[CheckResult]:
     """(59)-(61) as printed, with the hats the extraction lost restored (docs/verification.md):
     (59) q~^T d(q~)/dt = -|q~|^2/zeta1 - q~^T dq_md;
     (60) ddq~^T d(ddq~)/dt = -|ddq~|^2/zeta2 + ddq~^T q~/(zeta1^2 zeta2) + ddq~^T dq_md/(zeta1 zeta2)
@@ -276,7 +277,7 @@ def _v2_terms(g, K, Jm, e, int_e, em, int_em, s, sm, dqt, ddqt, *, b, tt, inv_d=
 
 
 def check_v2_expanded(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                      seed: int = SEED, exact: bool = False) -> CheckResult:
+                      seed: int = SEED, exact: "bool | ExactDraw" = False) -> CheckResult:
     """The V2 (18) part of (62)-(64) as printed, with tau_D of (37): dV2/dt = (26)
     + s^T dM (dde + k1 de + k2 e) + s^T sigma_C (de + k1 e + k2 int e) + s^T W~_C (x) h_C dq
     + s^T W~_G (x) h_G - s^T tau~_D + s_m^T ((K2 + Jm k1) dq~ + Jm ddq~), sigma_C = C - C_NN
@@ -312,7 +313,7 @@ def _vd_terms(Ko, tt, dMno_Delta, W, dtau_D, sign: float) -> list[ca.SX]:
 
 
 def check_do_steps(scenario: ScenarioParams, controller: Controller, *, printed_sign: bool = False,
-                   samples: int = SAMPLES, seed: int = SEED, exact: bool = False) -> list[CheckResult]:
+                   samples: int = SAMPLES, seed: int = SEED, exact: "bool | ExactDraw" = False) -> list[CheckResult]:
     """(77) and (78) with tau_D of (37): d tau^_D/dt = dM_no/dt Delta^ - Ko tau~_D + Ko W~_C (x) h_C dq
     + Ko W~_G (x) h_G (needs Ko M_no = M_no Ko), and dV_D/dt = -+tau~^T Ko tau~ + tau~^T dM_no/dt Delta^
     + tau~^T Ko W~_C (x) h_C dq + tau~^T Ko W~_G (x) h_G - tau~^T dtau_D/dt (``printed_sign``: the
@@ -363,7 +364,7 @@ def guarded(check, name: str, equation: str, *args, **kwargs) -> list[CheckResul
 
 
 def chain_step_checks(scenario: ScenarioParams, controller: Controller, *, samples: int = SAMPLES,
-                      seed: int = SEED, exact: bool = False) -> list[CheckResult]:
+                      seed: int = SEED, exact: "bool | ExactDraw" = False) -> list[CheckResult]:
     """Every step of this module on ``controller``, in the paper's order, for any number of
     joints (the identities stage runs them on DNISMCO and on each wrong law); a step that
     cannot run gives a "not checked" record (:func:`guarded`)."""

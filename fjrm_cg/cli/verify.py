@@ -11,7 +11,7 @@ from symbolic import ParameterError, paper_gain_sets
 from verification.certify import CERTIFY_BOX_BUDGET, CERTIFY_TIME_CAP
 from verification.conditions import CONDITIONS
 from verification.checks import is_not_checked
-from verification.exact import is_refused
+from verification.exact import EXACT_POINTS, is_proven, is_refused
 from verification.interval import FlintMissing, require_flint
 
 from ..io.outputs import write_json_atomic, write_text_atomic
@@ -50,6 +50,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--certify-time", type=float, default=CERTIFY_TIME_CAP, metavar="SECONDS",
                    help="with --certify: also stop each box search after SECONDS (> 0; default: no time cap; "
                         "a time cap makes the interval depend on the machine's speed)")
+    p.add_argument("--seed", type=int, default=None, metavar="N",
+                   help="the seed of the exact identities' random rational points (default: a fresh one per run, "
+                        "recorded in report.json; N replays it)")
+    p.add_argument("--exact-points", type=int, default=EXACT_POINTS, metavar="K",
+                   help=f"independent random points per sign pattern of each exact identity (1..16; default "
+                        f"{EXACT_POINTS}): the false-pass bound is (d/|S|)^K")
     p.add_argument("--only", default=None, metavar="STAGES",
                    help=f"run only these stages, a comma list of {', '.join(STAGE_NAMES)} (a stage another needs "
                         "runs too); e.g. --only conditions gives the condition table in seconds")
@@ -77,7 +83,7 @@ def run(args: argparse.Namespace, ctx: Context) -> int:
         gain_sets = {s.label: s.gains for s in paper_gain_sets()}
     report = run_verify(gain_sets, scenario=scenario, cache_dir=args.cache, reporter=ctx.reporter, only=only,
                         certify=args.certify, certify_time_cap=args.certify_time,
-                        certify_boxes=args.certify_boxes)
+                        certify_boxes=args.certify_boxes, exact_seed=args.seed, exact_points=args.exact_points)
     figures = verify_plots(report, next(iter(gain_sets.values())), ctx.out)
     names = [p.name for p in figures]
     doc = verify_document(report, gain_sets, names)
@@ -112,9 +118,13 @@ def _print_report(report: VerifyReport) -> None:
               f"that ran" + (f" ({'; '.join(dict.fromkeys(caught))})" if caught else ": verify exits 1"))
     for key, why in report.not_checked.items():
         print(f"not checked  {key}: {why}")
+    if report.exact_draw is not None and report.exact_identities:
+        d = report.exact_draw
+        print(f"exact identities: seed {d.seed}, {d.points} random rational points per sign pattern "
+              f"(replay: --seed {d.seed})")
     for r in report.exact_identities:
         status = r.method.split("; ")[0] + ", sampled only" if is_refused(r) else exact_status(r)
-        label = "n/a  " if is_refused(r) else ("EXACT" if r.passed else "FAIL ")
+        label = "n/a  " if is_refused(r) else (("PROOF" if is_proven(r) else "RAND ") if r.passed else "FAIL ")
         print(f"{label} {r.name} {r.equation}: {status}")
     ia = report.inertia_actual
     if ia is not None:

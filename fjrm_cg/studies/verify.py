@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import secrets
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
@@ -18,6 +19,7 @@ from verification.conditions import (ConditionResult, InertiaExtremes, check_con
                                      inertia_extremes)
 from verification.feasibility import (DesignResult, FeasibilityResult, design_gains, find_conflicts,
                                       gains_from_solution, nearest_feasible)
+from verification.exact import EXACT_POINTS, ExactDraw
 from verification.identities import skew_symmetry_check
 from verification.interval import FlintMissing, require_flint
 from verification.linear import (FilterAnalysis, IssAnalysis, LinearisedPoint, filter_analysis, iss_analysis,
@@ -91,6 +93,7 @@ class VerifyReport:
     identities: list[CheckResult] = field(default_factory=list)
     exact_identities: list[CheckResult] = field(default_factory=list)   # the identities in fmpq (python-flint)
     not_checked: dict[str, str] = field(default_factory=dict)         # a check not run on this scenario: why
+    exact_draw: ExactDraw | None = None                               # the exact records' seed and points
     mutation_table: dict[str, list[CheckResult]] = field(default_factory=dict)
     printed_forms: list[CheckResult] = field(default_factory=list)   # steps that fail as printed (findings)
     inertia_actual: InertiaExtremes | None = None
@@ -149,16 +152,17 @@ def _identities(scenario: ScenarioParams, mutation: LawMutation | None) -> list[
 EXACT_MAX_LINKS = 2
 
 
-def _exact_identities(scenario: ScenarioParams) -> list[CheckResult]:
+def _exact_identities(scenario: ScenarioParams, draw: ExactDraw) -> list[CheckResult]:
     """The identities of :func:`_identities` on DNISMCO (and skew symmetry) in exact rational
-    arithmetic (verification/exact.py): an exact record, or one saying why the graph is not
-    algebraic (the sampled record stands)."""
+    arithmetic (verification/exact.py) at the points of ``draw``: a randomized identity test
+    (and a symbolic proof where the residual is small enough), or a record saying why the graph
+    is not algebraic (the sampled record stands)."""
     c = build_dnismco(scenario.nominal, scenario.gains, scenario.reference)
-    steps = chain_step_checks(scenario, c, exact=True)
-    return [skew_symmetry_check(build_plant(scenario.actual), exact=True), check_dV1(scenario, c, exact=True),
-            check_ideal_law(scenario, exact=True), check_do_error(scenario, c, exact=True),
-            check_full_law(scenario, c, exact=True), check_nn_update(scenario, c, exact=True),
-            check_do_energy(scenario, c, exact=True), *check_filter_errors(scenario, c, exact=True), *steps]
+    steps = chain_step_checks(scenario, c, exact=draw)
+    return [skew_symmetry_check(build_plant(scenario.actual), exact=draw), check_dV1(scenario, c, exact=draw),
+            check_ideal_law(scenario, exact=draw), check_do_error(scenario, c, exact=draw),
+            check_full_law(scenario, c, exact=draw), check_nn_update(scenario, c, exact=draw),
+            check_do_energy(scenario, c, exact=draw), *check_filter_errors(scenario, c, exact=draw), *steps]
 
 
 def _printed_forms(scenario: ScenarioParams) -> list[CheckResult]:
@@ -251,6 +255,7 @@ class _Work:
     certify: bool = False
     certify_time_cap: float | None = CERTIFY_TIME_CAP
     certify_boxes: int = CERTIFY_BOX_BUDGET
+    exact_draw: ExactDraw = ExactDraw()
 
     @property
     def first(self) -> DnismcoGains:
@@ -264,7 +269,7 @@ def _stage_identities(w: _Work, done: dict) -> dict:
     except FlintMissing as exc:
         exact: dict = {"not_checked": {EXACT_KEY: str(exc)}}
     else:
-        exact = ({"exact_identities": _exact_identities(sc)} if sc.n <= EXACT_MAX_LINKS and not isinstance(sc.actual, ArmParams) else
+        exact = ({"exact_identities": _exact_identities(sc, w.exact_draw), "exact_draw": w.exact_draw} if sc.n <= EXACT_MAX_LINKS and not isinstance(sc.actual, ArmParams) else
                  {"not_checked": {EXACT_KEY: f"evaluated for planar chains of n <= {EXACT_MAX_LINKS} links (this "
                                              f"scenario: n = {sc.n}{', a URDF arm' if isinstance(sc.actual, ArmParams) else ''}); "
                                              "the sampled records stand"}})
@@ -272,6 +277,9 @@ def _stage_identities(w: _Work, done: dict) -> dict:
             "mutation_table": {name: _identities(sc, m) for name, m in MUTATIONS.items()},
             "printed_forms": _printed_forms(sc)}
 
+
+#: --exact-points at most: each point is a full exact replay of every identity.
+MAX_EXACT_POINTS = 16
 
 #: The keys of :attr:`VerifyReport.not_checked`.
 EXACT_KEY = "exact identities (python-flint)"
@@ -358,7 +366,8 @@ STAGE_NAMES = tuple(st.name for st in STAGES)
 def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams | None = None,
                cache_dir: Path | None = None, with_relaxed: bool = True, reporter: Reporter = SILENT,
                only: tuple[str, ...] = STAGE_NAMES, certify: bool = False,
-               certify_time_cap: float | None = CERTIFY_TIME_CAP, certify_boxes: int = CERTIFY_BOX_BUDGET) -> VerifyReport:
+               certify_time_cap: float | None = CERTIFY_TIME_CAP, certify_boxes: int = CERTIFY_BOX_BUDGET,
+               exact_seed: int | None = None, exact_points: int = EXACT_POINTS) -> VerifyReport:
     """Run the stages ``only`` names (default all, :data:`STAGES`) on ``scenario``'s plants
     (default Section 4): identities, feasibility and the analysis with the first gain set,
     conditions for every set on the actual plant.  A stage that fails (a run that diverges,
@@ -370,6 +379,13 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
         raise ParameterError(f"--certify-time {certify_time_cap!r}: must be > 0 seconds")
     if not (isinstance(certify_boxes, int) and certify_boxes >= 1):
         raise ParameterError(f"--certify-boxes {certify_boxes!r}: must be an integer >= 1")
+    if exact_seed is not None and not (isinstance(exact_seed, int) and 0 <= exact_seed < 2 ** 63):
+        raise ParameterError(f"--seed {exact_seed!r}: must be an integer in [0, 2^63)")
+    if not (isinstance(exact_points, int) and 1 <= exact_points <= MAX_EXACT_POINTS):
+        raise ParameterError(f"--exact-points {exact_points!r}: must be an integer in [1, {MAX_EXACT_POINTS}]")
+    # a fresh seed per run (issue 33: the randomized test's points must not be known in advance);
+    # it is recorded in report.json and --seed replays it
+    draw = ExactDraw(seed=secrets.randbits(63) if exact_seed is None else exact_seed, points=exact_points)
     unknown = [s for s in only if s not in STAGE_NAMES]
     if unknown:
         raise ParameterError(f"--only {', '.join(unknown)}: not a stage; allowed: {', '.join(STAGE_NAMES)}")
@@ -380,7 +396,7 @@ def run_verify(gain_sets: dict[str, DnismcoGains], *, scenario: ScenarioParams |
         check_conditions_finite(g, base.actual, name)      # before any stage: gains that overflow a condition
     work = _Work(scenario=dataclasses.replace(base, gains=next(iter(gain_sets.values()))), gain_sets=gain_sets,
                  cache_dir=cache_dir, with_relaxed=with_relaxed, certify=certify, certify_time_cap=certify_time_cap,
-                 certify_boxes=certify_boxes)
+                 certify_boxes=certify_boxes, exact_draw=draw)
     chosen = [st for st in STAGES if st.name in only or any(st.name in o.needs for o in STAGES if o.name in only)]
     progress = Stages(reporter, "verify stages", len(chosen))
     done: dict = {}

@@ -4,12 +4,14 @@ The paper's arguments are in docs/verification.md; the report states what was co
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from symbolic import ArmParams, DnismcoGains, ScenarioParams
 from verification.checks import is_not_checked
 from verification.conditions import CONDITIONS
-from verification.exact import is_refused
+from verification.exact import is_proven, is_refused
 from verification.linear import DISTURBANCE_FREQUENCY
 from verification.lyapunov_chain import TERM_NAMES, paper_vartheta
 
@@ -94,15 +96,19 @@ def _identities(report: VerifyReport) -> list:
 
 
 def exact_status(r) -> str:
-    """An exact record's verdict in words: exactly zero, zero only with the constants read as
-    decimals, not zero, or not algebraic (the sampled check stands)."""
+    """An exact record's verdict in words: proven zero (symbolic reduction) or zero at the random
+    points (with the false-pass bound), with the doubles or only with the constants read as
+    decimals (the doubles' residual beside it), not zero, or not algebraic (sampled only)."""
     if is_refused(r):
         return "not algebraic: sampled only"
+    if not r.passed:
+        return f"NOT 0 ({r.residual:.1e})" if "REFUTED" not in r.method else "NOT 0 (refuted by the symbolic reduction)"
+    bound = re.search(r"\(d/\|S\|\)\^\d+ = ([0-9.e+-]+)", r.method)
+    how = ("proven 0" if is_proven(r) else
+           f"0 at the random points (false-pass bound {bound.group(1) if bound else '?'})")
     if r.residual == 0.0:
-        return "exactly 0"
-    if r.passed:
-        return f"{r.residual:.1e} with the doubles; exactly 0 with the decimal constants"
-    return f"NOT 0 ({r.residual:.1e})"
+        return f"{how} with the doubles"
+    return f"{r.residual:.1e} with the doubles; {how} with the decimal constants"
 
 
 def _mutation_cell(rows, name: str) -> str:
@@ -136,8 +142,12 @@ def _exact(report: VerifyReport) -> list:
         return []
     return [Heading(text="The same identities in exact rational arithmetic (fmpq)", level=3),
             Paragraph(text="Each identity's residual evaluated exactly at random rational points, sin and cos "
-                           "of the inputs on rational points of the circle (verification/exact.py); a zero there "
-                           "is a proof up to the Schwartz-Zippel bound stated. A graph with exp (the RBF "
+                           "of the inputs on rational points of the circle (verification/exact.py): a randomized "
+                           "identity test, whose false-pass probability the Schwartz-Zippel bound states"
+                           + (f" (seed {report.exact_draw.seed}, {report.exact_draw.points} points per sign pattern; "
+                              f"`--seed {report.exact_draw.seed}` replays them)" if report.exact_draw else "")
+                           + ". Where the residual is small enough it is also reduced symbolically in Q(x, u) "
+                           "(verification/polynomial.py): \"proven 0\" is a proof. A graph with exp (the RBF "
                            "network's Gaussians) or another transcendental operation is not algebraic: its "
                            "sampled record above stands."),
             table(("check", "equation", "exact", "method"),
@@ -344,7 +354,7 @@ def verify_json(report: VerifyReport, gain_sets: dict[str, DnismcoGains], figure
     return jsonable({"passed": report.identities_passed and not report.uncaught_mutations and report.failure is None, "stages": report.stages,
                      "failure": report.failure, "identities": report.identities,
                      "identities_passed": report.identities_passed, "exact_identities": report.exact_identities,
-                     "not_checked": report.not_checked, "mutation_table": report.mutation_table,
+                     "not_checked": report.not_checked, "exact_draw": report.exact_draw, "mutation_table": report.mutation_table,
                      "uncaught_mutations": report.uncaught_mutations,
                      "inertia_actual": report.inertia_actual, "inertia_nominal": report.inertia_nominal,
                      "conditions": report.conditions, "conditions_passed": report.conditions_passed,

@@ -151,14 +151,21 @@ def test_verify_reports_the_exact_records(tmp_path, capsys):
 
     from fjrm_cg.cli import main
     out = tmp_path / "ident"
-    assert main(["verify", "--only", "identities", "--out", str(out)]) == 0
+    assert main(["verify", "--only", "identities", "--out", str(out), "--seed", "12345"]) == 0
     data = json.loads((out / "report.json").read_text())
+    assert data["exact_draw"] == {"seed": 12345, "points": 2, "prove": True}
     rows = {r["name"]: r for r in data["exact_identities"]}
-    assert rows["skew symmetry of dM/dt - 2C (n = 2)"]["residual"] == 0.0
-    assert rows["dV1/dt of the BLF"]["residual"] == 0.0
+    for name in ("skew symmetry of dM/dt - 2C (n = 2)", "dV1/dt of the BLF"):     # proofs, with the doubles
+        assert rows[name]["residual"] == 0.0 and rows[name]["method"].startswith("proof: the residual is the zero")
+    plant = rows["the plant (1) in r, dq_r as printed in (68)"]                 # a proof with the decimals
+    assert plant["residual"] > 0 and plant["method"].startswith("proof:") and "read as decimals" in plant["method"]
+    ideal = rows["dV2/dt under the ideal laws equals (26)"]                      # too large: randomized only
+    assert ideal["method"].startswith("randomized only (degree bound 1111 > 500") and "seed 12345" in ideal["method"]
     assert rows["dV_NN/dt along the update laws"]["method"].startswith("not algebraic: OP_EXP")
     assert "The same identities in exact rational arithmetic" in (out / "report.md").read_text()
-    assert "EXACT skew symmetry of dM/dt - 2C (n = 2)" in capsys.readouterr().out
+    printed = capsys.readouterr().out
+    assert "PROOF skew symmetry of dM/dt - 2C (n = 2)" in printed and "replay: --seed 12345" in printed
+    assert "RAND  dV2/dt under the ideal laws equals (26)" in printed and "false-pass bound" in printed
 
 
 @pytest.mark.parametrize("exact_passed", [True, False])
@@ -172,3 +179,24 @@ def test_a_failing_exact_identity_fails_verify(exact_passed):
     report = VerifyReport(scenario=ScenarioParams.section4(), stages=("identities",), identities=[ok],
                           exact_identities=[exact])
     assert report.identities_passed is exact_passed
+
+
+def test_a_polynomial_built_for_one_seed_passes_its_randomized_test_only():
+    """Issue 33: (x - x1)(x - x2), x1, x2 the points seed 2025 draws, is zero at that seed's
+    points; another seed's points see it, and the symbolic reduction refutes it at any seed."""
+    import casadi as ca
+    from flint import fmpq
+    from verification.exact import EXACT_SEED, SAMPLE_BITS, exact_check, exact_residual
+    B = 2 ** SAMPLE_BITS
+    rng = np.random.default_rng(EXACT_SEED)
+    xs = []
+    for _ in range(2):          # exact_residual's order of draws per point: the inputs, then the circle u's
+        xs.append(fmpq(int(rng.integers(-B, B, size=1, endpoint=True)[0]), B))
+        rng.integers(-B, B, size=1, endpoint=True)
+    x = ca.SX.sym("x")
+    f = ca.Function("fjrm_adversary", [x], [(x - float(xs[0])) * (x - float(xs[1]))])
+    assert all(fmpq(*float(v).as_integer_ratio()) == v for v in xs)   # doubles: the graph holds them exactly
+    assert exact_residual(f, seed=EXACT_SEED).zero            # fooled: the seed was known
+    assert not exact_residual(f, seed=EXACT_SEED + 1).zero    # a fresh seed is not
+    r = exact_check("adversary", "-", f, seed=EXACT_SEED)
+    assert not r.passed and "REFUTED" in r.method             # and the reduction is a proof either way
