@@ -518,7 +518,18 @@ def _field_binary(name: str, a: Fraction, b: Fraction) -> Fraction:
     raise NotAlgebraic(name, "not a field operation (or a power with a non-integer exponent)")
 
 
-def rational_eval(f: ca.Function, args: Sequence[Sequence[Fraction]]) -> list[list[Fraction]]:
+def _decimal_fraction(x: float) -> Fraction:
+    """The double ``x`` as the short fraction it rounds (as ``constants="decimal"`` reads it),
+    else exactly."""
+    if math.isfinite(x) and x != 0:
+        fr = Fraction(x).limit_denominator(DECIMAL_DENOMINATOR)
+        if abs(float(fr) - x) <= DECIMAL_ULPS * math.ulp(x):
+            return fr
+    return Fraction(x)
+
+
+def rational_eval(f: ca.Function, args: Sequence[Sequence[Fraction]], *,
+                  constants: str = "double") -> list[list[Fraction]]:
     """Every output of the SX Function ``f`` (dense, column-major) in exact rational arithmetic
     with :class:`fractions.Fraction` (no python-flint): the walker
     :func:`~verification.interval.replay`, the graph's double constants taken exactly, the field
@@ -530,6 +541,8 @@ def rational_eval(f: ca.Function, args: Sequence[Sequence[Fraction]]) -> list[li
         An SX Function.
     args : sequence of sequences of Fraction
         Each input, dense (column-major).
+    constants : {"double", "decimal"}
+        The graph's double constants exactly, or each as the short fraction it rounds.
 
     Raises
     ------
@@ -540,7 +553,7 @@ def rational_eval(f: ca.Function, args: Sequence[Sequence[Fraction]]) -> list[li
         c = compile_sx(f)
     except IntervalError as exc:
         raise NotAlgebraic("CALL", str(exc)) from exc
-    outs = replay(c, args, _field_unary, _field_binary, Fraction)
+    outs = replay(c, args, _field_unary, _field_binary, Fraction if constants == "double" else _decimal_fraction)
     dense = []
     for nz, n, vals in zip(c.out_nz, c.out_numel, outs):
         full = [Fraction(0)] * n

@@ -259,9 +259,10 @@ def step_71(g: DnismcoGains, plant: PlantParams, *, seed: int = COEFF_SEED) -> Y
     exact = sum(_v_nn_terms(g, M, r, e, Lam, K, w, s, dM_mixed=b1, dM_dde=b2, dM_eps_de=b3, C_sigma_v=cv - sv,
                             eps_lam_e=b6, psi=psi, tt=tt, Wt_C=WtC, W_C=WtC + WsC, Wt_G=WtG, W_G=WtG + WsG))
     c = g.k1 - Lam - g.k1 * Lam / 2 - (Lam ** 2 + g.k2) / 2
-    E = 4 + K / 2 + K1 / 2
     half = 0.5
-    pieces = {"r": -(ca.dot(r, ca.mtimes(M, c * r)) - ca.dot(r, E * r)),
+    # E's three parts as three terms: 4 + K/2 + K1/2 summed in doubles rounds (K1 = 21.21 of the
+    # Panda: one ulp short of the exact sum), and the r coefficient is tight in exact arithmetic
+    pieces = {"r": -(ca.dot(r, ca.mtimes(M, c * r)) - 4 * ca.dot(r, r) - ca.dot(r, (K / 2) * r) - ca.dot(r, (K1 / 2) * r)),
               "W~ (sigma-modification, corrected)": (-g.eta_C / 2 * ca.dot(WtC, WtC) + g.eta_C / 2 * ca.dot(WsC, WsC)
                                                      - g.eta_G / 2 * ca.dot(WtG, WtG) + g.eta_G / 2 * ca.dot(WsG, WsG)),
               "B_N: remainders": half * (ca.dot(b2, b2) + ca.dot(b1, b1) + ca.dot(w, K * w) + ca.dot(s, K1 * s)
@@ -321,6 +322,87 @@ def _matrix(flat: list[Fraction], m: int) -> list[list[Fraction]]:
     return [[flat[i + j * m] for j in range(m)] for i in range(m)]
 
 
+def _for_every_psd_matrix(step: YoungStep, n: int) -> tuple[bool, str] | None:
+    """Whether the gap is >= 0 for every z and every positive semidefinite M (``step.param`` the
+    free entries of a symmetric n x n M, as :func:`_sym_matrix` orders them): a proof, or None
+    when the argument does not apply.
+
+    The gap is affine in M: gap = gap0(z) + tr(M Q(z)), Q(z) symmetric with quadratic entries.
+    tr(M Q(z)) >= 0 for every PSD M iff Q(z) is PSD (the PSD cone is self-dual), i.e. iff the
+    biquadratic form B(z, v) = v^T Q(z) v >= 0.  Where every monomial of Q_ij(z) is f_i g_j, the
+    i-th entry of one kept vector f (r, e, ...) times the j-th of another (the M-weighted Young's
+    steps of (71): x^T M y <= (x^T M x + y^T M y)/2), B(z, v) = y^T C y in the products
+    y_(i,f) = v_i f_i, with a unique Gram matrix C: C PSD proves B >= 0.  With the Hessian of
+    gap0 PSD as well, gap >= 0 everywhere.  Both decided by exact LDL^T (rationals)."""
+    if step.cone.numel() or step.param.numel() != n * (n + 1) // 2:
+        return None
+    z, p = step.z, step.param
+    m, P = z.numel(), p.numel()
+    gap = step.bound - step.exact
+    dp = ca.jacobian(gap, p)
+    if ca.depends_on(dp, p):
+        return None                                       # not affine in M
+    H0 = ca.hessian(ca.substitute(gap, p, ca.DM.zeros(P)), z)[0]
+    Hk = [ca.hessian(dp[k], z)[0] for k in range(P)]
+    if any(ca.depends_on(h, z) for h in [H0, *Hk]):
+        return None
+    f = ca.Function("fjrm_young_psd", [step.cone], [ca.vec(H0), *[ca.vec(h) for h in Hk]])
+    out = None
+    for constants in ("double", "decimal"):
+        out = _psd_split(step, n, rational_eval(f, [[]], constants=constants), m)
+        if out is None or out[0]:
+            break
+    if out is None:
+        return None
+    ok, text = out
+    how = ("" if constants == "double" else
+           " (with the constants read as the decimals they round: CasADi folds a sum of gains such as "
+           "4 + K/2 + K1/2 into one double, which can fall an ulp short of the exact sum where the step is tight)")
+    return ok, text + how
+
+
+def _psd_split(step: YoungStep, n: int, vals: list, m: int) -> tuple[bool, str] | None:
+    """:func:`_for_every_psd_matrix` on the exact Hessians ``vals`` (gap0's, then each entry of M's)."""
+    owner: list[tuple[str, int]] = [("", -1)] * m
+    for name, sl in step.blocks.items():
+        for c, a in enumerate(range(sl.start, sl.stop)):
+            owner[a] = (name, c)
+    entries = [(i, j) for i in range(n) for j in range(i, n)]   # _sym_matrix's order of p
+    pairs: dict[tuple, Fraction] = {}
+    for (i, j), flat in zip(entries, vals[1:]):
+        H = _matrix(flat, m)
+        for a in range(m):
+            for b in range(a, m):
+                coef = H[a][a] / 2 if a == b else H[a][b]     # of z_a z_b in g_k = z^T H z / 2
+                if coef == 0:
+                    continue
+                (fa, ia), (fb, ib) = owner[a], owner[b]
+                if (ia, ib) == (i, j):
+                    ya, yb = (i, fa), (j, fb)
+                elif (ia, ib) == (j, i):
+                    ya, yb = (j, fa), (i, fb)
+                else:
+                    return None                           # a monomial that is not f_i g_j
+                key = tuple(sorted((ya, yb)))
+                pairs[key] = pairs.get(key, Fraction(0)) + coef
+    ys = sorted({y for key in pairs for y in key})
+    at = {y: k for k, y in enumerate(ys)}
+    C = [[Fraction(0)] * len(ys) for _ in ys]
+    for (ya, yb), coef in pairs.items():
+        if ya == yb:
+            C[at[ya]][at[ya]] += coef
+        else:
+            C[at[ya]][at[yb]] += coef / 2
+            C[at[yb]][at[ya]] += coef / 2
+    ok = _psd_exact(_matrix(vals[0], m)) and _psd_exact(C)
+    feats = sorted({f for _, f in ys})
+    return ok, (f"for every positive semidefinite M: gap = gap0(z) + tr(M Q(z)); the Gram matrix C of "
+                f"v^T Q(z) v in the {len(ys)} products v_i f_i (f in {', '.join(feats)}) and the Hessian of gap0, "
+                "both in rational arithmetic by LDL^T: " + ("both positive semidefinite, so the bound holds for "
+                                                            "every z and every PSD M (every q of every arm)" if ok else
+                                                            "not both PSD (no conclusion from this split)"))
+
+
 def check_step(step: YoungStep) -> CheckResult:
     """Whether ``step.exact <= step.bound`` for every z: proven (exact) or refuted (module docstring).
 
@@ -339,6 +421,8 @@ def check_step(step: YoungStep) -> CheckResult:
     z = step.z
     m = z.numel()
     gap = step.bound - step.exact
+    n_m = int(round((math.sqrt(8 * step.param.numel() + 1) - 1) / 2))
+    every = _for_every_psd_matrix(step, n_m) if step.param.numel() else None
     H = ca.hessian(gap, z)[0]
     if ca.depends_on(H, z):
         raise ValueError(f"{step.name}: the gap is not quadratic in its free variables")
@@ -369,6 +453,16 @@ def check_step(step: YoungStep) -> CheckResult:
     cone = (f"affine in {step.cone.numel()} positive factors ({step.over}): H at zero factors and each dH/dv_i; "
             if step.cone.numel() else "")
     verts = f"at {len(step.vertices)} values of M ({step.over}); " if step.param.numel() else ""
+    if every is not None and every[0]:       # the proof for every PSD M replaces the vertices
+        return CheckResult(
+            name=step.name, equation=step.equation,
+            method=(f"exact: the gap bound - left side is a quadratic form in {m} free variables (constant and linear "
+                    f"parts exactly 0); {every[1]}; also at {len(step.vertices)} values of M: "
+                    + ("PSD" if proven else "NOT PSD (a contradiction: report it)")
+                    + f"; residual = smallest eigenvalue of the gap's quadratic form at those (in doubles {worst:.2g})"),
+            residual=max(worst, 0.0), tolerance=0.0, passed=bool(proven))
+    if every is not None:
+        verts += f"(the argument for every PSD M: {every[1]}); "
     return CheckResult(
         name=step.name, equation=step.equation,
         method=(f"exact: the gap bound - left side is a quadratic form in {m} free variables (Hessian free of "

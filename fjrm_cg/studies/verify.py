@@ -283,11 +283,7 @@ MAX_EXACT_POINTS = 16
 
 #: The keys of :attr:`VerifyReport.not_checked`.
 EXACT_KEY = "exact identities (python-flint)"
-YOUNG_KEY = "Young's-inequality steps (28), (65), (71), (79)"
 
-#: The Young's steps (verification/young.py) for planar chains of up to this many links: (71)
-#: is decided at 17 values of M(q) for n >= 3, each an exact LDL^T of a (13 n + 4 l)-square matrix.
-YOUNG_MAX_LINKS = 3
 
 
 def _stage_conditions(w: _Work, done: dict) -> dict:
@@ -295,12 +291,8 @@ def _stage_conditions(w: _Work, done: dict) -> dict:
     out = {"inertia_actual": ia, "inertia_nominal": inertia_extremes(w.scenario.nominal),
            "conditions": {name: evaluate_conditions(g, w.scenario.actual, name, extremes=ia)
                           for name, g in w.gain_sets.items()}}
-    if isinstance(w.scenario.actual, PlantParams) and w.scenario.n <= YOUNG_MAX_LINKS:
-        out["young"] = young_checks(w.scenario, extremes=ia)
-    else:
-        out["not_checked"] = {**done.get("not_checked", {}), YOUNG_KEY: (
-            f"decided for planar chains of n <= {YOUNG_MAX_LINKS} links (this scenario: n = {w.scenario.n}"
-            f"{', a URDF arm' if isinstance(w.scenario.actual, ArmParams) else ''})")}
+    # any n, URDF arms included: (71) is proven for every PSD M, so no search over q is needed
+    out["young"] = young_checks(w.scenario, extremes=ia)
     if w.certify:
         out["certified"] = certify_study(w.gain_sets, w.scenario.actual, time_cap=w.certify_time_cap,
                                           max_boxes=w.certify_boxes)

@@ -99,8 +99,27 @@ def test_a_gap_that_is_not_quadratic_is_refused(section4):
         check_step(dataclasses.replace(step, exact=step.exact + step.z[0] ** 4))
 
 
-@pytest.mark.slow
-def test_71_for_three_links_at_seeded_q():
-    sc = ScenarioParams.section4(links=3)
+def _scenario(name: str) -> ScenarioParams:
+    from pathlib import Path
+    from fjrm_cg.io.scenario_file import read_scenario
+    if name.startswith("section4"):
+        return ScenarioParams.section4(links=int(name[-1]))
+    return read_scenario(Path(__file__).resolve().parents[2] / "examples" / f"{name}.toml")
+
+
+@pytest.mark.parametrize("name", ["section4-2", "section4-3", "four_link", pytest.param("panda", marks=pytest.mark.slow)])
+def test_71_is_proven_for_every_psd_m(name):
+    """(70) -> (71) for every positive semidefinite M (issue 33): no search over q, so for every
+    q of a planar chain or a URDF arm."""
+    sc = _scenario(name)
     r = check_step(step_71(sc.gains, sc.actual))
-    assert r.passed and "search over q" in r.method
+    assert r.passed and "for every positive semidefinite M" in r.method and "both positive semidefinite" in r.method, r
+
+
+def test_a_halved_m_weighted_remainder_fails_the_proof_and_the_step(section4):
+    from verification.young import _for_every_psd_matrix
+    step = step_71(section4.gains, section4.actual).with_piece_scaled("B_N: e^T M (Lambda^2 + k1 Lambda + k2)/2 e", 0.5)
+    ok, why = _for_every_psd_matrix(step, 2)
+    assert not ok and "not both PSD" in why
+    r = check_step(step)
+    assert not r.passed and r.residual < 0.0, r
