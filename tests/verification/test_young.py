@@ -116,9 +116,11 @@ def test_71_is_proven_for_every_psd_m(name):
     assert r.passed and "for every positive semidefinite M" in r.method and "both positive semidefinite" in r.method, r
 
 
-def test_a_halved_m_weighted_remainder_fails_the_proof_and_the_step(section4):
+def test_a_dropped_m_weighted_remainder_fails_the_proof_and_the_step(section4):
+    """Without the e^T M e remainder the M-weighted Young's steps are uncovered (halving it is
+    not enough: the r^T M r coefficient has room, so a weighted Young's step still covers)."""
     from verification.young import _for_every_psd_matrix
-    step = step_71(section4.gains, section4.actual).with_piece_scaled("B_N: e^T M (Lambda^2 + k1 Lambda + k2)/2 e", 0.5)
+    step = step_71(section4.gains, section4.actual).with_piece_scaled("B_N: e^T M (Lambda^2 + k1 Lambda + k2)/2 e", 0.0)
     ok, why = _for_every_psd_matrix(step, 2)
     assert not ok and "not both PSD" in why
     r = check_step(step)
