@@ -41,8 +41,9 @@ differently rounded constants is nonzero exactly, and reported so.
 The points are drawn from a seed (:class:`ExactDraw`): ``verify`` draws a fresh one per run,
 records it, and replays it with ``--seed``; k independent points multiply the per-point bound
 (``--exact-points``).  A polynomial built to vanish at one seed's points passes that seed only.
-Where the residual is small enough (:data:`PROOF_MAX_DEGREE`), :func:`exact_check` also reduces
-it symbolically (:mod:`verification.polynomial`): a zero there is a proof.
+Where the residual is small enough (:data:`PROOF_MAX_DEGREE`), the record of
+:func:`verification.exact_record.exact_check` also reduces it symbolically
+(:mod:`verification.polynomial`): a zero there is a proof.
 
 python-flint is optional (the ``certify`` extra): :func:`~verification.interval.require_flint`.
 :func:`rational_eval` replays a graph of field operations in :class:`fractions.Fraction` with the
@@ -62,8 +63,8 @@ import numpy as np
 from .checks import CheckResult
 from .interval import IntervalError, compile_sx, replay, require_flint
 
-__all__ = ["NotAlgebraic", "ExactOutcome", "ExactDraw", "exact_residual", "exact_check", "rational_eval", "exact_method",
-           "is_refused", "is_proven", "PROOF_MAX_DEGREE", "PROVEN",
+__all__ = ["NotAlgebraic", "ExactOutcome", "ExactDraw", "exact_residual", "rational_eval", "exact_method",
+           "is_refused", "PROOF_MAX_DEGREE",
            "SAMPLE_BITS", "EXACT_POINTS", "EXACT_SEED", "MAX_SIGN_INPUTS", "REFUSED", "DECIMAL_DENOMINATOR",
            "DECIMAL_ULPS"]
 
@@ -102,10 +103,6 @@ class ExactDraw:
     seed: int = EXACT_SEED
     points: int = EXACT_POINTS
     prove: bool = True
-
-
-#: The method prefix of an exact record whose identity was proven by the symbolic reduction.
-PROVEN = "proof"
 
 
 class NotAlgebraic(ValueError):
@@ -577,73 +574,6 @@ def exact_method(o: ExactOutcome, *, points: int = EXACT_POINTS, seed: int = EXA
             f"d/|S| = {o.per_point:.1e} per point, (d/|S|)^{points} = {o.bound:.1e}")
 
 
-def exact_check(name: str, equation: str, f: ca.Function, *, residual_outputs: Sequence[int] = (0,),
-                scale_outputs: Sequence[int] = (), points: int = EXACT_POINTS, seed: int = EXACT_SEED,
-                prove: bool = True) -> CheckResult:
-    """The exact record of an identity whose residual is output ``residual_outputs`` of ``f``.
-
-    ``residual`` is the worst exact relative residual with the doubles as they are (0.0: exactly
-    zero).  A nonzero residual is evaluated again with the constants read as decimals
-    (``constants="decimal"``) and the method says whether that is zero (the sides use
-    differently rounded constants: the record passes, the residual stays the finding) or not
-    (the record fails).  A :class:`NotAlgebraic` graph gives a record whose
-    method starts with :data:`REFUSED` and names the operation (residual NaN; the sampled check
-    stands).  With ``prove``, a residual of degree bound up to :data:`PROOF_MAX_DEGREE` is also
-    reduced symbolically: the method then starts with :data:`PROVEN` and says with which
-    constants the residual is the zero rational function, or why the reduction did not finish."""
-    kw = dict(residual_outputs=residual_outputs, scale_outputs=scale_outputs, points=points, seed=seed)
-    try:
-        o = exact_residual(f, **kw)
-    except NotAlgebraic as exc:
-        return CheckResult(name=name, equation=equation, method=f"{exc}; the sampled check stands",
-                           residual=math.nan, tolerance=0.0, passed=True)
-    method = exact_method(o, points=points, seed=seed)
-    d = o
-    if not o.zero:
-        d = exact_residual(f, **kw, constants="decimal")
-        method += ("; NOT zero with the doubles as they are; exactly zero with the constants read as the decimals "
-                   "they round (so: differently rounded constants)" if d.zero else
-                   f"; NOT zero, also with the constants read as decimals (relative {d.relative:.1e})")
-    refuted = False
-    if prove:
-        text, refuted = _proof(f, residual_outputs, o, d)
-        method = text + method
-    return CheckResult(name=name, equation=equation, method=method, residual=o.relative, tolerance=0.0,
-                       passed=(o.zero or d.zero) and not refuted)
-
-
-def _proof(f: ca.Function, residual_outputs: Sequence[int], o: ExactOutcome, d: ExactOutcome) -> tuple[str, bool]:
-    """The symbolic reduction's verdict, as the method's first words, and whether it refutes
-    a randomized zero (the points then fell on the residual's zeros by chance)."""
-    if not (o.zero or d.zero):
-        return "", False
-    if o.degree > PROOF_MAX_DEGREE:
-        return (f"randomized only (degree bound {o.degree} > {PROOF_MAX_DEGREE}: too large for the symbolic "
-                "reduction); "), False
-    # verification/polynomial.py replays with this module's rules: imported here, not at the top
-    from .polynomial import TooLarge, symbolic_residual
-    try:
-        for constants, zero in (("double", o.zero), ("decimal", d.zero)):
-            if not zero:
-                continue
-            r = symbolic_residual(f, residual_outputs=residual_outputs, constants=constants)
-            if r.zero:
-                how = "with the doubles as they are" if constants == "double" else "with the constants read as decimals"
-                return (f"{PROVEN}: the residual is the zero rational function {how} (symbolic reduction in "
-                        f"Q(x, u), {r.patterns} sign pattern{'s' if r.patterns > 1 else ''}, largest polynomial "
-                        f"{r.max_terms} terms); "), False
-            return (f"REFUTED: NOT the zero rational function {('with the doubles' if constants == 'double' else 'with the decimals')} "
-                    "(symbolic reduction), though zero at the random points; "), True
-    except TooLarge as exc:
-        return f"randomized only ({exc}: too large for the symbolic reduction); ", False
-    return "", False
-
-
-def is_proven(r: CheckResult) -> bool:
-    """An exact record whose identity the symbolic reduction proved."""
-    return r.method.startswith(PROVEN)
-
-
 def is_refused(r: CheckResult) -> bool:
-    """A record of :func:`exact_check` whose identity was not evaluated exactly."""
+    """A record of :func:`verification.exact_record.exact_check` whose identity was not evaluated exactly."""
     return r.method.startswith(REFUSED)

@@ -8,7 +8,8 @@ import numpy as np
 from symbolic import PlantModel
 
 from .checks import CheckResult
-from .exact import ExactDraw, exact_check
+from .exact import ExactDraw
+from .exact_record import exact_check
 
 __all__ = ["SKEW_TOL", "skew_symmetry_check"]
 

@@ -20,7 +20,8 @@ from symbolic.closed_loop import closed_loop_field, closed_loop_symbols
 from symbolic.ideal import build_ideal_closed_loop, lie_derivative
 
 from .checks import CheckResult
-from .exact import ExactDraw, exact_check
+from .exact import ExactDraw
+from .exact_record import exact_check
 
 __all__ = ["IDENTITY_TOL", "SAMPLES", "SEED", "BOX", "check_dV1", "check_ideal_law", "check_do_error",
            "check_full_law", "full_law_error_terms"]

@@ -11,7 +11,8 @@ from symbolic import ParameterError, paper_gain_sets
 from verification.certify import CERTIFY_BOX_BUDGET, CERTIFY_TIME_CAP
 from verification.conditions import CONDITIONS
 from verification.checks import is_not_checked
-from verification.exact import EXACT_POINTS, is_proven, is_refused
+from verification.exact import EXACT_POINTS, is_refused
+from verification.exact_record import is_proven
 from verification.interval import FlintMissing, require_flint
 
 from ..io.outputs import write_json_atomic, write_text_atomic

@@ -11,7 +11,8 @@ import numpy as np
 from symbolic import ArmParams, DnismcoGains, ScenarioParams
 from verification.checks import is_not_checked
 from verification.conditions import CONDITIONS
-from verification.exact import is_proven, is_refused
+from verification.exact import is_refused
+from verification.exact_record import is_proven
 from verification.linear import DISTURBANCE_FREQUENCY
 from verification.lyapunov_chain import TERM_NAMES, paper_vartheta
 

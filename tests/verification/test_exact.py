@@ -12,7 +12,8 @@ import pytest
 flint = pytest.importorskip("flint")     # the certify extra
 
 from symbolic import LawMutation, ScenarioParams, build_dnismco, build_plant
-from verification.exact import EXACT_POINTS, SAMPLE_BITS, NotAlgebraic, exact_check, exact_residual, is_refused
+from verification.exact import EXACT_POINTS, SAMPLE_BITS, NotAlgebraic, exact_residual, is_refused
+from verification.exact_record import exact_check
 from verification.identities import skew_symmetry_check
 from verification.interval import compile_sx, replay
 from verification.lyapunov import check_dV1, check_ideal_law
@@ -186,7 +187,7 @@ def test_a_polynomial_built_for_one_seed_passes_its_randomized_test_only():
     points; another seed's points see it, and the symbolic reduction refutes it at any seed."""
     import casadi as ca
     from flint import fmpq
-    from verification.exact import EXACT_SEED, SAMPLE_BITS, exact_check, exact_residual
+    from verification.exact import EXACT_SEED, SAMPLE_BITS, exact_residual
     B = 2 ** SAMPLE_BITS
     rng = np.random.default_rng(EXACT_SEED)
     xs = []
