@@ -142,7 +142,7 @@ def _certify(meta: dict, lines: list[dict]) -> str:
 
     def interval(r: dict, which: str) -> list[str]:
         ci = r[which]
-        return [f"[{ci['lo']:.9g}, {ci['hi']:.9g}]" + (" (time cap)" if ci["capped"] else ""), f"{ci['rel_width']:.1e}"]
+        return [f"[{ci['lo']:.9g}, {ci['hi']:.9g}]" + (" (capped: " + ("box budget" if "budget" in ci["method"] else "time cap") + ")" if ci["capped"] else ""), f"{ci['rel_width']:.1e}"]
 
     rows = []
     for r in lines:
