@@ -46,6 +46,15 @@ class Signals:
             raise self.pending()
 
 
+def _stopped(kind: type[KeyboardInterrupt]) -> int:
+    """The one line and the exit status of a command stopped by SIGTERM or SIGINT."""
+    if issubclass(kind, Terminated):
+        print("fjrm-cg: terminated; no output written (the previous run, if any, is untouched)", file=sys.stderr)
+        return EXIT_TERMINATED
+    print("fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
 def main(argv=None) -> int:
     """Entry point of ``fjrm-cg``: runs the command ``argv`` (default ``sys.argv[1:]``) names;
     returns the exit status."""
@@ -63,11 +72,16 @@ def main(argv=None) -> int:
         args = parser.build_parser(parser.command_in(argv)).parse_args(argv)
         return importlib.import_module(f"{__name__}.app").run_command(args, argv, signals.check)
     except Terminated:
-        print("fjrm-cg: terminated; no output written (the previous run, if any, is untouched)", file=sys.stderr)
-        return EXIT_TERMINATED
+        return _stopped(Terminated)
     except KeyboardInterrupt:
-        print("fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _stopped(KeyboardInterrupt)
+    except ImportError:
+        # a signal inside a C extension's import comes out as that import's ImportError, not as
+        # the KeyboardInterrupt (numpy: "PyCapsule_Import could not import module datetime", seen
+        # at 0.05 s on a loaded machine); the handler remembered it, so it is the interrupt
+        if signals.pending is None:
+            raise
+        return _stopped(signals.pending)
     finally:
         for sig, handler in previous.items():
             default = signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL

@@ -72,11 +72,17 @@ def test_the_sweep_draws_per_link_mass_and_inertia_factors(panda):
 
 
 @pytest.mark.slow
-def test_lyapunov_identities_hold_on_a_7_joint_arm(panda):
-    from fjrm_cg.studies.verify import run_verify
-    report = run_verify({"panda": panda.gains}, scenario=panda, only=("identities",))
-    assert report.failure is None and len(report.identities) == 9      # skew symmetry and the chain's eight
+def test_lyapunov_identities_hold_on_a_7_joint_arm(panda, monkeypatch):
+    """Skew symmetry, the chain's eight and its nine steps as printed (issue 33: every n), and
+    the wrong law the steps catch (one law here: the command runs all 15, 3 minutes)."""
+    from types import MappingProxyType
+    from fjrm_cg.studies import verify as study
+    law = "C_NN transposed in (49) and the DO (45)"
+    monkeypatch.setattr(study, "MUTATIONS", MappingProxyType({law: study.MUTATIONS[law]}))
+    report = study.run_verify({"panda": panda.gains}, scenario=panda, only=("identities",))
+    assert report.failure is None and len(report.identities) == 18
     assert all(r.passed for r in report.identities), [(r.name, r.residual) for r in report.identities if not r.passed]
+    assert report.uncaught_mutations == () and "exact identities (python-flint)" in report.not_checked
 
 
 @pytest.mark.slow

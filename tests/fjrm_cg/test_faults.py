@@ -560,3 +560,29 @@ def test_a_signal_during_the_commit_waits_for_it(tmp_path, monkeypatch, capsys):
     assert main(["simulate", *SHORT, "--T", "0.07", "--out", str(out)]) == EXIT_INTERRUPTED
     assert "interrupted just after the run was written whole" in capsys.readouterr().err
     assert json.loads((out / "metrics.json").read_text())["T"] == pytest.approx(0.07)
+
+
+@pytest.mark.parametrize("pending", [True, False])
+def test_a_signal_that_surfaces_as_an_import_error_is_the_interrupt(pending, monkeypatch, capsys):
+    """A SIGINT inside a C extension's import comes out as its ImportError (numpy's
+    "PyCapsule_Import could not import module datetime", seen at 0.05 s under load): with the
+    signal remembered it is one line and exit 130; an ImportError without a signal is raised."""
+    import fjrm_cg.cli as cli
+
+    def importing(name):
+        if pending:
+            try:
+                os.kill(os.getpid(), signal.SIGINT)      # the handler records it and raises
+                time.sleep(1.0)
+            except KeyboardInterrupt:
+                pass                                     # swallowed by the extension's import
+        raise ImportError("PyCapsule_Import could not import module \"datetime\"")
+
+    monkeypatch.setattr(cli.importlib, "import_module", importing)
+    if not pending:
+        with pytest.raises(ImportError):
+            main(["simulate"])
+        return
+    assert main(["simulate"]) == EXIT_INTERRUPTED
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["fjrm-cg: interrupted; no output written (the previous run, if any, is untouched)"]
