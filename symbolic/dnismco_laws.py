@@ -33,7 +33,7 @@ DNISMCO_SIGNALS = ("qd", "dqd", "ddqd", "e", "de", "s", "Psi", "qmd", "dqmd_hat"
 @dataclass(frozen=True)
 class PsiGuard:
     """A wrong (21): Psi_i = e_i / max(ka_i^2 - e_i^2, (1 - f^2) ka_i^2), the barrier removed
-    above |e_i| = f ka_i (a guard an implementation adds against the singularity)."""
+    above abs(e_i) = f ka_i (a guard an implementation adds against the singularity)."""
 
     fraction: float = 0.95
 
@@ -44,7 +44,7 @@ class PsiGuard:
 
 @dataclass(frozen=True)
 class PsiClip:
-    """A wrong (21): Psi clipped to its value at |e_i| = f ka_i (a saturated barrier term)."""
+    """A wrong (21): Psi clipped to its value at abs(e_i) = f ka_i (a saturated barrier term)."""
 
     fraction: float = 0.95
 
