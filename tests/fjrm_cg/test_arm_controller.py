@@ -104,6 +104,7 @@ def test_the_panda_tracks_with_the_output_constraint_held(cache_dir):
     assert max(m.tail_max_abs_e) < 1e-4, m.tail_max_abs_e
 
 
+@pytest.mark.slow      # the conditions stage runs the Young's steps on the 7-joint arm too (issue 33): 45 s
 def test_verify_of_an_arm_scenario_says_its_lambda_of_m_was_searched(tmp_path, capsys):
     from fjrm_cg.cli import EXIT_OK, main
     out = tmp_path / "v"
