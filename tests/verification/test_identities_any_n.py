@@ -115,6 +115,7 @@ def test_verify_exits_1_when_a_wrong_law_passes_every_check(tmp_path, monkeypatc
     laws = MappingProxyType({"the paper's law itself": LawMutation(),
                              "Psi dropped from (49)": MUTATIONS["Psi dropped from (49)"]})
     monkeypatch.setattr(verify_study, "MUTATIONS", laws)
+    monkeypatch.setattr(verify_study, "EXACT_MAX_LINKS", 0)     # the exact records: test_exact.py's
     out = tmp_path / "v"
     assert main(["verify", "--only", "identities", "--out", str(out)]) == EXIT_FAILED
     printed = capsys.readouterr().out

@@ -182,13 +182,16 @@ def test_toml_errors_name_the_field(tmp_path, change, message):
 
 
 @pytest.mark.slow
-def test_verify_cli_with_user_params_and_strict(tmp_path, cache_dir, capsys):
+def test_verify_cli_with_user_params_and_strict(tmp_path, cache_dir, capsys, monkeypatch):
+    from fjrm_cg.studies import verify as study
+    monkeypatch.setattr(study, "EXACT_MAX_LINKS", 0)     # the exact records are test_exact.py's (20 s)
     params = _write_toml(tmp_path / "mine.toml")
     out = tmp_path / "verify"
     rc = main(["verify", "--params", str(params), "--out", str(out), "--strict", "--cache", str(cache_dir)])
     assert rc == EXIT_FAILED            # identities pass, conditions are violated, --strict
     data = json.loads((out / "report.json").read_text())
     assert data["identities_passed"] is True and data["conditions_passed"] is False
+    assert len(data["mutation_table"]) == 15 and data["uncaught_mutations"] == []    # every wrong law caught
     assert list(data["conditions"]) == ["user (mine.toml)"]
     assert data["feasibility"]["feasible"] is False
     for name in ("report.md", "bode_filters_do.png", "poles.png", "inertia_eigenvalues.png"):
