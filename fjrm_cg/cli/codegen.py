@@ -13,6 +13,7 @@ from symbolic import ParameterError
 
 from ..studies.cmodule import generated_root, module_prefix
 from ..studies.codegen_study import check_module, write_module
+from ..studies.target_emulation import NO_TIMING_MODEL
 from ..controllers import build_controller
 from .context import Context, add_reference_option, add_scenario_options, controller_name, load_scenario
 from .parser import positive_float
@@ -85,7 +86,9 @@ def _step_budget(manifest: dict, mhz: float, Ts: float) -> list[str]:
     lines = []
     for name, target in manifest.get("targets", {}).items():
         e = target.get("emulated")
+        why = NO_TIMING_MODEL.get(name, "no timing model")
         if not e:
+            lines.append(f"  {name}: built; no step time: {why}")
             continue
         text = f"  {name}: {e['instructions_per_step']['mean']:,.0f} instructions per step (emulated)"
         cycles = e.get("cycles_per_step")
@@ -94,5 +97,7 @@ def _step_budget(manifest: dict, mhz: float, Ts: float) -> list[str]:
             verdict = ("fits" if us * 1e-6 <= Ts else "MORE than") + f" Ts = {Ts * 1e6:g} us"
             text += (f", {cycles['mean']:,.0f} cycles (Cortex-M4 model, zero-wait memory) = {us:.1f} us at "
                      f"{mhz:g} MHz: {verdict}")
+        else:
+            text += f"; no step time: {why}"
         lines.append(text)
     return lines

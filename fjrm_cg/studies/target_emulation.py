@@ -26,7 +26,7 @@ from .cmodule import build_controller_module, controller_module_spec, generate_c
 from .crosscheck import random_points
 from ..run.sampled import controller_measurement
 
-__all__ = ["EMULATION_SEED", "EMULATED_TARGETS", "MATH_VARIANTS", "SOFT_FLOAT_M4", "EmulatedRun", "firmware",
+__all__ = ["EMULATION_SEED", "EMULATED_TARGETS", "NO_TIMING_MODEL", "MATH_VARIANTS", "SOFT_FLOAT_M4", "EmulatedRun", "firmware",
            "link_module", "emulated_run", "step_costs"]
 
 #: The seed of the emulated runs' starting points (crosscheck.random_points).
@@ -41,6 +41,14 @@ SOFT_FLOAT_M4 = Target("cortex-m4-soft", "thumb-freestanding-eabihf", cpu="corte
                        doc="Cortex-M4 built without its FPU (soft float)")
 #: The targets whose images the emulator runs, and the machine each runs on (codegen.emulate).
 EMULATED_TARGETS = {"cortex-m4f": "cortex-m4f", "aarch64-linux-musl": "aarch64"}
+#: Why a built target has no step time (codegen says so instead of a number; issue 35): no
+#: emulation, or an emulated instruction count without a cycle model.
+NO_TIMING_MODEL = {
+    "cortex-m7": "not emulated, and no timing model: its dual issue, branch prediction, caches and TCM are not "
+                 "modelled (the M4 model's count does not bound it either way)",
+    "arm-linux-musleabihf": "not emulated: an application core under an operating system, time it on the board",
+    "aarch64-linux-musl": "no cycle model: an application core (out of order, caches); time it on the board",
+}
 _MACHINE = {**EMULATED_TARGETS, "cortex-m4-soft": "cortex-m4f"}
 #: The seeded steps a manifest's emulated cost is measured over (step_costs): 20 points of 10
 #: steps, a few seconds per target; the benchmark takes 1,000.

@@ -171,3 +171,17 @@ def test_codegen_states_the_step_time_against_the_sample_time(mhz, fits):
     line = next(text for text in _step_budget(m, mhz, 1e-4) if "cortex-m4f" in text)
     us = m["targets"]["cortex-m4f"]["emulated"]["cycles_per_step"]["mean"] / mhz
     assert f"{us:.1f} us at {mhz:g} MHz" in line and (("fits Ts = 100 us" in line) is fits), line
+
+
+def test_codegen_says_plainly_which_targets_have_no_step_time():
+    """Issue 35: the Cortex-M7 (built, not emulated) and the Linux targets get a line that says
+    why there is no time, never silence."""
+    from codegen.writer import read_manifest
+    from fjrm_cg.cli.codegen import _step_budget
+    from fjrm_cg.studies.cmodule import generated_root
+    m = read_manifest(generated_root() / "dnismco_f32")
+    lines = {line.split(":")[0].strip(): line for line in _step_budget(m, 168.0, 1e-4)}
+    assert set(lines) == set(m["targets"])
+    assert "no timing model: its dual issue" in lines["cortex-m7"]
+    assert "no step time: no cycle model" in lines["aarch64-linux-musl"] and "instructions per step" in lines["aarch64-linux-musl"]
+    assert "us at 168 MHz" in lines["cortex-m4f"]
