@@ -20,6 +20,7 @@ return included) 2 more, the pipeline refill P of the manual's 1 + P, of 1-3.
 from __future__ import annotations
 
 import struct
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from types import MappingProxyType
@@ -31,13 +32,24 @@ from .cross import CORTEX_M_MEMORY, MemoryMap
 from .errors import CodegenError
 from .render import render
 
-__all__ = ["expm1f_stub_text", "CORTEX_M4_CYCLES", "thumb_costs", "CallCost", "Emulator", "module_exports", "EmulatedModule"]
+__all__ = ["expm1f_stub_text", "CORTEX_M4_CYCLES", "FLASH_WAIT_STATES", "FLASH_LINE_BYTES", "ART_CACHE_LINES", "thumb_costs", "CallCost", "Emulator", "module_exports", "EmulatedModule"]
 
 #: The cycle model of the Cortex-M4 (module docstring), by instruction class [cycles].
 CORTEX_M4_CYCLES = MappingProxyType({
     "default": 1, "load_store": 2, "multiple_base": 1, "dual": 3, "mla": 2, "divide": 12,
     "fp_mac": 3, "fp_divide_sqrt": 14, "taken_branch": 2,
 })
+
+#: The flash models beside the zero-wait one (issue 35; an STM32F4 at 168 MHz, prefetch on): a
+#: 128-bit flash line reached in sequence is prefetched while the one before it executes (no
+#: stall: a line's 4-8 instructions take at least the 5 wait cycles); a line reached by a taken
+#: branch costs FLASH_WAIT_STATES cycles, with the ART accelerator off whenever it is not the line
+#: in the flash's buffer, with it on only on a miss of its instruction cache (ART_CACHE_LINES
+#: lines, least recently used out, every fetched line kept).  Data read from flash (constants) is
+#: not modelled: both count instruction fetches only.
+FLASH_WAIT_STATES = 5
+FLASH_LINE_BYTES = 16
+ART_CACHE_LINES = 64
 
 #: The word painted over the stack before a call: the high-water mark is the lowest word
 #: changed (a stored value equal to it would hide one word: measured, never an upper bound).
@@ -115,11 +127,14 @@ class CallCost:
     instructions : instructions executed (a conditional one skipped in an IT block counts).
     cycles : the Cortex-M4 estimate under :data:`CORTEX_M4_CYCLES` (0 on AArch64: no model).
     stack : the stack's high-water mark below the entry stack pointer [bytes].
+    flash_stalls : the wait cycles of the instruction fetches from flash at FLASH_WAIT_STATES,
+        (ART off, ART on); (0, 0) on AArch64 (no model).
     """
 
     instructions: int
     cycles: int
     stack: int
+    flash_stalls: tuple[int, int] = (0, 0)     # extra cycles, ART off and on (FLASH_WAIT_STATES)
 
 
 def _unicorn():
@@ -199,6 +214,8 @@ class Emulator:
             self.uc.mem_write(addr, data + bytes(memsz - len(data)))
         self._blocks: dict[tuple[int, int], tuple[int, int]] = {}
         self._count: list[int] = [0, 0, -1, 0]   # instructions, cycles, the address after the last block, blocks
+        self._flash = [0, 0, -1]                 # stalls ART off, ART on, the line in the flash's buffer
+        self._art: OrderedDict[int, None] = OrderedDict()   # ART's cache (kept across calls: a running loop's)
         self.count = count
         if count:       # installed once: blocks translated before a hook is added would never call it
             self.uc.hook_add(uc_mod.UC_HOOK_BLOCK, self._hook_block)
@@ -224,15 +241,41 @@ class Emulator:
             cost = self._blocks[key] = (thumb_costs(bytes(uc.mem_read(address, size))) if self.arch == "cortex-m4f"
                                         else (size // 4, 0))
         count = self._count
-        if count[2] >= 0 and address != count[2] and self.arch == "cortex-m4f":
+        taken = count[2] >= 0 and address != count[2]
+        if taken and self.arch == "cortex-m4f":
             count[1] += CORTEX_M4_CYCLES["taken_branch"]
         count[0] += cost[0]
         count[1] += cost[1]
         count[2] = address + size
+        if self.arch == "cortex-m4f" and self._in_flash(address):
+            self._fetch_lines(address, size, taken or count[3] == 0)
         count[3] += 1
         if count[3] > _MAX_BLOCKS:
             count[0] = -1
             uc.emu_stop()
+
+    def _in_flash(self, address: int) -> bool:
+        m = CORTEX_M_MEMORY
+        return m.flash_origin <= address < m.flash_origin + m.flash_length
+
+    def _fetch_lines(self, address: int, size: int, branched: bool) -> None:
+        """The flash lines of one executed block under the two flash models (FLASH_WAIT_STATES):
+        only its first line can stall, and only when it was reached by a branch."""
+        flash, art = self._flash, self._art
+        first = address // FLASH_LINE_BYTES
+        for line in range(first, (address + size - 1) // FLASH_LINE_BYTES + 1):
+            jump = branched and line == first and line != flash[2]
+            if jump:
+                flash[0] += FLASH_WAIT_STATES
+            if line in art:
+                art.move_to_end(line)
+            else:
+                if jump:
+                    flash[1] += FLASH_WAIT_STATES
+                art[line] = None
+                if len(art) > ART_CACHE_LINES:
+                    art.popitem(last=False)
+            flash[2] = line
 
     def call(self, name: str, args: Sequence[int | np.floating]) -> tuple[int, CallCost]:
         """Call the function ``name`` with ``args`` (Python ints: integers and addresses;
@@ -261,6 +304,7 @@ class Emulator:
         self.uc.reg_write(self._sp, sp)
         self.uc.reg_write(self._lr, self._stop | (1 if self.arch == "cortex-m4f" else 0))
         self._count[:] = [0, 0, -1, 0]
+        self._flash[:2] = [0, 0]
         self.uc.emu_start(self.symbols[name] | (1 if self.arch == "cortex-m4f" else 0), self._stop)
         if self._count[0] < 0:
             raise CodegenError(f"Emulator.call: {name} ran more than {_MAX_BLOCKS:,} blocks (stopped)")
@@ -276,7 +320,8 @@ class Emulator:
             cycles += CORTEX_M4_CYCLES["taken_branch"]            # the return
         result = self.uc.reg_read(self._ret) & 0xFFFF_FFFF       # a C int
         result = result - (1 << 32) if result >= 1 << 31 else result
-        return result, CallCost(instructions=instructions, cycles=cycles, stack=stack)
+        return result, CallCost(instructions=instructions, cycles=cycles, stack=stack,
+                                flash_stalls=(self._flash[0], self._flash[1]))
 
 
 #: The API functions a firmware image of a module keeps (:func:`module_exports`).

@@ -97,6 +97,10 @@ def _step_budget(manifest: dict, mhz: float, Ts: float) -> list[str]:
             verdict = ("fits" if us * 1e-6 <= Ts else "MORE than") + f" Ts = {Ts * 1e6:g} us"
             text += (f", {cycles['mean']:,.0f} cycles (Cortex-M4 model, zero-wait memory) = {us:.1f} us at "
                      f"{mhz:g} MHz: {verdict}")
+            flash = e.get("cycles_per_step_flash")
+            if flash:
+                text += (f"; code in flash at 5 wait states: {flash['art_on'] / mhz:.1f} us with the ART cache, "
+                         f"{flash['art_off'] / mhz:.1f} us without")
         else:
             text += f"; no step time: {why}"
         lines.append(text)

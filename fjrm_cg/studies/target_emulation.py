@@ -15,7 +15,8 @@ import numpy as np
 
 from codegen.c_header import header_stack_bytes
 from codegen.cross import TARGETS, Target, link_firmware
-from codegen.emulate import EmulatedModule, Emulator, expm1f_stub_text, module_exports
+from codegen.emulate import (ART_CACHE_LINES, FLASH_LINE_BYTES, FLASH_WAIT_STATES, EmulatedModule, Emulator,
+                             expm1f_stub_text, module_exports)
 from codegen.pipeline import generate
 from codegen.precision import REALS
 from codegen.spec import step_failed
@@ -75,6 +76,8 @@ class EmulatedRun:
     instructions, cycles : per step, (mean, max) over the steps that computed (an error status
         returns early); cycles from the Cortex-M4 model (codegen.emulate.CORTEX_M4_CYCLES), 0 on
         other machines.
+    flash_cycles : the mean cycles per step with the code in flash at codegen.emulate's
+        FLASH_WAIT_STATES, (ART off, ART on).
     stack : the largest stack high-water mark of any call [bytes]; stack_bound the header's
         ``<PREFIX>_STACK_BYTES``.
     prepare_instructions, init_instructions : one call each (the first point's).
@@ -96,6 +99,7 @@ class EmulatedRun:
     stack_bound: int
     prepare_instructions: int
     init_instructions: int
+    flash_cycles: tuple[float, float] = (0.0, 0.0)     # mean cycles with flash at 5 wait states: ART off, on
 
     def microseconds(self, mhz: float) -> float:
         """The mean step at ``mhz`` under the cycle model [us]."""
@@ -189,7 +193,7 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
     host's; the comparison and the costs."""
     dt = emu.dtype
     worst, worst_setup, first, rel, same, failed = 0.0, 0.0, -1, 0.0, True, 0
-    instr, cycles, computed, stack = [], [], [], 0
+    instr, cycles, stalls, computed, stack = [], [], [], [], 0
     prep_n = init_n = 0
     for k, (t0, y, xs, p, samples) in enumerate(trajectories):
         p = p.astype(dt)
@@ -224,6 +228,7 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                 status_e, cost = emu.step_prepared_raw(t, yk, xi_e, prep_h, u_e)
             instr.append(cost.instructions)
             cycles.append(cost.cycles)
+            stalls.append(cost.flash_stalls)
             computed.append(not step_failed(status_e))
             stack = max(stack, cost.stack)
             if host is None:
@@ -245,10 +250,13 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
     # the cost of a step is that of the steps that computed: an error status returns early
     ok = np.asarray(computed) if any(computed) else np.ones(len(instr), bool)
     instr_ok, cycles_ok = np.asarray(instr)[ok], np.asarray(cycles)[ok]
+    stalls_ok = np.asarray(stalls, dtype=float).reshape(-1, 2)[ok]
     return EmulatedRun(target=target.name, real=real, math=math, steps=len(instr), max_ulp=worst,
                        max_ulp_setup=worst_setup, first_difference=first, max_rel=rel, statuses_equal=bool(same),
                        nonzero_steps=int(failed), instructions=(float(np.mean(instr_ok)), int(np.max(instr_ok))),
-                       cycles=(float(np.mean(cycles_ok)), int(np.max(cycles_ok))), stack=stack, stack_bound=bound,
+                       cycles=(float(np.mean(cycles_ok)), int(np.max(cycles_ok))),
+                       flash_cycles=(float(np.mean(cycles_ok + stalls_ok[:, 0])), float(np.mean(cycles_ok + stalls_ok[:, 1]))),
+                       stack=stack, stack_bound=bound,
                        prepare_instructions=prep_n, init_instructions=init_n)
 
 
@@ -280,6 +288,12 @@ def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: S
         if machine == "cortex-m4f":
             entry["cycles_per_step"] = {"mean": round(r.cycles[0], 1), "max": r.cycles[1],
                                         "model": "codegen.emulate.CORTEX_M4_CYCLES"}
+            entry["cycles_per_step_flash"] = {
+                "art_off": round(r.flash_cycles[0], 1), "art_on": round(r.flash_cycles[1], 1),
+                "model": f"prefetch on: a {FLASH_LINE_BYTES}-byte flash line reached in sequence is free, one reached "
+                         f"by a branch costs {FLASH_WAIT_STATES} wait states unless in the flash's buffer (ART off) or "
+                         f"in ART's {ART_CACHE_LINES}-line LRU cache (ART on); data reads from flash not modelled "
+                         "(codegen.emulate)"}
         out[target.name] = entry
     return out
 

@@ -185,3 +185,37 @@ def test_codegen_says_plainly_which_targets_have_no_step_time():
     assert "no timing model: its dual issue" in lines["cortex-m7"]
     assert "no step time: no cycle model" in lines["aarch64-linux-musl"] and "instructions per step" in lines["aarch64-linux-musl"]
     assert "us at 168 MHz" in lines["cortex-m4f"]
+
+
+def test_the_flash_models_stall_only_on_branches_to_lines_not_at_hand():
+    """codegen.emulate's flash models (issue 35): a line reached in sequence is prefetched; a
+    branch to a line not in the flash's buffer stalls with ART off, one not in ART's cache with
+    it on; ART's cache holds ART_CACHE_LINES lines."""
+    from collections import OrderedDict
+    from types import SimpleNamespace
+    from codegen.emulate import ART_CACHE_LINES, FLASH_LINE_BYTES, FLASH_WAIT_STATES, Emulator
+    emu = SimpleNamespace(_flash=[0, 0, -1], _art=OrderedDict())
+    fetch = lambda addr, size, branched: Emulator._fetch_lines(emu, addr, size, branched)   # noqa: E731
+    L, W = FLASH_LINE_BYTES, FLASH_WAIT_STATES
+    fetch(0, 4 * L, True)                      # a cold start: its first line stalls, the next three are prefetched
+    assert emu._flash[:2] == [W, W]
+    fetch(4 * L, 2 * L, False)                 # straight on: free
+    assert emu._flash[:2] == [W, W]
+    fetch(L + 4, 8, True)                      # a branch back into a cached line: ART on free, off a stall
+    assert emu._flash[:2] == [2 * W, W]
+    fetch(L + 12, 2, True)                     # a branch within the line in the buffer: free for both
+    assert emu._flash[:2] == [2 * W, W]
+    for k in range(ART_CACHE_LINES + 1):       # evict line 0 from the cache
+        fetch((100 + k) * L, 2, True)
+    before = list(emu._flash[:2])
+    fetch(0, 2, True)
+    assert emu._flash[0] - before[0] == W and emu._flash[1] - before[1] == W
+
+
+@pytest.mark.parametrize("folder", ["dnismco_f32", "dnismco_f32_baked"])
+def test_the_committed_float_modules_state_their_flash_variants(folder):
+    from codegen.writer import read_manifest
+    from fjrm_cg.studies.cmodule import generated_root
+    e = read_manifest(generated_root() / folder)["targets"]["cortex-m4f"]["emulated"]
+    zero, flash = e["cycles_per_step"]["mean"], e["cycles_per_step_flash"]
+    assert zero <= flash["art_on"] <= flash["art_off"] and "data reads from flash not modelled" in flash["model"]
