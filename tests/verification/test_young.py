@@ -107,7 +107,8 @@ def _scenario(name: str) -> ScenarioParams:
     return read_scenario(Path(__file__).resolve().parents[2] / "examples" / f"{name}.toml")
 
 
-@pytest.mark.parametrize("name", ["section4-2", "section4-3", "four_link", pytest.param("panda", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("name", ["section4-2", pytest.param("section4-3", marks=pytest.mark.slow),
+                                  pytest.param("four_link", marks=pytest.mark.slow), pytest.param("panda", marks=pytest.mark.slow)])
 def test_71_is_proven_for_every_psd_m(name):
     """(70) -> (71) for every positive semidefinite M (issue 33): no search over q, so for every
     q of a planar chain or a URDF arm."""
