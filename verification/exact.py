@@ -397,6 +397,45 @@ def _scale_form(form, k):
     return ({j: c * k for j, c in form[0].items()}, form[1] * k)
 
 
+def _algebraic_program(f: ca.Function, *, free: bool) -> tuple:
+    """The decoded instruction list of ``f`` and its signed input entries (sign/fabs of an
+    input), or :class:`NotAlgebraic` naming the first operation, in program order, that has no
+    exact meaning here: a transcendental one (unless ``free``), then a comparison or branch,
+    then too many signed inputs.  Shared by the randomized test and the symbolic reduction
+    (verification/polynomial.py), so that both refuse the same graphs."""
+    try:
+        c = compile_sx(f)
+    except IntervalError as exc:
+        raise NotAlgebraic("CALL", str(exc)) from exc
+    names = [name for name, *_ in c.program]
+    if not free:
+        for name in names:
+            if name in _TRANSCENDENTAL:
+                raise NotAlgebraic(name, "transcendental")
+    for name in names:
+        if name in _BRANCHES:
+            raise NotAlgebraic(name, "a branch or comparison: piecewise")
+    signed = sorted(set(_plain_input(c).values()))
+    if len(signed) > MAX_SIGN_INPUTS:
+        raise NotAlgebraic("SIGN", f"of {len(signed)} input entries (more than {MAX_SIGN_INPUTS})")
+    return c, signed
+
+
+def _input_values(c, xs: Sequence) -> list[list]:
+    """The replay's input arguments: entry j of the flattened inputs is the value ``xs[j]``
+    (a rational, or a symbol of the symbolic reduction) with its affine form x_j, dense per
+    input (the angle rules read sin and cos of integer combinations from the forms)."""
+    fq = require_flint().fmpq
+    args, pos = [], 0
+    for i, nz in enumerate(c.in_nz):
+        dense = [None] * c.in_numel[i]
+        for k, idx in enumerate(nz):
+            dense[idx] = _V(xs[pos + k], 1, {}, ({pos + k: fq(1)}, fq(0)))
+        pos += len(nz)
+        args.append(dense)
+    return args
+
+
 def exact_residual(f: ca.Function, *, residual_outputs: Sequence[int] = (0,), scale_outputs: Sequence[int] = (),
                    points: int = EXACT_POINTS, seed: int = EXACT_SEED, transcendental: str = "refuse",
                    constants: str = "double") -> ExactOutcome:
@@ -431,22 +470,8 @@ def exact_residual(f: ca.Function, *, residual_outputs: Sequence[int] = (0,), sc
         raise ValueError(f"transcendental = {transcendental!r}: 'refuse' or 'free'")
     if constants not in ("double", "decimal"):
         raise ValueError(f"constants = {constants!r}: 'double' or 'decimal'")
-    try:
-        c = compile_sx(f)
-    except IntervalError as exc:
-        raise NotAlgebraic("CALL", str(exc)) from exc
     free = transcendental == "free"
-    names = {name for name, *_ in c.program}
-    if not free:
-        for name in names:
-            if name in _TRANSCENDENTAL:
-                raise NotAlgebraic(name, "transcendental")
-    for name in names:
-        if name in _BRANCHES:
-            raise NotAlgebraic(name, "a branch or comparison: piecewise")
-    signed = sorted(set(_plain_input(c).values()))
-    if len(signed) > MAX_SIGN_INPUTS:
-        raise NotAlgebraic("SIGN", f"of {len(signed)} input entries (more than {MAX_SIGN_INPUTS})")
+    c, signed = _algebraic_program(f, free=free)
     m = sum(len(nz) for nz in c.in_nz)
     bound = 2 ** SAMPLE_BITS
     rng = np.random.default_rng(seed)
@@ -465,15 +490,8 @@ def exact_residual(f: ca.Function, *, residual_outputs: Sequence[int] = (0,), sc
                 mag = fq(int(rng.integers(1, 2 * bound, endpoint=True)), 2 * bound)
                 xs[j] = mag if sgn == 0 else -mag
             R = _Replay(fq, xs, us, rng, bound, free, constants)
-            args, pos = [], 0
-            for i, nz in enumerate(c.in_nz):
-                dense = [None] * c.in_numel[i]
-                for k, idx in enumerate(nz):
-                    dense[idx] = _V(xs[pos + k], 1, {}, ({pos + k: fq(1)}, fq(0)))
-                pos += len(nz)
-                args.append(dense)
             try:
-                outs = replay(c, args, R.unary, R.binary, R.const)
+                outs = replay(c, _input_values(c, xs), R.unary, R.binary, R.const)
             except ZeroDivisionError:
                 redrawn += 1
                 if redrawn > 10 * points * len(patterns):

@@ -27,8 +27,8 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
-from .exact import NotAlgebraic, _plain_input, _q, _Replay, _V, MAX_SIGN_INPUTS, _BRANCHES, _TRANSCENDENTAL
-from .interval import IntervalError, compile_sx, replay, require_flint
+from .exact import NotAlgebraic, _algebraic_program, _q, _Replay, _V, _input_values
+from .interval import replay, require_flint
 
 __all__ = ["MAX_TERMS", "PHASE_SYMBOLS", "SymbolicOutcome", "TooLarge", "symbolic_residual"]
 
@@ -223,19 +223,7 @@ def symbolic_residual(f: ca.Function, *, residual_outputs: Sequence[int] = (0,),
     TooLarge
         A polynomial grew past :data:`MAX_TERMS` terms.
     """
-    try:
-        c = compile_sx(f)
-    except IntervalError as exc:
-        raise NotAlgebraic("CALL", str(exc)) from exc
-    for name, *_ in c.program:
-        if name in _TRANSCENDENTAL:
-            raise NotAlgebraic(name, "transcendental")
-        if name in _BRANCHES:
-            raise NotAlgebraic(name, "a branch or comparison: piecewise")
-    signed = sorted(set(_plain_input(c).values()))
-    if len(signed) > MAX_SIGN_INPUTS:
-        raise NotAlgebraic("SIGN", f"of {len(signed)} input entries (more than {MAX_SIGN_INPUTS})")
-    fq = require_flint().fmpq
+    c, signed = _algebraic_program(f, free=False)
     m = sum(len(nz) for nz in c.in_nz)
     patterns = list(np.ndindex(*([2] * len(signed)))) or [()]
     zero, biggest, used = True, 0, 0
@@ -247,14 +235,7 @@ def symbolic_residual(f: ca.Function, *, residual_outputs: Sequence[int] = (0,),
             sign = 1 if s == 0 else -1
             xs[j] = _RF(F, xs[j].num * sign, xs[j].den, sign)
         R = _SymbolicReplay(F, xs, us, constants)
-        args, pos = [], 0
-        for i, nz in enumerate(c.in_nz):
-            dense = [None] * c.in_numel[i]
-            for k, idx in enumerate(nz):
-                dense[idx] = _V(xs[pos + k], 1, {}, ({pos + k: fq(1)}, fq(0)))
-            pos += len(nz)
-            args.append(dense)
-        outs = replay(c, args, R.unary, R.binary, R.const)
+        outs = replay(c, _input_values(c, xs), R.unary, R.binary, R.const)
         res = [v for i in residual_outputs for v in outs[i] if v is not None]
         zero = zero and all(_as_rf(F, v.v).is_zero() for v in res)
         biggest, used = max(biggest, F.max_terms), max(used, F.used)
