@@ -86,7 +86,10 @@ def stack_bytes(spec: ModuleSpec) -> int:
     of the API (``step`` -> ``prepare`` -> parameter check -> kernel, ``step`` ->
     ``step_prepared`` -> kernel, ``init`` -> parameter check or kernel): each API frame's
     arrays (the kernels' work arrays, buffers) plus :data:`SAVED_BYTES`, and each kernel's
-    frame, whose SX work variables are locals (one real each) plus :data:`SAVED_BYTES`.
+    frame: its SX work variables are locals (one real each), and a compiler may also keep each
+    input entry it loads and each output entry it stores in a slot of its own (clang on
+    aarch64 hoists the loads of a kernel without null tests above its arithmetic: 1,424 bytes
+    for Section 4's float step, against 560 for its 140 variables), plus :data:`SAVED_BYTES`.
     tests/codegen/test_cross.py checks it against the frames gcc reports (-fstack-usage),
     tests/codegen/test_emulate.py against the high-water mark measured on the emulated targets."""
     init_k, prepare_k, stepp_k, pcheck_k = spec.kernels
@@ -96,7 +99,8 @@ def stack_bytes(spec: ModuleSpec) -> int:
                    + max(k.sz_res() for k in spec.kernels)))
 
     def kernel(k) -> int:
-        return size * k.sz_w() + SAVED_BYTES
+        entries = sum(k.nnz_in(i) for i in range(k.n_in())) + sum(k.nnz_out(i) for i in range(k.n_out()))
+        return size * (k.sz_w() + entries) + SAVED_BYTES
 
     npg = spec.param_check.numel_out(0)
     prep = size * spec.prep_size

@@ -7,6 +7,9 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
+from .exposure import surely_exposed
 from .render import fragment, render
 from .spec import ModuleSpec
 
@@ -59,6 +62,47 @@ def _prep_tag(spec: ModuleSpec) -> str:
                                      R=spec.rt.c_type))
 
 
+def _runs(hidden: np.ndarray) -> list[tuple[int, int]]:
+    """The (start, length) of each run of True in ``hidden``."""
+    runs, k = [], 0
+    while k < hidden.size:
+        if hidden[k]:
+            j = k
+            while j < hidden.size and hidden[j]:
+                j += 1
+            runs.append((k, j - k))
+            k = j
+        else:
+            k += 1
+    return runs
+
+
+def _finite_terms(name: str, hidden: np.ndarray) -> list[str]:
+    """The ``!all_finite`` tests of the entries of the C array ``name`` marked in ``hidden``."""
+    return [f"!is_finite({name}[{s}])" if n == 1 else f"!all_finite({name}{f' + {s}' if s else ''}, {n})"
+            for s, n in _runs(hidden)]
+
+
+def _fast_checks(spec: ModuleSpec) -> dict[str, str]:
+    """The step's checks before the kernel (docs/c-module.md "Which values are checked"): the
+    finiteness of the input entries a non-finite value of which may not reach a checked output
+    (:func:`codegen.exposure.surely_exposed` on the step kernel; its outputs u, xi_next and the
+    guard are checked), as C statements: ``inputs`` (t, the measurements, the state; an
+    ``ERR_NONFINITE_INPUT`` return) and ``prep`` (the prepared block's entries: a condition
+    appended to the tag's test)."""
+    P = spec.prefix.upper()
+    kernel = spec.kernels[2]
+    t_ex, y_ex, xi_ex, prep_ex = surely_exposed(kernel, (0, 1, 2))
+    terms = [] if t_ex[0] else ["!is_finite(t)"]
+    for b, off in spec.measurement_offsets():
+        terms += _finite_terms(b.name, ~y_ex[off:off + b.size])
+    terms += _finite_terms(spec.state.name, ~xi_ex)
+    inputs = "".join(f"  if ({' || '.join(terms[k:k + 4])}) return {P}_ERR_NONFINITE_INPUT;\n"
+                     for k in range(0, len(terms), 4))
+    prep = "".join(f" || {term}" for term in _finite_terms("prep", ~prep_ex))
+    return {"inputs": inputs, "prep": prep}
+
+
 def source_text(spec: ModuleSpec) -> str:
     """The text of ``<prefix>.c``: init, step (and prepare, step_prepared with runtime
     parameters), default parameters, parameter lookup and status strings around the kernels."""
@@ -78,35 +122,41 @@ def source_text(spec: ModuleSpec) -> str:
               "xi": xi}
     null_meas = " || ".join(f"!{b.name}" for b in spec.measurements)
     finite_meas = " || ".join(f"!all_finite({b.name}, {b.size})" for b in spec.measurements)
+    full_step = f"!is_finite(t) || {finite_meas} || !all_finite({xi}, {P}_NX)"
     zero = spec.rt.literal(0.0)
     p_finite = "" if spec.baked else f" || !all_finite(p, {P}_NP)"
+    fast = _fast_checks(spec)
 
-    def checks(extra_null: str, extra_finite: str) -> str:
-        return fragment("module_step_checks.c.in", PX=P, xi=xi, u=u, null_meas=null_meas, finite_meas=finite_meas,
-                        extra_null=extra_null, extra_finite=extra_finite)
+    def checks(extra_null: str, fast_extra: str = "") -> str:
+        return fragment("module_step_checks.c.in", PX=P, xi=xi, u=u, null_meas=null_meas, extra_null=extra_null,
+                        full_finite=full_step, fast_finite=fast["inputs"] + fast_extra)
 
     # a limited step's fourth kernel output counts the entries a limit changed: the LIMITED flag
     lim = {"lim_decl": f"  {R} lim[1];\n", "lim_res": "  res[3] = lim;\n",
            "ok": f"lim[0] > {zero} ? {P}_LIMITED : {P}_OK"} if spec.limited else \
         {"lim_decl": "", "lim_res": "", "ok": f"{P}_OK"}
 
-    def step_body(last: str, step_checks: str) -> str:
+    def step_body(last: str, step_checks: str, prep_fail: str) -> str:
         return fragment("module_step_body.c.in", PX=P, R=R, xi=xi, u=u, kernel_work=kernel_work, zero=zero,
                         kernel=kernels[2].name(), last=last, checks=step_checks, copy_meas="\n".join(copy_meas),
-                        **lim)
+                        full_finite=full_step, prep_fail=prep_fail, **lim)
 
     nprep1 = max(spec.nprep, 1)
-    # the runtime step_prepared checks its block first (after the NULL and input checks)
-    prep_check = f"  if (!all_finite(prep, {P}_NPREP - 1) || !prep_tag_ok(prep)) return {P}_ERR_PREP;"
     if spec.baked:
         steps = fragment("module_step_baked.c.in", **common, u=u, nprep1=nprep1,
                          prep=", ".join(spec.rt.literal(v) for v in spec.prepared_defaults),
-                         body=step_body("prep_defaults", checks("", "")))
+                         body=step_body("prep_defaults", checks(""), ""))
     else:
+        # the runtime step_prepared checks its block after the NULL and input checks: the tag
+        # always, the entries' finiteness before the kernel where an output may hide it
+        prep_check = fragment("module_step_prep_check.c.in", PX=P, fast_prep=fast["prep"])
+        prep_fail = f"  if (!all_finite(prep, {P}_NPREP - 1)) return {P}_ERR_PREP;\n"
         steps = fragment("module_step_runtime.c.in", **common, PX=P, u=u, kernel_work=kernel_work,
                          k_prepare=kernels[1].name(),
-                         body=step_body("prep", checks(" || !prep", "") + "\n" + prep_check),
-                         checks=checks(" || !p", p_finite), meas_names=", ".join(b.name for b in spec.measurements))
+                         body=step_body("prep", checks(" || !prep") + "\n" + prep_check, prep_fail),
+                         checks=fragment("module_step_full_checks.c.in", PX=P, xi=xi, u=u, null_meas=null_meas,
+                                         extra_null=" || !p", full_finite=full_step + p_finite),
+                         meas_names=", ".join(b.name for b in spec.measurements))
     init = fragment("module_init.c.in", **common, PX=P, kernel_work=kernel_work, k_init=kernels[0].name(),
                     p_arg="" if spec.baked else f", const {R} *p", p_null="" if spec.baked else " || !p",
                     null_meas=null_meas, finite_meas=finite_meas, p_finite=p_finite, copy_meas="\n".join(copy_meas),

@@ -129,12 +129,15 @@ class CallCost:
     stack : the stack's high-water mark below the entry stack pointer [bytes].
     flash_stalls : the wait cycles of the instruction fetches from flash at FLASH_WAIT_STATES,
         (ART off, ART on); (0, 0) on AArch64 (no model).
+    calls : (name, times entered) of each function of the emulator's ``calls`` the call entered
+        at least once (library functions and helpers: what a step still calls out to).
     """
 
     instructions: int
     cycles: int
     stack: int
     flash_stalls: tuple[int, int] = (0, 0)     # extra cycles, ART off and on (FLASH_WAIT_STATES)
+    calls: tuple[tuple[str, int], ...] = ()
 
 
 def _unicorn():
@@ -153,12 +156,13 @@ class Emulator:
     flash and RAM of ``memory``; ``soft_float``: an image built without the FPU, floats passed
     in core registers) or ``"aarch64"``; buffers allocated in its RAM
     (:meth:`alloc`), functions called by name (:meth:`call`); with ``count``, every call's
-    instructions and cycles counted (a Python hook per translated block: about 30 times slower)."""
+    instructions and cycles counted (a Python hook per translated block: about 30 times slower),
+    and the entries into each function named in ``calls`` (those the image has)."""
 
     _STACK_BYTES = 64 << 10      # the stack region: the top of the RAM (Cortex-M), its own map (AArch64)
 
     def __init__(self, elf: Path | str, arch: str, *, count: bool = False, soft_float: bool = False,
-                 memory: MemoryMap = CORTEX_M_MEMORY) -> None:
+                 memory: MemoryMap = CORTEX_M_MEMORY, calls: Sequence[str] = ()) -> None:
         uc_mod = _unicorn()
         try:
             # pyelftools is optional (the cross extra): imported when an image is loaded
@@ -212,6 +216,8 @@ class Emulator:
                                    f"UC_ARM{'' if arch == 'cortex-m4f' else '64'}_REG_D{i}") for i in range(8)]}
         for addr, data, memsz in segments:
             self.uc.mem_write(addr, data + bytes(memsz - len(data)))
+        self._entries = {self.symbols[name] & ~1: name for name in calls if name in self.symbols}
+        self._calls: dict[str, int] = {}
         self._blocks: dict[tuple[int, int], tuple[int, int]] = {}
         self._count: list[int] = [0, 0, -1, 0]   # instructions, cycles, the address after the last block, blocks
         self._flash = [0, 0, -1]                 # stalls ART off, ART on, the line in the flash's buffer
@@ -250,6 +256,9 @@ class Emulator:
         if self.arch == "cortex-m4f" and self._in_flash(address):
             self._fetch_lines(address, size, taken or count[3] == 0)
         count[3] += 1
+        entered = self._entries.get(address)
+        if entered is not None:
+            self._calls[entered] = self._calls.get(entered, 0) + 1
         if count[3] > _MAX_BLOCKS:
             count[0] = -1
             uc.emu_stop()
@@ -305,6 +314,7 @@ class Emulator:
         self.uc.reg_write(self._lr, self._stop | (1 if self.arch == "cortex-m4f" else 0))
         self._count[:] = [0, 0, -1, 0]
         self._flash[:2] = [0, 0]
+        self._calls = {}
         self.uc.emu_start(self.symbols[name] | (1 if self.arch == "cortex-m4f" else 0), self._stop)
         if self._count[0] < 0:
             raise CodegenError(f"Emulator.call: {name} ran more than {_MAX_BLOCKS:,} blocks (stopped)")
@@ -321,7 +331,8 @@ class Emulator:
         result = self.uc.reg_read(self._ret) & 0xFFFF_FFFF       # a C int
         result = result - (1 << 32) if result >= 1 << 31 else result
         return result, CallCost(instructions=instructions, cycles=cycles, stack=stack,
-                                flash_stalls=(self._flash[0], self._flash[1]))
+                                flash_stalls=(self._flash[0], self._flash[1]),
+                                calls=tuple(sorted(self._calls.items())))
 
 
 #: The API functions a firmware image of a module keeps (:func:`module_exports`).

@@ -41,6 +41,7 @@ __all__ = [
     "GeneratedSources",
     "generate",
     "mark_parameters_used",
+    "drop_null_tests",
     "build",
     "load",
     "find_compiler",
@@ -65,7 +66,8 @@ class GeneratedSources:
 
 
 def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *,
-             with_header: bool = True, real: str | Real = "double", freestanding: bool = False) -> GeneratedSources:
+             with_header: bool = True, real: str | Real = "double", freestanding: bool = False,
+             nonnull: bool = False) -> GeneratedSources:
     """Generate ``out_dir/name.c`` (and ``name.h``) for ``functions``.
 
     The output is a pure function of the Functions and the CasADi version: the same inputs
@@ -86,6 +88,9 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
     freestanding : bool
         Generate with ``include_math=False`` and declare the libm functions the code calls, so
         that no C library header is needed (implied by ``real="float"``).
+    nonnull : bool
+        Drop CasADi's null test of every argument and result pointer (:func:`drop_null_tests`):
+        for kernels whose one caller passes every pointer (a generated module's).
     """
     rt = real if isinstance(real, Real) else real_type(real)
     freestanding = freestanding or rt.name != "double"
@@ -104,6 +109,8 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         gen.generate(str(Path(tmp)) + os.sep)
         c_tmp = Path(tmp) / f"{name}.c"
         text = mark_parameters_used(c_tmp.read_text())
+        if nonnull:
+            text = drop_null_tests(text)
         libm: tuple[str, ...] = ()
         if freestanding:
             text, libm = convert_kernels(text, rt)
@@ -116,6 +123,25 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
 
 
 _DEFINITION = re.compile(r"^(?:static |CASADI_SYMBOL_EXPORT )*[A-Za-z_][\w \*]*?\b\w+\((?P<params>[^()]*)\) \{$")
+
+
+_ARG_READ = re.compile(r"arg\[(\d+)\]\? arg\[\1\]\[(\d+)\] : 0;")
+_RES_WRITE = re.compile(r"if \(res\[(\d+)\]!=0\) res\[\1\]\[")
+_NONNULL_NOTE = ("/* fjrm-cg: CasADi's tests of each argument and result pointer for NULL removed (codegen.pipeline."
+                 "drop_null_tests): every pointer must be non-NULL; the module's functions pass them all. */\n")
+
+
+def drop_null_tests(text: str) -> str:
+    """CasADi-generated SX code without its null tests: ``a1=arg[0]? arg[0][3] : 0;`` becomes
+    ``a1=arg[0][3];`` and ``if (res[0]!=0) res[0][2]=a1;`` becomes ``res[0][2]=a1;``, with a
+    note at the top.  The same value for every non-NULL pointer; a test per read and write
+    saved (about 190 instructions of Section 4's float step on the Cortex-M4F, issue 35).
+    Refuses code with a null test of another form (an MX Function's): nothing half-converted."""
+    out = _RES_WRITE.sub(lambda m: f"res[{m.group(1)}][", _ARG_READ.sub(r"arg[\1][\2];", text))
+    left = re.search(r"arg\[\d+\]\?|res\[\d+\]!=0|res\[\d+\]\)", out)
+    if left is not None:
+        raise CodegenError(f"drop_null_tests: a null test of a form it does not know: {left.group(0)!r}")
+    return _NONNULL_NOTE + out
 
 
 def mark_parameters_used(text: str) -> str:

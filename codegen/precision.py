@@ -31,6 +31,9 @@ LIBM_FUNCTIONS = MappingProxyType({
     "round": 1, "trunc": 1,
 })
 
+#: The template of each function a :class:`Real`'s ``fpu_math`` makes one FPU instruction.
+FPU_TEMPLATES = MappingProxyType({"sqrtf": "fpu_sqrtf.c.in"})
+
 _CALL = re.compile(r"(?<![\w.])(" + "|".join(sorted(LIBM_FUNCTIONS, key=len, reverse=True)) + r")\(")
 #: CasADi prints a constant with %.16e, or as an integer with a trailing dot (``2.*a``, ``a=0.;``).
 _LITERAL = re.compile(r"(?<![\w.])(\d\.\d{16}e[+-]\d{2,3}|\d+\.)(?![\w.])")
@@ -55,6 +58,9 @@ class Real:
     own_math : the libm functions (double names) the kernels of this type compute with the
         generator's own code (``templates/mathf.c.in``: ``sin`` -> ``casadi_mathf_sin``) rather
         than call from the target's C library.
+    fpu_math : the libm functions (double names) that are one FPU instruction where the target
+        has one, the C library's function elsewhere (``templates/fpu_<name>f.c.in``: ``sqrt`` ->
+        ``casadi_fpu_sqrtf``, VSQRT.F32 on a Cortex-M4F or M7); still listed as libm calls.
     """
 
     name: str
@@ -64,6 +70,7 @@ class Real:
     dtype: type
     prefix_suffix: str
     own_math: tuple[str, ...] = ()
+    fpu_math: tuple[str, ...] = ()
 
     def literal(self, v: float) -> str:
         """A C literal of this type that round-trips ``v`` rounded to the type (shortest repr)."""
@@ -87,7 +94,7 @@ class Real:
 REALS = MappingProxyType({r.name: r for r in (
     Real(name="double", c_type="double", libm_suffix="", literal_suffix="", dtype=np.float64, prefix_suffix=""),
     Real(name="float", c_type="float", libm_suffix="f", literal_suffix="f", dtype=np.float32,
-         prefix_suffix="_f32", own_math=("cos", "exp", "expm1", "sin")),
+         prefix_suffix="_f32", own_math=("cos", "exp", "expm1", "sin"), fpu_math=("sqrt",)),
 )})
 
 
@@ -118,14 +125,16 @@ def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
     still called, double names)."""
     calls = libm_calls(text)
     own = tuple(name for name in calls if name in real.own_math)
+    fpu = tuple(name for name in calls if name in real.fpu_math)
     libm = tuple(name for name in calls if name not in own)
     # CasADi's if_else tests a real as a condition; say "!= 0" so that no real is converted to
     # a truth value (clang's -Wfloat-conversion); NaN is "true" either way, so nothing changes.
     text = _COND.sub(lambda m: f"({m.group(1)}!=0?", text)
     text = _NOT.sub(lambda m: f"({m.group(1)}==0)", text)
-    if real.libm_suffix or own:
-        text = _CALL.sub(lambda m: (f"casadi_mathf_{m.group(1)}" if m.group(1) in own else real.libm(m.group(1)))
-                         + "(", text)
+    if real.libm_suffix or own or fpu:
+        text = _CALL.sub(lambda m: (f"casadi_mathf_{m.group(1)}" if m.group(1) in own else
+                                    f"casadi_fpu_{real.libm(m.group(1))}" if m.group(1) in fpu else
+                                    real.libm(m.group(1))) + "(", text)
     if real.literal_suffix:
         text = _LITERAL.sub(lambda m: real.literal(float(m.group(1))), text)
         left = _ANY_DOUBLE.search(text)
@@ -136,7 +145,9 @@ def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
         raise CodegenError("convert_kernels: the casadi_int definition was not found in the generated code")
     decl = ("\n/* libm functions the kernels call, declared here so that no C library header is needed\n"
             " * (bare-metal targets); link with the target's libm (docs/deployment.md). */\n"
-            + libm_declarations(libm, real))
+            + libm_declarations(tuple(name for name in libm if name not in fpu), real))
+    for name in fpu:
+        decl += render(FPU_TEMPLATES[real.libm(name)])
     if own:
         if real.c_type != "float":
             raise CodegenError(f"convert_kernels: the generator's own math is single precision, not {real.c_type}")

@@ -14,9 +14,10 @@ from pathlib import Path
 import numpy as np
 
 from codegen.c_header import header_stack_bytes
-from codegen.cross import TARGETS, Target, link_firmware
+from codegen.cross import TARGETS, Target, is_soft_float_helper, link_firmware
 from codegen.emulate import (ART_CACHE_LINES, FLASH_LINE_BYTES, FLASH_WAIT_STATES, EmulatedModule, Emulator,
                              expm1f_stub_text, module_exports)
+from codegen.errors import CodegenError
 from codegen.pipeline import generate
 from codegen.precision import REALS
 from codegen.spec import step_failed
@@ -27,7 +28,7 @@ from .cmodule import build_controller_module, controller_module_spec, generate_c
 from .crosscheck import random_points
 from ..run.sampled import controller_measurement
 
-__all__ = ["EMULATION_SEED", "EMULATED_TARGETS", "NO_TIMING_MODEL", "MATH_VARIANTS", "SOFT_FLOAT_M4", "EmulatedRun", "firmware",
+__all__ = ["EMULATION_SEED", "EMULATED_TARGETS", "NO_TIMING_MODEL", "MATH_VARIANTS", "SOFT_FLOAT_M4", "EmulatedRun", "firmware", "library_functions",
            "link_module", "emulated_run", "step_costs"]
 
 #: The seed of the emulated runs' starting points (crosscheck.random_points).
@@ -81,6 +82,8 @@ class EmulatedRun:
     stack : the largest stack high-water mark of any call [bytes]; stack_bound the header's
         ``<PREFIX>_STACK_BYTES``.
     prepare_instructions, init_instructions : one call each (the first point's).
+    calls_per_step : (name, mean entries per step) of each library function or helper the
+        computed steps called (:func:`library_functions`); none is a step with no call out.
     """
 
     target: str
@@ -100,6 +103,7 @@ class EmulatedRun:
     prepare_instructions: int
     init_instructions: int
     flash_cycles: tuple[float, float] = (0.0, 0.0)     # mean cycles with flash at 5 wait states: ART off, on
+    calls_per_step: tuple[tuple[str, float], ...] = ()
 
     def microseconds(self, mhz: float) -> float:
         """The mean step at ``mhz`` under the cycle model [us]."""
@@ -118,6 +122,22 @@ def _ulps(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(fa - fb)))
 
 
+def library_functions(elf: Path, manifest: dict) -> tuple[str, ...]:
+    """The functions of the image ``elf`` that are not the module's code: the C library's the
+    manifest lists (``libm``: ``sqrtf``, ...), the soft-float helpers (``__aeabi_*``, ...), and
+    memcpy, memset, memmove: what an emulated call's ``calls`` counts (issue 35 item 2)."""
+    try:
+        # pyelftools is optional (the cross extra): needed only where an image is emulated
+        from elftools.elf.elffile import ELFFile
+    except ImportError:
+        raise CodegenError("reading an ELF image needs pyelftools: pip install 'fjrm-cg[cross]'") from None
+    with open(elf, "rb") as fh:
+        names = {s.name for s in ELFFile(fh).get_section_by_name(".symtab").iter_symbols()
+                 if s.name and s["st_info"]["type"] == "STT_FUNC"}
+    wanted = set(manifest.get("libm", ())) | {"memcpy", "memset", "memmove"}
+    return tuple(sorted(name for name in names if name in wanted or is_soft_float_helper(name)))
+
+
 def firmware(controller: Controller, scenario: ScenarioParams, target: Target, real: str, work: Path, *,
              math: str = "own", baked: bool = False) -> tuple[Path, Path]:
     """(the module's folder, its firmware image for ``target``) under ``work``: the module
@@ -131,7 +151,7 @@ def firmware(controller: Controller, scenario: ScenarioParams, target: Target, r
     if math == "libm" and REALS[real].own_math:
         spec = controller_module_spec(controller, scenario, real=real, baked=baked)
         generate(spec.kernels, src, f"{spec.prefix}_kernels", real=replace(REALS[real], own_math=()),
-                 freestanding=True)
+                 freestanding=True, nonnull=True)
         if target.triple.startswith("thumb"):
             stub = src / "expm1f_stub.c"
             stub.write_text(expm1f_stub_text())
@@ -181,8 +201,8 @@ def emulated_run(controller: Controller, scenario: ScenarioParams, target: Targe
     manifest = read_manifest(src)
     host = build_controller_module(src, work / f"host-{target.name}-{real}-{math}",
                                    prefix=manifest["prefix"]).ctypes()
-    emu = EmulatedModule(Emulator(elf, _MACHINE[target.name], count=count, soft_float=target is SOFT_FLOAT_M4),
-                         manifest)
+    emu = EmulatedModule(Emulator(elf, _MACHINE[target.name], count=count, soft_float=target is SOFT_FLOAT_M4,
+                                  calls=library_functions(elf, manifest)), manifest)
     return _drive(emu, host, _trajectories(controller, scenario, manifest, points, steps, seed), target,
                   real, math, src / f"{manifest['prefix']}.h")
 
@@ -194,6 +214,7 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
     dt = emu.dtype
     worst, worst_setup, first, rel, same, failed = 0.0, 0.0, -1, 0.0, True, 0
     instr, cycles, stalls, computed, stack = [], [], [], [], 0
+    calls: dict[str, int] = {}
     prep_n = init_n = 0
     for k, (t0, y, xs, p, samples) in enumerate(trajectories):
         p = p.astype(dt)
@@ -228,6 +249,9 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                 status_e, cost = emu.step_prepared_raw(t, yk, xi_e, prep_h, u_e)
             instr.append(cost.instructions)
             cycles.append(cost.cycles)
+            if not step_failed(status_e):
+                for name, times in cost.calls:
+                    calls[name] = calls.get(name, 0) + times
             stalls.append(cost.flash_stalls)
             computed.append(not step_failed(status_e))
             stack = max(stack, cost.stack)
@@ -257,7 +281,8 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                        cycles=(float(np.mean(cycles_ok)), int(np.max(cycles_ok))),
                        flash_cycles=(float(np.mean(cycles_ok + stalls_ok[:, 0])), float(np.mean(cycles_ok + stalls_ok[:, 1]))),
                        stack=stack, stack_bound=bound,
-                       prepare_instructions=prep_n, init_instructions=init_n)
+                       prepare_instructions=prep_n, init_instructions=init_n,
+                       calls_per_step=tuple((name, times / max(int(np.sum(ok)), 1)) for name, times in sorted(calls.items())))
 
 
 def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: ScenarioParams, work: Path, *,
@@ -277,12 +302,14 @@ def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: S
         if machine is None or (machine == "cortex-m4f" and manifest["real"] != "float"):
             continue
         elf = link_module(folder, manifest, target, work)
-        emu = EmulatedModule(Emulator(elf, machine, count=True), manifest)
+        emu = EmulatedModule(Emulator(elf, machine, count=True, calls=library_functions(elf, manifest)), manifest)
         r = _drive(emu, None, _trajectories(controller, scenario, manifest, points, steps, seed), target,
                    manifest["real"], "own", folder / f"{manifest['prefix']}.h")
         entry = {"steps": r.steps, "seed": seed, "points": points, "error_steps": r.nonzero_steps,
                  "instructions_per_step": {"mean": round(r.instructions[0], 1), "max": r.instructions[1]},
-                 "stack_high_water": r.stack, "init_instructions": r.init_instructions}
+                 "stack_high_water": r.stack, "init_instructions": r.init_instructions,
+                 # what a step still calls out to: a library function's or helper's entries
+                 "library_calls_per_step": {name: round(mean, 2) for name, mean in r.calls_per_step}}
         if not emu.baked:
             entry["prepare_instructions"] = r.prepare_instructions
         if machine == "cortex-m4f":

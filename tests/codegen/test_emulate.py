@@ -6,6 +6,8 @@ the header's bound (skipped, with the reason, without zig, unicorn or pyelftools
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from codegen.c_header import header_stack_bytes
@@ -20,6 +22,8 @@ needs_emulator = pytest.mark.skipif(
 STEPS = 1000
 #: The goal of issue 23: the 2-link float step at most 40 us at 168 MHz under the cycle model.
 GOAL_US, MHZ = 40.0, 168.0
+#: Issue 35's goal for the committed runtime float module's step on the M4F, zero wait states [us].
+STEP_GOAL_US = 25.0
 #: The aarch64 double image links musl's libm, the host glibc's: sin, cos, exp, expm1 differ in
 #: the last bit at some arguments (prepare differs by 1 ulp, the first step at the 501st), and
 #: the 1e-4 s differentiators amplify that; measured 2.0e-12 normwise over 1,000 steps (6.2e-12 in
@@ -120,8 +124,30 @@ def test_committed_manifests_record_the_emulated_step(folder):
         assert ("prepare_instructions" in e) != m["baked"]
         bound = header_stack_bytes(header, px)
         assert 0 < e["stack_high_water"] <= bound, (e, bound)
+        # what a step calls out to: on the M4F nothing (own math, VSQRT, no helper)
+        assert isinstance(e["library_calls_per_step"], dict)
         if name == "cortex-m4f":
             assert e["cycles_per_step"]["mean"] / MHZ <= GOAL_US, e
+            assert e["library_calls_per_step"] == {}, e
+            if not m["baked"]:
+                assert e["cycles_per_step"]["mean"] / MHZ <= STEP_GOAL_US, e
+
+
+@pytest.mark.slow
+@needs_emulator
+def test_panda_float_step_has_no_sqrtf_call_on_the_m4f_and_matches_the_host(tmp_path):
+    """The Panda's float kernels take 7 square roots: VSQRT.F32 on the M4F (no sqrtf call
+    left, counted in the emulator), bit for bit the host's glibc sqrtf (issue 35 item 2)."""
+    from fjrm_cg import build_controller
+    from fjrm_cg.io.scenario_file import read_scenario
+    from fjrm_cg.studies.cmodule import SHIPPED_REFERENCE
+    from fjrm_cg.studies.target_emulation import emulated_run
+    sc = read_scenario(Path(__file__).resolve().parents[2] / "examples" / "panda.toml")
+    r = emulated_run(build_controller("dnismco", sc, reference=SHIPPED_REFERENCE), sc, TARGETS["cortex-m4f"], "float",
+                     tmp_path, points=2, steps=10)
+    assert r.statuses_equal and r.max_ulp == 0 and r.max_ulp_setup == 0, r
+    assert r.nonzero_steps < r.steps and "sqrtf" not in dict(r.calls_per_step), r
+    assert "sqrtf" in (tmp_path / "cortex-m4f-float-own" / "fjrm_dnismco_f32_kernels.c").read_text()
 
 
 @pytest.mark.slow

@@ -18,6 +18,19 @@
 #error "fjrm_dnismco.c: built with a value-changing floating-point flag (-ffast-math, -Ofast, -ffinite-math-only, -fno-signed-zeros, -freciprocal-math, ...), whose arithmetic is not what the cross-checks verified; drop the flag, or define FJRM_DNISMCO_ALLOW_FAST_MATH to build anyway"
 #endif
 
+/* The step checks before its kernel only the inputs whose NaN or Inf an operation on the way to
+ * a checked output may hide; the others surely make an output non-finite under IEEE arithmetic,
+ * and are checked when one is (docs/c-module.md "Which values are checked"). A value-changing
+ * flag breaks that reason (x - x folded to 0, reassociation): then every input is checked first,
+ * as it is when FJRM_DNISMCO_CHECK_EVERY_INPUT is defined to 1 (the same statuses, at a higher cost). */
+#if defined(__FAST_MATH__) || (defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__) || \
+    defined(__NO_SIGNED_ZEROS__) || defined(__ASSOCIATIVE_MATH__) || defined(__RECIPROCAL_MATH__)
+#undef FJRM_DNISMCO_CHECK_EVERY_INPUT
+#define FJRM_DNISMCO_CHECK_EVERY_INPUT 1
+#elif !defined(FJRM_DNISMCO_CHECK_EVERY_INPUT)
+#define FJRM_DNISMCO_CHECK_EVERY_INPUT 0
+#endif
+
 #define K_SZ_ARG 4
 #define K_SZ_RES 3
 #define K_SZ_IW 1
@@ -157,14 +170,17 @@ int fjrm_dnismco_step(double t, const double *q, const double *dq, const double 
   casadi_int iw[K_SZ_IW];
   casadi_real w[K_SZ_W];
   double y[FJRM_DNISMCO_NY];
-  double xi_new[FJRM_DNISMCO_NX];
-  double u_new[FJRM_DNISMCO_NU];
-  double g[FJRM_DNISMCO_NG];
+  /* the outputs in one block, checked in one pass: tau, xi, then the guard */
+  double out[FJRM_DNISMCO_NU + FJRM_DNISMCO_NX + FJRM_DNISMCO_NG];
+  double *const u_new = out, *const xi_new = out + FJRM_DNISMCO_NU, *const g = out + FJRM_DNISMCO_NU + FJRM_DNISMCO_NX;
   int i;
+  int status, finite;
   if (!q || !dq || !qm || !dqm || !q_d || !dq_d || !ddq_d || !xi || !tau) return FJRM_DNISMCO_ERR_NULL;
-  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(xi, FJRM_DNISMCO_NX)) {
-    return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
-  }
+#if FJRM_DNISMCO_CHECK_EVERY_INPUT
+  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(xi, FJRM_DNISMCO_NX)) return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
+#else
+  if (!is_finite(t)) return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
+#endif
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
   for (i = 0; i < 2; ++i) y[4 + i] = qm[i];
@@ -179,14 +195,25 @@ int fjrm_dnismco_step(double t, const double *q, const double *dq, const double 
   res[0] = u_new;
   res[1] = xi_new;
   res[2] = g;
-  if (fjrm_dnismco_k_stepp(arg, res, iw, w, 0)) return FJRM_DNISMCO_ERR_KERNEL;
-  /* finite first, by bits: under -ffinite-math-only "!(g > 0)" is false for a NaN */
-  if (!all_finite(g, FJRM_DNISMCO_NG)) return FJRM_DNISMCO_ERR_GUARD;
+  status = FJRM_DNISMCO_ERR_KERNEL;
+  if (fjrm_dnismco_k_stepp(arg, res, iw, w, 0)) goto fail;
+  /* the guard's finiteness first, by bits (under -ffinite-math-only "!(g > 0)" is false for a
+   * NaN), then its sign, then the other outputs': the statuses in that order */
+  finite = all_finite(out, FJRM_DNISMCO_NU + FJRM_DNISMCO_NX + FJRM_DNISMCO_NG);
+  status = FJRM_DNISMCO_ERR_GUARD;
+  if (!finite && !all_finite(g, FJRM_DNISMCO_NG)) goto fail;
   for (i = 0; i < FJRM_DNISMCO_NG; ++i) {
-    if (!(g[i] > 0.0)) return FJRM_DNISMCO_ERR_GUARD;
+    if (!(g[i] > 0.0)) goto fail;
   }
-  if (!all_finite(u_new, FJRM_DNISMCO_NU) || !all_finite(xi_new, FJRM_DNISMCO_NX)) return FJRM_DNISMCO_ERR_NONFINITE_OUTPUT;
+  status = FJRM_DNISMCO_ERR_NONFINITE_OUTPUT;
+  if (!finite) goto fail;
   for (i = 0; i < FJRM_DNISMCO_NX; ++i) xi[i] = xi_new[i];
   for (i = 0; i < FJRM_DNISMCO_NU; ++i) tau[i] = u_new[i];
   return FJRM_DNISMCO_OK;
+fail:
+  /* The inputs checked after the kernel only (a non-finite one made an output non-finite):
+   * checked now, so that a call returns the status the full checks in their order give
+   * (docs/c-module.md "Which values are checked"). Nothing has been written. */
+  if (!is_finite(t) || !all_finite(q, 2) || !all_finite(dq, 2) || !all_finite(qm, 2) || !all_finite(dqm, 2) || !all_finite(q_d, 2) || !all_finite(dq_d, 2) || !all_finite(ddq_d, 2) || !all_finite(xi, FJRM_DNISMCO_NX)) return FJRM_DNISMCO_ERR_NONFINITE_INPUT;
+  return status;
 }
