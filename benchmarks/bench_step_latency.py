@@ -47,9 +47,11 @@ RUNTIME_GOAL_NS = 250.0
 BAKED_GOAL_NS = 200.0
 
 
-#: The line of step_prepared that checks its block (issue 24 item 4), which the peer program
-#: ``prepared-unchecked`` leaves out: the check's cost is the difference of the two, in one run.
-PREP_CHECK = "return FJRM_DNISMCO_ERR_PREP;"
+#: What the lines of step_prepared that check its block contain (issue 24 item 4): one in the
+#: ``CHECK_EVERY_INPUT`` branch, one in the default branch (issue 35 item 1). The peer program
+#: ``prepared-unchecked`` leaves both out: the check's cost is the difference of the two, in one run.
+PREP_CHECK = "!prep_tag_ok(prep)"
+PREP_CHECK_LINES = 2
 
 
 def c_harness(mode: str, work: Path, iterations: int, batches: int) -> Path:
@@ -65,8 +67,8 @@ def c_harness(mode: str, work: Path, iterations: int, batches: int) -> Path:
         source = src / "fjrm_dnismco.c"
         lines = source.read_text().splitlines(True)
         kept = [ln for ln in lines if PREP_CHECK not in ln]
-        if len(lines) - len(kept) != 1:
-            raise RuntimeError(f"expected one line with {PREP_CHECK!r} in {source}")
+        if len(lines) - len(kept) != PREP_CHECK_LINES:
+            raise RuntimeError(f"expected {PREP_CHECK_LINES} lines with {PREP_CHECK!r} in {source}")
         source.write_text("".join(kept))
     harness = src / "latency.c"
     harness.write_text(latency_harness_source(spec, sc.initial.vector, iterations=iterations, batches=batches,

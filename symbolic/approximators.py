@@ -22,7 +22,7 @@ class ApproximatorOutput:
     G_NN: ca.SX
     model_term: ca.SX       # the RBFNN term of (49)
     model_accel: ca.SX      # the RBFNN term of the nominal acceleration (45)
-    drives: tuple           # (block, decay rate, input) of each weight update
+    drives: tuple           # (block, decay rate, blocks.WeightDrive) of each weight update
 
 
 class Approximator:
@@ -56,8 +56,8 @@ class _MatrixNetworks(Approximator):
             C_NN=C_NN, G_NN=G_NN,
             model_term=ca.mtimes(C_NN, dqd - g.k1 * e - k2_law * x["int_e"]) + G_NN,
             model_accel=ca.mtimes(C_NN, dq) + G_NN,
-            drives=(("W_C", g.gamma_C * g.eta_C, g.gamma_C * B.rbfnn_C_drive(h_C, dqr, r)),     # (41)
-                    ("W_G", g.gamma_G * g.eta_G, g.gamma_G * B.rbfnn_G_drive(h_G, r))))        # (42)
+            drives=(("W_C", g.gamma_C * g.eta_C, B.weight_drive_C(g.gamma_C, h_C, dqr, r)),     # (41)
+                    ("W_G", g.gamma_G * g.eta_G, B.weight_drive_G(g.gamma_G, h_G, r))))         # (42)
 
 
 class _SingleNetwork(Approximator):
@@ -73,7 +73,7 @@ class _SingleNetwork(Approximator):
         h_S = B.rbf_basis_shared(ca.vertcat(q, dq), B.rbf_nodes(g.nodes, g.centre_span), g.b)
         F_NN = B.rbfnn_G_vector(x["W_S"], h_S, n)
         return ApproximatorOutput(C_NN=ca.SX.zeros(n, n), G_NN=F_NN, model_term=F_NN, model_accel=F_NN,
-                                  drives=(("W_S", g.gamma_G * g.eta_G, g.gamma_G * B.rbfnn_G_drive(h_S, r)),))
+                                  drives=(("W_S", g.gamma_G * g.eta_G, B.weight_drive_G(g.gamma_G, h_S, r)),))
 
 
 #: The approximators of the family, by name.

@@ -8,6 +8,7 @@ or DM vectors and applied elementwise.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Sequence
 
 import casadi as ca
@@ -33,6 +34,10 @@ __all__ = [
     "rbfnn_G_vector",
     "rbfnn_C_drive",
     "rbfnn_G_drive",
+    "WeightDrive",
+    "weight_drive_C",
+    "weight_drive_G",
+    "exponential_euler_weights",
     "virtual_control",
     "motor_torque",
     "nn_auxiliary_r",
@@ -238,6 +243,50 @@ def rbfnn_G_drive(h_G: Vec, r: Vec) -> Vec:
     return ca.vertcat(*[h_G * r[i] for i in range(r.shape[0])])
 
 
+@dataclass(frozen=True)
+class WeightDrive:
+    """The input c of a weight update dW/dt = -lam W + c, (41)-(42), and its factors: block k
+    of c (the l weights of one network) is ``gain * coeffs[k] * basis``.
+
+    Attributes
+    ----------
+    vector : c, shape (m l,), stacked like the weights (the continuous-time law's form).
+    basis : the RBF basis the blocks share, shape (l,).
+    coeffs : one factor per block, shape (m,).
+    gain : the learning rate gamma (a number or a parameter symbol).
+    """
+
+    vector: ca.SX
+    basis: ca.SX
+    coeffs: ca.SX
+    gain: object
+
+    def scaled(self, factor) -> "WeightDrive":
+        """The drive times ``factor`` (the vector's form only changes; its factors too)."""
+        return WeightDrive(vector=factor * self.vector, basis=self.basis, coeffs=self.coeffs,
+                           gain=factor * self.gain)
+
+    def blocks_transposed(self, n: int) -> "WeightDrive":
+        """The drive of W_C with its blocks (i, j) and (j, i) swapped (a deliberately wrong (41))."""
+        l = self.basis.numel()
+        order = [j * n + i for i in range(n) for j in range(n)]
+        vector = ca.vertcat(*[self.vector[k * l:(k + 1) * l] for k in order])
+        return WeightDrive(vector=vector, basis=self.basis, coeffs=ca.vertcat(*[self.coeffs[k] for k in order]),
+                           gain=self.gain)
+
+
+def weight_drive_C(gamma, h_C: Vec, dqr: Vec, r: Vec) -> WeightDrive:
+    """The input of (41): gamma_C h_C dqr_j r_i for block (i, j), stacked like W_C."""
+    n = r.shape[0]
+    return WeightDrive(vector=gamma * rbfnn_C_drive(h_C, dqr, r), basis=h_C,
+                       coeffs=ca.vertcat(*[dqr[j] * r[i] for i in range(n) for j in range(n)]), gain=gamma)
+
+
+def weight_drive_G(gamma, h_G: Vec, r: Vec) -> WeightDrive:
+    """The input of (42): gamma_G h_G r_i for block i, stacked like W_G."""
+    return WeightDrive(vector=gamma * rbfnn_G_drive(h_G, r), basis=h_G, coeffs=ca.vertcat(r), gain=gamma)
+
+
 def nn_auxiliary_r(de: Vec, e: Vec, Lambda: Sequence[float]) -> Vec:
     """r = -de - Lambda e, eq. (43)."""
     return -de - diag_times(Lambda, e)
@@ -340,6 +389,18 @@ def exponential_euler(x: Vec, lam: Vec | float, c: Vec, Ts: float | ca.SX) -> Ve
     x(Ts) = e^{-lam Ts} x + Ts phi(-lam Ts) c; stable for every Ts > 0 when lam >= 0.
     """
     return ca.exp(-lam * Ts) * x + Ts * phi1(-lam * Ts) * c
+
+
+def exponential_euler_weights(W: Vec, lam, drive: WeightDrive, Ts) -> Vec:
+    """Exact sample update of a weight block, dW/dt = -lam W + c with c held over Ts, (41)-(42):
+    :func:`exponential_euler` with c's factors kept apart, so that each weight costs a product
+    with the basis, one with e^{-lam Ts} and a sum (issue 35 item 3): block k is
+    e^{-lam Ts} W_k + ((Ts phi(-lam Ts) gain) coeffs_k) basis."""
+    l = drive.basis.numel()
+    decay = ca.exp(-lam * Ts)
+    scale = (Ts * phi1(-lam * Ts)) * drive.gain
+    return ca.vertcat(*[decay * W[k * l:(k + 1) * l] + (scale * drive.coeffs[k]) * drive.basis
+                        for k in range(drive.coeffs.numel())])
 
 
 def filter_cascade_zoh(a: Vec, b: Vec, u: Vec, zeta1: float | ca.SX, zeta2: float | ca.SX,

@@ -98,15 +98,9 @@ class DnismcoLaws:
     sig: dict[str, ca.SX]
     dxi: ca.SX
     guard: ca.SX
-    drives: tuple             # (block, decay rate, input) of each weight update, (41)-(42)
+    drives: tuple             # (block, decay rate, blocks.WeightDrive) of each weight update, (41)-(42)
     observer: ObserverOutput
     split: dict[str, ca.SX] = dataclasses.field(default_factory=dict)   # tau's terms, TORQUE_TERMS
-
-
-def _transposed_blocks(v: ca.SX, n: int) -> ca.SX:
-    """A vector stacked like W_C (block (i, j) at (i n + j) l) with its blocks (i, j) and (j, i) swapped."""
-    l = v.numel() // (n * n)
-    return ca.vertcat(*[v[(j * n + i) * l:(j * n + i + 1) * l] for i in range(n) for j in range(n)])
 
 
 def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
@@ -144,7 +138,7 @@ def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
     if mu.transpose_C_NN_law:   # a deliberately wrong (49): C_NN^T there, the DO's (45) right
         nn = dataclasses.replace(nn, model_term=ca.mtimes(nn.C_NN.T, dqd - g.k1 * e - k2_law * x["int_e"]) + nn.G_NN)
     if mu.transpose_C_drive:    # a deliberately wrong (41): block (i, j) learns from the signal of (j, i)
-        nn = dataclasses.replace(nn, drives=tuple((name, lam, _transposed_blocks(drive, n) if name == "W_C" else drive)
+        nn = dataclasses.replace(nn, drives=tuple((name, lam, drive.blocks_transposed(n) if name == "W_C" else drive)
                                                   for name, lam, drive in nn.drives))
     nominal_accel = ca.solve(M_no, K * (qm - q) - nn.model_accel)   # (45)
     if mu.drop_do_gnn:      # a deliberately wrong observer: the G_NN term left out of (47)
@@ -170,7 +164,7 @@ def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
         integral=-K1 * (k2 * x["int_e"]) - K2 * (k2 * x["int_em"]),
         barrier=-Psi, feedforward=ca.mtimes(M_no, ddqd), nn=nn.model_term, do=-tauD_hat, filters=Jm * ddqmd_hat)
 
-    dW = [mu.nn_drive_scale * drive - lam * x[name] for name, lam, drive in nn.drives]
+    dW = [mu.nn_drive_scale * drive.vector - lam * x[name] for name, lam, drive in nn.drives]
     sig = dict(qd=qd, dqd=dqd, ddqd=ddqd, e=e, de=de, s=s, Psi=Psi, qmd=qmd, dqmd_hat=dqmd_hat,
                ddqmd_hat=ddqmd_hat, em=em, dem=dem, sm=sm, Delta_hat=obs.Delta_hat, tauD_hat=tauD_hat,
                C_NN=ca.reshape(nn.C_NN.T, n * n, 1), G_NN=nn.G_NN, r=r, dqr=dqr, tau=tau)

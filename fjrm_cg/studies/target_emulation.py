@@ -19,7 +19,7 @@ from codegen.emulate import (ART_CACHE_LINES, FLASH_LINE_BYTES, FLASH_WAIT_STATE
                              expm1f_stub_text, module_exports)
 from codegen.errors import CodegenError
 from codegen.pipeline import generate
-from codegen.precision import REALS
+from codegen.precision import LIBM_FUNCTIONS, REALS
 from codegen.spec import step_failed
 from codegen.writer import read_manifest
 from symbolic import Controller, ScenarioParams
@@ -123,9 +123,10 @@ def _ulps(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def library_functions(elf: Path, manifest: dict) -> tuple[str, ...]:
-    """The functions of the image ``elf`` that are not the module's code: the C library's the
-    manifest lists (``libm``: ``sqrtf``, ...), the soft-float helpers (``__aeabi_*``, ...), and
-    memcpy, memset, memmove: what an emulated call's ``calls`` counts (issue 35 item 2)."""
+    """The functions of the image ``elf`` that are not the module's code: the C library's math
+    (every function of ``codegen.precision.LIBM_FUNCTIONS`` in double and float, and those the
+    manifest lists), the soft-float helpers (``__aeabi_*``, ...), and memcpy, memset, memmove:
+    what an emulated call's ``calls`` counts (issue 35 item 2)."""
     try:
         # pyelftools is optional (the cross extra): needed only where an image is emulated
         from elftools.elf.elffile import ELFFile
@@ -134,7 +135,8 @@ def library_functions(elf: Path, manifest: dict) -> tuple[str, ...]:
     with open(elf, "rb") as fh:
         names = {s.name for s in ELFFile(fh).get_section_by_name(".symtab").iter_symbols()
                  if s.name and s["st_info"]["type"] == "STT_FUNC"}
-    wanted = set(manifest.get("libm", ())) | {"memcpy", "memset", "memmove"}
+    wanted = (set(manifest.get("libm", ())) | {"memcpy", "memset", "memmove"}
+              | {name + suffix for name in LIBM_FUNCTIONS for suffix in ("", "f")})
     return tuple(sorted(name for name in names if name in wanted or is_soft_float_helper(name)))
 
 

@@ -186,10 +186,11 @@ def test_block_count_is_the_instruction_count_with_it_skips(dnismco, section4, t
     assert hooked[0] <= cost.instructions <= hooked[0] * (1 + IT_SKIPPED), (hooked[0], cost)
 
 
-@pytest.mark.parametrize("mhz, fits", [(168.0, True), (40.0, False)])
+@pytest.mark.parametrize("mhz, fits", [(168.0, True), (20.0, False)])
 def test_codegen_states_the_step_time_against_the_sample_time(mhz, fits):
     """codegen's console line from a manifest's emulated cycles: the time at the clock, and
-    whether it fits in Ts (the committed float module: 5,527 model cycles, 32.9 us at 168 MHz)."""
+    whether it fits in Ts (the committed float module: 3,954 model cycles, 23.5 us at 168 MHz,
+    so 198 us at 20 MHz does not fit Ts = 100 us)."""
     from codegen.writer import read_manifest
     from fjrm_cg.cli.codegen import _step_budget
     from fjrm_cg.studies.cmodule import generated_root
