@@ -13,7 +13,7 @@ import casadi as ca
 
 from .errors import CodegenError
 
-__all__ = ["split_parametric", "count_operations"]
+__all__ = ["split_parametric", "count_operations", "OP_NAMES"]
 
 
 def split_parametric(f: ca.Function, param: str, *, prepare_name: str, fast_name: str
@@ -60,9 +60,10 @@ def count_operations(f: ca.Function, *ops: int) -> dict[str, int]:
     ids = [f.instruction_id(i) for i in range(f.n_instructions())]
     out = {"total": sum(1 for i in ids if i not in skip)}
     for op in ops:
-        out[_OP_NAMES.get(op, str(op))] = sum(1 for i in ids if i == op)
+        out[OP_NAMES.get(op, str(op))] = sum(1 for i in ids if i == op)
     return out
 
 
-_OP_NAMES = {ca.OP_EXP: "exp", ca.OP_EXPM1: "expm1", ca.OP_LOG: "log", ca.OP_SIN: "sin", ca.OP_COS: "cos",
+#: The names of the op codes counted by name (the costly ones on a microcontroller).
+OP_NAMES = {ca.OP_EXP: "exp", ca.OP_EXPM1: "expm1", ca.OP_LOG: "log", ca.OP_SIN: "sin", ca.OP_COS: "cos",
              ca.OP_DIV: "div", ca.OP_SQRT: "sqrt", ca.OP_POW: "pow"}

@@ -24,6 +24,7 @@ has ``zeta_o`` and ``int_sig`` (n each) instead of ``p``.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Mapping
 
 import casadi as ca
@@ -44,7 +45,7 @@ from .plant import split_state
 from .sampled_update import sample_update
 from .signals import CompiledReference, ReferenceSource
 
-__all__ = ["build_dnismco", "dnismco_layout", "dnismco_history_layout", "dnismco_param_layout",
+__all__ = ["build_dnismco", "dnismco_cost_terms", "dnismco_layout", "dnismco_history_layout", "dnismco_param_layout",
            "dnismco_param_vector", "dnismco_param_defaults", "DNISMCO_SIGNALS", "DEFAULT_TS", "LawMutation", "PsiGuard", "PsiClip", "PsiDeadband",
            "Variant", "VARIANTS", "Observer", "OBSERVERS", "Approximator", "APPROXIMATORS", "Hold", "HOLDS"]
 
@@ -56,6 +57,53 @@ def _check_dims(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceP
         raise ParameterError(f"DnismcoGains: has {gains.n} joints, expected {n} (the plant's)")
     if reference.n != n:
         raise ParameterError(f"ReferenceParams: has {reference.n} joints, expected {n} (the plant's)")
+
+
+@dataclasses.dataclass(frozen=True)
+class _Setup:
+    """What :func:`build_dnismco` and :func:`dnismco_cost_terms` start from: the checked
+    records, the layouts and the symbols of t, y and P with the parameters unpacked from P."""
+
+    reference: ReferenceSource
+    variant: Variant
+    hold: Hold
+    observer_gains: object | None
+    n: int
+    layout: object
+    history: object
+    pvec: object
+    t: ca.SX
+    y: ca.SX
+    P: ca.SX
+    g: object
+    plant: object
+    Ts: ca.SX
+
+
+def _setup(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams | ReferenceSource, Ts: float,
+           hold: str, variant: Variant | None, observer_gains: object | None) -> _Setup:
+    reference = reference if isinstance(reference, ReferenceSource) else CompiledReference(reference)
+    _check_dims(nominal, gains, reference.params)
+    v = variant if variant is not None else Variant()
+    hold_impl = hold_model(hold)
+    if not Ts > 0:
+        raise ParameterError(f"build_dnismco: Ts = {Ts}: must be > 0")
+    if v.observer.gains is not None:
+        observer_gains = observer_gains if observer_gains is not None else v.observer.gains()
+        if not isinstance(observer_gains, v.observer.gains):
+            raise ParameterError(f"build_dnismco: observer_gains: expected {v.observer.gains.__name__}, "
+                                 f"got {type(observer_gains).__name__}")
+    else:
+        observer_gains = None
+    n = nominal.n
+    layout = dnismco_layout(n, gains.nodes, v)
+    pvec = dnismco_param_vector(n, v, type(gains), type(nominal))
+    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n + reference.extra(n))
+    P = ca.SX.sym("p", pvec.layout.size)
+    g, plant, Ts_sym = unpack_params(pvec, P, n, nominal, nodes=gains.nodes,
+                                     centre_span=gains.centre_span, variant=v)
+    return _Setup(reference=reference, variant=v, hold=hold_impl, observer_gains=observer_gains, n=n, layout=layout,
+                  history=dnismco_history_layout(n, v), pvec=pvec, t=t, y=y, P=P, g=g, plant=plant, Ts=Ts_sym)
 
 
 def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams | ReferenceSource, *,
@@ -99,32 +147,14 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
         substituted), and its ``parametric`` form with
         ``fjrm_<name>_{init,output,dynamics,signals,guard,param_guard,init_sampled,update}_p``.
     """
-    reference = reference if isinstance(reference, ReferenceSource) else CompiledReference(reference)
-    _check_dims(nominal, gains, reference.params)
-    v = variant if variant is not None else Variant()
-    hold_impl = hold_model(hold)
-    if not Ts > 0:
-        raise ParameterError(f"build_dnismco: Ts = {Ts}: must be > 0")
-    if v.observer.gains is not None:
-        observer_gains = observer_gains if observer_gains is not None else v.observer.gains()
-        if not isinstance(observer_gains, v.observer.gains):
-            raise ParameterError(f"build_dnismco: observer_gains: expected {v.observer.gains.__name__}, "
-                                 f"got {type(observer_gains).__name__}")
-    else:
-        observer_gains = None
-    n = nominal.n
-    layout = dnismco_layout(n, gains.nodes, v)
-    history = dnismco_history_layout(n, v)
-    pvec = dnismco_param_vector(n, v, type(gains), type(nominal))
-    t, y = ca.SX.sym("t"), ca.SX.sym("y", 4 * n + reference.extra(n))
+    su = _setup(nominal, gains, reference, Ts, hold, variant, observer_gains)
+    reference, v, hold_impl, observer_gains = su.reference, su.variant, su.hold, su.observer_gains
+    n, layout, history, pvec, t, y, P, g, plant = su.n, su.layout, su.history, su.pvec, su.t, su.y, su.P, su.g, su.plant
     xi = ca.SX.sym("xi", layout.size)
-    P = ca.SX.sym("p", pvec.layout.size)
-    g, plant, Ts_sym = unpack_params(pvec, P, n, nominal, nodes=gains.nodes,
-                                     centre_span=gains.centre_span, variant=v)
     laws = dnismco_laws(g, plant, reference, t, y, xi, mutation)
     xs = ca.SX.sym("xs", layout.size + history.size)     # sampled-data state [xi; history]
     laws_s = dnismco_laws(g, plant, reference, t, y, xs[:layout.size], mutation)
-    xs_next = sample_update(g, Ts_sym, xs[:layout.size], xs[layout.size:], laws_s, hold_impl, n)
+    xs_next = sample_update(g, su.Ts, xs[:layout.size], xs[layout.size:], laws_s, hold_impl, n)
 
     def init(f: Mapping[str, ca.Function], t0: ca.SX, y0: ca.SX) -> tuple[ca.SX, ca.SX]:
         # Integrals and weights zero (Section 4); the observer's own initial state; a(0) =
@@ -153,3 +183,32 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
     return assemble_controller(name=name, prefix=v.name, n=n, layout=layout, history=history, pvec=pvec,
                                defaults=dnismco_param_defaults(nominal, gains, Ts, observer_gains), hold=hold,
                                laws=expressions, init=init, limits=limits)
+
+
+def dnismco_cost_terms(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams | ReferenceSource, *,
+                       Ts: float = DEFAULT_TS, hold: str = "foh", variant: Variant | None = None,
+                       observer_gains: object | None = None) -> ca.Function:
+    """The sampled step of :func:`build_dnismco` (no limits) beside its work by term, for the
+    step's cost profile (issue 35 item 3, docs/performance.md "Where the step's work goes").
+
+    Returns
+    -------
+    casadi.Function
+        ``fjrm_<variant>_cost_terms_p(t, y, xs, p)`` -> the terms of
+        :attr:`~symbolic.dnismco_laws.DnismcoLaws.terms` in order (reference and errors (3),
+        (5), (21), (43)-(44); the nominal model M_no (1); the RBF networks (38)-(40); the
+        observer (45)-(48); the virtual control (49) and filters (33)-(36); the torque (25)),
+        then the step's ``tau`` (n,) [N m] and the sampled update ``xs_next`` in two parts: the
+        weights' entries (the updates (41)-(42)) and the other states' (integrals, observer,
+        filters, history), all over the sampled state xs.
+    """
+    su = _setup(nominal, gains, reference, Ts, hold, variant, observer_gains)
+    xs = ca.SX.sym("xs", su.layout.size + su.history.size)
+    laws = dnismco_laws(su.g, su.plant, su.reference, su.t, su.y, xs[:su.layout.size])
+    xs_next = sample_update(su.g, su.Ts, xs[:su.layout.size], xs[su.layout.size:], laws, su.hold, su.n)
+    weights = sorted(k for name, _, _ in laws.drives for k in range(*su.layout.slice(name).indices(xs.numel())))
+    others = [k for k in range(xs.numel()) if k not in set(weights)]
+    names = [*(name.replace(" ", "_") for name in laws.terms), "tau", "weight_updates", "other_states"]
+    return ca.Function(f"fjrm_{su.variant.name}_cost_terms_p", [su.t, su.y, xs, su.P],
+                       [*laws.terms.values(), laws.sig["tau"], xs_next[weights], xs_next[others]],
+                       ["t", "y", "xs", "p"], names, {"cse": True})

@@ -13,6 +13,7 @@ from .family import Variant, dnismco_layout
 from .observers import ObserverOutput
 from .params import ReferenceParams
 from .plant import split_state
+from .rigid_body import solve_spd
 from .signals import CompiledReference, ReferenceSource
 
 __all__ = ["DNISMCO_SIGNALS", "LawMutation", "PsiGuard", "PsiClip", "PsiDeadband", "DnismcoLaws", "dnismco_laws"]
@@ -101,6 +102,8 @@ class DnismcoLaws:
     drives: tuple             # (block, decay rate, blocks.WeightDrive) of each weight update, (41)-(42)
     observer: ObserverOutput
     split: dict[str, ca.SX] = dataclasses.field(default_factory=dict)   # tau's terms, TORQUE_TERMS
+    # the step's work by term, in the order its cost is attributed (COST_TERMS; issue 35 item 3)
+    terms: dict[str, ca.SX] = dataclasses.field(default_factory=dict)
 
 
 def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
@@ -140,9 +143,10 @@ def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
     if mu.transpose_C_drive:    # a deliberately wrong (41): block (i, j) learns from the signal of (j, i)
         nn = dataclasses.replace(nn, drives=tuple((name, lam, drive.blocks_transposed(n) if name == "W_C" else drive)
                                                   for name, lam, drive in nn.drives))
-    nominal_accel = ca.solve(M_no, K * (qm - q) - nn.model_accel)   # (45)
+    # (45); M_no is SPD: the unrolled L^T D L (no square roots) instead of CasADi's QR
+    nominal_accel = solve_spd(M_no, K * (qm - q) - nn.model_accel)
     if mu.drop_do_gnn:      # a deliberately wrong observer: the G_NN term left out of (47)
-        nominal_accel = nominal_accel + ca.solve(M_no, nn.G_NN)
+        nominal_accel = nominal_accel + solve_spd(M_no, nn.G_NN)
     obs = v.observer.estimate(x, dq, g, nominal_accel)             # (46)-(47) or a baseline's
     tauD_hat = obs.Delta_hat if mu.drop_do_M_no else B.do_torque(M_no, obs.Delta_hat)   # (48)
 
@@ -170,4 +174,11 @@ def dnismco_laws(g, nominal, reference: ReferenceParams | ReferenceSource,
                C_NN=ca.reshape(nn.C_NN.T, n * n, 1), G_NN=nn.G_NN, r=r, dqr=dqr, tau=tau)
     dxi = ca.vertcat(e, em, *dW, *obs.dxi, dqmd_hat, ddqmd_hat)
     ka = B.column(g.ka)
-    return DnismcoLaws(sig=sig, dxi=dxi, guard=ka ** 2 - e ** 2, drives=nn.drives, observer=obs, split=split)
+    terms = {"reference and errors": ca.vertcat(qd, dqd, ddqd, s, Psi, r, dqr),
+             "nominal model": ca.vec(ca.densify(M_no)),
+             "RBF networks": ca.vertcat(sig["C_NN"], nn.G_NN, nn.model_term, nn.model_accel),
+             "observer": ca.vertcat(tauD_hat, *obs.dxi),
+             "virtual control and filters": ca.vertcat(qmd, dqmd_hat, ddqmd_hat),
+             "torque": tau}
+    return DnismcoLaws(sig=sig, dxi=dxi, guard=ka ** 2 - e ** 2, drives=nn.drives, observer=obs, split=split,
+                       terms=terms)

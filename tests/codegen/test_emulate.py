@@ -135,19 +135,23 @@ def test_committed_manifests_record_the_emulated_step(folder):
 
 @pytest.mark.slow
 @needs_emulator
-def test_panda_float_step_has_no_sqrtf_call_on_the_m4f_and_matches_the_host(tmp_path):
-    """The Panda's float kernels take 7 square roots: VSQRT.F32 on the M4F (no sqrtf call
-    left, counted in the emulator), bit for bit the host's glibc sqrtf (issue 35 item 2)."""
+@pytest.mark.parametrize("controller, roots", [("fsf", True), ("dnismco", False)])
+def test_panda_float_step_has_no_sqrtf_call_on_the_m4f_and_matches_the_host(controller, roots, tmp_path):
+    """The Panda's float step calls no library function on the M4F and matches the host bit for
+    bit: the state feedback's kernels take square roots (its resonances sqrt(K (1/Jm + 1/M_ii))),
+    VSQRT.F32 there, no sqrtf call, equal to the host's glibc sqrtf (issue 35 item 2); DNISMCO's
+    take none since (45) solves by the unrolled L^T D L (issue 35 item 3)."""
     from fjrm_cg import build_controller
     from fjrm_cg.io.scenario_file import read_scenario
     from fjrm_cg.studies.cmodule import SHIPPED_REFERENCE
     from fjrm_cg.studies.target_emulation import emulated_run
     sc = read_scenario(Path(__file__).resolve().parents[2] / "examples" / "panda.toml")
-    r = emulated_run(build_controller("dnismco", sc, reference=SHIPPED_REFERENCE), sc, TARGETS["cortex-m4f"], "float",
+    r = emulated_run(build_controller(controller, sc, reference=SHIPPED_REFERENCE), sc, TARGETS["cortex-m4f"], "float",
                      tmp_path, points=2, steps=10)
     assert r.statuses_equal and r.max_ulp == 0 and r.max_ulp_setup == 0, r
-    assert r.nonzero_steps < r.steps and "sqrtf" not in dict(r.calls_per_step), r
-    assert "sqrtf" in (tmp_path / "cortex-m4f-float-own" / "fjrm_dnismco_f32_kernels.c").read_text()
+    assert r.nonzero_steps < r.steps and dict(r.calls_per_step) == {}, r
+    (kernels,) = (tmp_path / "cortex-m4f-float-own").glob("*_kernels.c")
+    assert ("sqrtf(" in kernels.read_text()) is roots
 
 
 @pytest.mark.slow
