@@ -33,8 +33,10 @@ from symbolic import ScenarioParams  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
-#: The clock the step's time is stated at [MHz] (an STM32F4's), and the goal of issue 23 [us].
-MHZ, GOAL_US = 168.0, 40.0
+#: The clock the step's time is stated at [MHz] (an STM32F4's), and the goal [us]: issue 35's
+#: (issue 23's was 40 us).
+MHZ, GOAL_US = 168.0, 25.0
+
 #: (label, target, real, math, reference form, baked).  The committed modules' form is the
 #: reference at run time (SHIPPED_REFERENCE); one row keeps the compiled reference (the
 #: sinusoid evaluated in the step) for comparison.  The goal is the runtime-parameter float

@@ -1,6 +1,8 @@
 // The timing program of benchmarks/bench_rbd.py: pinocchio's own C++ (crba, nonLinearEffects,
 // computeGeneralizedGravity, aba, as compiled in the libpinocchio wheel) and the C that CasADi
-// generated from fjrm-cg's rigid-body model (rbd_gen.c), on the same inputs, in the same process.
+// generated from fjrm-cg's rigid-body model (rbd_gen.c), on the same inputs, in the same process;
+// built with -DFJRM_WITH_CKD, also the C that the same generator made of casadi_kin_dyn's SX
+// (pinocchio's algorithms as CasADi expressions: ckd_gen.c, benchmarks/rbd_peer_casadi_kin_dyn.py).
 //
 // Usage: bench_rbd MODEL.bin INPUTS.txt ITERATIONS BATCHES
 //   MODEL.bin   pinocchio's model, saved by the Python side (Model.saveToBinary): the same reduced
@@ -31,6 +33,9 @@
 
 extern "C" {
 #include "rbd_gen.h"
+#ifdef FJRM_WITH_CKD
+#include "ckd_gen.h"
+#endif
 }
 
 namespace {
@@ -100,55 +105,74 @@ int main(int argc, char** argv) {
     return 2;
   }
 
+  // one side's five generated functions (M, h and G together, each alone, forward dynamics)
+  // with their outputs, fed the sample s by bind
   Eigen::MatrixXd M(n, n);
   Vec h(n), G(n), ddq(n);
-  Generated mhg(rbd_mhg, rbd_mhg_work), mass(rbd_M, rbd_M_work), bias(rbd_h, rbd_h_work),
-      grav(rbd_G, rbd_G_work), fd(rbd_fd, rbd_fd_work);
-  mhg.res[0] = M.data();
-  mhg.res[1] = h.data();
-  mhg.res[2] = G.data();
-  mass.res[0] = M.data();
-  bias.res[0] = h.data();
-  grav.res[0] = G.data();
-  fd.res[0] = ddq.data();
-  auto bind = [&](size_t s) {
-    for (Generated* g : {&mhg, &mass, &bias, &grav}) {
+  double sink = 0;  // every result feeds it, so that no call is optimised away
+  std::vector<std::pair<std::string, std::function<void(size_t)>>> kernels;
+  struct Side {
+    std::string name;
+    Generated mhg, mass, bias, grav, fd;
+  };
+  std::vector<Side> sides = {
+      {"ours", {rbd_mhg, rbd_mhg_work}, {rbd_M, rbd_M_work}, {rbd_h, rbd_h_work}, {rbd_G, rbd_G_work},
+       {rbd_fd, rbd_fd_work}},
+#ifdef FJRM_WITH_CKD
+      {"ckd", {ckd_mhg, ckd_mhg_work}, {ckd_M, ckd_M_work}, {ckd_h, ckd_h_work}, {ckd_G, ckd_G_work},
+       {ckd_fd, ckd_fd_work}},
+#endif
+  };
+  for (Side& side : sides) {
+    side.mhg.res[0] = M.data();
+    side.mhg.res[1] = h.data();
+    side.mhg.res[2] = G.data();
+    side.mass.res[0] = M.data();
+    side.bias.res[0] = h.data();
+    side.grav.res[0] = G.data();
+    side.fd.res[0] = ddq.data();
+  }
+  auto bind = [&](Side& side, size_t s) {
+    for (Generated* g : {&side.mhg, &side.mass, &side.bias, &side.grav}) {
       g->arg[0] = qs[s].data();
       g->arg[1] = dqs[s].data();
     }
-    fd.arg[0] = qs[s].data();
-    fd.arg[1] = dqs[s].data();
-    fd.arg[2] = taus[s].data();
+    side.fd.arg[0] = qs[s].data();
+    side.fd.arg[1] = dqs[s].data();
+    side.fd.arg[2] = taus[s].data();
   };
 
-  // the two sides on every sample: the same arm, to rounding
-  double worst[4] = {0, 0, 0, 0};
-  for (size_t s = 0; s < samples; ++s) {
-    bind(s);
-    mhg.call();
-    fd.call();
-    Eigen::MatrixXd Mp = pinocchio::crba(model, data, qs[s]);
-    Mp.triangularView<Eigen::StrictlyLower>() = Mp.transpose().triangularView<Eigen::StrictlyLower>();
-    worst[0] = std::max(worst[0], rel(M, Mp));
-    worst[1] = std::max(worst[1], rel(h, pinocchio::nonLinearEffects(model, data, qs[s], dqs[s])));
-    worst[2] = std::max(worst[2], rel(G, pinocchio::computeGeneralizedGravity(model, data, qs[s])));
-    worst[3] = std::max(worst[3], rel(ddq, pinocchio::aba(model, data, qs[s], dqs[s], taus[s])));
+  // each generated side against pinocchio's C++ on every sample: the same arm, to rounding
+  for (Side& side : sides) {
+    double worst[4] = {0, 0, 0, 0};
+    for (size_t s = 0; s < samples; ++s) {
+      bind(side, s);
+      side.mhg.call();
+      side.fd.call();
+      Eigen::MatrixXd Mp = pinocchio::crba(model, data, qs[s]);
+      Mp.triangularView<Eigen::StrictlyLower>() = Mp.transpose().triangularView<Eigen::StrictlyLower>();
+      worst[0] = std::max(worst[0], rel(M, Mp));
+      worst[1] = std::max(worst[1], rel(h, pinocchio::nonLinearEffects(model, data, qs[s], dqs[s])));
+      worst[2] = std::max(worst[2], rel(G, pinocchio::computeGeneralizedGravity(model, data, qs[s])));
+      worst[3] = std::max(worst[3], rel(ddq, pinocchio::aba(model, data, qs[s], dqs[s], taus[s])));
+    }
+    const char* p = side.name == "ours" ? "" : "ckd_";   // ours keep the record's earlier keys
+    std::printf("agreement_%sM=%.3e\nagreement_%sh=%.3e\nagreement_%sG=%.3e\nagreement_%sddq=%.3e\n", p, worst[0], p,
+                worst[1], p, worst[2], p, worst[3]);
+    Side* sp = &side;
+    kernels.push_back({side.name + "_mhg", [&, sp](size_t s) { bind(*sp, s); sp->mhg.call(); sink += M(0, 0) + h[0] + G[0]; }});
+    kernels.push_back({side.name + "_M", [&, sp](size_t s) { bind(*sp, s); sp->mass.call(); sink += M(0, 0); }});
+    kernels.push_back({side.name + "_h", [&, sp](size_t s) { bind(*sp, s); sp->bias.call(); sink += h[0]; }});
+    kernels.push_back({side.name + "_G", [&, sp](size_t s) { bind(*sp, s); sp->grav.call(); sink += G[0]; }});
+    kernels.push_back({side.name + "_fd", [&, sp](size_t s) { bind(*sp, s); sp->fd.call(); sink += ddq[0]; }});
   }
-  std::printf("agreement_M=%.3e\nagreement_h=%.3e\nagreement_G=%.3e\nagreement_ddq=%.3e\n", worst[0], worst[1],
-              worst[2], worst[3]);
-
-  double sink = 0;  // every result feeds it, so that no call is optimised away
-  std::vector<std::pair<std::string, std::function<void(size_t)>>> kernels = {
-      {"ours_mhg", [&](size_t s) { bind(s); mhg.call(); sink += M(0, 0) + h[0] + G[0]; }},
-      {"ours_M", [&](size_t s) { bind(s); mass.call(); sink += M(0, 0); }},
-      {"ours_h", [&](size_t s) { bind(s); bias.call(); sink += h[0]; }},
-      {"ours_G", [&](size_t s) { bind(s); grav.call(); sink += G[0]; }},
-      {"ours_fd", [&](size_t s) { bind(s); fd.call(); sink += ddq[0]; }},
+  std::vector<std::pair<std::string, std::function<void(size_t)>>> peers = {
       {"pin_crba", [&](size_t s) { sink += pinocchio::crba(model, data, qs[s])(0, 0); }},
       {"pin_nle", [&](size_t s) { sink += pinocchio::nonLinearEffects(model, data, qs[s], dqs[s])[0]; }},
       {"pin_gravity", [&](size_t s) { sink += pinocchio::computeGeneralizedGravity(model, data, qs[s])[0]; }},
       {"pin_aba", [&](size_t s) { sink += pinocchio::aba(model, data, qs[s], dqs[s], taus[s])[0]; }},
   };
+  kernels.insert(kernels.end(), peers.begin(), peers.end());
   std::vector<std::vector<double>> times(kernels.size());
   for (int b = 0; b < batches; ++b) {
     for (size_t k = 0; k < kernels.size(); ++k) {

@@ -291,23 +291,72 @@ def _rbd(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "rbd")
     ns, goals = r["ns"], r["goals"]
     pin_three = ns["pin_crba"] + ns["pin_nle"] + ns["pin_gravity"]
-    kernels = [("M, h, G together (vs `crba` + `nonLinearEffects` + `computeGeneralizedGravity`)", "ours_mhg",
+    kernels = [("M, h, G together (vs `crba` + `nonLinearEffects` + `computeGeneralizedGravity`)", "mhg",
                 pin_three, "M, h, G <= crba + nle + gravity"),
-               ("M (vs `crba`)", "ours_M", ns["pin_crba"], "M <= crba"),
-               ("h = C dq + G (vs `nonLinearEffects`)", "ours_h", ns["pin_nle"], "h <= nle"),
-               ("G (vs `computeGeneralizedGravity`)", "ours_G", ns["pin_gravity"], None),
-               ("forward dynamics, unrolled L^T D L (vs `aba`)", "ours_fd", ns["pin_aba"], "fd <= aba")]
-    rows = [[label, f"{ns[ours]:.0f}", f"{peer:.0f}", f"{ns[ours] / peer:.2f}",
-             "" if goal is None else f"<= 1: {'met' if goals[goal] else '**missed**'}"]
-            for label, ours, peer, goal in kernels]
+               ("M (vs `crba`)", "M", ns["pin_crba"], "M <= crba"),
+               ("h = C dq + G (vs `nonLinearEffects`)", "h", ns["pin_nle"], "h <= nle"),
+               ("G (vs `computeGeneralizedGravity`)", "G", ns["pin_gravity"], None),
+               ("forward dynamics, unrolled L^T D L (vs `aba`)", "fd", ns["pin_aba"], "fd <= aba")]
+    ckd = r.get("casadi_kin_dyn", {})
+    peer = bool(ckd) and not ckd.get("not_run")
+    ops = r["sx_instructions"]
+    rows = []
+    for label, key, pin_ns, goal in kernels:
+        row = [label, f"{ns['ours_' + key]:.0f}", f"{pin_ns:.0f}", f"{ns['ours_' + key] / pin_ns:.2f}",
+               "" if goal is None else f"<= 1: {'met' if goals[goal] else '**missed**'}"]
+        if peer:
+            sx_met = ckd["sx_goals"][f"SX {key} <= casadi_kin_dyn"]
+            row += [f"{ns['ckd_' + key]:.0f}", f"{ops['rbd_' + key]:,} / {ops['ckd_' + key]:,}",
+                    f"<= 1: {'met' if sx_met else '**larger**'}"]
+        rows.append(row)
+    header = ["kernel", "ours [ns]", f"pinocchio {r['pinocchio']} [ns]", "ours / pinocchio", "goal"]
+    if peer:
+        header += [f"casadi_kin_dyn {ckd['casadi_kin_dyn']} [ns]", "SX instructions, ours / casadi_kin_dyn",
+                   "ours / casadi_kin_dyn SX"]
+    sides = {"": "ours", "ckd_": "casadi_kin_dyn's"}
+    agree = "; ".join(f"{side} " + ", ".join(f"{k} {r['agreement'][p + k]:.1e}" for k in ("M", "h", "G", "ddq"))
+                      for p, side in sides.items() if p + "M" in r["agreement"])
     (tol_key,) = [k for k in goals if k.startswith("agreement <= ")]
-    agree = ", ".join(f"{k} {r['agreement'][k]:.1e}" for k in sorted(r["agreement"], key=["M", "h", "G", "ddq"].index))
-    return (_table(["kernel", "ours [ns]", f"pinocchio {r['pinocchio']} [ns]", "ours / pinocchio", "goal"], rows,
-                   ["---", "---:", "---:", "---:", "---"])
+    second = (f" casadi_kin_dyn {ckd['casadi_kin_dyn']} (pinocchio {ckd['pin']}'s algorithms on CasADi "
+              f"{ckd['casadi']} SX) through our generator, gcc and flags, in the same program." if peer else
+              f" casadi_kin_dyn: not run ({ckd['not_run']})." if ckd else "")
+    return (_table(header, rows, ["---", "---:", "---:", "---:", "---"] + (["---:", "---:", "---"] if peer else []))
             + f"\n\nMedian ns per call over {r['batches']} batches of {r['iterations']:,} calls, the kernels in turn, "
-              f"on {r['samples']:,} random states of the {r['n']} joints. The two sides agree to {agree} (max normwise "
-              f"relative difference; goal {tol_key.replace('agreement ', '')}: "
-              f"{'met' if goals[tol_key] else '**missed**'}). " + _provenance(meta))
+              f"on {r['samples']:,} random states of the {r['n']} joints.{second} Against pinocchio's C++ the "
+              f"generated sides agree to {agree} (max normwise relative difference; goal "
+              f"{tol_key.replace('agreement ', '')}: {'met' if goals[tol_key] else '**missed**'}). "
+            + _provenance(meta))
+
+
+def _callgrind(meta: dict, lines: list[dict]) -> str:
+    r = _only(lines, "callgrind")
+    rows = [[x["reference"], x["variant"],
+             f"{x['instructions_per_step']:,.0f}" if x["instructions_per_step"] is not None else f"not run: {x['not_run']}"]
+            for x in r["rows"]]
+    now = r["rows"][0]["instructions_per_step"]
+    return (_table(["reference", "step_prepared", "instructions / step"], rows, ["---", "---", "---:"])
+            + f"\n\nvalgrind's callgrind inside `step_prepared` (its kernel included) over {r['steps']:,} calls, "
+              f"Section 4's double module built by gcc -O3 with the strict flags. Goal (issue 35): the compiled "
+              f"form at most {r['goal_instructions']:,}: {now:,.0f}, {'met' if r['met'] else '**missed**'}. "
+            + _provenance(meta))
+
+
+def _profile(meta: dict, lines: list[dict]) -> str:
+    blocks = []
+    for r in lines:
+        rows = [[t["term"], t["equations"], f"{t['operations']:,}", f"{100 * t['operations'] / r['profiled']:.1f} %",
+                 ", ".join(f"{v} {k}" for k, v in sorted(t["by_op"].items()))] for t in r["terms"]]
+        rows.append(["**the laws' step (no limits)**", "", f"**{r['profiled']:,}**", "100 %", ""])
+        m4f = r["m4f"]
+        time = (f"{m4f['instructions']:,.0f} instructions, {m4f['cycles']:,.0f} cycles = {m4f['us']:.1f} us at "
+                f"{r['mhz']:g} MHz ({m4f['max_ulp']:g} ulp against the host)" if m4f else f"not run: {r['not_run']}")
+        goal = (f"; goal <= {r['goal_us']:g} us: {'met' if m4f['us'] <= r['goal_us'] else '**missed**'}"
+                if m4f and r.get("goal_us") else "")
+        blocks.append(f"**{r['label']}**: {r['module']:,} operations in the module's step (limits included). "
+                      f"Cortex-M4F float step, emulated, zero-wait model: {time}{goal}.\n\n"
+                      + _table(["term", "equations", "operations", "share", "of which"], rows,
+                               ["---", "---", "---:", "---:", "---"]))
+    return "\n\n".join(blocks) + "\n\n" + _provenance(meta)
 
 
 def _arm_loop(meta: dict, lines: list[dict]) -> str:
@@ -440,6 +489,8 @@ RENDERERS: MappingProxyType[str, Renderer] = MappingProxyType({
     "startup": Renderer("startup", _startup),
     "suite": Renderer("suite", _suite),
     "rbd": Renderer("rbd", _rbd),
+    "callgrind": Renderer("callgrind", _callgrind),
+    "profile": Renderer("profile", _profile),
     "arm_loop": Renderer("arm_loop", _arm_loop),
     "memory": Renderer("memory", _memory),
     "tune_search": Renderer("tune_search", _tune_search),
