@@ -35,6 +35,10 @@ from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MHZ = 168.0
+#: How the M4F profile groups the image's functions (the first pattern a name contains).
+FUNCTION_GROUPS = (("own math (sinf, cosf, expf, ...)", "mathf_"), ("the kernels", "_kernels"),
+                   ("the kernels", "_k_"), ("finiteness checks", "finite"),
+                   ("the API's own code (prepared-block tag, packing, copy-back)", ""))
 #: Issue 35: the Panda's float step on the M4F at 168 MHz, zero-wait model.
 PANDA_GOAL_US = 100.0
 
@@ -46,9 +50,16 @@ def m4f_step(scenario: ScenarioParams, work: Path) -> tuple[dict | None, str]:
     # lazy: the emulation study loads the cross tool chain, which the profile itself does not need
     from fjrm_cg.studies.target_emulation import emulated_run
     r = emulated_run(build_controller("dnismco", scenario, reference=SHIPPED_REFERENCE), scenario,
-                     TARGETS["cortex-m4f"], "float", work, points=2, steps=20)
+                     TARGETS["cortex-m4f"], "float", work, points=2, steps=20, by_function=True)
+    groups: dict[str, list[float]] = {}
+    for name, n_instr, n_cycles in r.by_function:
+        group = next(label for label, pattern in FUNCTION_GROUPS if pattern in name)
+        acc = groups.setdefault(group, [0.0, 0.0])
+        acc[0] += n_instr
+        acc[1] += n_cycles
     return {"instructions": r.instructions[0], "cycles": r.cycles[0], "us": r.cycles[0] / MHZ,
-            "max_ulp": r.max_ulp}, ""
+            "max_ulp": r.max_ulp, "functions": [list(f) for f in r.by_function],
+            "groups": [[label, i, c] for label, (i, c) in sorted(groups.items(), key=lambda kv: -kv[1][0])]}, ""
 
 
 def main() -> int:
@@ -72,6 +83,9 @@ def main() -> int:
             print(f"  Cortex-M4F float step: " + (f"{m4f['instructions']:,.0f} instructions, {m4f['cycles']:,.0f} "
                                                    f"cycles = {m4f['us']:.1f} us at {MHZ:g} MHz, {m4f['max_ulp']:g} ulp"
                                                    if m4f else f"not run: {why}"))
+            for label_g, n_instr, n_cycles in (m4f or {}).get("groups", []):
+                print(f"    {label_g:60s} {n_instr:8,.0f} instructions {n_cycles:8,.0f} cycles "
+                      f"{100 * n_cycles / m4f['cycles']:5.1f} %")
             if key == "panda" and m4f is not None:
                 met = m4f["us"] <= PANDA_GOAL_US
                 print(f"goal: the Panda's float step at most {PANDA_GOAL_US:g} us: {m4f['us']:.1f}, "

@@ -352,8 +352,12 @@ def _profile(meta: dict, lines: list[dict]) -> str:
                 f"{r['mhz']:g} MHz ({m4f['max_ulp']:g} ulp against the host)" if m4f else f"not run: {r['not_run']}")
         goal = (f"; goal <= {r['goal_us']:g} us: {'met' if m4f['us'] <= r['goal_us'] else '**missed**'}"
                 if m4f and r.get("goal_us") else "")
+        split = "; ".join(f"{label} {c:,.0f} ({100 * c / m4f['cycles']:.1f} %)" for label, _, c in m4f.get("groups", [])
+                          ) if m4f else ""
         blocks.append(f"**{r['label']}**: {r['module']:,} operations in the module's step (limits included). "
-                      f"Cortex-M4F float step, emulated, zero-wait model: {time}{goal}.\n\n"
+                      f"Cortex-M4F float step, emulated, zero-wait model: {time}{goal}."
+                      + (f" Its cycles by the image's functions (what gcc did not inline): {split}." if split else "")
+                      + "\n\n"
                       + _table(["term", "equations", "operations", "share", "of which"], rows,
                                ["---", "---", "---:", "---:", "---"]))
     return "\n\n".join(blocks) + "\n\n" + _provenance(meta)

@@ -19,6 +19,7 @@ return included) 2 more, the pipeline refill P of the manual's 1 + P, of 1-3.
 
 from __future__ import annotations
 
+import bisect
 import struct
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -131,6 +132,9 @@ class CallCost:
         (ART off, ART on); (0, 0) on AArch64 (no model).
     calls : (name, times entered) of each function of the emulator's ``calls`` the call entered
         at least once (library functions and helpers: what a step still calls out to).
+    by_function : (name, instructions, cycles) of each function of the image the call ran code
+        of, most instructions first, when the emulator attributes (``by_function``); they sum to
+        ``instructions`` and, the return's branch aside, to ``cycles``.
     """
 
     instructions: int
@@ -138,6 +142,7 @@ class CallCost:
     stack: int
     flash_stalls: tuple[int, int] = (0, 0)     # extra cycles, ART off and on (FLASH_WAIT_STATES)
     calls: tuple[tuple[str, int], ...] = ()
+    by_function: tuple[tuple[str, int, int], ...] = ()
 
 
 def _unicorn():
@@ -157,12 +162,14 @@ class Emulator:
     in core registers) or ``"aarch64"``; buffers allocated in its RAM
     (:meth:`alloc`), functions called by name (:meth:`call`); with ``count``, every call's
     instructions and cycles counted (a Python hook per translated block: about 30 times slower),
-    and the entries into each function named in ``calls`` (those the image has)."""
+    and the entries into each function named in ``calls`` (those the image has); with
+    ``by_function`` too, the count of each function of the image (the one whose symbol is the
+    nearest at or below a block's address: a profile, :attr:`CallCost.by_function`)."""
 
     _STACK_BYTES = 64 << 10      # the stack region: the top of the RAM (Cortex-M), its own map (AArch64)
 
     def __init__(self, elf: Path | str, arch: str, *, count: bool = False, soft_float: bool = False,
-                 memory: MemoryMap = CORTEX_M_MEMORY, calls: Sequence[str] = ()) -> None:
+                 memory: MemoryMap = CORTEX_M_MEMORY, calls: Sequence[str] = (), by_function: bool = False) -> None:
         uc_mod = _unicorn()
         try:
             # pyelftools is optional (the cross extra): imported when an image is loaded
@@ -222,8 +229,12 @@ class Emulator:
         self._count: list[int] = [0, 0, -1, 0]   # instructions, cycles, the address after the last block, blocks
         self._flash = [0, 0, -1]                 # stalls ART off, ART on, the line in the flash's buffer
         self._art: OrderedDict[int, None] = OrderedDict()   # ART's cache (kept across calls: a running loop's)
-        self.count = count
-        if count:       # installed once: blocks translated before a hook is added would never call it
+        self.count = count or by_function
+        # (start address, name) of every function, sorted: the profile's attribution
+        self._starts = sorted((a & ~1, n) for n, a in self.symbols.items()) if by_function else []
+        self._start_keys = [a for a, _ in self._starts]
+        self._by_function: dict[str, list[int]] = {}
+        if self.count:       # installed once: blocks translated before a hook is added would never call it
             self.uc.hook_add(uc_mod.UC_HOOK_BLOCK, self._hook_block)
 
     def alloc(self, nbytes: int) -> int:
@@ -248,10 +259,15 @@ class Emulator:
                                         else (size // 4, 0))
         count = self._count
         taken = count[2] >= 0 and address != count[2]
-        if taken and self.arch == "cortex-m4f":
-            count[1] += CORTEX_M4_CYCLES["taken_branch"]
+        branch = CORTEX_M4_CYCLES["taken_branch"] if taken and self.arch == "cortex-m4f" else 0
+        count[1] += branch
         count[0] += cost[0]
         count[1] += cost[1]
+        if self._starts:
+            k = bisect.bisect_right(self._start_keys, address) - 1
+            fn = self._by_function.setdefault(self._starts[k][1] if k >= 0 else "?", [0, 0])
+            fn[0] += cost[0]
+            fn[1] += cost[1] + branch
         count[2] = address + size
         if self.arch == "cortex-m4f" and self._in_flash(address):
             self._fetch_lines(address, size, taken or count[3] == 0)
@@ -315,6 +331,7 @@ class Emulator:
         self._count[:] = [0, 0, -1, 0]
         self._flash[:2] = [0, 0]
         self._calls = {}
+        self._by_function = {}
         self.uc.emu_start(self.symbols[name] | (1 if self.arch == "cortex-m4f" else 0), self._stop)
         if self._count[0] < 0:
             raise CodegenError(f"Emulator.call: {name} ran more than {_MAX_BLOCKS:,} blocks (stopped)")
@@ -332,7 +349,9 @@ class Emulator:
         result = result - (1 << 32) if result >= 1 << 31 else result
         return result, CallCost(instructions=instructions, cycles=cycles, stack=stack,
                                 flash_stalls=(self._flash[0], self._flash[1]),
-                                calls=tuple(sorted(self._calls.items())))
+                                calls=tuple(sorted(self._calls.items())),
+                                by_function=tuple(sorted(((n, i, c) for n, (i, c) in self._by_function.items()),
+                                                         key=lambda x: (-x[1], x[0]))))
 
 
 #: The API functions a firmware image of a module keeps (:func:`module_exports`).

@@ -84,6 +84,9 @@ class EmulatedRun:
     prepare_instructions, init_instructions : one call each (the first point's).
     calls_per_step : (name, mean entries per step) of each library function or helper the
         computed steps called (:func:`library_functions`); none is a step with no call out.
+    by_function : (name, mean instructions, mean cycles) per computed step of each function of
+        the image the step ran, most instructions first (``emulated_run(..., by_function=True)``;
+        empty otherwise): where the step's time goes.
     """
 
     target: str
@@ -104,6 +107,7 @@ class EmulatedRun:
     init_instructions: int
     flash_cycles: tuple[float, float] = (0.0, 0.0)     # mean cycles with flash at 5 wait states: ART off, on
     calls_per_step: tuple[tuple[str, float], ...] = ()
+    by_function: tuple[tuple[str, float, float], ...] = ()
 
     def microseconds(self, mhz: float) -> float:
         """The mean step at ``mhz`` under the cycle model [us]."""
@@ -194,17 +198,18 @@ def _trajectories(controller: Controller, scenario: ScenarioParams, manifest: di
 
 def emulated_run(controller: Controller, scenario: ScenarioParams, target: Target, real: str, work: Path, *,
                  math: str = "own", points: int = 20, steps: int = 1000, seed: int = EMULATION_SEED,
-                 count: bool = True, baked: bool = False) -> EmulatedRun:
+                 count: bool = True, baked: bool = False, by_function: bool = False) -> EmulatedRun:
     """``points`` seeded starting points (t0, y, xi, p) of :func:`fjrm_cg.studies.crosscheck.random_points`,
     each prepared, initialised (compared) and stepped ``steps / points`` times from its xi
     (:func:`_trajectories`), on the emulated ``target`` and on the host build (gcc), the results
-    compared bit for bit.  A baked module is initialised and stepped with its constants."""
+    compared bit for bit.  A baked module is initialised and stepped with its constants; with
+    ``by_function``, each step's cost by function (:attr:`EmulatedRun.by_function`)."""
     src, elf = firmware(controller, scenario, target, real, work, math=math, baked=baked)
     manifest = read_manifest(src)
     host = build_controller_module(src, work / f"host-{target.name}-{real}-{math}",
                                    prefix=manifest["prefix"]).ctypes()
     emu = EmulatedModule(Emulator(elf, _MACHINE[target.name], count=count, soft_float=target is SOFT_FLOAT_M4,
-                                  calls=library_functions(elf, manifest)), manifest)
+                                  calls=library_functions(elf, manifest), by_function=by_function), manifest)
     return _drive(emu, host, _trajectories(controller, scenario, manifest, points, steps, seed), target,
                   real, math, src / f"{manifest['prefix']}.h")
 
@@ -217,6 +222,7 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
     worst, worst_setup, first, rel, same, failed = 0.0, 0.0, -1, 0.0, True, 0
     instr, cycles, stalls, computed, stack = [], [], [], [], 0
     calls: dict[str, int] = {}
+    by_function: dict[str, list[int]] = {}
     prep_n = init_n = 0
     for k, (t0, y, xs, p, samples) in enumerate(trajectories):
         p = p.astype(dt)
@@ -254,6 +260,10 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
             if not step_failed(status_e):
                 for name, times in cost.calls:
                     calls[name] = calls.get(name, 0) + times
+                for name, n_instr, n_cycles in cost.by_function:
+                    acc = by_function.setdefault(name, [0, 0])
+                    acc[0] += n_instr
+                    acc[1] += n_cycles
             stalls.append(cost.flash_stalls)
             computed.append(not step_failed(status_e))
             stack = max(stack, cost.stack)
@@ -284,7 +294,9 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                        flash_cycles=(float(np.mean(cycles_ok + stalls_ok[:, 0])), float(np.mean(cycles_ok + stalls_ok[:, 1]))),
                        stack=stack, stack_bound=bound,
                        prepare_instructions=prep_n, init_instructions=init_n,
-                       calls_per_step=tuple((name, times / max(int(np.sum(ok)), 1)) for name, times in sorted(calls.items())))
+                       calls_per_step=tuple((name, times / max(int(np.sum(ok)), 1)) for name, times in sorted(calls.items())),
+                       by_function=tuple(sorted(((name, i / max(int(np.sum(ok)), 1), c / max(int(np.sum(ok)), 1))
+                                                 for name, (i, c) in by_function.items()), key=lambda x: (-x[1], x[0]))))
 
 
 def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: ScenarioParams, work: Path, *,

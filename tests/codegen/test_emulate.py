@@ -70,7 +70,7 @@ def m4f_float(shipped_dnismco, section4, tmp_path_factory):
     """The committed modules' form (the reference at run time) on the Cortex-M4F."""
     from fjrm_cg.studies.target_emulation import emulated_run
     return emulated_run(shipped_dnismco, section4, TARGETS["cortex-m4f"], "float", tmp_path_factory.mktemp("m4f"),
-                        steps=STEPS)
+                        steps=STEPS, by_function=True)
 
 
 @pytest.mark.slow
@@ -80,6 +80,19 @@ def test_m4f_float_matches_the_host_float_build_bit_for_bit(m4f_float):
     print(r)
     assert r.steps == STEPS and r.statuses_equal and r.nonzero_steps <= NONZERO_SHARE * STEPS
     assert r.max_ulp == 0 and r.max_ulp_setup == 0 and r.first_difference == -1
+
+
+@pytest.mark.slow
+@needs_emulator
+def test_the_step_by_function_sums_to_the_step(m4f_float):
+    """The profile by the image's functions (bench_profile's): every instruction of a computed
+    step is some function's, and every cycle but the return's branch."""
+    r = m4f_float
+    names = [name for name, _, _ in r.by_function]
+    assert any("_kernels" in name for name in names) and any(name.endswith("_step_prepared") for name in names)
+    assert sum(i for _, i, _ in r.by_function) == pytest.approx(r.instructions[0], rel=1e-12)
+    assert sum(c for _, _, c in r.by_function) == pytest.approx(r.cycles[0] - CORTEX_M4_CYCLES["taken_branch"],
+                                                                rel=1e-12)
 
 
 @pytest.mark.slow
