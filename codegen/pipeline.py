@@ -42,6 +42,8 @@ __all__ = [
     "generate",
     "mark_parameters_used",
     "drop_null_tests",
+    "reread_inputs",
+    "REREAD_GAP",
     "build",
     "load",
     "find_compiler",
@@ -67,7 +69,7 @@ class GeneratedSources:
 
 def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *,
              with_header: bool = True, real: str | Real = "double", freestanding: bool = False,
-             nonnull: bool = False) -> GeneratedSources:
+             nonnull: bool = False, reread: bool = False) -> GeneratedSources:
     """Generate ``out_dir/name.c`` (and ``name.h``) for ``functions``.
 
     The output is a pure function of the Functions and the CasADi version: the same inputs
@@ -91,6 +93,10 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
     nonnull : bool
         Drop CasADi's null test of every argument and result pointer (:func:`drop_null_tests`):
         for kernels whose one caller passes every pointer (a generated module's).
+    reread : bool
+        Read an input entry again after a long gap (:func:`reread_inputs`; implies ``nonnull``):
+        for kernels whose one caller passes no result that shares memory with an argument (a
+        generated module's).
     """
     rt = real if isinstance(real, Real) else real_type(real)
     freestanding = freestanding or rt.name != "double"
@@ -109,8 +115,10 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         gen.generate(str(Path(tmp)) + os.sep)
         c_tmp = Path(tmp) / f"{name}.c"
         text = mark_parameters_used(c_tmp.read_text())
-        if nonnull:
+        if nonnull or reread:
             text = drop_null_tests(text)
+        if reread:
+            text = reread_inputs(text)
         libm: tuple[str, ...] = ()
         if freestanding:
             text, libm = convert_kernels(text, rt)
@@ -142,6 +150,50 @@ def drop_null_tests(text: str) -> str:
     if left is not None:
         raise CodegenError(f"drop_null_tests: a null test of a form it does not know: {left.group(0)!r}")
     return _NONNULL_NOTE + out
+
+
+#: An input read again more than this many statements after its previous use is read from its
+#: argument again (:func:`reread_inputs`): over such a gap gcc keeps it in a register the code
+#: around needs, or spills it to the stack and back.  50 to 400 measured alike (issue 35,
+#: docs/performance.md "Where the step's work goes").
+REREAD_GAP = 64
+_STATEMENT = re.compile(r"^  (?P<lhs>a\d+|res\[\d+\]\[\d+\])=(?P<rhs>[^;]*);$")
+_INPUT = re.compile(r"^arg\[\d+\]\[\d+\]$")
+_LOCAL = re.compile(r"\ba\d+\b")
+_REREAD_NOTE = ("/* fjrm-cg: an input used again after a long gap is read from its argument again (codegen.pipeline."
+                "reread_inputs): no result may share memory with an argument; the module's functions pass none. */\n")
+
+
+def reread_inputs(text: str, gap: int = REREAD_GAP) -> str:
+    """CasADi-generated SX code (null tests dropped) where a local that holds an input entry,
+    ``a7=arg[2][41];``, is read from the argument again (``a7=arg[2][41];`` inserted) before a
+    use more than ``gap`` statements after its previous one.  The same values when no result
+    shares memory with an argument (the kernels of a generated module); its live range split,
+    so that gcc needs neither a register nor a stack slot for it across the gap: 16 % of the
+    Panda's kernel cycles on the Cortex-M4F (issue 35).  Straight-line code only: any other
+    statement (a loop, a branch, a call) forgets what each local holds."""
+    out: list[str] = []
+    holds: dict[str, str] = {}      # local -> the argument entry it holds
+    last: dict[str, int] = {}       # local -> the statement of its previous use
+    for k, line in enumerate(text.splitlines(keepends=True)):
+        m = _STATEMENT.match(line.rstrip("\n"))
+        if m is None:
+            holds.clear()
+            out.append(line)
+            continue
+        for v in sorted(set(_LOCAL.findall(m["rhs"]))):
+            if v in holds and k - last.get(v, k) > gap:
+                out.append(f"  {v}={holds[v]};\n")
+            last[v] = k
+        lhs = m["lhs"]
+        if lhs.startswith("a"):
+            if _INPUT.match(m["rhs"]):
+                holds[lhs] = m["rhs"]
+            else:
+                holds.pop(lhs, None)
+            last[lhs] = k
+        out.append(line)
+    return _REREAD_NOTE + "".join(out)
 
 
 def mark_parameters_used(text: str) -> str:

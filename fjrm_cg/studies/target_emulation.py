@@ -157,7 +157,7 @@ def firmware(controller: Controller, scenario: ScenarioParams, target: Target, r
     if math == "libm" and REALS[real].own_math:
         spec = controller_module_spec(controller, scenario, real=real, baked=baked)
         generate(spec.kernels, src, f"{spec.prefix}_kernels", real=replace(REALS[real], own_math=()),
-                 freestanding=True, nonnull=True)
+                 freestanding=True, reread=True)
         if target.triple.startswith("thumb"):
             stub = src / "expm1f_stub.c"
             stub.write_text(expm1f_stub_text())

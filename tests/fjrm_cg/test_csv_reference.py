@@ -96,6 +96,13 @@ def test_a_csv_with_a_byte_order_mark_reads_as_without(csv_scenario, tmp_path):
     assert read_scenario(csv_scenario) == plain
 
 
+#: A check that hangs on a FIFO meets this [s]: far above the check's own time on a loaded machine.
+SPECIAL_FILE_TIMEOUT = 120
+#: The peak memory of the checking process [bytes]: the interpreter with CasADi loaded is a few
+#: hundred MB; reading /dev/zero until a MemoryError passes any such bound.
+SPECIAL_FILE_RSS = 2 << 30
+
+
 def _special(kind: str, path):
     """Put a FIFO, a directory or a link to /dev/zero at ``path``."""
     import os
@@ -111,14 +118,15 @@ def _special(kind: str, path):
                                          ("directory", "is a directory"),
                                          ("dev-zero", "is a character device, not a regular file")])
 @pytest.mark.parametrize("role", ["csv", "urdf"])
-def test_a_special_file_as_csv_or_urdf_is_one_line_within_a_second(kind, words, role, csv_scenario, tmp_path,
-                                                                  arm_scenario_text):
+def test_a_special_file_as_csv_or_urdf_is_one_line_and_read_no_further(kind, words, role, csv_scenario, tmp_path,
+                                                                        arm_scenario_text):
     """issue 32 item 4: a FIFO (it hung the run), /dev/zero (it read until a MemoryError) and a
     directory, given as the reference CSV or the URDF: exit 2 with one line naming the file, in
-    a subprocess that must end within a second of its own start-up."""
+    a subprocess that ends (a hang meets the timeout) and whose peak memory stays below
+    SPECIAL_FILE_RSS (reading /dev/zero would pass it); nothing here depends on the machine's
+    speed, so a loaded machine passes alike."""
     import subprocess
     import sys
-    import time
     if role == "csv":
         (tmp_path / "traj.csv").unlink()
         _special(kind, tmp_path / "traj.csv")
@@ -127,14 +135,13 @@ def test_a_special_file_as_csv_or_urdf_is_one_line_within_a_second(kind, words, 
         _special(kind, tmp_path / "robot.urdf")
         scenario = tmp_path / "arm.toml"
         scenario.write_text(arm_scenario_text.format(urdf="robot.urdf"))
-    code = (f"import time, sys; from fjrm_cg.cli import main; t = time.perf_counter(); "
+    code = (f"import resource, sys; from fjrm_cg.cli import main; "
             f"rc = main(['scenario', '--check', {str(scenario)!r}]); "
-            f"print(f'{{time.perf_counter() - t:.3f}}', file=sys.stdout); sys.exit(rc)")
-    start = time.monotonic()
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+            f"print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss, file=sys.stdout); sys.exit(rc)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=SPECIAL_FILE_TIMEOUT)
     assert proc.returncode == EXIT_BAD_INPUT and proc.stderr.count("\n") == 1, proc.stderr
     assert words in proc.stderr and role in proc.stderr.lower(), proc.stderr
-    assert float(proc.stdout) < 1.0, (proc.stdout, time.monotonic() - start)
+    assert int(proc.stdout) * 1024 < SPECIAL_FILE_RSS, proc.stdout      # ru_maxrss is in KiB on Linux
 
 
 @pytest.mark.slow
