@@ -91,11 +91,11 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         Generate with ``include_math=False`` and declare the libm functions the code calls, so
         that no C library header is needed (implied by ``real="float"``).
     nonnull : bool
-        Drop CasADi's null test of every argument and result pointer (:func:`drop_null_tests`):
-        for kernels whose one caller passes every pointer (a generated module's).
+        Drop CasADi's null test of every argument and result pointer
+        (``codegen.pipeline.drop_null_tests``): for kernels whose one caller passes every pointer (a generated module's).
     reread : bool
-        Read an input entry again after a long gap (:func:`reread_inputs`; implies ``nonnull``):
-        for kernels whose one caller passes no result that shares memory with an argument (a
+        Read an input entry again after a long gap (``codegen.pipeline.reread_inputs``; implies
+        ``nonnull``): for kernels whose one caller passes no result that shares memory with an argument (a
         generated module's).
     """
     rt = real if isinstance(real, Real) else real_type(real)
