@@ -92,11 +92,12 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         that no C library header is needed (implied by ``real="float"``).
     nonnull : bool
         Drop CasADi's null test of every argument and result pointer
-        (``codegen.pipeline.drop_null_tests``): for kernels whose one caller passes every pointer (a generated module's).
+        (``codegen.pipeline.drop_null_tests``): for kernels whose one caller passes every
+        pointer (a generated module's).
     reread : bool
         Read an input entry again after a long gap (``codegen.pipeline.reread_inputs``; implies
-        ``nonnull``): for kernels whose one caller passes no result that shares memory with an argument (a
-        generated module's).
+        ``nonnull``): for kernels whose one caller passes no result that shares memory with an
+        argument (a generated module's).
     """
     rt = real if isinstance(real, Real) else real_type(real)
     freestanding = freestanding or rt.name != "double"
