@@ -5,8 +5,8 @@ Usage::
 
     python benchmarks/bench_profile.py [--record]
 
-For Section 4 and the Franka Panda (``examples/panda.toml``): the operations of the sampled
-step by term (:mod:`fjrm_cg.studies.step_profile`: SX instructions with CSE on, each charged to
+For Section 4 and the Franka Panda (``examples/panda.toml``), with the reference at run time
+as in the committed modules: the operations of the sampled step by term (:mod:`fjrm_cg.studies.step_profile`: SX instructions with CSE on, each charged to
 the first term that needs it, parameter-only work left out), the module step's own count, and
 the single-precision module's step on the emulated Cortex-M4F at :data:`MHZ` MHz (zero-wait
 model; not run, and said so, without zig, unicorn or pyelftools).  Goal (issue 35): the
@@ -38,7 +38,7 @@ MHZ = 168.0
 #: How the M4F profile groups the image's functions (the first pattern a name contains).
 FUNCTION_GROUPS = (("own math (sinf, cosf, expf, ...)", "mathf_"), ("the kernels", "_kernels"),
                    ("the kernels", "_k_"), ("finiteness checks", "finite"),
-                   ("the API's own code (prepared-block tag, packing, copy-back)", ""))
+                   ("the API's own code (prepared-block tag, packing, copy-back, and the checks gcc inlined)", ""))
 #: Issue 35: the Panda's float step on the M4F at 168 MHz, zero-wait model.
 PANDA_GOAL_US = 100.0
 
@@ -72,7 +72,7 @@ def main() -> int:
     met = True
     with tempfile.TemporaryDirectory() as tmp:
         for key, label, sc in cases:
-            pr = step_profile(sc, name=key)
+            pr = step_profile(sc, name=key, reference=SHIPPED_REFERENCE)     # the form the M4F runs
             m4f, why = m4f_step(sc, Path(tmp) / key)
             print(f"{label}: {pr.profiled:,} operations per step by term ({pr.module:,} in the module's step, "
                   "limits included)")

@@ -130,9 +130,14 @@ def peer_python(venv: Path) -> tuple[Path | None, str]:
 
 def peer_functions(python: Path, urdf: Path, work: Path) -> tuple[list[ca.Function], dict]:
     """casadi_kin_dyn's five functions (ckd_mhg, ckd_M, ckd_h, ckd_G, ckd_fd), made and saved
-    by the peer's environment, loaded by our CasADi; and its peer.json."""
+    by the peer's environment, loaded by our CasADi; and its peer.json.  When the peer script
+    fails: no functions, and ``{"not_run": why}``."""
     out = work / "ckd"
-    subprocess.run([str(python), str(PEER_SCRIPT), str(urdf), str(out), *PANDA_ARM], check=True)
+    proc = subprocess.run([str(python), str(PEER_SCRIPT), str(urdf), str(out), *PANDA_ARM], capture_output=True,
+                          text=True)
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or [f"exit status {proc.returncode}"])[-1]
+        return [], {"not_run": f"{PEER_SCRIPT.name}: {last}"}
     return ([ca.Function.load(str(out / f"ckd_{k}.casadi")) for k in KERNELS],
             json.loads((out / "peer.json").read_text()))
 
@@ -197,6 +202,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
         peer, peer_meta = peer_functions(python, urdf, work) if python else ([], {})
+        why_not = peer_meta.pop("not_run", why_not)
         exe, gcc_s, gxx_s = build(work, fns, peer)
         pmodel.saveToBinary(str(work / "panda.bin"))
         np.savetxt(work / "inputs.txt", states(model, args.samples), fmt="%.17g")
@@ -209,7 +215,9 @@ def main() -> int:
     pin_three = ns["pin_crba"] + ns["pin_nle"] + ns["pin_gravity"]
     goals = {"M <= crba": ns["ours_M"] <= ns["pin_crba"], "h <= nle": ns["ours_h"] <= ns["pin_nle"],
              "M, h, G <= crba + nle + gravity": ns["ours_mhg"] <= pin_three, "fd <= aba": ns["ours_fd"] <= ns["pin_aba"],
-             f"agreement <= {AGREEMENT_TOL:g}": max(agree.values()) <= AGREEMENT_TOL}
+             # ours against pinocchio (the peer's agreement is printed and recorded, not our goal)
+             f"agreement <= {AGREEMENT_TOL:g}": max(v for k, v in agree.items() if not k.startswith("ckd_"))
+             <= AGREEMENT_TOL}
     # issue 35 item 7: reported where ours is larger (docs/performance.md), so not in the exit status
     sx_goals = {f"SX {k} <= casadi_kin_dyn": ops[f"rbd_{k}"] <= ops[f"ckd_{k}"] for k in KERNELS} if peer else {}
     ok = all(goals.values())

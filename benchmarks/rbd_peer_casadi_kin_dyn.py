@@ -27,16 +27,20 @@ from pathlib import Path
 import casadi_kin_dyn  # noqa: E402
 import casadi as cs  # noqa: E402
 
-JOINT = re.compile(r'(<joint\b[^>]*?\bname="(?P<name>[^"]+)"[^>]*?\btype=")(?P<type>[a-z]+)(")')
+JOINT_TAG = re.compile(r"<joint\b[^>]*>")
+NAME = re.compile(r'\bname\s*=\s*"([^"]+)"')
+TYPE = re.compile(r'(\btype\s*=\s*")([a-z]+)(")')
 
 
 def fixed_except(urdf: str, keep: set[str]) -> str:
-    """The URDF text with every movable joint not in ``keep`` made fixed (at q = 0)."""
+    """The URDF text with every movable joint not in ``keep`` made fixed (at q = 0), whatever the
+    order of the joint tag's attributes."""
     def fix(m: re.Match) -> str:
-        if m["name"] in keep or m["type"] == "fixed":
-            return m.group(0)
-        return f'{m.group(1)}fixed{m.group(4)}'
-    return JOINT.sub(fix, urdf)
+        tag, name = m.group(0), NAME.search(m.group(0))
+        if name is None or name.group(1) in keep:
+            return tag
+        return TYPE.sub(lambda t: t.group(1) + "fixed" + t.group(3), tag, count=1)
+    return JOINT_TAG.sub(fix, urdf)
 
 
 def main(argv: list[str]) -> int:

@@ -20,10 +20,14 @@ import casadi as ca
 from .errors import CodegenError
 from .hoist import OP_NAMES
 
-__all__ = ["TermCost", "REST", "term_costs"]
+__all__ = ["TermCost", "REST", "DIV_BY_HOISTED", "term_costs"]
 
 #: The name of the kernel's work no term depends on.
 REST = "the rest"
+#: The ``by_op`` key of the divisions whose denominator is hoisted work (a prepared-block entry) or a
+#: constant:
+#: a product by its reciprocal, prepared once, would do (a division is 14 cycles on a Cortex-M4F).
+DIV_BY_HOISTED = "div by a prepared value or constant"
 _SKIP = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST, ca.OP_PARAMETER}
 
 
@@ -59,6 +63,9 @@ def term_costs(f: ca.Function, terms: Sequence[tuple[str, Sequence[str]]], kerne
     """
     if not f.is_a("SXFunction"):
         raise CodegenError(f"term_costs: {f.name()} is not an SX Function")
+    if any(f.instruction_id(k) == ca.OP_CALL for k in range(f.n_instructions())):
+        # a call writes several work slots: the walk below follows one output slot per instruction
+        raise CodegenError(f"term_costs: {f.name()} calls another Function; expand it first")
     outs, ins = list(f.name_out()), list(f.name_in())
     unknown = [o for _, group in terms for o in group if o not in outs] + [o for o in kernel if o not in outs]
     if unknown or any(i not in ins for i in hoisted):
@@ -96,4 +103,6 @@ def term_costs(f: ca.Function, terms: Sequence[tuple[str, Sequence[str]]], kerne
         totals[name] += 1
         if op in OP_NAMES:
             by_op[name][OP_NAMES[op]] = by_op[name].get(OP_NAMES[op], 0) + 1
+        if op == ca.OP_DIV and len(operands[k]) == 2 and not varying[operands[k][1]]:
+            by_op[name][DIV_BY_HOISTED] = by_op[name].get(DIV_BY_HOISTED, 0) + 1
     return tuple(TermCost(name, totals[name], MappingProxyType(by_op[name])) for name in names)

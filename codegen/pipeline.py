@@ -155,8 +155,8 @@ def drop_null_tests(text: str) -> str:
 
 #: An input read again more than this many statements after its previous use is read from its
 #: argument again (:func:`reread_inputs`): over such a gap gcc keeps it in a register the code
-#: around needs, or spills it to the stack and back.  50 to 400 measured alike (issue 35,
-#: docs/performance.md "Where the step's work goes").
+#: around needs, or spills it to the stack and back.  Far below a large kernel's length and far
+#: above a small one's live ranges (docs/performance.md "Where the step's work goes").
 REREAD_GAP = 64
 _STATEMENT = re.compile(r"^  (?P<lhs>a\d+|res\[\d+\]\[\d+\])=(?P<rhs>[^;]*);$")
 _INPUT = re.compile(r"^arg\[\d+\]\[\d+\]$")
@@ -170,9 +170,11 @@ def reread_inputs(text: str, gap: int = REREAD_GAP) -> str:
     ``a7=arg[2][41];``, is read from the argument again (``a7=arg[2][41];`` inserted) before a
     use more than ``gap`` statements after its previous one.  The same values when no result
     shares memory with an argument (the kernels of a generated module); its live range split,
-    so that gcc needs neither a register nor a stack slot for it across the gap: 16 % of the
-    Panda's kernel cycles on the Cortex-M4F (issue 35).  Straight-line code only: any other
-    statement (a loop, a branch, a call) forgets what each local holds."""
+    so that gcc needs neither a register nor a stack slot for it across the gap: 15 % of the
+    Panda's kernel cycles on the Cortex-M4F (issue 35).  Straight-line code only: a line that is
+    not one assignment (a loop, a branch, a declaration, several statements) forgets what each
+    local holds; an assignment's right-hand side may call a pure function (``sin``,
+    ``casadi_sq``), which writes no memory."""
     out: list[str] = []
     holds: dict[str, str] = {}      # local -> the argument entry it holds
     last: dict[str, int] = {}       # local -> the statement of its previous use

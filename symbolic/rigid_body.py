@@ -237,7 +237,10 @@ def solve_spd(M: ca.SX, b: ca.SX) -> ca.SX:
     A = [[M[i, j] for j in range(i + 1)] for i in range(n)]      # the lower triangle, overwritten by L
     d_inv = [ca.SX(0)] * n
     for k in range(n - 1, -1, -1):
-        d_inv[k] = 1 / A[k][k]
+        # 2 / (2 D_k) is 1 / D_k exactly (scaling by 2 is exact); written so because CasADi folds
+        # x * (1 / D_k) back into x / D_k, and a division costs 14 cycles on a Cortex-M4F against
+        # 1 for a multiplication: one division per pivot instead of one per entry (issue 35)
+        d_inv[k] = 2 / (2 * A[k][k])
         for i in range(k):
             A[k][i] = A[k][i] * d_inv[k]                           # L_ki = M_ki / D_k
         for i in range(k):

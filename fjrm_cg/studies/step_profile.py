@@ -69,7 +69,7 @@ def _fast_operations(f: ca.Function) -> int:
     return count_operations(fast)["total"]
 
 
-def step_profile(scenario: ScenarioParams, *, name: str = "") -> StepProfile:
+def step_profile(scenario: ScenarioParams, *, name: str = "", reference: str | None = None) -> StepProfile:
     """The operations of ``scenario``'s DNISMCO-family step by term.
 
     Parameters
@@ -78,10 +78,14 @@ def step_profile(scenario: ScenarioParams, *, name: str = "") -> StepProfile:
         Its controller must be of the DNISMCO family (``symbolic.VARIANTS``).
     name : str
         How the record names the scenario.
+    reference : str, optional
+        The form of q_d (``symbolic.REFERENCE_FORMS``); default the registry's (compiled, or at
+        run time for a sampled reference).  The committed modules take it at run time
+        (:data:`~fjrm_cg.studies.cmodule.SHIPPED_REFERENCE`).
     """
     variant = VARIANTS[scenario.controller]
     section = ScenarioParams.section_of(variant.observer.gains) if variant.observer.gains is not None else None
-    form = "runtime" if scenario.reference.sampled else "compiled"
+    form = reference or ("runtime" if scenario.reference.sampled else "compiled")
     reference = REFERENCE_FORMS[form](scenario.reference)
     f = dnismco_cost_terms(scenario.nominal, scenario.gains, reference, Ts=scenario.Ts, variant=variant,
                            observer_gains=getattr(scenario, section) if section is not None else None)

@@ -90,6 +90,7 @@ def test_the_step_by_function_sums_to_the_step(m4f_float):
     r = m4f_float
     names = [name for name, _, _ in r.by_function]
     assert any("_kernels" in name for name in names) and any(name.endswith("_step_prepared") for name in names)
+    assert "?" not in names          # every block lies in a function of the image
     assert sum(i for _, i, _ in r.by_function) == pytest.approx(r.instructions[0], rel=1e-12)
     assert sum(c for _, _, c in r.by_function) == pytest.approx(r.cycles[0] - CORTEX_M4_CYCLES["taken_branch"],
                                                                 rel=1e-12)
@@ -206,8 +207,8 @@ def test_block_count_is_the_instruction_count_with_it_skips(dnismco, section4, t
 @pytest.mark.parametrize("mhz, fits", [(168.0, True), (20.0, False)])
 def test_codegen_states_the_step_time_against_the_sample_time(mhz, fits):
     """codegen's console line from a manifest's emulated cycles: the time at the clock, and
-    whether it fits in Ts (the committed float module: 3,954 model cycles, 23.5 us at 168 MHz,
-    so 198 us at 20 MHz does not fit Ts = 100 us)."""
+    whether it fits in Ts (the committed float module: 3,791 model cycles, 22.6 us at 168 MHz,
+    so 190 us at 20 MHz does not fit Ts = 100 us)."""
     from codegen.writer import read_manifest
     from fjrm_cg.cli.codegen import _step_budget
     from fjrm_cg.studies.cmodule import generated_root

@@ -8,7 +8,7 @@ import pytest
 
 from codegen.errors import CodegenError
 from codegen.hoist import count_operations, split_parametric
-from codegen.op_profile import REST, term_costs
+from codegen.op_profile import DIV_BY_HOISTED, REST, term_costs
 
 
 def _toy() -> ca.Function:
@@ -52,11 +52,29 @@ def test_unknown_names_are_refused(terms, kernel, hoisted):
         term_costs(_toy(), terms, kernel, hoisted=hoisted)
 
 
-def test_section4_profile_covers_the_module_step_and_names_every_term(section4):
+@pytest.mark.parametrize("reference", [None, "runtime"])
+def test_section4_profile_covers_the_module_step_and_names_every_term(section4, reference):
     from fjrm_cg.studies.step_profile import TERM_ORDER, step_profile
-    pr = step_profile(section4, name="section4")
+    pr = step_profile(section4, name="section4", reference=reference)
     assert [label for label, _, _ in pr.terms[:-1]] == [label for label, _, _ in TERM_ORDER]
     assert pr.profiled == sum(c.operations for _, _, c in pr.terms) == pr.module    # no limits on Section 4
     assert all(c.operations > 0 for _, _, c in pr.terms)
-    # (45) by the unrolled L^T D L: no square root left in the step
+    # (45) by the unrolled L^T D L: no square root left in the step, one division per pivot
     assert not any("sqrt" in c.by_op for _, _, c in pr.terms)
+    observer = {label: cost for label, _, cost in pr.terms}["disturbance observer"]
+    assert observer.by_op.get("div", 0) <= section4.n
+
+
+def test_divisions_by_prepared_values_are_counted_apart():
+    x, p = ca.SX.sym("x"), ca.SX.sym("p")
+    f = ca.Function("f", [x, p], [x / (p * p) + p / x], ["x", "p"], ["y"], {"cse": True})
+    (rest,) = term_costs(f, [], ["y"], hoisted=["p"])
+    assert rest.by_op == {"div": 2, DIV_BY_HOISTED: 1}
+
+
+def test_a_function_that_calls_another_is_refused():
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    inner = ca.Function("inner", [x], [ca.sin(x)], {"never_inline": True})
+    calling = ca.Function("calling", [y], [inner(y) * 2], ["y"], ["z"])
+    with pytest.raises(CodegenError, match="calls another Function"):
+        term_costs(calling, [], ["z"])

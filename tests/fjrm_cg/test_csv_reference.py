@@ -141,7 +141,8 @@ def test_a_special_file_as_csv_or_urdf_is_one_line_and_read_no_further(kind, wor
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=SPECIAL_FILE_TIMEOUT)
     assert proc.returncode == EXIT_BAD_INPUT and proc.stderr.count("\n") == 1, proc.stderr
     assert words in proc.stderr and role in proc.stderr.lower(), proc.stderr
-    assert int(proc.stdout) * 1024 < SPECIAL_FILE_RSS, proc.stdout      # ru_maxrss is in KiB on Linux
+    unit = 1 if sys.platform == "darwin" else 1024      # ru_maxrss: bytes on macOS, KiB on Linux
+    assert int(proc.stdout) * unit < SPECIAL_FILE_RSS, proc.stdout
 
 
 @pytest.mark.slow
