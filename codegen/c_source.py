@@ -62,15 +62,27 @@ def _prep_tag(spec: ModuleSpec) -> str:
                                      R=spec.rt.c_type))
 
 
-def _runs(hidden: np.ndarray) -> list[tuple[int, int]]:
-    """The (start, length) of each run of True in ``hidden``."""
-    runs, k = [], 0
+#: Runs of entries checked before the kernel that are at most this many entries apart are
+#: checked as one: a call of all_finite costs about as much as four entries' checks, and an
+#: exposed entry checked early is harmless (a failure goes to the full checks, whose status it
+#: gives; docs/c-module.md "Which values are checked").
+CHECK_MERGE_GAP = 4
+
+
+def _runs(hidden: np.ndarray, gap: int = CHECK_MERGE_GAP) -> list[tuple[int, int]]:
+    """The (start, length) of each run of True in ``hidden``, runs at most ``gap`` entries
+    apart merged."""
+    runs: list[tuple[int, int]] = []
+    k = 0
     while k < hidden.size:
         if hidden[k]:
             j = k
             while j < hidden.size and hidden[j]:
                 j += 1
-            runs.append((k, j - k))
+            if runs and k - (runs[-1][0] + runs[-1][1]) <= gap:
+                runs[-1] = (runs[-1][0], j - runs[-1][0])
+            else:
+                runs.append((k, j - k))
             k = j
         else:
             k += 1

@@ -26,6 +26,7 @@ __all__ = [
     "rbf_nodes",
     "rbf_basis",
     "rbf_basis_shared",
+    "reciprocal",
     "rbf_recurrence_bound",
     "rbf_recurrence_limit",
     "rbf_width_problem",
@@ -187,7 +188,7 @@ def rbf_basis_shared(z: Vec, mu: np.ndarray, b: float | ca.SX) -> Vec:
     mu = np.asarray(mu, dtype=float)
     l = len(mu)
     dim = z.shape[0]
-    inv2b2 = 1.0 / (2 * b ** 2)
+    inv2b2 = reciprocal(2 * b ** 2)           # a product in the step, not a division
     if l == 1:
         return ca.exp(-ca.sumsqr(z - mu[0]) * inv2b2)
     d = float(mu[1] - mu[0])
@@ -350,6 +351,14 @@ def exponential_ab2(x: Vec, lam: Vec | float, c: Vec, c_prev: Vec, Ts: float | c
     return ca.exp(-lam * Ts) * x + Ts * phi1(-lam * Ts) * c + Ts * phi2(-lam * Ts) * (c - c_prev)
 
 
+def reciprocal(x: float | ca.SX) -> float | ca.SX:
+    """1/x (the same value: 2 / (2 x) is 1/x exactly, scaling by 2 being exact) in a form CasADi
+    does not fold back: it turns ``y * (1/x)`` into ``y / x``, so that a reciprocal of a runtime
+    parameter, prepared once, became a division per use in the step (14 cycles on a Cortex-M4F
+    against 1 for a product; issue 35)."""
+    return 2 / (2 * x)
+
+
 def filter_cascade_foh(a: Vec, b: Vec, u: Vec, u_prev: Vec, zeta1: float | ca.SX, zeta2: float | ca.SX,
                        Ts: float | ca.SX) -> tuple[Vec, Vec]:
     """Exact sample update of the filter cascade (33), (35) for an input extrapolated linearly
@@ -361,11 +370,11 @@ def filter_cascade_foh(a: Vec, b: Vec, u: Vec, u_prev: Vec, zeta1: float | ca.SX
     The coefficients of a and b are e^{-Ts/zeta1} and e^{-Ts/zeta2}: stable for every Ts > 0.
     A ramp input is reproduced exactly (no lag bias of the held-input update).
     """
-    l1 = 1 / zeta1
-    l2 = 1 / zeta2
+    l1 = reciprocal(zeta1)
+    l2 = reciprocal(zeta2)
     E1 = ca.exp(-l1 * Ts)
     E2 = ca.exp(-l2 * Ts)
-    v = (u - u_prev) / Ts
+    v = (u - u_prev) * reciprocal(Ts)
     w0 = (u - a) * l1
     a_next = u + v * Ts - zeta1 * (v + (w0 - v) * E1)
     b_next = (E2 * b + Ts * l2 * phi1(-l2 * Ts) * v
@@ -379,7 +388,7 @@ def first_order_filter_foh(x: Vec, u: Vec, u_prev: Vec, tau: float | ca.SX, Ts: 
 
     x(Ts) = u + v Ts - tau v + (x - u + tau v) e^{-Ts/tau}; stable for every Ts > 0.
     """
-    v = (u - u_prev) / Ts
+    v = (u - u_prev) * reciprocal(Ts)
     return u + v * Ts - tau * v + (x - u + tau * v) * ca.exp(-Ts / tau)
 
 
@@ -413,8 +422,8 @@ def filter_cascade_zoh(a: Vec, b: Vec, u: Vec, zeta1: float | ca.SX, zeta2: floa
     the last fraction written as ``Ts max(E1, E2) phi(-|1/zeta2 - 1/zeta1| Ts)``, which is
     finite and accurate for zeta1 = zeta2 (the paper's case) and for any Ts > 0.
     """
-    l1 = 1 / zeta1
-    l2 = 1 / zeta2
+    l1 = reciprocal(zeta1)
+    l2 = reciprocal(zeta2)
     E1 = ca.exp(-l1 * Ts)
     E2 = ca.exp(-l2 * Ts)
     v0 = (u - a) * l1
@@ -428,7 +437,7 @@ def first_order_filter_derivative(state: Vec, u: Vec, zeta: float) -> Vec:
 
     The derivative dx/dt is the filter's estimate of du/dt.
     """
-    return (u - state) / zeta
+    return (u - state) * reciprocal(zeta)
 
 
 def virtual_control(k1_term: Vec, Psi: Vec, M_no: ca.SX, ddqd: Vec, de: Vec, e: Vec, k1: float, k2: float,
@@ -436,7 +445,7 @@ def virtual_control(k1_term: Vec, Psi: Vec, M_no: ca.SX, ddqd: Vec, de: Vec, e: 
     """The virtual control q_md of (49):
     K^-1 (k1_term - Psi + M_no (ddq_d - k1 de - k2 e) + model_term - tauD_hat) + q_d, with
     k1_term = -K1 s and model_term = C_NN (dq_d - k1 e - k2 int e) + G_NN (the RBFNN terms)."""
-    return (k1_term - Psi + ca.mtimes(M_no, ddqd - k1 * de - k2 * e) + model_term - tauD_hat) / K + qd
+    return (k1_term - Psi + ca.mtimes(M_no, ddqd - k1 * de - k2 * e) + model_term - tauD_hat) * reciprocal(K) + qd
 
 
 def motor_torque(K2: Vec, sm: Vec, em: Vec, Jm: Vec, ddqmd_hat: Vec, dem: Vec, k1: float, k2: float, K: Vec,

@@ -55,6 +55,21 @@ def test_an_operation_that_can_hide_a_non_finite_operand_does_not_expose_it(hide
     assert not surely_exposed(f, [0])[0][0]
 
 
+@pytest.mark.parametrize("hidden, gap, runs", [
+    ("..xx....x", 4, [(2, 7)]),                  # 4 exposed entries between: one call
+    ("..xx....x", 3, [(2, 2), (8, 1)]),
+    ("..xx.....x", 4, [(2, 2), (9, 1)]),
+    ("xx", 4, [(0, 2)]),
+    ("....", 4, []),
+])
+def test_runs_of_checked_entries_close_together_are_checked_as_one(hidden, gap, runs):
+    """Entries checked before the kernel at most ``gap`` apart are one all_finite call: the
+    exposed ones between are checked early too, which is harmless (a failure takes the full
+    checks' path, whose status it returns)."""
+    from codegen.c_source import _runs
+    assert _runs(np.array([c == "x" for c in hidden]), gap) == runs
+
+
 def test_exposure_follows_chains_and_only_the_checked_outputs():
     x, y = ca.SX.sym("x", 3), ca.SX.sym("y", 2)
     chain = ca.sqrt(ca.fabs(-(2 * (x[0] * y[0]) - x[1]))) / ca.exp(y[1])

@@ -34,7 +34,7 @@
 #define K_SZ_ARG 4
 #define K_SZ_RES 3
 #define K_SZ_IW 1
-#define K_SZ_W 139
+#define K_SZ_W 137
 
 static const double default_params[FJRM_DNISMCO_NP] = FJRM_DNISMCO_P_DEFAULTS;
 
@@ -253,7 +253,7 @@ int fjrm_dnismco_step_prepared(double t, const double *q, const double *dq, cons
   if (!all_finite(prep, FJRM_DNISMCO_NPREP - 1) || !prep_tag_ok(prep)) return FJRM_DNISMCO_ERR_PREP;
 #else
   status = FJRM_DNISMCO_ERR_PREP;
-  if (!prep_tag_ok(prep) || !is_finite(prep[9]) || !is_finite(prep[28])) goto fail;
+  if (!prep_tag_ok(prep) || !is_finite(prep[9])) goto fail;
 #endif
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];

@@ -34,7 +34,7 @@
 #define K_SZ_ARG 4
 #define K_SZ_RES 3
 #define K_SZ_IW 1
-#define K_SZ_W 139
+#define K_SZ_W 137
 
 static const float default_params[FJRM_DNISMCO_F32_NP] = FJRM_DNISMCO_F32_P_DEFAULTS;
 
@@ -249,7 +249,7 @@ int fjrm_dnismco_f32_step_prepared(float t, const float *q, const float *dq, con
   if (!all_finite(prep, FJRM_DNISMCO_F32_NPREP - 1) || !prep_tag_ok(prep)) return FJRM_DNISMCO_F32_ERR_PREP;
 #else
   status = FJRM_DNISMCO_F32_ERR_PREP;
-  if (!prep_tag_ok(prep) || !is_finite(prep[9]) || !is_finite(prep[28])) goto fail;
+  if (!prep_tag_ok(prep) || !is_finite(prep[9])) goto fail;
 #endif
   for (i = 0; i < 2; ++i) y[0 + i] = q[i];
   for (i = 0; i < 2; ++i) y[2 + i] = dq[i];
