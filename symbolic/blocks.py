@@ -445,7 +445,10 @@ def virtual_control(k1_term: Vec, Psi: Vec, M_no: ca.SX, ddqd: Vec, de: Vec, e: 
     """The virtual control q_md of (49):
     K^-1 (k1_term - Psi + M_no (ddq_d - k1 de - k2 e) + model_term - tauD_hat) + q_d, with
     k1_term = -K1 s and model_term = C_NN (dq_d - k1 e - k2 int e) + G_NN (the RBFNN terms)."""
-    return (k1_term - Psi + ca.mtimes(M_no, ddqd - k1 * de - k2 * e) + model_term - tauD_hat) * reciprocal(K) + qd
+    # a division by K, not a product by reciprocal(K): measured, the product made the step with
+    # the target's libm differ from the host's by 7.9e-4 normwise instead of 1.0e-7 (Section 4,
+    # bench_emulate's compiler_rt row; the differentiators amplify q_md's rounding, docs/deployment.md)
+    return (k1_term - Psi + ca.mtimes(M_no, ddqd - k1 * de - k2 * e) + model_term - tauD_hat) / K + qd
 
 
 def motor_torque(K2: Vec, sm: Vec, em: Vec, Jm: Vec, ddqmd_hat: Vec, dem: Vec, k1: float, k2: float, K: Vec,

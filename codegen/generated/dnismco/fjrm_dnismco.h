@@ -32,7 +32,7 @@ extern "C" {
 #define FJRM_DNISMCO_NU 2  /* output tau: motor torques [N m] */
 #define FJRM_DNISMCO_NG 2  /* guard: ka_i^2 - e_i^2, e = q - q_d(t) */
 #define FJRM_DNISMCO_NP 31  /* runtime parameters */
-#define FJRM_DNISMCO_NPREP 60  /* prepared block: every parameter-only subexpression of the step, then its tag (fjrm_dnismco_prepare) */
+#define FJRM_DNISMCO_NPREP 58  /* prepared block: every parameter-only subexpression of the step, then its tag (fjrm_dnismco_prepare) */
 #define FJRM_DNISMCO_PARAMS_BAKED 0
 
 /* ---- entries by name: the index k of each in q, dq, qm, dqm, q_d, dq_d, ddq_d, tau (e.g. q[FJRM_DNISMCO_JOINT_JOINT2]) ---- */
@@ -76,7 +76,7 @@ extern "C" {
 #define FJRM_DNISMCO_P_DEFAULTS { 500.0, 500.0, 500.0, 500.0, 35.0, 20.0, 0.1, 0.1, 10.0, 100.0, 100.0, 0.0001, 0.0001, 50.0, 50.0, 500.0, 500.0, 0.0001, 0.0001, 0.0001, 1.0, 0.8, 0.5, 1.5, 5.0, 5.0, 400.0, 400.0, 1.0, 1.0, 9.8 }
 
 /* Work memory each call puts on the stack, in bytes (upper bound). */
-#define FJRM_DNISMCO_STACK_BYTES 6584
+#define FJRM_DNISMCO_STACK_BYTES 6568
 
 /* Initial internal state from the first measurement.
  *   t0       time of the first sample [s]

@@ -32,7 +32,7 @@ extern "C" {
 #define FJRM_DNISMCO_F32_NU 2  /* output tau: motor torques [N m] */
 #define FJRM_DNISMCO_F32_NG 2  /* guard: ka_i^2 - e_i^2, e = q - q_d(t) */
 #define FJRM_DNISMCO_F32_NP 31  /* runtime parameters */
-#define FJRM_DNISMCO_F32_NPREP 60  /* prepared block: every parameter-only subexpression of the step, then its tag (fjrm_dnismco_f32_prepare) */
+#define FJRM_DNISMCO_F32_NPREP 58  /* prepared block: every parameter-only subexpression of the step, then its tag (fjrm_dnismco_f32_prepare) */
 #define FJRM_DNISMCO_F32_PARAMS_BAKED 0
 
 /* ---- entries by name: the index k of each in q, dq, qm, dqm, q_d, dq_d, ddq_d, tau (e.g. q[FJRM_DNISMCO_F32_JOINT_JOINT2]) ---- */
@@ -76,7 +76,7 @@ extern "C" {
 #define FJRM_DNISMCO_F32_P_DEFAULTS { 5.e+02f, 5.e+02f, 5.e+02f, 5.e+02f, 3.5e+01f, 2.e+01f, 1.e-01f, 1.e-01f, 1.e+01f, 1.e+02f, 1.e+02f, 1.e-04f, 1.e-04f, 5.e+01f, 5.e+01f, 5.e+02f, 5.e+02f, 1.e-04f, 1.e-04f, 1.e-04f, 1.e+00f, 8.e-01f, 5.e-01f, 1.5e+00f, 5.e+00f, 5.e+00f, 4.e+02f, 4.e+02f, 1.e+00f, 1.e+00f, 9.8e+00f }
 
 /* Work memory each call puts on the stack, in bytes (upper bound). */
-#define FJRM_DNISMCO_F32_STACK_BYTES 3584
+#define FJRM_DNISMCO_F32_STACK_BYTES 3576
 
 /* Initial internal state from the first measurement.
  *   t0       time of the first sample [s]

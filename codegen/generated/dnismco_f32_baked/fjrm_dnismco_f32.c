@@ -34,7 +34,7 @@
 #define K_SZ_ARG 4
 #define K_SZ_RES 3
 #define K_SZ_IW 1
-#define K_SZ_W 137
+#define K_SZ_W 138
 
 static const float default_params[FJRM_DNISMCO_F32_NP] = FJRM_DNISMCO_F32_P_DEFAULTS;
 
@@ -162,7 +162,7 @@ int fjrm_dnismco_f32_init(float t0, const float *q, const float *dq, const float
 
 /* The prepared block of the defaults, computed at generation (CasADi, double): the step is
  * the runtime module's step_prepared on it, bit for bit. */
-static const float prep_defaults[59] = { 1.e+00f, 5.e-01f, 5.e+00f, 8.e-01f, 1.5e+00f, 3.5e+01f, 2.e+01f, 5.e+02f, 1.e-02f, 5.e-03f, 9.99928e-01f, 9.9978405e-01f, 9.9964005e-01f, 9.994961e-01f, 9.993522e-01f, 9.994961e-01f, 9.993522e-01f, 9.99964e-01f, 9.99892e-01f, 9.9982e-01f, 9.9974805e-01f, 9.9967605e-01f, 9.9974805e-01f, 9.9967605e-01f, 5.e+02f, 5.e+02f, 2.5e-03f, 1.e+04f, 1.e+04f, 1.e+00f, 5.e+02f, 4.e+02f, 5.e+00f, 5.e+02f, 1.e-02f, 2.5e-03f, 1.e+00f, 5.e+02f, 4.e+02f, 1.e-04f, 9.99999e-01f, 5.e+01f, 9.999995e-03f, 5.e+01f, 9.99999e-01f, 9.999995e-03f, 9.5122945e-01f, 9.754115e-05f, 4.917698e-05f, 9.5122945e-01f, 9.754115e-05f, 4.917698e-05f, 1.e+04f, 3.6787945e-01f, 1.e-04f, 3.6787945e-01f, 6.3212055e-01f, 3.6787945e-01f, 1.e+00f };
+static const float prep_defaults[57] = { 1.e+00f, 5.e-01f, 5.e+00f, 8.e-01f, 1.5e+00f, 3.5e+01f, 2.e+01f, 5.e+02f, 1.e-02f, 5.e-03f, 9.99928e-01f, 9.9978405e-01f, 9.9964005e-01f, 9.994961e-01f, 9.993522e-01f, 9.994961e-01f, 9.993522e-01f, 9.99964e-01f, 9.99892e-01f, 9.9982e-01f, 9.9974805e-01f, 9.9967605e-01f, 9.9974805e-01f, 9.9967605e-01f, 5.e+02f, 5.e+02f, 4.e+02f, 1.e+04f, 1.e+04f, 1.e+00f, 5.e+02f, 5.e+00f, 5.e+02f, 1.e-02f, 4.e+02f, 1.e+00f, 5.e+02f, 1.e-04f, 9.99999e-01f, 5.e+01f, 9.999995e-03f, 5.e+01f, 9.99999e-01f, 9.999995e-03f, 9.5122945e-01f, 9.754115e-05f, 4.917698e-05f, 9.5122945e-01f, 9.754115e-05f, 4.917698e-05f, 1.e+04f, 3.6787945e-01f, 1.e-04f, 3.6787945e-01f, 6.3212055e-01f, 3.6787945e-01f, 1.e+00f };
 
 int fjrm_dnismco_f32_step(float t, const float *q, const float *dq, const float *qm, const float *dqm, const float *q_d, const float *dq_d, const float *ddq_d, float *xi, float *tau) {
   const casadi_real *arg[K_SZ_ARG];
