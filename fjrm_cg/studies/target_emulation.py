@@ -222,7 +222,7 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
     worst, worst_setup, first, rel, same, failed = 0.0, 0.0, -1, 0.0, True, 0
     instr, cycles, stalls, computed, stack = [], [], [], [], 0
     calls: dict[str, int] = {}
-    by_function: dict[str, list[int]] = {}
+    by_function: dict[str, dict[str, list[int]]] = {"ok": {}, "all": {}}
     prep_n = init_n = 0
     for k, (t0, y, xs, p, samples) in enumerate(trajectories):
         p = p.astype(dt)
@@ -260,8 +260,10 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
             if not step_failed(status_e):
                 for name, times in cost.calls:
                     calls[name] = calls.get(name, 0) + times
+            # the profile of the computed steps, or of all when none computed (as the means below)
+            for key in ("ok", "all") if not step_failed(status_e) else ("all",):
                 for name, n_instr, n_cycles in cost.by_function:
-                    acc = by_function.setdefault(name, [0, 0])
+                    acc = by_function[key].setdefault(name, [0, 0])
                     acc[0] += n_instr
                     acc[1] += n_cycles
             stalls.append(cost.flash_stalls)
@@ -296,7 +298,8 @@ def _drive(emu: EmulatedModule, host, trajectories, target: Target, real: str, m
                        prepare_instructions=prep_n, init_instructions=init_n,
                        calls_per_step=tuple((name, times / max(int(np.sum(ok)), 1)) for name, times in sorted(calls.items())),
                        by_function=tuple(sorted(((name, i / max(int(np.sum(ok)), 1), c / max(int(np.sum(ok)), 1))
-                                                 for name, (i, c) in by_function.items()), key=lambda x: (-x[1], x[0]))))
+                                                 for name, (i, c) in by_function["ok" if any(computed) else "all"].items()),
+                                                key=lambda x: (-x[1], x[0]))))
 
 
 def step_costs(folder: Path, manifest: dict, controller: Controller, scenario: ScenarioParams, work: Path, *,
