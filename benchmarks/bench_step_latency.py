@@ -74,7 +74,9 @@ def c_harness(mode: str, work: Path, iterations: int, batches: int) -> Path:
     harness.write_text(latency_harness_source(spec, sc.initial.vector, iterations=iterations, batches=batches,
                                               prepared=mode.startswith("prepared")))
     exe = src / "latency"
-    subprocess.run(["gcc", *STRICT_FLAGS, *OPT_FLAGS, "-I", str(src), str(harness), str(src / "fjrm_dnismco.c"),
+    # the unchecked peer no longer calls prep_tag_ok: unused there, and only there
+    quiet = ("-Wno-unused-function",) if mode == "prepared-unchecked" else ()
+    subprocess.run(["gcc", *STRICT_FLAGS, *quiet, *OPT_FLAGS, "-I", str(src), str(harness), str(src / "fjrm_dnismco.c"),
                     str(src / "fjrm_dnismco_kernels.c"), "-o", str(exe), "-lm"], check=True)
     return exe
 
