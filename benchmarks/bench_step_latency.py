@@ -41,10 +41,13 @@ from verification.numpy_oracle import FamilyOracle  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
-#: Goals of issue 10 on this machine (docs/performance.md "Speed"): the prepared runtime-parameter step and
-#: the baked step.
-RUNTIME_GOAL_NS = 250.0
-BAKED_GOAL_NS = 200.0
+#: Goals of issue 10 (docs/performance.md "One controller step"), set as 250 ns for the prepared
+#: runtime-parameter step and 200 ns for the baked one on the Intel Xeon of the 2026-12-15 record,
+#: where the same step as a CasADi Function called from Python took 48,478 ns.  The CPU changes
+#: between sessions, so the goals are those ratios to that peer, measured in the same run: the C
+#: step at least 48,478 / 250 = 194 and 48,478 / 200 = 242 times as fast.
+RUNTIME_GOAL_RATIO = 194.0
+BAKED_GOAL_RATIO = 242.0
 
 
 #: What the lines of step_prepared that check its block contain (issue 24 item 4): one in the
@@ -152,8 +155,10 @@ def main() -> int:
         print(f"  {label:<46} {c['total']:6d} {c['exp']:4d} {c['expm1']:4d} {c['div']:4d}")
     runtime = c_ns["prepared"]
     print("2-link DNISMCO, one controller step (torque + next internal state), median:")
-    print(f"  generated C, step_prepared (runtime p), -O3: {runtime:10.1f} ns  (goal <= {RUNTIME_GOAL_NS:g})")
-    print(f"  generated C, baked parameters,        -O3: {c_ns['baked']:10.1f} ns  (goal <= {BAKED_GOAL_NS:g})")
+    print(f"  generated C, step_prepared (runtime p), -O3: {runtime:10.1f} ns  ({casadi_ns / runtime:,.0f}x the "
+          f"CasADi call; goal >= {RUNTIME_GOAL_RATIO:g}x)")
+    print(f"  generated C, baked parameters,        -O3: {c_ns['baked']:10.1f} ns  ({casadi_ns / c_ns['baked']:,.0f}x; "
+          f"goal >= {BAKED_GOAL_RATIO:g}x)")
     print(f"  generated C, step with p checked,     -O3: {c_ns['step']:10.1f} ns")
     check_ns = runtime - c_ns["prepared-unchecked"]
     print(f"  of step_prepared, the prepared block's check (tag and finiteness): {check_ns:.1f} ns "
@@ -161,15 +166,16 @@ def main() -> int:
           f"{c_ns['prepared-unchecked']:.1f} ns, in the same run)")
     print(f"  CasADi Function called from Python       : {casadi_ns:10.1f} ns  ({casadi_ns / runtime:,.0f}x the C step)")
     print(f"  numpy oracle (Python)                    : {numpy_ns:10.1f} ns  ({numpy_ns / runtime:,.0f}x the C step)")
-    ok = runtime <= RUNTIME_GOAL_NS and c_ns["baked"] <= BAKED_GOAL_NS
+    ok = casadi_ns / runtime >= RUNTIME_GOAL_RATIO and casadi_ns / c_ns["baked"] >= BAKED_GOAL_RATIO
     rec.emit({"step_prepared_ns": runtime, "baked_ns": c_ns["baked"], "step_ns": c_ns["step"],
               "step_prepared_unchecked_ns": c_ns["prepared-unchecked"], "prep_check_ns": check_ns,
               "casadi_python_ns": casadi_ns, "numpy_oracle_ns": numpy_ns,
-              "runtime_goal_ns": RUNTIME_GOAL_NS, "baked_goal_ns": BAKED_GOAL_NS, "goals_met": ok,
+              "runtime_goal_ratio": RUNTIME_GOAL_RATIO, "baked_goal_ratio": BAKED_GOAL_RATIO, "goals_met": ok,
               "iterations": args.iterations, "batches": args.batches, "rounds": args.rounds,
               "op_counts": [{"function": label, **c} for label, c in counts]})
     rec.close()
-    print(f"goals (prepared <= {RUNTIME_GOAL_NS:g} ns, baked <= {BAKED_GOAL_NS:g} ns): {'met' if ok else 'MISSED'}")
+    print(f"goals (the CasADi call over the C step: prepared >= {RUNTIME_GOAL_RATIO:g}x, baked >= "
+          f"{BAKED_GOAL_RATIO:g}x): {'met' if ok else 'MISSED'}")
     return 0 if ok else 1
 
 

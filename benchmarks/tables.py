@@ -84,11 +84,15 @@ def _step_ops(meta: dict, lines: list[dict]) -> str:
 def _step_latency(meta: dict, lines: list[dict]) -> str:
     r = _only(lines, "step_latency")
     c = r["step_prepared_ns"]
+    py = r["casadi_python_ns"]
+
+    def goal(ns: float, kind: str) -> str:       # issue 10's goals as ratios to the CasADi call of the same run
+        if f"{kind}_goal_ratio" in r:
+            return f"the CasADi call / this {_goal(py / ns, r[f'{kind}_goal_ratio'], at_most=False, unit='x')}"
+        return _goal(ns, r[f"{kind}_goal_ns"], at_most=True, unit=" ns")     # a record before the ratios
     rows = [
-        ["generated C, `step_prepared` (runtime parameters, prepared once), -O3", f"{c:.0f}",
-         _goal(c, r["runtime_goal_ns"], at_most=True, unit=" ns")],
-        ["generated C, baked parameters, -O3", f"{r['baked_ns']:.0f}",
-         _goal(r["baked_ns"], r["baked_goal_ns"], at_most=True, unit=" ns")],
+        ["generated C, `step_prepared` (runtime parameters, prepared once), -O3", f"{c:.0f}", goal(c, "runtime")],
+        ["generated C, baked parameters, -O3", f"{r['baked_ns']:.0f}", goal(r["baked_ns"], "baked")],
         ["generated C, `step` (p checked and prepared on every call), -O3", f"{r['step_ns']:.0f}", ""],
         ["CasADi Function called from Python", f"{r['casadi_python_ns']:,.0f} ({r['casadi_python_ns'] / c:,.0f}x)", ""],
         ["numpy oracle (Python)", f"{r['numpy_oracle_ns']:,.0f} ({r['numpy_oracle_ns'] / c:,.0f}x)", ""],

@@ -30,7 +30,8 @@ def test_every_renderer_is_used_and_every_benchmark_recorded():
 def test_recorded_goals_are_met():
     """The recorded runs meet the issues' goals (the tables show the same records)."""
     _, (step,) = read_results("step_latency")
-    assert step["goals_met"] and step["baked_ns"] <= step["baked_goal_ns"], step
+    assert step["goals_met"] and step["casadi_python_ns"] / step["baked_ns"] >= step["baked_goal_ratio"], step
+    assert step["casadi_python_ns"] / step["step_prepared_ns"] >= step["runtime_goal_ratio"], step
     _, runs = read_results("reproduce")
     assert runs and all(r["target_met"] and r["crosscheck_passed"] for r in runs), runs
     _, (sweep,) = read_results("sweep")
