@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -299,6 +300,21 @@ def test_a_second_writer_into_the_same_out_is_refused_at_once(tmp_path, cache_di
 _OURS = ("fjrm_cg", "symbolic", "codegen", "verification")
 #: What the console script runs (pip's entry-point wrapper imports the package, then calls main).
 _ENTRY = "import sys; from fjrm_cg.cli import main; sys.exit(main())"
+#: The modules the entry point's own import runs at module level before main() (the package, the
+#: command line's package and its status codes): a traceback whose only frames of ours are theirs,
+#: at module level, is the import, before any command has run.
+_ENTRY_MODULES = ("fjrm_cg/__init__.py", "fjrm_cg/cli/__init__.py", "fjrm_cg/cli/status.py")
+_FRAME = re.compile(r'File "(?P<path>[^"]+)", line \d+, in (?P<name>\S+)')
+
+
+def _only_the_entry_import(err: str) -> bool:
+    """``err`` is a traceback of the entry point's import of fjrm_cg.cli: no frame of ours but
+    those modules' top levels (a KeyboardInterrupt while ``import signal`` runs in one of them,
+    say; seen at 0.05 s on a loaded machine)."""
+    frames = [(m["path"], m["name"]) for m in _FRAME.finditer(err)]
+    ours = [(path, name) for path, name in frames if any(f"/{pkg}/" in path for pkg in _OURS)]
+    return ("Traceback" in err and ", in main" not in err and bool(frames)
+            and all(name == "<module>" and path.endswith(_ENTRY_MODULES) for path, name in ours))
 
 
 @pytest.mark.slow
@@ -319,13 +335,12 @@ def test_ctrl_c_at_any_moment_is_one_line_and_exit_130(delay, tmp_path):
     _, err = proc.communicate(timeout=120)
     if proc.returncode == EXIT_OK:      # the run ended before the signal (a fast machine)
         return
-    entry_import = ("Traceback" in err and ", in <module>" in err and ", in main" not in err
-                    and not any(f"/{pkg}/" in err for pkg in _OURS))
+    entry_import = _only_the_entry_import(err)
     if proc.returncode == -signal.SIGINT:
         # killed by the signal: silently before the interpreter's handler, or after Python's own
         # KeyboardInterrupt traceback of the entry point's import of fjrm_cg.cli (3.11 re-raises
         # SIGINT on an unhandled KeyboardInterrupt, so that window ends here too; seen at 0.05 s
-        # on a loaded machine), with no frame of ours
+        # on a loaded machine), with no frame of ours past those imports' top levels
         assert err == "" or entry_import, err
     elif "Traceback" in err and "<frozen site>" in err and not any(f"/{pkg}/" in err for pkg in _OURS):
         pass        # the interpreter's own startup (site-packages' .pth files), before any code of ours
