@@ -17,19 +17,19 @@ and emulated cycles do not depend on the machine's load.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import sys
 import tempfile
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from codegen.cross import TARGETS, zig_command  # noqa: E402
+from codegen.cross import TARGETS  # noqa: E402
 from fjrm_cg import build_controller  # noqa: E402
 from fjrm_cg.io.scenario_file import read_scenario  # noqa: E402
 from fjrm_cg.studies.cmodule import SHIPPED_REFERENCE  # noqa: E402
+from fjrm_cg.studies.codegen_study import require_cross_tools  # noqa: E402
 from fjrm_cg.studies.step_profile import step_profile  # noqa: E402
-from symbolic import ScenarioParams  # noqa: E402
+from symbolic import ParameterError, ScenarioParams  # noqa: E402
 
 from benchmarks.record import Recorder, add_record_option  # noqa: E402
 
@@ -45,8 +45,10 @@ PANDA_GOAL_US = 100.0
 
 def m4f_step(scenario: ScenarioParams, work: Path) -> tuple[dict | None, str]:
     """The float module's emulated step on the Cortex-M4F (instructions, cycles, us), or why not."""
-    if zig_command() is None or any(importlib.util.find_spec(m) is None for m in ("unicorn", "elftools")):
-        return None, "zig cc, unicorn or pyelftools not installed (pip install 'fjrm-cg[cross]')"
+    try:
+        require_cross_tools("bench_profile", (TARGETS["cortex-m4f"],))
+    except ParameterError as exc:
+        return None, str(exc)
     # lazy: the emulation study loads the cross tool chain, which the profile itself does not need
     from fjrm_cg.studies.target_emulation import emulated_run
     r = emulated_run(build_controller("dnismco", scenario, reference=SHIPPED_REFERENCE), scenario,
@@ -80,7 +82,7 @@ def main() -> int:
                 ops = ", ".join(f"{v} {k}" for k, v in sorted(cost.by_op.items()))
                 print(f"  {name:48s} {eq:30s} {cost.operations:6,d} {100 * cost.operations / pr.profiled:5.1f} %"
                       + (f"  ({ops})" if ops else ""))
-            print(f"  Cortex-M4F float step: " + (f"{m4f['instructions']:,.0f} instructions, {m4f['cycles']:,.0f} "
+            print("  Cortex-M4F float step: " + (f"{m4f['instructions']:,.0f} instructions, {m4f['cycles']:,.0f} "
                                                    f"cycles = {m4f['us']:.1f} us at {MHZ:g} MHz, {m4f['max_ulp']:g} ulp"
                                                    if m4f else f"not run: {why}"))
             for label_g, n_instr, n_cycles in (m4f or {}).get("groups", []):

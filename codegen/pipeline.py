@@ -69,7 +69,7 @@ class GeneratedSources:
 
 def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *,
              with_header: bool = True, real: str | Real = "double", freestanding: bool = False,
-             nonnull: bool = False, reread: bool = False) -> GeneratedSources:
+             reread: bool = False) -> GeneratedSources:
     """Generate ``out_dir/name.c`` (and ``name.h``) for ``functions``.
 
     The output is a pure function of the Functions and the CasADi version: the same inputs
@@ -90,14 +90,11 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
     freestanding : bool
         Generate with ``include_math=False`` and declare the libm functions the code calls, so
         that no C library header is needed (implied by ``real="float"``).
-    nonnull : bool
-        Drop CasADi's null test of every argument and result pointer
-        (``codegen.pipeline.drop_null_tests``): for kernels whose one caller passes every
-        pointer (a generated module's).
     reread : bool
-        Read an input entry again after a long gap (``codegen.pipeline.reread_inputs``; implies
-        ``nonnull``): for kernels whose one caller passes no result that shares memory with an
-        argument (a generated module's).
+        Drop CasADi's null test of every argument and result pointer
+        (``codegen.pipeline.drop_null_tests``) and read an input entry again after a long gap
+        (``codegen.pipeline.reread_inputs``): for kernels whose one caller passes every pointer
+        and no result that shares memory with an argument (a generated module's).
     """
     rt = real if isinstance(real, Real) else real_type(real)
     freestanding = freestanding or rt.name != "double"
@@ -116,10 +113,8 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         gen.generate(str(Path(tmp)) + os.sep)
         c_tmp = Path(tmp) / f"{name}.c"
         text = mark_parameters_used(c_tmp.read_text())
-        if nonnull or reread:
-            text = drop_null_tests(text)
         if reread:
-            text = reread_inputs(text)
+            text = reread_inputs(drop_null_tests(text))
         libm: tuple[str, ...] = ()
         if freestanding:
             text, libm = convert_kernels(text, rt)

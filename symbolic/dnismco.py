@@ -106,6 +106,14 @@ def _setup(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams
                   history=dnismco_history_layout(n, v), pvec=pvec, t=t, y=y, P=P, g=g, plant=plant, Ts=Ts_sym)
 
 
+def _sampled(su: _Setup, mutation: LawMutation | None) -> tuple[ca.SX, object, ca.SX]:
+    """The sampled-data state xs = [xi; history], the laws on its xi and its update one sample
+    on (xs_next), over the symbols of ``su``."""
+    xs = ca.SX.sym("xs", su.layout.size + su.history.size)
+    laws = dnismco_laws(su.g, su.plant, su.reference, su.t, su.y, xs[:su.layout.size], mutation)
+    return xs, laws, sample_update(su.g, su.Ts, xs[:su.layout.size], xs[su.layout.size:], laws, su.hold, su.n)
+
+
 def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: ReferenceParams | ReferenceSource, *,
                   Ts: float = DEFAULT_TS, hold: str = "foh", mutation: LawMutation | None = None,
                   variant: Variant | None = None, observer_gains: object | None = None,
@@ -148,13 +156,11 @@ def build_dnismco(nominal: PlantParams, gains: DnismcoGains, reference: Referenc
         ``fjrm_<name>_{init,output,dynamics,signals,guard,param_guard,init_sampled,update}_p``.
     """
     su = _setup(nominal, gains, reference, Ts, hold, variant, observer_gains)
-    reference, v, hold_impl, observer_gains = su.reference, su.variant, su.hold, su.observer_gains
+    reference, v, observer_gains = su.reference, su.variant, su.observer_gains
     n, layout, history, pvec, t, y, P, g, plant = su.n, su.layout, su.history, su.pvec, su.t, su.y, su.P, su.g, su.plant
     xi = ca.SX.sym("xi", layout.size)
     laws = dnismco_laws(g, plant, reference, t, y, xi, mutation)
-    xs = ca.SX.sym("xs", layout.size + history.size)     # sampled-data state [xi; history]
-    laws_s = dnismco_laws(g, plant, reference, t, y, xs[:layout.size], mutation)
-    xs_next = sample_update(g, su.Ts, xs[:layout.size], xs[layout.size:], laws_s, hold_impl, n)
+    xs, laws_s, xs_next = _sampled(su, mutation)
 
     def init(f: Mapping[str, ca.Function], t0: ca.SX, y0: ca.SX) -> tuple[ca.SX, ca.SX]:
         # Integrals and weights zero (Section 4); the observer's own initial state; a(0) =
@@ -203,9 +209,7 @@ def dnismco_cost_terms(nominal: PlantParams, gains: DnismcoGains, reference: Ref
         filters, history), all over the sampled state xs.
     """
     su = _setup(nominal, gains, reference, Ts, hold, variant, observer_gains)
-    xs = ca.SX.sym("xs", su.layout.size + su.history.size)
-    laws = dnismco_laws(su.g, su.plant, su.reference, su.t, su.y, xs[:su.layout.size])
-    xs_next = sample_update(su.g, su.Ts, xs[:su.layout.size], xs[su.layout.size:], laws, su.hold, su.n)
+    xs, laws, xs_next = _sampled(su, None)
     weights = sorted(k for name, _, _ in laws.drives for k in range(*su.layout.slice(name).indices(xs.numel())))
     others = [k for k in range(xs.numel()) if k not in set(weights)]
     names = [*(name.replace(" ", "_") for name in laws.terms), "tau", "weight_updates", "other_states"]

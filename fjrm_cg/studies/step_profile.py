@@ -13,9 +13,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import casadi as ca
-
-from codegen.hoist import count_operations, split_parametric
 from codegen.op_profile import TermCost, term_costs
 from symbolic import REFERENCE_FORMS, VARIANTS, ScenarioParams
 from symbolic.dnismco import dnismco_cost_terms
@@ -63,12 +60,6 @@ class StepProfile:
     module: int
 
 
-def _fast_operations(f: ca.Function) -> int:
-    """Operations of ``f(t, y, xs, p)`` once its parameter-only work is prepared."""
-    _, fast = split_parametric(f, "p", prepare_name=f"{f.name()}_prepare", fast_name=f"{f.name()}_fast")
-    return count_operations(fast)["total"]
-
-
 def step_profile(scenario: ScenarioParams, *, name: str = "", reference: str | None = None) -> StepProfile:
     """The operations of ``scenario``'s DNISMCO-family step by term.
 
@@ -93,13 +84,9 @@ def step_profile(scenario: ScenarioParams, *, name: str = "", reference: str | N
     costs = term_costs(f, [(label, list(outs)) for label, _, outs in TERM_ORDER], kernel, hoisted=("p",))
     labels = [(label, eq) for label, eq, _ in TERM_ORDER] + [REST_LABEL]
     terms = tuple((label, eq, cost) for (label, eq), cost in zip(labels, costs))    # the last: REST
-    # the module's step: tau and xs_next of the controller the module is generated from
-    par = build_controller(scenario.controller, scenario, reference=form).parametric
-    tau = par.sample_output if par.sample_output is not None else par.output
-    t, y, xs, p = par.update.sx_in()
-    nx = par.output.size1_in(2)
-    tau_x = tau(t, y, xs, p) if par.sample_output is not None else tau(t, y, xs[:nx], p)
-    step = ca.Function("fjrm_profile_step", [t, y, xs, p], [tau_x, par.update(t, y, xs, p)],
-                       ["t", "y", "xs", "p"], ["tau", "xs_next"], {"cse": True})
+    # the module's step: tau and xs_next of the controller the module is generated from, counted
+    # by the same walk (all of it the kernel, parameter-only work left out)
+    step = build_controller(scenario.controller, scenario, reference=form).step_function()
+    module = sum(c.operations for c in term_costs(step, [], ["tau", "xs_next"], hoisted=("p",)))
     return StepProfile(scenario=name, n=scenario.n, terms=terms, profiled=sum(c.operations for c in costs),
-                       module=_fast_operations(step))
+                       module=module)
