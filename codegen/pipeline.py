@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import atexit
 import hashlib
+import heapq
 import json
 import logging
 import os
@@ -44,6 +45,8 @@ __all__ = [
     "drop_null_tests",
     "reread_inputs",
     "REREAD_GAP",
+    "pair_input_uses",
+    "PAIR_LIMIT",
     "build",
     "load",
     "find_compiler",
@@ -93,7 +96,8 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
     reread : bool
         Drop CasADi's null test of every argument and result pointer
         (``codegen.pipeline.drop_null_tests``) and read an input entry again after a long gap
-        (``codegen.pipeline.reread_inputs``): for kernels whose one caller passes every pointer
+        (``codegen.pipeline.reread_inputs``), after moving the second use of an entry read twice
+        up to its first (``codegen.pipeline.pair_input_uses``): for kernels whose one caller passes every pointer
         and no result that shares memory with an argument (a generated module's).
     """
     rt = real if isinstance(real, Real) else real_type(real)
@@ -114,7 +118,7 @@ def generate(functions: Sequence[ca.Function], out_dir: Path | str, name: str, *
         c_tmp = Path(tmp) / f"{name}.c"
         text = mark_parameters_used(c_tmp.read_text())
         if reread:
-            text = reread_inputs(drop_null_tests(text))
+            text = reread_inputs(pair_input_uses(drop_null_tests(text)))
         libm: tuple[str, ...] = ()
         if freestanding:
             text, libm = convert_kernels(text, rt)
@@ -151,8 +155,11 @@ def drop_null_tests(text: str) -> str:
 #: An input read again more than this many statements after its previous use is read from its
 #: argument again (:func:`reread_inputs`): over such a gap gcc keeps it in a register the code
 #: around needs, or spills it to the stack and back.  Far below a large kernel's length and far
-#: above a small one's live ranges (docs/performance.md "Where the step's work goes").
-REREAD_GAP = 64
+#: above a small one's live ranges (docs/performance.md "Where the step's work goes").  Measured
+#: on the emulated Cortex-M4F with the uses paired first (:func:`pair_input_uses`): the Panda's
+#: float step 20,384 / 20,368 / 20,094 / 20,198 cycles at 32 / 64 / 256 / no rereads, Section 4's
+#: 3,350 at 64 and 3,307 at 256.
+REREAD_GAP = 256
 _STATEMENT = re.compile(r"^  (?P<lhs>a\d+|res\[\d+\]\[\d+\])=(?P<rhs>[^;]*);$")
 _INPUT = re.compile(r"^arg\[\d+\]\[\d+\]$")
 _LOCAL = re.compile(r"\ba\d+\b")
@@ -192,6 +199,158 @@ def reread_inputs(text: str, gap: int = REREAD_GAP) -> str:
             last[lhs] = k
         out.append(line)
     return _REREAD_NOTE + "".join(out)
+
+
+#: The most statements :func:`pair_input_uses` moves for one use: the way of a weight of (41)-(42)
+#: to its update takes 4 (the decay's and the drive's products, their difference, the result),
+#: the first weight of a network's block 14 (its drive's factor, eq. (43)-(44), with it); far
+#: more would carry whole terms up and lengthen other live ranges (measured: 24 moved more and
+#: cost the Panda's kernel 80 cycles on the Cortex-M4F against 16).
+PAIR_LIMIT = 16
+#: How many single-use steps :func:`pair_input_uses` follows from the second use to a result.
+PAIR_DEPTH = 3
+_DECLARATION = re.compile(r"^  casadi_real a\d+(?:, a\d+)*;$")
+_FUNCTION = re.compile(r"^static int casadi_f\d+\(.*\) \{$")
+_PAIR_NOTE = ("/* fjrm-cg: the second use of an input entry read twice moved up to its first, with what it needs "
+              "(codegen.pipeline.pair_input_uses), and the locals renamed: no result may share memory with an argument. */\n")
+
+
+def pair_input_uses(text: str, limit: int = PAIR_LIMIT) -> str:
+    """CasADi-generated SX code (null tests dropped) where an input entry used by exactly two
+    statements is used by both in a row: the second use, the statements it leads to a result
+    through (at most :data:`PAIR_DEPTH`, each the only use of the one before) and everything
+    they need that is computed later (at most ``limit`` statements in all) move up to just
+    after the first use.  CasADi orders its statements output by output, so a weight of the
+    RBF networks, eqs. (38)-(42), is read for the network's output (the torque's term) and,
+    hundreds of statements later, for its update (the state's term), read twice or kept in a
+    register across the gap: paired, it is read once (issue 35, docs/performance.md "Where the
+    step's work goes").
+
+    The same values bit for bit: every statement computes what it did from the same operands
+    (a statement moves only above statements it does not depend on), when no result shares
+    memory with an argument (the kernels of a generated module).  The locals are renamed (each
+    value its own until its last use, the lowest free name next), their declarations
+    rewritten.  Only a function made of declarations and straight-line assignments ending in
+    ``return 0;`` changes; any other is left as it is.
+    """
+    lines = text.splitlines(keepends=True)
+    out: list[str] = []
+    i = 0
+    while i < len(lines):
+        out.append(lines[i])
+        i += 1
+        if not _FUNCTION.match(lines[i - 1].rstrip("\n")):
+            continue
+        j = i
+        while j < len(lines) and lines[j].startswith("  (void)"):
+            out.append(lines[j])
+            j += 1
+        d = j
+        while j < len(lines) and _DECLARATION.match(lines[j].rstrip("\n")):
+            j += 1
+        r = j
+        while j < len(lines) and _STATEMENT.match(lines[j].rstrip("\n")):
+            j += 1
+        if r == j or j >= len(lines) or lines[j] != "  return 0;\n":
+            i = d
+            continue
+        paired = _paired(lines[r:j], limit)
+        if paired is None:
+            i = d
+            continue
+        out.extend(paired)
+        i = j
+    return _PAIR_NOTE + "".join(out)
+
+
+def _paired(run: list[str], limit: int) -> list[str] | None:
+    """The declarations and statements of one straight-line run after :func:`pair_input_uses`'s
+    moves, or None when the run uses a local it does not assign first."""
+    stores: list[str | None] = []          # per statement: the result entry it writes, or None
+    shapes: list[list[str]] = []           # its right-hand side split around its operands
+    operands: list[list[int]] = []
+    value: dict[str, int] = {}             # local -> the statement that computed what it holds
+    read: dict[str, int] = {}              # argument entry -> the statement that read it
+    for line in run:
+        m = _STATEMENT.match(line.rstrip("\n"))
+        lhs, rhs = m["lhs"], m["rhs"]
+        names = _LOCAL.findall(rhs)
+        if any(v not in value for v in names):
+            return None
+        if lhs.startswith("a") and _INPUT.match(rhs) and rhs in read:
+            value[lhs] = read[rhs]           # the same entry read again: the same value
+            continue
+        k = len(stores)
+        if lhs.startswith("a") and _INPUT.match(rhs):
+            read[rhs] = k
+        stores.append(None if lhs.startswith("a") else lhs)
+        shapes.append(_LOCAL.split(rhs))
+        operands.append([value[v] for v in names])
+        if lhs.startswith("a"):
+            value[lhs] = k
+    n = len(stores)
+    users: list[list[int]] = [[] for _ in range(n)]
+    for k, ops in enumerate(operands):
+        for o in dict.fromkeys(ops):
+            users[o].append(k)
+    order = list(range(n))
+    pos = list(range(n))
+    moved: set[int] = set()                # moved once, never again (a later move would undo it)
+    for entry in read.values():
+        if len(users[entry]) != 2:
+            continue
+        first, second = sorted(users[entry], key=lambda u: pos[u])
+        end, steps = second, 0
+        while stores[end] is None and steps < PAIR_DEPTH and len(users[end]) == 1:
+            end, steps = users[end][0], steps + 1
+        if stores[end] is None:
+            continue
+        take, todo, seen = [], [end], {end}
+        while todo and len(take) <= limit:
+            v = todo.pop()
+            if pos[v] <= pos[first]:
+                continue
+            take.append(v)
+            for o in operands[v]:
+                if o not in seen:
+                    seen.add(o)
+                    todo.append(o)
+        if todo or len(take) > limit or moved.intersection(take):
+            continue
+        moved.update(take)
+        taken = set(take)
+        rest = [v for v in order if v not in taken]
+        at = rest.index(first) + 1
+        order = rest[:at] + sorted(take, key=lambda v: pos[v]) + rest[at:]
+        for p, v in enumerate(order):
+            pos[v] = p
+    last = {}
+    for p, v in enumerate(order):
+        for o in operands[v]:
+            last[o] = p
+    free: list[int] = []
+    count = 0
+    name: dict[int, int] = {}
+    body: list[tuple[str | None, str, list[int]]] = []
+    for p, v in enumerate(order):
+        args = [name[o] for o in operands[v]]
+        for o in dict.fromkeys(operands[v]):
+            if last[o] == p:
+                heapq.heappush(free, name[o])
+        if stores[v] is None:
+            name[v] = heapq.heappop(free) if free else count
+            count = max(count, name[v] + 1)
+            if v not in last:                # computed, never used: its name free again
+                heapq.heappush(free, name[v])
+        body.append((stores[v], shapes[v], args) if stores[v] else (None, shapes[v], args + [name[v]]))
+    width = len(str(max(count - 1, 0)))
+    local = [f"a{k:0{width}d}" for k in range(count)]
+    lines = [f"  casadi_real {', '.join(local[k:k + 12])};\n" for k in range(0, count, 12)]
+    for store, shape, args in body:
+        lhs = store if store is not None else local[args.pop()]
+        rhs = shape[0] + "".join(local[a] + s for a, s in zip(args, shape[1:]))
+        lines.append(f"  {lhs}={rhs};\n")
+    return lines
 
 
 def mark_parameters_used(text: str) -> str:

@@ -46,9 +46,11 @@ static const double default_params[FJRM_DNISMCO_NP] = FJRM_DNISMCO_P_DEFAULTS;
  * (-ffast-math assumes there is no NaN or Inf, and folded the old check v * 0 to 0). */
 #if defined(__GNUC__) || defined(__clang__)
 #define BITS_COPY(dst, src) __builtin_memcpy(dst, src, sizeof *(dst))
+#define BLOCK_COPY(dst, src, bytes) __builtin_memcpy(dst, src, bytes)
 #else
 #include <string.h>
 #define BITS_COPY(dst, src) memcpy(dst, src, sizeof *(dst))
+#define BLOCK_COPY(dst, src, bytes) memcpy(dst, src, bytes)
 #endif
 
 typedef char fjrm_dnismco_bits_size_check[sizeof(uint64_t) == sizeof(double) ? 1 : -1];
@@ -72,6 +74,16 @@ static int all_finite(const double *v, int n) {
 
 static int is_finite(double v) {
   return all_finite(&v, 1);
+}
+
+/* The checked outputs copied to the caller four entries at a time: a memcpy of a fixed size,
+ * which gcc and clang inline as a load and a store multiple (LDM/STM on the Cortex-M4F: 10
+ * cycles for four words, against 16 for single loads and stores; docs/performance.md "Where
+ * the step's work goes"). */
+static void copy_out(double *dst, const double *src, int n) {
+  int i;
+  for (i = 0; i + 8 <= n; i += 8) BLOCK_COPY(dst + i, src + i, 8 * sizeof *dst);
+  for (; i < n; ++i) dst[i] = src[i];
 }
 
 /* The first i with pg_i not finite or not > 0, -1 if there is none, 32 if the kernel failed
@@ -156,7 +168,7 @@ int fjrm_dnismco_init(double t0, const double *q, const double *dq, const double
   res[0] = xi_new;
   if (fjrm_dnismco_k_init(arg, res, iw, w, 0)) return FJRM_DNISMCO_ERR_KERNEL;
   if (!all_finite(xi_new, FJRM_DNISMCO_NX)) return FJRM_DNISMCO_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < FJRM_DNISMCO_NX; ++i) xi[i] = xi_new[i];
+  copy_out(xi, xi_new, FJRM_DNISMCO_NX);
   return FJRM_DNISMCO_OK;
 }
 
@@ -207,7 +219,7 @@ int fjrm_dnismco_step(double t, const double *q, const double *dq, const double 
   }
   status = FJRM_DNISMCO_ERR_NONFINITE_OUTPUT;
   if (!finite) goto fail;
-  for (i = 0; i < FJRM_DNISMCO_NX; ++i) xi[i] = xi_new[i];
+  copy_out(xi, xi_new, FJRM_DNISMCO_NX);
   for (i = 0; i < FJRM_DNISMCO_NU; ++i) tau[i] = u_new[i];
   return FJRM_DNISMCO_OK;
 fail:

@@ -46,9 +46,11 @@ static const float default_params[FJRM_DNISMCO_F32_NP] = FJRM_DNISMCO_F32_P_DEFA
  * (-ffast-math assumes there is no NaN or Inf, and folded the old check v * 0 to 0). */
 #if defined(__GNUC__) || defined(__clang__)
 #define BITS_COPY(dst, src) __builtin_memcpy(dst, src, sizeof *(dst))
+#define BLOCK_COPY(dst, src, bytes) __builtin_memcpy(dst, src, bytes)
 #else
 #include <string.h>
 #define BITS_COPY(dst, src) memcpy(dst, src, sizeof *(dst))
+#define BLOCK_COPY(dst, src, bytes) memcpy(dst, src, bytes)
 #endif
 
 typedef char fjrm_dnismco_f32_bits_size_check[sizeof(uint32_t) == sizeof(float) ? 1 : -1];
@@ -72,6 +74,16 @@ static int all_finite(const float *v, int n) {
 
 static int is_finite(float v) {
   return all_finite(&v, 1);
+}
+
+/* The checked outputs copied to the caller four entries at a time: a memcpy of a fixed size,
+ * which gcc and clang inline as a load and a store multiple (LDM/STM on the Cortex-M4F: 10
+ * cycles for four words, against 16 for single loads and stores; docs/performance.md "Where
+ * the step's work goes"). */
+static void copy_out(float *dst, const float *src, int n) {
+  int i;
+  for (i = 0; i + 8 <= n; i += 8) BLOCK_COPY(dst + i, src + i, 8 * sizeof *dst);
+  for (; i < n; ++i) dst[i] = src[i];
 }
 /* The tag of a prepared block (docs/c-module.md "The prepared block"): fjrm_dnismco_f32_prepare writes it
  * after the block's entries and fjrm_dnismco_f32_step_prepared checks it, so that a block that is not the
@@ -205,7 +217,7 @@ int fjrm_dnismco_f32_init(float t0, const float *q, const float *dq, const float
   res[0] = xi_new;
   if (fjrm_dnismco_f32_k_init(arg, res, iw, w, 0)) return FJRM_DNISMCO_F32_ERR_KERNEL;
   if (!all_finite(xi_new, FJRM_DNISMCO_F32_NX)) return FJRM_DNISMCO_F32_ERR_NONFINITE_OUTPUT;
-  for (i = 0; i < FJRM_DNISMCO_F32_NX; ++i) xi[i] = xi_new[i];
+  copy_out(xi, xi_new, FJRM_DNISMCO_F32_NX);
   return FJRM_DNISMCO_F32_OK;
 }
 
@@ -277,7 +289,7 @@ int fjrm_dnismco_f32_step_prepared(float t, const float *q, const float *dq, con
   }
   status = FJRM_DNISMCO_F32_ERR_NONFINITE_OUTPUT;
   if (!finite) goto fail;
-  for (i = 0; i < FJRM_DNISMCO_F32_NX; ++i) xi[i] = xi_new[i];
+  copy_out(xi, xi_new, FJRM_DNISMCO_F32_NX);
   for (i = 0; i < FJRM_DNISMCO_F32_NU; ++i) tau[i] = u_new[i];
   return FJRM_DNISMCO_F32_OK;
 fail:
