@@ -224,7 +224,11 @@ def pair_input_uses(text: str, limit: int = PAIR_LIMIT) -> str:
     RBF networks, eqs. (38)-(42), is read for the network's output (the torque's term) and,
     hundreds of statements later, for its update (the state's term), read twice or kept in a
     register across the gap: paired, it is read once (issue 35, docs/performance.md "Where the
-    step's work goes").
+    step's work goes").  The paired statements, the sums over the first uses (the networks' dot
+    products) and what they need then come first, the rest after them in CasADi's order: the
+    values the rest computes for the torque and uses again for the state are then not live
+    across the networks (on the Cortex-M4F the Panda's kernel spilled to the stack about 150 of
+    them: 12,373 cycles, 11,711 with them first).
 
     The same values bit for bit: every statement computes what it did from the same operands
     (a statement moves only above statements it does not depend on), when no result shares
@@ -296,6 +300,8 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
     order = list(range(n))
     pos = list(range(n))
     moved: set[int] = set()                # moved once, never again (a later move would undo it)
+    firsts: set[int] = set()               # the first uses of the paired entries
+    paired: list[int] = []
     for entry in read.values():
         if len(users[entry]) != 2:
             continue
@@ -318,12 +324,15 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
         if todo or len(take) > limit or moved.intersection(take):
             continue
         moved.update(take)
+        firsts.add(first)
+        paired.append(entry)
         taken = set(take)
         rest = [v for v in order if v not in taken]
         at = rest.index(first) + 1
         order = rest[:at] + sorted(take, key=lambda v: pos[v]) + rest[at:]
         for p, v in enumerate(order):
             pos[v] = p
+    order = _lead(order, pos, operands, users, set(paired) | firsts | moved | _sums(order, shapes, operands, firsts))
     last = {}
     for p, v in enumerate(order):
         for o in operands[v]:
@@ -351,6 +360,43 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
         rhs = shape[0] + "".join(local[a] + s for a, s in zip(args, shape[1:]))
         lines.append(f"  {lhs}={rhs};\n")
     return lines
+
+
+def _sums(order: list[int], shapes: list[list[str]], operands: list[list[int]], terms: set[int]) -> set[int]:
+    """The additions whose two operands are ``terms`` or such additions: the sums over the paired
+    entries' first uses (a network's dot product W_i . h, (38))."""
+    sums: set[int] = set()
+    for v in order:                        # in order: an operand comes before its user
+        if shapes[v] == ["(", "+", ")"] and all(o in terms or o in sums for o in operands[v]):
+            sums.add(v)
+    return sums
+
+
+def _lead(order: list[int], pos: list[int], operands: list[list[int]], users: list[list[int]],
+          lead: set[int]) -> list[int]:
+    """``order`` with ``lead`` and everything it needs first (what it needs first of all, else
+    the order kept), then the rest as it was: a valid order when ``order`` is."""
+    need: set[int] = set()
+    todo = [o for v in lead for o in operands[v] if o not in lead]
+    while todo:
+        v = todo.pop()
+        if v not in need and v not in lead:
+            need.add(v)
+            todo.extend(operands[v])
+    both = need | lead
+    waiting = {v: len({o for o in operands[v] if o in both}) for v in both}
+    heap = [(v in lead, pos[v], v) for v in both if waiting[v] == 0]
+    heapq.heapify(heap)
+    first: list[int] = []
+    while heap:
+        _, _, v = heapq.heappop(heap)
+        first.append(v)
+        for u in dict.fromkeys(users[v]):
+            if u in both:
+                waiting[u] -= 1
+                if waiting[u] == 0:
+                    heapq.heappush(heap, (u in lead, pos[u], u))
+    return first + [v for v in order if v not in both]
 
 
 def mark_parameters_used(text: str) -> str:

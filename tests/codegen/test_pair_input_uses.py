@@ -25,11 +25,16 @@ def _statements(text: str) -> list[str]:
 
 
 def _network(n: int, l: int) -> ca.Function:
-    """A block of RBF networks like (38)-(42): out_i = sum_k W_ik h_k, W_ik <- a W_ik - c_i h_k."""
-    W, h, c, a = ca.SX.sym("W", n * l), ca.SX.sym("h", l), ca.SX.sym("c", n), ca.SX.sym("a")
-    out = ca.vertcat(*[ca.dot(W[i * l:(i + 1) * l], ca.sin(h)) for i in range(n)])
-    new = ca.vertcat(*[a * W[i * l + k] - (c[i] * ca.cos(a)) * ca.sin(h[k]) for i in range(n) for k in range(l)])
-    return ca.Function("fjrm_test_pair", [W, h, c, a], [out, new], ["W", "h", "c", "a"], ["out", "W_new"], {"cse": True})
+    """A block of RBF networks like (38)-(42), out_i = other + sum_k W_ik h_k and
+    W_ik <- a W_ik - c_i h_k, beside another term, ``other``, that the torque uses first and the
+    state again (like the nominal model's values)."""
+    W, h, c, a, x = ca.SX.sym("W", n * l), ca.SX.sym("h", l), ca.SX.sym("c", n), ca.SX.sym("a"), ca.SX.sym("x", 3)
+    other = ca.sin(x[0]) * x[1] + ca.cos(x[2])
+    out = ca.vertcat(*[other + ca.dot(W[i * l:(i + 1) * l], ca.sin(h)) for i in range(n)])
+    new = ca.vertcat(*[a * W[i * l + k] - (c[i] * ca.cos(a)) * ca.sin(h[k]) for i in range(n) for k in range(l)],
+                     other * other)
+    return ca.Function("fjrm_test_pair", [W, h, c, a, x], [out, new], ["W", "h", "c", "a", "x"], ["out", "W_new"],
+                       {"cse": True})
 
 
 def test_the_second_use_moves_next_to_the_first():
@@ -96,9 +101,11 @@ def test_the_weights_are_used_in_a_row_and_the_values_are_the_same_bit_for_bit(t
     # right behind its product (the first weight of a block after its drive factor's cos(a))
     assert min(_use_gaps(plain)) > n * l and max(_use_gaps(paired)) <= 3
     assert len(re.findall(r"arg\[0\]\[\d+\]", paired)) == n * l
+    # the networks first: CasADi computes ``other`` (x, arg[4]) before them, the pass after
+    assert plain.index("arg[4][") < plain.index("arg[0][") and paired.index("arg[0][") < paired.index("arg[4][")
     assert pair_input_uses(plain) == paired           # deterministic
     rng = np.random.default_rng(35)
-    args = [rng.standard_normal(n * l), rng.standard_normal(l), rng.standard_normal(n), 0.97]
+    args = [rng.standard_normal(n * l), rng.standard_normal(l), rng.standard_normal(n), 0.97, rng.standard_normal(3)]
     values = []
     for reread, name in ((False, "casadi"), (True, "paired")):
         src = generate([f], tmp_path / name, "k", reread=reread)
