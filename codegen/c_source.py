@@ -44,9 +44,11 @@ def _finite(spec: ModuleSpec) -> str:
     integer of its size (uint64_t for double, uint32_t for float), so that no compiler flag
     removes the test (docs/c-module.md "Compiler flags")."""
     wide = spec.rt.c_type == "double"
-    return fragment("module_finite.c.in", px=spec.prefix, R=spec.rt.c_type, U="uint64_t" if wide else "uint32_t",
+    U = "uint64_t" if wide else "uint32_t"
+    body = fragment("module_finite_wide.c.in" if wide else "module_finite_narrow.c.in", R=spec.rt.c_type, U=U,
                     exp_mask="0x7FF0000000000000u" if wide else "0x7F800000u",
                     exp_low="0x0010000000000000u" if wide else "0x00800000u", sign_shift=63 if wide else 31)
+    return fragment("module_finite.c.in", px=spec.prefix, R=spec.rt.c_type, U=U, all_finite=body)
 
 
 def _prep_tag(spec: ModuleSpec) -> str:

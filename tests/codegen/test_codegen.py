@@ -309,7 +309,7 @@ def test_renderer_fills_every_placeholder_and_refuses_a_mismatch():
     with pytest.raises(TemplateError, match="no value for R"):
         render("module_finite.c.in")
     with pytest.raises(TemplateError, match="text or an int"):
-        render("module_finite.c.in", R=1.5, U="uint64_t", exp_mask="0x7FF0000000000000u", px="m",
+        render("module_finite_wide.c.in", R=1.5, U="uint64_t", exp_mask="0x7FF0000000000000u",
                exp_low="0x0010000000000000u", sign_shift=63)
     with pytest.raises(TemplateError, match="no template"):
         render("missing.c.in")

@@ -42,7 +42,8 @@ static const double default_params[FJRM_DNISMCO_NP] = FJRM_DNISMCO_P_DEFAULTS;
  * into an unsigned integer of its size, finite unless all exponent bits are set. Adding the
  * exponent's lowest bit to the masked exponent carries into the sign bit exactly when they are
  * all set: an and, an add and an or per value, in four lanes like the arithmetic check it
- * replaces (vectorised alike), and nothing floating-point, so no flag removes the test
+ * replaces (vectorised alike; in float two values to a 64-bit word), and nothing
+ * floating-point, so no flag removes the test
  * (-ffast-math assumes there is no NaN or Inf, and folded the old check v * 0 to 0). */
 #if defined(__GNUC__) || defined(__clang__)
 #define BITS_COPY(dst, src) __builtin_memcpy(dst, src, sizeof *(dst))
@@ -71,7 +72,6 @@ static int all_finite(const double *v, int n) {
   }
   return (((acc[0] | acc[1]) | (acc[2] | acc[3])) >> 63) == 0;
 }
-
 static int is_finite(double v) {
   return all_finite(&v, 1);
 }

@@ -42,7 +42,8 @@ static const float default_params[FJRM_DNISMCO_F32_NP] = FJRM_DNISMCO_F32_P_DEFA
  * into an unsigned integer of its size, finite unless all exponent bits are set. Adding the
  * exponent's lowest bit to the masked exponent carries into the sign bit exactly when they are
  * all set: an and, an add and an or per value, in four lanes like the arithmetic check it
- * replaces (vectorised alike), and nothing floating-point, so no flag removes the test
+ * replaces (vectorised alike; in float two values to a 64-bit word), and nothing
+ * floating-point, so no flag removes the test
  * (-ffast-math assumes there is no NaN or Inf, and folded the old check v * 0 to 0). */
 #if defined(__GNUC__) || defined(__clang__)
 #define BITS_COPY(dst, src) __builtin_memcpy(dst, src, sizeof *(dst))
@@ -55,23 +56,27 @@ static const float default_params[FJRM_DNISMCO_F32_NP] = FJRM_DNISMCO_F32_P_DEFA
 
 typedef char fjrm_dnismco_f32_bits_size_check[sizeof(uint32_t) == sizeof(float) ? 1 : -1];
 
+/* A float is 32 bits: two of them tested per 64-bit word, loaded as one (LDRD or a load multiple on
+ * a 32-bit core, one load on a 64-bit one: 1.5 cycles per value on the Cortex-M4F against 2),
+ * the same and, add and or on each half; the lower half's sum carries into its own sign bit,
+ * never into the upper half, whatever the byte order. */
 static int all_finite(const float *v, int n) {
-  uint32_t acc[4] = { 0, 0, 0, 0 };
-  uint32_t b;
+  uint64_t acc[2] = { 0, 0 }, b;
+  uint32_t t;
   int i, j;
   for (i = 0; i + 4 <= n; i += 4) {
-    for (j = 0; j < 4; ++j) {
-      BITS_COPY(&b, &v[i + j]);
-      acc[j] |= (b & 0x7F800000u) + 0x00800000u;
+    for (j = 0; j < 2; ++j) {
+      BLOCK_COPY(&b, &v[i + 2 * j], sizeof b);
+      acc[j] |= (b & 0x7F8000007F800000u) + 0x0080000000800000u;
     }
   }
-  for (j = 0; i + j < n; ++j) {
-    BITS_COPY(&b, &v[i + j]);
-    acc[j] |= (b & 0x7F800000u) + 0x00800000u;
+  for (; i < n; ++i) {
+    BITS_COPY(&t, &v[i]);
+    acc[0] |= (t & 0x7F800000u) + 0x00800000u;
   }
-  return (((acc[0] | acc[1]) | (acc[2] | acc[3])) >> 31) == 0;
+  b = acc[0] | acc[1];
+  return ((b | (b >> 32)) >> 31 & 1u) == 0;
 }
-
 static int is_finite(float v) {
   return all_finite(&v, 1);
 }
