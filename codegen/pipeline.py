@@ -228,7 +228,9 @@ def pair_input_uses(text: str, limit: int = PAIR_LIMIT) -> str:
     products) and what they need then come first, the rest after them in CasADi's order: the
     values the rest computes for the torque and uses again for the state are then not live
     across the networks (on the Cortex-M4F the Panda's kernel spilled to the stack about 150 of
-    them: 12,373 cycles, 11,711 with them first).
+    them: 12,373 cycles, 11,711 with them first).  A sum's products with what is at hand
+    (:func:`_products`: C_NN's entries times dq and dq_r) follow it as soon as they can, so
+    that it is not live across the networks either (11,529 cycles).
 
     The same values bit for bit: every statement computes what it did from the same operands
     (a statement moves only above statements it does not depend on), when no result shares
@@ -332,7 +334,9 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
         order = rest[:at] + sorted(take, key=lambda v: pos[v]) + rest[at:]
         for p, v in enumerate(order):
             pos[v] = p
-    order = _lead(order, pos, operands, users, set(paired) | firsts | moved | _sums(order, shapes, operands, firsts))
+    lead = set(paired) | firsts | moved | _sums(order, shapes, operands, firsts)
+    eager = _products(order, shapes, operands, users, stores, lead)
+    order = _sunk(_lead(order, pos, operands, users, lead | eager, eager), operands, stores)
     last = {}
     for p, v in enumerate(order):
         for o in operands[v]:
@@ -372,30 +376,81 @@ def _sums(order: list[int], shapes: list[list[str]], operands: list[list[int]], 
     return sums
 
 
-def _lead(order: list[int], pos: list[int], operands: list[list[int]], users: list[list[int]],
-          lead: set[int]) -> list[int]:
-    """``order`` with ``lead`` and everything it needs first (what it needs first of all, else
-    the order kept), then the rest as it was: a valid order when ``order`` is."""
+def _upstream(nodes: set[int], operands: list[list[int]]) -> set[int]:
+    """What ``nodes`` need, themselves left out: the operands' closure."""
     need: set[int] = set()
-    todo = [o for v in lead for o in operands[v] if o not in lead]
+    todo = [o for v in nodes for o in operands[v] if o not in nodes]
     while todo:
         v = todo.pop()
-        if v not in need and v not in lead:
+        if v not in need and v not in nodes:
             need.add(v)
             todo.extend(operands[v])
-    both = need | lead
+    return need
+
+
+#: How far (statements from the lead's values or from an input read) the other operand of a
+#: product of a lead value may be for :func:`_products` to take it in: 3 takes the reference
+#: velocity dq_r = dq_d - Lambda e, (44), that C_NN's output multiplies (measured on the
+#: Panda's kernel on the Cortex-M4F: 11,711 cycles without, 11,701 at 1 and 2, 11,519 at 3 to 8).
+PRODUCT_REACH = 3
+
+
+def _products(order: list[int], shapes: list[list[str]], operands: list[list[int]], users: list[list[int]],
+              stores: list[str | None], lead: set[int]) -> set[int]:
+    """The products of a value of ``lead`` with one that ``lead``, what it needs or an input read
+    give within :data:`PRODUCT_REACH` statements (C_NN's entries times dq and dq_r), what those
+    need, and the sums over the products: the uses that end a network output's live range."""
+    have = lead | _upstream(lead, operands)
+
+    def near(o: int, steps: int) -> bool:
+        return o in have or not operands[o] or (steps < PRODUCT_REACH and stores[o] is None
+                                                  and all(near(x, steps + 1) for x in operands[o]))
+
+    products = {u for v in sorted(lead) for u in users[v] if u not in have and shapes[u] == ["(", "*", ")"]
+                and all(near(o, 0) for o in operands[u])}
+    products |= _upstream(products, operands) - have
+    return products | _sums(order, shapes, operands, products)
+
+
+def _sunk(order: list[int], operands: list[list[int]], stores: list[str | None]) -> list[int]:
+    """``order`` with each statement that needs nothing (an input read, a constant) just before
+    its first use: its value is not live before."""
+    free = [not operands[v] and stores[v] is None for v in range(len(operands))]
+    out: list[int] = []
+    placed: set[int] = set()
+    for v in order:
+        if free[v]:
+            continue
+        for o in operands[v]:
+            if free[o] and o not in placed:
+                placed.add(o)
+                out.append(o)
+        out.append(v)
+    return out + [v for v in order if free[v] and v not in placed]
+
+
+def _lead(order: list[int], pos: list[int], operands: list[list[int]], users: list[list[int]],
+          lead: set[int], eager: set[int]) -> list[int]:
+    """``order`` with ``lead`` and everything it needs first (what it needs first of all, else
+    the order kept; an ``eager`` statement as soon as what it needs is there), then the rest as
+    it was: a valid order when ``order`` is."""
+    both = _upstream(lead, operands) | lead
+
+    def key(v: int) -> tuple[int, int, int]:
+        return (0, -1, v) if v in eager else (int(v in lead), pos[v], v)
+
     waiting = {v: len({o for o in operands[v] if o in both}) for v in both}
-    heap = [(v in lead, pos[v], v) for v in both if waiting[v] == 0]
+    heap = [key(v) for v in both if waiting[v] == 0]
     heapq.heapify(heap)
     first: list[int] = []
     while heap:
-        _, _, v = heapq.heappop(heap)
+        v = heapq.heappop(heap)[2]
         first.append(v)
         for u in dict.fromkeys(users[v]):
             if u in both:
                 waiting[u] -= 1
                 if waiting[u] == 0:
-                    heapq.heappush(heap, (u in lead, pos[u], u))
+                    heapq.heappush(heap, key(u))
     return first + [v for v in order if v not in both]
 
 

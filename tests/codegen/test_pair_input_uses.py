@@ -30,7 +30,8 @@ def _network(n: int, l: int) -> ca.Function:
     state again (like the nominal model's values)."""
     W, h, c, a, x = ca.SX.sym("W", n * l), ca.SX.sym("h", l), ca.SX.sym("c", n), ca.SX.sym("a"), ca.SX.sym("x", 3)
     other = ca.sin(x[0]) * x[1] + ca.cos(x[2])
-    out = ca.vertcat(*[other + ca.dot(W[i * l:(i + 1) * l], ca.sin(h)) for i in range(n)])
+    # each network's output times an input (like C_NN's entries times dq): _products
+    out = ca.vertcat(*[other + ca.dot(W[i * l:(i + 1) * l], ca.sin(h)) * x[1] for i in range(n)])
     new = ca.vertcat(*[a * W[i * l + k] - (c[i] * ca.cos(a)) * ca.sin(h[k]) for i in range(n) for k in range(l)],
                      other * other)
     return ca.Function("fjrm_test_pair", [W, h, c, a, x], [out, new], ["W", "h", "c", "a", "x"], ["out", "W_new"],

@@ -87,7 +87,7 @@ static int is_finite(float v) {
  * the step's work goes"). */
 static void copy_out(float *dst, const float *src, int n) {
   int i;
-  for (i = 0; i + 8 <= n; i += 8) BLOCK_COPY(dst + i, src + i, 8 * sizeof *dst);
+  for (i = 0; i + 16 <= n; i += 16) BLOCK_COPY(dst + i, src + i, 16 * sizeof *dst);
   for (; i < n; ++i) dst[i] = src[i];
 }
 
