@@ -203,9 +203,10 @@ def reread_inputs(text: str, gap: int = REREAD_GAP) -> str:
 
 #: The most statements :func:`pair_input_uses` moves for one use: the way of a weight of (41)-(42)
 #: to its update takes 4 (the decay's and the drive's products, their difference, the result),
-#: the first weight of a network's block 14 (its drive's factor, eq. (43)-(44), with it); far
-#: more would carry whole terms up and lengthen other live ranges (measured: 24 moved more and
-#: cost the Panda's kernel 80 cycles on the Cortex-M4F against 16).
+#: the first weight of a network's block 14 (its drive's factor, eq. (43)-(44), with it); more
+#: carries whole terms up and lengthens other live ranges (measured, the Panda's float step on
+#: the emulated Cortex-M4F at its first point: 18,875 cycles at 12 and 16, 19,836 at 24, 19,325
+#: at 32).
 PAIR_LIMIT = 16
 #: How many single-use steps :func:`pair_input_uses` follows from the second use to a result.
 PAIR_DEPTH = 3
