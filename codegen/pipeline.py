@@ -213,7 +213,8 @@ PAIR_DEPTH = 3
 _DECLARATION = re.compile(r"^  casadi_real a\d+(?:, a\d+)*;$")
 _FUNCTION = re.compile(r"^static int casadi_f\d+\(.*\) \{$")
 _PAIR_NOTE = ("/* fjrm-cg: the second use of an input entry read twice moved up to its first, with what it needs "
-              "(codegen.pipeline.pair_input_uses), and the locals renamed: no result may share memory with an argument. */\n")
+              "(codegen.pipeline.pair_input_uses), and the locals renamed: no result may share memory with an argument "
+              "or another result. */\n")
 
 
 def pair_input_uses(text: str, limit: int = PAIR_LIMIT) -> str:
@@ -235,7 +236,10 @@ def pair_input_uses(text: str, limit: int = PAIR_LIMIT) -> str:
 
     The same values bit for bit: every statement computes what it did from the same operands
     (a statement moves only above statements it does not depend on), when no result shares
-    memory with an argument (the kernels of a generated module).  The locals are renamed (each
+    memory with an argument or with another result (the kernels of a generated module: their
+    results are separate parts of one local buffer).  A run that writes one result entry twice
+    (CasADi's SX code writes each once) is left as it is: the order of the two writes would be
+    free to change.  The locals are renamed (each
     value its own until its last use, the lowest free name next), their declarations
     rewritten.  Only a function made of declarations and straight-line assignments ending in
     ``return 0;`` changes; any other is left as it is.
@@ -278,6 +282,7 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
     operands: list[list[int]] = []
     value: dict[str, int] = {}             # local -> the statement that computed what it holds
     read: dict[str, int] = {}              # argument entry -> the statement that read it
+    written: set[str] = set()              # the result entries written
     for line in run:
         m = _STATEMENT.match(line.rstrip("\n"))
         lhs, rhs = m["lhs"], m["rhs"]
@@ -288,6 +293,10 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
             value[lhs] = read[rhs]           # the same entry read again: the same value
             continue
         k = len(stores)
+        if not lhs.startswith("a"):
+            if lhs in written:
+                return None                  # two writes of one entry: their order would be free
+            written.add(lhs)
         if lhs.startswith("a") and _INPUT.match(rhs):
             read[rhs] = k
         stores.append(None if lhs.startswith("a") else lhs)

@@ -73,6 +73,12 @@ def test_a_function_that_is_not_straight_line_is_left_as_it_is(line):
     assert pair_input_uses(text).split("*/\n", 1)[1] == text
 
 
+def test_a_result_entry_written_twice_leaves_the_function_as_it_is():
+    # the two writes have no order between them in the graph: the pass must not reorder them
+    text = _body(["a1=arg[0][0]", "a2=(a1*a1)", "res[0][1]=a2", "a3=arg[1][0]", "a4=(a1+a3)", "res[0][1]=a4"])
+    assert pair_input_uses(text).split("*/\n", 1)[1] == text
+
+
 def test_a_local_used_before_it_is_assigned_leaves_the_function_as_it_is():
     text = _body(["a2=(a1*a1)", "res[0][0]=a2"])
     assert pair_input_uses(text).split("*/\n", 1)[1] == text

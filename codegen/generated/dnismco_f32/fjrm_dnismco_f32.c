@@ -81,10 +81,11 @@ static int is_finite(float v) {
   return all_finite(&v, 1);
 }
 
-/* The checked outputs copied to the caller four entries at a time: a memcpy of a fixed size,
- * which gcc and clang inline as a load and a store multiple (LDM/STM on the Cortex-M4F: 10
- * cycles for four words, against 16 for single loads and stores; docs/performance.md "Where
- * the step's work goes"). */
+/* The checked outputs copied to the caller 16 entries at a time: a memcpy of a fixed size,
+ * which gcc and clang inline as loads and stores of several registers (LDM/STM on the
+ * Cortex-M4F: 2 + 2N cycles for N words, against 4N for single loads and stores; the Panda's
+ * float step at 16794b0, emulated: 19,169 cycles with 8-entry blocks, 19,084 with 16;
+ * docs/performance.md "Where the step's work goes"). */
 static void copy_out(float *dst, const float *src, int n) {
   int i;
   for (i = 0; i + 16 <= n; i += 16) BLOCK_COPY(dst + i, src + i, 16 * sizeof *dst);
