@@ -117,6 +117,57 @@ def libm_declarations(names: tuple[str, ...], real: Real) -> str:
     return "".join(f"{t} {real.libm(name)}({', '.join([t] * LIBM_FUNCTIONS[name])});\n" for name in names)
 
 
+_TRIG = re.compile(r"^  (a\d+)=casadi_mathf_(sin|cos)\((a\d+)\);$")
+_ASSIGNED = re.compile(r"^  (a\d+)=")
+_READ = re.compile(r"^  a\d+=(arg\[\d+\]\[\d+\]);$")
+
+
+def fuse_sincos(text: str) -> str:
+    """Kernel code with the own math's ``casadi_mathf_sin`` and ``casadi_mathf_cos`` of one value
+    in one call: the first of the two, ``a5=casadi_mathf_sin(a2);``, becomes
+    ``a5=casadi_mathf_sincos(a2, &fjrm_sc0);`` (or ``fjrm_sc0=casadi_mathf_sincos(a2, &a5);``
+    for a cos first) after a declaration of ``fjrm_sc0``, and the second takes the other result,
+    ``a9=fjrm_sc0;``.  The same bits (``casadi_mathf_sincos`` takes both functions' branches) for
+    one reduction instead of two: the nominal model, eq. (1), takes both of each joint angle
+    (issue 35).  Within straight-line code: a line that is not one assignment forgets the
+    calls seen; a value is the same while no assignment to its local comes between, or when
+    both locals were read from the same input entry (``codegen.pipeline.reread_inputs``)."""
+    lines = text.splitlines(keepends=True)
+    value: dict[str, tuple] = {}                   # local -> what it holds: an input entry, or (local, version)
+    count = 0
+    seen: dict[tuple, int] = {}                    # (value, sin|cos) -> line
+    pairs: list[tuple[int, int]] = []
+    for k, line in enumerate(lines):
+        body = line.rstrip("\n")
+        m = _TRIG.match(body)
+        if m is not None:
+            key = value.setdefault(m.group(3), ("local", m.group(3), -1))
+            other = seen.pop((key, "cos" if m.group(2) == "sin" else "sin"), None)
+            if other is not None:
+                pairs.append((other, k))
+            else:
+                seen[(key, m.group(2))] = k
+        a = _ASSIGNED.match(body)
+        if a is not None:
+            entry = _READ.match(body)
+            count += 1
+            value[a.group(1)] = ("input", entry.group(1)) if entry is not None else ("local", a.group(1), count)
+            continue
+        if not body.startswith("  res["):
+            seen.clear()
+            value.clear()
+    for n, (first, second) in enumerate(pairs):
+        f, s = _TRIG.match(lines[first].rstrip("\n")), _TRIG.match(lines[second].rstrip("\n"))
+        tmp = f"fjrm_sc{n}"
+        if f.group(2) == "sin":
+            call = f"  {f.group(1)}=casadi_mathf_sincos({f.group(3)}, &{tmp});\n"
+        else:
+            call = f"  {tmp}=casadi_mathf_sincos({f.group(3)}, &{f.group(1)});\n"
+        lines[first] = f"  casadi_real {tmp};\n" + call
+        lines[second] = f"  {s.group(1)}={tmp};\n"
+    return "".join(lines)
+
+
 def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
     """CasADi-generated kernel code (generated with ``include_math=False``) in ``real``'s type:
     literals and libm calls converted, the functions of ``real.own_math`` computed by the
@@ -135,6 +186,8 @@ def convert_kernels(text: str, real: Real) -> tuple[str, tuple[str, ...]]:
         text = _CALL.sub(lambda m: (f"casadi_mathf_{m.group(1)}" if m.group(1) in own else
                                     f"casadi_fpu_{real.libm(m.group(1))}" if m.group(1) in fpu else
                                     real.libm(m.group(1))) + "(", text)
+    if "sin" in own and "cos" in own:
+        text = fuse_sincos(text)
     if real.literal_suffix:
         text = _LITERAL.sub(lambda m: real.literal(float(m.group(1))), text)
         left = _ANY_DOUBLE.search(text)

@@ -88,3 +88,60 @@ def test_float_objects_call_no_libm_sin_cos_exp(committed_module_dir):
     f64 = json.loads((committed_module_dir.parent / "dnismco" / "manifest.json").read_text())
     assert not {"sinf", "cosf", "expf", "expm1f"} & set(f32["libm"])
     assert {"sin", "cos", "exp"} <= set(f64["libm"])
+
+
+def test_sincos_is_sin_and_cos_bit_for_bit(tmp_path):
+    """casadi_mathf_sincos (one reduction for both, codegen.precision.fuse_sincos) returns the
+    bits of casadi_mathf_sin and writes those of casadi_mathf_cos: every 251st float bit pattern
+    (NaNs, infinities, zeros, subnormals and the reduction's range included) and the edges of
+    its branches."""
+    import subprocess
+    from codegen.pipeline import STRICT_FLAGS
+    from codegen.render import fragment
+    src = tmp_path / "sincos.c"
+    src.write_text("#define CASADI_PREFIX(ID) t_ ## ID\n#include <string.h>\n" + fragment("mathf.c.in") + """
+#include <stdio.h>
+static int same(float a, float b) { uint32_t x, y; memcpy(&x, &a, 4); memcpy(&y, &b, 4); return x == y; }
+static int check(float x) { float c, s = t_mathf_sincos(x, &c); return !same(s, t_mathf_sin(x)) || !same(c, t_mathf_cos(x)); }
+int main(void) {
+  static const float edges[] = {0.0f, -0.0f, 2.44140625e-04f, -2.44140625e-04f, 0.785398f, -0.785398f,
+                                0.7853982f, 16777215.0f, 16777216.0f, -16777216.0f, 1.0e-45f, 3.4e38f};
+  uint64_t u;
+  unsigned k, bad = 0, count = 0;
+  for (k = 0; k < sizeof edges / sizeof edges[0]; ++k) bad += (unsigned)check(edges[k]);
+  for (u = 0; u <= 0xFFFFFFFFu; u += 251) {
+    uint32_t w = (uint32_t)u;
+    float x;
+    memcpy(&x, &w, 4);
+    bad += (unsigned)check(x);
+    ++count;
+  }
+  printf("%u %u\\n", bad, count);
+  return bad != 0;
+}
+""")
+    subprocess.run(["gcc", *STRICT_FLAGS, "-O2", str(src), "-o", str(tmp_path / "sincos")], check=True)
+    run = subprocess.run([str(tmp_path / "sincos")], capture_output=True, text=True, check=False)
+    bad, count = map(int, run.stdout.split())
+    assert run.returncode == 0 and bad == 0 and count > 17_000_000, run.stdout
+
+
+@pytest.mark.parametrize("between, fused", [
+    ("a7=(a1*a1)", True),                 # other work: the same value
+    ("a2=arg[1][0]", True),               # the argument read again (reread_inputs): the same entry
+    ("a2=(a2*a1)", False),                # the argument's local assigned another value
+    ("for (i=0; i<2; ++i) a9+=a1", False),  # not straight-line code: forgotten
+])
+@pytest.mark.parametrize("first", ["sin", "cos"])
+def test_sin_and_cos_of_one_value_become_one_call(between, fused, first):
+    from codegen.precision import fuse_sincos
+    second = "cos" if first == "sin" else "sin"
+    text = "".join(f"  {s};\n" for s in ["a2=arg[1][0]", f"a5=casadi_mathf_{first}(a2)", between,
+                                         f"a6=casadi_mathf_{second}(a2)", "res[0][0]=(a5+a6)"])
+    out = fuse_sincos(text)
+    assert (out.count("casadi_mathf_sincos(") == 1) is fused
+    if fused:
+        call = "a5=casadi_mathf_sincos(a2, &fjrm_sc0)" if first == "sin" else "fjrm_sc0=casadi_mathf_sincos(a2, &a5)"
+        assert f"  casadi_real fjrm_sc0;\n  {call};\n" in out and "  a6=fjrm_sc0;\n" in out
+    else:
+        assert out == text

@@ -47,6 +47,7 @@ float fmaxf(float, float);
 
 #define casadi_mathf_sin CASADI_PREFIX(mathf_sin)
 #define casadi_mathf_cos CASADI_PREFIX(mathf_cos)
+#define casadi_mathf_sincos CASADI_PREFIX(mathf_sincos)
 #define casadi_mathf_exp CASADI_PREFIX(mathf_exp)
 #define casadi_mathf_expm1 CASADI_PREFIX(mathf_expm1)
 #define casadi_mathf_bits CASADI_PREFIX(mathf_bits)
@@ -170,6 +171,36 @@ float casadi_mathf_cos(float x) {
   if (q < 0) return casadi_mathf_float(0x7FC00000u);
   v = (q & 1) ? casadi_mathf_sin_poly(r) : casadi_mathf_cos_poly(r);
   return ((q + 1) & 2) ? -v : v;
+}
+
+/* sin x, with cos x written to *c: one call and one reduction for both (the nominal model takes
+ * both of each joint angle, eq. (1); codegen.precision.fuse_sincos), bit for bit what
+ * casadi_mathf_sin and casadi_mathf_cos return, whose branches it takes (tests/codegen/test_mathf.py). */
+float casadi_mathf_sincos(float x, float *c) {
+  float ax, r, vs, vc, ps, pc;
+  int q;
+  uint32_t u = casadi_mathf_bits(x);
+  if (((u >> 23) & 0xFFu) == 0xFFu) {
+    *c = x - x;
+    return x - x;
+  }
+  ax = casadi_mathf_float(u & 0x7FFFFFFFu);
+  if (ax <= 0.785398f) {
+    *c = casadi_mathf_cos_poly(ax);
+    return ax < 2.44140625e-04f ? x : casadi_mathf_sin_poly(x);
+  }
+  q = casadi_mathf_reduce(ax, &r);
+  if (q < 0) {
+    *c = casadi_mathf_float(0x7FC00000u);
+    return casadi_mathf_float(0x7FC00000u);
+  }
+  ps = casadi_mathf_sin_poly(r);
+  pc = casadi_mathf_cos_poly(r);
+  vs = (q & 1) ? pc : ps;
+  if (q & 2) vs = -vs;
+  vc = (q & 1) ? ps : pc;
+  *c = ((q + 1) & 2) ? -vc : vc;
+  return (u >> 31) ? -vs : vs;
 }
 
 /* e^r - 1 for |r| <= ln(2)/2: r + r^2 Q(r) */
@@ -413,11 +444,12 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a07=(-a06);
   res[0][71]=a07;
   a07=arg[1][0];
-  a08=casadi_mathf_sin(a07);
+  casadi_real fjrm_sc0;
+  a08=casadi_mathf_sincos(a07, &fjrm_sc0);
   a09=arg[2][20];
   a08=(a09*a08);
   a10=casadi_sq(a08);
-  a11=casadi_mathf_cos(a07);
+  a11=fjrm_sc0;
   a09=(a09*a11);
   a11=casadi_sq(a09);
   a10=(a10+a11);
@@ -427,12 +459,13 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a10=(a11+a10);
   a11=arg[1][1];
   a12=(a07+a11);
-  a13=casadi_mathf_sin(a12);
+  casadi_real fjrm_sc1;
+  a13=casadi_mathf_sincos(a12, &fjrm_sc1);
   a14=arg[2][21];
   a13=(a14*a13);
   a08=(a08+a13);
   a15=casadi_sq(a08);
-  a12=casadi_mathf_cos(a12);
+  a12=fjrm_sc1;
   a12=(a14*a12);
   a09=(a09+a12);
   a14=casadi_sq(a09);
@@ -1038,11 +1071,12 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
   casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
   a00=arg[1][0];
-  a01=casadi_mathf_sin(a00);
+  casadi_real fjrm_sc2;
+  a01=casadi_mathf_sincos(a00, &fjrm_sc2);
   a02=arg[3][0];
   a01=(a02*a01);
   a03=casadi_sq(a01);
-  a04=casadi_mathf_cos(a00);
+  a04=fjrm_sc2;
   a02=(a02*a04);
   a04=casadi_sq(a02);
   a03=(a03+a04);
@@ -1052,12 +1086,13 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a03=(a04+a03);
   a04=arg[1][1];
   a05=(a00+a04);
-  a06=casadi_mathf_sin(a05);
+  casadi_real fjrm_sc3;
+  a06=casadi_mathf_sincos(a05, &fjrm_sc3);
   a07=arg[3][3];
   a06=(a07*a06);
   a01=(a01+a06);
   a08=casadi_sq(a01);
-  a09=casadi_mathf_cos(a05);
+  a09=fjrm_sc3;
   a07=(a07*a09);
   a02=(a02+a07);
   a09=casadi_sq(a02);
