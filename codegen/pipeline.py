@@ -309,15 +309,17 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
     for k, ops in enumerate(operands):
         for o in dict.fromkeys(ops):
             users[o].append(k)
-    order = list(range(n))
-    pos = list(range(n))
+    # Each statement's place as a key: a moved statement's is its anchor's with (-move, j)
+    # appended, just after the anchor and before what earlier moves put there, so that a move
+    # costs its own statements only (a list rebuilt per move was quadratic in the kernel).
+    key: list[tuple[int, ...]] = [(k,) for k in range(n)]
     moved: set[int] = set()                # moved once, never again (a later move would undo it)
     firsts: set[int] = set()               # the first uses of the paired entries
     paired: list[int] = []
     for entry in read.values():
         if len(users[entry]) != 2:
             continue
-        first, second = sorted(users[entry], key=lambda u: pos[u])
+        first, second = sorted(users[entry], key=lambda u: key[u])
         end, steps = second, 0
         while stores[end] is None and steps < PAIR_DEPTH and len(users[end]) == 1:
             end, steps = users[end][0], steps + 1
@@ -326,7 +328,7 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
         take, todo, seen = [], [end], {end}
         while todo and len(take) <= limit:
             v = todo.pop()
-            if pos[v] <= pos[first]:
+            if key[v] <= key[first]:
                 continue
             take.append(v)
             for o in operands[v]:
@@ -338,12 +340,12 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
         moved.update(take)
         firsts.add(first)
         paired.append(entry)
-        taken = set(take)
-        rest = [v for v in order if v not in taken]
-        at = rest.index(first) + 1
-        order = rest[:at] + sorted(take, key=lambda v: pos[v]) + rest[at:]
-        for p, v in enumerate(order):
-            pos[v] = p
+        for j, v in enumerate(sorted(take, key=lambda v: key[v])):
+            key[v] = key[first] + (-len(paired), j)
+    order = sorted(range(n), key=lambda v: key[v])
+    pos = [0] * n
+    for p, v in enumerate(order):
+        pos[v] = p
     lead = set(paired) | firsts | moved | _sums(order, shapes, operands, firsts)
     eager = _products(order, shapes, operands, users, stores, lead)
     order = _sunk(_lead(order, pos, operands, users, lead | eager, eager), operands, stores)
