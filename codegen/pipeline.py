@@ -356,7 +356,7 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
     free: list[int] = []
     count = 0
     name: dict[int, int] = {}
-    body: list[tuple[str | None, str, list[int]]] = []
+    body: list[tuple[int, list[int]]] = []   # per statement in order: it, its operands' names
     for p, v in enumerate(order):
         args = [name[o] for o in operands[v]]
         for o in dict.fromkeys(operands[v]):
@@ -367,13 +367,13 @@ def _paired(run: list[str], limit: int) -> list[str] | None:
             count = max(count, name[v] + 1)
             if v not in last:                # computed, never used: its name free again
                 heapq.heappush(free, name[v])
-        body.append((stores[v], shapes[v], args) if stores[v] else (None, shapes[v], args + [name[v]]))
+        body.append((v, args))
     width = len(str(max(count - 1, 0)))
     local = [f"a{k:0{width}d}" for k in range(count)]
     lines = [f"  casadi_real {', '.join(local[k:k + 12])};\n" for k in range(0, count, 12)]
-    for store, shape, args in body:
-        lhs = store if store is not None else local[args.pop()]
-        rhs = shape[0] + "".join(local[a] + s for a, s in zip(args, shape[1:]))
+    for v, args in body:
+        lhs = stores[v] if stores[v] is not None else local[name[v]]
+        rhs = shapes[v][0] + "".join(local[a] + s for a, s in zip(args, shapes[v][1:]))
         lines.append(f"  {lhs}={rhs};\n")
     return lines
 
